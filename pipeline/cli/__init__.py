@@ -1,0 +1,112 @@
+"""The ``llpipe`` command group: one thin subcommand per stage, loaded lazily.
+
+Each subcommand lives in ``pipeline/cli/<module>.py`` as a click command called ``command``; it
+parses options, calls one stage function and reports. Subcommands load on use, so ``llpipe
+ingest`` does not pay for importing matplotlib. Errors: :func:`run` turns a
+:class:`pipeline.errors.PipelineError` (bad input) into one line ``llpipe: error: ...`` and exit
+status 2; anything else is reported as an internal error in one line with exit status 3, with
+the traceback only under ``llpipe --debug``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import sys
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import click
+
+from pipeline import __version__
+from pipeline.errors import PipelineError
+
+#: subcommand name -> module under pipeline.cli defining ``command``.
+COMMANDS: dict[str, str] = {
+    "synth": "synth",
+    "inspect": "inspect",
+    "ingest": "ingest",
+    "calibrate": "calibrate",
+    "calibration-report": "calibration_report",
+    "dynamic": "dynamic",
+    "forces": "forces",
+    "buoyancy": "buoyancy",
+    "pressure-figure": "pressure_figure",
+    "robustness": "robustness",
+    "trials": "trials",
+    "control-sim": "control_sim",
+    "report": "report",
+    "export-mcap": "export_mcap",
+}
+
+T = TypeVar("T")
+
+
+class _LazyGroup(click.Group):
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(
+            name
+            for name, mod in COMMANDS.items()
+            if importlib.util.find_spec(f"pipeline.cli.{mod}") is not None
+        )
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        mod = COMMANDS.get(cmd_name)
+        if mod is None or importlib.util.find_spec(f"pipeline.cli.{mod}") is None:
+            return None
+        command = importlib.import_module(f"pipeline.cli.{mod}").command
+        assert isinstance(command, click.Command)
+        return command
+
+
+@click.group(cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="llpipe")
+@click.option("--debug", is_flag=True, help="Show full tracebacks instead of one-line errors.")
+@click.pass_context
+def main(ctx: click.Context, debug: bool) -> None:
+    """Lateral-line pipeline: MCAP tank logs to calibrated pressures, forces and reports.
+
+    Every stage takes its inputs and outputs as explicit paths and writes atomically. Run
+    `llpipe COMMAND --help` for each stage; `make all` runs them all for a campaign.
+    """
+    ctx.ensure_object(dict)
+    ctx.obj["debug"] = debug
+
+
+def debug_enabled() -> bool:
+    """True under ``llpipe --debug``."""
+    ctx = click.get_current_context(silent=True)
+    while ctx is not None:
+        if isinstance(ctx.obj, dict) and ctx.obj.get("debug"):
+            return True
+        ctx = ctx.parent
+    return False
+
+
+def run(fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+    """Call a stage function, turning errors into one line on stderr and an exit status.
+
+    Exit status 2 for input errors (:class:`PipelineError`), 3 for internal errors.
+    """
+    try:
+        return fn(*args, **kwargs)
+    except PipelineError as err:
+        if debug_enabled():
+            raise
+        click.echo(f"llpipe: error: {err}", err=True)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        click.echo("llpipe: interrupted", err=True)
+        sys.exit(130)
+    except Exception as err:  # internal error: one line unless --debug
+        if debug_enabled():
+            raise
+        click.echo(
+            f"llpipe: internal error: {type(err).__name__}: {err} (rerun with --debug)", err=True
+        )
+        sys.exit(3)
+
+
+def warn(message: str) -> None:
+    """Print a one-line warning on stderr."""
+    click.echo(f"llpipe: warning: {message}", err=True)

@@ -1,0 +1,534 @@
+"""Campaign manifest (``campaign.toml``) and vehicle geometry: frozen, validated, documented.
+
+The manifest is described in SPEC section 4.1 and, key by key, in ``docs/manifest.md``. Loading
+is strict: an unknown key is rejected with a "did you mean" suggestion, a missing or mistyped key
+names the file and the key path (``campaign.toml: vehicle.rings[1].module_angles_rad: ...``;
+list indices are 0-based), and every log path must exist inside the raw folder.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from pipeline.errors import ConfigError
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Default topic names (SPEC 4.2); ring topics default to ``/lateral_line/<ring name>``.
+DEFAULT_TOPICS = {
+    "pose": "/mocap/pose",
+    "plate": "/wave_generator/plate",
+    "controller": "/controller/state",
+    "events": "/events",
+}
+
+
+@dataclass(frozen=True)
+class Ring:
+    """One ring of differential pressure modules around the hull.
+
+    Attributes:
+        name: ring name, used in topic and column names.
+        segment_length_m: length l of the hull segment the ring stands for [m].
+        port_separation_rad: angular separation alpha of a module's two ports [rad], in (0, pi).
+        module_angles_rad: azimuth gamma_k of each module [rad], from body +z (down) towards
+            body +y (starboard), in manifest (= log) order.
+        topic: MCAP topic of this ring's samples.
+    """
+
+    name: str
+    segment_length_m: float
+    port_separation_rad: float
+    module_angles_rad: tuple[float, ...]
+    topic: str
+
+    @property
+    def n_modules(self) -> int:
+        """Number of modules K on the ring."""
+        return len(self.module_angles_rad)
+
+    @property
+    def gamma(self) -> FloatArray:
+        """Module azimuths as an array of shape (K,) [rad]."""
+        return np.asarray(self.module_angles_rad, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """Hull geometry, fluid and sensor electronics.
+
+    Attributes:
+        radius_m: hull radius R [m].
+        length_m: hull length L [m]; the displaced volume is V = pi R^2 L.
+        fluid_density_kg_m3: rho [kg/m^3].
+        gravity_m_s2: g [m/s^2].
+        adc_bits: ADC resolution; codes run 0 .. 2**adc_bits - 1.
+        world_up: unit up vector of the mocap world frame; gravity points along -world_up.
+        body_in_rigid_body: quaternion [x, y, z, w] of the FRD body frame in the tracked rigid
+            body's frame (R_wb = R_w,rb R_rb,b); identity when the rigid body is defined FRD.
+        rings: the sensor rings, in manifest order.
+    """
+
+    radius_m: float
+    length_m: float
+    fluid_density_kg_m3: float
+    gravity_m_s2: float
+    adc_bits: int
+    world_up: tuple[float, float, float]
+    body_in_rigid_body: tuple[float, float, float, float]
+    rings: tuple[Ring, ...]
+
+    @property
+    def volume_m3(self) -> float:
+        """Displaced volume V = pi R^2 L [m^3]."""
+        return math.pi * self.radius_m**2 * self.length_m
+
+    @property
+    def diameter_m(self) -> float:
+        """Hull diameter D = 2 R [m]."""
+        return 2.0 * self.radius_m
+
+    @property
+    def mass_kg(self) -> float:
+        """Mass of the neutrally buoyant vehicle, rho V [kg]."""
+        return self.fluid_density_kg_m3 * self.volume_m3
+
+    @property
+    def adc_max(self) -> int:
+        """Largest ADC code, 2**adc_bits - 1."""
+        return int(2**self.adc_bits - 1)
+
+    def ring(self, name: str) -> Ring:
+        """The ring called ``name``; :class:`ConfigError` if there is none."""
+        for r in self.rings:
+            if r.name == name:
+                return r
+        raise ConfigError(f"no ring named {name!r} (rings: {', '.join(self.ring_names)})")
+
+    @property
+    def ring_names(self) -> tuple[str, ...]:
+        """Ring names in manifest order."""
+        return tuple(r.name for r in self.rings)
+
+
+@dataclass(frozen=True)
+class Topics:
+    """MCAP topic names of each stream role (SPEC 4.2)."""
+
+    pose: str
+    plate: str
+    controller: str
+    events: str
+
+
+@dataclass(frozen=True)
+class Processing:
+    """Processing settings; every field has a default (``[processing]`` in the manifest).
+
+    Attributes:
+        fourier_modes: number of Fourier modes N fitted per ring; the fit uses
+            min(N, floor(valid modules / 2)) modes.
+        min_modules: fewest valid modules for which a ring force is computed (else NaN).
+        max_gap_s: longest gap in the pose, plate or controller stream that ingest interpolates
+            across [s]; pressure samples inside a longer gap are marked invalid.
+        r2_threshold: calibration fits with R^2 below this are flagged.
+        slope_band_counts_per_pa: plausible band [low, high] of calibration slopes [counts/Pa].
+        hold_rate_threshold_rad_s: gravity-direction rate below which the vehicle counts as
+            held still [rad/s].
+        hold_min_duration_s: shortest still period that counts as a calibration hold [s].
+        hold_settle_s: seconds trimmed from the start of each hold while the fluid settles [s].
+        quiet_min_duration_s: shortest quiet window accepted for hysteresis zeroing [s].
+        stuck_window_s: a module whose counts do not change for this long while its ring
+            neighbours vary is treated as stuck [s].
+    """
+
+    fourier_modes: int = 3
+    min_modules: int = 3
+    max_gap_s: float = 0.25
+    r2_threshold: float = 0.95
+    slope_band_counts_per_pa: tuple[float, float] = (0.1, 5.0)
+    hold_rate_threshold_rad_s: float = 0.02
+    hold_min_duration_s: float = 5.0
+    hold_settle_s: float = 2.0
+    quiet_min_duration_s: float = 3.0
+    stuck_window_s: float = 2.0
+
+
+@dataclass(frozen=True)
+class CalibrationLog:
+    """A calibration log entry: ``[[calibration]]``."""
+
+    name: str
+    log: Path
+
+
+@dataclass(frozen=True)
+class Trial:
+    """A trial entry: ``[[trial]]``.
+
+    Attributes:
+        name: trial name, used in output file names.
+        log: path of the MCAP log (absolute, inside the raw folder).
+        calibration: name of the calibration this trial uses.
+        controller: controller label (``passive``, ``pid``, ``llff`` or any other label).
+        disturbance: free disturbance label (``none``, ``low``, ``high``, ...).
+        quiet_window_s: optional explicit quiet window [start, end] in seconds from the start
+            of the log's first pressure sample; overrides events and detection.
+    """
+
+    name: str
+    log: Path
+    calibration: str
+    controller: str
+    disturbance: str
+    quiet_window_s: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """A loaded, validated campaign manifest."""
+
+    name: str
+    manifest_path: Path
+    raw_dir: Path
+    vehicle: Vehicle
+    topics: Topics
+    processing: Processing
+    calibrations: tuple[CalibrationLog, ...]
+    trials: tuple[Trial, ...] = field(default=())
+
+    def trial(self, name: str) -> Trial:
+        """The trial called ``name``; :class:`ConfigError` if there is none."""
+        for t in self.trials:
+            if t.name == name:
+                return t
+        raise ConfigError(f"{self.manifest_path.name}: no trial named {name!r}")
+
+    def calibration(self, name: str) -> CalibrationLog:
+        """The calibration called ``name``; :class:`ConfigError` if there is none."""
+        for c in self.calibrations:
+            if c.name == name:
+                return c
+        raise ConfigError(f"{self.manifest_path.name}: no calibration named {name!r}")
+
+    def log_name(self, path: Path) -> str:
+        """Name of a log as used for output folders: its file name without ``.mcap``."""
+        return path.name[: -len(".mcap")] if path.name.endswith(".mcap") else path.name
+
+
+# --------------------------------------------------------------------------------------------
+# Loading
+# --------------------------------------------------------------------------------------------
+
+
+class _Reader:
+    """Typed access to one TOML table, with key-path error messages."""
+
+    def __init__(self, file: str, path: str, table: Any, allowed: set[str]) -> None:
+        self.file = file
+        self.path = path
+        if not isinstance(table, Mapping):
+            raise ConfigError(f"{file}: {path or '<top>'}: expected a table")
+        self.table = table
+        for key in table:
+            if key not in allowed:
+                hint = difflib.get_close_matches(key, sorted(allowed), n=1)
+                sugg = f"; did you mean {hint[0]!r}?" if hint else ""
+                raise ConfigError(f"{file}: {self.key(key)}: unknown key{sugg}")
+
+    def key(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else key
+
+    def fail(self, key: str, msg: str) -> ConfigError:
+        return ConfigError(f"{self.file}: {self.key(key)}: {msg}")
+
+    def has(self, key: str) -> bool:
+        return key in self.table
+
+    def raw(self, key: str, default: Any = ...) -> Any:
+        if key not in self.table:
+            if default is ...:
+                raise self.fail(key, "missing required key")
+            return default
+        return self.table[key]
+
+    def string(self, key: str, default: Any = ...) -> str:
+        v = self.raw(key, default)
+        if not isinstance(v, str) or not v:
+            raise self.fail(key, f"expected a non-empty string, got {v!r}")
+        return v
+
+    def number(self, key: str, default: Any = ..., positive: bool = False) -> float:
+        v = self.raw(key, default)
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise self.fail(key, f"expected a number, got {v!r}")
+        x = float(v)
+        if not math.isfinite(x):
+            raise self.fail(key, f"must be finite, got {v!r}")
+        if positive and x <= 0:
+            raise self.fail(key, f"must be positive, got {v!r}")
+        return x
+
+    def integer(self, key: str, default: Any = ..., lo: int | None = None) -> int:
+        v = self.raw(key, default)
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise self.fail(key, f"expected an integer, got {v!r}")
+        if lo is not None and v < lo:
+            raise self.fail(key, f"must be at least {lo}, got {v}")
+        return int(v)
+
+    def numbers(self, key: str, default: Any = ..., length: int | None = None) -> tuple[float, ...]:
+        v = self.raw(key, default)
+        if not isinstance(v, list | tuple) or any(
+            isinstance(x, bool) or not isinstance(x, int | float) for x in v
+        ):
+            raise self.fail(key, f"expected a list of numbers, got {v!r}")
+        xs = tuple(float(x) for x in v)
+        if not all(math.isfinite(x) for x in xs):
+            raise self.fail(key, "every value must be finite")
+        if length is not None and len(xs) != length:
+            raise self.fail(key, f"expected {length} values, got {len(xs)}")
+        return xs
+
+    def tables(self, key: str) -> list[Any]:
+        v = self.raw(key, [])
+        if not isinstance(v, list) or not all(isinstance(t, Mapping) for t in v):
+            raise self.fail(key, "expected an array of tables ([[...]])")
+        return v
+
+
+def _unit(file: str, key: str, v: tuple[float, ...]) -> tuple[float, ...]:
+    n = math.sqrt(sum(x * x for x in v))
+    if n < 1e-9:
+        raise ConfigError(f"{file}: {key}: must not be the zero vector")
+    return tuple(x / n for x in v)
+
+
+def _angles_distinct(angles: tuple[float, ...]) -> int | None:
+    """Index of the first module whose angle repeats an earlier one modulo 2 pi, else None."""
+    wrapped = [a % (2 * math.pi) for a in angles]
+    for i, a in enumerate(wrapped):
+        for b in wrapped[:i]:
+            d = abs(a - b) % (2 * math.pi)
+            if min(d, 2 * math.pi - d) < 1e-9:
+                return i
+    return None
+
+
+def _ring(file: str, i: int, table: Any, topics: Mapping[str, Any]) -> Ring:
+    r = _Reader(
+        file,
+        f"vehicle.rings[{i}]",
+        table,
+        {"name", "segment_length_m", "port_separation_rad", "module_angles_rad"},
+    )
+    name = r.string("name")
+    seg = r.number("segment_length_m", positive=True)
+    alpha = r.number("port_separation_rad")
+    if not 0.0 < alpha < math.pi:
+        raise r.fail("port_separation_rad", f"must lie in (0, pi), got {alpha!r}")
+    angles = r.numbers("module_angles_rad")
+    if len(angles) < 1:
+        raise r.fail("module_angles_rad", "needs at least one module")
+    dup = _angles_distinct(angles)
+    if dup is not None:
+        raise r.fail(
+            "module_angles_rad", f"module {dup + 1} repeats an earlier angle (modulo 2 pi)"
+        )
+    topic = topics.get(name, f"/lateral_line/{name}")
+    return Ring(name, seg, alpha, angles, str(topic))
+
+
+def _log_path(file: str, key: str, raw_dir: Path, value: str) -> Path:
+    p = Path(value)
+    if p.is_absolute():
+        raise ConfigError(
+            f"{file}: {key}: must be a path relative to the raw folder, got {value!r}"
+        )
+    full = (raw_dir / p).resolve()
+    root = raw_dir.resolve()
+    if full != root and root not in full.parents:
+        raise ConfigError(f"{file}: {key}: {value!r} leaves the raw folder")
+    if not full.is_file():
+        raise ConfigError(f"{file}: {key}: log file {value!r} does not exist")
+    return full
+
+
+def load_campaign(path: str | Path, check_logs: bool = True) -> Campaign:
+    """Load and validate a campaign manifest.
+
+    Args:
+        path: the ``campaign.toml`` file; its folder is the raw folder.
+        check_logs: check that every log exists inside the raw folder (on by default).
+
+    Raises:
+        ConfigError: on any mistake, naming the file and the key path.
+    """
+    path = Path(path)
+    file = path.name
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError as err:
+        raise ConfigError(f"{path}: campaign manifest not found") from err
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"{path}: cannot read: {err}") from err
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{file}: not valid TOML: {err}") from err
+    raw_dir = path.parent
+
+    top = _Reader(
+        file, "", doc, {"name", "vehicle", "topics", "processing", "calibration", "trial"}
+    )
+    name = top.string("name")
+
+    tp = _Reader(file, "topics", top.raw("topics", {}), set(DEFAULT_TOPICS) | {"rings"})
+    topics = Topics(**{k: tp.string(k, v) for k, v in DEFAULT_TOPICS.items()})
+    ring_topics = tp.raw("rings", {})
+    if not isinstance(ring_topics, Mapping) or not all(
+        isinstance(v, str) and v for v in ring_topics.values()
+    ):
+        raise tp.fail("rings", "expected a table of ring name = topic string")
+
+    vr = _Reader(
+        file,
+        "vehicle",
+        top.raw("vehicle"),
+        {
+            "radius_m",
+            "length_m",
+            "fluid_density_kg_m3",
+            "gravity_m_s2",
+            "adc_bits",
+            "world_up",
+            "body_in_rigid_body",
+            "rings",
+        },
+    )
+    ring_tables = vr.tables("rings")
+    if not ring_tables:
+        raise vr.fail("rings", "needs at least one [[vehicle.rings]] table")
+    rings = tuple(_ring(file, i, t, ring_topics) for i, t in enumerate(ring_tables))
+    names = [r.name for r in rings]
+    for i, n in enumerate(names):
+        if n in names[:i]:
+            raise ConfigError(f"{file}: vehicle.rings[{i}].name: duplicate ring name {n!r}")
+    for n in ring_topics:
+        if n not in names:
+            hint = difflib.get_close_matches(n, names, n=1)
+            sugg = f"; did you mean {hint[0]!r}?" if hint else ""
+            raise ConfigError(f"{file}: topics.rings.{n}: no ring of that name{sugg}")
+    world_up = _unit(file, "vehicle.world_up", vr.numbers("world_up", [0.0, 0.0, 1.0], length=3))
+    q = _unit(
+        file,
+        "vehicle.body_in_rigid_body",
+        vr.numbers("body_in_rigid_body", [0.0, 0.0, 0.0, 1.0], length=4),
+    )
+    adc_bits = vr.integer("adc_bits", 12, lo=2)
+    if adc_bits > 32:
+        raise vr.fail("adc_bits", f"must be at most 32, got {adc_bits}")
+    vehicle = Vehicle(
+        radius_m=vr.number("radius_m", positive=True),
+        length_m=vr.number("length_m", positive=True),
+        fluid_density_kg_m3=vr.number("fluid_density_kg_m3", 998.0, positive=True),
+        gravity_m_s2=vr.number("gravity_m_s2", 9.81, positive=True),
+        adc_bits=adc_bits,
+        world_up=(world_up[0], world_up[1], world_up[2]),
+        body_in_rigid_body=(q[0], q[1], q[2], q[3]),
+        rings=rings,
+    )
+
+    processing = _processing(file, top.raw("processing", {}))
+
+    cals: list[CalibrationLog] = []
+    for i, t in enumerate(top.tables("calibration")):
+        cr = _Reader(file, f"calibration[{i}]", t, {"name", "log"})
+        cname = cr.string("name")
+        if any(c.name == cname for c in cals):
+            raise cr.fail("name", f"duplicate calibration name {cname!r}")
+        log = cr.string("log")
+        lp = _log_path(file, cr.key("log"), raw_dir, log) if check_logs else raw_dir / log
+        cals.append(CalibrationLog(cname, lp))
+
+    trials: list[Trial] = []
+    cal_names = [c.name for c in cals]
+    for i, t in enumerate(top.tables("trial")):
+        tr = _Reader(
+            file,
+            f"trial[{i}]",
+            t,
+            {"name", "log", "calibration", "controller", "disturbance", "quiet_window_s"},
+        )
+        tname = tr.string("name")
+        if any(x.name == tname for x in trials):
+            raise tr.fail("name", f"duplicate trial name {tname!r}")
+        cal = tr.string("calibration")
+        if cal not in cal_names:
+            hint = difflib.get_close_matches(cal, cal_names, n=1)
+            sugg = f"; did you mean {hint[0]!r}?" if hint else ""
+            raise tr.fail("calibration", f"no calibration named {cal!r}{sugg}")
+        qw: tuple[float, float] | None = None
+        if tr.has("quiet_window_s"):
+            a, b = tr.numbers("quiet_window_s", length=2)
+            if not 0 <= a < b:
+                raise tr.fail("quiet_window_s", f"needs 0 <= start < end, got [{a}, {b}]")
+            qw = (a, b)
+        log = tr.string("log")
+        lp = _log_path(file, tr.key("log"), raw_dir, log) if check_logs else raw_dir / log
+        trials.append(
+            Trial(
+                name=tname,
+                log=lp,
+                calibration=cal,
+                controller=tr.string("controller", "unknown"),
+                disturbance=tr.string("disturbance", "unknown"),
+                quiet_window_s=qw,
+            )
+        )
+    return Campaign(
+        name=name,
+        manifest_path=path,
+        raw_dir=raw_dir,
+        vehicle=vehicle,
+        topics=topics,
+        processing=processing,
+        calibrations=tuple(cals),
+        trials=tuple(trials),
+    )
+
+
+def _processing(file: str, table: Any) -> Processing:
+    d = Processing()
+    pr = _Reader(file, "processing", table, set(Processing.__dataclass_fields__))
+    band = pr.numbers("slope_band_counts_per_pa", list(d.slope_band_counts_per_pa), length=2)
+    if not 0 < band[0] < band[1]:
+        raise pr.fail("slope_band_counts_per_pa", f"needs 0 < low < high, got {list(band)}")
+    r2 = pr.number("r2_threshold", d.r2_threshold)
+    if not 0 <= r2 <= 1:
+        raise pr.fail("r2_threshold", f"must lie in [0, 1], got {r2}")
+    return Processing(
+        fourier_modes=pr.integer("fourier_modes", d.fourier_modes, lo=1),
+        min_modules=pr.integer("min_modules", d.min_modules, lo=2),
+        max_gap_s=pr.number("max_gap_s", d.max_gap_s, positive=True),
+        r2_threshold=r2,
+        slope_band_counts_per_pa=(band[0], band[1]),
+        hold_rate_threshold_rad_s=pr.number(
+            "hold_rate_threshold_rad_s", d.hold_rate_threshold_rad_s, positive=True
+        ),
+        hold_min_duration_s=pr.number("hold_min_duration_s", d.hold_min_duration_s, positive=True),
+        hold_settle_s=pr.number("hold_settle_s", d.hold_settle_s),
+        quiet_min_duration_s=pr.number(
+            "quiet_min_duration_s", d.quiet_min_duration_s, positive=True
+        ),
+        stuck_window_s=pr.number("stuck_window_s", d.stuck_window_s, positive=True),
+    )

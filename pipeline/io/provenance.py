@@ -1,0 +1,39 @@
+"""Provenance: hashes of inputs and the versions that produced an output."""
+
+from __future__ import annotations
+
+import hashlib
+import platform
+from pathlib import Path
+
+import pipeline
+
+
+def file_sha256(path: str | Path, chunk: int = 1 << 20) -> str:
+    """SHA-256 hex digest of a file, read in chunks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while block := f.read(chunk):
+            h.update(block)
+    return h.hexdigest()
+
+
+def versions() -> dict[str, str]:
+    """Versions of the package, Python and the main libraries."""
+    import matplotlib
+    import mcap
+    import numpy
+    import pandas
+    import pyarrow
+    import scipy
+
+    return {
+        "llpipe": pipeline.__version__,
+        "python": platform.python_version(),
+        "numpy": numpy.__version__,
+        "scipy": scipy.__version__,
+        "pandas": pandas.__version__,
+        "pyarrow": pyarrow.__version__,
+        "mcap": getattr(mcap, "__version__", "unknown"),
+        "matplotlib": matplotlib.__version__,
+    }

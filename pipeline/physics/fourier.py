@@ -1,0 +1,180 @@
+"""Ring pressure field as a Fourier series in azimuth, and its pseudo-inverse fit (S(23)).
+
+The pressure around a ring is
+
+    P(gamma) = a_0 + sum_{n=1..N} (a_n cos n gamma + b_n sin n gamma)            [Pa]
+
+and a module with ports at gamma_k +- alpha/2 measures
+
+    dP_k = sum_n 2 sin(n alpha / 2) (b_n cos n gamma_k - a_n sin n gamma_k),
+
+so a_0 cancels. Stacking rows gives ``A_F C = dP`` with ``C = [a_1..a_N, b_1..b_N]``; the fit is
+``C = pinv(A_F) dP`` (Eq. S(23) in the supplement, with the pseudo-inverse for overdetermined or
+rank-deficient geometries: the minimum-norm solution sets unobservable modes to zero).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+IntArray = npt.NDArray[np.int64]
+
+#: Relative singular-value cut-off of the pseudo-inverse: modes whose column is smaller than
+#: this fraction of the largest singular value count as unobservable and are set to zero.
+RCOND = 1e-9
+
+
+def design_matrix(gamma: npt.ArrayLike, alpha: float, n_modes: int) -> FloatArray:
+    """Design matrix A_F of shape (K, 2N) mapping ``[a_1..a_N, b_1..b_N]`` to module dP.
+
+    Args:
+        gamma: module azimuths gamma_k [rad], shape (K,).
+        alpha: port separation [rad].
+        n_modes: number of modes N.
+    """
+    g = np.asarray(gamma, dtype=np.float64)[:, None]
+    n = np.arange(1, n_modes + 1, dtype=np.float64)[None, :]
+    w = 2.0 * np.sin(n * alpha / 2.0)
+    return np.hstack([-w * np.sin(n * g), w * np.cos(n * g)])
+
+
+def field(coefficients: npt.ArrayLike, gamma: npt.ArrayLike, a0: npt.ArrayLike = 0.0) -> FloatArray:
+    """Evaluate P(gamma) of coefficients ``[a_1..a_N, b_1..b_N]`` (shape (..., 2N)) [Pa].
+
+    Returns shape (..., M) for M angles.
+    """
+    c = np.asarray(coefficients, dtype=np.float64)
+    n_modes = c.shape[-1] // 2
+    g = np.asarray(gamma, dtype=np.float64)
+    n = np.arange(1, n_modes + 1, dtype=np.float64)
+    cos = np.cos(np.multiply.outer(n, g))  # (N, M)
+    sin = np.sin(np.multiply.outer(n, g))
+    return np.asarray(a0)[..., None] + c[..., :n_modes] @ cos + c[..., n_modes:] @ sin
+
+
+def port_differences(coefficients: npt.ArrayLike, gamma: npt.ArrayLike, alpha: float) -> FloatArray:
+    """Module readings dP_k = P(gamma_k + alpha/2) - P(gamma_k - alpha/2) [Pa], shape (..., K)."""
+    c = np.asarray(coefficients, dtype=np.float64)
+    return c @ design_matrix(gamma, alpha, c.shape[-1] // 2).T
+
+
+@dataclass(frozen=True)
+class Fit:
+    """Result of one pseudo-inverse fit.
+
+    Attributes:
+        coefficients: ``[a_1..a_N, b_1..b_N]`` [Pa], shape (..., 2N).
+        rank: numerical rank of A_F.
+        condition: effective condition number s_max / s_min over the singular values kept
+            (the unobservable directions dropped by the pseudo-inverse are excluded; the rank
+            says how many there were).
+    """
+
+    coefficients: FloatArray
+    rank: int
+    condition: float
+
+
+def pseudo_inverse(a: FloatArray) -> tuple[FloatArray, int, float]:
+    """Moore-Penrose pseudo-inverse of ``a`` with its rank and effective condition number."""
+    u, s, vt = np.linalg.svd(a, full_matrices=False)
+    if s.size == 0 or s[0] == 0:
+        return np.zeros(a.T.shape), 0, float("inf")
+    keep = s > RCOND * s[0]
+    inv = (vt[keep].T / s[keep]) @ u[:, keep].T
+    return inv, int(keep.sum()), float(s[0] / s[keep][-1])
+
+
+def fit(dp: npt.ArrayLike, gamma: npt.ArrayLike, alpha: float, n_modes: int) -> Fit:
+    """Fit Fourier coefficients to module readings (S(23)); ``dp`` of shape (..., K) [Pa]."""
+    inv, rank, cond = pseudo_inverse(design_matrix(gamma, alpha, n_modes))
+    return Fit(np.asarray(dp, dtype=np.float64) @ inv.T, rank, cond)
+
+
+@dataclass(frozen=True)
+class BatchFit:
+    """Per-sample fits over a validity mask.
+
+    Attributes:
+        coefficients: shape (T, 2N_max), ``[a_1..a_N, b_1..b_N]`` [Pa]; modes above the number
+            used for a sample are 0, and a sample with too few valid modules is all NaN.
+        n_modes: modes fitted per sample, shape (T,) (0 where too few modules).
+        rank: rank of the reduced design matrix per sample, shape (T,) (0 where not fitted).
+        condition: effective condition number per sample, shape (T,) (NaN where not fitted).
+        n_valid: valid modules per sample, shape (T,).
+    """
+
+    coefficients: FloatArray
+    n_modes: IntArray
+    rank: IntArray
+    condition: FloatArray
+    n_valid: IntArray
+
+
+def modes_for(n_valid: int, max_modes: int) -> int:
+    """Modes fitted with ``n_valid`` modules: min(max_modes, floor(n_valid / 2))."""
+    return min(max_modes, n_valid // 2)
+
+
+def batch_fit(
+    dp: npt.ArrayLike,
+    valid: npt.ArrayLike | None,
+    gamma: npt.ArrayLike,
+    alpha: float,
+    max_modes: int,
+    min_modules: int = 3,
+) -> BatchFit:
+    """Fit every sample with its own valid modules, one pseudo-inverse per distinct mask.
+
+    A sample with valid mask m uses the modules in m and ``modes_for(|m|, max_modes)`` modes;
+    with fewer than ``min_modules`` valid modules its coefficients are NaN (never a wrong
+    number). Invalid entries of ``dp`` are ignored whatever their value (NaN included).
+
+    Args:
+        dp: module readings, shape (T, K) [Pa].
+        valid: boolean mask of shape (T, K), or None for all valid (NaN readings are invalid).
+        gamma: module azimuths, shape (K,) [rad].
+        alpha: port separation [rad].
+        max_modes: modes N fitted when enough modules are valid.
+        min_modules: fewest valid modules that give a fit.
+    """
+    x = np.asarray(dp, dtype=np.float64)
+    t, k = x.shape
+    mask = np.isfinite(x) if valid is None else (np.asarray(valid, dtype=bool) & np.isfinite(x))
+    g = np.asarray(gamma, dtype=np.float64)
+    out = np.full((t, 2 * max_modes), np.nan)
+    n_modes = np.zeros(t, dtype=np.int64)
+    rank = np.zeros(t, dtype=np.int64)
+    cond = np.full(t, np.nan)
+    n_valid = mask.sum(axis=1).astype(np.int64)
+    if t == 0:
+        return BatchFit(out, n_modes, rank, cond, n_valid)
+    patterns, inverse = np.unique(mask, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    for p_index, pattern in enumerate(patterns):
+        rows = np.flatnonzero(inverse == p_index)
+        cols = np.flatnonzero(pattern)
+        m = modes_for(cols.size, max_modes)
+        if cols.size < min_modules or m < 1:
+            continue
+        inv, r, c = pseudo_inverse(design_matrix(g[cols], alpha, m))
+        coef = x[np.ix_(rows, cols)] @ inv.T  # (rows, 2m)
+        block = np.zeros((rows.size, 2 * max_modes))
+        block[:, :m] = coef[:, :m]
+        block[:, max_modes : max_modes + m] = coef[:, m:]
+        out[rows] = block
+        n_modes[rows] = m
+        rank[rows] = r
+        cond[rows] = c
+    return BatchFit(out, n_modes, rank, cond, n_valid)
+
+
+def first_mode(coefficients: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """(a_1, b_1) of coefficient arrays ``[a_1..a_N, b_1..b_N]`` of shape (..., 2N) [Pa]."""
+    c = np.asarray(coefficients, dtype=np.float64)
+    return c[..., 0], c[..., c.shape[-1] // 2]

@@ -1,0 +1,1 @@
+"""Figures, tables and HTML pages: consume stage outputs, compute nothing new."""
