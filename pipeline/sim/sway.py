@@ -79,7 +79,8 @@ class SwayHull:
         v = np.asarray(v, dtype=np.float64)
         u = np.asarray(u, dtype=np.float64)
         ma = self.added_mass_kg
-        return (ma * np.asarray(du) + self.drag(v - u) + np.asarray(f_c)) / (self.mass_kg + ma)
+        total = ma * np.asarray(du) + self.drag(v - u) + np.asarray(f_c)
+        return np.asarray(total / (self.mass_kg + ma), dtype=np.float64)
 
     def hydrodynamic_force(
         self, v: npt.ArrayLike, u: npt.ArrayLike, dv: npt.ArrayLike, du: npt.ArrayLike
