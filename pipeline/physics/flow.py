@@ -64,15 +64,29 @@ def drag_force(
     length_m: float,
     nu_m2_s: float = WATER_KINEMATIC_VISCOSITY_M2_S,
 ) -> FloatArray:
-    """Quadratic drag -(rho/2) C_d(Re) D L |v_rel| v_rel [N] (S(24) corrected), along v_rel.
+    """Quadratic drag -(rho/2) C_d(Re) D L |v_rel| v_rel [N] (S(24) corrected), elementwise.
 
-    ``v_rel`` is a scalar velocity per sample (1-DOF) or a vector (..., 2) in the ring plane.
+    ``v_rel`` holds one scalar relative velocity per entry (1-DOF sway) [m/s]; for a velocity
+    vector in the ring plane use :func:`drag_force_plane`.
     """
     v = np.asarray(v_rel, dtype=np.float64)
-    speed = np.abs(v) if v.ndim == 0 or v.shape[-1:] != (2,) else np.linalg.norm(v, axis=-1)
+    cd = drag_coefficient(reynolds(v, diameter_m, nu_m2_s))
+    return -0.5 * density_kg_m3 * cd * diameter_m * length_m * np.abs(v) * v
+
+
+def drag_force_plane(
+    v_rel_yz: npt.ArrayLike,
+    density_kg_m3: float,
+    diameter_m: float,
+    length_m: float,
+    nu_m2_s: float = WATER_KINEMATIC_VISCOSITY_M2_S,
+) -> FloatArray:
+    """Drag vector -(rho/2) C_d(Re) D L |v_rel| v_rel [N] for v_rel of shape (..., 2) (y, z)."""
+    v = np.asarray(v_rel_yz, dtype=np.float64)
+    speed = np.linalg.norm(v, axis=-1)
     cd = drag_coefficient(reynolds(speed, diameter_m, nu_m2_s))
     scale = -0.5 * density_kg_m3 * cd * diameter_m * length_m * speed
-    return scale[..., None] * v if v.ndim and v.shape[-1:] == (2,) else scale * v
+    return np.asarray(scale[..., None] * v, dtype=np.float64)
 
 
 def pressure_coefficients(
