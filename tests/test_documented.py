@@ -1,0 +1,33 @@
+"""Rules that stop drift: every manifest key is documented, every docs page exists."""
+
+import dataclasses
+import re
+from pathlib import Path
+
+from pipeline.config import Processing
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_every_processing_key_is_documented() -> None:
+    text = (ROOT / "docs" / "manifest.md").read_text()
+    for f in dataclasses.fields(Processing):
+        assert re.search(rf"\| `{f.name}` \|", text), f.name
+
+
+def test_every_manifest_key_the_loader_accepts_is_documented() -> None:
+    source = (ROOT / "pipeline" / "config.py").read_text()
+    text = (ROOT / "docs" / "manifest.md").read_text()
+    keys: set[str] = set()
+    for block in re.findall(r"\{([^{}]*)\}", source):
+        keys.update(re.findall(r'"([a-z_0-9]+)"', block))
+    keys -= {"sec", "nsec"}
+    for key in sorted(keys):
+        assert f"`{key}`" in text, key
+
+
+def test_docs_pages_exist_and_are_linked_from_readme() -> None:
+    readme = (ROOT / "README.md").read_text()
+    for page in ("conventions.md", "errata.md", "manifest.md", "contracts.md"):
+        assert (ROOT / "docs" / page).is_file()
+        assert f"docs/{page}" in readme, page
