@@ -1,6 +1,7 @@
 # Lateral-line pipeline. The two commands: `make all` and `make test`.
 #   make all RAW=raw PROCESSED=processed REPORTS=reports
-# Every target that needs Python bootstraps .venv itself.
+# Every target that needs Python bootstraps .venv itself. Per-log rules are generated from the
+# campaign manifest (python -m pipeline.makerules) and included below.
 
 RAW ?= raw
 PROCESSED ?= processed
@@ -11,9 +12,12 @@ VENV := .venv
 STAMP := $(VENV)/.installed
 PY := $(VENV)/bin/python
 LLPIPE := $(VENV)/bin/llpipe
+MANIFEST := $(RAW)/campaign.toml
+RULES := $(PROCESSED)/.make/campaign.mk
 
-.PHONY: all install test lint bench clean synth
+.PHONY: all install lint test bench clean synth ingest calibrate dynamic forces reports
 .DEFAULT_GOAL := all
+.DELETE_ON_ERROR:
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -34,16 +38,31 @@ test: lint
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing"; exit 1; fi; exit $$rc
 
 # The example campaign is written only when RAW has no campaign.toml.
-$(RAW)/campaign.toml: | $(STAMP)
+$(MANIFEST): | $(STAMP)
 	$(LLPIPE) synth --output $(RAW)
 
-synth: $(RAW)/campaign.toml
+synth: $(MANIFEST)
 
-all: $(RAW)/campaign.toml
+$(RULES): $(MANIFEST) | $(STAMP)
+	$(PY) -m pipeline.makerules --campaign $(MANIFEST) --processed $(PROCESSED) \
+	    --reports $(REPORTS) --output $@
+
+# Pipeline goals need the generated rules; others (test, clean, ...) must not synthesise.
+PIPELINE_GOALS := all ingest calibrate dynamic forces reports
+ifneq ($(filter $(PIPELINE_GOALS),$(or $(MAKECMDGOALS),all)),)
+include $(RULES)
+endif
+
+ingest: $(INGEST_TARGETS)
+calibrate: $(CALIBRATION_TARGETS)
+dynamic: $(DYNAMIC_TARGETS)
+forces: $(FORCES_TARGETS)
+reports: $(REPORT_TARGETS)
+all: reports
 
 bench: $(STAMP)
 	$(PY) -m pipeline.bench --reports $(REPORTS)
 
 clean:
-	rm -rf $(PROCESSED)/* $(REPORTS)/*
+	rm -rf $(PROCESSED)/* $(PROCESSED)/.make $(REPORTS)/*
 	git checkout -- $(PROCESSED)/README.md $(REPORTS)/README.md 2>/dev/null || true

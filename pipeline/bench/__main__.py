@@ -1,0 +1,96 @@
+"""``python -m pipeline.bench``: run every benchmark module, print ratios, write bench.md.
+
+Each module of this package (other than this runner) defines ``run(workdir) -> list[Result]``.
+Contender and baseline are measured in the same run, on the same machine and inputs.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import pkgutil
+import sys
+import tempfile
+from pathlib import Path
+
+import click
+
+import pipeline.bench as bench_pkg
+from pipeline.bench import Result
+from pipeline.io.atomic import write_text
+
+
+def _fmt(value: float, unit: str) -> str:
+    if math.isnan(value):
+        return "-"
+    if unit == "s":
+        return f"{value:.3f} s"
+    return f"{value:.4g} {unit}"
+
+
+def line(r: Result) -> str:
+    """One printed line: contender, baseline and their ratio."""
+    text = f"{r.name}: {r.contender} {_fmt(r.contender_value, r.unit)}"
+    if r.baseline:
+        text += f" vs {r.baseline} {_fmt(r.baseline_value, r.unit)} -> ratio {r.ratio:.1f}x"
+    if r.note:
+        text += f" ({r.note})"
+    return text
+
+
+def markdown(results: list[Result]) -> str:
+    """The results as a Markdown table."""
+    rows = [
+        "# Benchmarks",
+        "",
+        "Measured by `make bench` on this machine; each contender and its baseline in the same run.",
+        "",
+        "| benchmark | contender | value | baseline | value | ratio | note |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        ratio = f"{r.ratio:.1f}x" if r.baseline else ""
+        base = _fmt(r.baseline_value, r.unit) if r.baseline else ""
+        rows.append(
+            f"| {r.name} | {r.contender} | {_fmt(r.contender_value, r.unit)} | {r.baseline} "
+            f"| {base} | {ratio} | {r.note} |"
+        )
+    return "\n".join(rows) + "\n"
+
+
+@click.command()
+@click.option(
+    "--reports",
+    type=click.Path(path_type=Path),
+    default=Path("reports"),
+    show_default=True,
+    help="Folder for bench.md.",
+)
+@click.option("--only", multiple=True, help="Run only these benchmark modules (repeatable).")
+def main(reports: Path, only: tuple[str, ...]) -> None:
+    """Run every benchmark and write REPORTS/bench.md."""
+    names = sorted(
+        m.name
+        for m in pkgutil.iter_modules(bench_pkg.__path__)
+        if not m.name.startswith("_") and (not only or m.name in only)
+    )
+    results: list[Result] = []
+    for name in names:
+        module = importlib.import_module(f"pipeline.bench.{name}")
+        click.echo(f"== {name}", err=True)
+        with tempfile.TemporaryDirectory(prefix=f"llpipe-bench-{name}-") as tmp:
+            try:
+                out = module.run(Path(tmp))
+            except Exception as err:  # a failed benchmark is reported, the others still run
+                click.echo(f"{name}: FAILED: {type(err).__name__}: {err}")
+                continue
+        for r in out:
+            click.echo(line(r))
+            sys.stdout.flush()
+        results.extend(out)
+    write_text(reports / "bench.md", markdown(results))
+    click.echo(f"wrote {reports / 'bench.md'}", err=True)
+
+
+if __name__ == "__main__":
+    main()
