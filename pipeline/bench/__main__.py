@@ -43,7 +43,7 @@ def markdown(results: list[Result]) -> str:
     rows = [
         "# Benchmarks",
         "",
-        "Measured by `make bench` on this machine; each contender and its baseline in the same run.",
+        "Measured by `make bench` here; each contender and its baseline in the same run.",
         "",
         "| benchmark | contender | value | baseline | value | ratio | note |",
         "|---|---|---|---|---|---|---|",
