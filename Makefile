@@ -7,6 +7,9 @@ RAW ?= raw
 PROCESSED ?= processed
 REPORTS ?= reports
 PYTHON ?= python3
+# extra options: e.g. SYNTH_ARGS='--duration-scale 0.2' CONTROL_SIM_ARGS='--quick' for a short run
+SYNTH_ARGS ?=
+CONTROL_SIM_ARGS ?=
 
 VENV := .venv
 STAMP := $(VENV)/.installed
@@ -39,7 +42,7 @@ test: lint
 
 # The example campaign is written only when RAW has no campaign.toml.
 $(MANIFEST): | $(STAMP)
-	$(LLPIPE) synth --output $(RAW)
+	$(LLPIPE) synth --output $(RAW) $(SYNTH_ARGS)
 
 synth: $(MANIFEST)
 

@@ -161,7 +161,7 @@ def rules(campaign: Campaign, processed: Path, reports: Path) -> str:
     report_targets.append(sim)
     lines += [
         f"{sim}: {_rel(CONTROL_SIM_CONFIG)} | $(STAMP)",
-        f"\t{ll} control-sim --config {_rel(CONTROL_SIM_CONFIG)} --output {r}",
+        f"\t{ll} control-sim --config {_rel(CONTROL_SIM_CONFIG)} --output {r} $(CONTROL_SIM_ARGS)",
         "",
     ]
     index = f"{r}/index.html"
