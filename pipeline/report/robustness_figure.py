@@ -15,52 +15,64 @@ import math
 from pathlib import Path
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from pipeline.report.style import module_colour, new_figure, save_figure
 from pipeline.stages.robustness import RobustnessResult, output_base
 
 
-def _ring_panel(ax: object, result: RobustnessResult, flow_rad: float | None) -> None:
-    from matplotlib.axes import Axes
-
-    assert isinstance(ax, Axes)
+def _ring_panel(ax: Axes, result: RobustnessResult, flow_rad: float | None) -> None:
     th = np.linspace(0.0, 2.0 * math.pi, 361)
     ax.plot(np.sin(th), -np.cos(th), color="0.3", lw=1.5)
     for m in result.modules:
         y, z = math.sin(m.gamma_rad), math.cos(m.gamma_rad)
         c = module_colour(m.module - 1)
         ax.plot([y], [-z], "o", ms=9, color=c, mec="k", zorder=3)
-        ax.annotate(
+        ax.text(
+            1.55 * y,
+            -1.55 * z,
             f"m{m.module}\n{math.degrees(m.gamma_rad):.0f}°\n{m.verdict}",
-            (1.42 * y, -1.42 * z),
             ha="center",
             va="center",
             fontsize=7,
             color=c,
         )
-    # gamma = 0 at +z (down), increasing towards +y (starboard)
-    ax.annotate("", xy=(0.0, -0.55), xytext=(0.0, 0.0), arrowprops={"arrowstyle": "->"})
-    ax.annotate("", xy=(0.55, 0.0), xytext=(0.0, 0.0), arrowprops={"arrowstyle": "->"})
-    ax.text(0.04, -0.6, "+z (down)", fontsize=7, va="top")
-    ax.text(0.58, 0.04, "+y (stbd)", fontsize=7)
+    # body axes at the centre: gamma = 0 at +z (down), increasing towards +y (starboard)
+    ax.annotate("", xy=(0.0, -0.5), xytext=(0.0, 0.0), arrowprops={"arrowstyle": "->"})
+    ax.annotate("", xy=(0.5, 0.0), xytext=(0.0, 0.0), arrowprops={"arrowstyle": "->"})
+    ax.text(0.05, -0.52, "+z", fontsize=7, va="top")
+    ax.text(0.5, 0.05, "+y", fontsize=7, ha="center", va="bottom")
     arc = np.linspace(0.0, math.radians(60.0), 30)
     ax.plot(0.3 * np.sin(arc), -0.3 * np.cos(arc), color="0.4", lw=0.8)
-    ax.text(0.18, -0.38, "γ", fontsize=8, color="0.3")
+    ax.text(0.2, -0.22, "γ", fontsize=8, color="0.3")
+    ax.text(
+        0.0,
+        -2.35,
+        "+y starboard, +z down;\nγ from +z towards +y",
+        fontsize=7,
+        ha="center",
+        va="top",
+        color="0.3",
+    )
     if flow_rad is not None:
-        uy, uz = math.sin(flow_rad), math.cos(flow_rad)
+        uy, uz = math.sin(flow_rad), -math.cos(flow_rad)
         ax.annotate(
             "",
-            xy=(2.1 * uy, -2.1 * uz),
-            xytext=(-2.1 * uy, 2.1 * uz),
-            arrowprops={"arrowstyle": "-|>", "color": "tab:blue", "alpha": 0.4, "lw": 2},
+            xy=(-1.6 + 0.45 * uy, 2.0 + 0.45 * uz),
+            xytext=(-1.6 - 0.45 * uy, 2.0 - 0.45 * uz),
+            arrowprops={"arrowstyle": "-|>", "color": "tab:blue", "lw": 1.5},
         )
-        ax.text(-2.1 * uy, 2.1 * uz, "flow", color="tab:blue", fontsize=7)
-    ax.set_xlim(-2.2, 2.2)
-    ax.set_ylim(-2.2, 2.2)
+        ax.text(-0.95, 2.0, "flow", color="tab:blue", fontsize=7, va="center")
+    ax.set_xlim(-2.3, 2.3)
+    ax.set_ylim(-2.9, 2.5)
     ax.set_aspect("equal")
     ax.set_axis_off()
     ax.set_title(f"{result.ring}: module azimuth γ\n(seen from behind)", fontsize=8)
+
+
+def _rms_text(x: float) -> str:
+    return "0" if x < 1e-9 else f"{x:.2g}"
 
 
 def draw(result: RobustnessResult, flow_rad: float | None = None) -> Figure:
@@ -72,7 +84,7 @@ def draw(result: RobustnessResult, flow_rad: float | None = None) -> Figure:
             towards +y [rad], if known; drawn as an arrow on the ring diagram.
     """
     fig, (ax, ring_ax) = new_figure(
-        1, 2, width_in=9.0, height_in=4.2, gridspec_kw={"width_ratios": [3.2, 1.0]}
+        1, 2, width_in=9.5, height_in=4.8, gridspec_kw={"width_ratios": [3.0, 1.25]}
     )
     t_s = (result.t_ns - result.t_ns[0]) * 1e-9
     ax.plot(t_s, result.fy_all_n, color="k", lw=2.6, label=f"all {len(result.modules)} modules")
@@ -85,7 +97,7 @@ def draw(result: RobustnessResult, flow_rad: float | None = None) -> Figure:
             color=module_colour(m.module - 1),
             label=(
                 f"without m{m.module} ({math.degrees(m.gamma_rad):.0f}°): "
-                f"{m.verdict}, RMS {m.rms_dev_n:.2g} N"
+                f"{m.verdict}, RMS dev. {_rms_text(m.rms_dev_n)} N"
             ),
         )
     ax.set_xlabel("Time t [s]")
@@ -94,7 +106,7 @@ def draw(result: RobustnessResult, flow_rad: float | None = None) -> Figure:
         f"{result.trial}, {result.ring}: all-module fit ({result.full_modes} modes) vs "
         f"leave-one-out fits ({result.modules[0].n_modes} modes)"
     )
-    ax.legend(loc="upper right", fontsize=7, ncols=1)
+    fig.legend(loc="outside lower center", fontsize=7, ncols=3)
     _ring_panel(ring_ax, result, flow_rad)
     return fig
 
