@@ -305,9 +305,10 @@ def analyse(
         mask[:, j] = False
         red = batch_fit(samples.dp, mask, gamma, alpha, max(n_modes - 1, 1), min_modules)
         fy_j = ring_force(red.coefficients, radius_m, seg)[0]
+        geo = rob.removal(gamma, alpha, n_modes, j)
+        assert np.all(red.n_modes[ok] == geo.n_modes)  # batch_fit applies (R1) too
         fy_removed[j, ok] = fy_j[ok]
         dev = fy_j[ok] - f_all
-        geo = rob.removal(gamma, alpha, n_modes, j)
         # (R3): bias of b_1 from the all-module coefficients, as force
         bias_n = gain * rob.predicted_bias(geo, full.coefficients[ok])
         pred_bias = _rms(bias_n)
