@@ -36,6 +36,11 @@ def _run(
     if path.stem != name:
         warn(f"{path.name}: file name does not match trial {name!r}")
     result = robustness(path, campaign, name, ring_name, noise_pa)
+    if result.n_excluded:
+        warn(
+            f"{path.name}: ring {ring_name}: {result.n_excluded} of "
+            f"{result.n_excluded + result.n_samples} samples left out (a module not valid)"
+        )
     flow = None if flow_deg is None else math.radians(flow_deg)
     written = write_outputs(result, reports, path)
     written += write_figure(result, reports, flow)

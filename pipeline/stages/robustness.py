@@ -282,8 +282,11 @@ def analyse(
     ok = (samples.valid.sum(axis=1) == k) & np.isfinite(fy_all)
     n_ok = int(ok.sum())
     if n_ok < 2:
+        never = [str(j + 1) for j in range(k) if not samples.valid[:, j].any()]
+        why = f" (never valid: module {', '.join(never)})" if never else ""
         raise StageError(
-            f"trial {trial!r} ring {ring.name!r}: fewer than 2 samples with every module valid"
+            f"trial {trial!r} ring {ring.name!r}: fewer than 2 samples with every module "
+            f"valid{why}; the leave-one-out comparison needs the full ring"
         )
     f_all = fy_all[ok]
     f_std = float(np.std(f_all))
@@ -482,6 +485,10 @@ def summary(result: RobustnessResult, n_modes: int) -> dict[str, Any]:
             }
             for m in result.modules
         ],
+        "verdicts": {
+            v: [m.module for m in result.modules if m.verdict == v]
+            for v in ("negligible", "degraded", "unusable")
+        },
         "sentence": result.sentence,
     }
 

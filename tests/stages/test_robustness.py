@@ -277,6 +277,11 @@ def test_invalid_samples_are_excluded(campaign_toml: Path, write_dynamic: Dynami
     assert np.all(np.isnan(res.fy_removed_n[:, 100:150]))
     for m in res.modules:
         assert m.pred_bias_rms_n == pytest.approx(m.rms_dev_n, rel=1e-9, abs=1e-9)
+    # a module that never answers: no full-ring sample, a clear error naming it
+    bad[:, 3] = True
+    path = write_dynamic("llff-low-1", T_NS, {"ring1": c}, invalid={"ring1": bad})
+    with pytest.raises(StageError, match=r"never valid: module 4"):
+        run_stage(campaign_toml, path)
 
 
 def test_verdict_thresholds() -> None:
@@ -329,6 +334,10 @@ def test_cli_writes_table_json_figure(
     assert record["sentence"] in result.output
     assert record["thresholds"]["negligible_below_rms_dev_rel"] == stage.NEGLIGIBLE
     assert [m["module"] for m in record["modules"]] == [1, 2, 3, 4, 5, 6]
+    assert sorted(sum(record["verdicts"].values(), [])) == [1, 2, 3, 4, 5, 6]
+    assert record["verdicts"]["negligible"] == [
+        m for m, v in zip(table["module"], table["verdict"], strict=True) if v == "negligible"
+    ]
     assert record["modules"][0]["rms_dev_n"] == pytest.approx(table["rms_dev_n"][0])
     assert "| module |" in base.with_suffix(".md").read_text()
     fig = reports / "figures" / "supp_fig3_robustness_llff-low-1_ring1"
