@@ -2,10 +2,11 @@
 
 from pathlib import Path
 
+from test_config import GOOD, write
+
 from pipeline.cli import COMMANDS
 from pipeline.config import load_campaign
 from pipeline.makerules import rules
-from tests.test_config import GOOD, write
 
 
 def test_every_stage_command_is_in_the_rules(tmp_path: Path) -> None:
