@@ -58,3 +58,30 @@ def llff_force(
     """Lateral-line force feedforward S(17) [N]: -F_m + K_p e + K_d e_dot (no integral)."""
     f = -np.asarray(f_measured) + gains.kp_n_m * np.asarray(e) + gains.kd_n_s_m * np.asarray(e_dot)
     return saturate(f, gains.f_max_n)
+
+
+def pid_gains_from_bandwidth(
+    inertia_kg: float,
+    bandwidth_rad_s: float,
+    damping_ratio: float,
+    integral_corner_ratio: float = 0.0,
+    f_max_n: float = float("inf"),
+) -> PIDGains:
+    """PD/PID gains placing the closed-loop poles of the rigid body (m + m_a) s^2 [-].
+
+    K_p = M w_n^2, K_d = 2 zeta M w_n (poles of M s^2 + K_d s + K_p at natural frequency w_n
+    and damping zeta), K_i = K_p * (integral_corner_ratio * w_n): the integral corner sits a
+    factor below w_n so it removes steady errors without eating the phase margin.
+    S(7) (and S(19) for the feedforward loop) then hold: K_p, K_d > 1/2 in SI units.
+
+    Args:
+        inertia_kg: M = m + m_a [kg].
+        bandwidth_rad_s: w_n [rad/s].
+        damping_ratio: zeta [-].
+        integral_corner_ratio: integral corner / w_n [-] (0 for PD).
+        f_max_n: thruster saturation [N].
+    """
+    kp = inertia_kg * bandwidth_rad_s**2
+    kd = 2.0 * damping_ratio * inertia_kg * bandwidth_rad_s
+    ki = kp * integral_corner_ratio * bandwidth_rad_s
+    return PIDGains(kp_n_m=kp, kd_n_s_m=kd, ki_n_m_s=ki, f_max_n=f_max_n)

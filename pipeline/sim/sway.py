@@ -89,3 +89,32 @@ class SwayHull:
         v = np.asarray(v, dtype=np.float64)
         rel_acc = np.asarray(dv, dtype=np.float64) - np.asarray(du, dtype=np.float64)
         return -self.added_mass_kg * rel_acc + self.drag(v - np.asarray(u))
+
+
+@dataclass(frozen=True)
+class OscillatingFlow:
+    """Uniform oscillating background flow U(t) = a_d sin(2 pi f_d t) (S(24) text).
+
+    Attributes:
+        amplitude_m_s: peak flow velocity a_d [m/s].
+        frequency_hz: oscillation frequency f_d [Hz].
+    """
+
+    amplitude_m_s: float
+    frequency_hz: float
+
+    @property
+    def omega_rad_s(self) -> float:
+        """Angular frequency 2 pi f_d [rad/s]."""
+        return 2.0 * np.pi * self.frequency_hz
+
+    def velocity(self, t_s: npt.ArrayLike) -> FloatArray:
+        """U(t) [m/s] at times ``t_s`` [s]."""
+        t = np.asarray(t_s, dtype=np.float64)
+        return np.asarray(self.amplitude_m_s * np.sin(self.omega_rad_s * t), dtype=np.float64)
+
+    def acceleration(self, t_s: npt.ArrayLike) -> FloatArray:
+        """dU/dt [m/s^2] at times ``t_s`` [s]."""
+        t = np.asarray(t_s, dtype=np.float64)
+        w = self.omega_rad_s
+        return np.asarray(self.amplitude_m_s * w * np.cos(w * t), dtype=np.float64)

@@ -1,0 +1,680 @@
+"""The closed-loop control study of SPEC 7 (Supp. Table 1, Fig. 4), vectorised over cells.
+
+A cell is one simulation: controller (pid, llff, sliding, adaptive, adaptive_ll), model form
+(29a, 29b, 29c for sliding/adaptive; 37 for the adaptive lateral line; none for PID and LLFF,
+which do not use a vehicle model), noise level (0.1, 0.3) and seed. The plant is always the
+true hull (:class:`pipeline.sim.sway.SwayHull`: nonlinear drag with White's C_d(Re), added mass,
+the oscillating flow of :class:`pipeline.sim.sway.OscillatingFlow`). Controllers update at
+``rate_hz`` and hold their force between updates (zero-order hold), like the source's ODE45 runs
+between control iterations. Two integrators advance the plant between updates:
+
+- ``"ivp"`` (reference): scipy ``solve_ivp`` RK45 at rtol 1e-10, atol 1e-12, cell by cell;
+- ``"rk4"`` (fast path): fixed-step RK4 with ``substeps`` steps per control period, all cells
+  at once.
+
+Noise (per seed, shared by every controller and noise level of that seed: common random
+numbers): the lateral line gets Gaussian noise of std ``noise * mean |dP|`` on each module
+(mean over the held hull's own readings, :func:`pipeline.sim.lateral_line.held_hull_readings`);
+U^ and dU^/dt get white noise of std ``noise`` times the RMS of U and dU/dt; the model
+coefficients m_a^, C^ and the lateral-line gain C_F^ start at ``true * (1 + noise * xi)``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+from scipy.integrate import solve_ivp
+
+from pipeline.config import Ring, _Reader
+from pipeline.errors import ConfigError
+from pipeline.physics.flow import drag_coefficient, reynolds
+from pipeline.sim.controllers import PIDGains, llff_force, pid_force, pid_gains_from_bandwidth
+from pipeline.sim.lateral_line import (
+    SimulatedLateralLine,
+    held_hull_readings,
+    mean_pressure_magnitude,
+)
+from pipeline.sim.sliding import (
+    FORM_29A,
+    FORM_29B,
+    FORM_29C,
+    FORM_NAMES,
+    SlidingGains,
+    adaptation_rate,
+    adaptive_force,
+    adaptive_ll_force,
+    adaptive_ll_rate,
+    regressor,
+    sliding_force,
+    sliding_state,
+)
+from pipeline.sim.sway import OscillatingFlow, SwayHull
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+CONTROLLERS = ("pid", "llff", "sliding", "adaptive", "adaptive_ll")
+PID, LLFF, SLIDING, ADAPTIVE, ADAPTIVE_LL = range(5)
+#: form code of the adaptive lateral line (S(37)) and of the model-free PID / LLFF
+FORM_37, FORM_NONE = 3, -1
+MODEL_NAMES = (*FORM_NAMES, "37")
+
+REF_RTOL = 1e-10
+REF_ATOL = 1e-12
+
+
+# --------------------------------------------------------------------------------------------
+# configuration
+
+
+@dataclass(frozen=True)
+class ControlSimConfig:
+    """Every parameter of the study (``pipeline/data/control_sim.toml`` gives the reasons).
+
+    Attributes:
+        hull: the simulated hull.
+        rings: lateral-line rings.
+        n_modes: Fourier modes fitted per ring.
+        flow: the oscillating background flow.
+        rate_hz: control rate [Hz].
+        bandwidth_rad_s: closed-loop natural frequency w_n = lambda [rad/s].
+        damping_ratio: PD/PID damping zeta [-].
+        integral_corner_ratio: PID integral corner / w_n [-].
+        f_max_n: thruster saturation [N].
+        switching_margin: k_s / peak unmodelled force [-].
+        boundary_layer_m: epsilon / lambda [m].
+        adaptation_bandwidth_rad_s: w_a [rad/s].
+        noise_levels: noise / model-error levels [-].
+        seeds: random seeds.
+        duration_s: simulated time [s].
+        initial_offset_m: initial position relative to the set point [m].
+        metric_start_s: errors are averaged over t >= this [s].
+        substeps: RK4 steps per control period in the fast path.
+        quick_duration_s: duration of a ``--quick`` run [s].
+        quick_seeds: seeds of a ``--quick`` run.
+    """
+
+    hull: SwayHull
+    rings: tuple[Ring, ...]
+    n_modes: int
+    flow: OscillatingFlow
+    rate_hz: float
+    bandwidth_rad_s: float
+    damping_ratio: float
+    integral_corner_ratio: float
+    f_max_n: float
+    switching_margin: float
+    boundary_layer_m: float
+    adaptation_bandwidth_rad_s: float
+    noise_levels: tuple[float, ...]
+    seeds: tuple[int, ...]
+    duration_s: float
+    initial_offset_m: float
+    metric_start_s: float
+    substeps: int
+    quick_duration_s: float
+    quick_seeds: int
+
+    def quick(self) -> ControlSimConfig:
+        """The same study, shorter and with fewer seeds (``--quick``)."""
+        return replace(self, duration_s=self.quick_duration_s, seeds=self.seeds[: self.quick_seeds])
+
+    @property
+    def n_steps(self) -> int:
+        """Control updates in the run."""
+        return int(round(self.duration_s * self.rate_hz))
+
+
+_TOP = {"vehicle", "lateral_line", "flow", "control", "study"}
+_VEHICLE = {
+    "radius_m",
+    "length_m",
+    "fluid_density_kg_m3",
+    "kinematic_viscosity_m2_s",
+    "added_mass_ratio",
+}
+_RING = {"name", "segment_length_m", "port_separation_rad", "module_angles_rad"}
+_CONTROL = {
+    "rate_hz",
+    "bandwidth_rad_s",
+    "damping_ratio",
+    "integral_corner_ratio",
+    "f_max_n",
+    "switching_margin",
+    "boundary_layer_m",
+    "adaptation_bandwidth_rad_s",
+}
+_STUDY = {
+    "noise_levels",
+    "seeds",
+    "duration_s",
+    "initial_offset_m",
+    "metric_start_s",
+    "substeps",
+    "quick_duration_s",
+    "quick_seeds",
+}
+
+
+def default_config_path() -> Path:
+    """The packaged ``pipeline/data/control_sim.toml``."""
+    return Path(str(resources.files("pipeline") / "data" / "control_sim.toml"))
+
+
+def load_config(path: str | Path | None = None) -> ControlSimConfig:
+    """Load and validate a study configuration; :class:`ConfigError` names the file and key."""
+    p = Path(path) if path is not None else default_config_path()
+    file = p.name
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise ConfigError(f"{p}: cannot read: {err.strerror}") from err
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{p}: not valid TOML: {err}") from err
+    top = _Reader(file, "", data, _TOP)
+    veh = _Reader(file, "vehicle", top.raw("vehicle"), _VEHICLE)
+    ll = _Reader(file, "lateral_line", top.raw("lateral_line"), {"n_modes", "rings"})
+    fl = _Reader(file, "flow", top.raw("flow"), {"amplitude_m_s", "frequency_hz"})
+    ct = _Reader(file, "control", top.raw("control"), _CONTROL)
+    st = _Reader(file, "study", top.raw("study"), _STUDY)
+    radius = veh.number("radius_m", positive=True)
+    length = veh.number("length_m", positive=True)
+    rho = veh.number("fluid_density_kg_m3", positive=True)
+    hull = SwayHull(
+        mass_kg=rho * math.pi * radius**2 * length,
+        added_mass_ratio=veh.number("added_mass_ratio", positive=True),
+        radius_m=radius,
+        length_m=length,
+        density_kg_m3=rho,
+        nu_m2_s=veh.number("kinematic_viscosity_m2_s", positive=True),
+    )
+    rings = []
+    for i, table in enumerate(ll.tables("rings")):
+        r = _Reader(file, f"lateral_line.rings[{i}]", table, _RING)
+        alpha = r.number("port_separation_rad", positive=True)
+        if alpha >= math.pi:
+            raise r.fail("port_separation_rad", f"must be below pi, got {alpha}")
+        angles = r.numbers("module_angles_rad")
+        rings.append(
+            Ring(
+                name=r.string("name"),
+                segment_length_m=r.number("segment_length_m", positive=True),
+                port_separation_rad=alpha,
+                module_angles_rad=angles,
+                topic="",
+            )
+        )
+    if not rings:
+        raise ll.fail("rings", "at least one ring is needed")
+    n_modes = ll.integer("n_modes", lo=1)
+    for i, ring in enumerate(rings):
+        if ring.n_modules < 2 * n_modes:
+            raise ConfigError(
+                f"{file}: lateral_line.rings[{i}].module_angles_rad: {ring.n_modules} modules "
+                f"cannot fit {n_modes} modes (need {2 * n_modes})"
+            )
+    noise = st.numbers("noise_levels")
+    if not noise or any(x < 0 for x in noise):
+        raise st.fail("noise_levels", "expected non-negative levels")
+    seeds_raw = st.raw("seeds")
+    if (
+        not isinstance(seeds_raw, list)
+        or not seeds_raw
+        or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds_raw)
+    ):
+        raise st.fail("seeds", f"expected a list of non-negative integers, got {seeds_raw!r}")
+    cfg = ControlSimConfig(
+        hull=hull,
+        rings=tuple(rings),
+        n_modes=n_modes,
+        flow=OscillatingFlow(
+            fl.number("amplitude_m_s", positive=True), fl.number("frequency_hz", positive=True)
+        ),
+        rate_hz=ct.number("rate_hz", positive=True),
+        bandwidth_rad_s=ct.number("bandwidth_rad_s", positive=True),
+        damping_ratio=ct.number("damping_ratio", positive=True),
+        integral_corner_ratio=ct.number("integral_corner_ratio"),
+        f_max_n=ct.number("f_max_n", positive=True),
+        switching_margin=ct.number("switching_margin", positive=True),
+        boundary_layer_m=ct.number("boundary_layer_m", positive=True),
+        adaptation_bandwidth_rad_s=ct.number("adaptation_bandwidth_rad_s", positive=True),
+        noise_levels=noise,
+        seeds=tuple(int(s) for s in seeds_raw),
+        duration_s=st.number("duration_s", positive=True),
+        initial_offset_m=st.number("initial_offset_m"),
+        metric_start_s=st.number("metric_start_s"),
+        substeps=st.integer("substeps", lo=1),
+        quick_duration_s=st.number("quick_duration_s", positive=True),
+        quick_seeds=st.integer("quick_seeds", lo=1),
+    )
+    if cfg.integral_corner_ratio < 0:
+        raise ct.fail("integral_corner_ratio", "must be non-negative")
+    if cfg.metric_start_s >= cfg.duration_s:
+        raise st.fail("metric_start_s", "must be below duration_s")
+    return cfg
+
+
+# --------------------------------------------------------------------------------------------
+# design: gains and scales derived from the configuration
+
+
+@dataclass(frozen=True)
+class Design:
+    """Gains and scales derived from the configuration (docs/control-sim.md, "Parameters").
+
+    Attributes:
+        pid: PD/PID gains (K_i = 0 for LLFF's PD part).
+        sliding: sliding-mode gains (lambda = w_n, k_d = M lambda).
+        c_true: "true" model coefficient C per form 29a, 29b, 29c: the describing-function
+            linear drag (rho/2) C_d D L (8 a_d / (3 pi)) for 29a [N s/m], (rho/2) C_d D L for
+            29b and 29c [N s^2/m^2], C_d at Re of the flow amplitude.
+        gamma: adaptation weights [gamma_1, gamma_2, gamma_3] per form, shape (3, 3).
+        gamma_cf: adaptation weight of C_F^ in S(37b) [N^-2 kg m^2/s^2 ... = s^2 kg / N^2 * ...].
+        p_mean_pa: mean |dP| of the held hull's readings [Pa] (the noise reference).
+        u_rms_m_s: RMS of U [m/s].
+        du_rms_m_s2: RMS of dU/dt [m/s^2].
+        f_rms_n: RMS of the held hull's hydrodynamic force [N].
+        f_bound_n: peak unmodelled force bound [N].
+    """
+
+    pid: PIDGains
+    sliding: SlidingGains
+    c_true: FloatArray
+    gamma: FloatArray
+    gamma_cf: float
+    p_mean_pa: float
+    u_rms_m_s: float
+    du_rms_m_s2: float
+    f_rms_n: float
+    f_bound_n: float
+
+
+def lateral_line(cfg: ControlSimConfig) -> SimulatedLateralLine:
+    """The study's simulated lateral line."""
+    return SimulatedLateralLine(cfg.hull, cfg.rings, cfg.n_modes)
+
+
+def design(cfg: ControlSimConfig) -> Design:
+    """Gains from the stability conditions and bandwidths; noise and regressor scales."""
+    h, fl = cfg.hull, cfg.flow
+    inertia = h.mass_kg + h.added_mass_kg
+    wn, wa = cfg.bandwidth_rad_s, cfg.adaptation_bandwidth_rad_s
+    pid = pid_gains_from_bandwidth(
+        inertia, wn, cfg.damping_ratio, cfg.integral_corner_ratio, cfg.f_max_n
+    )
+    a, w = fl.amplitude_m_s, fl.omega_rad_s
+    cd = float(drag_coefficient(reynolds(a, h.diameter_m, h.nu_m2_s)))
+    c_quad = 0.5 * h.density_kg_m3 * cd * h.diameter_m * h.length_m
+    c_lin = c_quad * 8.0 * a / (3.0 * math.pi)
+    f_bound = h.added_mass_kg * w * a + c_quad * a * a
+    sliding = SlidingGains(
+        lambda_rad_s=wn,
+        kd_n_s_m=inertia * wn,
+        ks_n=cfg.switching_margin * f_bound,
+        epsilon_m_s=wn * cfg.boundary_layer_m,
+        f_max_n=cfg.f_max_n,
+    )
+    u_rms, du_rms = a / math.sqrt(2.0), a * w / math.sqrt(2.0)
+    q_rms = a * a * math.sqrt(3.0 / 8.0)  # RMS of |U| U
+    scale = inertia * wa * wa
+    gamma = np.array(
+        [
+            [du_rms**2 / scale, u_rms**2 / scale, 1.0 / scale],
+            [du_rms**2 / scale, q_rms**2 / scale, 1.0 / scale],
+            [du_rms**2 / scale, q_rms**2 / scale, 1.0 / scale],
+        ]
+    )
+    n_ref = max(1, int(round(cfg.duration_s * fl.frequency_hz))) / fl.frequency_hz
+    line = lateral_line(cfg)
+    dp = held_hull_readings(line, fl, n_ref, cfg.rate_hz)
+    f_ref = line.force(dp)
+    f_rms = float(np.sqrt(np.mean(f_ref**2)))
+    return Design(
+        pid=pid,
+        sliding=sliding,
+        c_true=np.array([c_lin, c_quad, c_quad]),
+        gamma=gamma,
+        gamma_cf=f_rms**2 / (h.mass_kg * wa * wa),
+        p_mean_pa=mean_pressure_magnitude(dp),
+        u_rms_m_s=u_rms,
+        du_rms_m_s2=du_rms,
+        f_rms_n=f_rms,
+        f_bound_n=f_bound,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# cells and their random draws
+
+
+@dataclass(frozen=True)
+class Cells:
+    """The simulated cells, one entry each.
+
+    Attributes:
+        controller: index into :data:`CONTROLLERS`.
+        form: model form (0, 1, 2 = 29a, 29b, 29c; 3 = 37; -1 = none).
+        noise: noise / model-error level [-].
+        seed: the seed value.
+        seed_index: index of the seed in the draws.
+    """
+
+    controller: IntArray
+    form: IntArray
+    noise: FloatArray
+    seed: IntArray
+    seed_index: IntArray
+
+    @property
+    def n(self) -> int:
+        """Number of cells."""
+        return int(self.controller.size)
+
+    def subset(self, index: npt.ArrayLike) -> Cells:
+        """The cells at ``index``."""
+        i = np.asarray(index)
+        return Cells(
+            self.controller[i], self.form[i], self.noise[i], self.seed[i], self.seed_index[i]
+        )
+
+
+def build_cells(cfg: ControlSimConfig) -> Cells:
+    """Every (controller, form, noise, seed) cell of the study."""
+    rows: list[tuple[int, int, float, int, int]] = []
+    for si, seed in enumerate(cfg.seeds):
+        for noise in cfg.noise_levels:
+            rows.append((PID, FORM_NONE, noise, seed, si))
+            rows.append((LLFF, FORM_NONE, noise, seed, si))
+            for ctrl in (SLIDING, ADAPTIVE):
+                for form in (FORM_29A, FORM_29B, FORM_29C):
+                    rows.append((ctrl, form, noise, seed, si))
+            rows.append((ADAPTIVE_LL, FORM_37, noise, seed, si))
+    c, f, n, s, i = zip(*rows, strict=True)
+    return Cells(
+        np.array(c, dtype=np.int64),
+        np.array(f, dtype=np.int64),
+        np.array(n, dtype=np.float64),
+        np.array(s, dtype=np.int64),
+        np.array(i, dtype=np.int64),
+    )
+
+
+@dataclass(frozen=True)
+class Draws:
+    """Standard-normal draws per seed (shared by all cells of a seed).
+
+    Attributes:
+        lateral_line: shape (n_seeds, n_steps, n_rings, K).
+        u: shape (n_seeds, n_steps), for U^.
+        du: shape (n_seeds, n_steps), for dU^/dt.
+        coefficients: shape (n_seeds, 3), for m_a^, C^ and C_F^.
+    """
+
+    lateral_line: FloatArray
+    u: FloatArray
+    du: FloatArray
+    coefficients: FloatArray
+
+
+def make_draws(cfg: ControlSimConfig) -> Draws:
+    """Draws for every seed; deterministic in the seed values."""
+    k = max(r.n_modules for r in cfg.rings)
+    ll, u, du, co = [], [], [], []
+    for seed in cfg.seeds:
+        rng = np.random.default_rng(seed)
+        co.append(rng.standard_normal(3))
+        u.append(rng.standard_normal(cfg.n_steps))
+        du.append(rng.standard_normal(cfg.n_steps))
+        ll.append(rng.standard_normal((cfg.n_steps, len(cfg.rings), k)))
+    return Draws(np.array(ll), np.array(u), np.array(du), np.array(co))
+
+
+# --------------------------------------------------------------------------------------------
+# simulation
+
+
+@dataclass(frozen=True)
+class Trajectories:
+    """Sampled closed-loop runs at the control instants t_k (and the end).
+
+    Attributes:
+        t_s: times [s], shape (n_steps + 1,).
+        y_m: sway position [m], shape (n_cells, n_steps + 1).
+        v_m_s: sway velocity [m/s], same shape.
+        f_c_n: control force held over [t_k, t_k+1) [N], shape (n_cells, n_steps).
+        theta_hat: final [m_a^, C^, F_d^] per cell, shape (n_cells, 3).
+        cf_hat: C_F^ per cell at the end [-], shape (n_cells,).
+    """
+
+    t_s: FloatArray
+    y_m: FloatArray
+    v_m_s: FloatArray
+    f_c_n: FloatArray
+    theta_hat: FloatArray
+    cf_hat: FloatArray
+
+
+Advance = Callable[[FloatArray, FloatArray, FloatArray, float], tuple[FloatArray, FloatArray]]
+
+
+def _rk4_advance(cfg: ControlSimConfig) -> Advance:
+    h, fl = cfg.hull, cfg.flow
+    dt = 1.0 / cfg.rate_hz
+    n_sub = cfg.substeps
+
+    def acc(v: FloatArray, t: float, f: FloatArray) -> FloatArray:
+        return h.acceleration(v, fl.velocity(t), fl.acceleration(t), f)
+
+    def advance(
+        y: FloatArray, v: FloatArray, f: FloatArray, t0: float
+    ) -> tuple[FloatArray, FloatArray]:
+        step = dt / n_sub
+        for i in range(n_sub):
+            t = t0 + i * step
+            k1y, k1v = v, acc(v, t, f)
+            k2y, k2v = v + 0.5 * step * k1v, acc(v + 0.5 * step * k1v, t + 0.5 * step, f)
+            k3y, k3v = v + 0.5 * step * k2v, acc(v + 0.5 * step * k2v, t + 0.5 * step, f)
+            k4y, k4v = v + step * k3v, acc(v + step * k3v, t + step, f)
+            y = y + step / 6.0 * (k1y + 2 * k2y + 2 * k3y + k4y)
+            v = v + step / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        return y, v
+
+    return advance
+
+
+def _ivp_advance(cfg: ControlSimConfig) -> Advance:
+    h, fl = cfg.hull, cfg.flow
+    dt = 1.0 / cfg.rate_hz
+
+    def advance(
+        y: FloatArray, v: FloatArray, f: FloatArray, t0: float
+    ) -> tuple[FloatArray, FloatArray]:
+        y_new, v_new = np.empty_like(y), np.empty_like(v)
+        for i in range(y.size):
+            fi = float(f[i])
+
+            def rhs(t: float, x: FloatArray, fi: float = fi) -> list[float]:
+                a = h.acceleration(x[1], fl.velocity(t), fl.acceleration(t), fi)
+                return [float(x[1]), float(a)]
+
+            sol = solve_ivp(
+                rhs,
+                (t0, t0 + dt),
+                [float(y[i]), float(v[i])],
+                method="RK45",
+                rtol=REF_RTOL,
+                atol=REF_ATOL,
+            )
+            y_new[i], v_new[i] = sol.y[0, -1], sol.y[1, -1]
+        return y_new, v_new
+
+    return advance
+
+
+def simulate(
+    cfg: ControlSimConfig,
+    cells: Cells,
+    method: str = "rk4",
+    draws: Draws | None = None,
+    dsg: Design | None = None,
+) -> Trajectories:
+    """Run every cell in closed loop; ``method`` "rk4" (fast, batched) or "ivp" (reference).
+
+    At each control instant t_k: the lateral line measures F_m from the state and the
+    acceleration just before t_k (force F_c,k-1 still held; the new command cannot be in the
+    pressure it is computed from), U^ and dU^/dt are read, every law computes its force, the
+    adaptive estimates take one explicit Euler step of S(36) / S(37b), and the plant is
+    advanced to t_k+1 with F_c,k held.
+    """
+    if method not in ("rk4", "ivp"):
+        raise ValueError(f"unknown integration method {method!r}")
+    d = dsg if dsg is not None else design(cfg)
+    dr = draws if draws is not None else make_draws(cfg)
+    advance = _rk4_advance(cfg) if method == "rk4" else _ivp_advance(cfg)
+    h, fl = cfg.hull, cfg.flow
+    line = lateral_line(cfg)
+    n, n_steps, dt = cells.n, cfg.n_steps, 1.0 / cfg.rate_hz
+    si = cells.seed_index
+    sigma = cells.noise
+    form = np.where(cells.form >= 0, np.minimum(cells.form, FORM_29C), FORM_29C)
+    xi_c = dr.coefficients[si]
+    theta = np.zeros((n, 3))
+    theta[:, 0] = h.added_mass_kg * (1.0 + sigma * xi_c[:, 0])
+    theta[:, 1] = d.c_true[form] * (1.0 + sigma * xi_c[:, 1])
+    cf = 1.0 + sigma * xi_c[:, 2]
+    gamma = d.gamma[form]
+    noise_pa = sigma * d.p_mean_pa
+    is_adaptive = (cells.controller == ADAPTIVE)[:, None]
+    is_ll = cells.controller == ADAPTIVE_LL
+    pd_gains = replace(d.pid, ki_n_m_s=0.0)
+
+    y = np.full(n, cfg.initial_offset_m)
+    v = np.zeros(n)
+    f_prev = np.zeros(n)
+    e_int = np.zeros(n)
+    ys, vs = np.empty((n, n_steps + 1)), np.empty((n, n_steps + 1))
+    fs = np.empty((n, n_steps))
+    for k in range(n_steps):
+        t = k * dt
+        ys[:, k], vs[:, k] = y, v
+        u, du = float(fl.velocity(t)), float(fl.acceleration(t))
+        # sensors
+        a_prev = h.acceleration(v, u, du, f_prev)
+        f_m = line.measure(v - u, a_prev - du, noise_pa, dr.lateral_line[si, k])
+        u_hat = u + sigma * d.u_rms_m_s * dr.u[si, k]
+        du_hat = du + sigma * d.du_rms_m_s2 * dr.du[si, k]
+        # laws
+        e, e_dot = -y, -v  # S(5): e_1 = y_d - y with y_d = 0
+        st = sliding_state(y, v, d.sliding.lambda_rad_s)
+        f_pid = pid_force(d.pid, e, e_dot, e_int)
+        f_llff = llff_force(pd_gains, e, e_dot, f_m)
+        f_sl = sliding_force(form, theta, h.mass_kg, v, st, u_hat, du_hat, d.sliding)
+        f_ad = adaptive_force(form, theta, h.mass_kg, v, st, u_hat, du_hat, d.sliding)
+        f_all = adaptive_ll_force(cf, f_m, h.mass_kg, st, d.sliding)
+        f = np.choose(cells.controller, [f_pid, f_llff, f_sl, f_ad, f_all])
+        # adaptation (explicit Euler over the control period) and the PID integral
+        phi = regressor(form, v, st, u_hat, du_hat)
+        theta = theta + dt * np.where(is_adaptive, adaptation_rate(phi, st.s, gamma), 0.0)
+        cf = cf + dt * np.where(is_ll, adaptive_ll_rate(st.s, f_m, d.gamma_cf), 0.0)
+        e_int = e_int + e * dt
+        fs[:, k] = f
+        y, v = advance(y, v, f, t)
+        f_prev = f
+    ys[:, n_steps], vs[:, n_steps] = y, v
+    t_s = np.arange(n_steps + 1) * dt
+    return Trajectories(t_s, ys, vs, fs, theta, cf)
+
+
+# --------------------------------------------------------------------------------------------
+# results
+
+
+def cell_metrics(cfg: ControlSimConfig, cells: Cells, traj: Trajectories) -> pd.DataFrame:
+    """Per-cell mean |y| / D and RMS y / D over t >= metric_start_s."""
+    keep = traj.t_s >= cfg.metric_start_s
+    err = traj.y_m[:, keep] / cfg.hull.diameter_m
+    return pd.DataFrame(
+        {
+            "controller": [CONTROLLERS[c] for c in cells.controller],
+            "form": cells.form,
+            "noise": cells.noise,
+            "seed": cells.seed,
+            "mean_error_over_d": np.mean(np.abs(err), axis=1),
+            "rms_error_over_d": np.sqrt(np.mean(err * err, axis=1)),
+            "max_error_over_d": np.max(np.abs(err), axis=1),
+        }
+    )
+
+
+def summary_table(per_cell: pd.DataFrame) -> pd.DataFrame:
+    """Supp. Table 1: mean and spread over seeds per (model, controller, noise).
+
+    PID and LLFF use no vehicle model, so each of their runs is listed under every model form
+    29a, 29b and 29c (the same numbers), which lets each form be read as a complete comparison.
+    """
+    rows: list[dict[str, Any]] = []
+    for model_code, model in enumerate(MODEL_NAMES):
+        for ctrl_code, ctrl in enumerate(CONTROLLERS):
+            if ctrl in ("pid", "llff"):
+                if model == "37":
+                    continue
+                sel = per_cell[(per_cell.controller == ctrl) & (per_cell.form == FORM_NONE)]
+            else:
+                if (ctrl == "adaptive_ll") != (model == "37"):
+                    continue
+                sel = per_cell[(per_cell.controller == ctrl) & (per_cell.form == model_code)]
+            del ctrl_code
+            for noise, grp in sel.groupby("noise", sort=True):
+                rows.append(
+                    {
+                        "model": model,
+                        "controller": ctrl,
+                        "noise": float(noise),
+                        "mean_error_over_d": float(grp.mean_error_over_d.mean()),
+                        "mean_error_over_d_std": float(grp.mean_error_over_d.std(ddof=0)),
+                        "rms_error_over_d": float(grp.rms_error_over_d.mean()),
+                        "rms_error_over_d_std": float(grp.rms_error_over_d.std(ddof=0)),
+                        "max_error_over_d": float(grp.max_error_over_d.mean()),
+                        "seeds": int(grp.seed.nunique()),
+                    }
+                )
+    return pd.DataFrame(rows)
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """Everything the study produces.
+
+    Attributes:
+        config: the configuration run.
+        design: the derived gains and scales.
+        cells: the cells.
+        trajectories: the closed-loop runs.
+        per_cell: per-cell metrics.
+        table: Supp. Table 1.
+    """
+
+    config: ControlSimConfig
+    design: Design
+    cells: Cells
+    trajectories: Trajectories
+    per_cell: pd.DataFrame
+    table: pd.DataFrame
+
+
+def run_study(cfg: ControlSimConfig, method: str = "rk4") -> StudyResult:
+    """Simulate every cell and tabulate (deterministic for the configuration's seeds)."""
+    d = design(cfg)
+    cells = build_cells(cfg)
+    traj = simulate(cfg, cells, method=method, dsg=d)
+    per_cell = cell_metrics(cfg, cells, traj)
+    return StudyResult(cfg, d, cells, traj, per_cell, summary_table(per_cell))

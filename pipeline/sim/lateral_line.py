@@ -1,0 +1,133 @@
+"""Simulated lateral line of the control study: S(27) field -> noisy port readings -> force.
+
+The hull moves in sway only, so the relative velocity in the ring plane is (v - U, 0). Each
+ring's readings are the module port differences of the corrected S(27) field
+(:func:`pipeline.physics.flow.pressure_coefficients`, :func:`pipeline.physics.fourier.
+port_differences`), plus Gaussian noise of standard deviation ``noise_ratio * mean |dP|``
+(the source: "random Gaussian noise ... with an amplitude equal to 10% and 30% of the average
+magnitude of the pressure signals"). The measured force is the Fourier fit of S(23)
+(:func:`pipeline.physics.fourier.fit`) turned into the sway force of each ring
+(:func:`pipeline.physics.forces.ring_force`) and summed over the rings: the same code the
+pipeline runs on tank data, so without noise it returns exactly
+:meth:`pipeline.sim.sway.SwayHull.hydrodynamic_force`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from pipeline.config import Ring
+from pipeline.physics.flow import pressure_coefficients
+from pipeline.physics.forces import ring_force
+from pipeline.physics.fourier import fit, port_differences
+from pipeline.sim.sway import OscillatingFlow, SwayHull
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SimulatedLateralLine:
+    """The rings of the hull as the control study sees them.
+
+    Attributes:
+        hull: the 1-DOF hull (radius, density, added-mass ratio, viscosity).
+        rings: ring geometry (module azimuths, port separation, segment length).
+        n_modes: Fourier modes fitted per ring (3 for six modules, as on the vehicle).
+    """
+
+    hull: SwayHull
+    rings: tuple[Ring, ...]
+    n_modes: int = 3
+
+    def readings(self, v_rel: npt.ArrayLike, dv_rel: npt.ArrayLike) -> FloatArray:
+        """Noise-free module readings dP [Pa], shape (..., n_rings, K).
+
+        Args:
+            v_rel: sway velocity of the hull relative to the fluid v - U [m/s], shape (...).
+            dv_rel: its rate d(v - U)/dt [m/s^2], shape (...).
+        """
+        vr = np.asarray(v_rel, dtype=np.float64)
+        dvr = np.asarray(dv_rel, dtype=np.float64)
+        zeros = np.zeros_like(vr)
+        h = self.hull
+        coef = pressure_coefficients(  # corrected S(27) field: [a_1, a_2, b_1, b_2]
+            np.stack([vr, zeros], axis=-1),
+            np.stack([dvr, zeros], axis=-1),
+            h.radius_m,
+            h.density_kg_m3,
+            h.added_mass_ratio,
+            h.nu_m2_s,
+        )
+        per_ring = [port_differences(coef, r.gamma, r.port_separation_rad) for r in self.rings]
+        return np.stack(per_ring, axis=-2)
+
+    def force(self, dp: npt.ArrayLike) -> FloatArray:
+        """Sway force [N] from readings dp of shape (..., n_rings, K): S(23) fit, ring_force."""
+        x = np.asarray(dp, dtype=np.float64)
+        total = np.zeros(x.shape[:-2])
+        for i, r in enumerate(self.rings):
+            c = fit(x[..., i, :], r.gamma, r.port_separation_rad, self.n_modes).coefficients
+            fy, _ = ring_force(c, self.hull.radius_m, r.segment_length_m)
+            total = total + fy
+        return np.asarray(total, dtype=np.float64)
+
+    def measure(
+        self,
+        v_rel: npt.ArrayLike,
+        dv_rel: npt.ArrayLike,
+        noise_std_pa: npt.ArrayLike = 0.0,
+        xi: npt.ArrayLike | None = None,
+    ) -> FloatArray:
+        """Measured sway force F_m [N] from noisy readings.
+
+        Args:
+            v_rel: v - U [m/s], shape (n,).
+            dv_rel: d(v - U)/dt [m/s^2], shape (n,).
+            noise_std_pa: noise standard deviation per cell [Pa], shape (n,) or scalar.
+            xi: standard-normal draws of shape (n, n_rings, K) (None: no noise).
+        """
+        dp = self.readings(v_rel, dv_rel)
+        if xi is not None:
+            dp = dp + np.asarray(noise_std_pa, dtype=np.float64)[..., None, None] * np.asarray(xi)
+        return self.force(dp)
+
+
+def held_hull_readings(
+    line: SimulatedLateralLine, flow: OscillatingFlow, duration_s: float, rate_hz: float
+) -> FloatArray:
+    """Readings [Pa] of a hull held still (v = 0) in the flow, shape (T, n_rings, K).
+
+    This is the disturbance's own pressure signal, independent of any controller: the
+    reference for "the average magnitude of the pressure signals" that scales the noise.
+    """
+    t = np.arange(int(round(duration_s * rate_hz))) / rate_hz
+    return line.readings(-flow.velocity(t), -flow.acceleration(t))
+
+
+def mean_pressure_magnitude(readings: npt.ArrayLike) -> float:
+    """Mean |dP| over samples, rings and modules [Pa]."""
+    return float(np.mean(np.abs(np.asarray(readings, dtype=np.float64))))
+
+
+def default_rings(
+    names: Sequence[str] = ("ring1", "ring2"),
+    segment_length_m: float = 0.56,
+    port_separation_rad: float = np.pi / 3,
+    n_modules: int = 6,
+) -> tuple[Ring, ...]:
+    """Rings of the example campaign's vehicle: six modules at pi/6 + k pi/3 (SPEC 6)."""
+    gamma = tuple(float(np.pi / 6 + k * 2 * np.pi / n_modules) for k in range(n_modules))
+    return tuple(
+        Ring(
+            name=n,
+            segment_length_m=segment_length_m,
+            port_separation_rad=port_separation_rad,
+            module_angles_rad=gamma,
+            topic=f"/lateral_line/{n}",
+        )
+        for n in names
+    )
