@@ -590,7 +590,7 @@ def simulate(
         y, v = advance(y, v, f, t)
         f_prev = f
     ys[:, n_steps], vs[:, n_steps] = y, v
-    t_s = np.arange(n_steps + 1) * dt
+    t_s = np.arange(n_steps + 1, dtype=np.float64) * dt
     return Trajectories(t_s, ys, vs, fs, theta, cf)
 
 
@@ -623,7 +623,7 @@ def summary_table(per_cell: pd.DataFrame) -> pd.DataFrame:
     """
     rows: list[dict[str, Any]] = []
     for model_code, model in enumerate(MODEL_NAMES):
-        for ctrl_code, ctrl in enumerate(CONTROLLERS):
+        for ctrl in CONTROLLERS:
             if ctrl in ("pid", "llff"):
                 if model == "37":
                     continue
@@ -632,13 +632,13 @@ def summary_table(per_cell: pd.DataFrame) -> pd.DataFrame:
                 if (ctrl == "adaptive_ll") != (model == "37"):
                     continue
                 sel = per_cell[(per_cell.controller == ctrl) & (per_cell.form == model_code)]
-            del ctrl_code
-            for noise, grp in sel.groupby("noise", sort=True):
+            for noise in sorted(float(x) for x in sel.noise.unique()):
+                grp = sel[sel.noise == noise]
                 rows.append(
                     {
                         "model": model,
                         "controller": ctrl,
-                        "noise": float(noise),
+                        "noise": noise,
                         "mean_error_over_d": float(grp.mean_error_over_d.mean()),
                         "mean_error_over_d_std": float(grp.mean_error_over_d.std(ddof=0)),
                         "rms_error_over_d": float(grp.rms_error_over_d.mean()),
