@@ -439,6 +439,30 @@ def make_draws(cfg: ControlSimConfig) -> Draws:
 
 
 # --------------------------------------------------------------------------------------------
+# sensors
+
+
+def noise_std_pa(noise: npt.ArrayLike, dsg: Design) -> FloatArray:
+    """Lateral-line noise std per module [Pa]: ``noise`` x mean |dP| of the held hull."""
+    return np.asarray(np.asarray(noise, dtype=np.float64) * dsg.p_mean_pa, dtype=np.float64)
+
+
+def flow_estimates(
+    u: float,
+    du: float,
+    noise: npt.ArrayLike,
+    dsg: Design,
+    xi_u: npt.ArrayLike,
+    xi_du: npt.ArrayLike,
+) -> tuple[FloatArray, FloatArray]:
+    """U^ [m/s] and dU^/dt [m/s^2]: truth plus white noise of ``noise`` x their RMS."""
+    sigma = np.asarray(noise, dtype=np.float64)
+    u_hat = u + sigma * dsg.u_rms_m_s * np.asarray(xi_u)
+    du_hat = du + sigma * dsg.du_rms_m_s2 * np.asarray(xi_du)
+    return np.asarray(u_hat, dtype=np.float64), np.asarray(du_hat, dtype=np.float64)
+
+
+# --------------------------------------------------------------------------------------------
 # simulation
 
 
@@ -552,7 +576,7 @@ def simulate(
     theta[:, 1] = d.c_true[form] * (1.0 + sigma * xi_c[:, 1])
     cf = 1.0 + sigma * xi_c[:, 2]
     gamma = d.gamma[form]
-    noise_pa = sigma * d.p_mean_pa
+    noise_pa = noise_std_pa(sigma, d)
     is_adaptive = (cells.controller == ADAPTIVE)[:, None]
     is_ll = cells.controller == ADAPTIVE_LL
     pd_gains = replace(d.pid, ki_n_m_s=0.0)
@@ -570,8 +594,7 @@ def simulate(
         # sensors
         a_prev = h.acceleration(v, u, du, f_prev)
         f_m = line.measure(v - u, a_prev - du, noise_pa, dr.lateral_line[si, k])
-        u_hat = u + sigma * d.u_rms_m_s * dr.u[si, k]
-        du_hat = du + sigma * d.du_rms_m_s2 * dr.du[si, k]
+        u_hat, du_hat = flow_estimates(u, du, sigma, d, dr.u[si, k], dr.du[si, k])
         # laws
         e, e_dot = -y, -v  # S(5): e_1 = y_d - y with y_d = 0
         st = sliding_state(y, v, d.sliding.lambda_rad_s)

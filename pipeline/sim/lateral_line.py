@@ -6,7 +6,7 @@ ring's readings are the module port differences of the corrected S(27) field
 port_differences`), plus Gaussian noise of standard deviation ``noise_ratio * mean |dP|``
 (the source: "random Gaussian noise ... with an amplitude equal to 10% and 30% of the average
 magnitude of the pressure signals"). The measured force is the Fourier fit of S(23)
-(:func:`pipeline.physics.fourier.fit`) turned into the sway force of each ring
+(the pseudo-inverse of :func:`pipeline.physics.fourier.fit`) turned into the sway force of each ring
 (:func:`pipeline.physics.forces.ring_force`) and summed over the rings: the same code the
 pipeline runs on tank data, so without noise it returns exactly
 :meth:`pipeline.sim.sway.SwayHull.hydrodynamic_force`.
@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import numpy.typing as npt
@@ -23,7 +24,7 @@ import numpy.typing as npt
 from pipeline.config import Ring
 from pipeline.physics.flow import pressure_coefficients
 from pipeline.physics.forces import ring_force
-from pipeline.physics.fourier import fit, port_differences
+from pipeline.physics.fourier import design_matrix, port_differences, pseudo_inverse
 from pipeline.sim.sway import OscillatingFlow, SwayHull
 
 FloatArray = npt.NDArray[np.float64]
@@ -65,24 +66,39 @@ class SimulatedLateralLine:
         per_ring = [port_differences(coef, r.gamma, r.port_separation_rad) for r in self.rings]
         return np.stack(per_ring, axis=-2)
 
+    @cached_property
+    def _inverses(self) -> tuple[FloatArray, ...]:
+        # S(23): the pseudo-inverse of each ring's A_F, computed once (what fit() applies)
+        return tuple(
+            pseudo_inverse(design_matrix(r.gamma, r.port_separation_rad, self.n_modes))[0]
+            for r in self.rings
+        )
+
+    def fit_coefficients(self, dp: npt.ArrayLike) -> FloatArray:
+        """Fourier coefficients [Pa] per ring, shape (..., n_rings, 2N), by S(23).
+
+        The same pseudo-inverse as :func:`pipeline.physics.fourier.fit`, built once.
+        """
+        x = np.asarray(dp, dtype=np.float64)
+        return np.stack([x[..., i, :] @ inv.T for i, inv in enumerate(self._inverses)], axis=-2)
+
     def force(self, dp: npt.ArrayLike) -> FloatArray:
         """Sway force [N] from readings dp of shape (..., n_rings, K): S(23) fit, ring_force."""
-        x = np.asarray(dp, dtype=np.float64)
-        total = np.zeros(x.shape[:-2])
+        c = self.fit_coefficients(dp)
+        total = np.zeros(c.shape[:-2])
         for i, r in enumerate(self.rings):
-            c = fit(x[..., i, :], r.gamma, r.port_separation_rad, self.n_modes).coefficients
-            fy, _ = ring_force(c, self.hull.radius_m, r.segment_length_m)
+            fy, _ = ring_force(c[..., i, :], self.hull.radius_m, r.segment_length_m)
             total = total + fy
         return np.asarray(total, dtype=np.float64)
 
-    def measure(
+    def noisy_readings(
         self,
         v_rel: npt.ArrayLike,
         dv_rel: npt.ArrayLike,
         noise_std_pa: npt.ArrayLike = 0.0,
         xi: npt.ArrayLike | None = None,
     ) -> FloatArray:
-        """Measured sway force F_m [N] from noisy readings.
+        """Readings [Pa] plus Gaussian noise ``noise_std_pa * xi``, shape (n, n_rings, K).
 
         Args:
             v_rel: v - U [m/s], shape (n,).
@@ -91,9 +107,20 @@ class SimulatedLateralLine:
             xi: standard-normal draws of shape (n, n_rings, K) (None: no noise).
         """
         dp = self.readings(v_rel, dv_rel)
-        if xi is not None:
-            dp = dp + np.asarray(noise_std_pa, dtype=np.float64)[..., None, None] * np.asarray(xi)
-        return self.force(dp)
+        if xi is None:
+            return dp
+        std = np.asarray(noise_std_pa, dtype=np.float64)[..., None, None]
+        return np.asarray(dp + std * np.asarray(xi), dtype=np.float64)
+
+    def measure(
+        self,
+        v_rel: npt.ArrayLike,
+        dv_rel: npt.ArrayLike,
+        noise_std_pa: npt.ArrayLike = 0.0,
+        xi: npt.ArrayLike | None = None,
+    ) -> FloatArray:
+        """Measured sway force F_m [N] from :meth:`noisy_readings` (same arguments)."""
+        return self.force(self.noisy_readings(v_rel, dv_rel, noise_std_pa, xi))
 
 
 def held_hull_readings(
