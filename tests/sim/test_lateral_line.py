@@ -1,0 +1,68 @@
+"""The simulated lateral line: one model with the hull, readings, noise at the stated level."""
+
+import numpy as np
+import pytest
+
+from pipeline.physics.flow import drag_coefficient, reynolds
+from pipeline.sim.control_study import design, load_config, make_draws, noise_std_pa
+from pipeline.sim.lateral_line import (
+    SimulatedLateralLine,
+    default_rings,
+    held_hull_readings,
+    mean_pressure_magnitude,
+)
+from pipeline.sim.sway import SwayHull
+
+HULL = SwayHull(
+    mass_kg=998.0 * np.pi * 0.01 * 1.12,
+    added_mass_ratio=0.1,
+    radius_m=0.1,
+    length_m=1.12,
+    density_kg_m3=998.0,
+)
+LINE = SimulatedLateralLine(HULL, default_rings(), n_modes=3)
+
+
+def test_noise_free_force_is_the_hull_hydrodynamic_force() -> None:
+    rng = np.random.default_rng(1)
+    v, u, dv, du = (rng.normal(0, s, 200) for s in (0.2, 0.2, 0.8, 0.8))
+    f_m = LINE.measure(v - u, dv - du)
+    np.testing.assert_allclose(f_m, HULL.hydrodynamic_force(v, u, dv, du), rtol=1e-9, atol=1e-9)
+
+
+def _s27(theta: np.ndarray, speed: float, dv_rel_dot_n: np.ndarray) -> np.ndarray:
+    """S(27) written out: theta from the upstream stagnation point, added mass on body axes."""
+    cd = float(drag_coefficient(reynolds(speed, 0.2, HULL.nu_m2_s)))
+    ka = 0.1 * 998.0 * 0.2 / 2
+    steady = 998.0 * cd / np.pi * speed**2 * (np.cos(2 * theta) + np.cos(theta) - 0.5)
+    return ka * dv_rel_dot_n + steady
+
+
+@pytest.mark.parametrize("v_rel", [-0.25, -0.04, 0.1, 0.3])
+def test_readings_are_port_differences_of_the_s27_field(v_rel: float) -> None:
+    dv_rel = 0.7
+    ring = default_rings()[0]
+    psi = np.pi / 2 if v_rel > 0 else -np.pi / 2  # direction of v_rel: +y is gamma = pi/2
+
+    def p(g: np.ndarray) -> np.ndarray:
+        return _s27(g - psi, abs(v_rel), dv_rel * np.sin(g))
+
+    g, a = ring.gamma, ring.port_separation_rad
+    expected = p(g + a / 2) - p(g - a / 2)
+    got = LINE.readings(np.array([v_rel]), np.array([dv_rel]))[0, 0]
+    np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("level", [0.1, 0.3])
+def test_noise_is_injected_at_the_stated_level(level: float) -> None:
+    cfg = load_config()
+    d = design(cfg)
+    draws = make_draws(cfg)
+    t = np.arange(cfg.n_steps) / cfg.rate_hz
+    v_rel, dv_rel = -cfg.flow.velocity(t), -cfg.flow.acceleration(t)  # the held hull
+    clean = LINE.readings(v_rel, dv_rel)
+    noisy = LINE.noisy_readings(v_rel, dv_rel, noise_std_pa(level, d), draws.lateral_line[0])
+    ratio = np.std(noisy - clean) / mean_pressure_magnitude(clean)
+    assert ratio == pytest.approx(level, rel=0.03)
+    ref = held_hull_readings(LINE, cfg.flow, cfg.duration_s, cfg.rate_hz)
+    assert d.p_mean_pa == pytest.approx(mean_pressure_magnitude(ref), rel=1e-9)
