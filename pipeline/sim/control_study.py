@@ -277,8 +277,11 @@ class Design:
         c_true: "true" model coefficient C per form 29a, 29b, 29c: the describing-function
             linear drag (rho/2) C_d D L (8 a_d / (3 pi)) for 29a [N s/m], (rho/2) C_d D L for
             29b and 29c [N s^2/m^2], C_d at Re of the flow amplitude.
-        gamma: adaptation weights [gamma_1, gamma_2, gamma_3] per form, shape (3, 3).
-        gamma_cf: adaptation weight of C_F^ in S(37b) [N^-2 kg m^2/s^2 ... = s^2 kg / N^2 * ...].
+        gamma: adaptation weights [gamma_1, gamma_2, gamma_3] per form, shape (3, 3), each
+            gamma_i = Phi_i,rms^2 / (M w_a^2) so that gamma_i Theta_i~^2 / 2 is an energy [J]
+            (units: m^2/(s^2 kg) for m_a; m^2 for the linear C; m^4/(s^2 kg) for the
+            quadratic C; s^2/kg for F_d).
+        gamma_cf: adaptation weight of C_F^ in S(37b), F_rms^2 / (m w_a^2) [J].
         p_mean_pa: mean |dP| of the held hull's readings [Pa] (the noise reference).
         u_rms_m_s: RMS of U [m/s].
         du_rms_m_s2: RMS of dU/dt [m/s^2].
