@@ -95,8 +95,8 @@ def write_figures(result: StudyResult, figures_dir: str | Path) -> list[Path]:
         for i, (ax, noise) in enumerate(zip(axes, levels, strict=True)):
             _panel(ax, result, curves, noise, legend=i == 0)
         fig.suptitle(
-            f"Supp. Fig. 4{'abc'[form]}: station keeping, controllers modelling S({name}); "
-            f"flow {fl.amplitude_m_s:g} m/s at {fl.frequency_hz:g} Hz"
+            f"Supp. Fig. 4{'abc'[form]}: station keeping, controllers modelling S({name})\n"
+            f"oscillating flow {fl.amplitude_m_s:g} m/s at {fl.frequency_hz:g} Hz"
             + (" (PID left out)" if name == "29b" else "")
         )
         written += save_figure(fig, out / FIGURE_NAMES[form])
