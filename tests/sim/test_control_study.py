@@ -27,7 +27,7 @@ from pipeline.sim.control_study import (
     run_study,
     simulate,
 )
-from pipeline.sim.sliding import FORM_29B, FORM_29C
+from pipeline.sim.sliding import FORM_29B, FORM_29C, lyapunov, sliding_state
 
 SHORT = replace(load_config(), duration_s=3.0, seeds=(7,))
 
@@ -137,3 +137,26 @@ def test_cli_writes_table_and_figures(tmp_path: Path) -> None:
     ]:
         assert (out / "figures" / f"{name}.png").stat().st_size > 10_000
         assert "Time t [s]" in (out / "figures" / f"{name}.svg").read_text()
+
+
+def test_sliding_lyapunov_falls_along_the_study_trajectory() -> None:
+    # nominal: no model error, exact U; the hull starts 0.1 m off the set point
+    cfg = replace(SHORT, noise_levels=(0.0,), initial_offset_m=0.1)
+    cells = build_cells(cfg)
+    sub = cells.subset(np.flatnonzero(cells.controller == SLIDING))
+    traj = simulate(cfg, sub)
+    gains = design(cfg).sliding
+    inertia = cfg.hull.mass_kg + cfg.hull.added_mass_kg
+    for i in range(sub.n):
+        s = sliding_state(traj.y_m[i], traj.v_m_s[i], gains.lambda_rad_s).s
+        v_lyap = lyapunov(s, inertia)
+        outside = np.abs(s[:-1]) > gains.epsilon_m_s  # beyond the tanh boundary layer
+        assert outside.sum() > 5
+        assert np.all(np.diff(v_lyap)[outside] < 0)
+        assert np.max(np.abs(s[len(s) // 2 :])) < gains.epsilon_m_s  # reached the layer
+
+
+def test_quick_config_is_shorter_with_fewer_seeds() -> None:
+    cfg = load_config()
+    q = cfg.quick()
+    assert q.duration_s < cfg.duration_s and len(q.seeds) == cfg.quick_seeds < len(cfg.seeds)

@@ -4,6 +4,8 @@ import numpy as np
 import pytest
 
 from pipeline.physics.flow import drag_coefficient, reynolds
+from pipeline.physics.forces import ring_force
+from pipeline.physics.fourier import fit
 from pipeline.sim.control_study import design, load_config, make_draws, noise_std_pa
 from pipeline.sim.lateral_line import (
     SimulatedLateralLine,
@@ -28,6 +30,16 @@ def test_noise_free_force_is_the_hull_hydrodynamic_force() -> None:
     v, u, dv, du = (rng.normal(0, s, 200) for s in (0.2, 0.2, 0.8, 0.8))
     f_m = LINE.measure(v - u, dv - du)
     np.testing.assert_allclose(f_m, HULL.hydrodynamic_force(v, u, dv, du), rtol=1e-9, atol=1e-9)
+
+
+def test_force_is_the_pipeline_fourier_fit_and_ring_force() -> None:
+    rng = np.random.default_rng(2)
+    dp = rng.normal(0, 5, (40, 2, 6))
+    expected = np.zeros(40)
+    for i, ring in enumerate(default_rings()):
+        c = fit(dp[:, i], ring.gamma, ring.port_separation_rad, 3).coefficients
+        expected += ring_force(c, 0.1, ring.segment_length_m)[0]
+    np.testing.assert_allclose(LINE.force(dp), expected, rtol=1e-12, atol=1e-12)
 
 
 def _s27(theta: np.ndarray, speed: float, dv_rel_dot_n: np.ndarray) -> np.ndarray:
