@@ -572,7 +572,9 @@ def simulate(
     n, n_steps, dt = cells.n, cfg.n_steps, 1.0 / cfg.rate_hz
     si = cells.seed_index
     sigma = cells.noise
-    form = np.where(cells.form >= 0, np.minimum(cells.form, FORM_29C), FORM_29C)
+    # every law is evaluated for every cell and the cell's own is picked; PID, LLFF and S(37)
+    # cells carry a placeholder form (29c) for the model-based laws they do not use
+    form = np.where((cells.form >= 0) & (cells.form <= FORM_29C), cells.form, FORM_29C)
     xi_c = dr.coefficients[si]
     theta = np.zeros((n, 3))
     theta[:, 0] = h.added_mass_kg * (1.0 + sigma * xi_c[:, 0])

@@ -105,7 +105,10 @@ def sliding_state(
     s = e_dot + lambda_rad_s * e
     yr_dot = np.asarray(v_d, dtype=np.float64) - lambda_rad_s * e
     yr_ddot = np.asarray(a_d, dtype=np.float64) - lambda_rad_s * e_dot
-    return SlidingState(s=s, yr_dot=yr_dot + 0.0 * s, yr_ddot=yr_ddot + 0.0 * s)
+    s, yr_dot, yr_ddot = (
+        np.array(x, dtype=np.float64) for x in np.broadcast_arrays(s, yr_dot, yr_ddot)
+    )
+    return SlidingState(s=s, yr_dot=yr_dot, yr_ddot=yr_ddot)
 
 
 def model_force(
