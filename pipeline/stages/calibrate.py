@@ -1,0 +1,429 @@
+"""Calibration stage: per-module linear fit of ADC counts on the hydrostatic dP of static holds.
+
+Inputs (docs/contracts.md "ingest"): ``aligned.parquet``, ``<ring>.parquet`` per ring,
+``ingest.json`` and, when present, ``events.parquet`` of one calibration log. Output
+(SPEC 5 and docs/contracts.md "calibrate"): ``PROCESSED/calibration/<name>.json``.
+
+Method (Supp. Methods, "Lateral Line Sensor Calibration"; SPEC 2):
+
+1. Holds are found on the first ring's time base (:mod:`pipeline.stages.holds`).
+2. For module k of a ring, each hold h contributes its samples in [t_start, t_end]; the
+   abscissa of every sample is dP_s,k evaluated at the hold's mean gravity direction (S(1)
+   with the conventions fixed, :func:`pipeline.physics.hydrostatics.static_dp`). The vehicle is
+   still by construction, so averaging the attitude removes motion-capture jitter from the
+   abscissa instead of carrying it into the fit as an errors-in-variables bias.
+3. counts = offset + slope dP_s is fitted by ordinary least squares over those samples
+   (:func:`pipeline.physics.regression.fit_line`), giving R^2, standard errors of slope and
+   offset, the residual RMS in counts and in Pa (= counts / slope), and n_samples. The
+   standard errors assume independent samples.
+
+Flags (plain words, per module): R^2 below ``processing.r2_threshold``; slope outside
+``processing.slope_band_counts_per_pa``. A module is **failed** (``failed: true``, excluded by
+later stages) when it shows an ADC rail code anywhere in the calibration log, has no value in
+more than ``SILENT_FRACTION_MAX`` of its hold samples, has readings in fewer than
+``MIN_HOLDS`` distinct holds, or ingest reported a failure for it. Samples without a value are
+always dropped from the fit.
+
+Errors (:class:`pipeline.errors.CalibrationError`, naming the log): a ring or module count that
+does not match the manifest; fewer than ``MIN_HOLDS`` distinct orientations; a usable module
+whose dP_s spread across the holds is below ``MIN_SPREAD_FRACTION`` of its full hydrostatic
+range 2 rho g R 2 sin(alpha/2) [Pa] (such a fit cannot separate slope from offset).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+
+import pipeline
+from pipeline.config import Campaign, Processing, Ring, Vehicle
+from pipeline.errors import CalibrationError
+from pipeline.physics.hydrostatics import static_dp
+from pipeline.physics.regression import fit_line
+from pipeline.physics.sensor import at_rail
+from pipeline.stages.holds import Hold, HoldSearch, distinct_orientations, find_holds
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
+
+#: Fewest distinct hold orientations that give a calibration (and a usable module).
+MIN_HOLDS = 3
+#: Smallest dP_s spread across holds, as a fraction of the module's full hydrostatic range.
+MIN_SPREAD_FRACTION = 0.1
+#: A module without a value in more than this fraction of its hold samples is failed (silent).
+SILENT_FRACTION_MAX = 0.5
+
+_NS = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class IngestData:
+    """The parts of one ingest folder that calibration reads.
+
+    Attributes:
+        path: the ingest folder.
+        log: log name (``ingest.json`` ``log``, else the folder name).
+        input_sha256: hash of the MCAP log as recorded by ingest ("" if absent).
+        aligned: ``aligned.parquet``.
+        rings: ``<ring>.parquet`` per ring name present in the folder.
+        events: ``(t_ns, label)`` of ``events.parquet``, or None when the log had none.
+        failures: ingest's ``failures`` records.
+    """
+
+    path: Path
+    log: str
+    input_sha256: str
+    aligned: pd.DataFrame
+    rings: dict[str, pd.DataFrame]
+    events: list[tuple[int, str]] | None
+    failures: list[dict[str, Any]]
+
+
+def _read_parquet(path: Path, columns: list[str] | None = None) -> pd.DataFrame:
+    try:
+        df = pd.read_parquet(path, columns=columns)
+    except FileNotFoundError as err:
+        raise CalibrationError(f"{path}: missing (run ingest first)") from err
+    except (OSError, ValueError, KeyError) as err:
+        raise CalibrationError(f"{path}: cannot read: {err}") from err
+    return df
+
+
+def load_ingest(ingest_dir: str | Path, vehicle: Vehicle) -> IngestData:
+    """Read an ingest folder for the rings of ``vehicle``, checking the geometry matches.
+
+    Raises:
+        CalibrationError: a missing or unreadable file, a missing column, a ring of the
+            manifest missing from the folder, or a module count that differs from the manifest.
+    """
+    d = Path(ingest_dir)
+    if not d.is_dir():
+        raise CalibrationError(f"{d}: ingest folder not found")
+    meta: dict[str, Any] = {}
+    meta_path = d / "ingest.json"
+    if meta_path.is_file():
+        try:
+            meta = json.loads(meta_path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as err:
+            raise CalibrationError(f"{meta_path}: not valid JSON: {err}") from err
+    log = str(meta.get("log") or d.name)
+    need = ["ring", "t_ns", "pose_valid", "gx", "gy", "gz"]
+    aligned = _read_parquet(d / "aligned.parquet")
+    missing = [c for c in need if c not in aligned.columns]
+    if missing:
+        raise CalibrationError(f"{d / 'aligned.parquet'}: missing columns {missing}")
+    rings: dict[str, pd.DataFrame] = {}
+    for ring in vehicle.rings:
+        p = d / f"{ring.name}.parquet"
+        if not p.is_file():
+            raise CalibrationError(
+                f"{log}: manifest ring {ring.name!r} has no {p.name} in {d} "
+                "(manifest geometry does not match the log)"
+            )
+        df = _read_parquet(p)
+        cols = sorted(
+            (c for c in df.columns if c.startswith("m") and c.endswith("_counts")),
+            key=lambda c: int(c[1:-7]) if c[1:-7].isdigit() else 0,
+        )
+        if "t_ns" not in df.columns:
+            raise CalibrationError(f"{p}: missing column 't_ns'")
+        if len(cols) != ring.n_modules:
+            raise CalibrationError(
+                f"{log}: {p.name} has {len(cols)} modules but the manifest gives ring "
+                f"{ring.name!r} {ring.n_modules} (manifest geometry does not match the log)"
+            )
+        rings[ring.name] = df
+    events: list[tuple[int, str]] | None = None
+    ev_path = d / "events.parquet"
+    if ev_path.is_file():
+        ev = _read_parquet(ev_path)
+        if not {"t_ns", "label"} <= set(ev.columns):
+            raise CalibrationError(f"{ev_path}: needs columns 't_ns' and 'label'")
+        events = [(int(a), str(b)) for a, b in zip(ev["t_ns"], ev["label"], strict=True)]
+    failures = meta.get("failures") or []
+    return IngestData(
+        path=d,
+        log=log,
+        input_sha256=str(meta.get("input_sha256") or ""),
+        aligned=aligned,
+        rings=rings,
+        events=events,
+        failures=[f for f in failures if isinstance(f, dict)],
+    )
+
+
+def ring_attitude(data: IngestData, ring: str) -> tuple[IntArray, FloatArray, BoolArray]:
+    """``t_ns``, g_b (T, 3) and ``pose_valid`` of one ring's rows of ``aligned.parquet``."""
+    a = data.aligned[data.aligned["ring"] == ring]
+    if a.empty:
+        raise CalibrationError(f"{data.log}: aligned.parquet has no rows for ring {ring!r}")
+    t = a["t_ns"].to_numpy(np.int64)
+    g = a[["gx", "gy", "gz"]].to_numpy(np.float64)
+    v = a["pose_valid"].to_numpy(bool)
+    return t, g, v
+
+
+def search_holds(data: IngestData, vehicle: Vehicle, processing: Processing) -> HoldSearch:
+    """Holds of the log on the first ring's time base (events used when they mark holds)."""
+    t, g, v = ring_attitude(data, vehicle.rings[0].name)
+    return find_holds(
+        t,
+        g,
+        v,
+        rate_threshold_rad_s=processing.hold_rate_threshold_rad_s,
+        min_duration_s=processing.hold_min_duration_s,
+        settle_s=processing.hold_settle_s,
+        max_gap_s=processing.max_gap_s,
+        markers=data.events,
+    )
+
+
+@dataclass(frozen=True)
+class HoldSamples:
+    """The samples of one ring that fall in the holds.
+
+    Attributes:
+        t_ns: sample times, shape (n,) [ns].
+        hold_index: index of the hold of each sample, shape (n,).
+        counts: ADC codes, shape (K, n) (NaN = no value).
+        dp_s_pa: dP_s of each module at the sample's hold attitude, shape (K, n) [Pa].
+        railed: per module, True if any sample of the whole log is at an ADC rail, shape (K,).
+        first_rail_ns: per module, time of the first rail code (-1 if none), shape (K,).
+    """
+
+    t_ns: IntArray
+    hold_index: IntArray
+    counts: FloatArray
+    dp_s_pa: FloatArray
+    railed: BoolArray
+    first_rail_ns: IntArray
+
+
+def hold_samples(
+    data: IngestData, ring: Ring, vehicle: Vehicle, holds: tuple[Hold, ...] | list[Hold]
+) -> HoldSamples:
+    """Select one ring's samples inside the holds and evaluate dP_s at each hold's attitude."""
+    df = data.rings[ring.name]
+    t = df["t_ns"].to_numpy(np.int64)
+    c = df[[f"m{k + 1}_counts" for k in range(ring.n_modules)]].to_numpy(np.float64)
+    rail = at_rail(np.nan_to_num(c, nan=1.0), vehicle.adc_bits)
+    railed = rail.any(axis=0)
+    first = np.where(railed, t[np.argmax(rail, axis=0)] if t.size else -1, -1).astype(np.int64)
+    idx = np.full(t.size, -1, dtype=np.int64)
+    for h, hold in enumerate(holds):
+        idx[(t >= hold.t_start_ns) & (t <= hold.t_end_ns)] = h
+    sel = idx >= 0
+    g_h = np.array([h.g_b for h in holds], dtype=np.float64).reshape(-1, 3)
+    dp_h = static_dp(
+        g_h,
+        ring.gamma,
+        ring.port_separation_rad,
+        vehicle.fluid_density_kg_m3,
+        vehicle.gravity_m_s2,
+        vehicle.radius_m,
+    )  # (H, K)
+    hi = idx[sel]
+    return HoldSamples(
+        t_ns=t[sel],
+        hold_index=hi,
+        counts=np.ascontiguousarray(c[sel].T),
+        dp_s_pa=np.ascontiguousarray(dp_h[hi].T) if hi.size else np.zeros((ring.n_modules, 0)),
+        railed=np.asarray(railed, dtype=bool),
+        first_rail_ns=first,
+    )
+
+
+def module_range_pa(ring: Ring, vehicle: Vehicle) -> float:
+    """Full hydrostatic range of a module's dP_s, 2 rho g R 2 sin(alpha/2) [Pa]."""
+    k = vehicle.fluid_density_kg_m3 * vehicle.gravity_m_s2 * vehicle.radius_m
+    return 2.0 * k * 2.0 * math.sin(ring.port_separation_rad / 2.0)
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def _fit_ring(
+    data: IngestData,
+    ring: Ring,
+    vehicle: Vehicle,
+    processing: Processing,
+    holds: tuple[Hold, ...],
+    t0_ns: int,
+) -> list[dict[str, Any]]:
+    """Fit every module of one ring; returns the sensor records of the JSON."""
+    s = hold_samples(data, ring, vehicle, holds)
+    usable = np.isfinite(s.counts) & ~at_rail(np.nan_to_num(s.counts, nan=1.0), vehicle.adc_bits)
+    y = np.where(usable, s.counts, np.nan)
+    fit = fit_line(np.where(usable, s.dp_s_pa, np.nan), y)  # S(1) abscissa, OLS per module
+    lo, hi = processing.slope_band_counts_per_pa
+    need_spread = MIN_SPREAD_FRACTION * module_range_pa(ring, vehicle)
+    ingest_fail = {
+        int(f.get("module", 0)): f for f in data.failures if f.get("ring") == ring.name
+    }
+    out: list[dict[str, Any]] = []
+    for k in range(ring.n_modules):
+        flags: list[str] = []
+        failed = False
+        n_total = int(s.counts.shape[1])
+        n_silent = int((~np.isfinite(s.counts[k])).sum())
+        used_holds = [h for h in range(len(holds)) if (usable[k] & (s.hold_index == h)).any()]
+        n_distinct = distinct_orientations([holds[h] for h in used_holds])
+        if s.railed[k]:
+            failed = True
+            flags.append(
+                "railed: ADC rail code from t = "
+                f"{(int(s.first_rail_ns[k]) - t0_ns) / _NS:.1f} s; excluded from later stages"
+            )
+        if n_total and n_silent > SILENT_FRACTION_MAX * n_total:
+            failed = True
+            flags.append(
+                f"silent: no value in {100 * n_silent / n_total:.0f} % of hold samples; "
+                "excluded from later stages"
+            )
+        elif n_silent:
+            flags.append(f"{n_silent} hold samples without a value were left out of the fit")
+        if k + 1 in ingest_fail:
+            f = ingest_fail[k + 1]
+            failed = True
+            flags.append(f"ingest reported the module {f.get('kind', 'failed')}")
+        if not failed and n_distinct < MIN_HOLDS:
+            failed = True
+            flags.append(f"readings in only {n_distinct} distinct holds (need {MIN_HOLDS})")
+        spread = float(fit.x_spread[k])
+        if not failed and spread < need_spread:
+            raise CalibrationError(
+                f"{data.log}: {ring.name} module {k + 1}: static dP spread across the holds is "
+                f"only {spread:.1f} Pa (need {need_spread:.0f} Pa); the hold orientations do "
+                "not separate its slope from its offset"
+            )
+        slope = float(fit.slope[k])
+        r2 = float(fit.r2[k])
+        if math.isfinite(r2) and r2 < processing.r2_threshold:
+            flags.append(f"R^2 = {r2:.3f} is below the threshold {processing.r2_threshold:g}")
+        if math.isfinite(slope) and not lo <= slope <= hi:
+            flags.append(
+                f"slope {slope:.4g} counts/Pa is outside the plausible band [{lo:g}, {hi:g}]"
+            )
+        status = "failed" if failed else ("flagged" if flags else "ok")
+        rms_c = float(fit.residual_rms[k])
+        out.append(
+            {
+                "ring": ring.name,
+                "module": k + 1,
+                "gamma_rad": float(ring.gamma[k]),
+                "slope_counts_per_pa": _finite(slope),
+                "offset_counts": _finite(float(fit.intercept[k])),
+                "r2": _finite(r2),
+                "slope_se": _finite(float(fit.slope_se[k])),
+                "offset_se": _finite(float(fit.intercept_se[k])),
+                "residual_rms_counts": _finite(rms_c),
+                "residual_rms_pa": _finite(rms_c / abs(slope)) if slope else None,
+                "n_samples": int(fit.n[k]),
+                "n_holds": len(used_holds),
+                "dp_spread_pa": spread,
+                "flags": flags,
+                "failed": failed,
+                "status": status,
+            }
+        )
+    return out
+
+
+def calibrate(ingest_dir: str | Path, campaign: Campaign, name: str) -> dict[str, Any]:
+    """Calibrate every module from one calibration log's ingest folder.
+
+    Args:
+        ingest_dir: ``PROCESSED/ingest/<log>/``.
+        campaign: the loaded manifest (geometry, ADC resolution, processing settings).
+        name: the calibration's name in the manifest (``[[calibration]] name``).
+
+    Returns:
+        The JSON document of docs/contracts.md "calibrate" (deterministic: no wall-clock times).
+
+    Raises:
+        CalibrationError: see the module docstring; the message names the log.
+        ConfigError: ``name`` is not a calibration of the manifest.
+    """
+    cal = campaign.calibration(name)
+    vehicle, proc = campaign.vehicle, campaign.processing
+    data = load_ingest(ingest_dir, vehicle)
+    search = search_holds(data, vehicle, proc)
+    holds = search.holds
+    n_distinct = distinct_orientations(holds)
+    if n_distinct < MIN_HOLDS:
+        raise CalibrationError(
+            f"{data.log}: only {n_distinct} distinct static holds found (need {MIN_HOLDS}; "
+            f"holds: {len(holds)} from {search.source}, rate below "
+            f"{proc.hold_rate_threshold_rad_s:g} rad/s for at least {proc.hold_min_duration_s:g} s)"
+        )
+    t0 = int(ring_attitude(data, vehicle.rings[0].name)[0][0])
+    sensors: list[dict[str, Any]] = []
+    for ring in vehicle.rings:
+        sensors += _fit_ring(data, ring, vehicle, proc, holds, t0)
+    good = [s["r2"] for s in sensors if not s["failed"] and s["r2"] is not None]
+    return {
+        "calibration": name,
+        "log": data.log,
+        "campaign": campaign.name,
+        "manifest_log": campaign.log_name(cal.log),
+        "input_sha256": data.input_sha256,
+        "llpipe_version": pipeline.__version__,
+        "hold_source": search.source,
+        "n_distinct_holds": n_distinct,
+        "holds": [
+            {
+                "t_start_ns": h.t_start_ns,
+                "t_end_ns": h.t_end_ns,
+                "still_start_ns": h.still_start_ns,
+                "roll_rad": h.roll_rad,
+                "pitch_rad": h.pitch_rad,
+                "gx": h.g_b[0],
+                "gy": h.g_b[1],
+                "gz": h.g_b[2],
+                "n_samples": h.n_samples,
+                "source": h.source,
+            }
+            for h in holds
+        ],
+        "sensors": sensors,
+        "r2_mean": float(np.mean(good)) if good else None,
+        "r2_std": float(np.std(good)) if good else None,
+        "n_failed": sum(1 for s in sensors if s["failed"]),
+        "settings": {
+            "r2_threshold": proc.r2_threshold,
+            "slope_band_counts_per_pa": list(proc.slope_band_counts_per_pa),
+            "hold_rate_threshold_rad_s": proc.hold_rate_threshold_rad_s,
+            "hold_min_duration_s": proc.hold_min_duration_s,
+            "hold_settle_s": proc.hold_settle_s,
+            "adc_bits": vehicle.adc_bits,
+        },
+        "warnings": list(search.warnings),
+    }
+
+
+def holds_from_json(doc: dict[str, Any]) -> tuple[Hold, ...]:
+    """The holds of a calibration JSON document as :class:`Hold` records (for the report)."""
+    out = []
+    for h in doc.get("holds", []):
+        out.append(
+            Hold(
+                t_start_ns=int(h["t_start_ns"]),
+                t_end_ns=int(h["t_end_ns"]),
+                still_start_ns=int(h.get("still_start_ns", h["t_start_ns"])),
+                g_b=(float(h["gx"]), float(h["gy"]), float(h["gz"])),
+                roll_rad=float(h["roll_rad"]),
+                pitch_rad=float(h["pitch_rad"]),
+                n_samples=int(h.get("n_samples", 0)),
+                source=str(h.get("source", "")),
+            )
+        )
+    return tuple(out)
