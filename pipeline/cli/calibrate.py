@@ -23,7 +23,9 @@ def _calibrate(ingest_dir: Path, campaign_path: Path, name: str, output: Path) -
 
 @click.command()
 @click.argument(
-    "ingest_dir", type=click.Path(exists=True, file_okay=False, path_type=Path), metavar="INGEST_DIR"
+    "ingest_dir",
+    type=click.Path(exists=True, file_okay=False, path_type=Path),
+    metavar="INGEST_DIR",
 )
 @click.option(
     "--campaign",

@@ -266,9 +266,7 @@ def _fit_ring(
     fit = fit_line(np.where(usable, s.dp_s_pa, np.nan), y)  # S(1) abscissa, OLS per module
     lo, hi = processing.slope_band_counts_per_pa
     need_spread = MIN_SPREAD_FRACTION * module_range_pa(ring, vehicle)
-    ingest_fail = {
-        int(f.get("module", 0)): f for f in data.failures if f.get("ring") == ring.name
-    }
+    ingest_fail = {int(f.get("module", 0)): f for f in data.failures if f.get("ring") == ring.name}
     out: list[dict[str, Any]] = []
     for k in range(ring.n_modules):
         flags: list[str] = []

@@ -127,7 +127,7 @@ def gravity_rate(
     n = t.size
     if n < 3:
         return np.full(n, np.nan)
-    ok = np.isfinite(g).all(axis=1)
+    ok: BoolArray = np.asarray(np.isfinite(g).all(axis=1), dtype=bool)
     if valid is not None:
         ok &= np.asarray(valid, dtype=bool)
     dt = float(np.median(np.diff(t)))
@@ -151,7 +151,9 @@ def gravity_rate(
     return out
 
 
-def still_runs(t_ns: npt.ArrayLike, still: npt.ArrayLike, max_gap_s: float) -> list[tuple[int, int]]:
+def still_runs(
+    t_ns: npt.ArrayLike, still: npt.ArrayLike, max_gap_s: float
+) -> list[tuple[int, int]]:
     """Index ranges [i0, i1) of consecutive still samples, split at time gaps > ``max_gap_s``."""
     t = np.asarray(t_ns, dtype=np.int64)
     s = np.asarray(still, dtype=bool)
@@ -224,7 +226,7 @@ def find_holds(
     """
     t = np.asarray(t_ns, dtype=np.int64)
     g = np.asarray(g_b, dtype=np.float64)
-    ok = np.isfinite(g).all(axis=1)
+    ok: BoolArray = np.asarray(np.isfinite(g).all(axis=1), dtype=bool)
     if valid is not None:
         ok &= np.asarray(valid, dtype=bool)
     rate = gravity_rate(t, g, ok, window_s)
@@ -252,8 +254,8 @@ def find_holds(
         best_len = -1
         for a, b in runs:
             # clip the run to [tm, bound]
-            ia = int(max(a, np.searchsorted(t, tm, side="left")))
-            ib = int(min(b, np.searchsorted(t, bound, side="right")))
+            ia = max(a, int(np.searchsorted(t, tm, side="left")))
+            ib = min(b, int(np.searchsorted(t, bound, side="right")))
             if ib - ia < 2:
                 continue
             length = int(t[ib - 1] - t[ia])
@@ -281,8 +283,10 @@ def hold_markers(events: list[tuple[int, str]]) -> list[tuple[int, str]]:
     return sorted((x for x in out if x[1] in keep), key=lambda x: x[0])
 
 
-def distinct_orientations(holds: tuple[Hold, ...] | list[Hold], angle_rad: float = DISTINCT_ANGLE_RAD) -> int:
-    """Number of distinct orientations among ``holds``: greedy clusters of g_b within ``angle_rad``."""
+def distinct_orientations(
+    holds: tuple[Hold, ...] | list[Hold], angle_rad: float = DISTINCT_ANGLE_RAD
+) -> int:
+    """Number of distinct orientations: greedy clusters of hold g_b within ``angle_rad``."""
     centres: list[FloatArray] = []
     for h in holds:
         v = np.asarray(h.g_b, dtype=np.float64)

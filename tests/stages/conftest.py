@@ -54,7 +54,9 @@ class CalLog:
     notes: dict[str, object] = field(default_factory=dict)
 
 
-def write_manifest(path: Path, n_modules: int = 6, rings: tuple[str, ...] = ("ring1", "ring2")) -> Path:
+def write_manifest(
+    path: Path, n_modules: int = 6, rings: tuple[str, ...] = ("ring1", "ring2")
+) -> Path:
     """A campaign.toml with the default hull and two calibrations (logs need not exist)."""
     angles = ", ".join(repr((2 * k + 1) * math.pi / n_modules) for k in range(n_modules))
     ring_tables = "".join(
@@ -126,7 +128,6 @@ def build_cal_log(
         slope_scale: multiply the true slopes of a ring (drift between calibrations).
     """
     rng = np.random.default_rng(seed)
-    n = len(roll_deg)
     # timeline: [lead-in move] hold, move, hold, ..., hold, [move back]
     seg: list[tuple[str, float, np.ndarray, np.ndarray]] = []  # kind, duration, from, to
     angles = [np.radians([r, p]) for r, p in zip(roll_deg, pitch_deg, strict=True)]

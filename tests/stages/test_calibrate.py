@@ -1,0 +1,167 @@
+"""Calibration stage: accuracy against the generating truth, flags, failures and errors."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from conftest import CalLog, build_cal_log, write_manifest
+
+from pipeline.cli import main
+from pipeline.config import load_campaign
+from pipeline.errors import CalibrationError
+from pipeline.stages.calibrate import calibrate
+
+#: Accuracy target of issue 5 (checked on the example campaign by the lead).
+SLOPE_REL_TOL = 0.005
+OFFSET_TOL_COUNTS = 2.0
+
+
+def _run(log: CalLog, name: str = "cal-1", manifest: Path | None = None) -> dict:  # type: ignore[type-arg]
+    return calibrate(
+        log.ingest_dir, load_campaign(manifest or log.manifest, check_logs=False), name
+    )
+
+
+def _errors(doc: dict, log: CalLog) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[type-arg]
+    rel, off = [], []
+    for s in doc["sensors"]:
+        k = s["module"] - 1
+        rel.append(s["slope_counts_per_pa"] / log.slopes[s["ring"]][k] - 1)
+        off.append(s["offset_counts"] - log.offsets[s["ring"]][k])
+    return np.array(rel), np.array(off)
+
+
+def test_accuracy_without_events(cal_log: CalLog) -> None:
+    doc = _run(cal_log)
+    assert doc["hold_source"] == "detected" and len(doc["holds"]) == 7
+    assert len(doc["sensors"]) == 12
+    rel, off = _errors(doc, cal_log)
+    assert np.abs(rel).max() < SLOPE_REL_TOL
+    assert np.abs(off).max() < OFFSET_TOL_COUNTS
+    for s in doc["sensors"]:
+        assert s["status"] == "ok" and not s["failed"] and not s["flags"]
+        assert s["n_holds"] == 7
+        # ADC noise of 3 counts plus quantisation (1/12 count^2)
+        assert s["residual_rms_counts"] == pytest.approx(math.sqrt(9 + 1 / 12), rel=0.1)
+        assert s["residual_rms_pa"] == pytest.approx(
+            s["residual_rms_counts"] / s["slope_counts_per_pa"]
+        )
+        assert 0 < s["slope_se"] < 1e-3 and 0 < s["offset_se"] < 0.2
+        assert s["n_samples"] > 7 * 8 * 200
+        assert s["r2"] > 0.999
+    r2 = [s["r2"] for s in doc["sensors"]]
+    assert doc["r2_mean"] == pytest.approx(np.mean(r2))
+    assert doc["r2_std"] == pytest.approx(np.std(r2))
+    assert doc["log"] == "calibration_1.mcap" and doc["input_sha256"] == "ab" * 32
+
+
+@pytest.mark.parametrize("events", ["hold", "pairs"])
+def test_accuracy_with_events(tmp_path: Path, events: str) -> None:
+    log = build_cal_log(tmp_path, seed=5, events=events, extra_pause=True)
+    doc = _run(log)
+    assert doc["hold_source"] == "events" and len(doc["holds"]) == 7
+    rel, off = _errors(doc, log)
+    assert np.abs(rel).max() < SLOPE_REL_TOL
+    assert np.abs(off).max() < OFFSET_TOL_COUNTS
+
+
+def test_settle_trim_protects_against_residual_flow(tmp_path: Path) -> None:
+    # a strong, slowly decaying residual flow after every rotation
+    log = build_cal_log(tmp_path, seed=11, flow_pa=150.0, flow_tau_s=0.4)
+    rel, off = _errors(_run(log), log)
+    assert np.abs(rel).max() < SLOPE_REL_TOL
+    assert np.abs(off).max() < OFFSET_TOL_COUNTS
+    # without the trim the same data miss the target: the trim is what does it
+    manifest = tmp_path / "no_trim.toml"
+    manifest.write_text(
+        log.manifest.read_text() + "\n[processing]\nhold_settle_s = 0.0\n", encoding="utf-8"
+    )
+    rel0, off0 = _errors(_run(log, manifest=manifest), log)
+    assert np.abs(off0).max() > OFFSET_TOL_COUNTS or np.abs(rel0).max() > SLOPE_REL_TOL
+
+
+def test_railed_module_failed_and_excluded(tmp_path: Path) -> None:
+    log = build_cal_log(tmp_path, rail=("ring2", 3))
+    doc = _run(log)
+    bad = [s for s in doc["sensors"] if s["failed"]]
+    assert [(s["ring"], s["module"]) for s in bad] == [("ring2", 3)]
+    assert bad[0]["status"] == "failed" and "railed" in bad[0]["flags"][0]
+    assert doc["n_failed"] == 1
+    good = [s["r2"] for s in doc["sensors"] if not s["failed"]]
+    assert doc["r2_mean"] == pytest.approx(np.mean(good))
+    # the rail codes themselves never enter a fit
+    assert bad[0]["n_samples"] < doc["sensors"][0]["n_samples"]
+
+
+def test_silent_module_failed(tmp_path: Path) -> None:
+    log = build_cal_log(tmp_path, silent=("ring1", 5))
+    doc = _run(log)
+    s = next(s for s in doc["sensors"] if (s["ring"], s["module"]) == ("ring1", 5))
+    assert s["failed"] and s["slope_counts_per_pa"] is None and s["n_samples"] == 0
+    assert any("silent" in f for f in s["flags"])
+    json.dumps(doc, allow_nan=False)  # no NaN leaks into the JSON
+
+
+def test_too_few_holds_is_an_error_naming_the_log(tmp_path: Path) -> None:
+    log = build_cal_log(tmp_path, roll_deg=(-40.0, 40.0, -40.0), pitch_deg=(0.0, 0.0, 0.5))
+    with pytest.raises(
+        CalibrationError, match=r"calibration_1\.mcap: only 2 distinct static holds"
+    ):
+        _run(log)
+
+
+def test_too_small_dp_spread_is_an_error(tmp_path: Path) -> None:
+    log = build_cal_log(tmp_path, roll_deg=(-3.0, 0.0, 3.0), pitch_deg=(0.0, 4.0, 0.0))
+    with pytest.raises(CalibrationError, match=r"calibration_1\.mcap: ring1 module 1: static dP"):
+        _run(log)
+
+
+def test_manifest_geometry_mismatch(tmp_path: Path, cal_log: CalLog) -> None:
+    five = write_manifest(tmp_path / "five.toml", n_modules=5)
+    with pytest.raises(
+        CalibrationError, match="has 6 modules but the manifest gives ring 'ring1' 5"
+    ):
+        _run(cal_log, manifest=five)
+    other = write_manifest(tmp_path / "other.toml", rings=("ring1", "ring3"))
+    with pytest.raises(CalibrationError, match="ring 'ring3' has no ring3.parquet"):
+        _run(cal_log, manifest=other)
+
+
+def test_flags_for_threshold_and_slope_band(tmp_path: Path, cal_log: CalLog) -> None:
+    manifest = tmp_path / "strict.toml"
+    manifest.write_text(
+        cal_log.manifest.read_text()
+        + "\n[processing]\nr2_threshold = 0.99985\nslope_band_counts_per_pa = [0.1, 0.6]\n",
+        encoding="utf-8",
+    )
+    doc = _run(cal_log, manifest=manifest)
+    by = {(s["ring"], s["module"]): s for s in doc["sensors"]}
+    low_r2 = {k for k, s in by.items() if s["r2"] < 0.99985}
+    assert low_r2  # modules 2 and 5 see the smallest dP spread
+    for k, s in by.items():
+        assert any("below the threshold" in f for f in s["flags"]) == (k in low_r2)
+        out = s["slope_counts_per_pa"] > 0.6
+        assert any("outside the plausible band" in f for f in s["flags"]) == out
+        assert s["status"] == ("flagged" if out or k in low_r2 else "ok")
+        assert not s["failed"]
+
+
+def test_cli_writes_deterministic_json_and_reports_errors(tmp_path: Path, cal_log: CalLog) -> None:
+    out = tmp_path / "processed" / "calibration" / "cal-1.json"
+    args = ["calibrate", str(cal_log.ingest_dir), "--campaign", str(cal_log.manifest)]
+    args += ["--name", "cal-1", "--output", str(out)]
+    r = CliRunner().invoke(main, args)
+    assert r.exit_code == 0, r.output
+    first = out.read_bytes()
+    doc = json.loads(first)
+    assert doc["calibration"] == "cal-1" and len(doc["sensors"]) == 12
+    assert CliRunner().invoke(main, args).exit_code == 0
+    assert out.read_bytes() == first
+    bad = CliRunner().invoke(main, args[:4] + ["--name", "nope", "--output", str(out)])
+    assert bad.exit_code == 2
+    assert "no calibration named 'nope'" in bad.output and "Traceback" not in bad.output
