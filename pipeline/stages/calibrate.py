@@ -45,6 +45,7 @@ import pandas as pd
 import pipeline
 from pipeline.config import Campaign, Processing, Ring, Vehicle
 from pipeline.errors import CalibrationError
+from pipeline.physics.attitude import gravity_from_roll_pitch
 from pipeline.physics.hydrostatics import static_dp
 from pipeline.physics.regression import fit_line
 from pipeline.physics.sensor import at_rail
@@ -197,6 +198,7 @@ class HoldSamples:
         dp_s_pa: dP_s of each module at the sample's hold attitude, shape (K, n) [Pa].
         railed: per module, True if any sample of the whole log is at an ADC rail, shape (K,).
         first_rail_ns: per module, time of the first rail code (-1 if none), shape (K,).
+        hold_dp_s_pa: dP_s of each module at each hold's attitude, shape (K, H) [Pa].
     """
 
     t_ns: IntArray
@@ -205,6 +207,7 @@ class HoldSamples:
     dp_s_pa: FloatArray
     railed: BoolArray
     first_rail_ns: IntArray
+    hold_dp_s_pa: FloatArray
 
 
 def hold_samples(
@@ -238,6 +241,7 @@ def hold_samples(
         dp_s_pa=np.ascontiguousarray(dp_h[hi].T) if hi.size else np.zeros((ring.n_modules, 0)),
         railed=np.asarray(railed, dtype=bool),
         first_rail_ns=first,
+        hold_dp_s_pa=np.ascontiguousarray(dp_h.T),
     )
 
 
@@ -328,6 +332,7 @@ def _fit_ring(
                 "n_samples": int(fit.n[k]),
                 "n_holds": len(used_holds),
                 "dp_spread_pa": spread,
+                "hold_dp_s_pa": [float(x) for x in s.hold_dp_s_pa[k]],
                 "flags": flags,
                 "failed": failed,
                 "status": status,
@@ -412,12 +417,17 @@ def holds_from_json(doc: dict[str, Any]) -> tuple[Hold, ...]:
     """The holds of a calibration JSON document as :class:`Hold` records (for the report)."""
     out = []
     for h in doc.get("holds", []):
+        if {"gx", "gy", "gz"} <= set(h):
+            g = (float(h["gx"]), float(h["gy"]), float(h["gz"]))
+        else:  # SPEC 5 minimum: roll and pitch only
+            v = gravity_from_roll_pitch(float(h["roll_rad"]), float(h["pitch_rad"]))
+            g = (float(v[0]), float(v[1]), float(v[2]))
         out.append(
             Hold(
                 t_start_ns=int(h["t_start_ns"]),
                 t_end_ns=int(h["t_end_ns"]),
                 still_start_ns=int(h.get("still_start_ns", h["t_start_ns"])),
-                g_b=(float(h["gx"]), float(h["gy"]), float(h["gz"])),
+                g_b=g,
                 roll_rad=float(h["roll_rad"]),
                 pitch_rad=float(h["pitch_rad"]),
                 n_samples=int(h.get("n_samples", 0)),

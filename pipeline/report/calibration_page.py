@@ -1,0 +1,702 @@
+"""The calibration report: one self-contained HTML page per calibration, plus its tables/figure.
+
+Consumes a calibration JSON (docs/contracts.md "calibrate") and the ingest folder of its log;
+computes no new fit: the points are the logged counts inside the stored holds, their abscissa
+is the stored per-hold dP_s of each module, and the line is the stored slope and offset.
+
+The page shows, top to bottom: an overall badge and summary (green = every module fine, amber =
+something needs a look, red = a module failed); the flags in plain words; Supp. Tables 2 and 3
+(gamma, slope, offset, R^2 per ring) with standard errors and residuals; every module's fit
+(counts vs dP_s with the line and R^2, Supp. Fig. 5 style) and its residuals over time; the
+attitude timeline with the holds shaded; Supp. Table 4 (hold orientations in degrees); the
+drift of every coefficient against the previous calibration of the campaign; provenance.
+
+Files written besides the page (docs/calibration.md, REPORTS layout):
+``REPORTS/tables/supp_table2_<name>`` (first ring), ``supp_table3_<name>`` (second ring, if
+any), ``supp_table4_<name>`` (.csv, .md) and ``REPORTS/figures/supp_fig5_<name>`` (.png, .svg;
+ring 1, sensor 4 as in the source, or the ring's last sensor if it has fewer).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+from matplotlib.figure import Figure
+
+from pipeline.errors import StageError
+from pipeline.io.atomic import write_text
+from pipeline.io.provenance import file_sha256, versions
+from pipeline.physics.sensor import at_rail
+from pipeline.report.style import figure_bytes, module_colour, new_figure, save_figure
+from pipeline.report.tables import write_table
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Drift against the previous calibration that asks for a look: relative slope change [-].
+DRIFT_SLOPE_REL = 0.02
+#: ... and offset change [counts].
+DRIFT_OFFSET_COUNTS = 10.0
+#: Points drawn per hold and module in the fit plots (evenly spaced, deterministic).
+POINTS_PER_HOLD = 120
+#: Supp. Fig. 5 shows sensor 4 of ring 1.
+FIG5_MODULE = 4
+
+_NS = 1_000_000_000
+_BADGE = {"ok": ("ok", "fine"), "flagged": ("warn", "needs a look"), "failed": ("bad", "failed")}
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:1.5em auto;
+max-width:1200px;color:#1f2328;line-height:1.4;padding:0 1em}
+h1{margin-bottom:.2em} h2{border-bottom:1px solid #d0d7de;padding-bottom:.2em;margin-top:1.6em}
+table{border-collapse:collapse;margin:.6em 0;font-size:.92em}
+th,td{border:1px solid #d0d7de;padding:.25em .6em;text-align:right}
+th{background:#f6f8fa} td.l,th.l{text-align:left}
+.badge{display:inline-block;border-radius:1em;padding:.05em .7em;font-weight:600;color:#fff;
+font-size:.85em}
+.ok{background:#1a7f37}.warn{background:#bf8700}.bad{background:#cf222e}.na{background:#6e7781}
+.summary{font-size:1.05em;padding:.6em 1em;border-radius:.4em;background:#f6f8fa;
+border-left:.5em solid #6e7781}
+.summary.ok{border-color:#1a7f37;background:#dafbe1}.summary.warn{border-color:#bf8700;
+background:#fff8c5}.summary.bad{border-color:#cf222e;background:#ffebe9}
+.summary.ok,.summary.warn,.summary.bad{color:#1f2328}
+img{max-width:100%;height:auto} code{font-size:.9em} .muted{color:#656d76}
+"""
+
+
+@dataclass(frozen=True)
+class ReportFiles:
+    """Paths written by :func:`write_calibration_report`."""
+
+    page: Path
+    tables: tuple[Path, ...]
+    figures: tuple[Path, ...]
+    status: str
+
+
+def _badge(status: str, text: str | None = None) -> str:
+    cls, word = _BADGE.get(status, ("na", status))
+    return f'<span class="badge {cls}">{html.escape(text or word)}</span>'
+
+
+def gamma_label(gamma_rad: float) -> str:
+    """gamma in units of pi/6 when it is a multiple (``"3π/6"``), else in degrees."""
+    m = gamma_rad / (math.pi / 6)
+    if abs(m - round(m)) < 1e-6:
+        k = int(round(m))
+        return "0" if k == 0 else ("π/6" if k == 1 else f"{k}π/6")
+    return f"{math.degrees(gamma_rad):.1f}°"
+
+
+def _num(x: Any, fmt: str) -> str:
+    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
+
+
+def _load_json(path: Path, what: str) -> dict[str, Any]:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError as err:
+        raise StageError(f"{path}: {what} not found") from err
+    except (OSError, ValueError) as err:
+        raise StageError(f"{path}: {what} is not valid JSON: {err}") from err
+    if not isinstance(doc, dict) or "sensors" not in doc or "holds" not in doc:
+        raise StageError(f"{path}: {what} lacks 'sensors' or 'holds' (not a calibration JSON)")
+    return doc
+
+
+def _ring_names(doc: dict[str, Any]) -> list[str]:
+    names: list[str] = []
+    for s in doc["sensors"]:
+        if s["ring"] not in names:
+            names.append(s["ring"])
+    return names
+
+
+# --------------------------------------------------------------------------------------------
+# Tables (data frames; written as CSV + Markdown and rendered into the page)
+# --------------------------------------------------------------------------------------------
+
+
+def coefficient_table(doc: dict[str, Any], ring: str) -> pd.DataFrame:
+    """Supp. Table 2/3 for one ring: one row per sensor (the source's table, transposed)."""
+    rows = []
+    for s in doc["sensors"]:
+        if s["ring"] != ring:
+            continue
+        rows.append(
+            {
+                "sensor": s["module"],
+                "gamma": gamma_label(s["gamma_rad"]),
+                "gamma_deg": round(math.degrees(s["gamma_rad"]), 6),
+                "slope_counts_per_pa": s["slope_counts_per_pa"],
+                "offset_counts": s["offset_counts"],
+                "r2": s["r2"],
+                "status": s.get("status", "failed" if s.get("failed") else "ok"),
+            }
+        )
+    df = pd.DataFrame(rows)
+    return df.astype({c: float for c in ("slope_counts_per_pa", "offset_counts", "r2")})
+
+
+def hold_table(doc: dict[str, Any]) -> pd.DataFrame:
+    """Supp. Table 4: the hold orientations in degrees, with durations and sample counts."""
+    rows = []
+    for i, h in enumerate(doc["holds"]):
+        rows.append(
+            {
+                "hold": i + 1,
+                "roll_deg": round(math.degrees(h["roll_rad"]), 2),
+                "pitch_deg": round(math.degrees(h["pitch_rad"]), 2),
+                "duration_s": round((h["t_end_ns"] - h["t_start_ns"]) / _NS, 2),
+                "n_samples": h.get("n_samples", 0),
+                "source": h.get("source", ""),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def drift_table(doc: dict[str, Any], previous: dict[str, Any]) -> pd.DataFrame:
+    """Change of every coefficient against ``previous`` (matched by ring and module)."""
+    prev = {(s["ring"], s["module"]): s for s in previous["sensors"]}
+    rows = []
+    for s in doc["sensors"]:
+        p = prev.get((s["ring"], s["module"]))
+        a = p["slope_counts_per_pa"] if p else None
+        b = s["slope_counts_per_pa"]
+        c = p["offset_counts"] if p else None
+        d = s["offset_counts"]
+        ds = (b / a - 1.0) if a and b is not None else math.nan
+        do = (d - c) if c is not None and d is not None else math.nan
+        big = (math.isfinite(ds) and abs(ds) > DRIFT_SLOPE_REL) or (
+            math.isfinite(do) and abs(do) > DRIFT_OFFSET_COUNTS
+        )
+        status = "na" if not (math.isfinite(ds) and math.isfinite(do)) else "ok"
+        rows.append(
+            {
+                "ring": s["ring"],
+                "sensor": s["module"],
+                "slope_prev": math.nan if a is None else float(a),
+                "slope_now": math.nan if b is None else float(b),
+                "slope_change_pct": 100.0 * ds,
+                "offset_prev": math.nan if c is None else float(c),
+                "offset_now": math.nan if d is None else float(d),
+                "offset_change_counts": do,
+                "r2_prev": math.nan if not p or p["r2"] is None else float(p["r2"]),
+                "r2_now": math.nan if s["r2"] is None else float(s["r2"]),
+                "status": "flagged" if big else status,
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+#: Column headings of the HTML tables (the CSV files keep the column names).
+HEADINGS = {
+    "gamma": "γ",
+    "gamma_deg": "γ [deg]",
+    "slope_counts_per_pa": "slope [counts/Pa]",
+    "offset_counts": "offset [counts]",
+    "r2": "R²",
+    "slope_se": "se(slope) [counts/Pa]",
+    "offset_se": "se(offset) [counts]",
+    "residual_rms_counts": "residual RMS [counts]",
+    "residual_rms_pa": "residual RMS [Pa]",
+    "n_samples": "samples",
+    "n_holds": "holds",
+    "dp_spread_pa": "dP_s spread [Pa]",
+    "roll_deg": "roll φ [deg]",
+    "pitch_deg": "pitch θ [deg]",
+    "duration_s": "duration [s]",
+    "slope_prev": "slope before",
+    "slope_now": "slope now",
+    "slope_change_pct": "Δ slope [%]",
+    "offset_prev": "offset before",
+    "offset_now": "offset now",
+    "offset_change_counts": "Δ offset [counts]",
+    "r2_prev": "R² before",
+    "r2_now": "R² now",
+}
+
+
+def _html_table(df: pd.DataFrame, formats: dict[str, str], left: tuple[str, ...] = ()) -> str:
+    head = "".join(
+        f'<th class="{"l" if c in left else ""}">{html.escape(HEADINGS.get(str(c), str(c)))}</th>'
+        for c in df.columns
+    )
+    body = []
+    for row in df.itertuples(index=False):
+        cells = []
+        for c, v in zip(df.columns, row, strict=True):
+            if c == "status":
+                cells.append(f'<td class="l">{_badge(str(v))}</td>')
+                continue
+            text = _num(v, formats[c]) if c in formats else html.escape(str(v))
+            cells.append(f'<td class="{"l" if c in left else ""}">{text}</td>')
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    return f"<table><tr>{head}</tr>{''.join(body)}</table>"
+
+
+# --------------------------------------------------------------------------------------------
+# Data for the figures: logged counts in the stored holds, the stored lines
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ModulePoints:
+    """Logged samples of one module inside the holds (no fit is made here).
+
+    Attributes:
+        t_s: time since the first sample of the ring [s].
+        dp_s_pa: stored per-hold dP_s of the module at each sample [Pa].
+        counts: logged ADC counts (rail codes and missing values removed).
+        hold: hold index of each sample.
+    """
+
+    t_s: FloatArray
+    dp_s_pa: FloatArray
+    counts: FloatArray
+    hold: npt.NDArray[np.int64]
+
+
+def ring_points(
+    doc: dict[str, Any], ingest_dir: Path, ring: str
+) -> tuple[dict[int, ModulePoints], int]:
+    """Per module of ``ring`` the samples inside the stored holds; also the ring's first t_ns."""
+    path = ingest_dir / f"{ring}.parquet"
+    try:
+        df = pd.read_parquet(path)
+    except (OSError, ValueError) as err:
+        raise StageError(f"{path}: cannot read the ring samples: {err}") from err
+    t = df["t_ns"].to_numpy(np.int64)
+    t0 = int(t[0]) if t.size else 0
+    idx = np.full(t.size, -1, dtype=np.int64)
+    for h, hold in enumerate(doc["holds"]):
+        idx[(t >= int(hold["t_start_ns"])) & (t <= int(hold["t_end_ns"]))] = h
+    bits = int(doc.get("settings", {}).get("adc_bits", 12))
+    out: dict[int, ModulePoints] = {}
+    for s in doc["sensors"]:
+        if s["ring"] != ring:
+            continue
+        col = f"m{s['module']}_counts"
+        if col not in df.columns:
+            raise StageError(f"{path}: no column {col!r} for {ring} module {s['module']}")
+        c = df[col].to_numpy(np.float64)
+        dp_h = np.asarray(s.get("hold_dp_s_pa") or [math.nan] * len(doc["holds"]), dtype=float)
+        keep = (idx >= 0) & np.isfinite(c) & ~at_rail(np.nan_to_num(c, nan=1.0), bits)
+        # thin deterministically to POINTS_PER_HOLD per hold
+        sel = np.zeros(t.size, dtype=bool)
+        for h in range(len(doc["holds"])):
+            ii = np.flatnonzero(keep & (idx == h))
+            if ii.size:
+                sel[ii[np.unique(np.linspace(0, ii.size - 1, POINTS_PER_HOLD).astype(int))]] = True
+        out[int(s["module"])] = ModulePoints(
+            t_s=(t[sel] - t0) / _NS,
+            dp_s_pa=dp_h[idx[sel]] if dp_h.size else np.zeros(0),
+            counts=c[sel],
+            hold=idx[sel],
+        )
+    return out, t0
+
+
+# --------------------------------------------------------------------------------------------
+# Figures
+# --------------------------------------------------------------------------------------------
+
+
+def _line(s: dict[str, Any], x: FloatArray) -> FloatArray:
+    return np.asarray(s["offset_counts"] + s["slope_counts_per_pa"] * x, dtype=np.float64)
+
+
+def _fit_axes(ax: Any, s: dict[str, Any], p: ModulePoints, colour: str, big: bool) -> None:
+    ax.plot(
+        p.dp_s_pa,
+        p.counts,
+        "o",
+        ms=3 if big else 2,
+        alpha=0.35,
+        color=colour,
+        mec="none",
+        label="hold samples",
+    )
+    fitted = s["slope_counts_per_pa"] is not None and s["offset_counts"] is not None
+    if fitted and p.dp_s_pa.size:
+        x = np.linspace(float(np.min(p.dp_s_pa)), float(np.max(p.dp_s_pa)), 2)
+        r2 = s["r2"]
+        ax.plot(
+            x,
+            _line(s, x),
+            "-",
+            color="black",
+            lw=1.2,
+            label=f"fit: {s['offset_counts']:.1f} + {s['slope_counts_per_pa']:.4f} dP"
+            + (f", R² = {r2:.4f}" if r2 is not None else ""),
+        )
+    ax.set_xlabel("Static pressure difference dP_s [Pa]")
+    ax.set_ylabel("ADC reading [counts]")
+    ax.legend(loc="upper left")
+
+
+def module_grid_figure(doc: dict[str, Any], ring: str, points: dict[int, ModulePoints]) -> Figure:
+    """Every module of a ring: fit (top row, Supp. Fig. 5 style) and residuals over time."""
+    sensors = [s for s in doc["sensors"] if s["ring"] == ring]
+    k = len(sensors)
+    fig, axes = new_figure(2, k, width_in=max(4.0, 2.6 * k), height_in=5.6, squeeze=False)
+    for j, s in enumerate(sensors):
+        p = points[int(s["module"])]
+        colour = module_colour(int(s["module"]) - 1)
+        top, bottom = axes[0][j], axes[1][j]
+        top.plot(
+            p.dp_s_pa, p.counts, "o", ms=2, alpha=0.35, color=colour, mec="none", label="samples"
+        )
+        fitted = s["slope_counts_per_pa"] is not None and s["offset_counts"] is not None
+        status = s.get("status", "ok")
+        r2 = s["r2"]
+        title = f"m{s['module']}  γ = {gamma_label(s['gamma_rad'])}\n" + (
+            f"R² = {r2:.4f}" if r2 is not None else "no fit"
+        )
+        if status != "ok":
+            title += f"  [{_BADGE.get(status, ('', status))[1]}]"
+        top.set_title(title, color={"failed": "#cf222e", "flagged": "#9a6700"}.get(status, "black"))
+        top.set_xlabel("dP_s [Pa]")
+        bottom.set_xlabel("Time [s]")
+        if j == 0:
+            top.set_ylabel("ADC reading [counts]")
+            bottom.set_ylabel("Residual [counts]")
+        if fitted and p.dp_s_pa.size:
+            x = np.linspace(float(np.min(p.dp_s_pa)), float(np.max(p.dp_s_pa)), 2)
+            top.plot(x, _line(s, x), "-", color="black", lw=1.0, label="fit")
+            res = p.counts - _line(s, p.dp_s_pa)
+            bottom.plot(p.t_s, res, ".", ms=2, color=colour, alpha=0.5, label="residual")
+            rms = s.get("residual_rms_counts")
+            if rms is not None:
+                for sign in (-2.0, 2.0):
+                    bottom.axhline(sign * rms, color="0.4", lw=0.8, ls="--")
+                bottom.plot([], [], ls="--", color="0.4", lw=0.8, label="±2 RMS")
+            bottom.axhline(0.0, color="black", lw=0.6)
+            top.legend(loc="upper left")
+            bottom.legend(loc="upper right")
+        else:
+            bottom.text(0.5, 0.5, "no fit", ha="center", va="center", transform=bottom.transAxes)
+    fig.suptitle(f"{doc['calibration']}: {ring}, counts vs static dP and residuals")
+    return fig
+
+
+def fig5_figure(doc: dict[str, Any], ring: str, s: dict[str, Any], p: ModulePoints) -> Figure:
+    """Supp. Fig. 5: one module's counts against dP_s with the fitted line."""
+    fig, ax = new_figure(1, 1, width_in=5.0, height_in=3.8)
+    _fit_axes(ax, s, p, module_colour(int(s["module"]) - 1), big=True)
+    ax.set_title(
+        f"{doc['calibration']}: {ring} sensor {s['module']} (γ = {gamma_label(s['gamma_rad'])})"
+    )
+    return fig
+
+
+def timeline_figure(doc: dict[str, Any], ingest_dir: Path, ring: str, t0: int) -> Figure | None:
+    """Roll and pitch over the log with the holds shaded; None without aligned data."""
+    path = ingest_dir / "aligned.parquet"
+    try:
+        a = pd.read_parquet(path, columns=["ring", "t_ns", "roll_rad", "pitch_rad"])
+    except (OSError, ValueError, KeyError):
+        return None
+    a = a[a["ring"] == ring]
+    if a.empty:
+        return None
+    step = max(1, len(a) // 4000)
+    a = a.iloc[::step]
+    ts = (a["t_ns"].to_numpy(np.int64) - t0) / _NS
+    fig, ax = new_figure(1, 1, width_in=11.0, height_in=3.0)
+    ax.plot(ts, np.degrees(a["roll_rad"].to_numpy(float)), lw=0.8, label="roll φ")
+    ax.plot(ts, np.degrees(a["pitch_rad"].to_numpy(float)), lw=0.8, label="pitch θ")
+    for i, h in enumerate(doc["holds"]):
+        s0 = (int(h.get("still_start_ns", h["t_start_ns"])) - t0) / _NS
+        s1 = (int(h["t_start_ns"]) - t0) / _NS
+        s2 = (int(h["t_end_ns"]) - t0) / _NS
+        ax.axvspan(s0, s1, color="0.85", lw=0, label="settle (trimmed)" if i == 0 else None)
+        ax.axvspan(s1, s2, color="#9be9a8", alpha=0.6, lw=0, label="hold used" if i == 0 else None)
+        ax.text(
+            (s1 + s2) / 2,
+            1.0,
+            str(i + 1),
+            transform=ax.get_xaxis_transform(),
+            ha="center",
+            va="bottom",
+            fontsize=8,
+        )
+    ax.set_xlabel("Time since first sample [s]")
+    ax.set_ylabel("Angle [deg]")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return fig
+
+
+def _img(fig: Figure, alt: str) -> str:
+    try:
+        data = base64.b64encode(figure_bytes(fig, "png")).decode("ascii")
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
+
+
+# --------------------------------------------------------------------------------------------
+# The page
+# --------------------------------------------------------------------------------------------
+
+
+def overall_status(doc: dict[str, Any], drift: pd.DataFrame | None) -> str:
+    """ "failed" if a module failed, "flagged" if anything needs a look, else "ok"."""
+    st = [s.get("status", "ok") for s in doc["sensors"]]
+    if "failed" in st or any(s.get("failed") for s in doc["sensors"]):
+        return "failed"
+    if "flagged" in st or doc.get("warnings"):
+        return "flagged"
+    if drift is not None and (drift["status"] == "flagged").any():
+        return "flagged"
+    return "ok"
+
+
+def _flag_list(doc: dict[str, Any], drift: pd.DataFrame | None) -> str:
+    items = []
+    for s in doc["sensors"]:
+        for f in s["flags"]:
+            items.append(
+                f"<li>{_badge(s.get('status', 'ok'))} <b>{html.escape(s['ring'])} sensor "
+                f"{s['module']}</b>: {html.escape(f)}</li>"
+            )
+    for w in doc.get("warnings", []):
+        items.append(f"<li>{_badge('flagged')} hold search: {html.escape(w)}</li>")
+    if drift is not None:
+        for r in drift.itertuples(index=False):
+            if r.status == "flagged":
+                items.append(
+                    f"<li>{_badge('flagged')} <b>{html.escape(str(r.ring))} sensor {r.sensor}"
+                    f"</b>: changed since the previous calibration by "
+                    f"{r.slope_change_pct:+.2f} % in slope and {r.offset_change_counts:+.1f} "
+                    "counts in offset</li>"
+                )
+    if not items:
+        return f"<p>{_badge('ok')} No flags: every module fitted well within its limits.</p>"
+    return "<ul>" + "".join(items) + "</ul>"
+
+
+def render_page(
+    doc: dict[str, Any],
+    ingest_dir: Path,
+    cal_path: Path,
+    previous: dict[str, Any] | None,
+    previous_note: str,
+) -> tuple[str, dict[str, pd.DataFrame], dict[str, Figure]]:
+    """The HTML page, its tables by file stem and the Supp. Fig. 5 figure (not yet saved)."""
+    name = str(doc["calibration"])
+    rings = _ring_names(doc)
+    drift = drift_table(doc, previous) if previous is not None else None
+    status = overall_status(doc, drift)
+    n = len(doc["sensors"])
+    counts = {k: sum(1 for s in doc["sensors"] if s.get("status") == k) for k in _BADGE}
+    r2m, r2s = doc.get("r2_mean"), doc.get("r2_std")
+    summary_cls = _BADGE[status][0]
+    verdict = {
+        "ok": "All modules fine: this calibration can be used.",
+        "flagged": "Usable, but some items need a look before trusting the day's data.",
+        "failed": "At least one module failed and is excluded by later stages.",
+    }[status]
+    parts = [
+        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
+        f"<title>Calibration {html.escape(name)}</title><style>{_CSS}</style></head><body>",
+        f"<h1>Calibration <code>{html.escape(name)}</code> {_badge(status)}</h1>",
+        f"<p class='muted'>log <code>{html.escape(str(doc.get('log', '')))}</code>, campaign "
+        f"<code>{html.escape(str(doc.get('campaign', '')))}</code></p>",
+        f"<div class='summary {summary_cls}'><b>{verdict}</b><br>{n} modules: "
+        f"{counts['ok']} fine, {counts['flagged']} need a look, {counts['failed']} failed. "
+        f"R² across usable modules: <b>{_num(r2m, '.4f')} ± {_num(r2s, '.4f')}</b> "
+        f"(mean ± std; threshold {doc.get('settings', {}).get('r2_threshold', '–')}). "
+        f"{len(doc['holds'])} holds ({html.escape(str(doc.get('hold_source', '')))}), "
+        f"{doc.get('n_distinct_holds', '–')} distinct orientations.</div>",
+        "<h2>Flags</h2>",
+        _flag_list(doc, drift),
+    ]
+    tables: dict[str, pd.DataFrame] = {}
+    fmt = {"gamma_deg": ".1f", "slope_counts_per_pa": ".4f", "offset_counts": ".1f", "r2": ".4f"}
+    for i, ring in enumerate(rings):
+        tab = coefficient_table(doc, ring)
+        label = {0: "Supplementary Table 2", 1: "Supplementary Table 3"}.get(i, "Table")
+        if i < 2:
+            tables[f"supp_table{2 + i}_{name}"] = tab
+        detail = pd.DataFrame(
+            [
+                {
+                    "sensor": s["module"],
+                    "slope_se": s.get("slope_se"),
+                    "offset_se": s.get("offset_se"),
+                    "residual_rms_counts": s.get("residual_rms_counts"),
+                    "residual_rms_pa": s.get("residual_rms_pa"),
+                    "n_samples": s.get("n_samples"),
+                    "n_holds": s.get("n_holds"),
+                    "dp_spread_pa": s.get("dp_spread_pa"),
+                }
+                for s in doc["sensors"]
+                if s["ring"] == ring
+            ]
+        )
+        parts += [
+            f"<h2>{label}: {html.escape(ring)} coefficients</h2>",
+            "<p class='muted'>counts = offset + slope · dP; γ from body +z towards +y.</p>",
+            _html_table(tab, fmt, left=("gamma",)),
+            "<p class='muted'>Standard errors, residuals and sample counts:</p>",
+            _html_table(
+                detail,
+                {
+                    "slope_se": ".2e",
+                    "offset_se": ".3f",
+                    "residual_rms_counts": ".2f",
+                    "residual_rms_pa": ".2f",
+                    "dp_spread_pa": ".0f",
+                },
+            ),
+        ]
+    figures: dict[str, Figure] = {}
+    t0 = 0
+    for i, ring in enumerate(rings):
+        pts, t_ring = ring_points(doc, ingest_dir, ring)
+        if i == 0:
+            t0 = t_ring
+            fig5_s = next(
+                (s for s in doc["sensors"] if s["ring"] == ring and s["module"] == FIG5_MODULE),
+                [s for s in doc["sensors"] if s["ring"] == ring][-1],
+            )
+            figures[f"supp_fig5_{name}"] = fig5_figure(doc, ring, fig5_s, pts[fig5_s["module"]])
+        parts += [
+            f"<h2>Fits: {html.escape(ring)}</h2>",
+            "<p class='muted'>Top: logged counts of every hold sample against the static "
+            "pressure difference of its hold, with the stored line. Bottom: residuals over "
+            "time (dashed: ±2 residual RMS); a slope at the start of a hold means the fluid "
+            "had not settled.</p>",
+            _img(module_grid_figure(doc, ring, pts), f"fits of {ring}"),
+        ]
+    fig5 = figures[f"supp_fig5_{name}"]
+    parts += [
+        "<h2>Supplementary Figure 5</h2>",
+        f'<img alt="Supp. Fig. 5" src="data:image/png;base64,'
+        f'{base64.b64encode(figure_bytes(fig5, "png")).decode("ascii")}">',
+    ]
+    holds = hold_table(doc)
+    tables[f"supp_table4_{name}"] = holds
+    tl = timeline_figure(doc, ingest_dir, rings[0], t0) if rings else None
+    parts += ["<h2>Supplementary Table 4: hold orientations</h2>"]
+    if tl is not None:
+        parts.append(_img(tl, "attitude timeline"))
+    parts.append(
+        _html_table(
+            holds, {"roll_deg": ".1f", "pitch_deg": ".1f", "duration_s": ".1f"}, left=("source",)
+        )
+    )
+    parts.append("<h2>Drift against the previous calibration</h2>")
+    if drift is None:
+        parts.append(f"<p>{_badge('na', 'n/a')} {html.escape(previous_note)}</p>")
+    else:
+        parts.append(
+            f"<p>Against <code>{html.escape(previous_note)}</code>; flagged when the slope "
+            f"changes by more than {100 * DRIFT_SLOPE_REL:g} % or the offset by more than "
+            f"{DRIFT_OFFSET_COUNTS:g} counts.</p>"
+        )
+        parts.append(
+            _html_table(
+                drift,
+                {
+                    "slope_prev": ".4f",
+                    "slope_now": ".4f",
+                    "slope_change_pct": "+.2f",
+                    "offset_prev": ".1f",
+                    "offset_now": ".1f",
+                    "offset_change_counts": "+.1f",
+                    "r2_prev": ".4f",
+                    "r2_now": ".4f",
+                },
+                left=("ring",),
+            )
+        )
+    ver = versions()
+    prov = [
+        ("calibration JSON", f"{cal_path.name} (sha256 {file_sha256(cal_path)})"),
+        ("log input sha256", str(doc.get("input_sha256") or "–")),
+        ("ingest folder", str(ingest_dir)),
+        ("calibrated with llpipe", str(doc.get("llpipe_version", "–"))),
+        ("report by", ", ".join(f"{k} {v}" for k, v in ver.items())),
+        ("settings", json.dumps(doc.get("settings", {}), sort_keys=True)),
+    ]
+    parts.append("<h2>Provenance</h2><table>")
+    parts += [
+        f"<tr><th class='l'>{html.escape(k)}</th><td class='l'><code>{html.escape(v)}</code>"
+        "</td></tr>"
+        for k, v in prov
+    ]
+    parts.append("</table></body></html>\n")
+    return "".join(parts), tables, figures
+
+
+def previous_calibration(
+    doc: dict[str, Any], cal_path: Path, order: list[str] | None, explicit: Path | None
+) -> tuple[dict[str, Any] | None, str]:
+    """The previous calibration document and a note saying which it is (or why there is none).
+
+    ``explicit`` (``--previous``) wins; otherwise the calibration before this one in the
+    manifest order ``order`` is looked up beside ``cal_path`` as ``<name>.json``.
+    """
+    if explicit is not None:
+        return _load_json(explicit, "previous calibration"), str(explicit)
+    name = str(doc["calibration"])
+    if order is None:
+        return None, "no campaign given (--campaign), so no previous calibration was looked up"
+    if name not in order:
+        return None, f"calibration {name!r} is not in the campaign manifest"
+    i = order.index(name)
+    if i == 0:
+        return None, "this is the first calibration of the campaign"
+    prev = cal_path.parent / f"{order[i - 1]}.json"
+    if not prev.is_file():
+        return None, f"previous calibration {order[i - 1]!r} has no JSON at {prev}"
+    return _load_json(prev, "previous calibration"), str(prev)
+
+
+def write_calibration_report(
+    cal_path: str | Path,
+    ingest_dir: str | Path,
+    output: str | Path,
+    reports_dir: str | Path | None = None,
+    calibration_order: list[str] | None = None,
+    previous_path: str | Path | None = None,
+) -> ReportFiles:
+    """Write the calibration page and its Supp. Tables 2-4 and Supp. Fig. 5 files.
+
+    Args:
+        cal_path: calibration JSON (``PROCESSED/calibration/<name>.json``).
+        ingest_dir: ingest folder of the calibration log.
+        output: the HTML page (``REPORTS/calibration/<name>.html``).
+        reports_dir: REPORTS folder for tables/ and figures/ (default: output's grandparent).
+        calibration_order: calibration names in manifest order (finds the previous one).
+        previous_path: explicit previous calibration JSON (overrides the order).
+    """
+    cal_path, ingest_dir, output = Path(cal_path), Path(ingest_dir), Path(output)
+    if not ingest_dir.is_dir():
+        raise StageError(f"{ingest_dir}: ingest folder not found")
+    reports = Path(reports_dir) if reports_dir is not None else output.parent.parent
+    doc = _load_json(cal_path, "calibration")
+    prev, note = previous_calibration(
+        doc, cal_path, calibration_order, Path(previous_path) if previous_path else None
+    )
+    page, tables, figures = render_page(doc, ingest_dir, cal_path, prev, note)
+    table_paths: list[Path] = []
+    for stem, df in tables.items():
+        table_paths += write_table(df, reports / "tables" / stem, digits=6)
+    fig_paths: list[Path] = []
+    for stem, fig in figures.items():
+        fig_paths += save_figure(fig, reports / "figures" / stem)
+    write_text(output, page)
+    drift = drift_table(doc, prev) if prev is not None else None
+    return ReportFiles(output, tuple(table_paths), tuple(fig_paths), overall_status(doc, drift))

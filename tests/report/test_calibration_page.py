@@ -1,0 +1,155 @@
+"""Calibration report: self-contained page, tables equal to the JSON, drift and badges."""
+
+from __future__ import annotations
+
+import base64
+import importlib.util
+import json
+import re
+import sys
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from pipeline.cli import main
+from pipeline.config import load_campaign
+from pipeline.io.atomic import write_json
+from pipeline.report.calibration_page import drift_table, gamma_label
+from pipeline.stages.calibrate import calibrate
+
+_spec = importlib.util.spec_from_file_location(
+    "calib_fixtures", Path(__file__).parents[1] / "stages" / "conftest.py"
+)
+assert _spec is not None and _spec.loader is not None
+fx = importlib.util.module_from_spec(_spec)
+sys.modules["calib_fixtures"] = fx
+_spec.loader.exec_module(fx)
+
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """cal-1 with a railed module, cal-2 with ring1 slopes 3 % higher, both calibrated."""
+    root = tmp_path_factory.mktemp("campaign")
+    logs = {
+        "cal-1": fx.build_cal_log(root, seed=1, rail=("ring2", 3)),
+        "cal-2": fx.build_cal_log(
+            root, seed=2, log="calibration_2", events="hold", slope_scale={"ring1": 1.03}
+        ),
+    }
+    camp = load_campaign(root / "campaign.toml", check_logs=False)
+    for name, log in logs.items():
+        write_json(
+            root / "processed" / "calibration" / f"{name}.json",
+            calibrate(log.ingest_dir, camp, name),
+        )
+    return {"root": root, "logs": logs}
+
+
+def _report(c: dict[str, Any], name: str, *extra: str) -> tuple[Any, Path]:
+    root = c["root"]
+    out = root / "reports" / "calibration" / f"{name}.html"
+    args = ["calibration-report", str(root / "processed" / "calibration" / f"{name}.json")]
+    args += ["--ingest", str(c["logs"][name].ingest_dir), "--output", str(out), *extra]
+    return CliRunner().invoke(main, args), out
+
+
+def test_page_is_self_contained_and_reports_drift(campaign: dict[str, Any]) -> None:
+    manifest = str(campaign["root"] / "campaign.toml")
+    r, out = _report(campaign, "cal-2", "--campaign", manifest)
+    assert r.exit_code == 0, r.output
+    assert "needs a look" in r.output
+    page = out.read_text(encoding="utf-8")
+    # self-contained: no external resources, every image embedded and decodable
+    assert not re.search(r'(src|href)="(?!data:)', page)
+    imgs = re.findall(r'src="data:image/png;base64,([^"]+)"', page)
+    assert len(imgs) == 4  # two ring grids, Supp. Fig. 5, timeline
+    assert all(base64.b64decode(b)[:8] == b"\x89PNG\r\n\x1a\n" for b in imgs)
+    # the drift (3 % on every ring-1 slope) is flagged in words, ring 2 is not
+    assert page.count("changed since the previous calibration") == 6
+    assert "ring1 sensor 4</b>: changed since the previous calibration by +3.0" in page
+    assert "R² across usable modules" in page and "±" in page
+    assert "abab" * 16 in page  # input hash in provenance
+    # same inputs, same page
+    first = out.read_bytes()
+    assert _report(campaign, "cal-2", "--campaign", manifest)[0].exit_code == 0
+    assert out.read_bytes() == first
+
+
+def test_tables_and_figure_files_match_the_json(campaign: dict[str, Any]) -> None:
+    r, _ = _report(campaign, "cal-1")
+    assert r.exit_code == 0, r.output
+    assert "a module failed" in r.output
+    reports = campaign["root"] / "reports"
+    doc = json.loads((campaign["root"] / "processed/calibration/cal-1.json").read_text())
+    for table, ring in (("supp_table2_cal-1", "ring1"), ("supp_table3_cal-1", "ring2")):
+        df = pd.read_csv(reports / "tables" / f"{table}.csv")
+        assert (reports / "tables" / f"{table}.md").read_text().startswith("| sensor | gamma")
+        sensors = [s for s in doc["sensors"] if s["ring"] == ring]
+        assert df["slope_counts_per_pa"].tolist() == [s["slope_counts_per_pa"] for s in sensors]
+        assert df["offset_counts"].tolist() == [s["offset_counts"] for s in sensors]
+        assert df["gamma"].tolist() == ["π/6", "3π/6", "5π/6", "7π/6", "9π/6", "11π/6"]
+    t2 = pd.read_csv(reports / "tables" / "supp_table3_cal-1.csv")
+    assert t2.loc[t2["sensor"] == 3, "status"].item() == "failed"
+    t4 = pd.read_csv(reports / "tables" / "supp_table4_cal-1.csv")
+    assert t4["roll_deg"].tolist() == pytest.approx(list(fx.ROLL_DEG), abs=0.1)
+    assert t4["pitch_deg"].tolist() == pytest.approx(list(fx.PITCH_DEG), abs=0.1)
+    png = reports / "figures" / "supp_fig5_cal-1.png"
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    assert "<svg" in (reports / "figures" / "supp_fig5_cal-1.svg").read_text()[:2000]
+    page = (reports / "calibration" / "cal-1.html").read_text()
+    assert "ring2 sensor 3</b>: railed" in page
+    assert 'class="badge bad"' in page
+    assert "no previous calibration was looked up" in page
+
+
+def test_drift_table_and_gamma_labels() -> None:
+    now = {
+        "sensors": [
+            {
+                "ring": "r",
+                "module": 1,
+                "slope_counts_per_pa": 0.61,
+                "offset_counts": 2100.0,
+                "r2": 0.99,
+            }
+        ]
+    }
+    before = {
+        "sensors": [
+            {
+                "ring": "r",
+                "module": 1,
+                "slope_counts_per_pa": 0.60,
+                "offset_counts": 2120.0,
+                "r2": 0.98,
+            }
+        ]
+    }
+    d = drift_table(now, before)
+    assert d["slope_change_pct"].item() == pytest.approx(100 * (0.61 / 0.60 - 1))
+    assert d["offset_change_counts"].item() == pytest.approx(-20.0)
+    assert d["status"].item() == "flagged"
+    assert drift_table(now, now)["status"].item() == "ok"
+    assert gamma_label(3.141592653589793 / 6) == "π/6"
+    assert gamma_label(0.1) == "5.7°"
+
+
+def test_bad_calibration_json_is_one_line_error(tmp_path: Path) -> None:
+    bad = tmp_path / "x.json"
+    bad.write_text('{"calibration": "x"}')
+    r = CliRunner().invoke(
+        main,
+        [
+            "calibration-report",
+            str(bad),
+            "--ingest",
+            str(tmp_path),
+            "--output",
+            str(tmp_path / "x.html"),
+        ],
+    )
+    assert r.exit_code == 2
+    assert "not a calibration JSON" in r.output and len(r.output.strip().splitlines()) == 1
