@@ -21,8 +21,9 @@ Flags (plain words, per module): R^2 below ``processing.r2_threshold``; slope ou
 ``processing.slope_band_counts_per_pa``. A module is **failed** (``failed: true``, excluded by
 later stages) when it shows an ADC rail code anywhere in the calibration log, has no value in
 more than ``SILENT_FRACTION_MAX`` of its hold samples, has readings in fewer than
-``MIN_HOLDS`` distinct holds, or ingest reported a failure for it. Samples without a value are
-always dropped from the fit.
+``MIN_HOLDS`` distinct holds, or ingest reported a failure of another kind than rail/silent
+for it (e.g. ``stuck``; rail and silent are judged here from the counts, so a few dropped
+samples do not fail a module). Samples without a value are always dropped from the fit.
 
 Errors (:class:`pipeline.errors.CalibrationError`, naming the log): a ring or module count that
 does not match the manifest; fewer than ``MIN_HOLDS`` distinct orientations; a usable module
@@ -61,6 +62,8 @@ MIN_HOLDS = 3
 MIN_SPREAD_FRACTION = 0.1
 #: A module without a value in more than this fraction of its hold samples is failed (silent).
 SILENT_FRACTION_MAX = 0.5
+#: Failure kinds in ``ingest.json`` that this stage judges from the counts itself.
+SELF_CHECKED_KINDS = frozenset({"rail", "silent"})
 
 _NS = 1_000_000_000
 
@@ -270,7 +273,13 @@ def _fit_ring(
     fit = fit_line(np.where(usable, s.dp_s_pa, np.nan), y)  # S(1) abscissa, OLS per module
     lo, hi = processing.slope_band_counts_per_pa
     need_spread = MIN_SPREAD_FRACTION * module_range_pa(ring, vehicle)
-    ingest_fail = {int(f.get("module", 0)): f for f in data.failures if f.get("ring") == ring.name}
+    # rail and silent are judged here from the counts themselves; other kinds that ingest
+    # reports (e.g. "stuck") cannot be seen in the counts' values and are honoured
+    ingest_fail = {
+        int(f.get("module", 0)): f
+        for f in data.failures
+        if f.get("ring") == ring.name and f.get("kind") not in SELF_CHECKED_KINDS
+    }
     out: list[dict[str, Any]] = []
     for k in range(ring.n_modules):
         flags: list[str] = []

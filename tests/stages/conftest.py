@@ -161,6 +161,8 @@ def build_cal_log(
             hold_windows.append((t0 + int(start * NS), t0 + int((start + dur) * NS)))
             # slow hand wobble, far below the rate threshold
             att[m, 0] += math.radians(0.05) * np.sin(2 * np.pi * 0.1 * (ts[m] - start))
+            # and hand tremor, ~0.05 deg at 1.3 Hz
+            att[m, :] += math.radians(0.05) * np.sin(2 * np.pi * 1.3 * ts[m])[:, None]
         if kind == "pause":
             pause = (t0 + int(start * NS), t0 + int((start + dur) * NS))
         start += dur

@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 from click.testing import CliRunner
 from conftest import CalLog, build_cal_log, write_manifest
@@ -165,3 +166,34 @@ def test_cli_writes_deterministic_json_and_reports_errors(tmp_path: Path, cal_lo
     bad = CliRunner().invoke(main, args[:4] + ["--name", "nope", "--output", str(out)])
     assert bad.exit_code == 2
     assert "no calibration named 'nope'" in bad.output and "Traceback" not in bad.output
+
+
+def test_ingest_reported_stuck_module_is_failed_but_dropouts_are_not(tmp_path: Path) -> None:
+    log = build_cal_log(tmp_path)
+    meta_path = log.ingest_dir / "ingest.json"
+    meta = json.loads(meta_path.read_text())
+    t0, t1 = log.hold_windows_ns[0]
+    meta["failures"] = [
+        {"ring": "ring1", "module": 2, "kind": "stuck", "t_start_ns": t0, "t_end_ns": t1},
+        {"ring": "ring1", "module": 4, "kind": "silent", "t_start_ns": t0, "t_end_ns": t0 + 10},
+    ]
+    meta_path.write_text(json.dumps(meta))
+    doc = _run(log)
+    failed = [(s["ring"], s["module"]) for s in doc["sensors"] if s["failed"]]
+    assert failed == [("ring1", 2)]
+    assert "ingest reported the module stuck" in doc["sensors"][1]["flags"]
+
+
+def test_occasional_dropouts_are_dropped_not_failed(tmp_path: Path) -> None:
+    log = build_cal_log(tmp_path)
+    p = log.ingest_dir / "ring1.parquet"
+    df = pd.read_parquet(p)
+    rng = np.random.default_rng(0)
+    df.loc[rng.random(len(df)) < 0.05, "m6_counts"] = np.nan
+    df.to_parquet(p, index=False)
+    doc = _run(log)
+    s = doc["sensors"][5]
+    assert (s["ring"], s["module"]) == ("ring1", 6)
+    assert not s["failed"] and s["status"] == "flagged"
+    assert "without a value were left out of the fit" in s["flags"][0]
+    assert abs(s["slope_counts_per_pa"] / log.slopes["ring1"][5] - 1) < SLOPE_REL_TOL
