@@ -62,6 +62,8 @@ MIN_HOLDS = 3
 MIN_SPREAD_FRACTION = 0.1
 #: A module without a value in more than this fraction of its hold samples is failed (silent).
 SILENT_FRACTION_MAX = 0.5
+#: Missing values in more than this fraction of hold samples (but not failed) are flagged.
+DROPOUT_FLAG_FRACTION = 0.01
 #: Failure kinds in ``ingest.json`` that this stage judges from the counts itself.
 SELF_CHECKED_KINDS = frozenset({"rail", "silent"})
 
@@ -300,7 +302,7 @@ def _fit_ring(
                 f"silent: no value in {100 * n_silent / n_total:.0f} % of hold samples; "
                 "excluded from later stages"
             )
-        elif n_silent:
+        elif n_silent > DROPOUT_FLAG_FRACTION * n_total:
             flags.append(f"{n_silent} hold samples without a value were left out of the fit")
         if k + 1 in ingest_fail:
             f = ingest_fail[k + 1]
