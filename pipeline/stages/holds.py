@@ -12,9 +12,10 @@ body frame, g_b, is steady:
 2. **Still runs.** Samples with a valid pose and a rate below
    ``processing.hold_rate_threshold_rad_s`` form runs; a gap in time longer than
    ``processing.max_gap_s`` ends a run. A run lasting at least
-   ``processing.hold_min_duration_s`` is a hold.
-3. **Settling.** The first ``processing.hold_settle_s`` of each hold are dropped: a manual
-   rotation leaves a residual flow around the hull that decays over a second or two.
+   ``processing.hold_min_duration_s`` is a hold. Its first and last w/2 are dropped (edge
+   guard): a hand easing a rotation in or out moves slower than the threshold for a moment.
+3. **Settling.** The first ``processing.hold_settle_s`` after the guarded start are dropped: a
+   manual rotation leaves a residual flow around the hull that decays over a second or two.
 4. **Attitude.** The hold's gravity direction is the normalised mean of g_b over the kept
    samples; its roll and pitch follow from :func:`pipeline.physics.attitude.roll_pitch`.
 
@@ -177,10 +178,16 @@ def _make_hold(
     i_end: int,
     settle_ns: int,
     source: str,
+    guard_ns: tuple[int, int] = (0, 0),
 ) -> Hold | None:
-    """Trim a still range [still_start, i_end) and average its attitude; None if nothing is left."""
-    t0 = int(t[still_start]) + settle_ns
-    t1 = int(t[i_end - 1])
+    """Trim a still range [still_start, i_end) and average its attitude; None if nothing is left.
+
+    ``guard_ns`` (start, end) shrinks the range first (the edge guard of step 2); the settle
+    trim then counts from the guarded start.
+    """
+    s0 = int(t[still_start]) + guard_ns[0]
+    t0 = s0 + settle_ns
+    t1 = int(t[i_end - 1]) - guard_ns[1]
     sel = (t >= t0) & (t <= t1) & ok
     if t1 <= t0 or not sel.any():
         return None
@@ -190,7 +197,7 @@ def _make_hold(
     return Hold(
         t_start_ns=t0,
         t_end_ns=t1,
-        still_start_ns=int(t[still_start]),
+        still_start_ns=s0,
         g_b=(float(m[0]), float(m[1]), float(m[2])),
         roll_rad=float(roll),
         pitch_rad=float(pitch),
@@ -233,6 +240,7 @@ def find_holds(
     still = ok & np.isfinite(rate) & (rate < rate_threshold_rad_s)
     runs = still_runs(t, still, max_gap_s)
     settle_ns = int(round(settle_s * _NS))
+    guard = int(round(window_s * _NS / 2))
     min_ns = int(round(min_duration_s * _NS))
     marks = hold_markers(markers or [])
     holds: list[Hold] = []
@@ -240,7 +248,7 @@ def find_holds(
     if not any(label in START_LABELS for _, label in marks):
         for a, b in runs:
             if int(t[b - 1] - t[a]) >= min_ns:
-                h = _make_hold(t, g, ok, a, b, settle_ns, "detected")
+                h = _make_hold(t, g, ok, a, b, settle_ns, "detected", (guard, guard))
                 if h is not None:
                     holds.append(h)
         return HoldSearch(tuple(holds), "detected", rate, tuple(warnings))
@@ -251,6 +259,7 @@ def find_holds(
             continue
         bound = marks[j + 1][0] if j + 1 < len(marks) else t_last
         best: tuple[int, int] | None = None
+        best_guard = (0, 0)
         best_len = -1
         for a, b in runs:
             # clip the run to [tm, bound]
@@ -261,6 +270,8 @@ def find_holds(
             length = int(t[ib - 1] - t[ia])
             if length > best_len:
                 best, best_len = (ia, ib), length
+                # guard only the edges set by the rate, not those set by markers
+                best_guard = (guard if ia == a else 0, guard if ib == b else 0)
         when = f"t = {(tm - int(t[0])) / _NS:.1f} s" if t.size else f"t_ns = {tm}"
         if best is None or best_len < min_ns:
             warnings.append(
@@ -268,7 +279,7 @@ def find_holds(
                 "follows it; marker skipped"
             )
             continue
-        h = _make_hold(t, g, ok, best[0], best[1], settle_ns, "events")
+        h = _make_hold(t, g, ok, best[0], best[1], settle_ns, "events", best_guard)
         if h is None:
             warnings.append(f"'{label}' marker at {when}: nothing left after the settle trim")
             continue

@@ -73,7 +73,7 @@ def test_accuracy_with_events(tmp_path: Path, events: str) -> None:
 
 def test_settle_trim_protects_against_residual_flow(tmp_path: Path) -> None:
     # a strong, slowly decaying residual flow after every rotation
-    log = build_cal_log(tmp_path, seed=11, flow_pa=150.0, flow_tau_s=0.4)
+    log = build_cal_log(tmp_path, seed=11, flow_pa=150.0, flow_tau_s=0.8)
     rel, off = _errors(_run(log), log)
     assert np.abs(rel).max() < SLOPE_REL_TOL
     assert np.abs(off).max() < OFFSET_TOL_COUNTS
