@@ -517,7 +517,14 @@ def render_page(
         f"R² across usable modules: <b>{_num(r2m, '.4f')} ± {_num(r2s, '.4f')}</b> "
         f"(mean ± std; threshold {doc.get('settings', {}).get('r2_threshold', '–')}). "
         f"{len(doc['holds'])} holds ({html.escape(str(doc.get('hold_source', '')))}), "
-        f"{doc.get('n_distinct_holds', '–')} distinct orientations.</div>",
+        f"{doc.get('n_distinct_holds', '–')} distinct orientations."
+        + (
+            f" <b>{int((drift['status'] == 'flagged').sum())} modules drifted</b> beyond the "
+            "review limits since the previous calibration."
+            if drift is not None and (drift["status"] == "flagged").any()
+            else ""
+        )
+        + "</div>",
         "<h2>Flags</h2>",
         _flag_list(doc, drift),
     ]

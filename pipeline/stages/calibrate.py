@@ -46,7 +46,6 @@ import pandas as pd
 import pipeline
 from pipeline.config import Campaign, Processing, Ring, Vehicle
 from pipeline.errors import CalibrationError
-from pipeline.physics.attitude import gravity_from_roll_pitch
 from pipeline.physics.hydrostatics import static_dp
 from pipeline.physics.regression import fit_line
 from pipeline.physics.sensor import at_rail
@@ -422,27 +421,3 @@ def calibrate(ingest_dir: str | Path, campaign: Campaign, name: str) -> dict[str
         },
         "warnings": list(search.warnings),
     }
-
-
-def holds_from_json(doc: dict[str, Any]) -> tuple[Hold, ...]:
-    """The holds of a calibration JSON document as :class:`Hold` records (for the report)."""
-    out = []
-    for h in doc.get("holds", []):
-        if {"gx", "gy", "gz"} <= set(h):
-            g = (float(h["gx"]), float(h["gy"]), float(h["gz"]))
-        else:  # SPEC 5 minimum: roll and pitch only
-            v = gravity_from_roll_pitch(float(h["roll_rad"]), float(h["pitch_rad"]))
-            g = (float(v[0]), float(v[1]), float(v[2]))
-        out.append(
-            Hold(
-                t_start_ns=int(h["t_start_ns"]),
-                t_end_ns=int(h["t_end_ns"]),
-                still_start_ns=int(h.get("still_start_ns", h["t_start_ns"])),
-                g_b=g,
-                roll_rad=float(h["roll_rad"]),
-                pitch_rad=float(h["pitch_rad"]),
-                n_samples=int(h.get("n_samples", 0)),
-                source=str(h.get("source", "")),
-            )
-        )
-    return tuple(out)

@@ -71,6 +71,7 @@ def test_page_is_self_contained_and_reports_drift(campaign: dict[str, Any]) -> N
     assert page.count("changed since the previous calibration") == 6
     assert "ring1 sensor 4</b>: changed since the previous calibration by +3.0" in page
     assert "R² across usable modules" in page and "±" in page
+    assert "6 modules drifted</b>" in page
     assert "abab" * 16 in page  # input hash in provenance
     # same inputs, same page
     first = out.read_bytes()
