@@ -154,3 +154,20 @@ def test_bad_calibration_json_is_one_line_error(tmp_path: Path) -> None:
     )
     assert r.exit_code == 2
     assert "not a calibration JSON" in r.output and len(r.output.strip().splitlines()) == 1
+
+
+def test_silent_module_4_still_gives_a_page(tmp_path: Path) -> None:
+    log = fx.build_cal_log(tmp_path, silent=("ring1", 4))
+    camp = load_campaign(log.manifest, check_logs=False)
+    cal = tmp_path / "processed" / "calibration" / "cal-1.json"
+    write_json(cal, calibrate(log.ingest_dir, camp, "cal-1"))
+    out = tmp_path / "reports" / "calibration" / "cal-1.html"
+    args = ["calibration-report", str(cal), "--ingest", str(log.ingest_dir), "--output", str(out)]
+    r = CliRunner().invoke(main, args)
+    assert r.exit_code == 0, r.output
+    page = out.read_text()
+    assert "ring1 sensor 4</b>: silent: no value in 100 % of hold samples" in page
+    t2 = pd.read_csv(tmp_path / "reports" / "tables" / "supp_table2_cal-1.csv")
+    row = t2[t2["sensor"] == 4]
+    assert row["status"].item() == "failed" and pd.isna(row["slope_counts_per_pa"].item())
+    assert (tmp_path / "reports" / "figures" / "supp_fig5_cal-1.png").stat().st_size > 1000

@@ -9,6 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 from conftest import NS, PITCH_DEG, ROLL_DEG, CalLog, build_cal_log
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from pipeline.physics.attitude import gravity_from_roll_pitch
 from pipeline.stages.holds import (
@@ -129,3 +131,40 @@ def test_still_runs_split_at_time_gaps() -> None:
 def test_hold_markers_filter_and_sort() -> None:
     ev = [(5, "quiet_start"), (3, "Hold_End"), (1, " hold ")]
     assert hold_markers(ev) == [(1, "hold"), (3, "hold_end")]
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    n_holds=st.integers(3, 6),
+    seed=st.integers(0, 2**31 - 1),
+    rate_hz=st.sampled_from([100.0, 200.0, 240.0]),
+    jitter=st.floats(0.0, 0.003),
+)
+def test_property_every_hold_found_with_its_attitude(
+    n_holds: int, seed: int, rate_hz: float, jitter: float
+) -> None:
+    rng = np.random.default_rng(seed)
+    # orientations at least ~10 degrees apart in roll, random pitch
+    rolls = np.radians(rng.permutation(np.arange(-80, 81, 12))[:n_holds].astype(float))
+    pitches = np.radians(rng.uniform(-25, 25, n_holds))
+    durations = rng.uniform(7.0, 15.0, n_holds)
+    moves = rng.uniform(1.5, 4.0, n_holds + 1)
+    knots_t, knots = [0.0], [np.array([0.0, 0.0])]
+    for r, p, d, m in zip(rolls, pitches, durations, moves[:-1], strict=True):
+        knots_t += [knots_t[-1] + m, knots_t[-1] + m + d]
+        knots += [np.array([r, p])] * 2
+    knots_t.append(knots_t[-1] + moves[-1])
+    knots.append(np.zeros(2))
+    ts = np.arange(0.0, knots_t[-1], 1.0 / rate_hz)
+    seg = np.clip(np.searchsorted(knots_t, ts, side="right") - 1, 0, len(knots) - 2)
+    u = (ts - np.take(knots_t, seg)) / (np.take(knots_t, seg + 1) - np.take(knots_t, seg))
+    a, b = np.array(knots)[seg], np.array(knots)[seg + 1]
+    att = a + (b - a) * (0.5 - 0.5 * np.cos(np.pi * u))[:, None]
+    att += rng.normal(0.0, jitter, att.shape)
+    g = gravity_from_roll_pitch(att[:, 0], att[:, 1])
+    t = (ts * NS).astype(np.int64)
+    s = find_holds(t, g, None, **SETTINGS)
+    assert len(s.holds) == n_holds
+    for h, r, p in zip(s.holds, rolls, pitches, strict=True):
+        assert h.roll_rad == pytest.approx(r, abs=np.radians(0.1))
+        assert h.pitch_rad == pytest.approx(p, abs=np.radians(0.1))
