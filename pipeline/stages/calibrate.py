@@ -369,6 +369,11 @@ def calibrate(ingest_dir: str | Path, campaign: Campaign, name: str) -> dict[str
     cal = campaign.calibration(name)
     vehicle, proc = campaign.vehicle, campaign.processing
     data = load_ingest(ingest_dir, vehicle)
+    if Path(data.log).stem != cal.log.stem:
+        raise CalibrationError(
+            f"{data.path}: holds log {data.log!r} but calibration {name!r} of the manifest is "
+            f"of log {cal.log.name!r}"
+        )
     search = search_holds(data, vehicle, proc)
     holds = search.holds
     n_distinct = distinct_orientations(holds)
@@ -387,7 +392,7 @@ def calibrate(ingest_dir: str | Path, campaign: Campaign, name: str) -> dict[str
         "calibration": name,
         "log": data.log,
         "campaign": campaign.name,
-        "manifest_log": campaign.log_name(cal.log),
+        "manifest_log": cal.log.name,
         "input_sha256": data.input_sha256,
         "llpipe_version": pipeline.__version__,
         "hold_source": search.source,

@@ -128,6 +128,8 @@ def test_manifest_geometry_mismatch(tmp_path: Path, cal_log: CalLog) -> None:
         CalibrationError, match="has 6 modules but the manifest gives ring 'ring1' 5"
     ):
         _run(cal_log, manifest=five)
+    with pytest.raises(CalibrationError, match="calibration 'cal-2' of the manifest is of log"):
+        _run(cal_log, name="cal-2")  # the ingest folder is of calibration_1
     other = write_manifest(tmp_path / "other.toml", rings=("ring1", "ring3"))
     with pytest.raises(CalibrationError, match="ring 'ring3' has no ring3.parquet"):
         _run(cal_log, manifest=other)
