@@ -1,0 +1,552 @@
+"""Trial analysis: sway tracking error, wave-generator plate cycles and force statistics.
+
+For every trial of a campaign this stage reads the declared outputs of earlier stages
+
+- ``PROCESSED/ingest/<log>/aligned.parquet`` (required): sway position ``y_m`` and controller
+  setpoint ``setpoint_y_m`` on the first ring's pressure sample times,
+- ``PROCESSED/ingest/<log>/plate.parquet`` (optional): the plate stream at its own rate,
+- ``PROCESSED/ingest/<log>/events.parquet`` (optional): ``disturbance_start`` /
+  ``disturbance_end`` labels,
+- ``PROCESSED/dynamic/<trial>.offsets.json`` (required): the quiet window,
+- ``PROCESSED/forces/<trial>.parquet`` (required): vehicle and static forces,
+
+and computes, over the *disturbance window*:
+
+- the position tracking error ``e = |y - y_d| / D`` (D = hull diameter [m]): its mean and RMS.
+  ``y_d`` is the controller setpoint where the log has one; a trial without a setpoint (a
+  passive trial, or a log without a controller stream) is measured against its rest position,
+  the mean of ``y`` over the quiet window. The ``reference`` column says which was used.
+- the plate's frequency [Hz] and amplitude [m] per full cycle (see :func:`plate_cycles`),
+- statistics of the dynamic sway force ``fy_n`` and of the static (buoyancy) sway force
+  ``static_fy_n``: mean of the magnitude, RMS and largest magnitude [N].
+
+The disturbance window starts at the ``disturbance_start`` event when the log has one, else at
+the end of the quiet window; it ends at the ``disturbance_end`` event when there is one, else at
+the last pressure sample of the log. Its ``source`` is recorded per trial.
+
+Outputs (under REPORTS): ``tables/trials.{csv,md}``, ``tables/trial_comparison.{csv,md}``
+(per disturbance condition: PID vs LLFF, improvement in %, passive for reference),
+``tables/supp_fig7_plate_frequency_amplitude.{csv,md}`` (the data of Supp. Fig. 7) and
+``figures/supp_fig7_plate_frequency_amplitude.{png,svg}``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+
+from pipeline.config import Campaign, Trial
+from pipeline.errors import StageError
+from pipeline.progress import progress
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+#: Plate oscillations whose robust half-range is below this are treated as "plate at rest" [m].
+MIN_PLATE_AMPLITUDE_M = 2e-3
+#: Schmitt-trigger half-band for the zero crossings, as a fraction of the robust half-range.
+HYSTERESIS_FRACTION = 0.25
+
+
+# --------------------------------------------------------------------------------------------
+# Records
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Window:
+    """A time window of a log.
+
+    Attributes:
+        t_start_ns: first time inside the window [ns].
+        t_end_ns: last time inside the window [ns].
+        source: where each end came from, e.g. ``"quiet_end..log_end"``.
+    """
+
+    t_start_ns: int
+    t_end_ns: int
+    source: str
+
+    def mask(self, t_ns: IntArray) -> npt.NDArray[np.bool_]:
+        """Boolean mask of the times that lie inside the window (ends included)."""
+        return (t_ns >= self.t_start_ns) & (t_ns <= self.t_end_ns)
+
+
+@dataclass(frozen=True)
+class PlateCycles:
+    """The plate oscillation cut into full cycles.
+
+    Attributes:
+        frequency_hz: 1 / period of each full cycle [Hz].
+        amplitude_m: half the peak-to-peak excursion inside each cycle [m].
+    """
+
+    frequency_hz: FloatArray
+    amplitude_m: FloatArray
+
+    @property
+    def n_cycles(self) -> int:
+        """Number of full cycles found."""
+        return int(self.frequency_hz.size)
+
+
+@dataclass(frozen=True)
+class TrialInputs:
+    """Paths of the files one trial's analysis reads."""
+
+    aligned: Path
+    plate: Path
+    events: Path
+    offsets: Path
+    forces: Path
+
+    @classmethod
+    def locate(cls, campaign: Campaign, trial: Trial, processed: Path) -> TrialInputs:
+        """The agreed locations under ``processed`` (docs/contracts.md)."""
+        ingest = processed / "ingest" / campaign.log_name(trial.log)
+        return cls(
+            aligned=ingest / "aligned.parquet",
+            plate=ingest / "plate.parquet",
+            events=ingest / "events.parquet",
+            offsets=processed / "dynamic" / f"{trial.name}.offsets.json",
+            forces=processed / "forces" / f"{trial.name}.parquet",
+        )
+
+
+@dataclass(frozen=True)
+class TrialMetrics:
+    """Everything the trials table holds for one trial (see the module docstring)."""
+
+    trial: str
+    controller: str
+    disturbance: str
+    window: Window
+    reference: str
+    n_samples: int
+    mean_error_over_d: float
+    rms_error_over_d: float
+    plate: PlateCycles
+    force_stats: dict[str, float]
+
+    def row(self) -> dict[str, Any]:
+        """One row of ``tables/trials.csv``."""
+        f, a = self.plate.frequency_hz, self.plate.amplitude_m
+        return {
+            "trial": self.trial,
+            "controller": self.controller,
+            "disturbance": self.disturbance,
+            "window_t_start_ns": self.window.t_start_ns,
+            "window_t_end_ns": self.window.t_end_ns,
+            "window_duration_s": (self.window.t_end_ns - self.window.t_start_ns) * 1e-9,
+            "window_source": self.window.source,
+            "reference": self.reference,
+            "n_samples": self.n_samples,
+            "mean_error_over_d": self.mean_error_over_d,
+            "rms_error_over_d": self.rms_error_over_d,
+            "plate_n_cycles": self.plate.n_cycles,
+            "plate_frequency_hz_mean": _mean(f),
+            "plate_frequency_hz_std": _std(f),
+            "plate_amplitude_m_mean": _mean(a),
+            "plate_amplitude_m_std": _std(a),
+            **self.force_stats,
+        }
+
+
+def _mean(x: FloatArray) -> float:
+    return float(np.mean(x)) if x.size else math.nan
+
+
+def _std(x: FloatArray) -> float:
+    """Sample standard deviation (ddof = 1); NaN for fewer than two values."""
+    return float(np.std(x, ddof=1)) if x.size > 1 else math.nan
+
+
+# --------------------------------------------------------------------------------------------
+# Pure metrics
+# --------------------------------------------------------------------------------------------
+
+
+def tracking_error(
+    y_m: FloatArray, y_d_m: FloatArray | float, diameter_m: float
+) -> tuple[float, float, int]:
+    """Mean and RMS of the normalised tracking error ``|y - y_d| / D`` over finite samples.
+
+    Args:
+        y_m: sway position samples [m].
+        y_d_m: desired position, per sample or one value [m].
+        diameter_m: hull diameter D [m].
+
+    Returns:
+        ``(mean, rms, n)``: mean of ``|y - y_d| / D`` [-], its root mean square [-] and the
+        number of finite samples used (NaN, NaN, 0 when there is none).
+    """
+    e = np.abs(np.asarray(y_m, dtype=np.float64) - y_d_m) / diameter_m
+    e = e[np.isfinite(e)]
+    if e.size == 0:
+        return math.nan, math.nan, 0
+    return float(np.mean(e)), float(np.sqrt(np.mean(e * e))), int(e.size)
+
+
+def plate_cycles(
+    t_ns: IntArray,
+    position_m: FloatArray,
+    min_amplitude_m: float = MIN_PLATE_AMPLITUDE_M,
+    hysteresis_fraction: float = HYSTERESIS_FRACTION,
+) -> PlateCycles:
+    """Cut a plate position signal into full cycles and measure each.
+
+    The signal is centred on its mean. Upward zero crossings are found with a Schmitt trigger
+    (a crossing counts only once the signal has been below ``-h`` and then rises above ``+h``,
+    ``h = hysteresis_fraction`` times the robust half-range ``(p95 - p5) / 2``), so sensor
+    noise near zero does not split cycles; the crossing time is the linear interpolation of the
+    last sign change before the signal leaves the band. A cycle runs from one upward crossing
+    to the next: its frequency is 1 / period and its amplitude half the peak-to-peak excursion
+    of the samples inside it (sampling biases this low by at most ``1 - cos(pi f / f_s)``).
+    A signal whose robust half-range is below ``min_amplitude_m`` is a plate at rest: no cycles.
+
+    Args:
+        t_ns: sample times, increasing [ns].
+        position_m: plate root position [m]; NaN samples are dropped.
+        min_amplitude_m: smallest half-range treated as an oscillation [m].
+        hysteresis_fraction: trigger half-band as a fraction of the robust half-range [-].
+
+    Returns:
+        The per-cycle frequencies [Hz] and amplitudes [m] (empty when there is no full cycle).
+    """
+    empty = PlateCycles(np.empty(0), np.empty(0))
+    x = np.asarray(position_m, dtype=np.float64)
+    ok = np.isfinite(x)
+    x = x[ok]
+    t = (np.asarray(t_ns, dtype=np.int64)[ok] - (int(t_ns[0]) if len(t_ns) else 0)) * 1e-9
+    if x.size < 4:
+        return empty
+    x = x - np.mean(x)
+    p5, p95 = np.percentile(x, [5.0, 95.0])
+    half_range = 0.5 * float(p95 - p5)
+    if half_range < min_amplitude_m:
+        return empty
+    h = hysteresis_fraction * half_range
+    state = np.where(x > h, 1, np.where(x < -h, -1, 0))
+    idx = np.flatnonzero(state)
+    s = state[idx]
+    rising = (s[:-1] == -1) & (s[1:] == 1)
+    up = idx[1:][rising]  # first sample above +h after having been below -h
+    if up.size < 2:
+        return empty
+    ar = np.arange(x.size)
+    last_nonpos = np.maximum.accumulate(np.where(x <= 0.0, ar, -1))
+    j = last_nonpos[up - 1]  # x[j] <= 0 < x[j + 1]
+    frac = -x[j] / (x[j + 1] - x[j])
+    tc = t[j] + frac * (t[j + 1] - t[j])
+    period = np.diff(tc)
+    bounds = j + 1
+    seg_max = np.maximum.reduceat(x, bounds)[:-1]
+    seg_min = np.minimum.reduceat(x, bounds)[:-1]
+    return PlateCycles(1.0 / period, 0.5 * (seg_max - seg_min))
+
+
+def force_stats(values: FloatArray, prefix: str) -> dict[str, float]:
+    """Mean magnitude, RMS and largest magnitude of a force over its finite samples.
+
+    Args:
+        values: force samples [N].
+        prefix: column stem, e.g. ``"fy"`` gives ``fy_abs_mean_n``, ``fy_rms_n``,
+            ``fy_abs_max_n``.
+
+    Returns:
+        The three statistics [N] (NaN when no sample is finite).
+    """
+    v = np.asarray(values, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        nan = math.nan
+        return {f"{prefix}_abs_mean_n": nan, f"{prefix}_rms_n": nan, f"{prefix}_abs_max_n": nan}
+    a = np.abs(v)
+    return {
+        f"{prefix}_abs_mean_n": float(np.mean(a)),
+        f"{prefix}_rms_n": float(np.sqrt(np.mean(v * v))),
+        f"{prefix}_abs_max_n": float(np.max(a)),
+    }
+
+
+def disturbance_window(quiet: Window, events: pd.DataFrame | None, log_end_ns: int) -> Window:
+    """The disturbance window of a trial (see the module docstring for the rule).
+
+    Args:
+        quiet: the quiet window from the dynamic stage's sidecar.
+        events: the ``events`` table (``t_ns``, ``label``) or None when the log has none.
+        log_end_ns: time of the last pressure sample of the log [ns].
+    """
+    start, start_src = quiet.t_end_ns, "quiet_end"
+    end, end_src = log_end_ns, "log_end"
+    if events is not None and len(events):
+        labels = events["label"].astype(str).to_numpy()
+        times = events["t_ns"].to_numpy(dtype=np.int64)
+        starts = times[labels == "disturbance_start"]
+        ends = times[labels == "disturbance_end"]
+        if starts.size:
+            start, start_src = int(starts.min()), "event"
+        if ends.size:
+            later = ends[ends > start]
+            if later.size:
+                end, end_src = int(later.min()), "event"
+    return Window(int(start), int(end), f"{start_src}..{end_src}")
+
+
+def comparison_table(trials: pd.DataFrame) -> pd.DataFrame:
+    """PID vs LLFF per disturbance condition, averaged over repeats, passive for reference.
+
+    For each disturbance label that has trials, the mean over repeats of ``mean_error_over_d``
+    and ``rms_error_over_d`` per controller (``pid``, ``llff``, ``passive``; labels compared
+    case-insensitively), the number of repeats, and the improvement of LLFF over PID in percent,
+    ``100 (PID - LLFF) / PID`` (positive = LLFF tracks better; NaN when either is missing).
+
+    Args:
+        trials: the trials table (columns ``controller``, ``disturbance``,
+            ``mean_error_over_d``, ``rms_error_over_d``).
+    """
+    ctrl = trials["controller"].astype(str).str.lower()
+    rows = []
+    for dist in sorted(trials["disturbance"].astype(str).unique()):
+        here = trials["disturbance"].astype(str) == dist
+        row: dict[str, Any] = {"disturbance": dist}
+        means: dict[tuple[str, str], float] = {}
+        for c in ("pid", "llff", "passive"):
+            sel = trials[here & (ctrl == c)]
+            row[f"n_{c}"] = len(sel)
+            for m in ("mean", "rms"):
+                col = f"{m}_error_over_d"
+                v = sel[col].to_numpy(dtype=np.float64)
+                v = v[np.isfinite(v)]
+                means[(c, m)] = float(np.mean(v)) if v.size else math.nan
+        for m in ("mean", "rms"):
+            pid, llff = means[("pid", m)], means[("llff", m)]
+            row[f"pid_{m}_error_over_d"] = pid
+            row[f"llff_{m}_error_over_d"] = llff
+            row[f"{m}_improvement_pct"] = improvement_pct(pid, llff)
+        for m in ("mean", "rms"):
+            row[f"passive_{m}_error_over_d"] = means[("passive", m)]
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def improvement_pct(pid: float, llff: float) -> float:
+    """``100 (PID - LLFF) / PID`` [%]; NaN when either is NaN or PID is zero."""
+    if not (math.isfinite(pid) and math.isfinite(llff)) or pid == 0.0:
+        return math.nan
+    return 100.0 * (pid - llff) / pid
+
+
+def plate_groups(trials: list[TrialMetrics]) -> pd.DataFrame:
+    """Plate cycles pooled per (controller, disturbance): the data of Supp. Fig. 7.
+
+    Mean and sample standard deviation over every full cycle of every repeat; groups with no
+    cycle (plate at rest) are kept with NaN so the table shows them.
+    """
+    groups: dict[tuple[str, str], list[TrialMetrics]] = {}
+    for m in trials:
+        groups.setdefault((m.controller, m.disturbance), []).append(m)
+    rows = []
+    for (c, d), ms in sorted(groups.items()):
+        f = np.concatenate([m.plate.frequency_hz for m in ms])
+        a = np.concatenate([m.plate.amplitude_m for m in ms])
+        rows.append(
+            {
+                "controller": c,
+                "disturbance": d,
+                "n_trials": len(ms),
+                "n_cycles": int(f.size),
+                "frequency_hz_mean": _mean(f),
+                "frequency_hz_std": _std(f),
+                "amplitude_m_mean": _mean(a),
+                "amplitude_m_std": _std(a),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+# --------------------------------------------------------------------------------------------
+# Reading the declared inputs
+# --------------------------------------------------------------------------------------------
+
+
+def _need(path: Path, trial: str, stage: str) -> Path:
+    if not path.is_file():
+        raise StageError(f"{path}: missing input of trial {trial!r} (run `llpipe {stage}` first)")
+    return path
+
+
+def _parquet(path: Path, columns: list[str] | None = None) -> pd.DataFrame:
+    try:
+        df = pd.read_parquet(path)
+    except Exception as err:  # pyarrow raises several types for a bad file
+        raise StageError(f"{path}: cannot read Parquet: {err}") from err
+    for c in columns or []:
+        if c not in df.columns:
+            raise StageError(f"{path}: missing column {c!r}")
+    return df
+
+
+def read_quiet_window(path: Path) -> Window:
+    """The quiet window of a dynamic-stage sidecar ``<trial>.offsets.json``.
+
+    Accepts ``t_start_ns`` / ``t_end_ns`` / ``source`` at the top level or inside a
+    ``quiet_window`` object.
+    """
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as err:
+        raise StageError(f"{path}: cannot read JSON: {err}") from err
+    qw = doc.get("quiet_window", doc) if isinstance(doc, dict) else None
+    if not isinstance(qw, dict):
+        raise StageError(f"{path}: expected a JSON object with the quiet window")
+    try:
+        a, b = int(qw["t_start_ns"]), int(qw["t_end_ns"])
+    except (KeyError, TypeError, ValueError) as err:
+        raise StageError(f"{path}: quiet window needs integer t_start_ns and t_end_ns") from err
+    if b <= a:
+        raise StageError(f"{path}: quiet window ends ({b}) before it starts ({a})")
+    return Window(a, b, str(qw.get("source", "unknown")))
+
+
+def analyse_trial(campaign: Campaign, trial: Trial, inputs: TrialInputs) -> TrialMetrics:
+    """Compute a trial's metrics from its declared input files (see the module docstring)."""
+    name = trial.name
+    aligned = _parquet(_need(inputs.aligned, name, "ingest"), ["ring", "t_ns", "pose_valid", "y_m"])
+    quiet = read_quiet_window(_need(inputs.offsets, name, "dynamic"))
+    forces = _parquet(_need(inputs.forces, name, "forces"), ["t_ns", "fy_n", "static_fy_n"])
+    events = _parquet(inputs.events, ["t_ns", "label"]) if inputs.events.is_file() else None
+
+    first_ring = campaign.vehicle.rings[0].name
+    rows = aligned[aligned["ring"].astype(str) == first_ring]
+    if rows.empty:
+        raise StageError(f"{inputs.aligned}: no rows for ring {first_ring!r}")
+    t = rows["t_ns"].to_numpy(dtype=np.int64)
+    y = rows["y_m"].to_numpy(dtype=np.float64).copy()
+    y[~rows["pose_valid"].to_numpy(dtype=bool)] = np.nan
+    window = disturbance_window(quiet, events, int(t.max()))
+    if window.t_end_ns <= window.t_start_ns:
+        raise StageError(
+            f"{inputs.offsets}: disturbance window is empty (starts {window.t_start_ns} ns, "
+            f"log ends {window.t_end_ns} ns)"
+        )
+    inside = window.mask(t)
+
+    setpoint = (
+        rows["setpoint_y_m"].to_numpy(dtype=np.float64)
+        if "setpoint_y_m" in rows.columns
+        else np.full(t.size, np.nan)
+    )
+    if np.isfinite(setpoint[inside]).any():
+        reference = "setpoint"
+        y_d: FloatArray | float = setpoint[inside]
+    else:
+        quiet_y = y[quiet.mask(t)]
+        quiet_y = quiet_y[np.isfinite(quiet_y)]
+        if quiet_y.size == 0:
+            raise StageError(
+                f"{inputs.aligned}: trial {name!r} has no setpoint and no valid pose in its "
+                "quiet window to take the rest position from"
+            )
+        reference = "quiet-mean"
+        y_d = float(np.mean(quiet_y))
+    mean_e, rms_e, n = tracking_error(y[inside], y_d, campaign.vehicle.diameter_m)
+    if n == 0:
+        raise StageError(
+            f"{inputs.aligned}: trial {name!r} has no valid pose inside its disturbance window"
+        )
+
+    if inputs.plate.is_file():
+        plate = _parquet(inputs.plate, ["t_ns", "position_m"])
+        pt = plate["t_ns"].to_numpy(dtype=np.int64)
+        px = plate["position_m"].to_numpy(dtype=np.float64)
+    elif "plate_position_m" in rows.columns:
+        pt = t
+        px = rows["plate_position_m"].to_numpy(dtype=np.float64).copy()
+        if "plate_valid" in rows.columns:
+            px[~rows["plate_valid"].to_numpy(dtype=bool)] = np.nan
+    else:
+        pt, px = np.empty(0, np.int64), np.empty(0)
+    pin = window.mask(pt)
+    cycles = plate_cycles(pt[pin], px[pin]) if pin.any() else PlateCycles(np.empty(0), np.empty(0))
+
+    ft = forces["t_ns"].to_numpy(dtype=np.int64)
+    fin = window.mask(ft)
+    stats = {
+        **force_stats(forces["fy_n"].to_numpy(dtype=np.float64)[fin], "fy"),
+        **force_stats(forces["static_fy_n"].to_numpy(dtype=np.float64)[fin], "static_fy"),
+    }
+    return TrialMetrics(
+        trial=name,
+        controller=trial.controller,
+        disturbance=trial.disturbance,
+        window=window,
+        reference=reference,
+        n_samples=n,
+        mean_error_over_d=mean_e,
+        rms_error_over_d=rms_e,
+        plate=cycles,
+        force_stats=stats,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# The stage
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TrialsResult:
+    """What :func:`run_trials` computed and wrote."""
+
+    metrics: tuple[TrialMetrics, ...]
+    trials: pd.DataFrame
+    comparison: pd.DataFrame
+    plate: pd.DataFrame
+    written: tuple[Path, ...]
+
+
+def run_trials(
+    campaign: Campaign,
+    processed: Path,
+    reports: Path,
+    trial_names: list[str] | None = None,
+) -> TrialsResult:
+    """Analyse every trial (or the named ones) and write the tables and Supp. Fig. 7.
+
+    Args:
+        campaign: the loaded manifest.
+        processed: the PROCESSED folder holding the ingest, dynamic and forces outputs.
+        reports: the REPORTS folder; writes under ``tables/`` and ``figures/``.
+        trial_names: restrict to these trials (default: all of the campaign).
+
+    Raises:
+        StageError: when a trial's input is missing or malformed (names the file).
+    """
+    from pipeline.report.tables import write_table
+    from pipeline.report.trial_figures import plot_plate_frequency_amplitude
+
+    trials = [campaign.trial(n) for n in trial_names] if trial_names else list(campaign.trials)
+    if not trials:
+        raise StageError(f"{campaign.manifest_path}: the campaign has no trials")
+    metrics = tuple(
+        analyse_trial(campaign, tr, TrialInputs.locate(campaign, tr, processed))
+        for tr in progress(trials, "trials", length=len(trials))
+    )
+    table = pd.DataFrame([m.row() for m in metrics])
+    comparison = comparison_table(table)
+    plate = plate_groups(list(metrics))
+    written: list[Path] = []
+    written += write_table(table, reports / "tables" / "trials")
+    written += write_table(comparison, reports / "tables" / "trial_comparison")
+    base = "supp_fig7_plate_frequency_amplitude"
+    written += write_table(plate, reports / "tables" / base)
+    written += plot_plate_frequency_amplitude(plate, reports / "figures" / base)
+    return TrialsResult(metrics, table, comparison, plate, tuple(written))

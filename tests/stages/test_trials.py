@@ -1,0 +1,201 @@
+"""Trial metrics against a synthetic trajectory, plate sine and forces of known value."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pipeline.cli import main
+from pipeline.config import load_campaign
+from pipeline.errors import StageError
+from pipeline.stages.trials import (
+    TrialInputs,
+    analyse_trial,
+    comparison_table,
+    improvement_pct,
+    plate_cycles,
+    run_trials,
+    tracking_error,
+)
+
+D = 0.2  # hull diameter of the test campaign [m]
+NS = 1_000_000_000
+QUIET_END_S = 5.0  # quiet window end of the synthetic trials (tests/stages/conftest.py)
+
+
+def _metrics(sc, name):  # type: ignore[no-untyped-def]
+    c = load_campaign(sc.manifest)
+    tr = c.trial(name)
+    return analyse_trial(c, tr, TrialInputs.locate(c, tr, sc.processed))
+
+
+def test_tracking_error_and_forces_of_known_trajectory(make_campaign, spec) -> None:  # type: ignore[no-untyped-def]
+    sc = make_campaign([spec("pid-low-1", error_amp_m=0.02)])
+    m = _metrics(sc, "pid-low-1")
+    assert m.reference == "setpoint"
+    assert m.window.source == "quiet_end..log_end"
+    assert m.window.t_start_ns == 10 * NS + round(QUIET_END_S * NS)
+    # |A sin| over whole half periods: mean 2A/pi, RMS A/sqrt(2)
+    assert m.mean_error_over_d == pytest.approx(0.02 * 2 / math.pi / D, rel=2e-3)
+    assert m.rms_error_over_d == pytest.approx(0.02 / math.sqrt(2) / D, rel=2e-3)
+    s = m.force_stats
+    assert s["fy_abs_mean_n"] == pytest.approx(4.0 * 2 / math.pi, rel=3e-3)
+    assert s["fy_rms_n"] == pytest.approx(4.0 / math.sqrt(2), rel=3e-3)
+    assert s["fy_abs_max_n"] == pytest.approx(4.0, rel=1e-3)
+    assert s["static_fy_abs_mean_n"] == pytest.approx(12.0)
+    assert s["static_fy_rms_n"] == pytest.approx(12.0)
+    assert s["static_fy_abs_max_n"] == pytest.approx(12.0)
+
+
+def test_plate_frequency_and_amplitude_recovered(make_campaign, spec) -> None:  # type: ignore[no-untyped-def]
+    sc = make_campaign([spec("llff-high-1", plate_freq_hz=0.7, plate_amp_m=0.05)])
+    p = _metrics(sc, "llff-high-1").plate
+    # crossings at 5 + k / 0.7 s for k = 1..17 inside the window: 16 full cycles
+    assert p.n_cycles == 16
+    assert np.mean(p.frequency_hz) == pytest.approx(0.7, rel=2e-3)
+    assert np.std(p.frequency_hz) < 0.01 * 0.7
+    assert np.mean(p.amplitude_m) == pytest.approx(0.05, rel=1.5e-2)
+    assert np.std(p.amplitude_m) < 0.01 * 0.05
+
+
+def test_passive_trial_uses_quiet_mean_as_reference(make_campaign, spec) -> None:  # type: ignore[no-untyped-def]
+    sc = make_campaign(
+        [spec("passive-low-1", "passive", setpoint_m=None, rest_m=0.25, error_amp_m=0.03)]
+    )
+    m = _metrics(sc, "passive-low-1")
+    assert m.reference == "quiet-mean"
+    assert m.mean_error_over_d == pytest.approx(0.03 * 2 / math.pi / D, rel=2e-3)
+
+
+def test_events_set_the_disturbance_window(make_campaign, spec) -> None:  # type: ignore[no-untyped-def]
+    spec = spec("pid-low-1", events=[("disturbance_start", 8.0), ("disturbance_end", 20.0)])
+    m = _metrics(make_campaign([spec]), "pid-low-1")
+    assert m.window.source == "event..event"
+    assert m.window.t_start_ns == 18 * NS and m.window.t_end_ns == 30 * NS
+    assert m.n_samples == 1201
+    assert m.mean_error_over_d == pytest.approx(0.02 * 2 / math.pi / D, rel=3e-3)
+
+
+def test_tracking_error_core() -> None:
+    mean, rms, n = tracking_error(np.array([0.1, 0.3, np.nan, -0.1]), 0.1, 0.2)
+    assert n == 3
+    assert mean == pytest.approx((0 + 1 + 1) / 3)
+    assert rms == pytest.approx(math.sqrt(2 / 3))
+
+
+def test_plate_at_rest_has_no_cycles() -> None:
+    rng = np.random.default_rng(1)
+    t = np.arange(0, 20 * NS, NS // 100, dtype=np.int64)
+    assert plate_cycles(t, 0.1 + 3e-4 * rng.standard_normal(t.size)).n_cycles == 0
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    f=st.floats(0.2, 3.0),
+    amp=st.floats(0.005, 0.2),
+    fs=st.floats(50.0, 200.0),
+    phase=st.floats(0.0, 2 * math.pi),
+)
+def test_plate_cycles_property(f: float, amp: float, fs: float, phase: float) -> None:
+    t = np.round(np.arange(0.0, 12.0 / f, 1.0 / fs) * NS).astype(np.int64)
+    x = 0.3 + amp * np.sin(2 * np.pi * f * t * 1e-9 + phase)
+    p = plate_cycles(t, x)
+    assert 10 <= p.n_cycles <= 11
+    np.testing.assert_allclose(p.frequency_hz, f, rtol=2e-3)
+    bias = 1 - math.cos(math.pi * f / fs)  # at most half a sample from the peak
+    assert np.all(p.amplitude_m <= amp * (1 + 1e-9))
+    assert np.all(p.amplitude_m >= amp * (1 - bias) - 1e-12)
+
+
+def test_improvement_arithmetic() -> None:
+    trials = pd.DataFrame(
+        {
+            "controller": ["PID", "pid", "llff", "llff", "passive", "pid"],
+            "disturbance": ["low", "low", "low", "low", "low", "high"],
+            "mean_error_over_d": [0.2, 0.4, 0.1, 0.2, 0.9, 0.5],
+            "rms_error_over_d": [0.3, 0.5, 0.3, 0.1, 1.1, 0.6],
+        }
+    )
+    c = comparison_table(trials).set_index("disturbance")
+    low = c.loc["low"]
+    assert (low["n_pid"], low["n_llff"], low["n_passive"]) == (2, 2, 1)
+    assert low["pid_mean_error_over_d"] == pytest.approx(0.3)
+    assert low["llff_mean_error_over_d"] == pytest.approx(0.15)
+    assert low["mean_improvement_pct"] == pytest.approx(50.0)
+    assert low["rms_improvement_pct"] == pytest.approx(100 * (0.4 - 0.2) / 0.4)
+    assert low["passive_mean_error_over_d"] == pytest.approx(0.9)
+    high = c.loc["high"]
+    assert high["n_llff"] == 0 and math.isnan(high["mean_improvement_pct"])
+    assert improvement_pct(0.2, 0.3) == pytest.approx(-50.0)
+    assert math.isnan(improvement_pct(0.0, 0.1))
+
+
+def test_run_trials_writes_tables_and_figure(make_campaign, spec) -> None:  # type: ignore[no-untyped-def]
+    specs = [
+        spec("pid-low-1", "pid", error_amp_m=0.04),
+        spec("pid-low-2", "pid", error_amp_m=0.02),
+        spec("llff-low-1", "llff", error_amp_m=0.01),
+        spec("llff-low-2", "llff", error_amp_m=0.02),
+        spec("passive-none-1", "passive", "none", setpoint_m=None, plate_amp_m=0.0),
+    ]
+    sc = make_campaign(specs)
+    result = runner_invoke(sc)
+    assert result.exit_code == 0, result.output
+    rep = sc.reports
+    trials = pd.read_csv(rep / "tables" / "trials.csv")
+    assert list(trials["trial"]) == [s.name for s in specs]
+    comp = pd.read_csv(rep / "tables" / "trial_comparison.csv").set_index("disturbance")
+    assert comp.loc["low", "mean_improvement_pct"] == pytest.approx(50.0, rel=1e-3)
+    assert comp.loc["low", "rms_improvement_pct"] == pytest.approx(50.0, rel=1e-3)
+    plate = pd.read_csv(rep / "tables" / "supp_fig7_plate_frequency_amplitude.csv")
+    rest = plate[plate["controller"] == "passive"].iloc[0]
+    assert rest["n_cycles"] == 0 and math.isnan(rest["frequency_hz_mean"])
+    pid = plate[plate["controller"] == "pid"].iloc[0]
+    assert pid["n_trials"] == 2 and pid["n_cycles"] == 32
+    assert pid["frequency_hz_mean"] == pytest.approx(0.7, rel=2e-3)
+    for ext in ("png", "svg"):
+        fig = rep / "figures" / f"supp_fig7_plate_frequency_amplitude.{ext}"
+        assert fig.stat().st_size > 1000
+    assert "Mean plate frequency [Hz]" in fig.read_text()
+    md = (rep / "tables" / "trial_comparison.md").read_text()
+    assert md.startswith("| disturbance |")
+
+
+def runner_invoke(sc):  # type: ignore[no-untyped-def]
+    return CliRunner().invoke(
+        main,
+        [
+            "trials",
+            "--campaign",
+            str(sc.manifest),
+            "--processed",
+            str(sc.processed),
+            "--reports",
+            str(sc.reports),
+        ],
+    )
+
+
+def test_missing_input_names_the_file(make_campaign, spec) -> None:  # type: ignore[no-untyped-def]
+    sc = make_campaign([spec("pid-low-1")])
+    forces = sc.processed / "forces" / "pid-low-1.parquet"
+    forces.unlink()
+    with pytest.raises(StageError, match="forces/pid-low-1.parquet"):
+        run_trials(load_campaign(sc.manifest), sc.processed, sc.reports)
+    result = runner_invoke(sc)
+    assert result.exit_code == 2
+    assert "llpipe: error:" in result.output and str(forces) in result.output
+    assert not (sc.reports / "tables" / "trials.csv").exists()
+
+
+def test_bad_sidecar_is_a_one_line_error(make_campaign, spec) -> None:  # type: ignore[no-untyped-def]
+    sc = make_campaign([spec("pid-low-1")])
+    (sc.processed / "dynamic" / "pid-low-1.offsets.json").write_text('{"source": "x"}')
+    with pytest.raises(StageError, match="t_start_ns"):
+        run_trials(load_campaign(sc.manifest), sc.processed, sc.reports)
