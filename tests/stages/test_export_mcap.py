@@ -1,0 +1,154 @@
+"""The Foxglove replay file opens with CRC validation and decodes to the input data."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader, make_reader
+
+from pipeline.cli import main
+from pipeline.errors import StageError
+from pipeline.stages.export_mcap import export_mcap
+
+
+def _paths(sc, name: str) -> tuple[Path, Path, Path]:  # type: ignore[no-untyped-def]
+    p = sc.processed
+    return p / "ingest" / name, p / "dynamic" / f"{name}.parquet", p / "forces" / f"{name}.parquet"
+
+
+def _decode(path: Path) -> dict[str, list[tuple[int, dict[str, object], str]]]:
+    out: dict[str, list[tuple[int, dict[str, object], str]]] = {}
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        for schema, channel, message in reader.iter_messages(log_time_order=True):
+            assert channel.message_encoding == "json" and schema.encoding == "jsonschema"
+            out.setdefault(channel.topic, []).append(
+                (message.log_time, json.loads(message.data), schema.name)
+            )
+    return out
+
+
+def test_round_trip_with_crc_validation(make_campaign, spec, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    sc = make_campaign([spec("llff-low-1")])
+    ingest, dynamic, forces = _paths(sc, "llff-low-1")
+    out = tmp_path / "replay" / "llff-low-1.mcap"
+    res = CliRunner().invoke(
+        main,
+        [
+            "export-mcap",
+            "--ingest",
+            str(ingest),
+            "--dynamic",
+            str(dynamic),
+            "--forces",
+            str(forces),
+            "--output",
+            str(out),
+            "--trial",
+            "llff-low-1",
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    msgs = _decode(out)
+    assert set(msgs) == {
+        "/mocap/pose",
+        "/tf",
+        "/llpipe/ring1/dynamic_pressure",
+        "/llpipe/ring2/dynamic_pressure",
+        "/llpipe/ring1/force",
+        "/llpipe/ring2/force",
+        "/llpipe/forces",
+        "/llpipe/plate",
+    }
+
+    # forces equal the input exactly, with timestamp == log_time
+    fr = pd.read_parquet(forces)
+    got = msgs["/llpipe/forces"]
+    assert [m[2] for m in got][:1] == ["llpipe.VehicleForce"]
+    assert [t for t, _, _ in got] == fr["t_ns"].tolist()
+    for col in ("fy_n", "fz_n", "static_fy_n", "static_fz_n"):
+        assert [m[col] for _, m, _ in got] == fr[col].tolist()
+    for t, m, _ in got[:50]:
+        ts = m["timestamp"]
+        assert isinstance(ts, dict) and ts["sec"] * 1_000_000_000 + ts["nsec"] == t
+    ring = msgs["/llpipe/ring2/force"]
+    assert [m["fy_n"] for _, m, _ in ring] == fr["ring2_fy_n"].tolist()
+
+    # pose as foxglove.PoseInFrame
+    pose = pd.read_parquet(ingest / "pose.parquet")
+    pm = msgs["/mocap/pose"]
+    assert pm[0][2] == "foxglove.PoseInFrame" and len(pm) == len(pose)
+    p0 = pm[10][1]["pose"]
+    assert isinstance(p0, dict)
+    assert p0["position"]["y"] == pose["y_m"].iloc[10]
+    assert p0["orientation"]["x"] == pose["qx"].iloc[10]
+    assert msgs["/tf"][0][2] == "foxglove.FrameTransform"
+
+    # pressures: one message per sample, modules in order, NaN -> null, invalid flagged
+    dyn = pd.read_parquet(dynamic)
+    r2 = dyn[dyn["ring"] == "ring2"]
+    pr = msgs["/llpipe/ring2/dynamic_pressure"]
+    assert len(pr) == r2["t_ns"].nunique()
+    first = pr[0][1]
+    assert first["module"] == [1, 2, 3, 4, 5, 6]
+    row0 = r2[r2["t_ns"] == pr[0][0]].sort_values("module")
+    assert first["dynamic_dp_pa"][0] == row0["dynamic_dp_pa"].iloc[0]
+    assert first["dynamic_dp_pa"][2] is None and first["valid"][2] is False  # silent module
+    assert first["gamma_rad"][5] == pytest.approx(11 * math.pi / 6)
+
+    # log times in order, and the data-section CRC checks out too
+    times = [t for v in msgs.values() for t, _, _ in v]
+    assert min(times) >= 0
+    with open(out, "rb") as f:
+        n = sum(1 for _ in NonSeekingReader(f, validate_crcs=True).iter_messages())
+    assert n == sum(len(v) for v in msgs.values())
+    with open(out, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.chunk_indexes
+    assert all(ci.compression == "zstd" for ci in summary.chunk_indexes)
+
+
+def test_corruption_is_detected(make_campaign, spec, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    sc = make_campaign([spec("pid-low-1")])
+    out = tmp_path / "x.mcap"
+    export_mcap(*_paths(sc, "pid-low-1"), out)
+    data = bytearray(out.read_bytes())
+    with open(out, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    ci = summary.chunk_indexes[0]
+    data[ci.chunk_start_offset + ci.chunk_length - 10] ^= 0xFF  # inside the compressed records
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    with open(bad, "rb") as f, pytest.raises((McapError, Exception)):
+        for _ in make_reader(f, validate_crcs=True).iter_messages():
+            pass
+
+
+def test_deterministic_bytes(make_campaign, spec, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    sc = make_campaign([spec("pid-low-1")])
+    a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
+    export_mcap(*_paths(sc, "pid-low-1"), a, "pid-low-1")
+    export_mcap(*_paths(sc, "pid-low-1"), b, "pid-low-1")
+    assert a.read_bytes() == b.read_bytes()
+
+
+def test_missing_input_is_one_line(make_campaign, spec, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    sc = make_campaign([spec("pid-low-1")])
+    ingest, dynamic, forces = _paths(sc, "pid-low-1")
+    pd.read_parquet(forces).drop(columns=["fy_n"]).to_parquet(forces)
+    args = ["export-mcap", "--ingest", str(ingest), "--dynamic", str(dynamic)]
+    args += ["--forces", str(forces), "--output", str(tmp_path / "y.mcap")]
+    res = CliRunner().invoke(main, args)
+    assert res.exit_code == 2
+    assert res.output.startswith("llpipe: error:") and "'fy_n'" in res.output
+    (ingest / "pose.parquet").unlink()
+    with pytest.raises(StageError, match="pose.parquet"):
+        export_mcap(ingest, dynamic, forces, tmp_path / "x.mcap")
+    assert not (tmp_path / "x.mcap").exists()
