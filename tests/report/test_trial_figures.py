@@ -1,0 +1,60 @@
+"""Supp. Fig. 7 draws one point per group with its error bars, units on both axes."""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import pandas as pd
+
+from pipeline.report.trial_figures import controller_colour, plot_plate_frequency_amplitude
+
+
+def _groups() -> pd.DataFrame:
+    nan = math.nan
+    rows = [
+        ("llff", "high", 3, 90, 1.22, 0.05, 0.024, 0.002),
+        ("llff", "low", 3, 40, 0.51, 0.02, 0.041, 0.003),
+        ("passive", "none", 2, 0, nan, nan, nan, nan),
+        ("pid", "low", 3, 40, 0.5, 0.02, 0.04, 0.003),
+        ("sliding", "low", 1, 1, 0.52, nan, 0.039, nan),
+    ]
+    cols = ["controller", "disturbance", "n_trials", "n_cycles", "frequency_hz_mean"]
+    cols += ["frequency_hz_std", "amplitude_m_mean", "amplitude_m_std"]
+    return pd.DataFrame(rows, columns=cols)
+
+
+def test_figure_has_every_group_units_and_resting_note(tmp_path: Path) -> None:
+    paths = plot_plate_frequency_amplitude(_groups(), tmp_path / "fig7")
+    assert [p.name for p in paths] == ["fig7.png", "fig7.svg"]
+    assert paths[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    svg = paths[1].read_text()
+    assert "Mean plate frequency [Hz]" in svg and "Mean plate root amplitude [mm]" in svg
+    for label in (
+        "llff, high disturbance (n = 90 cycles)",
+        "llff, low disturbance (n = 40 cycles)",
+        "pid, low disturbance (n = 40 cycles)",
+        "sliding, low disturbance (n = 1 cycles)",
+    ):
+        assert label in svg
+    assert "passive, none" not in svg and "plate at rest: passive/none" in svg
+
+
+def test_figure_bytes_are_deterministic(tmp_path: Path) -> None:
+    a = plot_plate_frequency_amplitude(_groups(), tmp_path / "a")
+    b = plot_plate_frequency_amplitude(_groups(), tmp_path / "b")
+    strip = re.compile(rb"(a|b)\.(png|svg)")
+    assert strip.sub(b"", a[1].read_bytes()) == strip.sub(b"", b[1].read_bytes())
+    assert a[0].read_bytes() == b[0].read_bytes()
+
+
+def test_empty_groups_say_so(tmp_path: Path) -> None:
+    svg = plot_plate_frequency_amplitude(_groups().iloc[2:3], tmp_path / "e")[1].read_text()
+    assert "no plate oscillation found" in svg
+
+
+def test_controller_colours_are_stable() -> None:
+    assert controller_colour("PID", []) == controller_colour("pid", [])
+    assert controller_colour("llff", []) != controller_colour("pid", [])
+    assert controller_colour("x", ["w", "x"]) != controller_colour("w", ["w", "x"])
