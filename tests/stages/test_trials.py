@@ -202,3 +202,21 @@ def test_bad_sidecar_is_a_one_line_error(make_campaign, spec) -> None:  # type: 
     (sc.processed / "dynamic" / "pid-low-1.offsets.json").write_text('{"source": "x"}')
     with pytest.raises(StageError, match="t_start_ns"):
         run_trials(load_campaign(sc.manifest), sc.processed, sc.reports)
+
+
+def test_progress_only_on_a_terminal(make_campaign, spec, monkeypatch, capsys) -> None:  # type: ignore[no-untyped-def]
+    sc = make_campaign([spec("pid-low-1"), spec("llff-low-1", "llff")])
+    campaign = load_campaign(sc.manifest)
+    run_trials(campaign, sc.processed, sc.reports)
+    assert capsys.readouterr().err == ""
+    monkeypatch.setattr("pipeline.progress.interactive", lambda: True)
+    run_trials(campaign, sc.processed, sc.reports)
+    assert "trials" in capsys.readouterr().err
+
+
+def test_plate_falls_back_to_aligned_column(make_campaign, spec) -> None:  # type: ignore[no-untyped-def]
+    sc = make_campaign([spec("pid-low-1")])
+    (sc.processed / "ingest" / "pid-low-1" / "plate.parquet").unlink()
+    m = _metrics(sc, "pid-low-1")
+    assert m.plate.n_cycles == 0  # the aligned plate column of the fixture is at rest
+    assert math.isnan(m.row()["plate_frequency_hz_mean"])
