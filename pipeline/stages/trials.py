@@ -398,13 +398,13 @@ def read_quiet_window(path: Path) -> Window:
     """The quiet window of a dynamic-stage sidecar ``<trial>.offsets.json``.
 
     Accepts ``t_start_ns`` / ``t_end_ns`` / ``source`` at the top level or inside a
-    ``quiet_window`` object.
+    ``quiet_window`` (or ``quiet``) object.
     """
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as err:
         raise StageError(f"{path}: cannot read JSON: {err}") from err
-    qw = doc.get("quiet_window", doc) if isinstance(doc, dict) else None
+    qw = doc.get("quiet_window", doc.get("quiet", doc)) if isinstance(doc, dict) else None
     if not isinstance(qw, dict):
         raise StageError(f"{path}: expected a JSON object with the quiet window")
     try:
