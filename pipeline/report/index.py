@@ -235,6 +235,15 @@ OPTIONAL: tuple[ItemSpec, ...] = (
         expected=False,
     ),
     ItemSpec(
+        "foxglove-replay",
+        "Foxglove replay files",
+        "Per trial, an MCAP file of pose, dynamic pressures and ring/vehicle forces to scrub "
+        "through in Foxglove (`llpipe export-mcap`; project addition).",
+        ("replay/*",),
+        ("mcap",),
+        expected=False,
+    ),
+    ItemSpec(
         "provenance",
         "Provenance",
         "Input hashes, package and library versions and git commit of this report "
@@ -470,7 +479,7 @@ def _item_html(reports: Path, item: IndexItem) -> str:
         elif p.suffix == ".md" and p.with_suffix(".csv").as_posix() not in files:
             text = (reports / f).read_text(encoding="utf-8")
             out.append(f'<p><a href="{e(f)}"><code>{e(f)}</code></a></p><pre>{e(text)}</pre>')
-        elif p.suffix in (".html", ".json"):
+        elif p.suffix not in (".svg", ".md"):
             out.append(f'<p><a href="{e(f)}">{e(f)}</a></p>')
     out.append("</section>")
     return "\n".join(out)

@@ -112,10 +112,15 @@ def test_unknown_outputs_become_extra_items_and_temporaries_are_ignored(report_c
     (case.reports / "figures" / "my_new_plot.png").write_bytes(b"x")
     (case.reports / "figures" / ".supp_fig2a_static_sway_contour.abc.png").write_bytes(b"x")
     (case.reports / "bench.md").write_text("| a |\n")
+    (case.reports / "replay").mkdir()
+    (case.reports / "replay" / "pid-low-1.mcap").write_bytes(b"x")
     build_report(load_campaign(case.manifest), case.reports)
     by_id = {e["id"]: e["files"] for e in _index(case.reports)}
     assert by_id["extra-my-new-plot"] == ["figures/my_new_plot.png"]
     assert by_id["bench"] == ["bench.md"]
+    assert by_id["foxglove-replay"] == ["replay/pid-low-1.mcap"]
+    page = (case.reports / "index.html").read_text()
+    assert '<a href="replay/pid-low-1.mcap">' in page and "<pre>| a |" in page
     assert all(not Path(f).name.startswith(".") for fs in by_id.values() for f in fs)
 
 
