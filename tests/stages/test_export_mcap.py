@@ -1,4 +1,7 @@
-"""The Foxglove replay file opens with CRC validation and decodes to the input data."""
+"""The Foxglove replay file opens with CRC validation and decodes to the input data.
+
+Inputs come from the synthetic-trial builder of tests/stages/test_trials.py.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +14,7 @@ import pytest
 from click.testing import CliRunner
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
+from test_trials import TrialSpec, build_campaign
 
 from pipeline.cli import main
 from pipeline.errors import StageError
@@ -34,8 +38,8 @@ def _decode(path: Path) -> dict[str, list[tuple[int, dict[str, object], str]]]:
     return out
 
 
-def test_round_trip_with_crc_validation(make_campaign, spec, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    sc = make_campaign([spec("llff-low-1")])
+def test_round_trip_with_crc_validation(tmp_path: Path) -> None:
+    sc = build_campaign(tmp_path, [TrialSpec("llff-low-1")])
     ingest, dynamic, forces = _paths(sc, "llff-low-1")
     out = tmp_path / "replay" / "llff-low-1.mcap"
     res = CliRunner().invoke(
@@ -114,8 +118,8 @@ def test_round_trip_with_crc_validation(make_campaign, spec, tmp_path: Path) -> 
     assert all(ci.compression == "zstd" for ci in summary.chunk_indexes)
 
 
-def test_corruption_is_detected(make_campaign, spec, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    sc = make_campaign([spec("pid-low-1")])
+def test_corruption_is_detected(tmp_path: Path) -> None:
+    sc = build_campaign(tmp_path, [TrialSpec("pid-low-1")])
     out = tmp_path / "x.mcap"
     export_mcap(*_paths(sc, "pid-low-1"), out)
     data = bytearray(out.read_bytes())
@@ -131,16 +135,16 @@ def test_corruption_is_detected(make_campaign, spec, tmp_path: Path) -> None:  #
             pass
 
 
-def test_deterministic_bytes(make_campaign, spec, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    sc = make_campaign([spec("pid-low-1")])
+def test_deterministic_bytes(tmp_path: Path) -> None:
+    sc = build_campaign(tmp_path, [TrialSpec("pid-low-1")])
     a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
     export_mcap(*_paths(sc, "pid-low-1"), a, "pid-low-1")
     export_mcap(*_paths(sc, "pid-low-1"), b, "pid-low-1")
     assert a.read_bytes() == b.read_bytes()
 
 
-def test_missing_input_is_one_line(make_campaign, spec, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    sc = make_campaign([spec("pid-low-1")])
+def test_missing_input_is_one_line(tmp_path: Path) -> None:
+    sc = build_campaign(tmp_path, [TrialSpec("pid-low-1")])
     ingest, dynamic, forces = _paths(sc, "pid-low-1")
     pd.read_parquet(forces).drop(columns=["fy_n"]).to_parquet(forces)
     args = ["export-mcap", "--ingest", str(ingest), "--dynamic", str(dynamic)]
