@@ -213,13 +213,14 @@ CATALOGUE: tuple[ItemSpec, ...] = (
         "Supplementary Figure 7).",
         "trials",
     ),
-    _tab(
+    ItemSpec(
         "robustness-table",
         "Sensor-failure error table",
         "Per trial and ring: error of the leave-one-module-out force against the full fit "
         "for each removed module, with the prediction from the geometry (the numbers behind "
         "Supplementary Figure 3).",
-        "robustness_*_*",
+        ("tables/robustness_*_*",),
+        (*TABLE, "json"),
     ),
 )
 

@@ -53,6 +53,9 @@ IntArray = npt.NDArray[np.int64]
 MIN_PLATE_AMPLITUDE_M = 2e-3
 #: Schmitt-trigger half-band for the zero crossings, as a fraction of the robust half-range.
 HYSTERESIS_FRACTION = 0.25
+#: Cycles smaller than this fraction of the median cycle amplitude are start-up / run-down
+#: transients of the plate drive and are not counted.
+STEADY_FRACTION = 0.75
 
 
 # --------------------------------------------------------------------------------------------
@@ -199,6 +202,7 @@ def plate_cycles(
     position_m: FloatArray,
     min_amplitude_m: float = MIN_PLATE_AMPLITUDE_M,
     hysteresis_fraction: float = HYSTERESIS_FRACTION,
+    steady_fraction: float = STEADY_FRACTION,
 ) -> PlateCycles:
     """Cut a plate position signal into full cycles and measure each.
 
@@ -210,12 +214,16 @@ def plate_cycles(
     to the next: its frequency is 1 / period and its amplitude half the peak-to-peak excursion
     of the samples inside it (sampling biases this low by at most ``1 - cos(pi f / f_s)``).
     A signal whose robust half-range is below ``min_amplitude_m`` is a plate at rest: no cycles.
+    Cycles whose amplitude is below ``steady_fraction`` times the median cycle amplitude are the
+    drive's start-up ramp or run-down and are dropped, so the statistics describe the steady
+    oscillation the controllers faced.
 
     Args:
         t_ns: sample times, increasing [ns].
         position_m: plate root position [m]; NaN samples are dropped.
         min_amplitude_m: smallest half-range treated as an oscillation [m].
         hysteresis_fraction: trigger half-band as a fraction of the robust half-range [-].
+        steady_fraction: smallest cycle amplitude kept, relative to the median cycle [-].
 
     Returns:
         The per-cycle frequencies [Hz] and amplitudes [m] (empty when there is no full cycle).
@@ -249,7 +257,9 @@ def plate_cycles(
     bounds = j + 1
     seg_max = np.maximum.reduceat(x, bounds)[:-1]
     seg_min = np.minimum.reduceat(x, bounds)[:-1]
-    return PlateCycles(1.0 / period, 0.5 * (seg_max - seg_min))
+    amplitude = 0.5 * (seg_max - seg_min)
+    steady = amplitude >= steady_fraction * float(np.median(amplitude))
+    return PlateCycles(1.0 / period[steady], amplitude[steady])
 
 
 def force_stats(values: FloatArray, prefix: str) -> dict[str, float]:

@@ -344,6 +344,22 @@ def test_tracking_error_core() -> None:
     assert rms == pytest.approx(math.sqrt(2 / 3))
 
 
+def test_plate_ramp_cycles_are_not_counted() -> None:
+    # 1 Hz: three start-up cycles at half amplitude, then 21 steady cycles of 40 mm
+    t = np.arange(0, 24 * NS, NS // 100, dtype=np.int64)
+    ts = t * 1e-9
+    x = np.where(ts < 3.0, 0.02, 0.04) * np.sin(2 * np.pi * 1.0 * ts)
+    # upward crossings counted at 1, 2, ..., 23 s (the first needs a prior low): 22 cycles,
+    # of which [1, 2) and [2, 3) are start-up (0.5 of the median amplitude) and dropped
+    p = plate_cycles(t, x)
+    assert p.n_cycles == 20
+    np.testing.assert_allclose(p.amplitude_m, 0.04, rtol=1e-3)
+    np.testing.assert_allclose(p.frequency_hz, 1.0, rtol=1e-6)
+    everything = plate_cycles(t, x, steady_fraction=0.0)
+    assert everything.n_cycles == 22
+    np.testing.assert_allclose(everything.amplitude_m[:2], 0.02, rtol=1e-3)
+
+
 def test_plate_at_rest_has_no_cycles() -> None:
     rng = np.random.default_rng(1)
     t = np.arange(0, 20 * NS, NS // 100, dtype=np.int64)
