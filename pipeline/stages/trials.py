@@ -21,8 +21,11 @@ and computes, over the *disturbance window*:
   ``static_fy_n``: mean of the magnitude, RMS and largest magnitude [N].
 
 The disturbance window starts at the ``disturbance_start`` event when the log has one, else at
-the end of the quiet window; it ends at the ``disturbance_end`` event when there is one, else at
-the last pressure sample of the log. Its ``source`` is recorded per trial.
+the end of the quiet window; it ends at the ``disturbance_end`` event when there is one, else
+when the plate stops oscillating (the last time it leaves its trigger band, see
+:func:`plate_stop_ns`), else at the last pressure sample of the log. Ending at the plate stop
+keeps trials with and without events comparable: the tail after the disturbance, where every
+controller settles, is left out of all of them. Its ``source`` is recorded per trial.
 
 Outputs (under REPORTS): ``tables/trials.{csv,md}``, ``tables/trial_comparison.{csv,md}``
 (per disturbance condition: PID vs LLFF, improvement in %, passive for reference),
@@ -34,6 +37,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -286,16 +290,27 @@ def force_stats(values: FloatArray, prefix: str) -> dict[str, float]:
     }
 
 
-def disturbance_window(quiet: Window, events: pd.DataFrame | None, log_end_ns: int) -> Window:
+def disturbance_window(
+    quiet: Window,
+    events: pd.DataFrame | None,
+    log_end_ns: int,
+    plate_stop: Callable[[int], int | None] | None = None,
+) -> Window:
     """The disturbance window of a trial (see the module docstring for the rule).
+
+    Start: the ``disturbance_start`` event, else the end of the quiet window. End: the first
+    ``disturbance_end`` event after the start, else the time the plate stops oscillating
+    (``plate_stop(start)``, see :func:`plate_stop_ns`), else the last pressure sample.
 
     Args:
         quiet: the quiet window from the dynamic stage's sidecar.
         events: the ``events`` table (``t_ns``, ``label``) or None when the log has none.
         log_end_ns: time of the last pressure sample of the log [ns].
+        plate_stop: given the window start [ns], the plate stop time [ns] or None.
     """
     start, start_src = quiet.t_end_ns, "quiet_end"
     end, end_src = log_end_ns, "log_end"
+    have_end = False
     if events is not None and len(events):
         labels = events["label"].astype(str).to_numpy()
         times = events["t_ns"].to_numpy(dtype=np.int64)
@@ -306,8 +321,43 @@ def disturbance_window(quiet: Window, events: pd.DataFrame | None, log_end_ns: i
         if ends.size:
             later = ends[ends > start]
             if later.size:
-                end, end_src = int(later.min()), "event"
+                end, end_src, have_end = int(later.min()), "event", True
+    if not have_end and plate_stop is not None:
+        stop = plate_stop(int(start))
+        if stop is not None and start < stop < end:
+            end, end_src = stop, "plate_stop"
     return Window(int(start), int(end), f"{start_src}..{end_src}")
+
+
+def plate_stop_ns(
+    t_ns: IntArray,
+    position_m: FloatArray,
+    t_from_ns: int,
+    min_amplitude_m: float = MIN_PLATE_AMPLITUDE_M,
+    hysteresis_fraction: float = HYSTERESIS_FRACTION,
+) -> int | None:
+    """When the plate stops: the last time after ``t_from_ns`` it leaves its trigger band.
+
+    The samples from ``t_from_ns`` on are centred on their mean; the band is ``+-h`` with
+    ``h = hysteresis_fraction`` times the robust half-range, as in :func:`plate_cycles`.
+
+    Returns:
+        The time of the last sample outside the band [ns], or None when the plate does not
+        oscillate (robust half-range below ``min_amplitude_m``) or there are no samples.
+    """
+    t = np.asarray(t_ns, dtype=np.int64)
+    x = np.asarray(position_m, dtype=np.float64)
+    keep = (t >= t_from_ns) & np.isfinite(x)
+    t, x = t[keep], x[keep]
+    if x.size < 4:
+        return None
+    x = x - np.mean(x)
+    p5, p95 = np.percentile(x, [5.0, 95.0])
+    half_range = 0.5 * float(p95 - p5)
+    if half_range < min_amplitude_m:
+        return None
+    out = np.flatnonzero(np.abs(x) > hysteresis_fraction * half_range)
+    return int(t[out[-1]]) if out.size else None
 
 
 def comparison_table(trials: pd.DataFrame) -> pd.DataFrame:
@@ -441,7 +491,20 @@ def analyse_trial(campaign: Campaign, trial: Trial, inputs: TrialInputs) -> Tria
     t = rows["t_ns"].to_numpy(dtype=np.int64)
     y = rows["y_m"].to_numpy(dtype=np.float64).copy()
     y[~rows["pose_valid"].to_numpy(dtype=bool)] = np.nan
-    window = disturbance_window(quiet, events, int(t.max()))
+    if inputs.plate.is_file():
+        plate = _parquet(inputs.plate, ["t_ns", "position_m"])
+        pt = plate["t_ns"].to_numpy(dtype=np.int64)
+        px = plate["position_m"].to_numpy(dtype=np.float64)
+    elif "plate_position_m" in rows.columns:
+        pt = t
+        px = rows["plate_position_m"].to_numpy(dtype=np.float64).copy()
+        if "plate_valid" in rows.columns:
+            px[~rows["plate_valid"].to_numpy(dtype=bool)] = np.nan
+    else:
+        pt, px = np.empty(0, np.int64), np.empty(0)
+    window = disturbance_window(
+        quiet, events, int(t.max()), lambda start: plate_stop_ns(pt, px, start)
+    )
     if window.t_end_ns <= window.t_start_ns:
         raise StageError(
             f"{inputs.offsets}: disturbance window is empty (starts {window.t_start_ns} ns, "
@@ -473,17 +536,6 @@ def analyse_trial(campaign: Campaign, trial: Trial, inputs: TrialInputs) -> Tria
             f"{inputs.aligned}: trial {name!r} has no valid pose inside its disturbance window"
         )
 
-    if inputs.plate.is_file():
-        plate = _parquet(inputs.plate, ["t_ns", "position_m"])
-        pt = plate["t_ns"].to_numpy(dtype=np.int64)
-        px = plate["position_m"].to_numpy(dtype=np.float64)
-    elif "plate_position_m" in rows.columns:
-        pt = t
-        px = rows["plate_position_m"].to_numpy(dtype=np.float64).copy()
-        if "plate_valid" in rows.columns:
-            px[~rows["plate_valid"].to_numpy(dtype=bool)] = np.nan
-    else:
-        pt, px = np.empty(0, np.int64), np.empty(0)
     pin = window.mask(pt)
     cycles = plate_cycles(pt[pin], px[pin]) if pin.any() else PlateCycles(np.empty(0), np.empty(0))
 

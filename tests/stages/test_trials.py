@@ -86,6 +86,7 @@ class TrialSpec:
         error_amp_m: amplitude of the sine sway error during the disturbance [m].
         error_freq_hz: frequency of that sine [Hz].
         plate_freq_hz, plate_amp_m: the plate sine during the disturbance.
+        plate_off_s: time the plate stops [s from the log start] (None: runs to the end).
         fy_amp_n: amplitude of the dynamic sway force sine [N].
         static_fy_n: constant static sway force [N].
         events: optional (label, time [s]) events.
@@ -100,6 +101,7 @@ class TrialSpec:
     error_freq_hz: float = 0.5
     plate_freq_hz: float = 0.7
     plate_amp_m: float = 0.05
+    plate_off_s: float | None = None
     fy_amp_n: float = 4.0
     static_fy_n: float = -12.0
     events: list[tuple[str, float]] = field(default_factory=list)
@@ -151,7 +153,7 @@ def write_trial(processed: Path, spec: TrialSpec, rng: np.random.Generator) -> N
     tp = t0 + np.round(np.arange(0.0, DURATION_S, 1.0 / PLATE_HZ) * NS).astype(np.int64)
     tps = (tp - t0) * 1e-9
     px = 0.1 + 2e-4 * rng.standard_normal(tp.size)
-    on = tps > QUIET_S[1]
+    on = (tps > QUIET_S[1]) & (tps < (spec.plate_off_s or np.inf))
     px[on] += spec.plate_amp_m * np.sin(2 * np.pi * spec.plate_freq_hz * (tps[on] - QUIET_S[1]))
     pd.DataFrame({"t_ns": tp, "position_m": px}).to_parquet(ing / "plate.parquet")
 
@@ -290,22 +292,49 @@ def _metrics(sc, name):  # type: ignore[no-untyped-def]
     return analyse_trial(c, tr, TrialInputs.locate(c, tr, sc.processed))
 
 
+def _mean_abs_sin(f_hz: float, t_s: float) -> float:
+    """Closed form of (1/T) int_0^T |sin(2 pi f t)| dt."""
+    w, half = 2 * math.pi * f_hz, 0.5 / f_hz
+    n = math.floor(t_s / half)
+    return ((2 / w) * n + (1 - math.cos(w * (t_s - n * half))) / w) / t_s
+
+
+def _rms_sin(f_hz: float, t_s: float) -> float:
+    """Closed form of sqrt((1/T) int_0^T sin^2(2 pi f t) dt)."""
+    w = 2 * math.pi * f_hz
+    return math.sqrt(0.5 - math.sin(2 * w * t_s) / (4 * w * t_s))
+
+
 def test_tracking_error_and_forces_of_known_trajectory(make_campaign, spec) -> None:  # type: ignore[no-untyped-def]
-    sc = make_campaign([spec("pid-low-1", error_amp_m=0.02)])
+    sc = make_campaign([spec("pid-low-1", error_amp_m=0.02, plate_off_s=25.0)])
     m = _metrics(sc, "pid-low-1")
     assert m.reference == "setpoint"
-    assert m.window.source == "quiet_end..log_end"
+    assert m.window.source == "quiet_end..plate_stop"
     assert m.window.t_start_ns == 10 * NS + round(QUIET_END_S * NS)
-    # |A sin| over whole half periods: mean 2A/pi, RMS A/sqrt(2)
-    assert m.mean_error_over_d == pytest.approx(0.02 * 2 / math.pi / D, rel=2e-3)
-    assert m.rms_error_over_d == pytest.approx(0.02 / math.sqrt(2) / D, rel=2e-3)
+    # the plate (0.7 Hz) stops at 25 s: the last exit from its +-h band is < 0.1 s before
+    end_s = (m.window.t_end_ns - 10 * NS) * 1e-9
+    assert 24.9 < end_s < 25.0
+    span = end_s - QUIET_END_S
+    assert m.mean_error_over_d == pytest.approx(0.02 * _mean_abs_sin(0.5, span) / D, rel=1e-3)
+    assert m.rms_error_over_d == pytest.approx(0.02 * _rms_sin(0.5, span) / D, rel=1e-3)
     s = m.force_stats
-    assert s["fy_abs_mean_n"] == pytest.approx(4.0 * 2 / math.pi, rel=3e-3)
-    assert s["fy_rms_n"] == pytest.approx(4.0 / math.sqrt(2), rel=3e-3)
+    assert s["fy_abs_mean_n"] == pytest.approx(4.0 * _mean_abs_sin(0.7, span), rel=1e-3)
+    assert s["fy_rms_n"] == pytest.approx(4.0 * _rms_sin(0.7, span), rel=1e-3)
     assert s["fy_abs_max_n"] == pytest.approx(4.0, rel=1e-3)
     assert s["static_fy_abs_mean_n"] == pytest.approx(12.0)
     assert s["static_fy_rms_n"] == pytest.approx(12.0)
     assert s["static_fy_abs_max_n"] == pytest.approx(12.0)
+
+
+def test_window_runs_to_log_end_without_plate_motion(make_campaign, spec) -> None:  # type: ignore[no-untyped-def]
+    sc = make_campaign([spec("pid-none-1", disturbance="none", plate_amp_m=0.0)])
+    m = _metrics(sc, "pid-none-1")
+    assert m.window.source == "quiet_end..log_end"
+    assert m.window.t_end_ns == 10 * NS + round(29.99 * NS)
+    # whole |sin| periods (1 s) from 5 s to 29.99 s, less 0.01 s: closed forms
+    assert m.mean_error_over_d == pytest.approx(0.02 * 2 / math.pi / D, rel=2e-3)
+    assert m.rms_error_over_d == pytest.approx(0.02 / math.sqrt(2) / D, rel=2e-3)
+    assert m.plate.n_cycles == 0
 
 
 def test_plate_frequency_and_amplitude_recovered(make_campaign, spec) -> None:  # type: ignore[no-untyped-def]
