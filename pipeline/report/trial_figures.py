@@ -17,6 +17,16 @@ from pipeline.report.style import module_colour, new_figure, save_figure
 CONTROLLER_COLOURS = {"passive": "#666666", "pid": "#d95f02", "llff": "#1b9e77"}
 #: Marker per disturbance condition, in sorted label order.
 DISTURBANCE_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+#: Marker size per controller (points): hollow markers of different sizes stay visible when
+#: the groups of one disturbance coincide, as they should (same disturbance for every
+#: controller).
+CONTROLLER_ORDER = ("passive", "pid", "llff")
+MARKER_SIZES = (12.0, 9.0, 6.0, 4.0)
+
+
+def _order(label: str) -> int:
+    key = label.lower()
+    return CONTROLLER_ORDER.index(key) if key in CONTROLLER_ORDER else len(CONTROLLER_ORDER)
 
 
 def controller_colour(label: str, others: list[str]) -> str:
@@ -48,7 +58,11 @@ def plot_plate_frequency_amplitude(groups: pd.DataFrame, base: str | Path) -> li
     others = [c for c in controllers if c.lower() not in CONTROLLER_COLOURS]
     disturbances = sorted(groups["disturbance"].astype(str).unique()) if len(groups) else []
     resting: list[str] = []
-    for row in groups.to_dict("records"):
+    records = sorted(
+        groups.to_dict("records"),
+        key=lambda r: (str(r["disturbance"]), _order(str(r["controller"])), str(r["controller"])),
+    )
+    for row in records:
         c, d = str(row["controller"]), str(row["disturbance"])
         f, a = float(row["frequency_hz_mean"]), float(row["amplitude_m_mean"])
         if not (math.isfinite(f) and math.isfinite(a)):
@@ -63,7 +77,9 @@ def plot_plate_frequency_amplitude(groups: pd.DataFrame, base: str | Path) -> li
             yerr=as_ * 1e3 if math.isfinite(as_) else None,
             fmt=DISTURBANCE_MARKERS[disturbances.index(d) % len(DISTURBANCE_MARKERS)],
             color=controller_colour(c, others),
-            markersize=7,
+            markerfacecolor="none",
+            markeredgewidth=1.6,
+            markersize=MARKER_SIZES[min(_order(c), len(MARKER_SIZES) - 1)],
             capsize=3,
             label=f"{c}, {d} disturbance (n = {int(row['n_cycles'])} cycles)",
         )
