@@ -156,3 +156,61 @@ def test_missing_input_is_one_line(tmp_path: Path) -> None:
     with pytest.raises(StageError, match="pose.parquet"):
         export_mcap(ingest, dynamic, forces, tmp_path / "x.mcap")
     assert not (tmp_path / "x.mcap").exists()
+
+
+_TYPES = {
+    "object": dict,
+    "array": list,
+    "string": str,
+    "boolean": bool,
+    "null": type(None),
+}
+
+
+def _conforms(value: object, schema: dict[str, object], where: str) -> None:
+    """A small JSON Schema check (type, properties, items, minimum, maximum) for the test."""
+    kinds = schema.get("type")
+    kinds = kinds if isinstance(kinds, list) else [kinds]
+    ok = False
+    for k in kinds:
+        if k == "number":
+            ok |= isinstance(value, int | float) and not isinstance(value, bool)
+        elif k == "integer":
+            ok |= isinstance(value, int) and not isinstance(value, bool)
+        else:
+            ok |= isinstance(value, _TYPES[str(k)])
+    assert ok, f"{where}: {value!r} is not {kinds}"
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        lo, hi = schema.get("minimum"), schema.get("maximum")
+        assert lo is None or value >= lo, where  # type: ignore[operator]
+        assert hi is None or value <= hi, where  # type: ignore[operator]
+    if isinstance(value, dict):
+        props = schema.get("properties", {})
+        assert isinstance(props, dict)
+        assert set(value) <= set(props), f"{where}: fields {set(value) - set(props)} undeclared"
+        for k, v in value.items():
+            _conforms(v, props[k], f"{where}.{k}")
+    if isinstance(value, list) and "items" in schema:
+        for i, v in enumerate(value):
+            _conforms(v, schema["items"], f"{where}[{i}]")  # type: ignore[arg-type]
+
+
+def test_messages_conform_to_their_schemas(tmp_path: Path) -> None:
+    sc = build_campaign(tmp_path, [TrialSpec("pid-low-1")])
+    out = tmp_path / "x.mcap"
+    export_mcap(*_paths(sc, "pid-low-1"), out)
+    seen: dict[str, int] = {}
+    with open(out, "rb") as f:
+        for schema, channel, message in make_reader(f, validate_crcs=True).iter_messages():
+            n = seen.get(channel.topic, 0)
+            if n < 30:  # a sample of every topic
+                _conforms(json.loads(message.data), json.loads(schema.data), channel.topic)
+            seen[channel.topic] = n + 1
+            if channel.topic == "/mocap/pose":
+                doc = json.loads(schema.data)
+                assert doc["title"] == "foxglove.PoseInFrame"
+                assert set(doc["properties"]) == {"timestamp", "frame_id", "pose"}
+                pose = doc["properties"]["pose"]["properties"]
+                assert set(pose["position"]["properties"]) == {"x", "y", "z"}
+                assert set(pose["orientation"]["properties"]) == {"x", "y", "z", "w"}
+    assert len(seen) == 8
