@@ -22,6 +22,7 @@ provenance (input hashes, versions, git commit) that :func:`gather_provenance` a
 from __future__ import annotations
 
 import csv
+import dataclasses
 import html
 import io
 import json
@@ -286,13 +287,15 @@ def _match(reports: Path, spec: ItemSpec) -> list[str]:
     return sorted(found)
 
 
-def scan(reports: Path, calibrations: list[str]) -> list[IndexItem]:
+def scan(reports: Path, calibrations: list[str], n_rings: int = 2) -> list[IndexItem]:
     """Resolve the catalogue against the files in ``reports``.
 
     Args:
         reports: the REPORTS folder.
         calibrations: calibration names of the campaign; each expects
             ``calibration/<name>.html``. Reports found for other names are listed too.
+        n_rings: rings of the vehicle; Supp. Table 3 (second ring) is expected only with two
+            or more.
     """
     items: list[IndexItem] = []
     claimed: set[str] = set()
@@ -304,6 +307,8 @@ def scan(reports: Path, calibrations: list[str]) -> list[IndexItem]:
             items.append(IndexItem(spec.id, spec.title, spec.caption, tuple(files), spec.expected))
 
     for spec in CATALOGUE:
+        if spec.id == "supp-table-3" and n_rings < 2:
+            spec = dataclasses.replace(spec, expected=False)
         add(spec)
     found = {p.stem for p in (reports / "calibration").glob("*.html") if not p.name.startswith(".")}
     for name in sorted(set(calibrations) | found):
@@ -570,7 +575,7 @@ def build_report(campaign: Campaign, reports: Path, processed: Path | None = Non
     reports.mkdir(parents=True, exist_ok=True)
     prov = gather_provenance(campaign, processed)
     written = [write_json(reports / "provenance.json", prov)]
-    items = scan(reports, [c.name for c in campaign.calibrations])
+    items = scan(reports, [c.name for c in campaign.calibrations], len(campaign.vehicle.rings))
     written.append(write_json(reports / "index.json", [i.record() for i in items]))
     written.append(write_text(reports / "index.html", render_html(reports, items, prov)))
     return ReportResult(tuple(items), tuple(written))

@@ -71,8 +71,9 @@ def report_case(tmp_path: Path) -> Callable[[bool], ReportCase]:
         raw = tmp_path / "raw"
         raw.mkdir(exist_ok=True)
         text = 'name = "index-test"\n\n[vehicle]\nradius_m = 0.1\nlength_m = 1.12\n'
-        text += '\n[[vehicle.rings]]\nname = "ring1"\nsegment_length_m = 0.56\n'
-        text += "port_separation_rad = 1.0\nmodule_angles_rad = [0.5, 1.5, 2.5, 3.5, 4.5, 5.5]\n"
+        for ring in ("ring1", "ring2"):
+            text += f'\n[[vehicle.rings]]\nname = "{ring}"\nsegment_length_m = 0.56\n'
+            text += "port_separation_rad = 1.0\nmodule_angles_rad = [0.5, 1.5, 2.5, 3.5, 4.5]\n"
         for c in CALIBRATIONS:
             (raw / f"{c}.mcap").write_bytes(f"log {c}".encode())
             text += f'\n[[calibration]]\nname = "{c}"\nlog = "{c}.mcap"\n'

@@ -188,3 +188,13 @@ def test_csv_to_html_truncates_long_tables() -> None:
     text = "a,b\n" + "".join(f"{i},x\n" for i in range(10))
     out = csv_to_html(text, max_rows=3)
     assert out.count("<tr>") == 4 and "7 more rows" in out
+
+
+def test_second_ring_table_not_expected_for_one_ring(report_case) -> None:  # type: ignore[no-untyped-def]
+    case = report_case(False)
+    from pipeline.report.index import scan
+
+    ids_one = [i.id for i in scan(case.reports, ["cal-1"], n_rings=1) if i.missing]
+    ids_two = [i.id for i in scan(case.reports, ["cal-1"], n_rings=2) if i.missing]
+    assert "supp-table-3" not in ids_one and "supp-table-3" in ids_two
+    assert set(ids_two) - set(ids_one) == {"supp-table-3"}
