@@ -230,8 +230,13 @@ class Campaign:
 # --------------------------------------------------------------------------------------------
 
 
-class _Reader:
-    """Typed access to one TOML table, with key-path error messages."""
+class TableReader:
+    """Typed access to one TOML table, with key-path error messages.
+
+    Rejects unknown keys (with a "did you mean" suggestion) on construction; its accessors
+    check type, finiteness and range and raise :class:`ConfigError` naming ``file: key.path``.
+    Used for the campaign manifest and for every other TOML configuration of the project.
+    """
 
     def __init__(self, file: str, path: str, table: Any, allowed: set[str]) -> None:
         self.file = file
@@ -325,7 +330,7 @@ def _angles_distinct(angles: tuple[float, ...]) -> int | None:
 
 
 def _ring(file: str, i: int, table: Any, topics: Mapping[str, Any]) -> Ring:
-    r = _Reader(
+    r = TableReader(
         file,
         f"vehicle.rings[{i}]",
         table,
@@ -387,12 +392,12 @@ def load_campaign(path: str | Path, check_logs: bool = True) -> Campaign:
         raise ConfigError(f"{file}: not valid TOML: {err}") from err
     raw_dir = path.parent
 
-    top = _Reader(
+    top = TableReader(
         file, "", doc, {"name", "vehicle", "topics", "processing", "calibration", "trial"}
     )
     name = top.string("name")
 
-    tp = _Reader(file, "topics", top.raw("topics", {}), set(DEFAULT_TOPICS) | {"rings"})
+    tp = TableReader(file, "topics", top.raw("topics", {}), set(DEFAULT_TOPICS) | {"rings"})
     topics = Topics(**{k: tp.string(k, v) for k, v in DEFAULT_TOPICS.items()})
     ring_topics = tp.raw("rings", {})
     if not isinstance(ring_topics, Mapping) or not all(
@@ -400,7 +405,7 @@ def load_campaign(path: str | Path, check_logs: bool = True) -> Campaign:
     ):
         raise tp.fail("rings", "expected a table of ring name = topic string")
 
-    vr = _Reader(
+    vr = TableReader(
         file,
         "vehicle",
         top.raw("vehicle"),
@@ -452,7 +457,7 @@ def load_campaign(path: str | Path, check_logs: bool = True) -> Campaign:
 
     cals: list[CalibrationLog] = []
     for i, t in enumerate(top.tables("calibration")):
-        cr = _Reader(file, f"calibration[{i}]", t, {"name", "log"})
+        cr = TableReader(file, f"calibration[{i}]", t, {"name", "log"})
         cname = cr.string("name")
         if any(c.name == cname for c in cals):
             raise cr.fail("name", f"duplicate calibration name {cname!r}")
@@ -463,7 +468,7 @@ def load_campaign(path: str | Path, check_logs: bool = True) -> Campaign:
     trials: list[Trial] = []
     cal_names = [c.name for c in cals]
     for i, t in enumerate(top.tables("trial")):
-        tr = _Reader(
+        tr = TableReader(
             file,
             f"trial[{i}]",
             t,
@@ -509,7 +514,7 @@ def load_campaign(path: str | Path, check_logs: bool = True) -> Campaign:
 
 def _processing(file: str, table: Any) -> Processing:
     d = Processing()
-    pr = _Reader(file, "processing", table, set(Processing.__dataclass_fields__))
+    pr = TableReader(file, "processing", table, set(Processing.__dataclass_fields__))
     band = pr.numbers("slope_band_counts_per_pa", list(d.slope_band_counts_per_pa), length=2)
     if not 0 < band[0] < band[1]:
         raise pr.fail("slope_band_counts_per_pa", f"needs 0 < low < high, got {list(band)}")

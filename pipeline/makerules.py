@@ -164,10 +164,22 @@ def rules(campaign: Campaign, processed: Path, reports: Path) -> str:
         f"\t{ll} control-sim --config {_rel(CONTROL_SIM_CONFIG)} --output {r} $(CONTROL_SIM_ARGS)",
         "",
     ]
+    if rob is not None:
+        replay = f"{r}/replay/{rob}.mcap"
+        trial = campaign.trial(rob)
+        ing = ingest_of[trial.log]
+        report_targets.append(replay)
+        lines += [
+            f"{replay}: {ing}/ingest.json {p}/dynamic/{rob}.parquet {p}/forces/{rob}.parquet"
+            " | $(STAMP)",
+            f"\t{ll} export-mcap --ingest {ing} --dynamic {p}/dynamic/{rob}.parquet "
+            f"--forces {p}/forces/{rob}.parquet --trial {rob} --output $@",
+            "",
+        ]
     index = f"{r}/index.html"
     lines += [
         f"{index}: {' '.join(report_targets)} $(CAMPAIGN) | $(STAMP)",
-        f"\t{ll} report --campaign $(CAMPAIGN) --processed {p} --reports {r}",
+        f"\t{ll} report --campaign $(CAMPAIGN) --processed {p} --reports {r} --strict",
         "",
         f"INGEST_TARGETS := {' '.join(ingest_targets)}",
         f"CALIBRATION_TARGETS := {' '.join(cal_targets)}",

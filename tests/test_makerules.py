@@ -12,7 +12,7 @@ from pipeline.makerules import rules
 def test_every_stage_command_is_in_the_rules(tmp_path: Path) -> None:
     campaign = load_campaign(write(tmp_path, GOOD))
     text = rules(campaign, tmp_path / "p", tmp_path / "r")
-    not_in_make = {"synth", "inspect", "export-mcap"}  # synth is in the Makefile itself
+    not_in_make = {"synth", "inspect"}  # synth is in the Makefile itself
     for name in COMMANDS:
         if name not in not_in_make:
             assert f"$(LLPIPE) {name} " in text, name

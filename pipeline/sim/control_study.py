@@ -34,7 +34,7 @@ import numpy.typing as npt
 import pandas as pd
 from scipy.integrate import solve_ivp
 
-from pipeline.config import Ring, _Reader
+from pipeline.config import Ring, TableReader
 from pipeline.errors import ConfigError
 from pipeline.physics.flow import drag_coefficient, reynolds
 from pipeline.sim.controllers import PIDGains, llff_force, pid_force, pid_gains_from_bandwidth
@@ -180,12 +180,12 @@ def load_config(path: str | Path | None = None) -> ControlSimConfig:
         raise ConfigError(f"{p}: cannot read: {err.strerror}") from err
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{p}: not valid TOML: {err}") from err
-    top = _Reader(file, "", data, _TOP)
-    veh = _Reader(file, "vehicle", top.raw("vehicle"), _VEHICLE)
-    ll = _Reader(file, "lateral_line", top.raw("lateral_line"), {"n_modes", "rings"})
-    fl = _Reader(file, "flow", top.raw("flow"), {"amplitude_m_s", "frequency_hz"})
-    ct = _Reader(file, "control", top.raw("control"), _CONTROL)
-    st = _Reader(file, "study", top.raw("study"), _STUDY)
+    top = TableReader(file, "", data, _TOP)
+    veh = TableReader(file, "vehicle", top.raw("vehicle"), _VEHICLE)
+    ll = TableReader(file, "lateral_line", top.raw("lateral_line"), {"n_modes", "rings"})
+    fl = TableReader(file, "flow", top.raw("flow"), {"amplitude_m_s", "frequency_hz"})
+    ct = TableReader(file, "control", top.raw("control"), _CONTROL)
+    st = TableReader(file, "study", top.raw("study"), _STUDY)
     radius = veh.number("radius_m", positive=True)
     length = veh.number("length_m", positive=True)
     rho = veh.number("fluid_density_kg_m3", positive=True)
@@ -199,7 +199,7 @@ def load_config(path: str | Path | None = None) -> ControlSimConfig:
     )
     rings = []
     for i, table in enumerate(ll.tables("rings")):
-        r = _Reader(file, f"lateral_line.rings[{i}]", table, _RING)
+        r = TableReader(file, f"lateral_line.rings[{i}]", table, _RING)
         alpha = r.number("port_separation_rad", positive=True)
         if alpha >= math.pi:
             raise r.fail("port_separation_rad", f"must be below pi, got {alpha}")
