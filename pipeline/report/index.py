@@ -1,7 +1,7 @@
 """The report index: ``REPORTS/index.json`` and ``REPORTS/index.html``.
 
 The index finds the outputs of every stage by the file names the team agreed
-(``/work/prompts/layout.md``, restated in ``docs/reports.md``) and maps each to a stable id
+(listed in ``docs/reports.md``) and maps each to a stable id
 (``supp-fig-2a`` ... ``supp-table-4``, ``trial-comparison``, ``robustness-table``,
 ``calibration-report-<name>``, and the project's own additions). It reads files only to list
 and show them; it computes nothing new.
