@@ -1,0 +1,1 @@
+"""Stages: one module per pipeline stage, each a pure worker over declared inputs."""

@@ -1,0 +1,233 @@
+"""Ring and vehicle forces from the dynamic pressures: the batch Fourier fit (S(23), SPEC 2, 5).
+
+Per ring and sample, the valid modules are fitted with
+``modes = min(processing.fourier_modes, floor(valid / 2))`` modes
+(:func:`pipeline.physics.fourier.batch_fit`), so a ring of six that loses one module keeps
+flowing with two modes; with fewer than ``processing.min_modules`` valid modules the ring force
+is NaN and a warning is issued (never a wrong number). The ring force is
+``F_y = -pi R l b_1``, ``F_z = -pi R l a_1`` (:func:`pipeline.physics.forces.ring_force`); the
+vehicle force is the sum over rings (NaN when any ring is NaN). The static (buoyancy) components
+come from the attitude, ``F_s = -rho g V g_b`` (:func:`pipeline.physics.forces.buoyancy_force`).
+
+Time base: the first ring's sample times. Rings from the same electronics share them; a ring
+whose times differ is taken at its nearest sample within one sample period of the first
+ring (median spacing), else NaN (rank, modes and valid count 0).
+
+Accuracy measure used by the tests and the lead's checks (:func:`nrmse`):
+``NRMSE = RMS(estimate - truth) / RMS(truth)`` over the samples of the evaluation window
+(the disturbance part of a trial) where both are finite.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+
+from pipeline.config import Campaign, Ring, load_campaign
+from pipeline.errors import StageError
+from pipeline.io.atomic import atomic_path
+from pipeline.physics.forces import buoyancy_force, ring_force
+from pipeline.physics.fourier import batch_fit
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
+
+
+def nrmse(
+    estimate: npt.ArrayLike, truth: npt.ArrayLike, mask: npt.ArrayLike | None = None
+) -> float:
+    """Normalised RMS error RMS(estimate - truth) / RMS(truth) [-].
+
+    Over the samples selected by ``mask`` (all if None) where both are finite; NaN when no
+    sample is left or the truth is identically zero.
+    """
+    e = np.asarray(estimate, dtype=np.float64)
+    t = np.asarray(truth, dtype=np.float64)
+    sel = np.isfinite(e) & np.isfinite(t)
+    if mask is not None:
+        sel &= np.asarray(mask, dtype=bool)
+    if not sel.any():
+        return float("nan")
+    denom = float(np.sqrt(np.mean(t[sel] ** 2)))
+    if denom == 0:
+        return float("nan")
+    return float(np.sqrt(np.mean((e[sel] - t[sel]) ** 2)) / denom)
+
+
+@dataclass(frozen=True)
+class RingPressures:
+    """One ring's dynamic pressures as arrays.
+
+    Attributes:
+        t_ns: sample times, shape (T,) [ns].
+        dynamic_dp_pa: shape (T, K) [Pa].
+        valid: shape (T, K).
+        g_b: gravity direction in the body frame, shape (T, 3) [-].
+        roll_rad: shape (T,) [rad].
+        pitch_rad: shape (T,) [rad].
+    """
+
+    t_ns: IntArray
+    dynamic_dp_pa: FloatArray
+    valid: BoolArray
+    g_b: FloatArray
+    roll_rad: FloatArray
+    pitch_rad: FloatArray
+
+
+@dataclass(frozen=True)
+class ForcesResult:
+    """Output of :func:`compute_forces`: the forces table and one-line warnings."""
+
+    table: pd.DataFrame
+    warnings: list[str] = field(default_factory=list)
+
+
+def ring_pressures(table: pd.DataFrame, ring: Ring, source: str = "dynamic table") -> RingPressures:
+    """Pivot one ring's rows of a dynamic table (docs/contracts.md "dynamic") to arrays."""
+    rows = table[table["ring"] == ring.name]
+    if rows.empty:
+        raise StageError(f"{source}: no rows for ring {ring.name!r}")
+    t_all = rows["t_ns"].to_numpy(dtype=np.int64)
+    mod = rows["module"].to_numpy(dtype=np.int64)
+    times = np.unique(t_all)
+    k = ring.n_modules
+    if mod.min() < 1 or mod.max() > k:
+        raise StageError(f"{source}: ring {ring.name!r} has modules outside 1..{k}")
+    if len(rows) != times.size * k:
+        raise StageError(
+            f"{source}: ring {ring.name!r} has {len(rows)} rows, expected "
+            f"{times.size} samples x {k} modules"
+        )
+    ti = np.searchsorted(times, t_all)
+    dp = np.full((times.size, k), np.nan)
+    valid = np.zeros((times.size, k), dtype=bool)
+    dp[ti, mod - 1] = rows["dynamic_dp_pa"].to_numpy(dtype=np.float64)
+    valid[ti, mod - 1] = rows["valid"].to_numpy(dtype=bool)
+    g = np.full((times.size, 3), np.nan)
+    g[ti] = rows[["gx", "gy", "gz"]].to_numpy(dtype=np.float64)
+    roll = np.full(times.size, np.nan)
+    pitch = np.full(times.size, np.nan)
+    roll[ti] = rows["roll_rad"].to_numpy(dtype=np.float64)
+    pitch[ti] = rows["pitch_rad"].to_numpy(dtype=np.float64)
+    return RingPressures(times, dp, valid, g, roll, pitch)
+
+
+def align_to(t_ref: IntArray, t: IntArray) -> tuple[IntArray, BoolArray]:
+    """Index of the nearest sample of ``t`` for each ``t_ref``, and whether it lies within one
+    sample period (median spacing of ``t_ref``) [ns]."""
+    if t.size == 0:
+        return np.zeros(t_ref.size, np.int64), np.zeros(t_ref.size, bool)
+    if np.array_equal(t_ref, t):
+        return np.arange(t.size, dtype=np.int64), np.ones(t.size, bool)
+    period = float(np.median(np.diff(t_ref))) if t_ref.size > 1 else float("inf")
+    j = np.clip(np.searchsorted(t, t_ref), 1, max(t.size - 1, 1))
+    lo = np.clip(j - 1, 0, t.size - 1)
+    hi = np.clip(j, 0, t.size - 1)
+    nearest = np.where(np.abs(t[hi] - t_ref) < np.abs(t[lo] - t_ref), hi, lo).astype(np.int64)
+    ok = np.abs(t[nearest] - t_ref) <= period
+    return nearest, ok
+
+
+def _span_text(t_ns: IntArray, bad: BoolArray) -> str:
+    idx = np.flatnonzero(bad)
+    t0 = t_ns[0]
+    return f"{idx.size} samples between t = {(t_ns[idx[0]] - t0) * 1e-9:.3f} s and " + (
+        f"{(t_ns[idx[-1]] - t0) * 1e-9:.3f} s from the first sample"
+    )
+
+
+def compute_forces(
+    campaign: Campaign, rings: Sequence[RingPressures], trial: str = ""
+) -> ForcesResult:
+    """Forces of every ring and of the vehicle on the first ring's time base (module docstring).
+
+    Args:
+        campaign: the campaign (geometry and ``processing`` settings).
+        rings: dynamic pressures of each ring, in manifest order.
+        trial: trial name for the warnings.
+    """
+    v = campaign.vehicle
+    proc = campaign.processing
+    t_ref = rings[0].t_ns
+    n = t_ref.size
+    cols: dict[str, npt.NDArray[np.generic]] = {"t_ns": t_ref}
+    fy_total = np.zeros(n)
+    fz_total = np.zeros(n)
+    warnings: list[str] = []
+    label = f"trial {trial!r}: " if trial else ""
+    for ring, rp in zip(v.rings, rings, strict=True):
+        fit = batch_fit(
+            rp.dynamic_dp_pa,
+            rp.valid,
+            ring.gamma,
+            ring.port_separation_rad,
+            proc.fourier_modes,
+            proc.min_modules,
+        )  # S(23): pseudo-inverse fit per validity pattern
+        fy, fz = ring_force(fit.coefficients, v.radius_m, ring.segment_length_m)
+        idx, ok = align_to(t_ref, rp.t_ns)
+        fy_r = np.where(ok, fy[idx], np.nan)
+        fz_r = np.where(ok, fz[idx], np.nan)
+        zero = np.zeros(n, np.int64)
+        cols[f"{ring.name}_fy_n"] = fy_r
+        cols[f"{ring.name}_fz_n"] = fz_r
+        cols[f"{ring.name}_rank"] = np.where(ok, fit.rank[idx], zero)
+        cols[f"{ring.name}_n_modes"] = np.where(ok, fit.n_modes[idx], zero)
+        cols[f"{ring.name}_n_valid"] = np.where(ok, fit.n_valid[idx], zero)
+        few = ok & (fit.n_valid[idx] < proc.min_modules)
+        if few.any():
+            warnings.append(
+                f"{label}{ring.name}: fewer than {proc.min_modules} valid modules in "
+                f"{_span_text(t_ref, few)}: ring force NaN there"
+            )
+        if (~ok).any():
+            warnings.append(
+                f"{label}{ring.name}: no sample within one period of the first ring's times in "
+                f"{_span_text(t_ref, ~ok)}: ring force NaN there"
+            )
+        fy_total = fy_total + fy_r
+        fz_total = fz_total + fz_r
+    cols["fy_n"] = fy_total
+    cols["fz_n"] = fz_total
+    f_s = buoyancy_force(rings[0].g_b, v.fluid_density_kg_m3, v.gravity_m_s2, v.volume_m3)
+    cols["static_fy_n"] = f_s[:, 1]
+    cols["static_fz_n"] = f_s[:, 2]
+    cols["roll_rad"] = rings[0].roll_rad
+    cols["pitch_rad"] = rings[0].pitch_rad
+    return ForcesResult(pd.DataFrame(cols), warnings)
+
+
+def run_forces(
+    dynamic_path: str | Path, campaign_path: str | Path, output: str | Path
+) -> ForcesResult:
+    """The ``forces`` stage: dynamic table in, forces table written atomically.
+
+    Args:
+        dynamic_path: ``PROCESSED/dynamic/<trial>.parquet``.
+        campaign_path: the campaign manifest.
+        output: ``PROCESSED/forces/<trial>.parquet``.
+    """
+    dynamic_path = Path(dynamic_path)
+    campaign = load_campaign(campaign_path, check_logs=False)
+    if not dynamic_path.is_file():
+        raise StageError(f"{dynamic_path}: missing input file")
+    try:
+        table = pd.read_parquet(dynamic_path)
+    except Exception as err:
+        raise StageError(f"{dynamic_path}: cannot read Parquet: {err}") from err
+    need = ("t_ns", "ring", "module", "dynamic_dp_pa", "valid", "gx", "gy", "gz")
+    missing = [c for c in (*need, "roll_rad", "pitch_rad") if c not in table.columns]
+    if missing:
+        raise StageError(f"{dynamic_path}: missing column(s) {', '.join(missing)}")
+    rings = [ring_pressures(table, r, str(dynamic_path)) for r in campaign.vehicle.rings]
+    result = compute_forces(campaign, rings, dynamic_path.stem)
+    with atomic_path(output) as tmp:
+        result.table.to_parquet(tmp, index=False)
+    return result

@@ -1,0 +1,250 @@
+"""The quiet window of a trial: vehicle at rest, disturbance not yet arrived (SPEC 2).
+
+The hysteresis offset of each module is its mean static-removed pressure over this window
+(see :mod:`pipeline.stages.dynamic`). Three sources, in order of precedence:
+
+1. ``manifest``: ``quiet_window_s = [a, b]`` in the trial's manifest entry, seconds from the
+   first pressure sample of the log;
+2. ``events``: ``quiet_start`` / ``disturbance_start`` labels of the log's ``/events`` topic
+   (``PROCESSED/ingest/<log>/events.parquet``): the window runs from the first ``quiet_start``
+   (or the first pressure sample, if there is none) to just before the first
+   ``disturbance_start`` after it;
+3. ``data``: the longest stretch before the plate first moves in which the plate is at rest and
+   the pressure activity is low (without a plate stream: the first such stretch long enough).
+
+Pressure activity at a sample is the median over valid modules of the standard deviation of
+the static-removed pressure over the trailing ``activity_window_s`` [Pa]; it counts as low when
+it is at most ``max(3 a_5, a_5 + 1 Pa)``, with a_5 the 5th percentile of the activity over the
+trial (the sensor noise floor). The plate is at rest while it stays within
+``max(0.5 mm, 2 % of its range)`` of its median position over the first
+``activity_window_s``. A data window must last ``processing.quiet_min_duration_s``.
+A trial without a usable window raises :class:`pipeline.errors.StageError` naming the trial.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from pipeline.errors import StageError
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+IntArray = npt.NDArray[np.int64]
+
+ACTIVITY_WINDOW_S = 0.5
+PLATE_TOL_M = 0.5e-3
+PLATE_TOL_FRACTION = 0.02
+NOISE_FLOOR_PERCENTILE = 5.0
+ACTIVITY_FACTOR = 3.0
+ACTIVITY_MARGIN_PA = 1.0
+
+
+@dataclass(frozen=True)
+class QuietWindow:
+    """A quiet window: samples with ``t_start_ns <= t_ns <= t_end_ns``.
+
+    Attributes:
+        t_start_ns: start [ns].
+        t_end_ns: end, inclusive [ns].
+        source: ``manifest``, ``events`` or ``data``.
+    """
+
+    t_start_ns: int
+    t_end_ns: int
+    source: str
+
+    def mask(self, t_ns: npt.ArrayLike) -> BoolArray:
+        """True for the sample times inside the window."""
+        t = np.asarray(t_ns, dtype=np.int64)
+        out: BoolArray = (t >= self.t_start_ns) & (t <= self.t_end_ns)
+        return out
+
+    @property
+    def duration_s(self) -> float:
+        """Length of the window [s]."""
+        return (self.t_end_ns - self.t_start_ns) * 1e-9
+
+
+def from_manifest(window_s: tuple[float, float], t_first_ns: int) -> QuietWindow:
+    """The manifest's ``quiet_window_s = [a, b]`` [s from ``t_first_ns``] as a window."""
+    a, b = window_s
+    return QuietWindow(
+        int(t_first_ns + round(a * 1e9)), int(t_first_ns + round(b * 1e9)), "manifest"
+    )
+
+
+def from_events(
+    event_t_ns: npt.ArrayLike, labels: npt.ArrayLike, t_first_ns: int
+) -> QuietWindow | None:
+    """Window from ``quiet_start`` / ``disturbance_start`` events, or None if they do not give one.
+
+    Args:
+        event_t_ns: event times [ns].
+        labels: event labels (strings), same length.
+        t_first_ns: first pressure sample of the log [ns] (start when there is no
+            ``quiet_start``).
+    """
+    t = np.asarray(event_t_ns, dtype=np.int64)
+    lab = np.asarray(labels, dtype=object)
+    order = np.argsort(t, kind="stable")
+    t, lab = t[order], lab[order]
+    qs = t[lab == "quiet_start"]
+    start = int(qs[0]) if qs.size else int(t_first_ns)
+    ds = t[(lab == "disturbance_start") & (t > start)]
+    if ds.size:
+        return QuietWindow(start, int(ds[0]) - 1, "events")
+    if qs.size:  # quiet_start without disturbance_start: up to the next other event
+        later = t[(t > start) & (lab != "quiet_start")]
+        if later.size:
+            return QuietWindow(start, int(later[0]) - 1, "events")
+    return None
+
+
+def rolling_std(x: npt.ArrayLike, valid: npt.ArrayLike, window: int) -> FloatArray:
+    """Trailing standard deviation over ``window`` samples per column, valid samples only.
+
+    Entries with fewer than ``max(2, window // 2)`` valid samples in their window are NaN.
+    Computed from cumulative sums about each column's mean, shape (T, K).
+    """
+    v = np.asarray(valid, dtype=bool) & np.isfinite(np.asarray(x, dtype=np.float64))
+    xv = np.where(v, np.asarray(x, dtype=np.float64), 0.0)
+    n_v = v.sum(axis=0)
+    mean = np.divide(xv.sum(axis=0), n_v, out=np.zeros(xv.shape[1]), where=n_v > 0)
+    xc = np.where(v, xv - mean, 0.0)
+
+    def trailing(a: FloatArray) -> FloatArray:
+        c = np.cumsum(np.vstack([np.zeros((1, a.shape[1])), a]), axis=0)
+        lo = np.maximum(np.arange(1, a.shape[0] + 1) - window, 0)
+        out: FloatArray = c[1:] - c[lo]
+        return out
+
+    n = trailing(v.astype(np.float64))
+    s1 = trailing(xc)
+    s2 = trailing(xc * xc)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        var = (s2 - s1 * s1 / n) / (n - 1)
+    std = np.sqrt(np.clip(var, 0.0, None))
+    return np.where(n >= max(2, window // 2), std, np.nan)
+
+
+def _runs(mask: BoolArray) -> list[tuple[int, int]]:
+    """(start, end) inclusive index pairs of the True runs of ``mask``."""
+    m = np.concatenate([[False], mask, [False]]).astype(np.int8)
+    d = np.diff(m)
+    return list(
+        zip(np.flatnonzero(d == 1).tolist(), (np.flatnonzero(d == -1) - 1).tolist(), strict=True)
+    )
+
+
+def from_data(
+    t_ns: npt.ArrayLike,
+    residual_pa: npt.ArrayLike,
+    valid: npt.ArrayLike,
+    plate_position_m: npt.ArrayLike | None,
+    min_duration_s: float,
+    activity_window_s: float = ACTIVITY_WINDOW_S,
+) -> QuietWindow | None:
+    """Detect the quiet window from the data (module docstring), or None if there is none.
+
+    Args:
+        t_ns: sample times, shape (T,) [ns].
+        residual_pa: calibrated minus static pressure per module, shape (T, K) [Pa].
+        valid: usable samples, shape (T, K).
+        plate_position_m: plate position at the sample times, shape (T,) [m] (NaN where
+            unknown), or None without a plate stream.
+        min_duration_s: shortest acceptable window [s].
+        activity_window_s: trailing window of the activity measure [s].
+    """
+    t = np.asarray(t_ns, dtype=np.int64)
+    if t.size < 3:
+        return None
+    dt_s = float(np.median(np.diff(t))) * 1e-9
+    w = max(3, int(round(activity_window_s / dt_s)))
+    std = rolling_std(residual_pa, valid, w)
+    with np.errstate(all="ignore"):
+        finite_rows = np.isfinite(std).any(axis=1)
+        activity = np.full(t.size, np.nan)
+        activity[finite_rows] = np.nanmedian(std[finite_rows], axis=1)
+    if not np.isfinite(activity).any():
+        return None
+    floor = float(np.nanpercentile(activity, NOISE_FLOOR_PERCENTILE))
+    quiet = np.isfinite(activity) & (
+        activity <= max(ACTIVITY_FACTOR * floor, floor + ACTIVITY_MARGIN_PA)
+    )
+    onset = t.size  # first sample of the disturbance, by the plate
+    have_plate = False
+    if plate_position_m is not None:
+        p = np.asarray(plate_position_m, dtype=np.float64)
+        known = np.isfinite(p)
+        if known.sum() >= w:
+            have_plate = True
+            first = p[known][:w]
+            ref = float(np.median(first))
+            span = float(np.nanmax(p) - np.nanmin(p))
+            tol = max(PLATE_TOL_M, PLATE_TOL_FRACTION * span)
+            moving = known & (np.abs(p - ref) > tol)
+            if moving.any():
+                onset = int(np.flatnonzero(moving)[0])
+            quiet &= known
+    quiet[onset:] = False
+    min_ns = int(round(min_duration_s * 1e9))
+    runs = [(s, e) for s, e in _runs(quiet) if t[e] - t[s] >= min_ns]
+    if not runs:
+        return None
+    s, e = max(runs, key=lambda r: t[r[1]] - t[r[0]]) if have_plate else runs[0]
+    return QuietWindow(int(t[s]), int(t[e]), "data")
+
+
+def find_quiet_window(
+    trial: str,
+    t_ns: npt.ArrayLike,
+    residual_pa: npt.ArrayLike,
+    valid: npt.ArrayLike,
+    *,
+    t_first_ns: int,
+    min_duration_s: float,
+    manifest_window_s: tuple[float, float] | None = None,
+    events: tuple[npt.ArrayLike, npt.ArrayLike] | None = None,
+    plate_position_m: npt.ArrayLike | None = None,
+) -> QuietWindow:
+    """The trial's quiet window: manifest, else events, else data (module docstring).
+
+    Args:
+        trial: trial name (for the error message).
+        t_ns: sample times of the reference ring, shape (T,) [ns].
+        residual_pa: its calibrated minus static pressures, shape (T, K) [Pa].
+        valid: its usable samples, shape (T, K).
+        t_first_ns: first pressure sample of the log [ns] (origin of ``manifest_window_s``).
+        min_duration_s: ``processing.quiet_min_duration_s`` [s] (for the data window).
+        manifest_window_s: the manifest's ``quiet_window_s`` [s], if given.
+        events: (times [ns], labels) of the log's events, if it has them.
+        plate_position_m: plate position at ``t_ns`` [m], if there is a plate stream.
+
+    Raises:
+        StageError: no usable window (none found, or no valid sample inside it).
+    """
+    t = np.asarray(t_ns, dtype=np.int64)
+    v = np.asarray(valid, dtype=bool)
+    window: QuietWindow | None = None
+    if manifest_window_s is not None:
+        window = from_manifest(manifest_window_s, t_first_ns)
+    elif events is not None and np.asarray(events[0]).size:
+        window = from_events(events[0], events[1], t_first_ns)
+    if window is None:
+        window = from_data(t, residual_pa, v, plate_position_m, min_duration_s)
+        if window is None:
+            raise StageError(
+                f"trial {trial!r}: no usable quiet window (no events, no manifest "
+                f"quiet_window_s, and no stretch of at least {min_duration_s:g} s with the plate "
+                "at rest and low pressure activity); set quiet_window_s in the manifest"
+            )
+    inside = window.mask(t)
+    if not (inside[:, None] & v).any():
+        raise StageError(
+            f"trial {trial!r}: quiet window [{window.t_start_ns}, {window.t_end_ns}] ns "
+            f"(from {window.source}) holds no valid pressure sample"
+        )
+    return window
