@@ -388,6 +388,12 @@ def _long_table(
 # --------------------------------------------------------------------------------------------
 
 
+def campaign_file(path: str | Path) -> Path:
+    """The manifest given as ``campaign.toml`` itself or as the raw folder holding it."""
+    p = Path(path)
+    return p / "campaign.toml" if p.is_dir() else p
+
+
 def offsets_path(output: Path) -> Path:
     """The sidecar of a dynamic table: ``<trial>.offsets.json`` beside ``<trial>.parquet``."""
     return output.with_name(f"{output.stem}.offsets.json")
@@ -404,7 +410,7 @@ def run_dynamic(
 
     Args:
         ingest_dir: ``PROCESSED/ingest/<log>/``.
-        campaign_path: the campaign manifest (logs are not read).
+        campaign_path: the campaign manifest, or the raw folder holding it (logs are not read).
         calibration_path: ``PROCESSED/calibration/<name>.json``.
         output: ``PROCESSED/dynamic/<trial>.parquet``.
         trial: trial name (default: the output's stem); its manifest entry's
@@ -412,11 +418,11 @@ def run_dynamic(
             accepted (no override).
     """
     output = Path(output)
-    campaign = load_campaign(campaign_path, check_logs=False)
+    campaign = load_campaign(campaign_file(campaign_path), check_logs=False)
     name = trial or output.stem
     window_s = next((t.quiet_window_s for t in campaign.trials if t.name == name), None)
-    rings, events = read_ingest(Path(ingest_dir), campaign)
     cal = read_calibration(Path(calibration_path))
+    rings, events = read_ingest(Path(ingest_dir), campaign)
     result = compute_dynamic(campaign, rings, cal, name, events, window_s)
     with atomic_path(output) as tmp:
         result.table.to_parquet(tmp, index=False)

@@ -33,6 +33,7 @@ from pipeline.errors import StageError
 from pipeline.io.atomic import atomic_path
 from pipeline.physics.forces import buoyancy_force, ring_force
 from pipeline.physics.fourier import batch_fit
+from pipeline.stages.dynamic import campaign_file
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -211,11 +212,11 @@ def run_forces(
 
     Args:
         dynamic_path: ``PROCESSED/dynamic/<trial>.parquet``.
-        campaign_path: the campaign manifest.
+        campaign_path: the campaign manifest, or the raw folder holding it.
         output: ``PROCESSED/forces/<trial>.parquet``.
     """
     dynamic_path = Path(dynamic_path)
-    campaign = load_campaign(campaign_path, check_logs=False)
+    campaign = load_campaign(campaign_file(campaign_path), check_logs=False)
     if not dynamic_path.is_file():
         raise StageError(f"{dynamic_path}: missing input file")
     try:

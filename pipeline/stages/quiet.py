@@ -13,11 +13,12 @@ The hysteresis offset of each module is its mean static-removed pressure over th
    the pressure activity is low (without a plate stream: the first such stretch long enough).
 
 Pressure activity at a sample is the median over valid modules of the standard deviation of
-the static-removed pressure over the trailing ``activity_window_s`` [Pa]; it counts as low when
-it is at most ``max(3 a_5, a_5 + 1 Pa)``, with a_5 the 5th percentile of the activity over the
-trial (the sensor noise floor). The plate is at rest while it stays within
-``max(0.5 mm, 2 % of its range)`` of its median position over the first
-``activity_window_s``. A data window must last ``processing.quiet_min_duration_s``.
+the static-removed pressure over a window of ``activity_window_s`` centred on it [Pa] (centred,
+so that the activity rises half a window *before* the disturbance arrives and the window ends
+early rather than late); it counts as low when it is at most ``max(2 a_5, a_5 + 1 Pa)``, with
+a_5 the 5th percentile of the activity over the trial (the sensor noise floor). The plate is
+at rest while it stays within ``max(0.5 mm, 2 % of its range)`` of its median position over
+the first ``activity_window_s``. A data window must last ``processing.quiet_min_duration_s``.
 A trial without a usable window raises :class:`pipeline.errors.StageError` naming the trial.
 """
 
@@ -38,7 +39,7 @@ ACTIVITY_WINDOW_S = 0.5
 PLATE_TOL_M = 0.5e-3
 PLATE_TOL_FRACTION = 0.02
 NOISE_FLOOR_PERCENTILE = 5.0
-ACTIVITY_FACTOR = 3.0
+ACTIVITY_FACTOR = 2.0
 ACTIVITY_MARGIN_PA = 1.0
 
 
@@ -163,7 +164,10 @@ def from_data(
         return None
     dt_s = float(np.median(np.diff(t))) * 1e-9
     w = max(3, int(round(activity_window_s / dt_s)))
-    std = rolling_std(residual_pa, valid, w)
+    trailing = rolling_std(residual_pa, valid, w)
+    std = np.full_like(trailing, np.nan)  # centred: the trailing window ending w // 2 later
+    half = w // 2
+    std[: t.size - half] = trailing[half:]
     with np.errstate(all="ignore"):
         finite_rows = np.isfinite(std).any(axis=1)
         activity = np.full(t.size, np.nan)

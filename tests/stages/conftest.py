@@ -92,7 +92,7 @@ def build(
     noiseless: bool = False,
     events: bool = True,
     plate: bool = True,
-    failures: Sequence[Failure] = (),
+    failures: Sequence[Failure | tuple[Any, ...]] = (),
     calibration_failed: Sequence[tuple[str, int]] = (),
     ring2_time_shift_ns: int = 0,
     quiet_window_s: tuple[float, float] | None = None,
@@ -192,7 +192,8 @@ disturbance = "low"
             counts = ideal
         else:
             counts = quantise(ideal + rng.normal(0, noise_counts, ideal.shape), v.adc_bits)
-        for f in failures:
+        for f_any in failures:
+            f = f_any if isinstance(f_any, Failure) else Failure(*f_any)
             if f.ring != ring.name:
                 continue
             sel = (t >= f.t_from_s) & (t < f.t_to_s)

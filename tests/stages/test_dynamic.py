@@ -1,0 +1,135 @@
+"""Dynamic stage: static removal, hysteresis offsets, validity and failure codes, outputs."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.errors import StageError
+from pipeline.stages.dynamic import COLUMNS, offsets_path, run_dynamic
+
+Built = Any  # tests/stages/conftest.py:Built
+
+
+def _out(b: Built) -> Path:
+    return Path(b.ingest_dir).parent.parent / "dynamic" / "trial-a.parquet"
+
+
+def _wide(table: pd.DataFrame, ring: str, column: str) -> np.ndarray:
+    rows = table[table["ring"] == ring].sort_values(["t_ns", "module"])
+    return rows[column].to_numpy().reshape(-1, 6)
+
+
+def test_static_removal_exact_at_large_roll(builder: Callable[..., Built]) -> None:
+    """Noiseless field, rest roll 60 deg swinging to 85 deg: dynamic dP equals the truth."""
+    b = builder(noiseless=True, rest_roll_deg=60.0, roll_max_deg=85.0)
+    r = run_dynamic(b.ingest_dir, b.campaign_path, b.calibration_path, _out(b))
+    v = b.campaign.vehicle
+    for ring in v.rings:
+        dyn = _wide(r.table, ring.name, "dynamic_dp_pa")
+        np.testing.assert_allclose(dyn, b.truth_dynamic_pa[ring.name], atol=1e-7)
+        # static part against an independent construction: the field at the two ports
+        stat = _wide(r.table, ring.name, "static_dp_pa")
+        gy = _wide(r.table, ring.name, "gy")[:, :1]
+        gz = _wide(r.table, ring.name, "gz")[:, :1]
+        k = v.fluid_density_kg_m3 * v.gravity_m_s2 * v.radius_m
+
+        a = ring.port_separation_rad / 2
+        hi, lo = ring.gamma + a, ring.gamma - a
+        p_hi = k * (gy * np.sin(hi) + gz * np.cos(hi))
+        p_lo = k * (gy * np.sin(lo) + gz * np.cos(lo))
+        np.testing.assert_allclose(stat, p_hi - p_lo, atol=1e-9)
+        # static is several times the dynamic part: the removal had work to do
+        assert np.abs(stat).max() > 4 * np.abs(dyn).max()
+
+
+def test_hysteresis_offsets_recovered(builder: Callable[..., Built]) -> None:
+    b = builder(noise_counts=2.0)
+    out = _out(b)
+    r = run_dynamic(b.ingest_dir, b.campaign_path, b.calibration_path, out)
+    side = json.loads(offsets_path(out).read_text())
+    assert side["quiet_window"] == {
+        "t_start_ns": r.window.t_start_ns,
+        "t_end_ns": r.window.t_end_ns,
+        "source": "events",
+    }
+    for ring in ("ring1", "ring2"):
+        got = np.array([o["offset_pa"] for o in side["offsets"] if o["ring"] == ring])
+        # noise 2 counts / 0.6 counts/Pa ~ 3.3 Pa per sample, 900 samples: ~0.1 Pa
+        np.testing.assert_allclose(got, b.truth_offset_pa[ring], atol=0.6)
+        assert np.ptp(b.truth_offset_pa[ring]) > 10  # offsets really differ between modules
+        table_off = _wide(r.table, ring, "offset_pa")[0]
+        np.testing.assert_allclose(table_off, got)
+    # the quiet window's mean dynamic pressure is zero by construction
+    quiet = r.table[(r.table.t_ns >= r.window.t_start_ns) & (r.table.t_ns <= r.window.t_end_ns)]
+    means = quiet.groupby(["ring", "module"])["dynamic_dp_pa"].mean()
+    np.testing.assert_allclose(means.to_numpy(), 0.0, atol=1e-9)
+
+
+def test_table_schema(builder: Callable[..., Built]) -> None:
+    b = builder(duration_s=8.0)
+    out = _out(b)
+    run_dynamic(b.ingest_dir, b.campaign_path, b.calibration_path, out)
+    t = pd.read_parquet(out)
+    assert tuple(t.columns) == COLUMNS
+    assert len(t) == 2 * 6 * 8 * 200
+    assert t["t_ns"].dtype == np.int64 and t["module"].dtype == np.int64
+    assert t["valid"].dtype == bool and t["valid"].all()
+    assert set(t["failure"]) == {""}
+    assert list(t["ring"].unique()) == ["ring1", "ring2"]
+
+
+def test_failure_codes(builder: Callable[..., Built]) -> None:
+    b = builder(
+        failures=[
+            ("ring1", 3, "rail_high", 12.0, 15.0),
+            ("ring1", 5, "silent", 9.0, 9.5),
+            ("ring2", 2, "stuck", 10.0),
+        ],
+        calibration_failed=[("ring2", 6)],
+        pose_gap_s=(16.0, 16.5),
+    )
+    out = _out(b)
+    r = run_dynamic(b.ingest_dir, b.campaign_path, b.calibration_path, out)
+    t = (b.t_ns["ring1"] - b.t_ns["ring1"][0]) * 1e-9
+    fail1 = _wide(r.table, "ring1", "failure")
+    fail2 = _wide(r.table, "ring2", "failure")
+    valid1 = _wide(r.table, "ring1", "valid")
+    assert (fail1[(t >= 12) & (t < 15), 2] == "rail").all()
+    assert (fail1[(t >= 9) & (t < 9.5), 4] == "silent").all()
+    assert (fail2[t >= 10.01, 1] == "stuck").all()
+    assert (fail2[:, 5] == "calibration").all()
+    gap = (t >= 16) & (t < 16.5)
+    assert (fail1[gap][:, [0, 1, 3, 4, 5]] == "pose").all()
+    assert (valid1 == (fail1 == "")).all()
+    healthy = ~gap & ~((t >= 12) & (t < 15)) & ~((t >= 9) & (t < 9.5))
+    assert valid1[healthy].all()
+    side = json.loads(offsets_path(out).read_text())
+    kinds = {(f["ring"], f["module"], f["kind"]) for f in side["failures"]}
+    assert kinds == {("ring1", 3, "rail"), ("ring1", 5, "silent"), ("ring2", 2, "stuck")}
+    rail = next(f for f in side["failures"] if f["kind"] == "rail")
+    assert rail["t_start_ns"] == int(b.t_ns["ring1"][np.flatnonzero(t >= 12)[0]])
+    off2 = [o["offset_pa"] for o in side["offsets"] if o["ring"] == "ring2"]
+    assert off2[5] is None
+
+
+def test_module_dead_in_quiet_window_is_excluded(builder: Callable[..., Built]) -> None:
+    b = builder(failures=[("ring1", 2, "silent", 0.0, 6.0)])
+    r = run_dynamic(b.ingest_dir, b.campaign_path, b.calibration_path, _out(b))
+    assert not _wide(r.table, "ring1", "valid")[:, 1].any()
+    assert any("ring1 module 2" in w and "quiet window" in w for w in r.warnings)
+
+
+def test_missing_input_names_file(builder: Callable[..., Built]) -> None:
+    b = builder(duration_s=6.0)
+    (Path(b.ingest_dir) / "aligned.parquet").unlink()
+    with pytest.raises(StageError, match="aligned.parquet: missing input file"):
+        run_dynamic(b.ingest_dir, b.campaign_path, b.calibration_path, _out(b))
+    with pytest.raises(StageError, match="calibration file not found"):
+        run_dynamic(b.ingest_dir, b.campaign_path, Path(b.ingest_dir) / "nope.json", _out(b))

@@ -1,0 +1,184 @@
+"""Forces stage: accuracy against the truth, failures with fewer modes, NaN below 3 modules."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from pipeline.cli import main
+from pipeline.physics.attitude import gravity_from_roll_pitch
+from pipeline.stages.dynamic import run_dynamic
+from pipeline.stages.forces import nrmse, run_forces
+
+Built = Any  # tests/stages/conftest.py:Built
+
+#: Accuracy bars of issue 6 item 7 and issue 7 item 6.
+VEHICLE_BAR = 0.05
+RING_BAR = 0.08
+FAILURE_BAR = 0.10
+
+
+def _forces(b: Built, name: str = "trial-a") -> tuple[pd.DataFrame, list[str]]:
+    root = Path(b.ingest_dir).parent.parent
+    dyn = root / "dynamic" / f"{name}.parquet"
+    run_dynamic(b.ingest_dir, b.campaign_path, b.calibration_path, dyn)
+    res = run_forces(dyn, b.campaign_path, root / "forces" / f"{name}.parquet")
+    return res.table, res.warnings
+
+
+def test_nrmse_definition() -> None:
+    truth = np.sin(np.linspace(0, 10, 500))
+    assert nrmse(truth, truth) == 0.0
+    assert nrmse(2 * truth, truth) == pytest.approx(1.0)
+    assert nrmse(truth + 0.1, truth) == pytest.approx(0.1 / np.sqrt(np.mean(truth**2)))
+    est = truth.copy()
+    est[:10] = np.nan  # NaN samples are left out, not counted as zero
+    assert nrmse(est, truth) == 0.0
+    assert np.isnan(nrmse(truth, np.zeros(500)))
+    mask = np.zeros(500, bool)
+    mask[:250] = True
+    assert nrmse(truth + mask, truth, ~mask) == 0.0
+
+
+@pytest.mark.parametrize("noise_counts", [1.0, 2.0])
+def test_accuracy_with_realistic_noise(builder: Callable[..., Built], noise_counts: float) -> None:
+    """Slopes 0.5-0.7 counts/Pa, noise 1-2 counts rms, roll to 30 deg, forces to ~20 N."""
+    b = builder(noise_counts=noise_counts, seed=int(noise_counts * 10))
+    f, warnings = _forces(b)
+    m = b.disturbance()
+    assert warnings == []
+    assert 3.0 < np.abs(b.truth_vehicle_fy[m]).max() < 60.0  # a few to ~20 N per ring
+    assert nrmse(f["fy_n"], b.truth_vehicle_fy, m) <= VEHICLE_BAR
+    for ring in ("ring1", "ring2"):
+        assert nrmse(f[f"{ring}_fy_n"], b.truth_fy[ring], m) <= RING_BAR
+        assert (f[f"{ring}_rank"] == 5).all()  # 3 modes; b_3 unobservable at odd 30 deg
+        assert (f[f"{ring}_n_modes"] == 3).all()
+    # the fit is not the truth: the noise shows (a test that could not fail would be useless)
+    assert nrmse(f["fy_n"], b.truth_vehicle_fy, m) > 1e-4
+
+
+def test_static_forces_are_buoyancy(builder: Callable[..., Built]) -> None:
+    b = builder(duration_s=8.0)
+    f, _ = _forces(b)
+    v = b.campaign.vehicle
+    g = gravity_from_roll_pitch(f["roll_rad"], f["pitch_rad"])
+    rgv = v.fluid_density_kg_m3 * v.gravity_m_s2 * v.volume_m3
+    assert rgv == pytest.approx(344.6, abs=0.5)  # SPEC 3 item 2: rho g V ~ 345 N
+    np.testing.assert_allclose(
+        np.abs(f["static_fy_n"]),
+        rgv * np.abs(np.sin(f["roll_rad"]) * np.cos(f["pitch_rad"])),
+        rtol=1e-9,
+    )
+    np.testing.assert_allclose(f["static_fz_n"], -rgv * g[:, 2], rtol=1e-9)
+
+
+def test_failure_mid_run_keeps_forces_flowing(builder: Callable[..., Built]) -> None:
+    """Ring 1 module 3 rails at 12 s: 5 modules, 2 modes, rank 4; force within 10 % NRMSE."""
+    b = builder(failures=[("ring1", 3, "rail_high", 12.0)], noise_counts=1.5)
+    f, warnings = _forces(b)
+    t = (f["t_ns"].to_numpy() - f["t_ns"].iloc[0]) * 1e-9
+    after = t >= 12.0
+    before = b.disturbance() & ~after
+    assert warnings == []
+    assert (f.loc[after, "ring1_n_valid"] == 5).all()
+    assert (f.loc[after, "ring1_n_modes"] == 2).all()
+    assert (f.loc[after, "ring1_rank"] == 4).all()
+    assert (f.loc[before, "ring1_rank"] == 5).all()
+    assert np.isfinite(f["fy_n"]).all()
+    assert nrmse(f["fy_n"], b.truth_vehicle_fy, after) <= FAILURE_BAR
+    assert nrmse(f["ring1_fy_n"], b.truth_fy["ring1"], after) <= RING_BAR
+    assert nrmse(f["fy_n"], b.truth_vehicle_fy, before) <= VEHICLE_BAR
+
+
+@pytest.mark.parametrize("kind", ["silent", "stuck"])
+def test_silent_or_stuck_module_is_survived(builder: Callable[..., Built], kind: str) -> None:
+    b = builder(failures=[("ring2", 1, kind, 10.0)], duration_s=16.0)
+    f, _ = _forces(b)
+    t = (f["t_ns"].to_numpy() - f["t_ns"].iloc[0]) * 1e-9
+    after = t >= 10.01
+    assert (f.loc[after, "ring2_n_modes"] == 2).all()
+    assert nrmse(f["fy_n"], b.truth_vehicle_fy, after) <= FAILURE_BAR
+
+
+def test_fewer_than_three_modules_gives_nan_and_warning(builder: Callable[..., Built]) -> None:
+    fails = [("ring2", k, "silent", 12.0, 14.0) for k in (1, 2, 4, 5)]
+    b = builder(failures=fails, duration_s=16.0)
+    f, warnings = _forces(b)
+    t = (f["t_ns"].to_numpy() - f["t_ns"].iloc[0]) * 1e-9
+    out = (t >= 12.0) & (t < 14.0)
+    assert np.isnan(f.loc[out, "ring2_fy_n"]).all() and np.isnan(f.loc[out, "fy_n"]).all()
+    assert (f.loc[out, "ring2_rank"] == 0).all() and (f.loc[out, "ring2_n_valid"] == 2).all()
+    assert np.isfinite(f.loc[out, "ring1_fy_n"]).all()
+    assert np.isfinite(f.loc[~out, "fy_n"]).all()
+    assert len(warnings) == 1 and "ring2" in warnings[0] and "fewer than 3" in warnings[0]
+    assert "12.000 s" in warnings[0]
+
+
+def test_second_ring_on_other_times_is_aligned(builder: Callable[..., Built]) -> None:
+    b = builder(ring2_time_shift_ns=2_000_000, duration_s=14.0)  # 2 ms of a 5 ms period
+    f, warnings = _forces(b)
+    m = b.disturbance()
+    assert warnings == []
+    assert np.isfinite(f["fy_n"]).all()
+    assert nrmse(f["fy_n"], b.truth_vehicle_fy, m) <= VEHICLE_BAR
+
+
+def test_second_ring_starting_late_is_nan_there(builder: Callable[..., Built]) -> None:
+    b = builder(ring2_time_shift_ns=1_000_000_000, duration_s=14.0)
+    f, warnings = _forces(b)
+    t = (f["t_ns"].to_numpy() - f["t_ns"].iloc[0]) * 1e-9
+    assert np.isnan(f.loc[t < 0.99, "fy_n"]).all()
+    assert np.isfinite(f.loc[t > 1.01, "fy_n"]).all()
+    assert any("ring2" in w and "within one period" in w for w in warnings)
+
+
+def test_cli_round_trip(builder: Callable[..., Built]) -> None:
+    b = builder(duration_s=8.0)
+    root = Path(b.ingest_dir).parent.parent
+    dyn = root / "dynamic" / "trial-a.parquet"
+    out = root / "forces" / "trial-a.parquet"
+    runner = CliRunner()
+    r1 = runner.invoke(
+        main,
+        [
+            "dynamic",
+            str(b.ingest_dir),
+            "--campaign",
+            str(Path(b.campaign_path).parent),
+            "--calibration",
+            str(b.calibration_path),
+            "--output",
+            str(dyn),
+        ],
+    )
+    assert r1.exit_code == 0, r1.output
+    assert (root / "dynamic" / "trial-a.offsets.json").is_file()
+    r2 = runner.invoke(
+        main, ["forces", str(dyn), "--campaign", str(b.campaign_path), "--output", str(out)]
+    )
+    assert r2.exit_code == 0, r2.output
+    f = pd.read_parquet(out)
+    want = {"t_ns", "fy_n", "fz_n", "static_fy_n", "static_fz_n"}
+    for ring in ("ring1", "ring2"):
+        want |= {f"{ring}_{c}" for c in ("fy_n", "fz_n", "rank", "n_modes", "n_valid")}
+    assert want <= set(f.columns)
+    assert f["t_ns"].dtype == np.int64 and f["ring1_rank"].dtype == np.int64
+    np.testing.assert_array_equal(f["t_ns"], b.t_ns["ring1"])
+    bad = runner.invoke(
+        main,
+        [
+            "forces",
+            str(root / "nope.parquet"),
+            "--campaign",
+            str(b.campaign_path),
+            "--output",
+            str(out),
+        ],
+    )
+    assert bad.exit_code == 2 and "nope.parquet: missing input file" in bad.output

@@ -1,0 +1,109 @@
+"""Quiet window: from events, from the data, manifest override, and a one-line error."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from pipeline.cli import main
+from pipeline.errors import StageError
+from pipeline.stages import quiet
+from pipeline.stages.dynamic import run_dynamic
+
+Built = Any  # tests/stages/conftest.py:Built (conftest modules are not imported by name)
+
+
+def _run(b: Built, name: str = "trial-a") -> Path:
+    out = b.ingest_dir.parent.parent / "dynamic" / f"{name}.parquet"
+    return out
+
+
+def test_window_from_events(builder: Callable[..., Built]) -> None:
+    b = builder()
+    r = run_dynamic(b.ingest_dir, b.campaign_path, b.calibration_path, _run(b))
+    t0 = int(b.t_ns["ring1"][0])
+    assert r.window.source == "events"
+    assert r.window.t_start_ns == t0 + 500_000_000
+    assert r.window.t_end_ns == b.disturbance_start_ns - 1
+
+
+def test_window_from_data(builder: Callable[..., Built]) -> None:
+    b = builder(events=False)
+    r = run_dynamic(b.ingest_dir, b.campaign_path, b.calibration_path, _run(b))
+    assert r.window.source == "data"
+    # inside the true quiet part (the smooth ramp stays below the noise for ~0.2 s) and long
+    assert r.window.t_end_ns <= b.disturbance_start_ns + 250_000_000
+    assert r.window.duration_s >= 4.0
+
+
+def test_window_from_data_without_plate(builder: Callable[..., Built]) -> None:
+    b = builder(events=False, plate=False)
+    r = run_dynamic(b.ingest_dir, b.campaign_path, b.calibration_path, _run(b))
+    assert r.window.source == "data"
+    assert r.window.t_end_ns <= b.disturbance_start_ns + 250_000_000
+    assert r.window.duration_s >= 4.0
+
+
+def test_manifest_overrides_events(builder: Callable[..., Built]) -> None:
+    b = builder(quiet_window_s=(1.0, 3.5))
+    r = run_dynamic(b.ingest_dir, b.campaign_path, b.calibration_path, _run(b))
+    t0 = int(b.t_ns["ring1"][0])
+    assert r.window.source == "manifest"
+    assert (r.window.t_start_ns, r.window.t_end_ns) == (t0 + 1_000_000_000, t0 + 3_500_000_000)
+
+
+def test_manifest_window_applies_only_to_its_trial(builder: Callable[..., Built]) -> None:
+    b = builder(quiet_window_s=(1.0, 3.5))
+    r = run_dynamic(
+        b.ingest_dir, b.campaign_path, b.calibration_path, _run(b, "other"), trial="other"
+    )
+    assert r.window.source == "events"
+
+
+def test_no_window_is_one_line_error(builder: Callable[..., Built]) -> None:
+    b = builder(events=False, quiet_s=1.0)  # disturbance after 1 s: shorter than 3 s minimum
+    with pytest.raises(StageError, match="trial 'trial-a': no usable quiet window"):
+        run_dynamic(b.ingest_dir, b.campaign_path, b.calibration_path, _run(b))
+    res = CliRunner().invoke(
+        main,
+        [
+            "dynamic",
+            str(b.ingest_dir),
+            "--campaign",
+            str(b.campaign_path),
+            "--calibration",
+            str(b.calibration_path),
+            "--output",
+            str(_run(b)),
+        ],
+    )
+    assert res.exit_code == 2
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 1 and "trial-a" in lines[0] and "quiet window" in lines[0]
+    assert not _run(b).exists()
+
+
+def test_events_without_disturbance_use_next_event() -> None:
+    w = quiet.from_events([10, 50, 90], ["quiet_start", "hold", "other"], 0)
+    assert w == quiet.QuietWindow(10, 49, "events")
+    assert quiet.from_events([10], ["hold"], 0) is None
+    w = quiet.from_events([70], ["disturbance_start"], 5)
+    assert w == quiet.QuietWindow(5, 69, "events")
+
+
+def test_rolling_std_matches_brute_force() -> None:
+    rng = np.random.default_rng(0)
+    x = rng.normal(5.0, 2.0, (200, 3))
+    valid = rng.random((200, 3)) > 0.1
+    got = quiet.rolling_std(x, valid, 20)
+    for i in (15, 60, 199):
+        for k in range(3):
+            sel = valid[max(0, i - 19) : i + 1, k]
+            vals = x[max(0, i - 19) : i + 1, k][sel]
+            want = np.std(vals, ddof=1) if vals.size >= 10 else np.nan
+            np.testing.assert_allclose(got[i, k], want, rtol=1e-9, atol=1e-12)
