@@ -1,0 +1,183 @@
+"""Supp. Fig. 6: module pressures of a (passive) trial at each processing step.
+
+(a) ``supp_fig6a_total_pressure_<trial>``: calibrated total pressure dP_k (``dp_pa``);
+(b) ``supp_fig6b_static_removed_<trial>``: after static removal, dP_k - dP_s,k;
+(c) ``supp_fig6c_hysteresis_removed_<trial>``: after hysteresis removal (``dynamic_dp_pa``).
+
+Every module of every ring is drawn: one colour per module position
+(:func:`pipeline.report.style.module_colour`), ring 1 solid, ring 2 dashed (further rings
+dotted, dash-dotted); an inset shows the module positions around the hull, seen from behind
+(body +y starboard to the right, +z down). Samples that are not valid (a failed module, no
+pose) are left out, and the quiet window of the offsets sidecar, if present, is shaded.
+Input: one dynamic table (docs/contracts.md "dynamic"); nothing is recomputed.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+
+from pipeline.config import load_campaign
+from pipeline.errors import StageError
+from pipeline.report.style import module_colour, new_figure, save_figure
+from pipeline.stages.dynamic import campaign_file, offsets_path
+
+FloatArray = npt.NDArray[np.float64]
+
+LINESTYLES: tuple[Literal["-", "--", ":", "-."], ...] = ("-", "--", ":", "-.")
+#: Most points drawn per line (longer series are decimated by a stride).
+MAX_POINTS = 4000
+
+PANELS = (
+    ("supp_fig6a_total_pressure", "total", "(a) Calibrated total pressure"),
+    ("supp_fig6b_static_removed", "static_removed", "(b) After static (hydrostatic) removal"),
+    ("supp_fig6c_hysteresis_removed", "dynamic", "(c) After hysteresis-offset removal"),
+)
+
+
+def _series(rows: pd.DataFrame, kind: str) -> FloatArray:
+    if kind == "total":
+        x = rows["dp_pa"].to_numpy(dtype=np.float64)
+    elif kind == "static_removed":
+        x = (rows["dp_pa"] - rows["static_dp_pa"]).to_numpy(dtype=np.float64)
+    else:
+        x = rows["dynamic_dp_pa"].to_numpy(dtype=np.float64)
+    return np.where(rows["valid"].to_numpy(dtype=bool), x, np.nan)
+
+
+def _ring_inset(ax: Axes, gammas: dict[int, float]) -> None:
+    inset = ax.inset_axes((1.04, 0.0, 0.24, 0.42))  # right of the axes, under the legend
+    circle = np.linspace(0, 2 * np.pi, 100)
+    inset.plot(np.sin(circle), np.cos(circle), color="0.5", linewidth=0.8)
+    for module, g in sorted(gammas.items()):
+        # seen from behind: y (starboard) right, z (down) down -> plot (sin g, -cos g)
+        inset.plot(np.sin(g), -np.cos(g), "o", color=module_colour(module - 1), markersize=5)
+        inset.annotate(
+            str(module),
+            (1.35 * np.sin(g), -1.35 * np.cos(g)),
+            ha="center",
+            va="center",
+            fontsize=6,
+        )
+    inset.set_xlim(-1.7, 1.7)
+    inset.set_ylim(-1.7, 1.7)
+    inset.set_aspect("equal")
+    inset.set_xticks([])
+    inset.set_yticks([])
+    inset.grid(False)
+    inset.set_title("modules\n(from behind)", fontsize=6)
+    for spine in inset.spines.values():
+        spine.set_visible(False)
+
+
+def build_figures(
+    table: pd.DataFrame, trial: str, quiet_ns: tuple[int, int] | None = None
+) -> dict[str, Figure]:
+    """The three figures keyed by their file base name (``supp_fig6a_total_pressure_<trial>``)."""
+    need = ("t_ns", "ring", "module", "gamma_rad", "dp_pa", "static_dp_pa", "dynamic_dp_pa")
+    missing = [c for c in (*need, "valid") if c not in table.columns]
+    if missing:
+        raise StageError(f"dynamic table of {trial!r}: missing column(s) {', '.join(missing)}")
+    if table.empty:
+        raise StageError(f"dynamic table of {trial!r}: no rows")
+    rings = list(dict.fromkeys(table["ring"].astype(str)))
+    t0 = int(table["t_ns"].min())
+    gammas = {
+        int(m): float(g)
+        for m, g in table.loc[table["ring"] == rings[0], ["module", "gamma_rad"]]
+        .drop_duplicates("module")
+        .itertuples(index=False)
+    }
+    figures: dict[str, Figure] = {}
+    for base, kind, title in PANELS:
+        fig, ax = new_figure(width_in=7.2, height_in=3.8)
+        for r_i, ring in enumerate(rings):
+            rows_r = table[table["ring"] == ring]
+            for module, rows in rows_r.groupby("module", sort=True):
+                rows = rows.sort_values("t_ns")
+                stride = max(1, len(rows) // MAX_POINTS)
+                t = (rows["t_ns"].to_numpy(dtype=np.int64)[::stride] - t0) * 1e-9
+                ax.plot(
+                    t,
+                    _series(rows, kind)[::stride],
+                    linestyle=LINESTYLES[r_i % len(LINESTYLES)],
+                    color=module_colour(int(str(module)) - 1),
+                    linewidth=0.8,
+                    label=f"{ring} m{module}",
+                )
+        if quiet_ns is not None:
+            ax.axvspan(
+                (quiet_ns[0] - t0) * 1e-9,
+                (quiet_ns[1] - t0) * 1e-9,
+                color="0.85",
+                zorder=0,
+                label="quiet window",
+            )
+        handles: list[Line2D | Patch] = [
+            Line2D(
+                [],
+                [],
+                color=module_colour(m - 1),
+                label=f"module {m} (gamma {np.rad2deg(g):.0f} deg)",
+            )
+            for m, g in sorted(gammas.items())
+        ]
+        handles += [
+            Line2D([], [], color="k", linestyle=LINESTYLES[i % len(LINESTYLES)], label=ring)
+            for i, ring in enumerate(rings)
+        ]
+        if quiet_ns is not None:
+            handles.append(Patch(color="0.85", label="quiet window (offsets)"))
+        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7)
+        _ring_inset(ax, gammas)
+        ax.set_xlabel("Time from first sample [s]")
+        ax.set_ylabel("Module pressure difference dP [Pa]")
+        ax.set_title(f"{title}: trial {trial}")
+        figures[f"{base}_{trial}"] = fig
+    return figures
+
+
+def write_pressure_figures(
+    dynamic_path: str | Path,
+    output_dir: str | Path,
+    trial: str | None = None,
+    campaign_path: str | Path | None = None,
+) -> list[Path]:
+    """Write Supp. Fig. 6a/b/c (PNG + SVG) of one dynamic table into ``output_dir``.
+
+    With ``campaign_path``, every ring of the table must be a ring of the manifest.
+    """
+    dynamic_path = Path(dynamic_path)
+    if not dynamic_path.is_file():
+        raise StageError(f"{dynamic_path}: missing input file")
+    try:
+        table = pd.read_parquet(dynamic_path)
+    except Exception as err:
+        raise StageError(f"{dynamic_path}: cannot read Parquet: {err}") from err
+    name = trial or dynamic_path.stem
+    if campaign_path is not None:
+        known = load_campaign(campaign_file(campaign_path), check_logs=False).vehicle.ring_names
+        extra = sorted(set(table["ring"].astype(str)) - set(known))
+        if extra:
+            raise StageError(f"{dynamic_path}: ring(s) {', '.join(extra)} not in the manifest")
+    quiet: tuple[int, int] | None = None
+    side = offsets_path(dynamic_path)
+    if side.is_file():
+        try:
+            w = json.loads(side.read_text(encoding="utf-8"))["quiet_window"]
+            quiet = (int(w["t_start_ns"]), int(w["t_end_ns"]))
+        except (ValueError, KeyError, TypeError) as err:
+            raise StageError(f"{side}: bad quiet_window: {err}") from err
+    paths: list[Path] = []
+    for base, fig in build_figures(table, name, quiet).items():
+        paths += save_figure(fig, Path(output_dir) / base)
+    return paths
