@@ -147,31 +147,89 @@ def batch_fit(
     t, k = x.shape
     mask = np.isfinite(x) if valid is None else (np.asarray(valid, dtype=bool) & np.isfinite(x))
     g = np.asarray(gamma, dtype=np.float64)
-    out = np.full((t, 2 * max_modes), np.nan)
     n_modes = np.zeros(t, dtype=np.int64)
     rank = np.zeros(t, dtype=np.int64)
     cond = np.full(t, np.nan)
-    n_valid = mask.sum(axis=1).astype(np.int64)
+    n_valid = np.count_nonzero(mask, axis=1).astype(np.int64)
     if t == 0:
-        return BatchFit(out, n_modes, rank, cond, n_valid)
-    patterns, inverse = np.unique(mask, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    for p_index, pattern in enumerate(patterns):
-        rows = np.flatnonzero(inverse == p_index)
+        return BatchFit(np.full((t, 2 * max_modes), np.nan), n_modes, rank, cond, n_valid)
+    patterns, inverse = mask_patterns(mask)
+    # One pseudo-inverse per pattern, as weights (2 N_max, |cols|) with zero rows for the modes
+    # above the m fitted; None where too few modules are valid.
+    solved: list[tuple[npt.NDArray[np.intp], FloatArray, int, int, float] | None] = []
+    for pattern in patterns:
         cols = np.flatnonzero(pattern)
         m = modes_for(cols.size, max_modes)
         if cols.size < min_modules or m < 1:
+            solved.append(None)
             continue
         inv, r, c = pseudo_inverse(design_matrix(g[cols], alpha, m))
-        coef = x[np.ix_(rows, cols)] @ inv.T  # (rows, 2m)
-        block = np.zeros((rows.size, 2 * max_modes))
-        block[:, :m] = coef[:, :m]
-        block[:, max_modes : max_modes + m] = coef[:, m:]
-        out[rows] = block
+        w = np.zeros((2 * max_modes, cols.size))
+        w[:m] = inv[:m]
+        w[max_modes : max_modes + m] = inv[m:]
+        solved.append((cols, w, m, r, c))
+
+    def apply(xs: FloatArray, cols: npt.NDArray[np.intp], w: FloatArray) -> FloatArray:
+        # (w @ x.T).T: the K-major product is much faster than x @ w.T for tall x
+        sub = xs if cols.size == k else xs[:, cols]
+        out_block: FloatArray = (w @ sub.T).T
+        return out_block
+
+    # Samples are in time order and masks change rarely: when the patterns form few runs,
+    # work on contiguous slices (views) instead of gathering and scattering rows.
+    edges = np.concatenate([[0], np.flatnonzero(np.diff(inverse)) + 1, [t]])
+    if edges.size - 1 <= max(1, t // 256):
+        out = np.empty((t, 2 * max_modes))
+        for s0, s1 in zip(edges[:-1], edges[1:], strict=True):
+            sol = solved[int(inverse[s0])]
+            if sol is None:
+                out[s0:s1] = np.nan
+                continue
+            cols, w, m, r, c = sol
+            out[s0:s1] = apply(x[s0:s1], cols, w)
+            n_modes[s0:s1], rank[s0:s1], cond[s0:s1] = m, r, c
+        return BatchFit(out, n_modes, rank, cond, n_valid)
+    out = np.full((t, 2 * max_modes), np.nan)
+    for p_index, sol in enumerate(solved):
+        if sol is None:
+            continue
+        cols, w, m, r, c = sol
+        rows = np.flatnonzero(inverse == p_index)
+        out[rows] = apply(x[rows], cols, w)
         n_modes[rows] = m
         rank[rows] = r
         cond[rows] = c
     return BatchFit(out, n_modes, rank, cond, n_valid)
+
+
+def mask_patterns(mask: npt.ArrayLike) -> tuple[BoolArray, IntArray]:
+    """Distinct rows of a boolean mask (P, K) and each row's pattern index (T,).
+
+    Equivalent to ``np.unique(mask, axis=0, return_inverse=True)`` (same pattern order), but
+    rows are first packed into integers, which is far faster for long masks: a count table for
+    K <= 20 (linear time), a 1-D unique for K <= 62, the row-wise unique beyond.
+    """
+    m = np.asarray(mask, dtype=bool)
+    t, k = m.shape
+    if k > 62 or t == 0:
+        patterns, inverse = np.unique(m, axis=0, return_inverse=True)
+        return patterns, np.asarray(inverse, dtype=np.int64).reshape(-1)
+    # bit j of the code is column k-1-j, so that code order equals np.unique's row order
+    packed = np.packbits(m, axis=1)  # big-endian bytes, zero-padded on the right
+    code = np.zeros(t, dtype=np.int64)
+    for byte in range(packed.shape[1]):
+        code = (code << 8) | packed[:, byte]
+    code >>= 8 * packed.shape[1] - k
+    if k <= 20:
+        keys = np.flatnonzero(np.bincount(code, minlength=1 << k)).astype(np.int64)
+        lut = np.zeros(1 << k, dtype=np.int64)
+        lut[keys] = np.arange(keys.size)
+        inverse = lut[code]
+    else:
+        keys, inv = np.unique(code, return_inverse=True)
+        inverse = np.asarray(inv, dtype=np.int64).reshape(-1)
+    patterns = ((keys[:, None] >> (k - 1 - np.arange(k))) & 1).astype(bool)
+    return patterns, inverse
 
 
 def first_mode(coefficients: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
