@@ -1,1 +1,1 @@
-"""Stages: one module per pipeline stage, each a pure worker over declared inputs."""
+"""One module per pipeline stage: a pure worker over declared inputs, called by a thin CLI."""
