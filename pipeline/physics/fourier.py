@@ -150,10 +150,11 @@ def batch_fit(
     n_modes = np.zeros(t, dtype=np.int64)
     rank = np.zeros(t, dtype=np.int64)
     cond = np.full(t, np.nan)
-    n_valid = np.count_nonzero(mask, axis=1).astype(np.int64)
     if t == 0:
-        return BatchFit(np.full((t, 2 * max_modes), np.nan), n_modes, rank, cond, n_valid)
+        empty = np.zeros(0, dtype=np.int64)
+        return BatchFit(np.full((t, 2 * max_modes), np.nan), n_modes, rank, cond, empty)
     patterns, inverse = mask_patterns(mask)
+    n_valid = patterns.sum(axis=1).astype(np.int64)[inverse]
     # One pseudo-inverse per pattern, as weights (2 N_max, |cols|) with zero rows for the modes
     # above the m fitted; None where too few modules are valid.
     solved: list[tuple[npt.NDArray[np.intp], FloatArray, int, int, float] | None] = []
@@ -169,11 +170,11 @@ def batch_fit(
         w[max_modes : max_modes + m] = inv[m:]
         solved.append((cols, w, m, r, c))
 
-    def apply(xs: FloatArray, cols: npt.NDArray[np.intp], w: FloatArray) -> FloatArray:
-        # (w @ x.T).T: the K-major product is much faster than x @ w.T for tall x
+    def apply(xs: FloatArray, cols: npt.NDArray[np.intp], w: FloatArray, dest: FloatArray) -> None:
+        # dest = xs[:, cols] @ w.T, written as (w @ xs.T).T into dest's transposed view: the
+        # K-major product is much faster than x @ w.T for tall x, and makes no temporary
         sub = xs if cols.size == k else xs[:, cols]
-        out_block: FloatArray = (w @ sub.T).T
-        return out_block
+        np.matmul(w, sub.T, out=dest.T)
 
     # Samples are in time order and masks change rarely: when the patterns form few runs,
     # work on contiguous slices (views) instead of gathering and scattering rows.
@@ -186,7 +187,7 @@ def batch_fit(
                 out[s0:s1] = np.nan
                 continue
             cols, w, m, r, c = sol
-            out[s0:s1] = apply(x[s0:s1], cols, w)
+            apply(x[s0:s1], cols, w, out[s0:s1])
             n_modes[s0:s1], rank[s0:s1], cond[s0:s1] = m, r, c
         return BatchFit(out, n_modes, rank, cond, n_valid)
     out = np.full((t, 2 * max_modes), np.nan)
@@ -195,7 +196,9 @@ def batch_fit(
             continue
         cols, w, m, r, c = sol
         rows = np.flatnonzero(inverse == p_index)
-        out[rows] = apply(x[rows], cols, w)
+        block = np.empty((rows.size, 2 * max_modes))
+        apply(x[rows], cols, w, block)
+        out[rows] = block
         n_modes[rows] = m
         rank[rows] = r
         cond[rows] = c
@@ -216,8 +219,8 @@ def mask_patterns(mask: npt.ArrayLike) -> tuple[BoolArray, IntArray]:
         return patterns, np.asarray(inverse, dtype=np.int64).reshape(-1)
     # bit j of the code is column k-1-j, so that code order equals np.unique's row order
     packed = np.packbits(m, axis=1)  # big-endian bytes, zero-padded on the right
-    code = np.zeros(t, dtype=np.int64)
-    for byte in range(packed.shape[1]):
+    code = packed[:, 0].astype(np.int64)
+    for byte in range(1, packed.shape[1]):
         code = (code << 8) | packed[:, byte]
     code >>= 8 * packed.shape[1] - k
     if k <= 20:
