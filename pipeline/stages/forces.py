@@ -139,8 +139,10 @@ def align_to(t_ref: IntArray, t: IntArray) -> tuple[IntArray, BoolArray]:
 def _span_text(t_ns: IntArray, bad: BoolArray) -> str:
     idx = np.flatnonzero(bad)
     t0 = t_ns[0]
-    return f"{idx.size} samples between t = {(t_ns[idx[0]] - t0) * 1e-9:.3f} s and " + (
-        f"{(t_ns[idx[-1]] - t0) * 1e-9:.3f} s from the first sample"
+    first, last = (t_ns[idx[0]] - t0) * 1e-9, (t_ns[idx[-1]] - t0) * 1e-9
+    return (
+        f"{idx.size} samples (first at t = {first:.3f} s, last at {last:.3f} s "
+        "from the first sample)"
     )
 
 
@@ -183,10 +185,16 @@ def compute_forces(
         cols[f"{ring.name}_n_modes"] = np.where(ok, fit.n_modes[idx], zero)
         cols[f"{ring.name}_n_valid"] = np.where(ok, fit.n_valid[idx], zero)
         few = ok & (fit.n_valid[idx] < proc.min_modules)
-        if few.any():
+        no_pose = ~np.asarray(np.isfinite(rp.g_b).all(axis=1), dtype=bool)[idx]
+        if (few & no_pose).any():
+            warnings.append(
+                f"{label}{ring.name}: no valid pose in {_span_text(t_ref, few & no_pose)}: "
+                "ring force NaN there"
+            )
+        if (few & ~no_pose).any():
             warnings.append(
                 f"{label}{ring.name}: fewer than {proc.min_modules} valid modules in "
-                f"{_span_text(t_ref, few)}: ring force NaN there"
+                f"{_span_text(t_ref, few & ~no_pose)}: ring force NaN there"
             )
         if (~ok).any():
             warnings.append(

@@ -117,7 +117,17 @@ def test_fewer_than_three_modules_gives_nan_and_warning(builder: Callable[..., B
     assert np.isfinite(f.loc[out, "ring1_fy_n"]).all()
     assert np.isfinite(f.loc[~out, "fy_n"]).all()
     assert len(warnings) == 1 and "ring2" in warnings[0] and "fewer than 3" in warnings[0]
-    assert "12.000 s" in warnings[0]
+    assert "first at t = 12.000 s" in warnings[0]
+
+
+def test_pose_gap_gives_nan_and_its_own_warning(builder: Callable[..., Built]) -> None:
+    b = builder(pose_gap_s=(8.0, 8.5), duration_s=12.0)
+    f, warnings = _forces(b)
+    t = (f["t_ns"].to_numpy() - f["t_ns"].iloc[0]) * 1e-9
+    gap = (t >= 8.0) & (t < 8.5)
+    assert np.isnan(f.loc[gap, "fy_n"]).all() and np.isnan(f.loc[gap, "static_fy_n"]).all()
+    assert np.isfinite(f.loc[~gap, "fy_n"]).all()
+    assert len(warnings) == 2 and all("no valid pose in 100 samples" in w for w in warnings)
 
 
 def test_second_ring_on_other_times_is_aligned(builder: Callable[..., Built]) -> None:
