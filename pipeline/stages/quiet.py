@@ -18,7 +18,8 @@ so that the activity rises half a window *before* the disturbance arrives and th
 early rather than late); it counts as low when it is at most ``max(2 a_5, a_5 + 1 Pa)``, with
 a_5 the 5th percentile of the activity over the trial (the sensor noise floor). The plate is
 at rest while it stays within ``max(0.5 mm, 2 % of its range)`` of its median position over
-the first ``activity_window_s``. A data window must last ``processing.quiet_min_duration_s``.
+the first ``activity_window_s``. The window is the stretch less its last
+``activity_window_s`` (a safety margin), and must last ``processing.quiet_min_duration_s``.
 A trial without a usable window raises :class:`pipeline.errors.StageError` naming the trial.
 """
 
@@ -195,11 +196,14 @@ def from_data(
             quiet &= known
     quiet[onset:] = False
     min_ns = int(round(min_duration_s * 1e9))
-    runs = [(s, e) for s, e in _runs(quiet) if t[e] - t[s] >= min_ns]
+    margin_ns = int(round(activity_window_s * 1e9))
+    # each stretch gives up its last activity window: a safety margin before the disturbance
+    runs = [(int(t[s]), int(t[e]) - margin_ns) for s, e in _runs(quiet)]
+    runs = [(a, b) for a, b in runs if b - a >= min_ns]
     if not runs:
         return None
-    s, e = max(runs, key=lambda r: t[r[1]] - t[r[0]]) if have_plate else runs[0]
-    return QuietWindow(int(t[s]), int(t[e]), "data")
+    a, b = max(runs, key=lambda r: r[1] - r[0]) if have_plate else runs[0]
+    return QuietWindow(a, b, "data")
 
 
 def find_quiet_window(
