@@ -21,7 +21,7 @@ from pipeline.report.calibration_page import drift_table, gamma_label
 from pipeline.stages.calibrate import calibrate
 
 _spec = importlib.util.spec_from_file_location(
-    "calib_fixtures", Path(__file__).parents[1] / "stages" / "conftest.py"
+    "calib_fixtures", Path(__file__).parents[1] / "stages" / "calib_fixtures.py"
 )
 assert _spec is not None and _spec.loader is not None
 fx = importlib.util.module_from_spec(_spec)

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from calib_fixtures import CalLog, build_cal_log, write_manifest
 from click.testing import CliRunner
-from conftest import CalLog, build_cal_log, write_manifest
 
 from pipeline.cli import main
 from pipeline.config import load_campaign

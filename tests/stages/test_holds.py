@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import NS, PITCH_DEG, ROLL_DEG, CalLog, build_cal_log
+from calib_fixtures import NS, PITCH_DEG, ROLL_DEG, CalLog, build_cal_log
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
