@@ -135,8 +135,10 @@ class Processing:
     """Processing settings; every field has a default (``[processing]`` in the manifest).
 
     Attributes:
-        fourier_modes: number of Fourier modes N fitted per ring; the fit uses
-            min(N, floor(valid modules / 2)) modes.
+        fourier_modes: number of Fourier modes N fitted per ring.
+        mode_rule: how many modes a ring with failed modules fits: ``observable`` (every mode
+            the remaining modules still observe as well as the whole ring) or ``count`` (the
+            source's min(N, floor(valid modules / 2))); identical when every mode is observable.
         min_modules: fewest valid modules for which a ring force is computed (else NaN).
         max_gap_s: longest gap in the pose, plate or controller stream that ingest interpolates
             across [s]; pressure samples inside a longer gap are marked invalid.
@@ -152,6 +154,7 @@ class Processing:
     """
 
     fourier_modes: int = 3
+    mode_rule: str = "observable"
     min_modules: int = 3
     max_gap_s: float = 0.25
     r2_threshold: float = 0.95
@@ -521,8 +524,12 @@ def _processing(file: str, table: Any) -> Processing:
     r2 = pr.number("r2_threshold", d.r2_threshold)
     if not 0 <= r2 <= 1:
         raise pr.fail("r2_threshold", f"must lie in [0, 1], got {r2}")
+    rule = pr.string("mode_rule", d.mode_rule)
+    if rule not in ("observable", "count"):
+        raise pr.fail("mode_rule", f"must be 'observable' or 'count', got {rule!r}")
     return Processing(
         fourier_modes=pr.integer("fourier_modes", d.fourier_modes, lo=1),
+        mode_rule=rule,
         min_modules=pr.integer("min_modules", d.min_modules, lo=2),
         max_gap_s=pr.number("max_gap_s", d.max_gap_s, positive=True),
         r2_threshold=r2,

@@ -63,7 +63,9 @@ def run(workdir: Path) -> list[Result]:
     """Time both on :data:`N_SAMPLES` samples; one Result with the speed-up as ``ratio``."""
     gamma = np.pi / 6 * (2 * np.arange(6, dtype=np.float64) + 1)
     dp, valid = _data(N_SAMPLES)
-    t_batch, fit = timed(lambda: batch_fit(dp, valid, gamma, np.pi / 3, MAX_MODES), repeat=5)
+    t_batch, fit = timed(
+        lambda: batch_fit(dp, valid, gamma, np.pi / 3, MAX_MODES, mode_rule="count"), repeat=5
+    )
     t0 = time.perf_counter()
     probe = lstsq_loop(dp[:PROBE], valid[:PROBE], gamma)
     t_probe = time.perf_counter() - t0

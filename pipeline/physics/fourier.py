@@ -117,8 +117,38 @@ class BatchFit:
 
 
 def modes_for(n_valid: int, max_modes: int) -> int:
-    """Modes fitted with ``n_valid`` modules: min(max_modes, floor(n_valid / 2))."""
+    """The source's counting rule: min(max_modes, floor(n_valid / 2)) modes for n_valid modules."""
     return min(max_modes, n_valid // 2)
+
+
+def _rank(a: FloatArray) -> int:
+    s = np.linalg.svd(a, compute_uv=False)
+    return int((s > RCOND * s[0]).sum()) if s.size and s[0] > 0 else 0
+
+
+def observable_modes(
+    gamma: npt.ArrayLike, cols: npt.ArrayLike, alpha: float, max_modes: int
+) -> int:
+    """Most modes m <= M that the modules ``cols`` observe as well as the whole ring does.
+
+    M = ``modes_for(K, max_modes)`` is what the whole ring of K modules fits. The modules' rows
+    are a subset of the ring's, so equal rank means the same observable subspace: the reduced
+    fit loses no direction the full ring could see and adds no bias. On a ring whose every
+    mode is observable this is the source's counting rule
+    (:func:`modes_for`); where a mode is invisible anyway (six modules at odd multiples of
+    30 degrees cannot see b_3, SPEC 2), losing one module keeps all N modes instead of
+    dropping to N - 1 and aliasing a_3 into b_1 (``docs/dynamic-forces.md``).
+    """
+    g = np.asarray(gamma, dtype=np.float64)
+    c = np.asarray(cols, dtype=np.intp)
+    for m in range(modes_for(g.size, max_modes), 0, -1):
+        if c.size and _rank(design_matrix(g[c], alpha, m)) == _rank(design_matrix(g, alpha, m)):
+            return m
+    return 0
+
+
+#: Mode rules of :func:`batch_fit`: ``observable`` (default) or the source's ``count``.
+MODE_RULES = ("observable", "count")
 
 
 def batch_fit(
@@ -128,12 +158,16 @@ def batch_fit(
     alpha: float,
     max_modes: int,
     min_modules: int = 3,
+    mode_rule: str = "observable",
 ) -> BatchFit:
     """Fit every sample with its own valid modules, one pseudo-inverse per distinct mask.
 
-    A sample with valid mask m uses the modules in m and ``modes_for(|m|, max_modes)`` modes;
-    with fewer than ``min_modules`` valid modules its coefficients are NaN (never a wrong
-    number). Invalid entries of ``dp`` are ignored whatever their value (NaN included).
+    A sample with valid mask m uses the modules in m and, by ``mode_rule``, either
+    ``observable_modes`` (default: every mode the remaining modules still observe as well as
+    the whole ring) or the source's ``count`` rule ``modes_for(|m|, max_modes)`` =
+    min(N, floor(|m| / 2)); the two agree whenever every mode is observable. With fewer than
+    ``min_modules`` valid modules its coefficients are NaN (never a wrong number). Invalid
+    entries of ``dp`` are ignored whatever their value (NaN included).
 
     Args:
         dp: module readings, shape (T, K) [Pa].
@@ -142,7 +176,10 @@ def batch_fit(
         alpha: port separation [rad].
         max_modes: modes N fitted when enough modules are valid.
         min_modules: fewest valid modules that give a fit.
+        mode_rule: ``observable`` or ``count`` (see above).
     """
+    if mode_rule not in MODE_RULES:
+        raise ValueError(f"mode_rule must be one of {MODE_RULES}, got {mode_rule!r}")
     x = np.asarray(dp, dtype=np.float64)
     t, k = x.shape
     mask = np.isfinite(x) if valid is None else (np.asarray(valid, dtype=bool) & np.isfinite(x))
@@ -160,7 +197,10 @@ def batch_fit(
     solved: list[tuple[npt.NDArray[np.intp], FloatArray, int, int, float] | None] = []
     for pattern in patterns:
         cols = np.flatnonzero(pattern)
-        m = modes_for(cols.size, max_modes)
+        if mode_rule == "count":
+            m = modes_for(cols.size, max_modes)
+        else:
+            m = observable_modes(g, cols, alpha, max_modes)
         if cols.size < min_modules or m < 1:
             solved.append(None)
             continue

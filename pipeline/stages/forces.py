@@ -173,6 +173,7 @@ def compute_forces(
             ring.port_separation_rad,
             proc.fourier_modes,
             proc.min_modules,
+            mode_rule=proc.mode_rule,
         )  # S(23): pseudo-inverse fit per validity pattern
         fy, fz = ring_force(fit.coefficients, v.radius_m, ring.segment_length_m)
         idx, ok = align_to(t_ref, rp.t_ns)

@@ -277,7 +277,9 @@ def analyse(
             f"{max(min_modules, 2) + 1} modules"
         )
     gain = rob.force_gain(radius_m, seg)
-    full = batch_fit(samples.dp, samples.valid, gamma, alpha, n_modes, min_modules)
+    full = batch_fit(
+        samples.dp, samples.valid, gamma, alpha, n_modes, min_modules, mode_rule="count"
+    )
     fy_all = ring_force(full.coefficients, radius_m, seg)[0]
     ok = (samples.valid.sum(axis=1) == k) & np.isfinite(fy_all)
     n_ok = int(ok.sum())
@@ -306,7 +308,9 @@ def analyse(
     for j in range(k):
         mask = samples.valid.copy()
         mask[:, j] = False
-        red = batch_fit(samples.dp, mask, gamma, alpha, max(n_modes - 1, 1), min_modules)
+        red = batch_fit(
+            samples.dp, mask, gamma, alpha, max(n_modes - 1, 1), min_modules, mode_rule="count"
+        )
         fy_j = ring_force(red.coefficients, radius_m, seg)[0]
         geo = rob.removal(gamma, alpha, n_modes, j)
         assert np.all(red.n_modes[ok] == geo.n_modes)  # batch_fit applies (R1) too

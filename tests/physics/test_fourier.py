@@ -89,7 +89,7 @@ def test_batch_fit_matches_per_sample_lstsq_with_masks() -> None:
     t, k = 300, 6
     dp = rng.normal(size=(t, k))
     valid = rng.random((t, k)) > 0.15
-    result = fourier.batch_fit(dp, valid, SOURCE_GAMMA, SOURCE_ALPHA, 3, min_modules=3)
+    result = fourier.batch_fit(dp, valid, SOURCE_GAMMA, SOURCE_ALPHA, 3, 3, mode_rule="count")
     for i in range(t):
         cols = np.flatnonzero(valid[i])
         if cols.size < 3:
@@ -113,5 +113,37 @@ def test_batch_fit_ignores_invalid_values_even_nan() -> None:
     valid[:, 2] = False
     result = fourier.batch_fit(dp, valid, SOURCE_GAMMA, SOURCE_ALPHA, 3)
     assert np.isfinite(result.coefficients).all()
-    assert (result.n_modes == 2).all()
+    assert (result.n_modes == 3).all()  # b_3 was never observable: five modules keep 3 modes
     assert (result.n_valid == 5).all()
+
+
+def test_observable_rule_equals_the_count_rule_when_every_mode_is_observable() -> None:
+    rng = np.random.default_rng(7)
+    for k in range(3, 10):
+        gamma = np.sort(rng.uniform(0, 2 * np.pi, k))
+        for lost in range(k - 2):
+            cols = np.arange(lost, k)
+            assert fourier.observable_modes(gamma, cols, 0.9, 3) == fourier.modes_for(cols.size, 3)
+
+
+def test_observable_rule_keeps_three_modes_on_the_source_ring_without_bias() -> None:
+    """Five of the six source modules still see a_1..a_3, b_1, b_2: no a_3 leak into b_1."""
+    c_true = np.array([2.0, -1.0, 4.5, 30.0, 3.0, 0.0])  # a_3 = 4.5 Pa, as a wake would give
+    dp = fourier.port_differences(c_true, SOURCE_GAMMA, SOURCE_ALPHA)[None].repeat(2, 0)
+    valid = np.ones_like(dp, bool)
+    valid[:, 2] = False  # module 3 (150 deg) fails
+    obs = fourier.batch_fit(dp, valid, SOURCE_GAMMA, SOURCE_ALPHA, 3)
+    count = fourier.batch_fit(dp, valid, SOURCE_GAMMA, SOURCE_ALPHA, 3, mode_rule="count")
+    assert (obs.n_modes == 3).all() and (obs.rank == 5).all()
+    assert (count.n_modes == 2).all()
+    _, b1_obs = fourier.first_mode(obs.coefficients)
+    _, b1_count = fourier.first_mode(count.coefficients)
+    np.testing.assert_allclose(b1_obs, 30.0, atol=1e-9)
+    assert abs(b1_count[0] - 30.0) == pytest.approx(np.sqrt(3) * 4.5, rel=1e-9)  # the leak
+    # modules 1 and 3 lost: three modes are no longer observable, and here not even two are
+    # (the counting rule would fit 4 unknowns at rank 3); the observable rule stays full rank
+    valid[:, 0] = False
+    two = fourier.batch_fit(dp, valid, SOURCE_GAMMA, SOURCE_ALPHA, 3)
+    assert (two.n_modes < 3).all() and (two.rank == 2 * two.n_modes).all()
+    count_two = fourier.batch_fit(dp, valid, SOURCE_GAMMA, SOURCE_ALPHA, 3, mode_rule="count")
+    assert (count_two.rank < 2 * count_two.n_modes).all()

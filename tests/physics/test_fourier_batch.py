@@ -45,7 +45,7 @@ def test_batch_fit_equals_per_sample_lstsq(layout: str) -> None:
         valid[1000:2000, 2] = False
         valid[2300:2500, :4] = False
     dp[~valid & (rng.random((n, 6)) > 0.5)] = np.nan  # invalid values must not leak
-    f = F.batch_fit(dp, valid, GAMMA, np.pi / 3, 3)
+    f = F.batch_fit(dp, valid, GAMMA, np.pi / 3, 3, mode_rule="count")
     for i in range(0, n, 3):
         want = _reference(dp, valid, i)
         if want is None:

@@ -79,7 +79,8 @@ def test_static_forces_are_buoyancy(builder: Callable[..., Built]) -> None:
 
 
 def test_failure_mid_run_keeps_forces_flowing(builder: Callable[..., Built]) -> None:
-    """Ring 1 module 3 rails at 12 s: 5 modules, 2 modes, rank 4; force within 10 % NRMSE."""
+    """Ring 1 module 3 rails at 12 s: 5 modules still observe the 3 modes (rank 5, since b_3 was
+    never observable on this ring); force within 10 % NRMSE."""
     b = builder(failures=[("ring1", 3, "rail_high", 12.0)], noise_counts=1.5)
     f, warnings = _forces(b)
     t = (f["t_ns"].to_numpy() - f["t_ns"].iloc[0]) * 1e-9
@@ -87,8 +88,8 @@ def test_failure_mid_run_keeps_forces_flowing(builder: Callable[..., Built]) -> 
     before = b.disturbance() & ~after
     assert warnings == []
     assert (f.loc[after, "ring1_n_valid"] == 5).all()
-    assert (f.loc[after, "ring1_n_modes"] == 2).all()
-    assert (f.loc[after, "ring1_rank"] == 4).all()
+    assert (f.loc[after, "ring1_n_modes"] == 3).all()
+    assert (f.loc[after, "ring1_rank"] == 5).all()
     assert (f.loc[before, "ring1_rank"] == 5).all()
     assert np.isfinite(f["fy_n"]).all()
     assert nrmse(f["fy_n"], b.truth_vehicle_fy, after) <= FAILURE_BAR
@@ -102,7 +103,8 @@ def test_silent_or_stuck_module_is_survived(builder: Callable[..., Built], kind:
     f, _ = _forces(b)
     t = (f["t_ns"].to_numpy() - f["t_ns"].iloc[0]) * 1e-9
     after = t >= 10.01
-    assert (f.loc[after, "ring2_n_modes"] == 2).all()
+    assert (f.loc[after, "ring2_n_modes"] == 3).all()
+    assert (f.loc[after, "ring2_rank"] == 5).all()
     assert nrmse(f["fy_n"], b.truth_vehicle_fy, after) <= FAILURE_BAR
 
 
