@@ -1,0 +1,56 @@
+"""``llpipe ingest LOG --campaign CAMPAIGN.toml --output DIR [--recover]``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from pipeline.cli import run, warn
+
+
+def _ingest(log: Path, campaign_path: Path, output: Path, recover: bool) -> None:
+    from pipeline.config import load_campaign
+    from pipeline.stages.ingest import ingest_log
+
+    campaign = load_campaign(campaign_path, check_logs=False)
+    result = ingest_log(log, campaign, output, recover=recover)
+    for w in result.summary["warnings"]:
+        warn(f"{log.name}: {w}")
+    rec = result.summary.get("recovered")
+    if rec:
+        warn(
+            f"{log.name}: recovered {rec['messages_salvaged']} messages before the damage "
+            f"({rec['damage']} at byte {rec['damage_offset_bytes']}); "
+            f"{100 * rec['bytes_lost_fraction']:.1f} % of the file lost"
+        )
+
+
+@click.command(name="ingest")
+@click.argument("log", type=click.Path(path_type=Path, dir_okay=False))
+@click.option(
+    "--campaign",
+    "campaign_path",
+    required=True,
+    type=click.Path(path_type=Path, dir_okay=False),
+    help="Campaign manifest (campaign.toml): topics, rings, world_up, max_gap_s.",
+)
+@click.option(
+    "--output",
+    required=True,
+    type=click.Path(path_type=Path, file_okay=False),
+    help="Output folder (created or replaced atomically), e.g. processed/ingest/<log>.",
+)
+@click.option(
+    "--recover",
+    is_flag=True,
+    help="Salvage every complete message before damage instead of failing; says what was lost.",
+)
+def command(log: Path, campaign_path: Path, output: Path, recover: bool) -> None:
+    """Convert one MCAP log (JSON or ROS 2) into Parquet tables per stream.
+
+    Writes <ring>.parquet, pose.parquet, plate.parquet, controller.parquet, events.parquet,
+    aligned.parquet (pose, g_b, roll/pitch, plate and controller state on each ring's pressure
+    sample times) and ingest.json (per-stream statistics, failures, problems, the input hash).
+    """
+    run(_ingest, log, campaign_path, output, recover)

@@ -1,0 +1,740 @@
+"""Reading MCAP logs: a validating record scanner and the JSON / ROS 2 (CDR) message decoders.
+
+The scanner walks the file's data section record by record, in file order, without the
+summary or the index (which is what makes ``--recover`` possible and the common case fast):
+
+- the leading and trailing magic, every record's length against the bytes left and a sane
+  limit (:data:`MAX_RECORD_BYTES`, checked *before* anything is read or decompressed, so a
+  hostile chunk header cannot exhaust memory), every chunk's ``uncompressed_crc``, the data
+  section CRC and the summary CRC (where the writer stored them) are validated;
+- in strict mode the data section must end in a DataEnd record, the footer and the trailing
+  magic must be intact and the summary's message count (Statistics record) must equal the
+  number of messages read, so a record whose opcode was damaged cannot vanish silently;
+- in recover mode the walk stops at the first damage and keeps every complete message before
+  it (a truncated chunk is decompressed as far as it goes, its complete records kept); a
+  complete chunk whose CRC fails is dropped and the walk goes on after it. :class:`Damage`
+  says where and what.
+
+Every exception the bytes can provoke (struct, zstd, lz4, UTF-8, ...) is caught here, at the
+reading boundary, and re-raised as :class:`pipeline.errors.IngestError` naming the file.
+
+Decoding turns the messages of one channel in one chunk into numpy columns per stream role
+(ring, pose, plate, controller, events); the field mapping is documented in docs/ingest.md.
+"""
+
+from __future__ import annotations
+
+import io
+import struct
+import zlib
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+import numpy.typing as npt
+import orjson
+
+from pipeline.errors import IngestError
+
+MAGIC = b"\x89MCAP0\r\n"
+#: Largest record (or decompressed chunk) accepted [bytes]; larger lengths are treated as damage.
+MAX_RECORD_BYTES = 256 * 1024 * 1024
+
+OP_HEADER = 0x01
+OP_FOOTER = 0x02
+OP_SCHEMA = 0x03
+OP_CHANNEL = 0x04
+OP_MESSAGE = 0x05
+OP_CHUNK = 0x06
+OP_MESSAGE_INDEX = 0x07
+OP_CHUNK_INDEX = 0x08
+OP_ATTACHMENT = 0x09
+OP_ATTACHMENT_INDEX = 0x0A
+OP_STATISTICS = 0x0B
+OP_METADATA = 0x0C
+OP_METADATA_INDEX = 0x0D
+OP_SUMMARY_OFFSET = 0x0E
+OP_DATA_END = 0x0F
+_KNOWN_OPS = frozenset(range(0x01, 0x10))
+
+_REC = struct.Struct("<BQ")
+_MSG = struct.Struct("<HIQ")
+_U16 = struct.Struct("<H")
+_U32 = struct.Struct("<I")
+_U64 = struct.Struct("<Q")
+_CHUNK_HEAD = struct.Struct("<QQQI")
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+
+class _Bad(Exception):
+    """Internal: damage found while scanning (turned into IngestError or Damage)."""
+
+
+@dataclass(frozen=True)
+class Schema:
+    """An MCAP schema record."""
+
+    id: int
+    name: str
+    encoding: str
+    data: bytes
+
+
+@dataclass(frozen=True)
+class Channel:
+    """An MCAP channel record, with its schema (None for schema id 0)."""
+
+    id: int
+    topic: str
+    message_encoding: str
+    schema: Schema | None
+
+
+@dataclass(frozen=True)
+class Damage:
+    """Where a damaged file stops being readable.
+
+    Attributes:
+        offset: byte offset at which the damage was found [bytes].
+        size: file size [bytes].
+        what: plain-words description.
+    """
+
+    offset: int
+    size: int
+    what: str
+
+    @property
+    def lost_fraction(self) -> float:
+        """Fraction of the file's bytes from the damage on (upper bound of the data lost)."""
+        return (self.size - self.offset) / self.size if self.size else 1.0
+
+
+@dataclass
+class Batch:
+    """The messages of one chunk (or of a run of unchunked messages), grouped by channel id.
+
+    ``messages[channel_id] = (log_times [ns], payloads)``, both in file order.
+    """
+
+    messages: dict[int, tuple[list[int], list[bytes]]] = field(default_factory=dict)
+
+    def count(self) -> int:
+        """Number of messages in the batch."""
+        return sum(len(v[0]) for v in self.messages.values())
+
+
+# --------------------------------------------------------------------------------------------
+# Primitive parsing
+# --------------------------------------------------------------------------------------------
+
+
+def _string(buf: bytes | memoryview, pos: int) -> tuple[str, int]:
+    (n,) = _U32.unpack_from(buf, pos)
+    end = pos + 4 + n
+    if end > len(buf):
+        raise _Bad("string runs past its record")
+    return bytes(buf[pos + 4 : end]).decode("utf-8"), end
+
+
+def _parse_schema(buf: bytes | memoryview) -> Schema:
+    (sid,) = _U16.unpack_from(buf, 0)
+    name, pos = _string(buf, 2)
+    enc, pos = _string(buf, pos)
+    (n,) = _U32.unpack_from(buf, pos)
+    if pos + 4 + n > len(buf):
+        raise _Bad("schema data runs past its record")
+    return Schema(sid, name, enc, bytes(buf[pos + 4 : pos + 4 + n]))
+
+
+def _parse_channel(
+    buf: bytes | memoryview, schemas: dict[int, Schema]
+) -> tuple[int, int, str, str]:
+    cid, sid = struct.unpack_from("<HH", buf, 0)
+    topic, pos = _string(buf, 4)
+    enc, pos = _string(buf, pos)
+    if sid != 0 and sid not in schemas:
+        raise _Bad(f"channel {topic!r} refers to unknown schema id {sid}")
+    return cid, sid, topic, enc
+
+
+def _decompress(compression: str, data: bytes, size: int, partial: bool) -> bytes:
+    """Decompress a chunk's records; never produces more than ``size`` bytes."""
+    if compression == "":
+        return data
+    if compression == "zstd":
+        import zstandard
+
+        dobj = zstandard.ZstdDecompressor().decompressobj()
+        out: bytes = dobj.decompress(data)
+    elif compression == "lz4":
+        import lz4.frame
+
+        dec = lz4.frame.LZ4FrameDecompressor()
+        out = dec.decompress(data, max_length=size + 1)
+    else:
+        raise _Bad(f"unsupported chunk compression {compression!r}")
+    if len(out) > size or (not partial and len(out) != size):
+        raise _Bad(f"chunk decompresses to {len(out)} bytes, header says {size}")
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# The scanner
+# --------------------------------------------------------------------------------------------
+
+
+class McapScan:
+    """Validating scan of one MCAP file's data section, yielding :class:`Batch` per chunk.
+
+    Use as an iterator; ``channels`` fills as channel records are met. After iteration,
+    ``n_messages`` holds the number of messages yielded, ``damage`` the damage met in recover
+    mode (None when the file is intact) and ``summary_message_count`` the count stored in the
+    summary's Statistics record (None when absent or unreadable).
+
+    Args:
+        path: the MCAP file.
+        recover: keep what precedes damage instead of raising.
+
+    Raises:
+        IngestError: "<file>: <what>" for any damage (strict mode) or a file that is not MCAP
+            at all (both modes).
+    """
+
+    def __init__(self, path: str | Path, recover: bool = False) -> None:
+        self.path = Path(path)
+        self.recover = recover
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, Channel] = {}
+        self.n_messages = 0
+        self.n_chunks_dropped = 0
+        self.damage: Damage | None = None
+        self.summary_message_count: int | None = None
+        self.size = 0
+
+    # -- public -------------------------------------------------------------------------------
+
+    def __iter__(self) -> Iterator[Batch]:
+        name = self.path.name
+        try:
+            f = open(self.path, "rb")  # noqa: SIM115 - closed in finally
+        except OSError as err:
+            raise IngestError(f"{self.path}: cannot open: {err.strerror or err}") from err
+        try:
+            self.size = self.path.stat().st_size
+            if self.size == 0:
+                raise IngestError(f"{name}: empty file (not an MCAP log)")
+            head = f.read(len(MAGIC))
+            if head != MAGIC:
+                raise IngestError(f"{name}: not an MCAP file (bad magic at offset 0)")
+            yield from self._walk(f)
+        finally:
+            f.close()
+
+    # -- internals ----------------------------------------------------------------------------
+
+    def _fail(self, offset: int, what: str) -> None:
+        if self.recover:
+            self.damage = Damage(offset, self.size, what)
+            return
+        raise IngestError(f"{self.path.name}: {what} (at byte {offset} of {self.size})")
+
+    def _walk(self, f: BinaryIO) -> Iterator[Batch]:
+        crc = zlib.crc32(MAGIC)
+        pos = len(MAGIC)
+        pending = Batch()  # unchunked messages
+        saw_header = False
+        while True:
+            rec_start = pos
+            head = f.read(9)
+            if len(head) < 9:
+                if pending.messages:
+                    yield pending
+                self._fail(rec_start, "file is truncated (no DataEnd record)")
+                return
+            op, length = _REC.unpack(head)
+            if op not in _KNOWN_OPS and op < 0x80:
+                if pending.messages:
+                    yield pending
+                self._fail(rec_start, f"unknown record opcode 0x{op:02x} (corrupted)")
+                return
+            if length > MAX_RECORD_BYTES or rec_start + 9 + length > self.size:
+                if pending.messages:
+                    yield pending
+                if rec_start + 9 + length > self.size and length <= MAX_RECORD_BYTES:
+                    what = "file is truncated inside a record"
+                    if op == OP_CHUNK and self.recover:
+                        body = f.read(length)
+                        part = self._partial_chunk(body)
+                        if part is not None and part.messages:
+                            yield part
+                else:
+                    what = f"record of {length} bytes is implausibly long (corrupted)"
+                self._fail(rec_start, what)
+                return
+            body = f.read(length)
+            pos = rec_start + 9 + length
+            if op == OP_DATA_END:
+                if pending.messages:
+                    yield pending
+                (stored,) = _U32.unpack_from(body, 0) if length >= 4 else (0,)
+                if stored and stored != crc:
+                    self._fail(rec_start, "data section CRC mismatch (corrupted)")
+                    return
+                self._finish(f, pos)
+                return
+            crc = zlib.crc32(head, crc)
+            crc = zlib.crc32(body, crc)
+            try:
+                if op == OP_HEADER:
+                    saw_header = True
+                elif not saw_header:
+                    raise _Bad("first record is not a Header")
+                elif op == OP_MESSAGE:
+                    self._message(body, pending)
+                elif op in (OP_SCHEMA, OP_CHANNEL):
+                    self._definition(op, body)
+                elif op == OP_CHUNK:
+                    if pending.messages:
+                        yield pending
+                        pending = Batch()
+                    batch = self._chunk(body)
+                    if batch is not None:
+                        yield batch
+                elif op == OP_FOOTER:
+                    raise _Bad("footer before DataEnd")
+            except IngestError:
+                raise
+            except (_Bad, struct.error, UnicodeDecodeError, ValueError, KeyError) as err:
+                if pending.messages:
+                    yield pending
+                self._fail(rec_start, f"corrupted record (opcode 0x{op:02x}): {err}")
+                return
+            except Exception as err:  # zstd / lz4 errors have no common base class
+                if pending.messages:
+                    yield pending
+                self._fail(rec_start, f"corrupted chunk: {type(err).__name__}: {err}")
+                return
+
+    def _message(self, body: bytes | memoryview, batch: Batch) -> None:
+        cid, _seq, log_time = _MSG.unpack_from(body, 0)
+        if cid not in self.channels:
+            raise _Bad(f"message on unknown channel id {cid}")
+        entry = batch.messages.get(cid)
+        if entry is None:
+            entry = batch.messages[cid] = ([], [])
+        entry[0].append(log_time)
+        entry[1].append(bytes(body[22:]))
+        self.n_messages += 1
+
+    def _definition(self, op: int, body: bytes | memoryview) -> None:
+        if op == OP_SCHEMA:
+            s = _parse_schema(body)
+            if s.id == 0:
+                raise _Bad("schema with reserved id 0")
+            self.schemas[s.id] = s
+        else:
+            cid, sid, topic, enc = _parse_channel(body, self.schemas)
+            self.channels[cid] = Channel(cid, topic, enc, self.schemas.get(sid))
+
+    def _chunk_records(self, data: bytes, partial: bool) -> Batch:
+        batch = Batch()
+        pos, end = 0, len(data)
+        mv = memoryview(data)
+        channels = self.channels
+        msgs = batch.messages
+        unpack_rec = _REC.unpack_from
+        unpack_msg = _MSG.unpack_from
+        n = 0
+        while pos < end:
+            if pos + 9 > end:
+                if partial:
+                    break
+                raise _Bad("chunk ends inside a record header")
+            op, length = unpack_rec(data, pos)
+            start = pos + 9
+            stop = start + length
+            if stop > end:
+                if partial:
+                    break
+                raise _Bad("record runs past the end of its chunk")
+            if op == OP_MESSAGE:
+                cid, _seq, log_time = unpack_msg(data, start)
+                entry = msgs.get(cid)
+                if entry is None:
+                    if cid not in channels:
+                        raise _Bad(f"message on unknown channel id {cid}")
+                    entry = msgs[cid] = ([], [])
+                entry[0].append(log_time)
+                entry[1].append(data[start + 22 : stop])
+                n += 1
+            elif op in (OP_SCHEMA, OP_CHANNEL):
+                self._definition(op, mv[start:stop])
+            elif op not in _KNOWN_OPS and op < 0x80:
+                raise _Bad(f"unknown record opcode 0x{op:02x} inside a chunk")
+            pos = stop
+        self.n_messages += n
+        return batch
+
+    def _chunk_header(self, body: bytes) -> tuple[int, int, str, int, int]:
+        _t0, _t1, usize, ucrc = _CHUNK_HEAD.unpack_from(body, 0)
+        compression, pos = _string(body, 28)
+        (rlen,) = _U64.unpack_from(body, pos)
+        if usize > MAX_RECORD_BYTES:
+            raise _Bad(f"chunk claims {usize} uncompressed bytes (implausible)")
+        return usize, ucrc, compression, pos + 8, rlen
+
+    def _chunk(self, body: bytes) -> Batch | None:
+        usize, ucrc, compression, start, rlen = self._chunk_header(body)
+        if start + rlen != len(body):
+            raise _Bad("chunk record length does not match its contents")
+        data = _decompress(compression, body[start:], usize, partial=False)
+        if ucrc and zlib.crc32(data) != ucrc:
+            if self.recover:
+                self.n_chunks_dropped += 1
+                return None
+            raise _Bad("chunk CRC mismatch")
+        return self._chunk_records(data, partial=False)
+
+    def _partial_chunk(self, body: bytes) -> Batch | None:
+        """Complete records of a truncated chunk (recover mode; unverifiable by CRC)."""
+        try:
+            usize, _ucrc, compression, start, _rlen = self._chunk_header(body)
+            data = _decompress(compression, body[start:], usize, partial=True)
+            return self._chunk_records(data, partial=True)
+        except Exception:  # whatever the torn bytes provoke: nothing salvageable
+            return None
+
+    def _finish(self, f: BinaryIO, pos: int) -> None:
+        """Validate the summary, footer and trailing magic after DataEnd."""
+        rest_len = self.size - pos
+        if rest_len > MAX_RECORD_BYTES:
+            self._fail(pos, "summary section implausibly long (corrupted)")
+            return
+        rest = f.read(rest_len)
+        tail = len(MAGIC) + 9 + 20
+        if len(rest) < tail or rest[-len(MAGIC) :] != MAGIC:
+            self._fail(pos, "file is truncated (footer or closing magic missing)")
+            return
+        foot = rest[-tail:]
+        if foot[0] != OP_FOOTER:
+            self._fail(self.size - tail, "footer record is damaged")
+            return
+        summary_start, _sos, summary_crc = struct.unpack_from("<QQI", foot, 9)
+        if summary_start:
+            rel = summary_start - pos
+            if not 0 <= rel <= len(rest) - tail:
+                self._fail(self.size - tail, "footer points outside the file (corrupted)")
+                return
+            if summary_crc and zlib.crc32(rest[rel : -len(MAGIC) - 4]) != summary_crc:
+                self._fail(summary_start, "summary CRC mismatch (corrupted)")
+                return
+            self._read_statistics(rest[rel : len(rest) - tail], summary_start)
+
+    def _read_statistics(self, summary: bytes, base: int) -> None:
+        p = 0
+        try:
+            while p + 9 <= len(summary):
+                op, length = _REC.unpack_from(summary, p)
+                if op == OP_STATISTICS:
+                    (self.summary_message_count,) = _U64.unpack_from(summary, p + 9)
+                p += 9 + length
+        except struct.error:
+            self._fail(base + p, "summary section is corrupted")
+            return
+        if (
+            not self.recover
+            and self.summary_message_count is not None
+            and self.summary_message_count != self.n_messages
+        ):
+            self._fail(
+                base,
+                f"summary lists {self.summary_message_count} messages but the data section "
+                f"holds {self.n_messages} (corrupted)",
+            )
+
+
+def read_summary_count(path: str | Path) -> int | None:
+    """Message count from the summary's Statistics record, or None if unreadable."""
+    try:
+        with open(path, "rb") as f:
+            f.seek(0, io.SEEK_END)
+            size = f.tell()
+            tail = len(MAGIC) + 9 + 20
+            if size < 2 * len(MAGIC) + tail:
+                return None
+            f.seek(size - tail)
+            foot = f.read(tail)
+            if foot[-len(MAGIC) :] != MAGIC or foot[0] != OP_FOOTER:
+                return None
+            summary_start = _U64.unpack_from(foot, 9)[0]
+            if not 0 < summary_start < size - tail:
+                return None
+            f.seek(summary_start)
+            summary = f.read(size - tail - summary_start)
+        p = 0
+        while p + 9 <= len(summary):
+            op, length = _REC.unpack_from(summary, p)
+            if op == OP_STATISTICS:
+                return int(_U64.unpack_from(summary, p + 9)[0])
+            p += 9 + length
+    except (OSError, struct.error):
+        return None
+    return None
+
+
+# --------------------------------------------------------------------------------------------
+# Decoding: payloads of one channel -> columns
+# --------------------------------------------------------------------------------------------
+
+Columns = dict[str, Any]
+
+
+class DecodeError(Exception):
+    """A message does not meet the input contract; ``t_ns`` is its time where known."""
+
+    def __init__(self, what: str, t_ns: int | None = None) -> None:
+        super().__init__(what)
+        self.what = what
+        self.t_ns = t_ns
+
+
+def _json_list(payloads: Sequence[bytes]) -> list[Any]:
+    try:
+        objs = orjson.loads(b"[" + b",".join(payloads) + b"]")
+        if isinstance(objs, list) and len(objs) == len(payloads):
+            return objs
+    except orjson.JSONDecodeError:
+        pass
+    out = []
+    for p in payloads:  # slow path: find the culprit
+        try:
+            out.append(orjson.loads(p))
+        except orjson.JSONDecodeError as err:
+            raise DecodeError(f"message is not valid JSON ({err})") from err
+    return out
+
+
+def _json_times(objs: Sequence[Any], log_times: Sequence[int]) -> IntArray:
+    """Sample times [ns]: ``timestamp.{sec,nsec}``, else the MCAP log_time (SPEC 4.2)."""
+    try:
+        return np.fromiter(
+            (o["timestamp"]["sec"] * 1_000_000_000 + o["timestamp"]["nsec"] for o in objs),
+            np.int64,
+            len(objs),
+        )
+    except (KeyError, TypeError, OverflowError):
+        pass
+    out = np.empty(len(objs), np.int64)
+    for i, (o, lt) in enumerate(zip(objs, log_times, strict=True)):
+        ts = o.get("timestamp") if isinstance(o, dict) else None
+        if ts is None:
+            out[i] = lt
+            continue
+        try:
+            sec, nsec = ts["sec"], ts["nsec"]
+            if isinstance(sec, bool) or not isinstance(sec, int) or not isinstance(nsec, int):
+                raise TypeError
+            out[i] = sec * 1_000_000_000 + nsec
+        except (KeyError, TypeError, OverflowError) as err:
+            raise DecodeError(f"bad timestamp {ts!r} (want {{sec, nsec}})", int(lt)) from err
+    return out
+
+
+def _fields(objs: Sequence[Any], t: IntArray, names: Sequence[str]) -> dict[str, list[Any]]:
+    out: dict[str, list[Any]] = {}
+    for name in names:
+        path = name.split(".")
+        try:
+            if len(path) == 1:
+                out[name] = [o[name] for o in objs]
+            else:
+                a, b, c = path
+                out[name] = [o[a][b][c] for o in objs]
+        except (KeyError, TypeError) as err:
+            for i, o in enumerate(objs):
+                cur = o
+                try:
+                    for p in path:
+                        cur = cur[p]
+                except (KeyError, TypeError):
+                    raise DecodeError(f"field {name!r} missing", int(t[i])) from err
+            raise
+    return out
+
+
+def _floats(values: list[Any], name: str, t: IntArray) -> FloatArray:
+    try:
+        return np.array(values, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        for i, v in enumerate(values):
+            if v is not None and not isinstance(v, int | float):
+                raise DecodeError(f"field {name!r} is not a number: {v!r}", int(t[i])) from err
+        raise DecodeError(f"field {name!r}: {err}") from err
+
+
+def _strings(values: list[Any], name: str, t: IntArray) -> npt.NDArray[np.object_]:
+    for i, v in enumerate(values):
+        if not isinstance(v, str):
+            raise DecodeError(f"field {name!r} is not a string: {v!r}", int(t[i]))
+    return np.array(values, dtype=object)
+
+
+def _counts(rows: Sequence[Any], n_modules: int, t: IntArray) -> FloatArray:
+    """(n, K) counts with NaN for null; error naming the time if a row has the wrong length."""
+    for i, r in enumerate(rows):
+        if not isinstance(r, list) or len(r) != n_modules:
+            got = len(r) if isinstance(r, list) else type(r).__name__
+            raise DecodeError(
+                f"counts has {got} values, the manifest's ring has {n_modules} modules", int(t[i])
+            )
+    if not rows:
+        return np.empty((0, n_modules), np.float64)
+    try:
+        return np.array(rows, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise DecodeError(f"counts holds a value that is not an integer or null: {err}") from err
+
+
+def decode_json(
+    role: str, payloads: Sequence[bytes], log_times: Sequence[int], n_modules: int = 0
+) -> Columns:
+    """Columns of one role from JSON payloads (SPEC 4.2 field names).
+
+    Raises:
+        DecodeError: a message does not meet the contract (with its time where known).
+    """
+    objs = _json_list(payloads)
+    for i, o in enumerate(objs):
+        if not isinstance(o, dict):
+            raise DecodeError("message is not a JSON object", int(log_times[i]))
+    t = _json_times(objs, log_times)
+    if role == "ring":
+        rows = _fields(objs, t, ["counts"])["counts"]
+        return {"t_ns": t, "counts": _counts(rows, n_modules, t)}
+    if role == "pose":
+        names = [f"pose.position.{a}" for a in "xyz"] + [f"pose.orientation.{a}" for a in "xyzw"]
+        fs = _fields(objs, t, names)
+        frame = [o.get("frame_id", "") for o in objs]
+        cols: Columns = {"t_ns": t, "frame_id": _strings(frame, "frame_id", t)}
+        for n, c in zip(names, ["x_m", "y_m", "z_m", "qx", "qy", "qz", "qw"], strict=True):
+            cols[c] = _floats(fs[n], n, t)
+        return cols
+    if role == "plate":
+        return {
+            "t_ns": t,
+            "position_m": _floats(_fields(objs, t, ["position_m"])["position_m"], "position_m", t),
+        }
+    if role == "controller":
+        fs = _fields(objs, t, ["mode", "setpoint_y_m", "command_force_n"])
+        return {
+            "t_ns": t,
+            "mode": _strings(fs["mode"], "mode", t),
+            "setpoint_y_m": _floats(fs["setpoint_y_m"], "setpoint_y_m", t),
+            "command_force_n": _floats(fs["command_force_n"], "command_force_n", t),
+        }
+    if role == "events":
+        return {"t_ns": t, "label": _strings(_fields(objs, t, ["label"])["label"], "label", t)}
+    raise ValueError(f"unknown role {role!r}")
+
+
+# ---- ROS 2 -----------------------------------------------------------------------------------
+
+
+def ros2_decoder(channel: Channel) -> Callable[[bytes], Any]:
+    """A CDR decoder for the channel's ``ros2msg`` schema (mcap_ros2's dynamic decoder)."""
+    from mcap_ros2._dynamic import generate_dynamic
+
+    s = channel.schema
+    if s is None or s.encoding != "ros2msg":
+        raise DecodeError(f"CDR channel needs a ros2msg schema, has {s.encoding if s else None!r}")
+    try:
+        types = generate_dynamic(s.name, s.data.decode("utf-8"))
+    except Exception as err:  # the generator raises bare exceptions on bad schema text
+        raise DecodeError(f"cannot parse ros2msg schema {s.name!r}: {err}") from err
+    if s.name not in types:
+        raise DecodeError(f"cannot parse ros2msg schema {s.name!r}")
+    fn: Callable[[bytes], Any] = types[s.name]
+    return fn
+
+
+def _stamp(m: Any, log_time: int) -> int:
+    h = getattr(m, "header", None)
+    if h is None:
+        return int(log_time)
+    return int(h.stamp.sec) * 1_000_000_000 + int(h.stamp.nanosec)
+
+
+def decode_ros2(
+    role: str,
+    decoder: Callable[[bytes], Any],
+    payloads: Sequence[bytes],
+    log_times: Sequence[int],
+    n_modules: int = 0,
+) -> Columns:
+    """Columns of one role from CDR payloads (mapping in docs/ingest.md).
+
+    Raises:
+        DecodeError: a message does not decode or lacks a field (with its time where known).
+    """
+    msgs = []
+    for p, lt in zip(payloads, log_times, strict=True):
+        try:
+            msgs.append(decoder(p))
+        except Exception as err:  # CDR reader raises struct/index/unicode errors
+            raise DecodeError(f"message does not decode as CDR ({err})", int(lt)) from err
+    try:
+        t = np.fromiter(
+            (_stamp(m, lt) for m, lt in zip(msgs, log_times, strict=True)), np.int64, len(msgs)
+        )
+    except AttributeError as err:
+        raise DecodeError(f"header has no stamp: {err}") from err
+    try:
+        if role == "ring":
+            out = np.empty((len(msgs), n_modules), np.float64)
+            for i, m in enumerate(msgs):
+                c, v = list(m.counts), list(m.valid)
+                if len(c) != n_modules:
+                    raise DecodeError(
+                        f"counts has {len(c)} values, the manifest's ring has {n_modules} modules",
+                        int(t[i]),
+                    )
+                if len(v) != len(c):
+                    raise DecodeError(
+                        f"valid has {len(v)} values but counts has {len(c)}", int(t[i])
+                    )
+                out[i] = c
+                out[i, ~np.asarray(v, dtype=bool)] = np.nan
+            return {"t_ns": t, "counts": out}
+        if role == "pose":
+            return {
+                "t_ns": t,
+                "frame_id": np.array([m.header.frame_id for m in msgs], dtype=object),
+                "x_m": np.array([m.pose.position.x for m in msgs], np.float64),
+                "y_m": np.array([m.pose.position.y for m in msgs], np.float64),
+                "z_m": np.array([m.pose.position.z for m in msgs], np.float64),
+                "qx": np.array([m.pose.orientation.x for m in msgs], np.float64),
+                "qy": np.array([m.pose.orientation.y for m in msgs], np.float64),
+                "qz": np.array([m.pose.orientation.z for m in msgs], np.float64),
+                "qw": np.array([m.pose.orientation.w for m in msgs], np.float64),
+            }
+        if role == "plate":
+            vals = [m.position_m if hasattr(m, "position_m") else m.data for m in msgs]
+            return {"t_ns": t, "position_m": np.array(vals, np.float64)}
+        if role == "controller":
+            return {
+                "t_ns": t,
+                "mode": np.array([str(m.mode) for m in msgs], dtype=object),
+                "setpoint_y_m": np.array([m.setpoint_y_m for m in msgs], np.float64),
+                "command_force_n": np.array([m.command_force_n for m in msgs], np.float64),
+            }
+        if role == "events":
+            vals = [m.label if hasattr(m, "label") else m.data for m in msgs]
+            return {"t_ns": t, "label": np.array([str(v) for v in vals], dtype=object)}
+    except AttributeError as err:
+        raise DecodeError(f"message lacks a field the mapping needs: {err}") from err
+    raise ValueError(f"unknown role {role!r}")

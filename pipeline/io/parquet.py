@@ -1,0 +1,170 @@
+"""Streaming Parquet: row groups written as they come, sorted by time with bounded memory.
+
+:class:`RowGroupWriter` appends one row group per call. :class:`SortingWriter` sits in front of
+it for a time-stamped stream that arrives roughly, not exactly, in time order (file order of an
+MCAP log): it holds at most ``capacity`` rows, sorts them by ``t_ns``, writes all but the newest
+quarter and keeps those to merge with what comes next. Out-of-order samples (earlier than one
+already seen) and duplicates (same ``t_ns`` as a sample kept) are counted; duplicates are
+dropped, the first one kept. A sample older than what was already written (disorder longer
+than the buffer) switches the stream to a final full sort at :meth:`SortingWriter.close`, the
+only case whose memory grows with the stream's length.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+#: rows buffered per stream before a row group is written
+DEFAULT_CAPACITY = 65536
+
+
+class RowGroupWriter:
+    """Append columns to a Parquet file as row groups; the file always has ``schema``."""
+
+    def __init__(self, path: str | Path, schema: pa.Schema) -> None:
+        self.path = Path(path)
+        self.schema = schema
+        self._writer: pq.ParquetWriter | None = None
+        self.rows = 0
+
+    def write(self, columns: Mapping[str, Any]) -> None:
+        """Write one row group from arrays keyed by the schema's field names."""
+        table = pa.table({f.name: columns[f.name] for f in self.schema}, schema=self.schema)
+        if table.num_rows == 0:
+            return
+        if self._writer is None:
+            self._writer = pq.ParquetWriter(self.path, self.schema, compression="zstd")
+        self._writer.write_table(table)
+        self.rows += table.num_rows
+
+    def close(self) -> None:
+        """Finish the file (an empty table with the schema if nothing was written)."""
+        if self._writer is None:
+            pq.write_table(self.schema.empty_table(), self.path, compression="zstd")
+        else:
+            self._writer.close()
+            self._writer = None
+
+
+def _concat(parts: Sequence[Mapping[str, np.ndarray[Any, Any]]]) -> dict[str, Any]:
+    keys = parts[0].keys()
+    return {k: np.concatenate([p[k] for p in parts]) for k in keys}
+
+
+def _take(cols: Mapping[str, Any], idx: npt.NDArray[np.intp] | slice) -> dict[str, Any]:
+    return {k: v[idx] for k, v in cols.items()}
+
+
+class SortingWriter:
+    """Time-sort and de-duplicate a stream on its way to a :class:`RowGroupWriter`.
+
+    Attributes:
+        n_in: samples received.
+        out_of_order: samples earlier than a sample received before them.
+        duplicates: samples dropped because their ``t_ns`` equals one already kept.
+    """
+
+    def __init__(
+        self, path: str | Path, schema: pa.Schema, capacity: int = DEFAULT_CAPACITY
+    ) -> None:
+        self.out = RowGroupWriter(path, schema)
+        self.capacity = capacity
+        self._parts: list[dict[str, Any]] = []
+        self._rows = 0
+        self._max_seen: int | None = None
+        self._last_written: int | None = None
+        self._late = False
+        self.n_in = 0
+        self.out_of_order = 0
+        self.duplicates = 0
+
+    def push(self, columns: Mapping[str, Any]) -> None:
+        """Add samples (arrays keyed by column name, including int64 ``t_ns``)."""
+        t = np.asarray(columns["t_ns"], dtype=np.int64)
+        if t.size == 0:
+            return
+        self.n_in += t.size
+        prior = np.iinfo(np.int64).min if self._max_seen is None else self._max_seen
+        run = np.maximum.accumulate(np.concatenate([[prior], t]))[:-1]
+        self.out_of_order += int(np.count_nonzero(t < run))
+        self._max_seen = int(max(prior, int(t.max())))
+        if self._last_written is not None and int(t.min()) < self._last_written:
+            self._late = True
+        self._parts.append(dict(columns))
+        self._rows += t.size
+        if self._rows >= self.capacity:
+            self._flush(keep=self.capacity // 4)
+
+    def _flush(self, keep: int) -> None:
+        if not self._parts:
+            return
+        cols = _concat(self._parts)
+        order = np.argsort(cols["t_ns"], kind="stable")
+        cols = _take(cols, order)
+        n = cols["t_ns"].size
+        cut = max(n - keep, 0)
+        if cut and keep:  # never split equal times between the written and the kept part
+            t = cols["t_ns"]
+            cut = int(np.searchsorted(t, t[cut - 1], side="right"))
+            cut = min(cut, n)
+        head, tail = _take(cols, slice(0, cut)), _take(cols, slice(cut, n))
+        self._write(head)
+        self._parts = [tail] if tail["t_ns"].size else []
+        self._rows = tail["t_ns"].size
+
+    def _write(self, cols: dict[str, Any]) -> None:
+        t = cols["t_ns"]
+        if t.size == 0:
+            return
+        if self._late:  # written as received; sorted in close()
+            self.out.write(cols)
+            return
+        dup = np.zeros(t.size, dtype=bool)
+        dup[1:] = t[1:] == t[:-1]
+        if self._last_written is not None:
+            dup[0] = t[0] == self._last_written
+        self.duplicates += int(np.count_nonzero(dup))
+        self.out.write(_take(cols, ~dup))
+        self._last_written = int(t[-1])
+
+    def close(self) -> None:
+        """Write what is buffered and finish the file (full sort if disorder was too long)."""
+        self._flush(keep=0)
+        self.out.close()
+        if self._late:
+            table = pq.read_table(self.out.path)
+            order = np.argsort(table.column("t_ns").to_numpy(), kind="stable")
+            table = table.take(pa.array(order))
+            t = table.column("t_ns").to_numpy()
+            keep = np.ones(t.size, dtype=bool)
+            keep[1:] = t[1:] != t[:-1]
+            self.duplicates += int(np.count_nonzero(~keep))
+            table = table.filter(pa.array(keep))
+            pq.write_table(table, self.out.path, compression="zstd", row_group_size=self.capacity)
+            self.out.rows = table.num_rows
+        else:
+            self.out.rows = self.out.rows
+
+    @property
+    def rows(self) -> int:
+        """Rows in the finished file."""
+        return self.out.rows
+
+
+def iter_batches(
+    path: str | Path, columns: Sequence[str] | None = None, batch_size: int = DEFAULT_CAPACITY
+) -> Iterator[dict[str, np.ndarray[Any, Any]]]:
+    """Read a Parquet file in batches of numpy columns (strings as object arrays)."""
+    f = pq.ParquetFile(path)
+    for rb in f.iter_batches(batch_size=batch_size, columns=list(columns) if columns else None):
+        out: dict[str, np.ndarray[Any, Any]] = {}
+        for name, col in zip(rb.schema.names, rb.columns, strict=True):
+            out[name] = col.to_numpy(zero_copy_only=False)
+        yield out

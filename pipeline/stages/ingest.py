@@ -1,0 +1,536 @@
+"""Ingest: one MCAP log -> one Parquet table per stream, the aligned table and ingest.json.
+
+Inputs: the log and the campaign manifest (topics, rings, ``vehicle.adc_bits``,
+``vehicle.world_up``, ``vehicle.body_in_rigid_body``, ``processing.max_gap_s``). Outputs, in
+``DIR`` (built in a temporary sibling and renamed at the end; nothing is left on error):
+``<ring>.parquet`` per ring, ``pose.parquet``, ``plate.parquet``, ``controller.parquet``,
+``events.parquet``, ``aligned.parquet`` and ``ingest.json`` (docs/contracts.md "ingest",
+docs/ingest.md).
+
+Memory is bounded: messages are decoded chunk by chunk, time-sorted through a bounded buffer
+and written as Parquet row groups as they come; statistics and alignment then stream over the
+written files batch by batch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pyarrow as pa
+
+from pipeline.config import Campaign, Ring
+from pipeline.errors import IngestError
+from pipeline.io.atomic import atomic_dir, write_json
+from pipeline.io.mcap_read import Channel, DecodeError, McapScan, decode_json, decode_ros2
+from pipeline.io.parquet import RowGroupWriter, SortingWriter, iter_batches
+from pipeline.physics import attitude
+from pipeline.physics.sensor import at_rail
+from pipeline.stages import align
+
+OPTIONAL_ROLES = ("plate", "controller", "events")
+#: a gap is reported when longer than this many median sample periods (SPEC 5 inspect)
+GAP_PERIODS = 3.0
+#: at most this many gaps are listed per stream in ingest.json (all are counted)
+MAX_LISTED = 50
+#: samples used to estimate the median sample period (the stream's first ones)
+MEDIAN_SAMPLES = 65536
+
+_FLOAT = pa.float64()
+_INT = pa.int64()
+_STR = pa.string()
+
+
+def stream_schema(role: str, ring: Ring | None = None) -> pa.Schema:
+    """Arrow schema of a stream's Parquet file (docs/contracts.md "ingest")."""
+    if role == "ring":
+        assert ring is not None
+        return pa.schema(
+            [("t_ns", _INT)] + [(f"m{k + 1}_counts", _FLOAT) for k in range(ring.n_modules)]
+        )
+    fields: dict[str, list[tuple[str, pa.DataType]]] = {
+        "pose": [("t_ns", _INT), ("frame_id", _STR)]
+        + [(c, _FLOAT) for c in ("x_m", "y_m", "z_m", "qx", "qy", "qz", "qw")],
+        "plate": [("t_ns", _INT), ("position_m", _FLOAT)],
+        "controller": [
+            ("t_ns", _INT),
+            ("mode", _STR),
+            ("setpoint_y_m", _FLOAT),
+            ("command_force_n", _FLOAT),
+        ],
+        "events": [("t_ns", _INT), ("label", _STR)],
+    }
+    return pa.schema(fields[role])
+
+
+ALIGNED_SCHEMA = pa.schema(
+    [("ring", _STR), ("t_ns", _INT), ("pose_valid", pa.bool_())]
+    + [(c, _FLOAT) for c in ("x_m", "y_m", "z_m", "qx", "qy", "qz", "qw", "gx", "gy", "gz")]
+    + [("roll_rad", _FLOAT), ("pitch_rad", _FLOAT)]
+    + [("plate_position_m", _FLOAT), ("plate_valid", pa.bool_())]
+    + [("controller_mode", _STR), ("setpoint_y_m", _FLOAT), ("command_force_n", _FLOAT)]
+    + [("controller_valid", pa.bool_())]
+)
+
+
+@dataclass
+class _Stream:
+    """One output stream while ingesting."""
+
+    key: str  # ring name or role
+    role: str
+    topic: str
+    path: Path
+    ring: Ring | None = None
+    writer: SortingWriter | None = None
+    schemas: set[str] = field(default_factory=set)
+    encodings: set[str] = field(default_factory=set)
+    n_messages: int = 0
+
+
+def _stream_key_for(campaign: Campaign) -> dict[str, tuple[str, Ring | None]]:
+    topics: dict[str, tuple[str, Ring | None]] = {
+        r.topic: ("ring", r) for r in campaign.vehicle.rings
+    }
+    tp = campaign.topics
+    for role, topic in (
+        ("pose", tp.pose),
+        ("plate", tp.plate),
+        ("controller", tp.controller),
+        ("events", tp.events),
+    ):
+        topics[topic] = (role, None)
+    return topics
+
+
+class _Decoders:
+    """Per-channel decoder selection: JSON (jsonschema or schemaless) or ROS 2 CDR."""
+
+    def __init__(self, file: str) -> None:
+        self.file = file
+        self._cdr: dict[int, Callable[[bytes], Any]] = {}
+
+    def decode(
+        self, ch: Channel, role: str, payloads: list[bytes], log_times: list[int], k: int
+    ) -> dict[str, Any]:
+        enc = ch.message_encoding
+        try:
+            if enc == "json":
+                if ch.schema is not None and ch.schema.encoding not in ("jsonschema", ""):
+                    raise DecodeError(
+                        f"JSON messages need a jsonschema schema, not {ch.schema.encoding!r}"
+                    )
+                return decode_json(role, payloads, log_times, k)
+            if enc == "cdr":
+                fn = self._cdr.get(ch.id)
+                if fn is None:
+                    fn = self._cdr[ch.id] = _ros2(ch)
+                return decode_ros2(role, fn, payloads, log_times, k)
+            raise DecodeError(f"unsupported message encoding {enc!r} (want json or cdr)")
+        except DecodeError as err:
+            at = f" at t = {err.t_ns} ns" if err.t_ns is not None else ""
+            raise IngestError(f"{self.file}: topic {ch.topic}: {err.what}{at}") from err
+
+
+def _ros2(ch: Channel) -> Callable[[bytes], Any]:
+    from pipeline.io.mcap_read import ros2_decoder
+
+    return ros2_decoder(ch)
+
+
+def _ring_columns(cols: dict[str, Any], ring: Ring) -> dict[str, Any]:
+    out: dict[str, Any] = {"t_ns": cols["t_ns"]}
+    counts = cols["counts"]
+    for k in range(ring.n_modules):
+        out[f"m{k + 1}_counts"] = counts[:, k]
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Statistics and failures (streaming over the sorted files)
+# --------------------------------------------------------------------------------------------
+
+
+class _Runs:
+    """Intervals of consecutive samples in a failure state, across batches."""
+
+    def __init__(self) -> None:
+        self.kind = 0
+        self.start = 0
+        self.last = 0
+        self.intervals: list[tuple[int, int, int]] = []
+
+    def feed(self, t: npt.NDArray[np.int64], kinds: npt.NDArray[np.int8]) -> None:
+        if t.size == 0:
+            return
+        prev = np.empty_like(kinds)
+        prev[0] = self.kind
+        prev[1:] = kinds[:-1]
+        for j in np.flatnonzero(kinds != prev):
+            if self.kind:
+                end = int(t[j - 1]) if j > 0 else self.last
+                self.intervals.append((self.kind, self.start, end))
+            self.kind = int(kinds[j])
+            self.start = int(t[j])
+        self.last = int(t[-1])
+
+    def close(self) -> None:
+        if self.kind:
+            self.intervals.append((self.kind, self.start, self.last))
+            self.kind = 0
+
+
+_KIND = {1: "rail", 2: "silent"}
+
+
+def _stream_stats(
+    s: _Stream, max_gap_ns: int, adc_bits: int
+) -> tuple[dict[str, Any], list[dict[str, Any]], list[str]]:
+    """Counts, span, rates, gaps (and for rings failures; for pose quaternion checks)."""
+    n = 0
+    t_first: int | None = None
+    last: int | None = None
+    median_dt: float | None = None
+    gap_count = 0
+    long_gaps = 0
+    longest = 0
+    listed: list[dict[str, int]] = []
+    runs: list[_Runs] = []
+    if s.ring is not None:
+        runs = [_Runs() for _ in range(s.ring.n_modules)]
+    q_bad = 0
+    q_renorm = 0
+    cols = None
+    if s.role == "pose":
+        cols = ["t_ns", "qx", "qy", "qz", "qw", "x_m", "y_m", "z_m"]
+    elif s.ring is None:
+        cols = ["t_ns"]
+    for b in iter_batches(s.path, cols):
+        t = b["t_ns"].astype(np.int64)
+        if t.size == 0:
+            continue
+        if t_first is None:
+            t_first = int(t[0])
+        full = t if last is None else np.concatenate([[last], t])
+        dt = np.diff(full)
+        if median_dt is None and t.size > 1:
+            median_dt = float(np.median(np.diff(t[:MEDIAN_SAMPLES])))
+        if median_dt is not None and dt.size:
+            thr = GAP_PERIODS * median_dt
+            gi = np.flatnonzero(dt > thr)
+            gap_count += gi.size
+            long_gaps += int(np.count_nonzero(dt > max_gap_ns))
+            if gi.size:
+                longest = max(longest, int(dt[gi].max()))
+            for j in gi[: max(0, MAX_LISTED - len(listed))]:
+                listed.append({"t_start_ns": int(full[j]), "t_end_ns": int(full[j + 1])})
+        last = int(t[-1])
+        n += t.size
+        if s.ring is not None:
+            for k, r in enumerate(runs):
+                c = b[f"m{k + 1}_counts"].astype(np.float64)
+                kinds = np.zeros(c.size, np.int8)
+                kinds[at_rail(np.nan_to_num(c, nan=1.0), adc_bits)] = 1
+                kinds[~np.isfinite(c)] = 2
+                r.feed(t, kinds)
+        if s.role == "pose":
+            q = np.stack([b["qx"], b["qy"], b["qz"], b["qw"]], axis=1).astype(np.float64)
+            _qn, ok = align.clean_quaternions(q)
+            pos = np.stack([b["x_m"], b["y_m"], b["z_m"]], axis=1).astype(np.float64)
+            ok &= np.isfinite(pos).all(axis=1)
+            q_bad += int(np.count_nonzero(~ok))
+            norm = np.linalg.norm(q, axis=1)
+            q_renorm += int(np.count_nonzero(ok & (np.abs(norm - 1.0) > 1e-6)))
+    failures: list[dict[str, Any]] = []
+    problems: list[str] = []
+    for k, r in enumerate(runs):
+        r.close()
+        assert s.ring is not None
+        for kind, a, z in r.intervals:
+            failures.append(
+                {
+                    "ring": s.ring.name,
+                    "module": k + 1,
+                    "kind": _KIND[kind],
+                    "t_start_ns": a,
+                    "t_end_ns": z,
+                }
+            )
+    # Hook: stuck-module detection (pipeline.physics.failures, another issue) extends
+    # `failures` here with kind "stuck"; see docs/ingest.md.
+    w = s.writer
+    assert w is not None
+    duration = (last - t_first) / 1e9 if (last is not None and t_first is not None) else 0.0
+    stats: dict[str, Any] = {
+        "present": s.n_messages > 0,
+        "topic": s.topic,
+        "schema": sorted(s.schemas),
+        "message_encoding": sorted(s.encodings),
+        "n_messages": s.n_messages,
+        "count": n,
+        "duplicates": w.duplicates,
+        "out_of_order": w.out_of_order,
+        "t_start_ns": t_first,
+        "t_end_ns": last,
+        "duration_s": duration,
+        "median_period_s": median_dt / 1e9 if median_dt else None,
+        "rate_hz": 1e9 / median_dt if median_dt else None,
+        "mean_rate_hz": (n - 1) / duration if duration > 0 else None,
+        "gaps": {
+            "threshold_s": GAP_PERIODS * median_dt / 1e9 if median_dt else None,
+            "count": gap_count,
+            "longest_s": longest / 1e9,
+            "longer_than_max_gap": long_gaps,
+            "listed": listed,
+        },
+    }
+    if s.role == "pose":
+        stats["invalid_quaternions"] = q_bad
+        stats["renormalised_quaternions"] = q_renorm
+        if q_bad:
+            problems.append(
+                f"{s.topic}: {q_bad} pose samples with a NaN, zero or non-unit quaternion or "
+                "a NaN position were ignored"
+            )
+    if w.out_of_order:
+        problems.append(f"{s.topic}: {w.out_of_order} samples out of time order (sorted)")
+    if w.duplicates:
+        problems.append(f"{s.topic}: {w.duplicates} duplicate sample times (dropped)")
+    if s.role in ("pose", "plate", "controller") and long_gaps:
+        problems.append(
+            f"{s.topic}: {long_gaps} gaps longer than processing.max_gap_s = "
+            f"{max_gap_ns / 1e9:g} s (pressure samples inside them are invalid)"
+        )
+    by_module: dict[tuple[int, str], int] = {}
+    for f_ in failures:
+        key = (int(f_["module"]), str(f_["kind"]))
+        by_module[key] = by_module.get(key, 0) + 1
+    for (m, fkind), cnt in sorted(by_module.items()):
+        what = "at an ADC rail" if fkind == "rail" else "silent (no value)"
+        problems.append(f"{s.topic}: module {m} {what} in {cnt} interval(s)")
+    return stats, failures, problems
+
+
+# --------------------------------------------------------------------------------------------
+# Alignment (streaming)
+# --------------------------------------------------------------------------------------------
+
+
+def _align_ring(
+    ring: Ring,
+    ring_path: Path,
+    streams: dict[str, _Stream],
+    campaign: Campaign,
+    out: RowGroupWriter,
+) -> int:
+    """Write the aligned rows of one ring; returns the number of rows without a valid pose."""
+    max_gap_ns = int(round(campaign.processing.max_gap_s * 1e9))
+    veh = campaign.vehicle
+    pose = align.StreamCursor(iter_batches(streams["pose"].path), align.pose_window_filter)
+    plate = align.StreamCursor(iter_batches(streams["plate"].path))
+    ctrl = align.StreamCursor(iter_batches(streams["controller"].path))
+    n_invalid = 0
+    for b in iter_batches(ring_path, ["t_ns"]):
+        t = b["t_ns"].astype(np.int64)
+        if t.size == 0:
+            continue
+        a, z = int(t[0]), int(t[-1])
+        cols: dict[str, Any] = {"ring": np.full(t.size, ring.name, dtype=object), "t_ns": t}
+        w = pose.window(a, z)
+        if w is None:
+            w = {k: np.empty(0) for k in ("t_ns", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw")}
+        i, u, ok = align.bracket(w["t_ns"].astype(np.int64), t, max_gap_ns)
+        pos = np.stack([w["x_m"], w["y_m"], w["z_m"]], axis=1).astype(np.float64)
+        q_src = np.stack([w["qx"], w["qy"], w["qz"], w["qw"]], axis=1).astype(np.float64)
+        p = align.interpolate_linear(pos, i, u, ok)
+        q_rb = align.slerp(q_src, i, u, ok)
+        q_b = attitude.body_quaternions(q_rb, veh.body_in_rigid_body)
+        g = attitude.gravity_body(q_b, veh.world_up)
+        roll, pitch = attitude.roll_pitch(g)
+        cols["pose_valid"] = ok
+        for j, c in enumerate(("x_m", "y_m", "z_m")):
+            cols[c] = p[:, j]
+        for j, c in enumerate(("qx", "qy", "qz", "qw")):
+            cols[c] = q_b[:, j]
+        for j, c in enumerate(("gx", "gy", "gz")):
+            cols[c] = g[:, j]
+        cols["roll_rad"], cols["pitch_rad"] = roll, pitch
+        n_invalid += int(np.count_nonzero(~ok))
+
+        w = plate.window(a, z)
+        if w is None:
+            cols["plate_position_m"] = np.full(t.size, np.nan)
+            cols["plate_valid"] = np.zeros(t.size, bool)
+        else:
+            i, u, ok = align.bracket(w["t_ns"].astype(np.int64), t, max_gap_ns)
+            v = align.interpolate_linear(w["position_m"].astype(np.float64), i, u, ok)
+            cols["plate_position_m"] = v
+            cols["plate_valid"] = ok & np.isfinite(v)
+
+        w = ctrl.window(a, z)
+        if w is None:
+            cols["controller_mode"] = np.full(t.size, "", dtype=object)
+            cols["setpoint_y_m"] = np.full(t.size, np.nan)
+            cols["command_force_n"] = np.full(t.size, np.nan)
+            cols["controller_valid"] = np.zeros(t.size, bool)
+        else:
+            i, u, ok = align.bracket(w["t_ns"].astype(np.int64), t, max_gap_ns)
+            cols["controller_mode"] = align.hold_previous(w["mode"], i, u, ok)
+            for c in ("setpoint_y_m", "command_force_n"):
+                cols[c] = align.interpolate_linear(w[c].astype(np.float64), i, u, ok)
+            cols["controller_valid"] = ok
+        out.write(cols)
+    return n_invalid
+
+
+# --------------------------------------------------------------------------------------------
+# The stage
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class IngestResult:
+    """What :func:`ingest_log` wrote: the output folder and the ingest.json content."""
+
+    output: Path
+    summary: dict[str, Any]
+
+
+def ingest_log(
+    log: str | Path, campaign: Campaign, output: str | Path, recover: bool = False
+) -> IngestResult:
+    """Ingest one MCAP log into ``output`` (atomically).
+
+    Args:
+        log: the MCAP file (never modified).
+        campaign: the loaded manifest.
+        output: the folder to create or replace.
+        recover: salvage the messages before damage instead of failing.
+
+    Raises:
+        IngestError: damaged or non-MCAP input, a required stream missing, a message that
+            does not meet the contract ("<file>: <what>", with topic and time where relevant).
+    """
+    log = Path(log)
+    output = Path(output)
+    with atomic_dir(output) as tmp:
+        summary = ingest_into(log, campaign, tmp, recover)
+    return IngestResult(output, summary)
+
+
+def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> dict[str, Any]:
+    """The worker of :func:`ingest_log`: writes every output into an existing ``out_dir``."""
+    from pipeline.io.provenance import file_sha256
+
+    name = log.name
+    by_topic = _stream_key_for(campaign)
+    streams: dict[str, _Stream] = {}
+    for r in campaign.vehicle.rings:
+        streams[r.name] = _Stream(r.name, "ring", r.topic, out_dir / f"{r.name}.parquet", r)
+    tp = campaign.topics
+    for role, topic in (
+        ("pose", tp.pose),
+        ("plate", tp.plate),
+        ("controller", tp.controller),
+        ("events", tp.events),
+    ):
+        streams[role] = _Stream(role, role, topic, out_dir / f"{role}.parquet")
+    for s in streams.values():
+        s.writer = SortingWriter(s.path, stream_schema(s.role, s.ring))
+
+    scan = McapScan(log, recover=recover)
+    decoders = _Decoders(name)
+    other: dict[str, int] = {}
+    for batch in scan:
+        for cid, (log_times, payloads) in batch.messages.items():
+            ch = scan.channels[cid]
+            hit = by_topic.get(ch.topic)
+            if hit is None:
+                other[ch.topic] = other.get(ch.topic, 0) + len(payloads)
+                continue
+            role, ring = hit
+            s = streams[ring.name] if ring is not None else streams[role]
+            s.n_messages += len(payloads)
+            s.encodings.add(ch.message_encoding)
+            s.schemas.add(ch.schema.name if ch.schema else "")
+            k = ring.n_modules if ring is not None else 0
+            cols = decoders.decode(ch, role, payloads, log_times, k)
+            if ring is not None:
+                cols = _ring_columns(cols, ring)
+            assert s.writer is not None
+            s.writer.push(cols)
+
+    problems: list[str] = []
+    warnings: list[str] = []
+    for s in streams.values():
+        if s.n_messages == 0 and s.role in ("ring", "pose"):
+            what = f"ring {s.key}" if s.role == "ring" else "pose"
+            raise IngestError(f"{name}: required topic {s.topic} ({what}) has no messages")
+    for s in streams.values():
+        if s.n_messages == 0:
+            warnings.append(f"optional topic {s.topic} ({s.role}) is absent")
+        assert s.writer is not None
+        s.writer.close()
+
+    recovered: dict[str, Any] | None = None
+    if scan.damage is not None:
+        d = scan.damage
+        recovered = {
+            "damage": d.what,
+            "damage_offset_bytes": d.offset,
+            "file_bytes": d.size,
+            "bytes_lost_fraction": d.lost_fraction,
+            "messages_salvaged": scan.n_messages,
+            "chunks_dropped_crc": scan.n_chunks_dropped,
+        }
+        problems.append(
+            f"damaged log: {d.what} at byte {d.offset}; salvaged {scan.n_messages} messages, "
+            f"lost the last {100 * d.lost_fraction:.1f} % of the file"
+        )
+    elif scan.n_chunks_dropped:
+        problems.append(f"{scan.n_chunks_dropped} chunks with a bad CRC were dropped")
+
+    max_gap_ns = int(round(campaign.processing.max_gap_s * 1e9))
+    stats: dict[str, Any] = {}
+    failures: list[dict[str, Any]] = []
+    for key, s in streams.items():
+        st, fl, pr = _stream_stats(s, max_gap_ns, campaign.vehicle.adc_bits)
+        stats[key] = st
+        failures.extend(fl)
+        problems.extend(pr)
+
+    aligned = RowGroupWriter(out_dir / "aligned.parquet", ALIGNED_SCHEMA)
+    invalid_pose: dict[str, int] = {}
+    for r in campaign.vehicle.rings:
+        invalid_pose[r.name] = _align_ring(r, streams[r.name].path, streams, campaign, aligned)
+    aligned.close()
+    for rn, nbad in invalid_pose.items():
+        if nbad:
+            problems.append(
+                f"{rn}: {nbad} of {stats[rn]['count']} pressure samples have no valid pose "
+                "(outside the pose stream or inside a gap)"
+            )
+
+    summary: dict[str, Any] = {
+        "log": name,
+        "input_sha256": file_sha256(log),
+        "encoding": sorted({e for s in streams.values() for e in s.encodings}),
+        "max_gap_s": campaign.processing.max_gap_s,
+        "n_messages": scan.n_messages,
+        "streams": stats,
+        "other_topics": dict(sorted(other.items())),
+        "aligned": {
+            rn: {"rows": stats[rn]["count"], "pose_invalid": invalid_pose[rn]}
+            for rn in invalid_pose
+        },
+        "failures": failures,
+        "problems": problems,
+        "warnings": warnings,
+        "recovered": recovered,
+    }
+    write_json(out_dir / "ingest.json", summary)
+    return summary
