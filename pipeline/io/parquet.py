@@ -25,6 +25,77 @@ import pyarrow.parquet as pq
 DEFAULT_CAPACITY = 65536
 
 
+# pyarrow's own numpy conversions (pa.array, Array.to_numpy) import pandas on first use, which
+# costs more than a whole small ingest; these build and read the buffers directly instead.
+
+
+def arrow_array(values: Any, type_: pa.DataType) -> pa.Array:
+    """An Arrow array (no nulls) from a numpy array or list: numbers, bools or strings."""
+    if pa.types.is_string(type_):
+        encoded = [str(v).encode("utf-8") for v in values]
+        offsets = np.zeros(len(encoded) + 1, dtype=np.int32)
+        if encoded:
+            np.cumsum(np.fromiter(map(len, encoded), np.int32, len(encoded)), out=offsets[1:])
+        return pa.Array.from_buffers(
+            type_, len(encoded), [None, pa.py_buffer(offsets), pa.py_buffer(b"".join(encoded))]
+        )
+    if pa.types.is_boolean(type_):
+        b = np.asarray(values, dtype=bool)
+        bits = np.packbits(b, bitorder="little")
+        return pa.Array.from_buffers(type_, b.size, [None, pa.py_buffer(bits)])
+    dtype = np.dtype(type_.to_pandas_dtype())
+    arr = np.ascontiguousarray(values, dtype=dtype)
+    return pa.Array.from_buffers(type_, arr.size, [None, pa.py_buffer(arr)])
+
+
+def numpy_column(arr: pa.Array) -> np.ndarray[Any, Any]:
+    """A numpy copy of an Arrow array read from our files (nulls become NaN / "" / False)."""
+    n, off = len(arr), arr.offset
+    bufs = arr.buffers()
+    t = arr.type
+    if pa.types.is_string(t) or pa.types.is_large_string(t):
+        odt = np.int64 if pa.types.is_large_string(t) else np.int32
+        offs = np.frombuffer(bufs[1], dtype=odt)[off : off + n + 1] if bufs[1] else np.zeros(1)
+        data = bytes(bufs[2]) if bufs[2] is not None else b""
+        out = np.empty(n, dtype=object)
+        for i in range(n):
+            out[i] = data[offs[i] : offs[i + 1]].decode("utf-8")
+        valid_s = _validity(bufs[0], off, n) if arr.null_count else None
+        if valid_s is not None:
+            out[~valid_s] = ""
+        return out
+    if pa.types.is_boolean(t):
+        bits = np.unpackbits(np.frombuffer(bufs[1], np.uint8), bitorder="little")
+        res = bits[off : off + n].astype(bool)
+    else:
+        dtype = np.dtype(t.to_pandas_dtype())
+        res = np.frombuffer(bufs[1], dtype=dtype)[off : off + n].copy()
+    valid = _validity(bufs[0], off, n) if arr.null_count else None
+    if valid is not None:
+        if res.dtype.kind == "f":
+            res[~valid] = np.nan
+        elif res.dtype.kind == "b":
+            res[~valid] = False
+        else:
+            raise ValueError("null values in an integer column")
+    return res
+
+
+def _validity(buf: pa.Buffer | None, off: int, n: int) -> np.ndarray[Any, Any] | None:
+    if buf is None:
+        return None
+    bits = np.unpackbits(np.frombuffer(buf, np.uint8), bitorder="little")
+    out: np.ndarray[Any, Any] = bits[off : off + n].astype(bool)
+    return out
+
+
+def _options(schema: pa.Schema) -> dict[str, Any]:
+    """Writer options: zstd; dictionary encoding only for string columns (labels, frame ids),
+    where it pays; on float columns it costs most of the write time for nothing."""
+    strings = [f.name for f in schema if pa.types.is_string(f.type)]
+    return {"compression": "zstd", "use_dictionary": strings}
+
+
 class RowGroupWriter:
     """Append columns to a Parquet file as row groups; the file always has ``schema``."""
 
@@ -36,18 +107,23 @@ class RowGroupWriter:
 
     def write(self, columns: Mapping[str, Any]) -> None:
         """Write one row group from arrays keyed by the schema's field names."""
-        table = pa.table({f.name: columns[f.name] for f in self.schema}, schema=self.schema)
+        table = pa.Table.from_arrays(
+            [arrow_array(columns[f.name], f.type) for f in self.schema], schema=self.schema
+        )
         if table.num_rows == 0:
             return
         if self._writer is None:
-            self._writer = pq.ParquetWriter(self.path, self.schema, compression="zstd")
+            self._writer = pq.ParquetWriter(self.path, self.schema, **_options(self.schema))
         self._writer.write_table(table)
         self.rows += table.num_rows
 
     def close(self) -> None:
         """Finish the file (an empty table with the schema if nothing was written)."""
         if self._writer is None:
-            pq.write_table(self.schema.empty_table(), self.path, compression="zstd")
+            empty = pa.Table.from_arrays(
+                [arrow_array([], f.type) for f in self.schema], schema=self.schema
+            )
+            pq.write_table(empty, self.path, **_options(self.schema))
         else:
             self._writer.close()
             self._writer = None
@@ -140,14 +216,17 @@ class SortingWriter:
         self.out.close()
         if self._late:
             table = pq.read_table(self.out.path)
-            order = np.argsort(table.column("t_ns").to_numpy(), kind="stable")
-            table = table.take(pa.array(order))
-            t = table.column("t_ns").to_numpy()
+            t = numpy_column(table.column("t_ns").combine_chunks())
+            order = np.argsort(t, kind="stable")
+            table = table.take(arrow_array(order, pa.int64()))
+            t = t[order]
             keep = np.ones(t.size, dtype=bool)
             keep[1:] = t[1:] != t[:-1]
             self.duplicates += int(np.count_nonzero(~keep))
-            table = table.filter(pa.array(keep))
-            pq.write_table(table, self.out.path, compression="zstd", row_group_size=self.capacity)
+            table = table.filter(arrow_array(keep, pa.bool_()))
+            pq.write_table(
+                table, self.out.path, row_group_size=self.capacity, **_options(table.schema)
+            )
             self.out.rows = table.num_rows
         else:
             self.out.rows = self.out.rows
@@ -166,5 +245,5 @@ def iter_batches(
     for rb in f.iter_batches(batch_size=batch_size, columns=list(columns) if columns else None):
         out: dict[str, np.ndarray[Any, Any]] = {}
         for name, col in zip(rb.schema.names, rb.columns, strict=True):
-            out[name] = col.to_numpy(zero_copy_only=False)
+            out[name] = numpy_column(col)
         yield out
