@@ -16,6 +16,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from pipeline.bench import Result
 
@@ -88,6 +89,7 @@ def write_log(path: Path, n_messages: int) -> int:
             sid = w.register_schema(name=key, encoding="jsonschema", data=b"{}")
             ch[key] = w.register_channel(topic=topic, message_encoding="json", schema_id=sid)
         for t, key in events:
+            msg: dict[str, Any]
             ts = {"sec": t // 1_000_000_000, "nsec": t % 1_000_000_000}
             x = (t - t0) * 1e-9
             if key.startswith("ring"):
@@ -115,7 +117,7 @@ def write_log(path: Path, n_messages: int) -> int:
                     "command_force_n": math.sin(x),
                 }
             w.add_message(ch[key], log_time=t, data=json.dumps(msg).encode(), publish_time=t)
-        w.finish()
+        w.finish()  # type: ignore[no-untyped-call]
     return len(events)
 
 
