@@ -266,7 +266,7 @@ class McapScan:
                 if pending.messages:
                     yield pending
                 if rec_start + 9 + length > self.size and length <= MAX_RECORD_BYTES:
-                    what = "file is truncated inside a record"
+                    what = "file ends inside a record (truncated, or a corrupted length)"
                     if op == OP_CHUNK and self.recover:
                         body = f.read(length)
                         part = self._partial_chunk(body)
@@ -389,16 +389,27 @@ class McapScan:
         return usize, ucrc, compression, pos + 8, rlen
 
     def _chunk(self, body: bytes) -> Batch | None:
+        if not self.recover:
+            return self._verified_chunk(body)
+        try:  # recover: a damaged chunk whose framing is intact is dropped, the walk goes on
+            return self._verified_chunk(body)
+        except Exception:  # whatever the damaged bytes provoke (zstd, lz4, struct, ...)
+            self.n_chunks_dropped += 1
+            return None
+
+    def _verified_chunk(self, body: bytes) -> Batch:
         usize, ucrc, compression, start, rlen = self._chunk_header(body)
         if start + rlen != len(body):
             raise _Bad("chunk record length does not match its contents")
         data = _decompress(compression, body[start:], usize, partial=False)
         if ucrc and zlib.crc32(data) != ucrc:
-            if self.recover:
-                self.n_chunks_dropped += 1
-                return None
             raise _Bad("chunk CRC mismatch")
-        return self._chunk_records(data, partial=False)
+        n_before = self.n_messages
+        try:
+            return self._chunk_records(data, partial=False)
+        except BaseException:
+            self.n_messages = n_before
+            raise
 
     def _partial_chunk(self, body: bytes) -> Batch | None:
         """Complete records of a truncated chunk (recover mode; unverifiable by CRC)."""

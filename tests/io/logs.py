@@ -52,9 +52,9 @@ def write_campaign(
     """Write ``campaign.toml`` in ``folder`` and load it."""
     rings = rings or {"ring1": 6, "ring2": 6}
     lines = ['name = "test"', "", "[vehicle]", "radius_m = 0.1", "length_m = 1.12"]
-    lines.append(f"world_up = {list(world_up)}")
+    lines.append(f"world_up = {[float(x) for x in world_up]}")
     if body_in_rigid_body is not None:
-        lines.append(f"body_in_rigid_body = {list(body_in_rigid_body)}")
+        lines.append(f"body_in_rigid_body = {[float(x) for x in body_in_rigid_body]}")
     for name, k in rings.items():
         angles = [float(a) for a in np.arange(k) * 2 * np.pi / k + np.pi / k]
         lines += [
