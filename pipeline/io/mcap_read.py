@@ -231,11 +231,52 @@ class McapScan:
             head = f.read(len(MAGIC))
             if head != MAGIC:
                 raise IngestError(f"{name}: not an MCAP file (bad magic at offset 0)")
+            if self.recover:
+                self._preload_definitions(f)
+                f.seek(len(MAGIC))
             yield from self._walk(f)
         finally:
             f.close()
 
     # -- internals ----------------------------------------------------------------------------
+
+    def _preload_definitions(self, f: BinaryIO) -> None:
+        """Recover mode: schemas and channels from an intact summary, if there is one.
+
+        A damaged chunk may hold the only data-section copy of a channel record; the summary's
+        copy keeps the later chunks of that channel readable. Best effort: any inconsistency
+        and the summary is ignored.
+        """
+        tail = len(MAGIC) + 9 + 20
+        if self.size < 2 * len(MAGIC) + tail:
+            return
+        try:
+            f.seek(self.size - tail)
+            foot = f.read(tail)
+            if foot[-len(MAGIC) :] != MAGIC or foot[0] != OP_FOOTER:
+                return
+            start = _U64.unpack_from(foot, 9)[0]
+            if not len(MAGIC) < start < self.size - tail or self.size - start > MAX_RECORD_BYTES:
+                return
+            f.seek(start)
+            summary = f.read(self.size - tail - start)
+            p = 0
+            schemas: dict[int, Schema] = {}
+            channels: dict[int, Channel] = {}
+            while p + 9 <= len(summary):
+                op, length = _REC.unpack_from(summary, p)
+                body = summary[p + 9 : p + 9 + length]
+                if op == OP_SCHEMA:
+                    sc = _parse_schema(body)
+                    schemas[sc.id] = sc
+                elif op == OP_CHANNEL:
+                    cid, sid, topic, enc = _parse_channel(body, schemas)
+                    channels[cid] = Channel(cid, topic, enc, schemas.get(sid))
+                p += 9 + length
+        except (_Bad, struct.error, UnicodeDecodeError, OSError):
+            return
+        self.schemas.update(schemas)
+        self.channels.update(channels)
 
     def _fail(self, offset: int, what: str) -> None:
         if self.recover:
