@@ -1,0 +1,71 @@
+"""Inspect: topics, rates, gaps, failed modules, problems; damaged files still reported."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+from logs import T0_NS, LogSpec, write_campaign, write_json_log, write_ros2_log
+
+from pipeline.cli import main
+from pipeline.errors import IngestError
+from pipeline.stages.inspect import format_report, inspect_log
+
+
+def test_topics_rates_gaps_and_failures(tmp_path: Path) -> None:
+    c = write_campaign(tmp_path)
+    spec = LogSpec(pose_gap_s=(1.0, 1.5), silent={("ring2", 4): (2.0, 2.2)}, plate_hz=0)
+    write_ros2_log(tmp_path / "a.mcap", c, spec)
+    r = inspect_log(tmp_path / "a.mcap", c)
+    pose = r["topics"]["/mocap/pose"]
+    assert pose["schema"] == "geometry_msgs/msg/PoseStamped"
+    assert pose["message_encoding"] == "cdr" and pose["schema_encoding"] == "ros2msg"
+    assert pose["rate_hz"] == pytest.approx(120.0, rel=1e-3)
+    assert pose["gaps"]["count"] == 1 and pose["gaps"]["longest_s"] == pytest.approx(0.5, abs=0.01)
+    assert r["topics"]["/lateral_line/ring1"]["count"] == 800
+    assert r["failures"] == [
+        {
+            "ring": "ring2",
+            "module": 5,
+            "kind": "silent",
+            "t_start_ns": T0_NS + 2_000_000_000,
+            "t_end_ns": T0_NS + 2_195_000_000,
+        }
+    ]
+    assert any("/wave_generator/plate" in w for w in r["warnings"])
+    assert any("gaps longer than processing.max_gap_s" in p for p in r["problems"])
+    text = format_report(r)
+    assert "ring2 module 5: silent" in text and "/mocap/pose" in text
+    assert r["damage"] is None
+
+
+def test_ingest_failure_is_a_problem_not_a_crash(tmp_path: Path) -> None:
+    c = write_campaign(tmp_path)
+    write_json_log(tmp_path / "a.mcap", c, LogSpec(bad_counts_at_s=1.0))
+    r = inspect_log(tmp_path / "a.mcap", c)
+    assert any("ingest would fail" in p and "counts has 7" in p for p in r["problems"])
+
+
+def test_cli_json_and_damage(tmp_path: Path) -> None:
+    c = write_campaign(tmp_path)
+    write_json_log(tmp_path / "a.mcap", c)
+    runner = CliRunner()
+    res = runner.invoke(main, ["inspect", str(tmp_path / "a.mcap"), "--json"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout)
+    assert doc["n_messages"] == sum(t["count"] for t in doc["topics"].values())
+    data = (tmp_path / "a.mcap").read_bytes()
+    (tmp_path / "cut.mcap").write_bytes(data[: len(data) // 2])
+    res = runner.invoke(main, ["inspect", str(tmp_path / "cut.mcap")])
+    assert res.exit_code == 2
+    assert "cut.mcap" in res.stdout and "damaged" in res.stdout
+    assert res.stderr.strip().count("\n") == 0 and "cut.mcap: damaged" in res.stderr
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+def test_not_mcap(tmp_path: Path) -> None:
+    (tmp_path / "x.mcap").write_text("hello")
+    with pytest.raises(IngestError, match="x.mcap: not an MCAP file"):
+        inspect_log(tmp_path / "x.mcap")
