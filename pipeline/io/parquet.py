@@ -12,7 +12,7 @@ only case whose memory grows with the stream's length.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -141,6 +141,9 @@ def _take(cols: Mapping[str, Any], idx: npt.NDArray[np.intp] | slice) -> dict[st
 class SortingWriter:
     """Time-sort and de-duplicate a stream on its way to a :class:`RowGroupWriter`.
 
+    ``on_rows`` is called with every block of rows written, in time order (unless
+    :attr:`resorted`), so statistics can be gathered without reading the file back.
+
     Attributes:
         n_in: samples received.
         out_of_order: samples earlier than a sample received before them.
@@ -148,9 +151,14 @@ class SortingWriter:
     """
 
     def __init__(
-        self, path: str | Path, schema: pa.Schema, capacity: int = DEFAULT_CAPACITY
+        self,
+        path: str | Path,
+        schema: pa.Schema,
+        capacity: int = DEFAULT_CAPACITY,
+        on_rows: Callable[[Mapping[str, Any]], None] | None = None,
     ) -> None:
         self.out = RowGroupWriter(path, schema)
+        self.on_rows = on_rows
         self.capacity = capacity
         self._parts: list[dict[str, Any]] = []
         self._rows = 0
@@ -207,7 +215,10 @@ class SortingWriter:
         if self._last_written is not None:
             dup[0] = t[0] == self._last_written
         self.duplicates += int(np.count_nonzero(dup))
-        self.out.write(_take(cols, ~dup))
+        kept = _take(cols, ~dup)
+        self.out.write(kept)
+        if self.on_rows is not None:
+            self.on_rows(kept)
         self._last_written = int(t[-1])
 
     def close(self) -> None:
@@ -230,6 +241,11 @@ class SortingWriter:
             self.out.rows = table.num_rows
         else:
             self.out.rows = self.out.rows
+
+    @property
+    def resorted(self) -> bool:
+        """True when disorder outlasted the buffer: ``on_rows`` then saw rows out of order."""
+        return self._late
 
     @property
     def rows(self) -> int:

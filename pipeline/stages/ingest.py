@@ -14,7 +14,7 @@ written files batch by batch.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -87,6 +87,7 @@ class _Stream:
     path: Path
     ring: Ring | None = None
     writer: SortingWriter | None = None
+    stats: _Stats | None = None
     schemas: set[str] = field(default_factory=set)
     encodings: set[str] = field(default_factory=set)
     n_messages: int = 0
@@ -187,64 +188,73 @@ class _Runs:
 _KIND = {1: "rail", 2: "silent"}
 
 
-def _stream_stats(
-    s: _Stream, max_gap_ns: int, adc_bits: int
-) -> tuple[dict[str, Any], list[dict[str, Any]], list[str]]:
-    """Counts, span, rates, gaps (and for rings failures; for pose quaternion checks)."""
-    n = 0
-    t_first: int | None = None
-    last: int | None = None
-    median_dt: float | None = None
-    gap_count = 0
-    long_gaps = 0
-    longest = 0
-    listed: list[dict[str, int]] = []
-    runs: list[_Runs] = []
-    if s.ring is not None:
-        runs = [_Runs() for _ in range(s.ring.n_modules)]
-    q_bad = 0
-    q_renorm = 0
-    cols = None
-    if s.role == "pose":
-        cols = ["t_ns", "qx", "qy", "qz", "qw", "x_m", "y_m", "z_m"]
-    elif s.ring is None:
-        cols = ["t_ns"]
-    for b in iter_batches(s.path, cols):
-        t = b["t_ns"].astype(np.int64)
+class _Stats:
+    """Streaming statistics of one time-sorted stream, fed batch by batch in time order.
+
+    Counts, span, median period (from the first :data:`MEDIAN_SAMPLES` samples), gaps longer
+    than :data:`GAP_PERIODS` median periods and than ``max_gap_ns``; for rings the intervals
+    at a rail or silent per module; for the pose the invalid quaternions.
+    """
+
+    def __init__(self, s: _Stream, max_gap_ns: int, adc_bits: int) -> None:
+        self.s = s
+        self.max_gap_ns = max_gap_ns
+        self.adc_bits = adc_bits
+        self.n = 0
+        self.t_first: int | None = None
+        self.last: int | None = None
+        self.median_dt: float | None = None
+        self.gap_count = 0
+        self.long_gaps = 0
+        self.longest = 0
+        self.listed: list[dict[str, int]] = []
+        self.runs = [_Runs() for _ in range(s.ring.n_modules)] if s.ring is not None else []
+        self.q_bad = 0
+        self.q_renorm = 0
+
+    def feed(self, b: Mapping[str, Any]) -> None:
+        """Add a batch of rows (sorted, after every earlier batch)."""
+        t = np.asarray(b["t_ns"], dtype=np.int64)
         if t.size == 0:
-            continue
-        if t_first is None:
-            t_first = int(t[0])
-        full = t if last is None else np.concatenate([[last], t])
+            return
+        if self.t_first is None:
+            self.t_first = int(t[0])
+        full = t if self.last is None else np.concatenate([[self.last], t])
         dt = np.diff(full)
-        if median_dt is None and t.size > 1:
-            median_dt = float(np.median(np.diff(t[:MEDIAN_SAMPLES])))
-        if median_dt is not None and dt.size:
-            thr = GAP_PERIODS * median_dt
-            gi = np.flatnonzero(dt > thr)
-            gap_count += gi.size
-            long_gaps += int(np.count_nonzero(dt > max_gap_ns))
+        if self.median_dt is None and t.size > 1:
+            self.median_dt = float(np.median(np.diff(t[:MEDIAN_SAMPLES])))
+        if self.median_dt is not None and dt.size:
+            gi = np.flatnonzero(dt > GAP_PERIODS * self.median_dt)
+            self.gap_count += gi.size
+            self.long_gaps += int(np.count_nonzero(dt > self.max_gap_ns))
             if gi.size:
-                longest = max(longest, int(dt[gi].max()))
-            for j in gi[: max(0, MAX_LISTED - len(listed))]:
-                listed.append({"t_start_ns": int(full[j]), "t_end_ns": int(full[j + 1])})
-        last = int(t[-1])
-        n += t.size
-        if s.ring is not None:
-            for k, r in enumerate(runs):
-                c = b[f"m{k + 1}_counts"].astype(np.float64)
-                kinds = np.zeros(c.size, np.int8)
-                kinds[at_rail(np.nan_to_num(c, nan=1.0), adc_bits)] = 1
-                kinds[~np.isfinite(c)] = 2
-                r.feed(t, kinds)
-        if s.role == "pose":
+                self.longest = max(self.longest, int(dt[gi].max()))
+            for j in gi[: max(0, MAX_LISTED - len(self.listed))]:
+                self.listed.append({"t_start_ns": int(full[j]), "t_end_ns": int(full[j + 1])})
+        self.last = int(t[-1])
+        self.n += t.size
+        for k, r in enumerate(self.runs):
+            c = np.asarray(b[f"m{k + 1}_counts"], dtype=np.float64)
+            kinds = np.zeros(c.size, np.int8)
+            kinds[at_rail(np.nan_to_num(c, nan=1.0), self.adc_bits)] = 1
+            kinds[~np.isfinite(c)] = 2
+            r.feed(t, kinds)
+        if self.s.role == "pose":
             q = np.stack([b["qx"], b["qy"], b["qz"], b["qw"]], axis=1).astype(np.float64)
             _qn, ok = align.clean_quaternions(q)
             pos = np.stack([b["x_m"], b["y_m"], b["z_m"]], axis=1).astype(np.float64)
             ok &= np.isfinite(pos).all(axis=1)
-            q_bad += int(np.count_nonzero(~ok))
+            self.q_bad += int(np.count_nonzero(~ok))
             norm = np.linalg.norm(q, axis=1)
-            q_renorm += int(np.count_nonzero(ok & (np.abs(norm - 1.0) > 1e-6)))
+            self.q_renorm += int(np.count_nonzero(ok & (np.abs(norm - 1.0) > 1e-6)))
+
+
+def _stream_stats(st_: _Stats) -> tuple[dict[str, Any], list[dict[str, Any]], list[str]]:
+    """Finish a stream's statistics: (stats, failures, problems)."""
+    s, runs, n, last, t_first = st_.s, st_.runs, st_.n, st_.last, st_.t_first
+    median_dt, max_gap_ns, long_gaps = st_.median_dt, st_.max_gap_ns, st_.long_gaps
+    gap_count, longest, listed = st_.gap_count, st_.longest, st_.listed
+    q_bad, q_renorm = st_.q_bad, st_.q_renorm
     failures: list[dict[str, Any]] = []
     problems: list[str] = []
     for k, r in enumerate(runs):
@@ -439,8 +449,10 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
         ("events", tp.events),
     ):
         streams[role] = _Stream(role, role, topic, out_dir / f"{role}.parquet")
+    max_gap_ns = int(round(campaign.processing.max_gap_s * 1e9))
     for s in streams.values():
-        s.writer = SortingWriter(s.path, stream_schema(s.role, s.ring))
+        s.stats = _Stats(s, max_gap_ns, campaign.vehicle.adc_bits)
+        s.writer = SortingWriter(s.path, stream_schema(s.role, s.ring), on_rows=s.stats.feed)
 
     scan = McapScan(log, recover=recover)
     decoders = _Decoders(name)
@@ -494,11 +506,15 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
     elif scan.n_chunks_dropped:
         problems.append(f"{scan.n_chunks_dropped} chunks with a bad CRC were dropped")
 
-    max_gap_ns = int(round(campaign.processing.max_gap_s * 1e9))
     stats: dict[str, Any] = {}
     failures: list[dict[str, Any]] = []
     for key, s in streams.items():
-        st, fl, pr = _stream_stats(s, max_gap_ns, campaign.vehicle.adc_bits)
+        assert s.writer is not None and s.stats is not None
+        if s.writer.resorted:  # long disorder: rows were not seen in order, read them back
+            s.stats = _Stats(s, max_gap_ns, campaign.vehicle.adc_bits)
+            for b in iter_batches(s.path):
+                s.stats.feed(b)
+        st, fl, pr = _stream_stats(s.stats)
         stats[key] = st
         failures.extend(fl)
         problems.extend(pr)
