@@ -383,42 +383,61 @@ class McapScan:
             self.channels[cid] = Channel(cid, topic, enc, self.schemas.get(sid))
 
     def _chunk_records(self, data: bytes, partial: bool) -> Batch:
-        batch = Batch()
+        """Group a decompressed chunk's messages by channel.
+
+        The record walk only notes where each message starts (the one step that must be
+        sequential); channel ids, log times and lengths are then gathered with numpy.
+        """
         pos, end = 0, len(data)
         mv = memoryview(data)
-        channels = self.channels
-        msgs = batch.messages
         unpack_rec = _REC.unpack_from
-        unpack_msg = _MSG.unpack_from
-        n = 0
+        starts: list[int] = []
+        add = starts.append
         while pos < end:
             if pos + 9 > end:
                 if partial:
                     break
                 raise _Bad("chunk ends inside a record header")
             op, length = unpack_rec(data, pos)
-            start = pos + 9
-            stop = start + length
+            stop = pos + 9 + length
             if stop > end:
                 if partial:
                     break
                 raise _Bad("record runs past the end of its chunk")
             if op == OP_MESSAGE:
-                cid, _seq, log_time = unpack_msg(data, start)
-                entry = msgs.get(cid)
-                if entry is None:
-                    if cid not in channels:
-                        raise _Bad(f"message on unknown channel id {cid}")
-                    entry = msgs[cid] = ([], [])
-                entry[0].append(log_time)
-                entry[1].append(data[start + 22 : stop])
-                n += 1
+                add(pos)
             elif op in (OP_SCHEMA, OP_CHANNEL):
-                self._definition(op, mv[start:stop])
+                self._definition(op, mv[pos + 9 : stop])
             elif op not in _KNOWN_OPS and op < 0x80:
                 raise _Bad(f"unknown record opcode 0x{op:02x} inside a chunk")
             pos = stop
-        self.n_messages += n
+        batch = Batch()
+        if not starts:
+            return batch
+        u8 = np.frombuffer(data, np.uint8)
+        at = np.asarray(starts, dtype=np.int64)
+
+        def gather(offset: int, width: int) -> npt.NDArray[Any]:
+            idx = at[:, None] + (offset + np.arange(width))
+            return np.ascontiguousarray(u8[idx]).view(f"<u{width}").ravel()
+
+        length = gather(1, 8)
+        if int(length.min()) < 22:
+            raise _Bad("message record shorter than its header")
+        cid = gather(9, 2)
+        log_time = gather(15, 8).astype(np.int64)
+        stop_at = at + 9 + length.astype(np.int64)
+        for c in np.unique(cid).tolist():
+            if c not in self.channels:
+                raise _Bad(f"message on unknown channel id {c}")
+            sel = np.flatnonzero(cid == c)
+            a = (at[sel] + 31).tolist()
+            b = stop_at[sel].tolist()
+            batch.messages[c] = (
+                log_time[sel].tolist(),
+                [data[x:y] for x, y in zip(a, b, strict=True)],
+            )
+        self.n_messages += len(starts)
         return batch
 
     def _chunk_header(self, body: bytes) -> tuple[int, int, str, int, int]:

@@ -54,15 +54,8 @@ def numpy_column(arr: pa.Array) -> np.ndarray[Any, Any]:
     bufs = arr.buffers()
     t = arr.type
     if pa.types.is_string(t) or pa.types.is_large_string(t):
-        odt = np.int64 if pa.types.is_large_string(t) else np.int32
-        offs = np.frombuffer(bufs[1], dtype=odt)[off : off + n + 1] if bufs[1] else np.zeros(1)
-        data = bytes(bufs[2]) if bufs[2] is not None else b""
         out = np.empty(n, dtype=object)
-        for i in range(n):
-            out[i] = data[offs[i] : offs[i + 1]].decode("utf-8")
-        valid_s = _validity(bufs[0], off, n) if arr.null_count else None
-        if valid_s is not None:
-            out[~valid_s] = ""
+        out[:] = [v if v is not None else "" for v in arr.to_pylist()]
         return out
     if pa.types.is_boolean(t):
         bits = np.unpackbits(np.frombuffer(bufs[1], np.uint8), bitorder="little")

@@ -340,7 +340,10 @@ def _align_ring(
     """Write the aligned rows of one ring; returns the number of rows without a valid pose."""
     max_gap_ns = int(round(campaign.processing.max_gap_s * 1e9))
     veh = campaign.vehicle
-    pose = align.StreamCursor(iter_batches(streams["pose"].path), align.pose_window_filter)
+    pose_cols = ["t_ns", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw"]
+    pose = align.StreamCursor(
+        iter_batches(streams["pose"].path, pose_cols), align.pose_window_filter
+    )
     plate = align.StreamCursor(iter_batches(streams["plate"].path))
     ctrl = align.StreamCursor(iter_batches(streams["controller"].path))
     n_invalid = 0
