@@ -1,6 +1,7 @@
 """Bench: whole-process ``llpipe ingest`` against the plain mcap loop, and its peak memory.
 
-Both run as child processes on the same generated JSON log (100 k messages: two rings at
+Both run as child processes, alternately and three times each (best taken), on the same
+generated JSON log (100 k messages: two rings at
 250 Hz, pose at 120 Hz, plate and controller at 50 Hz); wall time and the child's peak RSS
 (``os.wait4`` rusage) are measured. The baseline is the loop a user would write first:
 ``make_reader(f).iter_messages()``, ``json.loads`` per message, rows collected into lists per
@@ -19,6 +20,9 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.bench import Result
+
+#: runs of each contender on the 100 k log (best taken)
+REPEAT = 3
 
 RATES_HZ = {"ring1": 250.0, "ring2": 250.0, "pose": 120.0, "plate": 50.0, "controller": 50.0}
 
@@ -161,8 +165,14 @@ def run(workdir: Path) -> list[Result]:
     campaign.write_text(CAMPAIGN, encoding="utf-8")
     log = workdir / "bench_100k.mcap"
     n = write_log(log, 100_000)
-    t_base, rss_base = _child([sys.executable, "-c", BASELINE, str(log), str(workdir / "base")])
-    t_ing, rss_ing = _ingest(log, campaign, workdir / "ingest_100k")
+    # alternate the two, best of REPEAT each: the machine is shared, the minimum is the
+    # least disturbed measurement of either
+    base, ing = [], []
+    for _ in range(REPEAT):
+        base.append(_child([sys.executable, "-c", BASELINE, str(log), str(workdir / "base")]))
+        ing.append(_ingest(log, campaign, workdir / "ingest_100k"))
+    t_base, rss_base = min(base)
+    t_ing, rss_ing = min(ing)
     results = [
         Result(
             name=f"ingest {n // 1000}k JSON messages (whole process)",

@@ -40,6 +40,9 @@ MAX_LISTED = 50
 #: samples used to estimate the median sample period (the stream's first ones)
 MEDIAN_SAMPLES = 65536
 
+#: pressure samples aligned per step (bounds the transient arrays of the alignment)
+ALIGN_BATCH = 16384
+
 _FLOAT = pa.float64()
 _INT = pa.int64()
 _STR = pa.string()
@@ -341,13 +344,14 @@ def _align_ring(
     max_gap_ns = int(round(campaign.processing.max_gap_s * 1e9))
     veh = campaign.vehicle
     pose_cols = ["t_ns", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw"]
+    bs = ALIGN_BATCH
     pose = align.StreamCursor(
-        iter_batches(streams["pose"].path, pose_cols), align.pose_window_filter
+        iter_batches(streams["pose"].path, pose_cols, bs), align.pose_window_filter
     )
-    plate = align.StreamCursor(iter_batches(streams["plate"].path))
-    ctrl = align.StreamCursor(iter_batches(streams["controller"].path))
+    plate = align.StreamCursor(iter_batches(streams["plate"].path, batch_size=bs))
+    ctrl = align.StreamCursor(iter_batches(streams["controller"].path, batch_size=bs))
     n_invalid = 0
-    for b in iter_batches(ring_path, ["t_ns"]):
+    for b in iter_batches(ring_path, ["t_ns"], bs):
         t = b["t_ns"].astype(np.int64)
         if t.size == 0:
             continue
