@@ -657,6 +657,13 @@ def _strings(values: list[Any], name: str, t: IntArray) -> npt.NDArray[np.object
 
 def _counts(rows: Sequence[Any], n_modules: int, t: IntArray) -> FloatArray:
     """(n, K) counts with NaN for null; error naming the time if a row has the wrong length."""
+    if rows:
+        try:
+            out = np.array(rows, dtype=np.float64)
+            if out.shape == (len(rows), n_modules):
+                return out
+        except (TypeError, ValueError):
+            pass
     for i, r in enumerate(rows):
         if not isinstance(r, list) or len(r) != n_modules:
             got = len(r) if isinstance(r, list) else type(r).__name__

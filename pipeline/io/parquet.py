@@ -32,6 +32,13 @@ DEFAULT_CAPACITY = 65536
 def arrow_array(values: Any, type_: pa.DataType) -> pa.Array:
     """An Arrow array (no nulls) from a numpy array or list: numbers, bools or strings."""
     if pa.types.is_string(type_):
+        n = len(values)
+        if n and isinstance(values, np.ndarray) and bool((values == values[0]).all()):
+            one = str(values[0]).encode("utf-8")  # constant column (ring name, frame id)
+            offsets = (np.arange(n + 1, dtype=np.int64) * len(one)).astype(np.int32)
+            return pa.Array.from_buffers(
+                type_, n, [None, pa.py_buffer(offsets), pa.py_buffer(one * n)]
+            )
         encoded = [str(v).encode("utf-8") for v in values]
         offsets = np.zeros(len(encoded) + 1, dtype=np.int32)
         if encoded:
