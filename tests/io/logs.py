@@ -91,7 +91,7 @@ class LogSpec:
         rail: {(ring, module 0-based): (start_s, end_s)} counts at the ADC maximum code.
         silent: like ``rail`` but null (JSON) / valid = false (ROS 2).
         bad_counts_at_s: a ring1 message at about this time gets one value too many.
-        shuffle: write messages in a locally shuffled order (out-of-order samples).
+        shuffle: shuffle the file order of messages by up to this many positions (0 = none).
         duplicate_every: repeat every n-th ring1 message (0 = never).
         events: (time [s], label) pairs.
         with_timestamps: JSON messages carry ``timestamp`` (else log_time is the time).
@@ -109,7 +109,7 @@ class LogSpec:
     rail: dict[tuple[str, int], tuple[float, float]] = field(default_factory=dict)
     silent: dict[tuple[str, int], tuple[float, float]] = field(default_factory=dict)
     bad_counts_at_s: float | None = None
-    shuffle: bool = False
+    shuffle: int = 0
     duplicate_every: int = 0
     events: list[tuple[float, str]] = field(default_factory=lambda: [(0.5, "quiet_start")])
     with_timestamps: bool = True
@@ -186,7 +186,7 @@ def records(spec: LogSpec, campaign: Campaign) -> list[Record]:
     out.sort(key=lambda r: r[0])
     if spec.shuffle:
         rng = np.random.default_rng(1)
-        idx = np.arange(len(out)) + rng.uniform(0, 8, len(out))
+        idx = np.arange(len(out)) + rng.uniform(0, spec.shuffle, len(out))
         out = [out[i] for i in np.argsort(idx, kind="stable")]
     return out
 

@@ -139,7 +139,7 @@ def test_rail_failure_interval(tmp_path: Path, campaign) -> None:
 
 
 def test_out_of_order_and_duplicates(tmp_path: Path, campaign) -> None:
-    spec = LogSpec(shuffle=True, duplicate_every=10)
+    spec = LogSpec(shuffle=8, duplicate_every=10)
     write_json_log(tmp_path / "a.mcap", campaign, spec)
     s = ingest_log(tmp_path / "a.mcap", campaign, tmp_path / "o").summary
     ring = _table(tmp_path / "o" / "ring1.parquet")
@@ -419,3 +419,47 @@ def test_output_replaced_only_on_success(tmp_path: Path, good_log) -> None:
     again = ingest_log(d / "good.mcap", c, tmp_path / "o2")
     assert (tmp_path / "o2" / "ingest.json").read_bytes() == before
     assert again.summary["log"] == "good.mcap"
+
+
+def test_long_disorder_falls_back_to_a_full_sort(tmp_path: Path, campaign, monkeypatch) -> None:
+    import pipeline.stages.ingest as stage
+
+    spec = LogSpec(shuffle=600, duplicate_every=7)  # disorder across several chunks
+    write_json_log(tmp_path / "a.mcap", campaign, spec)
+    ref = ingest_log(tmp_path / "a.mcap", campaign, tmp_path / "ref").summary
+    made: list[SortingWriter] = []
+
+    def small_writer(*args, **kwargs):
+        made.append(SortingWriter(*args, capacity=8, **kwargs))
+        return made[-1]
+
+    monkeypatch.setattr(stage, "SortingWriter", small_writer)
+    small = ingest_log(tmp_path / "a.mcap", campaign, tmp_path / "small").summary
+    assert any(w.resorted for w in made)
+    assert small["streams"] == ref["streams"]
+    assert small["failures"] == ref["failures"]
+    for name in ("ring1.parquet", "pose.parquet", "aligned.parquet"):
+        a = pq.read_table(tmp_path / "ref" / name).to_pandas()
+        b = pq.read_table(tmp_path / "small" / name).to_pandas()
+        assert a.equals(b), name
+
+
+def test_ingest_path_imports_no_heavy_modules(tmp_path: Path, campaign) -> None:
+    import subprocess
+    import sys
+
+    write_json_log(tmp_path / "a.mcap", campaign, LogSpec(duration_s=1.0))
+    code = (
+        "import sys; from pipeline.cli import main\n"
+        f"sys.argv = ['llpipe', 'ingest', {str(tmp_path / 'a.mcap')!r}, '--campaign', "
+        f"{str(campaign.manifest_path)!r}, '--output', {str(tmp_path / 'o')!r}]\n"
+        "try:\n    main()\nexcept SystemExit as e:\n    assert not e.code, e.code\n"
+        "heavy = [m for m in ('pandas', 'scipy', 'matplotlib') if m in sys.modules]\n"
+        "assert not heavy, heavy\n"
+    )
+    root = Path(__file__).resolve().parents[2]
+    r = subprocess.run(
+        [sys.executable, "-c", code], cwd=root, capture_output=True, text=True, check=False
+    )
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "o" / "aligned.parquet").exists()
