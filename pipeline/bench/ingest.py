@@ -175,7 +175,7 @@ def run(workdir: Path) -> list[Result]:
     t_ing, rss_ing = min(ing)
     results = [
         Result(
-            name=f"ingest {n // 1000}k JSON messages (whole process)",
+            name=f"ingest {n / 1000:.0f}k JSON messages (whole process)",
             contender="llpipe ingest",
             contender_value=t_ing,
             baseline="mcap iter_messages + json.loads + pyarrow",
