@@ -19,10 +19,17 @@ def _ingest(log: Path, campaign_path: Path, output: Path, recover: bool) -> None
         warn(f"{log.name}: {w}")
     rec = result.summary.get("recovered")
     if rec:
+        where = (
+            f" at byte {rec['damage_offset_bytes']}"
+            if rec["damage_offset_bytes"] is not None
+            else ""
+        )
+        total = rec["messages_in_summary"]
+        of = f" of {total}" if total else ""
         warn(
-            f"{log.name}: recovered {rec['messages_salvaged']} messages before the damage "
-            f"({rec['damage']} at byte {rec['damage_offset_bytes']}); "
-            f"{100 * rec['bytes_lost_fraction']:.1f} % of the file lost"
+            f"{log.name}: recovered {rec['messages_salvaged']}{of} messages "
+            f"({rec['damage']}{where}; {100 * rec['bytes_lost_fraction']:.1f} % of the file "
+            f"lost, {rec['chunks_dropped_crc']} damaged chunks dropped)"
         )
 
 

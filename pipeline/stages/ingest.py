@@ -26,7 +26,14 @@ import pyarrow as pa
 from pipeline.config import Campaign, Ring
 from pipeline.errors import IngestError
 from pipeline.io.atomic import atomic_dir, write_json
-from pipeline.io.mcap_read import Channel, DecodeError, McapScan, decode_json, decode_ros2
+from pipeline.io.mcap_read import (
+    Channel,
+    DecodeError,
+    McapScan,
+    decode_json,
+    decode_ros2,
+    read_summary_count,
+)
 from pipeline.io.parquet import RowGroupWriter, SortingWriter, iter_batches
 from pipeline.physics import attitude
 from pipeline.physics.sensor import at_rail
@@ -404,6 +411,37 @@ def _align_ring(
     return n_invalid
 
 
+def _recovery_report(log: Path, scan: McapScan, problems: list[str]) -> dict[str, Any] | None:
+    """What ``--recover`` salvaged and lost (None for an intact file); adds a problem line."""
+    d = scan.damage
+    if d is None and not scan.n_chunks_dropped:
+        return None
+    expected = scan.summary_message_count
+    if expected is None:
+        expected = read_summary_count(log)
+    rec: dict[str, Any] = {
+        "damage": d.what if d else "damaged chunks",
+        "damage_offset_bytes": d.offset if d else None,
+        "file_bytes": scan.size,
+        "bytes_lost_fraction": d.lost_fraction if d else 0.0,
+        "messages_salvaged": scan.n_messages,
+        "messages_in_summary": expected,
+        "chunks_dropped_crc": scan.n_chunks_dropped,
+    }
+    lost = f"; {expected - scan.n_messages} of {expected} messages lost" if expected else ""
+    if d is not None:
+        problems.append(
+            f"damaged log: {d.what} at byte {d.offset}; salvaged {scan.n_messages} messages, "
+            f"lost the last {100 * d.lost_fraction:.1f} % of the file{lost}"
+        )
+    if scan.n_chunks_dropped:
+        problems.append(
+            f"damaged log: {scan.n_chunks_dropped} damaged chunks dropped; salvaged "
+            f"{scan.n_messages} messages{lost}"
+        )
+    return rec
+
+
 # --------------------------------------------------------------------------------------------
 # The stage
 # --------------------------------------------------------------------------------------------
@@ -495,24 +533,7 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
         assert s.writer is not None
         s.writer.close()
 
-    recovered: dict[str, Any] | None = None
-    if scan.damage is not None:
-        d = scan.damage
-        recovered = {
-            "damage": d.what,
-            "damage_offset_bytes": d.offset,
-            "file_bytes": d.size,
-            "bytes_lost_fraction": d.lost_fraction,
-            "messages_salvaged": scan.n_messages,
-            "chunks_dropped_crc": scan.n_chunks_dropped,
-        }
-        problems.append(
-            f"damaged log: {d.what} at byte {d.offset}; salvaged {scan.n_messages} messages, "
-            f"lost the last {100 * d.lost_fraction:.1f} % of the file"
-        )
-    elif scan.n_chunks_dropped:
-        problems.append(f"{scan.n_chunks_dropped} chunks with a bad CRC were dropped")
-
+    recovered = _recovery_report(log, scan, problems)
     stats: dict[str, Any] = {}
     failures: list[dict[str, Any]] = []
     for key, s in streams.items():

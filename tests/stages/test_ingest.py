@@ -404,7 +404,10 @@ def test_recover_skips_a_chunk_with_a_bad_crc(tmp_path: Path, good_log) -> None:
     log = _damaged(tmp_path, "flip.mcap", bytes(data))
     s = ingest_log(log, c, tmp_path / "o", recover=True).summary
     assert 0.5 * n < s["n_messages"] < n
-    assert any("bad CRC" in p or "damaged" in p for p in s["problems"])
+    assert s["recovered"]["messages_in_summary"] == n
+    assert s["recovered"]["chunks_dropped_crc"] == 1
+    lost = n - s["n_messages"]
+    assert any(f"{lost} of {n} messages lost" in p for p in s["problems"])
 
 
 def test_output_replaced_only_on_success(tmp_path: Path, good_log) -> None:
