@@ -33,9 +33,9 @@ from pipeline.io.mcap_read import (
     decode_json,
     decode_ros2,
     read_summary_count,
+    ros2_decoder,
 )
 from pipeline.io.parquet import RowGroupWriter, SortingWriter, iter_batches
-from pipeline.physics import attitude
 from pipeline.physics.sensor import at_rail
 from pipeline.stages import align
 
@@ -46,9 +46,6 @@ GAP_PERIODS = 3.0
 MAX_LISTED = 50
 #: samples used to estimate the median sample period (the stream's first ones)
 MEDIAN_SAMPLES = 65536
-
-#: pressure samples aligned per step (bounds the transient arrays of the alignment)
-ALIGN_BATCH = 16384
 
 _FLOAT = pa.float64()
 _INT = pa.int64()
@@ -77,16 +74,6 @@ def stream_schema(role: str, ring: Ring | None = None) -> pa.Schema:
     return pa.schema(fields[role])
 
 
-ALIGNED_SCHEMA = pa.schema(
-    [("ring", _STR), ("t_ns", _INT), ("pose_valid", pa.bool_())]
-    + [(c, _FLOAT) for c in ("x_m", "y_m", "z_m", "qx", "qy", "qz", "qw", "gx", "gy", "gz")]
-    + [("roll_rad", _FLOAT), ("pitch_rad", _FLOAT)]
-    + [("plate_position_m", _FLOAT), ("plate_valid", pa.bool_())]
-    + [("controller_mode", _STR), ("setpoint_y_m", _FLOAT), ("command_force_n", _FLOAT)]
-    + [("controller_valid", pa.bool_())]
-)
-
-
 @dataclass
 class _Stream:
     """One output stream while ingesting."""
@@ -103,7 +90,8 @@ class _Stream:
     n_messages: int = 0
 
 
-def _stream_key_for(campaign: Campaign) -> dict[str, tuple[str, Ring | None]]:
+def _roles_by_topic(campaign: Campaign) -> dict[str, tuple[str, Ring | None]]:
+    """Manifest topic -> (role, ring or None)."""
     topics: dict[str, tuple[str, Ring | None]] = {
         r.topic: ("ring", r) for r in campaign.vehicle.rings
     }
@@ -139,18 +127,12 @@ class _Decoders:
             if enc == "cdr":
                 fn = self._cdr.get(ch.id)
                 if fn is None:
-                    fn = self._cdr[ch.id] = _ros2(ch)
+                    fn = self._cdr[ch.id] = ros2_decoder(ch)
                 return decode_ros2(role, fn, payloads, log_times, k)
             raise DecodeError(f"unsupported message encoding {enc!r} (want json or cdr)")
         except DecodeError as err:
             at = f" at t = {err.t_ns} ns" if err.t_ns is not None else ""
             raise IngestError(f"{self.file}: topic {ch.topic}: {err.what}{at}") from err
-
-
-def _ros2(ch: Channel) -> Callable[[bytes], Any]:
-    from pipeline.io.mcap_read import ros2_decoder
-
-    return ros2_decoder(ch)
 
 
 def _ring_columns(cols: dict[str, Any], ring: Ring) -> dict[str, Any]:
@@ -162,7 +144,7 @@ def _ring_columns(cols: dict[str, Any], ring: Ring) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------------------------
-# Statistics and failures (streaming over the sorted files)
+# Statistics and failures (streamed from the sorted rows as they are written)
 # --------------------------------------------------------------------------------------------
 
 
@@ -335,82 +317,6 @@ def _stream_stats(st_: _Stats) -> tuple[dict[str, Any], list[dict[str, Any]], li
     return stats, failures, problems
 
 
-# --------------------------------------------------------------------------------------------
-# Alignment (streaming)
-# --------------------------------------------------------------------------------------------
-
-
-def _align_ring(
-    ring: Ring,
-    ring_path: Path,
-    streams: dict[str, _Stream],
-    campaign: Campaign,
-    out: RowGroupWriter,
-) -> int:
-    """Write the aligned rows of one ring; returns the number of rows without a valid pose."""
-    max_gap_ns = int(round(campaign.processing.max_gap_s * 1e9))
-    veh = campaign.vehicle
-    pose_cols = ["t_ns", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw"]
-    bs = ALIGN_BATCH
-    pose = align.StreamCursor(
-        iter_batches(streams["pose"].path, pose_cols, bs), align.pose_window_filter
-    )
-    plate = align.StreamCursor(iter_batches(streams["plate"].path, batch_size=bs))
-    ctrl = align.StreamCursor(iter_batches(streams["controller"].path, batch_size=bs))
-    n_invalid = 0
-    for b in iter_batches(ring_path, ["t_ns"], bs):
-        t = b["t_ns"].astype(np.int64)
-        if t.size == 0:
-            continue
-        a, z = int(t[0]), int(t[-1])
-        cols: dict[str, Any] = {"ring": np.full(t.size, ring.name, dtype=object), "t_ns": t}
-        w = pose.window(a, z)
-        if w is None:
-            w = {k: np.empty(0) for k in ("t_ns", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw")}
-        i, u, ok = align.bracket(w["t_ns"].astype(np.int64), t, max_gap_ns)
-        pos = np.stack([w["x_m"], w["y_m"], w["z_m"]], axis=1).astype(np.float64)
-        q_src = np.stack([w["qx"], w["qy"], w["qz"], w["qw"]], axis=1).astype(np.float64)
-        p = align.interpolate_linear(pos, i, u, ok)
-        q_rb = align.slerp(q_src, i, u, ok)
-        q_b = attitude.body_quaternions(q_rb, veh.body_in_rigid_body)
-        g = attitude.gravity_body(q_b, veh.world_up)
-        roll, pitch = attitude.roll_pitch(g)
-        cols["pose_valid"] = ok
-        for j, c in enumerate(("x_m", "y_m", "z_m")):
-            cols[c] = p[:, j]
-        for j, c in enumerate(("qx", "qy", "qz", "qw")):
-            cols[c] = q_b[:, j]
-        for j, c in enumerate(("gx", "gy", "gz")):
-            cols[c] = g[:, j]
-        cols["roll_rad"], cols["pitch_rad"] = roll, pitch
-        n_invalid += int(np.count_nonzero(~ok))
-
-        w = plate.window(a, z)
-        if w is None:
-            cols["plate_position_m"] = np.full(t.size, np.nan)
-            cols["plate_valid"] = np.zeros(t.size, bool)
-        else:
-            i, u, ok = align.bracket(w["t_ns"].astype(np.int64), t, max_gap_ns)
-            v = align.interpolate_linear(w["position_m"].astype(np.float64), i, u, ok)
-            cols["plate_position_m"] = v
-            cols["plate_valid"] = ok & np.isfinite(v)
-
-        w = ctrl.window(a, z)
-        if w is None:
-            cols["controller_mode"] = np.full(t.size, "", dtype=object)
-            cols["setpoint_y_m"] = np.full(t.size, np.nan)
-            cols["command_force_n"] = np.full(t.size, np.nan)
-            cols["controller_valid"] = np.zeros(t.size, bool)
-        else:
-            i, u, ok = align.bracket(w["t_ns"].astype(np.int64), t, max_gap_ns)
-            cols["controller_mode"] = align.hold_previous(w["mode"], i, u, ok)
-            for c in ("setpoint_y_m", "command_force_n"):
-                cols[c] = align.interpolate_linear(w[c].astype(np.float64), i, u, ok)
-            cols["controller_valid"] = ok
-        out.write(cols)
-    return n_invalid
-
-
 def _recovery_report(log: Path, scan: McapScan, problems: list[str]) -> dict[str, Any] | None:
     """What ``--recover`` salvaged and lost (None for an intact file); adds a problem line."""
     d = scan.damage
@@ -482,7 +388,7 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
     from pipeline.io.provenance import file_sha256
 
     name = log.name
-    by_topic = _stream_key_for(campaign)
+    by_topic = _roles_by_topic(campaign)
     streams: dict[str, _Stream] = {}
     for r in campaign.vehicle.rings:
         streams[r.name] = _Stream(r.name, "ring", r.topic, out_dir / f"{r.name}.parquet", r)
@@ -547,10 +453,19 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
         failures.extend(fl)
         problems.extend(pr)
 
-    aligned = RowGroupWriter(out_dir / "aligned.parquet", ALIGNED_SCHEMA)
+    aligned = RowGroupWriter(out_dir / "aligned.parquet", align.ALIGNED_SCHEMA)
     invalid_pose: dict[str, int] = {}
     for r in campaign.vehicle.rings:
-        invalid_pose[r.name] = _align_ring(r, streams[r.name].path, streams, campaign, aligned)
+        invalid_pose[r.name] = align.align_ring(
+            r.name,
+            streams[r.name].path,
+            streams["pose"].path,
+            streams["plate"].path,
+            streams["controller"].path,
+            campaign.vehicle,
+            max_gap_ns,
+            aligned,
+        )
     aligned.close()
     for rn, nbad in invalid_pose.items():
         if nbad:

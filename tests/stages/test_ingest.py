@@ -28,7 +28,8 @@ from pipeline.cli import main
 from pipeline.errors import IngestError
 from pipeline.io.parquet import SortingWriter
 from pipeline.physics import attitude
-from pipeline.stages.ingest import ALIGNED_SCHEMA, ingest_log, stream_schema
+from pipeline.stages.align import ALIGNED_SCHEMA
+from pipeline.stages.ingest import ingest_log, stream_schema
 
 
 def _table(path: Path) -> dict[str, np.ndarray]:
