@@ -131,3 +131,23 @@ def test_decode_json_nulls_and_errors() -> None:
         decode_json("events", [b'{"timestamp": {"sec": "a"}, "label": "x"}'], [1])
     with pytest.raises(DecodeError, match="not a string"):
         decode_json("events", [b'{"label": 3}'], [1])
+
+
+def test_data_section_crc(tmp_path: Path) -> None:
+    p = tmp_path / "u.mcap"
+    with open(p, "wb") as f:
+        w = Writer(f, use_chunking=False, enable_data_crcs=True)
+        w.start()
+        sid = w.register_schema("s", "jsonschema", b"{}")
+        cid = w.register_channel("/x", "json", sid)
+        for i in range(20):
+            w.add_message(cid, log_time=i, data=b'{"label": "abc"}', publish_time=i)
+        w.finish()
+    assert _scan(p)[1] == 20
+    data = bytearray(p.read_bytes())
+    at = data.index(b'"abc"')
+    data[at + 1] ^= 0x01  # still valid JSON: only the CRC can tell
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(IngestError, match="bad.mcap: data section CRC mismatch"):
+        _scan(bad)
