@@ -11,6 +11,7 @@ Gaussian noise, quantisation and the 5-95 % clamp; failures are injected on requ
 from __future__ import annotations
 
 import json
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -275,3 +276,9 @@ def builder(tmp_path: Path) -> Callable[..., Built]:
         return build(tmp_path / f"case{next(counter)}", **kw)
 
     return make
+
+
+# The shared test-log builder (tests/io/logs.py) is importable as ``logs`` from stage tests.
+_IO = str(Path(__file__).resolve().parents[1] / "io")
+if _IO not in sys.path:
+    sys.path.insert(0, _IO)

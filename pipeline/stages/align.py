@@ -1,0 +1,299 @@
+"""Alignment: pose, plate and controller state interpolated onto pressure sample times.
+
+Rules (docs/ingest.md):
+
+- positions, plate position, set-point and command force: linear in time;
+- quaternions: spherical linear interpolation (slerp) between the two bracketing samples, the
+  second sign-flipped first when their dot product is negative (q and -q are one rotation), so
+  the short arc is taken; nearly equal quaternions fall back to normalised lerp;
+- the controller mode (a label): the most recent sample at or before the query time;
+- never extrapolated: a query time before the first or after the last source sample is
+  invalid; a query time inside a gap between source samples longer than ``max_gap_ns`` is
+  invalid. Invalid rows carry NaN.
+
+Everything here is a pure function of arrays, except :class:`StreamCursor`, which feeds them a
+bounded window of a sorted Parquet stream so that memory does not grow with the log's length,
+and :func:`align_ring`, which streams one ring's samples through them into aligned.parquet.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pyarrow as pa
+
+from pipeline.config import Vehicle
+from pipeline.io.parquet import RowGroupWriter, iter_batches
+from pipeline.physics import attitude
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
+
+#: a quaternion whose norm is within this of 1 is normalised; otherwise it is invalid
+QUATERNION_NORM_TOLERANCE = 0.1
+
+#: pressure samples aligned per step (bounds the transient arrays of the alignment)
+ALIGN_BATCH = 16384
+
+_FLOAT = pa.float64()
+_STR = pa.string()
+
+#: aligned.parquet (docs/contracts.md "ingest", plus ``controller_valid``)
+ALIGNED_SCHEMA = pa.schema(
+    [("ring", _STR), ("t_ns", pa.int64()), ("pose_valid", pa.bool_())]
+    + [(c, _FLOAT) for c in ("x_m", "y_m", "z_m", "qx", "qy", "qz", "qw", "gx", "gy", "gz")]
+    + [("roll_rad", _FLOAT), ("pitch_rad", _FLOAT)]
+    + [("plate_position_m", _FLOAT), ("plate_valid", pa.bool_())]
+    + [("controller_mode", _STR), ("setpoint_y_m", _FLOAT), ("command_force_n", _FLOAT)]
+    + [("controller_valid", pa.bool_())]
+)
+
+
+def bracket(
+    t_src: IntArray, t_query: IntArray, max_gap_ns: int
+) -> tuple[npt.NDArray[np.intp], FloatArray, BoolArray]:
+    """Left bracketing index, fraction and validity of each query time.
+
+    Args:
+        t_src: sorted source times [ns], shape (n,).
+        t_query: query times [ns], shape (m,).
+        max_gap_ns: longest source gap interpolated across [ns].
+
+    Returns:
+        ``(i, u, valid)``: source index i with t_src[i] <= t < t_src[i+1] (clipped to a valid
+        index), fraction u = (t - t_src[i]) / (t_src[i+1] - t_src[i]) in [0, 1], and valid =
+        inside the source span and the bracketing gap no longer than ``max_gap_ns``.
+    """
+    n = t_src.size
+    m = t_query.size
+    if n == 0:
+        return np.zeros(m, np.intp), np.zeros(m), np.zeros(m, bool)
+    i = np.searchsorted(t_src, t_query, side="right") - 1
+    inside = (i >= 0) & (t_query <= t_src[-1])
+    i = np.clip(i, 0, max(n - 2, 0))
+    if n == 1:
+        exact = t_query == t_src[0]
+        return np.zeros(m, np.intp), np.zeros(m), exact
+    t0 = t_src[i]
+    dt = t_src[i + 1] - t0
+    u = np.clip((t_query - t0) / np.maximum(dt, 1), 0.0, 1.0).astype(np.float64)
+    on_left = t_query == t0
+    on_right = t_query == t_src[i + 1]
+    valid = inside & ((dt <= max_gap_ns) | on_left | on_right)
+    return i, u, valid
+
+
+def interpolate_linear(
+    values: FloatArray, i: npt.NDArray[np.intp], u: FloatArray, valid: BoolArray
+) -> FloatArray:
+    """Linear interpolation of ``values`` (n,) or (n, d) at brackets; NaN where invalid."""
+    if values.shape[0] == 0:
+        return np.full((i.size, *values.shape[1:]), np.nan)
+    if values.shape[0] == 1:
+        out = np.repeat(values[:1], i.size, axis=0).astype(np.float64)
+    else:
+        uu = u.reshape(-1, *([1] * (values.ndim - 1)))
+        out = (1.0 - uu) * values[i] + uu * values[i + 1]
+    out[~valid] = np.nan
+    return out
+
+
+def slerp(q: FloatArray, i: npt.NDArray[np.intp], u: FloatArray, valid: BoolArray) -> FloatArray:
+    """Slerp of unit quaternions ``q`` (n, 4) ``[x, y, z, w]`` at brackets; NaN where invalid.
+
+    q(u) = sin((1-u) W)/sin W q0 + sin(u W)/sin W q1 with cos W = |q0 . q1| and q1 sign-flipped
+    when q0 . q1 < 0 (shortest arc); normalised lerp when W < 1e-6 rad.
+    """
+    if q.shape[0] < 2:
+        return interpolate_linear(q, i, u, valid)
+    q0 = q[i]
+    q1 = q[i + 1].copy()
+    d = np.einsum("ij,ij->i", q0, q1)
+    flip = d < 0
+    q1[flip] *= -1.0
+    d = np.clip(np.abs(d), -1.0, 1.0)
+    w = np.arccos(d)
+    s = np.sin(w)
+    small = s < 1e-6
+    safe = np.where(small, 1.0, s)
+    a = np.where(small, 1.0 - u, np.sin((1.0 - u) * w) / safe)
+    b = np.where(small, u, np.sin(u * w) / safe)
+    out = a[:, None] * q0 + b[:, None] * q1
+    out /= np.linalg.norm(out, axis=1, keepdims=True)
+    out[~valid] = np.nan
+    return out
+
+
+def hold_previous(
+    values: npt.NDArray[Any], i: npt.NDArray[np.intp], u: FloatArray, valid: BoolArray
+) -> npt.NDArray[Any]:
+    """Most recent sample at or before the query (the right one when the query hits it)."""
+    if values.shape[0] == 0:
+        return np.full(i.size, "", dtype=object)
+    j = i.copy()
+    if values.shape[0] > 1:
+        j = np.where(u >= 1.0, i + 1, i)
+    out = values[j].astype(object)
+    out[~valid] = ""
+    return out
+
+
+def clean_quaternions(q: FloatArray) -> tuple[FloatArray, BoolArray]:
+    """Normalise quaternions (n, 4) whose norm is plausible; flag NaN/zero/implausible ones.
+
+    Returns the normalised quaternions and ``ok`` (norm finite and within
+    :data:`QUATERNION_NORM_TOLERANCE` of 1).
+    """
+    with np.errstate(invalid="ignore"):
+        n = np.linalg.norm(q, axis=1)
+        ok = np.isfinite(n) & (np.abs(n - 1.0) <= QUATERNION_NORM_TOLERANCE)
+        out = q / np.where(ok, n, 1.0)[:, None]
+    out[~ok] = np.nan
+    return out, ok
+
+
+class StreamCursor:
+    """A sliding window over a time-sorted stream, read batch by batch.
+
+    :meth:`window` returns the source samples needed to interpolate at times in [a, b]: the
+    last sample at or before a, everything up to b and the first sample after b. Calls must
+    come with non-decreasing ``a``; samples older than that are forgotten.
+
+    Args:
+        batches: iterator of column dicts (sorted by ``t_ns`` across batches).
+        keep: optional row filter applied to each batch (for example valid quaternions only).
+    """
+
+    def __init__(
+        self,
+        batches: Iterator[Mapping[str, npt.NDArray[Any]]],
+        keep: Callable[[dict[str, npt.NDArray[Any]]], dict[str, npt.NDArray[Any]]] | None = None,
+    ) -> None:
+        self._it = batches
+        self._keep = keep
+        self._cols: dict[str, npt.NDArray[Any]] | None = None
+        self._done = False
+
+    def _more(self) -> bool:
+        for b in self._it:
+            cols = dict(b)
+            if self._keep is not None:
+                cols = self._keep(cols)
+            if self._cols is None:
+                self._cols = cols
+            else:
+                self._cols = {k: np.concatenate([self._cols[k], cols[k]]) for k in self._cols}
+            return True
+        self._done = True
+        return False
+
+    def window(self, a: int, b: int) -> dict[str, npt.NDArray[Any]] | None:
+        """Source samples covering [a, b] [ns] (None if the stream is empty)."""
+        while not self._done and (self._cols is None or self._cols["t_ns"][-1] <= b):
+            self._more()
+        if self._cols is None:
+            return None
+        t = self._cols["t_ns"]
+        first = max(int(np.searchsorted(t, a, side="right")) - 1, 0)
+        if first > 0:
+            self._cols = {k: v[first:] for k, v in self._cols.items()}
+        return self._cols
+
+
+def pose_window_filter(cols: dict[str, npt.NDArray[Any]]) -> dict[str, npt.NDArray[Any]]:
+    """Keep pose samples with a finite position and a plausible quaternion, normalised."""
+    q = np.stack([cols["qx"], cols["qy"], cols["qz"], cols["qw"]], axis=1).astype(np.float64)
+    qn, ok = clean_quaternions(q)
+    pos = np.stack([cols["x_m"], cols["y_m"], cols["z_m"]], axis=1).astype(np.float64)
+    ok &= np.isfinite(pos).all(axis=1)
+    out = {k: v[ok] for k, v in cols.items()}
+    out["qx"], out["qy"], out["qz"], out["qw"] = (qn[ok, j] for j in range(4))
+    return out
+
+
+def align_ring(
+    ring_name: str,
+    ring_path: Path,
+    pose_path: Path,
+    plate_path: Path,
+    controller_path: Path,
+    vehicle: Vehicle,
+    max_gap_ns: int,
+    out: RowGroupWriter,
+) -> int:
+    """Append one ring's aligned rows (:data:`ALIGNED_SCHEMA`) to ``out``, streaming.
+
+    Args:
+        ring_name: value of the ``ring`` column.
+        ring_path, pose_path, plate_path, controller_path: the sorted stream files written by
+            ingest (the optional ones may be empty).
+        vehicle: ``world_up`` and ``body_in_rigid_body`` come from here.
+        max_gap_ns: longest source gap interpolated across [ns].
+        out: the aligned.parquet writer.
+
+    Returns:
+        The number of pressure samples without a valid pose.
+    """
+    veh = vehicle
+    pose_cols = ["t_ns", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw"]
+    bs = ALIGN_BATCH
+    pose = StreamCursor(iter_batches(pose_path, pose_cols, bs), pose_window_filter)
+    plate = StreamCursor(iter_batches(plate_path, batch_size=bs))
+    ctrl = StreamCursor(iter_batches(controller_path, batch_size=bs))
+    n_invalid = 0
+    for b in iter_batches(ring_path, ["t_ns"], bs):
+        t = b["t_ns"].astype(np.int64)
+        if t.size == 0:
+            continue
+        a, z = int(t[0]), int(t[-1])
+        cols: dict[str, Any] = {"ring": np.full(t.size, ring_name, dtype=object), "t_ns": t}
+        w = pose.window(a, z)
+        if w is None:
+            w = {k: np.empty(0) for k in ("t_ns", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw")}
+        i, u, ok = bracket(w["t_ns"].astype(np.int64), t, max_gap_ns)
+        pos = np.stack([w["x_m"], w["y_m"], w["z_m"]], axis=1).astype(np.float64)
+        q_src = np.stack([w["qx"], w["qy"], w["qz"], w["qw"]], axis=1).astype(np.float64)
+        p = interpolate_linear(pos, i, u, ok)
+        q_rb = slerp(q_src, i, u, ok)
+        q_b = attitude.body_quaternions(q_rb, veh.body_in_rigid_body)
+        g = attitude.gravity_body(q_b, veh.world_up)
+        roll, pitch = attitude.roll_pitch(g)
+        cols["pose_valid"] = ok
+        for j, c in enumerate(("x_m", "y_m", "z_m")):
+            cols[c] = p[:, j]
+        for j, c in enumerate(("qx", "qy", "qz", "qw")):
+            cols[c] = q_b[:, j]
+        for j, c in enumerate(("gx", "gy", "gz")):
+            cols[c] = g[:, j]
+        cols["roll_rad"], cols["pitch_rad"] = roll, pitch
+        n_invalid += int(np.count_nonzero(~ok))
+
+        w = plate.window(a, z)
+        if w is None:
+            cols["plate_position_m"] = np.full(t.size, np.nan)
+            cols["plate_valid"] = np.zeros(t.size, bool)
+        else:
+            i, u, ok = bracket(w["t_ns"].astype(np.int64), t, max_gap_ns)
+            v = interpolate_linear(w["position_m"].astype(np.float64), i, u, ok)
+            cols["plate_position_m"] = v
+            cols["plate_valid"] = ok & np.isfinite(v)
+
+        w = ctrl.window(a, z)
+        if w is None:
+            cols["controller_mode"] = np.full(t.size, "", dtype=object)
+            cols["setpoint_y_m"] = np.full(t.size, np.nan)
+            cols["command_force_n"] = np.full(t.size, np.nan)
+            cols["controller_valid"] = np.zeros(t.size, bool)
+        else:
+            i, u, ok = bracket(w["t_ns"].astype(np.int64), t, max_gap_ns)
+            cols["controller_mode"] = hold_previous(w["mode"], i, u, ok)
+            for c in ("setpoint_y_m", "command_force_n"):
+                cols[c] = interpolate_linear(w[c].astype(np.float64), i, u, ok)
+            cols["controller_valid"] = ok
+        out.write(cols)
+    return n_invalid
