@@ -1,0 +1,283 @@
+"""Vehicle motion in the tank: passive roll/pitch and the closed sway loop of a trial.
+
+Roll and pitch are passive (the vehicle is passively stable, Supp. Discussion): each is a damped
+linear oscillator about a small ballast trim,
+
+    phi'' + 2 zeta_r w_r phi' + w_r^2 (phi - phi_0) = g_r dU_y/dt          (roll)
+    theta'' + 2 zeta_p w_p theta' + w_p^2 (theta - theta_0) = g_p (dU_z,1 - dU_z,2)/dt  (pitch)
+
+driven by the horizontal flow acceleration (the pressure-gradient force acts at the centre of
+buoyancy, above the centre of gravity) and by the difference of the vertical flow between the
+two rings (a pitching couple from the non-uniform wave). Roll resonates near 0.55 Hz, so the
+high-frequency disturbance rolls the hull most (towards 30 degrees, Supp. Fig. 2a).
+
+Sway is 1-DOF along world y (S(24), corrected, via :class:`pipeline.sim.sway.SwayHull`), with
+the flow differing per ring: each ring's segment (length l_r) feels the added-mass and drag
+force of its own flow,
+
+    (m + m_a) dv/dt = sum_r (l_r / L) [m_a dU_r/dt + F_drag(v - U_r)] + F_c,
+
+which for equal flows is exactly :meth:`SwayHull.acceleration`. The controller runs at its own
+rate (zero-order hold): PID S(15) or LLFF S(17) from :mod:`pipeline.sim.controllers`; LLFF feeds
+forward the world-horizontal part of the force the vehicle estimates from its own simulated
+sensor readings with the pipeline's physics (counts -> calibrated dP -> minus static -> minus hysteresis -> Fourier fit).
+All cells (trials) are integrated together, vectorised.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy import signal
+
+from pipeline.physics.attitude import (
+    gravity_body,
+    quaternion_from_roll_pitch_yaw,
+    quaternion_multiply,
+    rotation_matrices,
+)
+from pipeline.physics.forces import ring_force
+from pipeline.physics.fourier import batch_fit, port_differences
+from pipeline.physics.hydrostatics import static_dp
+from pipeline.physics.sensor import counts_from_dp, dp_from_counts, quantise
+from pipeline.sim.controllers import PIDGains, llff_force, pid_force
+from pipeline.sim.field import N_MODES, body_relative, ring_coefficients
+from pipeline.sim.sway import SwayHull
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+PASSIVE, PID, LLFF = 0, 1, 2
+MODE_NAMES = {PASSIVE: "passive", PID: "pid", LLFF: "llff"}
+
+
+@dataclass(frozen=True)
+class AttitudeModel:
+    """Passive roll/pitch oscillators (see module docstring).
+
+    Attributes:
+        roll_hz: roll natural frequency w_r / 2 pi [Hz].
+        roll_damping: zeta_r [-].
+        roll_gain: g_r [rad s^2/m per s^2 ... i.e. rad/(m/s^2) times w^2 units]: roll
+            acceleration per unit flow acceleration [rad/m].
+        pitch_hz: pitch natural frequency [Hz].
+        pitch_damping: zeta_p [-].
+        pitch_gain: g_p [rad/m].
+    """
+
+    roll_hz: float = 0.55
+    roll_damping: float = 0.12
+    roll_gain: float = 1.5
+    pitch_hz: float = 0.7
+    pitch_damping: float = 0.15
+    pitch_gain: float = 4.5
+
+
+def oscillator(
+    drive: npt.ArrayLike, dt_s: float, natural_hz: float, damping: float, gain: float
+) -> FloatArray:
+    """Response x of x'' + 2 zeta w x' + w^2 x = gain * drive, sampled every ``dt_s`` [s].
+
+    Exact zero-order-hold discretisation, filtered along the last axis (starts at rest).
+    """
+    w = 2 * np.pi * natural_hz
+    num, den = [gain], [1.0, 2 * damping * w, w * w]
+    bd, ad, _ = signal.cont2discrete((num, den), dt_s, method="zoh")
+    out: FloatArray = signal.lfilter(np.ravel(bd), ad, np.asarray(drive, np.float64), axis=-1)
+    return out
+
+
+@dataclass(frozen=True)
+class Onboard:
+    """What the vehicle's computer knows for LLFF, per cell and ring.
+
+    Attributes:
+        gamma: module azimuths per ring [rad], list of (K,) arrays.
+        alpha: port separation per ring [rad].
+        segment_m: segment length per ring [m].
+        slope: true ADC slopes per ring, (cells, K) [counts/Pa].
+        offset: true ADC offsets per ring, (cells, K) [counts].
+        hysteresis_pa: true hysteresis offsets per ring, (cells, K) [Pa].
+        cal_slope: slopes the vehicle uses (its calibration), (cells, K) [counts/Pa].
+        cal_offset: offsets it uses, (cells, K) [counts].
+        zero_pa: its hysteresis zeroing per ring, (cells, K) [Pa].
+        fail_t_s: failure time per ring, (cells, K) [s] (inf: healthy); failed modules are
+            detected and dropped (the recovery refit with fewer modes).
+        fail_code: code a failed module reads per ring, (cells, K) (NaN: silent).
+        noise_counts: ADC noise [counts].
+        adc_bits: ADC resolution.
+        attitude_noise_rad: rms error of the vehicle's attitude estimate [rad].
+    """
+
+    gamma: tuple[FloatArray, ...]
+    alpha: tuple[float, ...]
+    segment_m: tuple[float, ...]
+    slope: tuple[FloatArray, ...]
+    offset: tuple[FloatArray, ...]
+    hysteresis_pa: tuple[FloatArray, ...]
+    cal_slope: tuple[FloatArray, ...]
+    cal_offset: tuple[FloatArray, ...]
+    zero_pa: tuple[FloatArray, ...]
+    fail_t_s: tuple[FloatArray, ...]
+    fail_code: tuple[FloatArray, ...]
+    noise_counts: float
+    adc_bits: int
+    attitude_noise_rad: float
+
+
+@dataclass(frozen=True)
+class LoopResult:
+    """Closed-loop trajectories on the simulation grid, each of shape (cells, T).
+
+    Attributes:
+        t_s: grid times [s], shape (T,).
+        y_m: sway position (world y) [m].
+        v_m_s: sway velocity [m/s].
+        a_m_s2: sway acceleration [m/s^2].
+        command_force_n: control force F_c held by the controller [N].
+        measured_force_n: LLFF's lateral-line force estimate F_m [N] (NaN for other modes).
+    """
+
+    t_s: FloatArray
+    y_m: FloatArray
+    v_m_s: FloatArray
+    a_m_s2: FloatArray
+    command_force_n: FloatArray
+    measured_force_n: FloatArray
+
+
+def _onboard_force(
+    ob: Onboard,
+    hull: SwayHull,
+    t_s: float,
+    v: FloatArray,
+    a: FloatArray,
+    u: FloatArray,
+    du: FloatArray,
+    q: FloatArray,
+    rng: np.random.Generator,
+) -> FloatArray:
+    """LLFF's force estimate per cell [N] from simulated module readings at time ``t_s``."""
+    g_true = gravity_body(q)
+    tilt = rng.normal(0.0, ob.attitude_noise_rad, size=g_true.shape)
+    g_meas = g_true + np.cross(tilt, g_true)
+    g_meas /= np.linalg.norm(g_meas, axis=-1, keepdims=True)
+    half = 0.5 * tilt  # the same small attitude error applied to the quaternion
+    dq = np.concatenate([half, np.ones((half.shape[0], 1))], axis=-1)
+    r_meas = rotation_matrices(quaternion_multiply(q, dq))
+    total = np.zeros(v.shape)
+    rho, g, r_m = hull.density_kg_m3, 9.81, hull.radius_m
+    for ri in range(len(ob.gamma)):
+        rel = np.stack([v - u[:, ri, 0], -u[:, ri, 1]], axis=-1)
+        drel = np.stack([a - du[:, ri, 0], -du[:, ri, 1]], axis=-1)
+        coef = ring_coefficients(
+            body_relative(q, rel), body_relative(q, drel), r_m, rho, hull.added_mass_ratio
+        )
+        dp = port_differences(coef, ob.gamma[ri], ob.alpha[ri])
+        dp += static_dp(g_true, ob.gamma[ri], ob.alpha[ri], rho, g, r_m) + ob.hysteresis_pa[ri]
+        counts = counts_from_dp(dp, ob.slope[ri], ob.offset[ri])
+        counts = quantise(counts + rng.normal(0.0, ob.noise_counts, counts.shape), ob.adc_bits)
+        failed = t_s >= ob.fail_t_s[ri]
+        counts = np.where(failed, ob.fail_code[ri], counts)
+        valid = ~failed  # the vehicle detects rail codes and silence and drops the module
+        meas = dp_from_counts(counts, ob.cal_slope[ri], ob.cal_offset[ri])
+        meas -= static_dp(g_meas, ob.gamma[ri], ob.alpha[ri], rho, g, r_m) + ob.zero_pa[ri]
+        fit = batch_fit(meas, valid, ob.gamma[ri], ob.alpha[ri], N_MODES)
+        fy, fz = ring_force(fit.coefficients, r_m, ob.segment_m[ri])
+        # thrust is allocated in the world: the horizontal (world y) part of the body force
+        total += np.nan_to_num(r_meas[:, 1, 1] * fy + r_meas[:, 1, 2] * fz)
+    return total
+
+
+def simulate_loop(
+    hull: SwayHull,
+    t_s: FloatArray,
+    flow_y: FloatArray,
+    flow_rate_y: FloatArray,
+    flow_yz: FloatArray,
+    flow_rate_yz: FloatArray,
+    quaternions: FloatArray,
+    modes: npt.NDArray[np.int64],
+    gains: tuple[PIDGains, PIDGains],
+    controller_every: int,
+    onboard: Onboard,
+    rng: np.random.Generator,
+    position_noise_m: float = 2e-4,
+) -> LoopResult:
+    """Integrate the sway loop of every cell on the uniform grid ``t_s`` [s].
+
+    Args:
+        hull: the hull (mass, added mass, drag).
+        t_s: uniform grid times, shape (T,) [s].
+        flow_y: world horizontal flow per ring, (cells, rings, T) [m/s].
+        flow_rate_y: its rate, (cells, rings, T) [m/s^2].
+        flow_yz: world (y, up) flow per ring, (cells, rings, T, 2) [m/s] (for the field).
+        flow_rate_yz: its rate, (cells, rings, T, 2) [m/s^2].
+        quaternions: body-to-world attitude, (cells, T, 4).
+        modes: controller per cell (PASSIVE, PID or LLFF), shape (cells,).
+        gains: (PID gains, LLFF PD gains).
+        controller_every: grid steps per controller tick (zero-order hold in between).
+        onboard: the vehicle's sensing for LLFF.
+        rng: random generator (measurement noise).
+        position_noise_m: rms noise of the mocap position the controller uses [m].
+    """
+    n_cells, n_rings, n_t = flow_y.shape
+    dt = float(t_s[1] - t_s[0])
+    seg = np.asarray(onboard.segment_m)
+    frac = seg / seg.sum()  # l_r / L
+    m_tot = hull.mass_kg + hull.added_mass_kg
+    y = np.zeros(n_cells)
+    v = np.zeros(n_cells)
+    a = np.zeros(n_cells)
+    f_c = np.zeros(n_cells)
+    f_m = np.full(n_cells, np.nan)
+    integral = np.zeros(n_cells)
+    ys = np.empty((n_cells, n_t))
+    vs = np.empty((n_cells, n_t))
+    accs = np.empty((n_cells, n_t))
+    fcs = np.empty((n_cells, n_t))
+    fms = np.empty((n_cells, n_t))
+    is_pid, is_llff = modes == PID, modes == LLFF
+    any_llff = bool(is_llff.any())
+    for i in range(n_t):
+        if i % controller_every == 0:
+            y_meas = y + rng.normal(0.0, position_noise_m, n_cells)
+            e = -y_meas  # setpoint y_d = 0
+            e_dot = -v
+            integral += e * dt * controller_every
+            f_pid = pid_force(gains[0], e, e_dot, integral)
+            if any_llff:
+                f_m = _onboard_force(
+                    onboard,
+                    hull,
+                    float(t_s[i]),
+                    v,
+                    a,
+                    flow_yz[:, :, i],
+                    flow_rate_yz[:, :, i],
+                    quaternions[:, i],
+                    rng,
+                )
+                f_ll = llff_force(gains[1], e, e_dot, f_m)
+            else:
+                f_ll = np.zeros(n_cells)
+            f_c = np.where(is_pid, f_pid, np.where(is_llff, f_ll, 0.0))
+        u = flow_y[:, :, i]
+        du = flow_rate_y[:, :, i]
+        drag = hull.drag(v[:, None] - u)  # whole-hull drag at each ring's flow
+        hydro = (frac[None, :] * (hull.added_mass_kg * du + drag)).sum(axis=1)
+        a = (hydro + f_c) / m_tot
+        ys[:, i], vs[:, i], accs[:, i], fcs[:, i] = y, v, a, f_c
+        fms[:, i] = np.where(is_llff, f_m, np.nan)
+        v = v + a * dt  # semi-implicit Euler
+        y = y + v * dt
+    return LoopResult(t_s, ys, vs, accs, fcs, fms)
+
+
+def attitude_quaternions(
+    roll: npt.ArrayLike, pitch: npt.ArrayLike, yaw: npt.ArrayLike, world_up: npt.ArrayLike
+) -> FloatArray:
+    """Body-to-world quaternions ``[x, y, z, w]`` of roll, pitch, yaw [rad] (ZYX)."""
+    return quaternion_from_roll_pitch_yaw(roll, pitch, yaw, world_up)

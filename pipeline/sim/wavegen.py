@@ -1,0 +1,280 @@
+"""Heaving-plate wave generator and the travelling disturbance flow it makes at each ring.
+
+The plate root heaves as ``z_p(t) = A E_p(t) sin(2 pi f (t - t_on))`` [m], with a smooth
+start/stop envelope E_p. The plate radiates a surface wave; at the hull's depth its orbital
+velocity has a horizontal (world sway, along world y) and a vertical (world up) component,
+
+    U_y(x, t) = G A omega E(t - tau_g(x)) sin(omega (t - tau_p(x)))             [m/s]
+    U_z(x, t) = r_v G A omega E(t - tau_g(x)) cos(omega (t - tau_p(x)))
+
+so the flow speed scales with A f (Supp. Fig. 7 caption). The wave arrives obliquely (angle
+beta from the sway axis), so a ring at body position x along the hull sees it later by
+x sin(beta) / c: phase delay tau_p = (d + x sin beta) / c with phase speed c, envelope delay
+tau_g = (d + x sin beta) / c_g with group speed c_g, from the finite-depth dispersion relation
+omega^2 = g k tanh(k h). Rings therefore see different flow. A weak second harmonic (wave
+steepness) and a few small incoherent components (tank turbulence, reflections) make the flow
+realistic rather than a pure sinusoid. After the plate stops, the flow at the hull decays
+exponentially (the tank settles, as in Supp. Fig. 6c).
+
+Flows are sums of :class:`FlowComponent` (a sinusoid under an envelope), evaluated exactly at
+any sample times; :func:`flow_and_rate` gives the flow and its time derivative.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Time step of the central difference used for flow rates [s] (flows vary on ~0.1 s scales).
+_RATE_STEP_S = 1e-4
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """Smooth on/off envelope E(t) in [0, 1].
+
+    Zero before ``t_on_s``, a raised-cosine ramp to one over ``ramp_s``, one until ``t_off_s``,
+    then an exponential decay with time constant ``decay_s`` [s].
+    """
+
+    t_on_s: float
+    ramp_s: float
+    t_off_s: float
+    decay_s: float
+
+    def __call__(self, t_s: npt.ArrayLike) -> FloatArray:
+        t = np.asarray(t_s, dtype=np.float64)
+        rise = np.clip((t - self.t_on_s) / max(self.ramp_s, 1e-9), 0.0, 1.0)
+        e = 0.5 - 0.5 * np.cos(np.pi * rise)
+        late = t > self.t_off_s
+        if np.any(late):
+            # the decay starts from whatever the ramp reached at t_off
+            e_off = float(
+                0.5
+                - 0.5
+                * math.cos(
+                    math.pi * min(max((self.t_off_s - self.t_on_s) / max(self.ramp_s, 1e-9), 0), 1)
+                )
+            )
+            e = np.where(late, e_off * np.exp(-(t - self.t_off_s) / self.decay_s), e)
+        return np.asarray(e, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class FlowComponent:
+    """One term ``E(t - delay) [amp_y sin(w (t - delay) + phase), amp_z cos(...)]`` [m/s].
+
+    Attributes:
+        amp_y_m_s: amplitude of the horizontal (world sway) velocity [m/s].
+        amp_z_m_s: amplitude of the vertical (world up) velocity [m/s].
+        omega_rad_s: angular frequency [rad/s].
+        phase_rad: phase [rad].
+        envelope: on/off envelope (in the ring's arrival time).
+        delay_s: envelope delay [s] (group delay to this ring).
+        phase_delay_s: phase delay [s] (phase delay to this ring).
+    """
+
+    amp_y_m_s: float
+    amp_z_m_s: float
+    omega_rad_s: float
+    phase_rad: float
+    envelope: Envelope
+    delay_s: float = 0.0
+    phase_delay_s: float = 0.0
+
+    def velocity(self, t_s: npt.ArrayLike) -> FloatArray:
+        """World (U_y, U_z) of this component, shape (T, 2) [m/s]."""
+        t = np.asarray(t_s, dtype=np.float64)
+        e = self.envelope(t - self.delay_s)
+        arg = self.omega_rad_s * (t - self.phase_delay_s) + self.phase_rad
+        return np.stack([self.amp_y_m_s * e * np.sin(arg), self.amp_z_m_s * e * np.cos(arg)], -1)
+
+
+@dataclass(frozen=True)
+class RingFlow:
+    """The flow seen by one ring: a sum of components (zero flow if empty)."""
+
+    components: tuple[FlowComponent, ...]
+
+    def velocity(self, t_s: npt.ArrayLike) -> FloatArray:
+        """World flow velocity (U_y, U_z) at the ring, shape (T, 2) [m/s]."""
+        t = np.asarray(t_s, dtype=np.float64)
+        out = np.zeros((*t.shape, 2))
+        for c in self.components:
+            out += c.velocity(t)
+        return out
+
+
+def flow_and_rate(flow: RingFlow, t_s: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Flow velocity (T, 2) [m/s] and its time derivative (T, 2) [m/s^2] (central difference)."""
+    t = np.asarray(t_s, dtype=np.float64)
+    u = flow.velocity(t)
+    du = (flow.velocity(t + _RATE_STEP_S) - flow.velocity(t - _RATE_STEP_S)) / (2 * _RATE_STEP_S)
+    return u, du
+
+
+def wave_number(frequency_hz: float, depth_m: float, gravity_m_s2: float = 9.81) -> float:
+    """Wave number k [rad/m] from omega^2 = g k tanh(k h) (Newton iterations)."""
+    w2 = (2 * math.pi * frequency_hz) ** 2 / gravity_m_s2
+    k = max(w2, (2 * math.pi * frequency_hz) / math.sqrt(gravity_m_s2 * depth_m))
+    for _ in range(50):
+        th = math.tanh(k * depth_m)
+        f = k * th - w2
+        df = th + k * depth_m * (1 - th * th)
+        step = f / df
+        k -= step
+        if abs(step) < 1e-12 * k:
+            break
+    return k
+
+
+def wave_speeds(
+    frequency_hz: float, depth_m: float, gravity_m_s2: float = 9.81
+) -> tuple[float, float]:
+    """Phase speed c and group speed c_g [m/s] of a surface wave of frequency f in depth h."""
+    k = wave_number(frequency_hz, depth_m, gravity_m_s2)
+    c = 2 * math.pi * frequency_hz / k
+    kh = k * depth_m
+    cg = 0.5 * c * (1 + 2 * kh / math.sinh(2 * kh))
+    return c, cg
+
+
+@dataclass(frozen=True)
+class PlateRun:
+    """One run of the heaving plate.
+
+    Attributes:
+        frequency_hz: heave frequency f [Hz].
+        amplitude_m: root heave amplitude A [m].
+        t_on_s: time the plate starts [s from the log start].
+        t_off_s: time the plate stops [s].
+        ramp_s: start-up ramp of the plate drive [s].
+    """
+
+    frequency_hz: float
+    amplitude_m: float
+    t_on_s: float
+    t_off_s: float
+    ramp_s: float = 2.0
+
+    @property
+    def omega_rad_s(self) -> float:
+        """2 pi f [rad/s]."""
+        return 2 * math.pi * self.frequency_hz
+
+    def position(self, t_s: npt.ArrayLike) -> FloatArray:
+        """Plate root heave position A E_p(t) sin(2 pi f (t - t_on)) [m]."""
+        t = np.asarray(t_s, dtype=np.float64)
+        env = Envelope(self.t_on_s, self.ramp_s, self.t_off_s, 0.3)(t)
+        return np.asarray(
+            self.amplitude_m * env * np.sin(self.omega_rad_s * (t - self.t_on_s)), np.float64
+        )
+
+
+@dataclass(frozen=True)
+class TankGeometry:
+    """Where the plate and the hull sit in the tank, and how the wave reaches the hull.
+
+    Attributes:
+        depth_m: still-water depth h [m].
+        distance_m: distance from the plate to the hull's midpoint [m].
+        incidence_rad: angle beta between the wave direction and the sway axis [rad]; the
+            component along the hull makes the phase lag between rings.
+        transfer: velocity transfer G (flow amplitude at the hull per plate root velocity A omega).
+        vertical_ratio: r_v, vertical over horizontal orbital velocity at the hull depth.
+        harmonic2: relative amplitude of the second harmonic (wave steepness).
+        settle_s: decay time constant of the flow after the plate stops [s].
+        spread: relative amplitude change per metre along the hull (spreading, shadowing).
+    """
+
+    depth_m: float = 1.2
+    distance_m: float = 4.0
+    incidence_rad: float = math.radians(35.0)
+    transfer: float = 3.9
+    vertical_ratio: float = 0.55
+    harmonic2: float = 0.12
+    settle_s: float = 6.0
+    spread: float = 0.15
+
+
+def plate_flow(
+    plate: PlateRun,
+    tank: TankGeometry,
+    x_ring_m: float,
+    rng: np.random.Generator,
+    n_turbulence: int = 4,
+    turbulence_m_s: float = 0.012,
+) -> RingFlow:
+    """The disturbance flow at a ring at body position ``x_ring_m`` along the hull [m].
+
+    The random draws (second-harmonic phase, turbulence components) come from ``rng``; call it
+    with a generator seeded for the trial so that all rings share the harmonic phase (one wave)
+    but get their own turbulence.
+    """
+    c, cg = wave_speeds(plate.frequency_hz, tank.depth_m)
+    path = tank.distance_m + x_ring_m * math.sin(tank.incidence_rad)
+    tau_p, tau_g = path / c, path / cg
+    u0 = tank.transfer * plate.amplitude_m * plate.omega_rad_s * (1 + tank.spread * x_ring_m)
+    env = Envelope(plate.t_on_s, plate.ramp_s, plate.t_off_s, tank.settle_s)
+    w = plate.omega_rad_s
+    phase0 = -w * plate.t_on_s
+    comps = [
+        FlowComponent(u0, tank.vertical_ratio * u0, w, phase0, env, tau_g, tau_p),
+        FlowComponent(
+            tank.harmonic2 * u0,
+            tank.harmonic2 * tank.vertical_ratio * u0,
+            2 * w,
+            2 * phase0 + 0.7,
+            env,
+            tau_g,
+            tau_p,
+        ),
+    ]
+    turb = rng.normal(size=(n_turbulence, 4))
+    for j in range(n_turbulence):
+        f_j = 0.8 + 2.2 * abs(turb[j, 0]) % 2.2  # 0.8..3 Hz
+        a = turbulence_m_s * (0.5 + abs(turb[j, 1]))
+        comps.append(
+            FlowComponent(
+                a, 0.6 * a, 2 * math.pi * f_j, float(turb[j, 2] * math.pi), env, tau_g, 0.0
+            )
+        )
+    return RingFlow(tuple(comps))
+
+
+def arrival_time_s(plate: PlateRun, tank: TankGeometry, x_ring_m: float) -> float:
+    """Time the disturbance front reaches a ring at ``x_ring_m`` [s from log start]."""
+    _, cg = wave_speeds(plate.frequency_hz, tank.depth_m)
+    return plate.t_on_s + (tank.distance_m + x_ring_m * math.sin(tank.incidence_rad)) / cg
+
+
+def residual_flow(
+    t_start_s: float,
+    t_end_s: float,
+    amplitude_m_s: float,
+    decay_s: float,
+    rng: np.random.Generator,
+) -> RingFlow:
+    """Flow stirred by a manual rotation from ``t_start_s`` to ``t_end_s``, decaying after it.
+
+    Sloshing at random low frequencies (0.3-1 Hz) with amplitude ``amplitude_m_s`` [m/s], built
+    up during the rotation and decaying with time constant ``decay_s`` [s] after it.
+    """
+    env = Envelope(t_start_s, max(0.5 * (t_end_s - t_start_s), 0.1), t_end_s, decay_s)
+    draws = rng.uniform(size=(2, 3))
+    comps = tuple(
+        FlowComponent(
+            amplitude_m_s * (0.6 + 0.4 * d[0]),
+            0.5 * amplitude_m_s * (0.6 + 0.4 * d[0]),
+            2 * math.pi * (0.3 + 0.7 * d[1]),
+            2 * math.pi * d[2],
+            env,
+        )
+        for d in draws
+    )
+    return RingFlow(comps)
