@@ -127,7 +127,7 @@ class Noise:
         hysteresis_step_pa: rms hysteresis change between consecutive logs [Pa].
     """
 
-    adc_counts: float = 1.2
+    adc_counts: float = 1.0
     pose_position_m: float = 1e-4
     pose_angle_rad: float = math.radians(0.02)
     plate_m: float = 2e-4

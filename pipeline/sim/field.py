@@ -1,8 +1,10 @@
 """The dynamic pressure field on each ring: corrected S(27) plus force-free wake modes.
 
 The first two modes are :func:`pipeline.physics.flow.pressure_coefficients` (S(27) corrected,
-SPEC 3 item 4). On top of them a third mode models the separated wake, which flattens the
-pressure behind the cylinder:
+SPEC 3 item 4). On top of them a third mode models the separated wake: S(27) alone gives a
+rear pressure (-1/2 in units of rho C_d |v|^2 / pi) well above the shoulders' minimum (-3/2),
+while a real cylinder in subcritical cross flow has a flat, low base pressure behind the
+separation points; a positive c_3 lowers the rear (-1/2 - c_3) and raises the front (3/2 + c_3):
 
     P_3(gamma) = c_3 (rho C_d / pi) |v_rel|^2 cos 3 (gamma - psi),   psi = atan2(v_y, v_z),
 
@@ -35,8 +37,8 @@ FloatArray = npt.NDArray[np.float64]
 #: Number of Fourier modes of the generated field (a_1..a_3, b_1..b_3).
 N_MODES = 3
 
-#: Wake-mode strength c_3 relative to the drag mode (a flat base pressure behind the cylinder).
-WAKE_MODE = -0.3
+#: Wake-mode strength c_3 relative to the drag mode (a lower, flatter base pressure).
+WAKE_MODE = 0.2
 
 
 def body_relative(q_world_body: npt.ArrayLike, world_yz: npt.ArrayLike) -> FloatArray:

@@ -20,8 +20,8 @@ force of its own flow,
 which for equal flows is exactly :meth:`SwayHull.acceleration`. The controller runs at its own
 rate (zero-order hold): PID S(15) or LLFF S(17) from :mod:`pipeline.sim.controllers`; LLFF feeds
 forward the world-horizontal part of the force the vehicle estimates from its own simulated
-sensor readings with the pipeline's physics (counts -> calibrated dP -> minus static -> minus hysteresis -> Fourier fit).
-All cells (trials) are integrated together, vectorised.
+sensor readings with the pipeline's physics (counts -> calibrated dP -> minus static -> minus
+hysteresis -> Fourier fit). All cells (trials) are integrated together, vectorised.
 """
 
 from __future__ import annotations
@@ -69,10 +69,10 @@ class AttitudeModel:
 
     roll_hz: float = 0.55
     roll_damping: float = 0.12
-    roll_gain: float = 1.5
+    roll_gain: float = 1.35
     pitch_hz: float = 0.7
     pitch_damping: float = 0.15
-    pitch_gain: float = 4.5
+    pitch_gain: float = 4.0
 
 
 def oscillator(

@@ -140,7 +140,7 @@ def wave_speeds(
     k = wave_number(frequency_hz, depth_m, gravity_m_s2)
     c = 2 * math.pi * frequency_hz / k
     kh = k * depth_m
-    cg = 0.5 * c * (1 + 2 * kh / math.sinh(2 * kh))
+    cg = 0.5 * c * (1 + (2 * kh / math.sinh(2 * kh) if kh < 300 else 0.0))
     return c, cg
 
 
@@ -195,7 +195,7 @@ class TankGeometry:
     depth_m: float = 1.2
     distance_m: float = 4.0
     incidence_rad: float = math.radians(35.0)
-    transfer: float = 3.9
+    transfer: float = 4.3
     vertical_ratio: float = 0.55
     harmonic2: float = 0.12
     settle_s: float = 6.0

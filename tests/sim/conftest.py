@@ -1,0 +1,40 @@
+"""Shared fixtures: a short example campaign, generated once per test session."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from pipeline.sim.campaign import CampaignSpec, default_campaign, write_campaign
+
+SEED = 7
+
+
+def short_campaign() -> CampaignSpec:
+    """The default campaign with short holds and trials and one repeat per case."""
+    return default_campaign(duration_scale=0.1, repeats=1)
+
+
+def tiny_campaign() -> CampaignSpec:
+    """One calibration and one LLFF trial with a failure: for byte-level checks."""
+    spec = short_campaign()
+    trials = tuple(t for t in spec.trials if t.name == "llff-low-fail")
+    return replace(spec, calibrations=spec.calibrations[:1], trials=trials)
+
+
+@pytest.fixture(scope="session")
+def campaign_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Raw folder with the short campaign (JSON encoding)."""
+    out = tmp_path_factory.mktemp("raw") / "campaign"
+    write_campaign(short_campaign(), out, seed=SEED)
+    return out
+
+
+@pytest.fixture(scope="session")
+def ros2_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Raw folder with the tiny campaign in ROS 2 CDR encoding."""
+    out = tmp_path_factory.mktemp("raw") / "ros2"
+    write_campaign(tiny_campaign(), out, seed=SEED, encoding="ros2")
+    return out
