@@ -421,6 +421,8 @@ def _simulate_trials(
     v = spec.vehicle
     hull = SwayHull.from_vehicle(v)
     n = len(spec.trials)
+    if n == 0:
+        return []
     t_max = max(t.duration_s for t in spec.trials)
     grid = np.arange(0.0, t_max, GRID_DT_S)
     n_r = len(v.rings)

@@ -25,6 +25,18 @@ def tiny_campaign() -> CampaignSpec:
 
 
 @pytest.fixture(scope="session")
+def seed() -> int:
+    """Seed of the session's campaigns."""
+    return SEED
+
+
+@pytest.fixture(scope="session")
+def tiny_spec() -> CampaignSpec:
+    """See :func:`tiny_campaign`."""
+    return tiny_campaign()
+
+
+@pytest.fixture(scope="session")
 def campaign_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Raw folder with the short campaign (JSON encoding)."""
     out = tmp_path_factory.mktemp("raw") / "campaign"

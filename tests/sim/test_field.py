@@ -8,8 +8,8 @@ from hypothesis import strategies as st
 
 from pipeline.physics.attitude import quaternion_from_roll_pitch_yaw
 from pipeline.physics.flow import hydrodynamic_force
-from pipeline.physics.fourier import field
 from pipeline.physics.forces import ring_force
+from pipeline.physics.fourier import field
 from pipeline.sim.field import N_MODES, body_relative, ring_coefficients
 
 R, RHO, L_SEG = 0.1, 998.0, 0.56
