@@ -48,7 +48,12 @@ def body_relative(q_world_body: npt.ArrayLike, world_yz: npt.ArrayLike) -> Float
         q_world_body: body-to-world quaternions ``[x, y, z, w]``, shape (T, 4).
         world_yz: world (y, z) components [any unit], shape (T, 2); world x component is zero.
     """
-    r = rotation_matrices(q_world_body)  # (T, 3, 3): columns are body axes in world
+    return body_relative_r(rotation_matrices(q_world_body), world_yz)
+
+
+def body_relative_r(r_world_body: npt.ArrayLike, world_yz: npt.ArrayLike) -> FloatArray:
+    """:func:`body_relative` from rotation matrices R_wb of shape (T, 3, 3)."""
+    r = np.asarray(r_world_body, dtype=np.float64)  # columns are body axes in world
     w = np.asarray(world_yz, dtype=np.float64)
     # body = R^T world, world = (0, w_y, w_z)
     by = r[..., 1, 1] * w[..., 0] + r[..., 2, 1] * w[..., 1]

@@ -26,24 +26,23 @@ hysteresis -> Fourier fit). All cells (trials) are integrated together, vectoris
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import numpy.typing as npt
 from scipy import signal
 
 from pipeline.physics.attitude import (
-    gravity_body,
     quaternion_from_roll_pitch_yaw,
     quaternion_multiply,
     rotation_matrices,
 )
 from pipeline.physics.forces import ring_force
-from pipeline.physics.fourier import batch_fit, port_differences
+from pipeline.physics.fourier import batch_fit, fit, port_differences
 from pipeline.physics.hydrostatics import static_dp
 from pipeline.physics.sensor import counts_from_dp, dp_from_counts, quantise
 from pipeline.sim.controllers import PIDGains, llff_force, pid_force
-from pipeline.sim.field import N_MODES, body_relative, ring_coefficients
+from pipeline.sim.field import N_MODES, body_relative_r, ring_coefficients
 from pipeline.sim.sway import SwayHull
 
 FloatArray = npt.NDArray[np.float64]
@@ -160,7 +159,8 @@ def _onboard_force(
     rng: np.random.Generator,
 ) -> FloatArray:
     """LLFF's force estimate per cell [N] from simulated module readings at time ``t_s``."""
-    g_true = gravity_body(q)
+    r_true = rotation_matrices(q)
+    g_true = -r_true[:, 2, :]  # R^T (-e_z): the generated worlds are Z-up
     tilt = rng.normal(0.0, ob.attitude_noise_rad, size=g_true.shape)
     g_meas = g_true + np.cross(tilt, g_true)
     g_meas /= np.linalg.norm(g_meas, axis=-1, keepdims=True)
@@ -173,7 +173,11 @@ def _onboard_force(
         rel = np.stack([v - u[:, ri, 0], -u[:, ri, 1]], axis=-1)
         drel = np.stack([a - du[:, ri, 0], -du[:, ri, 1]], axis=-1)
         coef = ring_coefficients(
-            body_relative(q, rel), body_relative(q, drel), r_m, rho, hull.added_mass_ratio
+            body_relative_r(r_true, rel),
+            body_relative_r(r_true, drel),
+            r_m,
+            rho,
+            hull.added_mass_ratio,
         )
         dp = port_differences(coef, ob.gamma[ri], ob.alpha[ri])
         dp += static_dp(g_true, ob.gamma[ri], ob.alpha[ri], rho, g, r_m) + ob.hysteresis_pa[ri]
@@ -184,11 +188,33 @@ def _onboard_force(
         valid = ~failed  # the vehicle detects rail codes and silence and drops the module
         meas = dp_from_counts(counts, ob.cal_slope[ri], ob.cal_offset[ri])
         meas -= static_dp(g_meas, ob.gamma[ri], ob.alpha[ri], rho, g, r_m) + ob.zero_pa[ri]
-        fit = batch_fit(meas, valid, ob.gamma[ri], ob.alpha[ri], N_MODES)
-        fy, fz = ring_force(fit.coefficients, r_m, ob.segment_m[ri])
+        if failed.any():
+            coef_fit = batch_fit(meas, valid, ob.gamma[ri], ob.alpha[ri], N_MODES).coefficients
+        else:
+            coef_fit = fit(meas, ob.gamma[ri], ob.alpha[ri], N_MODES).coefficients
+        fy, fz = ring_force(coef_fit, r_m, ob.segment_m[ri])
         # thrust is allocated in the world: the horizontal (world y) part of the body force
         total += np.nan_to_num(r_meas[:, 1, 1] * fy + r_meas[:, 1, 2] * fz)
     return total
+
+
+def _subset(ob: Onboard, cells: npt.NDArray[np.int64]) -> Onboard:
+    """The onboard data of some cells only."""
+
+    def pick(xs: tuple[FloatArray, ...]) -> tuple[FloatArray, ...]:
+        return tuple(x[cells] for x in xs)
+
+    return replace(
+        ob,
+        slope=pick(ob.slope),
+        offset=pick(ob.offset),
+        hysteresis_pa=pick(ob.hysteresis_pa),
+        cal_slope=pick(ob.cal_slope),
+        cal_offset=pick(ob.cal_offset),
+        zero_pa=pick(ob.zero_pa),
+        fail_t_s=pick(ob.fail_t_s),
+        fail_code=pick(ob.fail_code),
+    )
 
 
 def simulate_loop(
@@ -241,6 +267,8 @@ def simulate_loop(
     fms = np.empty((n_cells, n_t))
     is_pid, is_llff = modes == PID, modes == LLFF
     any_llff = bool(is_llff.any())
+    llff_cells = np.flatnonzero(is_llff)
+    ob_llff = _subset(onboard, llff_cells)
     for i in range(n_t):
         if i % controller_every == 0:
             y_meas = y + rng.normal(0.0, position_noise_m, n_cells)
@@ -249,18 +277,19 @@ def simulate_loop(
             integral += e * dt * controller_every
             f_pid = pid_force(gains[0], e, e_dot, integral)
             if any_llff:
-                f_m = _onboard_force(
-                    onboard,
+                f_m = np.full(n_cells, np.nan)
+                f_m[llff_cells] = _onboard_force(
+                    ob_llff,
                     hull,
                     float(t_s[i]),
-                    v,
-                    a,
-                    flow_yz[:, :, i],
-                    flow_rate_yz[:, :, i],
-                    quaternions[:, i],
+                    v[llff_cells],
+                    a[llff_cells],
+                    flow_yz[llff_cells, :, i],
+                    flow_rate_yz[llff_cells, :, i],
+                    quaternions[llff_cells, i],
                     rng,
                 )
-                f_ll = llff_force(gains[1], e, e_dot, f_m)
+                f_ll = llff_force(gains[1], e, e_dot, np.nan_to_num(f_m))
             else:
                 f_ll = np.zeros(n_cells)
             f_c = np.where(is_pid, f_pid, np.where(is_llff, f_ll, 0.0))
