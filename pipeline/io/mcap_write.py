@@ -19,20 +19,38 @@ depends on the wall clock, so the same streams give byte-identical files.
 from __future__ import annotations
 
 import json
+import struct
+import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 import numpy.typing as npt
-from mcap.writer import CompressionType, Writer
+import zstandard
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
 
 from pipeline.io.atomic import atomic_path
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 
+MCAP0_MAGIC = b"\x89MCAP0\r\n"
 #: Library string in the MCAP header (fixed: no version, so files do not change with it).
 LIBRARY = "llpipe-synth"
 CHUNK_SIZE = 1 << 20
@@ -304,6 +322,179 @@ def _ros2_encoder(type_name: str, text: str) -> Callable[[Any], bytes]:
     return encode
 
 
+def _encode_payloads(s: Stream, encoding: str) -> list[bytes]:
+    if s.role not in ROLES:
+        raise ValueError(f"{s.topic}: unknown stream role {s.role!r}")
+    if encoding == "json":
+        return _json_payloads(s)
+    name, text = ROS2_SCHEMAS[s.role]
+    encode = _ros2_encoder(name, text)
+    return [encode(m) for m in _ros2_messages(s)]
+
+
+_MESSAGE_HEADER = np.dtype(
+    [
+        ("op", "u1"),
+        ("length", "<u8"),
+        ("channel", "<u2"),
+        ("sequence", "<u4"),
+        ("log_time", "<u8"),
+        ("publish_time", "<u8"),
+    ]
+)
+
+
+def _record(build: Callable[[RecordBuilder], None]) -> bytes:
+    rb = RecordBuilder()
+    build(rb)
+    return bytes(rb.end())  # type: ignore[no-untyped-call]
+
+
+def _message_index(channel: int, log_times: IntArray, offsets: IntArray) -> bytes:
+    pairs = np.stack([log_times, offsets], axis=1).astype("<u8").tobytes()
+    return (
+        struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + len(pairs), channel, len(pairs)) + pairs
+    )
+
+
+def _write_container(
+    f: BinaryIO,
+    profile: str,
+    schemas: list[Schema],
+    channels: list[Channel],
+    log_time: IntArray,
+    channel_id: npt.NDArray[np.int64],
+    sequence: npt.NDArray[np.int64],
+    payloads: list[bytes],
+    metadata: dict[str, str] | None,
+) -> None:
+    """Write a chunked, indexed MCAP file from messages already in time order.
+
+    Equivalent to :class:`mcap.writer.Writer` with zstd chunks, CRCs and full indexes, but
+    the message and message-index records are packed with numpy instead of one Python call
+    per field, which is what makes a million-message campaign fast.
+    """
+    pos = 0
+
+    def emit(b: bytes) -> None:
+        nonlocal pos
+        f.write(b)
+        pos += len(b)
+
+    emit(MCAP0_MAGIC)
+    emit(_record(Header(profile, LIBRARY).write))
+    for sc in schemas:
+        emit(_record(sc.write))
+    for ch in channels:
+        emit(_record(ch.write))
+    n = len(payloads)
+    lengths = np.fromiter((len(p) for p in payloads), dtype=np.int64, count=n)
+    head = np.zeros(n, dtype=_MESSAGE_HEADER)
+    head["op"] = int(Opcode.MESSAGE)
+    head["length"] = lengths + 22
+    head["channel"] = channel_id
+    head["sequence"] = sequence
+    head["log_time"] = log_time
+    head["publish_time"] = log_time
+    head_bytes = head.tobytes()
+    rec_size = lengths + 31
+    ends = np.cumsum(rec_size)
+    chunk_indexes: list[ChunkIndex] = []
+    compressor = zstandard.ZstdCompressor()
+    start = 0
+    while start < n:
+        base = int(ends[start - 1]) if start else 0
+        stop = min(int(np.searchsorted(ends, base + CHUNK_SIZE, side="right")) + 1, n)
+        parts: list[bytes] = []
+        for i in range(start, stop):
+            parts.append(head_bytes[31 * i : 31 * i + 31])
+            parts.append(payloads[i])
+        data = b"".join(parts)
+        compressed = compressor.compress(data)
+        lt = log_time[start:stop]
+        chunk = Chunk(
+            compression="zstd",
+            data=compressed,
+            message_start_time=int(lt.min()),
+            message_end_time=int(lt.max()),
+            uncompressed_crc=zlib.crc32(data),
+            uncompressed_size=len(data),
+        )
+        chunk_start = pos
+        chunk_bytes = _record(chunk.write)
+        emit(chunk_bytes)
+        offsets_in_chunk = np.concatenate([[0], ends[start:stop] - base])[:-1]
+        chans = channel_id[start:stop]
+        index_offsets: dict[int, int] = {}
+        index_start = pos
+        for c in sorted(set(chans.tolist())):
+            m = chans == c
+            index_offsets[c] = pos
+            emit(_message_index(c, lt[m], offsets_in_chunk[m]))
+        chunk_indexes.append(
+            ChunkIndex(
+                message_start_time=chunk.message_start_time,
+                message_end_time=chunk.message_end_time,
+                chunk_start_offset=chunk_start,
+                chunk_length=len(chunk_bytes),
+                message_index_offsets=index_offsets,
+                message_index_length=pos - index_start,
+                compression="zstd",
+                compressed_size=len(compressed),
+                uncompressed_size=len(data),
+            )
+        )
+        start = stop
+    metadata_indexes: list[MetadataIndex] = []
+    if metadata:
+        offset = pos
+        rec = _record(Metadata(name="llpipe", metadata=dict(sorted(metadata.items()))).write)
+        emit(rec)
+        metadata_indexes.append(MetadataIndex(offset=offset, length=len(rec), name="llpipe"))
+    emit(_record(DataEnd(0).write))
+    summary_start = pos
+    counts = np.bincount(channel_id, minlength=max([c.id for c in channels] + [0]) + 1)
+    stats = Statistics(
+        attachment_count=0,
+        channel_count=len(channels),
+        channel_message_counts={c.id: int(counts[c.id]) for c in channels},
+        chunk_count=len(chunk_indexes),
+        message_count=n,
+        message_end_time=int(log_time.max()) if n else 0,
+        message_start_time=int(log_time.min()) if n else 0,
+        metadata_count=len(metadata_indexes),
+        schema_count=len(schemas),
+    )
+    groups: list[tuple[int, list[Any]]] = [
+        (Opcode.SCHEMA, list(schemas)),
+        (Opcode.CHANNEL, list(channels)),
+        (Opcode.STATISTICS, [stats]),
+        (Opcode.CHUNK_INDEX, list(chunk_indexes)),
+        (Opcode.METADATA_INDEX, list(metadata_indexes)),
+    ]
+    summary = bytearray()
+    offsets: list[SummaryOffset] = []
+    for opcode, records in groups:
+        if not records:
+            continue
+        group_start = summary_start + len(summary)
+        for r in records:
+            summary += _record(r.write)
+        offsets.append(
+            SummaryOffset(opcode, group_start, summary_start + len(summary) - group_start)
+        )
+    summary_offset_start = summary_start + len(summary)
+    for o in offsets:
+        summary += _record(o.write)
+    crc = zlib.crc32(bytes(summary))
+    crc = zlib.crc32(
+        struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, summary_offset_start), crc
+    )
+    emit(bytes(summary))
+    emit(_record(Footer(summary_start, summary_offset_start, crc).write))
+    emit(MCAP0_MAGIC)
+
+
 def write_log(
     path: str | Path,
     streams: Sequence[Stream],
@@ -320,58 +511,47 @@ def write_log(
     """
     if encoding not in ("json", "ros2"):
         raise ValueError(f"unknown encoding {encoding!r} (json or ros2)")
-    payloads: list[list[bytes]] = []
+    payloads = [_encode_payloads(s, encoding) for s in streams]
+    schemas: list[Schema] = []
+    schema_of: dict[str, int] = {}
+    channels: list[Channel] = []
     for s in streams:
-        if s.role not in ROLES:
-            raise ValueError(f"{s.topic}: unknown stream role {s.role!r}")
-        if encoding == "json":
-            payloads.append(_json_payloads(s))
-        else:
-            name, text = ROS2_SCHEMAS[s.role]
-            encode = _ros2_encoder(name, text)
-            payloads.append([encode(m) for m in _ros2_messages(s)])
+        if s.role not in schema_of:
+            sid = len(schemas) + 1
+            if encoding == "json":
+                name, schema = JSON_SCHEMAS[s.role]
+                data = json.dumps(schema, sort_keys=True).encode()
+                schemas.append(Schema(id=sid, name=name, encoding="jsonschema", data=data))
+            else:
+                name, text = ROS2_SCHEMAS[s.role]
+                schemas.append(Schema(id=sid, name=name, encoding="ros2msg", data=text.encode()))
+            schema_of[s.role] = sid
+        channels.append(
+            Channel(
+                id=len(channels),
+                topic=s.topic,
+                message_encoding="json" if encoding == "json" else "cdr",
+                metadata={},
+                schema_id=schema_of[s.role],
+            )
+        )
     times = np.concatenate([np.asarray(s.t_ns, np.int64) for s in streams])
     which = np.concatenate([np.full(len(s.t_ns), i, np.int64) for i, s in enumerate(streams)])
     index = np.concatenate([np.arange(len(s.t_ns), dtype=np.int64) for s in streams])
     order = np.lexsort((index, which, times))
-    counts: dict[str, int] = {}
+    ordered = [
+        payloads[w][i] for w, i in zip(which[order].tolist(), index[order].tolist(), strict=True)
+    ]
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
-        w = Writer(f, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
-        w.start(profile="ros2" if encoding == "ros2" else "", library=LIBRARY)
-        schema_ids: dict[str, int] = {}
-        channel_ids: list[int] = []
-        for s in streams:
-            if s.role not in schema_ids:
-                if encoding == "json":
-                    name, schema = JSON_SCHEMAS[s.role]
-                    data = json.dumps(schema, sort_keys=True).encode()
-                    schema_ids[s.role] = w.register_schema(name, "jsonschema", data)
-                else:
-                    name, text = ROS2_SCHEMAS[s.role]
-                    schema_ids[s.role] = w.register_schema(name, "ros2msg", text.encode())
-            channel_ids.append(
-                w.register_channel(
-                    topic=s.topic,
-                    message_encoding="json" if encoding == "json" else "cdr",
-                    schema_id=schema_ids[s.role],
-                )
-            )
-            counts[s.topic] = len(s.t_ns)
-        seq = [0] * len(streams)
-        tl = times.tolist()
-        wl = which.tolist()
-        il = index.tolist()
-        for k in order.tolist():
-            i = wl[k]
-            w.add_message(
-                channel_id=channel_ids[i],
-                log_time=tl[k],
-                publish_time=tl[k],
-                sequence=seq[i],
-                data=payloads[i][il[k]],
-            )
-            seq[i] += 1
-        if metadata:
-            w.add_metadata("llpipe", dict(sorted(metadata.items())))
-        w.finish()  # type: ignore[no-untyped-call]
-    return counts
+        _write_container(
+            f,
+            "ros2" if encoding == "ros2" else "",
+            schemas,
+            channels,
+            times[order],
+            which[order],
+            index[order],
+            ordered,
+            metadata,
+        )
+    return {s.topic: len(s.t_ns) for s in streams}

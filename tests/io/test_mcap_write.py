@@ -137,3 +137,49 @@ def test_unknown_role_and_encoding_are_refused(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="encoding"):
         write_log(tmp_path / "x.mcap", _streams(), encoding="protobuf")
     assert not (tmp_path / "x.mcap").exists()
+
+
+def test_data_section_reads_without_the_summary(tmp_path: Path) -> None:
+    """A streaming reader (no seeking, no indexes) sees the same messages, CRCs checked."""
+    from mcap.records import Chunk, Footer, Message
+    from mcap.stream_reader import StreamReader
+
+    streams = _streams()
+    path = tmp_path / "a.mcap"
+    write_log(path, streams)
+    with open(path, "rb") as f:
+        records = list(
+            StreamReader(f, skip_magic=False, emit_chunks=False, validate_crcs=True).records
+        )
+    messages = [r for r in records if isinstance(r, Message)]
+    assert len(messages) == sum(len(s.t_ns) for s in streams)
+    assert [m.log_time for m in messages] == sorted(m.log_time for m in messages)
+    assert isinstance(records[-1], Footer)
+    with open(path, "rb") as f:
+        chunks = [
+            r
+            for r in StreamReader(f, emit_chunks=True, validate_crcs=True).records
+            if isinstance(r, Chunk)
+        ]
+    assert chunks and all(c.compression == "zstd" for c in chunks)
+    with open(path, "rb") as f:
+        summary = make_reader(f, validate_crcs=True).get_summary()
+    assert summary is not None and summary.statistics is not None
+    assert summary.statistics.message_count == len(messages)
+    assert {
+        summary.channels[k].topic: v for k, v in summary.statistics.channel_message_counts.items()
+    } == {s.topic: len(s.t_ns) for s in streams}
+
+
+def test_many_messages_span_several_chunks(tmp_path: Path) -> None:
+    n = 40_000
+    t = T0 + np.arange(n, dtype=np.int64) * 5_000_000
+    counts = np.tile(np.arange(6, dtype=float) + 2000, (n, 1))
+    path = tmp_path / "big.mcap"
+    write_log(path, [Stream("/lateral_line/ring1", "ring", t, {"counts": counts})])
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        assert summary is not None and len(summary.chunk_indexes) > 1
+        got = [m.log_time for _, _, m in reader.iter_messages()]
+    assert got == t.tolist()
