@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import shutil
 import tempfile
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +21,7 @@ import numpy.typing as npt
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pipeline.config import Ring, Vehicle, load_campaign
+from pipeline.config import DEFAULT_TOPICS, Ring, Vehicle, load_campaign
 from pipeline.errors import PipelineError
 from pipeline.io.atomic import write_json, write_text
 from pipeline.io.mcap_write import Stream, write_log
@@ -127,7 +127,7 @@ class Noise:
         hysteresis_step_pa: rms hysteresis change between consecutive logs [Pa].
     """
 
-    adc_counts: float = 1.0
+    adc_counts: float = 0.9
     pose_position_m: float = 1e-4
     pose_angle_rad: float = math.radians(0.02)
     plate_m: float = 2e-4
@@ -351,7 +351,6 @@ def _calibration_motion(
 ) -> tuple[LogMotion, float]:
     """Hand-held holds joined by smooth manual rotations; returns the motion and duration."""
     t_lead = 2.0
-    segments: list[tuple[float, float, float, float]] = []  # t0, t1, roll, pitch (rad)
     t = t_lead
     holds: list[dict[str, Any]] = []
     flows: list[list[Any]] = [[] for _ in range(n_rings)]
@@ -359,12 +358,10 @@ def _calibration_motion(
     for i, (r_deg, p_deg) in enumerate(TABLE4_DEG):
         target = np.radians([r_deg, p_deg]) + np.radians(rng.normal(0.0, 0.8, 2))
         if i > 0:
-            segments.append((t, t + spec.rotation_s, float("nan"), float("nan")))
             speed = float(np.linalg.norm(target - prev)) / spec.rotation_s  # [rad/s]
             for r in range(n_rings):
                 flows[r].append(residual_flow(t, t + spec.rotation_s, 0.15 * speed, 1.2, rng))
             t += spec.rotation_s
-        segments.append((t, t + spec.hold_s, float(target[0]), float(target[1])))
         holds.append(
             {
                 "t_start_s": t,
@@ -706,13 +703,8 @@ def _write_one(
 
 
 def spec_topics() -> dict[str, str]:
-    """Default topics of the generated logs (SPEC 4.2)."""
-    return {
-        "pose": "/mocap/pose",
-        "plate": "/wave_generator/plate",
-        "controller": "/controller/state",
-        "events": "/events",
-    }
+    """Topics of the generated logs: the SPEC 4.2 defaults."""
+    return dict(DEFAULT_TOPICS)
 
 
 # --------------------------------------------------------------------------------------------
@@ -1006,9 +998,3 @@ def _build(spec: CampaignSpec, out: Path, seed: int, encoding: str) -> list[LogR
         results.append(res)
         t_log += duration + LOG_GAP_S
     return results
-
-
-def with_failures(spec: CampaignSpec, trial: str, failures: tuple[Failure, ...]) -> CampaignSpec:
-    """A copy of ``spec`` with the failures of one trial replaced (for tests)."""
-    trials = tuple(replace(t, failures=failures) if t.name == trial else t for t in spec.trials)
-    return replace(spec, trials=trials)

@@ -59,8 +59,7 @@ class AttitudeModel:
     Attributes:
         roll_hz: roll natural frequency w_r / 2 pi [Hz].
         roll_damping: zeta_r [-].
-        roll_gain: g_r [rad s^2/m per s^2 ... i.e. rad/(m/s^2) times w^2 units]: roll
-            acceleration per unit flow acceleration [rad/m].
+        roll_gain: g_r, roll acceleration per unit flow acceleration [rad/m].
         pitch_hz: pitch natural frequency [Hz].
         pitch_damping: zeta_p [-].
         pitch_gain: g_p [rad/m].

@@ -168,7 +168,9 @@ def test_counts_follow_the_sensor_model(campaign_dir: Path, logs: dict[str, Any]
         )
         resid = (dp - model - hyst) * slope  # [counts]
         np.testing.assert_allclose(resid.mean(axis=0), 0.0, atol=0.1)
-        np.testing.assert_allclose(resid.std(axis=0), np.sqrt(1.0 + 1 / 12), rtol=0.1)
+        noise = sens[0]["noise_counts"]
+        assert 0.5 <= noise <= 2.0  # "a few counts" of noise, plus quantisation (1/12)
+        np.testing.assert_allclose(resid.std(axis=0), np.sqrt(noise**2 + 1 / 12), rtol=0.1)
         # the offset the quiet-window zeroing should find is relative to the calibration's
         cal = _summary(campaign_dir, "calibration_1")
         h_cal = np.array([x["hysteresis_pa"] for x in cal["sensors"] if x["ring"] == ring])
