@@ -173,6 +173,8 @@ class TrialSpec:
         duration_s: log duration [s].
         failures: module failures in this log.
         events: write an ``/events`` topic.
+        manifest_quiet_s: quiet window [start, end] written into the manifest
+            (``quiet_window_s``, seconds from the log's first pressure sample), or None.
     """
 
     name: str
@@ -185,6 +187,7 @@ class TrialSpec:
     duration_s: float
     failures: tuple[Failure, ...] = ()
     events: bool = False
+    manifest_quiet_s: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -259,6 +262,9 @@ def default_campaign(duration_scale: float = 1.0, repeats: int = 3) -> CampaignS
                 dur,
                 failures,
                 events=len(trials) % 2 == 0,
+                # two trials without events state the quiet window in the manifest: any
+                # first pressure sample (0.05-0.6 s) puts [1, 6] s inside the true quiet part
+                manifest_quiet_s=(1.0, 6.0) if name in ("pid-low-1", "pid-high-1") else None,
             )
         )
 
@@ -753,6 +759,9 @@ def manifest_text(spec: CampaignSpec) -> str:
             f'controller = "{tr.controller}"',
             f'disturbance = "{tr.disturbance}"',
         ]
+        if tr.manifest_quiet_s is not None:
+            a, b = tr.manifest_quiet_s
+            lines.append(f"quiet_window_s = [{a!r}, {b!r}]")
     return "\n".join(lines) + "\n"
 
 

@@ -62,6 +62,16 @@ def test_manifest_loads_and_lists_the_campaign(campaign_dir: Path) -> None:
     assert "body_in_rigid_body" not in (campaign_dir / "campaign.toml").read_text()
     assert all(t.calibration in ("cal-1", "cal-2") for t in c.trials)
     assert abs(c.vehicle.fluid_density_kg_m3 * 9.81 * c.vehicle.volume_m3 - 345) < 2
+    # a manifest quiet window lies inside the true one
+    stated = [t for t in c.trials if t.quiet_window_s is not None]
+    assert stated
+    for t in stated:
+        s = _summary(campaign_dir, t.log.stem)
+        df = _truth(campaign_dir, t.log.stem, "ring1")
+        df2 = _truth(campaign_dir, t.log.stem, "ring2")
+        first = min(int(df["t_ns"].iloc[0]), int(df2["t_ns"].iloc[0]))
+        a, b = (first + np.asarray(t.quiet_window_s) * 1e9).astype(np.int64)
+        assert s["quiet_window"]["t_start_ns"] <= a < b <= s["quiet_window"]["t_end_ns"]
 
 
 def test_every_log_opens_with_crc_validation_and_has_the_streams(
