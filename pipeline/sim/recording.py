@@ -1,0 +1,203 @@
+"""Recording one log: sample every stream, apply the sensor model, write the MCAP and truth/.
+
+The truth is evaluated at exactly the logged sample times from the same state the messages
+come from, so tests can compare stage outputs with it row by row.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from pipeline.config import DEFAULT_TOPICS
+from pipeline.io.atomic import write_json
+from pipeline.io.mcap_write import Stream, write_log
+from pipeline.physics.attitude import gravity_body, roll_pitch
+from pipeline.physics.forces import ring_force
+from pipeline.physics.fourier import port_differences
+from pipeline.physics.hydrostatics import static_dp
+from pipeline.sim.field import N_MODES, body_relative, ring_coefficients
+from pipeline.sim.motion import attitude_quaternions
+from pipeline.sim.scenes import LogMotion, sample_times, to_ns
+from pipeline.sim.sensors import Failure, RingElectronics, adc_counts, apply_failures
+from pipeline.sim.spec import STATION_M, CampaignSpec
+from pipeline.sim.wavegen import PlateRun, flow_and_rate
+
+FloatArray = npt.NDArray[np.float64]
+
+# --------------------------------------------------------------------------------------------
+# Writing one log
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LogResult:
+    """What was written for one log: file size and message counts per topic."""
+
+    log: str
+    duration_s: float
+    size_bytes: int
+    messages: dict[str, int]
+
+
+def _interp(motion: LogMotion, name: str, t: FloatArray) -> FloatArray:
+    return np.asarray(np.interp(t, motion.t_s, getattr(motion, name)), dtype=np.float64)
+
+
+def record_log(
+    out_dir: Path,
+    spec: CampaignSpec,
+    log: str,
+    duration: float,
+    motion: LogMotion,
+    electronics: list[RingElectronics],
+    hyst: list[FloatArray],
+    hyst_ref: list[FloatArray],
+    failures: tuple[Failure, ...],
+    plate: PlateRun | None,
+    write_plate: bool,
+    write_controller: bool,
+    events: list[tuple[float, str]],
+    log_start_ns: int,
+    rng: np.random.Generator,
+    encoding: str,
+    summary: dict[str, Any],
+) -> LogResult:
+    v = spec.vehicle
+    rates, noise = spec.rates, spec.noise
+    name = log[: -len(".mcap")]
+    truth_dir = out_dir / "truth" / name
+    streams: list[Stream] = []
+    starts_rings = rng.uniform(0.05, 0.6, len(v.rings))
+    starts = rng.uniform(0.05, 0.6, 3)
+    # --- rings
+    for r, ring in enumerate(v.rings):
+        t = sample_times(rng, starts_rings[r], duration, rates.pressure_hz, rates.pressure_jitter_s)
+        t_ns = to_ns(log_start_ns, t)
+        t = (t_ns - log_start_ns) / 1e9
+        roll, pitch, yaw = (_interp(motion, k, t) for k in ("roll", "pitch", "yaw"))
+        q = attitude_quaternions(roll, pitch, yaw, v.world_up)
+        g_b = gravity_body(q, v.world_up)
+        u, du = flow_and_rate(motion.flows[r], t)
+        vel = _interp(motion, "v_m_s", t)
+        acc = _interp(motion, "a_m_s2", t)
+        rel = np.stack([vel - u[:, 0], -u[:, 1]], axis=-1)
+        drel = np.stack([acc - du[:, 0], -du[:, 1]], axis=-1)
+        coef = ring_coefficients(
+            body_relative(q, rel), body_relative(q, drel), v.radius_m, v.fluid_density_kg_m3, 0.1
+        )
+        fy, fz = ring_force(coef, v.radius_m, ring.segment_length_m)
+        dyn = port_differences(coef, ring.gamma, ring.port_separation_rad)
+        stat = static_dp(
+            g_b,
+            ring.gamma,
+            ring.port_separation_rad,
+            v.fluid_density_kg_m3,
+            v.gravity_m_s2,
+            v.radius_m,
+        )
+        counts = adc_counts(dyn + stat, electronics[r], hyst[r], v.adc_bits, rng)
+        counts = apply_failures(counts, t, ring.name, failures, v.adc_bits)
+        streams.append(Stream(ring.topic, "ring", t_ns, {"counts": counts}))
+        phi, theta = roll_pitch(g_b)
+        cols: dict[str, Any] = {"t_ns": t_ns, "fy_n": fy, "fz_n": fz}
+        for j in range(N_MODES):
+            cols[f"a{j + 1}"] = coef[:, j]
+        for j in range(N_MODES):
+            cols[f"b{j + 1}"] = coef[:, N_MODES + j]
+        for k in range(ring.n_modules):
+            cols[f"m{k + 1}_dynamic_pa"] = dyn[:, k]
+            cols[f"m{k + 1}_static_pa"] = stat[:, k]
+            cols[f"m{k + 1}_offset_pa"] = np.full(t.size, hyst[r][k] - hyst_ref[r][k])
+        cols |= {
+            "roll_rad": phi,
+            "pitch_rad": theta,
+            "gx": g_b[:, 0],
+            "gy": g_b[:, 1],
+            "gz": g_b[:, 2],
+            "y_m": STATION_M[1] + _interp(motion, "y_m", t),
+            "flow_y_m_s": u[:, 0],
+            "flow_z_m_s": u[:, 1],
+        }
+        truth_dir.mkdir(parents=True, exist_ok=True)
+        pq.write_table(pa.table(cols), truth_dir / f"{ring.name}.parquet", compression="zstd")
+    # --- pose
+    t = sample_times(
+        rng, starts[0], duration, rates.pose_hz, rates.pose_jitter_s, rates.pose_dropout_per_s
+    )
+    t_ns = to_ns(log_start_ns, t)
+    t = (t_ns - log_start_ns) / 1e9
+    n = t.size
+    roll, pitch, yaw = (
+        _interp(motion, k, t) + rng.normal(0.0, noise.pose_angle_rad, n)
+        for k in ("roll", "pitch", "yaw")
+    )
+    q = attitude_quaternions(roll, pitch, yaw, v.world_up)
+    pos = np.stack(
+        [
+            np.full(n, STATION_M[0]),
+            STATION_M[1] + _interp(motion, "y_m", t),
+            np.full(n, STATION_M[2]),
+        ],
+        axis=-1,
+    ) + rng.normal(0.0, noise.pose_position_m, (n, 3))
+    streams.append(
+        Stream(
+            spec_topics()["pose"],
+            "pose",
+            t_ns,
+            {"position": pos, "orientation": q, "frame_id": "mocap"},
+        )
+    )
+    # --- plate
+    if write_plate:
+        t = sample_times(rng, starts[1], duration, rates.plate_hz, 1e-4)
+        t_ns = to_ns(log_start_ns, t)
+        t = (t_ns - log_start_ns) / 1e9
+        pos_p = plate.position(t) if plate is not None else np.zeros(t.size)
+        pos_p = pos_p + rng.normal(0.0, noise.plate_m, t.size)
+        streams.append(Stream(spec_topics()["plate"], "plate", t_ns, {"position_m": pos_p}))
+    # --- controller
+    if write_controller:
+        t = starts[2] + np.arange(0.0, duration - starts[2], 1 / rates.controller_hz)
+        t_ns = to_ns(log_start_ns, t)
+        t = (t_ns - log_start_ns) / 1e9
+        idx = np.clip(np.searchsorted(motion.t_s, t, side="right") - 1, 0, motion.t_s.size - 1)
+        streams.append(
+            Stream(
+                spec_topics()["controller"],
+                "controller",
+                t_ns,
+                {
+                    "mode": [motion.mode] * t.size,
+                    "setpoint_y_m": np.full(t.size, STATION_M[1]),
+                    "command_force_n": motion.command_force_n[idx],
+                },
+            )
+        )
+    if events:
+        ev_t = np.array([e[0] for e in events])
+        streams.append(
+            Stream(
+                spec_topics()["events"],
+                "event",
+                to_ns(log_start_ns, ev_t),
+                {"label": [e[1] for e in events]},
+            )
+        )
+    counts_by_topic = write_log(
+        out_dir / log, streams, encoding, metadata={"generator": "llpipe synth", "log": name}
+    )
+    write_json(truth_dir / "summary.json", summary)
+    return LogResult(log, duration, (out_dir / log).stat().st_size, counts_by_topic)
+
+
+def spec_topics() -> dict[str, str]:
+    """Topics of the generated logs: the SPEC 4.2 defaults."""
+    return dict(DEFAULT_TOPICS)
