@@ -47,6 +47,7 @@ class LogResult:
 
 
 def _interp(motion: LogMotion, name: str, t: FloatArray) -> FloatArray:
+    """A grid quantity of ``motion`` linearly interpolated at times ``t`` [s]."""
     return np.asarray(np.interp(t, motion.t_s, getattr(motion, name)), dtype=np.float64)
 
 
@@ -69,6 +70,27 @@ def record_log(
     encoding: str,
     summary: dict[str, Any],
 ) -> LogResult:
+    """Sample, encode and write one log and its ``truth/<log>/`` folder.
+
+    Args:
+        out_dir: raw folder being built.
+        spec: the campaign (vehicle, rates, noise).
+        log: log file name (``*.mcap``).
+        duration: log duration [s].
+        motion: the log's motion on the simulation grid (state, attitude, ring flows).
+        electronics: ADC coefficients per ring.
+        hyst: hysteresis offset per ring and module in this log [Pa].
+        hyst_ref: hysteresis of the calibration log these coefficients come from [Pa].
+        failures: module failures of this log.
+        plate: the plate run (None: the plate is at rest).
+        write_plate: write the plate stream.
+        write_controller: write the controller stream.
+        events: ``(time [s], label)`` for ``/events`` (none: no events topic).
+        log_start_ns: absolute time of the log's start [ns].
+        rng: this log's random generator (stream clocks, noise).
+        encoding: ``json`` or ``ros2``.
+        summary: the truth ``summary.json`` content.
+    """
     v = spec.vehicle
     rates, noise = spec.rates, spec.noise
     name = log[: -len(".mcap")]

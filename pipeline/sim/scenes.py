@@ -62,6 +62,7 @@ def sample_times(
 
 
 def to_ns(log_start_ns: int, t_s: FloatArray) -> npt.NDArray[np.int64]:
+    """Absolute, strictly increasing int64 times [ns] of log times ``t_s`` [s]."""
     t = log_start_ns + np.round(np.asarray(t_s) * 1e9).astype(np.int64)
     k = np.arange(t.size, dtype=np.int64)
     out: npt.NDArray[np.int64] = np.maximum.accumulate(t - k) + k  # strictly increasing
