@@ -359,3 +359,23 @@ def test_no_stage_reads_truth() -> None:
                 offenders.append(str(path.relative_to(REPO)))
     assert not offenders, offenders
     assert (REPO / "pipeline" / "cli").exists()
+
+
+def test_hysteresis_walks_and_electronics_drift_between_rounds(campaign_dir: Path) -> None:
+    c = load_campaign(campaign_dir / "campaign.toml")
+    order = ["calibration_1"] + [t.log.stem for t in c.trials if t.calibration == "cal-1"]
+    h = np.array(
+        [[x["hysteresis_pa"] for x in _summary(campaign_dir, log)["sensors"]] for log in order]
+    )
+    steps = np.diff(h, axis=0)
+    assert 2.0 < steps.std() < 10.0  # a random walk of a few Pa per log
+    assert np.all(np.abs(steps) > 0)
+    s1 = _summary(campaign_dir, "calibration_1")["sensors"]
+    s2 = _summary(campaign_dir, "calibration_2")["sensors"]
+    slopes1 = np.array([x["slope_counts_per_pa"] for x in s1])
+    slopes2 = np.array([x["slope_counts_per_pa"] for x in s2])
+    assert 0 < np.abs(slopes2 / slopes1 - 1).max() < 0.05
+    ring1 = [x for x in s1 if x["ring"] == "ring1"]
+    np.testing.assert_allclose(
+        [x["slope_counts_per_pa"] for x in ring1], [0.6040, 0.6640, 0.5580, 0.5936, 0.6557, 0.5758]
+    )
