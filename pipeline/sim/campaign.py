@@ -1,0 +1,341 @@
+"""The example campaign: simulate it and write the raw folder (manifest, logs, truth/).
+
+:func:`write_campaign` simulates a :class:`pipeline.sim.spec.CampaignSpec` and writes, into
+one raw folder, ``campaign.toml`` (SPEC 4.1), one MCAP log per calibration and trial (SPEC 4.2)
+and ``truth/<log>/`` (docs/contracts.md "synth"; for tests and accuracy checks only).
+Everything random comes from ``numpy.random.default_rng(seed)``; no wall clock enters the
+output. The parts: :mod:`pipeline.sim.spec` (what is simulated), :mod:`pipeline.sim.scenes`
+(motion of each log), :mod:`pipeline.sim.recording` (streams, sensors, MCAP and truth files).
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from pipeline.config import load_campaign
+from pipeline.io.atomic import write_text
+from pipeline.sim.recording import LogResult, record_log, spec_topics
+from pipeline.sim.scenes import LogMotion, calibration_motion, simulate_trials
+from pipeline.sim.sensors import (
+    TABLE2_OFFSETS,
+    TABLE2_SLOPES,
+    RingElectronics,
+    drifted,
+    hysteresis_walk,
+    plausible_ring,
+)
+from pipeline.sim.spec import (
+    EPOCH_NS,
+    LOG_GAP_S,
+    RING_X_M,
+    STATION_M,
+    CampaignSpec,
+    SynthError,
+    default_campaign,
+)
+from pipeline.sim.wavegen import arrival_time_s
+
+__all__ = ["CampaignSpec", "LogResult", "SynthError", "default_campaign", "write_campaign"]
+
+FloatArray = npt.NDArray[np.float64]
+
+# --------------------------------------------------------------------------------------------
+# Manifest
+# --------------------------------------------------------------------------------------------
+
+
+def manifest_text(spec: CampaignSpec) -> str:
+    """``campaign.toml`` of the campaign (SPEC 4.1); ``body_in_rigid_body`` absent (identity)."""
+    v = spec.vehicle
+    lines = [
+        "# Example campaign written by `llpipe synth` (docs/synth.md).",
+        f'name = "{spec.name}"',
+        "",
+        "[vehicle]",
+        f"radius_m = {v.radius_m!r}",
+        f"length_m = {v.length_m!r}",
+        f"fluid_density_kg_m3 = {v.fluid_density_kg_m3!r}",
+        f"gravity_m_s2 = {v.gravity_m_s2!r}",
+        f"adc_bits = {v.adc_bits}",
+        f"world_up = [{', '.join(repr(x) for x in v.world_up)}]",
+    ]
+    for ring in v.rings:
+        lines += [
+            "",
+            "[[vehicle.rings]]",
+            f'name = "{ring.name}"',
+            f"segment_length_m = {ring.segment_length_m!r}",
+            f"port_separation_rad = {ring.port_separation_rad!r}",
+            f"module_angles_rad = [{', '.join(repr(a) for a in ring.module_angles_rad)}]",
+        ]
+    t = spec_topics()
+    lines += ["", "[topics]"] + [
+        f'{k} = "{t[k]}"' for k in ("pose", "plate", "controller", "events")
+    ]
+    lines.append("rings = { " + ", ".join(f'{r.name} = "{r.topic}"' for r in v.rings) + " }")
+    for c in spec.calibrations:
+        lines += ["", "[[calibration]]", f'name = "{c.name}"', f'log = "{c.log}"']
+    for tr in spec.trials:
+        lines += [
+            "",
+            "[[trial]]",
+            f'name = "{tr.name}"',
+            f'log = "{tr.log}"',
+            f'calibration = "{tr.calibration}"',
+            f'controller = "{tr.controller}"',
+            f'disturbance = "{tr.disturbance}"',
+        ]
+        if tr.manifest_quiet_s is not None:
+            a, b = tr.manifest_quiet_s
+            lines.append(f"quiet_window_s = [{a!r}, {b!r}]")
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------------------------
+# The campaign
+# --------------------------------------------------------------------------------------------
+
+
+def _electronics(spec: CampaignSpec, rng: np.random.Generator) -> list[list[RingElectronics]]:
+    """Electronics per round and ring: ring 1 = Table 2, others plausible; later rounds drift."""
+    k = [r.n_modules for r in spec.vehicle.rings]
+    first: list[RingElectronics] = []
+    for i, kk in enumerate(k):
+        if i == 0 and kk == len(TABLE2_SLOPES):
+            first.append(RingElectronics(TABLE2_SLOPES, TABLE2_OFFSETS, spec.noise.adc_counts))
+        else:
+            first.append(plausible_ring(rng, kk, spec.noise.adc_counts))
+    rounds = [first]
+    n_rounds = 1 + max([c.round for c in spec.calibrations] + [t.round for t in spec.trials])
+    for _ in range(1, n_rounds):
+        rounds.append([drifted(e, rng, 0.01, 3.0) for e in rounds[-1]])
+    return rounds
+
+
+def _sensor_truth(
+    spec: CampaignSpec,
+    el: list[RingElectronics],
+    hyst: list[FloatArray],
+    hyst_ref: list[FloatArray],
+) -> list[dict[str, Any]]:
+    out = []
+    for r, ring in enumerate(spec.vehicle.rings):
+        for k in range(ring.n_modules):
+            s = el[r].slope_counts_per_pa[k]
+            o = el[r].offset_counts[k]
+            out.append(
+                {
+                    "ring": ring.name,
+                    "module": k + 1,
+                    "gamma_rad": ring.module_angles_rad[k],
+                    "slope_counts_per_pa": s,
+                    "offset_counts": o,
+                    "calibration_offset_counts": o + s * float(hyst_ref[r][k]),
+                    "hysteresis_pa": float(hyst[r][k]),
+                    "offset_pa": float(hyst[r][k] - hyst_ref[r][k]),
+                    "noise_counts": el[r].noise_counts,
+                }
+            )
+    return out
+
+
+def write_campaign(
+    spec: CampaignSpec,
+    output: str | Path,
+    seed: int = 0,
+    encoding: str = "json",
+    force: bool = False,
+) -> list[LogResult]:
+    """Simulate ``spec`` and write the raw folder ``output`` (manifest, logs, truth/).
+
+    The folder is built as a temporary sibling and moved into place at the end, so an
+    interrupted run leaves nothing half-written.
+
+    Raises:
+        SynthError: ``output/campaign.toml`` exists and ``force`` is false, or a bad option.
+    """
+    out = Path(output)
+    if encoding not in ("json", "ros2"):
+        raise SynthError(f"--encoding must be json or ros2, got {encoding!r}")
+    if (out / "campaign.toml").exists() and not force:
+        raise SynthError(f"{out / 'campaign.toml'} exists; pass --force to overwrite the campaign")
+    if out.exists() and not out.is_dir():
+        raise SynthError(f"{out} exists and is not a folder")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.synth.", dir=out.parent))
+    try:
+        results = _build(spec, tmp, seed, encoding)
+        write_text(tmp / "campaign.toml", manifest_text(spec))
+        load_campaign(tmp / "campaign.toml")  # the manifest must load
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "campaign.toml").unlink(missing_ok=True)
+        if (out / "truth").exists():
+            shutil.rmtree(out / "truth")
+        for item in sorted(tmp.iterdir()):
+            if item.name != "campaign.toml":
+                item.replace(out / item.name)
+        # the manifest last: its presence marks a complete campaign
+        (tmp / "campaign.toml").replace(out / "campaign.toml")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return results
+
+
+def _build(spec: CampaignSpec, out: Path, seed: int, encoding: str) -> list[LogResult]:
+    rng = np.random.default_rng(seed)
+    v = spec.vehicle
+    electronics = _electronics(spec, rng)
+    order = [c.name for c in spec.calibrations] + [t.name for t in spec.trials]
+    # campaign order: each calibration followed by the trials of its round
+    chrono: list[str] = []
+    for c in spec.calibrations:
+        chrono.append(c.name)
+        chrono += [t.name for t in spec.trials if t.calibration == c.name]
+    chrono += [n for n in order if n not in chrono]
+    walks = [
+        hysteresis_walk(
+            rng,
+            len(chrono),
+            ring.n_modules,
+            spec.noise.hysteresis_initial_pa,
+            spec.noise.hysteresis_step_pa,
+        )
+        for ring in v.rings
+    ]
+    hyst = {name: [w[i] for w in walks] for i, name in enumerate(chrono)}
+    trial_motion = simulate_trials(spec, rng, electronics, hyst, hyst)
+    motions: dict[str, LogMotion] = {
+        t.name: m for t, m in zip(spec.trials, trial_motion, strict=True)
+    }
+    results: list[LogResult] = []
+    t_log = 0.0
+    by_name_cal = {c.name: c for c in spec.calibrations}
+    by_name_trial = {t.name: t for t in spec.trials}
+    for name in chrono:
+        log_rng = np.random.default_rng(rng.integers(2**63))
+        start_ns = EPOCH_NS + int(round(t_log * 1e9))
+        if name in by_name_cal:
+            c = by_name_cal[name]
+            motion, duration = calibration_motion(c, log_rng, len(v.rings))
+            el = electronics[c.round]
+            events: list[tuple[float, str]] = []
+            if c.events:
+                for h in motion.holds:
+                    events += [(h["t_start_s"], "hold_start"), (h["t_end_s"], "hold_end")]
+            summary = {
+                "log": c.log,
+                "kind": "calibration",
+                "calibration": c.name,
+                "seed": seed,
+                "log_start_ns": start_ns,
+                "sensors": _sensor_truth(spec, el, hyst[name], hyst[name]),
+                "holds": [
+                    {
+                        "t_start_ns": start_ns + int(round(h["t_start_s"] * 1e9)),
+                        "t_end_ns": start_ns + int(round(h["t_end_s"] * 1e9)),
+                        "roll_rad": h["roll_rad"],
+                        "pitch_rad": h["pitch_rad"],
+                    }
+                    for h in motion.holds
+                ],
+                "quiet_window": None,
+                "disturbance_start_ns": None,
+                "failures": [],
+            }
+            res = record_log(
+                out,
+                spec,
+                c.log,
+                duration,
+                motion,
+                el,
+                hyst[name],
+                hyst[name],
+                (),
+                None,
+                c.plate,
+                False,
+                events,
+                start_ns,
+                log_rng,
+                encoding,
+                summary,
+            )
+        else:
+            tr = by_name_trial[name]
+            motion = motions[name]
+            duration = tr.duration_s
+            el = electronics[tr.round]
+            ref = hyst[tr.calibration]
+            arrival = min(arrival_time_s(tr.plate, spec.tank, x) for x in RING_X_M)
+            quiet = (0.6, tr.plate.t_on_s)  # all streams run by 0.6 s; plate starts at t_on
+            events = []
+            if tr.events:
+                events = [
+                    (quiet[0], "quiet_start"),
+                    (quiet[1], "quiet_end"),
+                    (tr.plate.t_on_s, "disturbance_start"),
+                    (tr.plate.t_off_s, "disturbance_end"),
+                ]
+            summary = {
+                "log": tr.log,
+                "kind": "trial",
+                "trial": tr.name,
+                "calibration": tr.calibration,
+                "controller": tr.controller,
+                "disturbance": tr.disturbance,
+                "seed": seed,
+                "log_start_ns": start_ns,
+                "sensors": _sensor_truth(spec, el, hyst[name], ref),
+                "holds": [],
+                "quiet_window": {
+                    "t_start_ns": start_ns + int(round(quiet[0] * 1e9)),
+                    "t_end_ns": start_ns + int(round(quiet[1] * 1e9)),
+                },
+                "plate": {
+                    "frequency_hz": tr.plate.frequency_hz,
+                    "amplitude_m": tr.plate.amplitude_m,
+                    "t_on_ns": start_ns + int(round(tr.plate.t_on_s * 1e9)),
+                    "t_off_ns": start_ns + int(round(tr.plate.t_off_s * 1e9)),
+                },
+                "disturbance_start_ns": start_ns + int(round(arrival * 1e9)),
+                "disturbance_end_ns": start_ns + int(round(tr.plate.t_off_s * 1e9)),
+                "failures": [
+                    {
+                        "ring": f.ring,
+                        "module": f.module,
+                        "kind": f.kind,
+                        "t_start_ns": start_ns + int(round(f.t_start_s * 1e9)),
+                    }
+                    for f in tr.failures
+                ],
+                "setpoint_y_m": STATION_M[1],
+            }
+            res = record_log(
+                out,
+                spec,
+                tr.log,
+                duration,
+                motion,
+                el,
+                hyst[name],
+                ref,
+                tr.failures,
+                tr.plate,
+                True,
+                True,
+                events,
+                start_ns,
+                log_rng,
+                encoding,
+                summary,
+            )
+        results.append(res)
+        t_log += duration + LOG_GAP_S
+    return results
