@@ -13,9 +13,7 @@ Time base: the first ring's sample times. Rings from the same electronics share 
 whose times differ is taken at its nearest sample within one sample period of the first
 ring (median spacing), else NaN (rank, modes and valid count 0).
 
-Accuracy measure used by the tests and the lead's checks (:func:`nrmse`):
-``NRMSE = RMS(estimate - truth) / RMS(truth)`` over the samples of the evaluation window
-(the disturbance part of a trial) where both are finite.
+Accuracy is measured with :func:`pipeline.metrics.nrmse`.
 """
 
 from __future__ import annotations
@@ -38,27 +36,6 @@ from pipeline.stages.dynamic import campaign_file
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
-
-
-def nrmse(
-    estimate: npt.ArrayLike, truth: npt.ArrayLike, mask: npt.ArrayLike | None = None
-) -> float:
-    """Normalised RMS error RMS(estimate - truth) / RMS(truth) [-].
-
-    Over the samples selected by ``mask`` (all if None) where both are finite; NaN when no
-    sample is left or the truth is identically zero.
-    """
-    e = np.asarray(estimate, dtype=np.float64)
-    t = np.asarray(truth, dtype=np.float64)
-    sel = np.isfinite(e) & np.isfinite(t)
-    if mask is not None:
-        sel &= np.asarray(mask, dtype=bool)
-    if not sel.any():
-        return float("nan")
-    denom = float(np.sqrt(np.mean(t[sel] ** 2)))
-    if denom == 0:
-        return float("nan")
-    return float(np.sqrt(np.mean((e[sel] - t[sel]) ** 2)) / denom)
 
 
 @dataclass(frozen=True)

@@ -12,9 +12,10 @@ import pytest
 from click.testing import CliRunner
 
 from pipeline.cli import main
+from pipeline.metrics import nrmse
 from pipeline.physics.attitude import gravity_from_roll_pitch
 from pipeline.stages.dynamic import run_dynamic
-from pipeline.stages.forces import nrmse, run_forces
+from pipeline.stages.forces import run_forces
 
 Built = Any  # tests/stages/conftest.py:Built
 
