@@ -1,0 +1,225 @@
+"""`make all` on a shortened example campaign: every index item, accuracy against the ground
+truth, incremental rebuilds, untouched inputs and deterministic outputs.
+
+This is the only place (with tests/sim) that reads ``RAW/truth``: the accuracy checks.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.config import Campaign, load_campaign
+from pipeline.metrics import nrmse
+
+REPO = Path(__file__).resolve().parents[1]
+LLPIPE = REPO / ".venv" / "bin" / "llpipe"
+
+REQUIRED_IDS = [
+    "supp-fig-2a",
+    "supp-fig-2b",
+    "supp-fig-3",
+    "supp-fig-4a",
+    "supp-fig-4b",
+    "supp-fig-4c",
+    "supp-fig-4d",
+    "supp-fig-5",
+    "supp-fig-6a",
+    "supp-fig-6b",
+    "supp-fig-6c",
+    "supp-fig-7",
+    "supp-table-1",
+    "supp-table-2",
+    "supp-table-3",
+    "supp-table-4",
+    "trial-comparison",
+    "robustness-table",
+]
+
+
+@dataclass(frozen=True)
+class Run:
+    root: Path
+    raw: Path
+    processed: Path
+    reports: Path
+    campaign: Campaign
+    raw_hashes_before: dict[str, str]
+
+
+def make(run_root: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
+    return subprocess.run(
+        [
+            "make",
+            "-C",
+            str(REPO),
+            *args,
+            f"RAW={run_root / 'raw'}",
+            f"PROCESSED={run_root / 'processed'}",
+            f"REPORTS={run_root / 'reports'}",
+            "SYNTH_ARGS=--duration-scale 0.3",
+            "CONTROL_SIM_ARGS=--quick",
+        ],
+        check=check,
+        capture_output=True,
+        text=True,
+        env=env,
+    )
+
+
+def tree_hashes(folder: Path) -> dict[str, str]:
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
+    if not LLPIPE.exists():
+        pytest.skip("needs the project's .venv (make install)")
+    root = tmp_path_factory.mktemp("e2e")
+    make(root, "synth")
+    before = tree_hashes(root / "raw")
+    result = make(root, "-j2", "all", check=False)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    return Run(
+        root,
+        root / "raw",
+        root / "processed",
+        root / "reports",
+        load_campaign(root / "raw" / "campaign.toml"),
+        before,
+    )
+
+
+def truth_summary(run: Run, log: Path) -> dict:  # type: ignore[type-arg]
+    return json.loads((run.raw / "truth" / log.stem / "summary.json").read_text())
+
+
+def test_index_lists_every_item_with_real_files(run: Run) -> None:
+    index = json.loads((run.reports / "index.json").read_text())
+    by_id = {item["id"]: item for item in index}
+    ids = REQUIRED_IDS + [f"calibration-report-{c.name}" for c in run.campaign.calibrations]
+    for item_id in ids:
+        assert item_id in by_id, item_id
+        files = by_id[item_id]["files"]
+        assert files, f"{item_id} has no files"
+        for f in files:
+            path = run.reports / f
+            assert path.is_file() and path.stat().st_size > 100, f
+    html = (run.reports / "index.html").read_text()
+    for item_id in ids:
+        assert f'id="{item_id}"' in html, item_id
+
+
+def test_calibration_matches_the_truth(run: Run) -> None:
+    for cal in run.campaign.calibrations:
+        fitted = json.loads((run.processed / "calibration" / f"{cal.name}.json").read_text())
+        truth = {(s["ring"], s["module"]): s for s in truth_summary(run, cal.log)["sensors"]}
+        assert len(fitted["sensors"]) == len(truth)
+        for s in fitted["sensors"]:
+            t = truth[(s["ring"], s["module"])]
+            rel = abs(s["slope_counts_per_pa"] / t["slope_counts_per_pa"] - 1)
+            assert rel <= 0.005, (cal.name, s["ring"], s["module"], rel)
+            off = abs(s["offset_counts"] - t["calibration_offset_counts"])
+            assert off <= 2.0, (cal.name, s["ring"], s["module"], off)
+
+
+def force_errors(run: Run, trial_name: str) -> tuple[dict[str, float], dict[str, object]]:
+    """NRMSE of the vehicle and ring sway forces over the disturbed part, and the summary."""
+    trial = run.campaign.trial(trial_name)
+    summary = truth_summary(run, trial.log)
+    forces = pd.read_parquet(run.processed / "forces" / f"{trial.name}.parquet")
+    t = forces["t_ns"].to_numpy()
+    vehicle_truth = np.zeros(t.size)
+    errors: dict[str, float] = {}
+    start = summary["disturbance_start_ns"]
+    end = summary.get("disturbance_end_ns") or t[-1]
+    window = (t >= start) & (t <= end)
+    for ring in run.campaign.vehicle.ring_names:
+        truth = pd.read_parquet(run.raw / "truth" / trial.log.stem / f"{ring}.parquet")
+        fy = np.interp(t, truth["t_ns"].to_numpy(), truth["fy_n"].to_numpy())
+        vehicle_truth += fy
+        errors[ring] = nrmse(forces[f"{ring}_fy_n"], fy, window)
+    errors["vehicle"] = nrmse(forces["fy_n"], vehicle_truth, window)
+    failures = summary.get("failures") or []
+    if failures:
+        after = window & (t >= min(f["t_start_ns"] for f in failures))
+        errors["vehicle_after_failure"] = nrmse(forces["fy_n"], vehicle_truth, after)
+    return errors, summary
+
+
+def test_forces_match_the_truth(run: Run) -> None:
+    seen_failure = False
+    for trial in run.campaign.trials:
+        errors, summary = force_errors(run, trial.name)
+        if summary.get("failures"):
+            seen_failure = True
+            assert errors["vehicle_after_failure"] <= 0.10, (trial.name, errors)
+            continue
+        assert errors["vehicle"] <= 0.05, (trial.name, errors)
+        for ring in run.campaign.vehicle.ring_names:
+            assert errors[ring] <= 0.08, (trial.name, ring, errors)
+    assert seen_failure, "the example campaign has a failure trial"
+
+
+def test_llff_tracks_better_than_pid(run: Run) -> None:
+    table = pd.read_csv(run.reports / "tables" / "trial_comparison.csv")
+    assert set(table["disturbance"]) == {"low", "high"}
+    assert (table["llff_mean_error_over_d"] < table["pid_mean_error_over_d"]).all()
+
+
+def test_inputs_are_never_modified(run: Run) -> None:
+    assert tree_hashes(run.raw) == run.raw_hashes_before
+
+
+def test_second_run_does_nothing_and_touching_a_log_rebuilds_only_its_trial(run: Run) -> None:
+    assert make(run.root, "-q", "all", check=False).returncode == 0  # everything up to date
+    trial = run.campaign.trials[-1]
+    other = run.campaign.trials[0]
+    stamp = trial.log.stat()
+    try:
+        os.utime(trial.log)  # touch: newer than its outputs
+        plan = make(run.root, "-n", "all").stdout
+    finally:
+        os.utime(trial.log, ns=(stamp.st_atime_ns, stamp.st_mtime_ns))
+    assert f"ingest {trial.log}" in plan
+    assert f"--trial {trial.name} --output" in plan
+    assert "llpipe calibrate" not in plan
+    assert f"--trial {other.name} --output" not in plan
+    assert "llpipe report" in plan
+
+
+def test_outputs_are_deterministic(run: Run, tmp_path: Path) -> None:
+    trial = run.campaign.trials[0]
+    out = tmp_path / "again"
+    manifest = run.raw / "campaign.toml"
+    subprocess.run(
+        [str(LLPIPE), "ingest", str(trial.log), "--campaign", str(manifest), "--output", str(out)],
+        check=True,
+        capture_output=True,
+    )
+    first = run.processed / "ingest" / trial.log.stem
+    assert tree_hashes(out) == tree_hashes(first)
+    forces = tmp_path / "forces.parquet"
+    dynamic = run.processed / "dynamic" / f"{trial.name}.parquet"
+    subprocess.run(
+        [str(LLPIPE), "forces", str(dynamic), "--campaign", str(manifest), "--output", str(forces)],
+        check=True,
+        capture_output=True,
+    )
+    original = run.processed / "forces" / f"{trial.name}.parquet"
+    assert forces.read_bytes() == original.read_bytes()
+    shutil.rmtree(out)
