@@ -31,3 +31,9 @@ def test_docs_pages_exist_and_are_linked_from_readme() -> None:
     for page in ("conventions.md", "errata.md", "manifest.md", "contracts.md"):
         assert (ROOT / "docs" / page).is_file()
         assert f"docs/{page}" in readme, page
+
+
+def test_every_docs_page_is_linked_from_the_readme() -> None:
+    readme = (ROOT / "README.md").read_text()
+    for page in sorted((ROOT / "docs").glob("*.md")):
+        assert f"docs/{page.name}" in readme, page.name
