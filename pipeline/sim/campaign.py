@@ -20,6 +20,7 @@ import numpy.typing as npt
 
 from pipeline.config import load_campaign
 from pipeline.io.atomic import write_text
+from pipeline.progress import progress
 from pipeline.sim.recording import LogResult, record_log, spec_topics
 from pipeline.sim.scenes import LogMotion, calibration_motion, simulate_trials
 from pipeline.sim.sensors import (
@@ -217,7 +218,7 @@ def _build(spec: CampaignSpec, out: Path, seed: int, encoding: str) -> list[LogR
     t_log = 0.0
     by_name_cal = {c.name: c for c in spec.calibrations}
     by_name_trial = {t.name: t for t in spec.trials}
-    for name in chrono:
+    for name in progress(chrono, label="synth: writing logs", length=len(chrono)):
         log_rng = np.random.default_rng(rng.integers(2**63))
         start_ns = EPOCH_NS + int(round(t_log * 1e9))
         if name in by_name_cal:

@@ -37,6 +37,7 @@ from scipy.integrate import solve_ivp
 from pipeline.config import Ring, TableReader
 from pipeline.errors import ConfigError
 from pipeline.physics.flow import drag_coefficient, reynolds
+from pipeline.progress import progress
 from pipeline.sim.controllers import PIDGains, llff_force, pid_force, pid_gains_from_bandwidth
 from pipeline.sim.lateral_line import (
     SimulatedLateralLine,
@@ -592,7 +593,7 @@ def simulate(
     e_int = np.zeros(n)
     ys, vs = np.empty((n, n_steps + 1)), np.empty((n, n_steps + 1))
     fs = np.empty((n, n_steps))
-    for k in range(n_steps):
+    for k in progress(range(n_steps), label="control-sim", length=n_steps):
         t = k * dt
         ys[:, k], vs[:, k] = y, v
         u, du = float(fl.velocity(t)), float(fl.acceleration(t))
