@@ -6,9 +6,12 @@ Contender and baseline are measured in the same run, on the same machine and inp
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
+import json
 import math
 import pkgutil
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -58,6 +61,21 @@ def markdown(results: list[Result]) -> str:
     return "\n".join(rows) + "\n"
 
 
+def run_module(name: str) -> list[Result]:
+    """Run one benchmark module in a fresh process, so that no benchmark's memory or warm
+    caches distort another's (peak RSS in particular)."""
+    with tempfile.TemporaryDirectory(prefix=f"llpipe-bench-{name}-") as tmp:
+        proc = subprocess.run(
+            [sys.executable, "-m", "pipeline.bench", "--child", name, "--workdir", tmp],
+            stdout=subprocess.PIPE,
+            text=True,
+            check=False,
+        )
+    if proc.returncode != 0:
+        raise RuntimeError(f"exit status {proc.returncode}")
+    return [Result(**json.loads(x)) for x in proc.stdout.splitlines() if x.startswith("{\"name\"")]
+
+
 @click.command()
 @click.option(
     "--reports",
@@ -67,8 +85,15 @@ def markdown(results: list[Result]) -> str:
     help="Folder for bench.md.",
 )
 @click.option("--only", multiple=True, help="Run only these benchmark modules (repeatable).")
-def main(reports: Path, only: tuple[str, ...]) -> None:
-    """Run every benchmark and write REPORTS/bench.md."""
+@click.option("--child", hidden=True, help="Internal: run one module, print JSON results.")
+@click.option("--workdir", hidden=True, type=click.Path(path_type=Path))
+def main(reports: Path, only: tuple[str, ...], child: str | None, workdir: Path | None) -> None:
+    """Run every benchmark, each in its own process, and write REPORTS/bench.md."""
+    if child:
+        module = importlib.import_module(f"pipeline.bench.{child}")
+        for r in module.run(workdir or Path(tempfile.mkdtemp())):
+            click.echo(json.dumps(dataclasses.asdict(r)))
+        return
     names = sorted(
         m.name
         for m in pkgutil.iter_modules(bench_pkg.__path__)
@@ -76,14 +101,12 @@ def main(reports: Path, only: tuple[str, ...]) -> None:
     )
     results: list[Result] = []
     for name in names:
-        module = importlib.import_module(f"pipeline.bench.{name}")
         click.echo(f"== {name}", err=True)
-        with tempfile.TemporaryDirectory(prefix=f"llpipe-bench-{name}-") as tmp:
-            try:
-                out = module.run(Path(tmp))
-            except Exception as err:  # a failed benchmark is reported, the others still run
-                click.echo(f"{name}: FAILED: {type(err).__name__}: {err}")
-                continue
+        try:
+            out = run_module(name)
+        except Exception as err:  # a failed benchmark is reported, the others still run
+            click.echo(f"{name}: FAILED: {type(err).__name__}: {err}")
+            continue
         for r in out:
             click.echo(line(r))
             sys.stdout.flush()
