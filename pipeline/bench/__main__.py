@@ -73,7 +73,7 @@ def run_module(name: str) -> list[Result]:
         )
     if proc.returncode != 0:
         raise RuntimeError(f"exit status {proc.returncode}")
-    return [Result(**json.loads(x)) for x in proc.stdout.splitlines() if x.startswith("{\"name\"")]
+    return [Result(**json.loads(x)) for x in proc.stdout.splitlines() if x.startswith('{"name"')]
 
 
 @click.command()
