@@ -141,6 +141,7 @@ class TrialMetrics:
     rms_error_over_d: float
     plate: PlateCycles
     force_stats: dict[str, float]
+    sensor_failures: str = ""
 
     def row(self) -> dict[str, Any]:
         """One row of ``tables/trials.csv``."""
@@ -163,6 +164,7 @@ class TrialMetrics:
             "plate_amplitude_m_mean": _mean(a),
             "plate_amplitude_m_std": _std(a),
             **self.force_stats,
+            "sensor_failures": self.sensor_failures,
         }
 
 
@@ -367,15 +369,23 @@ def comparison_table(trials: pd.DataFrame) -> pd.DataFrame:
     and ``rms_error_over_d`` per controller (``pid``, ``llff``, ``passive``; labels compared
     case-insensitively), the number of repeats, and the improvement of LLFF over PID in percent,
     ``100 (PID - LLFF) / PID`` (positive = LLFF tracks better; NaN when either is missing).
+    Trials in which a sensor module failed (column ``sensor_failures``, when present) compare
+    the failure handling, not the controllers: they are left out and listed in ``excluded``.
 
     Args:
         trials: the trials table (columns ``controller``, ``disturbance``,
             ``mean_error_over_d``, ``rms_error_over_d``).
     """
+    failed = (
+        trials["sensor_failures"].fillna("").astype(str) != ""
+        if "sensor_failures" in trials
+        else pd.Series(False, index=trials.index)
+    )
     ctrl = trials["controller"].astype(str).str.lower()
     rows = []
     for dist in sorted(trials["disturbance"].astype(str).unique()):
-        here = trials["disturbance"].astype(str) == dist
+        at = trials["disturbance"].astype(str) == dist
+        here = at & ~failed
         row: dict[str, Any] = {"disturbance": dist}
         means: dict[tuple[str, str], float] = {}
         for c in ("pid", "llff", "passive"):
@@ -393,6 +403,8 @@ def comparison_table(trials: pd.DataFrame) -> pd.DataFrame:
             row[f"{m}_improvement_pct"] = improvement_pct(pid, llff)
         for m in ("mean", "rms"):
             row[f"passive_{m}_error_over_d"] = means[("passive", m)]
+        names = trials["trial"] if "trial" in trials else pd.Series("", index=trials.index)
+        row["excluded"] = " ".join(names[at & failed].astype(str))
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -476,6 +488,17 @@ def read_quiet_window(path: Path) -> Window:
     return Window(a, b, str(qw.get("source", "unknown")))
 
 
+def read_failures(path: Path) -> str:
+    """The sensor failures the dynamic stage recorded, as ``ring1 m3 rail; ...`` ("" if none)."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as err:
+        raise StageError(f"{path}: cannot read JSON: {err}") from err
+    found = doc.get("failures", []) if isinstance(doc, dict) else []
+    names = sorted({f"{f.get('ring')} m{f.get('module')} {f.get('kind')}" for f in found})
+    return "; ".join(names)
+
+
 def analyse_trial(campaign: Campaign, trial: Trial, inputs: TrialInputs) -> TrialMetrics:
     """Compute a trial's metrics from its declared input files (see the module docstring)."""
     name = trial.name
@@ -556,6 +579,7 @@ def analyse_trial(campaign: Campaign, trial: Trial, inputs: TrialInputs) -> Tria
         rms_error_over_d=rms_e,
         plate=cycles,
         force_stats=stats,
+        sensor_failures=read_failures(inputs.offsets),
     )
 
 

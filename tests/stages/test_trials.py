@@ -436,6 +436,22 @@ def test_improvement_arithmetic() -> None:
     assert math.isnan(improvement_pct(0.0, 0.1))
 
 
+def test_trials_with_a_sensor_failure_are_left_out_of_the_comparison() -> None:
+    trials = pd.DataFrame(
+        {
+            "trial": ["pid-1", "llff-1", "llff-fail"],
+            "controller": ["pid", "llff", "llff"],
+            "disturbance": ["low", "low", "low"],
+            "mean_error_over_d": [0.4, 0.1, 0.3],
+            "rms_error_over_d": [0.5, 0.2, 0.4],
+            "sensor_failures": ["", "", "ring1 m3 rail"],
+        }
+    )
+    low = comparison_table(trials).set_index("disturbance").loc["low"]
+    assert low["n_llff"] == 1 and low["llff_mean_error_over_d"] == pytest.approx(0.1)
+    assert low["excluded"] == "llff-fail"
+
+
 def test_run_trials_writes_tables_and_figure(make_campaign, spec) -> None:  # type: ignore[no-untyped-def]
     specs = [
         spec("pid-low-1", "pid", error_amp_m=0.04),
