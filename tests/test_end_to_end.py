@@ -223,3 +223,18 @@ def test_outputs_are_deterministic(run: Run, tmp_path: Path) -> None:
     original = run.processed / "forces" / f"{trial.name}.parquet"
     assert forces.read_bytes() == original.read_bytes()
     shutil.rmtree(out)
+
+
+def test_aligned_attitude_matches_the_truth(run: Run) -> None:
+    """Ingest's slerp of the jittered 120 Hz mocap onto the pressure times recovers the attitude."""
+    for trial in run.campaign.trials[:3]:
+        aligned = pd.read_parquet(run.processed / "ingest" / trial.log.stem / "aligned.parquet")
+        for ring in run.campaign.vehicle.ring_names:
+            a = aligned[(aligned["ring"] == ring) & aligned["pose_valid"]]
+            truth = pd.read_parquet(run.raw / "truth" / trial.log.stem / f"{ring}.parquet")
+            t = truth.set_index("t_ns").loc[a["t_ns"]]
+            for col in ("roll_rad", "pitch_rad"):
+                err = np.degrees(a[col].to_numpy() - t[col].to_numpy())
+                assert np.sqrt(np.mean(err**2)) < 0.1, (trial.name, ring, col)
+                assert np.abs(err).max() < 1.0, (trial.name, ring, col)
+            assert (~aligned.loc[aligned["ring"] == ring, "pose_valid"]).mean() < 0.02
