@@ -375,13 +375,16 @@ def load_campaign(path: str | Path, check_logs: bool = True) -> Campaign:
     """Load and validate a campaign manifest.
 
     Args:
-        path: the ``campaign.toml`` file; its folder is the raw folder.
+        path: the ``campaign.toml`` file, or the raw folder holding it; its folder is the raw
+            folder.
         check_logs: check that every log exists inside the raw folder (on by default).
 
     Raises:
         ConfigError: on any mistake, naming the file and the key path.
     """
     path = Path(path)
+    if path.is_dir():
+        path = path / "campaign.toml"
     file = path.name
     try:
         text = path.read_text(encoding="utf-8")

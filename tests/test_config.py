@@ -188,3 +188,8 @@ def test_uneven_angles_and_any_ring_count(tmp_path: Path) -> None:
     c = load_campaign(write(tmp_path, text))
     assert c.vehicle.rings[1].n_modules == 8
     assert all(math.isfinite(a) for a in c.vehicle.rings[1].module_angles_rad)
+
+
+def test_raw_folder_stands_for_its_manifest(tmp_path: Path) -> None:
+    write(tmp_path, GOOD)
+    assert load_campaign(tmp_path).manifest_path == tmp_path / "campaign.toml"

@@ -14,6 +14,7 @@ import importlib
 import importlib.util
 import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 import click
@@ -40,6 +41,18 @@ COMMANDS: dict[str, str] = {
 }
 
 T = TypeVar("T")
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def campaign_option(required: bool = True) -> Callable[[F], F]:
+    """The ``--campaign`` option every stage shares: the manifest or the raw folder holding it."""
+    return click.option(
+        "--campaign",
+        "campaign",
+        type=click.Path(path_type=Path),
+        required=required,
+        help="campaign.toml (or the raw folder holding it).",
+    )
 
 
 class _LazyGroup(click.Group):

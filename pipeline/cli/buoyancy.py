@@ -6,19 +6,13 @@ from pathlib import Path
 
 import click
 
-from pipeline.cli import run
+from pipeline.cli import campaign_option, run
 
 _PATH = click.Path(path_type=Path)
 
 
 @click.command(name="buoyancy")
-@click.option(
-    "--campaign",
-    "campaign",
-    type=_PATH,
-    required=True,
-    help="campaign.toml (or the raw folder holding it).",
-)
+@campaign_option()
 @click.option(
     "--forces-dir",
     type=click.Path(path_type=Path, file_okay=False),

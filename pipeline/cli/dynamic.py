@@ -6,20 +6,14 @@ from pathlib import Path
 
 import click
 
-from pipeline.cli import run, warn
+from pipeline.cli import campaign_option, run, warn
 
 _PATH = click.Path(path_type=Path)
 
 
 @click.command(name="dynamic")
 @click.argument("ingest_dir", type=click.Path(path_type=Path, file_okay=False))
-@click.option(
-    "--campaign",
-    "campaign",
-    type=_PATH,
-    required=True,
-    help="campaign.toml (or the raw folder holding it).",
-)
+@campaign_option()
 @click.option("--calibration", type=_PATH, required=True, help="PROCESSED/calibration/<name>.json.")
 @click.option(
     "--output", type=_PATH, required=True, help="PROCESSED/dynamic/<trial>.parquet to write."

@@ -6,29 +6,24 @@ from pathlib import Path
 
 import click
 
-from pipeline.cli import run, warn
+from pipeline.cli import campaign_option, run, warn
 
 _PATH = click.Path(path_type=Path)
 
 
 @click.command(name="forces")
 @click.argument("dynamic", type=click.Path(path_type=Path, dir_okay=False))
-@click.option(
-    "--campaign",
-    "campaign",
-    type=_PATH,
-    required=True,
-    help="campaign.toml (or the raw folder holding it).",
-)
+@campaign_option()
 @click.option(
     "--output", type=_PATH, required=True, help="PROCESSED/forces/<trial>.parquet to write."
 )
 def command(dynamic: Path, campaign: Path, output: Path) -> None:
     """Fourier-fit each ring per sample (S(23)) and write ring, vehicle and buoyancy forces.
 
-    DYNAMIC is PROCESSED/dynamic/<trial>.parquet. Each ring uses its valid modules with
-    min(processing.fourier_modes, floor(valid / 2)) modes; with fewer than
-    processing.min_modules valid modules its force is NaN and a warning is printed.
+    DYNAMIC is PROCESSED/dynamic/<trial>.parquet. Each ring uses its valid modules, with as
+    many modes (up to processing.fourier_modes) as they still observe (processing.mode_rule,
+    docs/dynamic-forces.md); with fewer than processing.min_modules valid modules its force is
+    NaN and a warning is printed.
     """
     from pipeline.stages.forces import run_forces
 

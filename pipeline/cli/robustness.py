@@ -24,8 +24,7 @@ def _run(
     from pipeline.report.robustness_figure import write_figure
     from pipeline.stages.robustness import default_trial, robustness, write_outputs
 
-    manifest = campaign_path / "campaign.toml" if campaign_path.is_dir() else campaign_path
-    campaign = load_campaign(manifest, check_logs=False)
+    campaign = load_campaign(campaign_path, check_logs=False)
     name = trial or default_trial(campaign)
     if trial is not None:
         campaign.trial(name)  # must be a trial of the manifest

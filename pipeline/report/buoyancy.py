@@ -31,7 +31,6 @@ from pipeline.errors import StageError
 from pipeline.physics.attitude import gravity_from_roll_pitch
 from pipeline.physics.forces import buoyancy_force
 from pipeline.report.style import new_figure, save_figure
-from pipeline.stages.dynamic import campaign_file
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -195,7 +194,7 @@ def write_buoyancy_figures(
     campaign_path: str | Path, forces_dir: str | Path, output_dir: str | Path
 ) -> tuple[list[Path], HistogramSummary]:
     """Write Supp. Fig. 2a and 2b (PNG + SVG) into ``output_dir``; return the paths and summary."""
-    campaign = load_campaign(campaign_file(campaign_path), check_logs=False)
+    campaign = load_campaign(campaign_path, check_logs=False)
     samples = load_force_samples(Path(forces_dir))
     out = Path(output_dir)
     paths = save_figure(figure_contour(campaign.vehicle, samples), out / FIG_A)

@@ -29,7 +29,7 @@ from matplotlib.patches import Patch
 from pipeline.config import load_campaign
 from pipeline.errors import StageError
 from pipeline.report.style import module_colour, new_figure, save_figure
-from pipeline.stages.dynamic import campaign_file, offsets_path
+from pipeline.stages.dynamic import offsets_path
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -165,7 +165,7 @@ def write_pressure_figures(
         raise StageError(f"{dynamic_path}: cannot read Parquet: {err}") from err
     name = trial or dynamic_path.stem
     if campaign_path is not None:
-        known = load_campaign(campaign_file(campaign_path), check_logs=False).vehicle.ring_names
+        known = load_campaign(campaign_path, check_logs=False).vehicle.ring_names
         extra = sorted(set(table["ring"].astype(str)) - set(known))
         if extra:
             raise StageError(f"{dynamic_path}: ring(s) {', '.join(extra)} not in the manifest")

@@ -388,12 +388,6 @@ def _long_table(
 # --------------------------------------------------------------------------------------------
 
 
-def campaign_file(path: str | Path) -> Path:
-    """The manifest given as ``campaign.toml`` itself or as the raw folder holding it."""
-    p = Path(path)
-    return p / "campaign.toml" if p.is_dir() else p
-
-
 def offsets_path(output: Path) -> Path:
     """The sidecar of a dynamic table: ``<trial>.offsets.json`` beside ``<trial>.parquet``."""
     return output.with_name(f"{output.stem}.offsets.json")
@@ -418,7 +412,7 @@ def run_dynamic(
             accepted (no override).
     """
     output = Path(output)
-    campaign = load_campaign(campaign_file(campaign_path), check_logs=False)
+    campaign = load_campaign(campaign_path, check_logs=False)
     name = trial or output.stem
     window_s = next((t.quiet_window_s for t in campaign.trials if t.name == name), None)
     cal = read_calibration(Path(calibration_path))

@@ -31,7 +31,6 @@ from pipeline.errors import StageError
 from pipeline.io.atomic import atomic_path
 from pipeline.physics.forces import buoyancy_force, ring_force
 from pipeline.physics.fourier import batch_fit
-from pipeline.stages.dynamic import campaign_file
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -202,7 +201,7 @@ def run_forces(
         output: ``PROCESSED/forces/<trial>.parquet``.
     """
     dynamic_path = Path(dynamic_path)
-    campaign = load_campaign(campaign_file(campaign_path), check_logs=False)
+    campaign = load_campaign(campaign_path, check_logs=False)
     if not dynamic_path.is_file():
         raise StageError(f"{dynamic_path}: missing input file")
     try:
