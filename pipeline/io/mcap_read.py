@@ -41,6 +41,8 @@ from pipeline.errors import IngestError
 MAGIC = b"\x89MCAP0\r\n"
 #: Largest record (or decompressed chunk) accepted [bytes]; larger lengths are treated as damage.
 MAX_RECORD_BYTES = 256 * 1024 * 1024
+#: zstd chunks are inflated this many bytes at a time, up to their declared size [bytes]
+_INFLATE_STEP = 1 << 20
 
 OP_HEADER = 0x01
 OP_FOOTER = 0x02
@@ -169,8 +171,18 @@ def _decompress(compression: str, data: bytes, size: int, partial: bool) -> byte
     if compression == "zstd":
         import zstandard
 
-        dobj = zstandard.ZstdDecompressor().decompressobj()
-        out: bytes = dobj.decompress(data)
+        # Read at most size + 1 bytes, a piece at a time: a small chunk whose data inflates
+        # far beyond its header's claim (a decompression bomb) is refused, never inflated.
+        reader = zstandard.ZstdDecompressor().stream_reader(data)
+        parts: list[bytes] = []
+        got = 0
+        while got <= size:
+            piece = reader.read(min(_INFLATE_STEP, size + 1 - got))
+            if not piece:
+                break
+            parts.append(piece)
+            got += len(piece)
+        out: bytes = b"".join(parts)
     elif compression == "lz4":
         import lz4.frame
 
