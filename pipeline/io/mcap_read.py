@@ -25,6 +25,7 @@ Decoding turns the messages of one channel in one chunk into numpy columns per s
 from __future__ import annotations
 
 import io
+import json
 import struct
 import zlib
 from collections.abc import Callable, Iterator, Sequence
@@ -586,7 +587,9 @@ class DecodeError(Exception):
         self.t_ns = t_ns
 
 
-def _json_list(payloads: Sequence[bytes]) -> list[Any]:
+def _json_list(payloads: Sequence[bytes], log_times: Sequence[int]) -> list[Any]:
+    """Parse JSON payloads; ``NaN`` / ``Infinity`` tokens (written by Python's json module, so
+    found in real logs) are read as non-finite numbers, which later checks treat as missing."""
     try:
         objs = orjson.loads(b"[" + b",".join(payloads) + b"]")
         if isinstance(objs, list) and len(objs) == len(payloads):
@@ -594,11 +597,16 @@ def _json_list(payloads: Sequence[bytes]) -> list[Any]:
     except orjson.JSONDecodeError:
         pass
     out = []
-    for p in payloads:  # slow path: find the culprit
+    for p, lt in zip(payloads, log_times, strict=True):  # slow path: find the culprit
         try:
             out.append(orjson.loads(p))
+            continue
         except orjson.JSONDecodeError as err:
-            raise DecodeError(f"message is not valid JSON ({err})") from err
+            strict_err = err
+        try:
+            out.append(json.loads(p))  # the standard library also reads NaN and Infinity
+        except (ValueError, RecursionError) as err:
+            raise DecodeError(f"message is not valid JSON ({strict_err})", int(lt)) from err
     return out
 
 
@@ -698,7 +706,7 @@ def decode_json(
     Raises:
         DecodeError: a message does not meet the contract (with its time where known).
     """
-    objs = _json_list(payloads)
+    objs = _json_list(payloads, log_times)
     for i, o in enumerate(objs):
         if not isinstance(o, dict):
             raise DecodeError("message is not a JSON object", int(log_times[i]))
