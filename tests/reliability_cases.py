@@ -1,0 +1,231 @@
+"""Damaged copies of example-campaign logs and manifests for the reliability suite (issue 10).
+
+A log is read with the mcap reader into a list of :class:`Msg` (file order, JSON payloads
+parsed) and written back with ``mcap.writer.Writer`` after a damage function has edited the
+list, so every damaged log is a well-formed MCAP file whose *content* is wrong in one known way.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
+
+REPO = Path(__file__).resolve().parents[1]
+
+POSE = "/mocap/pose"
+RING1 = "/lateral_line/ring1"
+RING2 = "/lateral_line/ring2"
+
+
+@dataclass
+class Msg:
+    """One message: topic, MCAP times [ns], parsed JSON payload."""
+
+    topic: str
+    log_time: int
+    publish_time: int
+    obj: dict[str, Any]
+
+    @property
+    def t_ns(self) -> int:
+        """Sample time from the payload's timestamp [ns]."""
+        ts = self.obj["timestamp"]
+        return int(ts["sec"]) * 1_000_000_000 + int(ts["nsec"])
+
+    def set_t_ns(self, t_ns: int) -> None:
+        """Move the payload timestamp (and the MCAP times) to ``t_ns``."""
+        self.obj["timestamp"] = {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
+        self.log_time = self.publish_time = t_ns
+
+
+@dataclass
+class Log:
+    """A log in memory: schemas and channels as (name, encoding, data) / (topic, encoding)."""
+
+    schemas: dict[int, tuple[str, str, bytes]]
+    channels: dict[str, tuple[int, str]]
+    metadata: list[tuple[str, dict[str, str]]]
+    messages: list[Msg]
+
+    def t0(self, topic: str = RING1) -> int:
+        """First sample time on ``topic`` [ns]."""
+        return min(m.t_ns for m in self.messages if m.topic == topic)
+
+
+def read_log(path: Path) -> Log:
+    """Read a JSON-encoded MCAP log (file order kept)."""
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None
+        schemas = {s.id: (s.name, s.encoding, s.data) for s in summary.schemas.values()}
+        channels = {c.topic: (c.schema_id, c.message_encoding) for c in summary.channels.values()}
+        metadata = [(m.name, dict(m.metadata)) for m in reader.iter_metadata()]
+        messages = [
+            Msg(ch.topic, m.log_time, m.publish_time, json.loads(m.data))
+            for _s, ch, m in reader.iter_messages(log_time_order=False)
+        ]
+    return Log(schemas, channels, metadata, messages)
+
+
+def write_log(log: Log, path: Path) -> None:
+    """Write ``log`` as a zstd-chunked MCAP file, messages in list order."""
+    with open(path, "wb") as f:
+        w = Writer(f, compression=CompressionType.ZSTD)
+        w.start(library="llpipe-reliability-tests")
+        sid = {old: w.register_schema(n, e, d) for old, (n, e, d) in log.schemas.items()}
+        cid = {t: w.register_channel(t, enc, sid[s]) for t, (s, enc) in log.channels.items()}
+        for seq, m in enumerate(log.messages):
+            data = json.dumps(m.obj, allow_nan=True).encode()
+            w.add_message(cid[m.topic], m.log_time, data, m.publish_time, seq)
+        for name, md in log.metadata:
+            w.add_metadata(name, md)
+        w.finish()
+
+
+def damaged(src: Path, dst: Path, damage: Callable[[Log], None]) -> Log:
+    """Copy log ``src`` to ``dst`` with ``damage`` applied; returns the damaged log."""
+    log = read_log(src)
+    damage(log)
+    write_log(log, dst)
+    return log
+
+
+def in_window(log: Log, m: Msg, a_s: float, b_s: float) -> bool:
+    """Message time within [a_s, b_s) seconds of the log's first ring1 sample."""
+    t0 = log.t0()
+    return t0 + a_s * 1e9 <= m.t_ns < t0 + b_s * 1e9
+
+
+# ---- damage functions -------------------------------------------------------------------------
+
+
+def set_quaternions(
+    a_s: float, b_s: float, q: Iterable[float | None]
+) -> Callable[[Log], None]:
+    """Pose orientation := ``q`` for samples in [a_s, b_s) (NaN is written as the ``NaN`` token)."""
+    qx, qy, qz, qw = q
+
+    def f(log: Log) -> None:
+        for m in log.messages:
+            if m.topic == POSE and in_window(log, m, a_s, b_s):
+                m.obj["pose"]["orientation"] = {"x": qx, "y": qy, "z": qz, "w": qw}
+
+    return f
+
+
+def scale_quaternions(a_s: float, b_s: float, factor: float) -> Callable[[Log], None]:
+    """Pose orientation scaled by ``factor`` (a slightly non-unit quaternion) in [a_s, b_s)."""
+
+    def f(log: Log) -> None:
+        for m in log.messages:
+            if m.topic == POSE and in_window(log, m, a_s, b_s):
+                o = m.obj["pose"]["orientation"]
+                for k in "xyzw":
+                    o[k] *= factor
+
+    return f
+
+
+def drop(topic: str, a_s: float, b_s: float) -> Callable[[Log], None]:
+    """Remove every ``topic`` message in [a_s, b_s) (a dropout or a stream that stops)."""
+
+    def f(log: Log) -> None:
+        log.messages = [
+            m for m in log.messages if not (m.topic == topic and in_window(log, m, a_s, b_s))
+        ]
+
+    return f
+
+
+def reverse_stretch(a_s: float, b_s: float) -> Callable[[Log], None]:
+    """Messages of every topic in [a_s, b_s) written in reverse time order (time runs back)."""
+
+    def f(log: Log) -> None:
+        idx = [i for i, m in enumerate(log.messages) if in_window(log, m, a_s, b_s)]
+        rev = [log.messages[i] for i in reversed(idx)]
+        for i, m in zip(idx, rev, strict=True):
+            log.messages[i] = m
+
+    return f
+
+
+def duplicate_every(n: int) -> Callable[[Log], None]:
+    """Every n-th message is written twice in a row (a logger that re-sends)."""
+
+    def f(log: Log) -> None:
+        out: list[Msg] = []
+        for i, m in enumerate(log.messages):
+            out.append(m)
+            if i % n == 0:
+                out.append(Msg(m.topic, m.log_time, m.publish_time, json.loads(json.dumps(m.obj))))
+        log.messages = out
+
+    return f
+
+
+def short_counts(topic: str, at_s: float) -> Callable[[Log], None]:
+    """The first ``topic`` message at or after ``at_s`` loses its last count."""
+
+    def f(log: Log) -> None:
+        t0 = log.t0()
+        m = next(m for m in log.messages if m.topic == topic and m.t_ns >= t0 + at_s * 1e9)
+        m.obj["counts"] = m.obj["counts"][:-1]
+
+    return f
+
+
+def rail_module(topic: str, module: int, code: int) -> Callable[[Log], None]:
+    """Module ``module`` (1-based) of ``topic`` reads ``code`` throughout."""
+
+    def f(log: Log) -> None:
+        for m in log.messages:
+            if m.topic == topic:
+                m.obj["counts"][module - 1] = code
+
+    return f
+
+
+# ---- running the CLI ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Run:
+    """A finished CLI call."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+
+    @property
+    def stderr_lines(self) -> list[str]:
+        """Non-empty lines of stderr."""
+        return [line for line in self.stderr.splitlines() if line.strip()]
+
+
+def llpipe(*args: str | Path, module: str = "pipeline") -> Run:
+    """Run ``python -m pipeline ARGS`` (the real CLI, with the worktree on the path)."""
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    p = subprocess.run(
+        [sys.executable, "-m", module, *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=REPO,
+        timeout=120,
+    )
+    return Run(p.returncode, p.stdout, p.stderr)
+
+
+def tree(folder: Path) -> set[str]:
+    """Every path under ``folder`` (relative, hidden temporaries included)."""
+    return {str(p.relative_to(folder)) for p in folder.rglob("*")} if folder.exists() else set()

@@ -1,0 +1,549 @@
+"""Damaged input across every stage (issue 10): a bad day in the tank must never become a
+traceback, a half-written output or a silently wrong number.
+
+Each case damages one copy of a log (or the manifest) of a short example campaign and runs the
+real CLI, stage by stage. The outcome is one of two:
+
+- **accepted**: exit 0, the problem is reported (``ingest.json`` problems, a warning on
+  stderr) and the numbers stay right: forces equal the clean log's where the data allow it and
+  are NaN exactly where they do not (never extrapolated);
+- **refused**: a non-zero exit, one line on stderr naming the file (and the topic, key or time),
+  no traceback, and nothing left in the output folder (no temporaries either).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import struct
+import tracemalloc
+import zlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from reliability_cases import (
+    POSE,
+    RING1,
+    RING2,
+    Log,
+    Run,
+    damaged,
+    drop,
+    duplicate_every,
+    llpipe,
+    rail_module,
+    read_log,
+    reverse_stretch,
+    scale_quaternions,
+    set_quaternions,
+    short_counts,
+    tree,
+)
+
+TRIAL = "passive-1"
+TRIAL_LOG = "trial_passive_1.mcap"
+CAL = "cal-1"
+CAL_LOG = "calibration_1.mcap"
+MS = 1_000_000
+
+
+# ---- fixtures: one short campaign, processed once cleanly -----------------------------------
+
+
+@dataclass(frozen=True)
+class Clean:
+    raw: Path
+    processed: Path
+    calibration: Path
+    forces: pd.DataFrame
+    cal_doc: dict[str, object]
+
+
+@pytest.fixture(scope="module")
+def clean(tmp_path_factory: pytest.TempPathFactory) -> Clean:
+    base = tmp_path_factory.mktemp("reliability")
+    raw = base / "raw"
+    r = llpipe("synth", "--output", raw, "--duration-scale", "0.1")
+    assert r.returncode == 0, r.stderr
+    p = base / "processed"
+    forces = _chain(raw, p, raw / TRIAL_LOG)
+    cal = p / "calibration" / f"{CAL}.json"
+    return Clean(raw, p, cal, forces, json.loads(cal.read_text()))
+
+
+def _ok(r: Run) -> Run:
+    assert r.returncode == 0, r.stderr
+    assert "Traceback" not in r.stdout + r.stderr
+    return r
+
+
+def _calibrate(raw: Path, p: Path, log: Path) -> Run:
+    _ok(llpipe("ingest", log, "--campaign", raw / "campaign.toml", "--output", p / "ingest/cal"))
+    return _ok(
+        llpipe(
+            "calibrate",
+            p / "ingest/cal",
+            "--campaign",
+            raw / "campaign.toml",
+            "--name",
+            CAL,
+            "--output",
+            p / "calibration" / f"{CAL}.json",
+        )
+    )
+
+
+def _chain(
+    raw: Path, p: Path, log: Path, calibration: Path | None = None, runs: list[Run] | None = None
+) -> pd.DataFrame:
+    """ingest -> (calibrate) -> dynamic -> forces on ``log``; every stage must succeed."""
+    runs = runs if runs is not None else []
+    manifest = raw / "campaign.toml"
+    if calibration is None:
+        _calibrate(raw, p, raw / CAL_LOG)
+        calibration = p / "calibration" / f"{CAL}.json"
+    runs.append(_ok(llpipe("ingest", log, "--campaign", manifest, "--output", p / "ingest/t")))
+    dyn, frc = p / f"dynamic/{TRIAL}.parquet", p / f"forces/{TRIAL}.parquet"
+    runs.append(
+        _ok(
+            llpipe(
+                "dynamic",
+                p / "ingest/t",
+                "--campaign",
+                manifest,
+                "--calibration",
+                calibration,
+                "--trial",
+                TRIAL,
+                "--output",
+                dyn,
+            )
+        )
+    )
+    runs.append(_ok(llpipe("forces", dyn, "--campaign", manifest, "--output", frc)))
+    return pd.read_parquet(frc)
+
+
+@pytest.fixture
+def case(clean: Clean, tmp_path: Path) -> Iterator[Path]:
+    """A fresh raw folder for one case: the manifest and the two logs it uses."""
+    raw = tmp_path / "raw"
+    raw.mkdir()
+    for name in ("campaign.toml", TRIAL_LOG, CAL_LOG):
+        shutil.copy(clean.raw / name, raw / name)
+    yield raw
+
+
+def _ingest_json(p: Path) -> dict[str, object]:
+    doc: dict[str, object] = json.loads((p / "ingest/t/ingest.json").read_text())
+    return doc
+
+
+def _problems(p: Path) -> str:
+    return "\n".join(str(x) for x in _ingest_json(p)["problems"])  # type: ignore[attr-defined]
+
+
+def _refused(r: Run, *names: str, out: Path, before: set[str] | None = None) -> None:
+    """Non-zero exit, one line naming ``names``, no traceback, ``out`` unchanged."""
+    assert r.returncode not in (0, 3), (r.returncode, r.stderr)  # 3 = internal error
+    assert "Traceback" not in r.stdout + r.stderr
+    lines = r.stderr_lines
+    assert len(lines) == 1, r.stderr
+    assert lines[0].startswith("llpipe: error: "), lines
+    for n in names:
+        assert n in lines[0], (n, lines[0])
+    assert tree(out) == (before or set()), sorted(tree(out) - (before or set()))
+
+
+def _merge(clean: pd.DataFrame, bad: pd.DataFrame) -> pd.DataFrame:
+    m = clean.merge(bad, on="t_ns", how="outer", suffixes=("_c", "_d"), indicator=True)
+    return m.sort_values("t_ns").reset_index(drop=True)
+
+
+def _same_where_finite(m: pd.DataFrame, col: str, rtol: float = 1e-9, atol: float = 1e-9) -> None:
+    both = m["_merge"] == "both"
+    c, d = m.loc[both, f"{col}_c"].to_numpy(), m.loc[both, f"{col}_d"].to_numpy()
+    np.testing.assert_allclose(d, c, rtol=rtol, atol=atol, equal_nan=True, err_msg=col)
+
+
+def _pose_times(log: Log) -> np.ndarray:
+    """Times of the pose samples with a usable quaternion (norm within 0.1 of 1) [ns]."""
+    t, q = [], []
+    for m in log.messages:
+        if m.topic == POSE:
+            t.append(m.t_ns)
+            q.append([m.obj["pose"]["orientation"][k] for k in "xyzw"])
+    norm = np.linalg.norm(np.asarray(q, dtype=np.float64), axis=1)
+    ok = np.isfinite(norm) & (np.abs(norm - 1) < 0.1)
+    return np.unique(np.asarray(t, dtype=np.int64)[ok])
+
+
+# ---- accepted: the problem is reported and the numbers stay right ------------------------------
+
+
+@pytest.mark.parametrize(
+    ("label", "damage"),
+    [
+        ("nan-quaternion", set_quaternions(9.0, 10.0, [float("nan")] * 4)),
+        ("null-quaternion", set_quaternions(9.0, 10.0, [None] * 4)),
+        ("zero-quaternion", set_quaternions(9.0, 10.0, [0.0, 0.0, 0.0, 0.0])),
+        ("non-unit-quaternion", scale_quaternions(9.0, 10.0, 2.0)),
+        ("pose-gap-3s", drop(POSE, 9.0, 12.0)),
+    ],
+)
+def test_pose_loss_gives_nan_forces_exactly_there(
+    clean: Clean, case: Path, tmp_path: Path, label: str, damage: Callable[[Log], None]
+) -> None:
+    log = damaged(clean.raw / TRIAL_LOG, case / TRIAL_LOG, damage)
+    p = tmp_path / "processed"
+    runs: list[Run] = []
+    bad = _chain(case, p, case / TRIAL_LOG, clean.calibration, runs)
+    # reported: ingest.json problems, and a warning on stderr
+    problems = _problems(p)
+    assert "gap" in problems or "quaternion" in problems, problems
+    assert "no valid pose" in problems
+    assert any("no valid pose" in line for r in runs for line in r.stderr_lines), runs
+    # numbers: NaN strictly inside the pose hole, equal to the clean log elsewhere
+    tp = _pose_times(log)
+    t = bad["t_ns"].to_numpy()
+    assert np.array_equal(t, clean.forces["t_ns"].to_numpy())
+    j = np.searchsorted(tp, t, side="right") - 1
+    hole = (j >= 0) & (j < tp.size - 1)
+    hole[hole] = tp[j[hole] + 1] - tp[j[hole]] > 250 * MS
+    hole &= ~np.isin(t, tp)
+    assert hole.sum() > 150  # the hole is real: at least 0.75 s of 200 Hz samples
+    r1 = bad["ring1_fy_n"].to_numpy()
+    assert np.isnan(r1[hole]).all() and np.isnan(bad["fy_n"].to_numpy()[hole]).all()
+    c1 = clean.forces["ring1_fy_n"].to_numpy()
+    np.testing.assert_allclose(r1[~hole], c1[~hole], rtol=1e-9, atol=1e-9, equal_nan=True)
+    # vehicle force: NaN in the hole and within one ring2 sample of it, clean elsewhere
+    near = np.convolve(hole.astype(float), np.ones(5), mode="same") > 0
+    fy, fc = bad["fy_n"].to_numpy(), clean.forces["fy_n"].to_numpy()
+    np.testing.assert_allclose(fy[~near], fc[~near], rtol=1e-9, atol=1e-9, equal_nan=True)
+    for col in ("fz_n", "static_fy_n", "static_fz_n"):
+        assert np.isnan(bad[col].to_numpy()[hole]).all(), col
+
+
+def test_slightly_non_unit_quaternions_are_renormalised(
+    clean: Clean, case: Path, tmp_path: Path
+) -> None:
+    damaged(clean.raw / TRIAL_LOG, case / TRIAL_LOG, scale_quaternions(2.0, 12.0, 1.05))
+    p = tmp_path / "processed"
+    bad = _chain(case, p, case / TRIAL_LOG, clean.calibration)
+    pose = _ingest_json(p)["streams"]["pose"]  # type: ignore[index]
+    assert pose["renormalised_quaternions"] > 1000 and pose["invalid_quaternions"] == 0
+    m = _merge(clean.forces, bad)
+    assert (m["_merge"] == "both").all()
+    for col in ("ring1_fy_n", "ring2_fz_n", "fy_n", "fz_n", "static_fy_n"):
+        _same_where_finite(m, col, rtol=1e-7, atol=1e-7)
+
+
+@pytest.mark.parametrize(
+    ("label", "damage", "reported"),
+    [
+        ("time-runs-backwards", reverse_stretch(8.0, 9.5), "out of time order"),
+        ("duplicated-messages", duplicate_every(7), "duplicate sample times"),
+    ],
+)
+def test_disorder_and_duplicates_give_the_clean_forces(
+    clean: Clean,
+    case: Path,
+    tmp_path: Path,
+    label: str,
+    damage: Callable[[Log], None],
+    reported: str,
+) -> None:
+    damaged(clean.raw / TRIAL_LOG, case / TRIAL_LOG, damage)
+    p = tmp_path / "processed"
+    runs: list[Run] = []
+    bad = _chain(case, p, case / TRIAL_LOG, clean.calibration, runs)
+    problems = _problems(p)
+    for topic in (RING1, RING2, POSE):
+        assert any(topic in line and reported in line for line in problems.splitlines()), problems
+    assert any(reported in line for line in runs[0].stderr_lines), runs[0].stderr
+    m = _merge(clean.forces, bad)
+    assert (m["_merge"] == "both").all()
+    for col in clean.forces.columns:
+        if col != "t_ns":
+            _same_where_finite(m, col)
+
+
+def test_ring_stream_that_stops_early(clean: Clean, case: Path, tmp_path: Path) -> None:
+    log = damaged(clean.raw / TRIAL_LOG, case / TRIAL_LOG, drop(RING2, 10.0, 1e9))
+    p = tmp_path / "processed"
+    runs: list[Run] = []
+    bad = _chain(case, p, case / TRIAL_LOG, clean.calibration, runs)
+    last = max(m.t_ns for m in log.messages if m.topic == RING2)
+    assert "ring2" in _problems(p) and "ends" in _problems(p), _problems(p)
+    assert any("ring2" in line for line in runs[0].stderr_lines), runs[0].stderr
+    assert any("ring2" in line and "NaN" in line for line in runs[2].stderr_lines)
+    t = bad["t_ns"].to_numpy()
+    after = t > last + 5 * MS  # one 200 Hz period past ring2's last sample
+    assert after.sum() > 500
+    assert np.isnan(bad["ring2_fy_n"].to_numpy()[after]).all()
+    assert np.isnan(bad["fy_n"].to_numpy()[after]).all()  # never ring1 alone as "the vehicle"
+    np.testing.assert_allclose(
+        bad["ring1_fy_n"], clean.forces["ring1_fy_n"], rtol=1e-9, atol=1e-9, equal_nan=True
+    )
+    before = t < last - 5 * MS
+    np.testing.assert_allclose(
+        bad["fy_n"].to_numpy()[before],
+        clean.forces["fy_n"].to_numpy()[before],
+        rtol=1e-9,
+        atol=1e-9,
+        equal_nan=True,
+    )
+
+
+def test_calibration_with_a_railed_module(clean: Clean, case: Path, tmp_path: Path) -> None:
+    damaged(clean.raw / CAL_LOG, case / CAL_LOG, rail_module(RING1, 3, 4095))
+    p = tmp_path / "processed"
+    r = _calibrate(case, p, case / CAL_LOG)
+    assert any("ring1 module 3" in line for line in r.stderr_lines), r.stderr
+    doc = json.loads((p / "calibration" / f"{CAL}.json").read_text())
+    by = {(s["ring"], s["module"]): s for s in doc["sensors"]}
+    clean_by = {(s["ring"], s["module"]): s for s in clean.cal_doc["sensors"]}  # type: ignore
+    assert by[("ring1", 3)]["failed"] and by[("ring1", 3)]["flags"]
+    for key, s in by.items():  # the other modules' fits are untouched
+        if key != ("ring1", 3):
+            assert not s["failed"]
+            assert s["slope_counts_per_pa"] == pytest.approx(clean_by[key]["slope_counts_per_pa"])
+            assert s["offset_counts"] == pytest.approx(clean_by[key]["offset_counts"])
+    # the trial (healthy log) runs on five ring1 modules: module 3 excluded, forces still right
+    cal = p / "calibration" / f"{CAL}.json"
+    bad = _chain(case, p, case / TRIAL_LOG, cal)
+    dyn = pd.read_parquet(p / f"dynamic/{TRIAL}.parquet")
+    m3 = dyn[(dyn["ring"] == "ring1") & (dyn["module"] == 3)]
+    assert (m3["failure"] == "calibration").all() and not m3["valid"].any()
+    assert (bad["ring1_n_valid"] <= 5).all()
+    truth = pd.read_parquet(clean.raw / "truth" / "trial_passive_1" / "ring1.parquet")
+    m = truth.merge(bad, on="t_ns", suffixes=("_true", ""))
+    ok = np.isfinite(m["ring1_fy_n"])
+    assert ok.mean() > 0.99
+    err = m.loc[ok, "ring1_fy_n"] - m.loc[ok, "fy_n_true"]
+    span = np.ptp(m.loc[ok, "fy_n_true"])
+    assert np.sqrt(np.mean(err**2)) < 0.15 * span
+
+
+# ---- refused: one line, non-zero exit, nothing written ---------------------------------------
+
+
+def test_ring_message_with_the_wrong_number_of_counts(
+    clean: Clean, case: Path, tmp_path: Path
+) -> None:
+    log = damaged(clean.raw / TRIAL_LOG, case / TRIAL_LOG, short_counts(RING1, 5.0))
+    bad = next(
+        m for m in log.messages if m.topic == RING1 and len(m.obj["counts"]) == 5
+    )  # the damaged one
+    out = tmp_path / "processed"
+    r = llpipe(
+        "ingest", case / TRIAL_LOG, "--campaign", case / "campaign.toml", "--output", out / "t"
+    )
+    _refused(r, TRIAL_LOG, RING1, str(bad.t_ns), "counts has 5 values", out=out)
+
+
+def test_truncated_log_power_cut(clean: Clean, case: Path, tmp_path: Path) -> None:
+    data = (case / TRIAL_LOG).read_bytes()
+    (case / TRIAL_LOG).write_bytes(data[: int(len(data) * 0.7)])
+    out = tmp_path / "processed"
+    manifest = case / "campaign.toml"
+    r = llpipe("ingest", case / TRIAL_LOG, "--campaign", manifest, "--output", out / "ingest/t")
+    _refused(r, TRIAL_LOG, "truncated", out=out)
+    # --recover salvages what precedes the cut and says so; the forces never run past it
+    r = _ok(
+        llpipe(
+            "ingest",
+            case / TRIAL_LOG,
+            "--campaign",
+            manifest,
+            "--output",
+            out / "ingest/t",
+            "--recover",
+        )
+    )
+    assert any("recovered" in line for line in r.stderr_lines), r.stderr
+    dyn = out / f"dynamic/{TRIAL}.parquet"
+    _ok(
+        llpipe(
+            "dynamic",
+            out / "ingest/t",
+            "--campaign",
+            manifest,
+            "--calibration",
+            clean.calibration,
+            "--trial",
+            TRIAL,
+            "--output",
+            dyn,
+        )
+    )
+    _ok(llpipe("forces", dyn, "--campaign", manifest, "--output", out / "forces/t.parquet"))
+    bad = pd.read_parquet(out / "forces/t.parquet")
+    m = _merge(clean.forces, bad)
+    assert set(m["_merge"]) == {"both", "left_only"}
+    assert (
+        m.loc[m["_merge"] == "both", "t_ns"].max() < m.loc[m["_merge"] == "left_only", "t_ns"].min()
+    )
+    for col in ("ring1_fy_n", "fy_n", "fz_n"):
+        _same_where_finite(m, col, rtol=1e-9, atol=1e-9)
+
+
+def test_dynamic_without_its_calibration(clean: Clean, case: Path, tmp_path: Path) -> None:
+    out = tmp_path / "processed"
+    manifest = case / "campaign.toml"
+    _ok(llpipe("ingest", case / TRIAL_LOG, "--campaign", manifest, "--output", out / "ingest/t"))
+    before = tree(out)
+    missing = out / "calibration" / "cal-1.json"
+    r = llpipe(
+        "dynamic",
+        out / "ingest/t",
+        "--campaign",
+        manifest,
+        "--calibration",
+        missing,
+        "--trial",
+        TRIAL,
+        "--output",
+        out / f"dynamic/{TRIAL}.parquet",
+    )
+    _refused(r, "cal-1.json", "not found", out=out, before=before)
+
+
+def _edit(manifest: Path, old: str, new: str, count: int = 1) -> None:
+    text = manifest.read_text()
+    assert old in text, old
+    manifest.write_text(text.replace(old, new, count))
+
+
+MANIFEST_MISTAKES = [
+    ("unknown-key", "radius_m = 0.1\n", "radius_m = 0.1\nradius_mm = 0.1\n", "vehicle.radius_mm"),
+    ("missing-key", "radius_m = 0.1\n", "", "vehicle.radius_m: missing required key"),
+    ("wrong-type", "adc_bits = 12", 'adc_bits = "12"', "vehicle.adc_bits: expected an integer"),
+    ("wrong-length", "world_up = [0.0, 0.0, 1.0]", "world_up = [0.0, 1.0]", "vehicle.world_up"),
+    ("not-finite", "length_m = 1.12", "length_m = nan", "vehicle.length_m: must be finite"),
+    ("bad-toml", 'name = "example-campaign"', 'name = "example-campaign', "not valid TOML"),
+    (
+        "trial-calibration-missing",
+        'calibration = "cal-2"',
+        'calibration = "cal-3"',
+        "calibration: no calibration named 'cal-3'",
+    ),
+    (
+        "duplicate-trial",
+        'name = "pid-low-1"',
+        'name = "passive-1"',
+        "trial[1].name: duplicate trial name",
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("label", "old", "new", "message"), MANIFEST_MISTAKES, ids=[m[0] for m in MANIFEST_MISTAKES]
+)
+def test_manifest_mistake_is_one_line_naming_the_key(
+    case: Path, tmp_path: Path, label: str, old: str, new: str, message: str
+) -> None:
+    manifest = case / "campaign.toml"
+    _edit(manifest, old, new)
+    out = tmp_path / "processed"
+    r = llpipe("ingest", case / TRIAL_LOG, "--campaign", manifest, "--output", out / "t")
+    _refused(r, "campaign.toml", message, out=out)
+
+
+@pytest.mark.parametrize(
+    ("label", "log", "message"),
+    [
+        ("outside-raw", "../calibration_1.mcap", "leaves the raw folder"),
+        ("absolute", "/etc/passwd", "must be a path relative to the raw folder"),
+        ("symlink-out", "link.mcap", "leaves the raw folder"),
+        ("missing-log", "calibration_9.mcap", "does not exist"),
+    ],
+)
+def test_manifest_log_paths_are_confined_to_the_raw_folder(
+    case: Path, tmp_path: Path, label: str, log: str, message: str
+) -> None:
+    manifest = case / "campaign.toml"
+    (tmp_path / "calibration_1.mcap").write_bytes((case / CAL_LOG).read_bytes())
+    (case / "link.mcap").symlink_to(tmp_path / "calibration_1.mcap")
+    _edit(manifest, 'log = "calibration_1.mcap"', f'log = "{log}"')
+    out = tmp_path / "processed"
+    r = llpipe(
+        "--campaign",
+        manifest,
+        "--processed",
+        out,
+        "--reports",
+        tmp_path / "reports",
+        "--output",
+        out / ".make/campaign.mk",
+        module="pipeline.makerules",
+    )
+    _refused(r, "campaign.toml", "calibration[0].log", message, out=out)
+
+
+# ---- hostile sizes -----------------------------------------------------------------------------
+
+
+def _zstd_bomb_log(path: Path, claimed: int, actual: int) -> None:
+    """An MCAP file whose one chunk claims ``claimed`` bytes but inflates to ``actual``."""
+    import zstandard
+
+    comp = zstandard.ZstdCompressor(level=1).compressobj()
+    block = b"\x00" * (1 << 20)
+    parts = [comp.compress(block) for _ in range(actual >> 20)]
+    data = b"".join(parts) + comp.flush()
+
+    def rec(op: int, body: bytes) -> bytes:
+        return struct.pack("<BQ", op, len(body)) + body
+
+    def s(x: str) -> bytes:
+        return struct.pack("<I", len(x)) + x.encode()
+
+    chunk = struct.pack("<QQQI", 0, 0, claimed, 0) + s("zstd") + struct.pack("<Q", len(data))
+    magic = b"\x89MCAP0\r\n"
+    body = rec(0x01, s("") + s("bomb")) + rec(0x06, chunk + data)
+    crc = zlib.crc32(magic + body)
+    body += rec(0x0F, struct.pack("<I", crc)) + rec(0x02, struct.pack("<QQI", 0, 0, 0))
+    path.write_bytes(magic + body + magic)
+
+
+def test_a_decompression_bomb_is_refused_without_inflating_it(tmp_path: Path) -> None:
+    """A chunk whose header claims little but whose zstd data inflates to 256 MiB is refused
+    with at most a few MiB allocated (tests/io covers a header that *claims* a huge size)."""
+    from pipeline.errors import IngestError
+    from pipeline.io.mcap_read import McapScan
+
+    bomb = tmp_path / "bomb.mcap"
+    _zstd_bomb_log(bomb, claimed=4096, actual=256 << 20)
+    assert bomb.stat().st_size < 1 << 20
+    tracemalloc.start()
+    try:
+        with pytest.raises(IngestError, match="bomb.mcap: .*chunk"):
+            list(McapScan(bomb))
+        list(McapScan(bomb, recover=True))  # recover mode drops it, also without inflating
+        _cur, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 32 << 20, f"peak {peak / 2**20:.0f} MiB"
+
+
+def test_ingest_refuses_the_bomb_in_one_line(case: Path, tmp_path: Path) -> None:
+    _zstd_bomb_log(case / TRIAL_LOG, claimed=4096, actual=64 << 20)
+    out = tmp_path / "processed"
+    r = llpipe(
+        "ingest", case / TRIAL_LOG, "--campaign", case / "campaign.toml", "--output", out / "t"
+    )
+    _refused(r, TRIAL_LOG, out=out)
+
+
+def test_rewrite_without_damage_gives_the_clean_forces(
+    clean: Clean, case: Path, tmp_path: Path
+) -> None:
+    """The damage helper itself is faithful: an undamaged rewrite gives the same forces."""
+    damaged(clean.raw / TRIAL_LOG, case / TRIAL_LOG, lambda log: None)
+    bad = _chain(case, tmp_path / "processed", case / TRIAL_LOG, clean.calibration)
+    pd.testing.assert_frame_equal(bad, clean.forces)
