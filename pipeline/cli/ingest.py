@@ -15,9 +15,12 @@ def _ingest(log: Path, campaign_path: Path, output: Path, recover: bool) -> None
 
     campaign = load_campaign(campaign_path, check_logs=False)
     result = ingest_log(log, campaign, output, recover=recover)
+    rec = result.summary.get("recovered")
+    for p in result.summary["problems"]:
+        if not (rec and p.startswith("damaged log:")):  # said below, with the byte counts
+            warn(f"{log.name}: {p}")
     for w in result.summary["warnings"]:
         warn(f"{log.name}: {w}")
-    rec = result.summary.get("recovered")
     if rec:
         where = (
             f" at byte {rec['damage_offset_bytes']}"
@@ -59,5 +62,7 @@ def command(log: Path, campaign_path: Path, output: Path, recover: bool) -> None
     Writes <ring>.parquet, pose.parquet, plate.parquet, controller.parquet, events.parquet,
     aligned.parquet (pose, g_b, roll/pitch, plate and controller state on each ring's pressure
     sample times) and ingest.json (per-stream statistics, failures, problems, the input hash).
+    Every problem found (disorder, duplicates, gaps, invalid poses, failed modules) is also
+    printed as a warning on stderr.
     """
     run(_ingest, log, campaign_path, output, recover)
