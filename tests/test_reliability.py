@@ -278,7 +278,7 @@ def test_ring_stream_that_stops_early(clean: Clean, case: Path, tmp_path: Path) 
     runs: list[Run] = []
     bad = _chain(case, p, case / TRIAL_LOG, clean.calibration, runs)
     last = max(m.t_ns for m in log.messages if m.topic == RING2)
-    assert "ring2" in _problems(p) and "ends" in _problems(p), _problems(p)
+    assert "/lateral_line/ring2: stops" in _problems(p), _problems(p)
     assert any("ring2" in line for line in runs[0].stderr_lines), runs[0].stderr
     assert any("ring2" in line and "NaN" in line for line in runs[2].stderr_lines)
     t = bad["t_ns"].to_numpy()

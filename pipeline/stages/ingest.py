@@ -348,6 +348,38 @@ def _recovery_report(log: Path, scan: McapScan, problems: list[str]) -> dict[str
     return rec
 
 
+def _ring_span_problems(
+    campaign: Campaign, stats: Mapping[str, Mapping[str, Any]], max_gap_ns: int
+) -> list[str]:
+    """A ring that starts later or stops earlier than another by more than ``max_gap_ns``.
+
+    Rings of one vehicle are logged together, so this is a sensor cable or logger dropping out
+    (its ring force is NaN where it has no samples; this line says why).
+    """
+    spans = {
+        r.topic: (stats[r.name]["t_start_ns"], stats[r.name]["t_end_ns"])
+        for r in campaign.vehicle.rings
+        if stats[r.name]["t_start_ns"] is not None
+    }
+    if len(spans) < 2:
+        return []
+    first = min(a for a, _ in spans.values())
+    last = max(z for _, z in spans.values())
+    out = []
+    for topic, (a, z) in spans.items():
+        if a - first > max_gap_ns:
+            out.append(
+                f"{topic}: starts {(a - first) / 1e9:.3f} s after the first ring (first sample "
+                f"at t = {a} ns); no pressure from this ring before it"
+            )
+        if last - z > max_gap_ns:
+            out.append(
+                f"{topic}: stops {(last - z) / 1e9:.3f} s before the last ring (last sample "
+                f"at t = {z} ns); no pressure from this ring after it"
+            )
+    return out
+
+
 # --------------------------------------------------------------------------------------------
 # The stage
 # --------------------------------------------------------------------------------------------
@@ -452,6 +484,8 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
         stats[key] = st
         failures.extend(fl)
         problems.extend(pr)
+
+    problems.extend(_ring_span_problems(campaign, stats, max_gap_ns))
 
     aligned = RowGroupWriter(out_dir / "aligned.parquet", align.ALIGNED_SCHEMA)
     invalid_pose: dict[str, int] = {}
