@@ -47,3 +47,22 @@ def test_json_is_deterministic_and_rejects_nan(tmp_path: Path) -> None:
     with pytest.raises(ValueError):
         write_json(tmp_path / "n.json", {"x": float("nan")})
     assert not (tmp_path / "n.json").exists()
+
+
+@pytest.mark.parametrize("ctx", [atomic_path, atomic_dir])
+def test_failure_removes_the_folders_it_created(tmp_path: Path, ctx) -> None:  # type: ignore
+    (tmp_path / "kept").mkdir()
+    (tmp_path / "kept" / "other").write_text("x")
+    for target in (tmp_path / "new" / "deeper" / "out", tmp_path / "kept" / "sub" / "out"):
+        with pytest.raises(RuntimeError), ctx(target):
+            raise RuntimeError("boom")
+    assert sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*")) == [
+        "kept",
+        "kept/other",
+    ]
+    with ctx(tmp_path / "new" / "out") as tmp:  # success keeps them, as before
+        if tmp.is_dir():
+            (tmp / "a").write_text("1")
+        else:
+            tmp.write_text("1")
+    assert (tmp_path / "new" / "out").exists()
