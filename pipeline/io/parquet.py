@@ -148,6 +148,11 @@ class SortingWriter:
         n_in: samples received.
         out_of_order: samples earlier than a sample received before them.
         duplicates: samples dropped because their ``t_ns`` equals one already kept.
+        steps: with ``step_ns`` set, the time spans ``(t_start_ns, t_end_ns)`` (merged, sorted)
+            that samples arriving more than ``step_ns`` before the latest one received before
+            them fall back into, from the late sample's time to that latest time. Long
+            disorder and a clock that stepped back both make them; only after a clock step
+            do two stretches of the stream share these times (twice the usual sample density).
     """
 
     def __init__(
@@ -156,6 +161,7 @@ class SortingWriter:
         schema: pa.Schema,
         capacity: int = DEFAULT_CAPACITY,
         on_rows: Callable[[Mapping[str, Any]], None] | None = None,
+        step_ns: int | None = None,
     ) -> None:
         self.out = RowGroupWriter(path, schema)
         self.on_rows = on_rows
@@ -168,6 +174,8 @@ class SortingWriter:
         self.n_in = 0
         self.out_of_order = 0
         self.duplicates = 0
+        self.step_ns = step_ns
+        self.steps: list[tuple[int, int]] = []
 
     def push(self, columns: Mapping[str, Any]) -> None:
         """Add samples (arrays keyed by column name, including int64 ``t_ns``)."""
@@ -178,6 +186,11 @@ class SortingWriter:
         prior = np.iinfo(np.int64).min if self._max_seen is None else self._max_seen
         run = np.maximum.accumulate(np.concatenate([[prior], t]))[:-1]
         self.out_of_order += int(np.count_nonzero(t < run))
+        if self.step_ns is not None:
+            back = np.flatnonzero(run > t + self.step_ns)
+            if back.size:
+                spans = list(zip(t[back].tolist(), run[back].tolist(), strict=True))
+                self.steps = merge_spans(self.steps + spans)
         self._max_seen = int(max(prior, int(t.max())))
         if self._last_written is not None and int(t.min()) < self._last_written:
             self._late = True
@@ -251,6 +264,17 @@ class SortingWriter:
     def rows(self) -> int:
         """Rows in the finished file."""
         return self.out.rows
+
+
+def merge_spans(spans: Sequence[tuple[int, int]]) -> list[tuple[int, int]]:
+    """Union of closed time spans ``(start, end)`` as sorted, disjoint spans."""
+    out: list[tuple[int, int]] = []
+    for a, b in sorted(spans):
+        if out and a <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], b))
+        else:
+            out.append((a, b))
+    return out
 
 
 def iter_batches(

@@ -9,7 +9,8 @@ Rules (docs/ingest.md):
 - the controller mode (a label): the most recent sample at or before the query time;
 - never extrapolated: a query time before the first or after the last source sample is
   invalid; a query time inside a gap between source samples longer than ``max_gap_ns`` is
-  invalid. Invalid rows carry NaN.
+  invalid; so is one inside a span where a stream's clock stepped back (two stretches of the
+  stream share those times, so which sample belongs where is unknown). Invalid rows carry NaN.
 
 Everything here is a pure function of arrays, except :class:`StreamCursor`, which feeds them a
 bounded window of a sorted Parquet stream so that memory does not grow with the log's length,
@@ -18,7 +19,7 @@ and :func:`align_ring`, which streams one ring's samples through them into align
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -205,6 +206,16 @@ class StreamCursor:
         return self._cols
 
 
+def in_spans(t: IntArray, spans: Sequence[tuple[int, int]]) -> BoolArray:
+    """Whether each time [ns] lies in one of the closed, sorted, disjoint ``spans`` [ns]."""
+    if not spans:
+        return np.zeros(t.size, bool)
+    starts = np.array([a for a, _ in spans], dtype=np.int64)
+    ends = np.array([b for _, b in spans], dtype=np.int64)
+    j = np.searchsorted(starts, t, side="right") - 1
+    return (j >= 0) & (t <= ends[np.clip(j, 0, None)])
+
+
 def pose_window_filter(cols: dict[str, npt.NDArray[Any]]) -> dict[str, npt.NDArray[Any]]:
     """Keep pose samples with a finite position and a plausible quaternion, normalised."""
     q = np.stack([cols["qx"], cols["qy"], cols["qz"], cols["qw"]], axis=1).astype(np.float64)
@@ -225,6 +236,7 @@ def align_ring(
     vehicle: Vehicle,
     max_gap_ns: int,
     out: RowGroupWriter,
+    ambiguous: Mapping[str, Sequence[tuple[int, int]]] | None = None,
 ) -> int:
     """Append one ring's aligned rows (:data:`ALIGNED_SCHEMA`) to ``out``, streaming.
 
@@ -235,11 +247,16 @@ def align_ring(
         vehicle: ``world_up`` and ``body_in_rigid_body`` come from here.
         max_gap_ns: longest source gap interpolated across [ns].
         out: the aligned.parquet writer.
+        ambiguous: time spans [ns] (closed, sorted) where a stream's clock stepped back, so
+            two stretches of it share those times, keyed ``pose`` (this ring's or the pose
+            stream's: no valid pose there), ``plate`` and ``controller``; rows inside are
+            invalid for that role.
 
     Returns:
         The number of pressure samples without a valid pose.
     """
     veh = vehicle
+    amb = ambiguous or {}
     pose_cols = ["t_ns", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw"]
     bs = ALIGN_BATCH
     pose = StreamCursor(iter_batches(pose_path, pose_cols, bs), pose_window_filter)
@@ -256,6 +273,7 @@ def align_ring(
         if w is None:
             w = {k: np.empty(0) for k in ("t_ns", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw")}
         i, u, ok = bracket(w["t_ns"].astype(np.int64), t, max_gap_ns)
+        ok &= ~in_spans(t, amb.get("pose", ()))
         pos = np.stack([w["x_m"], w["y_m"], w["z_m"]], axis=1).astype(np.float64)
         q_src = np.stack([w["qx"], w["qy"], w["qz"], w["qw"]], axis=1).astype(np.float64)
         p = interpolate_linear(pos, i, u, ok)
@@ -279,6 +297,7 @@ def align_ring(
             cols["plate_valid"] = np.zeros(t.size, bool)
         else:
             i, u, ok = bracket(w["t_ns"].astype(np.int64), t, max_gap_ns)
+            ok &= ~in_spans(t, amb.get("plate", ()))
             v = interpolate_linear(w["position_m"].astype(np.float64), i, u, ok)
             cols["plate_position_m"] = v
             cols["plate_valid"] = ok & np.isfinite(v)
@@ -291,6 +310,7 @@ def align_ring(
             cols["controller_valid"] = np.zeros(t.size, bool)
         else:
             i, u, ok = bracket(w["t_ns"].astype(np.int64), t, max_gap_ns)
+            ok &= ~in_spans(t, amb.get("controller", ()))
             cols["controller_mode"] = hold_previous(w["mode"], i, u, ok)
             for c in ("setpoint_y_m", "command_force_n"):
                 cols[c] = interpolate_linear(w[c].astype(np.float64), i, u, ok)

@@ -35,7 +35,7 @@ from pipeline.io.mcap_read import (
     read_summary_count,
     ros2_decoder,
 )
-from pipeline.io.parquet import RowGroupWriter, SortingWriter, iter_batches
+from pipeline.io.parquet import RowGroupWriter, SortingWriter, iter_batches, merge_spans
 from pipeline.physics.sensor import at_rail
 from pipeline.stages import align
 
@@ -88,6 +88,7 @@ class _Stream:
     schemas: set[str] = field(default_factory=set)
     encodings: set[str] = field(default_factory=set)
     n_messages: int = 0
+    clock_steps: list[tuple[int, int]] = field(default_factory=list)
 
 
 def _roles_by_topic(campaign: Campaign) -> dict[str, tuple[str, Ring | None]]:
@@ -298,8 +299,28 @@ def _stream_stats(st_: _Stats) -> tuple[dict[str, Any], list[dict[str, Any]], li
                 f"{s.topic}: {q_bad} pose samples with a NaN, zero or non-unit quaternion or "
                 "a NaN position were ignored"
             )
+    steps = s.clock_steps
+    largest = max((b - a for a, b in steps), default=0)
+    stats["clock_steps"] = {
+        "count": len(steps),
+        "largest_s": largest / 1e9,
+        "listed": [{"t_start_ns": a, "t_end_ns": b} for a, b in steps[:MAX_LISTED]],
+    }
     if w.out_of_order:
         problems.append(f"{s.topic}: {w.out_of_order} samples out of time order (sorted)")
+    if steps:
+        a, b = steps[0]
+        what = {
+            "ring": "its pressure samples there have no valid pose",
+            "pose": "pressure samples there have no valid pose",
+            "plate": "plate positions there are invalid",
+            "controller": "controller states there are invalid",
+        }.get(s.role, "its samples there are ambiguous")
+        problems.append(
+            f"{s.topic}: timestamps step back by up to {largest / 1e9:.3f} s (a clock "
+            f"reset?) in {len(steps)} place(s), first over t = {a} .. {b} ns, where two "
+            f"stretches of the stream share the same times: {what}"
+        )
     if w.duplicates:
         problems.append(f"{s.topic}: {w.duplicates} duplicate sample times (dropped)")
     if s.role in ("pose", "plate", "controller") and long_gaps:
@@ -346,6 +367,32 @@ def _recovery_report(log: Path, scan: McapScan, problems: list[str]) -> dict[str
             f"{scan.n_messages} messages{lost}"
         )
     return rec
+
+
+#: a span that late samples fell back into is a clock step when it holds this many times the
+#: samples its length and the median period predict (a reordering keeps the density at 1)
+STEP_DENSITY = 1.5
+
+
+def _clock_steps(
+    path: Path, spans: list[tuple[int, int]], median_dt: float | None
+) -> list[tuple[int, int]]:
+    """The spans of a sorted stream file where its clock stepped back.
+
+    ``spans`` are where late samples fell back (:attr:`SortingWriter.steps`); after a clock
+    step two stretches of the stream share those times, so the sorted stream holds about twice
+    the samples the median period predicts there, while mere disorder keeps the density.
+    """
+    if not spans or not median_dt:
+        return []
+    starts = np.array([a for a, _ in spans], dtype=np.int64)
+    ends = np.array([b for _, b in spans], dtype=np.int64)
+    n = np.zeros(len(spans), np.int64)
+    for b in iter_batches(path, ["t_ns"]):
+        t = np.asarray(b["t_ns"], dtype=np.int64)
+        n += np.searchsorted(t, ends, side="right") - np.searchsorted(t, starts, side="left")
+    expected = (ends - starts) / median_dt + 1.0
+    return [sp for sp, k, e in zip(spans, n, expected, strict=True) if k > STEP_DENSITY * e]
 
 
 def _ring_span_problems(
@@ -435,7 +482,9 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
     max_gap_ns = int(round(campaign.processing.max_gap_s * 1e9))
     for s in streams.values():
         s.stats = _Stats(s, max_gap_ns, campaign.vehicle.adc_bits)
-        s.writer = SortingWriter(s.path, stream_schema(s.role, s.ring), on_rows=s.stats.feed)
+        s.writer = SortingWriter(
+            s.path, stream_schema(s.role, s.ring), on_rows=s.stats.feed, step_ns=max_gap_ns
+        )
 
     scan = McapScan(log, recover=recover)
     decoders = _Decoders(name)
@@ -480,6 +529,7 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
             s.stats = _Stats(s, max_gap_ns, campaign.vehicle.adc_bits)
             for b in iter_batches(s.path):
                 s.stats.feed(b)
+        s.clock_steps = _clock_steps(s.path, s.writer.steps, s.stats.median_dt)
         st, fl, pr = _stream_stats(s.stats)
         stats[key] = st
         failures.extend(fl)
@@ -489,7 +539,16 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
 
     aligned = RowGroupWriter(out_dir / "aligned.parquet", align.ALIGNED_SCHEMA)
     invalid_pose: dict[str, int] = {}
+
+    def steps(key: str) -> list[tuple[int, int]]:
+        return streams[key].clock_steps
+
     for r in campaign.vehicle.rings:
+        ambiguous = {
+            "pose": merge_spans(steps(r.name) + steps("pose")),
+            "plate": steps("plate"),
+            "controller": steps("controller"),
+        }
         invalid_pose[r.name] = align.align_ring(
             r.name,
             streams[r.name].path,
@@ -499,13 +558,14 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
             campaign.vehicle,
             max_gap_ns,
             aligned,
+            ambiguous,
         )
     aligned.close()
     for rn, nbad in invalid_pose.items():
         if nbad:
             problems.append(
                 f"{rn}: {nbad} of {stats[rn]['count']} pressure samples have no valid pose "
-                "(outside the pose stream or inside a gap)"
+                "(outside the pose stream, inside a gap or where a clock stepped back)"
             )
 
     summary: dict[str, Any] = {
