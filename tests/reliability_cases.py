@@ -56,9 +56,12 @@ class Log:
     metadata: list[tuple[str, dict[str, str]]]
     messages: list[Msg]
 
-    def t0(self, topic: str = RING1) -> int:
-        """First sample time on ``topic`` [ns]."""
-        return min(m.t_ns for m in self.messages if m.topic == topic)
+    def __post_init__(self) -> None:
+        self._t0 = min(m.t_ns for m in self.messages if m.topic == RING1)
+
+    def t0(self) -> int:
+        """First ring1 sample time of the undamaged log [ns]."""
+        return self._t0
 
 
 def read_log(path: Path) -> Log:
@@ -109,9 +112,7 @@ def in_window(log: Log, m: Msg, a_s: float, b_s: float) -> bool:
 # ---- damage functions -------------------------------------------------------------------------
 
 
-def set_quaternions(
-    a_s: float, b_s: float, q: Iterable[float | None]
-) -> Callable[[Log], None]:
+def set_quaternions(a_s: float, b_s: float, q: Iterable[float | None]) -> Callable[[Log], None]:
     """Pose orientation := ``q`` for samples in [a_s, b_s) (NaN is written as the ``NaN`` token)."""
     qx, qy, qz, qw = q
 
@@ -229,3 +230,16 @@ def llpipe(*args: str | Path, module: str = "pipeline") -> Run:
 def tree(folder: Path) -> set[str]:
     """Every path under ``folder`` (relative, hidden temporaries included)."""
     return {str(p.relative_to(folder)) for p in folder.rglob("*")} if folder.exists() else set()
+
+
+def clock_step_back(at_s: float, by_s: float) -> Callable[[Log], None]:
+    """The logger's clock steps back by ``by_s`` at ``at_s``: every later timestamp (all topics)
+    is ``by_s`` early, so the next ``by_s`` seconds overlap the ones already logged."""
+
+    def f(log: Log) -> None:
+        t_at = log.t0() + int(at_s * 1e9)
+        for m in log.messages:
+            if m.t_ns >= t_at:
+                m.set_t_ns(m.t_ns - int(by_s * 1e9))
+
+    return f

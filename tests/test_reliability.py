@@ -31,12 +31,12 @@ from reliability_cases import (
     RING2,
     Log,
     Run,
+    clock_step_back,
     damaged,
     drop,
     duplicate_every,
     llpipe,
     rail_module,
-    read_log,
     reverse_stretch,
     scale_quaternions,
     set_quaternions,
@@ -270,6 +270,35 @@ def test_disorder_and_duplicates_give_the_clean_forces(
     for col in clean.forces.columns:
         if col != "t_ns":
             _same_where_finite(m, col)
+
+
+def test_clock_stepping_back_gives_nan_where_times_overlap(
+    clean: Clean, case: Path, tmp_path: Path
+) -> None:
+    """Every stream's clock steps back 1 s at 9 s: in the overlap [8, 9) s two stretches share
+    the same times, so the forces there must be NaN (sorting alone mixes them into +-15 N of
+    garbage); before it they equal the clean log's, after it the clean log's 1 s later."""
+    damaged(clean.raw / TRIAL_LOG, case / TRIAL_LOG, clock_step_back(9.0, 1.0))
+    p = tmp_path / "processed"
+    runs: list[Run] = []
+    bad = _chain(case, p, case / TRIAL_LOG, clean.calibration, runs)
+    for topic in (RING1, RING2, POSE):
+        assert any(topic in x and "step back by up to 0.9" in x for x in runs[0].stderr_lines)
+    pose = _ingest_json(p)["streams"]["pose"]  # type: ignore[index]
+    assert pose["clock_steps"]["count"] == 1
+    t0 = clean.forces["t_ns"].iloc[0]
+    s = (bad["t_ns"].to_numpy() - t0) / 1e9
+    overlap = (s > 8.01) & (s < 8.99)
+    assert overlap.sum() > 180 and np.isnan(bad["fy_n"].to_numpy()[overlap]).all()
+    assert np.isnan(bad["ring2_fz_n"].to_numpy()[overlap]).all()
+    m = _merge(clean.forces, bad)
+    early = m[(m["t_ns"] - t0 < 7.9e9) & (m["_merge"] == "both")]
+    np.testing.assert_allclose(early["fy_n_d"], early["fy_n_c"], rtol=1e-9, equal_nan=True)
+    shifted = bad.assign(t_ns=bad["t_ns"] + 1_000_000_000)
+    m = clean.forces.merge(shifted, on="t_ns", suffixes=("_c", "_d"))
+    late = m[(m["t_ns"] - t0 > 10.1e9) & (m["t_ns"] - t0 < 13.0e9)]
+    assert len(late) > 500
+    np.testing.assert_allclose(late["fy_n_d"], late["fy_n_c"], rtol=1e-9, atol=1e-9)
 
 
 def test_ring_stream_that_stops_early(clean: Clean, case: Path, tmp_path: Path) -> None:
