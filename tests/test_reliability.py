@@ -576,3 +576,110 @@ def test_rewrite_without_damage_gives_the_clean_forces(
     damaged(clean.raw / TRIAL_LOG, case / TRIAL_LOG, lambda log: None)
     bad = _chain(case, tmp_path / "processed", case / TRIAL_LOG, clean.calibration)
     pd.testing.assert_frame_equal(bad, clean.forces)
+
+
+# ---- the later stages on a damaged campaign ----------------------------------------------------
+
+
+def test_later_stages_on_a_damaged_campaign(clean: Clean, tmp_path: Path) -> None:
+    """A railed calibration module, a 3 s pose dropout and a ring that stops early, through
+    calibration-report, robustness, pressure-figure, buoyancy, trials, export-mcap and report:
+    each stage succeeds (carrying NaN, never inventing numbers) or refuses in one line."""
+    raw = tmp_path / "raw"
+    raw.mkdir()
+    text = (clean.raw / "campaign.toml").read_text()
+    first = text.index("[[trial]]")
+    text = text[: text.index("[[trial]]", first + 1)]  # one trial (passive-1, on cal-1)
+    text = text.replace('[[calibration]]\nname = "cal-2"\nlog = "calibration_2.mcap"\n', "")
+    (raw / "campaign.toml").write_text(text)
+    damaged(clean.raw / CAL_LOG, raw / CAL_LOG, rail_module(RING1, 3, 4095))
+
+    def trial_damage(log: Log) -> None:
+        drop(POSE, 9.0, 12.0)(log)
+        drop(RING2, 11.0, 1e9)(log)
+
+    damaged(clean.raw / TRIAL_LOG, raw / TRIAL_LOG, trial_damage)
+    p, rep, m = tmp_path / "processed", tmp_path / "reports", raw / "campaign.toml"
+    _chain(raw, p, raw / TRIAL_LOG)
+    ing_cal, ing = p / "ingest/cal", p / "ingest/t"
+    dyn, frc = p / f"dynamic/{TRIAL}.parquet", p / f"forces/{TRIAL}.parquet"
+    cal = p / "calibration" / f"{CAL}.json"
+    # makerules' layout for the stages that find files by name
+    (p / "ingest/calibration_1").symlink_to(ing_cal)
+    (p / "ingest/trial_passive_1").symlink_to(ing)
+    r = llpipe(
+        "robustness", dyn, "--campaign", m, "--trial", TRIAL, "--ring", "ring1", "--reports", rep
+    )
+    _refused(r, TRIAL, "ring1", "module 3", out=rep / "figures")  # no full ring1 ever
+    runs = [
+        llpipe(
+            "calibration-report",
+            cal,
+            "--ingest",
+            ing_cal,
+            "--campaign",
+            m,
+            "--reports",
+            rep,
+            "--output",
+            rep / "calibration/cal-1.html",
+        ),
+        llpipe(
+            "robustness",
+            dyn,
+            "--campaign",
+            m,
+            "--trial",
+            TRIAL,
+            "--ring",
+            "ring2",
+            "--reports",
+            rep,
+        ),
+        llpipe("pressure-figure", dyn, "--campaign", m, "--output-dir", rep / "figures"),
+        llpipe(
+            "buoyancy",
+            "--campaign",
+            m,
+            "--forces-dir",
+            p / "forces",
+            "--output-dir",
+            rep / "figures",
+        ),
+        llpipe("trials", "--campaign", m, "--processed", p, "--reports", rep),
+        llpipe(
+            "export-mcap",
+            "--ingest",
+            ing,
+            "--dynamic",
+            dyn,
+            "--forces",
+            frc,
+            "--trial",
+            TRIAL,
+            "--output",
+            rep / "replay/t.mcap",
+        ),
+        llpipe("report", "--campaign", m, "--processed", p, "--reports", rep),
+    ]
+    for r in runs:
+        _ok(r)
+    assert any("left out" in line for line in runs[1].stderr_lines), runs[1].stderr
+    html = (rep / "calibration/cal-1.html").read_text()
+    assert "rail" in html.lower()
+    # the replay carries no invented force where the forces table has none
+    from mcap.reader import make_reader
+
+    forces = pd.read_parquet(frc)
+    nan_t = set(forces.loc[forces["fy_n"].isna(), "t_ns"].tolist())
+    assert len(nan_t) > 500
+    with open(rep / "replay/t.mcap", "rb") as f:
+        exported = [
+            json.loads(msg.data)
+            for _s, ch, msg in make_reader(f).iter_messages(topics=["/llpipe/forces"])
+        ]
+    assert len(exported) == len(forces)
+    for e in exported:
+        t = e["timestamp"]["sec"] * 1_000_000_000 + e["timestamp"]["nsec"]
+        assert (e["fy_n"] is None) == (t in nan_t)
+    assert not [x for x in tree(tmp_path) if Path(x).name.startswith(".")], "stray temporaries"
