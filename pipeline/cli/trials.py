@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from pipeline.cli import run
+from pipeline.cli import run, warn
 from pipeline.config import load_campaign
 
 
@@ -14,6 +14,9 @@ def _trials(campaign: Path, processed: Path, reports: Path, trial: tuple[str, ..
     from pipeline.stages.trials import run_trials
 
     result = run_trials(load_campaign(campaign), processed, reports, list(trial) or None)
+    for m in result.metrics:
+        for message in m.warnings:
+            warn(message)
     return list(result.written)
 
 

@@ -141,6 +141,7 @@ class TrialMetrics:
     rms_error_over_d: float
     plate: PlateCycles
     force_stats: dict[str, float]
+    warnings: tuple[str, ...] = ()
 
     def row(self) -> dict[str, Any]:
         """One row of ``tables/trials.csv``."""
@@ -476,6 +477,10 @@ def read_quiet_window(path: Path) -> Window:
     return Window(a, b, str(qw.get("source", "unknown")))
 
 
+#: a statistic over less than this share of the disturbance window's samples is warned about
+MIN_COVERAGE = 0.9
+
+
 def analyse_trial(campaign: Campaign, trial: Trial, inputs: TrialInputs) -> TrialMetrics:
     """Compute a trial's metrics from its declared input files (see the module docstring)."""
     name = trial.name
@@ -541,10 +546,20 @@ def analyse_trial(campaign: Campaign, trial: Trial, inputs: TrialInputs) -> Tria
 
     ft = forces["t_ns"].to_numpy(dtype=np.int64)
     fin = window.mask(ft)
+    fy_in = forces["fy_n"].to_numpy(dtype=np.float64)[fin]
     stats = {
-        **force_stats(forces["fy_n"].to_numpy(dtype=np.float64)[fin], "fy"),
+        **force_stats(fy_in, "fy"),
         **force_stats(forces["static_fy_n"].to_numpy(dtype=np.float64)[fin], "static_fy"),
     }
+    warnings = [
+        f"trial {name!r}: {what} from only {100 * share:.0f} % of the disturbance window's "
+        f"samples ({why} in the rest)"
+        for what, share, why in (
+            ("tracking error", n / max(int(inside.sum()), 1), "no valid pose"),
+            ("force statistics", np.isfinite(fy_in).mean() if fy_in.size else 0.0, "no force"),
+        )
+        if share < MIN_COVERAGE
+    ]
     return TrialMetrics(
         trial=name,
         controller=trial.controller,
@@ -556,6 +571,7 @@ def analyse_trial(campaign: Campaign, trial: Trial, inputs: TrialInputs) -> Tria
         rms_error_over_d=rms_e,
         plate=cycles,
         force_stats=stats,
+        warnings=tuple(warnings),
     )
 
 
