@@ -665,6 +665,8 @@ def test_later_stages_on_a_damaged_campaign(clean: Clean, tmp_path: Path) -> Non
     for r in runs:
         _ok(r)
     assert any("left out" in line for line in runs[1].stderr_lines), runs[1].stderr
+    for what in ("tracking error from only", "force statistics from only"):  # partial coverage
+        assert any(what in line for line in runs[4].stderr_lines), runs[4].stderr
     html = (rep / "calibration/cal-1.html").read_text()
     assert "rail" in html.lower()
     # the replay carries no invented force where the forces table has none
