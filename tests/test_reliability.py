@@ -358,6 +358,21 @@ def test_calibration_with_a_railed_module(clean: Clean, case: Path, tmp_path: Pa
     assert np.sqrt(np.mean(err**2)) < 0.15 * span
 
 
+def test_calibration_with_a_pose_gap_in_a_hold(clean: Clean, case: Path, tmp_path: Path) -> None:
+    """The first hold (about 1.5 .. 9.5 s) loses 3 s of pose: it is skipped with a warning and
+    the fit from the six others matches the clean one."""
+    damaged(clean.raw / CAL_LOG, case / CAL_LOG, drop(POSE, 3.0, 6.0))
+    p = tmp_path / "processed"
+    r = _calibrate(case, p, case / CAL_LOG)
+    assert any("hold_start" in line and "skipped" in line for line in r.stderr_lines), r.stderr
+    doc = json.loads((p / "calibration" / f"{CAL}.json").read_text())
+    assert len(doc["holds"]) == len(clean.cal_doc["holds"]) - 1  # type: ignore[arg-type]
+    for s, c in zip(doc["sensors"], clean.cal_doc["sensors"], strict=True):  # type: ignore
+        assert not s["failed"]
+        assert s["slope_counts_per_pa"] == pytest.approx(c["slope_counts_per_pa"], rel=1e-3)
+        assert s["offset_counts"] == pytest.approx(c["offset_counts"], abs=0.1)
+
+
 # ---- refused: one line, non-zero exit, nothing written ---------------------------------------
 
 
@@ -440,6 +455,14 @@ def test_dynamic_without_its_calibration(clean: Clean, case: Path, tmp_path: Pat
         out / f"dynamic/{TRIAL}.parquet",
     )
     _refused(r, "cal-1.json", "not found", out=out, before=before)
+    missing.parent.mkdir()
+    missing.write_text(clean.calibration.read_text()[:300])  # a calibration cut short
+    before = tree(out)
+    r = llpipe(
+        "dynamic", out / "ingest/t", "--campaign", manifest, "--calibration", missing,
+        "--trial", TRIAL, "--output", out / f"dynamic/{TRIAL}.parquet",
+    )  # fmt: skip
+    _refused(r, "cal-1.json", "cannot read calibration JSON", out=out, before=before)
 
 
 def _edit(manifest: Path, old: str, new: str, count: int = 1) -> None:
@@ -453,6 +476,12 @@ MANIFEST_MISTAKES = [
     ("missing-key", "radius_m = 0.1\n", "", "vehicle.radius_m: missing required key"),
     ("wrong-type", "adc_bits = 12", 'adc_bits = "12"', "vehicle.adc_bits: expected an integer"),
     ("wrong-length", "world_up = [0.0, 0.0, 1.0]", "world_up = [0.0, 1.0]", "vehicle.world_up"),
+    (
+        "module-count-not-the-logs",
+        "module_angles_rad = [0.5235987755982988, ",
+        "module_angles_rad = [",
+        "/lateral_line/ring1: counts has 6 values, the manifest's ring has 5 modules at t = ",
+    ),
     ("not-finite", "length_m = 1.12", "length_m = nan", "vehicle.length_m: must be finite"),
     ("bad-toml", 'name = "example-campaign"', 'name = "example-campaign', "not valid TOML"),
     (
@@ -480,7 +509,9 @@ def test_manifest_mistake_is_one_line_naming_the_key(
     _edit(manifest, old, new)
     out = tmp_path / "processed"
     r = llpipe("ingest", case / TRIAL_LOG, "--campaign", manifest, "--output", out / "t")
-    _refused(r, "campaign.toml", message, out=out)
+    _refused(
+        r, TRIAL_LOG if label.startswith("module-count") else "campaign.toml", message, out=out
+    )
 
 
 @pytest.mark.parametrize(
