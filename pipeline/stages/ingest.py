@@ -395,14 +395,21 @@ def _clock_steps(
     return [sp for sp, k, e in zip(spans, n, expected, strict=True) if k > STEP_DENSITY * e]
 
 
+#: a ring starting later or stopping earlier than another by more than this is reported [s]
+#: (loggers start their streams a few tenths of a second apart; SPEC 4.2)
+RING_SPAN_TOLERANCE_S = 1.0
+
+
 def _ring_span_problems(
     campaign: Campaign, stats: Mapping[str, Mapping[str, Any]], max_gap_ns: int
 ) -> list[str]:
-    """A ring that starts later or stops earlier than another by more than ``max_gap_ns``.
+    """A ring that starts later or stops earlier than another by more than
+    max(:data:`RING_SPAN_TOLERANCE_S`, ``max_gap_ns``).
 
     Rings of one vehicle are logged together, so this is a sensor cable or logger dropping out
     (its ring force is NaN where it has no samples; this line says why).
     """
+    tol = max(int(RING_SPAN_TOLERANCE_S * 1e9), max_gap_ns)
     spans = {
         r.topic: (stats[r.name]["t_start_ns"], stats[r.name]["t_end_ns"])
         for r in campaign.vehicle.rings
@@ -414,12 +421,12 @@ def _ring_span_problems(
     last = max(z for _, z in spans.values())
     out = []
     for topic, (a, z) in spans.items():
-        if a - first > max_gap_ns:
+        if a - first > tol:
             out.append(
                 f"{topic}: starts {(a - first) / 1e9:.3f} s after the first ring (first sample "
                 f"at t = {a} ns); no pressure from this ring before it"
             )
-        if last - z > max_gap_ns:
+        if last - z > tol:
             out.append(
                 f"{topic}: stops {(last - z) / 1e9:.3f} s before the last ring (last sample "
                 f"at t = {z} ns); no pressure from this ring after it"
