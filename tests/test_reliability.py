@@ -390,6 +390,14 @@ def test_ring_message_with_the_wrong_number_of_counts(
     _refused(r, TRIAL_LOG, RING1, str(bad.t_ns), "counts has 5 values", out=out)
 
 
+def test_ingest_of_a_log_that_is_not_there(case: Path, tmp_path: Path) -> None:
+    out = tmp_path / "processed"
+    r = llpipe(
+        "ingest", case / "gone.mcap", "--campaign", case / "campaign.toml", "--output", out / "t"
+    )
+    _refused(r, "gone.mcap", "cannot open", out=out)
+
+
 def test_truncated_log_power_cut(clean: Clean, case: Path, tmp_path: Path) -> None:
     data = (case / TRIAL_LOG).read_bytes()
     (case / TRIAL_LOG).write_bytes(data[: int(len(data) * 0.7)])
