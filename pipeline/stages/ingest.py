@@ -36,6 +36,7 @@ from pipeline.io.mcap_read import (
     ros2_decoder,
 )
 from pipeline.io.parquet import RowGroupWriter, SortingWriter, iter_batches, merge_spans
+from pipeline.physics.failures import STUCK, intervals, stuck_mask
 from pipeline.physics.sensor import at_rail
 from pipeline.stages import align
 
@@ -263,8 +264,6 @@ def _stream_stats(st_: _Stats) -> tuple[dict[str, Any], list[dict[str, Any]], li
                     "t_end_ns": z,
                 }
             )
-    # Hook: stuck-module detection (pipeline.physics.failures, another issue) extends
-    # `failures` here with kind "stuck"; see docs/ingest.md.
     w = s.writer
     assert w is not None
     duration = (last - t_first) / 1e9 if (last is not None and t_first is not None) else 0.0
@@ -336,6 +335,44 @@ def _stream_stats(st_: _Stats) -> tuple[dict[str, Any], list[dict[str, Any]], li
         what = "at an ADC rail" if fkind == "rail" else "silent (no value)"
         problems.append(f"{s.topic}: module {m} {what} in {cnt} interval(s)")
     return stats, failures, problems
+
+
+def stuck_failures(
+    path: Path, ring: Ring, stuck_window_s: float, adc_bits: int, batch_rows: int = 65536
+) -> list[dict[str, Any]]:
+    """Stuck intervals of one ring's Parquet file, in bounded memory.
+
+    :func:`pipeline.physics.failures.stuck_mask` runs on each batch with the previous batch's
+    last two windows prepended, so a run crossing a batch boundary is seen whole (any run at
+    least one window long lies in one batch or starts inside the overlap); overlapping
+    detections are merged. Samples at a rail are rail failures, not stuck ones.
+    """
+    cols = ["t_ns"] + [f"m{k + 1}_counts" for k in range(ring.n_modules)]
+    keep_ns = int(round(2 * stuck_window_s * 1e9))
+    tail_t = np.zeros(0, np.int64)
+    tail_c = np.zeros((0, ring.n_modules))
+    merged: dict[int, list[list[int]]] = {}
+    for b in iter_batches(path, cols, batch_size=batch_rows):
+        t = np.concatenate([tail_t, np.asarray(b["t_ns"], dtype=np.int64)])
+        c = np.vstack(
+            [tail_c, np.column_stack([np.asarray(b[n], dtype=np.float64) for n in cols[1:]])]
+        )
+        if t.size == 0:
+            continue
+        codes = np.where(stuck_mask(c, t, stuck_window_s) & ~at_rail(c, adc_bits), STUCK, 0)
+        for iv in intervals(codes, t):
+            runs = merged.setdefault(iv.module, [])
+            if runs and iv.t_start_ns <= runs[-1][1]:
+                runs[-1][1] = max(runs[-1][1], iv.t_end_ns)
+            else:
+                runs.append([iv.t_start_ns, iv.t_end_ns])
+        first = int(np.searchsorted(t, t[-1] - keep_ns))
+        tail_t, tail_c = t[first:], c[first:]
+    return [
+        {"ring": ring.name, "module": k, "kind": "stuck", "t_start_ns": a, "t_end_ns": z}
+        for k in sorted(merged)
+        for a, z in merged[k]
+    ]
 
 
 def _recovery_report(log: Path, scan: McapScan, problems: list[str]) -> dict[str, Any] | None:
@@ -538,6 +575,17 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
                 s.stats.feed(b)
         s.clock_steps = _clock_steps(s.path, s.writer.steps, s.stats.median_dt)
         st, fl, pr = _stream_stats(s.stats)
+        if s.ring is not None:
+            stuck = stuck_failures(
+                s.path, s.ring, campaign.processing.stuck_window_s, campaign.vehicle.adc_bits
+            )
+            fl.extend(stuck)
+            for k in sorted({f["module"] for f in stuck}):
+                n_k = sum(f["module"] == k for f in stuck)
+                pr.append(
+                    f"{s.topic}: module {k} stuck (counts unchanged while the others vary) "
+                    f"in {n_k} interval(s)"
+                )
         stats[key] = st
         failures.extend(fl)
         problems.extend(pr)

@@ -133,12 +133,16 @@ def format_report(r: dict[str, Any]) -> str:
                 f"{s['out_of_order']} out of order  {s['duplicates']} duplicates"
             )
         fails = r.get("failures", [])
-        lines.append(f"modules at a rail or silent: {len(fails) or 'none'}")
+        lines.append(f"modules failed (rail, silent or stuck): {len(fails) or 'none'}")
+        t0 = min(
+            (st["t_start_ns"] for st in r.get("streams", {}).values() if st.get("t_start_ns")),
+            default=0,
+        )
         for f in fails[:MAX_LISTED]:
             lines.append(
-                f"  {f['ring']} module {f['module']}: {f['kind']} "
-                f"t = {f['t_start_ns']} .. {f['t_end_ns']} ns "
-                f"({(f['t_end_ns'] - f['t_start_ns']) / 1e9:.3f} s)"
+                f"  {f['ring']} module {f['module']}: {f['kind']} from "
+                f"{(f['t_start_ns'] - t0) / 1e9:.3f} s to {(f['t_end_ns'] - t0) / 1e9:.3f} s "
+                f"after the first sample (t_ns {f['t_start_ns']} .. {f['t_end_ns']})"
             )
         if len(fails) > MAX_LISTED:
             lines.append(f"  ... and {len(fails) - MAX_LISTED} more")

@@ -467,3 +467,40 @@ def test_ingest_path_imports_no_heavy_modules(tmp_path: Path, campaign) -> None:
     )
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "o" / "aligned.parquet").exists()
+
+
+# --- stuck modules ----------------------------------------------------------------------------
+
+
+def _ring_file(path: Path, n: int = 2400, rate_hz: float = 200.0) -> tuple[np.ndarray, Path]:
+    import pyarrow as pa
+
+    rng = np.random.default_rng(5)
+    t = T0_NS + (np.arange(n) * 1e9 / rate_hz).astype(np.int64)
+    counts = np.round(2048 + rng.normal(0, 3, (n, 6)))
+    counts[600:1600, 2] = 2051.0  # module 3 stuck from 3 s to 8 s
+    counts[200:2400, 4] = 4095.0  # module 5 at the rail: a rail failure, not a stuck one
+    cols = {"t_ns": pa.array(t)} | {f"m{k + 1}_counts": pa.array(counts[:, k]) for k in range(6)}
+    pq.write_table(pa.table(cols), path)
+    return t, path
+
+
+@pytest.mark.parametrize("batch_rows", [97, 1000, 65536])
+def test_stuck_module_found_across_batch_boundaries(
+    tmp_path: Path, campaign, batch_rows: int
+) -> None:
+    from pipeline.stages.ingest import stuck_failures
+
+    t, path = _ring_file(tmp_path / "ring1.parquet")
+    ring = campaign.vehicle.rings[0]
+    found = stuck_failures(path, ring, 2.0, 12, batch_rows=batch_rows)
+    assert found == [
+        {
+            "ring": ring.name,
+            "module": 3,
+            "kind": "stuck",
+            "t_start_ns": int(t[600]),
+            "t_end_ns": int(t[1599]),
+        }
+    ]
+    assert stuck_failures(path, ring, 6.0, 12, batch_rows=batch_rows) == []  # 5 s < window
