@@ -38,6 +38,7 @@ from pipeline.io.mcap_read import (
 from pipeline.io.parquet import RowGroupWriter, SortingWriter, iter_batches, merge_spans
 from pipeline.physics.failures import STUCK, intervals, stuck_mask
 from pipeline.physics.sensor import at_rail
+from pipeline.progress import progress
 from pipeline.stages import align
 
 OPTIONAL_ROLES = ("plate", "controller", "events")
@@ -533,7 +534,7 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
     scan = McapScan(log, recover=recover)
     decoders = _Decoders(name)
     other: dict[str, int] = {}
-    for batch in scan:
+    for batch in progress(scan, label=f"ingest {log.name}"):
         for cid, (log_times, payloads) in batch.messages.items():
             ch = scan.channels[cid]
             hit = by_topic.get(ch.topic)
