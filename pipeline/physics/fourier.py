@@ -80,12 +80,18 @@ class Fit:
     condition: float
 
 
+def _kept(s: FloatArray) -> BoolArray:
+    """Singular values (descending) the pseudo-inverse keeps: above RCOND of the largest."""
+    out: BoolArray = s > RCOND * s[0] if s.size and s[0] > 0 else np.zeros(s.shape, bool)
+    return out
+
+
 def pseudo_inverse(a: FloatArray) -> tuple[FloatArray, int, float]:
     """Moore-Penrose pseudo-inverse of ``a`` with its rank and effective condition number."""
     u, s, vt = np.linalg.svd(a, full_matrices=False)
-    if s.size == 0 or s[0] == 0:
+    keep = _kept(s)
+    if not keep.any():
         return np.zeros(a.T.shape), 0, float("inf")
-    keep = s > RCOND * s[0]
     inv = (vt[keep].T / s[keep]) @ u[:, keep].T
     return inv, int(keep.sum()), float(s[0] / s[keep][-1])
 
@@ -122,8 +128,9 @@ def modes_for(n_valid: int, max_modes: int) -> int:
 
 
 def _rank(a: FloatArray) -> int:
-    s = np.linalg.svd(a, compute_uv=False)
-    return int((s > RCOND * s[0]).sum()) if s.size and s[0] > 0 else 0
+    """Rank of ``a`` by the same cut-off as :func:`pseudo_inverse`."""
+    s = np.asarray(np.linalg.svd(a, compute_uv=False), dtype=np.float64)
+    return int(_kept(s).sum())
 
 
 def observable_modes(
