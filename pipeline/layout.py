@@ -115,9 +115,14 @@ def dynamic_files(processed: Path, trial: str) -> list[Path]:
     return [table, dynamic_sidecar(table)]
 
 
+def forces_dir(processed: Path) -> Path:
+    """``PROCESSED/forces/``: every trial's forces table and sidecar."""
+    return processed / "forces"
+
+
 def forces_table(processed: Path, trial: str) -> Path:
     """``PROCESSED/forces/<trial>.parquet``."""
-    return processed / "forces" / f"{trial}.parquet"
+    return forces_dir(processed) / f"{trial}.parquet"
 
 
 def forces_sidecar(table: Path) -> Path:
@@ -134,6 +139,11 @@ def forces_files(processed: Path, trial: str) -> list[Path]:
 # ------------------------------------------------------------------------------------------
 # REPORTS
 # ------------------------------------------------------------------------------------------
+
+
+def figures_dir(reports: Path) -> Path:
+    """``REPORTS/figures/``: every figure, as PNG and SVG."""
+    return reports / "figures"
 
 
 def calibration_page(reports: Path, name: str) -> Path:
@@ -184,16 +194,27 @@ def buoyancy_files(reports: Path) -> list[Path]:
     return out
 
 
+def trial_table(reports: Path, name: str) -> Path:
+    """The base of one of the trials stage's tables (``name`` one of :data:`TRIAL_TABLES`)."""
+    return reports / "tables" / name
+
+
 def trial_forces_figure(reports: Path, trial: str) -> Path:
     """The base of one trial's force figure with its uncertainty bands."""
     return reports / "figures" / f"trial_forces_{trial}"
 
 
-def trials_files(reports: Path, trials: Sequence[str]) -> list[Path]:
-    """The trial tables, Supp. Fig. 7 and the force figure of each of ``trials``."""
+def trials_files(reports: Path) -> list[Path]:
+    """The trials stage's tables: trials, trial_comparison and the data of Supp. Fig. 7."""
     out: list[Path] = []
     for base in TRIAL_TABLES:
-        out += table_files(reports / "tables" / base)
+        out += table_files(trial_table(reports, base))
+    return out
+
+
+def trial_figure_files(reports: Path, trials: Sequence[str]) -> list[Path]:
+    """Supp. Fig. 7 and the force figure of each of ``trials`` (``llpipe trial-figures``)."""
+    out: list[Path] = []
     for base in TRIAL_FIGURES:
         out += figure_files(reports / "figures" / base)
     for trial in trials:

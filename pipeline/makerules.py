@@ -146,7 +146,7 @@ def rules(campaign: Campaign, processed: Path, reports: Path) -> str:
         lines += _rule(
             files,
             [press_dyn, "$(CAMPAIGN)"],
-            f"{ll} pressure-figure {press_dyn} --campaign $(CAMPAIGN) --output-dir {r}/figures",
+            f"{ll} pressure-figure {press_dyn} --campaign $(CAMPAIGN) --reports {r}",
         )
     if campaign.trials:
         files = layout.buoyancy_files(reports)
@@ -154,15 +154,21 @@ def rules(campaign: Campaign, processed: Path, reports: Path) -> str:
         lines += _rule(
             files,
             [*force_targets, "$(CAMPAIGN)"],
-            f"{ll} buoyancy --campaign $(CAMPAIGN) --forces-dir {p}/forces "
-            f"--output-dir {r}/figures",
+            f"{ll} buoyancy --campaign $(CAMPAIGN) --processed {p} --reports {r}",
         )
-        files = layout.trials_files(reports, [t.name for t in campaign.trials])
+        tables = layout.trials_files(reports)
+        report_targets += [_rel(f) for f in tables]
+        lines += _rule(
+            tables,
+            [*force_targets, *dyn_targets, "$(CAMPAIGN)"],
+            f"{ll} trials --campaign $(CAMPAIGN) --processed {p} --reports {r}",
+        )
+        files = layout.trial_figure_files(reports, [t.name for t in campaign.trials])
         report_targets += [_rel(f) for f in files]
         lines += _rule(
             files,
-            [*force_targets, *dyn_targets, "$(CAMPAIGN)"],
-            f"{ll} trials --campaign $(CAMPAIGN) --processed {p} --reports {r}",
+            [*(_rel(f) for f in tables if f.suffix == ".csv"), *force_targets, "$(CAMPAIGN)"],
+            f"{ll} trial-figures --campaign $(CAMPAIGN) --processed {p} --reports {r}",
         )
     files = layout.control_sim_files(reports)
     report_targets += [_rel(f) for f in files]
@@ -170,7 +176,7 @@ def rules(campaign: Campaign, processed: Path, reports: Path) -> str:
     lines += _rule(
         files,
         [config],
-        f"{ll} control-sim --config {config} --output {r} $(CONTROL_SIM_ARGS)",
+        f"{ll} control-sim --config {config} --reports {r} $(CONTROL_SIM_ARGS)",
     )
     if rob is not None:
         files = layout.replay_files(reports, rob)

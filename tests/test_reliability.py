@@ -689,16 +689,8 @@ def test_later_stages_on_a_damaged_campaign(clean: Clean, tmp_path: Path) -> Non
             "--reports",
             rep,
         ),
-        llpipe("pressure-figure", dyn, "--campaign", m, "--output-dir", rep / "figures"),
-        llpipe(
-            "buoyancy",
-            "--campaign",
-            m,
-            "--forces-dir",
-            p / "forces",
-            "--output-dir",
-            rep / "figures",
-        ),
+        llpipe("pressure-figure", dyn, "--campaign", m, "--reports", rep),
+        llpipe("buoyancy", "--campaign", m, "--processed", p, "--reports", rep),
         llpipe("trials", "--campaign", m, "--processed", p, "--reports", rep),
         llpipe(
             "export-mcap",

@@ -35,6 +35,7 @@ COMMANDS: dict[str, str] = {
     "pressure-figure": "pressure_figure",
     "robustness": "robustness",
     "trials": "trials",
+    "trial-figures": "trial_figures",
     "control-sim": "control_sim",
     "report": "report",
     "export-mcap": "export_mcap",
@@ -55,6 +56,7 @@ SUMMARIES: dict[str, str] = {
     "pressure-figure": "Pressures before and after each step of one trial (Supp. Fig. 6).",
     "robustness": "Leave-one-sensor-out robustness of a ring's force (Supp. Fig. 3).",
     "trials": "Tracking error, plate frequency/amplitude, PID vs LLFF per trial.",
+    "trial-figures": "Supp. Fig. 7 and each trial's force figure, from the trial tables.",
     "control-sim": "1-DOF closed-loop study of PID, LLFF, sliding and adaptive control.",
     "report": "Write REPORTS/index.html listing every figure and table.",
     "export-mcap": "Write one trial as an MCAP file to replay in Foxglove.",
@@ -64,14 +66,41 @@ T = TypeVar("T")
 F = TypeVar("F", bound=Callable[..., Any])
 
 
-def campaign_option(required: bool = True) -> Callable[[F], F]:
-    """The ``--campaign`` option every stage shares: the manifest or the raw folder holding it."""
+def campaign_option(required: bool = True, help: str | None = None) -> Callable[[F], F]:
+    """The ``--campaign`` option every command shares: the manifest or the raw folder holding
+    it (docs/cli.md)."""
     return click.option(
         "--campaign",
         "campaign",
         type=click.Path(path_type=Path),
         required=required,
-        help="campaign.toml (or the raw folder holding it).",
+        default=None,
+        help=help or "campaign.toml (or the raw folder holding it).",
+    )
+
+
+def processed_option(help: str) -> Callable[[F], F]:
+    """``--processed``: the PROCESSED root a command reads (required; no working-directory
+    default, docs/cli.md)."""
+    return click.option(
+        "--processed",
+        "processed",
+        type=click.Path(file_okay=False, path_type=Path),
+        required=True,
+        help=help,
+    )
+
+
+def reports_option(help: str, required: bool = True) -> Callable[[F], F]:
+    """``--reports``: the REPORTS root a command writes under (``tables/``, ``figures/``, ...;
+    docs/cli.md)."""
+    return click.option(
+        "--reports",
+        "reports",
+        type=click.Path(file_okay=False, path_type=Path),
+        required=required,
+        default=None,
+        help=help,
     )
 
 

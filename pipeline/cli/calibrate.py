@@ -7,7 +7,7 @@ from typing import Any
 
 import click
 
-from pipeline.cli import run, warn
+from pipeline.cli import campaign_option, run, warn
 
 
 def _calibrate(ingest_dir: Path, campaign_path: Path, name: str, output: Path) -> dict[str, Any]:
@@ -27,12 +27,8 @@ def _calibrate(ingest_dir: Path, campaign_path: Path, name: str, output: Path) -
     type=click.Path(exists=True, file_okay=False, path_type=Path),
     metavar="INGEST_DIR",
 )
-@click.option(
-    "--campaign",
-    "campaign_path",
-    required=True,
-    type=click.Path(exists=True, dir_okay=False, path_type=Path),
-    help="Campaign manifest (RAW/campaign.toml): geometry, ADC bits, processing settings.",
+@campaign_option(
+    help="campaign.toml (or the raw folder holding it): geometry, ADC bits, processing settings."
 )
 @click.option("--name", required=True, help="Calibration name in the manifest ([[calibration]]).")
 @click.option(
@@ -41,7 +37,7 @@ def _calibrate(ingest_dir: Path, campaign_path: Path, name: str, output: Path) -
     type=click.Path(dir_okay=False, path_type=Path),
     help="Calibration JSON to write, e.g. PROCESSED/calibration/NAME.json.",
 )
-def command(ingest_dir: Path, campaign_path: Path, name: str, output: Path) -> None:
+def command(ingest_dir: Path, campaign: Path, name: str, output: Path) -> None:
     """Find the static holds of a calibration log and fit every sensor module.
 
     INGEST_DIR is the ingest folder of the calibration log (PROCESSED/ingest/<log>/). Holds are
@@ -50,7 +46,7 @@ def command(ingest_dir: Path, campaign_path: Path, name: str, output: Path) -> N
     hold attitudes. Writes slope, offset, R^2, standard errors, residual RMS and flags per
     module (docs/calibration.md).
     """
-    doc = run(_calibrate, ingest_dir, campaign_path, name, output)
+    doc = run(_calibrate, ingest_dir, campaign, name, output)
     for w in doc.get("warnings", []):
         warn(f"{doc['log']}: {w}")
     for s in doc["sensors"]:

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 import click
 
-from pipeline.cli import run
+from pipeline.cli import campaign_option, run
 
 if TYPE_CHECKING:
     from pipeline.report.calibration_page import ReportFiles
@@ -50,12 +50,10 @@ def _report(
     default=None,
     help="REPORTS folder for tables/ and figures/ [default: the output's parent's parent].",
 )
-@click.option(
-    "--campaign",
-    "campaign_path",
-    type=click.Path(exists=True, dir_okay=False, path_type=Path),
-    default=None,
-    help="Campaign manifest; finds the previous calibration (manifest order) beside CAL.json.",
+@campaign_option(
+    required=False,
+    help="campaign.toml (or its raw folder); finds the previous calibration (manifest order) "
+    "beside CAL.json.",
 )
 @click.option(
     "--previous",
@@ -68,7 +66,7 @@ def command(
     ingest: Path,
     output: Path,
     reports: Path | None,
-    campaign_path: Path | None,
+    campaign: Path | None,
     previous: Path | None,
 ) -> None:
     """Write the calibration report of CAL.json: one self-contained HTML page.
@@ -78,6 +76,6 @@ def command(
     green/amber/red badges. Also writes REPORTS/tables/supp_table{2,3,4}_<name>.{csv,md} and
     REPORTS/figures/supp_fig5_<name>.{png,svg}.
     """
-    files = run(_report, cal, ingest, output, reports, campaign_path, previous)
+    files = run(_report, cal, ingest, output, reports, campaign, previous)
     words = {"ok": "all fine", "flagged": "needs a look", "failed": "a module failed"}
     click.echo(f"{files.page}: {words.get(files.status, files.status)}")

@@ -6,11 +6,11 @@ from pathlib import Path
 
 import click
 
-from pipeline.cli import run
+from pipeline.cli import reports_option, run
 
 
-def control_sim(config: Path | None, output: Path, quick: bool) -> list[Path]:
-    """Run the study and write the table and figures under ``output``; returns the paths."""
+def control_sim(config: Path | None, reports: Path, quick: bool) -> list[Path]:
+    """Run the study and write the table and figures under ``reports``; returns the paths."""
     from pipeline.io.tables import write_table
     from pipeline.report.control_figures import write_figures
     from pipeline.sim.control_study import load_config, run_study
@@ -19,8 +19,8 @@ def control_sim(config: Path | None, output: Path, quick: bool) -> list[Path]:
     if quick:
         cfg = cfg.quick()
     result = run_study(cfg)
-    paths = write_table(result.table, output / "tables" / "supp_table1_control_sim")
-    paths += write_figures(result, output / "figures")
+    paths = write_table(result.table, reports / "tables" / "supp_table1_control_sim")
+    paths += write_figures(result, reports / "figures")
     return paths
 
 
@@ -32,22 +32,18 @@ def control_sim(config: Path | None, output: Path, quick: bool) -> list[Path]:
     default=None,
     help="Study configuration TOML (default: the packaged pipeline/data/control_sim.toml).",
 )
-@click.option(
-    "--output",
-    "output",
-    type=click.Path(file_okay=False, path_type=Path),
-    required=True,
-    help="Reports folder; writes tables/supp_table1_control_sim.{csv,md} and "
-    "figures/supp_fig4{a,b,c,d}_*.{png,svg} under it.",
+@reports_option(
+    "REPORTS folder; writes tables/supp_table1_control_sim.{csv,md} and "
+    "figures/supp_fig4{a,b,c,d}_*.{png,svg} under it."
 )
 @click.option(
     "--quick", is_flag=True, help="Shorter run with fewer seeds (the config's quick_* keys)."
 )
-def command(config: Path | None, output: Path, quick: bool) -> None:
+def command(config: Path | None, reports: Path, quick: bool) -> None:
     """1-DOF closed-loop simulation: PID, LLFF, sliding mode, adaptive sliding mode and the
     adaptive lateral line, for the model forms S(29a-c) and two noise levels (docs/control-sim.md).
 
     Deterministic for the configuration's seeds.
     """
-    paths = run(control_sim, config, output, quick)
-    click.echo(f"control-sim: wrote {len(paths)} files under {output}")
+    paths = run(control_sim, config, reports, quick)
+    click.echo(f"control-sim: wrote {len(paths)} files under {reports}")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from pipeline.cli import run, warn
+from pipeline.cli import campaign_option, run, warn
 
 
 def _ingest(log: Path, campaign_path: Path, output: Path, recover: bool) -> None:
@@ -41,12 +41,8 @@ def _ingest(log: Path, campaign_path: Path, output: Path, recover: bool) -> None
 
 @click.command(name="ingest")
 @click.argument("log", type=click.Path(path_type=Path, dir_okay=False))
-@click.option(
-    "--campaign",
-    "campaign_path",
-    required=True,
-    type=click.Path(path_type=Path, dir_okay=False),
-    help="Campaign manifest (campaign.toml): topics, rings, world_up, max_gap_s.",
+@campaign_option(
+    help="campaign.toml (or the raw folder holding it): topics, rings, world_up, max_gap_s."
 )
 @click.option(
     "--output",
@@ -59,7 +55,7 @@ def _ingest(log: Path, campaign_path: Path, output: Path, recover: bool) -> None
     is_flag=True,
     help="Salvage every complete message before damage instead of failing; says what was lost.",
 )
-def command(log: Path, campaign_path: Path, output: Path, recover: bool) -> None:
+def command(log: Path, campaign: Path, output: Path, recover: bool) -> None:
     """Convert one MCAP log (JSON or ROS 2) into Parquet tables per stream.
 
     Writes <ring>.parquet, pose.parquet, plate.parquet, controller.parquet, events.parquet,
@@ -68,4 +64,4 @@ def command(log: Path, campaign_path: Path, output: Path, recover: bool) -> None
     Every problem found (disorder, duplicates, gaps, invalid poses, failed modules) is also
     printed as a warning on stderr.
     """
-    run(_ingest, log, campaign_path, output, recover)
+    run(_ingest, log, campaign, output, recover)

@@ -8,7 +8,7 @@ from typing import Any
 
 import click
 
-from pipeline.cli import run
+from pipeline.cli import campaign_option, run
 
 
 def _inspect(log: Path, campaign_path: Path | None, as_json: bool) -> None:
@@ -29,18 +29,16 @@ def _inspect(log: Path, campaign_path: Path | None, as_json: bool) -> None:
 
 @click.command(name="inspect")
 @click.argument("log", type=click.Path(path_type=Path, dir_okay=False))
-@click.option(
-    "--campaign",
-    "campaign_path",
-    type=click.Path(path_type=Path, dir_okay=False),
-    default=None,
-    help="Campaign manifest: adds per-stream checks, failed modules and ingest's problems.",
+@campaign_option(
+    required=False,
+    help="campaign.toml (or its raw folder): adds per-stream checks, failed modules and "
+    "ingest's problems.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
-def command(log: Path, campaign_path: Path | None, as_json: bool) -> None:
+def command(log: Path, campaign: Path | None, as_json: bool) -> None:
     """Summarise an MCAP log: topics, schemas, counts, rates, span, gaps and problems.
 
     Run it first on a log from the tank. Exit status 0 for a readable log (problems are
     listed), 2 for a damaged or unreadable one (the report still shows what is readable).
     """
-    run(_inspect, log, campaign_path, as_json)
+    run(_inspect, log, campaign, as_json)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from pipeline.cli import run, warn
+from pipeline.cli import campaign_option, reports_option, run, warn
 from pipeline.config import load_campaign
 from pipeline.errors import StageError
 
@@ -24,19 +24,10 @@ def _report(campaign: Path, reports: Path, processed: Path | None, strict: bool)
 
 
 @click.command(name="report")
-@click.option(
-    "--campaign",
-    type=click.Path(dir_okay=False, path_type=Path),
-    required=True,
-    help="The campaign manifest (RAW/campaign.toml); it and every log it names are hashed.",
+@campaign_option(
+    help="campaign.toml (or the raw folder holding it); it and every log it names are hashed."
 )
-@click.option(
-    "--reports",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=Path("reports"),
-    show_default=True,
-    help="REPORTS folder to index.",
-)
+@reports_option("REPORTS folder to index; writes index.html, index.json, provenance.json.")
 @click.option(
     "--processed",
     type=click.Path(file_okay=False, path_type=Path),

@@ -1,4 +1,4 @@
-"""``llpipe trials``: tracking error, plate cycles and force statistics per trial; Supp. Fig. 7."""
+"""``llpipe trials``: tracking error, plate cycles and force statistics per trial (the tables)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from pipeline.cli import run, warn
+from pipeline.cli import campaign_option, processed_option, reports_option, run, warn
 from pipeline.config import load_campaign
 
 
@@ -21,27 +21,9 @@ def _trials(campaign: Path, processed: Path, reports: Path, trial: tuple[str, ..
 
 
 @click.command(name="trials")
-@click.option(
-    "--campaign",
-    "campaign",
-    type=click.Path(dir_okay=False, path_type=Path),
-    required=True,
-    help="The campaign manifest (RAW/campaign.toml).",
-)
-@click.option(
-    "--processed",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=Path("processed"),
-    show_default=True,
-    help="PROCESSED folder with the ingest, dynamic and forces outputs.",
-)
-@click.option(
-    "--reports",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=Path("reports"),
-    show_default=True,
-    help="REPORTS folder; writes tables/ and figures/ there.",
-)
+@campaign_option()
+@processed_option("PROCESSED folder with the ingest, dynamic and forces outputs.")
+@reports_option("REPORTS folder; writes tables/ there.")
 @click.option(
     "--trial",
     multiple=True,
@@ -54,8 +36,8 @@ def command(campaign: Path, processed: Path, reports: Path, trial: tuple[str, ..
     the disturbance window, plate frequency and amplitude per cycle as mean and std, dynamic
     and static sway force statistics), REPORTS/tables/trial_comparison.{csv,md} (per
     disturbance: PID vs LLFF averaged over repeats, improvement in %, passive for reference)
-    and Supp. Fig. 7 as REPORTS/figures/supp_fig7_plate_frequency_amplitude.{png,svg} with
-    its data in REPORTS/tables/supp_fig7_plate_frequency_amplitude.{csv,md}.
+    and the data of Supp. Fig. 7 in REPORTS/tables/supp_fig7_plate_frequency_amplitude.{csv,md}.
+    `llpipe trial-figures` draws the figures from these tables.
     """
     for path in run(_trials, campaign, processed, reports, trial):
         click.echo(str(path))

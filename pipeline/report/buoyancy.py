@@ -27,6 +27,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 from scipy.spatial import ConvexHull, QhullError
 
+from pipeline import layout
 from pipeline.config import Vehicle, load_campaign
 from pipeline.errors import StageError
 from pipeline.physics.attitude import gravity_from_roll_pitch
@@ -192,12 +193,13 @@ def figure_histograms(samples: ForceSamples) -> tuple[Figure, HistogramSummary]:
 
 
 def write_buoyancy_figures(
-    campaign_path: str | Path, forces_dir: str | Path, output_dir: str | Path
+    campaign_path: str | Path, processed: str | Path, reports: str | Path
 ) -> tuple[list[Path], HistogramSummary]:
-    """Write Supp. Fig. 2a and 2b (PNG + SVG) into ``output_dir``; return the paths and summary."""
+    """Write Supp. Fig. 2a and 2b (PNG + SVG) under ``REPORTS/figures`` from every forces table
+    in ``PROCESSED/forces`` (pipeline/layout.py); return the paths and the summary."""
     campaign = load_campaign(campaign_path, check_logs=False)
-    samples = load_force_samples(Path(forces_dir))
-    out = Path(output_dir)
+    samples = load_force_samples(layout.forces_dir(Path(processed)))
+    out = layout.figures_dir(Path(reports))
     paths = save_figure(figure_contour(campaign.vehicle, samples), out / FIG_A)
     fig_b, summary = figure_histograms(samples)
     paths += save_figure(fig_b, out / FIG_B)

@@ -26,6 +26,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
+from pipeline import layout
 from pipeline.config import load_campaign
 from pipeline.errors import StageError
 from pipeline.report.style import module_colour, new_figure, save_figure
@@ -148,11 +149,11 @@ def build_figures(
 
 def write_pressure_figures(
     dynamic_path: str | Path,
-    output_dir: str | Path,
+    reports: str | Path,
     trial: str | None = None,
     campaign_path: str | Path | None = None,
 ) -> list[Path]:
-    """Write Supp. Fig. 6a/b/c (PNG + SVG) of one dynamic table into ``output_dir``.
+    """Write Supp. Fig. 6a/b/c (PNG + SVG) of one dynamic table under ``REPORTS/figures``.
 
     With ``campaign_path``, every ring of the table must be a ring of the manifest.
     """
@@ -179,5 +180,5 @@ def write_pressure_figures(
             raise StageError(f"{side}: bad quiet_window: {err}") from err
     paths: list[Path] = []
     for base, fig in build_figures(table, name, quiet).items():
-        paths += save_figure(fig, Path(output_dir) / base)
+        paths += save_figure(fig, layout.figures_dir(Path(reports)) / base)
     return paths

@@ -108,8 +108,7 @@ def shoot_reports(
 @click.option(
     "--reports",
     type=click.Path(file_okay=False, path_type=Path),
-    default=Path("reports"),
-    show_default=True,
+    required=True,
     help="REPORTS folder holding index.html and calibration/*.html.",
 )
 @click.option("--chromium", default=None, help="Chromium binary (default: chromium on PATH).")

@@ -1,19 +1,26 @@
 """Figures of the trial analysis: Supp. Fig. 7 (plate frequency vs amplitude) and, per trial,
 the vehicle force with its uncertainty band.
 
-Draws what :mod:`pipeline.stages.trials` computed or the forces stage wrote; computes nothing
-new.
+Draws what the trials stage wrote (``REPORTS/tables/trials.csv`` and
+``supp_fig7_plate_frequency_amplitude.csv``, docs/contracts.md "trials") over the forces
+stage's tables; computes nothing new. :func:`write_trial_figures` is ``llpipe trial-figures``.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Hashable, Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from pipeline import layout
+from pipeline.config import Campaign
+from pipeline.errors import StageError
 from pipeline.report.style import module_colour, new_figure, save_figure
+from pipeline.stages.trial_metrics import parse_iso_utc
 
 #: Fixed colours for the usual controller labels; others take the module palette in order.
 CONTROLLER_COLOURS = {"passive": "#666666", "pid": "#d95f02", "llff": "#1b9e77"}
@@ -157,3 +164,80 @@ def plot_trial_forces(
     axes[-1].set_xlabel("time from the first sample [s]")
     fig.suptitle(f"Trial {trial}: dynamic vehicle force with its uncertainty", fontsize=10)
     return save_figure(fig, base)
+
+
+def _read_csv(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
+    if not path.is_file():
+        raise StageError(f"{path}: missing (run `llpipe trials` first)")
+    try:
+        df = pd.read_csv(path, keep_default_na=False, na_values=[""])
+    except (OSError, ValueError) as err:
+        raise StageError(f"{path}: cannot read CSV: {err}") from err
+    missing = [c for c in columns if c not in df.columns]
+    if missing:
+        raise StageError(f"{path}: missing column {missing[0]!r}")
+    return df
+
+
+def _read_forces(path: Path, trial: str) -> pd.DataFrame:
+    if not path.is_file():
+        raise StageError(f"{path}: missing forces table of trial {trial!r} (run `llpipe forces`)")
+    try:
+        return pd.read_parquet(path)
+    except Exception as err:  # pyarrow raises several types for a bad file
+        raise StageError(f"{path}: cannot read Parquet: {err}") from err
+
+
+def disturbance_window_ns(row: Mapping[Hashable, Any], path: Path) -> tuple[int, int]:
+    """A trials-table row's disturbance window as epoch times [ns]: ``log_start_utc`` plus
+    ``window_start_s`` / ``window_end_s`` (seconds from the log's first sample)."""
+    try:
+        t0 = parse_iso_utc(str(row["log_start_utc"]))
+        a, b = float(str(row["window_start_s"])), float(str(row["window_end_s"]))
+    except (KeyError, ValueError) as err:
+        raise StageError(f"{path}: trial {row.get('trial')!r}: bad window: {err}") from err
+    return t0 + round(a * 1e9), t0 + round(b * 1e9)
+
+
+def write_trial_figures(
+    campaign: Campaign, processed: Path, reports: Path, trial_names: list[str] | None = None
+) -> list[Path]:
+    """Draw Supp. Fig. 7 and every trial's force figure from the trials stage's tables.
+
+    Args:
+        campaign: the loaded manifest (which trials, where their forces are).
+        processed: the PROCESSED folder; reads ``forces/<trial>.parquet``.
+        reports: the REPORTS folder; reads ``tables/``, writes ``figures/`` (pipeline/layout.py).
+        trial_names: draw only these trials' force figures (default: every trial of the
+            trials table).
+
+    Returns:
+        The written paths.
+
+    Raises:
+        StageError: when a table is missing or malformed, or a trial is not in the trials
+            table (names the file).
+    """
+    plate_base = layout.TRIAL_TABLES[2]
+    plate_csv = layout.table_files(layout.trial_table(reports, plate_base))[0]
+    plate = _read_csv(
+        plate_csv,
+        ("controller", "disturbance", "n_cycles", "frequency_hz_mean", "amplitude_m_mean"),
+    )
+    trials_csv = layout.table_files(layout.trial_table(reports, layout.TRIAL_TABLES[0]))[0]
+    table = _read_csv(trials_csv, ("trial", "log_start_utc", "window_start_s", "window_end_s"))
+    rows = {str(r["trial"]): r for r in table.to_dict("records")}
+    names = trial_names or list(rows)
+    written = plot_plate_frequency_amplitude(plate, reports / "figures" / layout.TRIAL_FIGURES[0])
+    for name in names:
+        if name not in rows:
+            raise StageError(f"{trials_csv}: no row for trial {name!r} (rerun `llpipe trials`)")
+        campaign.trial(name)  # must be a trial of the manifest
+        forces = _read_forces(layout.forces_table(processed, name), name)
+        written += plot_trial_forces(
+            forces,
+            name,
+            layout.trial_forces_figure(reports, name),
+            disturbance_window_ns(rows[name], trials_csv),
+        )
+    return written

@@ -522,3 +522,62 @@ def robustness(
         noise_pa,
         trial,
     )
+
+
+@dataclass(frozen=True)
+class RobustnessRun:
+    """What :func:`run_robustness` computed and wrote, and what it has to say.
+
+    Attributes:
+        result: the analysis of the ring.
+        source: the dynamic table read.
+        written: the table (CSV, Markdown) and JSON record written.
+        warnings: one line each (a file name that does not match the trial, samples left out).
+    """
+
+    result: RobustnessResult
+    source: Path
+    written: tuple[Path, ...]
+    warnings: tuple[str, ...]
+
+
+def run_robustness(
+    dynamic: Path,
+    campaign: Campaign,
+    reports: Path,
+    trial: str | None = None,
+    ring: str | None = None,
+    noise_pa: float | None = None,
+) -> RobustnessRun:
+    """The stage: find the trial's dynamic table, analyse one ring, write the table and record.
+
+    Args:
+        dynamic: ``PROCESSED/dynamic/<trial>.parquet``, or the ``PROCESSED/dynamic`` folder
+            (then ``<trial>.parquet`` in it).
+        campaign: the loaded manifest.
+        reports: the REPORTS folder; writes under ``tables/`` (pipeline/layout.py).
+        trial: the trial (default: :func:`default_trial`); must be a trial of the manifest.
+        ring: the ring (default: the manifest's first ring).
+        noise_pa: module noise sigma [Pa] (default: estimated from the all-module fit).
+
+    Raises:
+        StageError: when the dynamic table is missing or malformed (names the file).
+    """
+    name = trial or default_trial(campaign)
+    if trial is not None:
+        campaign.trial(name)  # must be a trial of the manifest
+    ring_name = ring or campaign.vehicle.ring_names[0]
+    path = dynamic / f"{name}.parquet" if dynamic.is_dir() else dynamic
+    if not path.is_file():
+        raise StageError(f"{path}: dynamic table not found")
+    warnings: list[str] = []
+    if path.stem != name:
+        warnings.append(f"{path.name}: file name does not match trial {name!r}")
+    result = robustness(path, campaign, name, ring_name, noise_pa)
+    if result.n_excluded:
+        warnings.append(
+            f"{path.name}: ring {ring_name}: {result.n_excluded} of "
+            f"{result.n_excluded + result.n_samples} samples left out (a module not valid)"
+        )
+    written = write_outputs(result, reports, path)
+    return RobustnessRun(result, path, tuple(written), tuple(warnings))

@@ -1,6 +1,8 @@
-"""Trial analysis: sway tracking error, wave-generator plate cycles and force statistics.
+"""Trial analysis, the stage: read each trial's inputs, compute its metrics, write the tables.
 
-For every trial of a campaign this stage reads the declared outputs of earlier stages
+The metrics themselves are the pure functions of :mod:`pipeline.stages.trial_metrics`; this
+module is their I/O. For every trial of a campaign this stage reads the declared outputs of
+earlier stages
 
 - ``PROCESSED/ingest/<log>/aligned.parquet`` (required): sway position ``y_m`` and controller
   setpoint ``setpoint_y_m`` on the first ring's pressure sample times,
@@ -16,94 +18,52 @@ and computes, over the *disturbance window*:
   ``y_d`` is the controller setpoint where the log has one; a trial without a setpoint (a
   passive trial, or a log without a controller stream) is measured against its rest position,
   the mean of ``y`` over the quiet window. The ``reference`` column says which was used.
-- the plate's frequency [Hz] and amplitude [m] per full cycle (see :func:`plate_cycles`),
+- the plate's frequency [Hz] and amplitude [m] per full cycle (see
+  :func:`~pipeline.stages.trial_metrics.plate_cycles`),
 - statistics of the dynamic sway force ``fy_n`` and of the static (buoyancy) sway force
   ``static_fy_n``: mean of the magnitude, RMS and largest magnitude [N].
 
 The disturbance window starts at the ``disturbance_start`` event when the log has one, else at
 the end of the quiet window; it ends at the ``disturbance_end`` event when there is one, else
 when the plate stops oscillating (the last time it leaves its trigger band, see
-:func:`plate_stop_ns`), else at the last pressure sample of the log. Ending at the plate stop
-keeps trials with and without events comparable: the tail after the disturbance, where every
-controller settles, is left out of all of them. Its ``source`` is recorded per trial.
+:func:`~pipeline.stages.trial_metrics.plate_stop_ns`), else at the last pressure sample of the
+log. Ending at the plate stop keeps trials with and without events comparable: the tail after
+the disturbance, where every controller settles, is left out of all of them. Its ``source`` is
+recorded per trial.
 
 Outputs (under REPORTS): ``tables/trials.{csv,md}``, ``tables/trial_comparison.{csv,md}``
 (per disturbance condition: PID vs LLFF, improvement in %, passive for reference),
-``tables/supp_fig7_plate_frequency_amplitude.{csv,md}`` (the data of Supp. Fig. 7) and
-``figures/supp_fig7_plate_frequency_amplitude.{png,svg}``.
+and ``tables/supp_fig7_plate_frequency_amplitude.{csv,md}`` (the data of Supp. Fig. 7). The
+figures drawn from them are the report layer's (:mod:`pipeline.report.trial_figures`).
 """
 
 from __future__ import annotations
 
 import json
-import math
-import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 import pandas as pd
 
 from pipeline import layout
 from pipeline.config import Campaign, Trial
 from pipeline.errors import StageError
 from pipeline.progress import progress
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-
-#: Plate oscillations whose robust half-range is below this are treated as "plate at rest" [m].
-MIN_PLATE_AMPLITUDE_M = 2e-3
-#: Schmitt-trigger half-band for the zero crossings, as a fraction of the robust half-range.
-HYSTERESIS_FRACTION = 0.25
-#: Cycles smaller than this fraction of the median cycle amplitude are start-up / run-down
-#: transients of the plate drive and are not counted.
-STEADY_FRACTION = 0.75
-
-
-# --------------------------------------------------------------------------------------------
-# Records
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Window:
-    """A time window of a log.
-
-    Attributes:
-        t_start_ns: first time inside the window [ns].
-        t_end_ns: last time inside the window [ns].
-        source: where each end came from, e.g. ``"quiet_end..log_end"``.
-    """
-
-    t_start_ns: int
-    t_end_ns: int
-    source: str
-
-    def mask(self, t_ns: IntArray) -> npt.NDArray[np.bool_]:
-        """Boolean mask of the times that lie inside the window (ends included)."""
-        return (t_ns >= self.t_start_ns) & (t_ns <= self.t_end_ns)
-
-
-@dataclass(frozen=True)
-class PlateCycles:
-    """The plate oscillation cut into full cycles.
-
-    Attributes:
-        frequency_hz: 1 / period of each full cycle [Hz].
-        amplitude_m: half the peak-to-peak excursion inside each cycle [m].
-    """
-
-    frequency_hz: FloatArray
-    amplitude_m: FloatArray
-
-    @property
-    def n_cycles(self) -> int:
-        """Number of full cycles found."""
-        return int(self.frequency_hz.size)
+from pipeline.stages.trial_metrics import (
+    FloatArray,
+    PlateCycles,
+    TrialMetrics,
+    Window,
+    comparison_table,
+    disturbance_window,
+    force_stats,
+    plate_cycles,
+    plate_groups,
+    plate_stop_ns,
+    tracking_error,
+    uncertainty_stats,
+)
 
 
 @dataclass(frozen=True)
@@ -120,76 +80,15 @@ class TrialInputs:
     @classmethod
     def locate(cls, campaign: Campaign, trial: Trial, processed: Path) -> TrialInputs:
         """The agreed locations under ``processed`` (docs/contracts.md)."""
-        ingest = processed / "ingest" / campaign.log_name(trial.log)
+        ingest = layout.ingest_dir(processed, campaign.log_name(trial.log))
         return cls(
             aligned=ingest / "aligned.parquet",
             plate=ingest / "plate.parquet",
             events=ingest / "events.parquet",
-            offsets=processed / "dynamic" / f"{trial.name}.offsets.json",
-            forces=processed / "forces" / f"{trial.name}.parquet",
+            offsets=layout.dynamic_sidecar(layout.dynamic_table(processed, trial.name)),
+            forces=layout.forces_table(processed, trial.name),
             summary=ingest / "ingest.json",
         )
-
-
-@dataclass(frozen=True)
-class TrialMetrics:
-    """Everything the trials table holds for one trial (see the module docstring)."""
-
-    trial: str
-    controller: str
-    disturbance: str
-    window: Window
-    reference: str
-    n_samples: int
-    mean_error_over_d: float
-    rms_error_over_d: float
-    plate: PlateCycles
-    force_stats: dict[str, float]
-    sensor_failures: str = ""
-    warnings: tuple[str, ...] = ()
-    log_start_ns: int = 0
-
-    def row(self) -> dict[str, Any]:
-        """One row of ``tables/trials.csv``: times for people, in seconds from the log's first
-        sample, and the log's start as ISO 8601 UTC (no epoch nanoseconds)."""
-        f, a = self.plate.frequency_hz, self.plate.amplitude_m
-        w, t0 = self.window, self.log_start_ns
-        return {
-            "trial": self.trial,
-            "controller": self.controller,
-            "disturbance": self.disturbance,
-            "log_start_utc": iso_utc(t0),
-            "window_start_s": seconds_between(t0, w.t_start_ns),
-            "window_end_s": seconds_between(t0, w.t_end_ns),
-            "window_duration_s": seconds_between(w.t_start_ns, w.t_end_ns),
-            "window_source": self.window.source,
-            "reference": self.reference,
-            "n_samples": self.n_samples,
-            "mean_error_over_d": self.mean_error_over_d,
-            "rms_error_over_d": self.rms_error_over_d,
-            "plate_n_cycles": self.plate.n_cycles,
-            "plate_frequency_hz_mean": _mean(f),
-            "plate_frequency_hz_std": _std(f),
-            "plate_amplitude_m_mean": _mean(a),
-            "plate_amplitude_m_std": _std(a),
-            **self.force_stats,
-            "sensor_failures": self.sensor_failures,
-        }
-
-
-def seconds_between(t0_ns: int, t_ns: int) -> float:
-    """``(t_ns - t0_ns)`` in seconds [s], from the exact integer difference (so an 18 s window
-    is 18.0, not 17.999999999), rounded to the nanosecond."""
-    return round((int(t_ns) - int(t0_ns)) / 1e9, 9)
-
-
-def iso_utc(t_ns: int) -> str:
-    """ISO 8601 UTC of an epoch time [ns], e.g. ``2019-03-01T10:04:25.000000001Z`` (the
-    fraction to the nanosecond, trailing zeros dropped; none for whole seconds)."""
-    sec, nsec = divmod(int(t_ns), 1_000_000_000)
-    stamp = time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(sec))
-    frac = f"{nsec:09d}".rstrip("0")
-    return f"{stamp}.{frac}Z" if frac else f"{stamp}Z"
 
 
 def log_start_ns(summary: Path | None, fallback_ns: int) -> int:
@@ -203,295 +102,6 @@ def log_start_ns(summary: Path | None, fallback_ns: int) -> int:
     except (OSError, ValueError, TypeError, AttributeError, KeyError) as err:
         raise StageError(f"{summary}: cannot read the streams' start times: {err}") from err
     return min(starts) if starts else int(fallback_ns)
-
-
-def _mean(x: FloatArray) -> float:
-    return float(np.mean(x)) if x.size else math.nan
-
-
-def _std(x: FloatArray) -> float:
-    """Sample standard deviation (ddof = 1); NaN for fewer than two values."""
-    return float(np.std(x, ddof=1)) if x.size > 1 else math.nan
-
-
-# --------------------------------------------------------------------------------------------
-# Pure metrics
-# --------------------------------------------------------------------------------------------
-
-
-def tracking_error(
-    y_m: FloatArray, y_d_m: FloatArray | float, diameter_m: float
-) -> tuple[float, float, int]:
-    """Mean and RMS of the normalised tracking error ``|y - y_d| / D`` over finite samples.
-
-    Args:
-        y_m: sway position samples [m].
-        y_d_m: desired position, per sample or one value [m].
-        diameter_m: hull diameter D [m].
-
-    Returns:
-        ``(mean, rms, n)``: mean of ``|y - y_d| / D`` [-], its root mean square [-] and the
-        number of finite samples used (NaN, NaN, 0 when there is none).
-    """
-    e = np.abs(np.asarray(y_m, dtype=np.float64) - y_d_m) / diameter_m
-    e = e[np.isfinite(e)]
-    if e.size == 0:
-        return math.nan, math.nan, 0
-    return float(np.mean(e)), float(np.sqrt(np.mean(e * e))), int(e.size)
-
-
-def plate_cycles(
-    t_ns: IntArray,
-    position_m: FloatArray,
-    min_amplitude_m: float = MIN_PLATE_AMPLITUDE_M,
-    hysteresis_fraction: float = HYSTERESIS_FRACTION,
-    steady_fraction: float = STEADY_FRACTION,
-) -> PlateCycles:
-    """Cut a plate position signal into full cycles and measure each.
-
-    The signal is centred on its mean. Upward zero crossings are found with a Schmitt trigger
-    (a crossing counts only once the signal has been below ``-h`` and then rises above ``+h``,
-    ``h = hysteresis_fraction`` times the robust half-range ``(p95 - p5) / 2``), so sensor
-    noise near zero does not split cycles; the crossing time is the linear interpolation of the
-    last sign change before the signal leaves the band. A cycle runs from one upward crossing
-    to the next: its frequency is 1 / period and its amplitude half the peak-to-peak excursion
-    of the samples inside it (sampling biases this low by at most ``1 - cos(pi f / f_s)``).
-    A signal whose robust half-range is below ``min_amplitude_m`` is a plate at rest: no cycles.
-    Cycles whose amplitude is below ``steady_fraction`` times the median cycle amplitude are the
-    drive's start-up ramp or run-down and are dropped, so the statistics describe the steady
-    oscillation the controllers faced.
-
-    Args:
-        t_ns: sample times, increasing [ns].
-        position_m: plate root position [m]; NaN samples are dropped.
-        min_amplitude_m: smallest half-range treated as an oscillation [m].
-        hysteresis_fraction: trigger half-band as a fraction of the robust half-range [-].
-        steady_fraction: smallest cycle amplitude kept, relative to the median cycle [-].
-
-    Returns:
-        The per-cycle frequencies [Hz] and amplitudes [m] (empty when there is no full cycle).
-    """
-    empty = PlateCycles(np.empty(0), np.empty(0))
-    x = np.asarray(position_m, dtype=np.float64)
-    ok = np.isfinite(x)
-    x = x[ok]
-    t = (np.asarray(t_ns, dtype=np.int64)[ok] - (int(t_ns[0]) if len(t_ns) else 0)) * 1e-9
-    if x.size < 4:
-        return empty
-    x = x - np.mean(x)
-    p5, p95 = np.percentile(x, [5.0, 95.0])
-    half_range = 0.5 * float(p95 - p5)
-    if half_range < min_amplitude_m:
-        return empty
-    h = hysteresis_fraction * half_range
-    state = np.where(x > h, 1, np.where(x < -h, -1, 0))
-    idx = np.flatnonzero(state)
-    s = state[idx]
-    rising = (s[:-1] == -1) & (s[1:] == 1)
-    up = idx[1:][rising]  # first sample above +h after having been below -h
-    if up.size < 2:
-        return empty
-    ar = np.arange(x.size)
-    last_nonpos = np.maximum.accumulate(np.where(x <= 0.0, ar, -1))
-    j = last_nonpos[up - 1]  # x[j] <= 0 < x[j + 1]
-    frac = -x[j] / (x[j + 1] - x[j])
-    tc = t[j] + frac * (t[j + 1] - t[j])
-    period = np.diff(tc)
-    bounds = j + 1
-    seg_max = np.maximum.reduceat(x, bounds)[:-1]
-    seg_min = np.minimum.reduceat(x, bounds)[:-1]
-    amplitude = 0.5 * (seg_max - seg_min)
-    steady = amplitude >= steady_fraction * float(np.median(amplitude))
-    return PlateCycles(1.0 / period[steady], amplitude[steady])
-
-
-def force_stats(values: FloatArray, prefix: str) -> dict[str, float]:
-    """Mean magnitude, RMS and largest magnitude of a force over its finite samples.
-
-    Args:
-        values: force samples [N].
-        prefix: column stem, e.g. ``"fy"`` gives ``fy_abs_mean_n``, ``fy_rms_n``,
-            ``fy_abs_max_n``.
-
-    Returns:
-        The three statistics [N] (NaN when no sample is finite).
-    """
-    v = np.asarray(values, dtype=np.float64)
-    v = v[np.isfinite(v)]
-    if v.size == 0:
-        nan = math.nan
-        return {f"{prefix}_abs_mean_n": nan, f"{prefix}_rms_n": nan, f"{prefix}_abs_max_n": nan}
-    a = np.abs(v)
-    return {
-        f"{prefix}_abs_mean_n": float(np.mean(a)),
-        f"{prefix}_rms_n": float(np.sqrt(np.mean(v * v))),
-        f"{prefix}_abs_max_n": float(np.max(a)),
-    }
-
-
-def uncertainty_stats(forces: pd.DataFrame, inside: npt.NDArray[np.bool_]) -> dict[str, float]:
-    """RMS over the window of the vehicle sway force's standard error, ``fy_se_rms_n`` [N],
-    and its largest value, ``fy_se_max_n`` (NaN when the forces table has no ``fy_se_n``)."""
-    nan = float("nan")
-    if "fy_se_n" not in forces:
-        return {"fy_se_rms_n": nan, "fy_se_max_n": nan}
-    v = forces["fy_se_n"].to_numpy(dtype=np.float64)[inside]
-    v = v[np.isfinite(v)]
-    if not v.size:
-        return {"fy_se_rms_n": nan, "fy_se_max_n": nan}
-    return {"fy_se_rms_n": float(np.sqrt(np.mean(v * v))), "fy_se_max_n": float(v.max())}
-
-
-def disturbance_window(
-    quiet: Window,
-    events: pd.DataFrame | None,
-    log_end_ns: int,
-    plate_stop: Callable[[int], int | None] | None = None,
-) -> Window:
-    """The disturbance window of a trial (see the module docstring for the rule).
-
-    Start: the ``disturbance_start`` event, else the end of the quiet window. End: the first
-    ``disturbance_end`` event after the start, else the time the plate stops oscillating
-    (``plate_stop(start)``, see :func:`plate_stop_ns`), else the last pressure sample.
-
-    Args:
-        quiet: the quiet window from the dynamic stage's sidecar.
-        events: the ``events`` table (``t_ns``, ``label``) or None when the log has none.
-        log_end_ns: time of the last pressure sample of the log [ns].
-        plate_stop: given the window start [ns], the plate stop time [ns] or None.
-    """
-    start, start_src = quiet.t_end_ns, "quiet_end"
-    end, end_src = log_end_ns, "log_end"
-    have_end = False
-    if events is not None and len(events):
-        labels = events["label"].astype(str).to_numpy()
-        times = events["t_ns"].to_numpy(dtype=np.int64)
-        starts = times[labels == "disturbance_start"]
-        ends = times[labels == "disturbance_end"]
-        if starts.size:
-            start, start_src = int(starts.min()), "event"
-        if ends.size:
-            later = ends[ends > start]
-            if later.size:
-                end, end_src, have_end = int(later.min()), "event", True
-    if not have_end and plate_stop is not None:
-        stop = plate_stop(int(start))
-        if stop is not None and start < stop < end:
-            end, end_src = stop, "plate_stop"
-    return Window(int(start), int(end), f"{start_src}..{end_src}")
-
-
-def plate_stop_ns(
-    t_ns: IntArray,
-    position_m: FloatArray,
-    t_from_ns: int,
-    min_amplitude_m: float = MIN_PLATE_AMPLITUDE_M,
-    hysteresis_fraction: float = HYSTERESIS_FRACTION,
-) -> int | None:
-    """When the plate stops: the last time after ``t_from_ns`` it leaves its trigger band.
-
-    The samples from ``t_from_ns`` on are centred on their mean; the band is ``+-h`` with
-    ``h = hysteresis_fraction`` times the robust half-range, as in :func:`plate_cycles`.
-
-    Returns:
-        The time of the last sample outside the band [ns], or None when the plate does not
-        oscillate (robust half-range below ``min_amplitude_m``) or there are no samples.
-    """
-    t = np.asarray(t_ns, dtype=np.int64)
-    x = np.asarray(position_m, dtype=np.float64)
-    keep = (t >= t_from_ns) & np.isfinite(x)
-    t, x = t[keep], x[keep]
-    if x.size < 4:
-        return None
-    x = x - np.mean(x)
-    p5, p95 = np.percentile(x, [5.0, 95.0])
-    half_range = 0.5 * float(p95 - p5)
-    if half_range < min_amplitude_m:
-        return None
-    out = np.flatnonzero(np.abs(x) > hysteresis_fraction * half_range)
-    return int(t[out[-1]]) if out.size else None
-
-
-def comparison_table(trials: pd.DataFrame) -> pd.DataFrame:
-    """PID vs LLFF per disturbance condition, averaged over repeats, passive for reference.
-
-    For each disturbance label that has trials, the mean over repeats of ``mean_error_over_d``
-    and ``rms_error_over_d`` per controller (``pid``, ``llff``, ``passive``; labels compared
-    case-insensitively), the number of repeats, and the improvement of LLFF over PID in percent,
-    ``100 (PID - LLFF) / PID`` (positive = LLFF tracks better; NaN when either is missing).
-    Trials in which a sensor module failed (column ``sensor_failures``, when present) compare
-    the failure handling, not the controllers: they are left out and listed in ``excluded``.
-
-    Args:
-        trials: the trials table (columns ``controller``, ``disturbance``,
-            ``mean_error_over_d``, ``rms_error_over_d``).
-    """
-    failed = (
-        trials["sensor_failures"].fillna("").astype(str) != ""
-        if "sensor_failures" in trials
-        else pd.Series(False, index=trials.index)
-    )
-    ctrl = trials["controller"].astype(str).str.lower()
-    rows = []
-    for dist in sorted(trials["disturbance"].astype(str).unique()):
-        at = trials["disturbance"].astype(str) == dist
-        here = at & ~failed
-        row: dict[str, Any] = {"disturbance": dist}
-        means: dict[tuple[str, str], float] = {}
-        for c in ("pid", "llff", "passive"):
-            sel = trials[here & (ctrl == c)]
-            row[f"n_{c}"] = len(sel)
-            for m in ("mean", "rms"):
-                col = f"{m}_error_over_d"
-                v = sel[col].to_numpy(dtype=np.float64)
-                v = v[np.isfinite(v)]
-                means[(c, m)] = float(np.mean(v)) if v.size else math.nan
-        for m in ("mean", "rms"):
-            pid, llff = means[("pid", m)], means[("llff", m)]
-            row[f"pid_{m}_error_over_d"] = pid
-            row[f"llff_{m}_error_over_d"] = llff
-            row[f"{m}_improvement_pct"] = improvement_pct(pid, llff)
-        for m in ("mean", "rms"):
-            row[f"passive_{m}_error_over_d"] = means[("passive", m)]
-        names = trials["trial"] if "trial" in trials else pd.Series("", index=trials.index)
-        row["excluded"] = " ".join(names[at & failed].astype(str))
-        rows.append(row)
-    return pd.DataFrame(rows)
-
-
-def improvement_pct(pid: float, llff: float) -> float:
-    """``100 (PID - LLFF) / PID`` [%]; NaN when either is NaN or PID is zero."""
-    if not (math.isfinite(pid) and math.isfinite(llff)) or pid == 0.0:
-        return math.nan
-    return 100.0 * (pid - llff) / pid
-
-
-def plate_groups(trials: list[TrialMetrics]) -> pd.DataFrame:
-    """Plate cycles pooled per (controller, disturbance): the data of Supp. Fig. 7.
-
-    Mean and sample standard deviation over every full cycle of every repeat; groups with no
-    cycle (plate at rest) are kept with NaN so the table shows them.
-    """
-    groups: dict[tuple[str, str], list[TrialMetrics]] = {}
-    for m in trials:
-        groups.setdefault((m.controller, m.disturbance), []).append(m)
-    rows = []
-    for (c, d), ms in sorted(groups.items()):
-        f = np.concatenate([m.plate.frequency_hz for m in ms])
-        a = np.concatenate([m.plate.amplitude_m for m in ms])
-        rows.append(
-            {
-                "controller": c,
-                "disturbance": d,
-                "n_trials": len(ms),
-                "n_cycles": int(f.size),
-                "frequency_hz_mean": _mean(f),
-                "frequency_hz_std": _std(f),
-                "amplitude_m_mean": _mean(a),
-                "amplitude_m_std": _std(a),
-            }
-        )
-    return pd.DataFrame(rows)
 
 
 # --------------------------------------------------------------------------------------------
@@ -674,19 +284,21 @@ def run_trials(
     reports: Path,
     trial_names: list[str] | None = None,
 ) -> TrialsResult:
-    """Analyse every trial (or the named ones) and write the tables and Supp. Fig. 7.
+    """Analyse every trial (or the named ones) and write the three trial tables.
+
+    The figures drawn from these tables (Supp. Fig. 7, the per-trial forces) are
+    :mod:`pipeline.report.trial_figures`' (``llpipe trial-figures``).
 
     Args:
         campaign: the loaded manifest.
         processed: the PROCESSED folder holding the ingest, dynamic and forces outputs.
-        reports: the REPORTS folder; writes under ``tables/`` and ``figures/``.
+        reports: the REPORTS folder; writes under ``tables/``.
         trial_names: restrict to these trials (default: all of the campaign).
 
     Raises:
         StageError: when a trial's input is missing or malformed (names the file).
     """
     from pipeline.io.tables import write_table
-    from pipeline.report.trial_figures import plot_plate_frequency_amplitude, plot_trial_forces
 
     trials = [campaign.trial(n) for n in trial_names] if trial_names else list(campaign.trials)
     if not trials:
@@ -699,17 +311,6 @@ def run_trials(
     comparison = comparison_table(table)
     plate = plate_groups(list(metrics))
     written: list[Path] = []
-    written += write_table(table, reports / "tables" / "trials")
-    written += write_table(comparison, reports / "tables" / "trial_comparison")
-    base = "supp_fig7_plate_frequency_amplitude"
-    written += write_table(plate, reports / "tables" / base)
-    written += plot_plate_frequency_amplitude(plate, reports / "figures" / base)
-    for tr, m in zip(trials, metrics, strict=True):  # the force with its uncertainty band
-        forces = _parquet(TrialInputs.locate(campaign, tr, processed).forces)
-        written += plot_trial_forces(
-            forces,
-            tr.name,
-            layout.trial_forces_figure(reports, tr.name),
-            (m.window.t_start_ns, m.window.t_end_ns),
-        )
+    for name, df in zip(layout.TRIAL_TABLES, (table, comparison, plate), strict=True):
+        written += write_table(df, layout.trial_table(reports, name))
     return TrialsResult(metrics, table, comparison, plate, tuple(written))

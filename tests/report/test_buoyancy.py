@@ -55,8 +55,8 @@ def test_operating_region_contains_the_bulk() -> None:
 
 def _forces_dir(tmp_path: Path) -> Path:
     rng = np.random.default_rng(1)
-    d = tmp_path / "forces"
-    d.mkdir()
+    d = tmp_path / "processed" / "forces"
+    d.mkdir(parents=True)
     rgv = 998.0 * 9.81 * np.pi * 0.1**2 * 1.12
     for i in range(3):
         n = 2000
@@ -112,15 +112,13 @@ port_separation_rad = 1.0
 module_angles_rad = [0.5, 1.5, 2.5]
 """
     )
-    out = tmp_path / "figs"
-    res = CliRunner().invoke(
-        main,
-        ["buoyancy", "--campaign", str(tmp_path), "--forces-dir", str(d), "--output-dir", str(out)],
-    )
+    args = ["--processed", str(d.parent), "--reports", str(tmp_path / "reports")]
+    res = CliRunner().invoke(main, ["buoyancy", "--campaign", str(tmp_path), *args])
+    out = tmp_path / "reports" / "figures"
     assert res.exit_code == 0, res.output
     for base in (bu.FIG_A, bu.FIG_B):
         assert (out / f"{base}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert b"<svg" in (out / f"{base}.svg").read_bytes()[:400]
     assert "static" in res.output and "x dynamic" in res.output
     with pytest.raises(StageError, match="no forces tables"):
-        bu.load_force_samples(tmp_path / "figs")
+        bu.load_force_samples(out)

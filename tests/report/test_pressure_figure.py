@@ -84,11 +84,13 @@ def test_missing_column_is_an_error() -> None:
 def test_cli_writes_three_figures(tmp_path: Path) -> None:
     path = tmp_path / "passive-1.parquet"
     _table().to_parquet(path)
-    out = tmp_path / "figs"
-    res = CliRunner().invoke(main, ["pressure-figure", str(path), "--output-dir", str(out)])
+    res = CliRunner().invoke(main, ["pressure-figure", str(path), "--reports", str(tmp_path)])
+    out = tmp_path / "figures"
     assert res.exit_code == 0, res.output
     for base, _, _ in pf.PANELS:
         assert (out / f"{base}_passive-1.png").read_bytes()[:4] == b"\x89PNG"
         assert (out / f"{base}_passive-1.svg").is_file()
-    bad = CliRunner().invoke(main, ["pressure-figure", str(tmp_path / "no.parquet")])
+    bad = CliRunner().invoke(
+        main, ["pressure-figure", str(tmp_path / "no.parquet"), "--reports", str(tmp_path)]
+    )
     assert bad.exit_code == 2 and "no.parquet: missing input file" in bad.output

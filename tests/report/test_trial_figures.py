@@ -7,6 +7,7 @@ import re
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 from pipeline.report.trial_figures import controller_colour, plot_plate_frequency_amplitude
 
@@ -82,3 +83,20 @@ def test_trial_force_figure_draws_the_band_from_the_standard_errors(tmp_path: Pa
     assert svg.count("fill-opacity: 0.25") >= 2  # one band per component
     bare = plot_trial_forces(f.drop(columns=["fy_se_n", "fz_se_n"]), "x", tmp_path / "bare")
     assert "median standard error" not in bare[1].read_text()
+
+
+def test_window_comes_back_from_the_trials_table_to_the_nanosecond(tmp_path: Path) -> None:
+    from pipeline.errors import StageError
+    from pipeline.report.trial_figures import disturbance_window_ns
+    from pipeline.stages.trial_metrics import iso_utc, seconds_between
+
+    t0, a, b = 1_551_434_665_000_000_001, 1_551_434_677_123_456_789, 1_551_434_755_000_000_000
+    row = {
+        "trial": "x",
+        "log_start_utc": iso_utc(t0),
+        "window_start_s": seconds_between(t0, a),
+        "window_end_s": seconds_between(t0, b),
+    }
+    assert disturbance_window_ns(row, tmp_path / "trials.csv") == (a, b)
+    with pytest.raises(StageError, match="trials.csv: trial 'x': bad window"):
+        disturbance_window_ns({**row, "log_start_utc": "yesterday"}, tmp_path / "trials.csv")

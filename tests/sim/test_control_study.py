@@ -110,7 +110,7 @@ def test_bad_config_names_the_key(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"bad.toml: control.rate_hz_typo: unknown key"):
         load_config(path)
     result = CliRunner().invoke(
-        main, ["control-sim", "--config", str(path), "--output", str(tmp_path / "out")]
+        main, ["control-sim", "--config", str(path), "--reports", str(tmp_path / "out")]
     )
     assert result.exit_code == 2
     assert "rate_hz_typo" in result.output and "Traceback" not in result.output
@@ -124,7 +124,7 @@ def test_cli_writes_table_and_figures(tmp_path: Path) -> None:
     cfg = tmp_path / "small.toml"
     cfg.write_text(text)
     out = tmp_path / "reports"
-    result = CliRunner().invoke(main, ["control-sim", "--config", str(cfg), "--output", str(out)])
+    result = CliRunner().invoke(main, ["control-sim", "--config", str(cfg), "--reports", str(out)])
     assert result.exit_code == 0, result.output
     table = pd.read_csv(out / "tables" / "supp_table1_control_sim.csv")
     assert len(table) == 26 and np.isfinite(table.mean_error_over_d).all()

@@ -369,7 +369,16 @@ def test_cli_bad_input_one_line(campaign_toml: Path, tmp_path: Path) -> None:
     assert "none.parquet: dynamic table not found" in result.output
     result = CliRunner().invoke(
         main,
-        ["robustness", str(tmp_path), "--campaign", str(campaign_toml), "--trial", "nope"],
+        [
+            "robustness",
+            str(tmp_path),
+            "--campaign",
+            str(campaign_toml),
+            "--trial",
+            "nope",
+            "--reports",
+            str(tmp_path / "r"),
+        ],
     )
     assert result.exit_code == 2
     assert "no trial named 'nope'" in result.output

@@ -26,17 +26,14 @@ from hypothesis import strategies as st
 from pipeline.cli import main
 from pipeline.config import load_campaign
 from pipeline.errors import StageError
-from pipeline.stages.trials import (
-    TrialInputs,
-    analyse_trial,
+from pipeline.stages.trial_metrics import (
     comparison_table,
     improvement_pct,
     iso_utc,
     plate_cycles,
-    run_trials,
-    seconds_between,
     tracking_error,
 )
+from pipeline.stages.trials import TrialInputs, analyse_trial, run_trials
 
 RINGS = ("ring1", "ring2")
 GAMMA = [math.pi / 6 * (2 * k + 1) for k in range(6)]
@@ -386,15 +383,6 @@ def test_times_for_people_are_seconds_from_the_log_start(make_campaign, spec) ->
     assert row["log_start_utc"] == iso_utc(t0)
 
 
-def test_iso_utc_and_exact_seconds() -> None:
-    assert iso_utc(1_551_434_665_000_000_001) == "2019-03-01T10:04:25.000000001Z"
-    assert iso_utc(1_551_434_665_250_000_000) == "2019-03-01T10:04:25.25Z"
-    assert iso_utc(0) == "1970-01-01T00:00:00Z"
-    t0 = 1_551_434_665_000_000_000
-    assert seconds_between(t0, t0 + 18 * NS) == 18.0
-    assert seconds_between(t0, t0 + 18 * NS - 1) == 17.999999999
-
-
 def test_tracking_error_core() -> None:
     mean, rms, n = tracking_error(np.array([0.1, 0.3, np.nan, -0.1]), 0.1, 0.2)
     assert n == 3
@@ -481,7 +469,7 @@ def test_trials_with_a_sensor_failure_are_left_out_of_the_comparison() -> None:
     assert low["excluded"] == "llff-fail"
 
 
-def test_run_trials_writes_tables_and_figure(make_campaign, spec) -> None:  # type: ignore[no-untyped-def]
+def test_run_trials_writes_tables_and_figures(make_campaign, spec) -> None:  # type: ignore[no-untyped-def]
     specs = [
         spec("pid-low-1", "pid", error_amp_m=0.04),
         spec("pid-low-2", "pid", error_amp_m=0.02),
@@ -495,9 +483,8 @@ def test_run_trials_writes_tables_and_figure(make_campaign, spec) -> None:  # ty
     rep = sc.reports
     # one written path per line and no progress bar: the runner's stderr is not a terminal
     assert all(line.startswith(str(rep)) for line in result.output.splitlines())
-    assert len(result.output.splitlines()) == 8 + 2 * len(specs)  # + trial_forces_<trial>
-    for s in specs:
-        assert (rep / "figures" / f"trial_forces_{s.name}.png").read_bytes()[:4] == b"\x89PNG"
+    assert len(result.output.splitlines()) == 6  # three tables, CSV and Markdown
+    assert not (rep / "figures").exists()  # the stage draws nothing
     trials = pd.read_csv(rep / "tables" / "trials.csv")
     assert list(trials["trial"]) == [s.name for s in specs]
     comp = pd.read_csv(rep / "tables" / "trial_comparison.csv").set_index("disturbance")
@@ -509,27 +496,41 @@ def test_run_trials_writes_tables_and_figure(make_campaign, spec) -> None:  # ty
     pid = plate[plate["controller"] == "pid"].iloc[0]
     assert pid["n_trials"] == 2 and pid["n_cycles"] == 32
     assert pid["frequency_hz_mean"] == pytest.approx(0.7, rel=2e-3)
+    md = (rep / "tables" / "trial_comparison.md").read_text()
+    assert md.startswith("| disturbance |")
+
+    figures = CliRunner().invoke(main, ["trial-figures", *_campaign_args(sc)])
+    assert figures.exit_code == 0, figures.output
+    assert len(figures.output.splitlines()) == 2 + 2 * len(specs)  # + trial_forces_<trial>
+    for s in specs:
+        assert (rep / "figures" / f"trial_forces_{s.name}.png").read_bytes()[:4] == b"\x89PNG"
     for ext in ("png", "svg"):
         fig = rep / "figures" / f"supp_fig7_plate_frequency_amplitude.{ext}"
         assert fig.stat().st_size > 1000
     assert "Mean plate frequency [Hz]" in fig.read_text()
-    md = (rep / "tables" / "trial_comparison.md").read_text()
-    assert md.startswith("| disturbance |")
+
+
+def test_trial_figures_need_the_trials_table(make_campaign, spec) -> None:  # type: ignore[no-untyped-def]
+    sc = make_campaign([spec("pid-low-1")])
+    result = CliRunner().invoke(main, ["trial-figures", *_campaign_args(sc)])
+    assert result.exit_code == 2
+    assert "supp_fig7_plate_frequency_amplitude.csv: missing" in result.output
+    assert "Traceback" not in result.output
+
+
+def _campaign_args(sc) -> list[str]:  # type: ignore[no-untyped-def]
+    return [
+        "--campaign",
+        str(sc.manifest),
+        "--processed",
+        str(sc.processed),
+        "--reports",
+        str(sc.reports),
+    ]
 
 
 def runner_invoke(sc):  # type: ignore[no-untyped-def]
-    return CliRunner().invoke(
-        main,
-        [
-            "trials",
-            "--campaign",
-            str(sc.manifest),
-            "--processed",
-            str(sc.processed),
-            "--reports",
-            str(sc.reports),
-        ],
-    )
+    return CliRunner().invoke(main, ["trials", *_campaign_args(sc)])
 
 
 def test_missing_input_names_the_file(make_campaign, spec) -> None:  # type: ignore[no-untyped-def]
