@@ -340,10 +340,20 @@ def _angles_distinct(angles: tuple[float, ...]) -> int | None:
     return None
 
 
-def _ring(file: str, i: int, table: Any, topics: Mapping[str, Any]) -> Ring:
+def read_ring(file: str, key: str, table: Any, topics: Mapping[str, Any]) -> Ring:
+    """Read and check one ring table at ``key`` (e.g. ``vehicle.rings[0]``) of ``file``.
+
+    Checks: a positive ``segment_length_m``, ``port_separation_rad`` in (0, pi), at least one
+    module, and no two modules at the same angle modulo 2 pi. ``topics`` maps ring names to
+    MCAP topics (default ``/lateral_line/<name>``). Shared by the campaign manifest and the
+    control study's configuration (pipeline/sim/control_config.py).
+
+    Raises:
+        ConfigError: naming the file and the key.
+    """
     r = TableReader(
         file,
-        f"vehicle.rings[{i}]",
+        key,
         table,
         {"name", "segment_length_m", "port_separation_rad", "module_angles_rad"},
     )
@@ -437,7 +447,9 @@ def load_campaign(path: str | Path, check_logs: bool = True) -> Campaign:
     ring_tables = vr.tables("rings")
     if not ring_tables:
         raise vr.fail("rings", "needs at least one [[vehicle.rings]] table")
-    rings = tuple(_ring(file, i, t, ring_topics) for i, t in enumerate(ring_tables))
+    rings = tuple(
+        read_ring(file, f"vehicle.rings[{i}]", t, ring_topics) for i, t in enumerate(ring_tables)
+    )
     names = [r.name for r in rings]
     for i, n in enumerate(names):
         if n in names[:i]:

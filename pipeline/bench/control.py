@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.bench import Result, timed
-from pipeline.sim.control_study import build_cells, design, load_config, make_draws, simulate
+from pipeline.sim.control_config import load_config
+from pipeline.sim.control_study import build_cells, design, make_draws, simulate
 
 #: simulated time of the benchmark run [s]
 DURATION_S = 4.0

@@ -13,7 +13,8 @@ def control_sim(config: Path | None, reports: Path, quick: bool) -> list[Path]:
     """Run the study and write the table and figures under ``reports``; returns the paths."""
     from pipeline.io.tables import write_table
     from pipeline.report.control_figures import write_figures
-    from pipeline.sim.control_study import load_config, run_study
+    from pipeline.sim.control_config import load_config
+    from pipeline.sim.control_study import run_study
 
     cfg = load_config(config)
     if quick:

@@ -1,6 +1,5 @@
 """The control study: reference vs fast path, determinism, config rules, table and CLI."""
 
-import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -10,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from pipeline.cli import main
-from pipeline.errors import ConfigError
+from pipeline.sim.control_config import default_config_path, load_config
 from pipeline.sim.control_study import (
     ADAPTIVE,
     ADAPTIVE_LL,
@@ -19,10 +18,8 @@ from pipeline.sim.control_study import (
     PID,
     SLIDING,
     build_cells,
-    default_config_path,
     design,
     flow_estimates,
-    load_config,
     make_draws,
     run_study,
     simulate,
@@ -96,26 +93,6 @@ def test_flow_estimate_noise_is_at_the_stated_level() -> None:
         assert np.std(du_hat) / d.du_rms_m_s2 == pytest.approx(level, rel=0.03)
 
 
-def test_every_config_key_has_a_reason() -> None:
-    lines = default_config_path().read_text().splitlines()
-    for i, line in enumerate(lines):
-        if re.match(r"^\s*[a-z_]+\s*=", line):
-            assert lines[i - 1].lstrip().startswith("#"), f"no reason above: {line}"
-
-
-def test_bad_config_names_the_key(tmp_path: Path) -> None:
-    text = default_config_path().read_text().replace("rate_hz = 50.0", "rate_hz_typo = 50.0")
-    path = tmp_path / "bad.toml"
-    path.write_text(text)
-    with pytest.raises(ConfigError, match=r"bad.toml: control.rate_hz_typo: unknown key"):
-        load_config(path)
-    result = CliRunner().invoke(
-        main, ["control-sim", "--config", str(path), "--reports", str(tmp_path / "out")]
-    )
-    assert result.exit_code == 2
-    assert "rate_hz_typo" in result.output and "Traceback" not in result.output
-
-
 def test_cli_writes_table_and_figures(tmp_path: Path) -> None:
     text = default_config_path().read_text()
     text = text.replace("duration_s = 60.0", "duration_s = 2.0").replace(
@@ -160,9 +137,3 @@ def test_sliding_lyapunov_falls_along_the_study_trajectory() -> None:
         assert outside.sum() > 5
         assert np.all(np.diff(v_lyap)[outside] < 0)
         assert np.max(np.abs(s[len(s) // 2 :])) < 1.1 * layer  # reached the layer
-
-
-def test_quick_config_is_shorter_with_fewer_seeds() -> None:
-    cfg = load_config()
-    q = cfg.quick()
-    assert q.duration_s < cfg.duration_s and len(q.seeds) == cfg.quick_seeds < len(cfg.seeds)

@@ -6,7 +6,8 @@ import pytest
 from pipeline.physics.flow import drag_coefficient, reynolds
 from pipeline.physics.forces import ring_force
 from pipeline.physics.fourier import fit, port_differences
-from pipeline.sim.control_study import design, lateral_line, load_config, make_draws, noise_std_pa
+from pipeline.sim.control_config import load_config
+from pipeline.sim.control_study import design, lateral_line, make_draws, noise_std_pa
 from pipeline.sim.lateral_line import (
     SimulatedLateralLine,
     default_rings,
