@@ -540,38 +540,40 @@ def load_campaign(path: str | Path, check_logs: bool = True) -> Campaign:
 
 def _processing(file: str, table: Any) -> Processing:
     d = Processing()
-    pr = TableReader(file, "processing", table, set(Processing.__dataclass_fields__))
-    band = pr.numbers("slope_band_counts_per_pa", list(d.slope_band_counts_per_pa), length=2)
+    proc = TableReader(file, "processing", table, set(Processing.__dataclass_fields__))
+    band = proc.numbers("slope_band_counts_per_pa", list(d.slope_band_counts_per_pa), length=2)
     if not 0 < band[0] < band[1]:
-        raise pr.fail("slope_band_counts_per_pa", f"needs 0 < low < high, got {list(band)}")
-    r2 = pr.number("r2_threshold", d.r2_threshold)
+        raise proc.fail("slope_band_counts_per_pa", f"needs 0 < low < high, got {list(band)}")
+    r2 = proc.number("r2_threshold", d.r2_threshold)
     if not 0 <= r2 <= 1:
-        raise pr.fail("r2_threshold", f"must lie in [0, 1], got {r2}")
-    rule = pr.string("mode_rule", d.mode_rule)
+        raise proc.fail("r2_threshold", f"must lie in [0, 1], got {r2}")
+    rule = proc.string("mode_rule", d.mode_rule)
     if rule not in ("observable", "count"):
-        raise pr.fail("mode_rule", f"must be 'observable' or 'count', got {rule!r}")
-    drift = pr.string("drift_correction", d.drift_correction)
+        raise proc.fail("mode_rule", f"must be 'observable' or 'count', got {rule!r}")
+    drift = proc.string("drift_correction", d.drift_correction)
     if drift not in ("linear", "none"):
-        raise pr.fail("drift_correction", f"must be 'linear' or 'none', got {drift!r}")
-    clock = pr.number("clock_offset_s") if pr.has("clock_offset_s") else None
+        raise proc.fail("drift_correction", f"must be 'linear' or 'none', got {drift!r}")
+    clock = proc.number("clock_offset_s") if proc.has("clock_offset_s") else None
     if clock is not None and abs(clock) > 10:
-        raise pr.fail("clock_offset_s", f"must lie in [-10, 10] s, got {clock}")
+        raise proc.fail("clock_offset_s", f"must lie in [-10, 10] s, got {clock}")
     return Processing(
-        fourier_modes=pr.integer("fourier_modes", d.fourier_modes, lo=1),
+        fourier_modes=proc.integer("fourier_modes", d.fourier_modes, lo=1),
         mode_rule=rule,
-        min_modules=pr.integer("min_modules", d.min_modules, lo=2),
-        max_gap_s=pr.number("max_gap_s", d.max_gap_s, positive=True),
+        min_modules=proc.integer("min_modules", d.min_modules, lo=2),
+        max_gap_s=proc.number("max_gap_s", d.max_gap_s, positive=True),
         r2_threshold=r2,
         slope_band_counts_per_pa=(band[0], band[1]),
-        hold_rate_threshold_rad_s=pr.number(
+        hold_rate_threshold_rad_s=proc.number(
             "hold_rate_threshold_rad_s", d.hold_rate_threshold_rad_s, positive=True
         ),
-        hold_min_duration_s=pr.number("hold_min_duration_s", d.hold_min_duration_s, positive=True),
-        hold_settle_s=pr.number("hold_settle_s", d.hold_settle_s),
-        quiet_min_duration_s=pr.number(
+        hold_min_duration_s=proc.number(
+            "hold_min_duration_s", d.hold_min_duration_s, positive=True
+        ),
+        hold_settle_s=proc.number("hold_settle_s", d.hold_settle_s),
+        quiet_min_duration_s=proc.number(
             "quiet_min_duration_s", d.quiet_min_duration_s, positive=True
         ),
-        stuck_window_s=pr.number("stuck_window_s", d.stuck_window_s, positive=True),
+        stuck_window_s=proc.number("stuck_window_s", d.stuck_window_s, positive=True),
         clock_offset_s=clock,
         drift_correction=drift,
     )

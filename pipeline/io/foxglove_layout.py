@@ -73,7 +73,7 @@ def _mosaic(ids: list[str], direction: str = "column") -> Any:
     }
 
 
-def replay_layout(
+def layout_document(
     rings: Sequence[RingLayout],
     vehicle_fields: Sequence[str],
     has_plate: bool,

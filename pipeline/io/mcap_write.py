@@ -58,7 +58,7 @@ MCAP0_MAGIC = b"\x89MCAP0\r\n"
 LIBRARY = "llpipe-synth"
 CHUNK_SIZE = 1 << 20
 
-ROLES = ("ring", "pose", "plate", "controller", "event")
+ROLES = ("ring", "pose", "plate", "controller", "events")
 
 _STAMP = {
     "type": "object",
@@ -141,7 +141,7 @@ JSON_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
             "required": ["timestamp", "mode", "setpoint_y_m", "command_force_n"],
         },
     ),
-    "event": (
+    "events": (
         "lateral_line.Event",
         {
             "type": "object",
@@ -194,7 +194,7 @@ ROS2_SCHEMAS: dict[str, tuple[str, str]] = {
         "float64 setpoint_y_m\n"
         "float64 command_force_n\n" + _HEADER_DEF,
     ),
-    "event": (
+    "events": (
         "lateral_line_msgs/msg/Event",
         "std_msgs/Header header\nstring label\n" + _HEADER_DEF,
     ),
@@ -207,7 +207,7 @@ class Stream:
 
     Attributes:
         topic: MCAP topic.
-        role: one of ``ring``, ``pose``, ``plate``, ``controller``, ``event``.
+        role: one of ``ring``, ``pose``, ``plate``, ``controller``, ``events``.
         t_ns: sample times [ns], shape (M,), int64.
         columns: the role's fields as arrays of length M:
             ring: ``counts`` (M, K) float (NaN = no value);
@@ -267,7 +267,7 @@ def _json_payloads(s: Stream) -> list[bytes]:
             b'"command_force_n":%r}' % (a, b, m, x, f)
             for a, b, m, x, f in zip(sec, nsec, modes, sp, fc, strict=True)
         ]
-    if s.role == "event":
+    if s.role == "events":
         return [
             b'{"timestamp":{"sec":%d,"nsec":%d},"label":%s}' % (a, b, json.dumps(str(lab)).encode())
             for a, b, lab in zip(sec, nsec, c["label"], strict=True)
@@ -314,7 +314,7 @@ def _ros2_messages(s: Stream) -> list[dict[str, Any]]:
             {"header": header(a, b), "mode": str(m), "setpoint_y_m": x, "command_force_n": f}
             for a, b, m, x, f in zip(sec, nsec, c["mode"], sp, fc, strict=True)
         ]
-    if s.role == "event":
+    if s.role == "events":
         return [
             {"header": header(a, b), "label": str(lab)}
             for a, b, lab in zip(sec, nsec, c["label"], strict=True)

@@ -241,7 +241,7 @@ def record_log(
         streams.append(
             Stream(
                 spec_topics()["events"],
-                "event",
+                "events",
                 log_start_ns + np.round(ev_t * 1e9).astype(np.int64),  # exact, may coincide
                 {"label": [e[1] for e in events]},
             )

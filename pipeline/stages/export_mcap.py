@@ -50,7 +50,8 @@ from pipeline.io.foxglove import (
     timestamp,
     write_json_mcap,
 )
-from pipeline.io.foxglove_layout import RingLayout, replay_layout
+from pipeline.io.foxglove_layout import RingLayout, layout_document
+from pipeline.layout import replay_layout
 
 #: Child frame of the ``/tf`` transform: the tracked rigid body.
 VEHICLE_FRAME = "vehicle"
@@ -118,13 +119,6 @@ class ExportResult:
     layout: Path | None = None
 
 
-def layout_path(output: Path) -> Path:
-    """The Foxglove layout written next to a replay (:func:`pipeline.layout.replay_layout`)."""
-    from pipeline.layout import replay_layout
-
-    return replay_layout(Path(output))
-
-
 def _layout(dynamic: pd.DataFrame, forces: pd.DataFrame, rings: list[str], plate: bool) -> Any:
     ring_layouts = []
     for ring in rings:
@@ -133,7 +127,7 @@ def _layout(dynamic: pd.DataFrame, forces: pd.DataFrame, rings: list[str], plate
         fields = [k for k in (*_RING_NUMBERS, *_RING_INTEGERS) if f"{ring}_{k}" in forces.columns]
         ring_layouts.append(RingLayout(ring, [float(g) for g in gamma.tolist()], fields))
     vehicle = [k for k in _VEHICLE_NUMBERS if k in forces.columns]
-    return replay_layout(ring_layouts, vehicle, plate, VEHICLE_FRAME)
+    return layout_document(ring_layouts, vehicle, plate, VEHICLE_FRAME)
 
 
 def _read(path: Path, columns: list[str], what: str) -> pd.DataFrame:
@@ -288,7 +282,8 @@ def export_mcap(
     ingest_dir: Path, dynamic_path: Path, forces_path: Path, output: Path, trial: str | None = None
 ) -> ExportResult:
     """Write a trial's replay MCAP for Foxglove (topics in the module docstring) and its
-    Foxglove layout next to it (:func:`layout_path`, :mod:`pipeline.io.foxglove_layout`).
+    Foxglove layout next to it (the path from :func:`pipeline.layout.replay_layout`, the
+    document from :func:`pipeline.io.foxglove_layout.layout_document`).
 
     Args:
         ingest_dir: the trial log's ingest folder (``PROCESSED/ingest/<log>``).
@@ -318,5 +313,5 @@ def export_mcap(
     meta = {"trial": trial or "", "dynamic": dynamic_path.name, "forces": forces_path.name}
     counts = write_json_mcap(output, topics, metadata=meta)
     has_plate = any(tp.topic == "/llpipe/plate" for tp in topics)
-    layout = write_json(layout_path(output), _layout(dynamic, forces, rings, has_plate))
+    layout = write_json(replay_layout(output), _layout(dynamic, forces, rings, has_plate))
     return ExportResult(Path(output), counts, layout)

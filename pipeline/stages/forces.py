@@ -2,11 +2,15 @@
 
 Conventions: docs/conventions.md; the output: docs/contracts.md "forces".
 
-Per ring and sample, the valid modules are fitted with
-``modes = min(processing.fourier_modes, floor(valid / 2))`` modes
-(:func:`pipeline.physics.fourier.batch_fit`), so a ring of six that loses one module keeps
-flowing with two modes; with fewer than ``processing.min_modules`` valid modules the ring force
-is NaN and a warning is issued (never a wrong number). The ring force is
+Per ring and sample, the valid modules are fitted (:func:`pipeline.physics.fourier.batch_fit`)
+with as many modes as ``processing.mode_rule`` allows. The default, ``observable``, keeps the
+most modes m <= ``processing.fourier_modes`` that the valid modules observe as well as the whole
+ring does (:func:`pipeline.physics.fourier.observable_modes`, docs/dynamic-forces.md 2.1): a
+ring of six at odd multiples of 30 degrees that loses one module keeps flowing with all three
+modes (b_3 was never observable, so five modules still see every coefficient the ring sees).
+``count`` is the source's rule ``min(fourier_modes, floor(valid / 2))``, two modes in that
+case. With fewer than ``processing.min_modules`` valid modules the ring force is NaN and a
+warning is issued (never a wrong number). The ring force is
 ``F_y = -pi R l b_1``, ``F_z = -pi R l a_1`` (:func:`pipeline.physics.forces.ring_force`); the
 vehicle force is the sum over rings (NaN when any ring is NaN). The static (buoyancy) components
 come from the attitude, ``F_s = -rho g V g_b`` (:func:`pipeline.physics.forces.buoyancy_force`).

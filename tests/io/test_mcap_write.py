@@ -42,7 +42,7 @@ def _streams() -> list[Stream]:
                 "command_force_n": np.array([0.0, -1.25, 3.5]),
             },
         ),
-        Stream("/events", "event", t_ring[:1], {"label": ["quiet_start"]}),
+        Stream("/events", "events", t_ring[:1], {"label": ["quiet_start"]}),
     ]
 
 
