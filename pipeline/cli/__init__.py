@@ -79,29 +79,27 @@ def campaign_option(required: bool = True, help: str | None = None) -> Callable[
     )
 
 
-def processed_option(help: str) -> Callable[[F], F]:
-    """``--processed``: the PROCESSED root a command reads (required; no working-directory
-    default, docs/cli.md)."""
+def _folder_option(name: str, help: str, required: bool) -> Callable[[F], F]:
     return click.option(
-        "--processed",
-        "processed",
-        type=click.Path(file_okay=False, path_type=Path),
-        required=True,
-        help=help,
-    )
-
-
-def reports_option(help: str, required: bool = True) -> Callable[[F], F]:
-    """``--reports``: the REPORTS root a command writes under (``tables/``, ``figures/``, ...;
-    docs/cli.md)."""
-    return click.option(
-        "--reports",
-        "reports",
+        f"--{name}",
+        name,
         type=click.Path(file_okay=False, path_type=Path),
         required=required,
         default=None,
         help=help,
     )
+
+
+def processed_option(help: str) -> Callable[[F], F]:
+    """``--processed``: the PROCESSED root a command reads (required; no working-directory
+    default, docs/cli.md)."""
+    return _folder_option("processed", help, True)
+
+
+def reports_option(help: str, required: bool = True) -> Callable[[F], F]:
+    """``--reports``: the REPORTS root a command writes under (``tables/``, ``figures/``, ...;
+    docs/cli.md)."""
+    return _folder_option("reports", help, required)
 
 
 class _LazyGroup(click.Group):

@@ -29,7 +29,7 @@ from matplotlib.patches import Patch
 from pipeline import layout
 from pipeline.config import load_campaign
 from pipeline.errors import StageError
-from pipeline.report.style import module_colour, new_figure, save_figure
+from pipeline.report.style import module_colour, new_figure, save_figure, shade_window
 from pipeline.stages.dynamic import offsets_path
 
 FloatArray = npt.NDArray[np.float64]
@@ -116,13 +116,7 @@ def build_figures(
                     label=f"{ring} m{module}",
                 )
         if quiet_ns is not None:
-            ax.axvspan(
-                (quiet_ns[0] - t0) * 1e-9,
-                (quiet_ns[1] - t0) * 1e-9,
-                color="0.85",
-                zorder=0,
-                label="quiet window",
-            )
+            shade_window(ax, quiet_ns, t0, "quiet window")
         handles: list[Line2D | Patch] = [
             Line2D(
                 [],

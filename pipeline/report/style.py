@@ -15,6 +15,7 @@ import matplotlib
 matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from pipeline.io.atomic import write_bytes  # noqa: E402
@@ -87,3 +88,14 @@ def save_figure(fig: Figure, base: str | Path) -> list[Path]:
     finally:
         plt.close(fig)
     return paths
+
+
+def shade_window(ax: Axes, window_ns: tuple[int, int], t0_ns: int, label: str) -> None:
+    """Shade a time window [ns] on an axis whose x is seconds from ``t0_ns``, behind the data."""
+    ax.axvspan(
+        (window_ns[0] - t0_ns) * 1e-9,
+        (window_ns[1] - t0_ns) * 1e-9,
+        color="0.85",
+        zorder=0,
+        label=label,
+    )

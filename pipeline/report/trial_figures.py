@@ -19,7 +19,7 @@ import pandas as pd
 from pipeline import layout
 from pipeline.config import Campaign
 from pipeline.errors import StageError
-from pipeline.report.style import module_colour, new_figure, save_figure
+from pipeline.report.style import module_colour, new_figure, save_figure, shade_window
 from pipeline.stages.trial_metrics import parse_iso_utc
 
 #: Fixed colours for the usual controller labels; others take the module palette in order.
@@ -152,13 +152,7 @@ def plot_trial_forces(
                     f"{label}: median standard error {np.median(finite):.2f} N", fontsize=9
                 )
         if window_ns is not None:
-            ax.axvspan(
-                (window_ns[0] - t0) * 1e-9,
-                (window_ns[1] - t0) * 1e-9,
-                color="0.85",
-                zorder=0,
-                label="disturbance window",
-            )
+            shade_window(ax, window_ns, t0, "disturbance window")
         ax.set_ylabel(f"{label} [N]")
         ax.legend(loc="upper right", fontsize=7)
     axes[-1].set_xlabel("time from the first sample [s]")

@@ -185,6 +185,13 @@ def tracking_error(
     return float(np.mean(e)), float(np.sqrt(np.mean(e * e))), int(e.size)
 
 
+def centred_half_range(x: FloatArray) -> tuple[FloatArray, float]:
+    """``x`` centred on its mean, and its robust half-range ``(p95 - p5) / 2`` (same unit)."""
+    c = x - np.mean(x)
+    p5, p95 = np.percentile(c, [5.0, 95.0])
+    return c, 0.5 * float(p95 - p5)
+
+
 def plate_cycles(
     t_ns: IntArray,
     position_m: FloatArray,
@@ -223,9 +230,7 @@ def plate_cycles(
     t = (np.asarray(t_ns, dtype=np.int64)[ok] - (int(t_ns[0]) if len(t_ns) else 0)) * 1e-9
     if x.size < 4:
         return empty
-    x = x - np.mean(x)
-    p5, p95 = np.percentile(x, [5.0, 95.0])
-    half_range = 0.5 * float(p95 - p5)
+    x, half_range = centred_half_range(x)
     if half_range < min_amplitude_m:
         return empty
     h = hysteresis_fraction * half_range
@@ -348,9 +353,7 @@ def plate_stop_ns(
     t, x = t[keep], x[keep]
     if x.size < 4:
         return None
-    x = x - np.mean(x)
-    p5, p95 = np.percentile(x, [5.0, 95.0])
-    half_range = 0.5 * float(p95 - p5)
+    x, half_range = centred_half_range(x)
     if half_range < min_amplitude_m:
         return None
     out = np.flatnonzero(np.abs(x) > hysteresis_fraction * half_range)
