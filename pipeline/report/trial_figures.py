@@ -2,7 +2,7 @@
 the vehicle force with its uncertainty band.
 
 Draws what the trials stage wrote (``REPORTS/tables/trials.csv`` and
-``supp_fig7_plate_frequency_amplitude.csv``, docs/contracts.md "trials") over the forces
+``supp_fig7_plate_frequency_amplitude.csv``, docs/reports.md "llpipe trials") over the forces
 stage's tables; computes nothing new. :func:`write_trial_figures` is ``llpipe trial-figures``.
 """
 

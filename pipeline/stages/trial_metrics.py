@@ -4,7 +4,7 @@ Pure functions and records over arrays and tables already in memory; reading the
 and writing the tables is :mod:`pipeline.stages.trials`, drawing the figures
 :mod:`pipeline.report.trial_figures`. The rules (disturbance window, reference position,
 plate cycles, the PID vs LLFF comparison) are described in :mod:`pipeline.stages.trials` and
-``docs/contracts.md`` ("trials").
+``docs/reports.md`` ("llpipe trials").
 """
 
 from __future__ import annotations
