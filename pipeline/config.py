@@ -31,6 +31,73 @@ DEFAULT_TOPICS = {
     "events": "/events",
 }
 
+#: Units a ring's values may come in (``[topics.fields.rings.<ring>] unit``) -> pascals per
+#: unit; ``counts`` (ADC codes, the default) has no fixed scale (docs/manifest.md).
+UNITS_PA: dict[str, float | None] = {
+    "counts": None,
+    "Pa": 1.0,
+    "hPa": 100.0,
+    "mbar": 100.0,
+    "kPa": 1000.0,
+}
+#: How a message's sample time is found (besides a field path): docs/manifest.md.
+STAMP_WORDS = ("auto", "header", "log")
+
+
+@dataclass(frozen=True)
+class RingFields:
+    """Where a ring's values are in its messages (``[topics.fields.rings.<ring>]``).
+
+    Attributes:
+        values: field path of the module values (an array in module order, or one value per
+            message with ``module_topics``); None: the default layout of docs/ingest.md
+            (``counts`` with a parallel ``valid``).
+        valid: field path of the validity flag(s) (false = no value); None: none (with a
+            custom ``values``) or the default ``valid``.
+        stamp: ``auto`` (the message's ``timestamp`` / ``header.stamp``, else the log time),
+            ``header`` (``header.stamp``), ``log`` (the MCAP log time) or a field path.
+        unit: ``counts`` (ADC codes) or a pressure unit of :data:`UNITS_PA`.
+        module_topics: one topic per module in module order (empty: one topic per ring).
+    """
+
+    values: str | None = None
+    valid: str | None = None
+    stamp: str = "auto"
+    unit: str = "counts"
+    module_topics: tuple[str, ...] = ()
+
+    @property
+    def is_default(self) -> bool:
+        """True when the messages use the default layout and time rule."""
+        return self.values is None and self.valid is None and self.stamp == "auto"
+
+    @property
+    def pa_per_unit(self) -> float | None:
+        """Pascals per unit of the values (None for counts)."""
+        return UNITS_PA[self.unit]
+
+
+@dataclass(frozen=True)
+class PoseFields:
+    """Where the pose is in its messages (``[topics.fields.pose]``); None = the default.
+
+    Attributes:
+        position: field path of the position (a struct with ``x``, ``y``, ``z``) [m].
+        orientation: field path of the quaternion (``x``, ``y``, ``z``, ``w``).
+        frame_id: field path of the frame name.
+        stamp: as :attr:`RingFields.stamp`.
+    """
+
+    position: str | None = None
+    orientation: str | None = None
+    frame_id: str | None = None
+    stamp: str = "auto"
+
+    @property
+    def is_default(self) -> bool:
+        """True when nothing is configured."""
+        return self == PoseFields()
+
 
 @dataclass(frozen=True)
 class Ring:
@@ -43,6 +110,8 @@ class Ring:
         module_angles_rad: azimuth gamma_k of each module [rad], from body +z (down) towards
             body +y (starboard), in manifest (= log) order.
         topic: MCAP topic of this ring's samples.
+        fields: where the values are in its messages and their unit
+            (``[topics.fields.rings.<name>]``).
     """
 
     name: str
@@ -50,6 +119,17 @@ class Ring:
     port_separation_rad: float
     module_angles_rad: tuple[float, ...]
     topic: str
+    fields: RingFields = RingFields()
+
+    @property
+    def unit(self) -> str:
+        """Unit of the logged values: ``counts`` or a pressure unit (docs/manifest.md)."""
+        return self.fields.unit
+
+    @property
+    def in_counts(self) -> bool:
+        """True for ADC codes (rails and ``adc_bits`` apply), False for pressure units."""
+        return self.fields.unit == "counts"
 
     @property
     def n_modules(self) -> int:
@@ -122,12 +202,13 @@ class Vehicle:
 
 @dataclass(frozen=True)
 class Topics:
-    """MCAP topic names of each stream role (docs/ingest.md)."""
+    """MCAP topic names of each stream role (docs/ingest.md) and the pose's field mapping."""
 
     pose: str
     plate: str
     controller: str
     events: str
+    pose_fields: PoseFields = PoseFields()
 
 
 @dataclass(frozen=True)
@@ -411,8 +492,13 @@ def load_campaign(path: str | Path, check_logs: bool = True) -> Campaign:
     )
     name = top.string("name")
 
-    tp = TableReader(file, "topics", top.raw("topics", {}), set(DEFAULT_TOPICS) | {"rings"})
-    topics = Topics(**{k: tp.string(k, v) for k, v in DEFAULT_TOPICS.items()})
+    tp = TableReader(
+        file, "topics", top.raw("topics", {}), set(DEFAULT_TOPICS) | {"rings", "fields"}
+    )
+    ring_fields, pose_fields = _fields(file, tp.raw("fields", {}))
+    topics = Topics(
+        **{k: tp.string(k, v) for k, v in DEFAULT_TOPICS.items()}, pose_fields=pose_fields
+    )
     ring_topics = tp.raw("rings", {})
     if not isinstance(ring_topics, Mapping) or not all(
         isinstance(v, str) and v for v in ring_topics.values()
@@ -447,6 +533,7 @@ def load_campaign(path: str | Path, check_logs: bool = True) -> Campaign:
             hint = difflib.get_close_matches(n, names, n=1)
             sugg = f"; did you mean {hint[0]!r}?" if hint else ""
             raise ConfigError(f"{file}: topics.rings.{n}: no ring of that name{sugg}")
+    rings = _with_fields(file, rings, ring_fields, ring_topics)
     world_up = _unit(file, "vehicle.world_up", vr.numbers("world_up", [0.0, 0.0, 1.0], length=3))
     q = _unit(
         file,
@@ -563,3 +650,131 @@ def _processing(file: str, table: Any) -> Processing:
         clock_offset_s=clock,
         drift_correction=drift,
     )
+
+
+# --------------------------------------------------------------------------------------------
+# [topics.fields]: where the values are in the messages (docs/manifest.md "Message layout")
+# --------------------------------------------------------------------------------------------
+
+
+def _path(r: TableReader, key: str) -> str:
+    from pipeline.io.field_path import parse
+
+    v = r.string(key)
+    try:
+        parse(v)
+    except ValueError as err:
+        raise r.fail(key, str(err)) from None
+    return v
+
+
+def _stamp(r: TableReader) -> str:
+    if not r.has("stamp"):
+        return "auto"
+    v = r.string("stamp")
+    if v in STAMP_WORDS:
+        return v
+    try:
+        return _path(r, "stamp")
+    except ConfigError:
+        raise r.fail(
+            "stamp", f"expected 'auto', 'header', 'log' or a field path, got {v!r}"
+        ) from None
+
+
+def _ring_fields_table(file: str, name: str, table: Any) -> RingFields:
+    r = TableReader(
+        file,
+        f"topics.fields.rings.{name}",
+        table,
+        {"values", "valid", "stamp", "unit", "module_topics"},
+    )
+    unit = r.string("unit", "counts")
+    if unit not in UNITS_PA:
+        hint = difflib.get_close_matches(unit, list(UNITS_PA), n=1)
+        sugg = f"; did you mean {hint[0]!r}?" if hint else ""
+        raise r.fail("unit", f"must be one of {', '.join(UNITS_PA)}, got {unit!r}{sugg}")
+    modules: tuple[str, ...] = ()
+    if r.has("module_topics"):
+        v = r.raw("module_topics")
+        if not isinstance(v, list) or not v or not all(isinstance(x, str) and x for x in v):
+            raise r.fail("module_topics", "expected a list of topic strings, one per module")
+        dup = next((x for i, x in enumerate(v) if x in v[:i]), None)
+        if dup is not None:
+            raise r.fail("module_topics", f"topic {dup!r} is listed twice")
+        if not r.has("values"):
+            raise r.fail("values", "missing required key (module_topics needs the value's path)")
+        modules = tuple(v)
+    values = _path(r, "values") if r.has("values") else None
+    if modules and values is not None and "[]" in values:
+        raise r.fail("values", "with module_topics each message holds one value: no '[]'")
+    return RingFields(
+        values=values,
+        valid=_path(r, "valid") if r.has("valid") else None,
+        stamp=_stamp(r),
+        unit=unit,
+        module_topics=modules,
+    )
+
+
+def _fields(file: str, table: Any) -> tuple[dict[str, RingFields], PoseFields]:
+    """``[topics.fields]``: per-ring mappings (by ring name) and the pose mapping."""
+    fr = TableReader(file, "topics.fields", table, {"rings", "pose"})
+    rings_t = fr.raw("rings", {})
+    rr = TableReader(
+        file,
+        "topics.fields.rings",
+        rings_t,
+        set(rings_t) if isinstance(rings_t, Mapping) else set(),
+    )
+    rings = {str(n): _ring_fields_table(file, str(n), t) for n, t in rr.table.items()}
+    pose = PoseFields()
+    if fr.has("pose"):
+        pr = TableReader(
+            file,
+            "topics.fields.pose",
+            fr.raw("pose"),
+            {"position", "orientation", "frame_id", "stamp"},
+        )
+        pose = PoseFields(
+            position=_path(pr, "position") if pr.has("position") else None,
+            orientation=_path(pr, "orientation") if pr.has("orientation") else None,
+            frame_id=_path(pr, "frame_id") if pr.has("frame_id") else None,
+            stamp=_stamp(pr),
+        )
+    return rings, pose
+
+
+def _with_fields(
+    file: str,
+    rings: tuple[Ring, ...],
+    fields: Mapping[str, RingFields],
+    ring_topics: Mapping[str, Any],
+) -> tuple[Ring, ...]:
+    """The rings with their ``[topics.fields.rings.<name>]`` mapping attached (checked against
+    the ring: a known name, one module topic per module, no ring topic beside them)."""
+    from dataclasses import replace
+
+    names = [r.name for r in rings]
+    for n in fields:
+        if n not in names:
+            hint = difflib.get_close_matches(n, names, n=1)
+            sugg = f"; did you mean {hint[0]!r}?" if hint else ""
+            raise ConfigError(f"{file}: topics.fields.rings.{n}: no ring of that name{sugg}")
+    out = []
+    for r in rings:
+        f = fields.get(r.name)
+        if f is None:
+            out.append(r)
+            continue
+        key = f"topics.fields.rings.{r.name}.module_topics"
+        if f.module_topics and len(f.module_topics) != r.n_modules:
+            raise ConfigError(
+                f"{file}: {key}: {len(f.module_topics)} topics, the ring has {r.n_modules} modules"
+            )
+        if f.module_topics and r.name in ring_topics:
+            raise ConfigError(
+                f"{file}: {key}: the ring also has a topic in topics.rings.{r.name} (give one)"
+            )
+        out.append(replace(r, fields=f))
+    return tuple(out)
