@@ -144,6 +144,11 @@ def coefficient_table(
                 "gamma_deg": round(math.degrees(s["gamma_rad"]), 6),
                 "slope_counts_per_pa": s["slope_counts_per_pa"],
                 "offset_counts": s["offset_counts"],
+                **(
+                    {"gain_pa_per_pa": s.get("slope_pa_per_pa"), "offset_pa": s.get("offset_pa")}
+                    if s.get("unit", "counts") != "counts"
+                    else {}
+                ),
                 "r2": s["r2"],
                 "status": (verdicts or {}).get(
                     (str(s["ring"]), int(s["module"])),
@@ -152,7 +157,8 @@ def coefficient_table(
             }
         )
     df = pd.DataFrame(rows)
-    return df.astype({c: float for c in ("slope_counts_per_pa", "offset_counts", "r2")})
+    floats = ("slope_counts_per_pa", "offset_counts", "gain_pa_per_pa", "offset_pa", "r2")
+    return df.astype({c: float for c in floats if c in df.columns})
 
 
 def hold_table(doc: dict[str, Any]) -> pd.DataFrame:
@@ -223,6 +229,8 @@ HEADINGS = {
     "gamma_deg": "γ [deg]",
     "slope_counts_per_pa": "slope [counts/Pa]",
     "offset_counts": "offset [counts]",
+    "gain_pa_per_pa": "gain [Pa/Pa]",
+    "offset_pa": "offset [Pa]",
     "r2": "R²",
     "slope_se": "se(slope) [counts/Pa]",
     "offset_se": "se(offset) [counts]",
@@ -345,6 +353,13 @@ def ring_points(
 # --------------------------------------------------------------------------------------------
 
 
+def reading_label(s: dict[str, Any]) -> str:
+    """Axis label of a module's raw reading: ADC counts, or the pressure unit it was logged in
+    (``unit`` of the calibration JSON, docs/contracts.md)."""
+    unit = s.get("unit", "counts")
+    return "ADC reading [counts]" if unit == "counts" else f"Reading [{unit}]"
+
+
 def _line(s: dict[str, Any], x: FloatArray) -> FloatArray:
     return np.asarray(s["offset_counts"] + s["slope_counts_per_pa"] * x, dtype=np.float64)
 
@@ -374,7 +389,7 @@ def _fit_axes(ax: Any, s: dict[str, Any], p: ModulePoints, colour: str, big: boo
             + (f", R² = {r2:.4f}" if r2 is not None else ""),
         )
     ax.set_xlabel("Static pressure difference dP_s [Pa]")
-    ax.set_ylabel("ADC reading [counts]")
+    ax.set_ylabel(reading_label(s))
     ax.legend(loc="upper left")
 
 
@@ -408,8 +423,8 @@ def module_grid_figure(
         top.set_xlabel("dP_s [Pa]")
         bottom.set_xlabel("Time [s]")
         if j == 0:
-            top.set_ylabel("ADC reading [counts]")
-            bottom.set_ylabel("Residual [counts]")
+            top.set_ylabel(reading_label(s))
+            bottom.set_ylabel(f"Residual [{s.get('unit', 'counts')}]")
         if fitted and p.dp_s_pa.size:
             x = np.linspace(float(np.min(p.dp_s_pa)), float(np.max(p.dp_s_pa)), 2)
             top.plot(x, _line(s, x), "-", color="black", lw=1.0, label="fit")
@@ -694,7 +709,14 @@ def render_page(
         _flag_list(doc, drift),
     ]
     tables: dict[str, pd.DataFrame] = {}
-    fmt = {"gamma_deg": ".1f", "slope_counts_per_pa": ".4f", "offset_counts": ".1f", "r2": ".4f"}
+    fmt = {
+        "gamma_deg": ".1f",
+        "slope_counts_per_pa": ".4f",
+        "offset_counts": ".1f",
+        "gain_pa_per_pa": ".4f",
+        "offset_pa": ".1f",
+        "r2": ".4f",
+    }
     for i, ring in enumerate(rings):
         tab = coefficient_table(doc, ring, verdicts)
         label = {0: "Supplementary Table 2", 1: "Supplementary Table 3"}.get(i, "Table")

@@ -27,6 +27,12 @@ more than ``SILENT_FRACTION_MAX`` of its hold samples, has readings in fewer tha
 for it (e.g. ``stuck``; rail and silent are judged here from the counts, so a few dropped
 samples do not fail a module). Samples without a value are always dropped from the fit.
 
+A ring logged in a pressure unit (``[topics.fields.rings.<ring>] unit``, docs/manifest.md) is
+fitted the same way in that unit (a sensor's zero and gain drift too): ``slope_counts_per_pa``
+and ``offset_counts`` then hold unit/Pa and unit, ``slope_pa_per_pa`` and ``offset_pa`` the same
+in pascals; it has no rail codes (its failures are missing values and stuck readings) and the
+slope band applies to its slope in Pa/Pa.
+
 Errors (:class:`pipeline.errors.CalibrationError`, naming the log): a ring or module count that
 does not match the manifest; fewer than ``MIN_HOLDS`` distinct orientations; a usable module
 whose dP_s spread across the holds is below ``MIN_SPREAD_FRACTION`` of its full hydrostatic
@@ -240,6 +246,14 @@ class HoldSamples:
     hold_dp_s_pa: FloatArray
 
 
+def _rails(values: FloatArray, ring: Ring, vehicle: Vehicle) -> BoolArray:
+    """Where a value is an ADC rail code; never for a ring logged in a pressure unit, whose
+    failures are missing values (NaN, a validity flag) and stuck readings (docs/calibration.md)."""
+    if not ring.in_counts:
+        return np.zeros(np.shape(values), dtype=bool)
+    return at_rail(np.nan_to_num(values, nan=1.0), vehicle.adc_bits)
+
+
 def hold_samples(
     data: IngestData, ring: Ring, vehicle: Vehicle, holds: tuple[Hold, ...] | list[Hold]
 ) -> HoldSamples:
@@ -247,7 +261,7 @@ def hold_samples(
     df = data.rings[ring.name]
     t = df["t_ns"].to_numpy(np.int64)
     c = df[[f"m{k + 1}_counts" for k in range(ring.n_modules)]].to_numpy(np.float64)
-    rail = at_rail(np.nan_to_num(c, nan=1.0), vehicle.adc_bits)
+    rail = _rails(c, ring, vehicle)
     railed = rail.any(axis=0)
     first = np.where(railed, t[np.argmax(rail, axis=0)] if t.size else -1, -1).astype(np.int64)
     idx = np.full(t.size, -1, dtype=np.int64)
@@ -401,10 +415,11 @@ def _fit_ring(
     """Fit every module of one ring; returns the sensor records of the JSON."""
     s = hold_samples(data, ring, vehicle, holds)
     direction = approach_directions(data, ring, vehicle, holds, s.hold_dp_s_pa)
-    usable = np.isfinite(s.counts) & ~at_rail(np.nan_to_num(s.counts, nan=1.0), vehicle.adc_bits)
+    usable = np.isfinite(s.counts) & ~_rails(s.counts, ring, vehicle)
     y = np.where(usable, s.counts, np.nan)
     fit = fit_line(np.where(usable, s.dp_s_pa, np.nan), y)  # S(1) abscissa, OLS per module
     lo, hi = processing.slope_band_counts_per_pa
+    scale = ring.fields.pa_per_unit  # None for counts
     need_spread = MIN_SPREAD_FRACTION * module_range_pa(ring, vehicle)
     # rail and silent are judged here from the counts themselves; other kinds that ingest
     # reports (e.g. "stuck") cannot be seen in the counts' values and are honoured
@@ -473,9 +488,11 @@ def _fit_ring(
         r2, rms_c = _sample_r2_rms(s.dp_s_pa[k], y[k], slope, offset)
         if math.isfinite(r2) and r2 < processing.r2_threshold:
             flags.append(f"R^2 = {r2:.3f} is below the threshold {processing.r2_threshold:g}")
-        if math.isfinite(slope) and not lo <= slope <= hi:
+        band_slope = slope * (scale or 1.0)  # counts/Pa, or Pa/Pa for a pressure unit
+        if math.isfinite(slope) and not lo <= band_slope <= hi:
+            what = "counts/Pa" if scale is None else "Pa/Pa"
             flags.append(
-                f"slope {slope:.4g} counts/Pa is outside the plausible band [{lo:g}, {hi:g}]"
+                f"slope {band_slope:.4g} {what} is outside the plausible band [{lo:g}, {hi:g}]"
             )
         if not failed:
             flags += _structure_flags(hf.residual, hf.weights, hm, holds, t0_ns, abs(slope))
@@ -489,8 +506,11 @@ def _fit_ring(
                 "ring": ring.name,
                 "module": k + 1,
                 "gamma_rad": float(ring.gamma[k]),
+                "unit": ring.unit,
                 "slope_counts_per_pa": _finite(slope),
                 "offset_counts": _finite(offset),
+                "slope_pa_per_pa": _finite(slope * scale) if scale is not None else None,
+                "offset_pa": _finite(offset * scale) if scale is not None else None,
                 "slope_se_counts_per_pa": _finite(hf.slope_se),
                 "offset_se_counts": _finite(hf.offset_se),
                 "slope_offset_cov": _finite(hf.slope_offset_cov),

@@ -26,6 +26,7 @@ import pyarrow as pa
 from pipeline.config import Campaign, Ring
 from pipeline.errors import IngestError
 from pipeline.io.atomic import atomic_dir, write_json
+from pipeline.io.mcap_decode import Layout
 from pipeline.io.mcap_read import (
     Channel,
     DecodeError,
@@ -94,9 +95,10 @@ class _Stream:
 
 
 def _roles_by_topic(campaign: Campaign) -> dict[str, tuple[str, Ring | None]]:
-    """Manifest topic -> (role, ring or None)."""
+    """Manifest topic -> (role, ring or None); a ring with ``module_topics`` is found by
+    :func:`_modules_by_topic` instead."""
     topics: dict[str, tuple[str, Ring | None]] = {
-        r.topic: ("ring", r) for r in campaign.vehicle.rings
+        r.topic: ("ring", r) for r in campaign.vehicle.rings if not r.fields.module_topics
     }
     tp = campaign.topics
     for role, topic in (
@@ -109,6 +111,15 @@ def _roles_by_topic(campaign: Campaign) -> dict[str, tuple[str, Ring | None]]:
     return topics
 
 
+def _modules_by_topic(campaign: Campaign) -> dict[str, tuple[Ring, int]]:
+    """Module topic -> (ring, 0-based module index) for rings logged one topic per module."""
+    return {
+        topic: (r, k)
+        for r in campaign.vehicle.rings
+        for k, topic in enumerate(r.fields.module_topics)
+    }
+
+
 class _Decoders:
     """Per-channel decoder selection: JSON (jsonschema or schemaless) or ROS 2 CDR."""
 
@@ -117,7 +128,13 @@ class _Decoders:
         self._cdr: dict[int, Callable[[bytes], Any]] = {}
 
     def decode(
-        self, ch: Channel, role: str, payloads: list[bytes], log_times: list[int], k: int
+        self,
+        ch: Channel,
+        role: str,
+        payloads: list[bytes],
+        log_times: list[int],
+        k: int,
+        layout: Layout = None,
     ) -> dict[str, Any]:
         enc = ch.message_encoding
         try:
@@ -126,12 +143,12 @@ class _Decoders:
                     raise DecodeError(
                         f"JSON messages need a jsonschema schema, not {ch.schema.encoding!r}"
                     )
-                return decode_json(role, payloads, log_times, k)
+                return decode_json(role, payloads, log_times, k, layout)
             if enc == "cdr":
                 fn = self._cdr.get(ch.id)
                 if fn is None:
                     fn = self._cdr[ch.id] = ros2_decoder(ch)
-                return decode_ros2(role, fn, payloads, log_times, k)
+                return decode_ros2(role, fn, payloads, log_times, k, layout)
             raise DecodeError(f"unsupported message encoding {enc!r} (want json or cdr)")
         except DecodeError as err:
             at = f" at t = {err.t_ns} ns" if err.t_ns is not None else ""
@@ -144,6 +161,27 @@ def _ring_columns(cols: dict[str, Any], ring: Ring) -> dict[str, Any]:
     for k in range(ring.n_modules):
         out[f"m{k + 1}_counts"] = counts[:, k]
     return out
+
+
+def _push_merged(s: _Stream, rows: list[list[tuple[Any, Any]]]) -> list[str]:
+    """Merge a ring's per-module streams onto one time base (:mod:`.module_merge`) and write
+    them as the ring's rows; returns the problem lines (duplicates within a group)."""
+    from pipeline.stages.module_merge import merge_modules
+
+    assert s.ring is not None and s.writer is not None
+    empty_t, empty_v = np.zeros(0, np.int64), np.zeros(0)
+    times = [np.concatenate([a for a, _ in m]) if m else empty_t for m in rows]
+    values = [np.concatenate([b for _, b in m]) if m else empty_v for m in rows]
+    merged = merge_modules(times, values)
+    if merged.t_ns.size:
+        s.writer.push(_ring_columns({"t_ns": merged.t_ns, "counts": merged.values}, s.ring))
+    topics = s.ring.fields.module_topics
+    return [
+        f"{topics[k]}: {d} samples share a ring sample with an earlier one of the same module "
+        "(within half a sample period; the first kept)"
+        for k, d in enumerate(merged.duplicates)
+        if d
+    ]
 
 
 # --------------------------------------------------------------------------------------------
@@ -231,7 +269,8 @@ class _Stats:
         for k, r in enumerate(self.runs):
             c = np.asarray(b[f"m{k + 1}_counts"], dtype=np.float64)
             kinds = np.zeros(c.size, np.int8)
-            kinds[at_rail(np.nan_to_num(c, nan=1.0), self.adc_bits)] = 1
+            if s_ring_counts(self.s):
+                kinds[at_rail(np.nan_to_num(c, nan=1.0), self.adc_bits)] = 1
             kinds[~np.isfinite(c)] = 2
             r.feed(t, kinds)
         if self.s.role == "pose":
@@ -242,6 +281,11 @@ class _Stats:
             self.q_bad += int(np.count_nonzero(~ok))
             norm = np.linalg.norm(q, axis=1)
             self.q_renorm += int(np.count_nonzero(ok & (np.abs(norm - 1.0) > 1e-6)))
+
+
+def s_ring_counts(s: _Stream) -> bool:
+    """True when the stream is a ring logged in ADC counts (rails apply; docs/ingest.md)."""
+    return s.ring is not None and s.ring.in_counts
 
 
 def _stream_stats(st_: _Stats) -> tuple[dict[str, Any], list[dict[str, Any]], list[str]]:
@@ -360,7 +404,8 @@ def stuck_failures(
         )
         if t.size == 0:
             continue
-        codes = np.where(stuck_mask(c, t, stuck_window_s) & ~at_rail(c, adc_bits), STUCK, 0)
+        rail = at_rail(c, adc_bits) if ring.in_counts else np.zeros(c.shape, bool)
+        codes = np.where(stuck_mask(c, t, stuck_window_s) & ~rail, STUCK, 0)
         for iv in intervals(codes, t):
             runs = merged.setdefault(iv.module, [])
             if runs and iv.t_start_ns <= runs[-1][1]:
@@ -542,9 +587,14 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
 
     name = log.name
     by_topic = _roles_by_topic(campaign)
+    by_module = _modules_by_topic(campaign)
+    module_rows: dict[str, list[list[tuple[Any, Any]]]] = {
+        r.name: [[] for _ in range(r.n_modules)] for r in campaign.vehicle.rings
+    }
     streams: dict[str, _Stream] = {}
     for r in campaign.vehicle.rings:
-        streams[r.name] = _Stream(r.name, "ring", r.topic, out_dir / f"{r.name}.parquet", r)
+        topic = ", ".join(r.fields.module_topics) or r.topic
+        streams[r.name] = _Stream(r.name, "ring", topic, out_dir / f"{r.name}.parquet", r)
     tp = campaign.topics
     for role, topic in (
         ("pose", tp.pose),
@@ -571,6 +621,15 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
         for cid, (log_times, payloads) in batch.messages.items():
             ch = scan.channels[cid]
             hit = by_topic.get(ch.topic)
+            if hit is None and ch.topic in by_module:
+                mr, mk = by_module[ch.topic]
+                ms = streams[mr.name]
+                ms.n_messages += len(payloads)
+                ms.encodings.add(ch.message_encoding)
+                ms.schemas.add(ch.schema.name if ch.schema else "")
+                mc = decoders.decode(ch, "ring", payloads, log_times, 0, mr.fields)
+                module_rows[mr.name][mk].append((mc["t_ns"], mc["counts"][:, 0]))
+                continue
             if hit is None:
                 other[ch.topic] = other.get(ch.topic, 0) + len(payloads)
                 continue
@@ -580,7 +639,10 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
             s.encodings.add(ch.message_encoding)
             s.schemas.add(ch.schema.name if ch.schema else "")
             k = ring.n_modules if ring is not None else 0
-            cols = decoders.decode(ch, role, payloads, log_times, k)
+            layout: Layout = ring.fields if ring is not None else None
+            if role == "pose":
+                layout = campaign.topics.pose_fields
+            cols = decoders.decode(ch, role, payloads, log_times, k, layout)
             if ring is not None:
                 cols = _ring_columns(cols, ring)
             assert s.writer is not None
@@ -588,6 +650,9 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
 
     problems: list[str] = []
     warnings: list[str] = []
+    for r in campaign.vehicle.rings:
+        if r.fields.module_topics:
+            problems.extend(_push_merged(streams[r.name], module_rows.pop(r.name)))
     lost = lost_by_topic(scan)
     for s in streams.values():
         if s.n_messages == 0 and s.role in ("ring", "pose"):

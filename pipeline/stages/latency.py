@@ -231,7 +231,8 @@ def estimate_offset(
     prepared = []
     for r in rings:
         y = np.asarray(r.counts, dtype=np.float64)
-        good = np.isfinite(y) & ~at_rail(np.nan_to_num(y, nan=1.0), vehicle.adc_bits)
+        rail = at_rail(np.nan_to_num(y, nan=1.0), vehicle.adc_bits) & r.ring.in_counts
+        good = np.isfinite(y) & ~rail
         blocks = np.clip(np.searchsorted(edges, r.t_ns, side="right") - 1, 0, n_blocks - 1)
         prepared.append((r, y, good, blocks.astype(np.int64)))
         g0, ok0 = gravity_at(t_pose, g_pose, r.t_ns.astype(np.float64), max_gap_ns)

@@ -1,0 +1,84 @@
+"""One topic per module -> one ring sample per instant (``module_topics``, docs/ingest.md).
+
+A driver that publishes each module on its own topic (e.g. ``sensor_msgs/msg/FluidPressure``)
+stamps the modules of one sweep nearly at once. The ring's time base is built from the union
+of every module's stamps: sorted, they are cut into groups wherever a stamp lies more than half
+the median module sample period after the group's first stamp; each group is one ring sample,
+at the group's first (earliest) stamp, holding every module's value in it. A module with no
+sample in a group has no value there (NaN, a "silent" sample); a module with two samples in one
+group keeps the first and the other is counted as a duplicate.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class Merged:
+    """The ring samples built from per-module streams.
+
+    Attributes:
+        t_ns: ring sample times, shape (n,), sorted [ns].
+        values: module values, shape (n, K) (NaN where a module has no sample in the group).
+        duplicates: per module, samples dropped because the group already had one.
+        period_ns: the median module sample period used for the grouping [ns].
+    """
+
+    t_ns: IntArray
+    values: FloatArray
+    duplicates: tuple[int, ...]
+    period_ns: float
+
+
+def median_period_ns(modules: Sequence[IntArray]) -> float:
+    """Median of the per-module median sample periods [ns] (0 with fewer than 2 samples)."""
+    per = [float(np.median(np.diff(np.sort(t)))) for t in modules if len(t) > 1]
+    per = [p for p in per if p > 0]
+    return float(np.median(per)) if per else 0.0
+
+
+def merge_modules(times: Sequence[IntArray], values: Sequence[FloatArray]) -> Merged:
+    """Merge K per-module streams (``times[k]`` [ns], ``values[k]``) onto one time base.
+
+    Args:
+        times: per module, sample times [ns] (any order).
+        values: per module, the values of those samples (same lengths).
+    """
+    k = len(times)
+    period = median_period_ns(times)
+    all_t = np.concatenate([np.asarray(t, np.int64) for t in times]) if k else np.zeros(0, np.int64)
+    if all_t.size == 0:
+        return Merged(np.zeros(0, np.int64), np.zeros((0, k)), (0,) * k, period)
+    module = np.concatenate([np.full(len(t), j, np.int64) for j, t in enumerate(times)])
+    vals = np.concatenate([np.asarray(v, np.float64) for v in values])
+    order = np.lexsort((module, all_t))
+    all_t, module, vals = all_t[order], module[order], vals[order]
+    half = 0.5 * period if period > 0 else 0.0
+    group = np.zeros(all_t.size, np.int64)
+    start = int(all_t[0])
+    g = 0
+    for i, ti in enumerate(all_t.tolist()):  # a group is anchored at its first stamp
+        if ti - start > half:
+            g += 1
+            start = ti
+        group[i] = g
+    n = g + 1
+    first = np.r_[True, group[1:] != group[:-1]]
+    t_ring = all_t[first]
+    out = np.full((n, k), np.nan)
+    dups = []
+    for j in range(k):
+        sel = np.flatnonzero(module == j)
+        gj = group[sel]
+        keep = np.r_[True, gj[1:] != gj[:-1]] if gj.size else np.zeros(0, bool)
+        out[gj[keep], j] = vals[sel[keep]]
+        dups.append(int(np.count_nonzero(~keep)))
+    return Merged(t_ring, out, tuple(dups), period)
