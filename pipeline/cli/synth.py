@@ -41,16 +41,20 @@ def _synth(
     long_trial_s: float | None,
     hydrodynamics: str,
     clean: bool,
+    ring_format: str = "counts",
 ) -> None:
     spec = with_hydrodynamics(default_campaign(duration_scale, clean=clean), hydrodynamics)
     if long_trial_s is not None:
         spec = long_campaign(spec, long_trial_s)
-    results = write_campaign(spec, output, seed=seed, encoding=encoding, force=force)
+    results = write_campaign(
+        spec, output, seed=seed, encoding=encoding, force=force, ring_format=ring_format
+    )
     n_msgs = sum(sum(r.messages.values()) for r in results)
     size = sum(r.size_bytes for r in results)
     click.echo(
         f"synth: wrote {len(results)} logs ({n_msgs} messages, {size / 1e6:.1f} MB, "
-        f"{encoding}, {'clean' if clean else 'realistic'}) and campaign.toml into {output}"
+        f"{encoding}, {'clean' if clean else 'realistic'}, rings in {ring_format}) and "
+        f"campaign.toml into {output}"
     )
 
 
@@ -101,6 +105,15 @@ def _synth(
     help="No tank imperfections (one clock, no history-dependent hysteresis or drift, equal "
     "module noise): the campaign for tight physics checks. Default: realistic (docs/synth.md).",
 )
+@click.option(
+    "--ring-format",
+    type=click.Choice(["counts", "float32-pa"]),
+    default="counts",
+    show_default=True,
+    help="Ring messages: ADC counts (lateral_line RingSample) or, as a pressure driver "
+    "publishes them, std_msgs/msg/Float32MultiArray in Pa (with the matching "
+    "[topics.fields] in campaign.toml).",
+)
 def command(
     output: Path,
     seed: int,
@@ -110,6 +123,7 @@ def command(
     long_trial_s: float | None,
     hydrodynamics: str,
     clean: bool,
+    ring_format: str,
 ) -> None:
     """Write the example campaign: two calibrations with seven static holds each, passive, PID
     and LLFF trials under a low (~0.3 Hz) and a high (~0.6 Hz) wave disturbance, one LLFF trial
@@ -119,4 +133,15 @@ def command(
     stirred flow in the calibration holds; --clean switches them off. Deterministic: the same
     seed writes byte-identical files.
     """
-    run(_synth, output, seed, encoding, duration_scale, force, long_trial_s, hydrodynamics, clean)
+    run(
+        _synth,
+        output,
+        seed,
+        encoding,
+        duration_scale,
+        force,
+        long_trial_s,
+        hydrodynamics,
+        clean,
+        ring_format,
+    )

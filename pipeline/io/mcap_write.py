@@ -14,6 +14,11 @@ Two encodings (docs/ingest.md):
   ``valid = false`` and ``counts = 0``), ``std_msgs/msg/Float64`` (plate; its ``log_time`` is the
   sample time), ``lateral_line_msgs/msg/ControllerState`` and ``lateral_line_msgs/msg/Event``.
 
+A ring may instead be written as a pressure driver publishes it (role ``ring_f32``):
+``std_msgs/msg/Float32MultiArray`` with the module pressures in ``data`` [Pa] (float32; a
+module without a value is NaN in CDR, ``null`` in JSON), no header: ``log_time`` is the sample
+time. Its manifest needs a ``[topics.fields.rings.<ring>]`` mapping (docs/manifest.md).
+
 Every message of every stream is written merged in time order (ties in stream order). The
 writer's options are fixed (zstd chunks of 1 MiB, CRCs on, a fixed library string) and nothing
 depends on the wall clock, so the same streams give byte-identical files.
@@ -58,7 +63,7 @@ MCAP0_MAGIC = b"\x89MCAP0\r\n"
 LIBRARY = "llpipe-synth"
 CHUNK_SIZE = 1 << 20
 
-ROLES = ("ring", "pose", "plate", "controller", "event")
+ROLES = ("ring", "ring_f32", "pose", "plate", "controller", "event")
 
 _STAMP = {
     "type": "object",
@@ -88,6 +93,22 @@ JSON_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
                 },
             },
             "required": ["timestamp", "counts", "valid"],
+        },
+    ),
+    "ring_f32": (
+        "std_msgs/msg/Float32MultiArray",
+        {
+            "type": "object",
+            "title": "std_msgs/msg/Float32MultiArray",
+            "description": "One ring sample as a driver publishes it: module pressures [Pa].",
+            "properties": {
+                "data": {
+                    "type": "array",
+                    "description": "pressure per module in manifest order (null: no value)",
+                    "items": {"type": ["number", "null"]},
+                },
+            },
+            "required": ["data"],
         },
     ),
     "pose": (
@@ -186,6 +207,20 @@ ROS2_SCHEMAS: dict[str, tuple[str, str]] = {
         "MSG: geometry_msgs/Quaternion\n"
         "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1",
     ),
+    "ring_f32": (
+        "std_msgs/msg/Float32MultiArray",
+        "MultiArrayLayout layout\n"
+        "float32[] data\n"
+        "================================================================================\n"
+        "MSG: std_msgs/MultiArrayLayout\n"
+        "MultiArrayDimension[] dim\n"
+        "uint32 data_offset\n"
+        "================================================================================\n"
+        "MSG: std_msgs/MultiArrayDimension\n"
+        "string label\n"
+        "uint32 size\n"
+        "uint32 stride",
+    ),
     "plate": ("std_msgs/msg/Float64", "float64 data"),
     "controller": (
         "lateral_line_msgs/msg/ControllerState",
@@ -211,6 +246,7 @@ class Stream:
         t_ns: sample times [ns], shape (M,), int64.
         columns: the role's fields as arrays of length M:
             ring: ``counts`` (M, K) float (NaN = no value);
+            ring_f32: ``values`` (M, K) float [Pa] (NaN = no value), written as float32;
             pose: ``position`` (M, 3) [m], ``orientation`` (M, 4) ``[x, y, z, w]``,
             ``frame_id`` (str);
             plate: ``position_m`` (M,);
@@ -242,6 +278,12 @@ def _json_payloads(s: Stream) -> list[bytes]:
             b'{"timestamp":{"sec":%d,"nsec":%d},"counts":[%s],"valid":[%s]}' % (a, b, r, v)
             for a, b, r, v in zip(sec, nsec, rows, flags, strict=True)
         ]
+    if s.role == "ring_f32":
+        vals = np.asarray(c["values"], dtype=np.float32).astype(np.float64)
+        rows_f = [
+            ",".join("null" if x != x else repr(x) for x in row).encode() for row in vals.tolist()
+        ]
+        return [b'{"data":[%s]}' % r for r in rows_f]
     if s.role == "pose":
         p = np.asarray(c["position"], dtype=np.float64).tolist()
         q = np.asarray(c["orientation"], dtype=np.float64).tolist()
@@ -292,6 +334,10 @@ def _ros2_messages(s: Stream) -> list[dict[str, Any]]:
             {"header": header(a, b), "counts": ci, "valid": vi}
             for a, b, ci, vi in zip(sec, nsec, ints, vl, strict=True)
         ]
+    if s.role == "ring_f32":
+        vals = np.asarray(c["values"], dtype=np.float32).astype(np.float64).tolist()
+        layout = {"dim": [], "data_offset": 0}
+        return [{"layout": layout, "data": row} for row in vals]
     if s.role == "pose":
         p = np.asarray(c["position"], dtype=np.float64).tolist()
         q = np.asarray(c["orientation"], dtype=np.float64).tolist()

@@ -22,6 +22,7 @@ import numpy.typing as npt
 from pipeline.config import load_campaign
 from pipeline.io.atomic import write_text
 from pipeline.progress import progress
+from pipeline.sim.pressure_driver import RING_FORMATS
 from pipeline.sim.recording import LogResult, record_log, spec_topics
 from pipeline.sim.scenes import LogMotion, calibration_motion, simulate_trials
 from pipeline.sim.sensors import (
@@ -54,8 +55,9 @@ FloatArray = npt.NDArray[np.float64]
 # --------------------------------------------------------------------------------------------
 
 
-def manifest_text(spec: CampaignSpec) -> str:
-    """``campaign.toml`` (docs/manifest.md); no ``body_in_rigid_body`` (identity)."""
+def manifest_text(spec: CampaignSpec, ring_format: str = "counts") -> str:
+    """``campaign.toml`` (docs/manifest.md); no ``body_in_rigid_body`` (identity). With the
+    ``float32-pa`` ring format each ring gets its ``[topics.fields.rings.<ring>]`` mapping."""
     v = spec.vehicle
     lines = [
         "# Example campaign written by `llpipe synth` (docs/synth.md).",
@@ -83,6 +85,15 @@ def manifest_text(spec: CampaignSpec) -> str:
         f'{k} = "{t[k]}"' for k in ("pose", "plate", "controller", "events")
     ]
     lines.append("rings = { " + ", ".join(f'{r.name} = "{r.topic}"' for r in v.rings) + " }")
+    if ring_format == "float32-pa":  # std_msgs/msg/Float32MultiArray in Pa, no header
+        for r in v.rings:
+            lines += [
+                "",
+                f"[topics.fields.rings.{r.name}]",
+                'values = "data"',
+                'stamp = "log"',
+                'unit = "Pa"',
+            ]
     for c in spec.calibrations:
         lines += ["", "[[calibration]]", f'name = "{c.name}"', f'log = "{c.log}"']
     for tr in spec.trials:
@@ -171,6 +182,7 @@ def write_campaign(
     seed: int = 0,
     encoding: str = "json",
     force: bool = False,
+    ring_format: str = "counts",
 ) -> list[LogResult]:
     """Simulate ``spec`` and write the raw folder ``output`` (manifest, logs, truth/).
 
@@ -181,6 +193,10 @@ def write_campaign(
         SynthError: ``output/campaign.toml`` exists and ``force`` is false, or a bad option.
     """
     out = Path(output)
+    if ring_format not in RING_FORMATS:
+        raise SynthError(
+            f"--ring-format must be one of {', '.join(RING_FORMATS)}, got {ring_format!r}"
+        )
     if encoding not in ("json", "ros2"):
         raise SynthError(f"--encoding must be json or ros2, got {encoding!r}")
     if (out / "campaign.toml").exists() and not force:
@@ -190,8 +206,8 @@ def write_campaign(
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.synth.", dir=out.parent))
     try:
-        results = _build(spec, tmp, seed, encoding)
-        write_text(tmp / "campaign.toml", manifest_text(spec))
+        results = _build(spec, tmp, seed, encoding, ring_format)
+        write_text(tmp / "campaign.toml", manifest_text(spec, ring_format))
         load_campaign(tmp / "campaign.toml")  # the manifest must load
         out.mkdir(parents=True, exist_ok=True)
         (out / "campaign.toml").unlink(missing_ok=True)
@@ -284,7 +300,9 @@ def _hold_mean_zero(
     ]
 
 
-def _build(spec: CampaignSpec, out: Path, seed: int, encoding: str) -> list[LogResult]:
+def _build(
+    spec: CampaignSpec, out: Path, seed: int, encoding: str, ring_format: str = "counts"
+) -> list[LogResult]:
     rng = np.random.default_rng(seed)
     v = spec.vehicle
     electronics = _electronics(spec, rng)
@@ -378,6 +396,7 @@ def _build(spec: CampaignSpec, out: Path, seed: int, encoding: str) -> list[LogR
                 summary,
                 st,
                 clock,
+                ring_format,
             )
         else:
             tr = by_name_trial[name]
@@ -460,6 +479,7 @@ def _build(spec: CampaignSpec, out: Path, seed: int, encoding: str) -> list[LogR
                 summary,
                 st,
                 clock,
+                ring_format,
             )
         results.append(res)
         t_log += duration + LOG_GAP_S

@@ -24,6 +24,7 @@ from pipeline.physics.fourier import port_differences
 from pipeline.physics.hydrostatics import static_dp
 from pipeline.sim.field import ring_coefficients, ring_flow_model
 from pipeline.sim.motion import attitude_quaternions
+from pipeline.sim.pressure_driver import reported_pa, sensor_truth_pa
 from pipeline.sim.scenes import LogMotion, sample_times, to_ns
 from pipeline.sim.sensors import (
     Failure,
@@ -78,6 +79,7 @@ def record_log(
     summary: dict[str, Any],
     sensor_state: list[ModuleState] | None = None,
     clock: tuple[float, float] = (0.0, 0.0),
+    ring_format: str = "counts",
 ) -> LogResult:
     """Sample, encode and write one log and its ``truth/<log>/`` folder.
 
@@ -104,6 +106,9 @@ def record_log(
         clock: (offset at the log start [s], drift [ppm]) of the pressure clock against the
             mocap clock: a pressure sample stamped t happened at mocap time
             t - offset - drift 1e-6 t.
+        ring_format: ``counts`` (ADC codes, docs/ingest.md) or ``float32-pa`` (the rings as a
+            pressure driver publishes them, :mod:`pipeline.sim.pressure_driver`; the truth's
+            sensors gain the driver's gain and offset).
     """
     v = spec.vehicle
     rates, noise = spec.rates, spec.noise
@@ -155,7 +160,11 @@ def record_log(
             )
             zero = np.asarray(hyst[r])[None, :] + st.zero_rate_pa_s[None, :] * t[:, None]
         counts = apply_failures(counts, t, ring.name, failures, v.adc_bits)
-        streams.append(Stream(ring.topic, "ring", t_ns, {"counts": counts}))
+        if ring_format == "float32-pa":
+            pressure = reported_pa(counts, v.adc_bits)
+            streams.append(Stream(ring.topic, "ring_f32", t_ns, {"values": pressure}))
+        else:
+            streams.append(Stream(ring.topic, "ring", t_ns, {"counts": counts}))
         phi, theta = roll_pitch(g_b)
         cols: dict[str, Any] = {"t_ns": t_ns, "fy_n": fy, "fz_n": fz}
         if sensor_state is not None:
@@ -250,6 +259,10 @@ def record_log(
         out_dir / log, streams, encoding, metadata={"generator": "llpipe synth", "log": name}
     )
     all_off = np.concatenate(offsets_s) if offsets_s else np.zeros(1)
+    if ring_format == "float32-pa":
+        summary = summary | {
+            "sensors": [sensor_truth_pa(x, v.adc_bits) for x in summary["sensors"]]
+        }
     summary = summary | {
         "clock_offset_s": clock[0],
         "clock_drift_ppm": clock[1],
