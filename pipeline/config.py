@@ -691,7 +691,9 @@ def _ring_fields_table(file: str, name: str, table: Any) -> RingFields:
     )
     unit = r.string("unit", "counts")
     if unit not in UNITS_PA:
-        hint = difflib.get_close_matches(unit, list(UNITS_PA), n=1)
+        lower = {u.lower(): u for u in UNITS_PA}
+        hint = [lower[unit.lower()]] if unit.lower() in lower else []
+        hint = hint or difflib.get_close_matches(unit, list(UNITS_PA), n=1)
         sugg = f"; did you mean {hint[0]!r}?" if hint else ""
         raise r.fail("unit", f"must be one of {', '.join(UNITS_PA)}, got {unit!r}{sugg}")
     modules: tuple[str, ...] = ()

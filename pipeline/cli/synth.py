@@ -112,7 +112,7 @@ def _synth(
     show_default=True,
     help="Ring messages: ADC counts (lateral_line RingSample) or, as a pressure driver "
     "publishes them, std_msgs/msg/Float32MultiArray in Pa (with the matching "
-    "[topics.fields] in campaign.toml).",
+    "[topics.fields] in campaign.toml; needs --encoding ros2).",
 )
 def command(
     output: Path,

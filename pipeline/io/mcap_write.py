@@ -16,8 +16,8 @@ Two encodings (docs/ingest.md):
 
 A ring may instead be written as a pressure driver publishes it (role ``ring_f32``):
 ``std_msgs/msg/Float32MultiArray`` with the module pressures in ``data`` [Pa] (float32; a
-module without a value is NaN in CDR, ``null`` in JSON), no header: ``log_time`` is the sample
-time. Its manifest needs a ``[topics.fields.rings.<ring>]`` mapping (docs/manifest.md).
+module without a value is NaN), no header: ``log_time`` is the sample time; ``ros2`` only.
+Its manifest needs a ``[topics.fields.rings.<ring>]`` mapping (docs/manifest.md).
 
 Every message of every stream is written merged in time order (ties in stream order). The
 writer's options are fixed (zstd chunks of 1 MiB, CRCs on, a fixed library string) and nothing
@@ -93,22 +93,6 @@ JSON_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
                 },
             },
             "required": ["timestamp", "counts", "valid"],
-        },
-    ),
-    "ring_f32": (
-        "std_msgs/msg/Float32MultiArray",
-        {
-            "type": "object",
-            "title": "std_msgs/msg/Float32MultiArray",
-            "description": "One ring sample as a driver publishes it: module pressures [Pa].",
-            "properties": {
-                "data": {
-                    "type": "array",
-                    "description": "pressure per module in manifest order (null: no value)",
-                    "items": {"type": ["number", "null"]},
-                },
-            },
-            "required": ["data"],
         },
     ),
     "pose": (
@@ -246,7 +230,8 @@ class Stream:
         t_ns: sample times [ns], shape (M,), int64.
         columns: the role's fields as arrays of length M:
             ring: ``counts`` (M, K) float (NaN = no value);
-            ring_f32: ``values`` (M, K) float [Pa] (NaN = no value), written as float32;
+            ring_f32: ``values`` (M, K) float [Pa] (NaN = no value), written as float32
+            (``ros2`` only);
             pose: ``position`` (M, 3) [m], ``orientation`` (M, 4) ``[x, y, z, w]``,
             ``frame_id`` (str);
             plate: ``position_m`` (M,);
@@ -278,12 +263,6 @@ def _json_payloads(s: Stream) -> list[bytes]:
             b'{"timestamp":{"sec":%d,"nsec":%d},"counts":[%s],"valid":[%s]}' % (a, b, r, v)
             for a, b, r, v in zip(sec, nsec, rows, flags, strict=True)
         ]
-    if s.role == "ring_f32":
-        vals = np.asarray(c["values"], dtype=np.float32).astype(np.float64)
-        rows_f = [
-            ",".join("null" if x != x else repr(x) for x in row).encode() for row in vals.tolist()
-        ]
-        return [b'{"data":[%s]}' % r for r in rows_f]
     if s.role == "pose":
         p = np.asarray(c["position"], dtype=np.float64).tolist()
         q = np.asarray(c["orientation"], dtype=np.float64).tolist()
@@ -382,6 +361,8 @@ def _ros2_encoder(type_name: str, text: str) -> Callable[[Any], bytes]:
 def _encode_payloads(s: Stream, encoding: str) -> list[bytes]:
     if s.role not in ROLES:
         raise ValueError(f"{s.topic}: unknown stream role {s.role!r}")
+    if s.role not in JSON_SCHEMAS and encoding == "json":
+        raise ValueError(f"{s.topic}: role {s.role!r} is a ROS 2 message (encoding ros2)")
     if encoding == "json":
         return _json_payloads(s)
     name, text = ROS2_SCHEMAS[s.role]

@@ -154,14 +154,15 @@ def stuck_mask(
 
 
 def detect(
-    counts: npt.ArrayLike, t_ns: npt.ArrayLike, adc_bits: int, stuck_window_s: float
+    counts: npt.ArrayLike, t_ns: npt.ArrayLike, adc_bits: int | None, stuck_window_s: float
 ) -> Failures:
     """Failure code per sample and module of one ring (rail > silent > stuck).
 
     Args:
         counts: ADC codes, shape (T, K) [counts]; NaN = the module gave no value.
         t_ns: sample times, shape (T,), increasing [ns].
-        adc_bits: ADC resolution; the rails are 0 and 2**adc_bits - 1.
+        adc_bits: ADC resolution; the rails are 0 and 2**adc_bits - 1. None for readings in
+            a pressure unit (docs/manifest.md), which have no rails.
         stuck_window_s: ``processing.stuck_window_s`` [s].
     """
     c = np.asarray(counts, dtype=np.float64)
@@ -171,7 +172,8 @@ def detect(
     codes = np.zeros(c.shape, dtype=np.int8)
     codes[stuck_mask(c, t, stuck_window_s)] = STUCK
     codes[silent(c)] = SILENT
-    codes[at_rail(c, adc_bits)] = RAIL
+    if adc_bits is not None:
+        codes[at_rail(c, adc_bits)] = RAIL
     return Failures(codes, intervals(codes, t))
 
 

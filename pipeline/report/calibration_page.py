@@ -332,7 +332,8 @@ def ring_points(
             raise StageError(f"{path}: no column {col!r} for {ring} module {s['module']}")
         c = df[col].to_numpy(np.float64)
         dp_h = np.asarray(s.get("hold_dp_s_pa") or [math.nan] * len(doc["holds"]), dtype=float)
-        keep = (idx >= 0) & np.isfinite(c) & ~at_rail(np.nan_to_num(c, nan=1.0), bits)
+        rail = at_rail(np.nan_to_num(c, nan=1.0), bits) & (s.get("unit", "counts") == "counts")
+        keep = (idx >= 0) & np.isfinite(c) & ~rail
         # thin deterministically to POINTS_PER_HOLD per hold
         sel = np.zeros(t.size, dtype=bool)
         for h in range(len(doc["holds"])):

@@ -199,6 +199,8 @@ def write_campaign(
         )
     if encoding not in ("json", "ros2"):
         raise SynthError(f"--encoding must be json or ros2, got {encoding!r}")
+    if ring_format == "float32-pa" and encoding != "ros2":
+        raise SynthError("--ring-format float32-pa writes ROS 2 messages: add --encoding ros2")
     if (out / "campaign.toml").exists() and not force:
         raise SynthError(f"{out / 'campaign.toml'} exists; pass --force to overwrite the campaign")
     if out.exists() and not out.is_dir():

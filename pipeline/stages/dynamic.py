@@ -349,7 +349,8 @@ def _ring_arrays(
         v.gravity_m_s2,
         v.radius_m,
     )
-    det = fl.detect(rd.counts, rd.t_ns, v.adc_bits, campaign.processing.stuck_window_s)
+    bits = v.adc_bits if ring.in_counts else None  # no rails in a pressure unit
+    det = fl.detect(rd.counts, rd.t_ns, bits, campaign.processing.stuck_window_s)
     names = det.names()
     pose_bad = ~rd.pose_valid[:, None] & (names == "")
     names = np.where(pose_bad, "pose", names)

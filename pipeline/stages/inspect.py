@@ -8,7 +8,8 @@ problem and warning ingest would report. A damaged file is scanned as far as it 
 (the report says where the damage is); ``damage`` is set for anything plain ingest refuses
 (a stop point, a chunk with a bad CRC or failing decompression, messages the summary lists but
 the data section lacks), so the CLI's exit status follows ingest. :func:`inspect_log` never
-writes anything the caller can see.
+writes anything the caller can see. ``suggested_fields`` is a ``[topics.fields]`` block for
+what the first message of each topic holds (:mod:`pipeline.stages.layout_suggest`).
 """
 
 from __future__ import annotations
@@ -18,10 +19,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import orjson
 
 from pipeline.config import Campaign
 from pipeline.errors import IngestError
-from pipeline.io.mcap_read import McapScan
+from pipeline.io.mcap_read import Channel, McapScan, ros2_decoder
 from pipeline.stages.ingest import GAP_PERIODS, MAX_LISTED, ingest_into, lost_by_topic
 
 
@@ -47,6 +49,32 @@ def _topic_stats(times: list[np.ndarray[Any, Any]]) -> dict[str, Any]:
     return out
 
 
+def _first_message(ch: Channel, payload: bytes) -> Any:
+    """A channel's first message as plain data, or None when it does not decode."""
+    from pipeline.stages.layout_suggest import plain
+
+    try:
+        if ch.message_encoding == "json":
+            return orjson.loads(payload)
+        if ch.message_encoding == "cdr":
+            return plain(ros2_decoder(ch)(payload))
+    except Exception:  # a suggestion only: whatever the bytes provoke, no suggestion
+        return None
+    return None
+
+
+def _suggest(scan: McapScan, first: dict[int, bytes]) -> str:
+    """The suggested ``[topics.fields]`` block (:mod:`pipeline.stages.layout_suggest`)."""
+    from pipeline.stages.layout_suggest import format_suggestion, suggest_topic
+
+    found = []
+    for cid, ch in sorted(scan.channels.items(), key=lambda kv: kv[1].topic):
+        msg = _first_message(ch, first[cid]) if cid in first else None
+        if msg is not None:
+            found.append(suggest_topic(ch.topic, msg))
+    return format_suggestion(found)
+
+
 def inspect_log(log: str | Path, campaign: Campaign | None = None) -> dict[str, Any]:
     """Summary of a log (see the module docstring); ``damage`` is None for an intact file.
 
@@ -56,9 +84,12 @@ def inspect_log(log: str | Path, campaign: Campaign | None = None) -> dict[str, 
     log = Path(log)
     scan = McapScan(log, recover=True)
     times: dict[int, list[np.ndarray[Any, Any]]] = {}
+    first_payload: dict[int, bytes] = {}
     for batch in scan:
-        for cid, (log_times, _payloads) in batch.messages.items():
+        for cid, (log_times, payloads) in batch.messages.items():
             times.setdefault(cid, []).append(np.asarray(log_times, dtype=np.int64))
+            if payloads:
+                first_payload.setdefault(cid, payloads[0])
     topics: dict[str, dict[str, Any]] = {}
     for cid, ch in sorted(scan.channels.items()):
         entry = topics.setdefault(
@@ -74,6 +105,7 @@ def inspect_log(log: str | Path, campaign: Campaign | None = None) -> dict[str, 
     for entry in topics.values():
         entry.update(_topic_stats(entry.pop("_times")))
     report: dict[str, Any] = {
+        "suggested_fields": _suggest(scan, first_payload),
         "log": log.name,
         "file_bytes": scan.size,
         "n_messages": scan.n_messages,
@@ -165,4 +197,6 @@ def format_report(r: dict[str, Any]) -> str:
         items = r.get(title, [])
         lines.append(f"{title}: {len(items) or 'none'}")
         lines.extend(f"  - {p}" for p in items)
+    if r.get("suggested_fields"):
+        lines += ["", r["suggested_fields"]]
     return "\n".join(lines)

@@ -375,7 +375,7 @@ def calibrate_timing(
         cols = [f"m{k + 1}_counts" for k in range(ring.n_modules)]
         t_ns = df["t_ns"].to_numpy(np.int64)
         counts = df[cols].to_numpy(np.float64)
-        bad = at_rail(np.nan_to_num(counts, nan=1.0), vehicle.adc_bits)
+        bad = at_rail(np.nan_to_num(counts, nan=1.0), vehicle.adc_bits) & ring.in_counts
         counts = np.where(bad, np.nan, counts)
         full.append((ring, t_ns, counts))
         td, cd = decimate(t_ns, counts, DECIMATE)
@@ -483,7 +483,7 @@ def with_compensated_counts(data: Any, result: TimingResult, vehicle: Vehicle) -
         cols = [f"m{k + 1}_counts" for k in range(ring.n_modules)]
         raw = df[cols].to_numpy(np.float64)
         comp = result.compensated_counts[ring.name]
-        rail = at_rail(np.nan_to_num(raw, nan=1.0), vehicle.adc_bits)
+        rail = at_rail(np.nan_to_num(raw, nan=1.0), vehicle.adc_bits) & ring.in_counts
         df[cols] = np.where(rail | ~np.isfinite(comp), raw, comp)
         rings[ring.name] = df
     return replace(data, rings=rings)
