@@ -83,10 +83,10 @@ def _row(v: Any, n: int, what: str, t: int) -> list[Any]:
     if n == 0:  # one value per message (module_topics)
         v = [v]
     elif isinstance(v, str | bytes | dict) or not hasattr(v, "__len__"):
-        raise DecodeError(f"{what} is not an array", t)
+        raise DecodeError(f"{what!r} is not an array", t)
     row = list(v)
     if n and len(row) != n:
-        raise DecodeError(f"{what} has {len(row)} values, the manifest's ring has {n} modules", t)
+        raise DecodeError(f"{what!r} has {len(row)} values, the manifest's ring has {n} modules", t)
     return row
 
 
