@@ -248,7 +248,7 @@ class HoldSamples:
 
 def _rails(values: FloatArray, ring: Ring, vehicle: Vehicle) -> BoolArray:
     """Where a value is an ADC rail code; never for a ring logged in a pressure unit, whose
-    failures are missing values (NaN, a validity flag) and stuck readings (docs/calibration.md)."""
+    failures are missing values (NaN, a validity flag) and stuck readings (docs/manifest.md)."""
     if not ring.in_counts:
         return np.zeros(np.shape(values), dtype=bool)
     return at_rail(np.nan_to_num(values, nan=1.0), vehicle.adc_bits)
