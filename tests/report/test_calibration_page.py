@@ -230,3 +230,22 @@ def test_latency_and_lag_curve_are_shown_when_present(
     page = out.read_text(encoding="utf-8")
     assert "carries no latency estimate" in page
     assert len(re.findall(r'src="data:image/png;base64,', page)) == 4
+
+
+def test_pressure_unit_rings_show_gain_and_offset_in_pa() -> None:
+    from pipeline.report.calibration_page import coefficient_table, reading_label
+
+    sensor = {
+        "ring": "r",
+        "module": 1,
+        "gamma_rad": 0.5,
+        "slope_counts_per_pa": 0.01,
+        "offset_counts": 1.5,
+        "r2": 0.99,
+        "status": "ok",
+    }
+    hpa = sensor | {"unit": "hPa", "slope_pa_per_pa": 1.0, "offset_pa": 150.0}
+    tab = coefficient_table({"sensors": [hpa]}, "r")
+    assert tab.loc[0, "gain_pa_per_pa"] == 1.0 and tab.loc[0, "offset_pa"] == 150.0
+    assert "gain_pa_per_pa" not in coefficient_table({"sensors": [sensor]}, "r").columns
+    assert reading_label(hpa) == "Reading [hPa]" and reading_label(sensor) == "ADC reading [counts]"

@@ -122,3 +122,13 @@ def test_exit_status_follows_ingest(tmp_path: Path, case: str) -> None:
     assert "Traceback" not in res.output
     if refused:
         assert res.stderr.strip().count("\n") == 0 and f"{case}.mcap: damaged" in res.stderr
+
+
+def test_a_default_layout_log_needs_no_mapping(tmp_path: Path) -> None:
+    c = write_campaign(tmp_path)
+    write_ros2_log(tmp_path / "a.mcap", c, LogSpec(plate_hz=0))
+    r = inspect_log(tmp_path / "a.mcap")
+    text = r["suggested_fields"]
+    assert text.count("# default layout (counts, valid): no mapping needed") == 2
+    assert "[topics.fields." not in text  # rings and PoseStamped: the defaults
+    assert text in format_report(r)
