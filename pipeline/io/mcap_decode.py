@@ -23,6 +23,11 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 
 Columns = dict[str, Any]
+#: appended where a ring or pose message lacks the default layout's fields
+LAYOUT_HINT = (
+    " (another message layout? name its fields in [topics.fields], docs/manifest.md; "
+    "llpipe inspect LOG suggests them)"
+)
 #: a configured message layout (docs/manifest.md), or None for the default of docs/ingest.md
 Layout = RingFields | PoseFields | None
 
@@ -229,7 +234,10 @@ def decode_json(
 
         return pose_columns(objs, t, pose_layout, "frame_id")
     if role == "ring":
-        rows = _fields(objs, t, ["counts"])["counts"]
+        try:
+            rows = _fields(objs, t, ["counts"])["counts"]
+        except DecodeError as err:
+            raise DecodeError(err.what + LAYOUT_HINT, err.t_ns) from err
         counts = _counts(rows, n_modules, t)
         if any("valid" in o for o in objs):  # parallel flags; other loggers write null counts
             counts[~_valid_flags(objs, counts.shape, t)] = np.nan
@@ -370,5 +378,6 @@ def decode_ros2(
             vals = [m.label if hasattr(m, "label") else m.data for m in msgs]
             return {"t_ns": t, "label": np.array([str(v) for v in vals], dtype=object)}
     except AttributeError as err:
-        raise DecodeError(f"message lacks a field the mapping needs: {err}") from err
+        hint = LAYOUT_HINT if role in ("ring", "pose") else ""
+        raise DecodeError(f"message lacks a field the mapping needs: {err}{hint}") from err
     raise ValueError(f"unknown role {role!r}")

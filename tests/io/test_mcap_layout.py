@@ -1,13 +1,14 @@
 """Decoding by a configured message layout (pipeline/io/mcap_layout.py via mcap_decode)."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from pipeline.config import PoseFields, RingFields
 from pipeline.io.mcap_decode import DecodeError, decode_json, decode_ros2
-from pipeline.io.mcap_write import ROS2_SCHEMAS, _ros2_encoder
+from pipeline.io.mcap_write import ROS2_SCHEMAS, Stream, _ros2_encoder, write_log
 
 LT = [1_000, 2_000]
 
@@ -74,8 +75,17 @@ def test_float32_multiarray_in_cdr_with_log_time() -> None:
     assert cols["counts"][0, 0] == 1.25 and np.isnan(cols["counts"][0, 1])
     assert cols["counts"][1].tolist() == [2.0, 0.5, 7.0]
     # the default layout still wants counts: a clear error, not a crash
-    with pytest.raises(DecodeError, match="lacks a field"):
+    with pytest.raises(DecodeError, match=r"lacks a field .*name its fields in \[topics.fields\]"):
         decode_ros2("ring", dec, payloads, LT, 3)
+    with pytest.raises(DecodeError, match=r"field 'counts' missing \(another message layout\?"):
+        decode_json("ring", _json([{"data": [1.0, 2.0, 3.0]}]), [LT[0]], 3)
+
+
+def test_the_driver_message_is_ros2_only(tmp_path: Path) -> None:
+    s = Stream("/r", "ring_f32", np.array([1, 2]), {"values": np.zeros((2, 3))})
+    with pytest.raises(ValueError, match="is a ROS 2 message"):
+        write_log(tmp_path / "a.mcap", [s], "json")
+    assert write_log(tmp_path / "b.mcap", [s], "ros2") == {"/r": 2}
 
 
 def test_one_value_per_message_for_module_topics() -> None:
