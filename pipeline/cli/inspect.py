@@ -38,7 +38,8 @@ def _inspect(log: Path, campaign_path: Path | None, as_json: bool) -> None:
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 def command(log: Path, campaign_path: Path | None, as_json: bool) -> None:
-    """Summarise an MCAP log: topics, schemas, counts, rates, span, gaps and problems.
+    """Summarise an MCAP log: topics, schemas, counts, rates, span, gaps and problems, and
+    suggest the manifest's [topics.fields] for the messages found (docs/manifest.md).
 
     Run it first on a log from the tank. Exit status 0 for a readable log (problems are
     listed), 2 for a damaged or unreadable one (the report still shows what is readable).
