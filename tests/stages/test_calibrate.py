@@ -199,3 +199,37 @@ def test_occasional_dropouts_are_dropped_not_failed(tmp_path: Path) -> None:
     assert not s["failed"] and s["status"] == "flagged"
     assert "without a value were left out of the fit" in s["flags"][0]
     assert abs(s["slope_counts_per_pa"] / log.slopes["ring1"][5] - 1) < SLOPE_REL_TOL
+
+
+def test_pressure_unit_rings_fit_in_their_unit_with_pa_keys(
+    tmp_path: Path, cal_log: CalLog
+) -> None:
+    """The same holds logged by a driver in hPa (negative values, nothing near a rail): the
+    fit is in hPa, the Pa keys carry the gain and offset in pascals, and the slope band is
+    checked on the gain in Pa/Pa (0.01 hPa/Pa alone would be out of band)."""
+    import shutil
+
+    nominal = 0.6  # counts/Pa of the pretend driver
+    ingest = tmp_path / "ingest"
+    shutil.copytree(cal_log.ingest_dir, ingest)
+    for ring in ("ring1", "ring2"):
+        p = ingest / f"{ring}.parquet"
+        df = pd.read_parquet(p)
+        cols = [c for c in df.columns if c.endswith("_counts")]
+        df[cols] = (df[cols] - 2048.0) / nominal / 100.0  # hPa
+        df.to_parquet(p)
+    manifest = tmp_path / "campaign.toml"
+    manifest.write_text(
+        cal_log.manifest.read_text()
+        + "".join(f'\n[topics.fields.rings.{r}]\nunit = "hPa"\n' for r in ("ring1", "ring2"))
+    )
+    doc = calibrate(ingest, load_campaign(manifest, check_logs=False), "cal-1")
+    assert len(doc["sensors"]) == 12
+    for s in doc["sensors"]:
+        k = s["module"] - 1
+        gain = cal_log.slopes[s["ring"]][k] / nominal
+        offset = (cal_log.offsets[s["ring"]][k] - 2048.0) / nominal
+        assert s["unit"] == "hPa" and s["status"] == "ok" and not s["flags"], s["flags"]
+        assert s["slope_pa_per_pa"] == pytest.approx(100 * s["slope_counts_per_pa"])
+        assert abs(s["slope_pa_per_pa"] / gain - 1) < SLOPE_REL_TOL
+        assert abs(s["offset_pa"] - offset) < OFFSET_TOL_COUNTS / nominal
