@@ -534,6 +534,7 @@ def load_campaign(path: str | Path, check_logs: bool = True) -> Campaign:
             sugg = f"; did you mean {hint[0]!r}?" if hint else ""
             raise ConfigError(f"{file}: topics.rings.{n}: no ring of that name{sugg}")
     rings = _with_fields(file, rings, ring_fields, ring_topics)
+    _module_topics_unique(file, rings, topics)
     world_up = _unit(file, "vehicle.world_up", vr.numbers("world_up", [0.0, 0.0, 1.0], length=3))
     q = _unit(
         file,
@@ -780,3 +781,17 @@ def _with_fields(
             )
         out.append(replace(r, fields=f))
     return tuple(out)
+
+
+def _module_topics_unique(file: str, rings: tuple[Ring, ...], topics: Topics) -> None:
+    """A module topic is no other stream's topic (each topic has one role)."""
+    taken = {getattr(topics, k): f"topics.{k}" for k in DEFAULT_TOPICS}
+    taken |= {r.topic: f"ring {r.name}" for r in rings if not r.fields.module_topics}
+    for r in rings:
+        for t in r.fields.module_topics:
+            if t in taken:
+                raise ConfigError(
+                    f"{file}: topics.fields.rings.{r.name}.module_topics: {t!r} is already "
+                    f"the topic of {taken[t]}"
+                )
+            taken[t] = f"ring {r.name}"

@@ -119,6 +119,17 @@ def test_fields_are_attached_to_their_rings(tmp_path: Path) -> None:
             "topics.fields.rings.ring2.values: with module_topics each message holds one value",
         ),
         (
+            '"/m/4", "/m/5"]',
+            '"/m/4", "/vicon/auv"]',
+            "topics.fields.rings.ring2.module_topics: '/vicon/auv' is already the topic of "
+            "topics.pose",
+        ),
+        (
+            '"/m/4", "/m/5"]',
+            '"/m/4", "/lateral_line/ring1"]',
+            "module_topics: '/lateral_line/ring1' is already the topic of ring ring1",
+        ),
+        (
             "[topics.fields.pose]",
             "[topics.fields.poses]",
             "topics.fields.poses: unknown key; did you mean 'pose'?",
