@@ -14,6 +14,11 @@ Two encodings (docs/ingest.md):
   ``valid = false`` and ``counts = 0``), ``std_msgs/msg/Float64`` (plate; its ``log_time`` is the
   sample time), ``lateral_line_msgs/msg/ControllerState`` and ``lateral_line_msgs/msg/Event``.
 
+A ring may instead be written as a pressure driver publishes it (role ``ring_f32``):
+``std_msgs/msg/Float32MultiArray`` with the module pressures in ``data`` [Pa] (float32; a
+module without a value is NaN), no header: ``log_time`` is the sample time; ``ros2`` only.
+Its manifest needs a ``[topics.fields.rings.<ring>]`` mapping (docs/manifest.md).
+
 Every message of every stream is written merged in time order (ties in stream order). The
 writer's options are fixed (zstd chunks of 1 MiB, CRCs on, a fixed library string) and nothing
 depends on the wall clock, so the same streams give byte-identical files.
@@ -58,7 +63,7 @@ MCAP0_MAGIC = b"\x89MCAP0\r\n"
 LIBRARY = "llpipe-synth"
 CHUNK_SIZE = 1 << 20
 
-ROLES = ("ring", "pose", "plate", "controller", "events")
+ROLES = ("ring", "ring_f32", "pose", "plate", "controller", "events")
 
 _STAMP = {
     "type": "object",
@@ -186,6 +191,20 @@ ROS2_SCHEMAS: dict[str, tuple[str, str]] = {
         "MSG: geometry_msgs/Quaternion\n"
         "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1",
     ),
+    "ring_f32": (
+        "std_msgs/msg/Float32MultiArray",
+        "MultiArrayLayout layout\n"
+        "float32[] data\n"
+        "================================================================================\n"
+        "MSG: std_msgs/MultiArrayLayout\n"
+        "MultiArrayDimension[] dim\n"
+        "uint32 data_offset\n"
+        "================================================================================\n"
+        "MSG: std_msgs/MultiArrayDimension\n"
+        "string label\n"
+        "uint32 size\n"
+        "uint32 stride",
+    ),
     "plate": ("std_msgs/msg/Float64", "float64 data"),
     "controller": (
         "lateral_line_msgs/msg/ControllerState",
@@ -211,6 +230,8 @@ class Stream:
         t_ns: sample times [ns], shape (M,), int64.
         columns: the role's fields as arrays of length M:
             ring: ``counts`` (M, K) float (NaN = no value);
+            ring_f32: ``values`` (M, K) float [Pa] (NaN = no value), written as float32
+            (``ros2`` only);
             pose: ``position`` (M, 3) [m], ``orientation`` (M, 4) ``[x, y, z, w]``,
             ``frame_id`` (str);
             plate: ``position_m`` (M,);
@@ -292,6 +313,10 @@ def _ros2_messages(s: Stream) -> list[dict[str, Any]]:
             {"header": header(a, b), "counts": ci, "valid": vi}
             for a, b, ci, vi in zip(sec, nsec, ints, vl, strict=True)
         ]
+    if s.role == "ring_f32":
+        vals = np.asarray(c["values"], dtype=np.float32).astype(np.float64).tolist()
+        layout = {"dim": [], "data_offset": 0}
+        return [{"layout": layout, "data": row} for row in vals]
     if s.role == "pose":
         p = np.asarray(c["position"], dtype=np.float64).tolist()
         q = np.asarray(c["orientation"], dtype=np.float64).tolist()
@@ -336,6 +361,8 @@ def _ros2_encoder(type_name: str, text: str) -> Callable[[Any], bytes]:
 def _encode_payloads(s: Stream, encoding: str) -> list[bytes]:
     if s.role not in ROLES:
         raise ValueError(f"{s.topic}: unknown stream role {s.role!r}")
+    if s.role not in JSON_SCHEMAS and encoding == "json":
+        raise ValueError(f"{s.topic}: role {s.role!r} is a ROS 2 message (encoding ros2)")
     if encoding == "json":
         return _json_payloads(s)
     name, text = ROS2_SCHEMAS[s.role]

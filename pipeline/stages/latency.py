@@ -231,7 +231,8 @@ def estimate_offset(
     prepared = []
     for r in rings:
         y = np.asarray(r.counts, dtype=np.float64)
-        good = np.isfinite(y) & ~at_rail(np.nan_to_num(y, nan=1.0), vehicle.adc_bits)
+        rail = at_rail(np.nan_to_num(y, nan=1.0), vehicle.adc_bits) & r.ring.in_counts
+        good = np.isfinite(y) & ~rail
         blocks = np.clip(np.searchsorted(edges, r.t_ns, side="right") - 1, 0, n_blocks - 1)
         prepared.append((r, y, good, blocks.astype(np.int64)))
         g0, ok0 = gravity_at(t_pose, g_pose, r.t_ns.astype(np.float64), max_gap_ns)
@@ -374,7 +375,7 @@ def calibrate_timing(
         cols = [f"m{k + 1}_counts" for k in range(ring.n_modules)]
         t_ns = df["t_ns"].to_numpy(np.int64)
         counts = df[cols].to_numpy(np.float64)
-        bad = at_rail(np.nan_to_num(counts, nan=1.0), vehicle.adc_bits)
+        bad = at_rail(np.nan_to_num(counts, nan=1.0), vehicle.adc_bits) & ring.in_counts
         counts = np.where(bad, np.nan, counts)
         full.append((ring, t_ns, counts))
         td, cd = decimate(t_ns, counts, DECIMATE)
@@ -482,7 +483,7 @@ def with_compensated_counts(data: Any, result: TimingResult, vehicle: Vehicle) -
         cols = [f"m{k + 1}_counts" for k in range(ring.n_modules)]
         raw = df[cols].to_numpy(np.float64)
         comp = result.compensated_counts[ring.name]
-        rail = at_rail(np.nan_to_num(raw, nan=1.0), vehicle.adc_bits)
+        rail = at_rail(np.nan_to_num(raw, nan=1.0), vehicle.adc_bits) & ring.in_counts
         df[cols] = np.where(rail | ~np.isfinite(comp), raw, comp)
         rings[ring.name] = df
     return replace(data, rings=rings)
