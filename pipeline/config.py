@@ -12,7 +12,7 @@ import difflib
 import math
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -34,15 +34,25 @@ DEFAULT_TOPICS = {
 
 @dataclass(frozen=True)
 class Ring:
-    """One ring of differential pressure modules around the hull.
+    """One ring of pressure modules around the hull.
 
     Attributes:
         name: ring name, used in topic and column names.
         segment_length_m: length l of the hull segment the ring stands for [m].
-        port_separation_rad: angular separation alpha of a module's two ports [rad], in (0, pi).
+        port_separation_rad: angular separation alpha of a module's two ports [rad], in (0, pi)
+            (unused by absolute modules, ``ports = 1``).
         module_angles_rad: azimuth gamma_k of each module [rad], from body +z (down) towards
             body +y (starboard), in manifest (= log) order.
         topic: MCAP topic of this ring's samples.
+        radius_m: hull radius R_i at this ring [m]; NaN until a :class:`Vehicle` resolves it to
+            ``vehicle.radius_m`` (a ring of a vehicle always has a finite radius).
+        ports: 2 for differential modules (read P(gamma_k + alpha/2) - P(gamma_k - alpha/2)),
+            1 for absolute modules (read P(gamma_k), hydrostatic head included;
+            docs/calibration.md "Absolute sensors").
+        x_m: axial position of the ring along body +x from the mocap reference point [m]
+            (sets an absolute module's depth under pitch).
+        adc_bits: ADC resolution of this ring's modules; 0 until a :class:`Vehicle` resolves it
+            to ``vehicle.adc_bits``.
     """
 
     name: str
@@ -50,6 +60,15 @@ class Ring:
     port_separation_rad: float
     module_angles_rad: tuple[float, ...]
     topic: str
+    radius_m: float = math.nan
+    ports: int = 2
+    x_m: float = 0.0
+    adc_bits: int = 0
+
+    @property
+    def absolute(self) -> bool:
+        """True for a ring of absolute (one-port) modules."""
+        return self.ports == 1
 
     @property
     def n_modules(self) -> int:
@@ -67,15 +86,16 @@ class Vehicle:
     """Hull geometry, fluid and sensor electronics.
 
     Attributes:
-        radius_m: hull radius R [m].
-        length_m: hull length L [m]; the displaced volume is V = pi R^2 L.
+        radius_m: hull radius R [m]; the default of every ring's ``radius_m``.
+        length_m: hull length L [m]; the displaced volume is :attr:`volume_m3`.
         fluid_density_kg_m3: rho [kg/m^3].
         gravity_m_s2: g [m/s^2].
         adc_bits: ADC resolution; codes run 0 .. 2**adc_bits - 1.
         world_up: unit up vector of the mocap world frame; gravity points along -world_up.
         body_in_rigid_body: quaternion [x, y, z, w] of the FRD body frame in the tracked rigid
             body's frame (R_wb = R_w,rb R_rb,b); identity when the rigid body is defined FRD.
-        rings: the sensor rings, in manifest order.
+        rings: the sensor rings, in manifest order; a ring without its own ``radius_m`` or
+            ``adc_bits`` gets the vehicle's here.
     """
 
     radius_m: float
@@ -87,9 +107,35 @@ class Vehicle:
     body_in_rigid_body: tuple[float, float, float, float]
     rings: tuple[Ring, ...]
 
+    def __post_init__(self) -> None:
+        resolved = tuple(
+            replace(
+                r,
+                radius_m=self.radius_m if math.isnan(r.radius_m) else r.radius_m,
+                adc_bits=r.adc_bits or self.adc_bits,
+            )
+            for r in self.rings
+        )
+        object.__setattr__(self, "rings", resolved)
+
+    @property
+    def tapered(self) -> bool:
+        """True when some ring's radius differs from ``radius_m``."""
+        return any(r.radius_m != self.radius_m for r in self.rings)
+
     @property
     def volume_m3(self) -> float:
-        """Displaced volume V = pi R^2 L [m^3]."""
+        """Displaced volume V [m^3] (docs/manifest.md "Rings of different radii").
+
+        V = pi R^2 L for a cylinder (every ring at ``radius_m``). On a tapered hull, when the
+        ring segments cover the hull (sum l_i = L within 1 %), V = sum_i pi R_i^2 l_i, the
+        volume of the stepped hull the force model stands for; otherwise the segments do not
+        describe the whole hull and V stays pi R^2 L with R = ``radius_m``.
+        """
+        if self.tapered:
+            seg = sum(r.segment_length_m for r in self.rings)
+            if abs(seg - self.length_m) <= 0.01 * self.length_m:
+                return sum(math.pi * r.radius_m**2 * r.segment_length_m for r in self.rings)
         return math.pi * self.radius_m**2 * self.length_m
 
     @property
@@ -345,11 +391,15 @@ def _ring(file: str, i: int, table: Any, topics: Mapping[str, Any]) -> Ring:
         file,
         f"vehicle.rings[{i}]",
         table,
-        {"name", "segment_length_m", "port_separation_rad", "module_angles_rad"},
+        {"name", "segment_length_m", "port_separation_rad", "module_angles_rad"} | RING_GEOMETRY,
     )
     name = r.string("name")
     seg = r.number("segment_length_m", positive=True)
-    alpha = r.number("port_separation_rad")
+    ports, radius, x_m, bits = _ring_sensors(r)
+    if ports == 1 and not r.has("port_separation_rad"):
+        alpha = math.pi / 3  # unused by absolute modules
+    else:
+        alpha = r.number("port_separation_rad")
     if not 0.0 < alpha < math.pi:
         raise r.fail("port_separation_rad", f"must lie in (0, pi), got {alpha!r}")
     angles = r.numbers("module_angles_rad")
@@ -361,7 +411,25 @@ def _ring(file: str, i: int, table: Any, topics: Mapping[str, Any]) -> Ring:
             "module_angles_rad", f"module {dup + 1} repeats an earlier angle (modulo 2 pi)"
         )
     topic = topics.get(name, f"/lateral_line/{name}")
-    return Ring(name, seg, alpha, angles, str(topic))
+    return Ring(name, seg, alpha, angles, str(topic), radius, ports, x_m, bits)
+
+
+#: Optional per-ring keys of the hull and sensor kind (docs/manifest.md).
+RING_GEOMETRY = {"radius_m", "ports", "x_m", "adc_bits"}
+
+
+def _ring_sensors(r: TableReader) -> tuple[int, float, float, int]:
+    """``ports``, ``radius_m`` (NaN: the vehicle's), ``x_m`` and ``adc_bits`` (0: the
+    vehicle's) of one ``[[vehicle.rings]]`` table."""
+    ports = r.integer("ports", 2)
+    if ports not in (1, 2):
+        raise r.fail("ports", f"must be 1 (absolute) or 2 (differential), got {ports}")
+    radius = r.number("radius_m", positive=True) if r.has("radius_m") else math.nan
+    x_m = r.number("x_m", 0.0)
+    bits = r.integer("adc_bits", 0, lo=2) if r.has("adc_bits") else 0
+    if bits > 32:
+        raise r.fail("adc_bits", f"must be at most 32, got {bits}")
+    return ports, radius, x_m, bits
 
 
 def _log_path(file: str, key: str, raw_dir: Path, value: str) -> Path:
