@@ -7,10 +7,10 @@ import math
 from pathlib import Path
 
 import pytest
+from test_config import GOOD, write
 
 from pipeline.config import load_campaign
 from pipeline.errors import ConfigError
-from test_config import GOOD, write
 
 RING2 = 'name = "ring2"\n'
 
@@ -25,9 +25,7 @@ def test_defaults_keep_existing_manifests_unchanged(tmp_path: Path) -> None:
 
 
 def test_absolute_tapered_ring(tmp_path: Path) -> None:
-    text = GOOD.replace(
-        RING2, RING2 + "ports = 1\nradius_m = 0.06\nx_m = -0.3\nadc_bits = 20\n", 1
-    )
+    text = GOOD.replace(RING2, RING2 + "ports = 1\nradius_m = 0.06\nx_m = -0.3\nadc_bits = 20\n", 1)
     v = load_campaign(write(tmp_path, text)).vehicle
     r1, r2 = v.rings
     assert r2.absolute and r2.radius_m == 0.06 and r2.x_m == -0.3 and r2.adc_bits == 20

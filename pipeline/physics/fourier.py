@@ -11,6 +11,12 @@ and a module with ports at gamma_k +- alpha/2 measures
 so a_0 cancels. Stacking rows gives ``A_F C = dP`` with ``C = [a_1..a_N, b_1..b_N]``; the fit is
 ``C = pinv(A_F) dP`` (Eq. S(23) in the supplement, with the pseudo-inverse for overdetermined or
 rank-deficient geometries: the minimum-norm solution sets unobservable modes to zero).
+
+An absolute module (one port, ``ports = 1``, docs/dynamic-forces.md "Absolute sensors") reads the
+field itself, P_k = P(gamma_k): its design matrix has the rows
+``[cos n gamma_k .. , sin n gamma_k .., 1]`` over ``C = [a_1..a_N, b_1..b_N, a_0]`` (a_0 last,
+so the first 2N entries keep the differential layout), and a_0 costs one module: N modes need
+2N + 1 absolute modules.
 """
 
 from __future__ import annotations
@@ -29,16 +35,29 @@ IntArray = npt.NDArray[np.int64]
 RCOND = 1e-9
 
 
-def design_matrix(gamma: npt.ArrayLike, alpha: float, n_modes: int) -> FloatArray:
-    """Design matrix A_F of shape (K, 2N) mapping ``[a_1..a_N, b_1..b_N]`` to module dP.
+def n_columns(n_modes: int, absolute: bool = False) -> int:
+    """Unknowns of an N-mode fit: 2N, plus a_0 for absolute modules."""
+    return 2 * n_modes + int(absolute)
+
+
+def design_matrix(
+    gamma: npt.ArrayLike, alpha: float, n_modes: int, absolute: bool = False
+) -> FloatArray:
+    """Design matrix A_F mapping coefficients to module readings.
+
+    Differential (default): shape (K, 2N), ``[a_1..a_N, b_1..b_N]`` to dP_k (S(23)).
+    Absolute: shape (K, 2N + 1), ``[a_1..a_N, b_1..b_N, a_0]`` to P(gamma_k).
 
     Args:
         gamma: module azimuths gamma_k [rad], shape (K,).
-        alpha: port separation [rad].
+        alpha: port separation [rad] (unused when ``absolute``).
         n_modes: number of modes N.
+        absolute: one-port modules reading P(gamma_k).
     """
     g = np.asarray(gamma, dtype=np.float64)[:, None]
     n = np.arange(1, n_modes + 1, dtype=np.float64)[None, :]
+    if absolute:
+        return np.hstack([np.cos(n * g), np.sin(n * g), np.ones_like(g)])
     w = 2.0 * np.sin(n * alpha / 2.0)
     return np.hstack([-w * np.sin(n * g), w * np.cos(n * g)])
 
@@ -63,21 +82,45 @@ def port_differences(coefficients: npt.ArrayLike, gamma: npt.ArrayLike, alpha: f
     return c @ design_matrix(gamma, alpha, c.shape[-1] // 2).T
 
 
+def module_readings(
+    coefficients: npt.ArrayLike,
+    gamma: npt.ArrayLike,
+    alpha: float,
+    absolute: bool = False,
+    a0: npt.ArrayLike = 0.0,
+) -> FloatArray:
+    """What the modules read of a field ``[a_1..a_N, b_1..b_N]`` (shape (..., 2N)) [Pa].
+
+    Differential: :func:`port_differences`; absolute: P(gamma_k) = a_0 + sum_n (...), by
+    the same design matrix the inversion uses. Shape (..., K).
+    """
+    if not absolute:
+        return port_differences(coefficients, gamma, alpha)
+    c = np.asarray(coefficients, dtype=np.float64)
+    full = np.concatenate(
+        [c, np.broadcast_to(np.asarray(a0, np.float64), c.shape[:-1])[..., None]], -1
+    )
+    return full @ design_matrix(gamma, alpha, c.shape[-1] // 2, absolute=True).T
+
+
 @dataclass(frozen=True)
 class Fit:
     """Result of one pseudo-inverse fit.
 
     Attributes:
         coefficients: ``[a_1..a_N, b_1..b_N]`` [Pa], shape (..., 2N).
-        rank: numerical rank of A_F.
+        rank: numerical rank of A_F (a_0's column included for absolute modules).
         condition: effective condition number s_max / s_min over the singular values kept
             (the unobservable directions dropped by the pseudo-inverse are excluded; the rank
             says how many there were).
+        a0: the mean pressure a_0 [Pa], shape (...,), for absolute modules; None otherwise
+            (differential modules cannot see it).
     """
 
     coefficients: FloatArray
     rank: int
     condition: float
+    a0: FloatArray | None = None
 
 
 def _kept(s: FloatArray) -> BoolArray:
@@ -96,10 +139,18 @@ def pseudo_inverse(a: FloatArray) -> tuple[FloatArray, int, float]:
     return inv, int(keep.sum()), float(s[0] / s[keep][-1])
 
 
-def fit(dp: npt.ArrayLike, gamma: npt.ArrayLike, alpha: float, n_modes: int) -> Fit:
-    """Fit Fourier coefficients to module readings (S(23)); ``dp`` of shape (..., K) [Pa]."""
-    inv, rank, cond = pseudo_inverse(design_matrix(gamma, alpha, n_modes))
-    return Fit(np.asarray(dp, dtype=np.float64) @ inv.T, rank, cond)
+def fit(
+    dp: npt.ArrayLike, gamma: npt.ArrayLike, alpha: float, n_modes: int, absolute: bool = False
+) -> Fit:
+    """Fit Fourier coefficients to module readings (S(23)); ``dp`` of shape (..., K) [Pa].
+
+    With ``absolute`` the readings are P(gamma_k) and the fit also returns a_0.
+    """
+    inv, rank, cond = pseudo_inverse(design_matrix(gamma, alpha, n_modes, absolute))
+    c = np.asarray(dp, dtype=np.float64) @ inv.T
+    if absolute:
+        return Fit(np.ascontiguousarray(c[..., :-1]), rank, cond, np.asarray(c[..., -1]))
+    return Fit(c, rank, cond)
 
 
 @dataclass(frozen=True)
@@ -113,6 +164,8 @@ class BatchFit:
         rank: rank of the reduced design matrix per sample, shape (T,) (0 where not fitted).
         condition: effective condition number per sample, shape (T,) (NaN where not fitted).
         n_valid: valid modules per sample, shape (T,).
+        a0: a_0 per sample [Pa], shape (T,), for absolute modules (NaN where not fitted);
+            all NaN for differential modules, which cannot see it.
     """
 
     coefficients: FloatArray
@@ -120,11 +173,15 @@ class BatchFit:
     rank: IntArray
     condition: FloatArray
     n_valid: IntArray
+    a0: FloatArray | None = None
 
 
-def modes_for(n_valid: int, max_modes: int) -> int:
-    """The source's counting rule: min(max_modes, floor(n_valid / 2)) modes for n_valid modules."""
-    return min(max_modes, n_valid // 2)
+def modes_for(n_valid: int, max_modes: int, absolute: bool = False) -> int:
+    """The source's counting rule: min(max_modes, floor(n_valid / 2)) modes for n_valid modules.
+
+    Absolute modules also fit a_0, one unknown more: min(max_modes, floor((n_valid - 1) / 2)).
+    """
+    return min(max_modes, (n_valid - int(absolute)) // 2)
 
 
 def _rank(a: FloatArray) -> int:
@@ -134,7 +191,7 @@ def _rank(a: FloatArray) -> int:
 
 
 def observable_modes(
-    gamma: npt.ArrayLike, cols: npt.ArrayLike, alpha: float, max_modes: int
+    gamma: npt.ArrayLike, cols: npt.ArrayLike, alpha: float, max_modes: int, absolute: bool = False
 ) -> int:
     """Most modes m <= M that the modules ``cols`` observe as well as the whole ring does.
 
@@ -144,12 +201,14 @@ def observable_modes(
     mode is observable this is the source's counting rule
     (:func:`modes_for`); where a mode is invisible anyway (six modules at odd multiples of
     30 degrees cannot see b_3, docs/conventions.md), losing one module keeps all N modes instead of
-    dropping to N - 1 and aliasing a_3 into b_1 (``docs/dynamic-forces.md``).
+    dropping to N - 1 and aliasing a_3 into b_1 (``docs/dynamic-forces.md``). For absolute
+    modules the ranks include a_0's column.
     """
     g = np.asarray(gamma, dtype=np.float64)
     c = np.asarray(cols, dtype=np.intp)
-    for m in range(modes_for(g.size, max_modes), 0, -1):
-        if c.size and _rank(design_matrix(g[c], alpha, m)) == _rank(design_matrix(g, alpha, m)):
+    for m in range(modes_for(g.size, max_modes, absolute), 0, -1):
+        sub, whole = design_matrix(g[c], alpha, m, absolute), design_matrix(g, alpha, m, absolute)
+        if c.size and _rank(sub) == _rank(whole):
             return m
     return 0
 
@@ -166,6 +225,7 @@ def batch_fit(
     max_modes: int,
     min_modules: int = 3,
     mode_rule: str = "observable",
+    absolute: bool = False,
 ) -> BatchFit:
     """Fit every sample with its own valid modules, one pseudo-inverse per distinct mask.
 
@@ -184,6 +244,8 @@ def batch_fit(
         max_modes: modes N fitted when enough modules are valid.
         min_modules: fewest valid modules that give a fit.
         mode_rule: ``observable`` or ``count`` (see above).
+        absolute: the readings are P(gamma_k) of one-port modules; the fit gains a_0's column
+            (:func:`design_matrix`) and the mode rules count it.
     """
     if mode_rule not in MODE_RULES:
         raise ValueError(f"mode_rule must be one of {MODE_RULES}, got {mode_rule!r}")
@@ -194,9 +256,10 @@ def batch_fit(
     n_modes = np.zeros(t, dtype=np.int64)
     rank = np.zeros(t, dtype=np.int64)
     cond = np.full(t, np.nan)
+    width = n_columns(max_modes, absolute)
     if t == 0:
         empty = np.zeros(0, dtype=np.int64)
-        return BatchFit(np.full((t, 2 * max_modes), np.nan), n_modes, rank, cond, empty)
+        return _split(np.full((t, width), np.nan), n_modes, rank, cond, empty, max_modes)
     patterns, inverse = mask_patterns(mask)
     n_valid = patterns.sum(axis=1).astype(np.int64)[inverse]
     # One pseudo-inverse per pattern, as weights (2 N_max, |cols|) with zero rows for the modes
@@ -205,16 +268,18 @@ def batch_fit(
     for pattern in patterns:
         cols = np.flatnonzero(pattern)
         if mode_rule == "count":
-            m = modes_for(cols.size, max_modes)
+            m = modes_for(cols.size, max_modes, absolute)
         else:
-            m = observable_modes(g, cols, alpha, max_modes)
+            m = observable_modes(g, cols, alpha, max_modes, absolute)
         if cols.size < min_modules or m < 1:
             solved.append(None)
             continue
-        inv, r, c = pseudo_inverse(design_matrix(g[cols], alpha, m))
-        w = np.zeros((2 * max_modes, cols.size))
+        inv, r, c = pseudo_inverse(design_matrix(g[cols], alpha, m, absolute))
+        w = np.zeros((width, cols.size))
         w[:m] = inv[:m]
-        w[max_modes : max_modes + m] = inv[m:]
+        w[max_modes : max_modes + m] = inv[m : 2 * m]
+        if absolute:
+            w[-1] = inv[-1]
         solved.append((cols, w, m, r, c))
 
     def apply(xs: FloatArray, cols: npt.NDArray[np.intp], w: FloatArray, dest: FloatArray) -> None:
@@ -227,7 +292,7 @@ def batch_fit(
     # work on contiguous slices (views) instead of gathering and scattering rows.
     edges = np.concatenate([[0], np.flatnonzero(np.diff(inverse)) + 1, [t]])
     if edges.size - 1 <= max(1, t // 256):
-        out = np.empty((t, 2 * max_modes))
+        out = np.empty((t, width))
         for s0, s1 in zip(edges[:-1], edges[1:], strict=True):
             sol = solved[int(inverse[s0])]
             if sol is None:
@@ -236,20 +301,35 @@ def batch_fit(
             cols, w, m, r, c = sol
             apply(x[s0:s1], cols, w, out[s0:s1])
             n_modes[s0:s1], rank[s0:s1], cond[s0:s1] = m, r, c
-        return BatchFit(out, n_modes, rank, cond, n_valid)
-    out = np.full((t, 2 * max_modes), np.nan)
+        return _split(out, n_modes, rank, cond, n_valid, max_modes)
+    out = np.full((t, width), np.nan)
     for p_index, sol in enumerate(solved):
         if sol is None:
             continue
         cols, w, m, r, c = sol
         rows = np.flatnonzero(inverse == p_index)
-        block = np.empty((rows.size, 2 * max_modes))
+        block = np.empty((rows.size, width))
         apply(x[rows], cols, w, block)
         out[rows] = block
         n_modes[rows] = m
         rank[rows] = r
         cond[rows] = c
-    return BatchFit(out, n_modes, rank, cond, n_valid)
+    return _split(out, n_modes, rank, cond, n_valid, max_modes)
+
+
+def _split(
+    out: FloatArray,
+    n_modes: IntArray,
+    rank: IntArray,
+    cond: FloatArray,
+    n_valid: IntArray,
+    max_modes: int,
+) -> BatchFit:
+    """BatchFit of the fitted columns: a trailing a_0 column (absolute modules) goes to ``a0``."""
+    if out.shape[1] == 2 * max_modes:
+        return BatchFit(out, n_modes, rank, cond, n_valid, np.full(out.shape[0], np.nan))
+    coef = np.ascontiguousarray(out[:, : 2 * max_modes])
+    return BatchFit(coef, n_modes, rank, cond, n_valid, np.ascontiguousarray(out[:, -1]))
 
 
 def mask_patterns(mask: npt.ArrayLike) -> tuple[BoolArray, IntArray]:
