@@ -37,6 +37,11 @@ full column rank, p_r,kept A_r = e_b1 and this is exactly
 what the unrepresented modes leak into b_1 through the reduced design matrix. The second
 term of (R3) is what the reduced fit makes of the all-module residual (noise and modes above N);
 only its part ``(I - A P) p_r`` survives, so its expected RMS is ``sigma ||(I - A P) p_r||``.
+
+Absolute modules (``absolute=True``): every fit also has the a_0 column, last in the layout
+``[a_1..a_N, b_1..b_N, a_0]`` (:func:`pipeline.physics.fourier.design_matrix`), so the leak
+vectors have 2N + 1 entries, a_0 is always represented, and (R1) counts it:
+M = min(max(N - 1, 1), floor((K - 2) / 2)).
 """
 
 from __future__ import annotations
@@ -47,25 +52,30 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from pipeline.physics.fourier import design_matrix, modes_for, pseudo_inverse
+from pipeline.physics.fourier import design_matrix, modes_for, n_columns, pseudo_inverse
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 
 
-def reduced_modes(n_modules: int, n_modes: int) -> int:
-    """Modes M of the leave-one-out fit, (R1): min(max(N - 1, 1), floor((K - 1) / 2))."""
-    return min(max(n_modes - 1, 1), (n_modules - 1) // 2)
+def reduced_modes(n_modules: int, n_modes: int, absolute: bool = False) -> int:
+    """Modes M of the leave-one-out fit, (R1): min(max(N - 1, 1), floor((K - 1) / 2)).
+
+    Absolute modules count a_0: floor((K - 2) / 2).
+    """
+    return min(max(n_modes - 1, 1), (n_modules - 1 - int(absolute)) // 2)
 
 
 def _padded_pinv(
-    gamma: FloatArray, alpha: float, modes: int, n_modes: int
+    gamma: FloatArray, alpha: float, modes: int, n_modes: int, absolute: bool = False
 ) -> tuple[FloatArray, int, float]:
     """pinv of the ``modes``-mode design matrix, rows laid out as the ``n_modes`` layout."""
-    inv, rank, cond = pseudo_inverse(design_matrix(gamma, alpha, modes))
-    out = np.zeros((2 * n_modes, gamma.size))
+    inv, rank, cond = pseudo_inverse(design_matrix(gamma, alpha, modes, absolute))
+    out = np.zeros((n_columns(n_modes, absolute), gamma.size))
     out[:modes] = inv[:modes]
-    out[n_modes : n_modes + modes] = inv[modes:]
+    out[n_modes : n_modes + modes] = inv[modes : 2 * modes]
+    if absolute:
+        out[-1] = inv[-1]
     return out, rank, cond
 
 
@@ -127,19 +137,20 @@ class Removal:
     residual_gain_b1: float
 
 
-def full_fit(gamma: npt.ArrayLike, alpha: float, n_modes: int) -> FullFit:
+def full_fit(gamma: npt.ArrayLike, alpha: float, n_modes: int, absolute: bool = False) -> FullFit:
     """Geometry of the all-module fit: pseudo-inverse rows and noise gains (S(23)).
 
     Args:
         gamma: module azimuths gamma_k [rad], shape (K,).
         alpha: port separation [rad].
         n_modes: configured number of modes N.
+        absolute: one-port modules (the a_0 column counts).
     """
     g = np.asarray(gamma, dtype=np.float64)
-    nf = modes_for(g.size, n_modes)
+    nf = modes_for(g.size, n_modes, absolute)
     if nf < 1:
         raise ValueError(f"{g.size} modules cannot fit a single mode")
-    pinv, rank, cond = _padded_pinv(g, alpha, nf, n_modes)
+    pinv, rank, cond = _padded_pinv(g, alpha, nf, n_modes, absolute)
     return FullFit(
         nf,
         rank,
@@ -150,7 +161,9 @@ def full_fit(gamma: npt.ArrayLike, alpha: float, n_modes: int) -> FullFit:
     )
 
 
-def removal(gamma: npt.ArrayLike, alpha: float, n_modes: int, removed: int) -> Removal:
+def removal(
+    gamma: npt.ArrayLike, alpha: float, n_modes: int, removed: int, absolute: bool = False
+) -> Removal:
     """Noise gain and bias leak of the fit without module ``removed``, (R1)-(R4).
 
     Args:
@@ -158,22 +171,24 @@ def removal(gamma: npt.ArrayLike, alpha: float, n_modes: int, removed: int) -> R
         alpha: port separation [rad].
         n_modes: configured number of modes N of the all-module fit.
         removed: index of the removed module (0-based).
+        absolute: one-port modules (the a_0 column counts).
     """
     g = np.asarray(gamma, dtype=np.float64)
     k = g.size
     if not 0 <= removed < k:
         raise ValueError(f"removed module index {removed} outside 0..{k - 1}")
-    m = reduced_modes(k, n_modes)
+    m = reduced_modes(k, n_modes, absolute)
     if m < 1:
         raise ValueError(f"{k - 1} remaining modules cannot fit a single mode")
-    full = full_fit(g, alpha, n_modes)
+    full = full_fit(g, alpha, n_modes, absolute)
     kept = np.delete(np.arange(k), removed)
-    inv_r, rank, cond = _padded_pinv(g[kept], alpha, m, n_modes)
-    rows = np.zeros((2 * n_modes, k))
+    inv_r, rank, cond = _padded_pinv(g[kept], alpha, m, n_modes, absolute)
+    width = n_columns(n_modes, absolute)
+    rows = np.zeros((width, k))
     rows[:, kept] = inv_r  # P_r over all K modules, N-mode layout
-    a_full = design_matrix(g, alpha, n_modes)
+    a_full = design_matrix(g, alpha, n_modes, absolute)
     # S(23) reduced: leak of the all-module coefficients into the reduced estimate, (R3)
-    leak = rows @ a_full - np.eye(2 * n_modes)
+    leak = rows @ a_full - np.eye(width)
     projector = np.eye(k) - a_full @ full.pinv  # onto the all-module residual space
     b1, a1 = n_modes, 0
     return Removal(
@@ -193,14 +208,21 @@ def removal(gamma: npt.ArrayLike, alpha: float, n_modes: int, removed: int) -> R
     )
 
 
-def removals(gamma: npt.ArrayLike, alpha: float, n_modes: int) -> tuple[Removal, ...]:
+def removals(
+    gamma: npt.ArrayLike, alpha: float, n_modes: int, absolute: bool = False
+) -> tuple[Removal, ...]:
     """:func:`removal` for every module of the ring, in module order."""
     g = np.asarray(gamma, dtype=np.float64)
-    return tuple(removal(g, alpha, n_modes, j) for j in range(g.size))
+    return tuple(removal(g, alpha, n_modes, j, absolute) for j in range(g.size))
 
 
 def unrepresented_leak(
-    gamma: npt.ArrayLike, alpha: float, n_modes: int, removed: int, coefficients: npt.ArrayLike
+    gamma: npt.ArrayLike,
+    alpha: float,
+    n_modes: int,
+    removed: int,
+    coefficients: npt.ArrayLike,
+    absolute: bool = False,
 ) -> FloatArray:
     """Bias of b_1 in the form (R4): p_r,kept . (A_u c_u) [Pa], shape (...,).
 
@@ -212,14 +234,16 @@ def unrepresented_leak(
         alpha: port separation [rad].
         n_modes: configured modes N.
         removed: removed module (0-based).
-        coefficients: all-module coefficients ``[a_1..a_N, b_1..b_N]`` [Pa], shape (..., 2N).
+        coefficients: all-module coefficients ``[a_1..a_N, b_1..b_N]`` [Pa], shape (..., 2N)
+            (a_0, always represented, may follow for absolute modules: it does not enter).
+        absolute: one-port modules (the a_0 column counts).
     """
     g = np.asarray(gamma, dtype=np.float64)
     c = np.asarray(coefficients, dtype=np.float64)
-    m = reduced_modes(g.size, n_modes)
+    m = reduced_modes(g.size, n_modes, absolute)
     kept = np.delete(np.arange(g.size), removed)
-    inv_r, _, _ = pseudo_inverse(design_matrix(g[kept], alpha, m))
-    a = design_matrix(g[kept], alpha, n_modes)
+    inv_r, _, _ = pseudo_inverse(design_matrix(g[kept], alpha, m, absolute))
+    a = design_matrix(g[kept], alpha, n_modes, absolute)
     unrep = np.r_[np.arange(m, n_modes), np.arange(n_modes + m, 2 * n_modes)]
     dp_unrep = c[..., unrep] @ a[:, unrep].T  # A_u c_u on the kept modules
     out: FloatArray = dp_unrep @ inv_r[m]  # b_1 row of P_r
@@ -231,7 +255,8 @@ def predicted_bias(rem: Removal, coefficients: npt.ArrayLike) -> FloatArray:
 
     Args:
         rem: the removal's geometry.
-        coefficients: all-module coefficients ``[a_1..a_N, b_1..b_N]`` [Pa], shape (..., 2N).
+        coefficients: all-module coefficients ``[a_1..a_N, b_1..b_N]`` [Pa], shape (..., 2N),
+            with a_0 appended (2N + 1) for absolute modules, as ``rem.b1_leak``.
     """
     out: FloatArray = np.asarray(coefficients, dtype=np.float64) @ rem.b1_leak
     return out
@@ -243,7 +268,12 @@ def force_gain(radius_m: float, segment_length_m: float) -> float:
 
 
 def residual_noise(
-    dp: npt.ArrayLike, coefficients: npt.ArrayLike, gamma: npt.ArrayLike, alpha: float, rank: int
+    dp: npt.ArrayLike,
+    coefficients: npt.ArrayLike,
+    gamma: npt.ArrayLike,
+    alpha: float,
+    rank: int,
+    absolute: bool = False,
 ) -> float:
     """Module noise sigma [Pa] estimated from the all-module fit's residuals.
 
@@ -253,15 +283,17 @@ def residual_noise(
 
     Args:
         dp: readings of all K modules, shape (T, K) [Pa].
-        coefficients: all-module coefficients, shape (T, 2N) [Pa].
+        coefficients: all-module coefficients, shape (T, 2N) [Pa] (T, 2N + 1 with a_0 last for
+            absolute modules).
         gamma: module azimuths [rad], shape (K,).
         alpha: port separation [rad].
         rank: rank of the all-module design matrix.
+        absolute: one-port modules reading P(gamma_k).
     """
     x = np.asarray(dp, dtype=np.float64)
     c = np.asarray(coefficients, dtype=np.float64)
     dof = x.shape[-1] - rank
-    resid = x - c @ design_matrix(gamma, alpha, c.shape[-1] // 2).T
+    resid = x - c @ design_matrix(gamma, alpha, c.shape[-1] // 2, absolute).T
     ok = np.all(np.isfinite(resid), axis=-1)
     if dof <= 0 or not ok.any():
         return float("nan")

@@ -256,7 +256,7 @@ def analyse(
     Args:
         samples: the ring's dynamic pressures.
         ring: its geometry (angles, port separation, segment length).
-        radius_m: hull radius R [m].
+        radius_m: hull radius R at this ring [m] (``ring.radius_m`` on a vehicle).
         n_modes: configured Fourier modes N.
         min_modules: fewest valid modules that give a fit.
         noise_pa: module noise sigma [Pa] for the predicted noise term; None estimates it from
@@ -268,7 +268,8 @@ def analyse(
     """
     k = ring.n_modules
     gamma, alpha, seg = ring.gamma, ring.port_separation_rad, ring.segment_length_m
-    m_red = rob.reduced_modes(k, n_modes)
+    ab = ring.absolute  # one-port modules: every fit has the a_0 column too
+    m_red = rob.reduced_modes(k, n_modes, ab)
     if k - 1 < max(min_modules, 2) or m_red < 1:
         raise StageError(
             f"ring {ring.name!r}: {k} modules; leaving one out needs at least "
@@ -276,8 +277,16 @@ def analyse(
         )
     gain = rob.force_gain(radius_m, seg)
     full = batch_fit(
-        samples.dp, samples.valid, gamma, alpha, n_modes, min_modules, mode_rule="count"
+        samples.dp,
+        samples.valid,
+        gamma,
+        alpha,
+        n_modes,
+        min_modules,
+        mode_rule="count",
+        absolute=ab,
     )
+    full_c = np.c_[full.coefficients, full.a0] if ab else full.coefficients
     fy_all = ring_force(full.coefficients, radius_m, seg)[0]
     ok = (samples.valid.sum(axis=1) == k) & np.isfinite(fy_all)
     n_ok = int(ok.sum())
@@ -292,11 +301,9 @@ def analyse(
     f_std = float(np.std(f_all))
     if f_std == 0:
         raise StageError(f"trial {trial!r} ring {ring.name!r}: the all-module force is constant")
-    geo_full = rob.full_fit(gamma, alpha, n_modes)
+    geo_full = rob.full_fit(gamma, alpha, n_modes, ab)
     if noise_pa is None:
-        sigma = rob.residual_noise(
-            samples.dp[ok], full.coefficients[ok], gamma, alpha, geo_full.rank
-        )
+        sigma = rob.residual_noise(samples.dp[ok], full_c[ok], gamma, alpha, geo_full.rank, ab)
         source = "residual" if math.isfinite(sigma) else "none"
     else:
         sigma, source = float(noise_pa), "given"
@@ -307,15 +314,22 @@ def analyse(
         mask = samples.valid.copy()
         mask[:, j] = False
         red = batch_fit(
-            samples.dp, mask, gamma, alpha, max(n_modes - 1, 1), min_modules, mode_rule="count"
+            samples.dp,
+            mask,
+            gamma,
+            alpha,
+            max(n_modes - 1, 1),
+            min_modules,
+            mode_rule="count",
+            absolute=ab,
         )
         fy_j = ring_force(red.coefficients, radius_m, seg)[0]
-        geo = rob.removal(gamma, alpha, n_modes, j)
+        geo = rob.removal(gamma, alpha, n_modes, j, ab)
         assert np.all(red.n_modes[ok] == geo.n_modes)  # batch_fit applies (R1) too
         fy_removed[j, ok] = fy_j[ok]
         dev = fy_j[ok] - f_all
         # (R3): bias of b_1 from the all-module coefficients, as force
-        bias_n = gain * rob.predicted_bias(geo, full.coefficients[ok])
+        bias_n = gain * rob.predicted_bias(geo, full_c[ok])
         pred_bias = _rms(bias_n)
         pred_noise = gain * sigma * geo.residual_gain_b1 if math.isfinite(sigma) else 0.0
         pred = math.hypot(pred_bias, pred_noise)
@@ -516,7 +530,7 @@ def robustness(
     return analyse(
         samples,
         ring,
-        campaign.vehicle.radius_m,
+        ring.radius_m,
         campaign.processing.fourier_modes,
         campaign.processing.min_modules,
         noise_pa,
