@@ -178,8 +178,11 @@ def force_weights(
     mode_rule: str,
     radius_m: float,
     segment_length_m: float,
+    absolute: bool = False,
 ) -> tuple[FloatArray, FloatArray]:
     """Weights (w_y, w_z), each (T, K) [N/Pa], of one ring's force on its module readings.
+
+    ``absolute``: one-port modules, whose fit has the a_0 column too.
 
     Obtained from :func:`pipeline.physics.fourier.batch_fit` and
     :func:`pipeline.physics.forces.ring_force` themselves, fed the unit reading of each module
@@ -193,6 +196,8 @@ def force_weights(
     for j in range(k):
         unit = np.zeros((t, k))
         unit[:, j] = 1.0
-        fit = batch_fit(unit, m, gamma, alpha, max_modes, min_modules, mode_rule=mode_rule)
+        fit = batch_fit(
+            unit, m, gamma, alpha, max_modes, min_modules, mode_rule=mode_rule, absolute=absolute
+        )
         wy[:, j], wz[:, j] = ring_force(fit.coefficients, radius_m, segment_length_m)
     return wy, wz

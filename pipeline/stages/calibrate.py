@@ -11,7 +11,10 @@ Method (Supp. Methods, "Lateral Line Sensor Calibration"; docs/conventions.md):
    abscissa of every sample is dP_s,k evaluated at the hold's mean gravity direction (S(1)
    with the conventions fixed, :func:`pipeline.physics.hydrostatics.static_dp`). The vehicle is
    still by construction, so averaging the attitude removes motion-capture jitter from the
-   abscissa instead of carrying it into the fit as an errors-in-variables bias.
+   abscissa instead of carrying it into the fit as an errors-in-variables bias. An absolute
+   ring's abscissa is the head of each module's depth at the hold's mean attitude and mean
+   height, (H1) of :mod:`pipeline.physics.hydrostatics` (docs/calibration.md "Absolute
+   sensors"); the offset absorbs the atmosphere and the water above the mocap origin.
 3. The hold is the unit (:mod:`pipeline.physics.hold_fit`): counts = offset + slope dP_s is
    fitted through the per-hold means by Huber's M-estimator, with standard errors and the
    slope-offset covariance from the delete-one-hold jackknife (small-sample factor), since the
@@ -30,7 +33,8 @@ samples do not fail a module). Samples without a value are always dropped from t
 Errors (:class:`pipeline.errors.CalibrationError`, naming the log): a ring or module count that
 does not match the manifest; fewer than ``MIN_HOLDS`` distinct orientations; a usable module
 whose dP_s spread across the holds is below ``MIN_SPREAD_FRACTION`` of its full hydrostatic
-range 2 rho g R 2 sin(alpha/2) [Pa] (such a fit cannot separate slope from offset).
+range 2 rho g R 2 sin(alpha/2) [Pa] (2 rho g R for absolute modules; such a fit cannot
+separate slope from offset). R is the ring's own radius.
 """
 
 from __future__ import annotations
@@ -55,7 +59,7 @@ from pipeline.physics.hold_fit import (
     fit_hold_line,
     hold_means,
 )
-from pipeline.physics.hydrostatics import static_dp
+from pipeline.physics.hydrostatics import height_m, static_reading
 from pipeline.physics.regression import fit_line
 from pipeline.physics.sensor import at_rail
 from pipeline.stages import latency
@@ -202,6 +206,34 @@ def ring_attitude(data: IngestData, ring: str) -> tuple[IntArray, FloatArray, Bo
     return t, g, v
 
 
+def ring_height(data: IngestData, ring: str, world_up: tuple[float, float, float]) -> FloatArray:
+    """Height p . up [m] of the reference point at one ring's rows of ``aligned.parquet``
+    (NaN without a valid pose); what an absolute ring's static head needs (H1)."""
+    a = data.aligned[data.aligned["ring"] == ring]
+    missing = [c for c in ("x_m", "y_m", "z_m") if c not in a.columns]
+    if missing:
+        raise CalibrationError(f"{data.log}: aligned.parquet lacks {', '.join(missing)}")
+    h = height_m(a[["x_m", "y_m", "z_m"]].to_numpy(np.float64), world_up)
+    return np.where(a["pose_valid"].to_numpy(bool), h, np.nan)
+
+
+def hold_heights(
+    data: IngestData, ring: Ring, vehicle: Vehicle, holds: tuple[Hold, ...] | list[Hold]
+) -> FloatArray | None:
+    """Mean height [m] of the reference point in each hold, shape (H,); None unless the ring is
+    absolute (differential modules do not see the depth)."""
+    if not ring.absolute:
+        return None
+    t, _, _ = ring_attitude(data, ring.name)
+    h = ring_height(data, ring.name, vehicle.world_up)
+    out = np.full(len(holds), np.nan)
+    for i, hold in enumerate(holds):
+        sel = (t >= hold.t_start_ns) & (t <= hold.t_end_ns) & np.isfinite(h)
+        if sel.any():
+            out[i] = float(h[sel].mean())
+    return out
+
+
 def search_holds(data: IngestData, vehicle: Vehicle, processing: Processing) -> HoldSearch:
     """Holds of the log on the first ring's time base (events used when they mark holds)."""
     t, g, v = ring_attitude(data, vehicle.rings[0].name)
@@ -247,7 +279,7 @@ def hold_samples(
     df = data.rings[ring.name]
     t = df["t_ns"].to_numpy(np.int64)
     c = df[[f"m{k + 1}_counts" for k in range(ring.n_modules)]].to_numpy(np.float64)
-    rail = at_rail(np.nan_to_num(c, nan=1.0), vehicle.adc_bits)
+    rail = at_rail(np.nan_to_num(c, nan=1.0), ring.adc_bits)
     railed = rail.any(axis=0)
     first = np.where(railed, t[np.argmax(rail, axis=0)] if t.size else -1, -1).astype(np.int64)
     idx = np.full(t.size, -1, dtype=np.int64)
@@ -255,13 +287,16 @@ def hold_samples(
         idx[(t >= hold.t_start_ns) & (t <= hold.t_end_ns)] = h
     sel = idx >= 0
     g_h = np.array([h.g_b for h in holds], dtype=np.float64).reshape(-1, 3)
-    dp_h = static_dp(
+    dp_h = static_reading(
         g_h,
+        hold_heights(data, ring, vehicle, holds),
         ring.gamma,
         ring.port_separation_rad,
         vehicle.fluid_density_kg_m3,
         vehicle.gravity_m_s2,
-        vehicle.radius_m,
+        ring.radius_m,
+        ring.absolute,
+        ring.x_m,
     )  # (H, K)
     hi = idx[sel]
     return HoldSamples(
@@ -276,8 +311,11 @@ def hold_samples(
 
 
 def module_range_pa(ring: Ring, vehicle: Vehicle) -> float:
-    """Full hydrostatic range of a module's dP_s, 2 rho g R 2 sin(alpha/2) [Pa]."""
-    k = vehicle.fluid_density_kg_m3 * vehicle.gravity_m_s2 * vehicle.radius_m
+    """Full hydrostatic range of a module's dP_s over attitudes, 2 rho g R 2 sin(alpha/2) [Pa]
+    (2 rho g R for an absolute module, whose depth range adds to it), R the ring's radius."""
+    k = vehicle.fluid_density_kg_m3 * vehicle.gravity_m_s2 * ring.radius_m
+    if ring.absolute:
+        return 2.0 * k
     return 2.0 * k * 2.0 * math.sin(ring.port_separation_rad / 2.0)
 
 
@@ -294,13 +332,16 @@ def approach_directions(
     differs from the hold's by more than :data:`DIRECTION_DELTA_PA`; shape (K, H).
     """
     t, g, v = ring_attitude(data, ring.name)
-    dp = static_dp(
+    dp = static_reading(
         np.where(v[:, None], g, np.nan),
+        ring_height(data, ring.name, vehicle.world_up) if ring.absolute else None,
         ring.gamma,
         ring.port_separation_rad,
         vehicle.fluid_density_kg_m3,
         vehicle.gravity_m_s2,
-        vehicle.radius_m,
+        ring.radius_m,
+        ring.absolute,
+        ring.x_m,
     )  # (T, K)
     out = np.zeros((ring.n_modules, len(holds)))
     for h, hold in enumerate(holds):
@@ -401,7 +442,7 @@ def _fit_ring(
     """Fit every module of one ring; returns the sensor records of the JSON."""
     s = hold_samples(data, ring, vehicle, holds)
     direction = approach_directions(data, ring, vehicle, holds, s.hold_dp_s_pa)
-    usable = np.isfinite(s.counts) & ~at_rail(np.nan_to_num(s.counts, nan=1.0), vehicle.adc_bits)
+    usable = np.isfinite(s.counts) & ~at_rail(np.nan_to_num(s.counts, nan=1.0), ring.adc_bits)
     y = np.where(usable, s.counts, np.nan)
     fit = fit_line(np.where(usable, s.dp_s_pa, np.nan), y)  # S(1) abscissa, OLS per module
     lo, hi = processing.slope_band_counts_per_pa

@@ -9,7 +9,10 @@ Per ring, sample and module k (docs/dynamic-forces.md):
                                                               the calibration (0: none)
     dP_s,k        = static_dp(g_b(t - c))                     S(1) at the instant of the sample:
                                                               c = clock offset (calibration or
-                                                              processing.clock_offset_s)
+                                                              processing.clock_offset_s); for
+                                                              absolute modules the head of
+                                                              their depth, (H1) of
+                                                              pipeline.physics.hydrostatics
     o_k(t)        = mean over the quiet window of (dP_k - dP_s,k); with a second quiet window
                     after the disturbance (and processing.drift_correction = "linear"), the
                     line through the two windows' means at their mid-times (drift)
@@ -47,7 +50,7 @@ from pipeline.io.parquet import write_frame
 from pipeline.physics import attitude
 from pipeline.physics import failures as fl
 from pipeline.physics import hysteresis as hy
-from pipeline.physics.hydrostatics import static_dp
+from pipeline.physics.hydrostatics import height_m, static_reading
 from pipeline.physics.sensor import dp_from_counts
 from pipeline.stages.align import shift_onto_clock
 from pipeline.stages.quiet import QuietWindow, find_quiet_window, find_quiet_window_after
@@ -104,6 +107,8 @@ class RingData:
         roll_rad: roll phi, shape (T,) [rad].
         pitch_rad: pitch theta, shape (T,) [rad].
         plate_position_m: plate position at the samples, shape (T,) [m], or None.
+        height_m: height p . up of the mocap reference point, shape (T,) [m] (NaN where no
+            pose), for absolute rings (their static head, docs/calibration.md); else None.
     """
 
     ring: Ring
@@ -114,6 +119,7 @@ class RingData:
     roll_rad: FloatArray
     pitch_rad: FloatArray
     plate_position_m: FloatArray | None
+    height_m: FloatArray | None = None
 
 
 @dataclass(frozen=True)
@@ -226,6 +232,11 @@ def read_ingest(ingest_dir: Path, campaign: Campaign) -> tuple[list[RingData], p
                 plate[~al["plate_valid"].to_numpy(dtype=bool)] = np.nan
             if not np.isfinite(plate).any():
                 plate = None
+        height = None
+        if ring.absolute:
+            _need(al, aligned_path, ("x_m", "y_m", "z_m"))
+            pos = al[["x_m", "y_m", "z_m"]].to_numpy(dtype=np.float64)
+            height = np.where(pose_valid, height_m(pos, campaign.vehicle.world_up), np.nan)
         rings.append(
             RingData(
                 ring=ring,
@@ -236,6 +247,7 @@ def read_ingest(ingest_dir: Path, campaign: Campaign) -> tuple[list[RingData], p
                 roll_rad=roll,
                 pitch_rad=pitch,
                 plate_position_m=plate,
+                height_m=height,
             )
         )
     events: pd.DataFrame | None = None
@@ -307,7 +319,12 @@ def shifted(rd: RingData, offset_s: float) -> RingData:
         known = np.isfinite(plate)
         p, okp = shift_onto_clock(rd.t_ns, np.nan_to_num(plate)[:, None], known, offset_s * 1e9)
         plate = np.where(okp, p[:, 0], np.nan)
-    return RingData(rd.ring, rd.t_ns, rd.counts, g, ok, roll, pitch, plate)
+    height = rd.height_m
+    if height is not None:
+        known = np.isfinite(height)
+        hh, okh = shift_onto_clock(rd.t_ns, np.nan_to_num(height)[:, None], known, offset_s * 1e9)
+        height = np.where(okh & ok, hh[:, 0], np.nan)
+    return RingData(rd.ring, rd.t_ns, rd.counts, g, ok, roll, pitch, plate, height)
 
 
 # --------------------------------------------------------------------------------------------
@@ -341,15 +358,18 @@ def _ring_arrays(
         slope[k] = s.slope_counts_per_pa if ok else np.nan
         offset[k] = s.offset_counts if ok else np.nan
     dp = dp_from_counts(rd.counts, slope, offset)
-    dp_s = static_dp(
+    dp_s = static_reading(
         rd.g_b,
+        rd.height_m,
         ring.gamma,
         ring.port_separation_rad,
         v.fluid_density_kg_m3,
         v.gravity_m_s2,
-        v.radius_m,
-    )
-    det = fl.detect(rd.counts, rd.t_ns, v.adc_bits, campaign.processing.stuck_window_s)
+        ring.radius_m,
+        ring.absolute,
+        ring.x_m,
+    )  # absolute modules: the head of their depth, (H1)
+    det = fl.detect(rd.counts, rd.t_ns, ring.adc_bits, campaign.processing.stuck_window_s)
     names = det.names()
     pose_bad = ~rd.pose_valid[:, None] & (names == "")
     names = np.where(pose_bad, "pose", names)

@@ -160,8 +160,9 @@ def compute_forces(
             proc.fourier_modes,
             proc.min_modules,
             mode_rule=proc.mode_rule,
-        )  # S(23): pseudo-inverse fit per validity pattern
-        fy, fz = ring_force(fit.coefficients, v.radius_m, ring.segment_length_m)
+            absolute=ring.absolute,
+        )  # S(23): pseudo-inverse fit per validity pattern (a_0 column for absolute modules)
+        fy, fz = ring_force(fit.coefficients, ring.radius_m, ring.segment_length_m)
         idx, ok = align_to(t_ref, rp.t_ns)
         fy_r = np.where(ok, fy[idx], np.nan)
         fz_r = np.where(ok, fz[idx], np.nan)

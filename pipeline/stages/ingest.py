@@ -338,6 +338,11 @@ def _stream_stats(st_: _Stats) -> tuple[dict[str, Any], list[dict[str, Any]], li
     return stats, failures, problems
 
 
+def _bits(s: _Stream, campaign: Campaign) -> int:
+    """ADC resolution of a stream: its ring's (``vehicle.rings[].adc_bits``), else the vehicle's."""
+    return s.ring.adc_bits if s.ring is not None else campaign.vehicle.adc_bits
+
+
 def stuck_failures(
     path: Path, ring: Ring, stuck_window_s: float, adc_bits: int, batch_rows: int = 65536
 ) -> list[dict[str, Any]]:
@@ -555,7 +560,7 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
         streams[role] = _Stream(role, role, topic, out_dir / f"{role}.parquet")
     max_gap_ns = int(round(campaign.processing.max_gap_s * 1e9))
     for s in streams.values():
-        s.stats = _Stats(s, max_gap_ns, campaign.vehicle.adc_bits)
+        s.stats = _Stats(s, max_gap_ns, _bits(s, campaign))
         s.writer = SortingWriter(
             s.path,
             stream_schema(s.role, s.ring),
@@ -615,14 +620,14 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
     for key, s in streams.items():
         assert s.writer is not None and s.stats is not None
         if s.writer.resorted:  # long disorder: rows were not seen in order, read them back
-            s.stats = _Stats(s, max_gap_ns, campaign.vehicle.adc_bits)
+            s.stats = _Stats(s, max_gap_ns, _bits(s, campaign))
             for b in iter_batches(s.path):
                 s.stats.feed(b)
         s.clock_steps = _clock_steps(s.path, s.writer.steps, s.stats.median_dt)
         st, fl, pr = _stream_stats(s.stats)
         if s.ring is not None:
             stuck = stuck_failures(
-                s.path, s.ring, campaign.processing.stuck_window_s, campaign.vehicle.adc_bits
+                s.path, s.ring, campaign.processing.stuck_window_s, s.ring.adc_bits
             )
             fl.extend(stuck)
             for k in sorted({f["module"] for f in stuck}):

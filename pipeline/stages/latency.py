@@ -42,7 +42,7 @@ from pipeline.config import Ring, Vehicle
 from pipeline.errors import StageError
 from pipeline.physics import attitude
 from pipeline.physics import hysteresis as hy
-from pipeline.physics.hydrostatics import static_dp
+from pipeline.physics.hydrostatics import static_reading
 from pipeline.physics.sensor import at_rail
 from pipeline.stages.hysteresis_fit import (
     WIDTH_GRID_PA,
@@ -164,13 +164,18 @@ def gravity_at(
 
 
 def _ring_dp(ring: Ring, vehicle: Vehicle, g: FloatArray) -> FloatArray:
-    return static_dp(
+    """Static reading from the attitude; for absolute modules the attitude part of (H1) only
+    (height 0: the depth changes slowly, between holds, and the lag is carried by the turns)."""
+    return static_reading(
         g,
+        np.zeros(g.shape[0]),
         ring.gamma,
         ring.port_separation_rad,
         vehicle.fluid_density_kg_m3,
         vehicle.gravity_m_s2,
-        vehicle.radius_m,
+        ring.radius_m,
+        ring.absolute,
+        ring.x_m,
     )
 
 
@@ -231,7 +236,7 @@ def estimate_offset(
     prepared = []
     for r in rings:
         y = np.asarray(r.counts, dtype=np.float64)
-        good = np.isfinite(y) & ~at_rail(np.nan_to_num(y, nan=1.0), vehicle.adc_bits)
+        good = np.isfinite(y) & ~at_rail(np.nan_to_num(y, nan=1.0), r.ring.adc_bits)
         blocks = np.clip(np.searchsorted(edges, r.t_ns, side="right") - 1, 0, n_blocks - 1)
         prepared.append((r, y, good, blocks.astype(np.int64)))
         g0, ok0 = gravity_at(t_pose, g_pose, r.t_ns.astype(np.float64), max_gap_ns)
@@ -374,7 +379,7 @@ def calibrate_timing(
         cols = [f"m{k + 1}_counts" for k in range(ring.n_modules)]
         t_ns = df["t_ns"].to_numpy(np.int64)
         counts = df[cols].to_numpy(np.float64)
-        bad = at_rail(np.nan_to_num(counts, nan=1.0), vehicle.adc_bits)
+        bad = at_rail(np.nan_to_num(counts, nan=1.0), ring.adc_bits)
         counts = np.where(bad, np.nan, counts)
         full.append((ring, t_ns, counts))
         td, cd = decimate(t_ns, counts, DECIMATE)
@@ -482,7 +487,7 @@ def with_compensated_counts(data: Any, result: TimingResult, vehicle: Vehicle) -
         cols = [f"m{k + 1}_counts" for k in range(ring.n_modules)]
         raw = df[cols].to_numpy(np.float64)
         comp = result.compensated_counts[ring.name]
-        rail = at_rail(np.nan_to_num(raw, nan=1.0), vehicle.adc_bits)
+        rail = at_rail(np.nan_to_num(raw, nan=1.0), ring.adc_bits)
         df[cols] = np.where(rail | ~np.isfinite(comp), raw, comp)
         rings[ring.name] = df
     return replace(data, rings=rings)

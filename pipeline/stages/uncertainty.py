@@ -233,8 +233,9 @@ def force_uncertainty(
             proc.fourier_modes,
             proc.min_modules,
             proc.mode_rule,
-            v.radius_m,
+            ring.radius_m,
             ring.segment_length_m,
+            ring.absolute,
         )
         bad = ~ok
         for key, arr in (("dyn", dyn), ("dq", dp - dp_q), ("rate", rate)):
