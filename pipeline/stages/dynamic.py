@@ -660,7 +660,8 @@ def trial_clock_offset(
     }
     if not (ingest_dir / "pose.parquet").is_file():
         return out
-    t_pose, g_pose = latency.pose_gravity(ingest_dir, campaign.vehicle)
+    t_pose, g_pose, heights = latency.pose_track(ingest_dir, campaign.vehicle)
+    h_pose = heights if any(r.absolute for r in campaign.vehicle.rings) else None
     rc = []
     for rd in rings:
         k_n = rd.ring.n_modules
@@ -676,7 +677,7 @@ def trial_clock_offset(
         rc.append(latency.RingCounts(rd.ring, t_d.astype(np.int64), c_d))
     grid = corr.clock_offset_s + np.arange(-0.08, 0.08 + 1e-9, 0.002)
     est = latency.estimate_offset(
-        rc, t_pose, g_pose, campaign.vehicle, campaign.processing.max_gap_s, grid
+        rc, t_pose, g_pose, campaign.vehicle, campaign.processing.max_gap_s, grid, h_pose=h_pose
     )
     out["clock_offset_static_rate_pa_s"] = est.static_rate_pa_s
     if est.static_rate_pa_s < latency.MIN_STATIC_RATE_PA_S or not np.isfinite(est.offset_s):

@@ -42,7 +42,7 @@ from pipeline.config import Ring, Vehicle
 from pipeline.errors import StageError
 from pipeline.physics import attitude
 from pipeline.physics import hysteresis as hy
-from pipeline.physics.hydrostatics import static_reading
+from pipeline.physics.hydrostatics import height_m, static_reading
 from pipeline.physics.sensor import at_rail
 from pipeline.stages.hysteresis_fit import (
     WIDTH_GRID_PA,
@@ -125,29 +125,47 @@ def pose_gravity(ingest_dir: Path, vehicle: Vehicle) -> tuple[IntArray, FloatArr
     Without a pose stream file, the first ring's rows of ``aligned.parquet`` (the pose already
     interpolated onto the pressure stamps) serve as the source.
     """
+    t, g, _ = pose_track(ingest_dir, vehicle)
+    return t, g
+
+
+def pose_track(ingest_dir: Path, vehicle: Vehicle) -> tuple[IntArray, FloatArray, FloatArray]:
+    """:func:`pose_gravity` and the heights p . up [m] of the same poses, shape (n,): the depth
+    an absolute ring's static head needs (pipeline/physics/hydrostatics.py, (H1))."""
     path = ingest_dir / "pose.parquet"
     if not path.is_file() and (ingest_dir / "aligned.parquet").is_file():
         al = pd.read_parquet(ingest_dir / "aligned.parquet")
         al = al[(al["ring"] == vehicle.rings[0].name) & al["pose_valid"].astype(bool)]
         g = al[["gx", "gy", "gz"]].to_numpy(np.float64)
+        h = _heights(al, vehicle, len(al))
         keep = np.isfinite(g).all(axis=1)
-        return al["t_ns"].to_numpy(np.int64)[keep], g[keep]
+        return al["t_ns"].to_numpy(np.int64)[keep], g[keep], h[keep]
     try:
-        df = pd.read_parquet(path, columns=["t_ns", "qx", "qy", "qz", "qw"])
+        df = pd.read_parquet(path)
     except FileNotFoundError as err:
         raise StageError(f"{path}: missing (run ingest first)") from err
     except (OSError, ValueError, KeyError) as err:
         raise StageError(f"{path}: cannot read pose stream: {err}") from err
+    if any(c not in df.columns for c in ("t_ns", "qx", "qy", "qz", "qw")):
+        raise StageError(f"{path}: cannot read pose stream: needs t_ns and qx..qw")
     t = df["t_ns"].to_numpy(np.int64)
     q = df[["qx", "qy", "qz", "qw"]].to_numpy(np.float64)
+    h = _heights(df, vehicle, len(df))
     with np.errstate(invalid="ignore", divide="ignore"):
         n = np.linalg.norm(q, axis=1)
         ok = np.isfinite(n) & (np.abs(n - 1.0) < 0.1)
     order = np.argsort(t[ok], kind="stable")
-    t, q = t[ok][order], q[ok][order] / n[ok][order, None]
+    t, q, h = t[ok][order], q[ok][order] / n[ok][order, None], h[ok][order]
     keep = np.concatenate([[True], np.diff(t) > 0]) if t.size else np.zeros(0, bool)
     q_b = attitude.body_quaternions(q[keep], vehicle.body_in_rigid_body)
-    return t[keep], attitude.gravity_body(q_b, vehicle.world_up)
+    return t[keep], attitude.gravity_body(q_b, vehicle.world_up), h[keep]
+
+
+def _heights(df: pd.DataFrame, vehicle: Vehicle, n: int) -> FloatArray:
+    """p . up of a table's ``x_m``, ``y_m``, ``z_m`` (zeros when it has no positions)."""
+    if not all(c in df.columns for c in ("x_m", "y_m", "z_m")):
+        return np.zeros(n)
+    return height_m(df[["x_m", "y_m", "z_m"]].to_numpy(np.float64), vehicle.world_up)
 
 
 def gravity_at(
@@ -163,12 +181,23 @@ def gravity_at(
     return out, inside & (gap <= max_gap_ns)
 
 
-def _ring_dp(ring: Ring, vehicle: Vehicle, g: FloatArray) -> FloatArray:
-    """Static reading from the attitude; for absolute modules the attitude part of (H1) only
-    (height 0: the depth changes slowly, between holds, and the lag is carried by the turns)."""
+def height_at(
+    t_pose: IntArray, h_pose: FloatArray | None, t_query: FloatArray
+) -> FloatArray | None:
+    """Heights [m] at query times [ns], linear between poses (None: no heights)."""
+    if h_pose is None:
+        return None
+    return np.asarray(np.interp(t_query, t_pose, h_pose), dtype=np.float64)
+
+
+def _ring_dp(
+    ring: Ring, vehicle: Vehicle, g: FloatArray, h: FloatArray | None = None
+) -> FloatArray:
+    """Static reading from the attitude, and for absolute modules the depth (h: heights [m];
+    None counts as 0, the attitude part of (H1) only)."""
     return static_reading(
         g,
-        np.zeros(g.shape[0]),
+        np.zeros(g.shape[0]) if h is None else h,
         ring.gamma,
         ring.port_separation_rad,
         vehicle.fluid_density_kg_m3,
@@ -218,8 +247,10 @@ def estimate_offset(
     max_gap_s: float,
     lags_s: FloatArray | None = None,
     n_blocks: int = N_BLOCKS,
+    h_pose: FloatArray | None = None,
 ) -> LatencyEstimate:
-    """tau_hat (L2) and its jackknife SE (L3) from the rings' counts and the pose stream."""
+    """tau_hat (L2) and its jackknife SE (L3) from the rings' counts and the pose stream
+    (``h_pose``: the poses' heights [m], for absolute rings)."""
     lags = (
         np.arange(-MAX_LAG_S, MAX_LAG_S + STEP_S / 2, STEP_S) if lags_s is None else lags_s
     ).astype(np.float64)
@@ -240,7 +271,7 @@ def estimate_offset(
         blocks = np.clip(np.searchsorted(edges, r.t_ns, side="right") - 1, 0, n_blocks - 1)
         prepared.append((r, y, good, blocks.astype(np.int64)))
         g0, ok0 = gravity_at(t_pose, g_pose, r.t_ns.astype(np.float64), max_gap_ns)
-        dp0 = _ring_dp(r.ring, vehicle, g0)
+        dp0 = _ring_dp(r.ring, vehicle, g0, height_at(t_pose, h_pose, r.t_ns.astype(np.float64)))
         dt = np.diff(r.t_ns) * 1e-9
         with np.errstate(invalid="ignore", divide="ignore"):
             rate = np.diff(dp0, axis=0) / np.where(dt > 0, dt, np.nan)[:, None]
@@ -249,7 +280,7 @@ def estimate_offset(
     for j, tau in enumerate(lags):
         for r, y, good, blocks in prepared:
             g, ok = gravity_at(t_pose, g_pose, r.t_ns - tau * 1e9, max_gap_ns)
-            x = _ring_dp(r.ring, vehicle, g)
+            x = _ring_dp(r.ring, vehicle, g, height_at(t_pose, h_pose, r.t_ns - tau * 1e9))
             if r.loop_width_pa is not None and r.play_weight > 0:
                 x = hy.reading(np.where(ok[:, None], x, np.nan), r.loop_width_pa, r.play_weight)
             use = good & ok[:, None] & np.isfinite(x)
@@ -371,7 +402,8 @@ def calibrate_timing(
 
     The searches run on 8-sample block means (``holds_ns``: the calibration's holds [ns]).
     """
-    t_pose, g_pose = pose_gravity(ingest_dir, vehicle)
+    t_pose, g_pose, heights = pose_track(ingest_dir, vehicle)
+    h_pose = heights if any(r.absolute for r in vehicle.rings) else None
     dec: list[tuple[Ring, FloatArray, FloatArray]] = []
     full: list[tuple[Ring, IntArray, FloatArray]] = []
     for ring in vehicle.rings:
@@ -386,7 +418,7 @@ def calibrate_timing(
         dec.append((ring, td, cd))
     base = [RingCounts(r, t.astype(np.int64), c) for r, t, c in dec]
     lags = np.arange(-MAX_LAG_S, MAX_LAG_S + COARSE_STEP_S / 2, COARSE_STEP_S)
-    coarse = estimate_offset(base, t_pose, g_pose, vehicle, max_gap_s, lags)
+    coarse = estimate_offset(base, t_pose, g_pose, vehicle, max_gap_s, lags, h_pose=h_pose)
     tau = coarse.offset_s if math.isfinite(coarse.offset_s) else 0.0
     max_gap_ns = max_gap_s * 1e9
     widths: dict[str, tuple[FloatArray, FloatArray]] = {}
@@ -396,7 +428,8 @@ def calibrate_timing(
         out = []
         for ring, t, c in dec:
             g, ok = gravity_at(t_pose, g_pose, t - tau_s * 1e9, max_gap_ns)
-            x = np.where(ok[:, None], _ring_dp(ring, vehicle, g), np.nan)
+            hgt = height_at(t_pose, h_pose, t - tau_s * 1e9)
+            x = np.where(ok[:, None], _ring_dp(ring, vehicle, g, hgt), np.nan)
             idx = np.full(t.size, -1, dtype=np.int64)
             for h, (a, b) in enumerate(holds_ns):
                 idx[(t >= a) & (t <= b)] = h
@@ -420,7 +453,9 @@ def calibrate_timing(
     est = coarse
     grid = tau + np.arange(PROFILE_RANGE_S[0], PROFILE_RANGE_S[1] + 1e-9, PROFILE_STEP_S)
     for _ in range(2):
-        est = estimate_offset(identify(tau), t_pose, g_pose, vehicle, max_gap_s, grid)
+        est = estimate_offset(
+            identify(tau), t_pose, g_pose, vehicle, max_gap_s, grid, h_pose=h_pose
+        )
         if math.isfinite(est.offset_s):
             tau = est.offset_s
     identify(tau)
