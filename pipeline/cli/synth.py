@@ -41,8 +41,11 @@ def _synth(
     long_trial_s: float | None,
     hydrodynamics: str,
     clean: bool,
+    sensors: str = "differential",
 ) -> None:
-    spec = with_hydrodynamics(default_campaign(duration_scale, clean=clean), hydrodynamics)
+    spec = with_hydrodynamics(
+        default_campaign(duration_scale, clean=clean, sensors=sensors), hydrodynamics
+    )
     if long_trial_s is not None:
         spec = long_campaign(spec, long_trial_s)
     results = write_campaign(spec, output, seed=seed, encoding=encoding, force=force)
@@ -50,7 +53,8 @@ def _synth(
     size = sum(r.size_bytes for r in results)
     click.echo(
         f"synth: wrote {len(results)} logs ({n_msgs} messages, {size / 1e6:.1f} MB, "
-        f"{encoding}, {'clean' if clean else 'realistic'}) and campaign.toml into {output}"
+        f"{encoding}, {'clean' if clean else 'realistic'}, {sensors} modules) and campaign.toml "
+        f"into {output}"
     )
 
 
@@ -101,6 +105,15 @@ def _synth(
     help="No tank imperfections (one clock, no history-dependent hysteresis or drift, equal "
     "module noise): the campaign for tight physics checks. Default: realistic (docs/synth.md).",
 )
+@click.option(
+    "--sensors",
+    type=click.Choice(["differential", "absolute"]),
+    default="differential",
+    show_default=True,
+    help="Module kind: the source's two-port differential modules, or one-port absolute "
+    "MS5837-02BA-like modules (ports = 1) with calibration holds at several depths; "
+    "absolute needs --clean (docs/synth.md).",
+)
 def command(
     output: Path,
     seed: int,
@@ -110,6 +123,7 @@ def command(
     long_trial_s: float | None,
     hydrodynamics: str,
     clean: bool,
+    sensors: str,
 ) -> None:
     """Write the example campaign: two calibrations with seven static holds each, passive, PID
     and LLFF trials under a low (~0.3 Hz) and a high (~0.6 Hz) wave disturbance, one LLFF trial
@@ -117,6 +131,18 @@ def command(
     tests only; no stage reads it). Realistic by default: clock latency and drift between the
     pressure and mocap clocks, history-dependent hysteresis, zero drift, per-module noise and
     stirred flow in the calibration holds; --clean switches them off. Deterministic: the same
-    seed writes byte-identical files.
+    seed writes byte-identical files. --sensors absolute writes the same campaign with one-port
+    absolute modules instead.
     """
-    run(_synth, output, seed, encoding, duration_scale, force, long_trial_s, hydrodynamics, clean)
+    run(
+        _synth,
+        output,
+        seed,
+        encoding,
+        duration_scale,
+        force,
+        long_trial_s,
+        hydrodynamics,
+        clean,
+        sensors,
+    )

@@ -19,9 +19,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from pipeline.config import load_campaign
+from pipeline.config import Ring, Vehicle, load_campaign
 from pipeline.io.atomic import write_text
 from pipeline.progress import progress
+from pipeline.sim.absolute import absolute_electronics
 from pipeline.sim.recording import LogResult, record_log, spec_topics
 from pipeline.sim.scenes import LogMotion, calibration_motion, simulate_trials
 from pipeline.sim.sensors import (
@@ -77,7 +78,7 @@ def manifest_text(spec: CampaignSpec) -> str:
             f"segment_length_m = {ring.segment_length_m!r}",
             f"port_separation_rad = {ring.port_separation_rad!r}",
             f"module_angles_rad = [{', '.join(repr(a) for a in ring.module_angles_rad)}]",
-        ]
+        ] + _ring_extras(ring, v)
     t = spec_topics()
     lines += ["", "[topics]"] + [
         f'{k} = "{t[k]}"' for k in ("pose", "plate", "controller", "events")
@@ -101,6 +102,20 @@ def manifest_text(spec: CampaignSpec) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _ring_extras(ring: Ring, v: Vehicle) -> list[str]:
+    """The optional per-ring keys (docs/manifest.md) that differ from their defaults."""
+    out = []
+    if ring.ports != 2:
+        out.append(f"ports = {ring.ports}")
+    if ring.x_m != 0.0:
+        out.append(f"x_m = {ring.x_m!r}")
+    if ring.radius_m != v.radius_m:
+        out.append(f"radius_m = {ring.radius_m!r}")
+    if ring.adc_bits != v.adc_bits:
+        out.append(f"adc_bits = {ring.adc_bits}")
+    return out
+
+
 # --------------------------------------------------------------------------------------------
 # The campaign
 # --------------------------------------------------------------------------------------------
@@ -110,8 +125,14 @@ def _electronics(spec: CampaignSpec, rng: np.random.Generator) -> list[list[Ring
     """Electronics per round and ring: ring 1 = Table 2, others plausible; later rounds drift."""
     k = [r.n_modules for r in spec.vehicle.rings]
     first: list[RingElectronics] = []
+    v = spec.vehicle
     for i, kk in enumerate(k):
-        if i == 0 and kk == len(TABLE2_SLOPES):
+        if spec.sensor is not None and v.rings[i].absolute:
+            sensor = spec.sensor
+            first.append(
+                absolute_electronics(rng, kk, sensor, v.fluid_density_kg_m3, v.gravity_m_s2)
+            )
+        elif i == 0 and kk == len(TABLE2_SLOPES):
             first.append(RingElectronics(TABLE2_SLOPES, TABLE2_OFFSETS, spec.noise.adc_counts))
         else:
             first.append(plausible_ring(rng, kk, spec.noise.adc_counts))
@@ -325,8 +346,11 @@ def _build(spec: CampaignSpec, out: Path, seed: int, encoding: str) -> list[LogR
         start_ns = EPOCH_NS + int(round(t_log * 1e9))
         if name in by_name_cal:
             c = by_name_cal[name]
+            heights = () if spec.sensor is None else spec.sensor.hold_heights_m
             if imp is None:
-                motion, duration = calibration_motion(c, log_rng, len(v.rings))
+                motion, duration = calibration_motion(
+                    c, log_rng, len(v.rings), hold_heights_m=heights
+                )
             else:
                 motion, duration = calibration_motion(
                     c, log_rng, len(v.rings), imp.stir_m_s_per_rad_s, imp.stir_decay_s

@@ -42,9 +42,9 @@ from pipeline.physics.attitude import (
     rotation_matrices,
 )
 from pipeline.physics.forces import ring_force
-from pipeline.physics.fourier import batch_fit, fit, port_differences
+from pipeline.physics.fourier import batch_fit, fit, modes_for, module_readings
 from pipeline.physics.hydro import HullFlow
-from pipeline.physics.hydrostatics import static_dp
+from pipeline.physics.hydrostatics import static_reading
 from pipeline.physics.sensor import counts_from_dp, dp_from_counts, quantise
 from pipeline.sim.controllers import PIDGains, llff_force, pid_force
 from pipeline.sim.field import FIT_MODES, body_relative_r, ring_coefficients
@@ -115,6 +115,11 @@ class Onboard:
         noise_counts: ADC noise [counts].
         adc_bits: ADC resolution.
         attitude_noise_rad: rms error of the vehicle's attitude estimate [rad].
+        absolute: per ring, one-port modules reading P(gamma_k) and the head of their depth
+            (empty: all differential).
+        x_m: per ring, axial position of the ring [m] (the absolute modules' head).
+        radius_m: per ring, hull radius at the ring [m] (empty: the hull's).
+        height_m: height of the reference point in the trials [m] (the station's).
     """
 
     gamma: tuple[FloatArray, ...]
@@ -131,6 +136,10 @@ class Onboard:
     noise_counts: float
     adc_bits: int
     attitude_noise_rad: float
+    absolute: tuple[bool, ...] = ()
+    x_m: tuple[float, ...] = ()
+    radius_m: tuple[float, ...] = ()
+    height_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -177,25 +186,39 @@ def _onboard_force(
     dq = np.concatenate([half, np.ones((half.shape[0], 1))], axis=-1)
     r_meas = rotation_matrices(quaternion_multiply(q, dq))
     total = np.zeros(v.shape)
-    rho, g, r_m = hull.density_kg_m3, 9.81, hull.radius_m
+    rho, g = hull.density_kg_m3, 9.81
+    height = np.full(v.shape, ob.height_m)
     for ri in range(len(ob.gamma)):
+        r_m = ob.radius_m[ri] if ob.radius_m else hull.radius_m
+        ab = bool(ob.absolute[ri]) if ob.absolute else False
+        x_r = ob.x_m[ri] if ob.x_m else 0.0
+
+        def static(
+            g_b: FloatArray, ri: int = ri, r_m: float = r_m, ab: bool = ab, x_r: float = x_r
+        ) -> FloatArray:
+            """What the ring's modules read of the hydrostatic field (H1 for absolute)."""
+            return static_reading(g_b, height, ob.gamma[ri], ob.alpha[ri], rho, g, r_m, ab, x_r)
+
         rel = np.stack([v - u[:, ri, 0], -u[:, ri, 1]], axis=-1)
         drel = np.stack([a - du[:, ri, 0], -du[:, ri, 1]], axis=-1)
         h_ri = None if hess is None else hess[:, ri]
         coef = ring_coefficients(flows[ri], r_true, rel, drel, du[:, ri], h_ri)
-        dp = port_differences(coef, ob.gamma[ri], ob.alpha[ri])
-        dp += static_dp(g_true, ob.gamma[ri], ob.alpha[ri], rho, g, r_m) + ob.hysteresis_pa[ri]
+        dp = module_readings(coef, ob.gamma[ri], ob.alpha[ri], ab)
+        dp += static(g_true) + ob.hysteresis_pa[ri]
         counts = counts_from_dp(dp, ob.slope[ri], ob.offset[ri])
         counts = quantise(counts + rng.normal(0.0, ob.noise_counts, counts.shape), ob.adc_bits)
         failed = t_s >= ob.fail_t_s[ri]
         counts = np.where(failed, ob.fail_code[ri], counts)
         valid = ~failed  # the vehicle detects rail codes and silence and drops the module
         meas = dp_from_counts(counts, ob.cal_slope[ri], ob.cal_offset[ri])
-        meas -= static_dp(g_meas, ob.gamma[ri], ob.alpha[ri], rho, g, r_m) + ob.zero_pa[ri]
+        meas -= static(g_meas) + ob.zero_pa[ri]
         if failed.any():
-            coef_fit = batch_fit(meas, valid, ob.gamma[ri], ob.alpha[ri], FIT_MODES).coefficients
+            coef_fit = batch_fit(
+                meas, valid, ob.gamma[ri], ob.alpha[ri], FIT_MODES, absolute=ab
+            ).coefficients
         else:
-            coef_fit = fit(meas, ob.gamma[ri], ob.alpha[ri], FIT_MODES).coefficients
+            n_fit = modes_for(len(ob.gamma[ri]), FIT_MODES, ab) if ab else FIT_MODES
+            coef_fit = fit(meas, ob.gamma[ri], ob.alpha[ri], n_fit, ab).coefficients
         fy, fz = ring_force(coef_fit, r_m, ob.segment_m[ri])
         # thrust is allocated in the world: the horizontal (world y) part of the body force
         total += np.nan_to_num(r_meas[:, 1, 1] * fy + r_meas[:, 1, 2] * fz)

@@ -20,8 +20,8 @@ from pipeline.io.atomic import write_json
 from pipeline.io.mcap_write import Stream, write_log
 from pipeline.physics.attitude import gravity_body, roll_pitch, rotation_matrices
 from pipeline.physics.forces import ring_force
-from pipeline.physics.fourier import port_differences
-from pipeline.physics.hydrostatics import static_dp
+from pipeline.physics.fourier import module_readings
+from pipeline.physics.hydrostatics import height_m, static_reading
 from pipeline.sim.field import ring_coefficients, ring_flow_model
 from pipeline.sim.motion import attitude_quaternions
 from pipeline.sim.scenes import LogMotion, sample_times, to_ns
@@ -56,6 +56,20 @@ class LogResult:
 def _interp(motion: LogMotion, name: str, t: FloatArray) -> FloatArray:
     """A grid quantity of ``motion`` linearly interpolated at times ``t`` [s]."""
     return np.asarray(np.interp(t, motion.t_s, getattr(motion, name)), dtype=np.float64)
+
+
+def _true_position(motion: LogMotion, t: FloatArray) -> FloatArray:
+    """World position of the reference point at times ``t`` [m], shape (T, 3): the station,
+    the sway, and the height of the depth holds (``motion.dz_m``, along world z)."""
+    dz = np.zeros(t.shape) if motion.dz_m is None else np.interp(t, motion.t_s, motion.dz_m)
+    return np.stack(
+        [
+            np.full(t.shape, STATION_M[0]),
+            STATION_M[1] + _interp(motion, "y_m", t),
+            STATION_M[2] + dz,
+        ],
+        axis=-1,
+    )
 
 
 def record_log(
@@ -134,27 +148,32 @@ def record_log(
         hess = pressure_hessian(motion.flows[r], t, v.fluid_density_kg_m3)
         coef = ring_coefficients(flow, rotation_matrices(q), rel, drel, du, hess)
         n_modes = flow.n_modes
-        fy, fz = ring_force(coef, v.radius_m, ring.segment_length_m)
-        dyn = port_differences(coef, ring.gamma, ring.port_separation_rad)
-        stat = static_dp(
+        fy, fz = ring_force(coef, ring.radius_m, ring.segment_length_m)
+        # one model for the sim and the inversion: the design matrix of the ring's modules
+        dyn = module_readings(coef, ring.gamma, ring.port_separation_rad, ring.absolute)
+        height = height_m(_true_position(motion, t), v.world_up)
+        stat = static_reading(
             g_b,
+            height,
             ring.gamma,
             ring.port_separation_rad,
             v.fluid_density_kg_m3,
             v.gravity_m_s2,
-            v.radius_m,
-        )
+            ring.radius_m,
+            ring.absolute,
+            ring.x_m,
+        )  # absolute modules: the head of their depth below world height 0, (H1)
         if sensor_state is None:
-            counts = adc_counts(dyn + stat, electronics[r], hyst[r], v.adc_bits, rng)
+            counts = adc_counts(dyn + stat, electronics[r], hyst[r], ring.adc_bits, rng)
             h_play = np.zeros_like(dyn)
             zero = np.broadcast_to(np.asarray(hyst[r]), dyn.shape)
         else:
             st = sensor_state[r]
             counts, h_play = imperfect_counts(
-                dyn + stat, t, electronics[r], hyst[r], st, v.adc_bits, rng
+                dyn + stat, t, electronics[r], hyst[r], st, ring.adc_bits, rng
             )
             zero = np.asarray(hyst[r])[None, :] + st.zero_rate_pa_s[None, :] * t[:, None]
-        counts = apply_failures(counts, t, ring.name, failures, v.adc_bits)
+        counts = apply_failures(counts, t, ring.name, failures, ring.adc_bits)
         streams.append(Stream(ring.topic, "ring", t_ns, {"counts": counts}))
         phi, theta = roll_pitch(g_b)
         cols: dict[str, Any] = {"t_ns": t_ns, "fy_n": fy, "fz_n": fz}
@@ -194,14 +213,7 @@ def record_log(
         for k in ("roll", "pitch", "yaw")
     )
     q = attitude_quaternions(roll, pitch, yaw, v.world_up)
-    pos = np.stack(
-        [
-            np.full(n, STATION_M[0]),
-            STATION_M[1] + _interp(motion, "y_m", t),
-            np.full(n, STATION_M[2]),
-        ],
-        axis=-1,
-    ) + rng.normal(0.0, noise.pose_position_m, (n, 3))
+    pos = _true_position(motion, t) + rng.normal(0.0, noise.pose_position_m, (n, 3))
     streams.append(
         Stream(
             spec_topics()["pose"],

@@ -28,6 +28,7 @@ from pipeline.sim.spec import (
     CONTROLLER_EVERY,
     GRID_DT_S,
     RING_X_M,
+    STATION_M,
     TABLE4_DEG,
     CalibrationSpec,
     CampaignSpec,
@@ -89,7 +90,11 @@ def _smoothstep(x: FloatArray) -> FloatArray:
 
 @dataclass
 class LogMotion:
-    """Grid motion of one log: times (T,), sway (T,), attitude (T,), flows per ring."""
+    """Grid motion of one log: times (T,), sway (T,), attitude (T,), flows per ring.
+
+    ``dz_m`` (T,) [m] is the height of the reference point above the station (None: 0), the
+    depth holds of an absolute-sensor calibration.
+    """
 
     t_s: FloatArray
     y_m: FloatArray
@@ -102,6 +107,7 @@ class LogMotion:
     command_force_n: FloatArray
     mode: str
     holds: list[dict[str, Any]] = field(default_factory=list)
+    dz_m: FloatArray | None = None
 
 
 #: Flow stirred per rad/s of manual rotation [m/s per rad/s] and its decay [s] in the clean
@@ -116,11 +122,15 @@ def calibration_motion(
     n_rings: int,
     stir_m_s_per_rad_s: float = CLEAN_STIR_M_S_PER_RAD_S,
     stir_decay_s: float = CLEAN_STIR_DECAY_S,
+    hold_heights_m: tuple[float, ...] = (),
 ) -> tuple[LogMotion, float]:
     """Hand-held holds joined by smooth manual rotations; returns the motion and duration.
 
     Each rotation stirs a sloshing flow of ``stir_m_s_per_rad_s`` x its mean rate [m/s] that
-    decays with ``stir_decay_s`` [s] into the following hold.
+    decays with ``stir_decay_s`` [s] into the following hold. With ``hold_heights_m`` the
+    hand also raises or lowers the hull during each rotation, hold i at height
+    ``hold_heights_m[i % n]`` above the station (the depth holds of absolute modules; the
+    move rides on the rotation, so the attitude still marks the holds).
     """
     t_lead = 2.0
     t = t_lead
@@ -145,6 +155,7 @@ def calibration_motion(
                 "roll_rad": float(target[0]),
                 "pitch_rad": float(target[1]),
             }
+            | ({"dz_m": hold_heights_m[i % len(hold_heights_m)]} if hold_heights_m else {})
         )
         prev = target
         t += spec.hold_s
@@ -152,12 +163,15 @@ def calibration_motion(
     grid = np.arange(0.0, duration, GRID_DT_S)
     roll = np.full(grid.size, holds[0]["roll_rad"])
     pitch = np.full(grid.size, holds[0]["pitch_rad"])
+    dz = np.full(grid.size, holds[0].get("dz_m", 0.0))
     for i in range(1, len(holds)):
         h0, h1 = holds[i - 1], holds[i]
         s = _smoothstep((grid - h0["t_end_s"]) / (h1["t_start_s"] - h0["t_end_s"]))
         on = grid >= h0["t_end_s"]
         roll = np.where(on, h0["roll_rad"] + s * (h1["roll_rad"] - h0["roll_rad"]), roll)
         pitch = np.where(on, h0["pitch_rad"] + s * (h1["pitch_rad"] - h0["pitch_rad"]), pitch)
+        z0, z1 = h0.get("dz_m", 0.0), h1.get("dz_m", 0.0)
+        dz = np.where(on, z0 + s * (z1 - z0), dz)
     # hand tremor: ~0.05 deg at 1-2 Hz, well under the hold detector's rate threshold
     tremor = np.radians(0.05) * np.sin(2 * np.pi * 1.3 * grid + rng.uniform(0, 6.3))
     roll = roll + tremor
@@ -179,6 +193,7 @@ def calibration_motion(
         np.zeros(grid.size),
         "off",
         holds,
+        dz if hold_heights_m else None,
     )
     return motion, duration
 
@@ -234,11 +249,11 @@ def simulate_trials(
         [{"passive": PASSIVE, "pid": PID, "llff": LLFF}[t.controller] for t in spec.trials],
         dtype=np.int64,
     )
-    big = float(2**v.adc_bits - 1)
     onboard_args: dict[str, list[FloatArray]] = {
         k: [] for k in ("slope", "offset", "hyst", "cs", "co", "zero", "ft", "fc")
     }
     for r, ring in enumerate(v.rings):
+        big = float(2**ring.adc_bits - 1)
         rows: dict[str, list[FloatArray]] = {k: [] for k in onboard_args}
         for tr in spec.trials:
             el = electronics[tr.round][r]
@@ -275,9 +290,13 @@ def simulate_trials(
         zero_pa=tuple(onboard_args["zero"]),
         fail_t_s=tuple(onboard_args["ft"]),
         fail_code=tuple(onboard_args["fc"]),
-        noise_counts=spec.noise.adc_counts,
-        adc_bits=v.adc_bits,
+        noise_counts=electronics[0][0].noise_counts,
+        adc_bits=v.rings[0].adc_bits,
         attitude_noise_rad=spec.noise.pose_angle_rad,
+        absolute=tuple(ring.absolute for ring in v.rings),
+        x_m=tuple(ring.x_m for ring in v.rings),
+        radius_m=tuple(ring.radius_m for ring in v.rings),
+        height_m=STATION_M[2],
     )
     flows_per_ring = tuple(
         HullFlow.stack(

@@ -15,6 +15,12 @@ import numpy.typing as npt
 
 from pipeline.config import Ring, Vehicle
 from pipeline.errors import PipelineError
+from pipeline.sim.absolute import (
+    SENSOR_KINDS,
+    AbsoluteSensor,
+    absolute_vehicle,
+    load_absolute_sensor,
+)
 from pipeline.sim.controllers import PIDGains
 from pipeline.sim.imperfections import Imperfections, load_imperfections
 from pipeline.sim.motion import AttitudeModel
@@ -168,6 +174,8 @@ class CampaignSpec:
     #: hull-flow model, ``measured`` or ``source`` (pipeline/physics/hydro.py)
     hydrodynamics: str = "measured"
     imperfections: Imperfections | None = None
+    #: the absolute module type (``--sensors absolute``); None: the differential modules
+    sensor: AbsoluteSensor | None = None
 
 
 def default_vehicle() -> Vehicle:
@@ -184,7 +192,10 @@ QUIET_S = 7.0
 
 
 def default_campaign(
-    duration_scale: float = 1.0, repeats: int = 3, clean: bool = False
+    duration_scale: float = 1.0,
+    repeats: int = 3,
+    clean: bool = False,
+    sensors: str = "differential",
 ) -> CampaignSpec:
     """The default campaign (docs/synth.md): 2 calibrations and 2 + 4 x repeats + 1 trials.
 
@@ -195,9 +206,20 @@ def default_campaign(
         clean: no tank imperfections (docs/synth.md): one clock, constant hysteresis offsets
             within a log, identical module noise, the calibration's small stirred flow and no
             settled quiet window at the end of the trials.
+        sensors: ``differential`` (the source's modules) or ``absolute`` (one-port
+            MS5837-like modules, pipeline/sim/absolute.py; needs ``clean``: the tank
+            imperfections are those of the differential modules).
     """
     if not 0 < duration_scale <= 10:
         raise SynthError(f"--duration-scale must lie in (0, 10], got {duration_scale}")
+    if sensors not in SENSOR_KINDS:
+        raise SynthError(f"--sensors must be one of {', '.join(SENSOR_KINDS)}, got {sensors!r}")
+    if sensors == "absolute" and not clean:
+        raise SynthError(
+            "--sensors absolute needs --clean: the tank imperfections (hysteresis, drift) are "
+            "those of the differential modules"
+        )
+    sensor = load_absolute_sensor() if sensors == "absolute" else None
     imp = None if clean else load_imperfections()
     tail = 0.0 if imp is None else imp.settle_after_s + imp.quiet_after_s
     hold = max(14.0 * duration_scale, 8.0)
@@ -264,6 +286,9 @@ def default_campaign(
     for i in range(repeats):
         add(f"pid-high-{i + 1}", "pid", "high", 1, *high[(i + 1) % 4], 75.0)
         add(f"llff-high-{i + 1}", "llff", "high", 1, *high[i % 4], 75.0)
-    return CampaignSpec(
-        "example-campaign", default_vehicle(), cals, tuple(trials), imperfections=imp
-    )
+    vehicle = default_vehicle()
+    name = "example-campaign"
+    if sensor is not None:
+        vehicle = absolute_vehicle(vehicle, sensor, RING_X_M)
+        name = "example-campaign-absolute"
+    return CampaignSpec(name, vehicle, cals, tuple(trials), imperfections=imp, sensor=sensor)
