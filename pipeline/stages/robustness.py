@@ -467,6 +467,8 @@ def _finite(x: float) -> float | None:
 def summary(result: RobustnessResult, n_modes: int) -> dict[str, Any]:
     """The JSON record: numbers per removed module, thresholds and the agreement sentence."""
     names = [f"a{n}" for n in range(1, n_modes + 1)] + [f"b{n}" for n in range(1, n_modes + 1)]
+    if result.modules and len(result.modules[0].b1_leak) == 2 * n_modes + 1:
+        names.append("a0")  # absolute modules: the a_0 column, last (never leaks into b_1)
     return {
         "trial": result.trial,
         "ring": result.ring,
