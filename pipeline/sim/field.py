@@ -105,16 +105,19 @@ def ring_flow_model(
     tank: TankGeometry,
     plate: PlateRun | None,
     x_ring_m: float,
+    radius_m: float | None = None,
 ) -> HullFlow:
     """The hull-flow model of a ring for a log: KC of the plate's flow at the ring, if any.
 
     Without a running plate (calibrations) there is no oscillatory disturbance to take a KC
     from, and the model takes its steady values (table C_d, potential-flow C_a, no lift).
+    ``radius_m`` is the hull radius at the ring (a tapered hull; None: ``vehicle.radius_m``).
     """
-    kc = None if plate is None else plate_kc(plate, tank, x_ring_m, 2 * vehicle.radius_m)
+    r_m = vehicle.radius_m if radius_m is None else radius_m
+    kc = None if plate is None else plate_kc(plate, tank, x_ring_m, 2 * r_m)
     return HullFlow.build(
         hydrodynamics,
-        vehicle.radius_m,
+        r_m,
         vehicle.length_m,
         vehicle.fluid_density_kg_m3,
         kc=kc,

@@ -88,7 +88,8 @@ class SimulatedLateralLine:
         c = self.fit_coefficients(dp)
         total = np.zeros(c.shape[:-2])
         for i, r in enumerate(self.rings):
-            fy, _ = ring_force(c[..., i, :], self.hull.radius_m, r.segment_length_m)
+            radius = r.radius_m if np.isfinite(r.radius_m) else self.hull.radius_m
+            fy, _ = ring_force(c[..., i, :], radius, r.segment_length_m)
             total = total + fy
         return np.asarray(total, dtype=np.float64)
 

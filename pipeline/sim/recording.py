@@ -144,7 +144,7 @@ def record_log(
         acc = _interp(motion, "a_m_s2", t)
         rel = np.stack([vel - u[:, 0], -u[:, 1]], axis=-1)
         drel = np.stack([acc - du[:, 0], -du[:, 1]], axis=-1)
-        flow = ring_flow_model(spec.hydrodynamics, v, spec.tank, plate, RING_X_M[r])
+        flow = ring_flow_model(spec.hydrodynamics, v, spec.tank, plate, RING_X_M[r], ring.radius_m)
         hess = pressure_hessian(motion.flows[r], t, v.fluid_density_kg_m3)
         coef = ring_coefficients(flow, rotation_matrices(q), rel, drel, du, hess)
         n_modes = flow.n_modes

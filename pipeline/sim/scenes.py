@@ -301,7 +301,9 @@ def simulate_trials(
     flows_per_ring = tuple(
         HullFlow.stack(
             [
-                ring_flow_model(spec.hydrodynamics, v, spec.tank, tr.plate, RING_X_M[r])
+                ring_flow_model(
+                    spec.hydrodynamics, v, spec.tank, tr.plate, RING_X_M[r], v.rings[r].radius_m
+                )
                 for tr in spec.trials
             ]
         )
