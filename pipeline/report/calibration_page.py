@@ -314,7 +314,8 @@ def ring_points(
     idx = np.full(t.size, -1, dtype=np.int64)
     for h, hold in enumerate(doc["holds"]):
         idx[(t >= int(hold["t_start_ns"])) & (t <= int(hold["t_end_ns"]))] = h
-    bits = int(doc.get("settings", {}).get("adc_bits", 12))
+    settings = doc.get("settings", {})
+    bits = int(settings.get("adc_bits_by_ring", {}).get(ring, settings.get("adc_bits", 12)))
     out: dict[int, ModulePoints] = {}
     for s in doc["sensors"]:
         if s["ring"] != ring:

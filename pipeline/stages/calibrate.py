@@ -641,6 +641,7 @@ def calibrate(ingest_dir: str | Path, campaign: Campaign, name: str) -> dict[str
             "hold_min_duration_s": proc.hold_min_duration_s,
             "hold_settle_s": proc.hold_settle_s,
             "adc_bits": vehicle.adc_bits,
+            "adc_bits_by_ring": {r.name: r.adc_bits for r in vehicle.rings},
         },
         "warnings": list(search.warnings),
     } | latency.json_keys(timing)
