@@ -27,8 +27,8 @@ from pipeline.config import Campaign, load_campaign
 from pipeline.physics.attitude import gravity_from_roll_pitch
 from pipeline.physics.flow import pressure_coefficients
 from pipeline.physics.forces import ring_force
-from pipeline.physics.fourier import port_differences
-from pipeline.physics.hydrostatics import static_dp
+from pipeline.physics.fourier import module_readings
+from pipeline.physics.hydrostatics import height_m, static_reading
 from pipeline.physics.sensor import counts_from_dp, quantise
 
 FloatArray = npt.NDArray[np.float64]
@@ -36,6 +36,8 @@ FloatArray = npt.NDArray[np.float64]
 GAMMA = [np.pi / 6 * (2 * k + 1) for k in range(6)]
 ALPHA = np.pi / 3
 RING_NAMES = ("ring1", "ring2")
+#: ring2's extra keys in ``build(ring2_absolute=True)``: absolute modules, a narrower section
+ABSOLUTE_RING = "ports = 1\nradius_m = 0.07\nx_m = -0.28\nadc_bits = 17\n"
 
 
 @dataclass(frozen=True)
@@ -101,8 +103,14 @@ def build(
     pose_gap_s: tuple[float, float] | None = None,
     seed: int = 1,
     trial: str = "trial-a",
+    ring2_absolute: bool = False,
 ) -> Built:
-    """Write campaign.toml, an ingest folder and a calibration JSON under ``root``."""
+    """Write campaign.toml, an ingest folder and a calibration JSON under ``root``.
+
+    ``ring2_absolute``: ring2 is a ring of absolute modules (``ports = 1``) on a narrower hull
+    section (R = 0.07 m, 0.28 m aft), its readings P(gamma_k) plus the head of its depth (H1)
+    with the vehicle heaving 5 cm about z = -0.6 m; the aligned table then carries positions.
+    """
     rng = np.random.default_rng(seed)
     root.mkdir(parents=True, exist_ok=True)
     qw = f"quiet_window_s = [{quiet_window_s[0]}, {quiet_window_s[1]}]\n" if quiet_window_s else ""
@@ -113,7 +121,7 @@ name = "{name}"
 segment_length_m = 0.56
 port_separation_rad = {ALPHA!r}
 module_angles_rad = {GAMMA!r}
-"""
+{ABSOLUTE_RING if ring2_absolute and name == "ring2" else ""}"""
         for name in RING_NAMES
     )
     (root / "campaign.toml").write_text(
@@ -175,25 +183,33 @@ disturbance = "low"
         vz = 0.2 * amp * ramp * np.sin(0.5 * w * tau)
         v_rel = np.stack([vy, vz], axis=-1)
         dv = np.gradient(v_rel, t, axis=0)
-        coef = pressure_coefficients(v_rel, dv, v.radius_m, v.fluid_density_kg_m3, 0.1)
-        dyn = port_differences(coef, ring.gamma, ring.port_separation_rad)
-        fy, fz = ring_force(coef, v.radius_m, ring.segment_length_m)
-        stat = static_dp(
+        coef = pressure_coefficients(v_rel, dv, ring.radius_m, v.fluid_density_kg_m3, 0.1)
+        dyn = module_readings(coef, ring.gamma, ring.port_separation_rad, ring.absolute)
+        fy, fz = ring_force(coef, ring.radius_m, ring.segment_length_m)
+        z_m = -0.6 + 0.05 * np.sin(0.4 * t)
+        pos = np.stack([np.full(n, 1.0), np.full(n, 2.0), z_m], axis=-1)
+        stat = static_reading(
             g_b,
+            height_m(pos, v.world_up),
             ring.gamma,
             ring.port_separation_rad,
             v.fluid_density_kg_m3,
             v.gravity_m_s2,
-            v.radius_m,
+            ring.radius_m,
+            ring.absolute,
+            ring.x_m,
         )
         hyst = rng.uniform(-30, 30, ring.n_modules)
         slope = rng.uniform(0.5, 0.7, ring.n_modules)
         offset = rng.uniform(1900, 2200, ring.n_modules)
+        if ring.absolute:  # pascals with a gain error; the offset holds the atmosphere
+            slope = 1.0 + rng.normal(0, 1e-3, ring.n_modules)
+            offset = slope * 101325.0 + rng.normal(0, 75, ring.n_modules)
         ideal = counts_from_dp(dyn + stat + hyst, slope, offset)
         if noiseless:
             counts = ideal
         else:
-            counts = quantise(ideal + rng.normal(0, noise_counts, ideal.shape), v.adc_bits)
+            counts = quantise(ideal + rng.normal(0, noise_counts, ideal.shape), ring.adc_bits)
         for f_any in failures:
             f = f_any if isinstance(f_any, Failure) else Failure(*f_any)
             if f.ring != ring.name:
@@ -232,6 +248,7 @@ disturbance = "low"
                     "plate_position_m": plate_pos if plate else np.nan,
                     "plate_valid": np.full(n, plate),
                 }
+                | ({"x_m": pos[:, 0], "y_m": pos[:, 1], "z_m": z_m} if ring2_absolute else {})
             )
         )
         for k in range(ring.n_modules):

@@ -7,16 +7,21 @@ for absolute modules, docs/dynamic-forces.md "Absolute sensors") and scale by it
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from pipeline.config import Campaign, Vehicle, load_campaign
+from pipeline.metrics import nrmse
 from pipeline.physics.fourier import module_readings
 from pipeline.physics.uncertainty import force_weights
-from pipeline.stages.forces import RingPressures, compute_forces
+from pipeline.stages.dynamic import run_dynamic
+from pipeline.stages.forces import RingPressures, compute_forces, run_forces
 
 MANIFEST = """
 name = "mixed"
@@ -130,3 +135,24 @@ def _as_differential(campaign: Campaign) -> Campaign:
     v = campaign.vehicle
     rings = (v.rings[0], replace(v.rings[1], ports=2))
     return replace(campaign, vehicle=replace(v, rings=rings))
+
+
+def test_mixed_vehicle_from_counts_to_forces(builder: Callable[..., Any]) -> None:
+    """dynamic + forces on a differential ring1 and an absolute, narrower ring2 (counts in
+    pascals, heaving 5 cm): the static head (H1) is removed and the forces meet the bars."""
+    b = builder(ring2_absolute=True, noise_counts=1.5, seed=4)
+    fore, aft = b.campaign.vehicle.rings
+    assert aft.absolute and aft.radius_m == 0.07 and not fore.absolute
+    root = Path(b.ingest_dir).parent.parent
+    dyn = root / "dynamic" / "trial-a.parquet"
+    run_dynamic(b.ingest_dir, b.campaign_path, b.calibration_path, dyn)
+    table = pd.read_parquet(dyn)
+    rows = table[table["ring"] == "ring2"]
+    # the absolute ring's static part is the head of ~0.6 m of water, not a difference
+    assert rows["static_dp_pa"].between(4000, 8000).all()  # 0.6 m +- heave, pitch, radius
+    f = run_forces(dyn, b.campaign_path, root / "forces" / "trial-a.parquet", b.calibration_path)
+    m = b.disturbance()
+    assert nrmse(f.table["fy_n"], b.truth_vehicle_fy, m) <= 0.05
+    for ring in ("ring1", "ring2"):
+        assert nrmse(f.table[f"{ring}_fy_n"], b.truth_fy[ring], m) <= 0.08
+    assert (f.table["ring2_n_modes"] == 2).all() and (f.table["ring2_rank"] == 5).all()
