@@ -19,6 +19,7 @@ vectorised: ``v``, ``U``, ``F_c`` may be arrays (one entry per simulated cell).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -65,11 +66,18 @@ class SwayHull:
         hydrodynamics: str = SOURCE,
         kc: float | None = None,
     ) -> SwayHull:
-        """The neutrally buoyant hull of a campaign's vehicle."""
+        """The neutrally buoyant hull of a campaign's vehicle.
+
+        A tapered hull (rings of different radii) sways as the cylinder of its volume and length,
+        R_eq = sqrt(V / (pi L)) (docs/manifest.md "Rings of different radii").
+        """
+        radius = vehicle.radius_m
+        if vehicle.tapered:
+            radius = math.sqrt(vehicle.volume_m3 / (math.pi * vehicle.length_m))
         return cls(
             mass_kg=vehicle.mass_kg,
             added_mass_ratio=added_mass_ratio,
-            radius_m=vehicle.radius_m,
+            radius_m=radius,
             length_m=vehicle.length_m,
             density_kg_m3=vehicle.fluid_density_kg_m3,
             hydrodynamics=hydrodynamics,

@@ -1,9 +1,12 @@
 """The 1-DOF hull: one model of the hydrodynamic force, drag sign, the oscillating flow."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from pipeline.physics.flow import hydrodynamic_force as segment_force
+from pipeline.sim.spec import default_vehicle
 from pipeline.sim.sway import OscillatingFlow, SwayHull
 
 HULL = SwayHull(
@@ -46,3 +49,14 @@ def test_flow_acceleration_is_the_derivative_of_the_velocity() -> None:
         np.gradient(flow.velocity(t), t)[1:-1], flow.acceleration(t)[1:-1], atol=1e-5
     )
     assert np.max(np.abs(flow.velocity(t))) == pytest.approx(0.2, rel=1e-4)
+
+
+def test_tapered_hull_sways_as_the_cylinder_of_its_volume() -> None:
+    v = default_vehicle()
+    assert SwayHull.from_vehicle(v).radius_m == v.radius_m
+    aft = replace(v.rings[1], radius_m=0.06)
+    tapered = replace(v, rings=(v.rings[0], aft))
+    hull = SwayHull.from_vehicle(tapered)
+    # the two 0.56 m segments cover the 1.12 m hull: V = pi (0.1^2 + 0.06^2) 0.56
+    assert hull.mass_kg == pytest.approx(998.0 * np.pi * (0.1**2 + 0.06**2) * 0.56)
+    assert hull.radius_m == pytest.approx(np.sqrt((0.1**2 + 0.06**2) / 2))
