@@ -42,8 +42,11 @@ def _synth(
     hydrodynamics: str,
     clean: bool,
     ring_format: str = "counts",
+    sensors: str = "differential",
 ) -> None:
-    spec = with_hydrodynamics(default_campaign(duration_scale, clean=clean), hydrodynamics)
+    spec = with_hydrodynamics(
+        default_campaign(duration_scale, clean=clean, sensors=sensors), hydrodynamics
+    )
     if long_trial_s is not None:
         spec = long_campaign(spec, long_trial_s)
     results = write_campaign(
@@ -53,8 +56,8 @@ def _synth(
     size = sum(r.size_bytes for r in results)
     click.echo(
         f"synth: wrote {len(results)} logs ({n_msgs} messages, {size / 1e6:.1f} MB, "
-        f"{encoding}, {'clean' if clean else 'realistic'}, rings in {ring_format}) and "
-        f"campaign.toml into {output}"
+        f"{encoding}, {'clean' if clean else 'realistic'}, {sensors} modules, rings in "
+        f"{ring_format}) and campaign.toml into {output}"
     )
 
 
@@ -114,6 +117,15 @@ def _synth(
     "publishes them, std_msgs/msg/Float32MultiArray in Pa (with the matching "
     "[topics.fields] in campaign.toml; needs --encoding ros2).",
 )
+@click.option(
+    "--sensors",
+    type=click.Choice(["differential", "absolute"]),
+    default="differential",
+    show_default=True,
+    help="Module kind: the source's two-port differential modules, or one-port absolute "
+    "MS5837-02BA-like modules (ports = 1) with calibration holds at several depths; "
+    "absolute needs --clean (docs/synth.md).",
+)
 def command(
     output: Path,
     seed: int,
@@ -124,6 +136,7 @@ def command(
     hydrodynamics: str,
     clean: bool,
     ring_format: str,
+    sensors: str,
 ) -> None:
     """Write the example campaign: two calibrations with seven static holds each, passive, PID
     and LLFF trials under a low (~0.3 Hz) and a high (~0.6 Hz) wave disturbance, one LLFF trial
@@ -131,7 +144,8 @@ def command(
     tests only; no stage reads it). Realistic by default: clock latency and drift between the
     pressure and mocap clocks, history-dependent hysteresis, zero drift, per-module noise and
     stirred flow in the calibration holds; --clean switches them off. Deterministic: the same
-    seed writes byte-identical files.
+    seed writes byte-identical files. --sensors absolute writes the same campaign with one-port
+    absolute modules instead.
     """
     run(
         _synth,
@@ -144,4 +158,5 @@ def command(
         hydrodynamics,
         clean,
         ring_format,
+        sensors,
     )

@@ -11,7 +11,10 @@ Method (Supp. Methods, "Lateral Line Sensor Calibration"; docs/conventions.md):
    abscissa of every sample is dP_s,k evaluated at the hold's mean gravity direction (S(1)
    with the conventions fixed, :func:`pipeline.physics.hydrostatics.static_dp`). The vehicle is
    still by construction, so averaging the attitude removes motion-capture jitter from the
-   abscissa instead of carrying it into the fit as an errors-in-variables bias.
+   abscissa instead of carrying it into the fit as an errors-in-variables bias. An absolute
+   ring's abscissa is the head of each module's depth at the hold's mean attitude and mean
+   height, (H1) of :mod:`pipeline.physics.hydrostatics` (docs/calibration.md "Absolute
+   sensors"); the offset absorbs the atmosphere and the water above the mocap origin.
 3. The hold is the unit (:mod:`pipeline.physics.hold_fit`): counts = offset + slope dP_s is
    fitted through the per-hold means by Huber's M-estimator, with standard errors and the
    slope-offset covariance from the delete-one-hold jackknife (small-sample factor), since the
@@ -36,7 +39,8 @@ slope band applies to its slope in Pa/Pa.
 Errors (:class:`pipeline.errors.CalibrationError`, naming the log): a ring or module count that
 does not match the manifest; fewer than ``MIN_HOLDS`` distinct orientations; a usable module
 whose dP_s spread across the holds is below ``MIN_SPREAD_FRACTION`` of its full hydrostatic
-range 2 rho g R 2 sin(alpha/2) [Pa] (such a fit cannot separate slope from offset).
+range 2 rho g R 2 sin(alpha/2) [Pa] (2 rho g R for absolute modules; such a fit cannot
+separate slope from offset). R is the ring's own radius.
 """
 
 from __future__ import annotations
@@ -61,7 +65,7 @@ from pipeline.physics.hold_fit import (
     fit_hold_line,
     hold_means,
 )
-from pipeline.physics.hydrostatics import static_dp
+from pipeline.physics.hydrostatics import height_m, static_reading
 from pipeline.physics.regression import fit_line
 from pipeline.physics.sensor import at_rail
 from pipeline.stages import latency
@@ -208,6 +212,34 @@ def ring_attitude(data: IngestData, ring: str) -> tuple[IntArray, FloatArray, Bo
     return t, g, v
 
 
+def ring_height(data: IngestData, ring: str, world_up: tuple[float, float, float]) -> FloatArray:
+    """Height p . up [m] of the reference point at one ring's rows of ``aligned.parquet``
+    (NaN without a valid pose); what an absolute ring's static head needs (H1)."""
+    a = data.aligned[data.aligned["ring"] == ring]
+    missing = [c for c in ("x_m", "y_m", "z_m") if c not in a.columns]
+    if missing:
+        raise CalibrationError(f"{data.log}: aligned.parquet lacks {', '.join(missing)}")
+    h = height_m(a[["x_m", "y_m", "z_m"]].to_numpy(np.float64), world_up)
+    return np.where(a["pose_valid"].to_numpy(bool), h, np.nan)
+
+
+def hold_heights(
+    data: IngestData, ring: Ring, vehicle: Vehicle, holds: tuple[Hold, ...] | list[Hold]
+) -> FloatArray | None:
+    """Mean height [m] of the reference point in each hold, shape (H,); None unless the ring is
+    absolute (differential modules do not see the depth)."""
+    if not ring.absolute:
+        return None
+    t, _, _ = ring_attitude(data, ring.name)
+    h = ring_height(data, ring.name, vehicle.world_up)
+    out = np.full(len(holds), np.nan)
+    for i, hold in enumerate(holds):
+        sel = (t >= hold.t_start_ns) & (t <= hold.t_end_ns) & np.isfinite(h)
+        if sel.any():
+            out[i] = float(h[sel].mean())
+    return out
+
+
 def search_holds(data: IngestData, vehicle: Vehicle, processing: Processing) -> HoldSearch:
     """Holds of the log on the first ring's time base (events used when they mark holds)."""
     t, g, v = ring_attitude(data, vehicle.rings[0].name)
@@ -251,7 +283,7 @@ def _rails(values: FloatArray, ring: Ring, vehicle: Vehicle) -> BoolArray:
     failures are missing values (NaN, a validity flag) and stuck readings (docs/manifest.md)."""
     if not ring.in_counts:
         return np.zeros(np.shape(values), dtype=bool)
-    return at_rail(np.nan_to_num(values, nan=1.0), vehicle.adc_bits)
+    return at_rail(np.nan_to_num(values, nan=1.0), ring.adc_bits)
 
 
 def hold_samples(
@@ -269,13 +301,16 @@ def hold_samples(
         idx[(t >= hold.t_start_ns) & (t <= hold.t_end_ns)] = h
     sel = idx >= 0
     g_h = np.array([h.g_b for h in holds], dtype=np.float64).reshape(-1, 3)
-    dp_h = static_dp(
+    dp_h = static_reading(
         g_h,
+        hold_heights(data, ring, vehicle, holds),
         ring.gamma,
         ring.port_separation_rad,
         vehicle.fluid_density_kg_m3,
         vehicle.gravity_m_s2,
-        vehicle.radius_m,
+        ring.radius_m,
+        ring.absolute,
+        ring.x_m,
     )  # (H, K)
     hi = idx[sel]
     return HoldSamples(
@@ -290,8 +325,11 @@ def hold_samples(
 
 
 def module_range_pa(ring: Ring, vehicle: Vehicle) -> float:
-    """Full hydrostatic range of a module's dP_s, 2 rho g R 2 sin(alpha/2) [Pa]."""
-    k = vehicle.fluid_density_kg_m3 * vehicle.gravity_m_s2 * vehicle.radius_m
+    """Full hydrostatic range of a module's dP_s over attitudes, 2 rho g R 2 sin(alpha/2) [Pa]
+    (2 rho g R for an absolute module, whose depth range adds to it), R the ring's radius."""
+    k = vehicle.fluid_density_kg_m3 * vehicle.gravity_m_s2 * ring.radius_m
+    if ring.absolute:
+        return 2.0 * k
     return 2.0 * k * 2.0 * math.sin(ring.port_separation_rad / 2.0)
 
 
@@ -308,13 +346,16 @@ def approach_directions(
     differs from the hold's by more than :data:`DIRECTION_DELTA_PA`; shape (K, H).
     """
     t, g, v = ring_attitude(data, ring.name)
-    dp = static_dp(
+    dp = static_reading(
         np.where(v[:, None], g, np.nan),
+        ring_height(data, ring.name, vehicle.world_up) if ring.absolute else None,
         ring.gamma,
         ring.port_separation_rad,
         vehicle.fluid_density_kg_m3,
         vehicle.gravity_m_s2,
-        vehicle.radius_m,
+        ring.radius_m,
+        ring.absolute,
+        ring.x_m,
     )  # (T, K)
     out = np.zeros((ring.n_modules, len(holds)))
     for h, hold in enumerate(holds):
@@ -620,6 +661,7 @@ def calibrate(ingest_dir: str | Path, campaign: Campaign, name: str) -> dict[str
             "hold_min_duration_s": proc.hold_min_duration_s,
             "hold_settle_s": proc.hold_settle_s,
             "adc_bits": vehicle.adc_bits,
+            "adc_bits_by_ring": {r.name: r.adc_bits for r in vehicle.rings},
         },
         "warnings": list(search.warnings),
     } | latency.json_keys(timing)
