@@ -82,9 +82,11 @@ $(RULES): $(MANIFEST) $(RULE_SOURCES) | $(STAMP)
 PIPELINE_GOALS := all ingest calibrate dynamic forces reports
 ifeq ($(LLPIPE_LOCKED),)
 # Outer make: wait for the lock (one message if another make holds it), clean up after a
-# killed run, then run the goal in a sub-make that inherits the lock.
+# killed run, start the warm worker that runs the recipes' llpipe commands without paying for
+# the imports each time (pipeline/warm.py; LLPIPE_COLD=1 starts every command cold), then run
+# the goal in a sub-make that inherits the lock.
 $(filter $(PIPELINE_GOALS),$(or $(MAKECMDGOALS),all)):
-	@$(GUARD) lock $(LOCK) --sweep $(PROCESSED) $(REPORTS) -- \
+	@$(GUARD) lock $(LOCK) --sweep $(PROCESSED) $(REPORTS) --warm $(VENV)/bin/llpipe -- \
 	    $(MAKE) --no-print-directory LLPIPE_LOCKED=1 CODE_HASH=$(CODE_HASH) $@
 else
 ifneq ($(filter $(PIPELINE_GOALS),$(or $(MAKECMDGOALS),all)),)

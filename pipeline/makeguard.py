@@ -3,13 +3,15 @@
 Standard library only: the Makefile runs it with the system ``python3`` (``python3 -m
 pipeline.makeguard``), before the virtual environment exists.
 
-``lock LOCKFILE [--sweep DIR ...] -- COMMAND ...``
+``lock LOCKFILE [--sweep DIR ...] [--warm LLPIPE] -- COMMAND ...``
     Takes an exclusive ``flock`` on ``LOCKFILE`` (waiting, with one message naming the holder,
     when another ``make`` holds it), then cleans up after a killed run (below) and *execs*
     ``COMMAND`` (the real ``make``), which inherits the locked descriptor: the lock is held
     until that make and every recipe it started have ended, and is released by the kernel
     however they end (SIGKILL included). Two ``make all`` on one PROCESSED therefore run one
-    after the other; the second finds everything up to date.
+    after the other; the second finds everything up to date. With ``--warm LLPIPE`` (the
+    venv's ``llpipe`` script, skipped when it does not exist yet) it first starts the warm
+    worker (:mod:`pipeline.warm`) and exports its address in ``LLPIPE_WARM``.
 
 ``run JOURNAL TARGET -- COMMAND ...``
     Runs one recipe's command with a journal entry for ``TARGET`` in the folder ``JOURNAL``,
@@ -18,6 +20,15 @@ pipeline.makeguard``), before the virtual environment exists.
     survives means the recipe was killed: its target may be missing, or present while the
     other outputs of a multi-output recipe (a figure's SVG beside its PNG, the tables of
     ``trials``) are not, and make would take it as up to date.
+
+    When ``LLPIPE_WARM`` names a worker and ``COMMAND`` is its ``llpipe``, the command is
+    handed to the worker instead of started cold: the client sends its argv, working folder,
+    environment, process group and its standard input, output and error (file descriptors over
+    a Unix socket), the worker forks a child that already has the pipeline's heavy modules
+    imported, the child joins the client's process group (a kill of make's group reaches it),
+    runs the command and sends back its exit status; when the client dies the child kills
+    itself. The journal works as for a cold command. A worker that is gone or refuses
+    before the child has started means a cold start, never a failure.
 
 Cleanup under the lock (``--sweep``): every journalled target is deleted, so make rebuilds it
 and whatever else its recipe writes, and the stale temporaries of killed writers below each
@@ -28,7 +39,11 @@ from __future__ import annotations
 
 import fcntl
 import hashlib
+import json
 import os
+import select
+import socket
+import struct
 import subprocess
 import sys
 from pathlib import Path
@@ -64,6 +79,13 @@ def _lock(argv: list[str]) -> int:
         return _usage()
     k = argv.index("--")
     lockfile, opts, command = Path(argv[0]), argv[1:k], argv[k + 1 :]
+    warm: str | None = None
+    if "--warm" in opts:
+        i = opts.index("--warm")
+        if i + 1 >= len(opts):
+            return _usage()
+        warm = opts[i + 1]
+        opts = opts[:i] + opts[i + 2 :]
     roots = opts[1:] if opts[:1] == ["--sweep"] else []
     if not command or (opts and opts[0] != "--sweep"):
         return _usage()
@@ -87,6 +109,8 @@ def _lock(argv: list[str]) -> int:
         print(f"llpipe: {t} was being written when make was killed; rebuilding it", file=sys.stderr)
     for p in sweep(roots):
         print(f"llpipe: removed the temporary {p} of a writer that was killed", file=sys.stderr)
+    if warm is not None and os.environ.get("LLPIPE_COLD") != "1":
+        _start_worker(warm, lockfile)
     os.set_inheritable(fd, True)
     try:
         os.execvp(command[0], command)
@@ -104,6 +128,13 @@ def _run(argv: list[str]) -> int:
     tmp = entry.with_suffix(f".{os.getpid()}.tmp")
     tmp.write_text(os.path.abspath(target) + "\n", encoding="utf-8")
     os.replace(tmp, entry)
+    status = _run_warm(command)
+    if status is not None:
+        rc, interrupted = status
+        if rc < 0 or rc == 130 or interrupted:
+            return 130 if rc >= 0 else 128 - rc
+        entry.unlink(missing_ok=True)
+        return rc
     try:
         proc = subprocess.Popen(command, close_fds=False)
     except OSError as err:
@@ -123,9 +154,124 @@ def _run(argv: list[str]) -> int:
     return rc
 
 
+# ---- the warm worker's protocol (the worker's side is pipeline/warm.py) -----------------------
+
+#: environment variable holding ``<socket address>\n<the worker's llpipe, resolved>``
+WARM_ENV = "LLPIPE_WARM"
+#: seconds the lock holder waits for a new worker to listen before going on without it
+WARM_START_S = 10.0
+
+
+def worker_address(lockfile: Path) -> str:
+    """An abstract Unix socket address unique to this lock holder (no file to clean up)."""
+    h = hashlib.sha256(str(lockfile.resolve()).encode()).hexdigest()[:16]
+    return f"\0llpipe-warm-{h}-{os.getpid()}"
+
+
+def _start_worker(llpipe: str, lockfile: Path) -> None:
+    """Start ``pipeline.warm`` with the venv's Python next to ``llpipe``; wait until it
+    listens. Any failure leaves the recipes to start cold."""
+    script = Path(llpipe)
+    python = script.parent / "python"
+    if not script.is_file() or not python.exists():
+        return
+    address = worker_address(lockfile)
+    try:
+        proc = subprocess.Popen(
+            [str(python), "-m", "pipeline.warm", address.encode("unicode_escape").decode()],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            cwd=Path(__file__).resolve().parents[1],
+        )
+    except OSError:
+        return
+    assert proc.stdout is not None
+    ready, _, _ = select.select([proc.stdout], [], [], WARM_START_S)
+    line = proc.stdout.readline() if ready else b""
+    proc.stdout.close()
+    if line.strip() == b"listening":
+        os.environ[WARM_ENV] = f"{address.encode('unicode_escape').decode()}\n{script.resolve()}"
+
+
+def send_message(sock: socket.socket, payload: bytes, fds: list[int] | None = None) -> None:
+    """A length-prefixed message, with ``fds`` passed along (SCM_RIGHTS) when given."""
+    head = struct.pack("!Q", len(payload))
+    if fds:
+        socket.send_fds(sock, [head], fds)
+    else:
+        sock.sendall(head)
+    sock.sendall(payload)
+
+
+def _recv_exact(sock: socket.socket, n: int) -> bytes:
+    buf = b""
+    while len(buf) < n:
+        part = sock.recv(n - len(buf))
+        if not part:
+            raise ConnectionError("connection closed")
+        buf += part
+    return buf
+
+
+def recv_message(sock: socket.socket, maxfds: int = 0) -> tuple[bytes, list[int]]:
+    """The counterpart of :func:`send_message`: the payload and the descriptors received."""
+    head, fds, _, _ = socket.recv_fds(sock, 8, maxfds)
+    if len(head) < 8:
+        head += _recv_exact(sock, 8 - len(head))
+    (n,) = struct.unpack("!Q", head)
+    return _recv_exact(sock, n), fds
+
+
+def _run_warm(command: list[str]) -> tuple[int, bool] | None:
+    """Hand ``command`` to the warm worker: ``(exit status, interrupted)`` once it ran (a
+    negative status: the child was killed by that signal number, unknown ones as SIGKILL),
+    or None when there is no worker for it and the command must start cold."""
+    spec = os.environ.get(WARM_ENV, "")
+    address, _, llpipe = spec.partition("\n")
+    if not address or not command or os.path.realpath(command[0]) != llpipe:
+        return None
+    request = {
+        "argv": command,
+        "cwd": os.getcwd(),
+        "env": dict(os.environ),
+        "pgid": os.getpgid(0),
+    }
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    try:
+        sock.connect(address.encode().decode("unicode_escape"))
+        send_message(sock, json.dumps(request).encode(), [0, 1, 2])
+        if sock.recv(1) != b"R":  # the child's acknowledgement: it runs from here on
+            return None
+    except OSError:
+        sock.close()
+        return None
+    interrupted = False
+    raw = b""
+    while True:
+        try:
+            while len(raw) < 4:
+                part = sock.recv(4 - len(raw))
+                if not part:
+                    break
+                raw += part
+            break
+        except KeyboardInterrupt:  # the child got the same SIGINT: wait for it to end
+            interrupted = True
+        except OSError:
+            raw = b""
+            break
+    sock.close()
+    if len(raw) < 4:  # the child died without a status: killed
+        return -9, interrupted
+    (rc,) = struct.unpack("!i", raw)
+    return rc, interrupted
+
+
 def _usage() -> int:
     print(
-        "usage: python3 -m pipeline.makeguard lock LOCKFILE [--sweep DIR ...] -- COMMAND ...\n"
+        "usage: python3 -m pipeline.makeguard lock LOCKFILE [--sweep DIR ...] [--warm LLPIPE]"
+        " -- COMMAND ...\n"
         "       python3 -m pipeline.makeguard run JOURNAL TARGET -- COMMAND ...",
         file=sys.stderr,
     )

@@ -1,0 +1,174 @@
+"""The warm worker: ``llpipe`` commands started without paying for Python's imports each time.
+
+Started by the outer make's lock holder (``python3 -m pipeline.makeguard lock ... --warm
+.venv/bin/llpipe``, see :mod:`pipeline.makeguard`) as ``python -m pipeline.warm ADDRESS``; it
+listens on the abstract Unix socket ``ADDRESS``, prints ``listening``, imports the modules of
+the per-log stages (ingest, calibrate, dynamic, forces: numpy, pyarrow, pandas, scipy), and
+then forks one child per request of a ``makeguard run`` client. It never runs a command
+itself, so every child starts from the same state: imported modules, nothing computed, no
+thread started by the pipeline (numpy's BLAS and Arrow restart their pools after a fork).
+
+A child (:func:`serve_one`) takes the client's standard input, output and error, working
+folder, environment and process group, acknowledges with ``R``, runs ``llpipe`` in-process
+(:func:`pipeline.cli.main`) and sends back the exit status as a 4-byte signed integer. A
+watcher thread kills the child (SIGKILL) as soon as the client's end of the socket closes, so
+a child never outlives the recipe that asked for it. Only the user running the worker may use
+it (``SO_PEERCRED``). The worker ends within a second of its parent, the make that started it.
+
+Outputs are the same as a cold start's: the same code runs on the same inputs; only the
+import work is shared.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import signal
+import socket
+import struct
+import sys
+import threading
+import traceback
+
+from pipeline.makeguard import recv_message
+
+#: the modules a child finds imported (those of the per-log stages, the ones make runs most)
+PRELOAD = (
+    "pipeline.cli",
+    "pipeline.cli.ingest",
+    "pipeline.cli.calibrate",
+    "pipeline.cli.dynamic",
+    "pipeline.cli.forces",
+    "pipeline.stages.ingest",
+    "pipeline.stages.calibrate",
+    "pipeline.stages.dynamic",
+    "pipeline.stages.forces",
+    "pipeline.stages.uncertainty",
+)
+
+
+def _exit_code(code: object) -> int:
+    """The exit status Python gives ``sys.exit(code)``."""
+    if code is None:
+        return 0
+    if isinstance(code, int):
+        return code & 0xFF if code >= 0 else code
+    print(code, file=sys.stderr)
+    return 1
+
+
+def _watch(conn: socket.socket) -> None:
+    """Kill this child when the client is gone (its end of the socket closed)."""
+    try:
+        while conn.recv(1):
+            pass
+    except OSError:
+        pass
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _adopt_stdio(fds: list[int]) -> None:
+    for target, fd in zip((0, 1, 2), fds, strict=True):
+        os.dup2(fd, target)
+        os.close(fd)
+    enc = sys.stdout.encoding
+    sys.stdin = open(0, encoding=enc, closefd=False)  # noqa: SIM115 (lives until exit)
+    sys.stdout = open(1, "w", encoding=enc, closefd=False)  # noqa: SIM115
+    sys.stderr = open(2, "w", encoding=enc, errors="backslashreplace", buffering=1, closefd=False)  # noqa: SIM115
+
+
+def serve_one(conn: socket.socket) -> int:
+    """Run one client's request in this (forked) process; returns the exit status sent."""
+    payload, fds = recv_message(conn, maxfds=3)
+    request = json.loads(payload)
+    if len(fds) != 3:
+        return 2
+    try:
+        os.setpgid(0, int(request["pgid"]))  # a kill of make's process group reaches us
+    except OSError:
+        pass
+    _adopt_stdio(fds)
+    os.chdir(request["cwd"])
+    os.environ.clear()
+    os.environ.update(request["env"])
+    argv = [str(a) for a in request["argv"]]
+    sys.argv = argv
+    conn.sendall(b"R")
+    threading.Thread(target=_watch, args=(conn,), daemon=True).start()
+    from pipeline.cli import main
+
+    try:
+        main.main(args=argv[1:], prog_name=os.path.basename(argv[0]))
+        code = 0
+    except SystemExit as err:
+        code = _exit_code(err.code)
+    except KeyboardInterrupt:
+        code = 130
+    except BaseException:  # what a cold interpreter does with an uncaught exception
+        traceback.print_exc()
+        code = 1
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except OSError:
+            pass
+    conn.sendall(struct.pack("!i", code))
+    return code
+
+
+def _child(conn: socket.socket, listener: socket.socket) -> None:
+    listener.close()
+    signal.signal(signal.SIGCHLD, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    try:
+        serve_one(conn)
+    except BaseException:  # never fall back into the worker's loop
+        os._exit(1)
+    os._exit(0)
+
+
+def serve(address: str) -> None:
+    """Listen on ``address``, preload, fork a child per connection until the parent ends."""
+    parent = os.getppid()
+    listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    listener.bind(address)
+    listener.listen(64)
+    print("listening", flush=True)
+    os.close(1)  # the lock holder's pipe: it stops waiting
+    os.open(os.devnull, os.O_WRONLY)
+    for name in PRELOAD:
+        importlib.import_module(name)
+    signal.signal(signal.SIGCHLD, signal.SIG_IGN)  # children are reaped by the kernel
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # make's Ctrl-C ends make; we follow it
+    listener.settimeout(1.0)
+    uid = os.getuid()
+    while os.getppid() == parent:
+        try:
+            conn, _ = listener.accept()
+        except TimeoutError:
+            continue
+        except OSError:
+            continue
+        creds = conn.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i"))
+        if struct.unpack("3i", creds)[1] != uid:
+            conn.close()
+            continue
+        conn.settimeout(None)
+        if os.fork() == 0:
+            _child(conn, listener)
+        conn.close()
+
+
+def main(argv: list[str]) -> int:
+    """``python -m pipeline.warm ADDRESS`` (the address with ``\\0`` escaped)."""
+    if len(argv) != 1:
+        print("usage: python -m pipeline.warm ADDRESS", file=sys.stderr)
+        return 2
+    serve(argv[0].encode().decode("unicode_escape"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
