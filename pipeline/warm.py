@@ -21,6 +21,7 @@ import work is shared.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import json
 import os
@@ -84,10 +85,8 @@ def serve_one(conn: socket.socket) -> int:
     request = json.loads(payload)
     if len(fds) != 3:
         return 2
-    try:
-        os.setpgid(0, int(request["pgid"]))  # a kill of make's process group reaches us
-    except OSError:
-        pass
+    with contextlib.suppress(OSError):  # a kill of make's process group reaches us
+        os.setpgid(0, int(request["pgid"]))
     _adopt_stdio(fds)
     os.chdir(request["cwd"])
     os.environ.clear()
@@ -109,10 +108,8 @@ def serve_one(conn: socket.socket) -> int:
         traceback.print_exc()
         code = 1
     for stream in (sys.stdout, sys.stderr):
-        try:
+        with contextlib.suppress(OSError):
             stream.flush()
-        except OSError:
-            pass
     conn.sendall(struct.pack("!i", code))
     return code
 
