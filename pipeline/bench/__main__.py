@@ -62,15 +62,19 @@ def markdown(results: list[Result]) -> str:
     return "\n".join(rows) + "\n"
 
 
-def run_module(name: str) -> list[Result]:
+def run_module(name: str, env: dict[str, str] | None = None) -> list[Result]:
     """Run one benchmark module in a fresh process, so that no benchmark's memory or warm
-    caches distort another's (peak RSS in particular)."""
+    caches distort another's (peak RSS in particular).
+
+    ``name`` is a module of this package, or a dotted module name importable in ``env``.
+    """
     with tempfile.TemporaryDirectory(prefix=f"llpipe-bench-{name}-") as tmp:
         proc = subprocess.run(
             [sys.executable, "-m", "pipeline.bench", "--child", name, "--workdir", tmp],
             stdout=subprocess.PIPE,
             text=True,
             check=False,
+            env=env,
         )
     if proc.returncode != 0:
         raise RuntimeError(f"exit status {proc.returncode}")
@@ -102,7 +106,7 @@ def main(
     if long_:
         os.environ["LLPIPE_BENCH_INGEST_10M"] = "1"  # inherited by the child processes
     if child:
-        module = importlib.import_module(f"pipeline.bench.{child}")
+        module = importlib.import_module(child if "." in child else f"pipeline.bench.{child}")
         for r in module.run(workdir or Path(tempfile.mkdtemp())):
             click.echo(json.dumps(dataclasses.asdict(r)))
         return

@@ -17,18 +17,17 @@ def test_ratio_and_lines() -> None:
     assert "| fit | batch | 0.500 s | loop | 50.000 s | 100.0x | x |" in md
 
 
-def test_module_runs_in_a_child_process(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    bench_dir = Path(__file__).resolve().parents[2] / "pipeline" / "bench"
-    probe = bench_dir / "_probe_for_test.py"
-    probe.write_text(
+def test_module_runs_in_a_child_process(tmp_path: Path) -> None:
+    import os
+
+    probe = tmp_path / "probe_pkg"
+    probe.mkdir()
+    (probe / "__init__.py").write_text("")
+    (probe / "probe.py").write_text(
         "import os\nfrom pipeline.bench import Result\n"
         "def run(workdir):\n    print('noise on stdout')\n"
         "    return [Result('pid', 'child', float(os.getpid()))]\n"
     )
-    try:
-        (result,) = run_module("_probe_for_test")
-    finally:
-        probe.unlink()
-    import os
-
+    env = dict(os.environ) | {"PYTHONPATH": str(tmp_path)}
+    (result,) = run_module("probe_pkg.probe", env=env)
     assert result.name == "pid" and result.contender_value != float(os.getpid())

@@ -1,0 +1,89 @@
+"""Raw to forces: ``make -j2 forces`` from an empty PROCESSED on the default example campaign,
+as a ratio to real time (the sum of the logs' durations over the wall time; bar >= 150x).
+
+Contender: the recipes' ``llpipe`` commands handed to the warm worker (:mod:`pipeline.warm`,
+the default). Baseline, in the same run on the same logs: every recipe a cold ``llpipe``
+process (``LLPIPE_COLD=1``), the way make ran them before the worker. Also the wall time of
+``llpipe --help`` (bar < 0.3 s; it must import neither scipy nor matplotlib).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import time
+from pathlib import Path
+
+from pipeline.bench import Result
+
+REPO = Path(__file__).resolve().parents[2]
+LLPIPE = REPO / ".venv" / "bin" / "llpipe"
+
+
+def _make(workdir: Path, processed: str, *goals: str, cold: bool = False) -> float:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
+    if cold:
+        env["LLPIPE_COLD"] = "1"
+    t0 = time.perf_counter()
+    subprocess.run(
+        [
+            "make",
+            "-C",
+            str(REPO),
+            "-j2",
+            *goals,
+            f"RAW={workdir / 'raw'}",
+            f"PROCESSED={workdir / processed}",
+            f"REPORTS={workdir / 'reports'}",
+        ],
+        check=True,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    return time.perf_counter() - t0
+
+
+def log_seconds(raw: Path) -> float:
+    """Sum of the durations of the MCAP logs in ``raw`` [s] (first to last message time)."""
+    from mcap.reader import make_reader
+
+    total = 0.0
+    for log in sorted(raw.glob("*.mcap")):
+        with log.open("rb") as f:
+            summary = make_reader(f).get_summary()
+        stats = summary.statistics if summary else None
+        if stats is None:
+            raise RuntimeError(f"{log}: no statistics record")
+        total += (stats.message_end_time - stats.message_start_time) * 1e-9
+    return total
+
+
+def help_seconds(repeat: int = 5) -> float:
+    """Best wall time of ``llpipe --help`` over ``repeat`` runs [s]."""
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        subprocess.run([str(LLPIPE), "--help"], check=True, stdout=subprocess.DEVNULL)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def run(workdir: Path) -> list[Result]:
+    """Synthesise the default campaign, then make forces warm and cold from empty PROCESSED."""
+    _make(workdir, "processed-warm", "synth")
+    seconds = log_seconds(workdir / "raw")
+    cold = _make(workdir, "processed-cold", "forces", cold=True)
+    warm = _make(workdir, "processed-warm", "forces")
+    return [
+        Result(
+            "raw to forces, make -j2 forces from empty PROCESSED",
+            "warm worker",
+            warm,
+            "one cold process per recipe",
+            cold,
+            note=f"{seconds / warm:.0f}x real time (bar >= 150x) vs {seconds / cold:.0f}x cold; "
+            f"{seconds:.0f} s of log",
+        ),
+        Result("llpipe --help", "llpipe --help", help_seconds(), note="bar < 0.3 s"),
+    ]
