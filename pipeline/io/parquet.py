@@ -70,7 +70,13 @@ def numpy_column(arr: pa.Array) -> np.ndarray[Any, Any]:
     t = arr.type
     if pa.types.is_string(t) or pa.types.is_large_string(t):
         out = np.empty(n, dtype=object)
-        out[:] = [v if v is not None else "" for v in arr.to_pylist()]
+        if arr.null_count == 0 and n:  # few distinct labels: decode each once
+            enc = arr.dictionary_encode()
+            labels = np.empty(len(enc.dictionary), dtype=object)
+            labels[:] = enc.dictionary.to_pylist()
+            out[:] = labels[numpy_column(enc.indices)]
+        else:
+            out[:] = [v if v is not None else "" for v in arr.to_pylist()]
         return out
     if pa.types.is_boolean(t):
         bits = np.unpackbits(np.frombuffer(bufs[1], np.uint8), bitorder="little")

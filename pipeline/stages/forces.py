@@ -38,6 +38,7 @@ from pipeline import layout
 from pipeline.config import Campaign, Ring, load_campaign
 from pipeline.errors import StageError
 from pipeline.io.atomic import atomic_path, write_json
+from pipeline.io.contracts import DynamicTable, read_dynamic
 from pipeline.io.parquet import write_frame
 from pipeline.physics.forces import buoyancy_force, ring_force
 from pipeline.physics.fourier import batch_fit
@@ -76,33 +77,35 @@ class ForcesResult:
     warnings: list[str] = field(default_factory=list)
 
 
-def ring_pressures(table: pd.DataFrame, ring: Ring, source: str = "dynamic table") -> RingPressures:
-    """Pivot one ring's rows of a dynamic table (docs/contracts.md "dynamic") to arrays."""
-    rows = table[table["ring"] == ring.name]
-    if rows.empty:
+def ring_pressures(
+    table: DynamicTable | pd.DataFrame, ring: Ring, source: str = "dynamic table"
+) -> RingPressures:
+    """One ring's rows of a dynamic table (docs/contracts.md "dynamic") as arrays."""
+    if not isinstance(table, DynamicTable):
+        table = DynamicTable.from_frame(table, source)
+    times, ti, mod = table.ring_index(ring.name)
+    if ti.size == 0:
         raise StageError(f"{source}: no rows for ring {ring.name!r}")
-    t_all = rows["t_ns"].to_numpy(dtype=np.int64)
-    mod = rows["module"].to_numpy(dtype=np.int64)
-    times = np.unique(t_all)
     k = ring.n_modules
-    if mod.min() < 1 or mod.max() > k:
+    if mod.min() < 0 or mod.max() >= k:
         raise StageError(f"{source}: ring {ring.name!r} has modules outside 1..{k}")
-    if len(rows) != times.size * k:
+    if ti.size != times.size * k:
         raise StageError(
-            f"{source}: ring {ring.name!r} has {len(rows)} rows, expected "
+            f"{source}: ring {ring.name!r} has {ti.size} rows, expected "
             f"{times.size} samples x {k} modules"
         )
-    ti = np.searchsorted(times, t_all)
-    dp = np.full((times.size, k), np.nan)
+    rows = table.rows(ring.name)
+    dp = table.matrix(ring.name, k, "dynamic_dp_pa")
     valid = np.zeros((times.size, k), dtype=bool)
-    dp[ti, mod - 1] = rows["dynamic_dp_pa"].to_numpy(dtype=np.float64)
-    valid[ti, mod - 1] = rows["valid"].to_numpy(dtype=bool)
+    valid[ti, mod] = np.asarray(table["valid"][rows], dtype=bool)
     g = np.full((times.size, 3), np.nan)
-    g[ti] = rows[["gx", "gy", "gz"]].to_numpy(dtype=np.float64)
+    g[ti] = np.column_stack(
+        [np.asarray(table[c][rows], dtype=np.float64) for c in ("gx", "gy", "gz")]
+    )
     roll = np.full(times.size, np.nan)
     pitch = np.full(times.size, np.nan)
-    roll[ti] = rows["roll_rad"].to_numpy(dtype=np.float64)
-    pitch[ti] = rows["pitch_rad"].to_numpy(dtype=np.float64)
+    roll[ti] = np.asarray(table["roll_rad"][rows], dtype=np.float64)
+    pitch[ti] = np.asarray(table["pitch_rad"][rows], dtype=np.float64)
     return RingPressures(times, dp, valid, g, roll, pitch)
 
 
@@ -221,7 +224,6 @@ def run_forces(
         calibration_path: the trial's calibration JSON, for the slope and latency standard
             errors (left out of the force standard errors when None).
     """
-    from pipeline.stages.dynamic import offsets_path
     from pipeline.stages.uncertainty import (
         force_uncertainty,
         read_applied_clock_offset,
@@ -231,23 +233,11 @@ def run_forces(
 
     dynamic_path = Path(dynamic_path)
     campaign = load_campaign(campaign_path, check_logs=False)
-    if not dynamic_path.is_file():
-        raise StageError(f"{dynamic_path}: missing input file")
-    try:
-        table = pd.read_parquet(dynamic_path)
-    except Exception as err:
-        raise StageError(f"{dynamic_path}: cannot read Parquet: {err}") from err
-    need = ("t_ns", "ring", "module", "dynamic_dp_pa", "valid", "gx", "gy", "gz")
-    missing = [c for c in (*need, "roll_rad", "pitch_rad") if c not in table.columns]
-    if missing:
-        raise StageError(f"{dynamic_path}: missing column(s) {', '.join(missing)}")
-    for c in ("dp_pa", "static_dp_pa"):
-        if c not in table.columns:
-            raise StageError(f"{dynamic_path}: missing column {c}")
+    table = read_dynamic(dynamic_path, optional=("hysteresis_pa",))
     rings = [ring_pressures(table, r, str(dynamic_path)) for r in campaign.vehicle.rings]
     result = compute_forces(campaign, rings, dynamic_path.stem)
     cal = read_calibration_errors(calibration_path) if calibration_path is not None else None
-    quiet = read_quiet_window(offsets_path(dynamic_path))
+    quiet = read_quiet_window(layout.dynamic_sidecar(dynamic_path))
     unc = force_uncertainty(
         campaign,
         table,
@@ -256,7 +246,7 @@ def run_forces(
         quiet,
         cal,
         dynamic_path.stem,
-        read_applied_clock_offset(offsets_path(dynamic_path)),
+        read_applied_clock_offset(layout.dynamic_sidecar(dynamic_path)),
     )
     forces_table = result.table.assign(**unc.columns)
     output = Path(output)
@@ -272,7 +262,9 @@ def run_forces(
                 "latency": bool(cal and cal.has_latency),
                 "latency_se_s": cal.latency_se_s if cal else 0.0,
                 "latency_rms_error_s": (
-                    cal.latency_rms_error_s(read_applied_clock_offset(offsets_path(dynamic_path)))
+                    cal.latency_rms_error_s(
+                        read_applied_clock_offset(layout.dynamic_sidecar(dynamic_path))
+                    )
                     if cal
                     else 0.0
                 ),

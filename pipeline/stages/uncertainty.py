@@ -30,11 +30,11 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import pandas as pd
 
 from pipeline.config import Campaign, Ring
 from pipeline.errors import StageError
 from pipeline.io.calibration_json import read_calibration_doc
+from pipeline.io.contracts import DynamicTable
 from pipeline.physics.fourier import batch_fit, design_matrix
 from pipeline.physics.uncertainty import ErrorModel, force_variance, force_weights, quiet_covariance
 
@@ -138,15 +138,9 @@ def read_quiet_window(sidecar: str | Path) -> tuple[int, int] | None:
         raise StageError(f"{p}: key 'quiet_window': cannot read: {err}") from err
 
 
-def pivot(table: pd.DataFrame, ring: Ring, column: str) -> FloatArray:
+def pivot(table: DynamicTable, ring: Ring, column: str) -> FloatArray:
     """One ring's ``column`` of a dynamic table as (T, K), T its sorted unique times."""
-    rows = table[table["ring"] == ring.name]
-    t_all = rows["t_ns"].to_numpy(dtype=np.int64)
-    times = np.unique(t_all)
-    out = np.full((times.size, ring.n_modules), np.nan)
-    ti = np.searchsorted(times, t_all)
-    out[ti, rows["module"].to_numpy(dtype=np.int64) - 1] = rows[column].to_numpy(np.float64)
-    return out
+    return table.matrix(ring.name, ring.n_modules, column)
 
 
 @dataclass
@@ -166,7 +160,7 @@ def _rms(x: FloatArray) -> float | None:
 
 def force_uncertainty(
     campaign: Campaign,
-    table: pd.DataFrame,
+    table: DynamicTable,
     ring_times: list[IntArray],
     alignment: list[tuple[IntArray, BoolArray]],
     quiet: tuple[int, int] | None,

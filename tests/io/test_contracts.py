@@ -1,0 +1,83 @@
+"""The typed readers of the stage outputs: errors name the file and the contract; the dynamic
+table's (T, K) matrices equal a pandas pivot of the same rows."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.errors import StageError
+from pipeline.io.contracts import (
+    DYNAMIC_COLUMNS,
+    DynamicTable,
+    read_dynamic,
+    read_dynamic_sidecar,
+    read_forces,
+    read_forces_sidecar,
+)
+from pipeline.io.parquet import write_frame
+
+
+def _dynamic_frame(seed: int = 0) -> pd.DataFrame:
+    rng = np.random.default_rng(seed)
+    rows = []
+    for ring, k in (("ring1", 3), ("ring2", 4)):
+        for t in rng.permutation(np.arange(5)) * 1000 + 7:
+            for m in rng.permutation(np.arange(1, k + 1)):
+                rows.append({"t_ns": int(t), "ring": ring, "module": int(m)})
+    df = pd.DataFrame(rows)
+    for c in DYNAMIC_COLUMNS:
+        if c not in df:
+            df[c] = rng.normal(size=len(df))
+    df["valid"] = rng.random(len(df)) > 0.3
+    return df
+
+
+def test_matrix_equals_a_pandas_pivot(tmp_path: Path) -> None:
+    df = _dynamic_frame()
+    path = tmp_path / "t.parquet"
+    write_frame(df, path)
+    table = read_dynamic(path)
+    assert list(table["ring"][:2]) == list(df["ring"][:2])  # strings decoded
+    for ring, k in (("ring1", 3), ("ring2", 4)):
+        rows = df[df["ring"] == ring]
+        for col in ("dynamic_dp_pa", "valid"):
+            want = rows.pivot(index="t_ns", columns="module", values=col).sort_index()
+            got = table.matrix(ring, k, col)
+            np.testing.assert_array_equal(got, want.to_numpy(dtype=np.float64))
+        times, _, _ = table.ring_index(ring)
+        np.testing.assert_array_equal(times, np.sort(rows["t_ns"].unique()))
+    same = DynamicTable.from_frame(df)
+    np.testing.assert_array_equal(
+        same.matrix("ring2", 4, "dp_pa"), table.matrix("ring2", 4, "dp_pa")
+    )
+
+
+def test_only_the_columns_asked_for_are_read(tmp_path: Path) -> None:
+    path = tmp_path / "t.parquet"
+    write_frame(_dynamic_frame(), path)
+    table = read_dynamic(path, optional=("hysteresis_pa",))
+    assert set(table.columns) == set(DYNAMIC_COLUMNS)  # no hysteresis_pa in this file
+
+
+def test_errors_name_the_file_and_the_contract(tmp_path: Path) -> None:
+    with pytest.raises(StageError, match=r"nope.parquet: missing input file \(dynamic table\)"):
+        read_dynamic(tmp_path / "nope.parquet")
+    bad = tmp_path / "bad.parquet"
+    bad.write_bytes(b"PAR1 not really")
+    with pytest.raises(StageError, match=r"bad.parquet: cannot read Parquet \(forces table\)"):
+        read_forces(bad)
+    short = tmp_path / "short.parquet"
+    write_frame(_dynamic_frame().drop(columns=["gy", "valid"]), short)
+    with pytest.raises(StageError, match=r"short.parquet: missing column\(s\) valid, gy"):
+        read_dynamic(short)
+    js = tmp_path / "t.offsets.json"
+    js.write_text('{"offsets": []}')
+    with pytest.raises(StageError, match=r"missing key\(s\) quiet_window \(dynamic sidecar\)"):
+        read_dynamic_sidecar(js)
+    js.write_text("[1]")
+    with pytest.raises(StageError, match=r"expected a JSON object \(forces sidecar\)"):
+        read_forces_sidecar(js)
