@@ -43,6 +43,7 @@ from pipeline.config import Campaign, Ring, load_campaign
 from pipeline.errors import StageError
 from pipeline.io.atomic import atomic_path, write_json
 from pipeline.io.calibration_json import read_calibration_doc
+from pipeline.io.contracts import read_ingest_table
 from pipeline.io.parquet import write_frame
 from pipeline.physics import attitude
 from pipeline.physics import failures as fl
@@ -53,6 +54,7 @@ from pipeline.stages.align import shift_onto_clock
 from pipeline.stages.quiet import QuietWindow, find_quiet_window, find_quiet_window_after
 
 FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
 
 #: The play compensation's correction is evaluated on the reading averaged over this long [s]
@@ -174,63 +176,47 @@ class DynamicResult:
 # --------------------------------------------------------------------------------------------
 
 
-def _read_parquet(path: Path) -> pd.DataFrame:
-    if not path.is_file():
-        raise StageError(f"{path}: missing input file")
-    try:
-        return pd.read_parquet(path)
-    except Exception as err:  # pyarrow raises several types for a damaged file
-        raise StageError(f"{path}: cannot read Parquet: {err}") from err
-
-
-def _need(df: pd.DataFrame, path: Path, columns: Sequence[str]) -> None:
-    missing = [c for c in columns if c not in df.columns]
-    if missing:
-        raise StageError(f"{path}: missing column(s) {', '.join(missing)}")
-
-
 def read_ingest(ingest_dir: Path, campaign: Campaign) -> tuple[list[RingData], pd.DataFrame | None]:
     """Read every ring of an ingest folder, and its events table if there is one."""
-    aligned_path = ingest_dir / "aligned.parquet"
-    aligned = _read_parquet(aligned_path)
-    _need(aligned, aligned_path, ("ring", "t_ns", "pose_valid", "gx", "gy", "gz"))
+    aligned = read_ingest_table(
+        ingest_dir, "aligned", ("ring", "t_ns", "pose_valid", "gx", "gy", "gz")
+    )
+    aligned_path = aligned.path
     rings: list[RingData] = []
     for ring in campaign.vehicle.rings:
-        path = ingest_dir / f"{ring.name}.parquet"
-        df = _read_parquet(path)
         cols = [f"m{k + 1}_counts" for k in range(ring.n_modules)]
-        _need(df, path, ["t_ns", *cols])
-        al = aligned[aligned["ring"] == ring.name]
-        t = df["t_ns"].to_numpy(dtype=np.int64)
-        if len(al) != len(df) or not np.array_equal(al["t_ns"].to_numpy(dtype=np.int64), t):
+        df = read_ingest_table(ingest_dir, ring.name, ["t_ns", *cols])
+        rows = np.flatnonzero(aligned["ring"] == ring.name)
+        t = np.asarray(df["t_ns"], dtype=np.int64)
+        if rows.size != len(df) or not np.array_equal(aligned["t_ns"][rows], t):
             raise StageError(
-                f"{aligned_path}: rows of ring {ring.name!r} do not match {path.name} "
-                f"({len(al)} vs {len(df)} samples)"
+                f"{aligned_path}: rows of ring {ring.name!r} do not match {df.path.name} "
+                f"({rows.size} vs {len(df)} samples)"
             )
-        g = al[["gx", "gy", "gz"]].to_numpy(dtype=np.float64)
-        pose_valid = al["pose_valid"].to_numpy(dtype=bool) & np.isfinite(g).all(axis=1)
-        roll = (
-            al["roll_rad"].to_numpy(dtype=np.float64)
-            if "roll_rad" in al
-            else np.arctan2(g[:, 1], g[:, 2])
-        )
+
+        def al(name: str, rows: IntArray = rows) -> FloatArray:
+            return np.asarray(aligned[name][rows], dtype=np.float64)
+
+        g = np.column_stack([al("gx"), al("gy"), al("gz")])
+        pose_valid = aligned["pose_valid"][rows].astype(bool) & np.isfinite(g).all(axis=1)
+        roll = al("roll_rad") if "roll_rad" in aligned else np.arctan2(g[:, 1], g[:, 2])
         pitch = (
-            al["pitch_rad"].to_numpy(dtype=np.float64)
-            if "pitch_rad" in al
+            al("pitch_rad")
+            if "pitch_rad" in aligned
             else np.arctan2(-g[:, 0], np.hypot(g[:, 1], g[:, 2]))
         )
         plate: FloatArray | None = None
-        if "plate_position_m" in al:
-            plate = al["plate_position_m"].to_numpy(dtype=np.float64).copy()
-            if "plate_valid" in al:
-                plate[~al["plate_valid"].to_numpy(dtype=bool)] = np.nan
+        if "plate_position_m" in aligned:
+            plate = al("plate_position_m")
+            if "plate_valid" in aligned:
+                plate[~aligned["plate_valid"][rows].astype(bool)] = np.nan
             if not np.isfinite(plate).any():
                 plate = None
         rings.append(
             RingData(
                 ring=ring,
                 t_ns=t,
-                counts=df[cols].to_numpy(dtype=np.float64),
+                counts=np.column_stack([np.asarray(df[c], dtype=np.float64) for c in cols]),
                 g_b=g,
                 pose_valid=pose_valid,
                 roll_rad=roll,
@@ -239,10 +225,8 @@ def read_ingest(ingest_dir: Path, campaign: Campaign) -> tuple[list[RingData], p
             )
         )
     events: pd.DataFrame | None = None
-    ev_path = ingest_dir / "events.parquet"
-    if ev_path.is_file():
-        events = _read_parquet(ev_path)
-        _need(events, ev_path, ("t_ns", "label"))
+    if (ingest_dir / "events.parquet").is_file():
+        events = read_ingest_table(ingest_dir, "events", ("t_ns", "label")).to_frame()
     return rings, events
 
 
