@@ -26,7 +26,13 @@ RULES := $(PROCESSED)/.make/campaign.mk
 # killed is rebuilt on the next run, and stale temporaries of killed writers are removed.
 LOCK := $(PROCESSED)/.make/lock
 JOURNAL := $(PROCESSED)/.make/journal
-GUARD := $(PYTHON) -m pipeline.makeguard
+# The guard runs once per recipe: with the interpreter itself (resolved once; a version
+# manager's python3 shim costs about 0.2 s a call) and -S (no site-packages: it needs only
+# the standard library and this checkout).
+ifndef GUARD_PYTHON
+GUARD_PYTHON := $(or $(shell $(PYTHON) -c 'import sys; print(sys.executable)' 2>/dev/null),$(PYTHON))
+endif
+GUARD := $(GUARD_PYTHON) -S -m pipeline.makeguard
 LLPIPE = $(GUARD) run $(JOURNAL) $@ -- $(VENV)/bin/llpipe
 
 .PHONY: all install lint test bench clean synth ingest calibrate dynamic forces reports screenshots
@@ -87,7 +93,8 @@ ifeq ($(LLPIPE_LOCKED),)
 # the goal in a sub-make that inherits the lock.
 $(filter $(PIPELINE_GOALS),$(or $(MAKECMDGOALS),all)):
 	@$(GUARD) lock $(LOCK) --sweep $(PROCESSED) $(REPORTS) --warm $(VENV)/bin/llpipe -- \
-	    $(MAKE) --no-print-directory LLPIPE_LOCKED=1 CODE_HASH=$(CODE_HASH) $@
+	    $(MAKE) --no-print-directory LLPIPE_LOCKED=1 CODE_HASH=$(CODE_HASH) \
+	    GUARD_PYTHON=$(GUARD_PYTHON) $@
 else
 ifneq ($(filter $(PIPELINE_GOALS),$(or $(MAKECMDGOALS),all)),)
 include $(RULES)

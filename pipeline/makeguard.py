@@ -1,7 +1,8 @@
 """What ``make`` needs to survive being killed or run twice at once (docs/reliability.md).
 
-Standard library only: the Makefile runs it with the system ``python3`` (``python3 -m
-pipeline.makeguard``), before the virtual environment exists.
+Standard library only: the Makefile runs it with the system ``python3`` (``python3 -S -m
+pipeline.makeguard``, the interpreter resolved once), before the virtual environment exists,
+once per recipe: it imports little.
 
 ``lock LOCKFILE [--sweep DIR ...] [--warm LLPIPE] -- COMMAND ...``
     Takes an exclusive ``flock`` on ``LOCKFILE`` (waiting, with one message naming the holder,
@@ -41,14 +42,10 @@ import fcntl
 import hashlib
 import json
 import os
-import select
 import socket
 import struct
-import subprocess
 import sys
 from pathlib import Path
-
-from pipeline.io.atomic import sweep
 
 
 def _entry(journal: Path, target: str) -> Path:
@@ -107,6 +104,8 @@ def _lock(argv: list[str]) -> int:
     journal = lockfile.parent / "journal"
     for t in replay(journal):
         print(f"llpipe: {t} was being written when make was killed; rebuilding it", file=sys.stderr)
+    from pipeline.io.atomic import sweep
+
     for p in sweep(roots):
         print(f"llpipe: removed the temporary {p} of a writer that was killed", file=sys.stderr)
     if warm is not None and os.environ.get("LLPIPE_COLD") != "1":
@@ -135,6 +134,8 @@ def _run(argv: list[str]) -> int:
             return 130 if rc >= 0 else 128 - rc
         entry.unlink(missing_ok=True)
         return rc
+    import subprocess  # only for a cold start
+
     try:
         proc = subprocess.Popen(command, close_fds=False)
     except OSError as err:
@@ -171,6 +172,9 @@ def worker_address(lockfile: Path) -> str:
 def _start_worker(llpipe: str, lockfile: Path) -> None:
     """Start ``pipeline.warm`` with the venv's Python next to ``llpipe``; wait until it
     listens. Any failure leaves the recipes to start cold."""
+    import select
+    import subprocess
+
     script = Path(llpipe)
     python = script.parent / "python"
     if not script.is_file() or not python.exists():

@@ -34,6 +34,9 @@ import traceback
 
 from pipeline.makeguard import recv_message
 
+#: environment variable naming a file for the worker's CPU time at its end (make bench)
+STATS_ENV = "LLPIPE_WARM_STATS"
+
 #: the modules a child finds imported (those of the per-log stages, the ones make runs most)
 PRELOAD = (
     "pipeline.cli",
@@ -137,11 +140,11 @@ def serve(address: str) -> None:
     os.open(os.devnull, os.O_WRONLY)
     for name in PRELOAD:
         importlib.import_module(name)
-    signal.signal(signal.SIGCHLD, signal.SIG_IGN)  # children are reaped by the kernel
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # make's Ctrl-C ends make; we follow it
     listener.settimeout(1.0)
     uid = os.getuid()
     while os.getppid() == parent:
+        _reap()
         try:
             conn, _ = listener.accept()
         except TimeoutError:
@@ -156,6 +159,26 @@ def serve(address: str) -> None:
         if os.fork() == 0:
             _child(conn, listener)
         conn.close()
+    _reap()
+    _write_stats()
+
+
+def _reap() -> None:
+    """Collect the children that ended (their CPU time then counts in :func:`os.times`)."""
+    with contextlib.suppress(ChildProcessError):
+        while os.waitpid(-1, os.WNOHANG)[0]:
+            pass
+
+
+def _write_stats() -> None:
+    """With ``LLPIPE_WARM_STATS=FILE`` (make bench), the CPU seconds of the worker and its
+    children as JSON ``{"cpu_s": ...}``."""
+    path = os.environ.get(STATS_ENV)
+    if path:
+        t = os.times()
+        cpu = t.user + t.system + t.children_user + t.children_system
+        with open(path, "w", encoding="utf-8") as f:
+            json.dump({"cpu_s": cpu}, f)
 
 
 def main(argv: list[str]) -> int:

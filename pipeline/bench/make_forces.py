@@ -9,21 +9,30 @@ process (``LLPIPE_COLD=1``), the way make ran them before the worker. Also the w
 
 from __future__ import annotations
 
+import json
 import os
+import resource
 import subprocess
 import time
 from pathlib import Path
 
 from pipeline.bench import Result
+from pipeline.warm import STATS_ENV
 
 REPO = Path(__file__).resolve().parents[2]
 LLPIPE = REPO / ".venv" / "bin" / "llpipe"
 
 
-def _make(workdir: Path, processed: str, *goals: str, cold: bool = False) -> float:
+def _make(workdir: Path, processed: str, *goals: str, cold: bool = False) -> tuple[float, float]:
+    """Wall time and CPU time [s] of ``make -j2 GOALS`` (CPU: make, every recipe, and the warm
+    worker with its children, which make does not wait for: they report it in a file)."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
+    stats = workdir / f"{processed}.worker-cpu.json"
+    stats.unlink(missing_ok=True)
+    env[STATS_ENV] = str(stats)
     if cold:
         env["LLPIPE_COLD"] = "1"
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run(
         [
@@ -41,7 +50,15 @@ def _make(workdir: Path, processed: str, *goals: str, cold: bool = False) -> flo
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
-    return time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    deadline = time.monotonic() + 5  # the worker ends within a second of make
+    while not cold and not stats.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    if stats.exists():
+        cpu += float(json.loads(stats.read_text())["cpu_s"])
+    return wall, cpu
 
 
 def log_seconds(raw: Path) -> float:
@@ -73,8 +90,8 @@ def run(workdir: Path) -> list[Result]:
     """Synthesise the default campaign, then make forces warm and cold from empty PROCESSED."""
     _make(workdir, "processed-warm", "synth")
     seconds = log_seconds(workdir / "raw")
-    cold = _make(workdir, "processed-cold", "forces", cold=True)
-    warm = _make(workdir, "processed-warm", "forces")
+    cold, cold_cpu = _make(workdir, "processed-cold", "forces", cold=True)
+    warm, warm_cpu = _make(workdir, "processed-warm", "forces")
     return [
         Result(
             "raw to forces, make -j2 forces from empty PROCESSED",
@@ -84,6 +101,15 @@ def run(workdir: Path) -> list[Result]:
             cold,
             note=f"{seconds / warm:.0f}x real time (bar >= 150x) vs {seconds / cold:.0f}x cold; "
             f"{seconds:.0f} s of log",
+        ),
+        Result(
+            "raw to forces, CPU time of make -j2 forces",
+            "warm worker",
+            warm_cpu,
+            "one cold process per recipe",
+            cold_cpu,
+            note=f"on 2 idle cores at best {2 * seconds / warm_cpu:.0f}x real time warm, "
+            f"{2 * seconds / cold_cpu:.0f}x cold",
         ),
         Result("llpipe --help", "llpipe --help", help_seconds(), note="bar < 0.3 s"),
     ]
