@@ -158,7 +158,7 @@ def _read_parquet(path: Path, contract: str, columns: Sequence[str] | None) -> d
 def _need(data: dict[str, Any], path: Path, contract: str, columns: Sequence[str]) -> None:
     missing = [c for c in columns if c not in data]
     if missing:
-        raise StageError(f"{path}: missing column(s) {', '.join(missing)} ({contract})")
+        raise StageError(f"{path}: missing column(s) {', '.join(map(repr, missing))} ({contract})")
 
 
 def read_dynamic(

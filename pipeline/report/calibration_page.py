@@ -35,6 +35,7 @@ from matplotlib.figure import Figure
 from pipeline.errors import StageError
 from pipeline.io.atomic import write_text
 from pipeline.io.calibration_json import read_calibration_doc
+from pipeline.io.contracts import read_ingest_table
 from pipeline.io.provenance import file_sha256, versions
 from pipeline.io.tables import write_table
 from pipeline.physics.sensor import at_rail
@@ -305,10 +306,7 @@ def ring_points(
 ) -> tuple[dict[int, ModulePoints], int]:
     """Per module of ``ring`` the samples inside the stored holds; also the ring's first t_ns."""
     path = ingest_dir / f"{ring}.parquet"
-    try:
-        df = pd.read_parquet(path)
-    except (OSError, ValueError) as err:
-        raise StageError(f"{path}: cannot read the ring samples: {err}") from err
+    df = read_ingest_table(ingest_dir, ring).to_frame()
     t = df["t_ns"].to_numpy(np.int64)
     t0 = int(t[0]) if t.size else 0
     idx = np.full(t.size, -1, dtype=np.int64)

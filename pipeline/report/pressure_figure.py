@@ -28,6 +28,7 @@ from matplotlib.patches import Patch
 
 from pipeline.config import load_campaign
 from pipeline.errors import StageError
+from pipeline.io.contracts import read_dynamic
 from pipeline.report.style import module_colour, new_figure, save_figure
 from pipeline.stages.dynamic import offsets_path
 
@@ -157,12 +158,7 @@ def write_pressure_figures(
     With ``campaign_path``, every ring of the table must be a ring of the manifest.
     """
     dynamic_path = Path(dynamic_path)
-    if not dynamic_path.is_file():
-        raise StageError(f"{dynamic_path}: missing input file")
-    try:
-        table = pd.read_parquet(dynamic_path)
-    except Exception as err:
-        raise StageError(f"{dynamic_path}: cannot read Parquet: {err}") from err
+    table = read_dynamic(dynamic_path, need=()).to_frame()
     name = trial or dynamic_path.stem
     if campaign_path is not None:
         known = load_campaign(campaign_path, check_logs=False).vehicle.ring_names

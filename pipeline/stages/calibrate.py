@@ -47,7 +47,8 @@ import pandas as pd
 
 import pipeline
 from pipeline.config import Campaign, Processing, Ring, Vehicle
-from pipeline.errors import CalibrationError
+from pipeline.errors import CalibrationError, StageError
+from pipeline.io.contracts import read_ingest_table
 from pipeline.physics.hold_fit import (
     HoldLineFit,
     HoldMeans,
@@ -119,13 +120,12 @@ class IngestData:
 
 
 def _read_parquet(path: Path, columns: list[str] | None = None) -> pd.DataFrame:
+    if not path.is_file():
+        raise CalibrationError(f"{path}: missing (run ingest first)")
     try:
-        df = pd.read_parquet(path, columns=columns)
-    except FileNotFoundError as err:
-        raise CalibrationError(f"{path}: missing (run ingest first)") from err
-    except (OSError, ValueError, KeyError) as err:
-        raise CalibrationError(f"{path}: cannot read: {err}") from err
-    return df
+        return read_ingest_table(path.parent, path.stem, (), columns).to_frame()
+    except StageError as err:
+        raise CalibrationError(str(err)) from err
 
 
 def load_ingest(ingest_dir: str | Path, vehicle: Vehicle) -> IngestData:

@@ -41,6 +41,7 @@ import pandas as pd
 
 from pipeline.errors import StageError
 from pipeline.io.atomic import write_json
+from pipeline.io.contracts import read_dynamic, read_forces, read_ingest_table
 from pipeline.io.foxglove import (
     FRAME_TRANSFORM,
     POSE_IN_FRAME,
@@ -139,14 +140,11 @@ def _layout(dynamic: pd.DataFrame, forces: pd.DataFrame, rings: list[str], plate
 def _read(path: Path, columns: list[str], what: str) -> pd.DataFrame:
     if not path.is_file():
         raise StageError(f"{path}: missing {what}")
-    try:
-        df = pd.read_parquet(path)
-    except Exception as err:  # pyarrow raises several types for a bad file
-        raise StageError(f"{path}: cannot read Parquet: {err}") from err
-    for c in columns:
-        if c not in df.columns:
-            raise StageError(f"{path}: missing column {c!r}")
-    return df
+    if what.startswith("dynamic"):
+        return read_dynamic(path, need=columns).to_frame()
+    if what.startswith("forces"):
+        return read_forces(path, need=columns).to_frame()
+    return read_ingest_table(path.parent, path.stem, columns).to_frame()
 
 
 def _col(df: pd.DataFrame, name: str) -> list[Any]:

@@ -50,6 +50,7 @@ import pandas as pd
 from pipeline import layout
 from pipeline.config import Campaign, Trial
 from pipeline.errors import StageError
+from pipeline.io.contracts import read_forces, read_ingest_table
 from pipeline.progress import progress
 
 FloatArray = npt.NDArray[np.float64]
@@ -505,15 +506,10 @@ def _need(path: Path, trial: str, stage: str) -> Path:
     return path
 
 
-def _parquet(path: Path, columns: list[str] | None = None) -> pd.DataFrame:
-    try:
-        df = pd.read_parquet(path)
-    except Exception as err:  # pyarrow raises several types for a bad file
-        raise StageError(f"{path}: cannot read Parquet: {err}") from err
-    for c in columns or []:
-        if c not in df.columns:
-            raise StageError(f"{path}: missing column {c!r}")
-    return df
+def _parquet(path: Path, columns: list[str] | None = None, forces: bool = False) -> pd.DataFrame:
+    if forces:
+        return read_forces(path, need=columns or ()).to_frame()
+    return read_ingest_table(path.parent, path.stem, columns or ()).to_frame()
 
 
 def read_quiet_window(path: Path) -> Window:
@@ -558,7 +554,7 @@ def analyse_trial(campaign: Campaign, trial: Trial, inputs: TrialInputs) -> Tria
     name = trial.name
     aligned = _parquet(_need(inputs.aligned, name, "ingest"), ["ring", "t_ns", "pose_valid", "y_m"])
     quiet = read_quiet_window(_need(inputs.offsets, name, "dynamic"))
-    forces = _parquet(_need(inputs.forces, name, "forces"), ["t_ns", "fy_n", "static_fy_n"])
+    forces = _parquet(_need(inputs.forces, name, "forces"), ["t_ns", "fy_n", "static_fy_n"], True)
     events = _parquet(inputs.events, ["t_ns", "label"]) if inputs.events.is_file() else None
 
     first_ring = campaign.vehicle.rings[0].name

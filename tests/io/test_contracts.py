@@ -72,7 +72,7 @@ def test_errors_name_the_file_and_the_contract(tmp_path: Path) -> None:
         read_forces(bad)
     short = tmp_path / "short.parquet"
     write_frame(_dynamic_frame().drop(columns=["gy", "valid"]), short)
-    with pytest.raises(StageError, match=r"short.parquet: missing column\(s\) valid, gy"):
+    with pytest.raises(StageError, match=r"short.parquet: missing column\(s\) 'valid', 'gy'"):
         read_dynamic(short)
     js = tmp_path / "t.offsets.json"
     js.write_text('{"offsets": []}')
