@@ -9,7 +9,8 @@ docs/ingest.md).
 
 Memory is bounded: messages are decoded chunk by chunk, time-sorted through a bounded buffer
 and written as Parquet row groups as they come; statistics and alignment then stream over the
-written files batch by batch.
+written files batch by batch. This module orchestrates; the streaming statistics and failures
+are :mod:`pipeline.stages.ingest_stats`, the alignment :mod:`pipeline.stages.align`.
 """
 
 from __future__ import annotations
@@ -20,7 +21,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 import pyarrow as pa
 
 from pipeline.config import Campaign, Ring
@@ -36,19 +36,15 @@ from pipeline.io.mcap_read import (
     ros2_decoder,
 )
 from pipeline.io.parquet import RowGroupWriter, SortingWriter, iter_batches, merge_spans
-from pipeline.physics.failures import STUCK, intervals, stuck_mask
-from pipeline.physics.sensor import at_rail
 from pipeline.progress import progress
 from pipeline.stages import align
+from pipeline.stages.ingest_stats import (
+    StreamStats,
+    stream_stats,
+    stuck_failures,
+)
 
 OPTIONAL_ROLES = ("plate", "controller", "events")
-#: a gap is reported when longer than this many median sample periods (docs/ingest.md)
-GAP_PERIODS = 3.0
-#: at most this many gaps are listed per stream in ingest.json (all are counted)
-MAX_LISTED = 50
-#: samples used to estimate the median sample period (the stream's first ones)
-MEDIAN_SAMPLES = 65536
-
 _FLOAT = pa.float64()
 _INT = pa.int64()
 _STR = pa.string()
@@ -86,7 +82,7 @@ class _Stream:
     path: Path
     ring: Ring | None = None
     writer: SortingWriter | None = None
-    stats: _Stats | None = None
+    stats: StreamStats | None = None
     schemas: set[str] = field(default_factory=set)
     encodings: set[str] = field(default_factory=set)
     n_messages: int = 0
@@ -144,236 +140,6 @@ def _ring_columns(cols: dict[str, Any], ring: Ring) -> dict[str, Any]:
     for k in range(ring.n_modules):
         out[f"m{k + 1}_counts"] = counts[:, k]
     return out
-
-
-# --------------------------------------------------------------------------------------------
-# Statistics and failures (streamed from the sorted rows as they are written)
-# --------------------------------------------------------------------------------------------
-
-
-class _Runs:
-    """Intervals of consecutive samples in a failure state, across batches."""
-
-    def __init__(self) -> None:
-        self.kind = 0
-        self.start = 0
-        self.last = 0
-        self.intervals: list[tuple[int, int, int]] = []
-
-    def feed(self, t: npt.NDArray[np.int64], kinds: npt.NDArray[np.int8]) -> None:
-        if t.size == 0:
-            return
-        prev = np.empty_like(kinds)
-        prev[0] = self.kind
-        prev[1:] = kinds[:-1]
-        for j in np.flatnonzero(kinds != prev):
-            if self.kind:
-                end = int(t[j - 1]) if j > 0 else self.last
-                self.intervals.append((self.kind, self.start, end))
-            self.kind = int(kinds[j])
-            self.start = int(t[j])
-        self.last = int(t[-1])
-
-    def close(self) -> None:
-        if self.kind:
-            self.intervals.append((self.kind, self.start, self.last))
-            self.kind = 0
-
-
-_KIND = {1: "rail", 2: "silent"}
-
-
-class _Stats:
-    """Streaming statistics of one time-sorted stream, fed batch by batch in time order.
-
-    Counts, span, median period (from the first :data:`MEDIAN_SAMPLES` samples), gaps longer
-    than :data:`GAP_PERIODS` median periods and than ``max_gap_ns``; for rings the intervals
-    at a rail or silent per module; for the pose the invalid quaternions.
-    """
-
-    def __init__(self, s: _Stream, max_gap_ns: int, adc_bits: int) -> None:
-        self.s = s
-        self.max_gap_ns = max_gap_ns
-        self.adc_bits = adc_bits
-        self.n = 0
-        self.t_first: int | None = None
-        self.last: int | None = None
-        self.median_dt: float | None = None
-        self.gap_count = 0
-        self.long_gaps = 0
-        self.longest = 0
-        self.listed: list[dict[str, int]] = []
-        self.runs = [_Runs() for _ in range(s.ring.n_modules)] if s.ring is not None else []
-        self.q_bad = 0
-        self.q_renorm = 0
-
-    def feed(self, b: Mapping[str, Any]) -> None:
-        """Add a batch of rows (sorted, after every earlier batch)."""
-        t = np.asarray(b["t_ns"], dtype=np.int64)
-        if t.size == 0:
-            return
-        if self.t_first is None:
-            self.t_first = int(t[0])
-        full = t if self.last is None else np.concatenate([[self.last], t])
-        dt = np.diff(full)
-        if self.median_dt is None and t.size > 1:
-            self.median_dt = float(np.median(np.diff(t[:MEDIAN_SAMPLES])))
-        if self.median_dt is not None and dt.size:
-            gi = np.flatnonzero(dt > GAP_PERIODS * self.median_dt)
-            self.gap_count += gi.size
-            self.long_gaps += int(np.count_nonzero(dt > self.max_gap_ns))
-            if gi.size:
-                self.longest = max(self.longest, int(dt[gi].max()))
-            for j in gi[: max(0, MAX_LISTED - len(self.listed))]:
-                self.listed.append({"t_start_ns": int(full[j]), "t_end_ns": int(full[j + 1])})
-        self.last = int(t[-1])
-        self.n += t.size
-        for k, r in enumerate(self.runs):
-            c = np.asarray(b[f"m{k + 1}_counts"], dtype=np.float64)
-            kinds = np.zeros(c.size, np.int8)
-            kinds[at_rail(np.nan_to_num(c, nan=1.0), self.adc_bits)] = 1
-            kinds[~np.isfinite(c)] = 2
-            r.feed(t, kinds)
-        if self.s.role == "pose":
-            q = np.stack([b["qx"], b["qy"], b["qz"], b["qw"]], axis=1).astype(np.float64)
-            _qn, ok = align.clean_quaternions(q)
-            pos = np.stack([b["x_m"], b["y_m"], b["z_m"]], axis=1).astype(np.float64)
-            ok &= np.isfinite(pos).all(axis=1)
-            self.q_bad += int(np.count_nonzero(~ok))
-            norm = np.linalg.norm(q, axis=1)
-            self.q_renorm += int(np.count_nonzero(ok & (np.abs(norm - 1.0) > 1e-6)))
-
-
-def _stream_stats(st_: _Stats) -> tuple[dict[str, Any], list[dict[str, Any]], list[str]]:
-    """Finish a stream's statistics: (stats, failures, problems)."""
-    s, runs, n, last, t_first = st_.s, st_.runs, st_.n, st_.last, st_.t_first
-    median_dt, max_gap_ns, long_gaps = st_.median_dt, st_.max_gap_ns, st_.long_gaps
-    gap_count, longest, listed = st_.gap_count, st_.longest, st_.listed
-    q_bad, q_renorm = st_.q_bad, st_.q_renorm
-    failures: list[dict[str, Any]] = []
-    problems: list[str] = []
-    for k, r in enumerate(runs):
-        r.close()
-        assert s.ring is not None
-        for kind, a, z in r.intervals:
-            failures.append(
-                {
-                    "ring": s.ring.name,
-                    "module": k + 1,
-                    "kind": _KIND[kind],
-                    "t_start_ns": a,
-                    "t_end_ns": z,
-                }
-            )
-    w = s.writer
-    assert w is not None
-    duration = (last - t_first) / 1e9 if (last is not None and t_first is not None) else 0.0
-    stats: dict[str, Any] = {
-        "present": s.n_messages > 0,
-        "topic": s.topic,
-        "schema": sorted(s.schemas),
-        "message_encoding": sorted(s.encodings),
-        "n_messages": s.n_messages,
-        "count": n,
-        "duplicates": w.duplicates,
-        "out_of_order": w.out_of_order,
-        "t_start_ns": t_first,
-        "t_end_ns": last,
-        "duration_s": duration,
-        "median_period_s": median_dt / 1e9 if median_dt else None,
-        "rate_hz": 1e9 / median_dt if median_dt else None,
-        "mean_rate_hz": (n - 1) / duration if duration > 0 else None,
-        "gaps": {
-            "threshold_s": GAP_PERIODS * median_dt / 1e9 if median_dt else None,
-            "count": gap_count,
-            "longest_s": longest / 1e9,
-            "longer_than_max_gap": long_gaps,
-            "listed": listed,
-        },
-    }
-    if s.role == "pose":
-        stats["invalid_quaternions"] = q_bad
-        stats["renormalised_quaternions"] = q_renorm
-        if q_bad:
-            problems.append(
-                f"{s.topic}: {q_bad} pose samples with a NaN, zero or non-unit quaternion or "
-                "a NaN position were ignored"
-            )
-    steps = s.clock_steps
-    largest = max((b - a for a, b in steps), default=0)
-    stats["clock_steps"] = {
-        "count": len(steps),
-        "largest_s": largest / 1e9,
-        "listed": [{"t_start_ns": a, "t_end_ns": b} for a, b in steps[:MAX_LISTED]],
-    }
-    if w.out_of_order:
-        problems.append(f"{s.topic}: {w.out_of_order} samples out of time order (sorted)")
-    if steps:
-        a, b = steps[0]
-        what = {
-            "ring": "its pressure samples there have no valid pose",
-            "pose": "pressure samples there have no valid pose",
-            "plate": "plate positions there are invalid",
-            "controller": "controller states there are invalid",
-        }.get(s.role, "its samples there are ambiguous")
-        problems.append(
-            f"{s.topic}: timestamps step back by up to {largest / 1e9:.3f} s (a clock "
-            f"reset?) in {len(steps)} place(s), first over t = {a} .. {b} ns, where two "
-            f"stretches of the stream share the same times: {what}"
-        )
-    if w.duplicates:
-        problems.append(f"{s.topic}: {w.duplicates} duplicate sample times (dropped)")
-    if s.role in ("pose", "plate", "controller") and long_gaps:
-        problems.append(
-            f"{s.topic}: {long_gaps} gaps longer than processing.max_gap_s = "
-            f"{max_gap_ns / 1e9:g} s (pressure samples inside them are invalid)"
-        )
-    by_module: dict[tuple[int, str], int] = {}
-    for f_ in failures:
-        key = (int(f_["module"]), str(f_["kind"]))
-        by_module[key] = by_module.get(key, 0) + 1
-    for (m, fkind), cnt in sorted(by_module.items()):
-        what = "at an ADC rail" if fkind == "rail" else "silent (no value)"
-        problems.append(f"{s.topic}: module {m} {what} in {cnt} interval(s)")
-    return stats, failures, problems
-
-
-def stuck_failures(
-    path: Path, ring: Ring, stuck_window_s: float, adc_bits: int, batch_rows: int = 65536
-) -> list[dict[str, Any]]:
-    """Stuck intervals of one ring's Parquet file, in bounded memory.
-
-    :func:`pipeline.physics.failures.stuck_mask` runs on each batch with the previous batch's
-    last two windows prepended, so a run crossing a batch boundary is seen whole (any run at
-    least one window long lies in one batch or starts inside the overlap); overlapping
-    detections are merged. Samples at a rail are rail failures, not stuck ones.
-    """
-    cols = ["t_ns"] + [f"m{k + 1}_counts" for k in range(ring.n_modules)]
-    keep_ns = int(round(2 * stuck_window_s * 1e9))
-    tail_t = np.zeros(0, np.int64)
-    tail_c = np.zeros((0, ring.n_modules))
-    merged: dict[int, list[list[int]]] = {}
-    for b in iter_batches(path, cols, batch_size=batch_rows):
-        t = np.concatenate([tail_t, np.asarray(b["t_ns"], dtype=np.int64)])
-        c = np.vstack(
-            [tail_c, np.column_stack([np.asarray(b[n], dtype=np.float64) for n in cols[1:]])]
-        )
-        if t.size == 0:
-            continue
-        codes = np.where(stuck_mask(c, t, stuck_window_s) & ~at_rail(c, adc_bits), STUCK, 0)
-        for iv in intervals(codes, t):
-            runs = merged.setdefault(iv.module, [])
-            if runs and iv.t_start_ns <= runs[-1][1]:
-                runs[-1][1] = max(runs[-1][1], iv.t_end_ns)
-            else:
-                runs.append([iv.t_start_ns, iv.t_end_ns])
-        first = int(np.searchsorted(t, t[-1] - keep_ns))
-        tail_t, tail_c = t[first:], c[first:]
-    return [
-        {"ring": ring.name, "module": k, "kind": "stuck", "t_start_ns": a, "t_end_ns": z}
-        for k in sorted(merged)
-        for a, z in merged[k]
-    ]
 
 
 def lost_by_topic(scan: McapScan) -> dict[str, int]:
@@ -555,7 +321,7 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
         streams[role] = _Stream(role, role, topic, out_dir / f"{role}.parquet")
     max_gap_ns = int(round(campaign.processing.max_gap_s * 1e9))
     for s in streams.values():
-        s.stats = _Stats(s, max_gap_ns, campaign.vehicle.adc_bits)
+        s.stats = StreamStats(s, max_gap_ns, campaign.vehicle.adc_bits)
         s.writer = SortingWriter(
             s.path,
             stream_schema(s.role, s.ring),
@@ -615,11 +381,11 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
     for key, s in streams.items():
         assert s.writer is not None and s.stats is not None
         if s.writer.resorted:  # long disorder: rows were not seen in order, read them back
-            s.stats = _Stats(s, max_gap_ns, campaign.vehicle.adc_bits)
+            s.stats = StreamStats(s, max_gap_ns, campaign.vehicle.adc_bits)
             for b in iter_batches(s.path):
                 s.stats.feed(b)
         s.clock_steps = _clock_steps(s.path, s.writer.steps, s.stats.median_dt)
-        st, fl, pr = _stream_stats(s.stats)
+        st, fl, pr = stream_stats(s.stats)
         if s.ring is not None:
             stuck = stuck_failures(
                 s.path, s.ring, campaign.processing.stuck_window_s, campaign.vehicle.adc_bits

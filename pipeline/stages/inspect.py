@@ -1,7 +1,7 @@
 """Inspect: what is in a log, before anything else is run on it.
 
 Per topic: schema name and encodings, message count, rate, time span and gaps longer than
-:data:`pipeline.stages.ingest.GAP_PERIODS` median periods, from the MCAP log times (no
+:data:`pipeline.stages.ingest_stats.GAP_PERIODS` median periods, from the MCAP log times (no
 decoding). With a campaign manifest the log is also ingested into a temporary folder and the
 report adds the per-stream sample-time statistics, the modules at a rail or silent and every
 problem and warning ingest would report. A damaged file is scanned as far as it is readable
@@ -22,7 +22,8 @@ import numpy as np
 from pipeline.config import Campaign
 from pipeline.errors import IngestError
 from pipeline.io.mcap_read import McapScan
-from pipeline.stages.ingest import GAP_PERIODS, MAX_LISTED, ingest_into, lost_by_topic
+from pipeline.stages.ingest import ingest_into, lost_by_topic
+from pipeline.stages.ingest_stats import GAP_PERIODS, MAX_LISTED
 
 
 def _topic_stats(times: list[np.ndarray[Any, Any]]) -> dict[str, Any]:
