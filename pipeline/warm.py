@@ -3,10 +3,11 @@
 Started by the outer make's lock holder (``python3 -m pipeline.makeguard lock ... --warm
 .venv/bin/llpipe``, see :mod:`pipeline.makeguard`) as ``python -m pipeline.warm ADDRESS``; it
 listens on the abstract Unix socket ``ADDRESS``, prints ``listening``, imports the modules of
-the per-log stages (ingest, calibrate, dynamic, forces: numpy, pyarrow, pandas, scipy), and
-then forks one child per request of a ``makeguard run`` client. It never runs a command
-itself, so every child starts from the same state: imported modules, nothing computed, no
-thread started by the pipeline (numpy's BLAS and Arrow restart their pools after a fork).
+the per-log stages (ingest, calibrate, dynamic, forces: numpy, pyarrow, pandas, scipy; numpy's
+BLAS with one thread, :data:`BLAS_THREADS`), and then forks one child per request of a
+``makeguard run`` client. It never runs a command itself, so every child starts from the same
+state: imported modules, nothing computed, no thread started by the pipeline (Arrow
+re-creates its pools after a fork).
 
 A child (:func:`serve_one`) takes the client's standard input, output and error, working
 folder, environment and process group, acknowledges with ``R``, runs ``llpipe`` in-process
@@ -129,8 +130,15 @@ def _child(conn: socket.socket, listener: socket.socket) -> None:
     os._exit(0)
 
 
+#: BLAS threads of the worker (and so of its children), unless the environment sets them: make
+#: -j already keeps every core busy with recipes, and a second pool per recipe only spins
+#: (forces took 40 % less CPU with one; outputs identical)
+BLAS_THREADS = "1"
+
+
 def serve(address: str) -> None:
     """Listen on ``address``, preload, fork a child per connection until the parent ends."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", BLAS_THREADS)  # before numpy is imported
     parent = os.getppid()
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     listener.bind(address)
