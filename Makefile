@@ -92,7 +92,7 @@ ifeq ($(LLPIPE_LOCKED),)
 # the imports each time (pipeline/warm.py; LLPIPE_COLD=1 starts every command cold), then run
 # the goal in a sub-make that inherits the lock.
 $(filter $(PIPELINE_GOALS),$(or $(MAKECMDGOALS),all)):
-	@$(GUARD) lock $(LOCK) --sweep $(PROCESSED) $(REPORTS) --warm $(VENV)/bin/llpipe -- \
+	@$(GUARD) lock $(LOCK) --sweep $(PROCESSED) $(REPORTS) --warm $(VENV) -- \
 	    $(MAKE) --no-print-directory LLPIPE_LOCKED=1 CODE_HASH=$(CODE_HASH) \
 	    GUARD_PYTHON=$(GUARD_PYTHON) $@
 else

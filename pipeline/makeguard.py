@@ -4,15 +4,15 @@ Standard library only: the Makefile runs it with the system ``python3`` (``pytho
 pipeline.makeguard``, the interpreter resolved once), before the virtual environment exists,
 once per recipe: it imports little.
 
-``lock LOCKFILE [--sweep DIR ...] [--warm LLPIPE] -- COMMAND ...``
+``lock LOCKFILE [--sweep DIR ...] [--warm VENV] -- COMMAND ...``
     Takes an exclusive ``flock`` on ``LOCKFILE`` (waiting, with one message naming the holder,
     when another ``make`` holds it), then cleans up after a killed run (below) and *execs*
     ``COMMAND`` (the real ``make``), which inherits the locked descriptor: the lock is held
     until that make and every recipe it started have ended, and is released by the kernel
     however they end (SIGKILL included). Two ``make all`` on one PROCESSED therefore run one
-    after the other; the second finds everything up to date. With ``--warm LLPIPE`` (the
-    venv's ``llpipe`` script, skipped when it does not exist yet) it first starts the warm
-    worker (:mod:`pipeline.warm`) and exports its address in ``LLPIPE_WARM``.
+    after the other; the second finds everything up to date. With ``--warm VENV`` (the
+    virtual environment; skipped while ``VENV/bin/llpipe`` does not exist) it first starts the
+    warm worker (:mod:`pipeline.warm`) and exports its address in ``LLPIPE_WARM``.
 
 ``run JOURNAL TARGET -- COMMAND ...``
     Runs one recipe's command with a journal entry for ``TARGET`` in the folder ``JOURNAL``,
@@ -169,13 +169,13 @@ def worker_address(lockfile: Path) -> str:
     return f"\0llpipe-warm-{h}-{os.getpid()}"
 
 
-def _start_worker(llpipe: str, lockfile: Path) -> None:
-    """Start ``pipeline.warm`` with the venv's Python next to ``llpipe``; wait until it
-    listens. Any failure leaves the recipes to start cold."""
+def _start_worker(venv: str, lockfile: Path) -> None:
+    """Start ``pipeline.warm`` with the Python of ``venv``, for its ``bin/llpipe``; wait until
+    it listens. Any failure leaves the recipes to start cold."""
     import select
     import subprocess
 
-    script = Path(llpipe)
+    script = Path(venv) / "bin" / "llpipe"
     python = script.parent / "python"
     if not script.is_file() or not python.exists():
         return
@@ -274,7 +274,7 @@ def _run_warm(command: list[str]) -> tuple[int, bool] | None:
 
 def _usage() -> int:
     print(
-        "usage: python3 -m pipeline.makeguard lock LOCKFILE [--sweep DIR ...] [--warm LLPIPE]"
+        "usage: python3 -m pipeline.makeguard lock LOCKFILE [--sweep DIR ...] [--warm VENV]"
         " -- COMMAND ...\n"
         "       python3 -m pipeline.makeguard run JOURNAL TARGET -- COMMAND ...",
         file=sys.stderr,

@@ -1,7 +1,7 @@
 """The warm worker: ``llpipe`` commands started without paying for Python's imports each time.
 
 Started by the outer make's lock holder (``python3 -m pipeline.makeguard lock ... --warm
-.venv/bin/llpipe``, see :mod:`pipeline.makeguard`) as ``python -m pipeline.warm ADDRESS``; it
+.venv``, see :mod:`pipeline.makeguard`) as ``python -m pipeline.warm ADDRESS``; it
 listens on the abstract Unix socket ``ADDRESS``, prints ``listening``, imports the modules of
 the per-log stages (ingest, calibrate, dynamic, forces: numpy, pyarrow, pandas, scipy; numpy's
 BLAS with one thread, :data:`BLAS_THREADS`), and then forks one child per request of a
