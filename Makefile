@@ -26,7 +26,13 @@ RULES := $(PROCESSED)/.make/campaign.mk
 # killed is rebuilt on the next run, and stale temporaries of killed writers are removed.
 LOCK := $(PROCESSED)/.make/lock
 JOURNAL := $(PROCESSED)/.make/journal
-GUARD := $(PYTHON) -m pipeline.makeguard
+# The guard runs once per recipe: with the interpreter itself (resolved once; a version
+# manager's python3 shim costs about 0.2 s a call) and -S (no site-packages: it needs only
+# the standard library and this checkout).
+ifndef GUARD_PYTHON
+GUARD_PYTHON := $(or $(shell $(PYTHON) -c 'import sys; print(sys.executable)' 2>/dev/null),$(PYTHON))
+endif
+GUARD := $(GUARD_PYTHON) -S -m pipeline.makeguard
 LLPIPE = $(GUARD) run $(JOURNAL) $@ -- $(VENV)/bin/llpipe
 
 .PHONY: all install lint test bench clean synth ingest calibrate dynamic forces reports screenshots
@@ -82,10 +88,13 @@ $(RULES): $(MANIFEST) $(RULE_SOURCES) | $(STAMP)
 PIPELINE_GOALS := all ingest calibrate dynamic forces reports
 ifeq ($(LLPIPE_LOCKED),)
 # Outer make: wait for the lock (one message if another make holds it), clean up after a
-# killed run, then run the goal in a sub-make that inherits the lock.
+# killed run, start the warm worker that runs the recipes' llpipe commands without paying for
+# the imports each time (pipeline/warm.py; LLPIPE_COLD=1 starts every command cold), then run
+# the goal in a sub-make that inherits the lock.
 $(filter $(PIPELINE_GOALS),$(or $(MAKECMDGOALS),all)):
-	@$(GUARD) lock $(LOCK) --sweep $(PROCESSED) $(REPORTS) -- \
-	    $(MAKE) --no-print-directory LLPIPE_LOCKED=1 CODE_HASH=$(CODE_HASH) $@
+	@$(GUARD) lock $(LOCK) --sweep $(PROCESSED) $(REPORTS) --warm $(VENV) -- \
+	    $(MAKE) --no-print-directory LLPIPE_LOCKED=1 CODE_HASH=$(CODE_HASH) \
+	    GUARD_PYTHON=$(GUARD_PYTHON) $@
 else
 ifneq ($(filter $(PIPELINE_GOALS),$(or $(MAKECMDGOALS),all)),)
 include $(RULES)
