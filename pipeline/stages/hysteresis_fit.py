@@ -176,3 +176,121 @@ def hold_widths(
         if not (resolved or evident(float(r_all[0]), float(r_all.min()), holds.size)):
             width[k] = 0.0  # no evidence of hysteresis: do not compensate noise
     return width, se
+
+
+#: width step [Pa] of the finite-difference regressor dc_w/dw of the sample fit (W3)
+SAMPLE_DW_PA = 5.0
+#: Gauss-Newton passes of the sample fit (the compensation is recomputed after each)
+SAMPLE_PASSES = 4
+#: a sample-fit width is kept when it exceeds this many of its jackknife SEs (else 0)
+SAMPLE_KEEP_SIGMAS = 3.0
+
+
+@dataclass(frozen=True)
+class SampleWidthFit:
+    """Loop widths of one ring from every sample, the mode-1 field projected out (W3).
+
+    Attributes:
+        width_pa: loop width per module (K,) [Pa] (0 where not resolved).
+        width_se_pa: delete-one-block jackknife SE (K,) [Pa].
+        raw_width_pa: the estimate before the keep rule (K,) [Pa].
+    """
+
+    width_pa: FloatArray
+    width_se_pa: FloatArray
+    raw_width_pa: FloatArray
+
+
+def _normal_equations(
+    y: FloatArray, jac: FloatArray, tt: FloatArray, p_perp: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Normal matrix (3K, 3K) and right side (3K,) of (W3) over the given samples."""
+    k = y.shape[1]
+    n = np.zeros((3 * k, 3 * k))
+    py = y @ p_perp  # P_perp symmetric: rows P y(t)
+    s0, s1, s2 = float(len(tt)), float(tt.sum()), float((tt * tt).sum())
+    sj, stj = jac.sum(axis=0), (tt[:, None] * jac).sum(axis=0)
+    n[:k, :k], n[:k, k : 2 * k], n[k : 2 * k, k : 2 * k] = s0 * p_perp, s1 * p_perp, s2 * p_perp
+    n[k : 2 * k, :k] = s1 * p_perp
+    n[:k, 2 * k :] = -p_perp * sj[None, :]
+    n[k : 2 * k, 2 * k :] = -p_perp * stj[None, :]
+    n[2 * k :, :k] = n[:k, 2 * k :].T
+    n[2 * k :, k : 2 * k] = n[k : 2 * k, 2 * k :].T
+    n[2 * k :, 2 * k :] = p_perp * (jac.T @ jac)
+    b = np.concatenate([py.sum(axis=0), (tt[:, None] * py).sum(axis=0), -(jac * py).sum(axis=0)])
+    return n, b
+
+
+def sample_widths(
+    t_ns: FloatArray,
+    counts: FloatArray,
+    x_pa: FloatArray,
+    design_mode1: FloatArray,
+    width0_pa: FloatArray,
+    slope: FloatArray,
+    n_blocks: int,
+    smooth: int = 1,
+) -> SampleWidthFit:
+    """Loop widths from every sample of a calibration log, the ring's mode-1 field removed (W3).
+
+    The hold means (W1) see a width only where the play ends a hold at one side of its loop;
+    the flow stirred by the rotations, whose inertial pressure rho R (1 + C_a) dU/dt is a
+    mode-1 field like the static one, moves the play back and forth and leaves it centred.
+    Its pattern is known, though: with ``design_mode1`` A (K, 2) the module pattern of a_1,
+    b_1 (:func:`pipeline.physics.fourier.design_matrix`), P = I - A A^+ removes any mode-1
+    field, the stirred flow's, the static pressure's and a lag's alike, at every sample.
+    Linearised about the current widths, the compensated counts (H4) in Pa,
+    y_k = (c_w,k - o_k) / s_k - dP_s,k, obey
+
+        P y(t) = P [d_o + d_d t - diag(J(t)) d_w] + e(t),   J_k = d y_k / d w_k       (W3)
+
+    (d_o, d_d: per-module offset and linear drift, the tank's warming; J by a step of
+    :data:`SAMPLE_DW_PA`); d_w is solved by least squares, the widths updated and the
+    compensation recomputed (:data:`SAMPLE_PASSES`). A width error leaves an offset that
+    flips with the direction of the module's own pressure change, different in every
+    module, so it survives P. SE: delete-one-block jackknife over ``n_blocks`` contiguous
+    stretches (rows of one rotation are correlated). A width below
+    :data:`SAMPLE_KEEP_SIGMAS` SEs is set to 0 (a sensor without hysteresis is left alone).
+
+    Args:
+        t_ns: sample stamps (T,) [ns]; counts: (T, K) [counts] (NaN: unusable);
+        x_pa: static dP (T, K) at the current lag [Pa]; width0_pa: start widths (K,) [Pa];
+        slope: a first linear fit's slope (K,) [counts/Pa]; smooth: see
+        :func:`compensated_counts`.
+    """
+    k = counts.shape[1]
+    a = np.asarray(design_mode1, dtype=np.float64)
+    p_perp = np.eye(k) - a @ np.linalg.pinv(a)
+    t = (t_ns - t_ns[0]) * 1e-9
+    tt = t / max(float(t[-1]), 1e-9) - 0.5
+    edges = np.linspace(0.0, float(t[-1]) + 1e-9, n_blocks + 1)
+    blk = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, n_blocks - 1)
+    w = np.maximum(np.nan_to_num(np.asarray(width0_pa, dtype=np.float64)), 0.0)
+    jk = np.full((n_blocks, k), np.nan)
+    for _ in range(SAMPLE_PASSES):
+        c0 = compensated_counts(counts, w, slope, hy.PLAY_WEIGHT, smooth)
+        c1 = compensated_counts(counts, w + SAMPLE_DW_PA, slope, hy.PLAY_WEIGHT, smooth)
+        ok = np.isfinite(c0).all(axis=1) & np.isfinite(x_pa).all(axis=1)
+        if ok.sum() < 10 * k:
+            break
+        y = np.empty((int(ok.sum()), k))
+        for m in range(k):
+            s_m, o_m = np.polyfit(x_pa[ok, m], c0[ok, m], 1)
+            y[:, m] = (c0[ok, m] - o_m) / s_m - x_pa[ok, m]
+        jac = (c1[ok] - c0[ok]) / SAMPLE_DW_PA / slope[None, :]
+        parts = [
+            _normal_equations(y[blk[ok] == b], jac[blk[ok] == b], tt[ok][blk[ok] == b], p_perp)
+            for b in range(n_blocks)
+        ]
+        n_all = sum(p[0] for p in parts)
+        b_all = sum(p[1] for p in parts)
+        theta = np.linalg.lstsq(n_all, b_all, rcond=None)[0]
+        for b, (n_b, b_b) in enumerate(parts):
+            jk[b] = np.linalg.lstsq(n_all - n_b, b_all - b_b, rcond=None)[0][2 * k :]
+        # y = ... - J d_w: d_w is what the width is short of
+        w = np.maximum(w + theta[2 * k :], 0.0)
+    jk_w = w[None, :] - (jk - jk.mean(axis=0)[None, :])
+    nb = n_blocks
+    se = np.sqrt((nb - 1) / nb * np.sum((jk_w - jk_w.mean(axis=0)) ** 2, axis=0))
+    kept = np.where(w > SAMPLE_KEEP_SIGMAS * se, w, 0.0)
+    return SampleWidthFit(kept, se, w)

@@ -42,6 +42,7 @@ from pipeline.config import Ring, Vehicle
 from pipeline.errors import StageError
 from pipeline.physics import attitude
 from pipeline.physics import hysteresis as hy
+from pipeline.physics.fourier import design_matrix
 from pipeline.physics.hydrostatics import static_dp
 from pipeline.physics.sensor import at_rail
 from pipeline.stages.hysteresis_fit import (
@@ -49,6 +50,7 @@ from pipeline.stages.hysteresis_fit import (
     WidthFit,
     compensated_counts,
     hold_widths,
+    sample_widths,
 )
 
 FloatArray = npt.NDArray[np.float64]
@@ -213,8 +215,13 @@ def estimate_offset(
     max_gap_s: float,
     lags_s: FloatArray | None = None,
     n_blocks: int = N_BLOCKS,
+    edges_ns: FloatArray | None = None,
 ) -> LatencyEstimate:
-    """tau_hat (L2) and its jackknife SE (L3) from the rings' counts and the pose stream."""
+    """tau_hat (L2) and its jackknife SE (L3) from the rings' counts and the pose stream.
+
+    ``edges_ns``: the jackknife's block edges [ns] (a calibration's hold midpoints, so every
+    block holds one whole rotation); None: ``n_blocks`` equal stretches of the log.
+    """
     lags = (
         np.arange(-MAX_LAG_S, MAX_LAG_S + STEP_S / 2, STEP_S) if lags_s is None else lags_s
     ).astype(np.float64)
@@ -223,7 +230,11 @@ def estimate_offset(
         return LatencyEstimate(math.nan, math.nan, lags, nan, 0.0, 0, 0)
     t_all = np.concatenate([r.t_ns for r in rings])
     t0, t1 = int(t_all.min()), int(t_all.max())
-    edges = np.linspace(t0, t1 + 1, n_blocks + 1)
+    if edges_ns is None:
+        edges = np.linspace(t0, t1 + 1, n_blocks + 1)
+    else:
+        edges = np.concatenate([[t0], np.asarray(edges_ns, dtype=np.float64), [t1 + 1]])
+        n_blocks = edges.size - 1
     max_gap_ns = max_gap_s * 1e9
     rss = np.zeros((lags.size, n_blocks))
     n_used = np.zeros(lags.size)
@@ -412,13 +423,42 @@ def calibrate_timing(
             out.append(RingCounts(ring, t.astype(np.int64), cw))
         return out
 
+    # jackknife blocks (L3) split at the hold midpoints: one whole rotation each
+    mids = np.asarray([0.5 * (a + b) for a, b in holds_ns[1:-1]], dtype=np.float64)
     est = coarse
     grid = tau + np.arange(PROFILE_RANGE_S[0], PROFILE_RANGE_S[1] + 1e-9, PROFILE_STEP_S)
     for _ in range(2):
-        est = estimate_offset(identify(tau), t_pose, g_pose, vehicle, max_gap_s, grid)
+        est = estimate_offset(
+            identify(tau), t_pose, g_pose, vehicle, max_gap_s, grid, edges_ns=mids
+        )
         if math.isfinite(est.offset_s):
             tau = est.offset_s
     identify(tau)
+    # 5. the widths from every sample with the mode-1 field projected out (W3), then the
+    #    lag once more on the counts compensated with them; twice
+    for _ in range(2):
+        comp_dec = []
+        for ring, t, c in dec:
+            g, ok = gravity_at(t_pose, g_pose, t - tau * 1e9, max_gap_ns)
+            x = np.where(ok[:, None], _ring_dp(ring, vehicle, g), np.nan)
+            sw = sample_widths(
+                t,
+                c,
+                x,
+                design_matrix(ring.gamma, ring.port_separation_rad, 1),
+                widths[ring.name][0],
+                slopes[ring.name],
+                N_BLOCKS,
+                SMOOTH_DECIMATED,
+            )
+            widths[ring.name] = (sw.width_pa, sw.width_se_pa)
+            cw = compensated_counts(
+                c, sw.width_pa, slopes[ring.name], hy.PLAY_WEIGHT, SMOOTH_DECIMATED
+            )
+            comp_dec.append(RingCounts(ring, t.astype(np.int64), cw))
+        est = estimate_offset(comp_dec, t_pose, g_pose, vehicle, max_gap_s, grid, edges_ns=mids)
+        if math.isfinite(est.offset_s):
+            tau = est.offset_s
     fits: dict[str, Any] = {}
     comp: dict[str, FloatArray] = {}
     for ring, _t_ns, counts in full:
