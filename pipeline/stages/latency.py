@@ -308,12 +308,16 @@ PROFILE_RANGE_S = (-0.08, 0.08)
 PROFILE_STEP_S = 0.002
 #: points of the local parabola fitted around the profile minimum
 PROFILE_FIT_POINTS = 5
-#: samples averaged per block for the searches (200 Hz -> 25 Hz: the rotations are seconds
-#: long; the play operator's loop is the cost)
-DECIMATE = 8
+#: samples averaged per block for the searches (200 Hz -> 100 Hz; the play operator's loop
+#: is the cost). Coarser blocks move the offset by up to 2 ms (measured on the realistic
+#: example campaign, seed 0, true widths: 8 samples -2.6 / -1.7 ms, 2 samples -0.5 / +1.2 ms):
+#: the play compensated on 40 ms block means and a 0.36 s smoothing does not follow the
+#: turning points of the samples
+DECIMATE = 2
 #: samples of the Savitzky-Golay smoothing of the play compensation's correction
-#: (:func:`pipeline.physics.hysteresis.compensate`): 0.36 s of the 25 Hz block means, 0.1 s at
-#: 200 Hz; the noise would otherwise eat into the dead band and bias the width high
+#: (:func:`pipeline.physics.hysteresis.compensate`): 0.09 s of the 100 Hz block means, about
+#: the 0.1 s of the 200 Hz samples (``SMOOTH_FULL``) that ``dynamic`` uses; the noise would
+#: otherwise eat into the dead band and bias the width high
 SMOOTH_DECIMATED = 9
 SMOOTH_FULL = 21
 
