@@ -182,7 +182,8 @@ def hold_widths(
 SAMPLE_DW_PA = 5.0
 #: Gauss-Newton passes of the sample fit (the compensation is recomputed after each)
 SAMPLE_PASSES = 4
-#: a sample-fit width is kept when it exceeds this many of its jackknife SEs (else 0)
+#: a sample-fit width is kept when it exceeds this many of its jackknife SEs and one step of
+#: :data:`WIDTH_GRID_PA` (5 Pa, the resolution the hold means had) (else 0)
 SAMPLE_KEEP_SIGMAS = 3.0
 
 
@@ -250,7 +251,8 @@ def sample_widths(
     flips with the direction of the module's own pressure change, different in every
     module, so it survives P. SE: delete-one-block jackknife over ``n_blocks`` contiguous
     stretches (rows of one rotation are correlated). A width below
-    :data:`SAMPLE_KEEP_SIGMAS` SEs is set to 0 (a sensor without hysteresis is left alone).
+    :data:`SAMPLE_KEEP_SIGMAS` SEs or one grid step (5 Pa) is set to 0 (a sensor without
+    hysteresis is left alone).
 
     Args:
         t_ns: sample stamps (T,) [ns]; counts: (T, K) [counts] (NaN: unusable);
@@ -292,5 +294,6 @@ def sample_widths(
     jk_w = w[None, :] - (jk - jk.mean(axis=0)[None, :])
     nb = n_blocks
     se = np.sqrt((nb - 1) / nb * np.sum((jk_w - jk_w.mean(axis=0)) ** 2, axis=0))
-    kept = np.where(w > SAMPLE_KEEP_SIGMAS * se, w, 0.0)
+    floor = float(WIDTH_GRID_PA[1] - WIDTH_GRID_PA[0])
+    kept = np.where((w > SAMPLE_KEEP_SIGMAS * se) & (w > floor), w, 0.0)
     return SampleWidthFit(kept, se, w)

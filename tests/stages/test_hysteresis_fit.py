@@ -1,10 +1,15 @@
-"""The second kind of width evidence (W2): a jackknife lower bound beyond one grid step."""
+"""Hysteresis widths: the jackknife bound (W2) and the fit on every sample (W3)."""
 
 from __future__ import annotations
 
 import math
 
-from pipeline.stages.hysteresis_fit import bounded_away
+import numpy as np
+
+from pipeline.physics import hysteresis as hy
+from pipeline.physics.fourier import design_matrix, port_differences
+from pipeline.physics.hydrostatics import static_dp
+from pipeline.stages.hysteresis_fit import bounded_away, sample_widths
 
 
 def test_a_sharp_width_is_kept_and_a_loose_or_small_one_is_not() -> None:
@@ -17,3 +22,49 @@ def test_a_sharp_width_is_kept_and_a_loose_or_small_one_is_not() -> None:
     assert not bounded_away(math.nan, 1.0, 7, 5.0)
     assert not bounded_away(20.0, math.nan, 7, 5.0)
     assert not bounded_away(20.0, 1.0, 1, 5.0)
+
+
+def _rotating_ring(
+    widths: np.ndarray, flow_pa: float, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A six-module ring rolled between holds while a mode-1 'stirred flow' sloshes.
+
+    Returns stamps [ns], counts, static dP [Pa], the mode-1 design and the slopes.
+    """
+    rng = np.random.default_rng(seed)
+    gamma = np.radians(30.0 + 60.0 * np.arange(6))
+    alpha = np.radians(60.0)
+    t = np.arange(0.0, 84.0, 0.01)
+    targets = np.radians([0.0, 30.0, -58.0, -84.0, 52.0])
+    roll = np.full(t.size, targets[0])
+    for i in range(1, targets.size):
+        t0 = 14.0 + 21.0 * (i - 1)
+        s = np.clip((t - t0) / 7.0, 0.0, 1.0)
+        s = s * s * (3 - 2 * s)
+        roll = np.where(t >= t0, targets[i - 1] + s * (targets[i] - targets[i - 1]), roll)
+    g = np.stack([np.zeros(t.size), np.sin(roll), np.cos(roll)], axis=1)
+    x = static_dp(g, gamma, alpha, 1000.0, 9.81, 0.1)
+    # mode-1 slosh at 0.6 Hz with a rotating phase, amplitude ``flow_pa``
+    coef = np.stack(
+        [flow_pa * np.sin(2 * np.pi * 0.6 * t), flow_pa * np.cos(2 * np.pi * 0.47 * t)], axis=1
+    )
+    flow = port_differences(coef, gamma, alpha)
+    slope = np.full(6, 1.9)
+    counts = 2000.0 + slope * hy.reading(x + flow, widths, hy.PLAY_WEIGHT)
+    counts = counts + rng.normal(0.0, 0.5, counts.shape)
+    return (t * 1e9), counts, x, design_matrix(gamma, alpha, 1), slope
+
+
+def test_sample_widths_see_through_a_mode_1_stirred_flow() -> None:
+    widths = np.array([36.0, 23.0, 0.0, 28.0, 42.0, 26.0])
+    t_ns, counts, x, a, slope = _rotating_ring(widths, flow_pa=60.0)
+    fit = sample_widths(t_ns, counts, x, a, np.zeros(6), slope, 4, 9)
+    assert np.all(np.abs(fit.width_pa - widths) < 2.0), fit
+    assert fit.width_pa[2] == 0.0
+    assert np.all(fit.width_se_pa[widths > 0] < 2.0), fit
+
+
+def test_sample_widths_leave_a_linear_sensor_alone() -> None:
+    t_ns, counts, x, a, slope = _rotating_ring(np.zeros(6), flow_pa=60.0, seed=1)
+    fit = sample_widths(t_ns, counts, x, a, np.zeros(6), slope, 4, 9)
+    assert np.all(fit.width_pa == 0.0), fit
