@@ -180,8 +180,11 @@ def hold_widths(
 
 #: width step [Pa] of the finite-difference regressor dc_w/dw of the sample fit (W3)
 SAMPLE_DW_PA = 5.0
-#: Gauss-Newton passes of the sample fit (the compensation is recomputed after each)
-SAMPLE_PASSES = 4
+#: Gauss-Newton passes of the sample fit at most (the compensation is recomputed after each;
+#: the play saturates, so a step from far below recovers only part of the width) ...
+SAMPLE_PASSES = 12
+#: ... stopping when no width moves by more than this [Pa]
+SAMPLE_TOL_PA = 0.2
 #: a sample-fit width is kept when it exceeds this many of its jackknife SEs and one step of
 #: :data:`WIDTH_GRID_PA` (5 Pa, the resolution the hold means had) (else 0)
 SAMPLE_KEEP_SIGMAS = 3.0
@@ -247,7 +250,8 @@ def sample_widths(
 
     (d_o, d_d: per-module offset and linear drift, the tank's warming; J by a step of
     :data:`SAMPLE_DW_PA`); d_w is solved by least squares, the widths updated and the
-    compensation recomputed (:data:`SAMPLE_PASSES`). A width error leaves an offset that
+    compensation recomputed, until no width moves by :data:`SAMPLE_TOL_PA` (at most
+    :data:`SAMPLE_PASSES`). A width error leaves an offset that
     flips with the direction of the module's own pressure change, different in every
     module, so it survives P. SE: delete-one-block jackknife over ``n_blocks`` contiguous
     stretches (rows of one rotation are correlated). A width below
@@ -290,7 +294,11 @@ def sample_widths(
         for b, (n_b, b_b) in enumerate(parts):
             jk[b] = np.linalg.lstsq(n_all - n_b, b_all - b_b, rcond=None)[0][2 * k :]
         # y = ... - J d_w: d_w is what the width is short of
-        w = np.maximum(w + theta[2 * k :], 0.0)
+        w_new = np.maximum(w + theta[2 * k :], 0.0)
+        done = bool(np.all(np.abs(w_new - w) < SAMPLE_TOL_PA))
+        w = w_new
+        if done:
+            break
     jk_w = w[None, :] - (jk - jk.mean(axis=0)[None, :])
     nb = n_blocks
     se = np.sqrt((nb - 1) / nb * np.sum((jk_w - jk_w.mean(axis=0)) ** 2, axis=0))

@@ -16,8 +16,11 @@ tau_hat is the calibration JSON's ``clock_offset_s``: the pressure electronics' 
 the mocap timestamp of the same instant [s]. It is found on a grid of ``step_s`` over
 [-max_lag_s, max_lag_s], refined by the vertex of the parabola through the grid minimum and its
 neighbours. Its standard error (``clock_offset_se_s``) is a delete-one-block jackknife over
-``n_blocks`` contiguous stretches of the log (the residuals of one rotation are strongly
-correlated - stirred flow, hysteresis - so per-sample errors would be far too small): each
+``n_blocks`` contiguous stretches of the log, or, for a calibration, one block per rotation
+(split at the hold midpoints: a block edge inside a rotation leaves half a rotation's
+residual in, whose removal swings the estimate by +-5 ms), since the residuals of one
+rotation are strongly correlated (stirred flow, hysteresis) and per-sample errors would be
+far too small: each
 block's share of RSS(tau) is removed in turn (o_k, s_k kept from the full fit, a second-order
 effect), the minimum located again, and
 
@@ -61,6 +64,10 @@ MAX_LAG_S = 0.25
 STEP_S = 0.002
 #: contiguous blocks of the jackknife (L3)
 N_BLOCKS = 12
+#: Fourier modes projected out in the sample width fit (W3): mode 1, the static pressure's,
+#: a lag's and the stirred flow's inertial pressure's (projecting mode 2 as well, measured on
+#: the realistic example campaign, does not make the widths better)
+SAMPLE_MODES = 1
 #: a trial's estimate is made only where the static dP moves at least this fast, rms over
 #: the log and the modules [Pa/s] (a calibration's rotations give 50-180 Pa/s; in a trial
 #: the dynamic pressure that drives the motion is correlated with it, so only a fast-moving
@@ -368,7 +375,7 @@ def calibrate_timing(
     max_gap_s: float,
     holds_ns: Sequence[tuple[int, int]],
 ) -> TimingResult:
-    """Offset (L2) and loop widths (W1) of a calibration log (docs/calibration.md).
+    """Offset (L2) and loop widths (W1, W3) of a calibration log (docs/calibration.md).
 
     1. A coarse search with linear sensors over the whole lag range (:data:`COARSE_STEP_S`);
        the play's lag delays the readings, so this estimate is late by up to tens of ms.
@@ -376,10 +383,17 @@ def calibrate_timing(
        lag: they hardly depend on it.
     3. The lag again on the compensated counts (now linear in the applied pressure), on
        :data:`PROFILE_RANGE_S` around step 1 in :data:`PROFILE_STEP_S` steps, refined by the
-       parabola through the minimum; SE by (L3).
+       parabola through the minimum; SE by (L3) with one rotation per block (blocks split at
+       the hold midpoints).
     4. Steps 2 and 3 once more at the new lag.
+    5. The widths again from every sample with the mode-1 field projected out
+       (:func:`pipeline.stages.hysteresis_fit.sample_widths`, W3, started from step 4's),
+       and step 3 on the counts compensated with them; twice. A width the hold means miss
+       reads as a lag (the uncompensated play of the example campaign's modules alone moves
+       the offset by about 50 ms), so this step is what makes the offset unbiased.
 
-    The searches run on 8-sample block means (``holds_ns``: the calibration's holds [ns]).
+    The searches run on :data:`DECIMATE`-sample block means (``holds_ns``: the calibration's
+    holds [ns]).
     """
     t_pose, g_pose = pose_gravity(ingest_dir, vehicle)
     dec: list[tuple[Ring, FloatArray, FloatArray]] = []
@@ -449,7 +463,7 @@ def calibrate_timing(
                 t,
                 c,
                 x,
-                design_matrix(ring.gamma, ring.port_separation_rad, 1),
+                design_matrix(ring.gamma, ring.port_separation_rad, SAMPLE_MODES),
                 widths[ring.name][0],
                 slopes[ring.name],
                 N_BLOCKS,
