@@ -151,12 +151,12 @@ def test_calibration_matches_the_truth(run: Run) -> None:
         "pressure, rho R (1 + C_a) dU/dt with C_a = 1, has the module pattern of the "
         "hydrostatic pressure (mode 1): the modules read the effective gravity g + 2 dU/dt, "
         "so the stirred flow's vertical velocity U_z acts as a lag of 2 U_z / g (15 ms at "
-        "0.075 m/s) that no attitude-based regressor can tell from the clock. Measured on 14 "
-        "clean calibrations (seeds 0-6, --duration-scale 0.3): error rms 2.8 ms, mean +1.1 ms, "
-        "within 2 ms in 7 of 14 (seed 0: cal-1 3.5 +- 2.6 ms, cal-2 0.3 +- 6.7 ms); the same "
-        "fit on 0.5 s / 1 s low-passed signals 2.6 / 3.1 ms, on window means (the pressure's "
-        "integral) 3.5 ms, with per-rotation residual weights 2.7 ms; the true dynamic "
-        "pressure projected on the static rate (truth) accounts for the estimates"
+        "0.075 m/s) that no attitude-based regressor can tell from the clock. Measured on 6 "
+        "clean calibrations (seeds 0-2, --duration-scale 0.3): errors +3.3, +0.2, -5.9, "
+        "+0.3, -4.8, -3.0 ms (rms 3.6 ms), SEs 1.1-2.7 ms, the same as before the sample "
+        "width fit (W3, docs/calibration.md; the clean logs have no width to find); earlier "
+        "tries: 0.5 s / 1 s low-passed signals, window means, per-rotation residual "
+        "weights, a basis of sloshing modes fitted with the lag: none better"
     ),
 )
 def test_clean_calibration_finds_one_clock(run: Run) -> None:
