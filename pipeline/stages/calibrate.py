@@ -555,7 +555,12 @@ def calibrate(ingest_dir: str | Path, campaign: Campaign, name: str) -> dict[str
     # the counts with the identified play inverted (H4), so the holds approached from above
     # and from below no longer bias slope and offset
     timing = latency.calibrate_timing(
-        data.path, data.rings, vehicle, proc.max_gap_s, [(h.t_start_ns, h.t_end_ns) for h in holds]
+        data.path,
+        data.rings,
+        vehicle,
+        proc.max_gap_s,
+        [(h.t_start_ns, h.t_end_ns) for h in holds],
+        proc.hold_settle_s,
     )
     data = latency.with_compensated_counts(data, timing, vehicle)
     sensors: list[dict[str, Any]] = []

@@ -234,6 +234,7 @@ def sample_widths(
     slope: FloatArray,
     n_blocks: int,
     smooth: int = 1,
+    rows: npt.NDArray[np.bool_] | None = None,
 ) -> SampleWidthFit:
     """Loop widths from every sample of a calibration log, the ring's mode-1 field removed (W3).
 
@@ -262,7 +263,8 @@ def sample_widths(
         t_ns: sample stamps (T,) [ns]; counts: (T, K) [counts] (NaN: unusable);
         x_pa: static dP (T, K) at the current lag [Pa]; width0_pa: start widths (K,) [Pa];
         slope: a first linear fit's slope (K,) [counts/Pa]; smooth: see
-        :func:`compensated_counts`.
+        :func:`compensated_counts`; rows: the samples (T,) whose residuals enter (None:
+        all; the compensation always runs along the whole history).
     """
     k = counts.shape[1]
     a = np.asarray(design_mode1, dtype=np.float64)
@@ -277,6 +279,8 @@ def sample_widths(
         c0 = compensated_counts(counts, w, slope, hy.PLAY_WEIGHT, smooth)
         c1 = compensated_counts(counts, w + SAMPLE_DW_PA, slope, hy.PLAY_WEIGHT, smooth)
         ok = np.isfinite(c0).all(axis=1) & np.isfinite(x_pa).all(axis=1)
+        if rows is not None:
+            ok &= rows
         if ok.sum() < 10 * k:
             break
         y = np.empty((int(ok.sum()), k))
@@ -305,3 +309,49 @@ def sample_widths(
     floor = float(WIDTH_GRID_PA[1] - WIDTH_GRID_PA[0])
     kept = np.where((w > SAMPLE_KEEP_SIGMAS * se) & (w > floor), w, 0.0)
     return SampleWidthFit(kept, se, w)
+
+
+def hold_means_allow(
+    x_hold_pa: FloatArray,
+    counts: FloatArray,
+    hold_index: IntArray,
+    slope: FloatArray,
+    width_pa: FloatArray,
+    smooth: int = 1,
+) -> npt.NDArray[np.bool_]:
+    """Per module (K,), whether the hold means allow a width (W4).
+
+    The hold means regressed on the holds' static dP (as in :func:`hold_widths`) with the
+    counts compensated at ``width_pa`` must not fit worse than uncompensated beyond an F test
+    at :data:`EVIDENCE_LEVEL`: RSS_w <= RSS_0 (1 + F(1, H - 3) / (H - 3)). Compensating a
+    sensor that has no hysteresis, or too wide a loop, spoils the hold means at once (RSS x
+    20-200 at 15-20 Pa), while a width that the stirred flow hides from the holds leaves
+    them within a factor of about 1.3 (docs/calibration.md step 5).
+    """
+    n_k = counts.shape[1]
+    out = np.ones(n_k, dtype=bool)
+    for k in range(n_k):
+        if not (np.isfinite(width_pa[k]) and width_pa[k] > 0):
+            continue
+        cw = compensated_counts(
+            np.repeat(counts[:, k : k + 1], 2, axis=1),
+            np.array([0.0, width_pa[k]]),
+            slope[k],
+            hy.PLAY_WEIGHT,
+            smooth,
+        )
+        ok = (hold_index >= 0) & np.isfinite(counts[:, k])
+        holds = np.unique(hold_index[ok])
+        holds = holds[np.isfinite(x_hold_pa[holds, k])]
+        dof = holds.size - 3
+        if dof < 1:
+            continue
+        cm = np.stack([cw[ok & (hold_index == h)].mean(axis=0) for h in holds])
+        xc = x_hold_pa[holds, k] - x_hold_pa[holds, k].mean()
+        yc = cm - cm.mean(axis=0)
+        b = (xc @ yc) / max(float(xc @ xc), 1e-12)
+        e = yc - xc[:, None] * b[None, :]
+        rss = (e * e).sum(axis=0)
+        limit = 1.0 + float(stats.f.ppf(1 - EVIDENCE_LEVEL, 1, dof)) / dof
+        out[k] = bool(rss[1] <= limit * rss[0])
+    return out

@@ -52,6 +52,7 @@ from pipeline.stages.hysteresis_fit import (
     WIDTH_GRID_PA,
     WidthFit,
     compensated_counts,
+    hold_means_allow,
     hold_widths,
     sample_widths,
 )
@@ -368,12 +369,21 @@ def decimate(t_ns: IntArray, counts: FloatArray, factor: int) -> tuple[FloatArra
     return t, c
 
 
+def _settling(t_ns: FloatArray, holds_ns: Sequence[tuple[int, int]], settle_s: float) -> Any:
+    """Samples (T,) within ``settle_s`` after a hold's start (the fluid settling)."""
+    out = np.zeros(t_ns.size, dtype=bool)
+    for a, _b in holds_ns:
+        out |= (t_ns >= a) & (t_ns < a + settle_s * 1e9)
+    return out
+
+
 def calibrate_timing(
     ingest_dir: Path,
     ring_frames: dict[str, pd.DataFrame],
     vehicle: Vehicle,
     max_gap_s: float,
     holds_ns: Sequence[tuple[int, int]],
+    settle_s: float = 2.0,
 ) -> TimingResult:
     """Offset (L2) and loop widths (W1, W3) of a calibration log (docs/calibration.md).
 
@@ -388,12 +398,15 @@ def calibrate_timing(
     4. Steps 2 and 3 once more at the new lag.
     5. The widths again from every sample with the mode-1 field projected out
        (:func:`pipeline.stages.hysteresis_fit.sample_widths`, W3, started from step 4's),
-       and step 3 on the counts compensated with them; twice. A width the hold means miss
+       each kept only where the hold means allow it
+       (:func:`pipeline.stages.hysteresis_fit.hold_means_allow`, W4), and step 3 on the
+       counts compensated with them; twice. A width the hold means miss
        reads as a lag (the uncompensated play of the example campaign's modules alone moves
        the offset by about 50 ms), so this step is what makes the offset unbiased.
 
     The searches run on :data:`DECIMATE`-sample block means (``holds_ns``: the calibration's
-    holds [ns]).
+    holds [ns]); the first ``settle_s`` [s] of each hold (the fluid settling,
+    ``processing.hold_settle_s``) are left out of the residuals of step 5.
     """
     t_pose, g_pose = pose_gravity(ingest_dir, vehicle)
     dec: list[tuple[Ring, FloatArray, FloatArray]] = []
@@ -468,10 +481,20 @@ def calibrate_timing(
                 slopes[ring.name],
                 N_BLOCKS,
                 SMOOTH_DECIMATED,
+                ~_settling(t, holds_ns, settle_s),
             )
-            widths[ring.name] = (sw.width_pa, sw.width_se_pa)
+            idx = np.full(t.size, -1, dtype=np.int64)
+            for h, (a, b) in enumerate(holds_ns):
+                idx[(t >= a) & (t <= b)] = h
+            xh = np.full((len(holds_ns), ring.n_modules), np.nan)
+            for h in range(len(holds_ns)):
+                sel = (idx == h) & ok
+                if sel.any():
+                    xh[h] = x[sel].mean(axis=0)
+            allow = hold_means_allow(xh, c, idx, slopes[ring.name], sw.width_pa, SMOOTH_DECIMATED)
+            widths[ring.name] = (np.where(allow, sw.width_pa, 0.0), sw.width_se_pa)
             cw = compensated_counts(
-                c, sw.width_pa, slopes[ring.name], hy.PLAY_WEIGHT, SMOOTH_DECIMATED
+                c, widths[ring.name][0], slopes[ring.name], hy.PLAY_WEIGHT, SMOOTH_DECIMATED
             )
             comp_dec.append(RingCounts(ring, t.astype(np.int64), cw))
         est = estimate_offset(comp_dec, t_pose, g_pose, vehicle, max_gap_s, grid, edges_ns=mids)

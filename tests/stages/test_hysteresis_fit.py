@@ -9,7 +9,7 @@ import numpy as np
 from pipeline.physics import hysteresis as hy
 from pipeline.physics.fourier import design_matrix, port_differences
 from pipeline.physics.hydrostatics import static_dp
-from pipeline.stages.hysteresis_fit import bounded_away, sample_widths
+from pipeline.stages.hysteresis_fit import bounded_away, hold_means_allow, sample_widths
 
 
 def test_a_sharp_width_is_kept_and_a_loose_or_small_one_is_not() -> None:
@@ -34,7 +34,7 @@ def _rotating_ring(
     rng = np.random.default_rng(seed)
     gamma = np.radians(30.0 + 60.0 * np.arange(6))
     alpha = np.radians(60.0)
-    t = np.arange(0.0, 84.0, 0.01)
+    t = np.arange(0.0, 98.0, 0.01)
     targets = np.radians([0.0, 30.0, -58.0, -84.0, 52.0])
     roll = np.full(t.size, targets[0])
     for i in range(1, targets.size):
@@ -68,3 +68,23 @@ def test_sample_widths_leave_a_linear_sensor_alone() -> None:
     t_ns, counts, x, a, slope = _rotating_ring(np.zeros(6), flow_pa=60.0, seed=1)
     fit = sample_widths(t_ns, counts, x, a, np.zeros(6), slope, 4, 9)
     assert np.all(fit.width_pa == 0.0), fit
+
+
+def _hold_index(t_ns: np.ndarray) -> tuple[np.ndarray, list[tuple[float, float]]]:
+    """Holds of :func:`_rotating_ring`: 14 s each, 7 s rotations between them."""
+    t = t_ns * 1e-9
+    idx = np.full(t.size, -1, dtype=np.int64)
+    spans = [(21.0 * i, 21.0 * i + 14.0) for i in range(5)]
+    for h, (a, b) in enumerate(spans):
+        idx[(t >= a + 2.0) & (t < b)] = h
+    return idx, spans
+
+
+def test_hold_means_reject_a_width_on_a_linear_sensor_and_allow_the_true_one() -> None:
+    widths = np.array([36.0, 23.0, 0.0, 28.0, 42.0, 26.0])
+    for true, tried, allowed in ((np.zeros(6), np.full(6, 20.0), False), (widths, widths, True)):
+        t_ns, counts, x, _a, slope = _rotating_ring(true, flow_pa=0.0)
+        idx, spans = _hold_index(t_ns)
+        xh = np.stack([x[idx == h].mean(axis=0) for h in range(len(spans))])
+        ok = hold_means_allow(xh, counts, idx, slope, tried, 9)
+        assert np.all(ok[tried > 0] == allowed), (true, ok)
