@@ -114,7 +114,7 @@ def _band_shares(r: Realistic) -> dict[str, float]:
 
 def test_force_band_is_never_too_narrow(realistic: Realistic) -> None:
     """At least 90 % of every trial's disturbed samples inside the +-2 sigma band (measured:
-    91.9-99.7 %)."""
+    94.6-99.8 %)."""
     shares = _band_shares(realistic)
     assert min(shares.values()) >= 0.90, shares
 
@@ -122,13 +122,13 @@ def test_force_band_is_never_too_narrow(realistic: Realistic) -> None:
 @pytest.mark.xfail(
     strict=True,
     reason="this shortened campaign's calibrations (5-6 s holds, six short rotations whose "
-    "stirred flow still rings at the next) give clock offsets of 39.1 +- 10.8 ms (cal-1) and "
-    "36.9 +- 8.8 ms (cal-2) against the true 37.2 ms: honest rotation-clustered SEs much "
-    "larger than the actual errors (+1.9 / -0.3 ms), a constant within each trial that makes "
+    "stirred flow still rings at the next) give clock offsets of 38.9 +- 10.9 ms (cal-1) and "
+    "36.9 +- 8.7 ms (cal-2) against the true 37.2 ms: honest rotation-clustered SEs much "
+    "larger than the actual errors (+1.7 / -0.3 ms), a constant within each trial that makes "
     "2.6-2.9 N of the high trials' stated SE against 0.8-0.9 N actual error rms: high "
-    "trials 98.7-99.7 %, low 91.9-99.1 %. On the full-length default campaign (offsets "
-    "36.5 +- 1.2 and 36.9 +- 0.7 ms against 37.3 ms) the band holds 88.9-98.0 %: two trials "
-    "at 88.9 and 89.2 % (docs/dynamic-forces.md); a tighter latency from short calibrations, "
+    "trials 98.9-99.8 %, low 94.6-99.4 %. On the full-length default campaign (offsets "
+    "36.5 +- 1.2 and 36.8 +- 0.7 ms against 37.3 ms) the band holds 88.9-97.9 %: two trials "
+    "at 88.9 and 89.3 % (docs/dynamic-forces.md); a tighter latency from short calibrations, "
     "not a smaller band, is the fix",
 )
 def test_force_band_holds_90_to_98_percent_of_samples_per_trial(realistic: Realistic) -> None:
