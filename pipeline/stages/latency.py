@@ -16,8 +16,11 @@ tau_hat is the calibration JSON's ``clock_offset_s``: the pressure electronics' 
 the mocap timestamp of the same instant [s]. It is found on a grid of ``step_s`` over
 [-max_lag_s, max_lag_s], refined by the vertex of the parabola through the grid minimum and its
 neighbours. Its standard error (``clock_offset_se_s``) is a delete-one-block jackknife over
-``n_blocks`` contiguous stretches of the log (the residuals of one rotation are strongly
-correlated - stirred flow, hysteresis - so per-sample errors would be far too small): each
+``n_blocks`` contiguous stretches of the log, or, for a calibration, one block per rotation
+(split at the hold midpoints: a block edge inside a rotation leaves half a rotation's
+residual in, whose removal swings the estimate by +-5 ms), since the residuals of one
+rotation are strongly correlated (stirred flow, hysteresis) and per-sample errors would be
+far too small: each
 block's share of RSS(tau) is removed in turn (o_k, s_k kept from the full fit, a second-order
 effect), the minimum located again, and
 
@@ -42,13 +45,16 @@ from pipeline.config import Ring, Vehicle
 from pipeline.errors import StageError
 from pipeline.physics import attitude
 from pipeline.physics import hysteresis as hy
+from pipeline.physics.fourier import design_matrix
 from pipeline.physics.hydrostatics import height_m, static_reading
 from pipeline.physics.sensor import at_rail
 from pipeline.stages.hysteresis_fit import (
     WIDTH_GRID_PA,
     WidthFit,
     compensated_counts,
+    hold_means_allow,
     hold_widths,
+    sample_widths,
 )
 
 FloatArray = npt.NDArray[np.float64]
@@ -59,6 +65,10 @@ MAX_LAG_S = 0.25
 STEP_S = 0.002
 #: contiguous blocks of the jackknife (L3)
 N_BLOCKS = 12
+#: Fourier modes projected out in the sample width fit (W3): mode 1, the static pressure's,
+#: a lag's and the stirred flow's inertial pressure's (projecting mode 2 as well, measured on
+#: the realistic example campaign, does not make the widths better)
+SAMPLE_MODES = 1
 #: a trial's estimate is made only where the static dP moves at least this fast, rms over
 #: the log and the modules [Pa/s] (a calibration's rotations give 50-180 Pa/s; in a trial
 #: the dynamic pressure that drives the motion is correlated with it, so only a fast-moving
@@ -248,9 +258,14 @@ def estimate_offset(
     lags_s: FloatArray | None = None,
     n_blocks: int = N_BLOCKS,
     h_pose: FloatArray | None = None,
+    edges_ns: FloatArray | None = None,
 ) -> LatencyEstimate:
     """tau_hat (L2) and its jackknife SE (L3) from the rings' counts and the pose stream
-    (``h_pose``: the poses' heights [m], for absolute rings)."""
+    (``h_pose``: the poses' heights [m], for absolute rings).
+
+    ``edges_ns``: the jackknife's block edges [ns] (a calibration's hold midpoints, so every
+    block holds one whole rotation); None: ``n_blocks`` equal stretches of the log.
+    """
     lags = (
         np.arange(-MAX_LAG_S, MAX_LAG_S + STEP_S / 2, STEP_S) if lags_s is None else lags_s
     ).astype(np.float64)
@@ -259,7 +274,11 @@ def estimate_offset(
         return LatencyEstimate(math.nan, math.nan, lags, nan, 0.0, 0, 0)
     t_all = np.concatenate([r.t_ns for r in rings])
     t0, t1 = int(t_all.min()), int(t_all.max())
-    edges = np.linspace(t0, t1 + 1, n_blocks + 1)
+    if edges_ns is None:
+        edges = np.linspace(t0, t1 + 1, n_blocks + 1)
+    else:
+        edges = np.concatenate([[t0], np.asarray(edges_ns, dtype=np.float64), [t1 + 1]])
+        n_blocks = edges.size - 1
     max_gap_ns = max_gap_s * 1e9
     rss = np.zeros((lags.size, n_blocks))
     n_used = np.zeros(lags.size)
@@ -334,12 +353,16 @@ PROFILE_RANGE_S = (-0.08, 0.08)
 PROFILE_STEP_S = 0.002
 #: points of the local parabola fitted around the profile minimum
 PROFILE_FIT_POINTS = 5
-#: samples averaged per block for the searches (200 Hz -> 25 Hz: the rotations are seconds
-#: long; the play operator's loop is the cost)
-DECIMATE = 8
+#: samples averaged per block for the searches (200 Hz -> 100 Hz; the play operator's loop
+#: is the cost). Coarser blocks move the offset by up to 2 ms (measured on the realistic
+#: example campaign, seed 0, true widths: 8 samples -2.6 / -1.7 ms, 2 samples -0.5 / +1.2 ms):
+#: the play compensated on 40 ms block means and a 0.36 s smoothing does not follow the
+#: turning points of the samples
+DECIMATE = 2
 #: samples of the Savitzky-Golay smoothing of the play compensation's correction
-#: (:func:`pipeline.physics.hysteresis.compensate`): 0.36 s of the 25 Hz block means, 0.1 s at
-#: 200 Hz; the noise would otherwise eat into the dead band and bias the width high
+#: (:func:`pipeline.physics.hysteresis.compensate`): 0.09 s of the 100 Hz block means, about
+#: the 0.1 s of the 200 Hz samples (``SMOOTH_FULL``) that ``dynamic`` uses; the noise would
+#: otherwise eat into the dead band and bias the width high
 SMOOTH_DECIMATED = 9
 SMOOTH_FULL = 21
 
@@ -383,14 +406,23 @@ def decimate(t_ns: IntArray, counts: FloatArray, factor: int) -> tuple[FloatArra
     return t, c
 
 
+def _settling(t_ns: FloatArray, holds_ns: Sequence[tuple[int, int]], settle_s: float) -> Any:
+    """Samples (T,) within ``settle_s`` after a hold's start (the fluid settling)."""
+    out = np.zeros(t_ns.size, dtype=bool)
+    for a, _b in holds_ns:
+        out |= (t_ns >= a) & (t_ns < a + settle_s * 1e9)
+    return out
+
+
 def calibrate_timing(
     ingest_dir: Path,
     ring_frames: dict[str, pd.DataFrame],
     vehicle: Vehicle,
     max_gap_s: float,
     holds_ns: Sequence[tuple[int, int]],
+    settle_s: float = 2.0,
 ) -> TimingResult:
-    """Offset (L2) and loop widths (W1) of a calibration log (docs/calibration.md).
+    """Offset (L2) and loop widths (W1, W3) of a calibration log (docs/calibration.md).
 
     1. A coarse search with linear sensors over the whole lag range (:data:`COARSE_STEP_S`);
        the play's lag delays the readings, so this estimate is late by up to tens of ms.
@@ -398,10 +430,20 @@ def calibrate_timing(
        lag: they hardly depend on it.
     3. The lag again on the compensated counts (now linear in the applied pressure), on
        :data:`PROFILE_RANGE_S` around step 1 in :data:`PROFILE_STEP_S` steps, refined by the
-       parabola through the minimum; SE by (L3).
+       parabola through the minimum; SE by (L3) with one rotation per block (blocks split at
+       the hold midpoints).
     4. Steps 2 and 3 once more at the new lag.
+    5. The widths again from every sample with the mode-1 field projected out
+       (:func:`pipeline.stages.hysteresis_fit.sample_widths`, W3, started from step 4's),
+       each kept only where the hold means allow it
+       (:func:`pipeline.stages.hysteresis_fit.hold_means_allow`, W4), and step 3 on the
+       counts compensated with them; twice. A width the hold means miss
+       reads as a lag (the uncompensated play of the example campaign's modules alone moves
+       the offset by about 50 ms), so this step is what makes the offset unbiased.
 
-    The searches run on 8-sample block means (``holds_ns``: the calibration's holds [ns]).
+    The searches run on :data:`DECIMATE`-sample block means (``holds_ns``: the calibration's
+    holds [ns]); the first ``settle_s`` [s] of each hold (the fluid settling,
+    ``processing.hold_settle_s``) are left out of the residuals of step 5.
     """
     t_pose, g_pose, heights = pose_track(ingest_dir, vehicle)
     h_pose = heights if any(r.absolute for r in vehicle.rings) else None
@@ -451,15 +493,62 @@ def calibrate_timing(
             out.append(RingCounts(ring, t.astype(np.int64), cw))
         return out
 
+    # jackknife blocks (L3) split at the hold midpoints: one whole rotation each
+    mids = np.asarray([0.5 * (a + b) for a, b in holds_ns[1:-1]], dtype=np.float64)
     est = coarse
     grid = tau + np.arange(PROFILE_RANGE_S[0], PROFILE_RANGE_S[1] + 1e-9, PROFILE_STEP_S)
     for _ in range(2):
         est = estimate_offset(
-            identify(tau), t_pose, g_pose, vehicle, max_gap_s, grid, h_pose=h_pose
+            identify(tau),
+            t_pose,
+            g_pose,
+            vehicle,
+            max_gap_s,
+            grid,
+            h_pose=h_pose,
+            edges_ns=mids,
         )
         if math.isfinite(est.offset_s):
             tau = est.offset_s
     identify(tau)
+    # 5. the widths from every sample with the mode-1 field projected out (W3), then the
+    #    lag once more on the counts compensated with them; twice
+    for _ in range(2):
+        comp_dec = []
+        for ring, t, c in dec:
+            g, ok = gravity_at(t_pose, g_pose, t - tau * 1e9, max_gap_ns)
+            hgt = height_at(t_pose, h_pose, t - tau * 1e9)
+            x = np.where(ok[:, None], _ring_dp(ring, vehicle, g, hgt), np.nan)
+            sw = sample_widths(
+                t,
+                c,
+                x,
+                design_matrix(ring.gamma, ring.port_separation_rad, SAMPLE_MODES, ring.absolute),
+                widths[ring.name][0],
+                slopes[ring.name],
+                N_BLOCKS,
+                SMOOTH_DECIMATED,
+                ~_settling(t, holds_ns, settle_s),
+            )
+            idx = np.full(t.size, -1, dtype=np.int64)
+            for h, (a, b) in enumerate(holds_ns):
+                idx[(t >= a) & (t <= b)] = h
+            xh = np.full((len(holds_ns), ring.n_modules), np.nan)
+            for h in range(len(holds_ns)):
+                sel = (idx == h) & ok
+                if sel.any():
+                    xh[h] = x[sel].mean(axis=0)
+            allow = hold_means_allow(xh, c, idx, slopes[ring.name], sw.width_pa, SMOOTH_DECIMATED)
+            widths[ring.name] = (np.where(allow, sw.width_pa, 0.0), sw.width_se_pa)
+            cw = compensated_counts(
+                c, widths[ring.name][0], slopes[ring.name], hy.PLAY_WEIGHT, SMOOTH_DECIMATED
+            )
+            comp_dec.append(RingCounts(ring, t.astype(np.int64), cw))
+        est = estimate_offset(
+            comp_dec, t_pose, g_pose, vehicle, max_gap_s, grid, h_pose=h_pose, edges_ns=mids
+        )
+        if math.isfinite(est.offset_s):
+            tau = est.offset_s
     fits: dict[str, Any] = {}
     comp: dict[str, FloatArray] = {}
     for ring, _t_ns, counts in full:
