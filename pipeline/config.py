@@ -285,6 +285,10 @@ class Processing:
         drift_correction: ``linear`` (default: where a trial has quiet windows before and
             after the disturbance, each module's offset runs linearly between them) or
             ``none`` (one offset from the window before).
+        lowpass_hz: cutoff of the zero-phase low-pass ``dynamic`` runs on each module's dynamic
+            pressure before the fit [Hz] (:mod:`pipeline.physics.lowpass`; None: no filter);
+            it must lie below the Nyquist frequency of the pressure samples (checked when
+            ``dynamic`` runs).
     """
 
     fourier_modes: int = 3
@@ -300,6 +304,7 @@ class Processing:
     stuck_window_s: float = 2.0
     clock_offset_s: float | None = None
     drift_correction: str = "linear"
+    lowpass_hz: float | None = None
 
 
 @dataclass(frozen=True)
@@ -735,6 +740,7 @@ def _processing(file: str, table: Any) -> Processing:
         stuck_window_s=proc.number("stuck_window_s", d.stuck_window_s, positive=True),
         clock_offset_s=clock,
         drift_correction=drift,
+        lowpass_hz=proc.number("lowpass_hz", positive=True) if proc.has("lowpass_hz") else None,
     )
 
 

@@ -165,6 +165,21 @@ def test_good_manifest_loads_frozen_with_defaults(tmp_path: Path) -> None:
             "processing.clock_offset_s: expected a number",
         ),
         (
+            'name = "test-campaign"',
+            'name = "test-campaign"\n[processing]\nlowpass_hz = 0',
+            "processing.lowpass_hz: must be positive, got 0",
+        ),
+        (
+            'name = "test-campaign"',
+            'name = "test-campaign"\n[processing]\nlowpass_hz = -10.0',
+            "processing.lowpass_hz: must be positive, got -10.0",
+        ),
+        (
+            'name = "test-campaign"',
+            'name = "test-campaign"\n[processing]\nlowpass_hz = "10 Hz"',
+            "processing.lowpass_hz: expected a number",
+        ),
+        (
             "adc_bits = 12",
             "adc_bits = 12\nworld_up = [0, 0]",
             "vehicle.world_up: expected 3 values",
@@ -195,6 +210,14 @@ def test_clock_offset_and_drift_keys(tmp_path: Path) -> None:
     )
     c = load_campaign(write(tmp_path, text))
     assert c.processing.clock_offset_s == 0.037 and c.processing.drift_correction == "none"
+
+
+def test_lowpass_key(tmp_path: Path) -> None:
+    assert load_campaign(write(tmp_path, GOOD)).processing.lowpass_hz is None
+    text = GOOD.replace(
+        'name = "test-campaign"', 'name = "test-campaign"\n[processing]\nlowpass_hz = 12', 1
+    )
+    assert load_campaign(write(tmp_path, text)).processing.lowpass_hz == 12.0
 
 
 def test_not_toml_and_missing_file(tmp_path: Path) -> None:

@@ -56,6 +56,14 @@ FloatArray = npt.NDArray[np.float64]
 # --------------------------------------------------------------------------------------------
 
 
+#: ``processing.lowpass_hz`` of the absolute-sensor campaign's manifest [Hz]: the force's
+#: content ends near 4 Hz (waves 0.3/0.6 Hz and their drag harmonics, tank turbulence to 3 Hz,
+#: mixed by roll 0.55 Hz and pitch 0.7 Hz), where the order-4 forward-backward Butterworth at
+#: 10 Hz passes within 4e-4; white noise keeps 9 % of its variance at 200 Hz (docs/synth.md
+#: "Absolute-sensor campaign").
+ABSOLUTE_LOWPASS_HZ = 10.0
+
+
 def manifest_text(spec: CampaignSpec, ring_format: str = "counts") -> str:
     """``campaign.toml`` (docs/manifest.md); no ``body_in_rigid_body`` (identity). With the
     ``float32-pa`` ring format each ring gets its ``[topics.fields.rings.<ring>]`` mapping."""
@@ -95,6 +103,8 @@ def manifest_text(spec: CampaignSpec, ring_format: str = "counts") -> str:
                 'stamp = "log"',
                 'unit = "Pa"',
             ]
+    if spec.sensor is not None:  # the absolute modules' white noise: docs/synth.md
+        lines += ["", "[processing]", f"lowpass_hz = {ABSOLUTE_LOWPASS_HZ!r}"]
     for c in spec.calibrations:
         lines += ["", "[[calibration]]", f'name = "{c.name}"', f'log = "{c.log}"']
     for tr in spec.trials:

@@ -480,6 +480,15 @@ def compute_dynamic(
         intervals.extend(ivs)
         frames.append(_long_table(rd, dp, dp_s, off_t, valid, names, hyst))
     table = pd.concat(frames, ignore_index=True)
+    if campaign.processing.lowpass_hz is not None:  # docs/dynamic-forces.md "Low-pass"
+        from pipeline.physics.lowpass import filter_table
+
+        try:
+            table = filter_table(table, campaign.processing.lowpass_hz)
+        except ValueError as err:
+            raise StageError(
+                f"{campaign.manifest_path}: key 'processing.lowpass_hz': {err} (trial {trial!r})"
+            ) from None
     return DynamicResult(table, window, offsets, intervals, warnings, after, corr)
 
 
@@ -615,6 +624,7 @@ def run_dynamic(
             "clock_offset_s": corr.clock_offset_s,
             "clock_offset_source": corr.clock_source,
             "hysteresis_compensated": bool(corr.widths_pa),
+            "lowpass_hz": campaign.processing.lowpass_hz,
             **timing,
             "offsets": result.offsets,
             "failures": result.failures,
