@@ -1,18 +1,16 @@
 """`make all` on the absolute-sensor example campaign (``llpipe synth --sensors absolute``).
 
 The same chain and the same bars as tests/test_end_to_end.py (calibration slope within 0.5 %
-and offset within 2 counts of the truth; ring forces within 8 % NRMSE, 10 % after a failure).
-The vehicle bar (5 %) is applied to the error beyond the modules' own white noise, predicted
-from the truth's noise level and the fit's noise gain: MS5837-02BA modules at OSR 2048
-(2.8 Pa rms, pipeline/data/absolute_sensor.toml) give about 0.4 N rms of vehicle-force noise at
-200 Hz, 4-6 % of the trials' force, where the differential modules give about half that
-(docs/synth.md "Absolute-sensor campaign").
+and offset within 2 counts of the truth; vehicle force within 5 % NRMSE, ring forces within
+8 %, 10 % after a failure), on the whole error. The MS5837-02BA modules' white noise (2.8 Pa rms
+at OSR 2048, pipeline/data/absolute_sensor.toml) would give about 0.4 N rms of vehicle-force
+noise at 200 Hz; the campaign's manifest low-passes the dynamic pressure at 10 Hz
+(``processing.lowpass_hz``, docs/synth.md "Absolute-sensor campaign").
 """
 
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +19,6 @@ import pytest
 from test_end_to_end import LLPIPE, REQUIRED_IDS, make
 
 from pipeline.config import Campaign, load_campaign
-from pipeline.physics import robustness as rob
 
 pytestmark = pytest.mark.slow
 
@@ -42,8 +39,13 @@ def _summary(root: Path, log: Path) -> dict:  # type: ignore[type-arg]
 
 
 def test_the_campaign_is_absolute(run: tuple[Path, Campaign]) -> None:
-    _, c = run
+    root, c = run
     assert all(r.absolute for r in c.vehicle.rings)
+    assert c.processing.lowpass_hz == 10.0
+    side = json.loads(
+        (root / "processed" / "dynamic" / f"{c.trials[0].name}.offsets.json").read_text()
+    )
+    assert side["lowpass_hz"] == 10.0
     assert {r.x_m for r in c.vehicle.rings} == {0.28, -0.28}
 
 
@@ -72,24 +74,6 @@ def test_calibration_matches_the_truth(run: tuple[Path, Campaign]) -> None:
             assert off <= 2.0, (cal.name, s["ring"], s["module"], off)
 
 
-def _noise_n(c: Campaign, sensors: list[dict]) -> float:  # type: ignore[type-arg]
-    """Predicted rms of the vehicle sway force from white module noise and quantisation [N]."""
-    var = 0.0
-    n = c.processing.fourier_modes
-    for ring in c.vehicle.rings:
-        s = [x for x in sensors if x["ring"] == ring.name]
-        sigma_pa = float(
-            np.sqrt(
-                np.mean(
-                    [(x["noise_counts"] ** 2 + 1 / 12) / x["slope_counts_per_pa"] ** 2 for x in s]
-                )
-            )
-        )
-        gain = rob.full_fit(ring.gamma, ring.port_separation_rad, n, ring.absolute).noise_gain_b1
-        var += (rob.force_gain(ring.radius_m, ring.segment_length_m) * gain * sigma_pa) ** 2
-    return math.sqrt(var)
-
-
 def test_forces_match_the_truth(run: tuple[Path, Campaign]) -> None:
     root, c = run
     seen_failure = False
@@ -113,9 +97,5 @@ def test_forces_match_the_truth(run: tuple[Path, Campaign]) -> None:
         ok = window & np.isfinite(f["fy_n"].to_numpy())
         err = float(np.sqrt(np.mean((f["fy_n"].to_numpy()[ok] - total[ok]) ** 2)))
         rms = float(np.sqrt(np.mean(total[ok] ** 2)))
-        noise = _noise_n(c, sm["sensors"])
-        assert noise < err  # the prediction is not an excuse for any error
-        excess = math.sqrt(max(err**2 - noise**2, 0.0)) / rms
-        assert excess <= 0.05, (trial.name, err / rms, excess)
-        assert err / rms <= 0.08, (trial.name, err / rms)
+        assert err / rms <= 0.05, (trial.name, err / rms)
     assert seen_failure

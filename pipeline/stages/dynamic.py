@@ -17,6 +17,8 @@ Per ring, sample and module k (docs/dynamic-forces.md):
                     after the disturbance (and processing.drift_correction = "linear"), the
                     line through the two windows' means at their mid-times (drift)
     dP_dyn,k      = dP_k - dP_s,k - o_k(t)
+                    then, with processing.lowpass_hz, its zero-phase low-pass
+                    (pipeline.physics.lowpass; docs/dynamic-forces.md "Low-pass")
 
 A sample of a module is ``valid`` unless (priority order of the ``failure`` code):
 ``calibration`` (the calibration marks the module failed, lacks it, or has an unusable slope),

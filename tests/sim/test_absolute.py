@@ -9,7 +9,12 @@ import pytest
 
 from pipeline.config import load_campaign
 from pipeline.sim.absolute import absolute_electronics, load_absolute_sensor
-from pipeline.sim.campaign import SynthError, default_campaign, manifest_text
+from pipeline.sim.campaign import (
+    ABSOLUTE_LOWPASS_HZ,
+    SynthError,
+    default_campaign,
+    manifest_text,
+)
 from pipeline.sim.scenes import calibration_motion
 from pipeline.sim.spec import RING_X_M
 
@@ -45,13 +50,15 @@ def test_absolute_manifest_loads_with_the_ring_keys(tmp_path: Path) -> None:
     for log in [c.log for c in spec.calibrations] + [t.log for t in spec.trials]:
         (tmp_path / log).write_bytes(b"")
     (tmp_path / "campaign.toml").write_text(manifest_text(spec))
-    v = load_campaign(tmp_path / "campaign.toml").vehicle
+    c = load_campaign(tmp_path / "campaign.toml")
+    v = c.vehicle
+    assert c.processing.lowpass_hz == ABSOLUTE_LOWPASS_HZ  # docs/synth.md
     assert all(r.absolute for r in v.rings)
     assert tuple(r.x_m for r in v.rings) == RING_X_M
     assert all(r.adc_bits == load_absolute_sensor().adc_bits for r in v.rings)
     # the differential campaign writes none of the new keys
     text = manifest_text(default_campaign(0.1, clean=True))
-    assert "ports" not in text and "x_m =" not in text
+    assert "ports" not in text and "x_m =" not in text and "lowpass_hz" not in text
 
 
 def test_calibration_holds_at_several_depths() -> None:
