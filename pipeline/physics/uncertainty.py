@@ -38,6 +38,14 @@ The error of the dynamic pressure of module k, dP_dyn,k = dP_k - dP_s,k(g_b) - o
    to be zero (not compensated) but with a standard error se_w may still carry up to
    +-se_w / 2: variance ``(se_w / 2)^2``.
 
+**Alignment** (not a reading error): the vehicle force at a reference time t (the first
+ring's sample) adds each other ring's force at that ring's *nearest* sample t_r, so it
+carries ``sum_r (t_r - t) dF_r/dt``, and a ring's own column at t carries its term. The
+offsets t_r - t are known per sample; the rates are the derivative of a local quadratic fit
+(Savitzky-Golay, :data:`RATE_WINDOW_S`) of the ring's own force, whose noise over that window
+is negligible against the rate. :func:`alignment_error` gives the term; it enters the
+variance as its square (a known-magnitude error of either sign, as a clock-offset bias does).
+
 Units: pressures [Pa], forces [N], times [s].
 """
 
@@ -47,12 +55,19 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
+from scipy import signal
 
 from pipeline.physics.forces import ring_force
 from pipeline.physics.fourier import batch_fit
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
+IntArray = npt.NDArray[np.int64]
+
+#: Span of the local quadratic fit whose slope is a ring force's rate [s]: short against the
+#: disturbances' periods (>= 0.4 s), long enough that the fit's noise (about
+#: sigma_F sqrt(12 / n^3) / dt, 1-2 N/s at 200 Hz) is small against the rates (tens of N/s).
+RATE_WINDOW_S = 0.1
 
 
 def quiet_covariance(
@@ -123,6 +138,7 @@ class ForceVariance:
     calibration: FloatArray
     latency: FloatArray
     hysteresis: FloatArray
+    alignment: FloatArray | None = None
 
     @property
     def total(self) -> FloatArray:
@@ -130,16 +146,59 @@ class ForceVariance:
         out: FloatArray = (
             self.noise + self.offset + self.calibration + self.latency + self.hysteresis
         )
+        if self.alignment is not None:
+            out = out + self.alignment
         return out
 
 
-def force_variance(w: FloatArray, model: ErrorModel) -> ForceVariance:
+def force_rate(force: npt.ArrayLike, t_s: npt.ArrayLike) -> FloatArray:
+    """dF/dt [N/s] of one ring's force (T,) at its own sample times ``t_s`` [s]: slope of a
+    centred quadratic fit over :data:`RATE_WINDOW_S` (gaps bridged linearly; NaN stays NaN)."""
+    f = np.asarray(force, dtype=np.float64)
+    t = np.asarray(t_s, dtype=np.float64)
+    ok = np.isfinite(f)
+    if ok.sum() < 2:
+        return np.full(f.shape, np.nan)
+    dt = float(np.median(np.diff(t)))
+    n = max(5, int(round(RATE_WINDOW_S / dt)) | 1)
+    filled = np.interp(t, t[ok], f[ok])
+    if filled.size < n:
+        rate = np.gradient(filled, t)
+    else:
+        rate = signal.savgol_filter(filled, n, 2, deriv=1, delta=dt, mode="interp")
+    return np.asarray(np.where(ok, rate, np.nan), dtype=np.float64)
+
+
+def alignment_error(
+    force: npt.ArrayLike, t_ns: npt.ArrayLike, index: npt.ArrayLike, t_ref_ns: npt.ArrayLike
+) -> FloatArray:
+    """(t_r - t) dF_r/dt [N] per reference sample (module docstring, "Alignment").
+
+    Args:
+        force: the ring's force at its own samples, shape (T_r,) [N].
+        t_ns: the ring's sample times, shape (T_r,) [ns].
+        index: the ring sample used for each reference sample, shape (T,).
+        t_ref_ns: the reference times, shape (T,) [ns].
+    """
+    t = np.asarray(t_ns, dtype=np.int64)
+    idx = np.asarray(index, dtype=np.int64)
+    ref = np.asarray(t_ref_ns, dtype=np.int64)
+    rate = force_rate(force, (t - t[0]) * 1e-9)
+    out: FloatArray = rate[idx] * ((t[idx] - ref) * 1e-9)
+    return out
+
+
+def force_variance(
+    w: FloatArray, model: ErrorModel, alignment_n: FloatArray | None = None
+) -> ForceVariance:
     """Variance of the force ``w(t) . dP_dyn(t)`` from each source (module docstring).
 
     Args:
         w: force weights per sample and module, shape (T, M) [N/Pa] (0 for unused modules;
             NaN rows, i.e. samples without a force, give NaN).
         model: the error sources.
+        alignment_n: the force's alignment error per sample, shape (T,) [N]
+            (:func:`alignment_error`, summed over rings for the vehicle; None: none).
     """
     nan = ~np.isfinite(w).all(axis=1)
     w = np.where(np.isfinite(w), w, 0.0)
@@ -166,7 +225,11 @@ def force_variance(w: FloatArray, model: ErrorModel) -> ForceVariance:
     def out(v: npt.ArrayLike) -> FloatArray:
         return np.where(nan, np.nan, np.asarray(v, dtype=np.float64))
 
-    return ForceVariance(out(noise), out(offset), out(calibration), out(latency), out(hyst))
+    align = None
+    if alignment_n is not None:
+        a = np.asarray(alignment_n, dtype=np.float64)
+        align = out(np.where(np.isfinite(a), a * a, 0.0))
+    return ForceVariance(out(noise), out(offset), out(calibration), out(latency), out(hyst), align)
 
 
 def force_weights(

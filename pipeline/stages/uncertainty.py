@@ -6,9 +6,10 @@ pseudo-inverse from the quiet-window covariance of the dynamic pressures (module
 attitude noise), the quiet-window offset estimate, the calibration slopes' standard errors
 (``slope_se_counts_per_pa``), the latency's (``clock_offset_se_s``, 0 when the calibration
 has none) and, where ``dynamic`` compensated a play hysteresis (its ``hysteresis_pa``
-column), the loop widths' (``hysteresis_width_se_pa``). The quiet window is the one
-``dynamic`` used (its ``<trial>.offsets.json``); without it there is no noise estimate and the
-standard errors are NaN (with a warning).
+column), the loop widths' (``hysteresis_width_se_pa``), and the alignment of the other
+rings' nearest samples to the first ring's times (their time offsets times their forces'
+rates). The quiet window is the one ``dynamic`` used (its ``<trial>.offsets.json``); without
+it there is no noise estimate and the standard errors are NaN (with a warning).
 
 **Model-violation monitor.** Where a ring has more valid modules than the fit's rank, the fit
 leaves a residual r_k = dP_dyn,k - (A_F C)_k. In the quiet window it is noise alone; its RMS
@@ -36,7 +37,13 @@ from pipeline.errors import StageError
 from pipeline.io.calibration_json import read_calibration_doc
 from pipeline.io.contracts import DynamicTable
 from pipeline.physics.fourier import batch_fit, design_matrix
-from pipeline.physics.uncertainty import ErrorModel, force_variance, force_weights, quiet_covariance
+from pipeline.physics.uncertainty import (
+    ErrorModel,
+    alignment_error,
+    force_variance,
+    force_weights,
+    quiet_covariance,
+)
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -204,6 +211,8 @@ def force_uncertainty(
     blocks: dict[str, list[FloatArray]] = {
         k: [] for k in ("dyn", "valid", "dq", "rate", "wy", "wz", "hq")
     }
+    t_ref = ring_times[0][alignment[0][0]]
+    align: dict[str, list[FloatArray]] = {n: [] for n in names}
     hyst_rel: list[float] = []
     hyst_floor: list[float] = []
     has_hyst = "hysteresis_pa" in table.columns
@@ -231,6 +240,9 @@ def force_uncertainty(
             ring.segment_length_m,
             ring.absolute,
         )
+        use = np.where(valid & np.isfinite(dyn), dyn, 0.0)
+        for n, w_own in (("fy", wy), ("fz", wz)):
+            align[n].append(alignment_error((w_own * use).sum(axis=1), t_r, idx, t_ref))
         bad = ~ok
         for key, arr in (("dyn", dyn), ("dq", dp - dp_q), ("rate", rate)):
             blocks[key].append(arr[idx])
@@ -276,18 +288,18 @@ def force_uncertainty(
     m_total = sigma.shape[0]
     start = 0
     vehicle_w = {n: np.zeros((n_ref, m_total)) for n in names}
-    for ring, wy_r, wz_r in zip(v.rings, blocks["wy"], blocks["wz"], strict=True):
+    for r, (ring, wy_r, wz_r) in enumerate(zip(v.rings, blocks["wy"], blocks["wz"], strict=True)):
         k = ring.n_modules
         for n, w_r in (("fy", wy_r), ("fz", wz_r)):
             w = np.zeros((n_ref, m_total))
             w[:, start : start + k] = w_r
             vehicle_w[n][:, start : start + k] = w_r
-            var = force_variance(w, model)
+            var = force_variance(w, model, align[n][r])
             res.columns[f"{ring.name}_{n}_se_n"] = np.sqrt(var.total)
             res.budget[f"{ring.name}_{n}"] = _budget(var)
         start += k
     for n in names:
-        var = force_variance(vehicle_w[n], model)
+        var = force_variance(vehicle_w[n], model, np.sum(align[n], axis=0))
         res.columns[f"{n}_se_n"] = np.sqrt(var.total)
         res.budget[n] = _budget(var)
     return res
@@ -301,6 +313,7 @@ def _budget(var: Any) -> dict[str, float | None]:
         "calibration_n": _rms(np.sqrt(var.calibration)),
         "latency_n": _rms(np.sqrt(var.latency)),
         "hysteresis_n": _rms(np.sqrt(var.hysteresis)),
+        "alignment_n": _rms(np.sqrt(var.alignment)) if var.alignment is not None else 0.0,
         "total_n": _rms(np.sqrt(var.total)),
     }
 
