@@ -18,6 +18,8 @@ from pipeline.physics.fourier import batch_fit
 from pipeline.physics.hydrostatics import static_dp
 from pipeline.physics.uncertainty import (
     ErrorModel,
+    alignment_error,
+    force_rate,
     force_variance,
     force_weights,
     quiet_covariance,
@@ -175,3 +177,49 @@ def test_hysteresis_width_error_through_the_play_compensation() -> None:
     loud = t_s > 4.0
     ratio = f[:, loud].var(axis=0) / var[loud]
     assert np.median(ratio) == pytest.approx(1.0, abs=0.15)
+
+
+def test_alignment_error_is_the_force_change_between_the_reference_and_the_nearest_sample() -> None:
+    """A ring sampled with its own jittered clock: its force at its nearest sample minus its
+    force at the reference time is what :func:`alignment_error` states, to within the rate
+    fit's noise (a 1 Hz sway of 20 N, 0.2 N noise, 200 Hz)."""
+    rng = np.random.default_rng(4)
+    t_ref = np.arange(0, 20.0, 0.005)
+    t_r = np.sort(t_ref + rng.uniform(0.0, 0.005, t_ref.size))  # another clock's samples
+
+    def force(t: np.ndarray) -> np.ndarray:
+        return np.asarray(20.0 * np.sin(2 * np.pi * 1.0 * t), dtype=np.float64)
+
+    measured = force(t_r) + rng.normal(0.0, 0.2, t_r.size)
+    idx = np.clip(np.searchsorted(t_r, t_ref), 0, t_r.size - 1)
+    ns = 1_000_000_000
+    stated = alignment_error(
+        measured, np.round(t_r * ns).astype(np.int64), idx, np.round(t_ref * ns).astype(np.int64)
+    )
+    actual = force(t_r[idx]) - force(t_ref)
+    inner = slice(50, -50)
+    assert np.sqrt(np.mean(actual[inner] ** 2)) > 0.1  # the term matters at this rate
+    assert (
+        np.sqrt(np.mean((stated - actual)[inner] ** 2))
+        < 0.02 * np.sqrt(np.mean(actual[inner] ** 2)) + 0.005
+    )
+
+
+def test_force_rate_keeps_gaps_and_follows_a_ramp() -> None:
+    t = np.arange(0, 2.0, 0.005)
+    f = 3.0 * t
+    f[100:110] = np.nan
+    rate = force_rate(f, t)
+    assert np.isnan(rate[100:110]).all()
+    np.testing.assert_allclose(rate[np.isfinite(f)], 3.0, rtol=1e-9)
+
+
+def test_alignment_adds_its_square_to_the_variance() -> None:
+    n = 50
+    w = np.full((n, 6), 0.01)
+    model = _model(n, sigma_q=np.eye(6))
+    base = force_variance(w, model)
+    a = np.linspace(-0.3, 0.3, n)
+    var = force_variance(w, model, a)
+    assert var.alignment is not None
+    np.testing.assert_allclose(var.total - base.total, a * a)

@@ -272,3 +272,23 @@ def test_latency_error_counts_an_estimate_dynamic_did_not_apply() -> None:
     assert cal.latency_rms_error_s(None) == pytest.approx(0.001)
     assert cal.latency_rms_error_s(0.0015) == pytest.approx(0.001)
     assert cal.latency_rms_error_s(0.0) == pytest.approx(np.sqrt(0.001**2 + 0.0015**2))
+
+
+def test_standard_errors_cover_a_second_ring_on_another_clock(
+    builder: Callable[..., Built],
+) -> None:
+    """Ring 2 sampled 2 ms after ring 1: the vehicle force at ring 1's times uses ring 2's
+    nearest samples, and its band holds the error against the truth *at ring 1's times*
+    because the alignment term (offset times ring 2's force rate) is in it."""
+    b = builder(noise_counts=2.0, seed=5, ring2_time_shift_ns=2_000_000)
+    f, _ = _forces(b)
+    m = b.disturbance()
+    t1, t2 = b.t_ns["ring1"], b.t_ns["ring2"]
+    ring2_at_t1 = np.interp(t1, t2, b.truth_fy["ring2"])
+    truth = b.truth_fy["ring1"] + ring2_at_t1
+    assert 0.90 <= _coverage(f["fy_n"], f["fy_se_n"], truth, m) <= 0.98
+    assert 0.90 <= _coverage(f["ring2_fy_n"], f["ring2_fy_se_n"], ring2_at_t1, m) <= 0.98
+    root = Path(b.ingest_dir).parent.parent
+    budget = json.loads((root / "forces" / "trial-a.forces.json").read_text())["error_budget"]
+    assert budget["ring1_fy"]["alignment_n"] == 0.0  # the reference ring is its own time base
+    assert budget["ring2_fy"]["alignment_n"] > 0.0 and budget["fy"]["alignment_n"] > 0.0
