@@ -1,8 +1,15 @@
 """Uncertainties on the realistic example campaign, against its truth (issue 14's acceptance).
 
 Runs ``make synth`` (the realistic default: clock latency, history-dependent hysteresis, zero
-drift, per-module noise, stirred calibration flow) on a shortened campaign and ``make forces``,
-then checks the stated uncertainties against ``RAW/truth`` (tests may read it; stages may not).
+drift, per-module noise, stirred calibration flow) at its full length and ``make forces``, then
+checks the stated uncertainties against ``RAW/truth`` (tests may read it; stages may not).
+
+The full length (about 1.5 min more than a ``--duration-scale 0.3`` campaign) because the
+acceptance is stated on the default campaign, and because a shortened one is a different
+experiment for the force band: its calibrations' six short rotations give honest clock-offset
+standard errors of 9-11 ms (against about 1 ms at full length) whose constant term dominates
+the stated force uncertainty (1.0-3.3 N rms against 0.4-0.9 N actual error), so its band holds
+94.8-99.8 % of the samples, over-covering by construction (docs/dynamic-forces.md).
 """
 
 from __future__ import annotations
@@ -44,7 +51,6 @@ def _make(root: Path, *args: str) -> None:
             f"RAW={root / 'raw'}",
             f"PROCESSED={root / 'processed'}",
             f"REPORTS={root / 'reports'}",
-            "SYNTH_ARGS=--duration-scale 0.3",
         ],
         capture_output=True,
         text=True,
@@ -112,25 +118,9 @@ def _band_shares(r: Realistic) -> dict[str, float]:
     return out
 
 
-def test_force_band_is_never_too_narrow(realistic: Realistic) -> None:
-    """At least 90 % of every trial's disturbed samples inside the +-2 sigma band (measured:
-    94.6-99.8 %)."""
-    shares = _band_shares(realistic)
-    assert min(shares.values()) >= 0.90, shares
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="this shortened campaign's calibrations (5-6 s holds, six short rotations whose "
-    "stirred flow still rings at the next) give clock offsets of 38.9 +- 10.9 ms (cal-1) and "
-    "36.9 +- 8.7 ms (cal-2) against the true 37.2 ms: honest rotation-clustered SEs much "
-    "larger than the actual errors (+1.7 / -0.3 ms), a constant within each trial that makes "
-    "2.6-2.9 N of the high trials' stated SE against 0.8-0.9 N actual error rms: high "
-    "trials 98.9-99.8 %, low 94.6-99.4 %. On the full-length default campaign (offsets "
-    "36.5 +- 1.2 and 36.8 +- 0.7 ms against 37.3 ms) the band holds 88.9-97.9 %: two trials "
-    "at 88.9 and 89.3 % (docs/dynamic-forces.md); a tighter latency from short calibrations, "
-    "not a smaller band, is the fix",
-)
 def test_force_band_holds_90_to_98_percent_of_samples_per_trial(realistic: Realistic) -> None:
+    """The +-2 sigma band of the vehicle F_y holds 90-98 % of every trial's disturbed samples
+    (measured, seed 0: 91.3-98.0 %; without the alignment term 88.9-97.9 %, two trials under
+    90 %)."""
     shares = _band_shares(realistic)
     assert all(0.90 <= v <= 0.98 for v in shares.values()), shares
