@@ -277,10 +277,11 @@ def test_latency_error_counts_an_estimate_dynamic_did_not_apply() -> None:
 def test_standard_errors_cover_a_second_ring_on_another_clock(
     builder: Callable[..., Built],
 ) -> None:
-    """Ring 2 sampled 2 ms after ring 1: the vehicle force at ring 1's times uses ring 2's
-    nearest samples, and its band holds the error against the truth *at ring 1's times*
-    because the alignment term (offset times ring 2's force rate) is in it."""
-    b = builder(noise_counts=2.0, seed=5, ring2_time_shift_ns=2_000_000)
+    """Ring 2 sampled 2.4 ms after ring 1 in a strong flow: the vehicle force at ring 1's
+    times uses ring 2's nearest samples, and its band holds the error against the truth *at
+    ring 1's times* because the alignment term (offset times ring 2's force rate) is in it
+    (without it: 84 % vehicle, 76 % ring 2)."""
+    b = builder(noise_counts=2.0, seed=5, ring2_time_shift_ns=2_400_000, flow_amplitude_m_s=1.5)
     f, _ = _forces(b)
     m = b.disturbance()
     t1, t2 = b.t_ns["ring1"], b.t_ns["ring2"]
