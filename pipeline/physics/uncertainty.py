@@ -20,12 +20,6 @@ The error of the dynamic pressure of module k, dP_dyn,k = dP_k - dP_s,k(g_b) - o
    the ADC noise of each module and, through dP_s(g_b), the motion-capture attitude noise,
    which is shared by all modules (a full matrix, not a diagonal). dP_s is linear in g_b, so
    the attitude noise maps into the same pressure noise at every attitude.
-   Where ``dynamic`` compensated a play hysteresis, the quiet window (play at rest, in its
-   dead band) holds the noise of the compensated reading, whose correction adds the smoothed
-   reading's noise (:func:`pipeline.physics.hysteresis.compensate`); where the play is
-   engaged (|h_k| = w_k / 2) the correction is constant and the noise is the uncompensated
-   reading's, dP_dyn + h. Per sample each module takes the covariance of its state from the
-   quiet-window joint covariance of [dP_dyn, dP_dyn + h] (``sigma_joint``, ``engaged``).
 2. **Quiet-window offset.** o_k is a mean over the window's n_q samples: error covariance
    ``Sigma_q / n_q`` (white noise assumed), constant over the trial.
 3. **Calibration.** With counts = offset + slope dP, errors (d_s, d_o) of slope s and offset
@@ -122,9 +116,6 @@ class ErrorModel:
         hysteresis_rel_se: se(w) / w per module, shape (M,) [-] (None: no compensation).
         hysteresis_from_quiet: h_k(t) - mean_q h_k, shape (T, M) [Pa] (None: none).
         hysteresis_floor_var: (se_w / 2)^2 for modules not compensated, shape (M,) [Pa^2].
-        sigma_joint: quiet-window covariance of [dP_dyn, dP_dyn + h] (compensated and
-            uncompensated readings), shape (2M, 2M) [Pa^2] (None: ``sigma_q`` throughout).
-        engaged: where the compensation's play is engaged, shape (T, M) (None: nowhere).
     """
 
     sigma_q: FloatArray
@@ -136,8 +127,6 @@ class ErrorModel:
     hysteresis_rel_se: FloatArray | None = None
     hysteresis_from_quiet: FloatArray | None = None
     hysteresis_floor_var: FloatArray | None = None
-    sigma_joint: FloatArray | None = None
-    engaged: BoolArray | None = None
 
 
 @dataclass(frozen=True)
@@ -213,11 +202,7 @@ def force_variance(
     """
     nan = ~np.isfinite(w).all(axis=1)
     w = np.where(np.isfinite(w), w, 0.0)
-    if model.sigma_joint is not None and model.engaged is not None:
-        e = model.engaged.astype(np.float64)
-        noise = quadratic_form(np.hstack([w * (1.0 - e), w * e]), model.sigma_joint)
-    else:
-        noise = quadratic_form(w, model.sigma_q)
+    noise = quadratic_form(w, model.sigma_q)
     with np.errstate(invalid="ignore", divide="ignore"):
         sig_off = model.sigma_q / np.sqrt(np.outer(model.n_quiet, model.n_quiet))
     sig_off = np.where(np.isfinite(sig_off), sig_off, 0.0)

@@ -209,7 +209,7 @@ def force_uncertainty(
             "force standard errors"
         )
     blocks: dict[str, list[FloatArray]] = {
-        k: [] for k in ("dyn", "valid", "dq", "rate", "wy", "wz", "hq", "raw", "eng")
+        k: [] for k in ("dyn", "valid", "dq", "rate", "wy", "wz", "hq")
     }
     t_ref = ring_times[0][alignment[0][0]]
     align: dict[str, list[FloatArray]] = {n: [] for n in names}
@@ -252,22 +252,14 @@ def force_uncertainty(
         n_quiet.append(use_q.sum(axis=0).astype(np.float64))
         cal = calibration.slope_rel_se if calibration else {}
         rel += [cal.get((ring.name, k + 1), 0.0) for k in range(ring.n_modules)]
-        widths = calibration.hysteresis_width if calibration else {}
-        w_k = np.array(
-            [widths.get((ring.name, k + 1), (0.0, 0.0))[0] for k in range(ring.n_modules)]
-        )
         if has_hyst:
             hy = pivot(table, ring, "hysteresis_pa")
             with np.errstate(invalid="ignore", divide="ignore"):
                 hy_q = np.where(use_q, hy, 0.0).sum(axis=0) / use_q.sum(axis=0)
             blocks["hq"].append((hy - hy_q)[idx])
-            blocks["raw"].append((dyn + np.where(np.isfinite(hy), hy, 0.0))[idx])
-            eng = (w_k > 0)[None, :] & (np.abs(hy) >= 0.5 * w_k[None, :] * (1.0 - 1e-6))
-            blocks["eng"].append(eng[idx].astype(np.float64))
         else:
             blocks["hq"].append(np.zeros((n_ref, ring.n_modules)))
-            blocks["raw"].append(dyn[idx])
-            blocks["eng"].append(np.zeros((n_ref, ring.n_modules)))
+        widths = calibration.hysteresis_width if calibration else {}
         for k in range(ring.n_modules):
             width, width_se = widths.get((ring.name, k + 1), (0.0, 0.0))
             compensated = has_hyst and width > 0
@@ -280,8 +272,6 @@ def force_uncertainty(
     stacked = {k: np.hstack(b) for k, b in blocks.items()}
     in_ref = stacked["valid"].any(axis=1)
     sigma = quiet_covariance(stacked["dyn"], stacked["valid"], in_ref)
-    both = np.hstack([stacked["valid"], stacked["valid"]])
-    joint = quiet_covariance(np.hstack([stacked["dyn"], stacked["raw"]]), both, in_ref)
     model = ErrorModel(
         sigma_q=sigma,
         n_quiet=np.concatenate(n_quiet),
@@ -294,8 +284,6 @@ def force_uncertainty(
         hysteresis_rel_se=np.asarray(hyst_rel, dtype=np.float64),
         hysteresis_from_quiet=stacked["hq"],
         hysteresis_floor_var=np.asarray(hyst_floor, dtype=np.float64),
-        sigma_joint=joint,
-        engaged=stacked["eng"] > 0.5,
     )
     m_total = sigma.shape[0]
     start = 0

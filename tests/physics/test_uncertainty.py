@@ -223,22 +223,3 @@ def test_alignment_adds_its_square_to_the_variance() -> None:
     var = force_variance(w, model, a)
     assert var.alignment is not None
     np.testing.assert_allclose(var.total - base.total, a * a)
-
-
-def test_engaged_modules_take_the_uncompensated_noise() -> None:
-    """Noise of a sample: the compensated channel's covariance for modules in the play's dead
-    band, the uncompensated one's where the play is engaged, cross terms from the joint."""
-    rng = np.random.default_rng(8)
-    n, k = 20, 6
-    a = rng.normal(size=(2 * k, 2 * k))
-    joint = a @ a.T
-    w = rng.normal(size=(n, k))
-    eng = np.zeros((n, k), bool)
-    eng[10:, :] = True
-    eng[5, 2] = True
-    model = _model(n, sigma_q=joint[:k, :k], sigma_joint=joint, engaged=eng)
-    noise = force_variance(w, model).noise
-    for t in (0, 5, 15):
-        sel = np.where(eng[t], np.arange(k) + k, np.arange(k))
-        want = w[t] @ joint[np.ix_(sel, sel)] @ w[t]
-        np.testing.assert_allclose(noise[t], want, rtol=1e-12)
