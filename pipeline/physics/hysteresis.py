@@ -33,6 +33,8 @@ NaN samples (no reading) leave the state unchanged.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 from scipy import signal
@@ -43,6 +45,11 @@ FloatArray = npt.NDArray[np.float64]
 #: and compensates it: the shape of the loop (slope 1/2 inside the dead band), not fitted; the
 #: example campaign's modules use the same value (pipeline/data/tank_imperfections.toml).
 PLAY_WEIGHT = 0.5
+
+
+#: columns up to which :func:`play` runs chunked (:func:`_play_chunked`); wider arrays amortise
+#: the per-sample step of the plain recursion, which then needs less memory traffic
+CHUNKED_MAX_COLUMNS = 32
 
 
 def play(
@@ -66,13 +73,60 @@ def play(
         p = np.array(np.broadcast_to(np.asarray(p0, dtype=np.float64), (xa.shape[1],)))
     lo = xa - r
     hi = xa + r
-    out = np.empty_like(xa)
-    fmin, fmax = np.fmin, np.fmax
-    for t in range(xa.shape[0]):
-        p = fmin(fmax(p, lo[t]), hi[t])  # NaN bounds leave p unchanged
-        out[t] = p
+    if not np.isfinite(p).all() or xa.shape[1] > CHUNKED_MAX_COLUMNS:
+        out = _play_loop(p, lo, hi)
+    else:
+        out = _play_chunked(p, lo, hi)
     out[~np.isfinite(xa)] = np.nan
     return out
+
+
+def _play_loop(p: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
+    """(H2) sample by sample (the reference; used when a start state is not finite)."""
+    out = np.empty_like(lo)
+    fmin, fmax = np.fmin, np.fmax
+    for t in range(lo.shape[0]):
+        p = fmin(fmax(p, lo[t]), hi[t])  # NaN bounds leave p unchanged
+        out[t] = p
+    return out
+
+
+def _play_chunked(p0: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
+    """(H2) in about 2 sqrt(T) vectorised steps instead of T, with the same result bit for bit.
+
+    One step of (H2) is the clamp f_t(p) = min(max(p, lo_t), hi_t), and two clamps compose
+    into one: f_2(f_1(p)) = min(max(p, f_2(lo_1)), f_2(hi_1)). The log is cut into chunks of
+    L samples; the prefix compositions inside every chunk are built in L steps over all chunks
+    at once, the state entering each chunk follows chunk by chunk, and every sample is then
+    one clamp of its chunk's entering state. Minima and maxima only select among their
+    arguments, so every output is the value the sample-by-sample recursion gives. A NaN bound
+    leaves the state unchanged, as -inf / +inf does.
+    """
+    n_t, n_k = lo.shape
+    if n_t == 0:
+        return np.empty_like(lo)
+    size = max(1, int(math.isqrt(n_t)))
+    n_c = -(-n_t // size)
+    pad = n_c * size - n_t
+    lo_c = np.concatenate([np.nan_to_num(lo, nan=-np.inf), np.full((pad, n_k), -np.inf)])
+    hi_c = np.concatenate([np.nan_to_num(hi, nan=np.inf), np.full((pad, n_k), np.inf)])
+    # (L, chunks, K): step j of every chunk is one contiguous slab
+    lo_c = np.ascontiguousarray(lo_c.reshape(n_c, size, n_k).transpose(1, 0, 2))
+    hi_c = np.ascontiguousarray(hi_c.reshape(n_c, size, n_k).transpose(1, 0, 2))
+    fmin, fmax = np.minimum, np.maximum
+    new_lo, new_hi = np.empty((n_c, n_k)), np.empty((n_c, n_k))
+    for j in range(1, size):  # prefix compositions f_j o ... o f_0 within each chunk
+        lo_j, hi_j = lo_c[j], hi_c[j]
+        fmin(fmax(lo_c[j - 1], lo_j, out=new_lo), hi_j, out=new_lo)
+        fmin(fmax(hi_c[j - 1], lo_j, out=new_hi), hi_j, out=new_hi)
+        lo_j[...], hi_j[...] = new_lo, new_hi
+    enter = np.empty((n_c, n_k))
+    p = np.asarray(p0, dtype=np.float64)
+    for c in range(n_c):
+        enter[c] = p
+        p = fmin(fmax(p, lo_c[-1, c]), hi_c[-1, c])
+    out = fmin(fmax(enter[None, :, :], lo_c), hi_c).transpose(1, 0, 2).reshape(n_c * size, n_k)
+    return np.ascontiguousarray(out[:n_t])
 
 
 def half_width(loop_width_pa: npt.ArrayLike, weight: float) -> FloatArray:

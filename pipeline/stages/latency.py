@@ -221,19 +221,30 @@ def _ring_dp(
 def _block_rss(
     x: FloatArray, y: FloatArray, use: npt.NDArray[np.bool_], blocks: IntArray, n_b: int
 ) -> FloatArray:
-    """Per-block RSS (n_b,) of the per-module line fits y = o + s x over the ``use`` samples."""
-    out = np.zeros(n_b)
-    for k in range(x.shape[1]):
-        u = use[:, k]
-        if u.sum() < 3:
-            continue
-        xk, yk = x[u, k], y[u, k]
-        xm, ym = xk.mean(), yk.mean()
-        sxx = float(((xk - xm) ** 2).sum())
-        s = float(((xk - xm) * (yk - ym)).sum()) / sxx if sxx > 0 else 0.0
-        e = yk - ym - s * (xk - xm)
-        out += np.bincount(blocks[u], weights=e * e, minlength=n_b)
-    return out
+    """Per-block RSS (L, n_b) of the per-module line fits y = o + s x over the ``use`` samples,
+    for L candidate lags at once: ``x`` and ``use`` (L, T, K), ``y`` (T, K), ``blocks`` (T,).
+
+    A module with fewer than 3 used samples at a lag adds nothing there.
+    """
+    n_l = x.shape[0]
+    cnt = use.sum(axis=1)  # (L, K)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        xm = np.where(use, x, 0.0).sum(axis=1) / cnt
+        ym = np.where(use, y[None], 0.0).sum(axis=1) / cnt
+    dx = np.where(use, x - xm[:, None, :], 0.0)
+    dy = np.where(use, y[None] - ym[:, None, :], 0.0)
+    sxx = (dx * dx).sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(sxx > 0, (dx * dy).sum(axis=1) / np.where(sxx > 0, sxx, 1.0), 0.0)
+    e = dy - s[:, None, :] * dx
+    e2 = (e * e * (cnt >= 3)[:, None, :]).sum(axis=2)  # (L, T)
+    idx = np.arange(n_l)[:, None] * n_b + blocks[None, :]
+    out = np.bincount(idx.ravel(), weights=e2.ravel(), minlength=n_l * n_b)
+    return np.asarray(out.reshape(n_l, n_b), dtype=np.float64)
+
+
+#: candidate lags evaluated together in :func:`estimate_offset` (bounds its memory)
+LAG_BATCH = 16
 
 
 def _vertex(lags: FloatArray, rss: FloatArray) -> float:
@@ -297,15 +308,26 @@ def estimate_offset(
             rate = np.diff(dp0, axis=0) / np.where(dt > 0, dt, np.nan)[:, None]
         m = ok0[1:] & ok0[:-1]
         rates.append(rate[m].reshape(-1))
-    for j, tau in enumerate(lags):
+    for j0 in range(0, lags.size, LAG_BATCH):
+        taus = lags[j0 : j0 + LAG_BATCH]
+        n_l = taus.size
         for r, y, good, blocks in prepared:
-            g, ok = gravity_at(t_pose, g_pose, r.t_ns - tau * 1e9, max_gap_ns)
-            x = _ring_dp(r.ring, vehicle, g, height_at(t_pose, h_pose, r.t_ns - tau * 1e9))
+            n_t, n_k = y.shape
+            tq = (r.t_ns[None, :] - (taus * 1e9)[:, None]).reshape(-1)
+            g, ok = gravity_at(t_pose, g_pose, tq, max_gap_ns)
+            x = _ring_dp(r.ring, vehicle, g, height_at(t_pose, h_pose, tq))
             if r.loop_width_pa is not None and r.play_weight > 0:
-                x = hy.reading(np.where(ok[:, None], x, np.nan), r.loop_width_pa, r.play_weight)
-            use = good & ok[:, None] & np.isfinite(x)
-            rss[j] += _block_rss(x, y, use, blocks, n_blocks)
-            n_used[j] += use.sum()
+                x = np.where(ok[:, None], x, np.nan).reshape(n_l, n_t, n_k)
+                x = hy.reading(
+                    x.transpose(1, 0, 2).reshape(n_t, n_l * n_k),
+                    np.tile(r.loop_width_pa, n_l),
+                    r.play_weight,
+                )
+                x = x.reshape(n_t, n_l, n_k).transpose(1, 0, 2)
+            x = x.reshape(n_l, n_t, n_k)
+            use = good[None] & ok.reshape(n_l, n_t)[:, :, None] & np.isfinite(x)
+            rss[j0 : j0 + n_l] += _block_rss(x, y, use, blocks, n_blocks)
+            n_used[j0 : j0 + n_l] += use.sum(axis=(1, 2))
     total = rss.sum(axis=1)
     # the same samples at every lag, except near the pose stream's ends: compare per sample
     with np.errstate(invalid="ignore", divide="ignore"):
