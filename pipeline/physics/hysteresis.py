@@ -37,7 +37,6 @@ import math
 
 import numpy as np
 import numpy.typing as npt
-from scipy import signal
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -162,6 +161,8 @@ def smoothed(x: npt.ArrayLike, n: int) -> FloatArray:
             filled[:, k] = np.interp(idx, idx[v[:, k]], xa[v[:, k], k])
         elif not v[:, k].any():
             filled[:, k] = 0.0
+    from scipy import signal  # lazy: 0.3-0.9 s of import that most callers never need
+
     out = signal.savgol_filter(filled, n, 2, axis=0, mode="interp")
     return np.asarray(np.where(v, out, np.nan), dtype=np.float64)
 
