@@ -217,3 +217,18 @@ def compensate(
     q = play(ms, a * half_width(loop_width_pa, weight))
     out = m2 + (weight / a) * (ms - q)
     return np.asarray(out[:, 0] if one_d else out, dtype=np.float64)
+
+
+def compensate_widths(
+    m_pa: npt.ArrayLike, loop_widths_pa: npt.ArrayLike, weight: float, smooth: int = 1
+) -> FloatArray:
+    """:func:`compensate` of one reading ``m_pa`` (T,) [Pa] for W candidate loop widths (W,)
+    [Pa] at once, (T, W): the smoothing, which does not depend on the width, runs once."""
+    m = np.asarray(m_pa, dtype=np.float64)[:, None]
+    w = np.atleast_1d(np.asarray(loop_widths_pa, dtype=np.float64))
+    if weight == 0.0:
+        return np.repeat(m, w.size, axis=1)
+    a = 1.0 - weight
+    ms = smoothed(m, smooth)
+    q = play(np.repeat(ms, w.size, axis=1), a * half_width(w, weight))
+    return np.asarray(m + (weight / a) * (ms - q), dtype=np.float64)

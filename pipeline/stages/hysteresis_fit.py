@@ -138,13 +138,12 @@ def hold_widths(
     inside the dead band).
     """
     n_k = counts.shape[1]
-    n_w = grid_pa.size
     width = np.full(n_k, np.nan)
     se = np.full(n_k, np.nan)
     for k in range(n_k):
-        cw = compensated_counts(
-            np.repeat(counts[:, k : k + 1], n_w, axis=1), grid_pa, slope[k], hy.PLAY_WEIGHT, smooth
-        )
+        cw = hy.compensate_widths(
+            counts[:, k], grid_pa * abs(float(slope[k])), hy.PLAY_WEIGHT, smooth
+        )  # (T, W): compensated_counts at every candidate width
         ok = (hold_index >= 0) & np.isfinite(counts[:, k])
         holds = np.unique(hold_index[ok])
         holds = holds[np.isfinite(x_hold_pa[holds, k])]
@@ -333,13 +332,12 @@ def hold_means_allow(
     for k in range(n_k):
         if not (np.isfinite(width_pa[k]) and width_pa[k] > 0):
             continue
-        cw = compensated_counts(
-            np.repeat(counts[:, k : k + 1], 2, axis=1),
-            np.array([0.0, width_pa[k]]),
-            slope[k],
+        cw = hy.compensate_widths(
+            counts[:, k],
+            np.array([0.0, width_pa[k]]) * abs(float(slope[k])),
             hy.PLAY_WEIGHT,
             smooth,
-        )
+        )  # (T, 2): compensated_counts uncompensated and at the width
         ok = (hold_index >= 0) & np.isfinite(counts[:, k])
         holds = np.unique(hold_index[ok])
         holds = holds[np.isfinite(x_hold_pa[holds, k])]
