@@ -224,37 +224,30 @@ def _block_rss(
     """Per-block RSS (L, n_b) of the per-module line fits y = o + s x over the ``use`` samples,
     for L candidate lags at once: ``x`` and ``use`` (L, T, K), ``y`` (T, K), ``blocks`` (T,).
 
-    From per-block moments (one product with the block indicator): the full fit's o, s from
-    their sums, and each block's share sum_b (dy - s dx)^2 = S_yy - 2 s S_xy + s^2 S_xx of
-    the deviations from the full fit's means. The counts are shifted by a per-module constant
-    first (it changes no residual) so that the moments do not lose the residual's digits.
-    A module with fewer than 3 used samples at a lag adds nothing there.
+    The fit's means and slope come from the moments of the used samples (the counts shifted by
+    a per-module constant first, which changes no residual), the residuals are then formed
+    sample by sample and summed per block by one product with the block indicator. A module
+    with fewer than 3 used samples at a lag adds nothing there.
     """
     seen = use.any(axis=0)
-    n0 = seen.sum(axis=0)
-    y0 = np.where(seen, y, 0.0).sum(axis=0) / np.maximum(n0, 1)
+    y0 = np.where(seen, y, 0.0).sum(axis=0) / np.maximum(seen.sum(axis=0), 1)
     xz = np.where(use, x, 0.0)
     yz = np.where(use, y[None] - y0[None], 0.0)
-    ind = np.zeros((n_b, blocks.size))
-    ind[blocks, np.arange(blocks.size)] = 1.0
-    # (L, n_b, K) moments per block
-    n_bk = ind @ use.astype(np.float64)
-    sx, sy = ind @ xz, ind @ yz
-    sxx, sxy, syy = ind @ (xz * xz), ind @ (xz * yz), ind @ (yz * yz)
-    cnt = n_bk.sum(axis=1)  # (L, K)
+    cnt = use.sum(axis=1)  # (L, K)
     with np.errstate(invalid="ignore", divide="ignore"):
-        xm = sx.sum(axis=1) / cnt
-        ym = sy.sum(axis=1) / cnt
-    xm, ym = np.nan_to_num(xm)[:, None, :], np.nan_to_num(ym)[:, None, :]
-    dxx = sxx - 2 * xm * sx + n_bk * xm * xm
-    dyy = syy - 2 * ym * sy + n_bk * ym * ym
-    dxy = sxy - xm * sy - ym * sx + n_bk * xm * ym
-    txx, txy = dxx.sum(axis=1), dxy.sum(axis=1)
+        xm = np.nan_to_num(xz.sum(axis=1) / cnt)[:, None, :]
+        ym = np.nan_to_num(yz.sum(axis=1) / cnt)[:, None, :]
+    dx = np.where(use, xz - xm, 0.0)
+    dy = np.where(use, yz - ym, 0.0)
+    sxx = np.einsum("ltk,ltk->lk", dx, dx)
+    sxy = np.einsum("ltk,ltk->lk", dx, dy)
     with np.errstate(invalid="ignore", divide="ignore"):
-        slope = np.where(txx > 0, txy / np.where(txx > 0, txx, 1.0), 0.0)[:, None, :]
-    e2 = dyy - 2 * slope * dxy + slope * slope * dxx
-    out = (e2 * (cnt >= 3)[:, None, :]).sum(axis=2)
-    return np.asarray(out, dtype=np.float64)
+        slope = np.where(sxx > 0, sxy / np.where(sxx > 0, sxx, 1.0), 0.0)[:, None, :]
+    e = dy - slope * dx
+    e2 = np.einsum("ltk,ltk,lk->lt", e, e, (cnt >= 3).astype(np.float64))
+    ind = np.zeros((blocks.size, n_b))
+    ind[np.arange(blocks.size), blocks] = 1.0
+    return np.asarray(e2 @ ind, dtype=np.float64)
 
 
 #: candidate lags evaluated together in :func:`estimate_offset` (bounds its memory)

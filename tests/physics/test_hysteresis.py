@@ -69,3 +69,36 @@ def test_the_simulator_and_the_pipeline_share_one_model() -> None:
     from pipeline.sim.imperfections import load_imperfections
 
     assert load_imperfections().play_weight == hy.PLAY_WEIGHT
+
+
+def test_chunked_play_equals_the_sample_by_sample_recursion_bit_for_bit() -> None:
+    rng = np.random.default_rng(7)
+    for trial in range(60):
+        n_t, n_k = int(rng.integers(1, 300)), int(rng.integers(1, 5))
+        x = np.cumsum(rng.normal(size=(n_t, n_k)), axis=0) * rng.uniform(0.1, 10.0)
+        x[rng.random((n_t, n_k)) < 0.1] = np.nan
+        r = rng.uniform(0.0, 5.0, n_k)
+        p0 = rng.normal(size=n_k)
+        ref = hy._play_loop(p0.copy(), x - r, x + r)
+        ref[~np.isfinite(x)] = np.nan
+        assert np.array_equal(hy.play(x, r, p0), ref, equal_nan=True), trial
+
+
+def test_numpy_savitzky_golay_equals_scipys() -> None:
+    from scipy import signal
+
+    rng = np.random.default_rng(3)
+    for n in (5, 9, 21):
+        for n_t in (n, n + 3, 400):
+            x = np.cumsum(rng.normal(size=(n_t, 3)), axis=0) * 50.0 + 1e4
+            ref = signal.savgol_filter(x, n, 2, axis=0, mode="interp")
+            np.testing.assert_allclose(hy._savgol_quadratic(x, n), ref, rtol=1e-12, atol=0)
+
+
+def test_compensate_widths_equals_compensate_per_width() -> None:
+    rng = np.random.default_rng(5)
+    m = np.cumsum(rng.normal(size=500)) * 20.0
+    widths = np.array([0.0, 5.0, 40.0])
+    got = hy.compensate_widths(m, widths, 0.5, 9)
+    for j, w in enumerate(widths):
+        np.testing.assert_allclose(got[:, j], hy.compensate(m, w, 0.5, 9), rtol=1e-12, atol=1e-9)
