@@ -25,7 +25,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy import stats
 
 from pipeline.physics import hysteresis as hy
 
@@ -75,6 +74,8 @@ def evident(rss_none: float, rss_best: float, n_holds: int) -> bool:
 
     Three parameters (o, s, w) from H hold means; at :data:`EVIDENCE_LEVEL`.
     """
+    from scipy import stats  # lazy: dynamic imports this module for the compensation alone
+
     dof = n_holds - 3
     if dof < 1 or rss_best <= 0:
         return rss_none > rss_best
@@ -94,6 +95,8 @@ def bounded_away(width: float, se: float, n_holds: int, step_pa: float) -> bool:
     """
     if not (math.isfinite(width) and math.isfinite(se)) or n_holds < 2:
         return False
+    from scipy import stats
+
     t = float(stats.t.ppf(1 - EVIDENCE_LEVEL, n_holds - 1))
     return width - t * se > step_pa
 
@@ -327,6 +330,8 @@ def hold_means_allow(
     20-200 at 15-20 Pa), while a width that the stirred flow hides from the holds leaves
     them within a factor of about 1.3 (docs/calibration.md step 5).
     """
+    from scipy import stats
+
     n_k = counts.shape[1]
     out = np.ones(n_k, dtype=bool)
     for k in range(n_k):
