@@ -20,6 +20,10 @@ from pipeline.bench import Result
 from pipeline.warm import STATS_ENV
 
 REPO = Path(__file__).resolve().parents[2]
+#: the figures this line is compared against across rounds (docs/reliability.md): warm make
+#: -j2 forces on the default campaign, idle 2-core machine, before the chunked play operator
+#: and the batched offset search (27.0 s, 74x), and after them (24.3-26.1 s, 77-83x, load ~1)
+HISTORY = "was 27.0 s (74x) before the second round, 24.3-26.1 s (77-83x) after"
 LLPIPE = REPO / ".venv" / "bin" / "llpipe"
 
 
@@ -100,7 +104,7 @@ def run(workdir: Path) -> list[Result]:
             "one cold process per recipe",
             cold,
             note=f"{seconds / warm:.0f}x real time (bar >= 150x) vs {seconds / cold:.0f}x cold; "
-            f"{seconds:.0f} s of log",
+            f"{seconds:.0f} s of log; {HISTORY}",
         ),
         Result(
             "raw to forces, CPU time of make -j2 forces",
