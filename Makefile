@@ -102,8 +102,9 @@ endif
 
 ingest: $(INGEST_TARGETS)
 calibrate: $(CALIBRATION_TARGETS)
-dynamic: $(DYNAMIC_TARGETS)
-forces: $(FORCES_TARGETS)
+# the calibrations first: every dynamic waits for one, so make -j starts them before the trials
+dynamic: $(CALIBRATION_TARGETS) $(DYNAMIC_TARGETS)
+forces: $(CALIBRATION_TARGETS) $(FORCES_TARGETS)
 reports: $(REPORT_TARGETS)
 all: ingest calibrate dynamic forces reports
 endif
