@@ -9,8 +9,13 @@ sensor; a module that does not answer gives no value (NaN here) for that sample.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import numpy.typing as npt
+
+if TYPE_CHECKING:
+    from pipeline.config import Ring
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -52,6 +57,15 @@ def at_rail(counts: npt.ArrayLike, adc_bits: int) -> BoolArray:
     """True where a reading is the ADC's minimum or maximum code (a failed sensor)."""
     c = np.asarray(counts, dtype=np.float64)
     return np.asarray((c <= 0) | (c >= 2**adc_bits - 1), dtype=bool)
+
+
+def ring_rails(values: npt.ArrayLike, ring: Ring) -> BoolArray:
+    """:func:`at_rail` with the ring's own ADC bits for a ring logged in counts; never for a ring
+    logged in a pressure unit, whose failures are missing values and stuck readings
+    (docs/manifest.md). NaN is never a rail."""
+    if not ring.in_counts:
+        return np.zeros(np.shape(values), dtype=bool)
+    return at_rail(values, ring.adc_bits)
 
 
 def silent(counts: npt.ArrayLike) -> BoolArray:

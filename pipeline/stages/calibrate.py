@@ -68,7 +68,7 @@ from pipeline.physics.hold_fit import (
 )
 from pipeline.physics.hydrostatics import height_m, static_reading
 from pipeline.physics.regression import fit_line
-from pipeline.physics.sensor import at_rail
+from pipeline.physics.sensor import ring_rails
 from pipeline.stages import latency
 from pipeline.stages.holds import Hold, HoldSearch, distinct_orientations, find_holds
 
@@ -278,14 +278,6 @@ class HoldSamples:
     hold_dp_s_pa: FloatArray
 
 
-def _rails(values: FloatArray, ring: Ring, vehicle: Vehicle) -> BoolArray:
-    """Where a value is an ADC rail code; never for a ring logged in a pressure unit, whose
-    failures are missing values (NaN, a validity flag) and stuck readings (docs/manifest.md)."""
-    if not ring.in_counts:
-        return np.zeros(np.shape(values), dtype=bool)
-    return at_rail(np.nan_to_num(values, nan=1.0), ring.adc_bits)
-
-
 def hold_samples(
     data: IngestData, ring: Ring, vehicle: Vehicle, holds: tuple[Hold, ...] | list[Hold]
 ) -> HoldSamples:
@@ -293,7 +285,7 @@ def hold_samples(
     df = data.rings[ring.name]
     t = df["t_ns"].to_numpy(np.int64)
     c = df[[f"m{k + 1}_counts" for k in range(ring.n_modules)]].to_numpy(np.float64)
-    rail = _rails(c, ring, vehicle)
+    rail = ring_rails(c, ring)
     railed = rail.any(axis=0)
     first = np.where(railed, t[np.argmax(rail, axis=0)] if t.size else -1, -1).astype(np.int64)
     idx = np.full(t.size, -1, dtype=np.int64)
@@ -456,7 +448,7 @@ def _fit_ring(
     """Fit every module of one ring; returns the sensor records of the JSON."""
     s = hold_samples(data, ring, vehicle, holds)
     direction = approach_directions(data, ring, vehicle, holds, s.hold_dp_s_pa)
-    usable = np.isfinite(s.counts) & ~_rails(s.counts, ring, vehicle)
+    usable = np.isfinite(s.counts) & ~ring_rails(s.counts, ring)
     y = np.where(usable, s.counts, np.nan)
     fit = fit_line(np.where(usable, s.dp_s_pa, np.nan), y)  # S(1) abscissa, OLS per module
     lo, hi = processing.slope_band_counts_per_pa

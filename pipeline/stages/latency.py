@@ -47,7 +47,7 @@ from pipeline.physics import attitude
 from pipeline.physics import hysteresis as hy
 from pipeline.physics.fourier import design_matrix
 from pipeline.physics.hydrostatics import height_m, static_reading
-from pipeline.physics.sensor import at_rail
+from pipeline.physics.sensor import ring_rails
 from pipeline.stages.hysteresis_fit import (
     WIDTH_GRID_PA,
     WidthFit,
@@ -304,7 +304,7 @@ def estimate_offset(
     prepared = []
     for r in rings:
         y = np.asarray(r.counts, dtype=np.float64)
-        rail = at_rail(np.nan_to_num(y, nan=1.0), r.ring.adc_bits) & r.ring.in_counts
+        rail = ring_rails(y, r.ring)
         good = np.isfinite(y) & ~rail
         blocks = np.clip(np.searchsorted(edges, r.t_ns, side="right") - 1, 0, n_blocks - 1)
         prepared.append((r, y, good, blocks.astype(np.int64)))
@@ -483,7 +483,7 @@ def calibrate_timing(
         cols = [f"m{k + 1}_counts" for k in range(ring.n_modules)]
         t_ns = df["t_ns"].to_numpy(np.int64)
         counts = df[cols].to_numpy(np.float64)
-        bad = at_rail(np.nan_to_num(counts, nan=1.0), ring.adc_bits) & ring.in_counts
+        bad = ring_rails(counts, ring)
         counts = np.where(bad, np.nan, counts)
         full.append((ring, t_ns, counts))
         td, cd = decimate(t_ns, counts, DECIMATE)
@@ -641,7 +641,7 @@ def with_compensated_counts(data: Any, result: TimingResult, vehicle: Vehicle) -
         cols = [f"m{k + 1}_counts" for k in range(ring.n_modules)]
         raw = df[cols].to_numpy(np.float64)
         comp = result.compensated_counts[ring.name]
-        rail = at_rail(np.nan_to_num(raw, nan=1.0), ring.adc_bits) & ring.in_counts
+        rail = ring_rails(raw, ring)
         df[cols] = np.where(rail | ~np.isfinite(comp), raw, comp)
         rings[ring.name] = df
     return replace(data, rings=rings)
