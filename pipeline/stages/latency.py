@@ -6,10 +6,11 @@ The static pressure difference of every module is a known function of the attitu
 :func:`pipeline.physics.hydrostatics.static_dp`), so whenever the hull rotates the pressure
 readings carry the timing of the motion. For a candidate lag tau the attitude is taken at the
 mocap time t - tau of each pressure sample stamped t (g_b interpolated linearly between poses
-and renormalised), and every module's counts are regressed on its static dP (plus, when the
-module's hysteresis is known, through the play model (H1) of :mod:`pipeline.physics.hysteresis`):
+and renormalised), and every module's counts are regressed on its static dP (a module's known
+hysteresis first inverted from the counts, (H4) of :mod:`pipeline.physics.hysteresis`, so
+that the counts are linear in the applied pressure):
 
-    counts_k(t) = o_k + s_k H_k[dP_s,k(g_b(t - tau))] + e_k(t)                          (L1)
+    counts_k(t) = o_k + s_k dP_s,k(g_b(t - tau)) + e_k(t)                               (L1)
     RSS(tau)    = sum_k sum_t e_k(t)^2,          tau_hat = argmin RSS(tau)              (L2)
 
 tau_hat is the calibration JSON's ``clock_offset_s``: the pressure electronics' timestamp minus
@@ -27,6 +28,8 @@ effect), the minimum located again, and
     se^2 = (B - 1) / B sum_b (tau_(b) - mean tau_(.))^2.                                 (L3)
 
 The residual RMS against lag (``clock_offset_curve``) is stored for the calibration report.
+All lags' fits and their block residuals come from moment sums
+(:func:`pipeline.physics.lagged_regression.block_rss`): dP_s is linear in g_b and the height.
 """
 
 from __future__ import annotations
@@ -47,6 +50,7 @@ from pipeline.physics import attitude
 from pipeline.physics import hysteresis as hy
 from pipeline.physics.fourier import design_matrix
 from pipeline.physics.hydrostatics import height_m, static_reading
+from pipeline.physics.lagged_regression import block_rss
 from pipeline.physics.sensor import ring_rails
 from pipeline.stages.hysteresis_fit import (
     WIDTH_GRID_PA,
@@ -84,17 +88,12 @@ DISAGREE_MIN_S = 0.04
 
 @dataclass(frozen=True)
 class RingCounts:
-    """One ring's pressure samples: stamps (T,) [ns], counts (T, K), and its module widths.
-
-    ``loop_width_pa`` (K,) [Pa] and ``play_weight`` [-] describe the module hysteresis (H1) when
-    it is known (None: a linear sensor in (L1)).
-    """
+    """One ring's pressure samples: stamps (T,) [ns] and counts (T, K), linear in the applied
+    pressure (a known module hysteresis already inverted, (H4))."""
 
     ring: Ring
     t_ns: IntArray
     counts: FloatArray
-    loop_width_pa: FloatArray | None = None
-    play_weight: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -181,14 +180,29 @@ def _heights(df: pd.DataFrame, vehicle: Vehicle, n: int) -> FloatArray:
 def gravity_at(
     t_pose: IntArray, g_pose: FloatArray, t_query: FloatArray, max_gap_ns: float
 ) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
-    """g_b at query times [ns] (linear between poses, renormalised) and validity."""
-    out = np.stack([np.interp(t_query, t_pose, g_pose[:, j]) for j in range(3)], axis=1)
-    out /= np.linalg.norm(out, axis=1, keepdims=True)
-    i = np.searchsorted(t_pose, t_query, side="right") - 1
-    inside = (i >= 0) & (i < t_pose.size - 1)
-    ic = np.clip(i, 0, max(t_pose.size - 2, 0))
-    gap = t_pose[np.minimum(ic + 1, t_pose.size - 1)] - t_pose[ic]
-    return out, inside & (gap <= max_gap_ns)
+    """g_b at query times [ns] (linear between poses, renormalised; the end poses outside
+    them) and validity (inside the pose stream, the bracketing poses at most ``max_gap_ns``
+    apart). Shape (N, 3) and (N,)."""
+    n = t_pose.size
+    if n < 2:
+        out = np.broadcast_to(g_pose[:1], (t_query.size, 3)).copy()
+        return out, np.zeros(t_query.size, dtype=bool)
+    i = np.searchsorted(t_pose, t_query, side="right")
+    inside = (i >= 1) & (i <= n - 1)
+    i1 = np.clip(i, 1, n - 1)
+    i0 = i1 - 1
+    t0 = np.take(t_pose, i0)
+    gap = np.take(t_pose, i1) - t0
+    w = (t_query - t0) / np.maximum(gap, 1)
+    np.clip(w, 0.0, 1.0, out=w)
+    components = np.ascontiguousarray(g_pose.T)
+    out = np.take(components, i0, axis=1)
+    step = np.take(components, i1, axis=1)
+    step -= out
+    step *= w
+    out += step
+    out /= np.sqrt(np.einsum("ji,ji->i", out, out))
+    return out.T, inside & (gap <= max_gap_ns)
 
 
 def height_at(
@@ -218,40 +232,19 @@ def _ring_dp(
     )
 
 
-def _block_rss(
-    x: FloatArray, y: FloatArray, use: npt.NDArray[np.bool_], blocks: IntArray, n_b: int
-) -> FloatArray:
-    """Per-block RSS (L, n_b) of the per-module line fits y = o + s x over the ``use`` samples,
-    for L candidate lags at once: ``x`` and ``use`` (L, T, K), ``y`` (T, K), ``blocks`` (T,).
-
-    The fit's means and slope come from the moments of the used samples (the counts shifted by
-    a per-module constant first, which changes no residual), the residuals are then formed
-    sample by sample and summed per block by one product with the block indicator. A module
-    with fewer than 3 used samples at a lag adds nothing there.
-    """
-    seen = use.any(axis=0)
-    y0 = np.where(seen, y, 0.0).sum(axis=0) / np.maximum(seen.sum(axis=0), 1)
-    xz = np.where(use, x, 0.0)
-    yz = np.where(use, y[None] - y0[None], 0.0)
-    cnt = use.sum(axis=1)  # (L, K)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        xm = np.nan_to_num(xz.sum(axis=1) / cnt)[:, None, :]
-        ym = np.nan_to_num(yz.sum(axis=1) / cnt)[:, None, :]
-    dx = np.where(use, xz - xm, 0.0)
-    dy = np.where(use, yz - ym, 0.0)
-    sxx = np.einsum("ltk,ltk->lk", dx, dx)
-    sxy = np.einsum("ltk,ltk->lk", dx, dy)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        slope = np.where(sxx > 0, sxy / np.where(sxx > 0, sxx, 1.0), 0.0)[:, None, :]
-    e = dy - slope * dx
-    e2 = np.einsum("ltk,ltk,lk->lt", e, e, (cnt >= 3).astype(np.float64))
-    ind = np.zeros((blocks.size, n_b))
-    ind[np.arange(blocks.size), blocks] = 1.0
-    return np.asarray(e2 @ ind, dtype=np.float64)
+def static_weights(ring: Ring, vehicle: Vehicle) -> FloatArray:
+    """a_kf (K, 4): the ring's static reading as a linear map of the features (g_x, g_y, g_z,
+    height [m]), x_k = sum_f a_kf f_f [Pa] (S(1) and (H1) are linear in g_b and the height)."""
+    a = np.zeros((ring.n_modules, 4))
+    a[:, :3] = _ring_dp(ring, vehicle, np.eye(3), np.zeros(3)).T
+    if ring.absolute:
+        a[:, 3] = _ring_dp(ring, vehicle, np.zeros((1, 3)), np.ones(1))[0]
+    return a
 
 
-#: candidate lags evaluated together in :func:`estimate_offset` (bounds its memory)
-LAG_BATCH = 16
+#: lag x sample pairs evaluated together in :func:`estimate_offset` (bounds its memory: about
+#: 60 bytes per pair and feature pair)
+LAG_SAMPLES = 1_000_000
 
 
 def _vertex(lags: FloatArray, rss: FloatArray) -> float:
@@ -307,7 +300,11 @@ def estimate_offset(
         rail = ring_rails(y, r.ring)
         good = np.isfinite(y) & ~rail
         blocks = np.clip(np.searchsorted(edges, r.t_ns, side="right") - 1, 0, n_blocks - 1)
-        prepared.append((r, y, good, blocks.astype(np.int64)))
+        a = static_weights(r.ring, vehicle)
+        if h_pose is None:
+            a[:, 3] = 0.0  # no heights: (H1)'s attitude part only
+        cols = np.flatnonzero(np.abs(a).max(axis=0) > 0)
+        prepared.append((r, y, good, blocks.astype(np.int64), a[:, cols], cols))
         g0, ok0 = gravity_at(t_pose, g_pose, r.t_ns.astype(np.float64), max_gap_ns)
         dp0 = _ring_dp(r.ring, vehicle, g0, height_at(t_pose, h_pose, r.t_ns.astype(np.float64)))
         dt = np.diff(r.t_ns) * 1e-9
@@ -315,26 +312,28 @@ def estimate_offset(
             rate = np.diff(dp0, axis=0) / np.where(dt > 0, dt, np.nan)[:, None]
         m = ok0[1:] & ok0[:-1]
         rates.append(rate[m].reshape(-1))
-    for j0 in range(0, lags.size, LAG_BATCH):
-        taus = lags[j0 : j0 + LAG_BATCH]
+    n_t_max = max(r.t_ns.size for r in rings)
+    batch = max(1, LAG_SAMPLES // max(n_t_max, 1))
+    for j0 in range(0, lags.size, batch):
+        taus = lags[j0 : j0 + batch]
         n_l = taus.size
-        for r, y, good, blocks in prepared:
-            n_t, n_k = y.shape
+        for r, y, good, blocks, weights, cols in prepared:
+            n_t = y.shape[0]
             tq = (r.t_ns[None, :] - (taus * 1e9)[:, None]).reshape(-1)
             g, ok = gravity_at(t_pose, g_pose, tq, max_gap_ns)
-            x = _ring_dp(r.ring, vehicle, g, height_at(t_pose, h_pose, tq))
-            if r.loop_width_pa is not None and r.play_weight > 0:
-                x = np.where(ok[:, None], x, np.nan).reshape(n_l, n_t, n_k)
-                x = hy.reading(
-                    x.transpose(1, 0, 2).reshape(n_t, n_l * n_k),
-                    np.tile(r.loop_width_pa, n_l),
-                    r.play_weight,
-                )
-                x = x.reshape(n_t, n_l, n_k).transpose(1, 0, 2)
-            x = x.reshape(n_l, n_t, n_k)
-            use = good[None] & ok.reshape(n_l, n_t)[:, :, None] & np.isfinite(x)
-            rss[j0 : j0 + n_l] += _block_rss(x, y, use, blocks, n_blocks)
-            n_used[j0 : j0 + n_l] += use.sum(axis=(1, 2))
+            h = height_at(t_pose, h_pose, tq) if 3 in cols else None
+            f = g if h is None else np.concatenate([g, h[:, None]], axis=1)
+            rss_l, n_l_used = block_rss(
+                f[:, cols].reshape(n_l, n_t, cols.size),
+                ok.reshape(n_l, n_t),
+                weights,
+                y,
+                good,
+                blocks,
+                n_blocks,
+            )
+            rss[j0 : j0 + n_l] += rss_l
+            n_used[j0 : j0 + n_l] += n_l_used
     total = rss.sum(axis=1)
     # the same samples at every lag, except near the pose stream's ends: compare per sample
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -419,12 +418,6 @@ class TimingResult:
     coarse: LatencyEstimate
     widths: dict[str, Any]
     compensated_counts: dict[str, FloatArray]
-
-
-def _blocks(t_ns: FloatArray, t0: float, t1: float, n_blocks: int) -> IntArray:
-    edges = np.linspace(t0, t1 + 1, n_blocks + 1)
-    b = np.clip(np.searchsorted(edges, t_ns, side="right") - 1, 0, n_blocks - 1)
-    return np.asarray(b, dtype=np.int64)
 
 
 def decimate(t_ns: IntArray, counts: FloatArray, factor: int) -> tuple[FloatArray, FloatArray]:

@@ -1,0 +1,134 @@
+"""Straight-line fits of many modules at many candidate lags at once, from moment sums.
+
+The clock-offset search (docs/calibration.md "Clock offset and hysteresis", (L1)-(L3)) fits
+every module's counts y_k(t) to its static reading x_k(t - tau) by a line, at every lag tau of a
+grid, and needs each fit's residual sum of squares split into the jackknife's blocks. The
+reading is linear in a few features of the attitude (g_b and, for absolute modules, the
+height): x_lk(t) = sum_f a_kf f_lf(t), so every sum the fits need is a product of a
+lag-dependent left factor (L, T) with a lag-free right factor (T, K), one matrix product per
+block:
+
+    n_lbk   = sum_t in b  ok_lt w_tk            S_x,lbk  = sum_f a_kf sum_t ok_lt f_lft w_tk
+    S_y,lbk = sum_t ok_lt w_tk y_tk             S_xy,lbk = sum_f a_kf sum_t ok_lt f_lft w_tk y_tk
+    S_yy    = sum_t ok_lt w_tk y_tk^2           S_xx,lbk = sum_ff' a_kf a_kf' sum_t ok f_f f_f' w
+
+(ok: the lag's attitude is valid at t; w: the module's sample is usable). With the module's
+totals over the blocks (n, means xbar, ybar, slope s = sum (x - xbar)(y - ybar) / sum (x - xbar)^2)
+the residual of block b is
+
+    RSS_lbk = C_yy - 2 s C_xy + s^2 C_xx,   C_uv = S_uv - vbar S_u - ubar S_v + ubar vbar n
+
+(the centred sums of the block about the fit's means). The work per lag is O(T F^2) instead
+of O(T K) passes over every module's residuals; features and counts are centred first so the
+sums cancel little (the fit has an intercept, so a constant shift changes no residual).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
+
+#: a module needs this many samples at a lag to count in that lag's residual
+MIN_SAMPLES = 3
+
+
+def block_rss(
+    features: FloatArray,
+    ok: BoolArray,
+    weights: FloatArray,
+    y: FloatArray,
+    usable: BoolArray,
+    blocks: IntArray,
+    n_blocks: int,
+) -> tuple[FloatArray, FloatArray]:
+    """Per-block RSS (L, B) of the per-module line fits y_k = o_k + s_k x_k, and the used
+    sample count per lag (L,).
+
+    Args:
+        features: f_lft, shape (L, T, F): the features at each lag's shifted times.
+        ok: (L, T): where a lag's features are valid (others are left out of every sum).
+        weights: a_kf, shape (K, F): module k reads x = f . a_k.
+        y: (T, K) the modules' samples (anything where not ``usable``).
+        usable: (T, K) which samples enter the fits.
+        blocks: (T,) block index of each sample, in [0, n_blocks).
+        n_blocks: B.
+
+    A module with fewer than :data:`MIN_SAMPLES` used samples at a lag adds nothing to that
+    lag's RSS (its samples still count in the used count); a module whose x does not vary
+    there gets slope 0.
+    """
+    n_l, n_t, n_f = features.shape
+    n_k = y.shape[1]
+    ok = ok & np.isfinite(features).all(axis=2)
+    if np.any(np.diff(blocks) < 0):  # make every block one contiguous run of samples
+        order = np.argsort(blocks, kind="stable")
+        blocks, features, ok, y, usable = (
+            blocks[order],
+            features[:, order],
+            ok[:, order],
+            y[order],
+            usable[order],
+        )
+    bounds = np.searchsorted(blocks, np.arange(n_blocks + 1))
+    w = usable.astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        y0 = np.where(usable, y, 0.0).sum(axis=0) / np.maximum(usable.sum(axis=0), 1)
+    yc = np.where(usable, y - y0, 0.0)
+    pairs = [(i, j) for i in range(n_f) for j in range(i, n_f)]
+    lin = 1 + n_f  # rows needed against the counts
+    n_r = lin + len(pairs)
+    # left factors (R, L, T): ok, the centred features and their products, 0 where not ok
+    left = np.empty((n_r, n_l, n_t))
+    left[0] = ok
+    n_ok = max(int(ok.sum()), 1)
+    for i in range(n_f):
+        fi = left[1 + i]
+        np.copyto(fi, features[:, :, i])
+        fi[~ok] = 0.0
+        fi -= left[0] * (fi.sum() / n_ok)
+    for p, (i, j) in enumerate(pairs):
+        np.multiply(left[1 + i], left[1 + j], out=left[lin + p])
+    n = np.zeros((n_l, n_blocks, n_k))
+    s_f = np.zeros((n_l, n_blocks, n_k, n_f))
+    s_ff = np.zeros((n_l, n_blocks, n_k, len(pairs)))
+    s_y = np.zeros((n_l, n_blocks, n_k))
+    s_fy = np.zeros((n_l, n_blocks, n_k, n_f))
+    s_yy = np.zeros((n_l, n_blocks, n_k))
+    yy = yc * yc
+    for b in range(n_blocks):
+        a, e = int(bounds[b]), int(bounds[b + 1])
+        if e <= a:
+            continue
+        mw = (left[:, :, a:e].reshape(n_r * n_l, e - a) @ w[a:e]).reshape(n_r, n_l, n_k)
+        my = (left[:lin, :, a:e].reshape(lin * n_l, e - a) @ yc[a:e]).reshape(lin, n_l, n_k)
+        n[:, b] = mw[0]
+        s_f[:, b] = np.moveaxis(mw[1:lin], 0, -1)
+        s_ff[:, b] = np.moveaxis(mw[lin:], 0, -1)
+        s_y[:, b] = my[0]
+        s_fy[:, b] = np.moveaxis(my[1:], 0, -1)
+        s_yy[:, b] = left[0, :, a:e] @ yy[a:e]
+    a_k = np.asarray(weights, dtype=np.float64)
+    # x-moments: S_x = sum_f a_kf S_f, S_xy = sum_f a_kf S_fy, S_xx = sum_ff' a_kf a_kf' S_ff'
+    pair_w = np.stack(
+        [a_k[:, i] * a_k[:, j] * (1.0 if i == j else 2.0) for i, j in pairs], axis=-1
+    )  # (K, P): the symmetric pairs counted twice
+    s_x = np.einsum("lbkf,kf->lbk", s_f, a_k)
+    s_xy = np.einsum("lbkf,kf->lbk", s_fy, a_k)
+    s_xx = np.einsum("lbkp,kp->lbk", s_ff, pair_w)
+    tot_n = n.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        xm = np.nan_to_num(s_x.sum(axis=1) / tot_n)[:, None, :]
+        ym = np.nan_to_num(s_y.sum(axis=1) / tot_n)[:, None, :]
+    c_xx = s_xx - 2.0 * xm * s_x + xm * xm * n
+    c_xy = s_xy - ym * s_x - xm * s_y + xm * ym * n
+    c_yy = s_yy - 2.0 * ym * s_y + ym * ym * n
+    sxx, sxy = c_xx.sum(axis=1), c_xy.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        slope = np.where(sxx > 0, sxy / np.where(sxx > 0, sxx, 1.0), 0.0)[:, None, :]
+    e2 = c_yy - 2.0 * slope * c_xy + slope * slope * c_xx
+    e2 = np.where((tot_n >= MIN_SAMPLES)[:, None, :], e2, 0.0)
+    return e2.sum(axis=2), tot_n.sum(axis=1)
