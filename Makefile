@@ -27,10 +27,11 @@ RULES := $(PROCESSED)/.make/campaign.mk
 LOCK := $(PROCESSED)/.make/lock
 JOURNAL := $(PROCESSED)/.make/journal
 # The guard runs once per recipe: with the interpreter itself (resolved once; a version
-# manager's python3 shim costs about 0.2 s a call) and -S (no site-packages: it needs only
-# the standard library and this checkout).
+# manager's python3 shim costs about 0.2 s a call: the venv's interpreter, a symlink to it,
+# is resolved without starting one) and -S (no site-packages: it needs only the standard
+# library and this checkout).
 ifndef GUARD_PYTHON
-GUARD_PYTHON := $(or $(shell $(PYTHON) -c 'import sys; print(sys.executable)' 2>/dev/null),$(PYTHON))
+GUARD_PYTHON := $(or $(realpath $(VENV)/bin/python),$(shell $(PYTHON) -c 'import sys; print(sys.executable)' 2>/dev/null),$(PYTHON))
 endif
 GUARD := $(GUARD_PYTHON) -S -m pipeline.makeguard
 LLPIPE = $(GUARD) run $(JOURNAL) $@ -- $(VENV)/bin/llpipe
@@ -68,7 +69,7 @@ synth: $(MANIFEST)
 # (pipeline/codehash.py, standard library only), and every generated rule depends on it, so a
 # change of the code rebuilds what the older code wrote. CODE_HASH=... overrides it (tests).
 ifndef CODE_HASH
-CODE_HASH := $(shell $(PYTHON) -m pipeline.codehash)
+CODE_HASH := $(shell $(GUARD_PYTHON) -S -m pipeline.codehash)
 endif
 CODE_STAMP := $(PROCESSED)/.make/code-$(CODE_HASH).stamp
 # The rule generator, the layout and the manifest parser: touching one regenerates the rules

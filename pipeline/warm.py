@@ -3,11 +3,15 @@
 Started by the outer make's lock holder (``python3 -m pipeline.makeguard lock ... --warm
 .venv``, see :mod:`pipeline.makeguard`) as ``python -m pipeline.warm ADDRESS``; it
 listens on the abstract Unix socket ``ADDRESS``, prints ``listening``, imports the modules of
-the per-log stages (ingest, calibrate, dynamic, forces: numpy, pyarrow, pandas, scipy; numpy's
-BLAS with one thread, :data:`BLAS_THREADS`), and then forks one child per request of a
-``makeguard run`` client. It never runs a command itself, so every child starts from the same
-state: imported modules, nothing computed, no thread started by the pipeline (Arrow
-re-creates its pools after a fork).
+the first stage make runs (ingest, :data:`PRELOAD_FIRST`), and then forks one child per
+request of a ``makeguard run`` client. The modules of the other per-log stages (calibrate,
+dynamic, forces: pandas, scipy; :data:`PRELOAD`) are imported while no request waits, and a
+stage's own ones just before its first child is forked, so that the first ingests start
+after half a second instead of the two seconds all the imports take, and two children never
+import the same module each. numpy's BLAS runs with one thread (:data:`BLAS_THREADS`). The
+worker never runs a command itself, so every child starts from the same state: imported
+modules, nothing computed, no thread started by the pipeline (Arrow re-creates its pools
+after a fork).
 
 A child (:func:`serve_one`) takes the client's standard input, output and error, working
 folder, environment and process group, acknowledges with ``R``, runs ``llpipe`` in-process
@@ -26,6 +30,7 @@ import contextlib
 import importlib
 import json
 import os
+import select
 import signal
 import socket
 import struct
@@ -38,19 +43,19 @@ from pipeline.makeguard import recv_message
 #: environment variable naming a file for the worker's CPU time at its end (make bench)
 STATS_ENV = "LLPIPE_WARM_STATS"
 
-#: the modules a child finds imported (those of the per-log stages, the ones make runs most)
-PRELOAD = (
-    "pipeline.cli",
-    "pipeline.cli.ingest",
-    "pipeline.cli.calibrate",
-    "pipeline.cli.dynamic",
-    "pipeline.cli.forces",
-    "pipeline.stages.ingest",
-    "pipeline.stages.calibrate",
-    "pipeline.stages.dynamic",
-    "pipeline.stages.forces",
-    "pipeline.stages.uncertainty",
-)
+#: the modules imported before the first request is served: those of ingest, the first stage
+PRELOAD_FIRST = ("pipeline.cli", "pipeline.cli.ingest", "pipeline.stages.ingest")
+#: per command, the modules its child finds imported (the per-log stages, the ones make runs
+#: most): imported in this order while no request waits, and a command's own before its
+#: first child is forked
+COMMAND_MODULES = {
+    "ingest": PRELOAD_FIRST,
+    "calibrate": ("pipeline.cli.calibrate", "pipeline.stages.calibrate"),
+    "dynamic": ("pipeline.cli.dynamic", "pipeline.stages.dynamic"),
+    "forces": ("pipeline.cli.forces", "pipeline.stages.forces", "pipeline.stages.uncertainty"),
+}
+#: every module the worker imports
+PRELOAD = tuple(dict.fromkeys(m for mods in COMMAND_MODULES.values() for m in mods))
 
 
 def _exit_code(code: object) -> int:
@@ -83,9 +88,9 @@ def _adopt_stdio(fds: list[int]) -> None:
     sys.stderr = open(2, "w", encoding=enc, errors="backslashreplace", buffering=1, closefd=False)  # noqa: SIM115
 
 
-def serve_one(conn: socket.socket) -> int:
-    """Run one client's request in this (forked) process; returns the exit status sent."""
-    payload, fds = recv_message(conn, maxfds=3)
+def serve_one(conn: socket.socket, payload: bytes, fds: list[int]) -> int:
+    """Run one client's request (``payload``, with its standard input, output and error
+    ``fds``) in this (forked) process; returns the exit status sent."""
     request = json.loads(payload)
     if len(fds) != 3:
         return 2
@@ -118,13 +123,13 @@ def serve_one(conn: socket.socket) -> int:
     return code
 
 
-def _child(conn: socket.socket, listener: socket.socket) -> None:
+def _child(conn: socket.socket, listener: socket.socket, payload: bytes, fds: list[int]) -> None:
     listener.close()
     signal.signal(signal.SIGCHLD, signal.SIG_DFL)
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     try:
-        serve_one(conn)
+        serve_one(conn, payload, fds)
     except BaseException:  # never fall back into the worker's loop
         os._exit(1)
     os._exit(0)
@@ -134,6 +139,19 @@ def _child(conn: socket.socket, listener: socket.socket) -> None:
 #: -j already keeps every core busy with recipes, and a second pool per recipe only spins
 #: (forces took 40 % less CPU with one; outputs identical)
 BLAS_THREADS = "1"
+
+
+def _command(payload: bytes) -> str | None:
+    """The llpipe command a request runs (its first argument that is not an option)."""
+    try:
+        argv = json.loads(payload)["argv"][1:]
+    except (ValueError, KeyError, TypeError):
+        return None
+    return next((str(a) for a in argv if not str(a).startswith("-")), None)
+
+
+#: seconds a connected client has to send its request
+REQUEST_TIMEOUT_S = 5.0
 
 
 def serve(address: str) -> None:
@@ -146,13 +164,17 @@ def serve(address: str) -> None:
     print("listening", flush=True)
     os.close(1)  # the lock holder's pipe: it stops waiting
     os.open(os.devnull, os.O_WRONLY)
-    for name in PRELOAD:
+    for name in PRELOAD_FIRST:
         importlib.import_module(name)
+    pending = [m for m in PRELOAD if m not in sys.modules]
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # make's Ctrl-C ends make; we follow it
-    listener.settimeout(1.0)
     uid = os.getuid()
     while os.getppid() == parent:
         _reap()
+        if pending and not select.select([listener], [], [], 0)[0]:
+            importlib.import_module(pending.pop(0))  # nothing waits: import the next one
+            continue
+        listener.settimeout(1.0)
         try:
             conn, _ = listener.accept()
         except TimeoutError:
@@ -163,9 +185,20 @@ def serve(address: str) -> None:
         if struct.unpack("3i", creds)[1] != uid:
             conn.close()
             continue
+        conn.settimeout(REQUEST_TIMEOUT_S)
+        try:
+            payload, fds = recv_message(conn, maxfds=3)
+        except (OSError, struct.error):
+            conn.close()
+            continue
         conn.settimeout(None)
+        for name in COMMAND_MODULES.get(_command(payload) or "", ()):
+            importlib.import_module(name)
+        pending = [m for m in pending if m not in sys.modules]
         if os.fork() == 0:
-            _child(conn, listener)
+            _child(conn, listener, payload, fds)
+        for fd in fds:  # the client's standard streams: only the child holds them
+            os.close(fd)
         conn.close()
     _reap()
     _write_stats()

@@ -242,9 +242,83 @@ def static_weights(ring: Ring, vehicle: Vehicle) -> FloatArray:
     return a
 
 
-#: lag x sample pairs evaluated together in :func:`estimate_offset` (bounds its memory: about
-#: 60 bytes per pair and feature pair)
-LAG_SAMPLES = 1_000_000
+#: lag x sample pairs of a ring evaluated together in :func:`estimate_offset`, and the most
+#: :func:`lagged_attitude` keeps (bounds the memory: about 100 bytes per pair)
+LAG_SAMPLES = 2_000_000
+
+
+def _weights(ring: Ring, vehicle: Vehicle, heights: bool) -> tuple[FloatArray, IntArray]:
+    """The ring's :func:`static_weights` on the features it reads, and their columns in
+    (g_x, g_y, g_z, height) (no heights: (H1)'s attitude part only)."""
+    a = static_weights(ring, vehicle)
+    if not heights:
+        a[:, 3] = 0.0
+    cols = np.flatnonzero(np.abs(a).max(axis=0) > 0)
+    return a[:, cols], cols
+
+
+def _lagged_features(
+    r: RingCounts,
+    cols: IntArray,
+    lags_s: FloatArray,
+    t_pose: IntArray,
+    g_pose: FloatArray,
+    h_pose: FloatArray | None,
+    max_gap_ns: float,
+) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+    """The features ``cols`` of (g_x, g_y, g_z, height) at the stamps t - tau of every lag,
+    shape (L, T, F), and where the pose stream gives them, (L, T)."""
+    n_l, n_t = lags_s.size, r.t_ns.size
+    tq = (r.t_ns[None, :] - (lags_s * 1e9)[:, None]).reshape(-1)
+    g, ok = gravity_at(t_pose, g_pose, tq, max_gap_ns)
+    h = height_at(t_pose, h_pose, tq) if 3 in cols else None
+    f = g if h is None else np.concatenate([g, h[:, None]], axis=1)
+    return f[:, cols].reshape(n_l, n_t, cols.size), ok.reshape(n_l, n_t)
+
+
+@dataclass(frozen=True)
+class LaggedAttitude:
+    """The attitude features of rings' stamps at every lag of a grid, made once for several
+    searches on the same stamps and lags (:func:`estimate_offset`'s ``lagged``).
+
+    Attributes:
+        lags_s: the lag grid [s].
+        features: per ring, (L, T, F) as :func:`estimate_offset` reads them.
+        valid: per ring, (L, T): the pose stream gives the attitude there.
+    """
+
+    lags_s: FloatArray
+    features: tuple[FloatArray, ...]
+    valid: tuple[npt.NDArray[np.bool_], ...]
+
+
+def lagged_attitude(
+    rings: Sequence[RingCounts],
+    t_pose: IntArray,
+    g_pose: FloatArray,
+    vehicle: Vehicle,
+    max_gap_s: float,
+    lags_s: FloatArray,
+    h_pose: FloatArray | None = None,
+) -> LaggedAttitude | None:
+    """The features of every ring at every lag, or None when they would exceed
+    :data:`LAG_SAMPLES` lag x sample pairs per ring (a long log: each search makes them a
+    batch at a time)."""
+    if t_pose.size < 2 or any(lags_s.size * r.t_ns.size > LAG_SAMPLES for r in rings):
+        return None
+    out = [
+        _lagged_features(
+            r,
+            _weights(r.ring, vehicle, h_pose is not None)[1],
+            lags_s,
+            t_pose,
+            g_pose,
+            h_pose,
+            max_gap_s * 1e9,
+        )
+        for r in rings
+    ]
+    return LaggedAttitude(lags_s, tuple(f for f, _ in out), tuple(ok for _, ok in out))
 
 
 def _vertex(lags: FloatArray, rss: FloatArray) -> float:
@@ -270,16 +344,24 @@ def estimate_offset(
     n_blocks: int = N_BLOCKS,
     h_pose: FloatArray | None = None,
     edges_ns: FloatArray | None = None,
+    lagged: LaggedAttitude | None = None,
 ) -> LatencyEstimate:
     """tau_hat (L2) and its jackknife SE (L3) from the rings' counts and the pose stream
     (``h_pose``: the poses' heights [m], for absolute rings).
 
     ``edges_ns``: the jackknife's block edges [ns] (a calibration's hold midpoints, so every
     block holds one whole rotation); None: ``n_blocks`` equal stretches of the log.
+    ``lagged``: the attitude at these rings' stamps and ``lags_s`` made once by
+    :func:`lagged_attitude` for several searches (None: made here, a batch of lags at a time).
     """
     lags = (
         np.arange(-MAX_LAG_S, MAX_LAG_S + STEP_S / 2, STEP_S) if lags_s is None else lags_s
     ).astype(np.float64)
+    if lagged is not None and (
+        not np.array_equal(lagged.lags_s, lags)
+        or [f.shape[1] for f in lagged.features] != [r.t_ns.size for r in rings]
+    ):
+        raise ValueError("lagged attitude made for other stamps or another lag grid")
     if t_pose.size < 2 or not rings:
         nan = np.full(lags.size, np.nan)
         return LatencyEstimate(math.nan, math.nan, lags, nan, 0.0, 0, 0)
@@ -300,11 +382,8 @@ def estimate_offset(
         rail = ring_rails(y, r.ring)
         good = np.isfinite(y) & ~rail
         blocks = np.clip(np.searchsorted(edges, r.t_ns, side="right") - 1, 0, n_blocks - 1)
-        a = static_weights(r.ring, vehicle)
-        if h_pose is None:
-            a[:, 3] = 0.0  # no heights: (H1)'s attitude part only
-        cols = np.flatnonzero(np.abs(a).max(axis=0) > 0)
-        prepared.append((r, y, good, blocks.astype(np.int64), a[:, cols], cols))
+        a, cols = _weights(r.ring, vehicle, h_pose is not None)
+        prepared.append((r, y, good, blocks.astype(np.int64), a, cols))
         g0, ok0 = gravity_at(t_pose, g_pose, r.t_ns.astype(np.float64), max_gap_ns)
         dp0 = _ring_dp(r.ring, vehicle, g0, height_at(t_pose, h_pose, r.t_ns.astype(np.float64)))
         dt = np.diff(r.t_ns) * 1e-9
@@ -313,27 +392,17 @@ def estimate_offset(
         m = ok0[1:] & ok0[:-1]
         rates.append(rate[m].reshape(-1))
     n_t_max = max(r.t_ns.size for r in rings)
-    batch = max(1, LAG_SAMPLES // max(n_t_max, 1))
+    batch = lags.size if lagged is not None else max(1, LAG_SAMPLES // max(n_t_max, 1))
     for j0 in range(0, lags.size, batch):
         taus = lags[j0 : j0 + batch]
-        n_l = taus.size
-        for r, y, good, blocks, weights, cols in prepared:
-            n_t = y.shape[0]
-            tq = (r.t_ns[None, :] - (taus * 1e9)[:, None]).reshape(-1)
-            g, ok = gravity_at(t_pose, g_pose, tq, max_gap_ns)
-            h = height_at(t_pose, h_pose, tq) if 3 in cols else None
-            f = g if h is None else np.concatenate([g, h[:, None]], axis=1)
-            rss_l, n_l_used = block_rss(
-                f[:, cols].reshape(n_l, n_t, cols.size),
-                ok.reshape(n_l, n_t),
-                weights,
-                y,
-                good,
-                blocks,
-                n_blocks,
-            )
-            rss[j0 : j0 + n_l] += rss_l
-            n_used[j0 : j0 + n_l] += n_l_used
+        for i, (r, y, good, blocks, weights, cols) in enumerate(prepared):
+            if lagged is not None:
+                f, ok = lagged.features[i], lagged.valid[i]
+            else:
+                f, ok = _lagged_features(r, cols, taus, t_pose, g_pose, h_pose, max_gap_ns)
+            rss_l, n_l_used = block_rss(f, ok, weights, y, good, blocks, n_blocks)
+            rss[j0 : j0 + taus.size] += rss_l
+            n_used[j0 : j0 + taus.size] += n_l_used
     total = rss.sum(axis=1)
     # the same samples at every lag, except near the pose stream's ends: compare per sample
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -519,6 +588,8 @@ def calibrate_timing(
     mids = np.asarray([0.5 * (a + b) for a, b in holds_ns[1:-1]], dtype=np.float64)
     est = coarse
     grid = tau + np.arange(PROFILE_RANGE_S[0], PROFILE_RANGE_S[1] + 1e-9, PROFILE_STEP_S)
+    # every profile search below is on the same stamps and lags: their attitude once
+    lagged = lagged_attitude(base, t_pose, g_pose, vehicle, max_gap_s, grid, h_pose)
     for _ in range(2):
         est = estimate_offset(
             identify(tau),
@@ -529,6 +600,7 @@ def calibrate_timing(
             grid,
             h_pose=h_pose,
             edges_ns=mids,
+            lagged=lagged,
         )
         if math.isfinite(est.offset_s):
             tau = est.offset_s
@@ -567,7 +639,15 @@ def calibrate_timing(
             )
             comp_dec.append(RingCounts(ring, t.astype(np.int64), cw))
         est = estimate_offset(
-            comp_dec, t_pose, g_pose, vehicle, max_gap_s, grid, h_pose=h_pose, edges_ns=mids
+            comp_dec,
+            t_pose,
+            g_pose,
+            vehicle,
+            max_gap_s,
+            grid,
+            h_pose=h_pose,
+            edges_ns=mids,
+            lagged=lagged,
         )
         if math.isfinite(est.offset_s):
             tau = est.offset_s

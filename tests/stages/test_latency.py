@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -148,3 +149,17 @@ def test_gravity_at_is_np_interp_per_component_renormalised(seed: int, n: int) -
     inside = (i >= 0) & (i < n - 1)
     gap = np.where(inside, np.diff(t_pose, append=t_pose[-1])[np.clip(i, 0, n - 1)], 0)
     np.testing.assert_array_equal(ok, inside & (gap <= 1e8))
+
+
+def test_a_search_on_attitude_made_once_equals_one_that_makes_it() -> None:
+    ring, v, t_p, g_pose, h_pose, rc = _rotating_log(0.02, 2, seed=7)
+    lags = np.arange(-0.05, 0.09 + 1e-9, 0.002)
+    lagged = latency.lagged_attitude([rc], t_p, g_pose, v, 1.0, lags)
+    assert lagged is not None
+    a = latency.estimate_offset([rc], t_p, g_pose, v, 1.0, lags, lagged=lagged)
+    b = latency.estimate_offset([rc], t_p, g_pose, v, 1.0, lags)
+    np.testing.assert_allclose(a.residual_rms_counts, b.residual_rms_counts, rtol=1e-12)
+    assert (a.offset_s, a.se_s) == (b.offset_s, b.se_s)
+    short = latency.RingCounts(rc.ring, rc.t_ns[:-5], rc.counts[:-5])
+    with pytest.raises(ValueError, match="other stamps"):
+        latency.estimate_offset([short], t_p, g_pose, v, 1.0, lags, lagged=lagged)
