@@ -222,13 +222,20 @@ def compensate(
 def compensate_widths(
     m_pa: npt.ArrayLike, loop_widths_pa: npt.ArrayLike, weight: float, smooth: int = 1
 ) -> FloatArray:
-    """:func:`compensate` of one reading ``m_pa`` (T,) [Pa] for W candidate loop widths (W,)
-    [Pa] at once, (T, W): the smoothing, which does not depend on the width, runs once."""
-    m = np.asarray(m_pa, dtype=np.float64)[:, None]
-    w = np.atleast_1d(np.asarray(loop_widths_pa, dtype=np.float64))
+    """:func:`compensate` for W candidate loop widths at once: of one reading ``m_pa`` (T,)
+    [Pa] with widths (W,) [Pa], (T, W); of K readings (T, K) with widths (K, W) per reading,
+    (T, K, W). The smoothing, which does not depend on the width, runs once per reading, and
+    all K W plays run as one."""
+    m = np.asarray(m_pa, dtype=np.float64)
+    one = m.ndim == 1
+    m2 = m[:, None] if one else m
+    w = np.asarray(loop_widths_pa, dtype=np.float64).reshape(m2.shape[1], -1)  # (K, W)
+    n_k, n_w = w.shape
     if weight == 0.0:
-        return np.repeat(m, w.size, axis=1)
-    a = 1.0 - weight
-    ms = smoothed(m, smooth)
-    q = play(np.repeat(ms, w.size, axis=1), a * half_width(w, weight))
-    return np.asarray(m + (weight / a) * (ms - q), dtype=np.float64)
+        out = np.repeat(m2[:, :, None], n_w, axis=2)
+    else:
+        a = 1.0 - weight
+        ms = smoothed(m2, smooth)
+        q = play(np.repeat(ms, n_w, axis=1), a * half_width(w.reshape(-1), weight))
+        out = m2[:, :, None] + (weight / a) * (ms[:, :, None] - q.reshape(-1, n_k, n_w))
+    return np.asarray(out[:, 0, :] if one else out, dtype=np.float64)

@@ -34,6 +34,8 @@ BoolArray = npt.NDArray[np.bool_]
 
 #: a module needs this many samples at a lag to count in that lag's residual
 MIN_SAMPLES = 3
+#: values of the left factors held at once (a few lags' worth: 4 MB, so they stay in cache)
+CHUNK_VALUES = 500_000
 
 
 def block_rss(
@@ -63,7 +65,6 @@ def block_rss(
     """
     n_l, n_t, n_f = features.shape
     n_k = y.shape[1]
-    ok = ok & np.isfinite(features).all(axis=2)
     if np.any(np.diff(blocks) < 0):  # make every block one contiguous run of samples
         order = np.argsort(blocks, kind="stable")
         blocks, features, ok, y, usable = (
@@ -78,39 +79,51 @@ def block_rss(
     with np.errstate(invalid="ignore"):
         y0 = np.where(usable, y, 0.0).sum(axis=0) / np.maximum(usable.sum(axis=0), 1)
     yc = np.where(usable, y - y0, 0.0)
+    yy = yc * yc
+    # a constant per feature changes no fit's residual (each has its own intercept): centre
+    # on the first lag's means so that the sums cancel little
+    first = ok[0, :, None] & np.isfinite(features[0])
+    centre = np.where(first, features[0], 0.0).sum(axis=0) / np.maximum(first.sum(axis=0), 1)
     pairs = [(i, j) for i in range(n_f) for j in range(i, n_f)]
     lin = 1 + n_f  # rows needed against the counts
     n_r = lin + len(pairs)
-    # left factors (R, L, T): ok, the centred features and their products, 0 where not ok
-    left = np.empty((n_r, n_l, n_t))
-    left[0] = ok
-    n_ok = max(int(ok.sum()), 1)
-    for i in range(n_f):
-        fi = left[1 + i]
-        np.copyto(fi, features[:, :, i])
-        fi[~ok] = 0.0
-        fi -= left[0] * (fi.sum() / n_ok)
-    for p, (i, j) in enumerate(pairs):
-        np.multiply(left[1 + i], left[1 + j], out=left[lin + p])
     n = np.zeros((n_l, n_blocks, n_k))
     s_f = np.zeros((n_l, n_blocks, n_k, n_f))
     s_ff = np.zeros((n_l, n_blocks, n_k, len(pairs)))
     s_y = np.zeros((n_l, n_blocks, n_k))
     s_fy = np.zeros((n_l, n_blocks, n_k, n_f))
     s_yy = np.zeros((n_l, n_blocks, n_k))
-    yy = yc * yc
-    for b in range(n_blocks):
-        a, e = int(bounds[b]), int(bounds[b + 1])
-        if e <= a:
-            continue
-        mw = (left[:, :, a:e].reshape(n_r * n_l, e - a) @ w[a:e]).reshape(n_r, n_l, n_k)
-        my = (left[:lin, :, a:e].reshape(lin * n_l, e - a) @ yc[a:e]).reshape(lin, n_l, n_k)
-        n[:, b] = mw[0]
-        s_f[:, b] = np.moveaxis(mw[1:lin], 0, -1)
-        s_ff[:, b] = np.moveaxis(mw[lin:], 0, -1)
-        s_y[:, b] = my[0]
-        s_fy[:, b] = np.moveaxis(my[1:], 0, -1)
-        s_yy[:, b] = left[0, :, a:e] @ yy[a:e]
+    # left factors (R, lags, T): valid, the centred features and their products (0 where not
+    # valid), a few lags at a time in one reused buffer (it stays in cache)
+    chunk = max(1, min(n_l, CHUNK_VALUES // max(n_r * n_t, 1)))
+    buf = np.empty((n_r, chunk, n_t))
+    valid = np.empty((chunk, n_t), dtype=bool)
+    for l0 in range(0, n_l, chunk):
+        m = min(chunk, n_l - l0)
+        left, v = buf[:, :m], valid[:m]
+        np.copyto(v, ok[l0 : l0 + m])
+        for i in range(n_f):
+            np.subtract(features[l0 : l0 + m, :, i], centre[i], out=left[1 + i])
+            v &= np.isfinite(left[1 + i])
+        np.copyto(left[0], v)
+        for i in range(n_f):
+            np.copyto(left[1 + i], 0.0, where=~v)
+        for p, (i, j) in enumerate(pairs):
+            np.multiply(left[1 + i], left[1 + j], out=left[lin + p])
+        rows = slice(l0, l0 + m)
+        for b in range(n_blocks):
+            a, e = int(bounds[b]), int(bounds[b + 1])
+            if e <= a:
+                continue
+            lb = left[:, :, a:e]
+            mw = (lb.reshape(n_r * m, e - a) @ w[a:e]).reshape(n_r, m, n_k)
+            my = (lb[:lin].reshape(lin * m, e - a) @ yc[a:e]).reshape(lin, m, n_k)
+            n[rows, b] = mw[0]
+            s_f[rows, b] = np.moveaxis(mw[1:lin], 0, -1)
+            s_ff[rows, b] = np.moveaxis(mw[lin:], 0, -1)
+            s_y[rows, b] = my[0]
+            s_fy[rows, b] = np.moveaxis(my[1:], 0, -1)
+            s_yy[rows, b] = lb[0] @ yy[a:e]
     a_k = np.asarray(weights, dtype=np.float64)
     # x-moments: S_x = sum_f a_kf S_f, S_xy = sum_f a_kf S_fy, S_xx = sum_ff' a_kf a_kf' S_ff'
     pair_w = np.stack(

@@ -143,10 +143,12 @@ def hold_widths(
     n_k = counts.shape[1]
     width = np.full(n_k, np.nan)
     se = np.full(n_k, np.nan)
+    # (T, K, W): compensated_counts of every module at every candidate width
+    cw_all = hy.compensate_widths(
+        counts, np.abs(np.asarray(slope, np.float64))[:, None] * grid_pa, hy.PLAY_WEIGHT, smooth
+    )
     for k in range(n_k):
-        cw = hy.compensate_widths(
-            counts[:, k], grid_pa * abs(float(slope[k])), hy.PLAY_WEIGHT, smooth
-        )  # (T, W): compensated_counts at every candidate width
+        cw = cw_all[:, k, :]
         ok = (hold_index >= 0) & np.isfinite(counts[:, k])
         holds = np.unique(hold_index[ok])
         holds = holds[np.isfinite(x_hold_pa[holds, k])]
@@ -334,15 +336,15 @@ def hold_means_allow(
 
     n_k = counts.shape[1]
     out = np.ones(n_k, dtype=bool)
+    # (T, K, 2): compensated_counts uncompensated and at the width
+    pair = np.stack([np.zeros(n_k), np.nan_to_num(np.asarray(width_pa, np.float64))], axis=1)
+    cw_all = hy.compensate_widths(
+        counts, pair * np.abs(np.asarray(slope, np.float64))[:, None], hy.PLAY_WEIGHT, smooth
+    )
     for k in range(n_k):
         if not (np.isfinite(width_pa[k]) and width_pa[k] > 0):
             continue
-        cw = hy.compensate_widths(
-            counts[:, k],
-            np.array([0.0, width_pa[k]]) * abs(float(slope[k])),
-            hy.PLAY_WEIGHT,
-            smooth,
-        )  # (T, 2): compensated_counts uncompensated and at the width
+        cw = cw_all[:, k, :]
         ok = (hold_index >= 0) & np.isfinite(counts[:, k])
         holds = np.unique(hold_index[ok])
         holds = holds[np.isfinite(x_hold_pa[holds, k])]

@@ -242,9 +242,11 @@ def static_weights(ring: Ring, vehicle: Vehicle) -> FloatArray:
     return a
 
 
-#: lag x sample pairs of a ring evaluated together in :func:`estimate_offset`, and the most
-#: :func:`lagged_attitude` keeps (bounds the memory: about 100 bytes per pair)
-LAG_SAMPLES = 2_000_000
+#: lag x sample pairs of a ring whose attitude is interpolated together (small enough for the
+#: temporaries to stay in cache: 4-8 lags of a calibration log)
+LAG_BATCH_PAIRS = 100_000
+#: the most lag x sample pairs of a ring :func:`lagged_attitude` keeps (about 25 bytes each)
+LAG_CACHE_PAIRS = 2_000_000
 
 
 def _weights(ring: Ring, vehicle: Vehicle, heights: bool) -> tuple[FloatArray, IntArray]:
@@ -302,23 +304,23 @@ def lagged_attitude(
     h_pose: FloatArray | None = None,
 ) -> LaggedAttitude | None:
     """The features of every ring at every lag, or None when they would exceed
-    :data:`LAG_SAMPLES` lag x sample pairs per ring (a long log: each search makes them a
+    :data:`LAG_CACHE_PAIRS` lag x sample pairs per ring (a long log: each search makes them a
     batch at a time)."""
-    if t_pose.size < 2 or any(lags_s.size * r.t_ns.size > LAG_SAMPLES for r in rings):
+    if t_pose.size < 2 or any(lags_s.size * r.t_ns.size > LAG_CACHE_PAIRS for r in rings):
         return None
-    out = [
-        _lagged_features(
-            r,
-            _weights(r.ring, vehicle, h_pose is not None)[1],
-            lags_s,
-            t_pose,
-            g_pose,
-            h_pose,
-            max_gap_s * 1e9,
-        )
-        for r in rings
-    ]
-    return LaggedAttitude(lags_s, tuple(f for f, _ in out), tuple(ok for _, ok in out))
+    features, valid = [], []
+    for r in rings:
+        cols = _weights(r.ring, vehicle, h_pose is not None)[1]
+        batch = max(1, LAG_BATCH_PAIRS // max(r.t_ns.size, 1))
+        parts = [
+            _lagged_features(
+                r, cols, lags_s[j : j + batch], t_pose, g_pose, h_pose, max_gap_s * 1e9
+            )
+            for j in range(0, lags_s.size, batch)
+        ]
+        features.append(np.concatenate([f for f, _ in parts]))
+        valid.append(np.concatenate([ok for _, ok in parts]))
+    return LaggedAttitude(lags_s, tuple(features), tuple(valid))
 
 
 def _vertex(lags: FloatArray, rss: FloatArray) -> float:
@@ -392,7 +394,7 @@ def estimate_offset(
         m = ok0[1:] & ok0[:-1]
         rates.append(rate[m].reshape(-1))
     n_t_max = max(r.t_ns.size for r in rings)
-    batch = lags.size if lagged is not None else max(1, LAG_SAMPLES // max(n_t_max, 1))
+    batch = lags.size if lagged is not None else max(1, LAG_BATCH_PAIRS // max(n_t_max, 1))
     for j0 in range(0, lags.size, batch):
         taus = lags[j0 : j0 + batch]
         for i, (r, y, good, blocks, weights, cols) in enumerate(prepared):

@@ -102,3 +102,16 @@ def test_compensate_widths_equals_compensate_per_width() -> None:
     got = hy.compensate_widths(m, widths, 0.5, 9)
     for j, w in enumerate(widths):
         np.testing.assert_allclose(got[:, j], hy.compensate(m, w, 0.5, 9), rtol=1e-12, atol=1e-9)
+
+
+def test_compensate_widths_of_several_readings_equals_one_reading_at_a_time() -> None:
+    rng = np.random.default_rng(6)
+    m = np.cumsum(rng.normal(size=(700, 4)), axis=0) * 20.0
+    m[100:130, 2] = np.nan  # a gap in one reading
+    widths = rng.uniform(0.0, 60.0, (4, 5))
+    got = hy.compensate_widths(m, widths, 0.5, 9)
+    assert got.shape == (700, 4, 5)
+    for k in range(4):
+        np.testing.assert_allclose(
+            got[:, k, :], hy.compensate_widths(m[:, k], widths[k], 0.5, 9), rtol=1e-12, atol=1e-9
+        )

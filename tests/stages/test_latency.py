@@ -159,7 +159,7 @@ def test_a_search_on_attitude_made_once_equals_one_that_makes_it() -> None:
     a = latency.estimate_offset([rc], t_p, g_pose, v, 1.0, lags, lagged=lagged)
     b = latency.estimate_offset([rc], t_p, g_pose, v, 1.0, lags)
     np.testing.assert_allclose(a.residual_rms_counts, b.residual_rms_counts, rtol=1e-12)
-    assert (a.offset_s, a.se_s) == (b.offset_s, b.se_s)
+    np.testing.assert_allclose([a.offset_s, a.se_s], [b.offset_s, b.se_s], rtol=1e-9)
     short = latency.RingCounts(rc.ring, rc.t_ns[:-5], rc.counts[:-5])
     with pytest.raises(ValueError, match="other stamps"):
         latency.estimate_offset([short], t_p, g_pose, v, 1.0, lags, lagged=lagged)
