@@ -2,7 +2,9 @@
 
 Standard library only: the Makefile runs it with the system ``python3`` (``python3 -S -m
 pipeline.makeguard``, the interpreter resolved once), before the virtual environment exists,
-once per recipe: it imports little.
+once per recipe: the ``run`` path imports only what the interpreter has built in or nearly
+(``os``, ``socket``, ``struct``, ``zlib``, ``marshal``; no ``json``, ``pathlib``, ``re`` or
+``hashlib``).
 
 ``lock LOCKFILE [--sweep DIR ...] [--warm VENV] -- COMMAND ...``
     Takes an exclusive ``flock`` on ``LOCKFILE`` (waiting, with one message naming the holder,
@@ -38,22 +40,27 @@ and whatever else its recipe writes, and the stale temporaries of killed writers
 
 from __future__ import annotations
 
-import fcntl
-import hashlib
-import json
+import contextlib
+import marshal
 import os
 import socket
 import struct
 import sys
-from pathlib import Path
+import zlib
 
 
-def _entry(journal: Path, target: str) -> Path:
-    return journal / (hashlib.sha256(target.encode()).hexdigest()[:24] + ".target")
+def _entry(journal: str, target: str) -> str:
+    """The journal entry of ``target``: named by two 32-bit checksums of its path (hashlib's
+    import costs more than a recipe can spare); replay reads the target from the content."""
+    b = target.encode()
+    return os.path.join(journal, f"{zlib.crc32(b):08x}{zlib.adler32(b):08x}.target")
 
 
-def replay(journal: Path) -> list[str]:
+def replay(journal: os.PathLike[str]) -> list[str]:
     """Delete the targets of recipes that were killed (journal entries left); return them."""
+    from pathlib import Path
+
+    journal = Path(journal)
     removed: list[str] = []
     if not journal.is_dir():
         return removed
@@ -72,6 +79,9 @@ def replay(journal: Path) -> list[str]:
 
 
 def _lock(argv: list[str]) -> int:
+    import fcntl
+    from pathlib import Path
+
     if "--" not in argv or argv.index("--") < 1:
         return _usage()
     k = argv.index("--")
@@ -121,25 +131,26 @@ def _lock(argv: list[str]) -> int:
 def _run(argv: list[str]) -> int:
     if len(argv) < 4 or argv[2] != "--":
         return _usage()
-    journal, target, command = Path(argv[0]), argv[1], argv[3:]
-    journal.mkdir(parents=True, exist_ok=True)
+    journal, target, command = argv[0], argv[1], argv[3:]
+    os.makedirs(journal, exist_ok=True)
     entry = _entry(journal, target)
-    tmp = entry.with_suffix(f".{os.getpid()}.tmp")
-    tmp.write_text(os.path.abspath(target) + "\n", encoding="utf-8")
+    tmp = f"{entry[: -len('.target')]}.{os.getpid()}.tmp"
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(os.path.abspath(target) + "\n")
     os.replace(tmp, entry)
     status = _run_warm(command)
     if status is not None:
         rc, interrupted = status
         if rc < 0 or rc == 130 or interrupted:
             return 130 if rc >= 0 else 128 - rc
-        entry.unlink(missing_ok=True)
+        _unlink(entry)
         return rc
     import subprocess  # only for a cold start
 
     try:
         proc = subprocess.Popen(command, close_fds=False)
     except OSError as err:
-        entry.unlink(missing_ok=True)
+        _unlink(entry)
         print(f"llpipe: error: cannot run {command[0]}: {err.strerror}", file=sys.stderr)
         return 127
     interrupted = False
@@ -151,8 +162,13 @@ def _run(argv: list[str]) -> int:
             interrupted = True
     if rc < 0 or rc == 130 or interrupted:  # killed or interrupted: keep the entry
         return 130 if rc >= 0 else 128 - rc
-    entry.unlink(missing_ok=True)
+    _unlink(entry)
     return rc
+
+
+def _unlink(path: str) -> None:
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(path)
 
 
 # ---- the warm worker's protocol (the worker's side is pipeline/warm.py) -----------------------
@@ -163,17 +179,20 @@ WARM_ENV = "LLPIPE_WARM"
 WARM_START_S = 10.0
 
 
-def worker_address(lockfile: Path) -> str:
+def worker_address(lockfile: os.PathLike[str]) -> str:
     """An abstract Unix socket address unique to this lock holder (no file to clean up)."""
-    h = hashlib.sha256(str(lockfile.resolve()).encode()).hexdigest()[:16]
+    import hashlib
+
+    h = hashlib.sha256(os.path.realpath(lockfile).encode()).hexdigest()[:16]
     return f"\0llpipe-warm-{h}-{os.getpid()}"
 
 
-def _start_worker(venv: str, lockfile: Path) -> None:
+def _start_worker(venv: str, lockfile: os.PathLike[str]) -> None:
     """Start ``pipeline.warm`` with the Python of ``venv``, for its ``bin/llpipe``; wait until
     it listens. Any failure leaves the recipes to start cold."""
     import select
     import subprocess
+    from pathlib import Path
 
     script = Path(venv) / "bin" / "llpipe"
     python = script.parent / "python"
@@ -244,7 +263,7 @@ def _run_warm(command: list[str]) -> tuple[int, bool] | None:
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     try:
         sock.connect(address.encode().decode("unicode_escape"))
-        send_message(sock, json.dumps(request).encode(), [0, 1, 2])
+        send_message(sock, marshal.dumps(request), [0, 1, 2])
         if sock.recv(1) != b"R":  # the child's acknowledgement: it runs from here on
             return None
     except OSError:

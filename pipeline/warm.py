@@ -29,6 +29,7 @@ from __future__ import annotations
 import contextlib
 import importlib
 import json
+import marshal
 import os
 import select
 import signal
@@ -91,7 +92,7 @@ def _adopt_stdio(fds: list[int]) -> None:
 def serve_one(conn: socket.socket, payload: bytes, fds: list[int]) -> int:
     """Run one client's request (``payload``, with its standard input, output and error
     ``fds``) in this (forked) process; returns the exit status sent."""
-    request = json.loads(payload)
+    request = marshal.loads(payload)  # a peer of our own user only (SO_PEERCRED)
     if len(fds) != 3:
         return 2
     with contextlib.suppress(OSError):  # a kill of make's process group reaches us
@@ -144,8 +145,8 @@ BLAS_THREADS = "1"
 def _command(payload: bytes) -> str | None:
     """The llpipe command a request runs (its first argument that is not an option)."""
     try:
-        argv = json.loads(payload)["argv"][1:]
-    except (ValueError, KeyError, TypeError):
+        argv = marshal.loads(payload)["argv"][1:]
+    except (ValueError, KeyError, TypeError, EOFError):
         return None
     return next((str(a) for a in argv if not str(a).startswith("-")), None)
 

@@ -78,3 +78,17 @@ def test_the_lock_waits_with_a_message_and_cleans_up_first(tmp_path: Path) -> No
     assert p.returncode == 0 and marker.exists()
     assert "another make (pid 12345)" in err and "waiting for it to finish" in err
     assert not stale.exists() and "rebuilding it" in err
+
+
+def test_the_run_path_imports_neither_json_pathlib_re_nor_hashlib() -> None:
+    """Every recipe starts the guard: what it imports is paid 40-odd times per make run."""
+    probe = (
+        "import sys, pipeline.makeguard as g; "
+        "g._entry('/tmp', 'x'); "
+        "print(' '.join(m for m in ('json', 'pathlib', 're', 'hashlib', 'subprocess')"
+        " if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-S", "-c", probe], cwd=REPO, capture_output=True, text=True, check=True
+    )
+    assert out.stdout.strip() == ""
