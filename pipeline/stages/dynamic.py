@@ -645,8 +645,9 @@ def trial_clock_offset(
 ) -> dict[str, Any]:
     """The trial's own clock-offset estimate where its attitude moves enough (sidecar keys).
 
-    The counts are play-compensated with the calibration's widths, then (L2) is searched on
-    -+ 80 ms around the offset in use (:mod:`pipeline.stages.latency`). Keys
+    Only where the static dP moves at least ``MIN_STATIC_RATE_PA_S`` (rms, Pa/s) are the
+    counts play-compensated with the calibration's widths and (L2) searched on -+ 80 ms
+    around the offset in use (:mod:`pipeline.stages.latency`). Keys
     ``clock_offset_trial_s``, ``clock_offset_trial_se_s``, ``clock_offset_static_rate_pa_s``
     and ``clock_offset_disagrees`` (None where not estimated), and ``warnings``.
     """
@@ -664,6 +665,15 @@ def trial_clock_offset(
         return out
     t_pose, g_pose, heights = latency.pose_track(ingest_dir, campaign.vehicle)
     h_pose = heights if any(r.absolute for r in campaign.vehicle.rings) else None
+    max_gap = campaign.processing.max_gap_s
+    stamps = [
+        (rd.ring, latency.decimated_stamps(rd.t_ns, latency.DECIMATE).astype(np.int64))
+        for rd in rings
+    ]
+    rate = latency.static_rate_pa_s(stamps, t_pose, g_pose, campaign.vehicle, max_gap, h_pose)
+    out["clock_offset_static_rate_pa_s"] = rate
+    if rate < latency.MIN_STATIC_RATE_PA_S:  # too little motion: no search
+        return out
     rc = []
     for rd in rings:
         k_n = rd.ring.n_modules
@@ -679,10 +689,9 @@ def trial_clock_offset(
         rc.append(latency.RingCounts(rd.ring, t_d.astype(np.int64), c_d))
     grid = corr.clock_offset_s + np.arange(-0.08, 0.08 + 1e-9, 0.002)
     est = latency.estimate_offset(
-        rc, t_pose, g_pose, campaign.vehicle, campaign.processing.max_gap_s, grid, h_pose=h_pose
+        rc, t_pose, g_pose, campaign.vehicle, max_gap, grid, h_pose=h_pose
     )
-    out["clock_offset_static_rate_pa_s"] = est.static_rate_pa_s
-    if est.static_rate_pa_s < latency.MIN_STATIC_RATE_PA_S or not np.isfinite(est.offset_s):
+    if not np.isfinite(est.offset_s):
         return out
     out["clock_offset_trial_s"] = est.offset_s
     out["clock_offset_trial_se_s"] = est.se_s if np.isfinite(est.se_s) else None

@@ -336,6 +336,33 @@ def _vertex(lags: FloatArray, rss: FloatArray) -> float:
     return float(lags[i])
 
 
+def static_rate_pa_s(
+    stamps: Sequence[tuple[Ring, IntArray]],
+    t_pose: IntArray,
+    g_pose: FloatArray,
+    vehicle: Vehicle,
+    max_gap_s: float,
+    h_pose: FloatArray | None = None,
+) -> float:
+    """rms rate of change of the static dP [Pa/s] over the rings' sample stamps [ns] (between
+    consecutive samples with the attitude known at both), over the log and the modules: how
+    much the log's motion tells of the clock offset (0: no samples)."""
+    if t_pose.size < 2:
+        return 0.0
+    rates = []
+    for ring, t_ns in stamps:
+        t = t_ns.astype(np.float64)
+        g0, ok0 = gravity_at(t_pose, g_pose, t, max_gap_s * 1e9)
+        dp0 = _ring_dp(ring, vehicle, g0, height_at(t_pose, h_pose, t))
+        dt = np.diff(t_ns) * 1e-9
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rate = np.diff(dp0, axis=0) / np.where(dt > 0, dt, np.nan)[:, None]
+        m = ok0[1:] & ok0[:-1]
+        rates.append(rate[m].reshape(-1))
+    rate_all = np.concatenate(rates) if rates else np.zeros(0)
+    return float(np.sqrt(np.nanmean(rate_all**2))) if rate_all.size else 0.0
+
+
 def estimate_offset(
     rings: Sequence[RingCounts],
     t_pose: IntArray,
@@ -377,7 +404,6 @@ def estimate_offset(
     max_gap_ns = max_gap_s * 1e9
     rss = np.zeros((lags.size, n_blocks))
     n_used = np.zeros(lags.size)
-    rates: list[FloatArray] = []
     prepared = []
     for r in rings:
         y = np.asarray(r.counts, dtype=np.float64)
@@ -386,13 +412,6 @@ def estimate_offset(
         blocks = np.clip(np.searchsorted(edges, r.t_ns, side="right") - 1, 0, n_blocks - 1)
         a, cols = _weights(r.ring, vehicle, h_pose is not None)
         prepared.append((r, y, good, blocks.astype(np.int64), a, cols))
-        g0, ok0 = gravity_at(t_pose, g_pose, r.t_ns.astype(np.float64), max_gap_ns)
-        dp0 = _ring_dp(r.ring, vehicle, g0, height_at(t_pose, h_pose, r.t_ns.astype(np.float64)))
-        dt = np.diff(r.t_ns) * 1e-9
-        with np.errstate(invalid="ignore", divide="ignore"):
-            rate = np.diff(dp0, axis=0) / np.where(dt > 0, dt, np.nan)[:, None]
-        m = ok0[1:] & ok0[:-1]
-        rates.append(rate[m].reshape(-1))
     n_t_max = max(r.t_ns.size for r in rings)
     batch = lags.size if lagged is not None else max(1, LAG_BATCH_PAIRS // max(n_t_max, 1))
     for j0 in range(0, lags.size, batch):
@@ -418,8 +437,9 @@ def estimate_offset(
     jk = np.asarray(jack)
     nb = jk.size
     se = float(np.sqrt((nb - 1) / nb * np.sum((jk - jk.mean()) ** 2))) if nb > 1 else math.nan
-    rate_all = np.concatenate(rates) if rates else np.zeros(0)
-    rate_rms = float(np.sqrt(np.nanmean(rate_all**2))) if rate_all.size else 0.0
+    rate_rms = static_rate_pa_s(
+        [(r.ring, r.t_ns) for r in rings], t_pose, g_pose, vehicle, max_gap_s, h_pose
+    )
     return LatencyEstimate(
         offset_s=offset,
         se_s=se,
@@ -491,12 +511,17 @@ class TimingResult:
     compensated_counts: dict[str, FloatArray]
 
 
+def decimated_stamps(t_ns: IntArray, factor: int) -> FloatArray:
+    """The stamps [ns] of :func:`decimate`'s block means."""
+    n = (t_ns.size // factor) * factor
+    return np.asarray(t_ns[:n].astype(np.float64).reshape(-1, factor).mean(axis=1))
+
+
 def decimate(t_ns: IntArray, counts: FloatArray, factor: int) -> tuple[FloatArray, FloatArray]:
     """Block means of ``factor`` samples: times [ns] and counts (NaN if any sample is NaN)."""
     n = (t_ns.size // factor) * factor
-    t = t_ns[:n].astype(np.float64).reshape(-1, factor).mean(axis=1)
     c = counts[:n].reshape(-1, factor, counts.shape[1]).mean(axis=1)
-    return t, c
+    return decimated_stamps(t_ns, factor), c
 
 
 def _settling(t_ns: FloatArray, holds_ns: Sequence[tuple[int, int]], settle_s: float) -> Any:
