@@ -17,9 +17,9 @@ import time
 from pathlib import Path
 
 from pipeline.bench import Result
+from pipeline.bench._make import REPO, run_make
 from pipeline.warm import STATS_ENV
 
-REPO = Path(__file__).resolve().parents[2]
 #: the figures this line is compared against across rounds (docs/reliability.md): warm make
 #: -j2 forces on the default campaign, idle 2-core machine, before the chunked play operator
 #: and the batched offset search (27.0 s, 74x), and after them (24.3-26.1 s, 77-83x, load ~1)
@@ -37,24 +37,7 @@ def _make(workdir: Path, processed: str, *goals: str, cold: bool = False) -> tup
     if cold:
         env["LLPIPE_COLD"] = "1"
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    subprocess.run(
-        [
-            "make",
-            "-C",
-            str(REPO),
-            "-j2",
-            *goals,
-            f"RAW={workdir / 'raw'}",
-            f"PROCESSED={workdir / processed}",
-            f"REPORTS={workdir / 'reports'}",
-        ],
-        check=True,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    wall = time.perf_counter() - t0
+    wall = run_make(workdir, *goals, processed=processed, env=env)
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     deadline = time.monotonic() + 5  # the worker ends within a second of make
