@@ -225,3 +225,45 @@ def read_dynamic_sidecar(path: str | Path) -> dict[str, Any]:
 def read_forces_sidecar(path: str | Path) -> dict[str, Any]:
     """The forces table's ``<trial>.forces.json`` (docs/contracts.md "forces")."""
     return _read_json(Path(path), "forces sidecar", ("trial", "error_budget"))
+
+
+def check_dynamic_ring(table: DynamicTable, ring: str, n_modules: int) -> None:
+    """Check that ``ring`` of a dynamic table is complete: rows for it, modules exactly
+    1..``n_modules`` (the manifest's K) and at most one row per sample and module
+    (docs/contracts.md "dynamic": one row per sample and module).
+
+    Raises:
+        StageError: naming the file, the ring and the contract.
+    """
+    p, contract = table.path, "dynamic table"
+    rows = table.rows(ring)
+    if rows.size == 0:
+        rings = ", ".join(sorted({str(r) for r in table["ring"]}))
+        raise StageError(f"{p}: no rows for ring {ring!r} (rings: {rings}) ({contract})")
+    found = np.unique(np.asarray(table["module"][rows], dtype=np.int64))
+    if not np.array_equal(found, np.arange(1, n_modules + 1)):
+        raise StageError(
+            f"{p}: ring {ring!r} has modules {found.tolist()}, manifest has 1..{n_modules} "
+            f"({contract})"
+        )
+    times, ti, mi = table.ring_index(ring)
+    flat = ti * n_modules + mi
+    if np.unique(flat).size != flat.size:
+        dup = int(times[np.flatnonzero(np.bincount(flat) > 1)[0] // n_modules])
+        raise StageError(f"{p}: ring {ring!r}: duplicate module rows at t_ns={dup} ({contract})")
+
+
+def read_dynamic_ring(
+    path: str | Path, ring: str, n_modules: int, need: Sequence[str] = DYNAMIC_COLUMNS
+) -> DynamicTable:
+    """A dynamic table read for one ring: only the columns of ``need`` (all required), with
+    :func:`check_dynamic_ring` passed, so that :meth:`DynamicTable.matrix` of ``ring`` holds
+    every module and no sample twice.
+
+    Raises:
+        StageError: missing or unreadable file, a missing column, or a ring that is absent,
+            has other modules than 1..K or a duplicate row (names file and contract).
+    """
+    table = read_dynamic(path, need, optional=())
+    check_dynamic_ring(table, ring, n_modules)
+    return table

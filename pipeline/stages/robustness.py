@@ -34,6 +34,7 @@ from pipeline import layout
 from pipeline.config import Campaign, Ring
 from pipeline.errors import StageError
 from pipeline.io.atomic import write_json
+from pipeline.io.contracts import read_dynamic_ring
 from pipeline.io.provenance import file_sha256
 from pipeline.io.tables import write_table
 from pipeline.physics import robustness as rob
@@ -172,50 +173,30 @@ def default_trial(campaign: Campaign) -> str:
 def read_ring(path: Path, ring: Ring) -> RingSamples:
     """Read one ring of a dynamic table into wide arrays, checking it against the manifest.
 
+    Reads through :func:`pipeline.io.contracts.read_dynamic_ring` (only
+    :data:`REQUIRED_COLUMNS`; every module 1..K, no sample twice); a reading is valid where
+    ``valid`` is true and ``dynamic_dp_pa`` finite.
+
     Raises:
         StageError: missing file or column, unknown ring, modules or angles that do not match
-            the manifest, duplicate samples.
+            the manifest, duplicate samples (names the file and the contract).
     """
-    try:
-        df = pd.read_parquet(path, columns=list(REQUIRED_COLUMNS))
-    except FileNotFoundError as err:
-        raise StageError(f"{path}: dynamic table not found") from err
-    except (KeyError, ValueError) as err:
-        raise StageError(f"{path}: needs columns {', '.join(REQUIRED_COLUMNS)}: {err}") from err
-    except OSError as err:
-        raise StageError(f"{path}: cannot read Parquet: {err}") from err
-    rings = sorted(str(r) for r in df["ring"].unique())
-    df = df[df["ring"] == ring.name]
-    if df.empty:
-        raise StageError(f"{path}: no rows for ring {ring.name!r} (rings: {', '.join(rings)})")
-    module = df["module"].to_numpy(dtype=np.int64)
     k = ring.n_modules
-    found = np.unique(module)
-    if not np.array_equal(found, np.arange(1, k + 1)):
-        raise StageError(
-            f"{path}: ring {ring.name!r} has modules {found.tolist()}, manifest has 1..{k}"
-        )
-    gamma = df["gamma_rad"].to_numpy(dtype=np.float64)
+    table = read_dynamic_ring(path, ring.name, k, REQUIRED_COLUMNS)
+    rows = table.rows(ring.name)
+    module = np.asarray(table["module"][rows], dtype=np.int64)
+    gamma = np.asarray(table["gamma_rad"][rows], dtype=np.float64)
     diff = np.abs(np.angle(np.exp(1j * (gamma - ring.gamma[module - 1]))))
     if np.any(diff > GAMMA_TOLERANCE_RAD):
         bad = int(module[np.argmax(diff)])
         raise StageError(
             f"{path}: ring {ring.name!r} module {bad}: gamma_rad differs from the manifest's "
-            f"module_angles_rad ({ring.gamma[bad - 1]:.6f} rad)"
+            f"module_angles_rad ({ring.gamma[bad - 1]:.6f} rad) (dynamic table)"
         )
-    t = df["t_ns"].to_numpy(dtype=np.int64)
-    times, row = np.unique(t, return_inverse=True)
-    row = row.reshape(-1)
-    col = module - 1
-    flat = row * k + col
-    if np.unique(flat).size != flat.size:
-        dup = int(times[np.flatnonzero(np.bincount(flat) > 1)[0] // k])
-        raise StageError(f"{path}: ring {ring.name!r}: duplicate module rows at t_ns={dup}")
-    dp = np.full((times.size, k), np.nan)
-    valid = np.zeros((times.size, k), dtype=bool)
-    dp[row, col] = df["dynamic_dp_pa"].to_numpy(dtype=np.float64, na_value=np.nan)
-    valid[row, col] = df["valid"].astype("boolean").fillna(False).to_numpy(dtype=bool)
-    return RingSamples(times.astype(np.int64), dp, valid & np.isfinite(dp))
+    times = table.ring_index(ring.name)[0]
+    dp = table.matrix(ring.name, k, "dynamic_dp_pa")
+    valid = table.matrix(ring.name, k, "valid", fill=0.0) == 1.0
+    return RingSamples(times, dp, valid & np.isfinite(dp))
 
 
 # --------------------------------------------------------------------------------------------
@@ -577,15 +558,14 @@ def run_robustness(
         noise_pa: module noise sigma [Pa] (default: estimated from the all-module fit).
 
     Raises:
-        StageError: when the dynamic table is missing or malformed (names the file).
+        StageError: when the dynamic table is missing or malformed (names the file and the
+            contract, :func:`read_ring`).
     """
     name = trial or default_trial(campaign)
     if trial is not None:
         campaign.trial(name)  # must be a trial of the manifest
     ring_name = ring or campaign.vehicle.ring_names[0]
     path = dynamic / f"{name}.parquet" if dynamic.is_dir() else dynamic
-    if not path.is_file():
-        raise StageError(f"{path}: dynamic table not found")
     warnings: list[str] = []
     if path.stem != name:
         warnings.append(f"{path.name}: file name does not match trial {name!r}")

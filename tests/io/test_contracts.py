@@ -13,7 +13,9 @@ from pipeline.errors import StageError
 from pipeline.io.contracts import (
     DYNAMIC_COLUMNS,
     DynamicTable,
+    check_dynamic_ring,
     read_dynamic,
+    read_dynamic_ring,
     read_dynamic_sidecar,
     read_forces,
     read_forces_sidecar,
@@ -81,3 +83,27 @@ def test_errors_name_the_file_and_the_contract(tmp_path: Path) -> None:
     js.write_text("[1]")
     with pytest.raises(StageError, match=r"expected a JSON object \(forces sidecar\)"):
         read_forces_sidecar(js)
+
+
+def test_dynamic_ring_reads_only_what_is_needed_and_checks_the_ring(tmp_path: Path) -> None:
+    df = _dynamic_frame()
+    path = tmp_path / "t.parquet"
+    write_frame(df, path)
+    need = ("t_ns", "ring", "module", "valid")
+    table = read_dynamic_ring(path, "ring2", 4, need)
+    assert table.columns == list(need)
+    valid = table.matrix("ring2", 4, "valid", fill=0.0)
+    want = df[df["ring"] == "ring2"].pivot(index="t_ns", columns="module", values="valid")
+    assert np.array_equal(valid, want.to_numpy(dtype=float))
+    with pytest.raises(StageError, match=r"t.parquet: no rows for ring 'ring3' \(rings: ring1, "):
+        read_dynamic_ring(path, "ring3", 4, need)
+    with pytest.raises(StageError, match=r"ring 'ring2' has modules \[1, 2, 3, 4\], manifest has"):
+        read_dynamic_ring(path, "ring2", 5, need)
+    dup = tmp_path / "dup.parquet"
+    write_frame(pd.concat([df, df[df["ring"] == "ring1"].iloc[[4]]]), dup)
+    t_dup = int(df[df["ring"] == "ring1"].iloc[4]["t_ns"])
+    with pytest.raises(StageError, match=rf"dup.parquet: ring 'ring1': duplicate .* t_ns={t_dup}"):
+        read_dynamic_ring(dup, "ring1", 3, need)
+    check_dynamic_ring(read_dynamic(dup), "ring2", 4)  # the other ring has no duplicate
+    with pytest.raises(StageError, match=r"missing column\(s\) 'gamma_rad' \(dynamic table\)"):
+        read_dynamic_ring(path, "ring1", 3, (*need, "gamma_rad"))

@@ -300,7 +300,9 @@ def test_bad_inputs_name_the_file(
         run_stage(campaign_toml, path, ring="ring2")
     df = pd.read_parquet(path)
     df.drop(columns=["valid"]).to_parquet(tmp_path / "nocol.parquet")
-    with pytest.raises(StageError, match=r"nocol.parquet: needs columns"):
+    with pytest.raises(
+        StageError, match=r"nocol.parquet: missing column\(s\) 'valid' \(dynamic table\)"
+    ):
         run_stage(campaign_toml, tmp_path / "nocol.parquet")
     shifted = df.copy()
     shifted.loc[shifted["module"] == 3, "gamma_rad"] += 0.1
@@ -310,7 +312,7 @@ def test_bad_inputs_name_the_file(
     pd.concat([df, df.iloc[:1]]).to_parquet(tmp_path / "dup.parquet")
     with pytest.raises(StageError, match=r"duplicate module rows at t_ns=0"):
         run_stage(campaign_toml, tmp_path / "dup.parquet")
-    with pytest.raises(StageError, match="not found"):
+    with pytest.raises(StageError, match=r"missing.parquet: missing input file \(dynamic table\)"):
         run_stage(campaign_toml, tmp_path / "missing.parquet")
 
 
@@ -366,7 +368,7 @@ def test_cli_bad_input_one_line(campaign_toml: Path, tmp_path: Path) -> None:
         ],
     )
     assert result.exit_code == 2
-    assert "none.parquet: dynamic table not found" in result.output
+    assert "none.parquet: missing input file (dynamic table)" in result.output
     result = CliRunner().invoke(
         main,
         [
