@@ -48,7 +48,6 @@ from pipeline.sim.sliding import (
     FORM_NAMES,
     SlidingGains,
     adaptation_rate,
-    adaptive_force,
     adaptive_ll_force,
     adaptive_ll_rate,
     regressor,
@@ -414,7 +413,7 @@ def simulate(
         f_pid = pid_force(d.pid, e, e_dot, e_int)
         f_llff = llff_force(pd_gains, e, e_dot, f_m)
         f_sl = sliding_force(form, theta, h.mass_kg, v, st, u_hat, du_hat, d.sliding, m_fk)
-        f_ad = adaptive_force(form, theta, h.mass_kg, v, st, u_hat, du_hat, d.sliding, m_fk)
+        f_ad = sliding_force(form, theta, h.mass_kg, v, st, u_hat, du_hat, d.sliding, m_fk, False)
         f_all = adaptive_ll_force(cf, f_m, h.mass_kg, st, d.sliding)
         f = np.choose(cells.controller, [f_pid, f_llff, f_sl, f_ad, f_all])
         # adaptation (explicit Euler over the control period) and the PID integral

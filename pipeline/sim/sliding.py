@@ -195,27 +195,17 @@ def sliding_force(
     du_hat: npt.ArrayLike,
     gains: SlidingGains,
     fk_mass_kg: float = 0.0,
+    switching: bool = True,
 ) -> FloatArray:
-    """Sliding-mode control force S(31a-c) [N], saturated at the thruster capacity."""
-    f = model_force(form, theta_hat, mass_kg, v, state, u_hat, du_hat, fk_mass_kg)
-    f = f - gains.kd_n_s_m * state.s - gains.ks_n * np.tanh(state.s / gains.epsilon_m_s)
-    return np.clip(f, -gains.f_max_n, gains.f_max_n)
+    """Sliding-mode control force S(31a-c) [N], saturated at the thruster capacity.
 
-
-def adaptive_force(
-    form: npt.ArrayLike,
-    theta_hat: npt.ArrayLike,
-    mass_kg: float,
-    v: npt.ArrayLike,
-    state: SlidingState,
-    u_hat: npt.ArrayLike,
-    du_hat: npt.ArrayLike,
-    gains: SlidingGains,
-    fk_mass_kg: float = 0.0,
-) -> FloatArray:
-    """Adaptive sliding-mode control force S(33a-c) [N] (no switching term), saturated."""
+    With ``switching=False`` the adaptive sliding-mode force S(33a-c): the same law without
+    the switching term k_s tanh(s / epsilon).
+    """
     f = model_force(form, theta_hat, mass_kg, v, state, u_hat, du_hat, fk_mass_kg)
     f = f - gains.kd_n_s_m * state.s
+    if switching:
+        f = f - gains.ks_n * np.tanh(state.s / gains.epsilon_m_s)
     return np.clip(f, -gains.f_max_n, gains.f_max_n)
 
 

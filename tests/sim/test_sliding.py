@@ -14,7 +14,6 @@ from pipeline.sim.sliding import (
     FORM_29C,
     SlidingGains,
     adaptation_rate,
-    adaptive_force,
     adaptive_ll_force,
     adaptive_ll_rate,
     lyapunov,
@@ -91,7 +90,7 @@ def _adaptive_run(form: int, sign: float, t_end: float = 30.0) -> tuple[np.ndarr
         u, du = flow(t)
         yd, vd, ad = reference(t)
         st = sliding_state(np.array([y]), np.array([v]), GAINS.lambda_rad_s, yd, vd, ad)
-        f = adaptive_force([form], th[None, :], MASS, [v], st, [u], [du], GAINS)[0]
+        f = sliding_force([form], th[None, :], MASS, [v], st, [u], [du], GAINS, switching=False)[0]
         phi = regressor([form], [v], st, [u], [du])
         dth = adaptation_rate(phi, sign * st.s, gamma)[0]
         if form != FORM_29C:
