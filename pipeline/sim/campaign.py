@@ -29,6 +29,7 @@ from pipeline.sim.scenes import LogMotion, calibration_motion, simulate_trials
 from pipeline.sim.sensors import (
     TABLE2_OFFSETS,
     TABLE2_SLOPES,
+    Failure,
     ModuleState,
     RingElectronics,
     drifted,
@@ -45,7 +46,7 @@ from pipeline.sim.spec import (
     SynthError,
     default_campaign,
 )
-from pipeline.sim.wavegen import arrival_time_s
+from pipeline.sim.wavegen import PlateRun, arrival_time_s
 
 __all__ = ["CampaignSpec", "LogResult", "SynthError", "default_campaign", "write_campaign"]
 
@@ -412,28 +413,10 @@ def _build(
                 "disturbance_start_ns": None,
                 "failures": [],
             }
-            res = record_log(
-                out,
-                spec,
-                c.log,
-                duration,
-                motion,
-                el,
-                zero[name],
-                cal_zero[name],
-                (),
-                None,
-                c.plate,
-                False,
-                events,
-                start_ns,
-                log_rng,
-                encoding,
-                summary,
-                st,
-                clock,
-                ring_format,
-            )
+            log, ref = c.log, cal_zero[name]
+            failures: tuple[Failure, ...] = ()
+            plate: PlateRun | None = None
+            write_plate, write_controller = c.plate, False
         else:
             tr = by_name_trial[name]
             motion = motions[name]
@@ -495,28 +478,30 @@ def _build(
                 ],
                 "setpoint_y_m": STATION_M[1],
             }
-            res = record_log(
-                out,
-                spec,
-                tr.log,
-                duration,
-                motion,
-                el,
-                zero[name],
-                ref,
-                tr.failures,
-                tr.plate,
-                True,
-                True,
-                events,
-                start_ns,
-                log_rng,
-                encoding,
-                summary,
-                st,
-                clock,
-                ring_format,
-            )
+            log, failures, plate = tr.log, tr.failures, tr.plate
+            write_plate = write_controller = True
+        res = record_log(
+            out,
+            spec,
+            log,
+            duration,
+            motion,
+            el,
+            zero[name],
+            ref,
+            failures,
+            plate,
+            write_plate,
+            write_controller,
+            events,
+            start_ns,
+            log_rng,
+            encoding,
+            summary,
+            st,
+            clock,
+            ring_format,
+        )
         results.append(res)
         t_log += duration + LOG_GAP_S
     return results
