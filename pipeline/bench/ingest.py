@@ -32,23 +32,20 @@ REPEAT = 3
 
 RATES_HZ = {"ring1": 250.0, "ring2": 250.0, "pose": 120.0, "plate": 50.0, "controller": 50.0}
 
-CAMPAIGN = """name = "bench"
-[vehicle]
-radius_m = 0.1
-length_m = 1.12
-[[vehicle.rings]]
-name = "ring1"
-segment_length_m = 0.56
-port_separation_rad = 1.0471975511965976
-module_angles_rad = [0.5235987755982988, 1.5707963267948966, 2.6179938779914944,
-                     3.6651914291880923, 4.71238898038469, 5.759586531581287]
-[[vehicle.rings]]
-name = "ring2"
+#: one ring of the bench manifest: six modules at 30 + 60 k deg, ports 60 deg apart
+RING_TOML = """[[vehicle.rings]]
+name = "{name}"
 segment_length_m = 0.56
 port_separation_rad = 1.0471975511965976
 module_angles_rad = [0.5235987755982988, 1.5707963267948966, 2.6179938779914944,
                      3.6651914291880923, 4.71238898038469, 5.759586531581287]
 """
+
+CAMPAIGN = """name = "bench"
+[vehicle]
+radius_m = 0.1
+length_m = 1.12
+""" + "".join(RING_TOML.format(name=ring) for ring in ("ring1", "ring2"))
 
 BASELINE = r"""
 import json, sys
