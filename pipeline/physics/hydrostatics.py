@@ -26,10 +26,15 @@ a_0 = rho g (-p . up + g_x x_r) is what differential modules cancel.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import numpy.typing as npt
 
 from pipeline.physics.fourier import port_differences
+
+if TYPE_CHECKING:
+    from pipeline.config import Ring, Vehicle
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -114,3 +119,22 @@ def static_reading(
     if height is None:
         raise ValueError("absolute modules need the reference point's height")
     return static_head(g_b, height, gamma, x_m, density_kg_m3, gravity_m_s2, radius_m)
+
+
+def ring_static_reading(
+    g_b: npt.ArrayLike, height: npt.ArrayLike | None, ring: Ring, vehicle: Vehicle
+) -> FloatArray:
+    """:func:`static_reading` of one manifest ring [Pa], shape (T, K): the ring's module
+    angles, port separation, radius, kind (absolute: (H1), needs ``height`` [m]) and axial
+    position, and the vehicle's fluid density and gravity."""
+    return static_reading(
+        g_b,
+        height,
+        ring.gamma,
+        ring.port_separation_rad,
+        vehicle.fluid_density_kg_m3,
+        vehicle.gravity_m_s2,
+        ring.radius_m,
+        ring.absolute,
+        ring.x_m,
+    )

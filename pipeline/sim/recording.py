@@ -21,7 +21,7 @@ from pipeline.io.mcap_write import Stream, write_log
 from pipeline.physics.attitude import gravity_body, roll_pitch, rotation_matrices
 from pipeline.physics.forces import ring_force
 from pipeline.physics.fourier import module_readings
-from pipeline.physics.hydrostatics import height_m, static_reading
+from pipeline.physics.hydrostatics import height_m, ring_static_reading
 from pipeline.sim.field import ring_coefficients, ring_flow_model
 from pipeline.sim.motion import attitude_quaternions
 from pipeline.sim.pressure_driver import reported_pa, sensor_truth_pa
@@ -157,17 +157,8 @@ def record_log(
         # one model for the sim and the inversion: the design matrix of the ring's modules
         dyn = module_readings(coef, ring.gamma, ring.port_separation_rad, ring.absolute)
         height = height_m(_true_position(motion, t), v.world_up)
-        stat = static_reading(
-            g_b,
-            height,
-            ring.gamma,
-            ring.port_separation_rad,
-            v.fluid_density_kg_m3,
-            v.gravity_m_s2,
-            ring.radius_m,
-            ring.absolute,
-            ring.x_m,
-        )  # absolute modules: the head of their depth below world height 0, (H1)
+        # absolute modules: the head of their depth below world height 0, (H1)
+        stat = ring_static_reading(g_b, height, ring, v)
         if sensor_state is None:
             counts = adc_counts(dyn + stat, electronics[r], hyst[r], ring.adc_bits, rng)
             h_play = np.zeros_like(dyn)

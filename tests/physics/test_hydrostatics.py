@@ -70,3 +70,24 @@ def test_absolute_head_minus_its_mean_is_the_differential_field() -> None:
     np.testing.assert_allclose(
         head, a0[:, None] + a1[:, None] * np.cos(gamma) + b1[:, None] * np.sin(gamma), atol=1e-9
     )
+
+
+def test_ring_static_reading_is_static_reading_with_the_manifest_ring() -> None:
+    from dataclasses import replace
+
+    from pipeline.sim.spec import default_vehicle
+
+    v = replace(default_vehicle(), fluid_density_kg_m3=1025.0, gravity_m_s2=9.79)
+    rng = np.random.default_rng(3)
+    g = rng.normal(size=(20, 3))
+    g *= 9.79 / np.linalg.norm(g, axis=1, keepdims=True)
+    h = rng.normal(size=20)
+    ring = replace(v.rings[1], port_separation_rad=0.9, radius_m=0.12)
+    got = hs.ring_static_reading(g, None, ring, v)
+    want = hs.static_reading(g, None, ring.gamma, 0.9, 1025.0, 9.79, 0.12)
+    assert np.array_equal(got, want) and np.ptp(got) > 0
+    ab = replace(ring, ports=1, x_m=0.3)
+    got = hs.ring_static_reading(g, h, ab, v)
+    want = hs.static_reading(g, h, ab.gamma, 0.9, 1025.0, 9.79, 0.12, True, 0.3)
+    assert np.array_equal(got, want)
+    assert not np.allclose(got, hs.ring_static_reading(g, h + 1.0, ab, v))
