@@ -66,7 +66,7 @@ from pipeline.physics.hold_fit import (
     fit_hold_line,
     hold_means,
 )
-from pipeline.physics.hydrostatics import height_m, static_reading
+from pipeline.physics.hydrostatics import height_m, ring_static_reading
 from pipeline.physics.regression import fit_line
 from pipeline.physics.sensor import ring_rails
 from pipeline.stages import latency
@@ -293,17 +293,7 @@ def hold_samples(
         idx[(t >= hold.t_start_ns) & (t <= hold.t_end_ns)] = h
     sel = idx >= 0
     g_h = np.array([h.g_b for h in holds], dtype=np.float64).reshape(-1, 3)
-    dp_h = static_reading(
-        g_h,
-        hold_heights(data, ring, vehicle, holds),
-        ring.gamma,
-        ring.port_separation_rad,
-        vehicle.fluid_density_kg_m3,
-        vehicle.gravity_m_s2,
-        ring.radius_m,
-        ring.absolute,
-        ring.x_m,
-    )  # (H, K)
+    dp_h = ring_static_reading(g_h, hold_heights(data, ring, vehicle, holds), ring, vehicle)
     hi = idx[sel]
     return HoldSamples(
         t_ns=t[sel],
@@ -338,17 +328,8 @@ def approach_directions(
     differs from the hold's by more than :data:`DIRECTION_DELTA_PA`; shape (K, H).
     """
     t, g, v = ring_attitude(data, ring.name)
-    dp = static_reading(
-        np.where(v[:, None], g, np.nan),
-        ring_height(data, ring.name, vehicle.world_up) if ring.absolute else None,
-        ring.gamma,
-        ring.port_separation_rad,
-        vehicle.fluid_density_kg_m3,
-        vehicle.gravity_m_s2,
-        ring.radius_m,
-        ring.absolute,
-        ring.x_m,
-    )  # (T, K)
+    height = ring_height(data, ring.name, vehicle.world_up) if ring.absolute else None
+    dp = ring_static_reading(np.where(v[:, None], g, np.nan), height, ring, vehicle)  # (T, K)
     out = np.zeros((ring.n_modules, len(holds)))
     for h, hold in enumerate(holds):
         end = int(np.searchsorted(t, hold.t_start_ns))

@@ -49,7 +49,7 @@ from pipeline.errors import StageError
 from pipeline.physics import attitude
 from pipeline.physics import hysteresis as hy
 from pipeline.physics.fourier import design_matrix
-from pipeline.physics.hydrostatics import height_m, static_reading
+from pipeline.physics.hydrostatics import height_m, ring_static_reading
 from pipeline.physics.lagged_regression import block_rss
 from pipeline.physics.sensor import ring_rails
 from pipeline.stages.hysteresis_fit import (
@@ -219,17 +219,7 @@ def _ring_dp(
 ) -> FloatArray:
     """Static reading from the attitude, and for absolute modules the depth (h: heights [m];
     None counts as 0, the attitude part of (H1) only)."""
-    return static_reading(
-        g,
-        np.zeros(g.shape[0]) if h is None else h,
-        ring.gamma,
-        ring.port_separation_rad,
-        vehicle.fluid_density_kg_m3,
-        vehicle.gravity_m_s2,
-        ring.radius_m,
-        ring.absolute,
-        ring.x_m,
-    )
+    return ring_static_reading(g, np.zeros(g.shape[0]) if h is None else h, ring, vehicle)
 
 
 def static_weights(ring: Ring, vehicle: Vehicle) -> FloatArray:
