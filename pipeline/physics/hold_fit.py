@@ -124,19 +124,23 @@ def huber_fit(
     beta = np.full(a.shape[1], np.nan)
     if ya.size < a.shape[1]:
         return beta, w
+    eps = np.finfo(np.float64).eps * max(a.shape)
     for _ in range(max_iter):
         sw = np.sqrt(w)
         aw = a * sw[:, None]
-        if np.linalg.matrix_rank(aw) < a.shape[1]:
+        # one SVD for the rank (numpy's matrix_rank tolerance) and the least-squares solution
+        u_svd, s, vt = np.linalg.svd(aw, full_matrices=False)
+        if not s.size or (s <= s[0] * eps).any():
             return np.full(a.shape[1], np.nan), w
-        new = np.linalg.lstsq(aw, ya * sw, rcond=None)[0]
+        new = vt.T @ ((u_svd.T @ (ya * sw)) / s)
         r = ya - a @ new
         scale = max(MAD_NORMAL * float(np.median(np.abs(r - np.median(r)))), scale_floor)
         u = np.abs(r) / scale if scale > 0 else np.zeros_like(r)
         w_new = np.where(u <= c, 1.0, c / np.maximum(u, 1e-300))
-        done = np.isfinite(beta).all() and np.allclose(new, beta, rtol=1e-12, atol=1e-12)
+        # np.allclose's rule, |a - b| <= atol + rtol |b|, written out (it is called often)
+        done = bool(np.all(np.abs(new - beta) <= 1e-12 + 1e-12 * np.abs(beta)))
         beta = new
-        if done and np.allclose(w_new, w):
+        if done and bool(np.all(np.abs(w_new - w) <= 1e-8 + 1e-5 * np.abs(w))):
             break
         w = w_new
     return beta, w
