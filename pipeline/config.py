@@ -14,14 +14,16 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-import numpy.typing as npt
+if TYPE_CHECKING:  # numpy only where an array is asked for: make's rule generator reads the
+    # manifest without it (pipeline/makerules.py)
+    import numpy as np
+    import numpy.typing as npt
+
+    FloatArray = npt.NDArray[np.float64]
 
 from pipeline.errors import ConfigError
-
-FloatArray = npt.NDArray[np.float64]
 
 #: Default topic names (docs/ingest.md); ring topics default to ``/lateral_line/<ring name>``.
 DEFAULT_TOPICS = {
@@ -159,6 +161,8 @@ class Ring:
     @property
     def gamma(self) -> FloatArray:
         """Module azimuths as an array of shape (K,) [rad]."""
+        import numpy as np
+
         return np.asarray(self.module_angles_rad, dtype=np.float64)
 
 

@@ -14,6 +14,7 @@ source (:mod:`pipeline.codehash`): outputs written by older code are rebuilt aft
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 from pathlib import Path
@@ -25,12 +26,25 @@ from pipeline.config import Campaign, load_campaign
 from pipeline.errors import PipelineError
 
 
+@functools.cache
+def _resolved_dir(folder: str) -> str:
+    return os.path.realpath(folder)
+
+
+def _resolve(path: Path) -> str:
+    """``path.resolve()``, its folder resolved once for all the files in it (several hundred
+    paths share a few folders; a symlinked file itself is still followed)."""
+    s = os.path.abspath(path)
+    if os.path.islink(s):
+        return os.path.realpath(s)
+    head, tail = os.path.split(s)
+    return os.path.join(_resolved_dir(head), tail)
+
+
 def _rel(path: Path) -> str:
-    p = path.resolve()
-    try:
-        s = str(p.relative_to(Path.cwd().resolve()))
-    except ValueError:
-        s = str(p)
+    p = _resolve(path)
+    cwd = _resolved_dir(os.getcwd())
+    s = os.path.relpath(p, cwd) if p == cwd or p.startswith(cwd.rstrip("/") + "/") else p
     if any(c in s for c in " :#$%"):
         raise PipelineError(f"{s}: make cannot handle spaces, ':', '#', '$' or '%' in paths")
     return s

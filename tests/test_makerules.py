@@ -1,5 +1,7 @@
 """The generated make rules cover every stage and have the right dependencies."""
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -116,3 +118,16 @@ def test_a_change_of_the_code_rebuilds_every_output(made: tuple[Path, Path]) -> 
     stage_runs = _recipes(_make(raw, work, "-n", "all", CODE_HASH="0123456789abcdef"))
     stages = {r.split("/llpipe ")[1].split()[0] for r in stage_runs}
     assert set(COMMANDS) - {"synth", "inspect"} <= stages, stages
+
+
+def test_the_rule_generator_imports_no_numpy() -> None:
+    """make runs it before any recipe on a fresh PROCESSED: its imports delay everything."""
+    probe = "import sys, pipeline.makerules; print('numpy' in sys.modules)"
+    out = subprocess.run(
+        [sys.executable, "-c", probe],
+        cwd=Path(__file__).resolve().parents[1],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert out.stdout.strip() == "False"
