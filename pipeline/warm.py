@@ -27,6 +27,7 @@ import work is shared.
 from __future__ import annotations
 
 import contextlib
+import gc
 import importlib
 import json
 import marshal
@@ -196,6 +197,7 @@ def serve(address: str) -> None:
         for name in COMMAND_MODULES.get(_command(payload) or "", ()):
             importlib.import_module(name)
         pending = [m for m in pending if m not in sys.modules]
+        gc.freeze()  # the preloaded objects: no child's collection walks (and copies) them
         if os.fork() == 0:
             _child(conn, listener, payload, fds)
         for fd in fds:  # the client's standard streams: only the child holds them
