@@ -83,10 +83,14 @@ def play(
 def _play_loop(p: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
     """(H2) sample by sample (the reference; used when a start state is not finite)."""
     out = np.empty_like(lo)
+    if not lo.shape[0]:
+        return out
     fmin, fmax = np.fmin, np.fmax
-    for t in range(lo.shape[0]):
-        p = fmin(fmax(p, lo[t]), hi[t])  # NaN bounds leave p unchanged
-        out[t] = p
+    fmin(fmax(p, lo[0]), hi[0], out=out[0])  # NaN bounds leave p unchanged
+    for t in range(1, lo.shape[0]):
+        row = out[t]
+        fmax(out[t - 1], lo[t], out=row)
+        fmin(row, hi[t], out=row)
     return out
 
 
