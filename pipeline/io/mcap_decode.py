@@ -17,6 +17,7 @@ import numpy.typing as npt
 import orjson
 
 from pipeline.config import PoseFields, RingFields
+from pipeline.io.json_fixed import decode_ring
 from pipeline.io.mcap_scan import Channel
 
 FloatArray = npt.NDArray[np.float64]
@@ -186,6 +187,17 @@ def _custom_pose(layout: Layout) -> PoseFields | None:
     return None
 
 
+def _default_layout(role: str, layout: Layout) -> bool:
+    """True when ``role`` is decoded by the default layout of docs/ingest.md (time included)."""
+    if layout is None:
+        return True
+    if layout.stamp != "auto":
+        return False
+    if role == "ring":
+        return _custom_ring(layout) is None
+    return role != "pose" or _custom_pose(layout) is None
+
+
 def _layout_times(
     objs: Sequence[Any], log_times: Sequence[int], layout: Layout, auto: Callable[[], IntArray]
 ) -> IntArray:
@@ -217,9 +229,16 @@ def decode_json(
     ``layout`` of docs/manifest.md "Message layout"; ``n_modules = 0`` with a ring layout:
     one module's value per message, ``counts`` of shape (n, 1)).
 
+    A ring batch in the default layout written key for key is read with numpy
+    (:mod:`pipeline.io.json_fixed`, same values); any other batch is parsed with ``orjson``.
+
     Raises:
         DecodeError: a message does not meet the contract (with its time where known).
     """
+    if role == "ring" and _default_layout(role, layout):
+        fast = decode_ring(payloads, n_modules)
+        if fast is not None:
+            return fast
     objs = _json_list(payloads, log_times)
     for i, o in enumerate(objs):
         if not isinstance(o, dict):
