@@ -9,9 +9,10 @@ and no Python object per value: the payloads are joined (one ``\\n`` after each 
 - the batch with its digits deleted must equal the template's text without values, message
   after message (one C-speed byte comparison): every byte that is not a digit is the layout's;
 - the digit runs, every other byte made a space, are read by numpy's integer parser
-  (``np.fromstring``); they must be exactly ``2 + K`` per message (no empty value), without a
-  leading zero (not JSON) and below 10^:data:`MAX_DIGITS` (exact in int64 and in float64, so
-  the counts equal the general decoder's ``float(int)`` bit for bit).
+  (``np.fromstring``); they must be exactly ``2 + K`` per message (no empty value), below
+  10^:data:`MAX_DIGITS` (exact in int64 and in float64, so the counts equal the general
+  decoder's ``float(int)`` bit for bit) and have as many digits in all as the batch (a leading
+  zero, not JSON, would be lost).
 
 Anything else (another key order, white space, ``null`` counts, a false ``valid`` flag, a sign,
 a long integer, a time that would overflow, an error to report) makes :func:`decode_ring`
@@ -40,6 +41,7 @@ MAX_DIGITS = 15
 _MAX_SEC = 9_000_000_000
 _MAX_NSEC = 10**15
 _LIMIT = 10**MAX_DIGITS
+_POW10 = 10 ** np.arange(MAX_DIGITS + 1, dtype=np.int64)
 
 
 @lru_cache(maxsize=16)
@@ -55,27 +57,17 @@ def skeleton(n_modules: int) -> bytes:
 _SPACES = bytes(c if c in _DIGITS else ord(" ") for c in range(256))
 
 
-def _leading_zero(data: bytes) -> bool:
-    """True when a value of ``data`` (checked against the skeleton: every value follows
-    ``:``, ``[`` or ``,``) has a leading zero, which JSON does not allow (``007``)."""
-    for lead in (b":0", b"[0", b",0"):
-        at = data.find(lead)
-        while at >= 0:
-            if data[at + 2 : at + 3].isdigit():
-                return True
-            at = data.find(lead, at + 2)
-    return False
-
-
-def _integers(data: bytes, n_values: int, between: bytes) -> IntArray | None:
-    """The ``n_values`` digit runs of ``data`` as integers; None when there are not exactly
-    that many (a value is empty), one has a leading zero or is too long. ``between`` (text
+def _integers(data: bytes, n_values: int, n_digits: int, between: bytes) -> IntArray | None:
+    """The ``n_values`` digit runs of ``data`` (``n_digits`` digits in all) as integers; None
+    when there are not exactly that many (a value is empty), one is too long, or one has a
+    leading zero (not JSON): then the values have fewer digits than ``data``. ``between`` (text
     without digits) is shortened to a space first: less text for the number parser."""
-    if _leading_zero(data):
-        return None
     text = data.replace(between, b" ").translate(_SPACES)
     values = np.fromstring(text, dtype=np.int64, sep=" ")
-    if values.size != n_values or (values.size and int(values.max()) >= _LIMIT):
+    if values.size != n_values or int(values.max()) >= _LIMIT:
+        return None
+    digits = np.maximum(np.searchsorted(_POW10, values, side="right"), 1)
+    if int(digits.sum()) != n_digits:
         return None
     return values
 
@@ -92,12 +84,12 @@ def decode_ring(payloads: Sequence[bytes], n_modules: int) -> Columns | None:
     if n == 0 or n_modules < 1:
         return None
     data = _END.join(payloads) + _END
-    if data.translate(None, _DIGITS) != skeleton(n_modules) * n:  # every non-digit byte
+    skel = skeleton(n_modules)
+    if data.translate(None, _DIGITS) != skel * n:  # every byte that is not a digit
         return None
     k = 2 + n_modules
-    skel = skeleton(n_modules)
     between = skel[skel.index(b"]") :] + skel[: skel.index(b'"sec":') + 6]  # valid .. sec
-    values = _integers(data, n * k, between)
+    values = _integers(data, n * k, len(data) - len(skel) * n, between)
     if values is None:
         return None
     table = values.reshape(n, k)
