@@ -96,15 +96,20 @@ def _roles_by_topic(campaign: Campaign) -> dict[str, tuple[str, Ring | None]]:
     topics: dict[str, tuple[str, Ring | None]] = {
         r.topic: ("ring", r) for r in campaign.vehicle.rings if not r.fields.module_topics
     }
+    for role, topic in _role_topics(campaign):
+        topics[topic] = (role, None)
+    return topics
+
+
+def _role_topics(campaign: Campaign) -> list[tuple[str, str]]:
+    """(role, manifest topic) of the streams that are not rings, in output order."""
     tp = campaign.topics
-    for role, topic in (
+    return [
         ("pose", tp.pose),
         ("plate", tp.plate),
         ("controller", tp.controller),
         ("events", tp.events),
-    ):
-        topics[topic] = (role, None)
-    return topics
+    ]
 
 
 def _modules_by_topic(campaign: Campaign) -> dict[str, tuple[Ring, int]]:
@@ -178,11 +183,6 @@ def _push_merged(s: _Stream, rows: list[list[tuple[Any, Any]]]) -> list[str]:
         for k, d in enumerate(merged.duplicates)
         if d
     ]
-
-
-def _bits(s: _Stream, campaign: Campaign) -> int:
-    """ADC resolution of a stream: its ring's (``vehicle.rings[].adc_bits``), else the vehicle's."""
-    return s.ring.adc_bits if s.ring is not None else campaign.vehicle.adc_bits
 
 
 def lost_by_topic(scan: McapScan) -> dict[str, int]:
@@ -359,17 +359,11 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
     for r in campaign.vehicle.rings:
         topic = ", ".join(r.fields.module_topics) or r.topic
         streams[r.name] = _Stream(r.name, "ring", topic, out_dir / f"{r.name}.parquet", r)
-    tp = campaign.topics
-    for role, topic in (
-        ("pose", tp.pose),
-        ("plate", tp.plate),
-        ("controller", tp.controller),
-        ("events", tp.events),
-    ):
+    for role, topic in _role_topics(campaign):
         streams[role] = _Stream(role, role, topic, out_dir / f"{role}.parquet")
     max_gap_ns = int(round(campaign.processing.max_gap_s * 1e9))
     for s in streams.values():
-        s.stats = StreamStats(s, max_gap_ns, _bits(s, campaign))
+        s.stats = StreamStats(s, max_gap_ns)
         s.writer = SortingWriter(
             s.path,
             stream_schema(s.role, s.ring),
@@ -444,15 +438,13 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
     for key, s in streams.items():
         assert s.writer is not None and s.stats is not None
         if s.writer.resorted:  # long disorder: rows were not seen in order, read them back
-            s.stats = StreamStats(s, max_gap_ns, _bits(s, campaign))
+            s.stats = StreamStats(s, max_gap_ns)
             for b in iter_batches(s.path):
                 s.stats.feed(b)
         s.clock_steps = _clock_steps(s.path, s.writer.steps, s.stats.median_dt)
         st, fl, pr = stream_stats(s.stats)
         if s.ring is not None:
-            stuck = stuck_failures(
-                s.path, s.ring, campaign.processing.stuck_window_s, s.ring.adc_bits
-            )
+            stuck = stuck_failures(s.path, s.ring, campaign.processing.stuck_window_s)
             fl.extend(stuck)
             for k in sorted({f["module"] for f in stuck}):
                 n_k = sum(f["module"] == k for f in stuck)

@@ -21,7 +21,7 @@ import numpy.typing as npt
 from pipeline.config import Ring
 from pipeline.io.parquet import iter_batches
 from pipeline.physics.failures import STUCK, intervals, stuck_mask
-from pipeline.physics.sensor import at_rail
+from pipeline.physics.sensor import ring_rails
 from pipeline.stages import align
 
 if TYPE_CHECKING:
@@ -89,10 +89,9 @@ class StreamStats:
     at a rail or silent per module; for the pose the invalid quaternions.
     """
 
-    def __init__(self, s: Stream, max_gap_ns: int, adc_bits: int) -> None:
+    def __init__(self, s: Stream, max_gap_ns: int) -> None:
         self.s = s
         self.max_gap_ns = max_gap_ns
-        self.adc_bits = adc_bits
         self.n = 0
         self.t_first: int | None = None
         self.last: int | None = None
@@ -126,11 +125,12 @@ class StreamStats:
                 self.listed.append({"t_start_ns": int(full[j]), "t_end_ns": int(full[j + 1])})
         self.last = int(t[-1])
         self.n += t.size
+        ring = self.s.ring
         for k, r in enumerate(self.runs):
+            assert ring is not None
             c = np.asarray(b[f"m{k + 1}_counts"], dtype=np.float64)
             kinds = np.zeros(c.size, np.int8)
-            if self.s.ring is not None and self.s.ring.in_counts:  # no rails in a pressure unit
-                kinds[at_rail(np.nan_to_num(c, nan=1.0), self.adc_bits)] = 1
+            kinds[ring_rails(c, ring)] = 1  # never in a pressure unit; NaN is never a rail
             kinds[~np.isfinite(c)] = 2
             r.feed(t, kinds)
         if self.s.role == "pose":
@@ -238,7 +238,7 @@ def stream_stats(st_: StreamStats) -> tuple[dict[str, Any], list[dict[str, Any]]
 
 
 def stuck_failures(
-    path: Path, ring: Ring, stuck_window_s: float, adc_bits: int, batch_rows: int = 65536
+    path: Path, ring: Ring, stuck_window_s: float, batch_rows: int = 65536
 ) -> list[dict[str, Any]]:
     """Stuck intervals of one ring's Parquet file, in bounded memory.
 
@@ -259,8 +259,7 @@ def stuck_failures(
         )
         if t.size == 0:
             continue
-        rail = at_rail(c, adc_bits) if ring.in_counts else np.zeros(c.shape, bool)
-        codes = np.where(stuck_mask(c, t, stuck_window_s) & ~rail, STUCK, 0)
+        codes = np.where(stuck_mask(c, t, stuck_window_s) & ~ring_rails(c, ring), STUCK, 0)
         for iv in intervals(codes, t):
             runs = merged.setdefault(iv.module, [])
             if runs and iv.t_start_ns <= runs[-1][1]:

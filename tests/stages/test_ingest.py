@@ -552,7 +552,7 @@ def test_stuck_module_found_across_batch_boundaries(
 
     t, path = _ring_file(tmp_path / "ring1.parquet")
     ring = campaign.vehicle.rings[0]
-    found = stuck_failures(path, ring, 2.0, 12, batch_rows=batch_rows)
+    found = stuck_failures(path, ring, 2.0, batch_rows=batch_rows)
     assert found == [
         {
             "ring": ring.name,
@@ -562,4 +562,4 @@ def test_stuck_module_found_across_batch_boundaries(
             "t_end_ns": int(t[1599]),
         }
     ]
-    assert stuck_failures(path, ring, 6.0, 12, batch_rows=batch_rows) == []  # 5 s < window
+    assert stuck_failures(path, ring, 6.0, batch_rows=batch_rows) == []  # 5 s < window

@@ -41,7 +41,7 @@ def test_gaps_across_a_batch_boundary_are_counted() -> None:
     n = t.size
     q = {"qx": np.zeros(n), "qy": np.zeros(n), "qz": np.zeros(n), "qw": np.ones(n)}
     pos = {"x_m": np.zeros(n), "y_m": np.zeros(n), "z_m": np.zeros(n)}
-    st = StreamStats(_S(), max_gap_ns=100, adc_bits=16)  # type: ignore[arg-type]
+    st = StreamStats(_S(), max_gap_ns=100)  # type: ignore[arg-type]
     for a, b in ((0, 60), (60, n)):  # the gap falls between the batches
         st.feed({"t_ns": t[a:b]} | {k: v[a:b] for k, v in (q | pos).items()})
     assert (st.n, st.gap_count, st.long_gaps, st.longest) == (n, 1, 1, 510)
