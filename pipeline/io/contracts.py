@@ -29,6 +29,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pipeline.errors import StageError
+from pipeline.io.labels import Labels
 
 if TYPE_CHECKING:  # pandas only for the consumers that want a DataFrame (reports)
     import pandas as pd
@@ -60,11 +61,13 @@ class Columns:
     """A table as numpy columns (strings as object arrays), read from ``path``.
 
     Supports ``name in table``, ``table[name]``, ``len(table)`` and :attr:`columns` (the
-    names, in file order), the parts of a DataFrame the stages use.
+    names, in file order), the parts of a DataFrame the stages use. A string column of few
+    labels may be held as :class:`pipeline.io.labels.Labels` (as read, or as a stage built
+    it): ``table[name]`` decodes it once, :meth:`labels` gives it without decoding.
     """
 
     path: Path
-    data: dict[str, npt.NDArray[Any]]
+    data: dict[str, npt.NDArray[Any] | Labels]
 
     @property
     def columns(self) -> list[str]:
@@ -75,7 +78,10 @@ class Columns:
         return name in self.data
 
     def __getitem__(self, name: str) -> npt.NDArray[Any]:
-        return self.data[name]
+        v = self.data[name]
+        if isinstance(v, Labels):
+            v = self.data[name] = v.decode()
+        return v
 
     def __iter__(self) -> Iterator[str]:
         return iter(self.data)
@@ -83,11 +89,68 @@ class Columns:
     def __len__(self) -> int:
         return len(next(iter(self.data.values()))) if self.data else 0
 
+    def labels(self, name: str) -> Labels:
+        """A string column as codes into its distinct labels (no decoding)."""
+        v = self.data[name]
+        if isinstance(v, Labels):
+            return v
+        labels, codes = np.unique(np.asarray(v, dtype=str), return_inverse=True)
+        return Labels(codes.reshape(-1), tuple(str(x) for x in labels))
+
     def to_frame(self) -> pd.DataFrame:
         """A pandas DataFrame of the same columns (for the reports)."""
         import pandas as pd
 
-        return pd.DataFrame(self.data, columns=list(self.data))
+        return pd.DataFrame({c: self[c] for c in self.data}, columns=list(self.data))
+
+
+@dataclass(frozen=True)
+class RingRows:
+    """Where one ring's rows lie in a dynamic table.
+
+    Attributes:
+        times: its sorted unique sample times [ns], shape (T,).
+        rows: its row numbers in file order.
+        block: ``(first row, K)`` when the rows are the layout ``dynamic`` writes, one
+            contiguous block, sample-major and module-minor with modules 1..K and strictly
+            increasing times, so a column is a reshape; else None.
+    """
+
+    times: IntArray
+    rows: IntArray
+    block: tuple[int, int] | None
+
+    def index(self, t_ns: IntArray, module: npt.NDArray[Any]) -> tuple[IntArray, IntArray]:
+        """Per row: its position in :attr:`times` and its module - 1."""
+        if self.block is not None:
+            k = self.block[1]
+            return (
+                np.repeat(np.arange(self.times.size, dtype=np.int64), k),
+                np.tile(np.arange(k, dtype=np.int64), self.times.size),
+            )
+        t_all = np.asarray(t_ns[self.rows], dtype=np.int64)
+        ti = np.searchsorted(self.times, t_all).astype(np.int64)
+        return ti, np.asarray(module[self.rows], dtype=np.int64) - 1
+
+
+def _ring_rows(rows: IntArray, t_ns: npt.NDArray[Any], module: npt.NDArray[Any]) -> RingRows:
+    """:class:`RingRows` of the rows ``rows`` (sorted) of one ring."""
+    n = rows.size
+    if n and rows[-1] - rows[0] + 1 == n:
+        r0 = int(rows[0])
+        mod = np.asarray(module[r0 : r0 + n])
+        k = int(mod.max())
+        if k >= 1 and n % k == 0:
+            t2 = np.asarray(t_ns[r0 : r0 + n], dtype=np.int64).reshape(-1, k)
+            times = t2[:, 0]
+            if (
+                np.array_equal(mod.reshape(-1, k), np.broadcast_to(np.arange(1, k + 1), t2.shape))
+                and (t2 == times[:, None]).all()
+                and bool((np.diff(times) > 0).all())
+            ):
+                return RingRows(times.copy(), rows, (r0, k))
+    times = np.unique(np.asarray(t_ns[rows], dtype=np.int64))
+    return RingRows(times, rows, None)
 
 
 @dataclass
@@ -95,62 +158,95 @@ class DynamicTable(Columns):
     """A dynamic table (docs/contracts.md "dynamic"): long format, one row per sample and
     module; :meth:`matrix` reshapes one ring's column to (T, K)."""
 
-    _rings: dict[str, tuple[IntArray, IntArray, IntArray, IntArray]] = field(
-        default_factory=dict, repr=False
-    )
+    _rings: dict[str, RingRows] = field(default_factory=dict, repr=False)
 
     @classmethod
     def from_frame(cls, df: pd.DataFrame, source: str = "dynamic table") -> DynamicTable:
-        """The table of a DataFrame (e.g. :func:`pipeline.stages.dynamic.compute_dynamic`'s)."""
-        data = {str(c): df[c].to_numpy() for c in df.columns}
+        """The table of a DataFrame (e.g. one read with pandas)."""
+        data: dict[str, npt.NDArray[Any] | Labels] = {str(c): df[c].to_numpy() for c in df.columns}
         return cls(Path(source), data)
 
-    def _index(self, ring: str) -> tuple[IntArray, IntArray, IntArray, IntArray]:
+    def _index(self, ring: str) -> RingRows:
         if ring not in self._rings:
-            rows = np.flatnonzero(self.data["ring"] == ring).astype(np.int64)
-            t_all = np.asarray(self.data["t_ns"][rows], dtype=np.int64)
-            times = np.unique(t_all)
-            ti = np.searchsorted(times, t_all).astype(np.int64)
-            mi = np.asarray(self.data["module"][rows], dtype=np.int64) - 1
-            self._rings[ring] = (times, ti, mi, rows)
+            lab = self.labels("ring")
+            rows = np.flatnonzero(lab.codes == lab.code(ring)).astype(np.int64)
+            self._rings[ring] = _ring_rows(rows, self["t_ns"], self["module"])
         return self._rings[ring]
 
     def ring_index(self, ring: str) -> tuple[IntArray, IntArray, IntArray]:
         """``(times, sample index, module index)`` of ``ring``'s rows: its sorted unique
         sample times [ns] and, per row, the row's position in them and its module - 1."""
-        times, ti, mi, _ = self._index(ring)
-        return times, ti, mi
+        rr = self._index(ring)
+        ti, mi = rr.index(self["t_ns"], self["module"])
+        return rr.times, ti, mi
 
     def rows(self, ring: str) -> IntArray:
         """Row numbers of ``ring``'s rows, in file order."""
-        return self._index(ring)[3]
+        return self._index(ring).rows
+
+    def times(self, ring: str) -> IntArray:
+        """``ring``'s sorted unique sample times [ns]."""
+        return self._index(ring).times
 
     def matrix(self, ring: str, n_modules: int, column: str, fill: float = np.nan) -> FloatArray:
         """``column`` of ``ring`` as a float (T, K) array over its sorted unique times,
         ``fill`` where a sample has no row for a module (booleans become 1.0 / 0.0)."""
-        times, ti, mi = self.ring_index(ring)
-        out = np.full((times.size, n_modules), fill)
-        out[ti, mi] = np.asarray(self.data[column][self.rows(ring)], dtype=np.float64)
+        rr = self._index(ring)
+        values = self[column]
+        if rr.block is not None and rr.block[1] == n_modules:
+            r0, k = rr.block
+            out: FloatArray = np.array(values[r0 : r0 + rr.rows.size], dtype=np.float64)
+            return out.reshape(-1, k)
+        ti, mi = rr.index(self["t_ns"], self["module"])
+        out = np.full((rr.times.size, n_modules), fill)
+        out[ti, mi] = np.asarray(values[rr.rows], dtype=np.float64)
+        return out
+
+    def samples(self, ring: str, column: str) -> npt.NDArray[Any]:
+        """A per-sample column of ``ring`` (the attitude: the same on every module's row) at
+        its sorted unique times, from each sample's last row; shape (T,)."""
+        rr = self._index(ring)
+        values = self[column]
+        if rr.block is not None:
+            r0, k = rr.block
+            return np.array(values[r0 + k - 1 : r0 + rr.rows.size : k])
+        ti, _ = rr.index(self["t_ns"], self["module"])
+        out = np.empty(rr.times.size, dtype=values.dtype)
+        out[ti] = values[rr.rows]
         return out
 
 
-def _read_parquet(path: Path, contract: str, columns: Sequence[str] | None) -> dict[str, Any]:
-    """The columns of ``path`` (those of ``columns`` that it has, all when None)."""
+def _read_parquet(
+    path: Path, contract: str, columns: Sequence[str] | None
+) -> dict[str, npt.NDArray[Any] | Labels]:
+    """The columns of ``path`` (those of ``columns`` that it has, all when None); string
+    columns as :class:`pipeline.io.labels.Labels` (read as dictionaries, no row decoded)."""
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from pipeline.io.parquet import numpy_column
+    from pipeline.io.parquet import labels_column
 
     if not path.is_file():
         raise StageError(f"{path}: missing input file ({contract})")
     try:
+        schema = pq.read_schema(path)
+        names = set(schema.names)
         if columns is not None:
-            names = set(pq.read_schema(path).names)
             columns = [c for c in columns if c in names]
-        table = pq.read_table(path, columns=columns)
+        strings = [
+            f.name
+            for f in schema
+            if (pa.types.is_string(f.type) or pa.types.is_large_string(f.type))
+            and (columns is None or f.name in columns)
+        ]
+        pf = pq.ParquetFile(path, read_dictionary=strings)
+        table = pf.read(columns=columns, use_threads=False)
+        if strings:
+            table = table.unify_dictionaries()
     except Exception as err:  # pyarrow raises several types for a damaged file
         raise StageError(f"{path}: cannot read Parquet ({contract}): {err}") from err
     return {
-        name: numpy_column(col.combine_chunks())
+        name: labels_column(col.combine_chunks())
         for name, col in zip(table.column_names, table.columns, strict=True)
     }
 

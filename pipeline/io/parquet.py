@@ -9,16 +9,19 @@ dropped, the first one kept. A sample older than what was already written (disor
 than the buffer) switches the stream to a final full sort at :meth:`SortingWriter.close`, the
 only case whose memory grows with the stream's length.
 
-:func:`write_frame` writes a stage's DataFrame (dynamic, forces) with the project's one
-missing-value convention (``docs/contracts.md``): NaN, never Parquet NULL, in float columns,
-and the values of invalid samples NaN.
+:func:`write_columns` writes a stage's table of numpy columns (dynamic, forces) with the
+project's one missing-value convention (``docs/contracts.md``): NaN, never Parquet NULL, in
+float columns, and the values of invalid samples NaN. String columns of few distinct values
+travel as :class:`Labels` (codes into their labels), so neither writing nor reading them
+makes one Python string per row. No pandas: callers that want a DataFrame build one.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -26,8 +29,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-if TYPE_CHECKING:  # pandas is imported by callers only: ingest must not pay for it
-    import pandas as pd
+from pipeline.io.labels import Labels
 
 #: rows buffered per stream before a row group is written
 DEFAULT_CAPACITY = 65536
@@ -39,18 +41,19 @@ DEFAULT_CAPACITY = 65536
 
 def arrow_array(values: Any, type_: pa.DataType) -> pa.Array:
     """An Arrow array (no nulls) from a numpy array or list: numbers, bools or strings."""
-    if pa.types.is_string(type_):
+    if pa.types.is_string(type_) or pa.types.is_large_string(type_):
         n = len(values)
+        off_t = np.int64 if pa.types.is_large_string(type_) else np.int32
         if n and isinstance(values, np.ndarray) and bool((values == values[0]).all()):
             one = str(values[0]).encode("utf-8")  # constant column (ring name, frame id)
-            offsets = (np.arange(n + 1, dtype=np.int64) * len(one)).astype(np.int32)
+            offsets = (np.arange(n + 1, dtype=np.int64) * len(one)).astype(off_t)
             return pa.Array.from_buffers(
                 type_, n, [None, pa.py_buffer(offsets), pa.py_buffer(one * n)]
             )
         encoded = [str(v).encode("utf-8") for v in values]
-        offsets = np.zeros(len(encoded) + 1, dtype=np.int32)
+        offsets = np.zeros(len(encoded) + 1, dtype=off_t)
         if encoded:
-            np.cumsum(np.fromiter(map(len, encoded), np.int32, len(encoded)), out=offsets[1:])
+            np.cumsum(np.fromiter(map(len, encoded), off_t, len(encoded)), out=offsets[1:])
         return pa.Array.from_buffers(
             type_, len(encoded), [None, pa.py_buffer(offsets), pa.py_buffer(b"".join(encoded))]
         )
@@ -347,54 +350,113 @@ def iter_batches(
         yield out
 
 
-# ---- the missing-value convention of every Parquet output (docs/contracts.md) -----------------
+# ---- stage outputs: numpy columns with the missing-value convention (docs/contracts.md) -------
 
 
-def mask_invalid(df: pd.DataFrame, flag: str, columns: Sequence[str]) -> pd.DataFrame:
-    """A copy of ``df`` whose ``columns`` are NaN on rows where the boolean ``flag`` is false.
-
-    The values of an invalid sample (a railed, silent or uncalibrated module, a sample without
-    pose) are not data: NaN keeps them out of every aggregate, whether or not the reader
-    remembers the flag. Columns not in ``df`` are skipped.
-    """
-    bad = ~df[flag].to_numpy(dtype=bool)
-    out = df.copy()
-    for c in columns:
-        if c in out.columns:
-            v = out[c].to_numpy(dtype=np.float64, copy=True)
-            v[bad] = np.nan
-            out[c] = v
-    return out
+def labels_column(arr: pa.Array) -> Labels | np.ndarray[Any, Any]:
+    """A string (or dictionary-of-strings) Arrow array without nulls as :class:`Labels`; any
+    other array as :func:`numpy_column` gives it."""
+    if pa.types.is_dictionary(arr.type) and arr.null_count == 0:
+        labels = tuple(str(v) for v in arr.dictionary.to_pylist())
+        return Labels(numpy_column(arr.indices), labels)
+    if pa.types.is_dictionary(arr.type):
+        arr = arr.dictionary_decode()
+    if (pa.types.is_string(arr.type) or pa.types.is_large_string(arr.type)) and not arr.null_count:
+        return labels_column(arr.dictionary_encode())
+    return numpy_column(arr)
 
 
-def arrow_table(df: pd.DataFrame) -> pa.Table:
-    """``df`` as an Arrow table with float NaN kept as NaN (pandas' conversion makes it NULL).
-
-    The project's one convention: a value that is not available is NaN in a float column and
-    never a Parquet NULL, so DuckDB, polars and pandas agree on what is missing.
-    """
-    table = pa.Table.from_pandas(df, preserve_index=False)
-    for i, f in enumerate(table.schema):
-        if pa.types.is_floating(f.type) and table.column(i).null_count:
-            col = pc.fill_null(table.column(i), pa.scalar(np.nan, f.type))
-            table = table.set_column(i, f, col)
-    return table
+def string_type() -> pa.DataType:
+    """The Arrow type pandas gives a column of ``str`` (``large_string`` from pandas 3 on,
+    ``string`` before), so a table written from numpy reads back as one written from pandas."""
+    return pa.large_string() if int(_pandas_version().split(".")[0]) >= 3 else pa.string()
 
 
-def write_frame(
-    df: pd.DataFrame,
+def _pandas_version() -> str:
+    """The installed pandas' version, without importing pandas when it is not loaded yet."""
+    import sys
+
+    loaded = sys.modules.get("pandas")
+    if loaded is not None:
+        return str(loaded.__version__)
+    from importlib.metadata import version
+
+    return version("pandas")
+
+
+def pandas_metadata(schema: pa.Schema) -> dict[bytes, bytes]:
+    """The ``pandas`` schema metadata pyarrow writes for a DataFrame of these columns (no
+    index; int, float, bool and ``str`` columns), so that the file is the one
+    ``pa.Table.from_pandas`` would have given and pandas reads it back to the same dtypes."""
+    large = pa.types.is_large_string(string_type())
+    strings = ("object", "str") if large else ("unicode", "object")
+    columns = []
+    for f in schema:
+        if pa.types.is_string(f.type) or pa.types.is_large_string(f.type):
+            pandas_type, numpy_type = strings
+        else:
+            pandas_type = numpy_type = np.dtype(f.type.to_pandas_dtype()).name
+        columns.append(
+            {
+                "name": f.name,
+                "field_name": f.name,
+                "pandas_type": pandas_type,
+                "numpy_type": numpy_type,
+                "metadata": None,
+            }
+        )
+    doc = {
+        "index_columns": [],
+        "column_indexes": [],
+        "columns": columns,
+        "attributes": {},
+        "creator": {"library": "pyarrow", "version": pa.__version__},
+        "pandas_version": _pandas_version(),
+    }
+    return {b"pandas": json.dumps(doc).encode("utf8")}
+
+
+def _arrow_column(values: np.ndarray[Any, Any] | Labels) -> pa.Array:
+    if isinstance(values, Labels):
+        labels = arrow_array(np.asarray(values.labels, dtype=object), string_type())
+        codes = np.ascontiguousarray(values.codes, dtype=np.int32)
+        return pc.take(labels, arrow_array(codes, pa.int32()))
+    v = np.asarray(values)
+    if v.dtype.kind in "OUS":
+        return arrow_array(v, string_type())
+    if v.dtype.kind == "b":
+        return arrow_array(v, pa.bool_())
+    return arrow_array(v, pa.from_numpy_dtype(v.dtype))
+
+
+def write_columns(
+    columns: Mapping[str, np.ndarray[Any, Any] | Labels],
     path: str | Path,
     invalid: Mapping[str, Sequence[str]] | None = None,
 ) -> None:
-    """Write a stage's DataFrame to Parquet with the missing-value convention.
+    """Write a stage's table of numpy columns to Parquet with the missing-value convention.
+
+    Float columns keep NaN as NaN (never a Parquet NULL); string columns (object arrays or
+    :class:`Labels`) are written as pandas would, with the ``pandas`` metadata
+    (:func:`pandas_metadata`), and the options of every output (zstd; dictionary encoding
+    for strings; no float statistics).
 
     Args:
-        df: the table.
+        columns: the table, in column order (1-D arrays of one length).
         path: the file to write (callers pass the temporary path of :func:`atomic_path`).
-        invalid: ``{flag column: value columns}``: the value columns are set to NaN on rows
-            whose flag is false (:func:`mask_invalid`).
+        invalid: ``{flag column: value columns}``: the value columns are written as NaN on
+            rows whose boolean flag is false (the values of an invalid sample are not data);
+            columns not in the table are skipped. ``columns`` itself is not modified.
     """
+    data = dict(columns)
     for flag, cols in (invalid or {}).items():
-        df = mask_invalid(df, flag, cols)
-    table = arrow_table(df)
-    pq.write_table(table, path, **_options(table.schema))
+        ok = np.asarray(data[flag], dtype=bool)
+        for c in cols:
+            if c in data:
+                data[c] = np.where(ok, np.asarray(data[c], dtype=np.float64), np.nan)
+    arrays = [_arrow_column(v) for v in data.values()]
+    fields = [pa.field(name, a.type) for name, a in zip(data, arrays, strict=True)]
+    schema = pa.schema(fields)
+    schema = schema.with_metadata(pandas_metadata(schema))
+    table = pa.Table.from_arrays(arrays, schema=schema)
+    pq.write_table(table, path, **_options(schema))

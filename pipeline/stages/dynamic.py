@@ -36,20 +36,21 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
-import pandas as pd
 
 from pipeline import layout
 from pipeline.config import Campaign, Ring, load_campaign
 from pipeline.errors import StageError
 from pipeline.io.atomic import atomic_path, write_json
 from pipeline.io.calibration_json import read_calibration_doc
-from pipeline.io.contracts import read_ingest_table
-from pipeline.io.parquet import write_frame
+from pipeline.io.contracts import Columns, DynamicTable, read_ingest_table
+from pipeline.io.labels import Labels
+from pipeline.io.parquet import write_columns
 from pipeline.physics import attitude
 from pipeline.physics import failures as fl
 from pipeline.physics import hysteresis as hy
@@ -58,9 +59,13 @@ from pipeline.physics.sensor import dp_from_counts
 from pipeline.stages.align import shift_onto_clock
 from pipeline.stages.quiet import QuietWindow, find_quiet_window, find_quiet_window_after
 
+if TYPE_CHECKING:  # compute_dynamic also takes an events DataFrame (tests)
+    import pandas as pd
+
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
+CodeArray = npt.NDArray[np.int8]
 
 #: The play compensation's correction is evaluated on the reading averaged over this long [s]
 #: (docs/dynamic-forces.md "Hysteresis"): sensor noise then passes with gain 1, not 1 / a = 2;
@@ -76,6 +81,11 @@ CLOCK_SIGNIFICANCE = 2.0
 #: Columns measured from the module: NaN in the written table where ``valid`` is false
 #: (``docs/contracts.md``, missing values; the raw counts stay in the ingest tables).
 MEASURED = ("counts", "dp_pa", "hysteresis_pa", "dynamic_dp_pa")
+
+#: The ``failure`` labels by code: those of :mod:`pipeline.physics.failures` (0 healthy, rail,
+#: silent, stuck), then ``pose`` and ``calibration`` (module docstring).
+FAILURES = (*(fl.NAMES[i] for i in range(len(fl.NAMES))), "pose", "calibration")
+POSE, CALIBRATION = FAILURES.index("pose"), FAILURES.index("calibration")
 
 COLUMNS = (
     "t_ns",
@@ -159,7 +169,9 @@ class DynamicResult:
     """Output of :func:`compute_dynamic`.
 
     Attributes:
-        table: the long table (:data:`COLUMNS`).
+        columns: the long table (:data:`COLUMNS`) as numpy columns, ``ring`` and ``failure``
+            as :class:`pipeline.io.labels.Labels`; measured values not yet masked (the
+            written table has NaN where ``valid`` is false). :attr:`table` reads it.
         window: the quiet window used.
         offsets: one record per ring and module: ``ring``, ``module``, ``offset_pa`` (None
             when there is none), ``n_samples`` in the window.
@@ -170,7 +182,7 @@ class DynamicResult:
         corrections: the corrections applied.
     """
 
-    table: pd.DataFrame
+    columns: dict[str, npt.NDArray[Any] | Labels]
     window: QuietWindow
     offsets: list[dict[str, Any]]
     failures: list[dict[str, Any]]
@@ -178,35 +190,67 @@ class DynamicResult:
     window_after: QuietWindow | None = None
     corrections: Corrections = field(default_factory=Corrections)
 
+    @cached_property
+    def table(self) -> DynamicTable:
+        """The long table as a :class:`pipeline.io.contracts.DynamicTable` (``to_frame()``
+        for pandas)."""
+        return DynamicTable(Path("dynamic table"), dict(self.columns))
+
 
 # --------------------------------------------------------------------------------------------
 # Reading inputs
 # --------------------------------------------------------------------------------------------
 
 
-def read_ingest(ingest_dir: Path, campaign: Campaign) -> tuple[list[RingData], pd.DataFrame | None]:
+#: Columns of ``aligned.parquet`` that ``dynamic`` reads (docs/contracts.md "ingest"); the
+#: position only for absolute rings.
+ALIGNED_COLUMNS = (
+    "ring",
+    "t_ns",
+    "pose_valid",
+    "gx",
+    "gy",
+    "gz",
+    "roll_rad",
+    "pitch_rad",
+    "plate_position_m",
+    "plate_valid",
+)
+
+
+def read_ingest(ingest_dir: Path, campaign: Campaign) -> tuple[list[RingData], Columns | None]:
     """Read every ring of an ingest folder, and its events table if there is one."""
+    absolute = any(r.absolute for r in campaign.vehicle.rings)
     aligned = read_ingest_table(
-        ingest_dir, "aligned", ("ring", "t_ns", "pose_valid", "gx", "gy", "gz")
+        ingest_dir,
+        "aligned",
+        ("ring", "t_ns", "pose_valid", "gx", "gy", "gz"),
+        [*ALIGNED_COLUMNS, *(("x_m", "y_m", "z_m") if absolute else ())],
     )
     aligned_path = aligned.path
+    ring_labels = aligned.labels("ring")
+    t_aligned = aligned["t_ns"]
     rings: list[RingData] = []
     for ring in campaign.vehicle.rings:
         cols = [f"m{k + 1}_counts" for k in range(ring.n_modules)]
         df = read_ingest_table(ingest_dir, ring.name, ["t_ns", *cols])
-        rows = np.flatnonzero(aligned["ring"] == ring.name)
+        rows = np.flatnonzero(ring_labels.codes == ring_labels.code(ring.name))
         t = np.asarray(df["t_ns"], dtype=np.int64)
-        if rows.size != len(df) or not np.array_equal(aligned["t_ns"][rows], t):
+        if rows.size != len(df) or not np.array_equal(t_aligned[rows], t):
             raise StageError(
                 f"{aligned_path}: rows of ring {ring.name!r} do not match {df.path.name} "
                 f"({rows.size} vs {len(df)} samples)"
             )
+        if rows.size and rows[-1] - rows[0] + 1 == rows.size:
+            rows_ix: IntArray | slice = slice(int(rows[0]), int(rows[-1]) + 1)  # one block
+        else:
+            rows_ix = rows
 
-        def al(name: str, rows: IntArray = rows) -> FloatArray:
-            return np.asarray(aligned[name][rows], dtype=np.float64)
+        def al(name: str, rows: IntArray | slice = rows_ix) -> FloatArray:
+            return np.array(aligned[name][rows], dtype=np.float64)
 
         g = np.column_stack([al("gx"), al("gy"), al("gz")])
-        pose_valid = aligned["pose_valid"][rows].astype(bool) & np.isfinite(g).all(axis=1)
+        pose_valid = aligned["pose_valid"][rows_ix].astype(bool) & np.isfinite(g).all(axis=1)
         roll = al("roll_rad") if "roll_rad" in aligned else np.arctan2(g[:, 1], g[:, 2])
         pitch = (
             al("pitch_rad")
@@ -217,7 +261,7 @@ def read_ingest(ingest_dir: Path, campaign: Campaign) -> tuple[list[RingData], p
         if "plate_position_m" in aligned:
             plate = al("plate_position_m")
             if "plate_valid" in aligned:
-                plate[~aligned["plate_valid"][rows].astype(bool)] = np.nan
+                plate[~aligned["plate_valid"][rows_ix].astype(bool)] = np.nan
             if not np.isfinite(plate).any():
                 plate = None
         height = None
@@ -243,9 +287,9 @@ def read_ingest(ingest_dir: Path, campaign: Campaign) -> tuple[list[RingData], p
                 height_m=height,
             )
         )
-    events: pd.DataFrame | None = None
+    events: Columns | None = None
     if (ingest_dir / "events.parquet").is_file():
-        events = read_ingest_table(ingest_dir, "events", ("t_ns", "label")).to_frame()
+        events = read_ingest_table(ingest_dir, "events", ("t_ns", "label"))
     return rings, events
 
 
@@ -329,9 +373,9 @@ def _ring_arrays(
     campaign: Campaign,
     warnings: list[str],
     corr: Corrections,
-) -> tuple[FloatArray, FloatArray, npt.NDArray[np.object_], list[dict[str, Any]], FloatArray]:
-    """Calibrated, compensated dP, static dP, failure names (T, K), the failure intervals of one
-    ring and the hysteresis removed (T, K) [Pa]."""
+) -> tuple[FloatArray, FloatArray, CodeArray, list[dict[str, Any]], FloatArray]:
+    """Calibrated, compensated dP, static dP, failure codes (T, K) (:data:`FAILURES`), the
+    failure intervals of one ring and the hysteresis removed (T, K) [Pa]."""
     v = campaign.vehicle
     ring = rd.ring
     slope = np.full(ring.n_modules, np.nan)
@@ -362,10 +406,9 @@ def _ring_arrays(
     )  # absolute modules: the head of their depth, (H1)
     bits = ring.adc_bits if ring.in_counts else None  # no rails in a pressure unit
     det = fl.detect(rd.counts, rd.t_ns, bits, campaign.processing.stuck_window_s)
-    names = det.names()
-    pose_bad = ~rd.pose_valid[:, None] & (names == "")
-    names = np.where(pose_bad, "pose", names)
-    names[:, cal_failed] = "calibration"
+    codes = np.array(det.codes, dtype=np.int8)
+    codes[~rd.pose_valid[:, None] & (codes == fl.OK)] = POSE
+    codes[:, cal_failed] = CALIBRATION
     intervals = [
         {
             "ring": ring.name,
@@ -382,14 +425,14 @@ def _ring_arrays(
     hyst = np.zeros_like(dp)
     if (widths > 0).any():
         # the play runs on every reading the module gave (a missing pose does not matter)
-        bad = np.isin(names.astype(str), ["rail", "silent", "stuck", "calibration"])
+        bad = (codes != fl.OK) & (codes != POSE)
         feed = np.where(bad, np.nan, dp)
         dt_s = float(np.median(np.diff(rd.t_ns))) * 1e-9 if rd.t_ns.size > 1 else 0.005
         smooth = max(1, int(round(COMPENSATION_SMOOTH_S / dt_s)))
         comp = hy.compensate(feed, widths, corr.play_weight, smooth)
         hyst = np.where(np.isfinite(comp), feed - comp, 0.0)
         dp = dp - hyst
-    return dp, dp_s, names, intervals, hyst
+    return dp, dp_s, codes, intervals, hyst
 
 
 def compute_dynamic(
@@ -397,7 +440,7 @@ def compute_dynamic(
     rings: Sequence[RingData],
     calibration: dict[tuple[str, int], SensorCalibration],
     trial: str,
-    events: pd.DataFrame | None = None,
+    events: Columns | pd.DataFrame | None = None,
     manifest_window_s: tuple[float, float] | None = None,
     corrections: Corrections | None = None,
 ) -> DynamicResult:
@@ -420,16 +463,17 @@ def compute_dynamic(
     rings = [shifted(rd, corr.clock_offset_s) for rd in rings]
     warnings: list[str] = []
     per_ring = [_ring_arrays(rd, calibration, campaign, warnings, corr) for rd in rings]
-    first, (dp0, dps0, names0, _, _) = rings[0], per_ring[0]
+    first, (dp0, dps0, codes0, _, _) = rings[0], per_ring[0]
     t_first = int(min(int(rd.t_ns.min()) for rd in rings if rd.t_ns.size))
     ev = None
     if events is not None and len(events):
-        ev = (events["t_ns"].to_numpy(dtype=np.int64), events["label"].astype(str).to_numpy())
+        labels = np.array([str(x) for x in events["label"]], dtype=object)
+        ev = (np.asarray(events["t_ns"], dtype=np.int64), labels)
     window = find_quiet_window(
         trial,
         first.t_ns,
         dp0 - dps0,
-        names0 == "",
+        codes0 == fl.OK,
         t_first_ns=t_first,
         min_duration_s=campaign.processing.quiet_min_duration_s,
         manifest_window_s=manifest_window_s,
@@ -439,34 +483,35 @@ def compute_dynamic(
     after = find_quiet_window_after(
         first.t_ns,
         dp0 - dps0,
-        names0 == "",
+        codes0 == fl.OK,
         before=window,
         min_duration_s=campaign.processing.quiet_min_duration_s,
         events=ev,
         plate_position_m=first.plate_position_m,
     )
-    frames: list[pd.DataFrame] = []
+    table = _LongTable(rings)
     offsets: list[dict[str, Any]] = []
     intervals: list[dict[str, Any]] = []
-    for rd, (dp, dp_s, names, ivs, hyst) in zip(rings, per_ring, strict=True):
+    for r, (rd, (dp, dp_s, codes, ivs, hyst)) in enumerate(zip(rings, per_ring, strict=True)):
         ring = rd.ring
         residual = dp - dp_s
-        valid = (names == "") & np.isfinite(residual)
-        inside = window.mask(rd.t_ns)[:, None] & valid
+        valid = (codes == fl.OK) & np.isfinite(residual)
+        in_window = window.mask(rd.t_ns)
+        inside = in_window[:, None] & valid
         n_in = inside.sum(axis=0)
         with np.errstate(invalid="ignore", divide="ignore"):
             off = np.where(n_in > 0, np.where(inside, residual, 0.0).sum(axis=0) / n_in, np.nan)
-        in_window = window.mask(rd.t_ns)
         for k in np.flatnonzero(n_in == 0):
-            kinds = [str(x) for x in names[in_window, k] if x != ""]
-            kind = max(set(kinds), key=kinds.count) if kinds else "silent"
-            names[:, k] = np.where(names[:, k] == "", kind, names[:, k])
-            if kind != "calibration":
+            # the failure it had most often in the window (the first in FAILURES on a tie)
+            seen = np.bincount(codes[in_window, k], minlength=len(FAILURES))[1:]
+            kind = 1 + int(np.argmax(seen)) if seen.any() else fl.SILENT
+            codes[codes[:, k] == fl.OK, k] = kind
+            if kind != CALIBRATION:
                 warnings.append(
                     f"trial {trial!r}: {ring.name} module {k + 1} has no valid sample in the "
-                    f"quiet window ({kind}): excluded for the whole trial"
+                    f"quiet window ({FAILURES[kind]}): excluded for the whole trial"
                 )
-        valid = (names == "") & np.isfinite(residual)
+        valid = (codes == fl.OK) & np.isfinite(residual)
         off_t, off_a, drift = _drifting_offsets(rd.t_ns, residual, valid, off, window, after, corr)
         for m in range(ring.n_modules):
             offsets.append(
@@ -480,18 +525,20 @@ def compute_dynamic(
                 }
             )
         intervals.extend(ivs)
-        frames.append(_long_table(rd, dp, dp_s, off_t, valid, names, hyst))
-    table = pd.concat(frames, ignore_index=True)
-    if campaign.processing.lowpass_hz is not None:  # docs/dynamic-forces.md "Low-pass"
-        from pipeline.physics.lowpass import filter_table
+        off_tk = np.broadcast_to(off_t, dp.shape)
+        dyn = dp - dp_s - off_tk
+        if campaign.processing.lowpass_hz is not None:  # docs/dynamic-forces.md "Low-pass"
+            from pipeline.physics.lowpass import lowpass
 
-        try:
-            table = filter_table(table, campaign.processing.lowpass_hz)
-        except ValueError as err:
-            raise StageError(
-                f"{campaign.manifest_path}: key 'processing.lowpass_hz': {err} (trial {trial!r})"
-            ) from None
-    return DynamicResult(table, window, offsets, intervals, warnings, after, corr)
+            try:
+                dyn = lowpass(dyn, valid, rd.t_ns, campaign.processing.lowpass_hz)
+            except ValueError as err:
+                raise StageError(
+                    f"{campaign.manifest_path}: key 'processing.lowpass_hz': {err} "
+                    f"(trial {trial!r})"
+                ) from None
+        table.fill(r, dp, dp_s, off_tk, dyn, valid, codes, hyst)
+    return DynamicResult(table.columns, window, offsets, intervals, warnings, after, corr)
 
 
 def _drifting_offsets(
@@ -526,41 +573,81 @@ def _drifting_offsets(
     return off[None, :] + frac[:, None] * rate[None, :], off_a, drift
 
 
-def _long_table(
-    rd: RingData,
-    dp: FloatArray,
-    dp_s: FloatArray,
-    off: FloatArray,
-    valid: BoolArray,
-    names: npt.NDArray[np.object_],
-    hyst: FloatArray,
-) -> pd.DataFrame:
-    """One ring's rows: sample-major, module-minor (``off`` (K,) or (T, K))."""
-    n_t, n_k = dp.shape
-    rep = np.repeat
-    off_tk = np.broadcast_to(off, (n_t, n_k))
-    return pd.DataFrame(
-        {
-            "t_ns": rep(rd.t_ns, n_k),
-            "ring": np.full(n_t * n_k, rd.ring.name, dtype=object),
-            "module": np.tile(np.arange(1, n_k + 1, dtype=np.int64), n_t),
-            "gamma_rad": np.tile(rd.ring.gamma, n_t),
-            "counts": rd.counts.reshape(-1),
-            "dp_pa": dp.reshape(-1),
-            "static_dp_pa": dp_s.reshape(-1),
-            "hysteresis_pa": hyst.reshape(-1),
-            "offset_pa": off_tk.reshape(-1),
-            "dynamic_dp_pa": (dp - dp_s - off_tk).reshape(-1),
-            "valid": valid.reshape(-1),
-            "failure": names.reshape(-1).astype(str).astype(object),
-            "gx": rep(rd.g_b[:, 0], n_k),
-            "gy": rep(rd.g_b[:, 1], n_k),
-            "gz": rep(rd.g_b[:, 2], n_k),
-            "roll_rad": rep(rd.roll_rad, n_k),
-            "pitch_rad": rep(rd.pitch_rad, n_k),
-        },
-        columns=list(COLUMNS),
-    )
+class _LongTable:
+    """The long table of :data:`COLUMNS` over all rings, filled ring by ring: each ring's rows
+    sample-major, module-minor, the rings in order (docs/contracts.md "dynamic")."""
+
+    def __init__(self, rings: Sequence[RingData]) -> None:
+        sizes = [rd.t_ns.size * rd.ring.n_modules for rd in rings]
+        self.starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        self.rings = list(rings)
+        n = int(self.starts[-1])
+        self.ring_codes = np.repeat(np.arange(len(rings), dtype=np.int8), sizes)
+        self.failure_codes = np.zeros(n, dtype=np.int8)
+        self.data: dict[str, npt.NDArray[Any]] = {}
+        for c in COLUMNS:
+            if c in ("ring", "failure"):
+                continue
+            dtype = {"t_ns": np.int64, "module": np.int64, "valid": bool}.get(c, np.float64)
+            self.data[c] = np.empty(n, dtype=dtype)
+
+    def fill(
+        self,
+        r: int,
+        dp: FloatArray,
+        dp_s: FloatArray,
+        off: FloatArray,
+        dyn: FloatArray,
+        valid: BoolArray,
+        codes: CodeArray,
+        hyst: FloatArray,
+    ) -> None:
+        """Ring ``r``'s rows: per (sample, module) arrays (T, K), per sample ones broadcast."""
+        rd = self.rings[r]
+        n_t, n_k = dp.shape
+        s0, s1 = int(self.starts[r]), int(self.starts[r + 1])
+
+        def block(name: str) -> npt.NDArray[Any]:
+            return self.data[name][s0:s1].reshape(n_t, n_k)
+
+        block("t_ns")[:] = rd.t_ns[:, None]
+        block("module")[:] = np.arange(1, n_k + 1, dtype=np.int64)[None, :]
+        block("gamma_rad")[:] = np.asarray(rd.ring.gamma, dtype=np.float64)[None, :]
+        per_module = (
+            ("counts", rd.counts),
+            ("dp_pa", dp),
+            ("static_dp_pa", dp_s),
+            ("hysteresis_pa", hyst),
+            ("offset_pa", off),
+            ("dynamic_dp_pa", dyn),
+            ("valid", valid),
+        )
+        for name, values in per_module:
+            block(name)[:] = values
+        self.failure_codes[s0:s1].reshape(n_t, n_k)[:] = codes
+        per_sample = (
+            ("gx", rd.g_b[:, 0]),
+            ("gy", rd.g_b[:, 1]),
+            ("gz", rd.g_b[:, 2]),
+            ("roll_rad", rd.roll_rad),
+            ("pitch_rad", rd.pitch_rad),
+        )
+        for name, values in per_sample:
+            block(name)[:] = values[:, None]
+
+    @property
+    def columns(self) -> dict[str, npt.NDArray[Any] | Labels]:
+        """The table in :data:`COLUMNS` order."""
+        names = tuple(rd.ring.name for rd in self.rings)
+        out: dict[str, npt.NDArray[Any] | Labels] = {}
+        for c in COLUMNS:
+            if c == "ring":
+                out[c] = Labels(self.ring_codes, names)
+            elif c == "failure":
+                out[c] = Labels(self.failure_codes, FAILURES)
+            else:
+                out[c] = self.data[c]
+        return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -604,7 +691,7 @@ def run_dynamic(
     )
     result.warnings.extend(timing.pop("warnings"))
     with atomic_path(output) as tmp:
-        write_frame(result.table, tmp, invalid={"valid": MEASURED})
+        write_columns(result.columns, tmp, invalid={"valid": MEASURED})
     after = result.window_after
     write_json(
         offsets_path(output),

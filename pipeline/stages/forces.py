@@ -33,19 +33,22 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
-import pandas as pd
 
 from pipeline import layout
 from pipeline.config import Campaign, Ring, load_campaign
 from pipeline.errors import StageError
 from pipeline.io.atomic import atomic_path, write_json
-from pipeline.io.contracts import DynamicTable, read_dynamic
-from pipeline.io.parquet import write_frame
+from pipeline.io.contracts import Columns, DynamicTable, read_dynamic
+from pipeline.io.parquet import write_columns
 from pipeline.physics.forces import buoyancy_force, ring_force
 from pipeline.physics.fourier import batch_fit
+
+if TYPE_CHECKING:  # ring_pressures also takes a DataFrame (tests)
+    import pandas as pd
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -75,9 +78,10 @@ class RingPressures:
 
 @dataclass(frozen=True)
 class ForcesResult:
-    """Output of :func:`compute_forces`: the forces table and one-line warnings."""
+    """Output of :func:`compute_forces`: the forces table (numpy columns, ``to_frame()`` for
+    pandas) and one-line warnings."""
 
-    table: pd.DataFrame
+    table: Columns
     warnings: list[str] = field(default_factory=list)
 
 
@@ -205,7 +209,7 @@ def compute_forces(
     cols["static_fz_n"] = f_s[:, 2]
     cols["roll_rad"] = rings[0].roll_rad
     cols["pitch_rad"] = rings[0].pitch_rad
-    return ForcesResult(pd.DataFrame(cols), warnings)
+    return ForcesResult(Columns(Path("forces table"), dict(cols)), warnings)
 
 
 def sidecar_path(output: Path) -> Path:
@@ -253,10 +257,10 @@ def run_forces(
         dynamic_path.stem,
         read_applied_clock_offset(layout.dynamic_sidecar(dynamic_path)),
     )
-    forces_table = result.table.assign(**unc.columns)
+    forces_table = Columns(Path(output), {**result.table.data, **unc.columns})
     output = Path(output)
     with atomic_path(output) as tmp:
-        write_frame(forces_table, tmp)
+        write_columns(forces_table.data, tmp)
     write_json(
         sidecar_path(output),
         {
