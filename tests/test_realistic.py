@@ -157,10 +157,11 @@ def _late_error_pa(run: Run, name: str, corr: dyn.Corrections) -> float:
     s = run.truth(t.log.stem)
     a, b = s["disturbance_end_ns"] + 10e9, s["quiet_window_after"]["t_start_ns"]
     errs = []
+    whole = res.table.to_frame()
     for r in run.campaign.vehicle.ring_names:
         df = pd.read_parquet(run.raw / "truth" / t.log.stem / f"{r}.parquet")
         sel = (df["t_ns"] >= a) & (df["t_ns"] <= b)
-        tab = res.table[res.table["ring"] == r]
+        tab = whole[whole["ring"] == r]
         for k in range(1, 7):
             x = tab[tab["module"] == k]
             m = (x["t_ns"] >= a) & (x["t_ns"] <= b) & x["valid"]

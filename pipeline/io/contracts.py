@@ -5,7 +5,8 @@ One reader per contract, so a missing, damaged or incomplete output gives the sa
 
 - :func:`read_dynamic`: ``PROCESSED/dynamic/<trial>.parquet`` (contract "dynamic") as a
   :class:`DynamicTable`, whose :meth:`DynamicTable.matrix` gives one ring's column as a
-  (samples, modules) array without a pandas pivot;
+  (samples, modules) array without a pandas pivot (a reshape when the rows are in the order
+  ``dynamic`` writes them);
 - :func:`read_dynamic_sidecar`: its ``<trial>.offsets.json``;
 - :func:`read_forces`: ``PROCESSED/forces/<trial>.parquet`` (contract "forces") as a
   :class:`Columns` table;
@@ -13,7 +14,7 @@ One reader per contract, so a missing, damaged or incomplete output gives the sa
 - :func:`read_ingest_table`: one table of an ingest folder (contract "ingest").
 
 The calibration JSON has its own reader, :mod:`pipeline.io.calibration_json`. The writers are
-:func:`pipeline.io.parquet.write_frame` (Parquet, with the missing-value convention) and
+:func:`pipeline.io.parquet.write_columns` (Parquet, with the missing-value convention) and
 :func:`pipeline.io.atomic.write_json`.
 """
 
@@ -204,7 +205,7 @@ class DynamicTable(Columns):
 
     def samples(self, ring: str, column: str) -> npt.NDArray[Any]:
         """A per-sample column of ``ring`` (the attitude: the same on every module's row) at
-        its sorted unique times, from each sample's last row; shape (T,)."""
+        its sorted unique times, from each sample's last row in file order; shape (T,)."""
         rr = self._index(ring)
         values = self[column]
         if rr.block is not None:

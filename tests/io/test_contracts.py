@@ -18,7 +18,7 @@ from pipeline.io.contracts import (
     read_forces,
     read_forces_sidecar,
 )
-from pipeline.io.parquet import write_frame
+from pipeline.io.parquet import write_columns
 
 
 def _dynamic_frame(seed: int = 0) -> pd.DataFrame:
@@ -36,8 +36,21 @@ def _dynamic_frame(seed: int = 0) -> pd.DataFrame:
     return df
 
 
-def test_matrix_equals_a_pandas_pivot(tmp_path: Path) -> None:
-    df = _dynamic_frame()
+def write_frame(df: pd.DataFrame, path: Path) -> None:
+    write_columns({str(c): v.to_numpy() for c, v in df.items()}, path)
+
+
+def _in_stage_order(df: pd.DataFrame) -> pd.DataFrame:
+    """The rows as ``dynamic`` writes them: ring blocks, sample-major, module-minor."""
+    order = {"ring1": 0, "ring2": 1}
+    key = df["ring"].map(order)
+    return df.assign(_r=key).sort_values(["_r", "t_ns", "module"]).drop(columns="_r")
+
+
+@pytest.mark.parametrize("arrange", [lambda df: df, _in_stage_order], ids=["shuffled", "stage"])
+def test_matrix_equals_a_pandas_pivot(tmp_path: Path, arrange: object) -> None:
+    assert callable(arrange)
+    df = arrange(_dynamic_frame()).reset_index(drop=True)
     path = tmp_path / "t.parquet"
     write_frame(df, path)
     table = read_dynamic(path)
@@ -48,8 +61,13 @@ def test_matrix_equals_a_pandas_pivot(tmp_path: Path) -> None:
             want = rows.pivot(index="t_ns", columns="module", values=col).sort_index()
             got = table.matrix(ring, k, col)
             np.testing.assert_array_equal(got, want.to_numpy(dtype=np.float64))
-        times, _, _ = table.ring_index(ring)
+        times, ti, mi = table.ring_index(ring)
         np.testing.assert_array_equal(times, np.sort(rows["t_ns"].unique()))
+        np.testing.assert_array_equal(times[ti], rows["t_ns"])
+        np.testing.assert_array_equal(mi + 1, rows["module"])
+        last = rows.groupby("t_ns")["gx"].last()  # the sample's last row in file order
+        np.testing.assert_array_equal(table.samples(ring, "gx"), last.to_numpy())
+    assert (table.labels("ring").decode() == df["ring"].to_numpy()).all()
     same = DynamicTable.from_frame(df)
     np.testing.assert_array_equal(
         same.matrix("ring2", 4, "dp_pa"), table.matrix("ring2", 4, "dp_pa")

@@ -6,9 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pipeline.io.parquet import mask_invalid, write_frame
+from pipeline.io.labels import Labels
+from pipeline.io.parquet import labels_column, write_columns
 
 
 def _frame() -> pd.DataFrame:
@@ -23,15 +25,20 @@ def _frame() -> pd.DataFrame:
     )
 
 
+def _columns() -> dict[str, np.ndarray]:
+    return {c: v.to_numpy() for c, v in _frame().items()}
+
+
 def test_pandas_alone_writes_nan_as_null(tmp_path: Path) -> None:
     """Why the writer exists: pandas' own conversion turns NaN into Parquet NULL."""
     _frame().to_parquet(tmp_path / "p.parquet", index=False)
     assert pq.read_table(tmp_path / "p.parquet").column("x").null_count == 1
 
 
-def test_write_frame_keeps_nan_and_masks_invalid_rows(tmp_path: Path) -> None:
+def test_write_columns_keeps_nan_and_masks_invalid_rows(tmp_path: Path) -> None:
     path = tmp_path / "w.parquet"
-    write_frame(_frame(), path, invalid={"valid": ("y", "absent")})
+    cols = _columns()
+    write_columns(cols, path, invalid={"valid": ("y", "absent")})
     table = pq.read_table(path)
     assert table.column("x").null_count == 0 and table.column("y").null_count == 0
     back = table.to_pandas()
@@ -39,6 +46,7 @@ def test_write_frame_keeps_nan_and_masks_invalid_rows(tmp_path: Path) -> None:
     np.testing.assert_array_equal(back["y"], [10.0, 20.0, np.nan, 40.0])
     assert back["label"].tolist() == ["a", "b", "c", "d"]
     assert back["t_ns"].dtype == np.int64 and back["valid"].dtype == bool
+    assert cols["y"][2] == 30.0  # the caller's columns are left alone
     # float columns carry no min/max statistics (they cannot say a NaN is there)
     meta = pq.ParquetFile(path).metadata.row_group(0)
     names = [meta.column(i).path_in_schema for i in range(meta.num_columns)]
@@ -46,10 +54,32 @@ def test_write_frame_keeps_nan_and_masks_invalid_rows(tmp_path: Path) -> None:
     assert meta.column(names.index("t_ns")).statistics is not None
 
 
-def test_mask_invalid_leaves_the_input_alone() -> None:
-    df = _frame()
-    out = mask_invalid(df, "valid", ["x"])
-    assert np.isnan(out["x"].iloc[2]) and df["x"].iloc[2] == 3.0
+def test_the_file_is_the_one_pandas_conversion_gives(tmp_path: Path) -> None:
+    """Schema, types and the ``pandas`` metadata equal pyarrow's conversion of the DataFrame,
+    whether a string column comes as objects or as Labels."""
+    df = _frame().assign(ring=["r1", "r2", "r2", "r1"], n=np.arange(4, dtype=np.int8))
+    want = pa.Table.from_pandas(df, preserve_index=False).schema
+    cols: dict[str, np.ndarray | Labels] = {c: v.to_numpy() for c, v in df.items()}
+    for ring in (cols["ring"], Labels(np.array([1, 0, 0, 1]), ("r2", "r1"))):
+        write_columns({**cols, "ring": ring}, tmp_path / "m.parquet")
+        got = pq.read_schema(tmp_path / "m.parquet")
+        assert got.equals(want, check_metadata=True)
+        assert pq.read_table(tmp_path / "m.parquet").column("ring").to_pylist() == [
+            "r1",
+            "r2",
+            "r2",
+            "r1",
+        ]
+
+
+def test_labels_read_back_without_decoding_every_row() -> None:
+    arr = pa.array(["b", "a", "b", "b"])
+    lab = labels_column(arr)
+    assert isinstance(lab, Labels)
+    assert lab.decode().tolist() == ["b", "a", "b", "b"] and len(lab) == 4
+    assert lab.code("a") == lab.labels.index("a") and lab.code("zz") == -1
+    with_null = labels_column(pa.array(["b", None]))
+    assert isinstance(with_null, np.ndarray) and with_null.tolist() == ["b", ""]
 
 
 def _events(path: Path, t: list[int], labels: list[str], cap: int) -> tuple[pd.DataFrame, int]:

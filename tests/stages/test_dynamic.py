@@ -21,7 +21,10 @@ def _out(b: Built) -> Path:
     return Path(b.ingest_dir).parent.parent / "dynamic" / "trial-a.parquet"
 
 
-def _wide(table: pd.DataFrame, ring: str, column: str) -> np.ndarray:
+def _wide(table: Any, ring: str, column: str) -> np.ndarray:
+    """One ring's column as (samples, 6), by pandas (not by the code under test)."""
+    if not isinstance(table, pd.DataFrame):
+        table = table.to_frame()
     rows = table[table["ring"] == ring].sort_values(["t_ns", "module"])
     return rows[column].to_numpy().reshape(-1, 6)
 
@@ -67,7 +70,8 @@ def test_hysteresis_offsets_recovered(builder: Callable[..., Built]) -> None:
         table_off = _wide(r.table, ring, "offset_pa")[0]
         np.testing.assert_allclose(table_off, got)
     # the quiet window's mean dynamic pressure is zero by construction
-    quiet = r.table[(r.table.t_ns >= r.window.t_start_ns) & (r.table.t_ns <= r.window.t_end_ns)]
+    tab = r.table.to_frame()
+    quiet = tab[(tab.t_ns >= r.window.t_start_ns) & (tab.t_ns <= r.window.t_end_ns)]
     means = quiet.groupby(["ring", "module"])["dynamic_dp_pa"].mean()
     np.testing.assert_allclose(means.to_numpy(), 0.0, atol=1e-9)
 
@@ -123,6 +127,7 @@ def test_module_dead_in_quiet_window_is_excluded(builder: Callable[..., Built]) 
     b = builder(failures=[("ring1", 2, "silent", 0.0, 6.0)])
     r = run_dynamic(b.ingest_dir, b.campaign_path, b.calibration_path, _out(b))
     assert not _wide(r.table, "ring1", "valid")[:, 1].any()
+    assert (_wide(pd.read_parquet(_out(b)), "ring1", "failure")[:, 1] == "silent").all()
     assert any("ring1 module 2" in w and "quiet window" in w for w in r.warnings)
 
 

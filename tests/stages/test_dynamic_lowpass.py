@@ -68,8 +68,8 @@ def test_standard_errors_stay_honest_after_filtering(builder: Callable[..., Buil
         root = Path(b.ingest_dir).parent.parent
         f = run_forces(dyn, b.campaign_path, root / "forces" / "t.parquet", b.calibration_path)
         m = b.disturbance()
-        e = f.table["fy_n"].to_numpy() - b.truth_vehicle_fy
-        s = f.table["fy_se_n"].to_numpy()
+        e = f.table["fy_n"] - b.truth_vehicle_fy
+        s = f.table["fy_se_n"]
         use = m & np.isfinite(e) & np.isfinite(s)
         cover = float(np.mean(np.abs(e[use]) <= 2 * s[use]))
         assert 0.90 <= cover <= 0.98, (hz, cover)

@@ -93,7 +93,7 @@ def test_mixed_vehicle_forces_each_ring_by_its_own_model(campaign: Campaign) -> 
     before = t <= 6
     assert (f["fore_n_modes"][before] == 3).all() and (f["fore_n_modes"][~before] == 2).all()
     # the same ring read as differential would be wrong: the model matters
-    wrong = compute_forces(_as_differential(campaign), rings, "mixed").table["aft_fy_n"].to_numpy()
+    wrong = compute_forces(_as_differential(campaign), rings, "mixed").table["aft_fy_n"]
     assert np.nanmax(np.abs(wrong - truth["aft"])) > 1.0
 
 
@@ -123,7 +123,7 @@ def test_uncertainty_weights_follow_the_absolute_fit(campaign: Campaign) -> None
         np.zeros(40),
     )
     one = replace(campaign, vehicle=_only(campaign, 1))
-    fy = compute_forces(one, [ring]).table["aft_fy_n"].to_numpy()
+    fy = compute_forces(one, [ring]).table["aft_fy_n"]
     np.testing.assert_allclose(np.nansum(wy * np.where(valid, p, 0.0), axis=1), fy, atol=1e-6)
 
 

@@ -31,7 +31,7 @@ def _forces(b: Built, name: str = "trial-a") -> tuple[pd.DataFrame, list[str]]:
     dyn = root / "dynamic" / f"{name}.parquet"
     run_dynamic(b.ingest_dir, b.campaign_path, b.calibration_path, dyn)
     res = run_forces(dyn, b.campaign_path, root / "forces" / f"{name}.parquet", b.calibration_path)
-    return res.table, res.warnings
+    return res.table.to_frame(), res.warnings
 
 
 def test_nrmse_definition() -> None:
