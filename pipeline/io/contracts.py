@@ -203,16 +203,17 @@ class DynamicTable(Columns):
         out[ti, mi] = np.asarray(values[rr.rows], dtype=np.float64)
         return out
 
-    def samples(self, ring: str, column: str) -> npt.NDArray[Any]:
-        """A per-sample column of ``ring`` (the attitude: the same on every module's row) at
-        its sorted unique times, from each sample's last row in file order; shape (T,)."""
+    def samples(self, ring: str, column: str) -> FloatArray:
+        """A per-sample float column of ``ring`` (the attitude: the same on every module's
+        row) at its sorted unique times, from each sample's last row in file order; shape
+        (T,)."""
         rr = self._index(ring)
         values = self[column]
         if rr.block is not None:
             r0, k = rr.block
-            return np.array(values[r0 + k - 1 : r0 + rr.rows.size : k])
+            return np.array(values[r0 + k - 1 : r0 + rr.rows.size : k], dtype=np.float64)
         ti, _ = rr.index(self["t_ns"], self["module"])
-        out = np.empty(rr.times.size, dtype=values.dtype)
+        out = np.full(rr.times.size, np.nan)
         out[ti] = values[rr.rows]
         return out
 

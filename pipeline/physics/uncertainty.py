@@ -52,6 +52,7 @@ Units: pressures [Pa], forces [N], times [s].
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import numpy.typing as npt
@@ -128,6 +129,31 @@ class ErrorModel:
     hysteresis_from_quiet: FloatArray | None = None
     hysteresis_floor_var: FloatArray | None = None
 
+    @cached_property
+    def calibration_sq(self) -> FloatArray:
+        """((dP_k - mean_q dP_k) se_s / s)^2 per sample and module, NaN as 0 [Pa^2]."""
+        part = self.dp_from_quiet * self.slope_rel_se[None, :]
+        part = np.where(np.isfinite(part), part, 0.0)
+        out: FloatArray = part * part
+        return out
+
+    @cached_property
+    def rate(self) -> FloatArray:
+        """d dP_s,k / dt per sample and module, NaN as 0 [Pa/s]."""
+        out: FloatArray = np.where(np.isfinite(self.static_rate), self.static_rate, 0.0)
+        return out
+
+    @cached_property
+    def hysteresis_sq(self) -> FloatArray | None:
+        """((h_k - mean_q h_k) se_w / w)^2 per sample and module, NaN as 0 [Pa^2]; None
+        without compensation."""
+        if self.hysteresis_rel_se is None or self.hysteresis_from_quiet is None:
+            return None
+        part = self.hysteresis_from_quiet * self.hysteresis_rel_se[None, :]
+        part = np.where(np.isfinite(part), part, 0.0)
+        out: FloatArray = part * part
+        return out
+
 
 @dataclass(frozen=True)
 class ForceVariance:
@@ -189,36 +215,42 @@ def alignment_error(
 
 
 def force_variance(
-    w: FloatArray, model: ErrorModel, alignment_n: FloatArray | None = None
+    w: FloatArray,
+    model: ErrorModel,
+    alignment_n: FloatArray | None = None,
+    pattern: IntArray | None = None,
 ) -> ForceVariance:
     """Variance of the force ``w(t) . dP_dyn(t)`` from each source (module docstring).
 
     Args:
         w: force weights per sample and module, shape (T, M) [N/Pa] (0 for unused modules;
-            NaN rows, i.e. samples without a force, give NaN).
+            NaN rows, i.e. samples without a force, give NaN); with ``pattern``, one row per
+            distinct weight vector, shape (P, M).
         model: the error sources.
         alignment_n: the force's alignment error per sample, shape (T,) [N]
             (:func:`alignment_error`, summed over rings for the vehicle; None: none).
+        pattern: the row of ``w`` of each sample, shape (T,) (None: ``w`` is per sample).
+            The noise and offset terms depend on the weights alone, so they are evaluated
+            once per distinct row; the others per sample.
     """
-    nan = ~np.isfinite(w).all(axis=1)
+    nan_p: BoolArray = np.asarray(~np.isfinite(w).all(axis=1))
     w = np.where(np.isfinite(w), w, 0.0)
     noise = quadratic_form(w, model.sigma_q)
     with np.errstate(invalid="ignore", divide="ignore"):
         sig_off = model.sigma_q / np.sqrt(np.outer(model.n_quiet, model.n_quiet))
     sig_off = np.where(np.isfinite(sig_off), sig_off, 0.0)
     offset = quadratic_form(w, sig_off)
-    slope_part = model.dp_from_quiet * model.slope_rel_se[None, :]
-    slope_part = np.where(np.isfinite(slope_part), slope_part, 0.0)
-    calibration = np.einsum("tk,tk->t", w * w, slope_part * slope_part)
-    rate = np.where(np.isfinite(model.static_rate), model.static_rate, 0.0)
-    latency = np.einsum("tk,tk->t", w, rate) ** 2 * model.latency_se_s**2
+    nan = nan_p
+    if pattern is not None:
+        noise, offset, nan, w = noise[pattern], offset[pattern], nan_p[pattern], w[pattern]
+    w2 = w * w
+    calibration = np.einsum("tk,tk->t", w2, model.calibration_sq)
+    latency = np.einsum("tk,tk->t", w, model.rate) ** 2 * model.latency_se_s**2
     hyst = np.zeros(w.shape[0])
-    if model.hysteresis_rel_se is not None and model.hysteresis_from_quiet is not None:
-        part = model.hysteresis_from_quiet * model.hysteresis_rel_se[None, :]
-        part = np.where(np.isfinite(part), part, 0.0)
-        hyst = hyst + np.einsum("tk,tk->t", w * w, part * part)
+    if model.hysteresis_sq is not None:
+        hyst = hyst + np.einsum("tk,tk->t", w2, model.hysteresis_sq)
     if model.hysteresis_floor_var is not None:
-        hyst = hyst + (w * w) @ np.where(
+        hyst = hyst + w2 @ np.where(
             np.isfinite(model.hysteresis_floor_var), model.hysteresis_floor_var, 0.0
         )
 

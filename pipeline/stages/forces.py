@@ -102,18 +102,11 @@ def ring_pressures(
             f"{source}: ring {ring.name!r} has {ti.size} rows, expected "
             f"{times.size} samples x {k} modules"
         )
-    rows = table.rows(ring.name)
     dp = table.matrix(ring.name, k, "dynamic_dp_pa")
-    valid = np.zeros((times.size, k), dtype=bool)
-    valid[ti, mod] = np.asarray(table["valid"][rows], dtype=bool)
-    g = np.full((times.size, 3), np.nan)
-    g[ti] = np.column_stack(
-        [np.asarray(table[c][rows], dtype=np.float64) for c in ("gx", "gy", "gz")]
-    )
-    roll = np.full(times.size, np.nan)
-    pitch = np.full(times.size, np.nan)
-    roll[ti] = np.asarray(table["roll_rad"][rows], dtype=np.float64)
-    pitch[ti] = np.asarray(table["pitch_rad"][rows], dtype=np.float64)
+    valid = table.matrix(ring.name, k, "valid", fill=0.0) == 1.0
+    g = np.column_stack([table.samples(ring.name, c) for c in ("gx", "gy", "gz")])
+    roll = table.samples(ring.name, "roll_rad")
+    pitch = table.samples(ring.name, "pitch_rad")
     return RingPressures(times, dp, valid, g, roll, pitch)
 
 

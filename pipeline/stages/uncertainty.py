@@ -36,7 +36,7 @@ from pipeline.config import Campaign, Ring
 from pipeline.errors import StageError
 from pipeline.io.calibration_json import read_calibration_doc
 from pipeline.io.contracts import DynamicTable
-from pipeline.physics.fourier import batch_fit, design_matrix
+from pipeline.physics.fourier import batch_fit, design_matrix, mask_patterns
 from pipeline.physics.uncertainty import (
     ErrorModel,
     alignment_error,
@@ -208,9 +208,7 @@ def force_uncertainty(
             f"{label}no calibration given: slope and latency uncertainty left out of the "
             "force standard errors"
         )
-    blocks: dict[str, list[FloatArray]] = {
-        k: [] for k in ("dyn", "valid", "dq", "rate", "wy", "wz", "hq")
-    }
+    blocks: dict[str, list[FloatArray]] = {k: [] for k in ("dyn", "valid", "dq", "rate", "hq")}
     t_ref = ring_times[0][alignment[0][0]]
     align: dict[str, list[FloatArray]] = {n: [] for n in names}
     hyst_rel: list[float] = []
@@ -218,6 +216,10 @@ def force_uncertainty(
     has_hyst = "hysteresis_pa" in table.columns
     n_quiet: list[FloatArray] = []
     rel: list[float] = []
+    # per ring: the weights of each distinct validity pattern (P, K) and, per reference
+    # sample, the pattern of the ring sample used (-1: none within one period)
+    pattern_w: list[dict[str, FloatArray]] = []
+    pattern_of: list[IntArray] = []
     for ring, t_r, (idx, ok) in zip(v.rings, ring_times, alignment, strict=True):
         dyn = pivot(table, ring, "dynamic_dp_pa")
         valid = pivot(table, ring, "valid") == 1.0
@@ -229,8 +231,9 @@ def force_uncertainty(
             dp_q = np.where(use_q, dp, 0.0).sum(axis=0) / use_q.sum(axis=0)
         t_s = (t_r - t_r[0]) * 1e-9
         rate = np.gradient(dps, t_s, axis=0) if t_r.size > 1 else np.zeros_like(dps)
-        wy, wz = force_weights(
-            valid,
+        patterns, inverse = mask_patterns(valid)
+        wy_p, wz_p = force_weights(
+            patterns,
             ring.gamma,
             ring.port_separation_rad,
             proc.fourier_modes,
@@ -239,16 +242,16 @@ def force_uncertainty(
             ring.radius_m,
             ring.segment_length_m,
             ring.absolute,
-        )
+        )  # the weights depend on the pattern alone: one row each
+        pattern_w.append({"fy": wy_p, "fz": wz_p})
+        pattern_of.append(np.where(ok, inverse[idx], -1))
         use = np.where(valid & np.isfinite(dyn), dyn, 0.0)
-        for n, w_own in (("fy", wy), ("fz", wz)):
-            align[n].append(alignment_error((w_own * use).sum(axis=1), t_r, idx, t_ref))
-        bad = ~ok
+        for n, w_p in (("fy", wy_p), ("fz", wz_p)):
+            own = (w_p[inverse] * use).sum(axis=1)
+            align[n].append(alignment_error(own, t_r, idx, t_ref))
         for key, arr in (("dyn", dyn), ("dq", dp - dp_q), ("rate", rate)):
             blocks[key].append(arr[idx])
         blocks["valid"].append(valid[idx] & inq[idx][:, None] & ok[:, None])
-        blocks["wy"].append(np.where(bad[:, None], np.nan, wy[idx]))
-        blocks["wz"].append(np.where(bad[:, None], np.nan, wz[idx]))
         n_quiet.append(use_q.sum(axis=0).astype(np.float64))
         cal = calibration.slope_rel_se if calibration else {}
         rel += [cal.get((ring.name, k + 1), 0.0) for k in range(ring.n_modules)]
@@ -286,20 +289,35 @@ def force_uncertainty(
         hysteresis_floor_var=np.asarray(hyst_floor, dtype=np.float64),
     )
     m_total = sigma.shape[0]
+    # full-width weight rows: ring r's patterns in its own columns, zeros elsewhere, and a
+    # last all-NaN row for "no sample" (pattern -1)
+    full: list[dict[str, FloatArray]] = []
     start = 0
-    vehicle_w = {n: np.zeros((n_ref, m_total)) for n in names}
-    for r, (ring, wy_r, wz_r) in enumerate(zip(v.rings, blocks["wy"], blocks["wz"], strict=True)):
+    for ring, w_r in zip(v.rings, pattern_w, strict=True):
         k = ring.n_modules
-        for n, w_r in (("fy", wy_r), ("fz", wz_r)):
-            w = np.zeros((n_ref, m_total))
-            w[:, start : start + k] = w_r
-            vehicle_w[n][:, start : start + k] = w_r
-            var = force_variance(w, model, align[n][r])
+        f: dict[str, FloatArray] = {}
+        for n in names:
+            rows = np.zeros((w_r[n].shape[0] + 1, m_total))
+            rows[:-1, start : start + k] = w_r[n]
+            rows[-1] = np.nan
+            f[n] = rows
+        full.append(f)
+        start += k
+    for r, ring in enumerate(v.rings):
+        for n in names:
+            var = force_variance(full[r][n], model, align[n][r], pattern_of[r])
             res.columns[f"{ring.name}_{n}_se_n"] = np.sqrt(var.total)
             res.budget[f"{ring.name}_{n}"] = _budget(var)
-        start += k
+    # the vehicle: one weight row per combination of the rings' patterns that occurs
+    code = np.zeros(n_ref, dtype=np.int64)
+    for f, pat in zip(full, pattern_of, strict=True):
+        code = code * f["fy"].shape[0] + np.where(pat < 0, f["fy"].shape[0] - 1, pat)
+    _, first, combo = np.unique(code, return_index=True, return_inverse=True)
     for n in names:
-        var = force_variance(vehicle_w[n], model, np.sum(align[n], axis=0))
+        vehicle_w = np.zeros((first.size, m_total))
+        for f, pat in zip(full, pattern_of, strict=True):
+            vehicle_w = vehicle_w + f[n][pat[first]]
+        var = force_variance(vehicle_w, model, np.sum(align[n], axis=0), combo.reshape(-1))
         res.columns[f"{n}_se_n"] = np.sqrt(var.total)
         res.budget[n] = _budget(var)
     return res
