@@ -191,13 +191,21 @@ class DynamicTable(Columns):
 
     def matrix(self, ring: str, n_modules: int, column: str, fill: float = np.nan) -> FloatArray:
         """``column`` of ``ring`` as a float (T, K) array over its sorted unique times,
-        ``fill`` where a sample has no row for a module (booleans become 1.0 / 0.0)."""
+        ``fill`` where a sample has no row for a module (booleans become 1.0 / 0.0).
+
+        For rows in the order ``dynamic`` writes them and a float column, a read-only view
+        of the column (no copy); copy it to modify it."""
         rr = self._index(ring)
         values = self[column]
         if rr.block is not None and rr.block[1] == n_modules:
             r0, k = rr.block
-            out: FloatArray = np.array(values[r0 : r0 + rr.rows.size], dtype=np.float64)
-            return out.reshape(-1, k)
+            part = values[r0 : r0 + rr.rows.size]
+            out: FloatArray
+            if part.dtype == np.float64:
+                out = part.reshape(-1, k).view()
+                out.flags.writeable = False
+                return out
+            return np.array(part, dtype=np.float64).reshape(-1, k)
         ti, mi = rr.index(self["t_ns"], self["module"])
         out = np.full((rr.times.size, n_modules), fill)
         out[ti, mi] = np.asarray(values[rr.rows], dtype=np.float64)

@@ -59,7 +59,7 @@ import numpy.typing as npt
 from scipy import signal
 
 from pipeline.physics.forces import ring_force
-from pipeline.physics.fourier import batch_fit
+from pipeline.physics.fourier import batch_fit, mask_patterns
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -282,17 +282,24 @@ def force_weights(
     Obtained from :func:`pipeline.physics.fourier.batch_fit` and
     :func:`pipeline.physics.forces.ring_force` themselves, fed the unit reading of each module
     in turn with the trial's validity mask: the fit is linear, so this is exactly the map the
-    forces stage applies (one model of the physics). Rows of samples without a fit are NaN.
+    forces stage applies (one model of the physics). The weights depend on a sample's mask
+    alone, so the fit runs once on the K unit readings of each distinct mask
+    (:func:`pipeline.physics.fourier.mask_patterns`). Rows of samples without a fit are NaN.
     """
     m = np.asarray(valid, dtype=bool)
-    t, k = m.shape
-    wy = np.empty((t, k))
-    wz = np.empty((t, k))
-    for j in range(k):
-        unit = np.zeros((t, k))
-        unit[:, j] = 1.0
-        fit = batch_fit(
-            unit, m, gamma, alpha, max_modes, min_modules, mode_rule=mode_rule, absolute=absolute
-        )
-        wy[:, j], wz[:, j] = ring_force(fit.coefficients, radius_m, segment_length_m)
-    return wy, wz
+    k = m.shape[1]
+    patterns, inverse = mask_patterns(m)
+    n_p = patterns.shape[0]
+    unit = np.tile(np.eye(k), (n_p, 1))  # row p * K + j: module j's unit reading
+    fit = batch_fit(
+        unit,
+        np.repeat(patterns, k, axis=0),
+        gamma,
+        alpha,
+        max_modes,
+        min_modules,
+        mode_rule=mode_rule,
+        absolute=absolute,
+    )
+    fy, fz = ring_force(fit.coefficients, radius_m, segment_length_m)
+    return fy.reshape(n_p, k)[inverse], fz.reshape(n_p, k)[inverse]
