@@ -102,7 +102,7 @@ class Columns:
         """A pandas DataFrame of the same columns (for the reports)."""
         import pandas as pd
 
-        return pd.DataFrame({c: self[c] for c in self.data}, columns=list(self.data))
+        return pd.DataFrame({c: self[c] for c in self.data}, columns=list(self.data), copy=True)
 
 
 @dataclass(frozen=True)
@@ -227,10 +227,11 @@ class DynamicTable(Columns):
 
 
 def _read_parquet(
-    path: Path, contract: str, columns: Sequence[str] | None
+    path: Path, contract: str, columns: Sequence[str] | None, copy: bool = True
 ) -> dict[str, npt.NDArray[Any] | Labels]:
     """The columns of ``path`` (those of ``columns`` that it has, all when None); string
-    columns as :class:`pipeline.io.labels.Labels` (read as dictionaries, no row decoded)."""
+    columns as :class:`pipeline.io.labels.Labels` (read as dictionaries, no row decoded);
+    ``copy=False``: number columns as views of the buffers pyarrow read (no copy)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -256,7 +257,7 @@ def _read_parquet(
     except Exception as err:  # pyarrow raises several types for a damaged file
         raise StageError(f"{path}: cannot read Parquet ({contract}): {err}") from err
     return {
-        name: labels_column(col.combine_chunks())
+        name: labels_column(col.combine_chunks(), copy)
         for name, col in zip(table.column_names, table.columns, strict=True)
     }
 
@@ -274,13 +275,14 @@ def read_dynamic(
 ) -> DynamicTable:
     """A dynamic table; every column of ``need`` must be there. With ``optional`` given,
     only ``need`` and those of ``optional`` the file has are read (else every column).
+    Number columns are views of the buffers pyarrow read (no copy of the largest table).
 
     Raises:
         StageError: missing or unreadable file, or a missing column (names file and contract).
     """
     p = Path(path)
     columns = None if optional is None else [*need, *optional]
-    data = _read_parquet(p, "dynamic table", columns)
+    data = _read_parquet(p, "dynamic table", columns, copy=False)
     _need(data, p, "dynamic table", need)
     return DynamicTable(p, data)
 

@@ -66,8 +66,11 @@ def arrow_array(values: Any, type_: pa.DataType) -> pa.Array:
     return pa.Array.from_buffers(type_, arr.size, [None, pa.py_buffer(arr)])
 
 
-def numpy_column(arr: pa.Array) -> np.ndarray[Any, Any]:
-    """A numpy copy of an Arrow array read from our files (nulls become NaN / "" / False)."""
+def numpy_column(arr: pa.Array, copy: bool = True) -> np.ndarray[Any, Any]:
+    """A numpy copy of an Arrow array read from our files (nulls become NaN / "" / False).
+
+    ``copy=False``: a number column without nulls is a view of the Arrow buffer (which it
+    keeps alive) instead of a copy."""
     n, off = len(arr), arr.offset
     bufs = arr.buffers()
     t = arr.type
@@ -86,7 +89,9 @@ def numpy_column(arr: pa.Array) -> np.ndarray[Any, Any]:
         res = bits[off : off + n].astype(bool)
     else:
         dtype = np.dtype(t.to_pandas_dtype())
-        res = np.frombuffer(bufs[1], dtype=dtype)[off : off + n].copy()
+        res = np.frombuffer(bufs[1], dtype=dtype)[off : off + n]
+        if copy or arr.null_count:
+            res = res.copy()
     valid = _validity(bufs[0], off, n) if arr.null_count else None
     if valid is not None:
         if res.dtype.kind == "f":
@@ -353,9 +358,9 @@ def iter_batches(
 # ---- stage outputs: numpy columns with the missing-value convention (docs/contracts.md) -------
 
 
-def labels_column(arr: pa.Array) -> Labels | np.ndarray[Any, Any]:
+def labels_column(arr: pa.Array, copy: bool = True) -> Labels | np.ndarray[Any, Any]:
     """A string (or dictionary-of-strings) Arrow array without nulls as :class:`Labels`; any
-    other array as :func:`numpy_column` gives it."""
+    other array as :func:`numpy_column` gives it (``copy`` as there)."""
     if pa.types.is_dictionary(arr.type) and arr.null_count == 0:
         labels = tuple(str(v) for v in arr.dictionary.to_pylist())
         return Labels(numpy_column(arr.indices), labels)
@@ -363,7 +368,7 @@ def labels_column(arr: pa.Array) -> Labels | np.ndarray[Any, Any]:
         arr = arr.dictionary_decode()
     if (pa.types.is_string(arr.type) or pa.types.is_large_string(arr.type)) and not arr.null_count:
         return labels_column(arr.dictionary_encode())
-    return numpy_column(arr)
+    return numpy_column(arr, copy)
 
 
 def string_type() -> pa.DataType:
