@@ -85,8 +85,9 @@ def quiet_covariance(
         Sigma_q, shape (M, M); an entry with fewer than 2 common samples is 0 (its module has
         no force weight anyway: a module without a quiet sample is invalid for the trial).
     """
-    x = np.asarray(dp, dtype=np.float64)
-    m = np.asarray(valid, dtype=bool) & np.isfinite(x) & np.asarray(in_window, dtype=bool)[:, None]
+    rows = np.flatnonzero(np.asarray(in_window, dtype=bool))  # the others add nothing
+    x = np.asarray(dp, dtype=np.float64)[rows]
+    m = np.asarray(valid, dtype=bool)[rows] & np.isfinite(x)
     w = m.astype(np.float64)
     xs = np.where(m, x, 0.0)
     n = w.T @ w  # common samples per pair
@@ -219,6 +220,7 @@ def force_variance(
     model: ErrorModel,
     alignment_n: FloatArray | None = None,
     pattern: IntArray | None = None,
+    columns: slice | None = None,
 ) -> ForceVariance:
     """Variance of the force ``w(t) . dP_dyn(t)`` from each source (module docstring).
 
@@ -232,27 +234,30 @@ def force_variance(
         pattern: the row of ``w`` of each sample, shape (T,) (None: ``w`` is per sample).
             The noise and offset terms depend on the weights alone, so they are evaluated
             once per distinct row; the others per sample.
+        columns: the modules where ``w`` can be nonzero (a ring's own; None: all): the
+            per-sample terms are summed over these alone.
     """
     nan_p: BoolArray = np.asarray(~np.isfinite(w).all(axis=1))
     w = np.where(np.isfinite(w), w, 0.0)
+    cols = slice(None) if columns is None else columns
     noise = quadratic_form(w, model.sigma_q)
     with np.errstate(invalid="ignore", divide="ignore"):
         sig_off = model.sigma_q / np.sqrt(np.outer(model.n_quiet, model.n_quiet))
     sig_off = np.where(np.isfinite(sig_off), sig_off, 0.0)
     offset = quadratic_form(w, sig_off)
     nan = nan_p
+    w = w[:, cols]
     if pattern is not None:
         noise, offset, nan, w = noise[pattern], offset[pattern], nan_p[pattern], w[pattern]
     w2 = w * w
-    calibration = np.einsum("tk,tk->t", w2, model.calibration_sq)
-    latency = np.einsum("tk,tk->t", w, model.rate) ** 2 * model.latency_se_s**2
+    calibration = np.einsum("tk,tk->t", w2, model.calibration_sq[:, cols])
+    latency = np.einsum("tk,tk->t", w, model.rate[:, cols]) ** 2 * model.latency_se_s**2
     hyst = np.zeros(w.shape[0])
     if model.hysteresis_sq is not None:
-        hyst = hyst + np.einsum("tk,tk->t", w2, model.hysteresis_sq)
+        hyst = hyst + np.einsum("tk,tk->t", w2, model.hysteresis_sq[:, cols])
     if model.hysteresis_floor_var is not None:
-        hyst = hyst + w2 @ np.where(
-            np.isfinite(model.hysteresis_floor_var), model.hysteresis_floor_var, 0.0
-        )
+        floor = model.hysteresis_floor_var[cols]
+        hyst = hyst + w2 @ np.where(np.isfinite(floor), floor, 0.0)
 
     def out(v: npt.ArrayLike) -> FloatArray:
         return np.where(nan, np.nan, np.asarray(v, dtype=np.float64))

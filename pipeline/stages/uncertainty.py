@@ -303,9 +303,12 @@ def force_uncertainty(
             f[n] = rows
         full.append(f)
         start += k
+    start = 0
     for r, ring in enumerate(v.rings):
+        own = slice(start, start + ring.n_modules)
+        start += ring.n_modules
         for n in names:
-            var = force_variance(full[r][n], model, align[n][r], pattern_of[r])
+            var = force_variance(full[r][n], model, align[n][r], pattern_of[r], own)
             res.columns[f"{ring.name}_{n}_se_n"] = np.sqrt(var.total)
             res.budget[f"{ring.name}_{n}"] = _budget(var)
     # the vehicle: one weight row per combination of the rings' patterns that occurs
