@@ -66,6 +66,51 @@ def test_weights_reproduce_the_fit() -> None:
     assert (wy[250:400, 2] == 0).all()
 
 
+def test_weights_per_pattern_equal_the_unit_fits_of_every_sample() -> None:
+    """One fit per distinct mask gives, sample by sample, the weights of K fits of the unit
+    readings over all samples (the definition)."""
+    rng = np.random.default_rng(3)
+    valid = rng.random((300, 6)) > 0.25
+    wy, wz = _weights(valid)
+    for j in range(6):
+        unit = np.zeros((300, 6))
+        unit[:, j] = 1.0
+        fy, fz = _forces(unit, valid)
+        np.testing.assert_array_equal(wy[:, j], fy)
+        np.testing.assert_array_equal(wz[:, j], fz)
+
+
+def test_variance_by_pattern_equals_the_per_sample_variance() -> None:
+    rng = np.random.default_rng(4)
+    t = 200
+    rows = rng.normal(size=(3, 12))
+    rows[1, :6] = 0.0  # a ring's force: zeros outside its modules
+    rows[2, 3] = np.nan  # a sample without a force
+    pattern = rng.integers(0, 3, t)
+    a = rng.normal(size=(12, 12))
+    model = _model(
+        t,
+        12,
+        sigma_q=a @ a.T,
+        n_quiet=np.full(12, 50.0),
+        slope_rel_se=np.full(12, 0.01),
+        dp_from_quiet=rng.normal(0, 20, (t, 12)),
+        static_rate=rng.normal(0, 5, (t, 12)),
+        latency_se_s=1e-3,
+        hysteresis_rel_se=np.full(12, 0.1),
+        hysteresis_from_quiet=rng.normal(0, 2, (t, 12)),
+        hysteresis_floor_var=np.full(12, 0.5),
+    )
+    want = force_variance(rows[pattern], model)
+    got = force_variance(rows, model, pattern=pattern)
+    own = force_variance(rows[1:2], model, pattern=np.zeros(t, np.int64), columns=slice(6, 12))
+    ring = force_variance(np.repeat(rows[1:2], t, axis=0), model)
+    for part in ("noise", "offset", "calibration", "latency", "hysteresis"):
+        np.testing.assert_allclose(getattr(got, part), getattr(want, part), rtol=1e-12)
+        np.testing.assert_allclose(getattr(own, part), getattr(ring, part), rtol=1e-12)
+    assert np.isnan(got.total[pattern == 2]).all() and np.isfinite(got.total[pattern < 2]).all()
+
+
 def test_correlated_noise_propagates_as_w_sigma_w() -> None:
     rng = np.random.default_rng(2)
     a = rng.normal(0, 1, (6, 6))
