@@ -105,7 +105,7 @@ def _forces_nrmse(run: Run, name: str, corr: dyn.Corrections) -> float:
     )
     f = compute_forces(
         run.campaign, [ring_pressures(res.table, r) for r in run.campaign.vehicle.rings], name
-    ).table
+    ).table.to_frame()
     s = run.truth(t.log.stem)
     tt = f["t_ns"].to_numpy()
     truth = np.zeros(tt.size)

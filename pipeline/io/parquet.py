@@ -19,6 +19,7 @@ makes one Python string per row. No pandas: callers that want a DataFrame build 
 from __future__ import annotations
 
 import json
+import sys
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -379,8 +380,6 @@ def string_type() -> pa.DataType:
 
 def _pandas_version() -> str:
     """The installed pandas' version, without importing pandas when it is not loaded yet."""
-    import sys
-
     loaded = sys.modules.get("pandas")
     if loaded is not None:
         return str(loaded.__version__)
