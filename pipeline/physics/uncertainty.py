@@ -52,13 +52,14 @@ Units: pressures [Pa], forces [N], times [s].
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import numpy.typing as npt
 from scipy import signal
 
 from pipeline.physics.forces import ring_force
-from pipeline.physics.fourier import batch_fit
+from pipeline.physics.fourier import batch_fit, mask_patterns
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -84,8 +85,9 @@ def quiet_covariance(
         Sigma_q, shape (M, M); an entry with fewer than 2 common samples is 0 (its module has
         no force weight anyway: a module without a quiet sample is invalid for the trial).
     """
-    x = np.asarray(dp, dtype=np.float64)
-    m = np.asarray(valid, dtype=bool) & np.isfinite(x) & np.asarray(in_window, dtype=bool)[:, None]
+    rows = np.flatnonzero(np.asarray(in_window, dtype=bool))  # the others add nothing
+    x = np.asarray(dp, dtype=np.float64)[rows]
+    m = np.asarray(valid, dtype=bool)[rows] & np.isfinite(x)
     w = m.astype(np.float64)
     xs = np.where(m, x, 0.0)
     n = w.T @ w  # common samples per pair
@@ -127,6 +129,31 @@ class ErrorModel:
     hysteresis_rel_se: FloatArray | None = None
     hysteresis_from_quiet: FloatArray | None = None
     hysteresis_floor_var: FloatArray | None = None
+
+    @cached_property
+    def calibration_sq(self) -> FloatArray:
+        """((dP_k - mean_q dP_k) se_s / s)^2 per sample and module, NaN as 0 [Pa^2]."""
+        part = self.dp_from_quiet * self.slope_rel_se[None, :]
+        part = np.where(np.isfinite(part), part, 0.0)
+        out: FloatArray = part * part
+        return out
+
+    @cached_property
+    def rate(self) -> FloatArray:
+        """d dP_s,k / dt per sample and module, NaN as 0 [Pa/s]."""
+        out: FloatArray = np.where(np.isfinite(self.static_rate), self.static_rate, 0.0)
+        return out
+
+    @cached_property
+    def hysteresis_sq(self) -> FloatArray | None:
+        """((h_k - mean_q h_k) se_w / w)^2 per sample and module, NaN as 0 [Pa^2]; None
+        without compensation."""
+        if self.hysteresis_rel_se is None or self.hysteresis_from_quiet is None:
+            return None
+        part = self.hysteresis_from_quiet * self.hysteresis_rel_se[None, :]
+        part = np.where(np.isfinite(part), part, 0.0)
+        out: FloatArray = part * part
+        return out
 
 
 @dataclass(frozen=True)
@@ -189,38 +216,48 @@ def alignment_error(
 
 
 def force_variance(
-    w: FloatArray, model: ErrorModel, alignment_n: FloatArray | None = None
+    w: FloatArray,
+    model: ErrorModel,
+    alignment_n: FloatArray | None = None,
+    pattern: IntArray | None = None,
+    columns: slice | None = None,
 ) -> ForceVariance:
     """Variance of the force ``w(t) . dP_dyn(t)`` from each source (module docstring).
 
     Args:
         w: force weights per sample and module, shape (T, M) [N/Pa] (0 for unused modules;
-            NaN rows, i.e. samples without a force, give NaN).
+            NaN rows, i.e. samples without a force, give NaN); with ``pattern``, one row per
+            distinct weight vector, shape (P, M).
         model: the error sources.
         alignment_n: the force's alignment error per sample, shape (T,) [N]
             (:func:`alignment_error`, summed over rings for the vehicle; None: none).
+        pattern: the row of ``w`` of each sample, shape (T,) (None: ``w`` is per sample).
+            The noise and offset terms depend on the weights alone, so they are evaluated
+            once per distinct row; the others per sample.
+        columns: the modules where ``w`` can be nonzero (a ring's own; None: all): the
+            per-sample terms are summed over these alone.
     """
-    nan = ~np.isfinite(w).all(axis=1)
+    nan_p: BoolArray = np.asarray(~np.isfinite(w).all(axis=1))
     w = np.where(np.isfinite(w), w, 0.0)
+    cols = slice(None) if columns is None else columns
     noise = quadratic_form(w, model.sigma_q)
     with np.errstate(invalid="ignore", divide="ignore"):
         sig_off = model.sigma_q / np.sqrt(np.outer(model.n_quiet, model.n_quiet))
     sig_off = np.where(np.isfinite(sig_off), sig_off, 0.0)
     offset = quadratic_form(w, sig_off)
-    slope_part = model.dp_from_quiet * model.slope_rel_se[None, :]
-    slope_part = np.where(np.isfinite(slope_part), slope_part, 0.0)
-    calibration = np.einsum("tk,tk->t", w * w, slope_part * slope_part)
-    rate = np.where(np.isfinite(model.static_rate), model.static_rate, 0.0)
-    latency = np.einsum("tk,tk->t", w, rate) ** 2 * model.latency_se_s**2
+    nan = nan_p
+    w = w[:, cols]
+    if pattern is not None:
+        noise, offset, nan, w = noise[pattern], offset[pattern], nan_p[pattern], w[pattern]
+    w2 = w * w
+    calibration = np.einsum("tk,tk->t", w2, model.calibration_sq[:, cols])
+    latency = np.einsum("tk,tk->t", w, model.rate[:, cols]) ** 2 * model.latency_se_s**2
     hyst = np.zeros(w.shape[0])
-    if model.hysteresis_rel_se is not None and model.hysteresis_from_quiet is not None:
-        part = model.hysteresis_from_quiet * model.hysteresis_rel_se[None, :]
-        part = np.where(np.isfinite(part), part, 0.0)
-        hyst = hyst + np.einsum("tk,tk->t", w * w, part * part)
+    if model.hysteresis_sq is not None:
+        hyst = hyst + np.einsum("tk,tk->t", w2, model.hysteresis_sq[:, cols])
     if model.hysteresis_floor_var is not None:
-        hyst = hyst + (w * w) @ np.where(
-            np.isfinite(model.hysteresis_floor_var), model.hysteresis_floor_var, 0.0
-        )
+        floor = model.hysteresis_floor_var[cols]
+        hyst = hyst + w2 @ np.where(np.isfinite(floor), floor, 0.0)
 
     def out(v: npt.ArrayLike) -> FloatArray:
         return np.where(nan, np.nan, np.asarray(v, dtype=np.float64))
@@ -250,17 +287,24 @@ def force_weights(
     Obtained from :func:`pipeline.physics.fourier.batch_fit` and
     :func:`pipeline.physics.forces.ring_force` themselves, fed the unit reading of each module
     in turn with the trial's validity mask: the fit is linear, so this is exactly the map the
-    forces stage applies (one model of the physics). Rows of samples without a fit are NaN.
+    forces stage applies (one model of the physics). The weights depend on a sample's mask
+    alone, so the fit runs once on the K unit readings of each distinct mask
+    (:func:`pipeline.physics.fourier.mask_patterns`). Rows of samples without a fit are NaN.
     """
     m = np.asarray(valid, dtype=bool)
-    t, k = m.shape
-    wy = np.empty((t, k))
-    wz = np.empty((t, k))
-    for j in range(k):
-        unit = np.zeros((t, k))
-        unit[:, j] = 1.0
-        fit = batch_fit(
-            unit, m, gamma, alpha, max_modes, min_modules, mode_rule=mode_rule, absolute=absolute
-        )
-        wy[:, j], wz[:, j] = ring_force(fit.coefficients, radius_m, segment_length_m)
-    return wy, wz
+    k = m.shape[1]
+    patterns, inverse = mask_patterns(m)
+    n_p = patterns.shape[0]
+    unit = np.tile(np.eye(k), (n_p, 1))  # row p * K + j: module j's unit reading
+    fit = batch_fit(
+        unit,
+        np.repeat(patterns, k, axis=0),
+        gamma,
+        alpha,
+        max_modes,
+        min_modules,
+        mode_rule=mode_rule,
+        absolute=absolute,
+    )
+    fy, fz = ring_force(fit.coefficients, radius_m, segment_length_m)
+    return fy.reshape(n_p, k)[inverse], fz.reshape(n_p, k)[inverse]
