@@ -175,6 +175,8 @@ def _unlink(path: str) -> None:
 
 #: environment variable holding ``<socket address>\n<the worker's llpipe, resolved>``
 WARM_ENV = "LLPIPE_WARM"
+#: the second socket of a worker (pipeline.warm): every command but ingest
+FULL_SUFFIX = "-full"
 #: seconds the lock holder waits for a new worker to listen before going on without it
 WARM_START_S = 10.0
 
@@ -261,8 +263,10 @@ def _run_warm(command: list[str]) -> tuple[int, bool] | None:
         "pgid": os.getpgid(0),
     }
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    name = next((a for a in command[1:] if not a.startswith("-")), None)
+    suffix = "" if name == "ingest" else FULL_SUFFIX  # pipeline.warm: two workers
     try:
-        sock.connect(address.encode().decode("unicode_escape"))
+        sock.connect(address.encode().decode("unicode_escape") + suffix)
         send_message(sock, marshal.dumps(request), [0, 1, 2])
         if sock.recv(1) != b"R":  # the child's acknowledgement: it runs from here on
             return None

@@ -1,24 +1,25 @@
 """The warm worker: ``llpipe`` commands started without paying for Python's imports each time.
 
 Started by the outer make's lock holder (``python3 -m pipeline.makeguard lock ... --warm
-.venv``, see :mod:`pipeline.makeguard`) as ``python -m pipeline.warm ADDRESS``; it
-listens on the abstract Unix socket ``ADDRESS``, prints ``listening``, imports the modules of
-the first stage make runs (ingest, :data:`PRELOAD_FIRST`), and then forks one child per
-request of a ``makeguard run`` client. The modules of the other per-log stages (calibrate,
-dynamic, forces: pandas, scipy; :data:`PRELOAD`) are imported while no request waits, and a
-stage's own ones just before its first child is forked, so that the first ingests start
-after half a second instead of the two seconds all the imports take, and two children never
-import the same module each. numpy's BLAS runs with one thread (:data:`BLAS_THREADS`). The
-worker never runs a command itself, so every child starts from the same state: imported
-modules, nothing computed, no thread started by the pipeline (Arrow re-creates its pools
-after a fork).
+.venv``, see :mod:`pipeline.makeguard`) as ``python -m pipeline.warm ADDRESS``; it listens on
+the abstract Unix sockets ``ADDRESS`` (ingest) and ``ADDRESS`` + ``-full`` (every other
+command), prints ``listening``, and imports the modules of ingest (:data:`PRELOAD_FIRST`).
+Then it forks a second worker that imports those of the other per-log stages too (calibrate,
+dynamic, forces: pandas, scipy; :data:`PRELOAD`) and serves the second socket, while the
+first serves ingest: make starts with the ingests, so they run from half a second on while
+the second worker imports on the other core. Each worker forks one child per request of a
+``makeguard run`` client; it never runs a command itself, so every child starts from the
+same state: imported modules, nothing computed, no thread started by the pipeline (Arrow
+re-creates its pools after a fork). numpy's BLAS runs with one thread
+(:data:`BLAS_THREADS`).
 
 A child (:func:`serve_one`) takes the client's standard input, output and error, working
 folder, environment and process group, acknowledges with ``R``, runs ``llpipe`` in-process
 (:func:`pipeline.cli.main`) and sends back the exit status as a 4-byte signed integer. A
 watcher thread kills the child (SIGKILL) as soon as the client's end of the socket closes, so
 a child never outlives the recipe that asked for it. Only the user running the worker may use
-it (``SO_PEERCRED``). The worker ends within a second of its parent, the make that started it.
+it (``SO_PEERCRED``). The workers end within a second of their parent, the make that started
+them.
 
 Outputs are the same as a cold start's: the same code runs on the same inputs; only the
 import work is shared.
@@ -32,7 +33,6 @@ import importlib
 import json
 import marshal
 import os
-import select
 import signal
 import socket
 import struct
@@ -40,24 +40,24 @@ import sys
 import threading
 import traceback
 
-from pipeline.makeguard import recv_message
+from pipeline.makeguard import FULL_SUFFIX, recv_message
 
 #: environment variable naming a file for the worker's CPU time at its end (make bench)
 STATS_ENV = "LLPIPE_WARM_STATS"
 
-#: the modules imported before the first request is served: those of ingest, the first stage
+#: the modules an ingest child finds imported (the first stage make runs, the one it runs most)
 PRELOAD_FIRST = ("pipeline.cli", "pipeline.cli.ingest", "pipeline.stages.ingest")
-#: per command, the modules its child finds imported (the per-log stages, the ones make runs
-#: most): imported in this order while no request waits, and a command's own before its
-#: first child is forked
-COMMAND_MODULES = {
-    "ingest": PRELOAD_FIRST,
-    "calibrate": ("pipeline.cli.calibrate", "pipeline.stages.calibrate"),
-    "dynamic": ("pipeline.cli.dynamic", "pipeline.stages.dynamic"),
-    "forces": ("pipeline.cli.forces", "pipeline.stages.forces", "pipeline.stages.uncertainty"),
-}
-#: every module the worker imports
-PRELOAD = tuple(dict.fromkeys(m for mods in COMMAND_MODULES.values() for m in mods))
+#: the modules a child of any other command finds imported (those of the per-log stages)
+PRELOAD = (
+    *PRELOAD_FIRST,
+    "pipeline.cli.calibrate",
+    "pipeline.stages.calibrate",
+    "pipeline.cli.dynamic",
+    "pipeline.stages.dynamic",
+    "pipeline.cli.forces",
+    "pipeline.stages.forces",
+    "pipeline.stages.uncertainty",
+)
 
 
 def _exit_code(code: object) -> int:
@@ -143,45 +143,67 @@ def _child(conn: socket.socket, listener: socket.socket, payload: bytes, fds: li
 BLAS_THREADS = "1"
 
 
-def _command(payload: bytes) -> str | None:
-    """The llpipe command a request runs (its first argument that is not an option)."""
-    try:
-        argv = marshal.loads(payload)["argv"][1:]
-    except (ValueError, KeyError, TypeError, EOFError):
-        return None
-    return next((str(a) for a in argv if not str(a).startswith("-")), None)
-
-
 #: seconds a connected client has to send its request
 REQUEST_TIMEOUT_S = 5.0
 
 
+def _listen(address: str) -> socket.socket:
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    sock.bind(address)
+    sock.listen(64)
+    return sock
+
+
 def serve(address: str) -> None:
-    """Listen on ``address``, preload, fork a child per connection until the parent ends."""
+    """Listen on ``address`` (ingest) and ``address`` + :data:`FULL_SUFFIX` (every other
+    command), preload, fork a child per connection until the parent ends.
+
+    Two processes: this one imports the modules of ingest (:data:`PRELOAD_FIRST`, about half a
+    second) and serves ingest; a fork of it imports the rest (:data:`PRELOAD`, pandas and
+    scipy: a second and a half more) and serves the other commands. make starts with the
+    ingests, so they begin while the second process still imports, each on its own core.
+    """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", BLAS_THREADS)  # before numpy is imported
     parent = os.getppid()
-    listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    listener.bind(address)
-    listener.listen(64)
+    listener = _listen(address)
+    full = _listen(address + FULL_SUFFIX)  # connections wait in its backlog until it serves
     print("listening", flush=True)
     os.close(1)  # the lock holder's pipe: it stops waiting
     os.open(os.devnull, os.O_WRONLY)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # make's Ctrl-C ends make; we follow it
     for name in PRELOAD_FIRST:
         importlib.import_module(name)
-    pending = [m for m in PRELOAD if m not in sys.modules]
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # make's Ctrl-C ends make; we follow it
+    second = os.fork()
+    if second == 0:
+        listener.close()
+        signal.signal(signal.SIGTERM, _stop)
+        try:
+            for name in PRELOAD:
+                importlib.import_module(name)
+            _accept_loop(full, os.getppid())
+        except SystemExit:
+            pass
+        finally:
+            _reap(block=True)
+            os._exit(0)
+    full.close()
+    _accept_loop(listener, parent)
+    with contextlib.suppress(OSError):  # its CPU time counts in ours once it is reaped
+        os.kill(second, signal.SIGTERM)
+        os.waitpid(second, 0)
+    _reap()
+    _write_stats()
+
+
+def _accept_loop(listener: socket.socket, parent: int) -> None:
+    """Fork a child per request on ``listener`` while ``parent`` is this process's parent."""
     uid = os.getuid()
+    listener.settimeout(1.0)
     while os.getppid() == parent:
         _reap()
-        if pending and not select.select([listener], [], [], 0)[0]:
-            importlib.import_module(pending.pop(0))  # nothing waits: import the next one
-            continue
-        listener.settimeout(1.0)
         try:
             conn, _ = listener.accept()
-        except TimeoutError:
-            continue
-        except OSError:
+        except (TimeoutError, OSError):
             continue
         creds = conn.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i"))
         if struct.unpack("3i", creds)[1] != uid:
@@ -194,9 +216,6 @@ def serve(address: str) -> None:
             conn.close()
             continue
         conn.settimeout(None)
-        for name in COMMAND_MODULES.get(_command(payload) or "", ()):
-            importlib.import_module(name)
-        pending = [m for m in pending if m not in sys.modules]
         gc.freeze()  # the preloaded objects: no child's collection walks (and copies) them
         if os.fork() == 0:
             _child(conn, listener, payload, fds)
@@ -204,13 +223,18 @@ def serve(address: str) -> None:
             os.close(fd)
         conn.close()
     _reap()
-    _write_stats()
 
 
-def _reap() -> None:
-    """Collect the children that ended (their CPU time then counts in :func:`os.times`)."""
+def _stop(signum: int, frame: object) -> None:
+    """The second worker's SIGTERM (from the first, as it ends): stop serving."""
+    raise SystemExit(0)
+
+
+def _reap(block: bool = False) -> None:
+    """Collect the children that ended, or with ``block`` all of them once they end (their
+    CPU time then counts in :func:`os.times`)."""
     with contextlib.suppress(ChildProcessError):
-        while os.waitpid(-1, os.WNOHANG)[0]:
+        while os.waitpid(-1, 0 if block else os.WNOHANG)[0]:
             pass
 
 

@@ -105,6 +105,15 @@ def test_a_warm_command_gives_the_cold_output_and_status(
         ("--version",),
         ("forces", str(missing), "--campaign", str(tmp_path), "--output", str(tmp_path / "f")),
         ("forces", "--no-such-option"),
+        # ingest goes to the first worker, the others to the second
+        (
+            "ingest",
+            str(tmp_path / "no.mcap"),
+            "--campaign",
+            str(tmp_path),
+            "--output",
+            str(tmp_path / "i"),
+        ),
     ]
     for args in cases:
         cold = _guarded(tmp_path, cold_env, *args)
@@ -126,6 +135,11 @@ def test_without_a_worker_the_command_starts_cold(tmp_path: Path) -> None:
 
 def test_the_child_dies_with_its_client(tmp_path: Path, worker: tuple[str, int]) -> None:
     address, pid = worker
+    deadline = time.monotonic() + 30  # the second worker (every command but ingest) first
+    while not _children(pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    second = set(_children(pid))
+    assert len(second) == 1
     fifo = tmp_path / "campaign.toml"
     os.mkfifo(fifo)  # reading the manifest blocks: the child stays busy until killed
     env = dict(os.environ) | {WARM_ENV: f"{address}\n{LLPIPE.resolve()}"}
@@ -152,9 +166,9 @@ def test_the_child_dies_with_its_client(tmp_path: Path, worker: tuple[str, int])
         stderr=subprocess.DEVNULL,
     )
     deadline = time.monotonic() + 30
-    while not _children(pid) and time.monotonic() < deadline:
+    while not set(_children(pid)) - second and time.monotonic() < deadline:
         time.sleep(0.05)
-    children = _children(pid)
+    children = sorted(set(_children(pid)) - second)  # the ingest child
     assert children, "the worker started no child"
     client.send_signal(signal.SIGKILL)
     client.wait()
