@@ -175,6 +175,12 @@ def _unlink(path: str) -> None:
 
 #: environment variable holding ``<socket address>\n<the worker's llpipe, resolved>``
 WARM_ENV = "LLPIPE_WARM"
+#: glibc malloc settings of the warm worker, and so of its children: a fixed mmap threshold
+#: (32 MB, the most glibc takes) and no trimming keep freed memory for the next array
+#: instead of returning it and faulting in fresh pages (calibrate: 147 k minor page faults
+#: and 0.95 s of system time -> 49 k and 0.37 s). A child ends after one command, so the
+#: memory it keeps is returned then.
+WORKER_MALLOC = {"MALLOC_MMAP_THRESHOLD_": "33554432", "MALLOC_TRIM_THRESHOLD_": "4294967296"}
 #: the second socket of a worker (pipeline.warm): every command but ingest
 FULL_SUFFIX = "-full"
 #: seconds the lock holder waits for a new worker to listen before going on without it
@@ -201,9 +207,11 @@ def _start_worker(venv: str, lockfile: os.PathLike[str]) -> None:
     if not script.is_file() or not python.exists():
         return
     address = worker_address(lockfile)
+    env = WORKER_MALLOC | os.environ  # the environment's own settings win
     try:
         proc = subprocess.Popen(
             [str(python), "-m", "pipeline.warm", address.encode("unicode_escape").decode()],
+            env=env,
             stdin=subprocess.DEVNULL,
             stdout=subprocess.PIPE,
             stderr=subprocess.DEVNULL,
