@@ -734,7 +734,8 @@ def trial_clock_offset(
 
     Only where the static dP moves at least ``MIN_STATIC_RATE_PA_S`` (rms, Pa/s) are the
     counts play-compensated with the calibration's widths and (L2) searched on -+ 80 ms
-    around the offset in use (:mod:`pipeline.stages.latency`). Keys
+    around the offset in use, in 4 ms steps on 50 Hz block means
+    (:mod:`pipeline.stages.latency` ``TRIAL_*``). Keys
     ``clock_offset_trial_s``, ``clock_offset_trial_se_s``, ``clock_offset_static_rate_pa_s``
     and ``clock_offset_disagrees`` (None where not estimated), and ``warnings``.
     """
@@ -772,9 +773,10 @@ def trial_clock_offset(
             c = compensated_counts(
                 c, w, np.nan_to_num(slope, nan=1.0), corr.play_weight, latency.SMOOTH_FULL
             )
-        t_d, c_d = latency.decimate(rd.t_ns, c, latency.DECIMATE)
+        t_d, c_d = latency.decimate(rd.t_ns, c, latency.TRIAL_DECIMATE)
         rc.append(latency.RingCounts(rd.ring, t_d.astype(np.int64), c_d))
-    grid = corr.clock_offset_s + np.arange(-0.08, 0.08 + 1e-9, 0.002)
+    span, step = latency.TRIAL_RANGE_S, latency.TRIAL_STEP_S
+    grid = corr.clock_offset_s + np.arange(-span, span + step / 2, step)
     est = latency.estimate_offset(
         rc, t_pose, g_pose, campaign.vehicle, max_gap, grid, h_pose=h_pose
     )

@@ -78,6 +78,12 @@ SAMPLE_MODES = 1
 #: the dynamic pressure that drives the motion is correlated with it, so only a fast-moving
 #: trial gives a usable estimate: the example campaign's high-frequency ones, 330-360 Pa/s)
 MIN_STATIC_RATE_PA_S = 150.0
+#: a trial's search (a check for gross faults, below): -+ this range [s] around the offset in
+#: use, in this grid step [s], on block means of this many samples (50 Hz at 200 Hz): a
+#: quarter of a calibration search's work for a bar of 40 ms
+TRIAL_RANGE_S = 0.08
+TRIAL_STEP_S = 0.004
+TRIAL_DECIMATE = 4
 #: a trial's estimate disagrees with its calibration's beyond this many combined SEs ...
 DISAGREE_SIGMAS = 3.0
 #: ... and beyond this many seconds: a trial's estimate is biased by the dynamic pressure of
