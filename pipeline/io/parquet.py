@@ -113,8 +113,10 @@ def _validity(buf: pa.Buffer | None, off: int, n: int) -> np.ndarray[Any, Any] |
 
 
 def _options(schema: pa.Schema) -> dict[str, Any]:
-    """Writer options: zstd; dictionary encoding only for string columns (labels, frame ids),
-    where it pays; on float columns it costs most of the write time for nothing.
+    """Writer options: snappy, Parquet's default codec, which every reader has (zstd made a
+    dynamic table 25 % smaller for 70 % more write time: 0.13 against 0.075 s for 264 k rows);
+    dictionary encoding only for string columns (labels, frame ids), where it pays; on float
+    columns it costs most of the write time for nothing.
 
     No min/max statistics on float columns: Parquet statistics leave NaN out and cannot say
     a column holds one, and DuckDB (2.0) then folds ``isnan(x)`` to false for the whole row
@@ -124,7 +126,7 @@ def _options(schema: pa.Schema) -> dict[str, Any]:
         f.name for f in schema if pa.types.is_string(f.type) or pa.types.is_large_string(f.type)
     ]
     stats = [f.name for f in schema if not pa.types.is_floating(f.type)]
-    return {"compression": "zstd", "use_dictionary": strings, "write_statistics": stats}
+    return {"compression": "snappy", "use_dictionary": strings, "write_statistics": stats}
 
 
 class RowGroupWriter:
