@@ -46,7 +46,13 @@ from pipeline.makeguard import FULL_SUFFIX, recv_message
 STATS_ENV = "LLPIPE_WARM_STATS"
 
 #: the modules an ingest child finds imported (the first stage make runs, the one it runs most)
-PRELOAD_FIRST = ("pipeline.cli", "pipeline.cli.ingest", "pipeline.stages.ingest")
+PRELOAD_FIRST = (
+    "pipeline.cli",
+    "pipeline.cli.ingest",
+    "pipeline.stages.ingest",
+    "pipeline.io.provenance",  # imported inside ingest's functions
+    "zstandard",  # the MCAP chunks' codec
+)
 #: the modules a child of any other command finds imported (those of the per-log stages)
 PRELOAD = (
     *PRELOAD_FIRST,
@@ -57,6 +63,8 @@ PRELOAD = (
     "pipeline.cli.forces",
     "pipeline.stages.forces",
     "pipeline.stages.uncertainty",
+    "pyarrow.dataset",  # what pyarrow imports on the first read of a Parquet file
+    "pyarrow.pandas_compat",
 )
 
 
