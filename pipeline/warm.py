@@ -4,9 +4,9 @@ Started by the outer make's lock holder (``python3 -m pipeline.makeguard lock ..
 .venv``, see :mod:`pipeline.makeguard`) as ``python -m pipeline.warm ADDRESS``; it listens on
 the abstract Unix sockets ``ADDRESS`` (ingest) and ``ADDRESS`` + ``-full`` (every other
 command), prints ``listening``, and imports the modules of ingest (:data:`PRELOAD_FIRST`).
-Then it forks a second worker that imports those of the other per-log stages too (calibrate,
-dynamic, forces: pandas, scipy; :data:`PRELOAD`) and serves the second socket, while the
-first serves ingest: make starts with the ingests, so they run from half a second on while
+Then it forks a second worker that imports those of the other per-log stages too
+(calibrate, dynamic, forces: pandas, scipy.special; :data:`PRELOAD`) and serves the second
+socket, while the first serves ingest: make starts with the ingests, so they run from half a second on while
 the second worker imports on the other core. Each worker forks one child per request of a
 ``makeguard run`` client; it never runs a command itself, so every child starts from the
 same state: imported modules, nothing computed, no thread started by the pipeline (Arrow
@@ -65,6 +65,7 @@ PRELOAD = (
     "pipeline.stages.uncertainty",
     "pyarrow.dataset",  # what pyarrow imports on the first read of a Parquet file
     "pyarrow.pandas_compat",
+    "scipy.special",  # pipeline.physics.quantiles imports it at the first call
 )
 
 
@@ -168,7 +169,7 @@ def serve(address: str) -> None:
 
     Two processes: this one imports the modules of ingest (:data:`PRELOAD_FIRST`, about half a
     second) and serves ingest; a fork of it imports the rest (:data:`PRELOAD`, pandas and
-    scipy: a second and a half more) and serves the other commands. make starts with the
+    scipy.special: a second more) and serves the other commands. make starts with the
     ingests, so they begin while the second process still imports, each on its own core.
     """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", BLAS_THREADS)  # before numpy is imported

@@ -42,7 +42,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy import stats
+
+from pipeline.physics import quantiles
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -169,7 +170,7 @@ def small_sample_factor(n_holds: int, n_params: int = 2) -> float:
     """t_{H-P}(Phi(2)) / 2: turns a jackknife SE from H holds and P fitted parameters into one
     whose +-2 se interval covers 95.45 % (module docstring); 1 in the large-H limit."""
     df = max(n_holds - n_params, 1)
-    return float(stats.t.ppf(stats.norm.cdf(2.0), df) / 2.0)
+    return quantiles.t_ppf(quantiles.norm_cdf(2.0), df) / 2.0
 
 
 @dataclass(frozen=True)

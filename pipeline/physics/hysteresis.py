@@ -38,6 +38,8 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from pipeline.physics import savgol
+
 FloatArray = npt.NDArray[np.float64]
 
 #: The model's weight b (H1) that the pipeline assumes when it identifies a module's loop width
@@ -165,40 +167,8 @@ def smoothed(x: npt.ArrayLike, n: int) -> FloatArray:
             filled[:, k] = np.interp(idx, idx[v[:, k]], xa[v[:, k], k])
         elif not v[:, k].any():
             filled[:, k] = 0.0
-    out = _savgol_quadratic(filled, n)
+    out = savgol.smooth(filled, n)
     return np.asarray(np.where(v, out, np.nan), dtype=np.float64)
-
-
-def _savgol_quadratic(x: FloatArray, n: int) -> FloatArray:
-    """Centred quadratic Savitzky-Golay smoothing of the columns of ``x`` (T, K), T >= n, n odd.
-
-    The fit's value at the window centre is sum_j c_j x(t + j), j = -m..m (n = 2m + 1),
-
-        c_j = (3 (3 m^2 + 3 m - 1) - 15 j^2) / ((2 m - 1)(2 m + 1)(2 m + 3))
-        [Savitzky & Golay 1964]; the first and last m samples take the value of the quadratic
-        least-squares fitted to the first and last n samples (scipy's ``mode="interp"``).
-
-    Numpy only: scipy.signal's import costs more than the smoothing.
-    """
-    m = n // 2
-    j = np.arange(-m, m + 1, dtype=np.float64)
-    c = (3.0 * (3 * m * m + 3 * m - 1) - 15.0 * j * j) / ((2 * m - 1) * (2 * m + 1) * (2 * m + 3))
-    n_t = x.shape[0]
-    out = np.empty_like(x)
-    inner = np.zeros((n_t - 2 * m, x.shape[1]))
-    for i in range(n):
-        inner += c[i] * x[i : i + n_t - 2 * m]
-    out[m : n_t - m] = inner
-    pos = np.arange(n, dtype=np.float64)
-    vander = np.stack([pos * pos, pos, np.ones(n)], axis=1)
-    for rows, at in ((slice(0, n), slice(0, m)), (slice(n_t - n, n_t), slice(n - m, n))):
-        coef = np.linalg.lstsq(vander, x[rows], rcond=None)[0]  # (3, K)
-        edge = vander[at] @ coef
-        if at.start == 0:
-            out[:m] = edge
-        else:
-            out[n_t - m :] = edge
-    return out
 
 
 def compensate(

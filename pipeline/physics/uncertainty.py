@@ -56,8 +56,8 @@ from functools import cached_property
 
 import numpy as np
 import numpy.typing as npt
-from scipy import signal
 
+from pipeline.physics import savgol
 from pipeline.physics.forces import ring_force
 from pipeline.physics.fourier import batch_fit, mask_patterns
 
@@ -189,10 +189,8 @@ def force_rate(force: npt.ArrayLike, t_s: npt.ArrayLike) -> FloatArray:
     dt = float(np.median(np.diff(t)))
     n = max(5, int(round(RATE_WINDOW_S / dt)) | 1)
     filled = np.interp(t, t[ok], f[ok])
-    if filled.size < n:
-        rate = np.gradient(filled, t)
-    else:
-        rate = signal.savgol_filter(filled, n, 2, deriv=1, delta=dt, mode="interp")
+    # the slope of scipy's savgol_filter(..., 2, deriv=1, mode="interp"), numpy only
+    rate = np.gradient(filled, t) if filled.size < n else savgol.slope(filled, n, dt)
     return np.asarray(np.where(ok, rate, np.nan), dtype=np.float64)
 
 

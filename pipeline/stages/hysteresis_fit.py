@@ -27,6 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pipeline.physics import hysteresis as hy
+from pipeline.physics import quantiles
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -74,13 +75,11 @@ def evident(rss_none: float, rss_best: float, n_holds: int) -> bool:
 
     Three parameters (o, s, w) from H hold means; at :data:`EVIDENCE_LEVEL`.
     """
-    from scipy import stats  # lazy: dynamic imports this module for the compensation alone
-
     dof = n_holds - 3
     if dof < 1 or rss_best <= 0:
         return rss_none > rss_best
     f = (rss_none - rss_best) / (rss_best / dof)
-    return bool(f > stats.f.ppf(1 - EVIDENCE_LEVEL, 1, dof))
+    return bool(f > quantiles.f_ppf(1 - EVIDENCE_LEVEL, 1, dof))
 
 
 def bounded_away(width: float, se: float, n_holds: int, step_pa: float) -> bool:
@@ -95,9 +94,7 @@ def bounded_away(width: float, se: float, n_holds: int, step_pa: float) -> bool:
     """
     if not (math.isfinite(width) and math.isfinite(se)) or n_holds < 2:
         return False
-    from scipy import stats
-
-    t = float(stats.t.ppf(1 - EVIDENCE_LEVEL, n_holds - 1))
+    t = quantiles.t_ppf(1 - EVIDENCE_LEVEL, n_holds - 1)
     return width - t * se > step_pa
 
 
@@ -332,8 +329,6 @@ def hold_means_allow(
     20-200 at 15-20 Pa), while a width that the stirred flow hides from the holds leaves
     them within a factor of about 1.3 (docs/calibration.md step 5).
     """
-    from scipy import stats
-
     n_k = counts.shape[1]
     out = np.ones(n_k, dtype=bool)
     # (T, K, 2): compensated_counts uncompensated and at the width
@@ -357,6 +352,6 @@ def hold_means_allow(
         b = (xc @ yc) / max(float(xc @ xc), 1e-12)
         e = yc - xc[:, None] * b[None, :]
         rss = (e * e).sum(axis=0)
-        limit = 1.0 + float(stats.f.ppf(1 - EVIDENCE_LEVEL, 1, dof)) / dof
+        limit = 1.0 + quantiles.f_ppf(1 - EVIDENCE_LEVEL, 1, dof) / dof
         out[k] = bool(rss[1] <= limit * rss[0])
     return out

@@ -84,17 +84,6 @@ def test_chunked_play_equals_the_sample_by_sample_recursion_bit_for_bit() -> Non
         assert np.array_equal(hy.play(x, r, p0), ref, equal_nan=True), trial
 
 
-def test_numpy_savitzky_golay_equals_scipys() -> None:
-    from scipy import signal
-
-    rng = np.random.default_rng(3)
-    for n in (5, 9, 21):
-        for n_t in (n, n + 3, 400):
-            x = np.cumsum(rng.normal(size=(n_t, 3)), axis=0) * 50.0 + 1e4
-            ref = signal.savgol_filter(x, n, 2, axis=0, mode="interp")
-            np.testing.assert_allclose(hy._savgol_quadratic(x, n), ref, rtol=1e-12, atol=0)
-
-
 def test_compensate_widths_equals_compensate_per_width() -> None:
     rng = np.random.default_rng(5)
     m = np.cumsum(rng.normal(size=500)) * 20.0

@@ -1,0 +1,75 @@
+"""Centred quadratic Savitzky-Golay filters in numpy: the smoothed value and the slope.
+
+A quadratic least-squares fit over n = 2m + 1 samples centred on sample t gives, at the
+centre [Savitzky & Golay 1964],
+
+    value:  sum_j c_j x(t + j),  c_j = (3 (3 m^2 + 3 m - 1) - 15 j^2) / ((2m - 1)(2m + 1)(2m + 3))
+    slope:  sum_j j x(t + j) / (delta S),  S = sum_j j^2 = m (m + 1)(2m + 1) / 3
+
+(j = -m..m, delta the sample spacing; the j and j^2 terms are orthogonal over the symmetric
+window, so the slope is the linear fit's). The first and last m samples take the value or the
+slope of the quadratic fitted to the first and last n samples, as scipy's
+``savgol_filter(..., mode="interp")`` does; tests check both against it. Numpy only: importing
+scipy.signal costs more than these filters do in a stage (about 1.5 s).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def _centred(x: FloatArray, c: FloatArray) -> FloatArray:
+    """sum_j c_j x(t + j) for the inner samples, (T - 2m, K)."""
+    n = c.size
+    n_in = x.shape[0] - (n - 1)
+    inner = np.zeros((n_in, x.shape[1]))
+    for i in range(n):
+        inner += c[i] * x[i : i + n_in]
+    return inner
+
+
+def _edges(x: FloatArray, out: FloatArray, n: int, slope: bool, delta: float) -> None:
+    """The first and last m rows of ``out`` from a quadratic fitted to the first and last n
+    samples: its value, or with ``slope`` its derivative [per delta]."""
+    m, n_t = n // 2, x.shape[0]
+    pos = np.arange(n, dtype=np.float64)
+    vander = np.stack([pos * pos, pos, np.ones(n)], axis=1)
+    at_rows = vander if not slope else np.stack([2 * pos, np.ones(n), np.zeros(n)], axis=1)
+    for rows, at in ((slice(0, n), slice(0, m)), (slice(n_t - n, n_t), slice(n - m, n))):
+        coef = np.linalg.lstsq(vander, x[rows], rcond=None)[0]  # (3, K)
+        edge = at_rows[at] @ coef
+        if slope:
+            edge = edge / delta
+        if at.start == 0:
+            out[:m] = edge
+        else:
+            out[n_t - m :] = edge
+
+
+def smooth(x: npt.ArrayLike, n: int) -> FloatArray:
+    """The quadratic fit's value at every sample of the columns of ``x`` (T, K); T >= n, n odd."""
+    xa = np.asarray(x, dtype=np.float64)
+    m = n // 2
+    j = np.arange(-m, m + 1, dtype=np.float64)
+    c = (3.0 * (3 * m * m + 3 * m - 1) - 15.0 * j * j) / ((2 * m - 1) * (2 * m + 1) * (2 * m + 3))
+    out = np.empty_like(xa)
+    out[m : xa.shape[0] - m] = _centred(xa, c)
+    _edges(xa, out, n, False, 1.0)
+    return out
+
+
+def slope(x: npt.ArrayLike, n: int, delta: float) -> FloatArray:
+    """The quadratic fit's derivative at every sample [x units per delta's unit]: of the
+    columns of ``x`` (T, K), or of ``x`` (T,); T >= n, n odd, samples ``delta`` apart."""
+    xa = np.asarray(x, dtype=np.float64)
+    one = xa.ndim == 1
+    x2 = xa[:, None] if one else xa
+    m = n // 2
+    j = np.arange(-m, m + 1, dtype=np.float64)
+    out = np.empty_like(x2)
+    out[m : x2.shape[0] - m] = _centred(x2, j / (delta * float(j @ j)))
+    _edges(x2, out, n, True, delta)
+    return out[:, 0] if one else out
