@@ -33,7 +33,8 @@ JOURNAL := $(PROCESSED)/.make/journal
 ifndef GUARD_PYTHON
 GUARD_PYTHON := $(or $(realpath $(VENV)/bin/python),$(shell $(PYTHON) -c 'import sys; print(sys.executable)' 2>/dev/null),$(PYTHON))
 endif
-GUARD := $(GUARD_PYTHON) -S -m pipeline.makeguard
+# (-c rather than -m: runpy's imports cost each recipe another 11 ms)
+GUARD := $(GUARD_PYTHON) -S -c 'import sys; from pipeline.makeguard import main; sys.exit(main(sys.argv[1:]))'
 LLPIPE = $(GUARD) run $(JOURNAL) $@ -- $(VENV)/bin/llpipe
 
 .PHONY: all install lint test bench clean synth ingest calibrate dynamic forces reports screenshots

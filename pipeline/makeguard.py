@@ -40,10 +40,9 @@ and whatever else its recipe writes, and the stale temporaries of killed writers
 
 from __future__ import annotations
 
-import contextlib
+import _socket  # the C module: socket.py's own imports (enum, selectors) cost a recipe 19 ms
 import marshal
 import os
-import socket
 import struct
 import sys
 import zlib
@@ -167,8 +166,10 @@ def _run(argv: list[str]) -> int:
 
 
 def _unlink(path: str) -> None:
-    with contextlib.suppress(FileNotFoundError):
+    try:  # noqa: SIM105 (contextlib.suppress: its import costs a recipe 13 ms)
         os.unlink(path)
+    except FileNotFoundError:
+        pass
 
 
 # ---- the warm worker's protocol (the worker's side is pipeline/warm.py) -----------------------
@@ -227,17 +228,18 @@ def _start_worker(venv: str, lockfile: os.PathLike[str]) -> None:
         os.environ[WARM_ENV] = f"{address.encode('unicode_escape').decode()}\n{script.resolve()}"
 
 
-def send_message(sock: socket.socket, payload: bytes, fds: list[int] | None = None) -> None:
+def send_message(sock: _socket.socket, payload: bytes, fds: list[int] | None = None) -> None:
     """A length-prefixed message, with ``fds`` passed along (SCM_RIGHTS) when given."""
     head = struct.pack("!Q", len(payload))
-    if fds:
-        socket.send_fds(sock, [head], fds)
+    if fds:  # what socket.send_fds does (struct, not array: that imports collections)
+        rights = struct.pack(f"{len(fds)}i", *fds)
+        sock.sendmsg([head], [(_socket.SOL_SOCKET, _socket.SCM_RIGHTS, rights)])
     else:
         sock.sendall(head)
     sock.sendall(payload)
 
 
-def _recv_exact(sock: socket.socket, n: int) -> bytes:
+def _recv_exact(sock: _socket.socket, n: int) -> bytes:
     buf = b""
     while len(buf) < n:
         part = sock.recv(n - len(buf))
@@ -247,8 +249,11 @@ def _recv_exact(sock: socket.socket, n: int) -> bytes:
     return buf
 
 
-def recv_message(sock: socket.socket, maxfds: int = 0) -> tuple[bytes, list[int]]:
+def recv_message(sock: _socket.socket, maxfds: int = 0) -> tuple[bytes, list[int]]:
     """The counterpart of :func:`send_message`: the payload and the descriptors received."""
+    import socket  # the worker's side: imported there anyway
+
+    assert isinstance(sock, socket.socket)
     head, fds, _, _ = socket.recv_fds(sock, 8, maxfds)
     if len(head) < 8:
         head += _recv_exact(sock, 8 - len(head))
@@ -270,7 +275,7 @@ def _run_warm(command: list[str]) -> tuple[int, bool] | None:
         "env": dict(os.environ),
         "pgid": os.getpgid(0),
     }
-    sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    sock = _socket.socket(_socket.AF_UNIX, _socket.SOCK_STREAM)
     name = next((a for a in command[1:] if not a.startswith("-")), None)
     suffix = "" if name == "ingest" else FULL_SUFFIX  # pipeline.warm: two workers
     try:
