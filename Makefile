@@ -69,8 +69,13 @@ synth: $(MANIFEST)
 # Outputs follow the code: the stamp is named after the hash of the package's source
 # (pipeline/codehash.py, standard library only), and every generated rule depends on it, so a
 # change of the code rebuilds what the older code wrote. CODE_HASH=... overrides it (tests).
+# Computed by the sub-make that holds the lock (while the warm worker imports), once: the
+# restart after the rules are regenerated inherits it.
+ifneq ($(LLPIPE_LOCKED),)
 ifndef CODE_HASH
 CODE_HASH := $(shell $(GUARD_PYTHON) -S -m pipeline.codehash)
+export CODE_HASH
+endif
 endif
 CODE_STAMP := $(PROCESSED)/.make/code-$(CODE_HASH).stamp
 # The rule generator, the layout and the manifest parser: touching one regenerates the rules
@@ -95,8 +100,7 @@ ifeq ($(LLPIPE_LOCKED),)
 # the goal in a sub-make that inherits the lock.
 $(filter $(PIPELINE_GOALS),$(or $(MAKECMDGOALS),all)):
 	@$(GUARD) lock $(LOCK) --sweep $(PROCESSED) $(REPORTS) --warm $(VENV) -- \
-	    $(MAKE) --no-print-directory LLPIPE_LOCKED=1 CODE_HASH=$(CODE_HASH) \
-	    GUARD_PYTHON=$(GUARD_PYTHON) $@
+	    $(MAKE) --no-print-directory LLPIPE_LOCKED=1 GUARD_PYTHON=$(GUARD_PYTHON) $@
 else
 ifneq ($(filter $(PIPELINE_GOALS),$(or $(MAKECMDGOALS),all)),)
 include $(RULES)

@@ -110,6 +110,8 @@ def _lock(argv: list[str]) -> int:
         fcntl.flock(fd, fcntl.LOCK_EX)
     os.ftruncate(fd, 0)
     os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    if warm is not None and os.environ.get("LLPIPE_COLD") != "1":
+        _start_worker(warm, lockfile)  # first: it imports while the cleanup below runs
     journal = lockfile.parent / "journal"
     for t in replay(journal):
         print(f"llpipe: {t} was being written when make was killed; rebuilding it", file=sys.stderr)
@@ -117,8 +119,6 @@ def _lock(argv: list[str]) -> int:
 
     for p in sweep(roots):
         print(f"llpipe: removed the temporary {p} of a writer that was killed", file=sys.stderr)
-    if warm is not None and os.environ.get("LLPIPE_COLD") != "1":
-        _start_worker(warm, lockfile)
     os.set_inheritable(fd, True)
     try:
         os.execvp(command[0], command)
