@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import resource
+import shutil
 import subprocess
 import time
 from pathlib import Path
@@ -21,9 +22,12 @@ from pipeline.bench._make import REPO, run_make
 from pipeline.warm import STATS_ENV
 
 #: the figures this line is compared against across rounds (docs/reliability.md): warm make
-#: -j2 forces on the default campaign, idle 2-core machine, before the chunked play operator
-#: and the batched offset search (27.0 s, 74x), and after them (24.3-26.1 s, 77-83x, load ~1)
-HISTORY = "was 27.0 s (74x) before the second round, 24.3-26.1 s (77-83x) after"
+#: -j2 forces on the default campaign, 2-core machine, before the second round (27.0 s, 74x)
+#: and before the third (24.1 s, 84x, 17 Dec 2026)
+HISTORY = "was 27.0 s (74x) before the second round, 24.1 s (84x) before the third"
+#: warm runs of the contender: the machine's speed varies by 10-20 % from run to run, so the
+#: line gives their median and range
+WARM_RUNS = 3
 LLPIPE = REPO / ".venv" / "bin" / "llpipe"
 
 
@@ -74,20 +78,28 @@ def help_seconds(repeat: int = 5) -> float:
 
 
 def run(workdir: Path) -> list[Result]:
-    """Synthesise the default campaign, then make forces warm and cold from empty PROCESSED."""
+    """Synthesise the default campaign, then make forces cold once and warm
+    :data:`WARM_RUNS` times, each from an empty PROCESSED."""
     _make(workdir, "processed-warm", "synth")
     seconds = log_seconds(workdir / "raw")
     cold, cold_cpu = _make(workdir, "processed-cold", "forces", cold=True)
-    warm, warm_cpu = _make(workdir, "processed-warm", "forces")
+    runs = []
+    for i in range(WARM_RUNS):
+        processed = f"processed-warm-{i}"
+        runs.append(_make(workdir, processed, "forces"))
+        shutil.rmtree(workdir / processed)
+    runs.sort()
+    warm, warm_cpu = runs[len(runs) // 2]
+    walls = f"{runs[0][0]:.1f}-{runs[-1][0]:.1f} s"
     return [
         Result(
             "raw to forces, make -j2 forces from empty PROCESSED",
-            "warm worker",
+            f"warm worker (median of {WARM_RUNS})",
             warm,
             "one cold process per recipe",
             cold,
-            note=f"{seconds / warm:.0f}x real time (bar >= 150x) vs {seconds / cold:.0f}x cold; "
-            f"{seconds:.0f} s of log; {HISTORY}",
+            note=f"{seconds / warm:.0f}x real time (bar >= 150x; runs {walls}) vs "
+            f"{seconds / cold:.0f}x cold; {seconds:.0f} s of log; {HISTORY}",
         ),
         Result(
             "raw to forces, CPU time of make -j2 forces",
