@@ -7,10 +7,10 @@ command), prints ``listening``, and imports the modules of ingest (:data:`PRELOA
 Then it forks a second worker that imports those of the other per-log stages too
 (calibrate, dynamic, forces: pandas, scipy.special; :data:`PRELOAD`) and serves the second
 socket, while the first serves ingest: make starts with the ingests, so they run from half a
-second on while the second worker imports on the other core. Each worker forks one child per request of a
-``makeguard run`` client; it never runs a command itself, so every child starts from the
-same state: imported modules, nothing computed, no thread started by the pipeline (Arrow
-re-creates its pools after a fork). numpy's BLAS runs with one thread
+second on while the second worker imports on the other core. Each worker forks one child
+per request of a ``makeguard run`` client; it never runs a command itself, so every child
+starts from the same state: imported modules, nothing computed, no thread started by the
+pipeline (Arrow re-creates its pools after a fork). numpy's BLAS runs with one thread
 (:data:`BLAS_THREADS`).
 
 A child (:func:`serve_one`) takes the client's standard input, output and error, working
