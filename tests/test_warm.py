@@ -73,19 +73,15 @@ def _children(pid: int) -> list[int]:
     return out
 
 
+def _guard_argv(tmp_path: Path, *args: str) -> list[str]:
+    """``makeguard run`` of ``llpipe ARGS`` with a journal under ``tmp_path``."""
+    journal, out = str(tmp_path / "journal"), str(tmp_path / "out")
+    return ["python3", "-m", "pipeline.makeguard", "run", journal, out, "--", str(LLPIPE), *args]
+
+
 def _guarded(tmp_path: Path, env: dict[str, str], *args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [
-            "python3",
-            "-m",
-            "pipeline.makeguard",
-            "run",
-            str(tmp_path / "journal"),
-            str(tmp_path / "out"),
-            "--",
-            str(LLPIPE),
-            *args,
-        ],
+        _guard_argv(tmp_path, *args),
         cwd=REPO,
         env=env,
         capture_output=True,
@@ -144,22 +140,15 @@ def test_the_child_dies_with_its_client(tmp_path: Path, worker: tuple[str, int])
     os.mkfifo(fifo)  # reading the manifest blocks: the child stays busy until killed
     env = dict(os.environ) | {WARM_ENV: f"{address}\n{LLPIPE.resolve()}"}
     client = subprocess.Popen(
-        [
-            "python3",
-            "-m",
-            "pipeline.makeguard",
-            "run",
-            str(tmp_path / "journal"),
-            str(tmp_path / "out"),
-            "--",
-            str(LLPIPE),
+        _guard_argv(
+            tmp_path,
             "ingest",
             str(tmp_path / "log.mcap"),
             "--campaign",
             str(fifo),
             "--output",
             str(tmp_path / "ingest"),
-        ],
+        ),
         cwd=REPO,
         env=env,
         stdout=subprocess.DEVNULL,

@@ -613,9 +613,11 @@ def calibrate_timing(
     grid = tau + np.arange(PROFILE_RANGE_S[0], PROFILE_RANGE_S[1] + 1e-9, PROFILE_STEP_S)
     # every profile search below is on the same stamps and lags: their attitude once
     lagged = lagged_attitude(base, t_pose, g_pose, vehicle, max_gap_s, grid, h_pose)
-    for _ in range(2):
-        est = estimate_offset(
-            identify(tau),
+
+    def search(rings: list[RingCounts]) -> LatencyEstimate:
+        """Step 3's search (the profile grid, one rotation per jackknife block)."""
+        return estimate_offset(
+            rings,
             t_pose,
             g_pose,
             vehicle,
@@ -625,6 +627,9 @@ def calibrate_timing(
             edges_ns=mids,
             lagged=lagged,
         )
+
+    for _ in range(2):
+        est = search(identify(tau))
         if math.isfinite(est.offset_s):
             tau = est.offset_s
     identify(tau)
@@ -661,17 +666,7 @@ def calibrate_timing(
                 c, widths[ring.name][0], slopes[ring.name], hy.PLAY_WEIGHT, SMOOTH_DECIMATED
             )
             comp_dec.append(RingCounts(ring, t.astype(np.int64), cw))
-        est = estimate_offset(
-            comp_dec,
-            t_pose,
-            g_pose,
-            vehicle,
-            max_gap_s,
-            grid,
-            h_pose=h_pose,
-            edges_ns=mids,
-            lagged=lagged,
-        )
+        est = search(comp_dec)
         if math.isfinite(est.offset_s):
             tau = est.offset_s
     fits: dict[str, Any] = {}
