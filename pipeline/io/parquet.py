@@ -444,8 +444,8 @@ def write_columns(
 
     Float columns keep NaN as NaN (never a Parquet NULL); string columns (object arrays or
     :class:`Labels`) are written as pandas would, with the ``pandas`` metadata
-    (:func:`pandas_metadata`), and the options of every output (zstd; dictionary encoding
-    for strings; no float statistics).
+    (:func:`pandas_metadata`), every column declared required (not nullable), and the
+    options of every output (snappy; dictionary encoding for strings; no float statistics).
 
     Args:
         columns: the table, in column order (1-D arrays of one length).
@@ -461,7 +461,9 @@ def write_columns(
             if c in data:
                 data[c] = np.where(ok, np.asarray(data[c], dtype=np.float64), np.nan)
     arrays = [_arrow_column(v) for v in data.values()]
-    fields = [pa.field(name, a.type) for name, a in zip(data, arrays, strict=True)]
+    # required columns: a stage never writes a null (missing values are NaN), and a required
+    # column has no definition levels to encode (a third of a dynamic table's write)
+    fields = [pa.field(name, a.type, nullable=False) for name, a in zip(data, arrays, strict=True)]
     schema = pa.schema(fields)
     schema = schema.with_metadata(pandas_metadata(schema))
     table = pa.Table.from_arrays(arrays, schema=schema)

@@ -56,9 +56,11 @@ def test_write_columns_keeps_nan_and_masks_invalid_rows(tmp_path: Path) -> None:
 
 def test_the_file_is_the_one_pandas_conversion_gives(tmp_path: Path) -> None:
     """Schema, types and the ``pandas`` metadata equal pyarrow's conversion of the DataFrame,
-    whether a string column comes as objects or as Labels."""
+    whether a string column comes as objects or as Labels, every column declared required
+    (a stage never writes a null)."""
     df = _frame().assign(ring=["r1", "r2", "r2", "r1"], n=np.arange(4, dtype=np.int8))
-    want = pa.Table.from_pandas(df, preserve_index=False).schema
+    pandas = pa.Table.from_pandas(df, preserve_index=False).schema
+    want = pa.schema([f.with_nullable(False) for f in pandas], metadata=pandas.metadata)
     cols: dict[str, np.ndarray | Labels] = {c: v.to_numpy() for c, v in df.items()}
     for ring in (cols["ring"], Labels(np.array([1, 0, 0, 1]), ("r2", "r1"))):
         write_columns({**cols, "ring": ring}, tmp_path / "m.parquet")
