@@ -56,7 +56,8 @@ def _entry(journal: str, target: str) -> str:
 
 
 def replay(journal: os.PathLike[str]) -> list[str]:
-    """Delete the targets of recipes that were killed (journal entries left); return them."""
+    """Delete the targets of recipes that were killed (journal entries left), and the half-made
+    entries of guards killed while writing one; return the targets deleted."""
     from pathlib import Path
 
     journal = Path(journal)
@@ -74,6 +75,8 @@ def replay(journal: os.PathLike[str]) -> list[str]:
                 p.unlink(missing_ok=True)
                 removed.append(target)
         e.unlink(missing_ok=True)
+    for e in journal.glob("*.tmp"):  # a guard killed before its entry was in place: its
+        e.unlink(missing_ok=True)  # recipe had not started, so there is nothing to rebuild
     return removed
 
 

@@ -42,6 +42,17 @@ def test_a_killed_recipe_makes_the_next_run_rebuild_its_target(tmp_path: Path) -
     assert not target.exists() and list(j.iterdir()) == []
 
 
+def test_a_guard_killed_while_writing_its_entry_leaves_nothing_behind(tmp_path: Path) -> None:
+    """The entry is written to a temporary and renamed: a kill in between leaves the temporary
+    (its recipe never started), which the next run's replay removes, rebuilding nothing."""
+    j, target = tmp_path / "journal", tmp_path / "fig.png"
+    j.mkdir()
+    target.write_text("an up-to-date output")
+    (j / "0123456789abcdef.4242.tmp").write_text(str(target)[:5])  # cut short by the kill
+    assert replay(j) == []
+    assert target.exists() and list(j.iterdir()) == []
+
+
 def test_the_lock_waits_with_a_message_and_cleans_up_first(tmp_path: Path) -> None:
     lock = tmp_path / "processed" / ".make" / "lock"
     lock.parent.mkdir(parents=True)
