@@ -19,11 +19,9 @@ for order 4) is left unfiltered. Samples that are not ``ok`` (and NaN) are retur
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import pandas as pd
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -135,22 +133,3 @@ def lowpass(
             if j - i > pad:
                 v2[i:j, k] = signal.sosfiltfilt(sections, v2[i:j, k])
     return v2[:, 0] if one_d else v2
-
-
-def filter_table(table: pd.DataFrame, cutoff_hz: float, column: str = "dynamic_dp_pa") -> Any:
-    """``table`` (the dynamic long table: ``t_ns``, ``ring``, ``module``, ``valid``) with
-    ``column`` low-passed per ring and module (:func:`lowpass`), each module's rows in the
-    table's order (time order, as ``dynamic`` writes them).
-
-    Raises:
-        ValueError: a bad cutoff (see :func:`sos`).
-    """
-    out = table.copy()
-    values = out[column].to_numpy(dtype=np.float64).copy()
-    t_all = out["t_ns"].to_numpy(dtype=np.int64)
-    ok_all = out["valid"].to_numpy(dtype=bool)
-    keys = out["ring"].astype(str) + "\x00" + out["module"].astype(str)
-    for rows in keys.groupby(keys, sort=False).indices.values():
-        values[rows] = lowpass(values[rows], ok_all[rows], t_all[rows], cutoff_hz)
-    out[column] = values
-    return out

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pandas as pd
 import pytest
 
 from pipeline.physics import lowpass as lp
@@ -77,34 +76,3 @@ def test_a_time_gap_splits_a_stretch() -> None:
 def test_bad_cutoff(fc: float) -> None:
     with pytest.raises(ValueError, match="positive|Nyquist"):
         lp.lowpass(np.zeros(100), np.ones(100, bool), T_NS[:100], fc)
-
-
-def test_filter_table_per_ring_and_module() -> None:
-    rng = np.random.default_rng(1)
-    n, k = 1000, 3
-    t = T_NS[:n]
-    rows = []
-    wide = {}
-    for ring in ("ring1", "ring2"):
-        v = rng.normal(0.0, 1.0, (n, k))
-        wide[ring] = v
-        rows.append(
-            pd.DataFrame(
-                {
-                    "t_ns": np.repeat(t, k),
-                    "ring": ring,
-                    "module": np.tile(np.arange(1, k + 1), n),
-                    "valid": True,
-                    "dynamic_dp_pa": v.reshape(-1),
-                }
-            )
-        )
-    table = pd.concat(rows, ignore_index=True)
-    out = lp.filter_table(table, 10.0)
-    assert table["dynamic_dp_pa"].to_numpy() is not out["dynamic_dp_pa"].to_numpy()
-    for ring, v in wide.items():
-        got = out.loc[out["ring"] == ring, "dynamic_dp_pa"].to_numpy().reshape(n, k)
-        np.testing.assert_allclose(got, lp.lowpass(v, np.ones_like(v, bool), t, 10.0))
-    np.testing.assert_array_equal(  # the input is not modified
-        table["dynamic_dp_pa"].to_numpy().reshape(2, n, k)[0], wide["ring1"]
-    )
