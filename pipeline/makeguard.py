@@ -1,10 +1,11 @@
 """What ``make`` needs to survive being killed or run twice at once (docs/reliability.md).
 
-Standard library only: the Makefile runs it with the system ``python3`` (``python3 -S -m
-pipeline.makeguard``, the interpreter resolved once), before the virtual environment exists,
-once per recipe: the ``run`` path imports only what the interpreter has built in or nearly
-(``os``, ``socket``, ``struct``, ``zlib``, ``marshal``; no ``json``, ``pathlib``, ``re`` or
-``hashlib``).
+Standard library only: the Makefile runs it with the system ``python3`` (``python3 -S -c
+'... from pipeline.makeguard import main ...'``, the interpreter resolved once; ``python3 -m
+pipeline.makeguard`` works the same), before the virtual environment exists, once per
+recipe: the ``run`` path imports only what the interpreter has built in or nearly (``os``,
+``_socket``, ``struct``, ``zlib``, ``marshal``; no ``json``, ``pathlib``, ``re``,
+``hashlib``, ``socket``, ``contextlib`` or ``runpy``).
 
 ``lock LOCKFILE [--sweep DIR ...] [--warm VENV] -- COMMAND ...``
     Takes an exclusive ``flock`` on ``LOCKFILE`` (waiting, with one message naming the holder,

@@ -1,7 +1,7 @@
 """The warm worker: ``llpipe`` commands started without paying for Python's imports each time.
 
-Started by the outer make's lock holder (``python3 -m pipeline.makeguard lock ... --warm
-.venv``, see :mod:`pipeline.makeguard`) as ``python -m pipeline.warm ADDRESS``; it listens on
+Started by the outer make's lock holder (the guard's ``lock ... --warm .venv``, see
+:mod:`pipeline.makeguard`) as ``python -m pipeline.warm ADDRESS``; it listens on
 the abstract Unix sockets ``ADDRESS`` (ingest) and ``ADDRESS`` + ``-full`` (every other
 command), prints ``listening``, and imports the modules of ingest (:data:`PRELOAD_FIRST`).
 Then it forks a second worker that imports those of the other per-log stages too

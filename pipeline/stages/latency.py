@@ -245,6 +245,11 @@ LAG_BATCH_PAIRS = 100_000
 LAG_CACHE_PAIRS = 2_000_000
 
 
+def _lag_batch(n_samples: int) -> int:
+    """Lags per batch for a ring of ``n_samples`` stamps (:data:`LAG_BATCH_PAIRS`)."""
+    return max(1, LAG_BATCH_PAIRS // max(n_samples, 1))
+
+
 def _weights(ring: Ring, vehicle: Vehicle, heights: bool) -> tuple[FloatArray, IntArray]:
     """The ring's :func:`static_weights` on the features it reads, and their columns in
     (g_x, g_y, g_z, height) (no heights: (H1)'s attitude part only)."""
@@ -307,7 +312,7 @@ def lagged_attitude(
     features, valid = [], []
     for r in rings:
         cols = _weights(r.ring, vehicle, h_pose is not None)[1]
-        batch = max(1, LAG_BATCH_PAIRS // max(r.t_ns.size, 1))
+        batch = _lag_batch(r.t_ns.size)
         parts = [
             _lagged_features(
                 r, cols, lags_s[j : j + batch], t_pose, g_pose, h_pose, max_gap_s * 1e9
@@ -409,7 +414,7 @@ def estimate_offset(
         a, cols = _weights(r.ring, vehicle, h_pose is not None)
         prepared.append((r, y, good, blocks.astype(np.int64), a, cols))
     n_t_max = max(r.t_ns.size for r in rings)
-    batch = lags.size if lagged is not None else max(1, LAG_BATCH_PAIRS // max(n_t_max, 1))
+    batch = lags.size if lagged is not None else _lag_batch(n_t_max)
     for j0 in range(0, lags.size, batch):
         taus = lags[j0 : j0 + batch]
         for i, (r, y, good, blocks, weights, cols) in enumerate(prepared):
