@@ -4,8 +4,9 @@ moments, then rerun, gives the outputs of an uninterrupted run, leaves no tempor
 
 One short example campaign (``synth --duration-scale 0.1``, about 45 s of ``make all`` on two
 cores) is processed twice: once by two concurrent ``make all`` (the reference), once by a
-run that is killed over and over (during an ingest, during a Parquet write of ``dynamic`` or
-``forces``, during the report, and at random moments) and resumed each time.
+run that is killed over and over and resumed each time: once during each kind of write in
+pipeline order (an ingest, a Parquet write of ``dynamic`` and of ``forces``, a figure, the
+report), then again from empty outputs at random moments.
 """
 
 from __future__ import annotations
@@ -145,9 +146,21 @@ def _kill_when(root: Path, hit: Callable[[Path], bool], timeout_s: float = 600) 
     return False
 
 
-def test_make_all_killed_at_any_moment_then_rerun_gives_the_same_outputs(
+def _rerun_matches(ref: Path, killed: Path, killed_at: list[str]) -> None:
+    r = subprocess.run(_make_cmd(killed, "all"), capture_output=True, text=True, env=_env())
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert _leftovers(killed) == []
+    a, b = _outputs(ref), _outputs(killed)
+    assert sorted(a) == sorted(b)
+    differ = [k for k in a if a[k] != b[k]]
+    assert differ == [], (killed_at, differ)
+
+
+def test_make_all_killed_at_each_kind_of_write_then_rerun_gives_the_same_outputs(
     roots: tuple[Path, Path],
 ) -> None:
+    """Killed during each kind of write, in pipeline order (each kill only moves the pipeline on
+    to that moment, so every later kind of write still lies ahead), then rerun."""
     ref, killed = roots
     if not (ref / "reports" / "index.html").exists():
         pytest.skip("the reference run (test_two_concurrent_make_all_serialise) did not finish")
@@ -158,28 +171,28 @@ def test_make_all_killed_at_any_moment_then_rerun_gives_the_same_outputs(
         ("a figure recipe", _journal_names(".png")),  # the entry lives as long as the recipe
         ("the report", _journal_names("index.html")),
     ]
-    killed_at = []
+    killed_at = [label for label, hit in moments if _kill_when(killed, hit)]
+    assert killed_at == [label for label, _ in moments]  # every kind was really interrupted
+    _rerun_matches(ref, killed, killed_at)
 
-    def kill(label: str, hit: Callable[[Path], bool]) -> None:
-        if _kill_when(killed, hit):
-            killed_at.append(label)
 
-    # In pipeline order, so that each kind of write still lies ahead when its turn comes: the
-    # ingest first, then a few random moments (short: each run only moves the pipeline on by
-    # its delay), then each later kind of write.
-    kill(*moments[0])
+def test_make_all_killed_at_random_moments_then_rerun_gives_the_same_outputs(
+    roots: tuple[Path, Path],
+) -> None:
+    """From empty outputs, killed at random moments (each run moves the pipeline on by its
+    delay), then rerun. Its own pass, after the one above: a random moment may fall anywhere,
+    so it cannot share a pass with kills that need a given write to still lie ahead."""
+    ref, killed = roots
+    if not (ref / "reports" / "index.html").exists():
+        pytest.skip("the reference run (test_two_concurrent_make_all_serialise) did not finish")
+    for folder in ("processed", "reports"):
+        shutil.rmtree(killed / folder, ignore_errors=True)
     rng = random.Random(17)
+    killed_at = []
     for _ in range(3):
         delay = rng.uniform(0.5, 4.0)
         start = time.monotonic()
-        kill(f"random {delay:.2f} s", lambda _r, s=start, d=delay: time.monotonic() - s > d)
-    for label, hit in moments[1:]:
-        kill(label, hit)
-    assert len(killed_at) >= 7, killed_at  # every stage was really interrupted
-    r = subprocess.run(_make_cmd(killed, "all"), capture_output=True, text=True, env=_env())
-    assert r.returncode == 0, r.stderr[-3000:]
-    assert _leftovers(killed) == []
-    a, b = _outputs(ref), _outputs(killed)
-    assert sorted(a) == sorted(b)
-    differ = [k for k in a if a[k] != b[k]]
-    assert differ == [], (killed_at, differ)
+        if _kill_when(killed, lambda _r, s=start, d=delay: time.monotonic() - s > d):
+            killed_at.append(f"random {delay:.2f} s")
+    assert killed_at, "make all finished before the first random moment"
+    _rerun_matches(ref, killed, killed_at)
