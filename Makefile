@@ -41,10 +41,14 @@ LLPIPE = $(GUARD) run $(JOURNAL) $@ -- $(VENV)/bin/llpipe
 .DEFAULT_GOAL := all
 .DELETE_ON_ERROR:
 
+# The package is installed editable, so pip compiles none of its bytecode; compileall writes it
+# even where PYTHONDONTWRITEBYTECODE is set, which would otherwise have every interpreter (the
+# guard of each recipe, the warm worker) compile the modules it imports again.
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/pip install --quiet --upgrade pip
 	$(VENV)/bin/pip install --quiet -e '.[dev]'
+	$(PY) -m compileall -q pipeline
 	touch $@
 
 $(VENV): $(STAMP)
@@ -69,8 +73,8 @@ synth: $(MANIFEST)
 # Outputs follow the code: the stamp is named after the hash of the package's source
 # (pipeline/codehash.py, standard library only), and every generated rule depends on it, so a
 # change of the code rebuilds what the older code wrote. CODE_HASH=... overrides it (tests).
-# Computed by the sub-make that holds the lock (while the warm worker imports), once: the
-# restart after the rules are regenerated inherits it.
+# The lock's guard computes it once, while the warm worker imports, and puts it in the
+# environment of the sub-make (whose restart after the rules are regenerated keeps it).
 ifneq ($(LLPIPE_LOCKED),)
 ifndef CODE_HASH
 CODE_HASH := $(shell $(GUARD_PYTHON) -S -m pipeline.codehash)
@@ -99,7 +103,7 @@ ifeq ($(LLPIPE_LOCKED),)
 # the imports each time (pipeline/warm.py; LLPIPE_COLD=1 starts every command cold), then run
 # the goal in a sub-make that inherits the lock.
 $(filter $(PIPELINE_GOALS),$(or $(MAKECMDGOALS),all)):
-	@$(GUARD) lock $(LOCK) --sweep $(PROCESSED) $(REPORTS) --warm $(VENV) -- \
+	@$(GUARD) lock $(LOCK) --sweep $(PROCESSED) $(REPORTS) --warm $(VENV) --code-hash -- \
 	    $(MAKE) --no-print-directory LLPIPE_LOCKED=1 GUARD_PYTHON=$(GUARD_PYTHON) $@
 else
 ifneq ($(filter $(PIPELINE_GOALS),$(or $(MAKECMDGOALS),all)),)

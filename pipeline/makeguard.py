@@ -7,7 +7,7 @@ recipe: the ``run`` path imports only what the interpreter has built in or nearl
 ``_socket``, ``struct``, ``zlib``, ``marshal``; no ``json``, ``pathlib``, ``re``,
 ``hashlib``, ``socket``, ``contextlib`` or ``runpy``).
 
-``lock LOCKFILE [--sweep DIR ...] [--warm VENV] -- COMMAND ...``
+``lock LOCKFILE [--sweep DIR ...] [--warm VENV] [--code-hash] -- COMMAND ...``
     Takes an exclusive ``flock`` on ``LOCKFILE`` (waiting, with one message naming the holder,
     when another ``make`` holds it), then cleans up after a killed run (below) and *execs*
     ``COMMAND`` (the real ``make``), which inherits the locked descriptor: the lock is held
@@ -15,7 +15,11 @@ recipe: the ``run`` path imports only what the interpreter has built in or nearl
     however they end (SIGKILL included). Two ``make all`` on one PROCESSED therefore run one
     after the other; the second finds everything up to date. With ``--warm VENV`` (the
     virtual environment; skipped while ``VENV/bin/llpipe`` does not exist) it first starts the
-    warm worker (:mod:`pipeline.warm`) and exports its address in ``LLPIPE_WARM``.
+    warm worker (:mod:`pipeline.warm`) and exports its address in ``LLPIPE_WARM``. With
+    ``--code-hash`` it exports ``CODE_HASH`` (:func:`pipeline.codehash.source_hash`; kept when
+    the environment sets it), computed while the worker imports: the Makefile's code stamp is
+    named after it, and a make that restarts after regenerating its rules keeps its
+    environment but not the variables it exported, so make itself would compute it twice.
 
 ``run JOURNAL TARGET -- COMMAND ...``
     Runs one recipe's command with a journal entry for ``TARGET`` in the folder ``JOURNAL``,
@@ -96,6 +100,8 @@ def _lock(argv: list[str]) -> int:
             return _usage()
         warm = opts[i + 1]
         opts = opts[:i] + opts[i + 2 :]
+    code_hash = "--code-hash" in opts
+    opts = [o for o in opts if o != "--code-hash"]
     roots = opts[1:] if opts[:1] == ["--sweep"] else []
     if not command or (opts and opts[0] != "--sweep"):
         return _usage()
@@ -123,6 +129,10 @@ def _lock(argv: list[str]) -> int:
 
     for p in sweep(roots):
         print(f"llpipe: removed the temporary {p} of a writer that was killed", file=sys.stderr)
+    if code_hash and not os.environ.get(CODE_HASH_ENV):
+        from pipeline.codehash import source_hash
+
+        os.environ[CODE_HASH_ENV] = source_hash()
     os.set_inheritable(fd, True)
     try:
         os.execvp(command[0], command)
@@ -188,6 +198,8 @@ WARM_ENV = "LLPIPE_WARM"
 WORKER_MALLOC = {"MALLOC_MMAP_THRESHOLD_": "33554432", "MALLOC_TRIM_THRESHOLD_": "4294967296"}
 #: the second socket of a worker (pipeline.warm): every command but ingest
 FULL_SUFFIX = "-full"
+#: the environment variable ``lock --code-hash`` sets for COMMAND (the Makefile's code stamp)
+CODE_HASH_ENV = "CODE_HASH"
 #: seconds the lock holder waits for a new worker to listen before going on without it
 WARM_START_S = 10.0
 
@@ -315,7 +327,7 @@ def _run_warm(command: list[str]) -> tuple[int, bool] | None:
 def _usage() -> int:
     print(
         "usage: python3 -m pipeline.makeguard lock LOCKFILE [--sweep DIR ...] [--warm VENV]"
-        " -- COMMAND ...\n"
+        " [--code-hash] -- COMMAND ...\n"
         "       python3 -m pipeline.makeguard run JOURNAL TARGET -- COMMAND ...",
         file=sys.stderr,
     )

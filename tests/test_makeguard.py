@@ -91,6 +91,21 @@ def test_the_lock_waits_with_a_message_and_cleans_up_first(tmp_path: Path) -> No
     assert not stale.exists() and "rebuilding it" in err
 
 
+def test_the_lock_gives_its_command_the_code_hash_once_and_keeps_a_given_one(
+    tmp_path: Path,
+) -> None:
+    from pipeline.codehash import source_hash
+
+    lock = tmp_path / "processed" / ".make" / "lock"
+    env = {k: v for k, v in os.environ.items() if k != "CODE_HASH"}
+    cmd = ("lock", str(lock), "--code-hash", "--", "sh", "-c", 'echo "h=$CODE_HASH"')
+    assert _guard(*cmd, env=env).stdout.strip() == f"h={source_hash()}"
+    given = _guard(*cmd, env={**env, "CODE_HASH": "0123456789abcdef"})
+    assert given.stdout.strip() == "h=0123456789abcdef"
+    without = _guard(*cmd[:2], *cmd[3:], env=env)  # no --code-hash: nothing is set
+    assert without.returncode == 0 and without.stdout.strip() == "h="
+
+
 def test_the_run_path_imports_neither_json_pathlib_re_nor_hashlib() -> None:
     """Every recipe starts the guard: what it imports is paid 40-odd times per make run."""
     probe = (
