@@ -7,10 +7,11 @@ command), prints ``listening``, and imports the modules of ingest (:data:`PRELOA
 Then it forks a second worker that imports those of the other per-log stages too
 (calibrate, dynamic, forces: pandas, scipy.special; :data:`PRELOAD`) and serves the second
 socket, while the first serves ingest: make starts with the ingests, so they run from half a
-second on while the second worker imports on the other core. Each worker forks one child
-per request of a ``makeguard run`` client; it never runs a command itself, so every child
-starts from the same state: imported modules, nothing computed, no thread started by the
-pipeline (Arrow re-creates its pools after a fork). numpy's BLAS runs with one thread
+second on while the second worker imports on the other core. Each worker keeps
+:data:`SPARES` children forked ahead, each waiting for the request of a ``makeguard run``
+client, and forks a new one as each takes a request; it never runs a command itself, so every
+child starts from the same state: imported modules, nothing computed, no thread started by
+the pipeline (Arrow re-creates its pools after a fork). numpy's BLAS runs with one thread
 (:data:`BLAS_THREADS`).
 
 A child (:func:`serve_one`) takes the client's standard input, output and error, working
@@ -33,6 +34,7 @@ import importlib
 import json
 import marshal
 import os
+import select
 import signal
 import socket
 import struct
@@ -135,8 +137,7 @@ def serve_one(conn: socket.socket, payload: bytes, fds: list[int]) -> int:
     return code
 
 
-def _child(conn: socket.socket, listener: socket.socket, payload: bytes, fds: list[int]) -> None:
-    listener.close()
+def _child(conn: socket.socket, payload: bytes, fds: list[int]) -> None:
     signal.signal(signal.SIGCHLD, signal.SIG_DFL)
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
@@ -166,7 +167,7 @@ def _listen(address: str) -> socket.socket:
 
 def serve(address: str) -> None:
     """Listen on ``address`` (ingest) and ``address`` + :data:`FULL_SUFFIX` (every other
-    command), preload, fork a child per connection until the parent ends.
+    command), preload, serve requests (:func:`_accept_loop`) until the parent ends.
 
     Two processes: this one imports the modules of ingest (:data:`PRELOAD_FIRST`, about half a
     second) and serves ingest; a fork of it imports the rest (:data:`PRELOAD`, pandas and
@@ -205,34 +206,68 @@ def serve(address: str) -> None:
     _write_stats()
 
 
+#: children forked ahead of the requests, each waiting in ``accept``: make -j2 asks for two at
+#: once, and a request then finds its child already forked (the fork of a worker with the
+#: heavy modules imported takes about 7 ms, which fell between two recipes)
+SPARES = 2
+
+
 def _accept_loop(listener: socket.socket, parent: int) -> None:
-    """Fork a child per request on ``listener`` while ``parent`` is this process's parent."""
+    """Keep :data:`SPARES` children waiting for a request on ``listener`` (:func:`_spare`)
+    while ``parent`` is this process's parent; fork a new one as each takes a request."""
+    taken_r, taken_w = os.pipe()  # a spare writes its pid here once it has a request
+    spares: set[int] = set()
+    try:
+        while os.getppid() == parent:
+            spares -= _reap()
+            while len(spares) < SPARES:
+                gc.freeze()  # the preloaded objects: no child's collection walks (copies) them
+                pid = os.fork()
+                if pid == 0:
+                    os.close(taken_r)
+                    _spare(listener, taken_w, os.getpid())
+                spares.add(pid)
+            if select.select([taken_r], [], [], 1.0)[0]:
+                data = os.read(taken_r, 4096)
+                spares -= set(struct.unpack(f"!{len(data) // 4}i", data))
+    finally:
+        for pid in spares:  # waiting in accept: nothing to finish
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+        os.close(taken_r)
+        os.close(taken_w)
+    _reap()
+
+
+def _spare(listener: socket.socket, taken: int, me: int) -> None:
+    """A forked child: wait for a request of a client of our own user on ``listener``, tell
+    the worker (its pid on ``taken``), serve it (:func:`_child`); end with the worker."""
+    worker = os.getppid()
     uid = os.getuid()
     listener.settimeout(1.0)
-    while os.getppid() == parent:
-        _reap()
-        try:
-            conn, _ = listener.accept()
-        except (TimeoutError, OSError):
-            continue
-        creds = conn.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i"))
-        if struct.unpack("3i", creds)[1] != uid:
-            conn.close()
-            continue
-        conn.settimeout(REQUEST_TIMEOUT_S)
-        try:
-            payload, fds = recv_message(conn, maxfds=3)
-        except (OSError, struct.error):
-            conn.close()
-            continue
-        conn.settimeout(None)
-        gc.freeze()  # the preloaded objects: no child's collection walks (and copies) them
-        if os.fork() == 0:
-            _child(conn, listener, payload, fds)
-        for fd in fds:  # the client's standard streams: only the child holds them
-            os.close(fd)
-        conn.close()
-    _reap()
+    try:
+        while os.getppid() == worker:
+            try:
+                conn, _ = listener.accept()
+            except (TimeoutError, OSError):
+                continue
+            creds = conn.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i"))
+            if struct.unpack("3i", creds)[1] != uid:
+                conn.close()
+                continue
+            os.write(taken, struct.pack("!i", me))
+            listener.close()
+            os.close(taken)
+            conn.settimeout(REQUEST_TIMEOUT_S)
+            try:
+                payload, fds = recv_message(conn, maxfds=3)
+            except (OSError, struct.error):
+                os._exit(1)
+            conn.settimeout(None)
+            _child(conn, payload, fds)
+    except BaseException:  # never fall back into the worker's loop
+        os._exit(1)
+    os._exit(0)
 
 
 def _stop(signum: int, frame: object) -> None:
@@ -240,12 +275,14 @@ def _stop(signum: int, frame: object) -> None:
     raise SystemExit(0)
 
 
-def _reap(block: bool = False) -> None:
+def _reap(block: bool = False) -> set[int]:
     """Collect the children that ended, or with ``block`` all of them once they end (their
-    CPU time then counts in :func:`os.times`)."""
+    CPU time then counts in :func:`os.times`); the pids collected."""
+    done: set[int] = set()
     with contextlib.suppress(ChildProcessError):
-        while os.waitpid(-1, 0 if block else os.WNOHANG)[0]:
-            pass
+        while pid := os.waitpid(-1, 0 if block else os.WNOHANG)[0]:
+            done.add(pid)
+    return done
 
 
 def _write_stats() -> None:

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from pipeline.makeguard import WARM_ENV
+from pipeline.warm import SPARES
 
 REPO = Path(__file__).resolve().parents[1]
 LLPIPE = REPO / ".venv" / "bin" / "llpipe"
@@ -73,6 +74,15 @@ def _children(pid: int) -> list[int]:
     return out
 
 
+def _descendants(pid: int) -> list[int]:
+    out, todo = [], [pid]
+    while todo:
+        kids = _children(todo.pop())
+        out += kids
+        todo += kids
+    return out
+
+
 def _guard_argv(tmp_path: Path, *args: str) -> list[str]:
     """``makeguard run`` of ``llpipe ARGS`` with a journal under ``tmp_path``."""
     journal, out = str(tmp_path / "journal"), str(tmp_path / "out")
@@ -129,16 +139,19 @@ def test_without_a_worker_the_command_starts_cold(tmp_path: Path) -> None:
     assert r.returncode == 0 and "llpipe" in r.stdout
 
 
+def test_the_worker_keeps_children_forked_ahead(worker: tuple[str, int]) -> None:
+    _, pid = worker
+    deadline = time.monotonic() + 30  # the ingest worker's spares at once, the second's after
+    while len(_children(pid)) < 1 + SPARES and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert len(_children(pid)) == 1 + SPARES  # the second worker and the spares
+
+
 def test_the_child_dies_with_its_client(tmp_path: Path, worker: tuple[str, int]) -> None:
     address, pid = worker
-    deadline = time.monotonic() + 30  # the second worker (every command but ingest) first
-    while not _children(pid) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    second = set(_children(pid))
-    assert len(second) == 1
     fifo = tmp_path / "campaign.toml"
     os.mkfifo(fifo)  # reading the manifest blocks: the child stays busy until killed
-    env = dict(os.environ) | {WARM_ENV: f"{address}\n{LLPIPE.resolve()}"}
+    env = dict(os.environ) | {WARM_ENV: f"{address}\n{LLPIPE.resolve()}", "PYTHONPATH": str(REPO)}
     client = subprocess.Popen(
         _guard_argv(
             tmp_path,
@@ -149,15 +162,23 @@ def test_the_child_dies_with_its_client(tmp_path: Path, worker: tuple[str, int])
             "--output",
             str(tmp_path / "ingest"),
         ),
-        cwd=REPO,
+        cwd=tmp_path,  # the folder the worker's child moves to: how the test finds it
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
+
+    def served() -> list[int]:  # the worker's descendants working in tmp_path
+        return [
+            c
+            for c in _descendants(pid)
+            if os.path.realpath(f"/proc/{c}/cwd") == os.path.realpath(tmp_path)
+        ]
+
     deadline = time.monotonic() + 30
-    while not set(_children(pid)) - second and time.monotonic() < deadline:
+    while not served() and time.monotonic() < deadline:
         time.sleep(0.05)
-    children = sorted(set(_children(pid)) - second)  # the ingest child
+    children = served()
     assert children, "the worker started no child"
     client.send_signal(signal.SIGKILL)
     client.wait()
