@@ -195,6 +195,106 @@ def _decompress(compression: str, data: bytes, size: int, partial: bool) -> byte
     return out
 
 
+def _peek_message_index(f: BinaryIO, pos: int, size: int) -> IntArray | None:
+    """The message offsets listed by the MessageIndex records that follow a chunk at ``pos``.
+
+    A hint only, for :func:`_indexed_starts`: read ahead without validating anything (the walk
+    reads and checks these records in turn) and ``f`` put back at ``pos``; None when no
+    MessageIndex follows or one is malformed.
+    """
+    parts: list[IntArray] = []
+    at = pos
+    try:
+        while at + 9 <= size:
+            head = f.read(9)
+            if len(head) < 9:
+                break
+            op, length = _REC.unpack(head)
+            if op != OP_MESSAGE_INDEX or length > min(MAX_RECORD_BYTES, size - at - 9):
+                break
+            body = f.read(length)
+            at += 9 + length
+            if len(body) != length or length < 6:
+                return None
+            (n,) = _U32.unpack_from(body, 2)
+            if n % 16 or 6 + n > length:
+                return None
+            pairs = np.frombuffer(body, "<u8", count=n // 8, offset=6)
+            offsets = pairs[1::2]
+            if offsets.size and int(offsets.max()) > MAX_RECORD_BYTES:
+                return None
+            parts.append(offsets.astype(np.int64))
+    except OSError:
+        return None
+    finally:
+        f.seek(pos)
+    return np.concatenate(parts) if parts else None
+
+
+def _gap_records(
+    data: bytes, a: int, b: int, messages: list[int], definitions: list[tuple[int, int, int]]
+) -> bool:
+    """Walk the records of ``data[a:b]`` (a stretch the index does not list), noting message
+    starts and ``(opcode, start, stop)`` of schema and channel records; False when they do
+    not tile the stretch exactly or one would stop the walk (:meth:`McapScan._walk_records`)."""
+    pos = a
+    while pos < b:
+        if pos + 9 > b:
+            return False
+        op, length = _REC.unpack_from(data, pos)
+        stop = pos + 9 + length
+        if stop > b:
+            return False
+        if op == OP_MESSAGE:
+            messages.append(pos)
+        elif op in (OP_SCHEMA, OP_CHANNEL):
+            definitions.append((op, pos, stop))
+        elif op not in _KNOWN_OPS and op < 0x80:
+            return False
+        pos = stop
+    return True
+
+
+def _indexed_starts(
+    data: bytes, index: IntArray
+) -> tuple[IntArray, list[tuple[int, int, int]]] | None:
+    """Message starts of a complete decompressed chunk from its MessageIndex offsets.
+
+    The offsets, sorted, are taken only where they are the walk's own result: each is a
+    Message record whose end is the next one's start, and every stretch between them (or
+    before the first, after the last) is walked record by record (:func:`_gap_records`) and
+    ends exactly where the next listed message starts; the records then tile the chunk from
+    byte 0 to its end just as the walk steps through them. Returns the message starts (in
+    file order, unlisted ones found in the stretches included) and the schema and channel
+    records met, or None for anything else (a stale, partial or damaged index, a record the
+    walk would stop at), which the walk then handles as always.
+    """
+    end = len(data)
+    at = np.unique(index)
+    if at.size == 0 or int(at[0]) < 0 or int(at[-1]) + 9 > end:
+        return None
+    u8 = np.frombuffer(data, np.uint8)
+    if not bool((u8[at] == OP_MESSAGE).all()):
+        return None
+    length = np.ascontiguousarray(u8[at[:, None] + np.arange(1, 9)]).view("<u8").ravel()
+    if int(length.max()) > end:
+        return None
+    stop = at + 9 + length.astype(np.int64)
+    nxt = np.append(at[1:], end)
+    if bool((stop > nxt).any()):
+        return None
+    holes = [(0, int(at[0]))] if at[0] > 0 else []
+    holes += [(int(stop[g]), int(nxt[g])) for g in np.flatnonzero(stop < nxt)]
+    messages: list[int] = []
+    definitions: list[tuple[int, int, int]] = []
+    for a, b in holes:
+        if not _gap_records(data, a, b, messages, definitions):
+            return None
+    if messages:
+        at = np.sort(np.concatenate([at, np.asarray(messages, dtype=np.int64)]))
+    return at, definitions
+
+
 # --------------------------------------------------------------------------------------------
 # The scanner
 # --------------------------------------------------------------------------------------------
@@ -413,7 +513,7 @@ class McapScan:
                     if pending.messages:
                         yield pending
                         pending = Batch()
-                    batch = self._chunk(body)
+                    batch = self._chunk(body, _peek_message_index(f, pos, self.size))
                     if batch is not None:
                         yield batch
                 elif op == OP_FOOTER:
@@ -453,12 +553,9 @@ class McapScan:
             cid, sid, topic, enc = _parse_channel(body, self.schemas)
             self.channels[cid] = Channel(cid, topic, enc, self.schemas.get(sid))
 
-    def _chunk_records(self, data: bytes, partial: bool) -> Batch:
-        """Group a decompressed chunk's messages by channel.
-
-        The record walk only notes where each message starts (the one step that must be
-        sequential); channel ids, log times and lengths are then gathered with numpy.
-        """
+    def _walk_records(self, data: bytes, partial: bool) -> list[int]:
+        """The record walk of a decompressed chunk: where each message starts [bytes]; schema
+        and channel records are read on the way. The one step that must be sequential."""
         pos, end = 0, len(data)
         mv = memoryview(data)
         unpack_rec = _REC.unpack_from
@@ -482,11 +579,30 @@ class McapScan:
             elif op not in _KNOWN_OPS and op < 0x80:
                 raise _Bad(f"unknown record opcode 0x{op:02x} inside a chunk")
             pos = stop
+        return starts
+
+    def _chunk_records(self, data: bytes, partial: bool, index: IntArray | None = None) -> Batch:
+        """Group a decompressed chunk's messages by channel.
+
+        The message starts come from the record walk (:meth:`_walk_records`), or, for a
+        complete chunk whose MessageIndex records (``index``: the offsets they list) chain
+        its records end to end, from the index (:func:`_indexed_starts`: the same starts and
+        definitions the walk finds, without a Python step per message; anything the index
+        does not explain exactly and the walk runs). Channel ids, log times and lengths are
+        then gathered with numpy.
+        """
+        fast = None if partial or index is None else _indexed_starts(data, index)
+        if fast is None:
+            at = np.asarray(self._walk_records(data, partial), dtype=np.int64)
+        else:
+            at, definitions = fast
+            mv = memoryview(data)
+            for op, a, b in definitions:  # in file order, as the walk reads them
+                self._definition(op, mv[a + 9 : b])
         batch = Batch()
-        if not starts:
+        if not at.size:
             return batch
         u8 = np.frombuffer(data, np.uint8)
-        at = np.asarray(starts, dtype=np.int64)
 
         def gather(offset: int, width: int) -> npt.NDArray[Any]:
             idx = at[:, None] + (offset + np.arange(width))
@@ -508,7 +624,7 @@ class McapScan:
                 log_time[sel].tolist(),
                 [data[x:y] for x, y in zip(a, b, strict=True)],
             )
-        self.n_messages += len(starts)
+        self.n_messages += int(at.size)
         for c, (lt, _p) in batch.messages.items():
             self.channel_counts[c] = self.channel_counts.get(c, 0) + len(lt)
         return batch
@@ -521,17 +637,17 @@ class McapScan:
             raise _Bad(f"chunk claims {usize} uncompressed bytes (implausible)")
         return usize, ucrc, compression, pos + 8, rlen
 
-    def _chunk(self, body: bytes) -> Batch | None:
+    def _chunk(self, body: bytes, index: IntArray | None = None) -> Batch | None:
         if not self.recover:
-            return self._verified_chunk(body)
+            return self._verified_chunk(body, index)
         try:  # recover: a damaged chunk whose framing is intact is dropped, the walk goes on
-            return self._verified_chunk(body)
+            return self._verified_chunk(body, index)
         except Exception:  # whatever the damaged bytes provoke (zstd, lz4, struct, ...)
             self.n_chunks_dropped += 1
             self.dropped_offsets.append(self._rec_start)
             return None
 
-    def _verified_chunk(self, body: bytes) -> Batch:
+    def _verified_chunk(self, body: bytes, index: IntArray | None = None) -> Batch:
         usize, ucrc, compression, start, rlen = self._chunk_header(body)
         if start + rlen != len(body):
             raise _Bad("chunk record length does not match its contents")
@@ -540,7 +656,7 @@ class McapScan:
             raise _Bad("chunk CRC mismatch")
         n_before = self.n_messages
         try:
-            return self._chunk_records(data, partial=False)
+            return self._chunk_records(data, partial=False, index=index)
         except BaseException:
             self.n_messages = n_before
             raise
