@@ -270,7 +270,7 @@ def _indexed_starts(
     walk would stop at), which the walk then handles as always.
     """
     end = len(data)
-    at = np.unique(index)
+    at = np.sort(index)  # a repeated offset fails the tiling below
     if at.size == 0 or int(at[0]) < 0 or int(at[-1]) + 9 > end:
         return None
     u8 = np.frombuffer(data, np.uint8)
@@ -614,7 +614,7 @@ class McapScan:
         cid = gather(9, 2)
         log_time = gather(15, 8).astype(np.int64)
         stop_at = at + 9 + length.astype(np.int64)
-        for c in np.unique(cid).tolist():
+        for c in np.flatnonzero(np.bincount(cid)).tolist():  # sorted channel ids
             if c not in self.channels:
                 raise _Bad(f"message on unknown channel id {c}")
             sel = np.flatnonzero(cid == c)
