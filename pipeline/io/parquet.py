@@ -51,13 +51,11 @@ def arrow_array(values: Any, type_: pa.DataType) -> pa.Array:
             return pa.Array.from_buffers(
                 type_, n, [None, pa.py_buffer(offsets), pa.py_buffer(one * n)]
             )
-        encoded = [str(v).encode("utf-8") for v in values]
-        offsets = np.zeros(len(encoded) + 1, dtype=off_t)
-        if encoded:
-            np.cumsum(np.fromiter(map(len, encoded), off_t, len(encoded)), out=offsets[1:])
-        return pa.Array.from_buffers(
-            type_, len(encoded), [None, pa.py_buffer(offsets), pa.py_buffer(b"".join(encoded))]
-        )
+        lengths, data = _utf8(values)
+        offsets = np.zeros(n + 1, dtype=off_t)
+        if n:
+            np.cumsum(lengths, out=offsets[1:])
+        return pa.Array.from_buffers(type_, n, [None, pa.py_buffer(offsets), pa.py_buffer(data)])
     if pa.types.is_boolean(type_):
         b = np.asarray(values, dtype=bool)
         bits = np.packbits(b, bitorder="little")
@@ -65,6 +63,19 @@ def arrow_array(values: Any, type_: pa.DataType) -> pa.Array:
     dtype = np.dtype(type_.to_pandas_dtype())
     arr = np.ascontiguousarray(values, dtype=dtype)
     return pa.Array.from_buffers(type_, arr.size, [None, pa.py_buffer(arr)])
+
+
+def _utf8(values: Any) -> tuple[npt.NDArray[np.int64], bytes]:
+    """Byte lengths and concatenated UTF-8 of ``str(v)`` for each value (a string column's
+    buffers); all-ASCII ``str`` values are joined before encoding (no bytes object per row),
+    which gives the same bytes."""
+    items = values.tolist() if isinstance(values, np.ndarray) else list(values)
+    if set(map(type, items)) <= {str}:
+        text = "".join(items)
+        if text.isascii():  # one byte per character
+            return np.fromiter(map(len, items), np.int64, len(items)), text.encode("ascii")
+    encoded = [str(v).encode("utf-8") for v in items]
+    return np.fromiter(map(len, encoded), np.int64, len(encoded)), b"".join(encoded)
 
 
 def numpy_column(arr: pa.Array, copy: bool = True) -> np.ndarray[Any, Any]:
@@ -344,6 +355,11 @@ def merge_spans(spans: Sequence[tuple[int, int]]) -> list[tuple[int, int]]:
         else:
             out.append((a, b))
     return out
+
+
+#: what reads a stream file batch by batch: ``read(path, columns, batch_size)``, as
+#: :func:`iter_batches` (ingest also serves the streams it still holds from memory)
+BatchReader = Callable[[Path, Sequence[str] | None, int], Iterator[dict[str, np.ndarray[Any, Any]]]]
 
 
 def iter_batches(
