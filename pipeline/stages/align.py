@@ -28,7 +28,7 @@ import numpy.typing as npt
 import pyarrow as pa
 
 from pipeline.config import Vehicle
-from pipeline.io.parquet import RowGroupWriter, iter_batches
+from pipeline.io.parquet import BatchReader, RowGroupWriter, iter_batches
 from pipeline.physics import attitude
 
 FloatArray = npt.NDArray[np.float64]
@@ -237,6 +237,7 @@ def align_ring(
     max_gap_ns: int,
     out: RowGroupWriter,
     ambiguous: Mapping[str, Sequence[tuple[int, int]]] | None = None,
+    read: BatchReader = iter_batches,
 ) -> int:
     """Append one ring's aligned rows (:data:`ALIGNED_SCHEMA`) to ``out``, streaming.
 
@@ -251,6 +252,8 @@ def align_ring(
             two stretches of it share those times, keyed ``pose`` (this ring's or the pose
             stream's: no valid pose there), ``plate`` and ``controller``; rows inside are
             invalid for that role.
+        read: reads the stream files batch by batch (:func:`iter_batches`; ingest passes
+            one that serves the streams it holds in memory, the same batches).
 
     Returns:
         The number of pressure samples without a valid pose.
@@ -259,11 +262,11 @@ def align_ring(
     amb = ambiguous or {}
     pose_cols = ["t_ns", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw"]
     bs = ALIGN_BATCH
-    pose = StreamCursor(iter_batches(pose_path, pose_cols, bs), pose_window_filter)
-    plate = StreamCursor(iter_batches(plate_path, batch_size=bs))
-    ctrl = StreamCursor(iter_batches(controller_path, batch_size=bs))
+    pose = StreamCursor(read(pose_path, pose_cols, bs), pose_window_filter)
+    plate = StreamCursor(read(plate_path, None, bs))
+    ctrl = StreamCursor(read(controller_path, None, bs))
     n_invalid = 0
-    for b in iter_batches(ring_path, ["t_ns"], bs):
+    for b in read(ring_path, ["t_ns"], bs):
         t = b["t_ns"].astype(np.int64)
         if t.size == 0:
             continue

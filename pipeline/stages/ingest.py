@@ -15,7 +15,7 @@ are :mod:`pipeline.stages.ingest_stats`, the alignment :mod:`pipeline.stages.ali
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,7 +36,14 @@ from pipeline.io.mcap_read import (
     read_summary_count,
     ros2_decoder,
 )
-from pipeline.io.parquet import RowGroupWriter, SortingWriter, iter_batches, merge_spans
+from pipeline.io.parquet import (
+    DEFAULT_CAPACITY,
+    BatchReader,
+    RowGroupWriter,
+    SortingWriter,
+    iter_batches,
+    merge_spans,
+)
 from pipeline.progress import progress
 from pipeline.stages import align
 from pipeline.stages.ingest_stats import (
@@ -88,6 +95,82 @@ class _Stream:
     encodings: set[str] = field(default_factory=set)
     n_messages: int = 0
     clock_steps: list[tuple[int, int]] = field(default_factory=list)
+
+
+#: the rows of all streams together are held in memory, for the statistics, the stuck check
+#: and the alignment, while they take at most this much [bytes]; a larger log's streams are
+#: read back from their files batch by batch (bounded memory, docs/ingest.md)
+HELD_BYTES = 64 * 2**20
+#: bytes counted per string value held (the object pointer and a short ``str``)
+_STR_BYTES = 64
+
+
+class _Held:
+    """The rows written to each stream file, in memory while they fit :data:`HELD_BYTES`.
+
+    :meth:`add` receives the rows as they are written (``SortingWriter.on_rows``, time
+    order), converted as the file stores them; :meth:`read` then gives exactly the batches
+    :func:`iter_batches` would read from the file, or reads the file once the budget was
+    exceeded or the stream was re-sorted at its close (:meth:`drop`).
+    """
+
+    def __init__(self, budget: int = HELD_BYTES) -> None:
+        self.budget = budget
+        self.used = 0
+        self.rows: dict[Path, list[dict[str, np.ndarray[Any, Any]]]] = {}
+        self.schemas: dict[Path, pa.Schema] = {}
+
+    def hold(self, path: Path, schema: pa.Schema) -> Callable[[Mapping[str, Any]], None]:
+        """Start holding ``path``'s rows; returns the ``on_rows`` hook that adds them."""
+        self.rows[path] = []
+        self.schemas[path] = schema
+        return lambda cols: self.add(path, cols)
+
+    def add(self, path: Path, cols: Mapping[str, Any]) -> None:
+        """Keep a block of rows as written to ``path`` (nothing once over the budget)."""
+        parts = self.rows.get(path)
+        if parts is None:
+            return
+        block = {f.name: _as_stored(cols[f.name], f.type) for f in self.schemas[path]}
+        self.used += sum(
+            v.size * _STR_BYTES if v.dtype == object else v.nbytes for v in block.values()
+        )
+        if self.used > self.budget:  # a large log: every stream is read from its file
+            self.rows.clear()
+            return
+        parts.append(block)
+
+    def drop(self, path: Path) -> None:
+        """Forget ``path``'s rows (its file was re-sorted: the rows seen are not its rows)."""
+        self.rows.pop(path, None)
+
+    def read(
+        self, path: Path, columns: Sequence[str] | None = None, batch_size: int = DEFAULT_CAPACITY
+    ) -> Iterator[dict[str, np.ndarray[Any, Any]]]:
+        """``iter_batches(path, columns, batch_size)``, from memory where held."""
+        parts = self.rows.get(path)
+        if parts is None:
+            yield from iter_batches(path, columns, batch_size)
+            return
+        names = list(columns) if columns else self.schemas[path].names
+        if not parts:
+            return
+        whole = {c: np.concatenate([p[c] for p in parts]) for c in names}
+        n = whole[names[0]].size
+        for a in range(0, n, batch_size):
+            yield {c: v[a : a + batch_size] for c, v in whole.items()}
+
+
+def _as_stored(values: Any, type_: pa.DataType) -> np.ndarray[Any, Any]:
+    """A column as its Parquet file gives it back (:func:`pipeline.io.parquet.numpy_column`
+    of what :func:`pipeline.io.parquet.arrow_array` wrote): numbers in the field's dtype,
+    strings as an object array of ``str``."""
+    if pa.types.is_string(type_):
+        items = values.tolist() if isinstance(values, np.ndarray) else list(values)
+        out = np.empty(len(items), dtype=object)
+        out[:] = items if set(map(type, items)) <= {str} else [str(v) for v in items]
+        return out
+    return np.ascontiguousarray(values, dtype=np.dtype(type_.to_pandas_dtype()))
 
 
 def _roles_by_topic(campaign: Campaign) -> dict[str, tuple[str, Ring | None]]:
@@ -154,6 +237,18 @@ class _Decoders:
         except DecodeError as err:
             at = f" at t = {err.t_ns} ns" if err.t_ns is not None else ""
             raise IngestError(f"{self.file}: topic {ch.topic}: {err.what}{at}") from err
+
+
+def _both(
+    first: Callable[[Mapping[str, Any]], None], second: Callable[[Mapping[str, Any]], None]
+) -> Callable[[Mapping[str, Any]], None]:
+    """One ``on_rows`` hook calling two."""
+
+    def call(cols: Mapping[str, Any]) -> None:
+        first(cols)
+        second(cols)
+
+    return call
 
 
 def _ring_columns(cols: dict[str, Any], ring: Ring) -> dict[str, Any]:
@@ -251,7 +346,10 @@ STEP_DENSITY = 1.5
 
 
 def _clock_steps(
-    path: Path, spans: list[tuple[int, int]], median_dt: float | None
+    path: Path,
+    spans: list[tuple[int, int]],
+    median_dt: float | None,
+    read: BatchReader = iter_batches,
 ) -> list[tuple[int, int]]:
     """The spans of a sorted stream file where its clock stepped back.
 
@@ -264,7 +362,7 @@ def _clock_steps(
     starts = np.array([a for a, _ in spans], dtype=np.int64)
     ends = np.array([b for _, b in spans], dtype=np.int64)
     n = np.zeros(len(spans), np.int64)
-    for b in iter_batches(path, ["t_ns"]):
+    for b in read(path, ["t_ns"], DEFAULT_CAPACITY):
         t = np.asarray(b["t_ns"], dtype=np.int64)
         n += np.searchsorted(t, ends, side="right") - np.searchsorted(t, starts, side="left")
     expected = (ends - starts) / median_dt + 1.0
@@ -362,12 +460,14 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
     for role, topic in _role_topics(campaign):
         streams[role] = _Stream(role, role, topic, out_dir / f"{role}.parquet")
     max_gap_ns = int(round(campaign.processing.max_gap_s * 1e9))
+    held = _Held()
     for s in streams.values():
         s.stats = StreamStats(s, max_gap_ns)
+        schema = stream_schema(s.role, s.ring)
         s.writer = SortingWriter(
             s.path,
-            stream_schema(s.role, s.ring),
-            on_rows=s.stats.feed,
+            schema,
+            on_rows=_both(s.stats.feed, held.hold(s.path, schema)),
             step_ns=max_gap_ns,
             distinct=("label",) if s.role == "events" else (),  # events may share a time
         )
@@ -438,13 +538,15 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
     for key, s in streams.items():
         assert s.writer is not None and s.stats is not None
         if s.writer.resorted:  # long disorder: rows were not seen in order, read them back
+            held.drop(s.path)
             s.stats = StreamStats(s, max_gap_ns)
             for b in iter_batches(s.path):
                 s.stats.feed(b)
-        s.clock_steps = _clock_steps(s.path, s.writer.steps, s.stats.median_dt)
+        s.clock_steps = _clock_steps(s.path, s.writer.steps, s.stats.median_dt, held.read)
         st, fl, pr = stream_stats(s.stats)
         if s.ring is not None:
-            stuck = stuck_failures(s.path, s.ring, campaign.processing.stuck_window_s)
+            window_s = campaign.processing.stuck_window_s
+            stuck = stuck_failures(s.path, s.ring, window_s, read=held.read)
             fl.extend(stuck)
             for k in sorted({f["module"] for f in stuck}):
                 n_k = sum(f["module"] == k for f in stuck)
@@ -480,6 +582,7 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
             max_gap_ns,
             aligned,
             ambiguous,
+            read=held.read,
         )
     aligned.close()
     for rn, nbad in invalid_pose.items():

@@ -19,7 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pipeline.config import Ring
-from pipeline.io.parquet import iter_batches
+from pipeline.io.parquet import BatchReader, iter_batches
 from pipeline.physics.failures import STUCK, intervals, stuck_mask
 from pipeline.physics.sensor import ring_rails
 from pipeline.stages import align
@@ -238,21 +238,27 @@ def stream_stats(st_: StreamStats) -> tuple[dict[str, Any], list[dict[str, Any]]
 
 
 def stuck_failures(
-    path: Path, ring: Ring, stuck_window_s: float, batch_rows: int = 65536
+    path: Path,
+    ring: Ring,
+    stuck_window_s: float,
+    batch_rows: int = 65536,
+    read: BatchReader = iter_batches,
 ) -> list[dict[str, Any]]:
     """Stuck intervals of one ring's Parquet file, in bounded memory.
 
     :func:`pipeline.physics.failures.stuck_mask` runs on each batch with the previous batch's
     last two windows prepended, so a run crossing a batch boundary is seen whole (any run at
     least one window long lies in one batch or starts inside the overlap); overlapping
-    detections are merged. Samples at a rail are rail failures, not stuck ones.
+    detections are merged. Samples at a rail are rail failures, not stuck ones. ``read``
+    reads the file's batches (:func:`pipeline.io.parquet.iter_batches`, or ingest's
+    in-memory copy of the same rows).
     """
     cols = ["t_ns"] + [f"m{k + 1}_counts" for k in range(ring.n_modules)]
     keep_ns = int(round(2 * stuck_window_s * 1e9))
     tail_t = np.zeros(0, np.int64)
     tail_c = np.zeros((0, ring.n_modules))
     merged: dict[int, list[list[int]]] = {}
-    for b in iter_batches(path, cols, batch_size=batch_rows):
+    for b in read(path, cols, batch_rows):
         t = np.concatenate([tail_t, np.asarray(b["t_ns"], dtype=np.int64)])
         c = np.vstack(
             [tail_c, np.column_stack([np.asarray(b[n], dtype=np.float64) for n in cols[1:]])]
