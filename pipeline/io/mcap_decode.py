@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Sequence
+from operator import itemgetter
 from typing import Any
 
 import numpy as np
@@ -65,8 +66,39 @@ def _json_list(payloads: Sequence[bytes], log_times: Sequence[int]) -> list[Any]
     return out
 
 
+#: largest ``timestamp.sec`` and ``nsec`` (in magnitude) :func:`_int_stamps` computes in int64:
+#: 9e9 s * 1e9 + 1e17 ns stays below 2^63
+_MAX_SEC = 9_000_000_000
+_MAX_NSEC = 10**17
+
+
+def _int_stamps(objs: Sequence[Any]) -> IntArray | None:
+    """``timestamp.sec * 1e9 + timestamp.nsec`` [ns] of every message when all are plain
+    ``int`` within :data:`_MAX_SEC` / :data:`_MAX_NSEC` (so the int64 sum is Python's exact
+    one), read with C-level maps; None otherwise (the general code then decides)."""
+    try:
+        ts = list(map(itemgetter("timestamp"), objs))
+        sec = list(map(itemgetter("sec"), ts))
+        nsec = list(map(itemgetter("nsec"), ts))
+    except (KeyError, TypeError, IndexError):
+        return None
+    if set(map(type, sec)) != {int} or set(map(type, nsec)) != {int}:
+        return None
+    try:
+        s, n = np.array(sec, dtype=np.int64), np.array(nsec, dtype=np.int64)
+    except OverflowError:
+        return None
+    if max(-int(s.min()), int(s.max())) > _MAX_SEC or max(-int(n.min()), int(n.max())) > _MAX_NSEC:
+        return None
+    out: IntArray = s * 1_000_000_000 + n
+    return out
+
+
 def _json_times(objs: Sequence[Any], log_times: Sequence[int]) -> IntArray:
     """Sample times [ns]: ``timestamp.{sec,nsec}``, else the MCAP log_time (docs/ingest.md)."""
+    fast = _int_stamps(objs)
+    if fast is not None:
+        return fast
     try:
         return np.fromiter(
             (o["timestamp"]["sec"] * 1_000_000_000 + o["timestamp"]["nsec"] for o in objs),
@@ -92,15 +124,16 @@ def _json_times(objs: Sequence[Any], log_times: Sequence[int]) -> IntArray:
 
 
 def _fields(objs: Sequence[Any], t: IntArray, names: Sequence[str]) -> dict[str, list[Any]]:
+    """The values of the dotted field paths ``names`` (one or three keys), message by
+    message; a path's common prefix (``pose.position``) is looked up once for its fields."""
     out: dict[str, list[Any]] = {}
+    levels: dict[tuple[str, ...], list[Any]] = {(): list(objs)}
     for name in names:
         path = name.split(".")
         try:
-            if len(path) == 1:
-                out[name] = [o[name] for o in objs]
-            else:
-                a, b, c = path
-                out[name] = [o[a][b][c] for o in objs]
+            if len(path) not in (1, 3):
+                raise ValueError(f"field path {name!r} has {len(path)} keys (want 1 or 3)")
+            out[name] = _level(levels, tuple(path))
         except (KeyError, TypeError) as err:
             for i, o in enumerate(objs):
                 cur = o
@@ -111,6 +144,14 @@ def _fields(objs: Sequence[Any], t: IntArray, names: Sequence[str]) -> dict[str,
                     raise DecodeError(f"field {name!r} missing", int(t[i])) from err
             raise
     return out
+
+
+def _level(levels: dict[tuple[str, ...], list[Any]], path: tuple[str, ...]) -> list[Any]:
+    """``[o[path[0]]...[path[-1]] for o in objs]``, each prefix's list kept in ``levels``."""
+    got = levels.get(path)
+    if got is None:
+        got = levels[path] = list(map(itemgetter(path[-1]), _level(levels, path[:-1])))
+    return got
 
 
 def _floats(values: list[Any], name: str, t: IntArray) -> FloatArray:
@@ -124,6 +165,8 @@ def _floats(values: list[Any], name: str, t: IntArray) -> FloatArray:
 
 
 def _strings(values: list[Any], name: str, t: IntArray) -> npt.NDArray[np.object_]:
+    if set(map(type, values)) <= {str}:
+        return np.array(values, dtype=object)
     for i, v in enumerate(values):
         if not isinstance(v, str):
             raise DecodeError(f"field {name!r} is not a string: {v!r}", int(t[i]))
@@ -240,9 +283,10 @@ def decode_json(
         if fast is not None:
             return fast
     objs = _json_list(payloads, log_times)
-    for i, o in enumerate(objs):
-        if not isinstance(o, dict):
-            raise DecodeError("message is not a JSON object", int(log_times[i]))
+    if set(map(type, objs)) != {dict}:
+        for i, o in enumerate(objs):
+            if not isinstance(o, dict):
+                raise DecodeError("message is not a JSON object", int(log_times[i]))
     t = _layout_times(objs, log_times, layout, lambda: _json_times(objs, log_times))
     ring_layout = _custom_ring(layout) if role == "ring" else None
     if ring_layout is not None:
