@@ -164,6 +164,23 @@ def _parse_channel(
     return cid, sid, topic, enc
 
 
+def _zstd_whole(data: bytes, size: int) -> bytes | None:
+    """A zstd chunk decompressed in one call when its frame header declares exactly the
+    chunk's ``size`` (so the one buffer allocated is the size already checked, and a frame
+    that would inflate beyond it fails): the bytes the piecewise read gives, without its
+    copies. None for anything else (no or another declared size, an error, another length):
+    the piecewise read then decides, with its own errors."""
+    import zstandard
+
+    try:
+        if zstandard.frame_content_size(data) != size:
+            return None
+        out: bytes = zstandard.ZstdDecompressor().decompress(data)
+    except zstandard.ZstdError:
+        return None
+    return out if len(out) == size else None
+
+
 def _decompress(compression: str, data: bytes, size: int, partial: bool) -> bytes:
     """Decompress a chunk's records; never produces more than ``size`` bytes."""
     if compression == "":
@@ -171,6 +188,9 @@ def _decompress(compression: str, data: bytes, size: int, partial: bool) -> byte
     if compression == "zstd":
         import zstandard
 
+        whole = None if partial else _zstd_whole(data, size)
+        if whole is not None:
+            return whole
         # Read at most size + 1 bytes, a piece at a time: a small chunk whose data inflates
         # far beyond its header's claim (a decompression bomb) is refused, never inflated.
         reader = zstandard.ZstdDecompressor().stream_reader(data)
