@@ -114,8 +114,8 @@ class _Held:
     exceeded or the stream was re-sorted at its close (:meth:`drop`).
     """
 
-    def __init__(self, budget: int = HELD_BYTES) -> None:
-        self.budget = budget
+    def __init__(self, budget: int | None = None) -> None:
+        self.budget = HELD_BYTES if budget is None else budget
         self.used = 0
         self.rows: dict[Path, list[dict[str, np.ndarray[Any, Any]]]] = {}
         self.schemas: dict[Path, pa.Schema] = {}

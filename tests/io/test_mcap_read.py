@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from logs import LogSpec, write_campaign, write_json_log, write_ros2_log
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
@@ -170,3 +172,88 @@ def test_data_section_crc(tmp_path: Path) -> None:
     bad.write_bytes(bytes(data))
     with pytest.raises(IngestError, match="bad.mcap: data section CRC mismatch"):
         _scan(bad)
+
+
+_STAMP = st.one_of(
+    st.integers(-(10**19), 10**19),
+    st.integers(0, 2_000_000_000),
+    st.booleans(),
+    st.floats(allow_nan=False, allow_infinity=False),
+    st.none(),
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(_STAMP, _STAMP), min_size=1, max_size=8))
+def test_integer_stamps_fast_path_is_exact_or_declines(pairs: list) -> None:
+    """``_int_stamps`` gives Python's exact ``sec * 1e9 + nsec`` or None, never another value;
+    the general code takes over on None (so decode_json's times and errors are unchanged)."""
+    from pipeline.io import mcap_decode
+
+    objs = [{"timestamp": {"sec": s, "nsec": n}} for s, n in pairs]
+    got = mcap_decode._int_stamps(objs)
+    plain = all(type(s) is int and type(n) is int for s, n in pairs)
+    if got is not None:
+        assert plain
+        assert got.dtype == np.int64
+        assert got.tolist() == [s * 1_000_000_000 + n for s, n in pairs]
+    elif plain and all(abs(s) <= 9 * 10**9 and abs(n) <= 10**17 for s, n in pairs):
+        raise AssertionError("in range, yet declined")
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.lists(
+        st.fixed_dictionaries(
+            {},
+            optional={
+                "pose": st.fixed_dictionaries(
+                    {},
+                    optional={
+                        "position": st.fixed_dictionaries(
+                            {}, optional={k: st.floats(-2, 2) for k in "xyz"}
+                        ),
+                        "orientation": st.one_of(
+                            st.fixed_dictionaries({k: st.floats(-1, 1) for k in "xyzw"}),
+                            st.lists(st.integers(), max_size=2),
+                        ),
+                    },
+                ),
+                "position_m": st.floats(-1, 1),
+            },
+        ),
+        min_size=1,
+        max_size=6,
+    )
+)
+def test_field_paths_are_the_plain_lookups(objs: list) -> None:
+    """``_fields``: each dotted path looked up message by message, or the DecodeError naming
+    the first message without it."""
+    from functools import reduce
+    from operator import getitem
+
+    from pipeline.io import mcap_decode
+
+    names = ["position_m"] + [f"pose.position.{a}" for a in "xyz"]
+    names += [f"pose.orientation.{a}" for a in "xyzw"]
+    t = np.arange(len(objs), dtype=np.int64) + 100
+    want: dict[str, list] = {}
+    error = None
+    for name in names:
+        path = name.split(".")
+        try:
+            want[name] = [reduce(getitem, path, o) for o in objs]
+        except (KeyError, TypeError):
+            for i, o in enumerate(objs):
+                try:
+                    reduce(getitem, path, o)
+                except (KeyError, TypeError):
+                    error = (f"field {name!r} missing", int(t[i]))
+                    break
+            break
+    if error is None:
+        assert mcap_decode._fields(objs, t, names) == want
+    else:
+        with pytest.raises(DecodeError) as e:
+            mcap_decode._fields(objs, t, names)
+        assert (e.value.what, e.value.t_ns) == error

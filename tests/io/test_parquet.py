@@ -8,6 +8,8 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from pipeline.io.labels import Labels
 from pipeline.io.parquet import labels_column, write_columns
@@ -119,3 +121,28 @@ def test_events_that_share_a_time_are_both_kept(tmp_path: Path) -> None:
             (12, "y"),
         ], cap
         assert dups == 2, cap
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    st.lists(st.one_of(st.text(max_size=6), st.integers(), st.just("pid")), max_size=30),
+    st.booleans(),
+    st.booleans(),
+)
+def test_string_column_buffers_are_the_plain_ones(
+    values: list, as_numpy: bool, large: bool
+) -> None:
+    """The joined fast path gives the buffers of one ``str(v).encode()`` per value."""
+    from pipeline.io.parquet import arrow_array
+
+    type_ = pa.large_string() if large else pa.string()
+    arg = np.array(values, dtype=object) if as_numpy else values
+    arr = arrow_array(arg, type_)
+    encoded = [str(v).encode("utf-8") for v in values]
+    lengths = np.array([len(e) for e in encoded], dtype=np.int64)
+    offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64 if large else np.int32)
+    arr.validate(full=True)
+    assert arr.to_pylist() == [str(v) for v in values]
+    if values and len(set(map(str, values))) > 1:  # (a constant column has its own path)
+        assert arr.buffers()[1].to_pybytes() == offsets.tobytes()
+        assert arr.buffers()[2].to_pybytes() == b"".join(encoded)

@@ -563,3 +563,86 @@ def test_stuck_module_found_across_batch_boundaries(
         }
     ]
     assert stuck_failures(path, ring, 6.0, batch_rows=batch_rows) == []  # 5 s < window
+
+
+# --- streams held in memory -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("budget", [0, 30_000])
+def test_streams_held_in_memory_give_the_files_outputs(
+    tmp_path: Path, campaign, monkeypatch, budget: int
+) -> None:
+    """Every output is byte for byte the same whether the statistics, the stuck check and
+    the alignment read the streams from memory or, over the budget (from the start, or once
+    it is exceeded in the middle of the log), from their files."""
+    import pipeline.stages.ingest as stage
+
+    spec = LogSpec(
+        duration_s=6.0,
+        shuffle=40,
+        duplicate_every=9,
+        bad_quaternion_every=13,
+        pose_gap_s=(2.0, 3.5),
+        silent={("ring1", 2): (1.0, 1.5)},
+        events=[(0.5, "quiet_start"), (0.5, "other"), (4.0, "quiet_end")],
+    )
+    write_json_log(tmp_path / "a.mcap", campaign, spec)
+    reads: list[Path] = []
+    real = stage.iter_batches
+
+    def counted(path, *args, **kwargs):
+        reads.append(Path(path))
+        return real(path, *args, **kwargs)
+
+    monkeypatch.setattr(stage, "iter_batches", counted)
+    ingest_log(tmp_path / "a.mcap", campaign, tmp_path / "held")
+    assert reads == []  # a small log: nothing read back
+    monkeypatch.setattr(stage, "HELD_BYTES", budget)
+    ingest_log(tmp_path / "a.mcap", campaign, tmp_path / "files")
+    assert reads
+    names = sorted(p.name for p in (tmp_path / "held").iterdir())
+    assert names == sorted(p.name for p in (tmp_path / "files").iterdir())
+    for n in names:
+        assert (tmp_path / "held" / n).read_bytes() == (tmp_path / "files" / n).read_bytes(), n
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(st.integers(0, 40), min_size=0, max_size=5),
+    st.sampled_from([1, 7, 16384]),
+    st.sampled_from([None, ["t_ns"], ["mode", "t_ns"]]),
+)
+def test_held_rows_read_as_the_file_reads(
+    tmp_path_factory, blocks: list[int], batch_size: int, columns: list[str] | None
+) -> None:
+    from pipeline.io.parquet import RowGroupWriter, iter_batches
+    from pipeline.stages.ingest import _Held
+
+    path = tmp_path_factory.mktemp("held") / "controller.parquet"
+    schema = stream_schema("controller")
+    writer = RowGroupWriter(path, schema)
+    held = _Held()
+    add = held.hold(path, schema)
+    t0 = 0
+    for n in blocks:
+        cols = {
+            "t_ns": np.arange(t0, t0 + n),
+            "mode": np.array(["pid", "llff", "é"] * n, dtype=object)[:n],
+            "setpoint_y_m": np.linspace(0.0, 1.0, n),
+            "command_force_n": np.full(n, np.nan),
+        }
+        t0 += n
+        writer.write(cols)
+        add(cols)
+    writer.close()
+    got = list(held.read(path, columns, batch_size))
+    ref = list(iter_batches(path, columns, batch_size))
+    assert len(got) == len(ref)
+    for g, r in zip(got, ref, strict=True):
+        assert list(g) == list(r)
+        for k in r:
+            assert g[k].dtype == r[k].dtype
+            if r[k].dtype == object:
+                assert g[k].tolist() == r[k].tolist()
+            else:
+                assert g[k].tobytes() == r[k].tobytes()
