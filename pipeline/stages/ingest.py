@@ -15,7 +15,9 @@ are :mod:`pipeline.stages.ingest_stats`, the alignment :mod:`pipeline.stages.ali
 
 from __future__ import annotations
 
+import gc
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -171,6 +173,23 @@ def _as_stored(values: Any, type_: pa.DataType) -> np.ndarray[Any, Any]:
         out[:] = items if set(map(type, items)) <= {str} else [str(v) for v in items]
         return out
     return np.ascontiguousarray(values, dtype=np.dtype(type_.to_pandas_dtype()))
+
+
+@contextmanager
+def _collector_paused() -> Iterator[None]:
+    """Python's cyclic garbage collector off while the messages are decoded.
+
+    Decoding creates and frees a few objects per message (JSON dicts, payload slices), all
+    freed by reference counting as each batch is written; the collector would only walk them
+    (some 0.01 s per reference log). It is back on, as it was, afterwards.
+    """
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
 
 def _roles_by_topic(campaign: Campaign) -> dict[str, tuple[str, Ring | None]]:
@@ -475,36 +494,37 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
     scan = McapScan(log, recover=recover)
     decoders = _Decoders(name)
     other: dict[str, int] = {}
-    for batch in progress(scan, label=f"ingest {log.name}"):
-        for cid, (log_times, payloads) in batch.messages.items():
-            ch = scan.channels[cid]
-            hit = by_topic.get(ch.topic)
-            if hit is None and ch.topic in by_module:
-                mr, mk = by_module[ch.topic]
-                ms = streams[mr.name]
-                ms.n_messages += len(payloads)
-                ms.encodings.add(ch.message_encoding)
-                ms.schemas.add(ch.schema.name if ch.schema else "")
-                mc = decoders.decode(ch, "ring", payloads, log_times, 0, mr.fields)
-                module_rows[mr.name][mk].append((mc["t_ns"], mc["counts"][:, 0]))
-                continue
-            if hit is None:
-                other[ch.topic] = other.get(ch.topic, 0) + len(payloads)
-                continue
-            role, ring = hit
-            s = streams[ring.name] if ring is not None else streams[role]
-            s.n_messages += len(payloads)
-            s.encodings.add(ch.message_encoding)
-            s.schemas.add(ch.schema.name if ch.schema else "")
-            k = ring.n_modules if ring is not None else 0
-            layout: Layout = ring.fields if ring is not None else None
-            if role == "pose":
-                layout = campaign.topics.pose_fields
-            cols = decoders.decode(ch, role, payloads, log_times, k, layout)
-            if ring is not None:
-                cols = _ring_columns(cols, ring)
-            assert s.writer is not None
-            s.writer.push(cols)
+    with _collector_paused():  # the decoded messages hold no cycles
+        for batch in progress(scan, label=f"ingest {log.name}"):
+            for cid, (log_times, payloads) in batch.messages.items():
+                ch = scan.channels[cid]
+                hit = by_topic.get(ch.topic)
+                if hit is None and ch.topic in by_module:
+                    mr, mk = by_module[ch.topic]
+                    ms = streams[mr.name]
+                    ms.n_messages += len(payloads)
+                    ms.encodings.add(ch.message_encoding)
+                    ms.schemas.add(ch.schema.name if ch.schema else "")
+                    mc = decoders.decode(ch, "ring", payloads, log_times, 0, mr.fields)
+                    module_rows[mr.name][mk].append((mc["t_ns"], mc["counts"][:, 0]))
+                    continue
+                if hit is None:
+                    other[ch.topic] = other.get(ch.topic, 0) + len(payloads)
+                    continue
+                role, ring = hit
+                s = streams[ring.name] if ring is not None else streams[role]
+                s.n_messages += len(payloads)
+                s.encodings.add(ch.message_encoding)
+                s.schemas.add(ch.schema.name if ch.schema else "")
+                k = ring.n_modules if ring is not None else 0
+                layout: Layout = ring.fields if ring is not None else None
+                if role == "pose":
+                    layout = campaign.topics.pose_fields
+                cols = decoders.decode(ch, role, payloads, log_times, k, layout)
+                if ring is not None:
+                    cols = _ring_columns(cols, ring)
+                assert s.writer is not None
+                s.writer.push(cols)
 
     problems: list[str] = []
     warnings: list[str] = []
