@@ -1,7 +1,10 @@
 """Scanning MCAP logs: a validating record scanner that also recovers what precedes damage.
 
 The scanner walks the file's data section record by record, in file order, without the
-summary or the index (which is what makes ``--recover`` possible and the common case fast):
+summary or the chunk index (which is what makes ``--recover`` possible and the common case
+fast); inside a complete chunk, the MessageIndex records that follow it locate the messages
+where they explain the chunk's records exactly (:func:`_indexed_starts`), else the chunk's
+records are walked one by one too:
 
 - the leading and trailing magic, every record's length against the bytes left and a sane
   limit (:data:`MAX_RECORD_BYTES`, checked *before* anything is read or decompressed, so a
