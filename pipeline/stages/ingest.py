@@ -10,8 +10,9 @@ docs/ingest.md).
 Memory is bounded: messages are decoded chunk by chunk, time-sorted through a bounded buffer
 and written as Parquet row groups as they come; the statistics are gathered from those rows,
 and the clock-step and stuck checks and the alignment then stream over the written rows batch
-by batch, from memory while all streams fit :data:`HELD_BYTES`, else from the files. This module orchestrates; the streaming statistics and failures
-are :mod:`pipeline.stages.ingest_stats`, the alignment :mod:`pipeline.stages.align`.
+by batch, from memory while all streams fit :data:`HELD_BYTES`, else from the files. This
+module orchestrates; the streaming statistics and failures are
+:mod:`pipeline.stages.ingest_stats`, the alignment :mod:`pipeline.stages.align`.
 """
 
 from __future__ import annotations
