@@ -302,10 +302,14 @@ def read_ingest_table(
     name: str,
     need: Sequence[str] = ("t_ns",),
     columns: Sequence[str] | None = None,
+    copy: bool = True,
 ) -> Columns:
-    """``<name>.parquet`` of an ingest folder (``ring1``, ``aligned``, ``pose``, ...)."""
+    """``<name>.parquet`` of an ingest folder (``ring1``, ``aligned``, ``pose``, ...).
+
+    ``copy=False``: number columns as read-only views of the buffers pyarrow read (for a
+    reader that copies or only reads them)."""
     p = Path(folder) / f"{name}.parquet"
-    data = _read_parquet(p, "ingest folder", columns)
+    data = _read_parquet(p, "ingest folder", columns, copy)
     _need(data, p, "ingest folder", need)
     return Columns(p, data)
 

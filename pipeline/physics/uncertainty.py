@@ -167,9 +167,9 @@ class ForceVariance:
     hysteresis: FloatArray
     alignment: FloatArray | None = None
 
-    @property
+    @cached_property
     def total(self) -> FloatArray:
-        """Sum of the independent parts [N^2]."""
+        """Sum of the independent parts [N^2] (made once: the column and the budget read it)."""
         out: FloatArray = (
             self.noise + self.offset + self.calibration + self.latency + self.hysteresis
         )
@@ -204,12 +204,24 @@ def alignment_error(
         t_ns: the ring's sample times, shape (T_r,) [ns].
         index: the ring sample used for each reference sample, shape (T,).
         t_ref_ns: the reference times, shape (T,) [ns].
+
+    Where every reference sample is the ring's own (t_r = t: the first ring) the term is 0
+    wherever the ring's force has a rate (NaN elsewhere), and the rate is not computed.
     """
     t = np.asarray(t_ns, dtype=np.int64)
     idx = np.asarray(index, dtype=np.int64)
     ref = np.asarray(t_ref_ns, dtype=np.int64)
+    lag = t[idx] - ref
+    out: FloatArray
+    if not lag.any():  # the reference samples themselves (the first ring): no rate needed
+        f = np.asarray(force, dtype=np.float64)
+        known = np.isfinite(f)  # where force_rate gives a rate (0 * rate = 0), else NaN
+        if known.sum() < 2:
+            known[:] = False
+        out = np.where(known[idx], 0.0, np.nan)
+        return out
     rate = force_rate(force, (t - t[0]) * 1e-9)
-    out: FloatArray = rate[idx] * ((t[idx] - ref) * 1e-9)
+    out = rate[idx] * (lag * 1e-9)
     return out
 
 

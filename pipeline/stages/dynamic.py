@@ -57,7 +57,12 @@ from pipeline.physics import hysteresis as hy
 from pipeline.physics.hydrostatics import height_m, static_reading
 from pipeline.physics.sensor import dp_from_counts
 from pipeline.stages.align import shift_onto_clock
-from pipeline.stages.quiet import QuietWindow, find_quiet_window, find_quiet_window_after
+from pipeline.stages.quiet import (
+    QuietWindow,
+    RingActivity,
+    find_quiet_window,
+    find_quiet_window_after,
+)
 
 if TYPE_CHECKING:  # compute_dynamic also takes an events DataFrame (tests)
     import pandas as pd
@@ -226,6 +231,7 @@ def read_ingest(ingest_dir: Path, campaign: Campaign) -> tuple[list[RingData], C
         "aligned",
         ("ring", "t_ns", "pose_valid", "gx", "gy", "gz"),
         [*ALIGNED_COLUMNS, *(("x_m", "y_m", "z_m") if absolute else ())],
+        copy=False,  # every column is copied below
     )
     aligned_path = aligned.path
     ring_labels = aligned.labels("ring")
@@ -233,7 +239,8 @@ def read_ingest(ingest_dir: Path, campaign: Campaign) -> tuple[list[RingData], C
     rings: list[RingData] = []
     for ring in campaign.vehicle.rings:
         cols = [f"m{k + 1}_counts" for k in range(ring.n_modules)]
-        df = read_ingest_table(ingest_dir, ring.name, ["t_ns", *cols])
+        # the counts are stacked into one array; the times stay a read-only view
+        df = read_ingest_table(ingest_dir, ring.name, ["t_ns", *cols], copy=False)
         rows = np.flatnonzero(ring_labels.codes == ring_labels.code(ring.name))
         t = np.asarray(df["t_ns"], dtype=np.int64)
         if rows.size != len(df) or not np.array_equal(t_aligned[rows], t):
@@ -469,25 +476,30 @@ def compute_dynamic(
     if events is not None and len(events):
         labels = np.array([str(x) for x in events["label"]], dtype=object)
         ev = (np.asarray(events["t_ns"], dtype=np.int64), labels)
+    residual0, ok0 = dp0 - dps0, codes0 == fl.OK
+    # the data windows before and after the disturbance test the same activity: made once
+    activity = RingActivity(first.t_ns, residual0, ok0)
     window = find_quiet_window(
         trial,
         first.t_ns,
-        dp0 - dps0,
-        codes0 == fl.OK,
+        residual0,
+        ok0,
         t_first_ns=t_first,
         min_duration_s=campaign.processing.quiet_min_duration_s,
         manifest_window_s=manifest_window_s,
         events=ev,
         plate_position_m=first.plate_position_m,
+        activity=activity,
     )
     after = find_quiet_window_after(
         first.t_ns,
-        dp0 - dps0,
-        codes0 == fl.OK,
+        residual0,
+        ok0,
         before=window,
         min_duration_s=campaign.processing.quiet_min_duration_s,
         events=ev,
         plate_position_m=first.plate_position_m,
+        activity=activity,
     )
     table = _LongTable(rings)
     offsets: list[dict[str, Any]] = []
@@ -526,7 +538,7 @@ def compute_dynamic(
             )
         intervals.extend(ivs)
         off_tk = np.broadcast_to(off_t, dp.shape)
-        dyn = dp - dp_s - off_tk
+        dyn = residual - off_tk  # dP - dP_s - o
         if campaign.processing.lowpass_hz is not None:  # docs/dynamic-forces.md "Low-pass"
             from pipeline.physics.lowpass import lowpass
 

@@ -45,7 +45,7 @@ from pipeline.io.atomic import atomic_path, write_json
 from pipeline.io.contracts import Columns, DynamicTable, read_dynamic
 from pipeline.io.parquet import write_columns
 from pipeline.physics.forces import buoyancy_force, ring_force
-from pipeline.physics.fourier import batch_fit
+from pipeline.physics.fourier import BatchFit, batch_fit
 
 if TYPE_CHECKING:  # ring_pressures also takes a DataFrame (tests)
     import pandas as pd
@@ -79,10 +79,12 @@ class RingPressures:
 @dataclass(frozen=True)
 class ForcesResult:
     """Output of :func:`compute_forces`: the forces table (numpy columns, ``to_frame()`` for
-    pandas) and one-line warnings."""
+    pandas), one-line warnings and each ring's fit at its own samples (in manifest order; the
+    model-violation monitor reads their residuals, :mod:`pipeline.stages.uncertainty`)."""
 
     table: Columns
     warnings: list[str] = field(default_factory=list)
+    fits: tuple[BatchFit, ...] = ()
 
 
 def ring_pressures(
@@ -155,6 +157,7 @@ def compute_forces(
     fz_total = np.zeros(n)
     warnings: list[str] = []
     label = f"trial {trial!r}: " if trial else ""
+    fits: list[BatchFit] = []
     for ring, rp in zip(v.rings, rings, strict=True):
         fit = batch_fit(
             rp.dynamic_dp_pa,
@@ -166,6 +169,7 @@ def compute_forces(
             mode_rule=proc.mode_rule,
             absolute=ring.absolute,
         )  # S(23): pseudo-inverse fit per validity pattern (a_0 column for absolute modules)
+        fits.append(fit)
         fy, fz = ring_force(fit.coefficients, ring.radius_m, ring.segment_length_m)
         idx, ok = align_to(t_ref, rp.t_ns)
         fy_r = np.where(ok, fy[idx], np.nan)
@@ -202,7 +206,7 @@ def compute_forces(
     cols["static_fz_n"] = f_s[:, 2]
     cols["roll_rad"] = rings[0].roll_rad
     cols["pitch_rad"] = rings[0].pitch_rad
-    return ForcesResult(Columns(Path("forces table"), dict(cols)), warnings)
+    return ForcesResult(Columns(Path("forces table"), dict(cols)), warnings, tuple(fits))
 
 
 def sidecar_path(output: Path) -> Path:
@@ -240,6 +244,7 @@ def run_forces(
     result = compute_forces(campaign, rings, dynamic_path.stem)
     cal = read_calibration_errors(calibration_path) if calibration_path is not None else None
     quiet = read_quiet_window(layout.dynamic_sidecar(dynamic_path))
+    applied = read_applied_clock_offset(layout.dynamic_sidecar(dynamic_path))
     unc = force_uncertainty(
         campaign,
         table,
@@ -248,7 +253,8 @@ def run_forces(
         quiet,
         cal,
         dynamic_path.stem,
-        read_applied_clock_offset(layout.dynamic_sidecar(dynamic_path)),
+        applied,
+        result.fits,
     )
     forces_table = Columns(Path(output), {**result.table.data, **unc.columns})
     output = Path(output)
@@ -263,13 +269,7 @@ def run_forces(
                 "calibration": cal is not None,
                 "latency": bool(cal and cal.has_latency),
                 "latency_se_s": cal.latency_se_s if cal else 0.0,
-                "latency_rms_error_s": (
-                    cal.latency_rms_error_s(
-                        read_applied_clock_offset(layout.dynamic_sidecar(dynamic_path))
-                    )
-                    if cal
-                    else 0.0
-                ),
+                "latency_rms_error_s": cal.latency_rms_error_s(applied) if cal else 0.0,
             },
             "error_budget": unc.budget,
             "model_violation": unc.monitor,

@@ -26,6 +26,7 @@ A trial without a usable window raises :class:`pipeline.errors.StageError` namin
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import numpy.typing as npt
@@ -132,6 +133,81 @@ def rolling_std(x: npt.ArrayLike, valid: npt.ArrayLike, window: int) -> FloatArr
     return np.where(n >= max(2, window // 2), std, np.nan)
 
 
+def row_median(x: npt.ArrayLike) -> FloatArray:
+    """Median of each row of ``x`` (T, K) over its non-NaN entries, NaN for a row without one.
+
+    ``np.nanmedian(x, axis=1)`` to the bit (the middle value of the sorted entries, or the
+    mean (lo + hi) / 2 of the two middle ones), from one sort of the whole array instead of
+    numpy's masked-array median, which costs ten times more on the short rows of a ring.
+    """
+    a = np.asarray(x, dtype=np.float64)
+    n_t, n_k = a.shape
+    if n_k == 0:
+        return np.full(n_t, np.nan)
+    s = np.sort(a, axis=1)  # NaN last
+    n = (~np.isnan(a)).sum(axis=1)
+    hi = n // 2
+    lo = np.where(n % 2 == 1, hi, hi - 1)
+    rows = np.arange(n_t)
+    low = s[rows, np.clip(lo, 0, n_k - 1)]
+    high = s[rows, np.clip(hi, 0, n_k - 1)]
+    out: FloatArray = np.where(n > 0, (low + high) / 2.0, np.nan)
+    return out
+
+
+@dataclass(frozen=True)
+class RingActivity:
+    """The pressure activity of one ring's samples (module docstring), made when first needed
+    and then kept: the windows before and after the disturbance test the same samples.
+
+    Attributes:
+        t_ns: sample times, shape (T,) [ns].
+        residual_pa: calibrated minus static pressure per module, shape (T, K) [Pa].
+        valid: usable samples, shape (T, K).
+        window_s: the activity window [s].
+    """
+
+    t_ns: IntArray
+    residual_pa: FloatArray
+    valid: BoolArray
+    window_s: float = ACTIVITY_WINDOW_S
+
+    @cached_property
+    def window(self) -> int:
+        """The activity window in samples (median sample spacing; at least 3)."""
+        dt_s = float(np.median(np.diff(self.t_ns))) * 1e-9
+        return max(3, int(round(self.window_s / dt_s)))
+
+    @cached_property
+    def trailing(self) -> FloatArray:
+        """Activity over the window ending at each sample, shape (T,) [Pa]: the median over
+        modules of :func:`rolling_std` (NaN where no module has one)."""
+        return row_median(rolling_std(self.residual_pa, self.valid, self.window))
+
+    def centred(self) -> FloatArray:
+        """Activity over the window centred on each sample, shape (T,) [Pa]: the trailing
+        one ending ``window // 2`` samples later (NaN for the last ``window // 2``)."""
+        t = self.trailing
+        half = self.window // 2
+        out = np.full(t.size, np.nan)
+        out[: t.size - half] = t[half:]
+        return out
+
+
+def _activity(
+    t: IntArray,
+    residual_pa: npt.ArrayLike,
+    valid: npt.ArrayLike,
+    window_s: float,
+    given: RingActivity | None,
+) -> RingActivity:
+    """``given``, or the activity of these samples."""
+    if given is not None:
+        return given
+    x = np.asarray(residual_pa, dtype=np.float64)
+    return RingActivity(t, x, np.asarray(valid, dtype=bool), window_s)
+
+
 def _runs(mask: BoolArray) -> list[tuple[int, int]]:
     """(start, end) inclusive index pairs of the True runs of ``mask``."""
     m = np.concatenate([[False], mask, [False]]).astype(np.int8)
@@ -148,6 +224,8 @@ def from_data(
     plate_position_m: npt.ArrayLike | None,
     min_duration_s: float,
     activity_window_s: float = ACTIVITY_WINDOW_S,
+    *,
+    activity: RingActivity | None = None,
 ) -> QuietWindow | None:
     """Detect the quiet window from the data (module docstring), or None if there is none.
 
@@ -158,27 +236,21 @@ def from_data(
         plate_position_m: plate position at the sample times, shape (T,) [m] (NaN where
             unknown), or None without a plate stream.
         min_duration_s: shortest acceptable window [s].
-        activity_window_s: trailing window of the activity measure [s].
+        activity_window_s: window of the activity measure [s].
+        activity: the activity of these samples (:class:`RingActivity`, the same
+            ``activity_window_s``), if already made; None: made here.
     """
     t = np.asarray(t_ns, dtype=np.int64)
     if t.size < 3:
         return None
-    dt_s = float(np.median(np.diff(t))) * 1e-9
-    w = max(3, int(round(activity_window_s / dt_s)))
-    trailing = rolling_std(residual_pa, valid, w)
-    std = np.full_like(trailing, np.nan)  # centred: the trailing window ending w // 2 later
-    half = w // 2
-    std[: t.size - half] = trailing[half:]
+    act = _activity(t, residual_pa, valid, activity_window_s, activity)
+    w = act.window
     with np.errstate(all="ignore"):
-        finite_rows = np.isfinite(std).any(axis=1)
-        activity = np.full(t.size, np.nan)
-        activity[finite_rows] = np.nanmedian(std[finite_rows], axis=1)
-    if not np.isfinite(activity).any():
+        level = act.centred()  # centred: rises half a window before the disturbance arrives
+    if not np.isfinite(level).any():
         return None
-    floor = float(np.nanpercentile(activity, NOISE_FLOOR_PERCENTILE))
-    quiet = np.isfinite(activity) & (
-        activity <= max(ACTIVITY_FACTOR * floor, floor + ACTIVITY_MARGIN_PA)
-    )
+    floor = float(np.nanpercentile(level, NOISE_FLOOR_PERCENTILE))
+    quiet = np.isfinite(level) & (level <= max(ACTIVITY_FACTOR * floor, floor + ACTIVITY_MARGIN_PA))
     onset = t.size  # first sample of the disturbance, by the plate
     have_plate = False
     if plate_position_m is not None:
@@ -217,6 +289,7 @@ def find_quiet_window(
     manifest_window_s: tuple[float, float] | None = None,
     events: tuple[npt.ArrayLike, npt.ArrayLike] | None = None,
     plate_position_m: npt.ArrayLike | None = None,
+    activity: RingActivity | None = None,
 ) -> QuietWindow:
     """The trial's quiet window: manifest, else events, else data (module docstring).
 
@@ -230,6 +303,7 @@ def find_quiet_window(
         manifest_window_s: the manifest's ``quiet_window_s`` [s], if given.
         events: (times [ns], labels) of the log's events, if it has them.
         plate_position_m: plate position at ``t_ns`` [m], if there is a plate stream.
+        activity: the activity of these samples, if already made (:func:`from_data`).
 
     Raises:
         StageError: no usable window (none found, or no valid sample inside it).
@@ -242,7 +316,7 @@ def find_quiet_window(
     elif events is not None and np.asarray(events[0]).size:
         window = from_events(events[0], events[1], t_first_ns)
     if window is None:
-        window = from_data(t, residual_pa, v, plate_position_m, min_duration_s)
+        window = from_data(t, residual_pa, v, plate_position_m, min_duration_s, activity=activity)
         if window is None:
             raise StageError(
                 f"trial {trial!r}: no usable quiet window (no events, no manifest "
@@ -298,6 +372,8 @@ def after_from_data(
     before: QuietWindow,
     min_duration_s: float,
     activity_window_s: float = ACTIVITY_WINDOW_S,
+    *,
+    activity: RingActivity | None = None,
 ) -> QuietWindow | None:
     """The settled window at the end of a trial, from the data (needs a plate stream).
 
@@ -305,14 +381,15 @@ def after_from_data(
     least :data:`AFTER_SETTLE_S` after the plate last moved and reaches the log's end; its last
     :data:`AFTER_MAX_S` at most, and at least ``min_duration_s``. None without a plate stream
     (an unknown disturbance end), or when the trial ends before the tank has settled.
+    ``activity``: as for :func:`from_data`.
     """
     t = np.asarray(t_ns, dtype=np.int64)
     if plate_position_m is None or t.size < 3:
         return None
     p = np.asarray(plate_position_m, dtype=np.float64)
     known = np.isfinite(p)
-    dt_s = float(np.median(np.diff(t))) * 1e-9
-    w = max(3, int(round(activity_window_s / dt_s)))
+    act = _activity(t, residual_pa, valid, activity_window_s, activity)
+    w = act.window
     if known.sum() < w:
         return None
     ref = float(np.median(p[known][:w]))
@@ -321,18 +398,13 @@ def after_from_data(
     if not moving.any():
         return None
     settled_ns = int(t[np.flatnonzero(moving)[-1]]) + int(AFTER_SETTLE_S * 1e9)
-    trailing = rolling_std(residual_pa, valid, w)
     with np.errstate(all="ignore"):
-        rows = np.isfinite(trailing).any(axis=1)
-        activity = np.full(t.size, np.nan)
-        activity[rows] = np.nanmedian(trailing[rows], axis=1)
-    before_act = activity[before.mask(t)]
+        level = act.trailing
+    before_act = level[before.mask(t)]
     if not np.isfinite(before_act).any():
         return None
-    floor = float(np.nanpercentile(activity, NOISE_FLOOR_PERCENTILE))
-    quiet = np.isfinite(activity) & (
-        activity <= max(ACTIVITY_FACTOR * floor, floor + ACTIVITY_MARGIN_PA)
-    )
+    floor = float(np.nanpercentile(level, NOISE_FLOOR_PERCENTILE))
+    quiet = np.isfinite(level) & (level <= max(ACTIVITY_FACTOR * floor, floor + ACTIVITY_MARGIN_PA))
     quiet &= t >= settled_ns
     runs = _runs(quiet)
     if not runs or runs[-1][1] < t.size - 1 - w:
@@ -354,15 +426,20 @@ def find_quiet_window_after(
     min_duration_s: float,
     events: tuple[npt.ArrayLike, npt.ArrayLike] | None = None,
     plate_position_m: npt.ArrayLike | None = None,
+    activity: RingActivity | None = None,
 ) -> QuietWindow | None:
-    """The quiet window after the disturbance: events, else data; None if there is none."""
+    """The quiet window after the disturbance: events, else data; None if there is none.
+
+    ``activity``: the activity of these samples, if already made (:func:`from_data`)."""
     t = np.asarray(t_ns, dtype=np.int64)
     v = np.asarray(valid, dtype=bool)
     window: QuietWindow | None = None
     if events is not None and np.asarray(events[0]).size:
         window = after_from_events(events[0], events[1], before, int(t.max()))
     if window is None:
-        window = after_from_data(t, residual_pa, v, plate_position_m, before, min_duration_s)
+        window = after_from_data(
+            t, residual_pa, v, plate_position_m, before, min_duration_s, activity=activity
+        )
     if window is None or window.t_start_ns <= before.t_end_ns:
         return None
     if not (window.mask(t)[:, None] & v).any():

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,7 +37,7 @@ from pipeline.config import Campaign, Ring
 from pipeline.errors import StageError
 from pipeline.io.calibration_json import read_calibration_doc
 from pipeline.io.contracts import DynamicTable
-from pipeline.physics.fourier import batch_fit, design_matrix, mask_patterns
+from pipeline.physics.fourier import BatchFit, batch_fit, design_matrix, mask_patterns
 from pipeline.physics.uncertainty import (
     ErrorModel,
     alignment_error,
@@ -174,6 +175,7 @@ def force_uncertainty(
     calibration: CalibrationErrors | None,
     trial: str = "",
     applied_clock_offset_s: float | None = None,
+    fits: Sequence[BatchFit] | None = None,
 ) -> UncertaintyResult:
     """Standard-error columns and the monitor (module docstring).
 
@@ -187,6 +189,10 @@ def force_uncertainty(
         calibration: the calibration's uncertainties or None.
         trial: trial name for the warnings.
         applied_clock_offset_s: the clock offset ``dynamic`` applied (None: as estimated).
+        fits: each ring's fit at its own samples as ``forces`` made it
+            (:attr:`pipeline.stages.forces.ForcesResult.fits`): the monitor takes the
+            residuals of a differential ring's fit instead of fitting again (None: fitted
+            here).
     """
     v, proc = campaign.vehicle, campaign.processing
     n_ref = alignment[0][0].size
@@ -208,7 +214,12 @@ def force_uncertainty(
             f"{label}no calibration given: slope and latency uncertainty left out of the "
             "force standard errors"
         )
-    blocks: dict[str, list[FloatArray]] = {k: [] for k in ("dyn", "valid", "dq", "rate", "hq")}
+    m_total = sum(ring.n_modules for ring in v.rings)
+    # the readings of all rings at the reference samples, side by side (ring r in its columns)
+    stacked = {k: np.empty((n_ref, m_total)) for k in ("dq", "rate", "hq")}
+    # per ring: its dynamic pressures and where they are valid inside the quiet window, at its
+    # own samples (the covariance takes them at the reference samples inside the window)
+    quiet_parts: list[tuple[FloatArray, BoolArray, IntArray | None, BoolArray]] = []
     t_ref = ring_times[0][alignment[0][0]]
     align: dict[str, list[FloatArray]] = {n: [] for n in names}
     hyst_rel: list[float] = []
@@ -220,7 +231,13 @@ def force_uncertainty(
     # sample, the pattern of the ring sample used (-1: none within one period)
     pattern_w: list[dict[str, FloatArray]] = []
     pattern_of: list[IntArray] = []
-    for ring, t_r, (idx, ok) in zip(v.rings, ring_times, alignment, strict=True):
+    start = 0
+    for r, (ring, t_r, (idx, ok)) in enumerate(zip(v.rings, ring_times, alignment, strict=True)):
+        cols = slice(start, start + ring.n_modules)
+        start += ring.n_modules
+        # the ring's own samples are the reference samples: no gather
+        own_samples = idx.size == t_r.size and bool(ok.all()) and np.array_equal(t_r, t_ref)
+        at = None if own_samples else idx
         dyn = pivot(table, ring, "dynamic_dp_pa")
         valid = pivot(table, ring, "valid") == 1.0
         dp = pivot(table, ring, "dp_pa")
@@ -249,9 +266,9 @@ def force_uncertainty(
         for n, w_p in (("fy", wy_p), ("fz", wz_p)):
             own = (w_p[inverse] * use).sum(axis=1)
             align[n].append(alignment_error(own, t_r, idx, t_ref))
-        for key, arr in (("dyn", dyn), ("dq", dp - dp_q), ("rate", rate)):
-            blocks[key].append(arr[idx])
-        blocks["valid"].append(valid[idx] & inq[idx][:, None] & ok[:, None])
+        for key, arr in (("dq", dp - dp_q), ("rate", rate)):
+            _put(stacked[key], cols, arr, at)
+        quiet_parts.append((dyn, valid & inq[:, None], at, ok))
         n_quiet.append(use_q.sum(axis=0).astype(np.float64))
         cal = calibration.slope_rel_se if calibration else {}
         rel += [cal.get((ring.name, k + 1), 0.0) for k in range(ring.n_modules)]
@@ -259,22 +276,23 @@ def force_uncertainty(
             hy = pivot(table, ring, "hysteresis_pa")
             with np.errstate(invalid="ignore", divide="ignore"):
                 hy_q = np.where(use_q, hy, 0.0).sum(axis=0) / use_q.sum(axis=0)
-            blocks["hq"].append((hy - hy_q)[idx])
+            _put(stacked["hq"], cols, hy - hy_q, at)
         else:
-            blocks["hq"].append(np.zeros((n_ref, ring.n_modules)))
+            stacked["hq"][:, cols] = 0.0
         widths = calibration.hysteresis_width if calibration else {}
         for k in range(ring.n_modules):
             width, width_se = widths.get((ring.name, k + 1), (0.0, 0.0))
             compensated = has_hyst and width > 0
             hyst_rel.append(width_se / width if compensated else 0.0)
             hyst_floor.append((width_se / 2.0) ** 2 if not compensated and width_se > 0 else 0.0)
+        # the monitor fits without a_0 (absolute rings: fitted here, as forces fits with it)
+        fit = fits[r] if fits is not None and not ring.absolute else None
         res.monitor += _monitor(
-            ring, dyn, valid, inq, proc.fourier_modes, proc.min_modules, proc.mode_rule
+            ring, dyn, valid, inq, proc.fourier_modes, proc.min_modules, proc.mode_rule, fit
         )
     # the quiet covariance over all modules of all rings, on the reference samples inside it
-    stacked = {k: np.hstack(b) for k, b in blocks.items()}
-    in_ref = stacked["valid"].any(axis=1)
-    sigma = quiet_covariance(stacked["dyn"], stacked["valid"], in_ref)
+    dyn_q, valid_q = _quiet_rows(quiet_parts)
+    sigma = quiet_covariance(dyn_q, valid_q, np.ones(dyn_q.shape[0], dtype=bool))
     model = ErrorModel(
         sigma_q=sigma,
         n_quiet=np.concatenate(n_quiet),
@@ -288,7 +306,6 @@ def force_uncertainty(
         hysteresis_from_quiet=stacked["hq"],
         hysteresis_floor_var=np.asarray(hyst_floor, dtype=np.float64),
     )
-    m_total = sigma.shape[0]
     # full-width weight rows: ring r's patterns in its own columns, zeros elsewhere, and a
     # last all-NaN row for "no sample" (pattern -1)
     full: list[dict[str, FloatArray]] = []
@@ -326,6 +343,37 @@ def force_uncertainty(
     return res
 
 
+def _put(dest: npt.NDArray[Any], cols: slice, arr: npt.NDArray[Any], at: IntArray | None) -> None:
+    """``dest[:, cols]`` = the rows ``at`` of ``arr`` (None: all, in order)."""
+    dest[:, cols] = arr if at is None else arr[at]
+
+
+def _quiet_rows(
+    parts: Sequence[tuple[FloatArray, BoolArray, IntArray | None, BoolArray]],
+) -> tuple[FloatArray, BoolArray]:
+    """The rings' dynamic pressures and validity side by side (ring r in its columns) on the
+    reference samples where some ring has a valid reading inside the quiet window, in order:
+    shapes (n, M), the rows :func:`pipeline.physics.uncertainty.quiet_covariance` uses.
+
+    ``parts``: per ring, its readings (T_r, K_r), their validity inside the window (T_r, K_r),
+    the ring sample of each reference sample (None: the same sample) and whether it lies
+    within one period (T,)."""
+
+    def at_ref(arr: npt.NDArray[Any], at: IntArray | None) -> npt.NDArray[Any]:
+        return arr if at is None else arr[at]
+
+    in_ref = np.zeros(parts[0][3].size, dtype=bool)
+    for _, quiet_valid, at, ok in parts:
+        in_ref |= at_ref(np.asarray(quiet_valid.any(axis=1)), at) & ok
+    rows = np.flatnonzero(in_ref)
+    dyn_cols, valid_cols = [], []
+    for dyn, quiet_valid, at, ok in parts:
+        sel = rows if at is None else at[rows]
+        dyn_cols.append(dyn[sel])
+        valid_cols.append(quiet_valid[sel] & ok[rows][:, None])
+    return np.hstack(dyn_cols), np.hstack(valid_cols)
+
+
 def _budget(var: Any) -> dict[str, float | None]:
     """RMS standard error of each source over the trial [N]."""
     return {
@@ -347,20 +395,29 @@ def _monitor(
     max_modes: int,
     min_modules: int,
     mode_rule: str,
+    fit: BatchFit | None = None,
 ) -> list[dict[str, Any]]:
-    """Per module: fit residual RMS in and outside the quiet window where the fit is redundant."""
-    fit = batch_fit(
-        dyn, valid, ring.gamma, ring.port_separation_rad, max_modes, min_modules, mode_rule
-    )
+    """Per module: fit residual RMS in and outside the quiet window where the fit is redundant.
+
+    ``fit``: the differential fit of these readings (:func:`pipeline.physics.fourier.batch_fit`
+    of ``dyn`` and ``valid`` with these settings), if already made; None: fitted here.
+    """
+    if fit is None:
+        fit = batch_fit(
+            dyn, valid, ring.gamma, ring.port_separation_rad, max_modes, min_modules, mode_rule
+        )
     pred = fit.coefficients @ design_matrix(ring.gamma, ring.port_separation_rad, max_modes).T
     redundant = (fit.rank > 0) & (fit.n_valid > fit.rank)
     r = np.where(valid & redundant[:, None], dyn - pred, np.nan)
+    by_module = np.ascontiguousarray(r.T)  # (K, T): each module's residuals one row
+    r_quiet, r_rest = by_module[:, in_quiet], by_module[:, ~in_quiet]
+    n_rest = np.isfinite(r_rest).sum(axis=1)
     out: list[dict[str, Any]] = []
     for k in range(ring.n_modules):
-        q = _rms(r[in_quiet, k])
-        d = _rms(r[~in_quiet, k])
+        q = _rms(r_quiet[k])
+        d = _rms(r_rest[k])
         ratio = d / q if (q and d is not None) else None
-        n_red = int(np.isfinite(r[~in_quiet, k]).sum())
+        n_red = int(n_rest[k])
         out.append(
             {
                 "ring": ring.name,

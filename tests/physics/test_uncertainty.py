@@ -268,3 +268,19 @@ def test_alignment_adds_its_square_to_the_variance() -> None:
     var = force_variance(w, model, a)
     assert var.alignment is not None
     np.testing.assert_allclose(var.total - base.total, a * a)
+
+
+@pytest.mark.parametrize("n_known", [0, 1, 2, 400])
+def test_alignment_error_of_the_reference_samples_is_the_rate_times_zero(n_known: int) -> None:
+    """The shortcut for a ring on the reference times (no rate computed) gives what
+    rate * (t_r - t) does: 0 where the force has a rate, NaN where it has none."""
+    rng = np.random.default_rng(7)
+    t = np.cumsum(rng.integers(4_000_000, 6_000_000, 400)).astype(np.int64)
+    f = np.full(t.size, np.nan)
+    f[rng.permutation(t.size)[:n_known]] = rng.normal(0.0, 5.0, n_known)
+    idx = np.arange(t.size)
+    got = alignment_error(f, t, idx, t)
+    rate = force_rate(f, (t - t[0]) * 1e-9)
+    want = rate[idx] * ((t[idx] - t) * 1e-9)
+    assert np.array_equal(np.isnan(got), np.isnan(want))
+    assert (got[~np.isnan(got)] == 0.0).all()

@@ -293,3 +293,26 @@ def test_standard_errors_cover_a_second_ring_on_another_clock(
     budget = json.loads((root / "forces" / "trial-a.forces.json").read_text())["error_budget"]
     assert budget["ring1_fy"]["alignment_n"] == 0.0  # the reference ring is its own time base
     assert budget["ring2_fy"]["alignment_n"] > 0.0 and budget["fy"]["alignment_n"] > 0.0
+
+
+def test_monitor_from_the_forces_fit_equals_its_own_fit(builder: Callable[..., Built]) -> None:
+    """run_forces hands each ring's fit to the monitor: the same records as fitting again."""
+    from pipeline.config import load_campaign
+    from pipeline.io.contracts import read_dynamic
+    from pipeline.stages.forces import compute_forces, ring_pressures
+    from pipeline.stages.uncertainty import _monitor
+
+    b = builder(duration_s=10.0)
+    root = Path(b.ingest_dir).parent.parent
+    dyn = root / "dynamic" / "trial-a.parquet"
+    run_dynamic(b.ingest_dir, b.campaign_path, b.calibration_path, dyn)
+    campaign = load_campaign(b.campaign_path, check_logs=False)
+    table = read_dynamic(dyn)
+    rings = [ring_pressures(table, r) for r in campaign.vehicle.rings]
+    fits = compute_forces(campaign, rings).fits
+    proc = campaign.processing
+    for ring, rp, fit in zip(campaign.vehicle.rings, rings, fits, strict=True):
+        in_quiet = rp.t_ns < rp.t_ns[0] + int(b.quiet_s * 1e9)
+        args = (ring, rp.dynamic_dp_pa, rp.valid, in_quiet, proc.fourier_modes)
+        settings = (proc.min_modules, proc.mode_rule)
+        assert _monitor(*args, *settings, fit) == _monitor(*args, *settings)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -9,6 +10,8 @@ from typing import Any
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from pipeline.cli import main
 from pipeline.errors import StageError
@@ -139,3 +142,61 @@ def test_window_after_from_data_needs_a_settled_tank() -> None:
         quiet.after_from_data(t[short], resid[short], valid[short], plate[short], before, 3) is None
     )
     assert quiet.after_from_data(t, resid, valid, None, before, 3.0) is None
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(1, 40),
+    st.integers(1, 8),
+    st.floats(0.0, 1.0),
+    st.integers(0, 2**31 - 1),
+)
+def test_row_median_is_nanmedian_to_the_bit(
+    n_t: int, n_k: int, nan_share: float, seed: int
+) -> None:
+    rng = np.random.default_rng(seed)
+    x = rng.normal(0.0, 3.0, (n_t, n_k))
+    x[rng.random(x.shape) < nan_share] = np.nan
+    x[rng.random(x.shape) < 0.1] = 1.5  # ties
+    got = quiet.row_median(x)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows
+        want = np.nanmedian(x, axis=1)
+    assert np.array_equal(np.isnan(got), np.isnan(want))
+    ok = ~np.isnan(want)
+    assert (got[ok].view(np.int64) == want[ok].view(np.int64)).all()
+
+
+def _plain_activity(resid: np.ndarray, valid: np.ndarray, w: int, centred: bool) -> np.ndarray:
+    """The activity as the module docstring states it: rolling_std, shifted half a window when
+    centred, then np.nanmedian over the modules of the rows with a value."""
+    std = quiet.rolling_std(resid, valid, w)
+    if centred:
+        shifted = np.full_like(std, np.nan)
+        shifted[: std.shape[0] - w // 2] = std[w // 2 :]
+        std = shifted
+    out = np.full(std.shape[0], np.nan)
+    rows = np.isfinite(std).any(axis=1)
+    out[rows] = np.nanmedian(std[rows], axis=1)
+    return out
+
+
+def test_ring_activity_is_the_plain_construction_and_serves_both_windows() -> None:
+    rng = np.random.default_rng(3)
+    dt = 5_000_000
+    t = np.arange(0, 40_000_000_000, dt, dtype=np.int64)
+    resid = rng.normal(0.0, 1.0, (t.size, 6))
+    resid[t > 10_000_000_000] *= 5.0
+    valid = rng.random(resid.shape) > 0.05
+    valid[:300, 2] = False
+    act = quiet.RingActivity(t, resid, valid)
+    assert act.window == 100
+    for centred, got in ((False, act.trailing), (True, act.centred())):
+        want = _plain_activity(resid, valid, act.window, centred)
+        assert np.array_equal(got, want, equal_nan=True)
+    plate = np.where((t > 12_000_000_000) & (t < 15_000_000_000), 0.05, 0.0)
+    before = quiet.from_data(t, resid, valid, plate, 3.0)
+    assert before == quiet.from_data(t, resid, valid, plate, 3.0, activity=act)
+    assert before is not None
+    after = quiet.after_from_data(t, resid, valid, plate, before, 3.0)
+    assert after == quiet.after_from_data(t, resid, valid, plate, before, 3.0, activity=act)
