@@ -596,12 +596,13 @@ class _LongTable:
         n = int(self.starts[-1])
         self.ring_codes = np.repeat(np.arange(len(rings), dtype=np.int8), sizes)
         self.failure_codes = np.zeros(n, dtype=np.int8)
-        self.data: dict[str, npt.NDArray[Any]] = {}
-        for c in COLUMNS:
-            if c in ("ring", "failure"):
-                continue
-            dtype = {"t_ns": np.int64, "module": np.int64, "valid": bool}.get(c, np.float64)
-            self.data[c] = np.empty(n, dtype=dtype)
+        self.data: dict[str, npt.NDArray[Any]] = {"valid": np.empty(n, dtype=bool)}
+        # the 8-byte columns as rows of one allocation: numpy asks the kernel for huge pages
+        # for it, and a fresh child then takes a few page faults instead of one per 4 KiB
+        wide = [c for c in COLUMNS if c not in ("ring", "failure", "valid")]
+        block = np.empty((len(wide), n))
+        for i, c in enumerate(wide):
+            self.data[c] = block[i].view(np.int64) if c in ("t_ns", "module") else block[i]
 
     def fill(
         self,

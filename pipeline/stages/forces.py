@@ -79,12 +79,14 @@ class RingPressures:
 @dataclass(frozen=True)
 class ForcesResult:
     """Output of :func:`compute_forces`: the forces table (numpy columns, ``to_frame()`` for
-    pandas), one-line warnings and each ring's fit at its own samples (in manifest order; the
-    model-violation monitor reads their residuals, :mod:`pipeline.stages.uncertainty`)."""
+    pandas), one-line warnings and, per ring in manifest order, its fit at its own samples
+    and its :func:`align_to` the first ring's times (which the standard errors and the
+    model-violation monitor use, :mod:`pipeline.stages.uncertainty`)."""
 
     table: Columns
     warnings: list[str] = field(default_factory=list)
     fits: tuple[BatchFit, ...] = ()
+    alignment: tuple[tuple[IntArray, BoolArray], ...] = ()
 
 
 def ring_pressures(
@@ -158,6 +160,7 @@ def compute_forces(
     warnings: list[str] = []
     label = f"trial {trial!r}: " if trial else ""
     fits: list[BatchFit] = []
+    alignment: list[tuple[IntArray, BoolArray]] = []
     for ring, rp in zip(v.rings, rings, strict=True):
         fit = batch_fit(
             rp.dynamic_dp_pa,
@@ -172,6 +175,7 @@ def compute_forces(
         fits.append(fit)
         fy, fz = ring_force(fit.coefficients, ring.radius_m, ring.segment_length_m)
         idx, ok = align_to(t_ref, rp.t_ns)
+        alignment.append((idx, ok))
         fy_r = np.where(ok, fy[idx], np.nan)
         fz_r = np.where(ok, fz[idx], np.nan)
         zero = np.zeros(n, np.int64)
@@ -206,7 +210,8 @@ def compute_forces(
     cols["static_fz_n"] = f_s[:, 2]
     cols["roll_rad"] = rings[0].roll_rad
     cols["pitch_rad"] = rings[0].pitch_rad
-    return ForcesResult(Columns(Path("forces table"), dict(cols)), warnings, tuple(fits))
+    table = Columns(Path("forces table"), dict(cols))
+    return ForcesResult(table, warnings, tuple(fits), tuple(alignment))
 
 
 def sidecar_path(output: Path) -> Path:
@@ -249,7 +254,7 @@ def run_forces(
         campaign,
         table,
         [rp.t_ns for rp in rings],
-        [align_to(rings[0].t_ns, rp.t_ns) for rp in rings],
+        list(result.alignment),
         quiet,
         cal,
         dynamic_path.stem,

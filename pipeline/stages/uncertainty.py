@@ -216,7 +216,9 @@ def force_uncertainty(
         )
     m_total = sum(ring.n_modules for ring in v.rings)
     # the readings of all rings at the reference samples, side by side (ring r in its columns)
-    stacked = {k: np.empty((n_ref, m_total)) for k in ("dq", "rate", "hq")}
+    # (one allocation: numpy asks for huge pages for it, so a fresh child faults in fewer pages)
+    keys = ("dq", "rate", "hq")
+    stacked = dict(zip(keys, np.empty((len(keys), n_ref, m_total)), strict=True))
     # per ring: its dynamic pressures and where they are valid inside the quiet window, at its
     # own samples (the covariance takes them at the reference samples inside the window)
     quiet_parts: list[tuple[FloatArray, BoolArray, IntArray | None, BoolArray]] = []
