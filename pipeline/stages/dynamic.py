@@ -300,9 +300,12 @@ def read_ingest(ingest_dir: Path, campaign: Campaign) -> tuple[list[RingData], C
     return rings, events
 
 
-def read_calibration(path: Path) -> dict[tuple[str, int], SensorCalibration]:
-    """Per (ring, module) slope, offset and failed flag of a calibration (docs/contracts.md)."""
-    sensors = read_calibration_doc(path)["sensors"]
+def read_calibration(
+    path: Path, doc: dict[str, Any] | None = None
+) -> dict[tuple[str, int], SensorCalibration]:
+    """Per (ring, module) slope, offset and failed flag of a calibration (docs/contracts.md);
+    ``doc``: the file as already read (:func:`read_calibration_doc`), else read here."""
+    sensors = (read_calibration_doc(path) if doc is None else doc)["sensors"]
     out: dict[tuple[str, int], SensorCalibration] = {}
     for i, s in enumerate(sensors):
         try:
@@ -318,14 +321,16 @@ def read_calibration(path: Path) -> dict[tuple[str, int], SensorCalibration]:
     return out
 
 
-def read_corrections(path: Path, campaign: Campaign) -> Corrections:
+def read_corrections(
+    path: Path, campaign: Campaign, doc: dict[str, Any] | None = None
+) -> Corrections:
     """Clock offset and hysteresis widths of a calibration JSON, with the manifest's overrides.
 
     ``processing.clock_offset_s`` wins over the calibration's ``clock_offset_s``; a calibration
     without the keys (an older one), or whose offset lies within :data:`CLOCK_SIGNIFICANCE`
-    standard errors of zero, gives no correction.
+    standard errors of zero, gives no correction. ``doc``: as for :func:`read_calibration`.
     """
-    doc = read_calibration_doc(path)
+    doc = read_calibration_doc(path) if doc is None else doc
     proc = campaign.processing
     offset, source = 0.0, "none"
     cal_off = doc.get("clock_offset_s")
@@ -695,12 +700,13 @@ def run_dynamic(
     campaign = load_campaign(campaign_path, check_logs=False)
     name = trial or output.stem
     window_s = next((t.quiet_window_s for t in campaign.trials if t.name == name), None)
-    cal = read_calibration(Path(calibration_path))
-    corr = read_corrections(Path(calibration_path), campaign)
+    doc = read_calibration_doc(calibration_path)  # read once for the three readers below
+    cal = read_calibration(Path(calibration_path), doc)
+    corr = read_corrections(Path(calibration_path), campaign, doc)
     rings, events = read_ingest(Path(ingest_dir), campaign)
     result = compute_dynamic(campaign, rings, cal, name, events, window_s, corr)
     timing = trial_clock_offset(
-        Path(ingest_dir), campaign, rings, cal, corr, Path(calibration_path)
+        Path(ingest_dir), campaign, rings, cal, corr, Path(calibration_path), doc
     )
     result.warnings.extend(timing.pop("warnings"))
     with atomic_path(output) as tmp:
@@ -742,6 +748,7 @@ def trial_clock_offset(
     cal: dict[tuple[str, int], SensorCalibration],
     corr: Corrections,
     calibration_path: Path,
+    doc: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The trial's own clock-offset estimate where its attitude moves enough (sidecar keys).
 
@@ -750,7 +757,8 @@ def trial_clock_offset(
     around the offset in use, in 4 ms steps on 50 Hz block means
     (:mod:`pipeline.stages.latency` ``TRIAL_*``). Keys
     ``clock_offset_trial_s``, ``clock_offset_trial_se_s``, ``clock_offset_static_rate_pa_s``
-    and ``clock_offset_disagrees`` (None where not estimated), and ``warnings``.
+    and ``clock_offset_disagrees`` (None where not estimated), and ``warnings``. ``doc``: the
+    calibration JSON as already read (:func:`read_calibration_doc`), else read here.
     """
     from pipeline.stages import latency
     from pipeline.stages.hysteresis_fit import compensated_counts
@@ -797,7 +805,7 @@ def trial_clock_offset(
         return out
     out["clock_offset_trial_s"] = est.offset_s
     out["clock_offset_trial_se_s"] = est.se_s if np.isfinite(est.se_s) else None
-    doc = read_calibration_doc(calibration_path)
+    doc = read_calibration_doc(calibration_path) if doc is None else doc
     cal_off, cal_se = doc.get("clock_offset_s"), doc.get("clock_offset_se_s")
     if isinstance(cal_off, int | float):
         bad = latency.disagrees(est, float(cal_off), float(cal_se or 0.0))
