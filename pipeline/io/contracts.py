@@ -257,9 +257,15 @@ def _read_parquet(
     except Exception as err:  # pyarrow raises several types for a damaged file
         raise StageError(f"{path}: cannot read Parquet ({contract}): {err}") from err
     return {
-        name: labels_column(col.combine_chunks(), copy)
+        name: labels_column(_one_array(col), copy)
         for name, col in zip(table.column_names, table.columns, strict=True)
     }
+
+
+def _one_array(col: Any) -> Any:
+    """A column read from Parquet as one Arrow array: its chunk when it has one (a file of one
+    row group; ``combine_chunks`` would copy it), else the chunks concatenated."""
+    return col.chunk(0) if col.num_chunks == 1 else col.combine_chunks()
 
 
 def _need(data: dict[str, Any], path: Path, contract: str, columns: Sequence[str]) -> None:
@@ -306,8 +312,8 @@ def read_ingest_table(
 ) -> Columns:
     """``<name>.parquet`` of an ingest folder (``ring1``, ``aligned``, ``pose``, ...).
 
-    ``copy=False``: number columns as read-only views of the buffers pyarrow read (for a
-    reader that copies or only reads them)."""
+    ``copy=False``: number columns as views of the buffers pyarrow read (for a reader that
+    copies or only reads them)."""
     p = Path(folder) / f"{name}.parquet"
     data = _read_parquet(p, "ingest folder", columns, copy)
     _need(data, p, "ingest folder", need)

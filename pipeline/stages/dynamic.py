@@ -239,7 +239,7 @@ def read_ingest(ingest_dir: Path, campaign: Campaign) -> tuple[list[RingData], C
     rings: list[RingData] = []
     for ring in campaign.vehicle.rings:
         cols = [f"m{k + 1}_counts" for k in range(ring.n_modules)]
-        # the counts are stacked into one array; the times stay a read-only view
+        # the counts are stacked into one array; the times stay a view of what pyarrow read
         df = read_ingest_table(ingest_dir, ring.name, ["t_ns", *cols], copy=False)
         rows = np.flatnonzero(ring_labels.codes == ring_labels.code(ring.name))
         t = np.asarray(df["t_ns"], dtype=np.int64)

@@ -125,3 +125,31 @@ def test_dynamic_ring_reads_only_what_is_needed_and_checks_the_ring(tmp_path: Pa
     check_dynamic_ring(read_dynamic(dup), "ring2", 4)  # the other ring has no duplicate
     with pytest.raises(StageError, match=r"missing column\(s\) 'gamma_rad' \(dynamic table\)"):
         read_dynamic_ring(path, "ring1", 3, (*need, "gamma_rad"))
+
+
+@pytest.mark.parametrize("row_group_size", [None, 3])
+def test_columns_read_from_one_or_many_row_groups(
+    tmp_path: Path, row_group_size: int | None
+) -> None:
+    """A file of one row group is read from its chunk (no concatenation), one of several
+    from the concatenated chunks: both give the columns pyarrow reads, copied or as views."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from pipeline.io.contracts import read_ingest_table
+
+    t = np.arange(10, dtype=np.int64) * 5
+    table = pa.table(
+        {
+            "t_ns": t,
+            "x": np.linspace(0.0, 1.0, 10),
+            "ok": t % 3 == 0,
+            "label": np.array(["a", "b"] * 5, dtype=object),
+        }
+    )
+    pq.write_table(table, tmp_path / "aligned.parquet", row_group_size=row_group_size)
+    want = pq.read_table(tmp_path / "aligned.parquet").to_pydict()
+    for copy in (True, False):
+        got = read_ingest_table(tmp_path, "aligned", copy=copy)
+        for name, values in want.items():
+            assert list(got[name]) == values
