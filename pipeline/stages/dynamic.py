@@ -57,7 +57,12 @@ from pipeline.physics import hysteresis as hy
 from pipeline.physics.hydrostatics import height_m, static_reading
 from pipeline.physics.sensor import dp_from_counts
 from pipeline.stages.align import shift_onto_clock
-from pipeline.stages.quiet import QuietWindow, find_quiet_window, find_quiet_window_after
+from pipeline.stages.quiet import (
+    QuietWindow,
+    RingActivity,
+    find_quiet_window,
+    find_quiet_window_after,
+)
 
 if TYPE_CHECKING:  # compute_dynamic also takes an events DataFrame (tests)
     import pandas as pd
@@ -226,6 +231,7 @@ def read_ingest(ingest_dir: Path, campaign: Campaign) -> tuple[list[RingData], C
         "aligned",
         ("ring", "t_ns", "pose_valid", "gx", "gy", "gz"),
         [*ALIGNED_COLUMNS, *(("x_m", "y_m", "z_m") if absolute else ())],
+        copy=False,  # every column is copied below
     )
     aligned_path = aligned.path
     ring_labels = aligned.labels("ring")
@@ -233,7 +239,8 @@ def read_ingest(ingest_dir: Path, campaign: Campaign) -> tuple[list[RingData], C
     rings: list[RingData] = []
     for ring in campaign.vehicle.rings:
         cols = [f"m{k + 1}_counts" for k in range(ring.n_modules)]
-        df = read_ingest_table(ingest_dir, ring.name, ["t_ns", *cols])
+        # the counts are stacked into one array; the times stay a view of what pyarrow read
+        df = read_ingest_table(ingest_dir, ring.name, ["t_ns", *cols], copy=False)
         rows = np.flatnonzero(ring_labels.codes == ring_labels.code(ring.name))
         t = np.asarray(df["t_ns"], dtype=np.int64)
         if rows.size != len(df) or not np.array_equal(t_aligned[rows], t):
@@ -293,9 +300,12 @@ def read_ingest(ingest_dir: Path, campaign: Campaign) -> tuple[list[RingData], C
     return rings, events
 
 
-def read_calibration(path: Path) -> dict[tuple[str, int], SensorCalibration]:
-    """Per (ring, module) slope, offset and failed flag of a calibration (docs/contracts.md)."""
-    sensors = read_calibration_doc(path)["sensors"]
+def read_calibration(
+    path: Path, doc: dict[str, Any] | None = None
+) -> dict[tuple[str, int], SensorCalibration]:
+    """Per (ring, module) slope, offset and failed flag of a calibration (docs/contracts.md);
+    ``doc``: the file as already read (:func:`read_calibration_doc`), else read here."""
+    sensors = (read_calibration_doc(path) if doc is None else doc)["sensors"]
     out: dict[tuple[str, int], SensorCalibration] = {}
     for i, s in enumerate(sensors):
         try:
@@ -311,14 +321,16 @@ def read_calibration(path: Path) -> dict[tuple[str, int], SensorCalibration]:
     return out
 
 
-def read_corrections(path: Path, campaign: Campaign) -> Corrections:
+def read_corrections(
+    path: Path, campaign: Campaign, doc: dict[str, Any] | None = None
+) -> Corrections:
     """Clock offset and hysteresis widths of a calibration JSON, with the manifest's overrides.
 
     ``processing.clock_offset_s`` wins over the calibration's ``clock_offset_s``; a calibration
     without the keys (an older one), or whose offset lies within :data:`CLOCK_SIGNIFICANCE`
-    standard errors of zero, gives no correction.
+    standard errors of zero, gives no correction. ``doc``: as for :func:`read_calibration`.
     """
-    doc = read_calibration_doc(path)
+    doc = read_calibration_doc(path) if doc is None else doc
     proc = campaign.processing
     offset, source = 0.0, "none"
     cal_off = doc.get("clock_offset_s")
@@ -469,25 +481,30 @@ def compute_dynamic(
     if events is not None and len(events):
         labels = np.array([str(x) for x in events["label"]], dtype=object)
         ev = (np.asarray(events["t_ns"], dtype=np.int64), labels)
+    residual0, ok0 = dp0 - dps0, codes0 == fl.OK
+    # the data windows before and after the disturbance test the same activity: made once
+    activity = RingActivity(first.t_ns, residual0, ok0)
     window = find_quiet_window(
         trial,
         first.t_ns,
-        dp0 - dps0,
-        codes0 == fl.OK,
+        residual0,
+        ok0,
         t_first_ns=t_first,
         min_duration_s=campaign.processing.quiet_min_duration_s,
         manifest_window_s=manifest_window_s,
         events=ev,
         plate_position_m=first.plate_position_m,
+        activity=activity,
     )
     after = find_quiet_window_after(
         first.t_ns,
-        dp0 - dps0,
-        codes0 == fl.OK,
+        residual0,
+        ok0,
         before=window,
         min_duration_s=campaign.processing.quiet_min_duration_s,
         events=ev,
         plate_position_m=first.plate_position_m,
+        activity=activity,
     )
     table = _LongTable(rings)
     offsets: list[dict[str, Any]] = []
@@ -526,7 +543,7 @@ def compute_dynamic(
             )
         intervals.extend(ivs)
         off_tk = np.broadcast_to(off_t, dp.shape)
-        dyn = dp - dp_s - off_tk
+        dyn = residual - off_tk  # dP - dP_s - o
         if campaign.processing.lowpass_hz is not None:  # docs/dynamic-forces.md "Low-pass"
             from pipeline.physics.lowpass import lowpass
 
@@ -584,12 +601,13 @@ class _LongTable:
         n = int(self.starts[-1])
         self.ring_codes = np.repeat(np.arange(len(rings), dtype=np.int8), sizes)
         self.failure_codes = np.zeros(n, dtype=np.int8)
-        self.data: dict[str, npt.NDArray[Any]] = {}
-        for c in COLUMNS:
-            if c in ("ring", "failure"):
-                continue
-            dtype = {"t_ns": np.int64, "module": np.int64, "valid": bool}.get(c, np.float64)
-            self.data[c] = np.empty(n, dtype=dtype)
+        self.data: dict[str, npt.NDArray[Any]] = {"valid": np.empty(n, dtype=bool)}
+        # the 8-byte columns as rows of one allocation: numpy asks the kernel for huge pages
+        # for it, and a fresh child then takes a few page faults instead of one per 4 KiB
+        wide = [c for c in COLUMNS if c not in ("ring", "failure", "valid")]
+        block = np.empty((len(wide), n))
+        for i, c in enumerate(wide):
+            self.data[c] = block[i].view(np.int64) if c in ("t_ns", "module") else block[i]
 
     def fill(
         self,
@@ -682,12 +700,13 @@ def run_dynamic(
     campaign = load_campaign(campaign_path, check_logs=False)
     name = trial or output.stem
     window_s = next((t.quiet_window_s for t in campaign.trials if t.name == name), None)
-    cal = read_calibration(Path(calibration_path))
-    corr = read_corrections(Path(calibration_path), campaign)
+    doc = read_calibration_doc(calibration_path)  # read once for the three readers below
+    cal = read_calibration(Path(calibration_path), doc)
+    corr = read_corrections(Path(calibration_path), campaign, doc)
     rings, events = read_ingest(Path(ingest_dir), campaign)
     result = compute_dynamic(campaign, rings, cal, name, events, window_s, corr)
     timing = trial_clock_offset(
-        Path(ingest_dir), campaign, rings, cal, corr, Path(calibration_path)
+        Path(ingest_dir), campaign, rings, cal, corr, Path(calibration_path), doc
     )
     result.warnings.extend(timing.pop("warnings"))
     with atomic_path(output) as tmp:
@@ -729,6 +748,7 @@ def trial_clock_offset(
     cal: dict[tuple[str, int], SensorCalibration],
     corr: Corrections,
     calibration_path: Path,
+    doc: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The trial's own clock-offset estimate where its attitude moves enough (sidecar keys).
 
@@ -737,7 +757,8 @@ def trial_clock_offset(
     around the offset in use, in 4 ms steps on 50 Hz block means
     (:mod:`pipeline.stages.latency` ``TRIAL_*``). Keys
     ``clock_offset_trial_s``, ``clock_offset_trial_se_s``, ``clock_offset_static_rate_pa_s``
-    and ``clock_offset_disagrees`` (None where not estimated), and ``warnings``.
+    and ``clock_offset_disagrees`` (None where not estimated), and ``warnings``. ``doc``: the
+    calibration JSON as already read (:func:`read_calibration_doc`), else read here.
     """
     from pipeline.stages import latency
     from pipeline.stages.hysteresis_fit import compensated_counts
@@ -784,7 +805,7 @@ def trial_clock_offset(
         return out
     out["clock_offset_trial_s"] = est.offset_s
     out["clock_offset_trial_se_s"] = est.se_s if np.isfinite(est.se_s) else None
-    doc = read_calibration_doc(calibration_path)
+    doc = read_calibration_doc(calibration_path) if doc is None else doc
     cal_off, cal_se = doc.get("clock_offset_s"), doc.get("clock_offset_se_s")
     if isinstance(cal_off, int | float):
         bad = latency.disagrees(est, float(cal_off), float(cal_se or 0.0))

@@ -45,7 +45,7 @@ from pipeline.io.atomic import atomic_path, write_json
 from pipeline.io.contracts import Columns, DynamicTable, read_dynamic
 from pipeline.io.parquet import write_columns
 from pipeline.physics.forces import buoyancy_force, ring_force
-from pipeline.physics.fourier import batch_fit
+from pipeline.physics.fourier import BatchFit, batch_fit
 
 if TYPE_CHECKING:  # ring_pressures also takes a DataFrame (tests)
     import pandas as pd
@@ -79,10 +79,14 @@ class RingPressures:
 @dataclass(frozen=True)
 class ForcesResult:
     """Output of :func:`compute_forces`: the forces table (numpy columns, ``to_frame()`` for
-    pandas) and one-line warnings."""
+    pandas), one-line warnings and, per ring in manifest order, its fit at its own samples
+    and its :func:`align_to` the first ring's times (which the standard errors and the
+    model-violation monitor use, :mod:`pipeline.stages.uncertainty`)."""
 
     table: Columns
     warnings: list[str] = field(default_factory=list)
+    fits: tuple[BatchFit, ...] = ()
+    alignment: tuple[tuple[IntArray, BoolArray], ...] = ()
 
 
 def ring_pressures(
@@ -155,6 +159,8 @@ def compute_forces(
     fz_total = np.zeros(n)
     warnings: list[str] = []
     label = f"trial {trial!r}: " if trial else ""
+    fits: list[BatchFit] = []
+    alignment: list[tuple[IntArray, BoolArray]] = []
     for ring, rp in zip(v.rings, rings, strict=True):
         fit = batch_fit(
             rp.dynamic_dp_pa,
@@ -166,8 +172,10 @@ def compute_forces(
             mode_rule=proc.mode_rule,
             absolute=ring.absolute,
         )  # S(23): pseudo-inverse fit per validity pattern (a_0 column for absolute modules)
+        fits.append(fit)
         fy, fz = ring_force(fit.coefficients, ring.radius_m, ring.segment_length_m)
         idx, ok = align_to(t_ref, rp.t_ns)
+        alignment.append((idx, ok))
         fy_r = np.where(ok, fy[idx], np.nan)
         fz_r = np.where(ok, fz[idx], np.nan)
         zero = np.zeros(n, np.int64)
@@ -202,7 +210,8 @@ def compute_forces(
     cols["static_fz_n"] = f_s[:, 2]
     cols["roll_rad"] = rings[0].roll_rad
     cols["pitch_rad"] = rings[0].pitch_rad
-    return ForcesResult(Columns(Path("forces table"), dict(cols)), warnings)
+    table = Columns(Path("forces table"), dict(cols))
+    return ForcesResult(table, warnings, tuple(fits), tuple(alignment))
 
 
 def sidecar_path(output: Path) -> Path:
@@ -240,15 +249,17 @@ def run_forces(
     result = compute_forces(campaign, rings, dynamic_path.stem)
     cal = read_calibration_errors(calibration_path) if calibration_path is not None else None
     quiet = read_quiet_window(layout.dynamic_sidecar(dynamic_path))
+    applied = read_applied_clock_offset(layout.dynamic_sidecar(dynamic_path))
     unc = force_uncertainty(
         campaign,
         table,
         [rp.t_ns for rp in rings],
-        [align_to(rings[0].t_ns, rp.t_ns) for rp in rings],
+        list(result.alignment),
         quiet,
         cal,
         dynamic_path.stem,
-        read_applied_clock_offset(layout.dynamic_sidecar(dynamic_path)),
+        applied,
+        result.fits,
     )
     forces_table = Columns(Path(output), {**result.table.data, **unc.columns})
     output = Path(output)
@@ -263,13 +274,7 @@ def run_forces(
                 "calibration": cal is not None,
                 "latency": bool(cal and cal.has_latency),
                 "latency_se_s": cal.latency_se_s if cal else 0.0,
-                "latency_rms_error_s": (
-                    cal.latency_rms_error_s(
-                        read_applied_clock_offset(layout.dynamic_sidecar(dynamic_path))
-                    )
-                    if cal
-                    else 0.0
-                ),
+                "latency_rms_error_s": cal.latency_rms_error_s(applied) if cal else 0.0,
             },
             "error_budget": unc.budget,
             "model_violation": unc.monitor,
