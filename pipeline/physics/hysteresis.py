@@ -34,6 +34,7 @@ NaN samples (no reading) leave the state unchanged.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -41,6 +42,7 @@ import numpy.typing as npt
 from pipeline.physics import savgol
 
 FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
 
 #: The model's weight b (H1) that the pipeline assumes when it identifies a module's loop width
 #: and compensates it: the shape of the loop (slope 1/2 inside the dead band), not fitted; the
@@ -65,11 +67,9 @@ def play(
     if xa.ndim == 1:
         return play(xa[:, None], np.atleast_1d(half_width), p0)[:, 0]
     r = np.broadcast_to(np.asarray(half_width, dtype=np.float64), (xa.shape[1],))
+    finite = np.isfinite(xa)
     if p0 is None:
-        finite = np.isfinite(xa)
-        first = np.argmax(finite, axis=0)
-        start = xa[first, np.arange(xa.shape[1])]
-        p = np.where(finite.any(axis=0), start, 0.0).astype(np.float64)
+        p = _relaxed_start(xa, finite)
     else:
         p = np.array(np.broadcast_to(np.asarray(p0, dtype=np.float64), (xa.shape[1],)))
     lo = xa - r
@@ -78,21 +78,114 @@ def play(
         out = _play_loop(p, lo, hi)
     else:
         out = _play_chunked(p, lo, hi)
-    out[~np.isfinite(xa)] = np.nan
+    if not finite.all():
+        np.copyto(out, np.nan, where=~finite)
     return out
 
 
+def _relaxed_start(x: FloatArray, finite: npt.NDArray[np.bool_] | None = None) -> FloatArray:
+    """The first finite sample of each column of ``x`` (T, K) (0 where none): a relaxed state."""
+    f = np.isfinite(x) if finite is None else finite
+    start = x[np.argmax(f, axis=0), np.arange(x.shape[1])]
+    return np.where(f.any(axis=0), start, 0.0).astype(np.float64)
+
+
+#: bound values :func:`play_widths` holds at once (lower and upper bounds: 1 MB, in cache;
+#: measured: 16 k and 256 k values are slower)
+PLAY_BLOCK_VALUES = 65_536
+
+
+def play_widths(
+    xs: Sequence[FloatArray],
+    half_widths: Sequence[FloatArray],
+    rows: Sequence[npt.NDArray[np.int64]] | None = None,
+) -> list[FloatArray]:
+    """:func:`play` of every column of several inputs at several half-widths each: input i
+    ``xs[i]`` (T_i, K_i) [Pa] at ``half_widths[i]`` (K_i, W_i) [Pa] gives (T_i, K_i, W_i), or at
+    its sample indices ``rows[i]`` (N_i,) only, (N_i, K_i, W_i); each column is
+    ``play(np.repeat(xs[i], W_i, axis=1), half_widths[i].reshape(-1))``'s, bit for bit.
+
+    All columns of all inputs run as one sample-by-sample recursion (:func:`_play_loop`'s
+    two calls per sample cost about the same for 6 and for 400 columns; the inputs need not
+    be as long, a finished one's columns are held), a block of samples at a time whose bounds
+    x -+ r stay in cache (:data:`PLAY_BLOCK_VALUES`); only the requested samples are kept.
+    With at most :data:`CHUNKED_MAX_COLUMNS` columns, :func:`play` per input.
+    """
+    xa = [np.asarray(x, dtype=np.float64) for x in xs]
+    ra = [
+        np.asarray(r, dtype=np.float64).reshape(x.shape[1], -1)
+        for x, r in zip(xa, half_widths, strict=True)
+    ]
+    sel = [
+        np.arange(x.shape[0]) if rows is None else np.asarray(rows[i], dtype=np.int64)
+        for i, x in enumerate(xa)
+    ]
+    n_cols = [r.size for r in ra]
+    if sum(n_cols) <= CHUNKED_MAX_COLUMNS:
+        return [
+            play(np.repeat(x, r.shape[1], axis=1), r.reshape(-1))[s].reshape(-1, *r.shape)
+            for x, r, s in zip(xa, ra, sel, strict=True)
+        ]
+    starts = np.cumsum([0, *n_cols])
+    cols = [slice(int(a), int(b)) for a, b in zip(starts[:-1], starts[1:], strict=True)]
+    p = np.concatenate(
+        [np.repeat(_relaxed_start(x), r.shape[1]) for x, r in zip(xa, ra, strict=True)]
+    )
+    n_t = max(x.shape[0] for x in xa)
+    block = max(1, PLAY_BLOCK_VALUES // int(starts[-1]))
+    lo, hi = np.empty((block, int(starts[-1]))), np.empty((block, int(starts[-1])))
+    # the requested samples in time order, kept block by block
+    order = [np.argsort(s, kind="stable") for s in sel]
+    in_time = [s[o] for s, o in zip(sel, order, strict=True)]
+    kept = [np.empty((s.size, n)) for s, n in zip(sel, n_cols, strict=True)]
+    fmin, fmax = np.fmin, np.fmax
+    for b0 in range(0, n_t, block):
+        nb = min(block, n_t - b0)
+        for x, r, c in zip(xa, ra, cols, strict=True):
+            ne = min(max(x.shape[0] - b0, 0), nb)  # the input's samples in the block
+            rep = np.repeat(x[b0 : b0 + ne], r.shape[1], axis=1)
+            np.subtract(rep, r.reshape(-1), out=lo[:ne, c])
+            np.add(rep, r.reshape(-1), out=hi[:ne, c])
+            lo[ne:nb, c], hi[ne:nb, c] = -np.inf, np.inf  # past its end: held
+        prev = p
+        for lo_t, hi_t in zip(lo[:nb], hi[:nb], strict=True):  # (H2) in place of the bounds
+            fmax(prev, lo_t, lo_t)  # NaN bounds leave p unchanged
+            fmin(lo_t, hi_t, lo_t)
+            prev = lo_t
+        p = prev.copy()
+        for t_i, q, c in zip(in_time, kept, cols, strict=True):
+            j0, j1 = (int(j) for j in np.searchsorted(t_i, [b0, b0 + nb]))
+            if j1 > j0 and t_i[j1 - 1] - t_i[j0] == j1 - j0 - 1:  # one run of samples
+                q[j0:j1] = lo[int(t_i[j0]) - b0 : int(t_i[j1 - 1]) - b0 + 1, c]
+            elif j1 > j0:
+                q[j0:j1] = lo[t_i[j0:j1] - b0, c]
+    result = []
+    for x, r, s, o, q in zip(xa, ra, sel, order, kept, strict=True):
+        if np.any(o != np.arange(o.size)):  # back to the requested order
+            q[o] = q.copy()
+        q3 = q.reshape(-1, *r.shape)
+        bad = ~np.isfinite(x[s])
+        if bad.any():
+            np.copyto(q3, np.nan, where=bad[:, :, None])
+        result.append(q3)
+    return result
+
+
 def _play_loop(p: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
-    """(H2) sample by sample (the reference; used when a start state is not finite)."""
+    """(H2) sample by sample (the reference; used when a start state is not finite).
+
+    Its cost is the two ufunc calls per sample, about the same for 6 and for 400 columns:
+    many plays of one history are best run as the columns of one call."""
     out = np.empty_like(lo)
     if not lo.shape[0]:
         return out
     fmin, fmax = np.fmin, np.fmax
     fmin(fmax(p, lo[0]), hi[0], out=out[0])  # NaN bounds leave p unchanged
-    for t in range(1, lo.shape[0]):
-        row = out[t]
-        fmax(out[t - 1], lo[t], out=row)
-        fmin(row, hi[t], out=row)
+    prev = out[0]
+    for row, lo_t, hi_t in zip(out[1:], lo[1:], hi[1:], strict=True):
+        fmax(prev, lo_t, row)
+        fmin(row, hi_t, row)
+        prev = row
     return out
 
 
@@ -194,22 +287,55 @@ def compensate(
 
 
 def compensate_widths(
-    m_pa: npt.ArrayLike, loop_widths_pa: npt.ArrayLike, weight: float, smooth: int = 1
+    m_pa: npt.ArrayLike,
+    loop_widths_pa: npt.ArrayLike,
+    weight: float,
+    smooth: int = 1,
+    rows: npt.ArrayLike | None = None,
 ) -> FloatArray:
     """:func:`compensate` for W candidate loop widths at once: of one reading ``m_pa`` (T,)
     [Pa] with widths (W,) [Pa], (T, W); of K readings (T, K) with widths (K, W) per reading,
     (T, K, W). The smoothing, which does not depend on the width, runs once per reading, and
-    all K W plays run as one."""
+    all K W plays run as one. ``rows``: the sample indices (N,) whose output is returned,
+    (N, W) or (N, K, W) (None: every sample); the play runs along the whole history anyway."""
     m = np.asarray(m_pa, dtype=np.float64)
     one = m.ndim == 1
     m2 = m[:, None] if one else m
     w = np.asarray(loop_widths_pa, dtype=np.float64).reshape(m2.shape[1], -1)  # (K, W)
-    n_k, n_w = w.shape
+    sel = None if rows is None else [np.asarray(rows, dtype=np.int64)]
+    out = compensate_widths_batch([m2], [w], weight, smooth, sel)[0]
+    return out[:, 0, :] if one else out
+
+
+def compensate_widths_batch(
+    readings: Sequence[FloatArray],
+    loop_widths_pa: Sequence[FloatArray],
+    weight: float,
+    smooth: int = 1,
+    rows: Sequence[npt.NDArray[np.int64]] | None = None,
+) -> list[FloatArray]:
+    """:func:`compensate_widths` of several readings at once: reading i (T_i, K_i) [Pa] with
+    widths (K_i, W_i) [Pa] gives (T_i, K_i, W_i), or at its sample indices ``rows[i]`` (N_i,)
+    only, (N_i, K_i, W_i).
+
+    The plays of every reading and width run as one (:func:`play_widths`: two rings' 186
+    plays each take little more than one's); every value is the one :func:`compensate` of
+    its reading alone at its width gives, bit for bit.
+    """
+    ms = [smoothed(m, smooth) for m in readings]
+    sel = [np.arange(m.shape[0]) for m in ms] if rows is None else list(rows)
     if weight == 0.0:
-        out = np.repeat(m2[:, :, None], n_w, axis=2)
-    else:
-        a = 1.0 - weight
-        ms = smoothed(m2, smooth)
-        q = play(np.repeat(ms, n_w, axis=1), a * half_width(w.reshape(-1), weight))
-        out = m2[:, :, None] + (weight / a) * (ms[:, :, None] - q.reshape(-1, n_k, n_w))
-    return np.asarray(out[:, 0, :] if one else out, dtype=np.float64)
+        return [
+            np.repeat(m[s][:, :, None], w.shape[1], axis=2)
+            for m, w, s in zip(readings, loop_widths_pa, sel, strict=True)
+        ]
+    a = 1.0 - weight
+    q = play_widths(ms, [a * half_width(w, weight) for w in loop_widths_pa], sel)
+    out = []
+    for m, m_s, q_i, s in zip(readings, ms, q, sel, strict=True):
+        # m + (b / a)(m_s - q), in place of q
+        np.subtract(m_s[s][:, :, None], q_i, out=q_i)
+        q_i *= weight / a
+        np.add(m[s][:, :, None], q_i, out=q_i)
+        out.append(q_i)
+    return out

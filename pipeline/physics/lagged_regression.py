@@ -25,6 +25,8 @@ sums cancel little (the fit has an intercept, so a constant shift changes no res
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import numpy.typing as npt
 
@@ -36,6 +38,17 @@ BoolArray = npt.NDArray[np.bool_]
 MIN_SAMPLES = 3
 #: values of the left factors held at once (a few lags' worth: 4 MB, so they stay in cache)
 CHUNK_VALUES = 500_000
+
+
+@dataclass(frozen=True)
+class FeatureMoments:
+    """The sums of :func:`block_rss` that do not involve the counts, per lag, block and module:
+    n_lbk (L, B, K), S_f (L, B, K, F) and S_ff' (L, B, K, P) over the pairs f <= f', of the
+    centred features."""
+
+    n: FloatArray
+    s_f: FloatArray
+    s_ff: FloatArray
 
 
 def block_rss(
@@ -63,6 +76,23 @@ def block_rss(
     lag's RSS (its samples still count in the used count); a module whose x does not vary
     there gets slope 0.
     """
+    rss, n_used, _ = block_rss_moments(features, ok, weights, y, usable, blocks, n_blocks)
+    return rss, n_used
+
+
+def block_rss_moments(
+    features: FloatArray,
+    ok: BoolArray,
+    weights: FloatArray,
+    y: FloatArray,
+    usable: BoolArray,
+    blocks: IntArray,
+    n_blocks: int,
+    moments: FeatureMoments | None = None,
+) -> tuple[FloatArray, FloatArray, FeatureMoments]:
+    """:func:`block_rss` and its :class:`FeatureMoments`. Given the ``moments`` of a call with
+    the same features, ok, usable and blocks (other counts y), only the sums with the counts
+    are made (two thirds of the work with two features), the same to the last bit."""
     n_l, n_t, n_f = features.shape
     n_k = y.shape[1]
     if np.any(np.diff(blocks) < 0):  # make every block one contiguous run of samples
@@ -87,16 +117,20 @@ def block_rss(
     pairs = [(i, j) for i in range(n_f) for j in range(i, n_f)]
     lin = 1 + n_f  # rows needed against the counts
     n_r = lin + len(pairs)
-    n = np.zeros((n_l, n_blocks, n_k))
-    s_f = np.zeros((n_l, n_blocks, n_k, n_f))
-    s_ff = np.zeros((n_l, n_blocks, n_k, len(pairs)))
+    if moments is None:
+        n = np.zeros((n_l, n_blocks, n_k))
+        s_f = np.zeros((n_l, n_blocks, n_k, n_f))
+        s_ff = np.zeros((n_l, n_blocks, n_k, len(pairs)))
+    else:
+        n, s_f, s_ff = moments.n, moments.s_f, moments.s_ff
     s_y = np.zeros((n_l, n_blocks, n_k))
     s_fy = np.zeros((n_l, n_blocks, n_k, n_f))
     s_yy = np.zeros((n_l, n_blocks, n_k))
     # left factors (R, lags, T): valid, the centred features and their products (0 where not
-    # valid), a few lags at a time in one reused buffer (it stays in cache)
+    # valid; the products only for the moments), a few lags at a time in one reused buffer
+    # (it stays in cache)
     chunk = max(1, min(n_l, CHUNK_VALUES // max(n_r * n_t, 1)))
-    buf = np.empty((n_r, chunk, n_t))
+    buf = np.empty((n_r if moments is None else lin, chunk, n_t))
     valid = np.empty((chunk, n_t), dtype=bool)
     for l0 in range(0, n_l, chunk):
         m = min(chunk, n_l - l0)
@@ -108,19 +142,21 @@ def block_rss(
         np.copyto(left[0], v)
         for i in range(n_f):
             np.copyto(left[1 + i], 0.0, where=~v)
-        for p, (i, j) in enumerate(pairs):
-            np.multiply(left[1 + i], left[1 + j], out=left[lin + p])
+        if moments is None:
+            for p, (i, j) in enumerate(pairs):
+                np.multiply(left[1 + i], left[1 + j], out=left[lin + p])
         rows = slice(l0, l0 + m)
         for b in range(n_blocks):
             a, e = int(bounds[b]), int(bounds[b + 1])
             if e <= a:
                 continue
             lb = left[:, :, a:e]
-            mw = (lb.reshape(n_r * m, e - a) @ w[a:e]).reshape(n_r, m, n_k)
+            if moments is None:
+                mw = (lb.reshape(n_r * m, e - a) @ w[a:e]).reshape(n_r, m, n_k)
+                n[rows, b] = mw[0]
+                s_f[rows, b] = np.moveaxis(mw[1:lin], 0, -1)
+                s_ff[rows, b] = np.moveaxis(mw[lin:], 0, -1)
             my = (lb[:lin].reshape(lin * m, e - a) @ yc[a:e]).reshape(lin, m, n_k)
-            n[rows, b] = mw[0]
-            s_f[rows, b] = np.moveaxis(mw[1:lin], 0, -1)
-            s_ff[rows, b] = np.moveaxis(mw[lin:], 0, -1)
             s_y[rows, b] = my[0]
             s_fy[rows, b] = np.moveaxis(my[1:], 0, -1)
             s_yy[rows, b] = lb[0] @ yy[a:e]
@@ -144,4 +180,4 @@ def block_rss(
         slope = np.where(sxx > 0, sxy / np.where(sxx > 0, sxx, 1.0), 0.0)[:, None, :]
     e2 = c_yy - 2.0 * slope * c_xy + slope * slope * c_xx
     e2 = np.where((tot_n >= MIN_SAMPLES)[:, None, :], e2, 0.0)
-    return e2.sum(axis=2), tot_n.sum(axis=1)
+    return e2.sum(axis=2), tot_n.sum(axis=1), FeatureMoments(n, s_f, s_ff)

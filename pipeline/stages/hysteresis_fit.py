@@ -117,6 +117,46 @@ def compensated_counts(
     return hy.compensate(counts, w_counts, weight, smooth)
 
 
+@dataclass(frozen=True)
+class HoldSeries:
+    """One ring's inputs of the hold-mean fits (:func:`hold_widths`, :func:`hold_means_allow`).
+
+    Attributes:
+        x_hold_pa: the static dP of each hold (H, K) [Pa].
+        counts: the readings along the whole log (T, K) [counts] (NaN: unusable).
+        hold_index: the hold of each sample (T,) (-1 outside holds).
+        slope: a first linear fit's slope (K,) [counts/Pa].
+    """
+
+    x_hold_pa: FloatArray
+    counts: FloatArray
+    hold_index: IntArray
+    slope: FloatArray
+
+
+def hold_rows(hold_index: IntArray) -> IntArray:
+    """The samples inside holds (``hold_index`` >= 0), hold by hold, each hold's in time order."""
+    rows = np.flatnonzero(hold_index >= 0)
+    return rows[np.argsort(hold_index[rows], kind="stable")]
+
+
+def _hold_means(
+    values: FloatArray, hold_of_row: IntArray, use: npt.NDArray[np.bool_]
+) -> tuple[IntArray, FloatArray]:
+    """The holds with a used row, ascending (H,), and the mean of each one's used rows (H, W).
+
+    ``values`` (N, W) and ``hold_of_row`` (N,) are in :func:`hold_rows` order, so the used rows
+    of every hold are one run (in time order: the mean is the one of
+    ``values[use & (hold_of_row == h)]``, bit for bit).
+    """
+    v, hs = values[use], hold_of_row[use]
+    if not hs.size:
+        return hs, np.zeros((0, values.shape[1]))
+    starts = np.flatnonzero(np.concatenate([[True], hs[1:] != hs[:-1]]))
+    ends = np.concatenate([starts[1:], [hs.size]])
+    return hs[starts], np.stack([v[a:b].mean(axis=0) for a, b in zip(starts, ends, strict=True)])
+
+
 def hold_widths(
     x_hold_pa: FloatArray,
     counts: FloatArray,
@@ -137,22 +177,43 @@ def hold_widths(
     a sensor without hysteresis is not "compensated" (which would only amplify its noise
     inside the dead band).
     """
-    n_k = counts.shape[1]
+    series = HoldSeries(x_hold_pa, counts, hold_index, slope)
+    return ring_hold_widths([series], grid_pa, smooth)[0]
+
+
+def ring_hold_widths(
+    series: list[HoldSeries], grid_pa: FloatArray, smooth: int = 1
+) -> list[tuple[FloatArray, FloatArray]]:
+    """:func:`hold_widths` of several rings: the plays of all rings and candidate widths run
+    as one (:func:`pipeline.physics.hysteresis.compensate_widths_batch`), and the compensated
+    counts are made at the holds' samples only, the ones their means need."""
+    rows = [hold_rows(s.hold_index) for s in series]
+    # per ring (N, K, W): compensated_counts at the hold samples at every candidate width
+    comp = hy.compensate_widths_batch(
+        [s.counts for s in series],
+        [np.abs(np.asarray(s.slope, np.float64))[:, None] * grid_pa for s in series],
+        hy.PLAY_WEIGHT,
+        smooth,
+        rows,
+    )
+    return [_widths(s, cw, r, grid_pa) for s, cw, r in zip(series, comp, rows, strict=True)]
+
+
+def _widths(
+    s: HoldSeries, cw_rows: FloatArray, rows: IntArray, grid_pa: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`hold_widths` of one ring from its compensated counts at ``rows`` (N, K, W)."""
+    n_k = s.counts.shape[1]
     width = np.full(n_k, np.nan)
     se = np.full(n_k, np.nan)
-    # (T, K, W): compensated_counts of every module at every candidate width
-    cw_all = hy.compensate_widths(
-        counts, np.abs(np.asarray(slope, np.float64))[:, None] * grid_pa, hy.PLAY_WEIGHT, smooth
-    )
+    hold_of_row = s.hold_index[rows]
     for k in range(n_k):
-        cw = cw_all[:, k, :]
-        ok = (hold_index >= 0) & np.isfinite(counts[:, k])
-        holds = np.unique(hold_index[ok])
-        holds = holds[np.isfinite(x_hold_pa[holds, k])]
+        holds, cm = _hold_means(cw_rows[:, k, :], hold_of_row, np.isfinite(s.counts[rows, k]))
+        keep = np.isfinite(s.x_hold_pa[holds, k])
+        holds, cm = holds[keep], cm[keep]  # cm: (H, W)
         if holds.size < 4:
             continue
-        cm = np.stack([cw[ok & (hold_index == h)].mean(axis=0) for h in holds])  # (H, W)
-        xh = x_hold_pa[holds, k]
+        xh = s.x_hold_pa[holds, k]
 
         def rss(sel: npt.NDArray[np.bool_], cm: FloatArray = cm, xh: FloatArray = xh) -> FloatArray:
             x, y = xh[sel], cm[sel]
@@ -331,22 +392,26 @@ def hold_means_allow(
     """
     n_k = counts.shape[1]
     out = np.ones(n_k, dtype=bool)
-    # (T, K, 2): compensated_counts uncompensated and at the width
+    rows = hold_rows(hold_index)
+    hold_of_row = hold_index[rows]
+    # (N, K, 2): compensated_counts at the hold samples, uncompensated and at the width
     pair = np.stack([np.zeros(n_k), np.nan_to_num(np.asarray(width_pa, np.float64))], axis=1)
     cw_all = hy.compensate_widths(
-        counts, pair * np.abs(np.asarray(slope, np.float64))[:, None], hy.PLAY_WEIGHT, smooth
+        counts,
+        pair * np.abs(np.asarray(slope, np.float64))[:, None],
+        hy.PLAY_WEIGHT,
+        smooth,
+        rows,
     )
     for k in range(n_k):
         if not (np.isfinite(width_pa[k]) and width_pa[k] > 0):
             continue
-        cw = cw_all[:, k, :]
-        ok = (hold_index >= 0) & np.isfinite(counts[:, k])
-        holds = np.unique(hold_index[ok])
-        holds = holds[np.isfinite(x_hold_pa[holds, k])]
+        holds, cm = _hold_means(cw_all[:, k, :], hold_of_row, np.isfinite(counts[rows, k]))
+        keep = np.isfinite(x_hold_pa[holds, k])
+        holds, cm = holds[keep], cm[keep]
         dof = holds.size - 3
         if dof < 1:
             continue
-        cm = np.stack([cw[ok & (hold_index == h)].mean(axis=0) for h in holds])
         xc = x_hold_pa[holds, k] - x_hold_pa[holds, k].mean()
         yc = cm - cm.mean(axis=0)
         b = (xc @ yc) / max(float(xc @ xc), 1e-12)

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -50,14 +50,15 @@ from pipeline.physics import attitude
 from pipeline.physics import hysteresis as hy
 from pipeline.physics.fourier import design_matrix
 from pipeline.physics.hydrostatics import height_m, ring_static_reading
-from pipeline.physics.lagged_regression import block_rss
+from pipeline.physics.lagged_regression import FeatureMoments, block_rss, block_rss_moments
 from pipeline.physics.sensor import ring_rails
 from pipeline.stages.hysteresis_fit import (
     WIDTH_GRID_PA,
+    HoldSeries,
     WidthFit,
     compensated_counts,
     hold_means_allow,
-    hold_widths,
+    ring_hold_widths,
     sample_widths,
 )
 
@@ -288,11 +289,19 @@ class LaggedAttitude:
         lags_s: the lag grid [s].
         features: per ring, (L, T, F) as :func:`estimate_offset` reads them.
         valid: per ring, (L, T): the pose stream gives the attitude there.
+        moments: per ring index, the usable samples (T, K), the jackknife blocks (T,) and
+            their count of the last search, with its feature moments
+            (:func:`pipeline.physics.lagged_regression.block_rss_moments`), which a search
+            with the same ones reuses (the counts change from search to search, the
+            samples they leave out and the blocks rarely).
     """
 
     lags_s: FloatArray
     features: tuple[FloatArray, ...]
     valid: tuple[npt.NDArray[np.bool_], ...]
+    moments: dict[int, tuple[npt.NDArray[np.bool_], IntArray, int, FeatureMoments]] = field(
+        default_factory=dict, compare=False, repr=False
+    )
 
 
 def lagged_attitude(
@@ -322,6 +331,39 @@ def lagged_attitude(
         features.append(np.concatenate([f for f, _ in parts]))
         valid.append(np.concatenate([ok for _, ok in parts]))
     return LaggedAttitude(lags_s, tuple(features), tuple(valid))
+
+
+def _cached_block_rss(
+    lagged: LaggedAttitude,
+    ring: int,
+    weights: FloatArray,
+    y: FloatArray,
+    usable: npt.NDArray[np.bool_],
+    blocks: IntArray,
+    n_blocks: int,
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`pipeline.physics.lagged_regression.block_rss` of ring index ``ring`` on the
+    ``lagged`` features, with the feature moments of its last search where the usable samples
+    and the blocks are the same (:attr:`LaggedAttitude.moments`)."""
+    last = lagged.moments.get(ring)
+    same = (
+        last is not None
+        and last[2] == n_blocks
+        and np.array_equal(last[0], usable)
+        and np.array_equal(last[1], blocks)
+    )
+    rss, n_used, mom = block_rss_moments(
+        lagged.features[ring],
+        lagged.valid[ring],
+        weights,
+        y,
+        usable,
+        blocks,
+        n_blocks,
+        last[3] if same and last is not None else None,
+    )
+    lagged.moments[ring] = (usable, blocks, n_blocks, mom)
+    return rss, n_used
 
 
 def _vertex(lags: FloatArray, rss: FloatArray) -> float:
@@ -422,7 +464,10 @@ def estimate_offset(
                 f, ok = lagged.features[i], lagged.valid[i]
             else:
                 f, ok = _lagged_features(r, cols, taus, t_pose, g_pose, h_pose, max_gap_ns)
-            rss_l, n_l_used = block_rss(f, ok, weights, y, good, blocks, n_blocks)
+            if lagged is None:
+                rss_l, n_l_used = block_rss(f, ok, weights, y, good, blocks, n_blocks)
+            else:
+                rss_l, n_l_used = _cached_block_rss(lagged, i, weights, y, good, blocks, n_blocks)
             rss[j0 : j0 + taus.size] += rss_l
             n_used[j0 : j0 + taus.size] += n_l_used
     total = rss.sum(axis=1)
@@ -533,6 +578,40 @@ def _settling(t_ns: FloatArray, holds_ns: Sequence[tuple[int, int]], settle_s: f
     return out
 
 
+def _hold_index(t_ns: FloatArray, holds_ns: Sequence[tuple[int, int]]) -> IntArray:
+    """The hold of every sample stamped ``t_ns`` [ns] (T,) (-1 outside holds; a later hold
+    where two overlap)."""
+    idx = np.full(t_ns.size, -1, dtype=np.int64)
+    for h, (a, b) in enumerate(holds_ns):
+        idx[(t_ns >= a) & (t_ns <= b)] = h
+    return idx
+
+
+def _ring_static(
+    ring: Ring,
+    vehicle: Vehicle,
+    t_query: FloatArray,
+    t_pose: IntArray,
+    g_pose: FloatArray,
+    h_pose: FloatArray | None,
+    max_gap_ns: float,
+    hold_index: IntArray,
+    n_holds: int,
+) -> tuple[FloatArray, FloatArray]:
+    """The ring's static dP (T, K) [Pa] at the mocap times ``t_query`` [ns] (NaN where the
+    pose stream gives no attitude) and its mean over each of the ``n_holds`` holds' samples
+    (H, K) [Pa] (NaN: none; ``hold_index`` (T,) as :func:`_hold_index`)."""
+    g, ok = gravity_at(t_pose, g_pose, t_query, max_gap_ns)
+    hgt = height_at(t_pose, h_pose, t_query)
+    x = np.where(ok[:, None], _ring_dp(ring, vehicle, g, hgt), np.nan)
+    xh = np.full((n_holds, ring.n_modules), np.nan)
+    for h in range(n_holds):
+        sel = (hold_index == h) & ok
+        if sel.any():
+            xh[h] = x[sel].mean(axis=0)
+    return x, xh
+
+
 def calibrate_timing(
     ingest_dir: Path,
     ring_frames: dict[str, pd.DataFrame],
@@ -586,29 +665,40 @@ def calibrate_timing(
     widths: dict[str, tuple[FloatArray, FloatArray]] = {}
     slopes: dict[str, FloatArray] = {}
 
+    # the hold of every decimated sample (-1 outside holds)
+    hold_idx = [_hold_index(t, holds_ns) for _, t, _ in dec]
+    n_holds = len(holds_ns)
+    statics: dict[float, list[tuple[FloatArray, FloatArray]]] = {}
+
+    def static_at(tau_s: float) -> list[tuple[FloatArray, FloatArray]]:
+        """Per ring, the static dP (T, K) at lag ``tau_s`` (NaN where the pose stream has
+        none) and its mean per hold (H, K) [Pa] (made once per lag)."""
+        if tau_s not in statics:
+            statics.clear()
+            statics[tau_s] = [
+                _ring_static(
+                    ring, vehicle, t - tau_s * 1e9, t_pose, g_pose, h_pose, max_gap_ns, idx, n_holds
+                )
+                for (ring, t, _), idx in zip(dec, hold_idx, strict=True)
+            ]
+        return statics[tau_s]
+
     def identify(tau_s: float) -> list[RingCounts]:
-        out = []
-        for ring, t, c in dec:
-            g, ok = gravity_at(t_pose, g_pose, t - tau_s * 1e9, max_gap_ns)
-            hgt = height_at(t_pose, h_pose, t - tau_s * 1e9)
-            x = np.where(ok[:, None], _ring_dp(ring, vehicle, g, hgt), np.nan)
-            idx = np.full(t.size, -1, dtype=np.int64)
-            for h, (a, b) in enumerate(holds_ns):
-                idx[(t >= a) & (t <= b)] = h
-            xh = np.full((len(holds_ns), ring.n_modules), np.nan)
+        series = []
+        for (ring, _t, c), idx, (x, xh) in zip(dec, hold_idx, static_at(tau_s), strict=True):
             s0 = np.ones(ring.n_modules)
-            for h in range(len(holds_ns)):
-                sel = (idx == h) & ok
-                if sel.any():
-                    xh[h] = x[sel].mean(axis=0)
             for k in range(ring.n_modules):
                 u = np.isfinite(x[:, k]) & np.isfinite(c[:, k])
                 if u.sum() > 3:
                     s0[k] = np.polyfit(x[u, k], c[u, k], 1)[0]
-            w, w_se = hold_widths(xh, c, idx, s0, WIDTH_GRID_PA, SMOOTH_DECIMATED)
+            series.append(HoldSeries(xh, c, idx, s0))
+        out = []
+        # the two rings' plays at every candidate width as one
+        fitted = ring_hold_widths(series, WIDTH_GRID_PA, SMOOTH_DECIMATED)
+        for (ring, t, c), sr, (w, w_se) in zip(dec, series, fitted, strict=True):
             widths[ring.name] = (w, w_se)
-            slopes[ring.name] = s0
-            cw = compensated_counts(c, np.nan_to_num(w), s0, hy.PLAY_WEIGHT, SMOOTH_DECIMATED)
+            slopes[ring.name] = sr.slope
+            cw = compensated_counts(c, np.nan_to_num(w), sr.slope, hy.PLAY_WEIGHT, SMOOTH_DECIMATED)
             out.append(RingCounts(ring, t.astype(np.int64), cw))
         return out
 
@@ -642,10 +732,7 @@ def calibrate_timing(
     #    lag once more on the counts compensated with them; twice
     for _ in range(2):
         comp_dec = []
-        for ring, t, c in dec:
-            g, ok = gravity_at(t_pose, g_pose, t - tau * 1e9, max_gap_ns)
-            hgt = height_at(t_pose, h_pose, t - tau * 1e9)
-            x = np.where(ok[:, None], _ring_dp(ring, vehicle, g, hgt), np.nan)
+        for (ring, t, c), idx, (x, xh) in zip(dec, hold_idx, static_at(tau), strict=True):
             sw = sample_widths(
                 t,
                 c,
@@ -657,14 +744,6 @@ def calibrate_timing(
                 SMOOTH_DECIMATED,
                 ~_settling(t, holds_ns, settle_s),
             )
-            idx = np.full(t.size, -1, dtype=np.int64)
-            for h, (a, b) in enumerate(holds_ns):
-                idx[(t >= a) & (t <= b)] = h
-            xh = np.full((len(holds_ns), ring.n_modules), np.nan)
-            for h in range(len(holds_ns)):
-                sel = (idx == h) & ok
-                if sel.any():
-                    xh[h] = x[sel].mean(axis=0)
             allow = hold_means_allow(xh, c, idx, slopes[ring.name], sw.width_pa, SMOOTH_DECIMATED)
             widths[ring.name] = (np.where(allow, sw.width_pa, 0.0), sw.width_se_pa)
             cw = compensated_counts(
