@@ -99,6 +99,18 @@ def hold_means(
     return HoldMeans(mean, se, n)
 
 
+def _median(v: FloatArray) -> float:
+    """``np.median`` of a small 1-d array, bit for bit (the middle one of the sorted values, or
+    the mean of the middle two; NaN if any is NaN) without its general machinery, which costs
+    far more than the sort of a few hold residuals (:func:`huber_fit` takes two per
+    iteration)."""
+    s = np.sort(v)
+    if not s.size or np.isnan(s[-1]):
+        return float("nan")
+    h = s.size // 2
+    return float(s[h]) if s.size % 2 else float((s[h - 1] + s[h]) / 2.0)
+
+
 def huber_fit(
     design: npt.ArrayLike,
     y: npt.ArrayLike,
@@ -135,7 +147,7 @@ def huber_fit(
             return np.full(a.shape[1], np.nan), w
         new = vt.T @ ((u_svd.T @ (ya * sw)) / s)
         r = ya - a @ new
-        scale = max(MAD_NORMAL * float(np.median(np.abs(r - np.median(r)))), scale_floor)
+        scale = max(MAD_NORMAL * _median(np.abs(r - _median(r))), scale_floor)
         u = np.abs(r) / scale if scale > 0 else np.zeros_like(r)
         w_new = np.where(u <= c, 1.0, c / np.maximum(u, 1e-300))
         # np.allclose's rule, |a - b| <= atol + rtol |b|, written out (it is called often)

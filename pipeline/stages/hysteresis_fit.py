@@ -338,8 +338,10 @@ def sample_widths(
     w = np.maximum(np.nan_to_num(np.asarray(width0_pa, dtype=np.float64)), 0.0)
     jk = np.full((n_blocks, k), np.nan)
     for _ in range(SAMPLE_PASSES):
-        c0 = compensated_counts(counts, w, slope, hy.PLAY_WEIGHT, smooth)
-        c1 = compensated_counts(counts, w + SAMPLE_DW_PA, slope, hy.PLAY_WEIGHT, smooth)
+        # compensated_counts at w and at w + dw: one smoothing, one play of 2 K columns
+        pair = np.stack([w, w + SAMPLE_DW_PA], axis=1) * np.abs(np.asarray(slope))[:, None]
+        c_pair = hy.compensate_widths(counts, pair, hy.PLAY_WEIGHT, smooth)
+        c0, c1 = c_pair[:, :, 0], c_pair[:, :, 1]
         ok = np.isfinite(c0).all(axis=1) & np.isfinite(x_pa).all(axis=1)
         if rows is not None:
             ok &= rows
