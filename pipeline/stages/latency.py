@@ -272,12 +272,39 @@ def _lagged_features(
 ) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
     """The features ``cols`` of (g_x, g_y, g_z, height) at the stamps t - tau of every lag,
     shape (L, T, F), and where the pose stream gives them, (L, T)."""
+    f = _feature_array(lags_s.size, r.t_ns.size, cols.size)
+    ok = np.empty((lags_s.size, r.t_ns.size), dtype=bool)
+    _lagged_features_into(f, ok, r, cols, lags_s, t_pose, g_pose, h_pose, max_gap_ns)
+    return f, ok
+
+
+def _feature_array(n_l: int, n_t: int, n_f: int) -> FloatArray:
+    """An empty (L, T, F) array laid out feature by feature (each feature's (L, T) contiguous:
+    :func:`pipeline.physics.lagged_regression.block_rss` reads them so, and sums them in
+    this order)."""
+    return np.moveaxis(np.empty((n_f, n_l, n_t)), 0, -1)
+
+
+def _lagged_features_into(
+    f: FloatArray,
+    ok: npt.NDArray[np.bool_],
+    r: RingCounts,
+    cols: IntArray,
+    lags_s: FloatArray,
+    t_pose: IntArray,
+    g_pose: FloatArray,
+    h_pose: FloatArray | None,
+    max_gap_ns: float,
+) -> None:
+    """:func:`_lagged_features` written into ``f`` (L, T, F) and ``ok`` (L, T)."""
     n_l, n_t = lags_s.size, r.t_ns.size
     tq = (r.t_ns[None, :] - (lags_s * 1e9)[:, None]).reshape(-1)
-    g, ok = gravity_at(t_pose, g_pose, tq, max_gap_ns)
+    g, valid = gravity_at(t_pose, g_pose, tq, max_gap_ns)
     h = height_at(t_pose, h_pose, tq) if 3 in cols else None
-    f = g if h is None else np.concatenate([g, h[:, None]], axis=1)
-    return f[:, cols].reshape(n_l, n_t, cols.size), ok.reshape(n_l, n_t)
+    for i, c in enumerate(cols):
+        src = g[:, c] if c < 3 or h is None else h
+        f[:, :, i] = src.reshape(n_l, n_t)
+    ok[...] = valid.reshape(n_l, n_t)
 
 
 @dataclass(frozen=True)
@@ -322,14 +349,15 @@ def lagged_attitude(
     for r in rings:
         cols = _weights(r.ring, vehicle, h_pose is not None)[1]
         batch = _lag_batch(r.t_ns.size)
-        parts = [
-            _lagged_features(
-                r, cols, lags_s[j : j + batch], t_pose, g_pose, h_pose, max_gap_s * 1e9
+        f = _feature_array(lags_s.size, r.t_ns.size, cols.size)
+        ok = np.empty((lags_s.size, r.t_ns.size), dtype=bool)
+        for j in range(0, lags_s.size, batch):
+            sl = slice(j, j + batch)
+            _lagged_features_into(
+                f[sl], ok[sl], r, cols, lags_s[sl], t_pose, g_pose, h_pose, max_gap_s * 1e9
             )
-            for j in range(0, lags_s.size, batch)
-        ]
-        features.append(np.concatenate([f for f, _ in parts]))
-        valid.append(np.concatenate([ok for _, ok in parts]))
+        features.append(f)
+        valid.append(ok)
     return LaggedAttitude(lags_s, tuple(features), tuple(valid))
 
 
