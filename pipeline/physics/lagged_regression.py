@@ -117,14 +117,10 @@ def block_rss_moments(
     pairs = [(i, j) for i in range(n_f) for j in range(i, n_f)]
     lin = 1 + n_f  # rows needed against the counts
     n_r = lin + len(pairs)
-    if moments is None:
-        n = np.zeros((n_l, n_blocks, n_k))
-        s_f = np.zeros((n_l, n_blocks, n_k, n_f))
-        s_ff = np.zeros((n_l, n_blocks, n_k, len(pairs)))
-    else:
-        n, s_f, s_ff = moments.n, moments.s_f, moments.s_ff
-    s_y = np.zeros((n_l, n_blocks, n_k))
-    s_fy = np.zeros((n_l, n_blocks, n_k, n_f))
+    # the sums per left factor, lag, block and module: against the usable mask (R, L, B, K)
+    # (none when the moments are given) and against the counts (1 + F, L, B, K)
+    mw_all = np.zeros((n_r if moments is None else 0, n_l, n_blocks, n_k))
+    my_all = np.zeros((lin, n_l, n_blocks, n_k))
     s_yy = np.zeros((n_l, n_blocks, n_k))
     # left factors (R, lags, T): valid, the centred features and their products (0 where not
     # valid; the products only for the moments), a few lags at a time in one reused buffer
@@ -152,14 +148,17 @@ def block_rss_moments(
                 continue
             lb = left[:, :, a:e]
             if moments is None:
-                mw = (lb.reshape(n_r * m, e - a) @ w[a:e]).reshape(n_r, m, n_k)
-                n[rows, b] = mw[0]
-                s_f[rows, b] = np.moveaxis(mw[1:lin], 0, -1)
-                s_ff[rows, b] = np.moveaxis(mw[lin:], 0, -1)
-            my = (lb[:lin].reshape(lin * m, e - a) @ yc[a:e]).reshape(lin, m, n_k)
-            s_y[rows, b] = my[0]
-            s_fy[rows, b] = np.moveaxis(my[1:], 0, -1)
+                mw_all[:, rows, b] = (lb.reshape(n_r * m, e - a) @ w[a:e]).reshape(n_r, m, n_k)
+            my_all[:, rows, b] = (lb[:lin].reshape(lin * m, e - a) @ yc[a:e]).reshape(lin, m, n_k)
             s_yy[rows, b] = lb[0] @ yy[a:e]
+    if moments is None:
+        n = mw_all[0]
+        s_f = np.ascontiguousarray(np.moveaxis(mw_all[1:lin], 0, -1))
+        s_ff = np.ascontiguousarray(np.moveaxis(mw_all[lin:], 0, -1))
+    else:
+        n, s_f, s_ff = moments.n, moments.s_f, moments.s_ff
+    s_y = my_all[0]
+    s_fy = np.ascontiguousarray(np.moveaxis(my_all[1:], 0, -1))
     a_k = np.asarray(weights, dtype=np.float64)
     # x-moments: S_x = sum_f a_kf S_f, S_xy = sum_f a_kf S_fy, S_xx = sum_ff' a_kf a_kf' S_ff'
     pair_w = np.stack(

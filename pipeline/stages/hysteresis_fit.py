@@ -149,7 +149,7 @@ def _hold_means(
     of every hold are one run (in time order: the mean is the one of
     ``values[use & (hold_of_row == h)]``, bit for bit).
     """
-    v, hs = values[use], hold_of_row[use]
+    v, hs = (values, hold_of_row) if use.all() else (values[use], hold_of_row[use])
     if not hs.size:
         return hs, np.zeros((0, values.shape[1]))
     starts = np.flatnonzero(np.concatenate([[True], hs[1:] != hs[:-1]]))
@@ -352,10 +352,9 @@ def sample_widths(
             s_m, o_m = np.polyfit(x_pa[ok, m], c0[ok, m], 1)
             y[:, m] = (c0[ok, m] - o_m) / s_m - x_pa[ok, m]
         jac = (c1[ok] - c0[ok]) / SAMPLE_DW_PA / slope[None, :]
-        parts = [
-            _normal_equations(y[blk[ok] == b], jac[blk[ok] == b], tt[ok][blk[ok] == b], p_perp)
-            for b in range(n_blocks)
-        ]
+        blk_ok, tt_ok = blk[ok], tt[ok]
+        in_block = [blk_ok == b for b in range(n_blocks)]
+        parts = [_normal_equations(y[s], jac[s], tt_ok[s], p_perp) for s in in_block]
         n_all = sum(p[0] for p in parts)
         b_all = sum(p[1] for p in parts)
         theta = np.linalg.lstsq(n_all, b_all, rcond=None)[0]
