@@ -445,6 +445,7 @@ def estimate_offset(
     h_pose: FloatArray | None = None,
     edges_ns: FloatArray | None = None,
     lagged: LaggedAttitude | None = None,
+    static_rate: float | None = None,
 ) -> LatencyEstimate:
     """tau_hat (L2) and its jackknife SE (L3) from the rings' counts and the pose stream
     (``h_pose``: the poses' heights [m], for absolute rings).
@@ -453,6 +454,8 @@ def estimate_offset(
     block holds one whole rotation); None: ``n_blocks`` equal stretches of the log.
     ``lagged``: the attitude at these rings' stamps and ``lags_s`` made once by
     :func:`lagged_attitude` for several searches (None: made here, a batch of lags at a time).
+    ``static_rate``: :func:`static_rate_pa_s` of these rings' stamps and this pose stream
+    when an earlier search on them made it [Pa/s] (None: made here).
     """
     lags = (
         np.arange(-MAX_LAG_S, MAX_LAG_S + STEP_S / 2, STEP_S) if lags_s is None else lags_s
@@ -511,9 +514,10 @@ def estimate_offset(
     jk = np.asarray(jack)
     nb = jk.size
     se = float(np.sqrt((nb - 1) / nb * np.sum((jk - jk.mean()) ** 2))) if nb > 1 else math.nan
-    rate_rms = static_rate_pa_s(
-        [(r.ring, r.t_ns) for r in rings], t_pose, g_pose, vehicle, max_gap_s, h_pose
-    )
+    rate_rms = static_rate
+    if rate_rms is None:
+        stamps = [(r.ring, r.t_ns) for r in rings]
+        rate_rms = static_rate_pa_s(stamps, t_pose, g_pose, vehicle, max_gap_s, h_pose)
     return LatencyEstimate(
         offset_s=offset,
         se_s=se,
@@ -749,6 +753,7 @@ def calibrate_timing(
             h_pose=h_pose,
             edges_ns=mids,
             lagged=lagged,
+            static_rate=coarse.static_rate_pa_s,  # the same stamps and poses
         )
 
     for _ in range(2):
