@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import stats
 
 from pipeline.physics.hold_fit import (
+    _median,
     fit_hold_line,
     hold_means,
     huber_line,
@@ -150,3 +153,11 @@ def test_one_sided_holds_use_the_prior_and_carry_its_uncertainty() -> None:
     assert abs(wide.offset - 2100.0) <= 2 * wide.offset_se
     assert wide.offset_se > none.offset_se
     assert wide.hysteresis == -5.0 and wide.hysteresis_se == 2.0
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=1, max_size=25))
+def test_the_fit_median_is_np_median_bit_for_bit(values: list[float]) -> None:
+    v = np.array(values)
+    assert _median(v) == float(np.median(v))
+    assert np.isnan(_median(np.append(v, np.nan)))

@@ -104,3 +104,55 @@ def test_compensate_widths_of_several_readings_equals_one_reading_at_a_time() ->
         np.testing.assert_allclose(
             got[:, k, :], hy.compensate_widths(m[:, k], widths[k], 0.5, 9), rtol=1e-12, atol=1e-9
         )
+
+
+def _repeated_play(x: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """play_widths' plain construction: every column repeated once per half-width."""
+    return hy.play(np.repeat(x, r.shape[1], axis=1), r.reshape(-1)).reshape(-1, *r.shape)
+
+
+@given(st.integers(0, 2**32 - 1), st.integers(1, 9), st.sampled_from([2, 40, 65_536]))
+@settings(max_examples=40, deadline=None)
+def test_play_widths_equals_play_of_the_repeated_columns_bit_for_bit(
+    seed: int, n_w: int, block_values: int
+) -> None:
+    """Inputs of different lengths, gaps, a rows subset out of time order, any block size."""
+    rng = np.random.default_rng(seed)
+    xs, rs, rows = [], [], []
+    for _ in range(int(rng.integers(1, 4))):
+        n_t, n_k = int(rng.integers(1, 120)), int(rng.integers(1, 5))
+        x = np.cumsum(rng.normal(size=(n_t, n_k)), axis=0) * 10.0
+        x[rng.random((n_t, n_k)) < 0.1] = np.nan
+        x[:, rng.random(n_k) < 0.15] = np.nan  # a column without any reading
+        xs.append(x)
+        rs.append(rng.uniform(0.0, 8.0, (n_k, n_w)))
+        rows.append(rng.permutation(n_t)[: int(rng.integers(0, n_t + 1))])
+    old = hy.PLAY_BLOCK_VALUES
+    try:
+        hy.PLAY_BLOCK_VALUES = block_values
+        got = hy.play_widths(xs, rs, rows)
+        whole = hy.play_widths(xs, rs)
+    finally:
+        hy.PLAY_BLOCK_VALUES = old
+    for x, r, s, g, w in zip(xs, rs, rows, got, whole, strict=True):
+        want = _repeated_play(x, r)
+        assert np.array_equal(g, want[s], equal_nan=True)
+        assert np.array_equal(w, want, equal_nan=True)
+
+
+def test_compensate_widths_at_rows_and_of_several_readings_equal_the_whole_one_each() -> None:
+    rng = np.random.default_rng(8)
+    m1 = np.cumsum(rng.normal(size=(600, 3)), axis=0) * 20.0
+    m2 = np.cumsum(rng.normal(size=(550, 2)), axis=0) * 20.0
+    m1[200:230, 1] = np.nan
+    w1, w2 = rng.uniform(0.0, 60.0, (3, 31)), rng.uniform(0.0, 60.0, (2, 31))
+    rows1, rows2 = np.r_[400:450, 10:60], np.arange(0, 550, 7)
+    full1 = hy.compensate_widths(m1, w1, 0.5, 9)
+    assert np.array_equal(hy.compensate_widths(m1, w1, 0.5, 9, rows1), full1[rows1], equal_nan=True)
+    got = hy.compensate_widths_batch([m1, m2], [w1, w2], 0.5, 9, [rows1, rows2])
+    assert np.array_equal(got[0], full1[rows1], equal_nan=True)
+    assert np.array_equal(got[1], hy.compensate_widths(m2, w2, 0.5, 9)[rows2], equal_nan=True)
+    for k in range(3):  # and the single-width compensation, column by column
+        for j in (0, 7, 30):
+            want = hy.compensate(m1[:, k], w1[k, j], 0.5, 9)
+            np.testing.assert_allclose(full1[:, k, j], want, rtol=1e-12, atol=1e-9)

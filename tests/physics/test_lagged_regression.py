@@ -7,7 +7,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.physics.lagged_regression import MIN_SAMPLES, block_rss
+from pipeline.physics.lagged_regression import MIN_SAMPLES, block_rss, block_rss_moments
 
 
 def _naive(x, y, use, blocks, n_b):  # type: ignore[no-untyped-def]
@@ -93,3 +93,19 @@ def test_the_minimum_over_lags_is_the_true_lag() -> None:
     per = rss[:, 0] / n
     assert lags[int(np.argmin(per))] == 3
     assert np.all(np.diff(per[: int(np.argmin(per)) + 1]) < 0)
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**31), n_f=st.integers(1, 3), n_b=st.integers(1, 5))
+def test_block_rss_with_the_feature_moments_of_another_call_is_the_same_bit_for_bit(
+    seed: int, n_f: int, n_b: int
+) -> None:
+    f, ok, a, y, usable, blocks = _case(seed, 4, 300, 3, n_f, n_b)
+    first = block_rss_moments(f, ok, a, y, usable, blocks, n_b)
+    y2 = y + np.random.default_rng(seed + 1).normal(size=y.shape) * 50.0  # other counts
+    fresh = block_rss_moments(f, ok, a, y2, usable, blocks, n_b)
+    reused = block_rss_moments(f, ok, a, y2, usable, blocks, n_b, first[2])
+    for g, w in zip(reused, fresh, strict=True):
+        if isinstance(g, np.ndarray):
+            assert np.array_equal(g, w)
+    assert np.array_equal(block_rss(f, ok, a, y2, usable, blocks, n_b)[0], fresh[0])

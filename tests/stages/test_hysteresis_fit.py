@@ -9,7 +9,17 @@ import numpy as np
 from pipeline.physics import hysteresis as hy
 from pipeline.physics.fourier import design_matrix, port_differences
 from pipeline.physics.hydrostatics import static_dp
-from pipeline.stages.hysteresis_fit import bounded_away, hold_means_allow, sample_widths
+from pipeline.stages.hysteresis_fit import (
+    WIDTH_GRID_PA,
+    HoldSeries,
+    _hold_means,
+    bounded_away,
+    hold_means_allow,
+    hold_rows,
+    hold_widths,
+    ring_hold_widths,
+    sample_widths,
+)
 
 
 def test_a_sharp_width_is_kept_and_a_loose_or_small_one_is_not() -> None:
@@ -88,3 +98,46 @@ def test_hold_means_reject_a_width_on_a_linear_sensor_and_allow_the_true_one() -
         xh = np.stack([x[idx == h].mean(axis=0) for h in range(len(spans))])
         ok = hold_means_allow(xh, counts, idx, slope, tried, 9)
         assert np.all(ok[tried > 0] == allowed), (true, ok)
+
+
+def _plain_hold_curves(
+    xh: np.ndarray, counts: np.ndarray, idx: np.ndarray, slope: np.ndarray, k: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """hold_widths' hold means by their plain construction: every sample compensated at every
+    width, then one boolean mask per hold."""
+    cw = hy.compensate_widths(counts, np.abs(slope)[:, None] * WIDTH_GRID_PA, hy.PLAY_WEIGHT, 9)
+    ok = (idx >= 0) & np.isfinite(counts[:, k])
+    holds = np.unique(idx[ok])
+    holds = holds[np.isfinite(xh[holds, k])]
+    return holds, np.stack([cw[ok & (idx == h), k, :].mean(axis=0) for h in holds])
+
+
+def test_hold_means_of_the_hold_samples_equal_the_plain_construction_bit_for_bit() -> None:
+    widths = np.array([36.0, 23.0, 0.0, 28.0, 42.0, 26.0])
+    t_ns, counts, x, _a, slope = _rotating_ring(widths, flow_pa=20.0)
+    counts[3000:3100, 1] = np.nan  # a gap inside a hold of one module
+    idx, spans = _hold_index(t_ns)
+    idx[(t_ns * 1e-9 > 44.0) & (t_ns * 1e-9 < 46.0)] = 0  # a hold out of time order
+    xh = np.stack([x[idx == h].mean(axis=0) for h in range(len(spans))])
+    rows = hold_rows(idx)
+    cw = hy.compensate_widths(counts, np.abs(slope)[:, None] * WIDTH_GRID_PA, 0.5, 9, rows)
+    for k in range(6):
+        holds, cm = _hold_means(cw[:, k, :], idx[rows], np.isfinite(counts[rows, k]))
+        want_h, want = _plain_hold_curves(xh, counts, idx, slope, k)
+        keep = np.isfinite(xh[holds, k])
+        assert np.array_equal(holds[keep], want_h)
+        assert np.array_equal(cm[keep], want)
+
+
+def test_the_widths_of_two_rings_at_once_equal_one_ring_at_a_time() -> None:
+    rings = []
+    for seed, true in ((0, np.array([36.0, 23.0, 0.0, 28.0, 42.0, 26.0])), (1, np.zeros(6))):
+        t_ns, counts, x, _a, slope = _rotating_ring(true, flow_pa=10.0, seed=seed)
+        idx, spans = _hold_index(t_ns)
+        xh = np.stack([x[idx == h].mean(axis=0) for h in range(len(spans))])
+        cut = 200 * seed  # histories of different lengths
+        rings.append(HoldSeries(xh, counts[cut:], idx[cut:], slope))
+    both = ring_hold_widths(rings, WIDTH_GRID_PA, 9)
+    for s, (w, se) in zip(rings, both, strict=True):
+        w1, se1 = hold_widths(s.x_hold_pa, s.counts, s.hold_index, s.slope, WIDTH_GRID_PA, 9)
+        assert np.array_equal(w, w1, equal_nan=True) and np.array_equal(se, se1, equal_nan=True)

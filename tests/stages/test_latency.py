@@ -163,3 +163,25 @@ def test_a_search_on_attitude_made_once_equals_one_that_makes_it() -> None:
     short = latency.RingCounts(rc.ring, rc.t_ns[:-5], rc.counts[:-5])
     with pytest.raises(ValueError, match="other stamps"):
         latency.estimate_offset([short], t_p, g_pose, v, 1.0, lags, lagged=lagged)
+
+
+def test_searches_through_one_lagged_attitude_equal_fresh_ones_bit_for_bit() -> None:
+    """The second search reuses the first one's feature moments (the same usable samples and
+    blocks, other counts) and its static rate."""
+    ring, v, t_p, g_pose, h_pose, rc = _rotating_log(0.02, 2, seed=7)
+    lags = np.arange(-0.05, 0.09 + 1e-9, 0.002)
+    lagged = latency.lagged_attitude([rc], t_p, g_pose, v, 1.0, lags)
+    assert lagged is not None
+    first = latency.estimate_offset([rc], t_p, g_pose, v, 1.0, lags, lagged=lagged)
+    other = latency.RingCounts(rc.ring, rc.t_ns, rc.counts * 1.01 + 3.0)
+    again = latency.estimate_offset(
+        [other], t_p, g_pose, v, 1.0, lags, lagged=lagged, static_rate=first.static_rate_pa_s
+    )
+    new = latency.lagged_attitude([rc], t_p, g_pose, v, 1.0, lags)  # no moments kept yet
+    fresh = latency.estimate_offset([other], t_p, g_pose, v, 1.0, lags, lagged=new)
+    assert np.array_equal(again.residual_rms_counts, fresh.residual_rms_counts)
+    assert (again.offset_s, again.se_s, again.static_rate_pa_s) == (
+        fresh.offset_s,
+        fresh.se_s,
+        fresh.static_rate_pa_s,
+    )
