@@ -190,26 +190,67 @@ def gravity_at(
     """g_b at query times [ns] (linear between poses, renormalised; the end poses outside
     them) and validity (inside the pose stream, the bracketing poses at most ``max_gap_ns``
     apart). Shape (N, 3) and (N,)."""
-    n = t_pose.size
-    if n < 2:
+    if t_pose.size < 2:
         out = np.broadcast_to(g_pose[:1], (t_query.size, 3)).copy()
         return out, np.zeros(t_query.size, dtype=bool)
-    i = np.searchsorted(t_pose, t_query, side="right")
-    inside = (i >= 1) & (i <= n - 1)
-    i1 = np.clip(i, 1, n - 1)
-    i0 = i1 - 1
-    t0 = np.take(t_pose, i0)
-    gap = np.take(t_pose, i1) - t0
-    w = (t_query - t0) / np.maximum(gap, 1)
-    np.clip(w, 0.0, 1.0, out=w)
+    return _segment_gravity(_pose_segments(t_pose, g_pose, max_gap_ns), t_query)
+
+
+@dataclass(frozen=True)
+class _PoseSegments:
+    """The intervals between consecutive poses of a stream of n >= 2, as
+    :func:`gravity_at` reads them (made once for the many lags of a search).
+
+    Attributes:
+        t_pose: the pose stamps (n,) [ns].
+        start: each interval's first stamp (n - 1,) [ns].
+        length: its length, at least 1 (n - 1,) [ns].
+        short: its length is at most the largest gap allowed (n - 1,).
+        g0: g_b at its start (3, n - 1).
+        dg: g_b at its end minus at its start (3, n - 1).
+    """
+
+    t_pose: IntArray
+    start: FloatArray
+    length: FloatArray
+    short: npt.NDArray[np.bool_]
+    g0: FloatArray
+    dg: FloatArray
+
+
+def _pose_segments(t_pose: IntArray, g_pose: FloatArray, max_gap_ns: float) -> _PoseSegments:
+    """:class:`_PoseSegments` of a pose stream (n >= 2) [ns] and its g_b (n, 3)."""
     components = np.ascontiguousarray(g_pose.T)
-    out = np.take(components, i0, axis=1)
-    step = np.take(components, i1, axis=1)
-    step -= out
+    d = np.diff(t_pose)
+    return _PoseSegments(
+        t_pose,
+        t_pose[:-1].astype(np.float64),
+        np.maximum(d, 1).astype(np.float64),
+        d <= max_gap_ns,
+        np.ascontiguousarray(components[:, :-1]),
+        components[:, 1:] - components[:, :-1],
+    )
+
+
+def _segment_gravity(
+    seg: _PoseSegments, t_query: FloatArray
+) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+    """:func:`gravity_at` on the pose stream's :class:`_PoseSegments`."""
+    n = seg.t_pose.size
+    i = np.searchsorted(seg.t_pose, t_query, side="right")
+    inside = (i >= 1) & (i <= n - 1)
+    j = np.clip(i, 1, n - 1)
+    j -= 1  # the interval of each query (the first or last one outside the stream)
+    w = t_query - seg.start.take(j)
+    w /= seg.length.take(j)
+    np.clip(w, 0.0, 1.0, out=w)
+    out = seg.g0.take(j, axis=1)
+    step = seg.dg.take(j, axis=1)
     step *= w
     out += step
     out /= np.sqrt(np.einsum("ji,ji->i", out, out))
-    return out.T, inside & (gap <= max_gap_ns)
+    inside &= seg.short.take(j)
+    return out.T, inside
 
 
 def height_at(
@@ -269,12 +310,13 @@ def _lagged_features(
     g_pose: FloatArray,
     h_pose: FloatArray | None,
     max_gap_ns: float,
+    seg: _PoseSegments | None = None,
 ) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
     """The features ``cols`` of (g_x, g_y, g_z, height) at the stamps t - tau of every lag,
     shape (L, T, F), and where the pose stream gives them, (L, T)."""
     f = _feature_array(lags_s.size, r.t_ns.size, cols.size)
     ok = np.empty((lags_s.size, r.t_ns.size), dtype=bool)
-    _lagged_features_into(f, ok, r, cols, lags_s, t_pose, g_pose, h_pose, max_gap_ns)
+    _lagged_features_into(f, ok, r, cols, lags_s, t_pose, g_pose, h_pose, max_gap_ns, seg)
     return f, ok
 
 
@@ -295,11 +337,16 @@ def _lagged_features_into(
     g_pose: FloatArray,
     h_pose: FloatArray | None,
     max_gap_ns: float,
+    seg: _PoseSegments | None = None,
 ) -> None:
-    """:func:`_lagged_features` written into ``f`` (L, T, F) and ``ok`` (L, T)."""
+    """:func:`_lagged_features` written into ``f`` (L, T, F) and ``ok`` (L, T) (``seg``: the
+    pose stream's :func:`_pose_segments`, made once for many calls)."""
     n_l, n_t = lags_s.size, r.t_ns.size
     tq = (r.t_ns[None, :] - (lags_s * 1e9)[:, None]).reshape(-1)
-    g, valid = gravity_at(t_pose, g_pose, tq, max_gap_ns)
+    if seg is None:
+        g, valid = gravity_at(t_pose, g_pose, tq, max_gap_ns)
+    else:
+        g, valid = _segment_gravity(seg, tq)
     h = height_at(t_pose, h_pose, tq) if 3 in cols else None
     for i, c in enumerate(cols):
         src = g[:, c] if c < 3 or h is None else h
@@ -346,6 +393,7 @@ def lagged_attitude(
     if t_pose.size < 2 or any(lags_s.size * r.t_ns.size > LAG_CACHE_PAIRS for r in rings):
         return None
     features, valid = [], []
+    seg = _pose_segments(t_pose, g_pose, max_gap_s * 1e9)
     for r in rings:
         cols = _weights(r.ring, vehicle, h_pose is not None)[1]
         batch = _lag_batch(r.t_ns.size)
@@ -354,7 +402,7 @@ def lagged_attitude(
         for j in range(0, lags_s.size, batch):
             sl = slice(j, j + batch)
             _lagged_features_into(
-                f[sl], ok[sl], r, cols, lags_s[sl], t_pose, g_pose, h_pose, max_gap_s * 1e9
+                f[sl], ok[sl], r, cols, lags_s[sl], t_pose, g_pose, h_pose, max_gap_s * 1e9, seg
             )
         features.append(f)
         valid.append(ok)
@@ -488,13 +536,14 @@ def estimate_offset(
         prepared.append((r, y, good, blocks.astype(np.int64), a, cols))
     n_t_max = max(r.t_ns.size for r in rings)
     batch = lags.size if lagged is not None else _lag_batch(n_t_max)
+    seg = _pose_segments(t_pose, g_pose, max_gap_ns) if lagged is None else None
     for j0 in range(0, lags.size, batch):
         taus = lags[j0 : j0 + batch]
         for i, (r, y, good, blocks, weights, cols) in enumerate(prepared):
             if lagged is not None:
                 f, ok = lagged.features[i], lagged.valid[i]
             else:
-                f, ok = _lagged_features(r, cols, taus, t_pose, g_pose, h_pose, max_gap_ns)
+                f, ok = _lagged_features(r, cols, taus, t_pose, g_pose, h_pose, max_gap_ns, seg)
             if lagged is None:
                 rss_l, n_l_used = block_rss(f, ok, weights, y, good, blocks, n_blocks)
             else:
