@@ -207,8 +207,17 @@ def _widths(
     width = np.full(n_k, np.nan)
     se = np.full(n_k, np.nan)
     hold_of_row = s.hold_index[rows]
+    usable = np.isfinite(s.counts[rows])
+    every = None
+    if usable.all():  # every module's hold means at once (the same sums, column by column)
+        n_w = cw_rows.shape[2]
+        h_all, m_all = _hold_means(cw_rows.reshape(rows.size, -1), hold_of_row, usable[:, 0])
+        every = h_all, m_all.reshape(h_all.size, n_k, n_w)
     for k in range(n_k):
-        holds, cm = _hold_means(cw_rows[:, k, :], hold_of_row, np.isfinite(s.counts[rows, k]))
+        if every is None:
+            holds, cm = _hold_means(cw_rows[:, k, :], hold_of_row, usable[:, k])
+        else:
+            holds, cm = every[0], every[1][:, k, :]
         keep = np.isfinite(s.x_hold_pa[holds, k])
         holds, cm = holds[keep], cm[keep]  # cm: (H, W)
         if holds.size < 4:
