@@ -127,6 +127,13 @@ def test_hold_means_of_the_hold_samples_equal_the_plain_construction_bit_for_bit
         keep = np.isfinite(xh[holds, k])
         assert np.array_equal(holds[keep], want_h)
         assert np.array_equal(cm[keep], want)
+    # every module at once (where every hold sample is usable): the same sums per column
+    use = np.ones(rows.size, bool)
+    h_all, m_all = _hold_means(cw.reshape(rows.size, -1), idx[rows], use)
+    for k in range(6):
+        holds, cm = _hold_means(cw[:, k, :], idx[rows], use)
+        assert np.array_equal(h_all, holds)
+        assert np.array_equal(m_all.reshape(holds.size, 6, -1)[:, k, :], cm)
 
 
 def test_the_widths_of_two_rings_at_once_equal_one_ring_at_a_time() -> None:
