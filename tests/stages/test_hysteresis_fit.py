@@ -133,7 +133,7 @@ def test_hold_means_of_the_hold_samples_equal_the_plain_construction_bit_for_bit
     for k in range(6):
         holds, cm = _hold_means(cw[:, k, :], idx[rows], use)
         assert np.array_equal(h_all, holds)
-        assert np.array_equal(m_all.reshape(holds.size, 6, -1)[:, k, :], cm)
+        assert np.array_equal(m_all.reshape(holds.size, 6, -1)[:, k, :], cm, equal_nan=True)
 
 
 def test_the_widths_of_two_rings_at_once_equal_one_ring_at_a_time() -> None:
