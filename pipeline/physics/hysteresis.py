@@ -206,8 +206,8 @@ def _play_chunked(p0: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
     size = max(1, int(math.isqrt(n_t)))
     n_c = -(-n_t // size)
     pad = n_c * size - n_t
-    lo_c = np.concatenate([np.nan_to_num(lo, nan=-np.inf), np.full((pad, n_k), -np.inf)])
-    hi_c = np.concatenate([np.nan_to_num(hi, nan=np.inf), np.full((pad, n_k), np.inf)])
+    lo_c = np.concatenate([_unbounded_nan(lo, -np.inf), np.full((pad, n_k), -np.inf)])
+    hi_c = np.concatenate([_unbounded_nan(hi, np.inf), np.full((pad, n_k), np.inf)])
     # (L, chunks, K): step j of every chunk is one contiguous slab
     lo_c = np.ascontiguousarray(lo_c.reshape(n_c, size, n_k).transpose(1, 0, 2))
     hi_c = np.ascontiguousarray(hi_c.reshape(n_c, size, n_k).transpose(1, 0, 2))
@@ -225,6 +225,14 @@ def _play_chunked(p0: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
         p = fmin(fmax(p, lo_c[-1, c]), hi_c[-1, c])
     out = fmin(fmax(enter[None, :, :], lo_c), hi_c).transpose(1, 0, 2).reshape(n_c * size, n_k)
     return np.ascontiguousarray(out[:n_t])
+
+
+def _unbounded_nan(bound: FloatArray, nan: float) -> FloatArray:
+    """``np.nan_to_num(bound, nan=nan)``; the bounds themselves (no copy) when all are finite,
+    as they are but for gaps."""
+    if np.isfinite(bound).all():
+        return bound
+    return np.nan_to_num(bound, nan=nan)
 
 
 def half_width(loop_width_pa: npt.ArrayLike, weight: float) -> FloatArray:
