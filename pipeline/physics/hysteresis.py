@@ -273,14 +273,19 @@ def smoothed(x: npt.ArrayLike, n: int) -> FloatArray:
 
 
 def compensate(
-    m_pa: npt.ArrayLike, loop_width_pa: npt.ArrayLike, weight: float, smooth: int = 1
+    m_pa: npt.ArrayLike,
+    loop_width_pa: npt.ArrayLike,
+    weight: float,
+    smooth: int = 1,
+    m_smooth: npt.ArrayLike | None = None,
 ) -> FloatArray:
     """Applied pressure x (H4) [Pa] recovered from hysteretic readings ``m_pa`` (T, K) [Pa].
 
     x = m + (b / a)(m_s - P_{a r}[m_s]) with m_s the reading smoothed over ``smooth``
     samples (:func:`smoothed`; 1: m itself, the exact inverse of :func:`reading` for
     noise-free readings that start relaxed). The reading's constant offsets pass through
-    unchanged (the play commutes with a constant shift).
+    unchanged (the play commutes with a constant shift). ``m_smooth``: m_s when the caller
+    has made it (``smoothed(m_pa, smooth)``; None: made here).
     """
     m = np.asarray(m_pa, dtype=np.float64)
     if weight == 0.0:
@@ -288,10 +293,15 @@ def compensate(
     a = 1.0 - weight
     one_d = m.ndim == 1
     m2 = m[:, None] if one_d else m
-    ms = smoothed(m2, smooth)
+    ms = smoothed(m2, smooth) if m_smooth is None else _as_columns(m_smooth, m2.shape)
     q = play(ms, a * half_width(loop_width_pa, weight))
     out = m2 + (weight / a) * (ms - q)
     return np.asarray(out[:, 0] if one_d else out, dtype=np.float64)
+
+
+def _as_columns(m_smooth: npt.ArrayLike, shape: tuple[int, ...]) -> FloatArray:
+    """A caller's smoothed reading as the (T, K) columns the compensation works on."""
+    return np.asarray(m_smooth, dtype=np.float64).reshape(shape)
 
 
 def compensate_widths(
@@ -300,18 +310,21 @@ def compensate_widths(
     weight: float,
     smooth: int = 1,
     rows: npt.ArrayLike | None = None,
+    m_smooth: npt.ArrayLike | None = None,
 ) -> FloatArray:
     """:func:`compensate` for W candidate loop widths at once: of one reading ``m_pa`` (T,)
     [Pa] with widths (W,) [Pa], (T, W); of K readings (T, K) with widths (K, W) per reading,
     (T, K, W). The smoothing, which does not depend on the width, runs once per reading, and
     all K W plays run as one. ``rows``: the sample indices (N,) whose output is returned,
-    (N, W) or (N, K, W) (None: every sample); the play runs along the whole history anyway."""
+    (N, W) or (N, K, W) (None: every sample); the play runs along the whole history anyway.
+    ``m_smooth``: as for :func:`compensate`."""
     m = np.asarray(m_pa, dtype=np.float64)
     one = m.ndim == 1
     m2 = m[:, None] if one else m
     w = np.asarray(loop_widths_pa, dtype=np.float64).reshape(m2.shape[1], -1)  # (K, W)
     sel = None if rows is None else [np.asarray(rows, dtype=np.int64)]
-    out = compensate_widths_batch([m2], [w], weight, smooth, sel)[0]
+    ms = None if m_smooth is None else [_as_columns(m_smooth, m2.shape)]
+    out = compensate_widths_batch([m2], [w], weight, smooth, sel, ms)[0]
     return out[:, 0, :] if one else out
 
 
@@ -321,6 +334,7 @@ def compensate_widths_batch(
     weight: float,
     smooth: int = 1,
     rows: Sequence[npt.NDArray[np.int64]] | None = None,
+    smoothed_readings: Sequence[FloatArray | None] | None = None,
 ) -> list[FloatArray]:
     """:func:`compensate_widths` of several readings at once: reading i (T_i, K_i) [Pa] with
     widths (K_i, W_i) [Pa] gives (T_i, K_i, W_i), or at its sample indices ``rows[i]`` (N_i,)
@@ -328,9 +342,11 @@ def compensate_widths_batch(
 
     The plays of every reading and width run as one (:func:`play_widths`: two rings' 186
     plays each take little more than one's); every value is the one :func:`compensate` of
-    its reading alone at its width gives, bit for bit.
+    its reading alone at its width gives, bit for bit. ``smoothed_readings``: per reading,
+    its ``smoothed(m, smooth)`` when the caller has made it (None: made here).
     """
-    ms = [smoothed(m, smooth) for m in readings]
+    made = [None] * len(readings) if smoothed_readings is None else list(smoothed_readings)
+    ms = [smoothed(m, smooth) if s is None else s for m, s in zip(readings, made, strict=True)]
     sel = [np.arange(m.shape[0]) for m in ms] if rows is None else list(rows)
     if weight == 0.0:
         return [

@@ -104,6 +104,7 @@ def compensated_counts(
     slope: npt.ArrayLike,
     weight: float,
     smooth: int = 1,
+    counts_smooth: FloatArray | None = None,
 ) -> FloatArray:
     """The play model inverted on the counts (H4), (T, K) [counts].
 
@@ -111,10 +112,12 @@ def compensated_counts(
     w |s| in counts (``slope`` s [counts/Pa]; a first linear fit is close enough, a 1 % slope
     error moves the dead band by 1 %). For the true width this equals o + s x, x the applied
     pressure difference, whatever drove the play (static pressure, stirred flow). ``smooth``:
-    samples of the Savitzky-Golay smoothing the correction is evaluated on.
+    samples of the Savitzky-Golay smoothing the correction is evaluated on; ``counts_smooth``:
+    the counts so smoothed (:func:`pipeline.physics.hysteresis.smoothed`) when the caller
+    has them (None: made here).
     """
     w_counts = np.asarray(width_pa, dtype=np.float64) * np.abs(np.asarray(slope, dtype=np.float64))
-    return hy.compensate(counts, w_counts, weight, smooth)
+    return hy.compensate(counts, w_counts, weight, smooth, counts_smooth)
 
 
 @dataclass(frozen=True)
@@ -126,12 +129,15 @@ class HoldSeries:
         counts: the readings along the whole log (T, K) [counts] (NaN: unusable).
         hold_index: the hold of each sample (T,) (-1 outside holds).
         slope: a first linear fit's slope (K,) [counts/Pa].
+        counts_smooth: the counts smoothed as the fit smooths them (as
+            :func:`compensated_counts`'s; None: made there).
     """
 
     x_hold_pa: FloatArray
     counts: FloatArray
     hold_index: IntArray
     slope: FloatArray
+    counts_smooth: FloatArray | None = None
 
 
 def hold_rows(hold_index: IntArray) -> IntArray:
@@ -195,6 +201,7 @@ def ring_hold_widths(
         hy.PLAY_WEIGHT,
         smooth,
         rows,
+        [s.counts_smooth for s in series],
     )
     return [_widths(s, cw, r, grid_pa) for s, cw, r in zip(series, comp, rows, strict=True)]
 
@@ -306,6 +313,7 @@ def sample_widths(
     n_blocks: int,
     smooth: int = 1,
     rows: npt.NDArray[np.bool_] | None = None,
+    counts_smooth: FloatArray | None = None,
 ) -> SampleWidthFit:
     """Loop widths from every sample of a calibration log, the ring's mode-1 field removed (W3).
 
@@ -335,7 +343,8 @@ def sample_widths(
         x_pa: static dP (T, K) at the current lag [Pa]; width0_pa: start widths (K,) [Pa];
         slope: a first linear fit's slope (K,) [counts/Pa]; smooth: see
         :func:`compensated_counts`; rows: the samples (T,) whose residuals enter (None:
-        all; the compensation always runs along the whole history).
+        all; the compensation always runs along the whole history); counts_smooth: as for
+        :func:`compensated_counts`.
     """
     k = counts.shape[1]
     a = np.asarray(design_mode1, dtype=np.float64)
@@ -349,7 +358,7 @@ def sample_widths(
     for _ in range(SAMPLE_PASSES):
         # compensated_counts at w and at w + dw: one smoothing, one play of 2 K columns
         pair = np.stack([w, w + SAMPLE_DW_PA], axis=1) * np.abs(np.asarray(slope))[:, None]
-        c_pair = hy.compensate_widths(counts, pair, hy.PLAY_WEIGHT, smooth)
+        c_pair = hy.compensate_widths(counts, pair, hy.PLAY_WEIGHT, smooth, m_smooth=counts_smooth)
         c0, c1 = c_pair[:, :, 0], c_pair[:, :, 1]
         ok = np.isfinite(c0).all(axis=1) & np.isfinite(x_pa).all(axis=1)
         if rows is not None:
@@ -390,6 +399,7 @@ def hold_means_allow(
     slope: FloatArray,
     width_pa: FloatArray,
     smooth: int = 1,
+    counts_smooth: FloatArray | None = None,
 ) -> npt.NDArray[np.bool_]:
     """Per module (K,), whether the hold means allow a width (W4).
 
@@ -398,7 +408,8 @@ def hold_means_allow(
     at :data:`EVIDENCE_LEVEL`: RSS_w <= RSS_0 (1 + F(1, H - 3) / (H - 3)). Compensating a
     sensor that has no hysteresis, or too wide a loop, spoils the hold means at once (RSS x
     20-200 at 15-20 Pa), while a width that the stirred flow hides from the holds leaves
-    them within a factor of about 1.3 (docs/calibration.md step 5).
+    them within a factor of about 1.3 (docs/calibration.md step 5). ``counts_smooth``: as for
+    :func:`compensated_counts`.
     """
     n_k = counts.shape[1]
     out = np.ones(n_k, dtype=bool)
@@ -412,6 +423,7 @@ def hold_means_allow(
         hy.PLAY_WEIGHT,
         smooth,
         rows,
+        counts_smooth,
     )
     for k in range(n_k):
         if not (np.isfinite(width_pa[k]) and width_pa[k] > 0):

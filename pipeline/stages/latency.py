@@ -748,6 +748,8 @@ def calibrate_timing(
 
     # the hold of every decimated sample (-1 outside holds)
     hold_idx = [_hold_index(t, holds_ns) for _, t, _ in dec]
+    # the counts as every compensation below smooths them (they do not change)
+    smooth = [hy.smoothed(c, SMOOTH_DECIMATED) for _, _, c in dec]
     n_holds = len(holds_ns)
     statics: dict[float, list[tuple[FloatArray, FloatArray]]] = {}
 
@@ -766,20 +768,24 @@ def calibrate_timing(
 
     def identify(tau_s: float) -> list[RingCounts]:
         series = []
-        for (ring, _t, c), idx, (x, xh) in zip(dec, hold_idx, static_at(tau_s), strict=True):
+        for (ring, _t, c), idx, (x, xh), cs in zip(
+            dec, hold_idx, static_at(tau_s), smooth, strict=True
+        ):
             s0 = np.ones(ring.n_modules)
             for k in range(ring.n_modules):
                 u = np.isfinite(x[:, k]) & np.isfinite(c[:, k])
                 if u.sum() > 3:
                     s0[k] = np.polyfit(x[u, k], c[u, k], 1)[0]
-            series.append(HoldSeries(xh, c, idx, s0))
+            series.append(HoldSeries(xh, c, idx, s0, cs))
         out = []
         # the two rings' plays at every candidate width as one
         fitted = ring_hold_widths(series, WIDTH_GRID_PA, SMOOTH_DECIMATED)
-        for (ring, t, c), sr, (w, w_se) in zip(dec, series, fitted, strict=True):
+        for (ring, t, c), sr, (w, w_se), cs in zip(dec, series, fitted, smooth, strict=True):
             widths[ring.name] = (w, w_se)
             slopes[ring.name] = sr.slope
-            cw = compensated_counts(c, np.nan_to_num(w), sr.slope, hy.PLAY_WEIGHT, SMOOTH_DECIMATED)
+            cw = compensated_counts(
+                c, np.nan_to_num(w), sr.slope, hy.PLAY_WEIGHT, SMOOTH_DECIMATED, cs
+            )
             out.append(RingCounts(ring, t.astype(np.int64), cw))
         return out
 
@@ -814,7 +820,9 @@ def calibrate_timing(
     #    lag once more on the counts compensated with them; twice
     for _ in range(2):
         comp_dec = []
-        for (ring, t, c), idx, (x, xh) in zip(dec, hold_idx, static_at(tau), strict=True):
+        for (ring, t, c), idx, (x, xh), cs in zip(
+            dec, hold_idx, static_at(tau), smooth, strict=True
+        ):
             sw = sample_widths(
                 t,
                 c,
@@ -825,11 +833,14 @@ def calibrate_timing(
                 N_BLOCKS,
                 SMOOTH_DECIMATED,
                 ~_settling(t, holds_ns, settle_s),
+                cs,
             )
-            allow = hold_means_allow(xh, c, idx, slopes[ring.name], sw.width_pa, SMOOTH_DECIMATED)
+            allow = hold_means_allow(
+                xh, c, idx, slopes[ring.name], sw.width_pa, SMOOTH_DECIMATED, cs
+            )
             widths[ring.name] = (np.where(allow, sw.width_pa, 0.0), sw.width_se_pa)
             cw = compensated_counts(
-                c, widths[ring.name][0], slopes[ring.name], hy.PLAY_WEIGHT, SMOOTH_DECIMATED
+                c, widths[ring.name][0], slopes[ring.name], hy.PLAY_WEIGHT, SMOOTH_DECIMATED, cs
             )
             comp_dec.append(RingCounts(ring, t.astype(np.int64), cw))
         est = search(comp_dec)

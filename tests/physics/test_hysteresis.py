@@ -156,3 +156,14 @@ def test_compensate_widths_at_rows_and_of_several_readings_equal_the_whole_one_e
         for j in (0, 7, 30):
             want = hy.compensate(m1[:, k], w1[k, j], 0.5, 9)
             np.testing.assert_allclose(full1[:, k, j], want, rtol=1e-12, atol=1e-9)
+
+
+def test_a_callers_smoothed_reading_gives_the_same_compensation() -> None:
+    rng = np.random.default_rng(9)
+    m = np.cumsum(rng.normal(size=(400, 3)), axis=0) * 20.0
+    w = np.array([5.0, 20.0, 60.0])
+    ms = hy.smoothed(m, 9)
+    assert np.array_equal(hy.compensate(m, w, 0.5, 9, ms), hy.compensate(m, w, 0.5, 9))
+    ws = np.stack([w, 2 * w], axis=1)
+    want = hy.compensate_widths(m, ws, 0.5, 9)
+    assert np.array_equal(hy.compensate_widths(m, ws, 0.5, 9, m_smooth=ms), want)
