@@ -104,6 +104,7 @@ def compensated_counts(
     slope: npt.ArrayLike,
     weight: float,
     smooth: int = 1,
+    counts_smooth: FloatArray | None = None,
 ) -> FloatArray:
     """The play model inverted on the counts (H4), (T, K) [counts].
 
@@ -111,10 +112,55 @@ def compensated_counts(
     w |s| in counts (``slope`` s [counts/Pa]; a first linear fit is close enough, a 1 % slope
     error moves the dead band by 1 %). For the true width this equals o + s x, x the applied
     pressure difference, whatever drove the play (static pressure, stirred flow). ``smooth``:
-    samples of the Savitzky-Golay smoothing the correction is evaluated on.
+    samples of the Savitzky-Golay smoothing the correction is evaluated on; ``counts_smooth``:
+    the counts so smoothed (:func:`pipeline.physics.hysteresis.smoothed`) when the caller
+    has them (None: made here).
     """
     w_counts = np.asarray(width_pa, dtype=np.float64) * np.abs(np.asarray(slope, dtype=np.float64))
-    return hy.compensate(counts, w_counts, weight, smooth)
+    return hy.compensate(counts, w_counts, weight, smooth, counts_smooth)
+
+
+@dataclass(frozen=True)
+class HoldSeries:
+    """One ring's inputs of the hold-mean fits (:func:`hold_widths`, :func:`hold_means_allow`).
+
+    Attributes:
+        x_hold_pa: the static dP of each hold (H, K) [Pa].
+        counts: the readings along the whole log (T, K) [counts] (NaN: unusable).
+        hold_index: the hold of each sample (T,) (-1 outside holds).
+        slope: a first linear fit's slope (K,) [counts/Pa].
+        counts_smooth: the counts smoothed as the fit smooths them (as
+            :func:`compensated_counts`'s; None: made there).
+    """
+
+    x_hold_pa: FloatArray
+    counts: FloatArray
+    hold_index: IntArray
+    slope: FloatArray
+    counts_smooth: FloatArray | None = None
+
+
+def hold_rows(hold_index: IntArray) -> IntArray:
+    """The samples inside holds (``hold_index`` >= 0), hold by hold, each hold's in time order."""
+    rows = np.flatnonzero(hold_index >= 0)
+    return rows[np.argsort(hold_index[rows], kind="stable")]
+
+
+def _hold_means(
+    values: FloatArray, hold_of_row: IntArray, use: npt.NDArray[np.bool_]
+) -> tuple[IntArray, FloatArray]:
+    """The holds with a used row, ascending (H,), and the mean of each one's used rows (H, W).
+
+    ``values`` (N, W) and ``hold_of_row`` (N,) are in :func:`hold_rows` order, so the used rows
+    of every hold are one run (in time order: the mean is the one of
+    ``values[use & (hold_of_row == h)]``, bit for bit).
+    """
+    v, hs = (values, hold_of_row) if use.all() else (values[use], hold_of_row[use])
+    if not hs.size:
+        return hs, np.zeros((0, values.shape[1]))
+    starts = np.flatnonzero(np.concatenate([[True], hs[1:] != hs[:-1]]))
+    ends = np.concatenate([starts[1:], [hs.size]])
+    return hs[starts], np.stack([v[a:b].mean(axis=0) for a, b in zip(starts, ends, strict=True)])
 
 
 def hold_widths(
@@ -137,22 +183,53 @@ def hold_widths(
     a sensor without hysteresis is not "compensated" (which would only amplify its noise
     inside the dead band).
     """
-    n_k = counts.shape[1]
+    series = HoldSeries(x_hold_pa, counts, hold_index, slope)
+    return ring_hold_widths([series], grid_pa, smooth)[0]
+
+
+def ring_hold_widths(
+    series: list[HoldSeries], grid_pa: FloatArray, smooth: int = 1
+) -> list[tuple[FloatArray, FloatArray]]:
+    """:func:`hold_widths` of several rings: the plays of all rings and candidate widths run
+    as one (:func:`pipeline.physics.hysteresis.compensate_widths_batch`), and the compensated
+    counts are made at the holds' samples only, the ones their means need."""
+    rows = [hold_rows(s.hold_index) for s in series]
+    # per ring (N, K, W): compensated_counts at the hold samples at every candidate width
+    comp = hy.compensate_widths_batch(
+        [s.counts for s in series],
+        [np.abs(np.asarray(s.slope, np.float64))[:, None] * grid_pa for s in series],
+        hy.PLAY_WEIGHT,
+        smooth,
+        rows,
+        [s.counts_smooth for s in series],
+    )
+    return [_widths(s, cw, r, grid_pa) for s, cw, r in zip(series, comp, rows, strict=True)]
+
+
+def _widths(
+    s: HoldSeries, cw_rows: FloatArray, rows: IntArray, grid_pa: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`hold_widths` of one ring from its compensated counts at ``rows`` (N, K, W)."""
+    n_k = s.counts.shape[1]
     width = np.full(n_k, np.nan)
     se = np.full(n_k, np.nan)
-    # (T, K, W): compensated_counts of every module at every candidate width
-    cw_all = hy.compensate_widths(
-        counts, np.abs(np.asarray(slope, np.float64))[:, None] * grid_pa, hy.PLAY_WEIGHT, smooth
-    )
+    hold_of_row = s.hold_index[rows]
+    usable = np.isfinite(s.counts[rows])
+    every = None
+    if usable.all():  # every module's hold means at once (the same sums, column by column)
+        n_w = cw_rows.shape[2]
+        h_all, m_all = _hold_means(cw_rows.reshape(rows.size, -1), hold_of_row, usable[:, 0])
+        every = h_all, m_all.reshape(h_all.size, n_k, n_w)
     for k in range(n_k):
-        cw = cw_all[:, k, :]
-        ok = (hold_index >= 0) & np.isfinite(counts[:, k])
-        holds = np.unique(hold_index[ok])
-        holds = holds[np.isfinite(x_hold_pa[holds, k])]
+        if every is None:
+            holds, cm = _hold_means(cw_rows[:, k, :], hold_of_row, usable[:, k])
+        else:
+            holds, cm = every[0], every[1][:, k, :]
+        keep = np.isfinite(s.x_hold_pa[holds, k])
+        holds, cm = holds[keep], cm[keep]  # cm: (H, W)
         if holds.size < 4:
             continue
-        cm = np.stack([cw[ok & (hold_index == h)].mean(axis=0) for h in holds])  # (H, W)
-        xh = x_hold_pa[holds, k]
+        xh = s.x_hold_pa[holds, k]
 
         def rss(sel: npt.NDArray[np.bool_], cm: FloatArray = cm, xh: FloatArray = xh) -> FloatArray:
             x, y = xh[sel], cm[sel]
@@ -236,6 +313,7 @@ def sample_widths(
     n_blocks: int,
     smooth: int = 1,
     rows: npt.NDArray[np.bool_] | None = None,
+    counts_smooth: FloatArray | None = None,
 ) -> SampleWidthFit:
     """Loop widths from every sample of a calibration log, the ring's mode-1 field removed (W3).
 
@@ -265,7 +343,8 @@ def sample_widths(
         x_pa: static dP (T, K) at the current lag [Pa]; width0_pa: start widths (K,) [Pa];
         slope: a first linear fit's slope (K,) [counts/Pa]; smooth: see
         :func:`compensated_counts`; rows: the samples (T,) whose residuals enter (None:
-        all; the compensation always runs along the whole history).
+        all; the compensation always runs along the whole history); counts_smooth: as for
+        :func:`compensated_counts`.
     """
     k = counts.shape[1]
     a = np.asarray(design_mode1, dtype=np.float64)
@@ -277,8 +356,10 @@ def sample_widths(
     w = np.maximum(np.nan_to_num(np.asarray(width0_pa, dtype=np.float64)), 0.0)
     jk = np.full((n_blocks, k), np.nan)
     for _ in range(SAMPLE_PASSES):
-        c0 = compensated_counts(counts, w, slope, hy.PLAY_WEIGHT, smooth)
-        c1 = compensated_counts(counts, w + SAMPLE_DW_PA, slope, hy.PLAY_WEIGHT, smooth)
+        # compensated_counts at w and at w + dw: one smoothing, one play of 2 K columns
+        pair = np.stack([w, w + SAMPLE_DW_PA], axis=1) * np.abs(np.asarray(slope))[:, None]
+        c_pair = hy.compensate_widths(counts, pair, hy.PLAY_WEIGHT, smooth, m_smooth=counts_smooth)
+        c0, c1 = c_pair[:, :, 0], c_pair[:, :, 1]
         ok = np.isfinite(c0).all(axis=1) & np.isfinite(x_pa).all(axis=1)
         if rows is not None:
             ok &= rows
@@ -289,10 +370,9 @@ def sample_widths(
             s_m, o_m = np.polyfit(x_pa[ok, m], c0[ok, m], 1)
             y[:, m] = (c0[ok, m] - o_m) / s_m - x_pa[ok, m]
         jac = (c1[ok] - c0[ok]) / SAMPLE_DW_PA / slope[None, :]
-        parts = [
-            _normal_equations(y[blk[ok] == b], jac[blk[ok] == b], tt[ok][blk[ok] == b], p_perp)
-            for b in range(n_blocks)
-        ]
+        blk_ok, tt_ok = blk[ok], tt[ok]
+        in_block = [blk_ok == b for b in range(n_blocks)]
+        parts = [_normal_equations(y[s], jac[s], tt_ok[s], p_perp) for s in in_block]
         n_all = sum(p[0] for p in parts)
         b_all = sum(p[1] for p in parts)
         theta = np.linalg.lstsq(n_all, b_all, rcond=None)[0]
@@ -319,6 +399,7 @@ def hold_means_allow(
     slope: FloatArray,
     width_pa: FloatArray,
     smooth: int = 1,
+    counts_smooth: FloatArray | None = None,
 ) -> npt.NDArray[np.bool_]:
     """Per module (K,), whether the hold means allow a width (W4).
 
@@ -327,26 +408,32 @@ def hold_means_allow(
     at :data:`EVIDENCE_LEVEL`: RSS_w <= RSS_0 (1 + F(1, H - 3) / (H - 3)). Compensating a
     sensor that has no hysteresis, or too wide a loop, spoils the hold means at once (RSS x
     20-200 at 15-20 Pa), while a width that the stirred flow hides from the holds leaves
-    them within a factor of about 1.3 (docs/calibration.md step 5).
+    them within a factor of about 1.3 (docs/calibration.md step 5). ``counts_smooth``: as for
+    :func:`compensated_counts`.
     """
     n_k = counts.shape[1]
     out = np.ones(n_k, dtype=bool)
-    # (T, K, 2): compensated_counts uncompensated and at the width
+    rows = hold_rows(hold_index)
+    hold_of_row = hold_index[rows]
+    # (N, K, 2): compensated_counts at the hold samples, uncompensated and at the width
     pair = np.stack([np.zeros(n_k), np.nan_to_num(np.asarray(width_pa, np.float64))], axis=1)
     cw_all = hy.compensate_widths(
-        counts, pair * np.abs(np.asarray(slope, np.float64))[:, None], hy.PLAY_WEIGHT, smooth
+        counts,
+        pair * np.abs(np.asarray(slope, np.float64))[:, None],
+        hy.PLAY_WEIGHT,
+        smooth,
+        rows,
+        counts_smooth,
     )
     for k in range(n_k):
         if not (np.isfinite(width_pa[k]) and width_pa[k] > 0):
             continue
-        cw = cw_all[:, k, :]
-        ok = (hold_index >= 0) & np.isfinite(counts[:, k])
-        holds = np.unique(hold_index[ok])
-        holds = holds[np.isfinite(x_hold_pa[holds, k])]
+        holds, cm = _hold_means(cw_all[:, k, :], hold_of_row, np.isfinite(counts[rows, k]))
+        keep = np.isfinite(x_hold_pa[holds, k])
+        holds, cm = holds[keep], cm[keep]
         dof = holds.size - 3
         if dof < 1:
             continue
-        cm = np.stack([cw[ok & (hold_index == h)].mean(axis=0) for h in holds])
         xc = x_hold_pa[holds, k] - x_hold_pa[holds, k].mean()
         yc = cm - cm.mean(axis=0)
         b = (xc @ yc) / max(float(xc @ xc), 1e-12)

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -50,14 +50,15 @@ from pipeline.physics import attitude
 from pipeline.physics import hysteresis as hy
 from pipeline.physics.fourier import design_matrix
 from pipeline.physics.hydrostatics import height_m, ring_static_reading
-from pipeline.physics.lagged_regression import block_rss
+from pipeline.physics.lagged_regression import FeatureMoments, block_rss, block_rss_moments
 from pipeline.physics.sensor import ring_rails
 from pipeline.stages.hysteresis_fit import (
     WIDTH_GRID_PA,
+    HoldSeries,
     WidthFit,
     compensated_counts,
     hold_means_allow,
-    hold_widths,
+    ring_hold_widths,
     sample_widths,
 )
 
@@ -189,26 +190,67 @@ def gravity_at(
     """g_b at query times [ns] (linear between poses, renormalised; the end poses outside
     them) and validity (inside the pose stream, the bracketing poses at most ``max_gap_ns``
     apart). Shape (N, 3) and (N,)."""
-    n = t_pose.size
-    if n < 2:
+    if t_pose.size < 2:
         out = np.broadcast_to(g_pose[:1], (t_query.size, 3)).copy()
         return out, np.zeros(t_query.size, dtype=bool)
-    i = np.searchsorted(t_pose, t_query, side="right")
-    inside = (i >= 1) & (i <= n - 1)
-    i1 = np.clip(i, 1, n - 1)
-    i0 = i1 - 1
-    t0 = np.take(t_pose, i0)
-    gap = np.take(t_pose, i1) - t0
-    w = (t_query - t0) / np.maximum(gap, 1)
-    np.clip(w, 0.0, 1.0, out=w)
+    return _segment_gravity(_pose_segments(t_pose, g_pose, max_gap_ns), t_query)
+
+
+@dataclass(frozen=True)
+class _PoseSegments:
+    """The intervals between consecutive poses of a stream of n >= 2, as
+    :func:`gravity_at` reads them (made once for the many lags of a search).
+
+    Attributes:
+        t_pose: the pose stamps (n,) [ns].
+        start: each interval's first stamp (n - 1,) [ns].
+        length: its length, at least 1 (n - 1,) [ns].
+        short: its length is at most the largest gap allowed (n - 1,).
+        g0: g_b at its start (3, n - 1).
+        dg: g_b at its end minus at its start (3, n - 1).
+    """
+
+    t_pose: IntArray
+    start: FloatArray
+    length: FloatArray
+    short: npt.NDArray[np.bool_]
+    g0: FloatArray
+    dg: FloatArray
+
+
+def _pose_segments(t_pose: IntArray, g_pose: FloatArray, max_gap_ns: float) -> _PoseSegments:
+    """:class:`_PoseSegments` of a pose stream (n >= 2) [ns] and its g_b (n, 3)."""
     components = np.ascontiguousarray(g_pose.T)
-    out = np.take(components, i0, axis=1)
-    step = np.take(components, i1, axis=1)
-    step -= out
+    d = np.diff(t_pose)
+    return _PoseSegments(
+        t_pose,
+        t_pose[:-1].astype(np.float64),
+        np.maximum(d, 1).astype(np.float64),
+        d <= max_gap_ns,
+        np.ascontiguousarray(components[:, :-1]),
+        components[:, 1:] - components[:, :-1],
+    )
+
+
+def _segment_gravity(
+    seg: _PoseSegments, t_query: FloatArray
+) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+    """:func:`gravity_at` on the pose stream's :class:`_PoseSegments`."""
+    n = seg.t_pose.size
+    i = np.searchsorted(seg.t_pose, t_query, side="right")
+    inside = (i >= 1) & (i <= n - 1)
+    j = np.clip(i, 1, n - 1)
+    j -= 1  # the interval of each query (the first or last one outside the stream)
+    w = t_query - seg.start.take(j)
+    w /= seg.length.take(j)
+    np.clip(w, 0.0, 1.0, out=w)
+    out = seg.g0.take(j, axis=1)
+    step = seg.dg.take(j, axis=1)
     step *= w
     out += step
     out /= np.sqrt(np.einsum("ji,ji->i", out, out))
-    return out.T, inside & (gap <= max_gap_ns)
+    inside &= seg.short.take(j)
+    return out.T, inside
 
 
 def height_at(
@@ -268,15 +310,48 @@ def _lagged_features(
     g_pose: FloatArray,
     h_pose: FloatArray | None,
     max_gap_ns: float,
+    seg: _PoseSegments | None = None,
 ) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
     """The features ``cols`` of (g_x, g_y, g_z, height) at the stamps t - tau of every lag,
     shape (L, T, F), and where the pose stream gives them, (L, T)."""
+    f = _feature_array(lags_s.size, r.t_ns.size, cols.size)
+    ok = np.empty((lags_s.size, r.t_ns.size), dtype=bool)
+    _lagged_features_into(f, ok, r, cols, lags_s, t_pose, g_pose, h_pose, max_gap_ns, seg)
+    return f, ok
+
+
+def _feature_array(n_l: int, n_t: int, n_f: int) -> FloatArray:
+    """An empty (L, T, F) array laid out feature by feature (each feature's (L, T) contiguous:
+    :func:`pipeline.physics.lagged_regression.block_rss` reads them so, and sums them in
+    this order)."""
+    return np.moveaxis(np.empty((n_f, n_l, n_t)), 0, -1)
+
+
+def _lagged_features_into(
+    f: FloatArray,
+    ok: npt.NDArray[np.bool_],
+    r: RingCounts,
+    cols: IntArray,
+    lags_s: FloatArray,
+    t_pose: IntArray,
+    g_pose: FloatArray,
+    h_pose: FloatArray | None,
+    max_gap_ns: float,
+    seg: _PoseSegments | None = None,
+) -> None:
+    """:func:`_lagged_features` written into ``f`` (L, T, F) and ``ok`` (L, T) (``seg``: the
+    pose stream's :func:`_pose_segments`, made once for many calls)."""
     n_l, n_t = lags_s.size, r.t_ns.size
     tq = (r.t_ns[None, :] - (lags_s * 1e9)[:, None]).reshape(-1)
-    g, ok = gravity_at(t_pose, g_pose, tq, max_gap_ns)
+    if seg is None:
+        g, valid = gravity_at(t_pose, g_pose, tq, max_gap_ns)
+    else:
+        g, valid = _segment_gravity(seg, tq)
     h = height_at(t_pose, h_pose, tq) if 3 in cols else None
-    f = g if h is None else np.concatenate([g, h[:, None]], axis=1)
-    return f[:, cols].reshape(n_l, n_t, cols.size), ok.reshape(n_l, n_t)
+    for i, c in enumerate(cols):
+        src = g[:, c] if c < 3 or h is None else h
+        f[:, :, i] = src.reshape(n_l, n_t)
+    ok[...] = valid.reshape(n_l, n_t)
 
 
 @dataclass(frozen=True)
@@ -288,11 +363,19 @@ class LaggedAttitude:
         lags_s: the lag grid [s].
         features: per ring, (L, T, F) as :func:`estimate_offset` reads them.
         valid: per ring, (L, T): the pose stream gives the attitude there.
+        moments: per ring index, the usable samples (T, K), the jackknife blocks (T,) and
+            their count of the last search, with its feature moments
+            (:func:`pipeline.physics.lagged_regression.block_rss_moments`), which a search
+            with the same ones reuses (the counts change from search to search, the
+            samples they leave out and the blocks rarely).
     """
 
     lags_s: FloatArray
     features: tuple[FloatArray, ...]
     valid: tuple[npt.NDArray[np.bool_], ...]
+    moments: dict[int, tuple[npt.NDArray[np.bool_], IntArray, int, FeatureMoments]] = field(
+        default_factory=dict, compare=False, repr=False
+    )
 
 
 def lagged_attitude(
@@ -310,18 +393,53 @@ def lagged_attitude(
     if t_pose.size < 2 or any(lags_s.size * r.t_ns.size > LAG_CACHE_PAIRS for r in rings):
         return None
     features, valid = [], []
+    seg = _pose_segments(t_pose, g_pose, max_gap_s * 1e9)
     for r in rings:
         cols = _weights(r.ring, vehicle, h_pose is not None)[1]
         batch = _lag_batch(r.t_ns.size)
-        parts = [
-            _lagged_features(
-                r, cols, lags_s[j : j + batch], t_pose, g_pose, h_pose, max_gap_s * 1e9
+        f = _feature_array(lags_s.size, r.t_ns.size, cols.size)
+        ok = np.empty((lags_s.size, r.t_ns.size), dtype=bool)
+        for j in range(0, lags_s.size, batch):
+            sl = slice(j, j + batch)
+            _lagged_features_into(
+                f[sl], ok[sl], r, cols, lags_s[sl], t_pose, g_pose, h_pose, max_gap_s * 1e9, seg
             )
-            for j in range(0, lags_s.size, batch)
-        ]
-        features.append(np.concatenate([f for f, _ in parts]))
-        valid.append(np.concatenate([ok for _, ok in parts]))
+        features.append(f)
+        valid.append(ok)
     return LaggedAttitude(lags_s, tuple(features), tuple(valid))
+
+
+def _cached_block_rss(
+    lagged: LaggedAttitude,
+    ring: int,
+    weights: FloatArray,
+    y: FloatArray,
+    usable: npt.NDArray[np.bool_],
+    blocks: IntArray,
+    n_blocks: int,
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`pipeline.physics.lagged_regression.block_rss` of ring index ``ring`` on the
+    ``lagged`` features, with the feature moments of its last search where the usable samples
+    and the blocks are the same (:attr:`LaggedAttitude.moments`)."""
+    last = lagged.moments.get(ring)
+    same = (
+        last is not None
+        and last[2] == n_blocks
+        and np.array_equal(last[0], usable)
+        and np.array_equal(last[1], blocks)
+    )
+    rss, n_used, mom = block_rss_moments(
+        lagged.features[ring],
+        lagged.valid[ring],
+        weights,
+        y,
+        usable,
+        blocks,
+        n_blocks,
+        last[3] if same and last is not None else None,
+    )
+    lagged.moments[ring] = (usable, blocks, n_blocks, mom)
+    return rss, n_used
 
 
 def _vertex(lags: FloatArray, rss: FloatArray) -> float:
@@ -375,6 +493,7 @@ def estimate_offset(
     h_pose: FloatArray | None = None,
     edges_ns: FloatArray | None = None,
     lagged: LaggedAttitude | None = None,
+    static_rate: float | None = None,
 ) -> LatencyEstimate:
     """tau_hat (L2) and its jackknife SE (L3) from the rings' counts and the pose stream
     (``h_pose``: the poses' heights [m], for absolute rings).
@@ -383,6 +502,8 @@ def estimate_offset(
     block holds one whole rotation); None: ``n_blocks`` equal stretches of the log.
     ``lagged``: the attitude at these rings' stamps and ``lags_s`` made once by
     :func:`lagged_attitude` for several searches (None: made here, a batch of lags at a time).
+    ``static_rate``: :func:`static_rate_pa_s` of these rings' stamps and this pose stream
+    when an earlier search on them made it [Pa/s] (None: made here).
     """
     lags = (
         np.arange(-MAX_LAG_S, MAX_LAG_S + STEP_S / 2, STEP_S) if lags_s is None else lags_s
@@ -415,14 +536,18 @@ def estimate_offset(
         prepared.append((r, y, good, blocks.astype(np.int64), a, cols))
     n_t_max = max(r.t_ns.size for r in rings)
     batch = lags.size if lagged is not None else _lag_batch(n_t_max)
+    seg = _pose_segments(t_pose, g_pose, max_gap_ns) if lagged is None else None
     for j0 in range(0, lags.size, batch):
         taus = lags[j0 : j0 + batch]
         for i, (r, y, good, blocks, weights, cols) in enumerate(prepared):
             if lagged is not None:
                 f, ok = lagged.features[i], lagged.valid[i]
             else:
-                f, ok = _lagged_features(r, cols, taus, t_pose, g_pose, h_pose, max_gap_ns)
-            rss_l, n_l_used = block_rss(f, ok, weights, y, good, blocks, n_blocks)
+                f, ok = _lagged_features(r, cols, taus, t_pose, g_pose, h_pose, max_gap_ns, seg)
+            if lagged is None:
+                rss_l, n_l_used = block_rss(f, ok, weights, y, good, blocks, n_blocks)
+            else:
+                rss_l, n_l_used = _cached_block_rss(lagged, i, weights, y, good, blocks, n_blocks)
             rss[j0 : j0 + taus.size] += rss_l
             n_used[j0 : j0 + taus.size] += n_l_used
     total = rss.sum(axis=1)
@@ -438,9 +563,10 @@ def estimate_offset(
     jk = np.asarray(jack)
     nb = jk.size
     se = float(np.sqrt((nb - 1) / nb * np.sum((jk - jk.mean()) ** 2))) if nb > 1 else math.nan
-    rate_rms = static_rate_pa_s(
-        [(r.ring, r.t_ns) for r in rings], t_pose, g_pose, vehicle, max_gap_s, h_pose
-    )
+    rate_rms = static_rate
+    if rate_rms is None:
+        stamps = [(r.ring, r.t_ns) for r in rings]
+        rate_rms = static_rate_pa_s(stamps, t_pose, g_pose, vehicle, max_gap_s, h_pose)
     return LatencyEstimate(
         offset_s=offset,
         se_s=se,
@@ -533,6 +659,40 @@ def _settling(t_ns: FloatArray, holds_ns: Sequence[tuple[int, int]], settle_s: f
     return out
 
 
+def _hold_index(t_ns: FloatArray, holds_ns: Sequence[tuple[int, int]]) -> IntArray:
+    """The hold of every sample stamped ``t_ns`` [ns] (T,) (-1 outside holds; a later hold
+    where two overlap)."""
+    idx = np.full(t_ns.size, -1, dtype=np.int64)
+    for h, (a, b) in enumerate(holds_ns):
+        idx[(t_ns >= a) & (t_ns <= b)] = h
+    return idx
+
+
+def _ring_static(
+    ring: Ring,
+    vehicle: Vehicle,
+    t_query: FloatArray,
+    t_pose: IntArray,
+    g_pose: FloatArray,
+    h_pose: FloatArray | None,
+    max_gap_ns: float,
+    hold_index: IntArray,
+    n_holds: int,
+) -> tuple[FloatArray, FloatArray]:
+    """The ring's static dP (T, K) [Pa] at the mocap times ``t_query`` [ns] (NaN where the
+    pose stream gives no attitude) and its mean over each of the ``n_holds`` holds' samples
+    (H, K) [Pa] (NaN: none; ``hold_index`` (T,) as :func:`_hold_index`)."""
+    g, ok = gravity_at(t_pose, g_pose, t_query, max_gap_ns)
+    hgt = height_at(t_pose, h_pose, t_query)
+    x = np.where(ok[:, None], _ring_dp(ring, vehicle, g, hgt), np.nan)
+    xh = np.full((n_holds, ring.n_modules), np.nan)
+    for h in range(n_holds):
+        sel = (hold_index == h) & ok
+        if sel.any():
+            xh[h] = x[sel].mean(axis=0)
+    return x, xh
+
+
 def calibrate_timing(
     ingest_dir: Path,
     ring_frames: dict[str, pd.DataFrame],
@@ -586,29 +746,46 @@ def calibrate_timing(
     widths: dict[str, tuple[FloatArray, FloatArray]] = {}
     slopes: dict[str, FloatArray] = {}
 
+    # the hold of every decimated sample (-1 outside holds)
+    hold_idx = [_hold_index(t, holds_ns) for _, t, _ in dec]
+    # the counts as every compensation below smooths them (they do not change)
+    smooth = [hy.smoothed(c, SMOOTH_DECIMATED) for _, _, c in dec]
+    n_holds = len(holds_ns)
+    statics: dict[float, list[tuple[FloatArray, FloatArray]]] = {}
+
+    def static_at(tau_s: float) -> list[tuple[FloatArray, FloatArray]]:
+        """Per ring, the static dP (T, K) at lag ``tau_s`` (NaN where the pose stream has
+        none) and its mean per hold (H, K) [Pa] (made once per lag)."""
+        if tau_s not in statics:
+            statics.clear()
+            statics[tau_s] = [
+                _ring_static(
+                    ring, vehicle, t - tau_s * 1e9, t_pose, g_pose, h_pose, max_gap_ns, idx, n_holds
+                )
+                for (ring, t, _), idx in zip(dec, hold_idx, strict=True)
+            ]
+        return statics[tau_s]
+
     def identify(tau_s: float) -> list[RingCounts]:
-        out = []
-        for ring, t, c in dec:
-            g, ok = gravity_at(t_pose, g_pose, t - tau_s * 1e9, max_gap_ns)
-            hgt = height_at(t_pose, h_pose, t - tau_s * 1e9)
-            x = np.where(ok[:, None], _ring_dp(ring, vehicle, g, hgt), np.nan)
-            idx = np.full(t.size, -1, dtype=np.int64)
-            for h, (a, b) in enumerate(holds_ns):
-                idx[(t >= a) & (t <= b)] = h
-            xh = np.full((len(holds_ns), ring.n_modules), np.nan)
+        series = []
+        for (ring, _t, c), idx, (x, xh), cs in zip(
+            dec, hold_idx, static_at(tau_s), smooth, strict=True
+        ):
             s0 = np.ones(ring.n_modules)
-            for h in range(len(holds_ns)):
-                sel = (idx == h) & ok
-                if sel.any():
-                    xh[h] = x[sel].mean(axis=0)
             for k in range(ring.n_modules):
                 u = np.isfinite(x[:, k]) & np.isfinite(c[:, k])
                 if u.sum() > 3:
                     s0[k] = np.polyfit(x[u, k], c[u, k], 1)[0]
-            w, w_se = hold_widths(xh, c, idx, s0, WIDTH_GRID_PA, SMOOTH_DECIMATED)
+            series.append(HoldSeries(xh, c, idx, s0, cs))
+        out = []
+        # the two rings' plays at every candidate width as one
+        fitted = ring_hold_widths(series, WIDTH_GRID_PA, SMOOTH_DECIMATED)
+        for (ring, t, c), sr, (w, w_se), cs in zip(dec, series, fitted, smooth, strict=True):
             widths[ring.name] = (w, w_se)
-            slopes[ring.name] = s0
-            cw = compensated_counts(c, np.nan_to_num(w), s0, hy.PLAY_WEIGHT, SMOOTH_DECIMATED)
+            slopes[ring.name] = sr.slope
+            cw = compensated_counts(
+                c, np.nan_to_num(w), sr.slope, hy.PLAY_WEIGHT, SMOOTH_DECIMATED, cs
+            )
             out.append(RingCounts(ring, t.astype(np.int64), cw))
         return out
 
@@ -631,6 +808,7 @@ def calibrate_timing(
             h_pose=h_pose,
             edges_ns=mids,
             lagged=lagged,
+            static_rate=coarse.static_rate_pa_s,  # the same stamps and poses
         )
 
     for _ in range(2):
@@ -642,10 +820,9 @@ def calibrate_timing(
     #    lag once more on the counts compensated with them; twice
     for _ in range(2):
         comp_dec = []
-        for ring, t, c in dec:
-            g, ok = gravity_at(t_pose, g_pose, t - tau * 1e9, max_gap_ns)
-            hgt = height_at(t_pose, h_pose, t - tau * 1e9)
-            x = np.where(ok[:, None], _ring_dp(ring, vehicle, g, hgt), np.nan)
+        for (ring, t, c), idx, (x, xh), cs in zip(
+            dec, hold_idx, static_at(tau), smooth, strict=True
+        ):
             sw = sample_widths(
                 t,
                 c,
@@ -656,19 +833,14 @@ def calibrate_timing(
                 N_BLOCKS,
                 SMOOTH_DECIMATED,
                 ~_settling(t, holds_ns, settle_s),
+                cs,
             )
-            idx = np.full(t.size, -1, dtype=np.int64)
-            for h, (a, b) in enumerate(holds_ns):
-                idx[(t >= a) & (t <= b)] = h
-            xh = np.full((len(holds_ns), ring.n_modules), np.nan)
-            for h in range(len(holds_ns)):
-                sel = (idx == h) & ok
-                if sel.any():
-                    xh[h] = x[sel].mean(axis=0)
-            allow = hold_means_allow(xh, c, idx, slopes[ring.name], sw.width_pa, SMOOTH_DECIMATED)
+            allow = hold_means_allow(
+                xh, c, idx, slopes[ring.name], sw.width_pa, SMOOTH_DECIMATED, cs
+            )
             widths[ring.name] = (np.where(allow, sw.width_pa, 0.0), sw.width_se_pa)
             cw = compensated_counts(
-                c, widths[ring.name][0], slopes[ring.name], hy.PLAY_WEIGHT, SMOOTH_DECIMATED
+                c, widths[ring.name][0], slopes[ring.name], hy.PLAY_WEIGHT, SMOOTH_DECIMATED, cs
             )
             comp_dec.append(RingCounts(ring, t.astype(np.int64), cw))
         est = search(comp_dec)
