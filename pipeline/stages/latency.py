@@ -46,6 +46,7 @@ import pandas as pd
 
 from pipeline.config import Ring, Vehicle
 from pipeline.errors import StageError
+from pipeline.io.contracts import Columns, read_ingest_table
 from pipeline.physics import attitude
 from pipeline.physics import hysteresis as hy
 from pipeline.physics.fourier import design_matrix
@@ -156,16 +157,15 @@ def pose_track(ingest_dir: Path, vehicle: Vehicle) -> tuple[IntArray, FloatArray
         h = _heights(al, vehicle, len(al))
         keep = np.isfinite(g).all(axis=1)
         return al["t_ns"].to_numpy(np.int64)[keep], g[keep], h[keep]
-    try:
-        df = pd.read_parquet(path)
-    except FileNotFoundError as err:
-        raise StageError(f"{path}: missing (run ingest first)") from err
-    except (OSError, ValueError, KeyError) as err:
-        raise StageError(f"{path}: cannot read pose stream: {err}") from err
-    if any(c not in df.columns for c in ("t_ns", "qx", "qy", "qz", "qw")):
-        raise StageError(f"{path}: cannot read pose stream: needs t_ns and qx..qw")
-    t = df["t_ns"].to_numpy(np.int64)
-    q = df[["qx", "qy", "qz", "qw"]].to_numpy(np.float64)
+    if not path.is_file():
+        raise StageError(f"{path}: missing (run ingest first)")
+    quat = ("qx", "qy", "qz", "qw")
+    # numpy columns (pandas' first read_parquet in a process costs 20-30 ms more)
+    df = read_ingest_table(
+        ingest_dir, "pose", need=("t_ns", *quat), columns=("t_ns", *quat, *_POSITION), copy=False
+    )
+    t = np.asarray(df["t_ns"], dtype=np.int64)
+    q = np.column_stack([np.asarray(df[c], dtype=np.float64) for c in quat])
     h = _heights(df, vehicle, len(df))
     with np.errstate(invalid="ignore", divide="ignore"):
         n = np.linalg.norm(q, axis=1)
@@ -177,11 +177,16 @@ def pose_track(ingest_dir: Path, vehicle: Vehicle) -> tuple[IntArray, FloatArray
     return t[keep], attitude.gravity_body(q_b, vehicle.world_up), h[keep]
 
 
-def _heights(df: pd.DataFrame, vehicle: Vehicle, n: int) -> FloatArray:
+#: the position columns of the pose stream [m]
+_POSITION = ("x_m", "y_m", "z_m")
+
+
+def _heights(df: pd.DataFrame | Columns, vehicle: Vehicle, n: int) -> FloatArray:
     """p . up of a table's ``x_m``, ``y_m``, ``z_m`` (zeros when it has no positions)."""
-    if not all(c in df.columns for c in ("x_m", "y_m", "z_m")):
+    if not all(c in df for c in _POSITION):
         return np.zeros(n)
-    return height_m(df[["x_m", "y_m", "z_m"]].to_numpy(np.float64), vehicle.world_up)
+    xyz = np.column_stack([np.asarray(df[c], dtype=np.float64) for c in _POSITION])
+    return height_m(xyz, vehicle.world_up)
 
 
 def gravity_at(
