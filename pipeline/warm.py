@@ -54,7 +54,6 @@ PRELOAD_FIRST = (
     "pipeline.stages.ingest",
     "pipeline.io.provenance",  # imported inside ingest's functions
     "zstandard",  # the MCAP chunks' codec
-    "numpy.ma",  # imported by the first np.unique (numpy 2), in the record walk
 )
 #: the modules a child of any other command finds imported (those of the per-log stages)
 PRELOAD = (
