@@ -23,8 +23,11 @@ from pipeline.warm import STATS_ENV
 
 #: the figures this line is compared against across rounds (docs/reliability.md): warm make
 #: -j2 forces on the default campaign, 2-core machine, before the second round (27.0 s, 74x)
-#: and before the third (24.1 s, 84x, 17 Dec 2026)
-HISTORY = "was 27.0 s (74x) before the second round, 24.1 s (84x) before the third"
+#: before the third (24.1 s, 84x) and before the fourth (14.0 s, 144x, median of 3; 17 Dec 2026)
+HISTORY = (
+    "was 27.0 s (74x) before the second round, 24.1 s (84x) before the third, "
+    "14.0 s (144x) before the fourth"
+)
 #: warm runs of the contender: the machine's speed varies by 10-20 % from run to run, so the
 #: line gives their median and range
 WARM_RUNS = 3
