@@ -59,9 +59,10 @@ def block_rss(
     usable: BoolArray,
     blocks: IntArray,
     n_blocks: int,
-) -> tuple[FloatArray, FloatArray]:
-    """Per-block RSS (L, B) of the per-module line fits y_k = o_k + s_k x_k, and the used
-    sample count per lag (L,).
+    moments: FeatureMoments | None = None,
+) -> tuple[FloatArray, FloatArray, FeatureMoments]:
+    """Per-block RSS (L, B) of the per-module line fits y_k = o_k + s_k x_k, the used sample
+    count per lag (L,), and the :class:`FeatureMoments` of the call.
 
     Args:
         features: f_lft, shape (L, T, F): the features at each lag's shifted times.
@@ -71,28 +72,14 @@ def block_rss(
         usable: (T, K) which samples enter the fits.
         blocks: (T,) block index of each sample, in [0, n_blocks).
         n_blocks: B.
+        moments: those of a call with the same features, ok, usable and blocks (other
+            counts y): only the sums with the counts are made (two thirds of the work with
+            two features), the same to the last bit. None: made here.
 
     A module with fewer than :data:`MIN_SAMPLES` used samples at a lag adds nothing to that
     lag's RSS (its samples still count in the used count); a module whose x does not vary
     there gets slope 0.
     """
-    rss, n_used, _ = block_rss_moments(features, ok, weights, y, usable, blocks, n_blocks)
-    return rss, n_used
-
-
-def block_rss_moments(
-    features: FloatArray,
-    ok: BoolArray,
-    weights: FloatArray,
-    y: FloatArray,
-    usable: BoolArray,
-    blocks: IntArray,
-    n_blocks: int,
-    moments: FeatureMoments | None = None,
-) -> tuple[FloatArray, FloatArray, FeatureMoments]:
-    """:func:`block_rss` and its :class:`FeatureMoments`. Given the ``moments`` of a call with
-    the same features, ok, usable and blocks (other counts y), only the sums with the counts
-    are made (two thirds of the work with two features), the same to the last bit."""
     n_l, n_t, n_f = features.shape
     n_k = y.shape[1]
     if np.any(np.diff(blocks) < 0):  # make every block one contiguous run of samples

@@ -51,7 +51,7 @@ from pipeline.physics import attitude
 from pipeline.physics import hysteresis as hy
 from pipeline.physics.fourier import design_matrix
 from pipeline.physics.hydrostatics import height_m, ring_static_reading
-from pipeline.physics.lagged_regression import FeatureMoments, block_rss, block_rss_moments
+from pipeline.physics.lagged_regression import FeatureMoments, block_rss
 from pipeline.physics.sensor import ring_rails
 from pipeline.stages.hysteresis_fit import (
     WIDTH_GRID_PA,
@@ -316,37 +316,16 @@ def _lagged_features(
     h_pose: FloatArray | None,
     max_gap_ns: float,
     seg: _PoseSegments | None = None,
+    out: tuple[FloatArray, npt.NDArray[np.bool_]] | None = None,
 ) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
     """The features ``cols`` of (g_x, g_y, g_z, height) at the stamps t - tau of every lag,
-    shape (L, T, F), and where the pose stream gives them, (L, T)."""
-    f = _feature_array(lags_s.size, r.t_ns.size, cols.size)
-    ok = np.empty((lags_s.size, r.t_ns.size), dtype=bool)
-    _lagged_features_into(f, ok, r, cols, lags_s, t_pose, g_pose, h_pose, max_gap_ns, seg)
-    return f, ok
-
-
-def _feature_array(n_l: int, n_t: int, n_f: int) -> FloatArray:
-    """An empty (L, T, F) array laid out feature by feature (each feature's (L, T) contiguous:
-    :func:`pipeline.physics.lagged_regression.block_rss` reads them so, and sums them in
-    this order)."""
-    return np.moveaxis(np.empty((n_f, n_l, n_t)), 0, -1)
-
-
-def _lagged_features_into(
-    f: FloatArray,
-    ok: npt.NDArray[np.bool_],
-    r: RingCounts,
-    cols: IntArray,
-    lags_s: FloatArray,
-    t_pose: IntArray,
-    g_pose: FloatArray,
-    h_pose: FloatArray | None,
-    max_gap_ns: float,
-    seg: _PoseSegments | None = None,
-) -> None:
-    """:func:`_lagged_features` written into ``f`` (L, T, F) and ``ok`` (L, T) (``seg``: the
-    pose stream's :func:`_pose_segments`, made once for many calls)."""
+    shape (L, T, F), and where the pose stream gives them, (L, T). ``seg``: the pose stream's
+    :func:`_pose_segments`, made once for many calls; ``out``: the two arrays to write them
+    into (None: made here, by :func:`_feature_array`)."""
     n_l, n_t = lags_s.size, r.t_ns.size
+    if out is None:
+        out = _feature_array(n_l, n_t, cols.size), np.empty((n_l, n_t), dtype=bool)
+    f, ok = out
     tq = (r.t_ns[None, :] - (lags_s * 1e9)[:, None]).reshape(-1)
     if seg is None:
         g, valid = gravity_at(t_pose, g_pose, tq, max_gap_ns)
@@ -357,6 +336,14 @@ def _lagged_features_into(
         src = g[:, c] if c < 3 or h is None else h
         f[:, :, i] = src.reshape(n_l, n_t)
     ok[...] = valid.reshape(n_l, n_t)
+    return f, ok
+
+
+def _feature_array(n_l: int, n_t: int, n_f: int) -> FloatArray:
+    """An empty (L, T, F) array laid out feature by feature (each feature's (L, T) contiguous:
+    :func:`pipeline.physics.lagged_regression.block_rss` reads them so, and sums them in
+    this order)."""
+    return np.moveaxis(np.empty((n_f, n_l, n_t)), 0, -1)
 
 
 @dataclass(frozen=True)
@@ -370,7 +357,7 @@ class LaggedAttitude:
         valid: per ring, (L, T): the pose stream gives the attitude there.
         moments: per ring index, the usable samples (T, K), the jackknife blocks (T,) and
             their count of the last search, with its feature moments
-            (:func:`pipeline.physics.lagged_regression.block_rss_moments`), which a search
+            (:func:`pipeline.physics.lagged_regression.block_rss`), which a search
             with the same ones reuses (the counts change from search to search, the
             samples they leave out and the blocks rarely).
     """
@@ -406,8 +393,8 @@ def lagged_attitude(
         ok = np.empty((lags_s.size, r.t_ns.size), dtype=bool)
         for j in range(0, lags_s.size, batch):
             sl = slice(j, j + batch)
-            _lagged_features_into(
-                f[sl], ok[sl], r, cols, lags_s[sl], t_pose, g_pose, h_pose, max_gap_s * 1e9, seg
+            _lagged_features(
+                r, cols, lags_s[sl], t_pose, g_pose, h_pose, max_gap_s * 1e9, seg, (f[sl], ok[sl])
             )
         features.append(f)
         valid.append(ok)
@@ -433,7 +420,7 @@ def _cached_block_rss(
         and np.array_equal(last[0], usable)
         and np.array_equal(last[1], blocks)
     )
-    rss, n_used, mom = block_rss_moments(
+    rss, n_used, mom = block_rss(
         lagged.features[ring],
         lagged.valid[ring],
         weights,
@@ -546,13 +533,10 @@ def estimate_offset(
         taus = lags[j0 : j0 + batch]
         for i, (r, y, good, blocks, weights, cols) in enumerate(prepared):
             if lagged is not None:
-                f, ok = lagged.features[i], lagged.valid[i]
+                rss_l, n_l_used = _cached_block_rss(lagged, i, weights, y, good, blocks, n_blocks)
             else:
                 f, ok = _lagged_features(r, cols, taus, t_pose, g_pose, h_pose, max_gap_ns, seg)
-            if lagged is None:
-                rss_l, n_l_used = block_rss(f, ok, weights, y, good, blocks, n_blocks)
-            else:
-                rss_l, n_l_used = _cached_block_rss(lagged, i, weights, y, good, blocks, n_blocks)
+                rss_l, n_l_used, _ = block_rss(f, ok, weights, y, good, blocks, n_blocks)
             rss[j0 : j0 + taus.size] += rss_l
             n_used[j0 : j0 + taus.size] += n_l_used
     total = rss.sum(axis=1)

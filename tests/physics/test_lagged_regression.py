@@ -7,7 +7,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.physics.lagged_regression import MIN_SAMPLES, block_rss, block_rss_moments
+from pipeline.physics.lagged_regression import MIN_SAMPLES, block_rss
 
 
 def _naive(x, y, use, blocks, n_b):  # type: ignore[no-untyped-def]
@@ -52,7 +52,7 @@ def test_block_rss_equals_a_least_squares_line_per_lag_and_module(
     seed: int, n_l: int, n_t: int, n_k: int, n_f: int, n_b: int
 ) -> None:
     f, ok, a, y, usable, blocks = _case(seed, n_l, n_t, n_k, n_f, n_b)
-    rss, n_used = block_rss(f, ok, a, y, usable, blocks, n_b)
+    rss, n_used, _ = block_rss(f, ok, a, y, usable, blocks, n_b)
     assert rss.shape == (n_l, n_b)
     for j in range(n_l):
         use = usable & ok[j][:, None]
@@ -70,7 +70,7 @@ def test_a_module_with_too_few_samples_at_a_lag_adds_nothing_and_nan_features_ar
     f, ok, a, y, usable, blocks = _case(3, 3, 300, 4, 2, 5)
     ok[1, 2:] = False  # lag 1 keeps 2 samples: below MIN_SAMPLES for every module
     f[2, :10, 0] = np.nan  # lag 2: the first 10 samples have no valid features
-    rss, n_used = block_rss(f, ok, a, y, usable, blocks, 5)
+    rss, n_used, _ = block_rss(f, ok, a, y, usable, blocks, 5)
     assert np.all(rss[1] == 0.0)
     use2 = usable & (ok[2] & np.isfinite(f[2]).all(axis=1))[:, None]
     x2 = np.nan_to_num(f[2]) @ a.T
@@ -89,7 +89,7 @@ def test_the_minimum_over_lags_is_the_true_lag() -> None:
     y = 1.0e4 + 2.0 * (np.roll(g, 3)[:, None] @ a.T) + rng.normal(size=(2000, 2))
     ok = np.ones((lags.size, 2000), bool)
     ok[:, :20] = ok[:, -20:] = False  # the wrapped ends
-    rss, n = block_rss(f, ok, a, y, np.ones_like(y, bool), np.zeros(2000, np.int64), 1)
+    rss, n, _ = block_rss(f, ok, a, y, np.ones_like(y, bool), np.zeros(2000, np.int64), 1)
     per = rss[:, 0] / n
     assert lags[int(np.argmin(per))] == 3
     assert np.all(np.diff(per[: int(np.argmin(per)) + 1]) < 0)
@@ -101,11 +101,10 @@ def test_block_rss_with_the_feature_moments_of_another_call_is_the_same_bit_for_
     seed: int, n_f: int, n_b: int
 ) -> None:
     f, ok, a, y, usable, blocks = _case(seed, 4, 300, 3, n_f, n_b)
-    first = block_rss_moments(f, ok, a, y, usable, blocks, n_b)
+    first = block_rss(f, ok, a, y, usable, blocks, n_b)
     y2 = y + np.random.default_rng(seed + 1).normal(size=y.shape) * 50.0  # other counts
-    fresh = block_rss_moments(f, ok, a, y2, usable, blocks, n_b)
-    reused = block_rss_moments(f, ok, a, y2, usable, blocks, n_b, first[2])
+    fresh = block_rss(f, ok, a, y2, usable, blocks, n_b)
+    reused = block_rss(f, ok, a, y2, usable, blocks, n_b, first[2])
     for g, w in zip(reused, fresh, strict=True):
         if isinstance(g, np.ndarray):
             assert np.array_equal(g, w)
-    assert np.array_equal(block_rss(f, ok, a, y2, usable, blocks, n_b)[0], fresh[0])
