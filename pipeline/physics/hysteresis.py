@@ -345,14 +345,14 @@ def compensate_widths_batch(
     its reading alone at its width gives, bit for bit. ``smoothed_readings``: per reading,
     its ``smoothed(m, smooth)`` when the caller has made it (None: made here).
     """
-    made = [None] * len(readings) if smoothed_readings is None else list(smoothed_readings)
-    ms = [smoothed(m, smooth) if s is None else s for m, s in zip(readings, made, strict=True)]
-    sel = [np.arange(m.shape[0]) for m in ms] if rows is None else list(rows)
-    if weight == 0.0:
+    sel = [np.arange(m.shape[0]) for m in readings] if rows is None else list(rows)
+    if weight == 0.0:  # no play: the readings themselves, at every width
         return [
             np.repeat(m[s][:, :, None], w.shape[1], axis=2)
             for m, w, s in zip(readings, loop_widths_pa, sel, strict=True)
         ]
+    made = [None] * len(readings) if smoothed_readings is None else list(smoothed_readings)
+    ms = [smoothed(m, smooth) if s is None else s for m, s in zip(readings, made, strict=True)]
     a = 1.0 - weight
     q = play_widths(ms, [a * half_width(w, weight) for w in loop_widths_pa], sel)
     out = []

@@ -163,6 +163,17 @@ def _hold_means(
     return hs[starts], np.stack([v[a:b].mean(axis=0) for a, b in zip(starts, ends, strict=True)])
 
 
+def _line_rss(x: FloatArray, y: FloatArray) -> FloatArray:
+    """RSS (W,) of the line fits y_w = o_w + s_w x of hold means ``y`` (H, W) on the holds'
+    static dP ``x`` (H,) [Pa], each column with its own offset and slope."""
+    xc = x - x.mean()
+    yc = y - y.mean(axis=0)
+    b = (xc @ yc) / max(float(xc @ xc), 1e-12)
+    e = yc - xc[:, None] * b[None, :]
+    out: FloatArray = (e * e).sum(axis=0)
+    return out
+
+
 def hold_widths(
     x_hold_pa: FloatArray,
     counts: FloatArray,
@@ -230,24 +241,14 @@ def _widths(
         if holds.size < 4:
             continue
         xh = s.x_hold_pa[holds, k]
-
-        def rss(sel: npt.NDArray[np.bool_], cm: FloatArray = cm, xh: FloatArray = xh) -> FloatArray:
-            x, y = xh[sel], cm[sel]
-            xc = x - x.mean()
-            yc = y - y.mean(axis=0)
-            b = (xc @ yc) / max(float(xc @ xc), 1e-12)
-            e = yc - xc[:, None] * b[None, :]
-            out: FloatArray = (e * e).sum(axis=0)
-            return out
-
         all_h = np.ones(holds.size, bool)
-        r_all = rss(all_h)
+        r_all = _line_rss(xh, cm)
         width[k] = max(local_vertex(grid_pa, r_all, 3), 0.0)
         jk = []
         for h in range(holds.size):
             sel = all_h.copy()
             sel[h] = False
-            jk.append(max(local_vertex(grid_pa, rss(sel), 3), 0.0))
+            jk.append(max(local_vertex(grid_pa, _line_rss(xh[sel], cm[sel]), 3), 0.0))
         jka = np.asarray(jk)
         se[k] = math.sqrt((jka.size - 1) / jka.size * float(np.sum((jka - jka.mean()) ** 2)))
         resolved = bounded_away(float(width[k]), se[k], holds.size, float(grid_pa[1] - grid_pa[0]))
@@ -434,11 +435,7 @@ def hold_means_allow(
         dof = holds.size - 3
         if dof < 1:
             continue
-        xc = x_hold_pa[holds, k] - x_hold_pa[holds, k].mean()
-        yc = cm - cm.mean(axis=0)
-        b = (xc @ yc) / max(float(xc @ xc), 1e-12)
-        e = yc - xc[:, None] * b[None, :]
-        rss = (e * e).sum(axis=0)
+        rss = _line_rss(x_hold_pa[holds, k], cm)
         limit = 1.0 + quantiles.f_ppf(1 - EVIDENCE_LEVEL, 1, dof) / dof
         out[k] = bool(rss[1] <= limit * rss[0])
     return out
