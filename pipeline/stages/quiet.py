@@ -208,6 +208,17 @@ def _activity(
     return RingActivity(t, x, np.asarray(valid, dtype=bool), window_s)
 
 
+def _calm(level: FloatArray) -> BoolArray:
+    """Samples whose activity ``level`` (T,) [Pa] lies near the trial's noise floor (its
+    :data:`NOISE_FLOOR_PERCENTILE` percentile): at most :data:`ACTIVITY_FACTOR` times it or
+    :data:`ACTIVITY_MARGIN_PA` above it, whichever is larger (module docstring)."""
+    floor = float(np.nanpercentile(level, NOISE_FLOOR_PERCENTILE))
+    calm: BoolArray = np.isfinite(level) & (
+        level <= max(ACTIVITY_FACTOR * floor, floor + ACTIVITY_MARGIN_PA)
+    )
+    return calm
+
+
 def _runs(mask: BoolArray) -> list[tuple[int, int]]:
     """(start, end) inclusive index pairs of the True runs of ``mask``."""
     m = np.concatenate([[False], mask, [False]]).astype(np.int8)
@@ -249,8 +260,7 @@ def from_data(
         level = act.centred()  # centred: rises half a window before the disturbance arrives
     if not np.isfinite(level).any():
         return None
-    floor = float(np.nanpercentile(level, NOISE_FLOOR_PERCENTILE))
-    quiet = np.isfinite(level) & (level <= max(ACTIVITY_FACTOR * floor, floor + ACTIVITY_MARGIN_PA))
+    quiet = _calm(level)
     onset = t.size  # first sample of the disturbance, by the plate
     have_plate = False
     if plate_position_m is not None:
@@ -403,8 +413,7 @@ def after_from_data(
     before_act = level[before.mask(t)]
     if not np.isfinite(before_act).any():
         return None
-    floor = float(np.nanpercentile(level, NOISE_FLOOR_PERCENTILE))
-    quiet = np.isfinite(level) & (level <= max(ACTIVITY_FACTOR * floor, floor + ACTIVITY_MARGIN_PA))
+    quiet = _calm(level)
     quiet &= t >= settled_ns
     runs = _runs(quiet)
     if not runs or runs[-1][1] < t.size - 1 - w:

@@ -345,9 +345,14 @@ def force_uncertainty(
     return res
 
 
+def _at(arr: npt.NDArray[Any], at: IntArray | None) -> npt.NDArray[Any]:
+    """The rows ``at`` of ``arr`` (None: all of them, in order, without a copy)."""
+    return arr if at is None else arr[at]
+
+
 def _put(dest: npt.NDArray[Any], cols: slice, arr: npt.NDArray[Any], at: IntArray | None) -> None:
     """``dest[:, cols]`` = the rows ``at`` of ``arr`` (None: all, in order)."""
-    dest[:, cols] = arr if at is None else arr[at]
+    dest[:, cols] = _at(arr, at)
 
 
 def _quiet_rows(
@@ -360,13 +365,9 @@ def _quiet_rows(
     ``parts``: per ring, its readings (T_r, K_r), their validity inside the window (T_r, K_r),
     the ring sample of each reference sample (None: the same sample) and whether it lies
     within one period (T,)."""
-
-    def at_ref(arr: npt.NDArray[Any], at: IntArray | None) -> npt.NDArray[Any]:
-        return arr if at is None else arr[at]
-
     in_ref = np.zeros(parts[0][3].size, dtype=bool)
     for _, quiet_valid, at, ok in parts:
-        in_ref |= at_ref(np.asarray(quiet_valid.any(axis=1)), at) & ok
+        in_ref |= _at(np.asarray(quiet_valid.any(axis=1)), at) & ok
     rows = np.flatnonzero(in_ref)
     dyn_cols, valid_cols = [], []
     for dyn, quiet_valid, at, ok in parts:
