@@ -11,7 +11,8 @@ derivative weights [Savitzky & Golay 1964]. Motion faster than the window (a con
 thrust steps) leaves a bias the noise does not cover: its RMS is taken as that of the difference
 between the accelerations over the window and over half of it, less the difference's noise
 sigma_p^2 ||c - c_half||^2, and added to the standard error in quadrature (one value per axis
-and log: the half window's own bias is taken as small against the window's).
+and log: the half window's own bias is taken as small against the window's). The velocity's
+standard error is built the same way with the first-derivative weights.
 """
 
 from __future__ import annotations
@@ -38,12 +39,36 @@ class Kinematics:
         acceleration: (T, 3) [m/s^2].
         acceleration_se: standard error per axis, (3,) [m/s^2].
         position_noise: estimated position noise sigma_p per axis, (3,) [m].
+        velocity_se: the velocity's standard error per axis, (3,) [m/s] (as the
+            acceleration's, with the first-derivative weights).
     """
 
     velocity: FloatArray
     acceleration: FloatArray
     acceleration_se: FloatArray
     position_noise: FloatArray
+    velocity_se: FloatArray
+
+
+def _derivative_se(
+    xg: FloatArray, smoothed: FloatArray, n: int, dt: float, sigma: FloatArray, deriv: int
+) -> FloatArray:
+    """Standard error per axis of the Savitzky-Golay derivative ``smoothed`` (order ``deriv``,
+    window ``n`` samples) of the uniform positions ``xg``: the noise sigma_p through the
+    filter's weights and, in quadrature, its bias against the half window (module
+    docstring) [m/s^deriv]."""
+    from scipy import signal
+
+    weights = signal.savgol_coeffs(n, POLYORDER, deriv=deriv, delta=dt)
+    half = max(POLYORDER + 2, (n // 2) | 1)
+    d_half = signal.savgol_filter(xg, half, POLYORDER, deriv=deriv, delta=dt, axis=0, mode="interp")
+    w_half = signal.savgol_coeffs(half, POLYORDER, deriv=deriv, delta=dt)
+    pad = (n - half) // 2
+    w_diff = weights - np.pad(w_half, (pad, n - half - pad))
+    inner = slice(n, max(n, xg.shape[0] - n))
+    diff2 = np.mean((smoothed[inner] - d_half[inner]) ** 2, axis=0)
+    bias2 = np.maximum(0.0, diff2 - sigma**2 * float(np.sum(w_diff**2)))
+    return np.asarray(np.sqrt(sigma**2 * float(np.sum(weights**2)) + bias2), np.float64)
 
 
 def body_kinematics(
@@ -71,7 +96,8 @@ def body_kinematics(
     t, x = t[ok], x[ok]
     nan3 = np.full((q.size, 3), np.nan)
     if t.size < 8:
-        return Kinematics(nan3, nan3.copy(), np.full(3, np.nan), np.full(3, np.nan))
+        nan = np.full(3, np.nan)
+        return Kinematics(nan3, nan3.copy(), nan, nan.copy(), nan.copy())
     dt = float(np.median(np.diff(t)))
     grid = np.arange(t[0], t[-1], dt)
     xg = np.stack([np.interp(grid, t, x[:, j]) for j in range(3)], axis=1)
@@ -82,17 +108,8 @@ def body_kinematics(
     d2 = np.diff(x, n=2, axis=0)
     mad = np.median(np.abs(d2 - np.median(d2, axis=0)), axis=0)
     sigma = 1.4826 * mad / math.sqrt(6.0)
-    weights = signal.savgol_coeffs(n, POLYORDER, deriv=2, delta=dt)
-    # the smoother's bias on motion faster than its window: against the half window
-    half = max(POLYORDER + 2, (n // 2) | 1)
-    acc_half = signal.savgol_filter(xg, half, POLYORDER, deriv=2, delta=dt, axis=0, mode="interp")
-    w_half = signal.savgol_coeffs(half, POLYORDER, deriv=2, delta=dt)
-    pad = (n - half) // 2
-    w_diff = weights - np.pad(w_half, (pad, n - half - pad))
-    inner = slice(n, max(n, grid.size - n))
-    diff2 = np.mean((acc[inner] - acc_half[inner]) ** 2, axis=0)
-    bias2 = np.maximum(0.0, diff2 - sigma**2 * float(np.sum(w_diff**2)))
-    se = np.sqrt(sigma**2 * float(np.sum(weights**2)) + bias2)
+    se_v = _derivative_se(xg, vel, n, dt, sigma, deriv=1)
+    se = _derivative_se(xg, acc, n, dt, sigma, deriv=2)
     j = np.clip(np.searchsorted(t, q), 1, t.size - 1)
     near = np.minimum(np.abs(t[j] - q), np.abs(t[j - 1] - q))
     inside = (q >= t[0]) & (q <= t[-1]) & (near <= max_gap_s)
@@ -100,4 +117,4 @@ def body_kinematics(
     a_q = np.stack([np.interp(q, grid, acc[:, k]) for k in range(3)], axis=1)
     v_q[~inside] = np.nan
     a_q[~inside] = np.nan
-    return Kinematics(v_q, a_q, np.asarray(se, np.float64), np.asarray(sigma, np.float64))
+    return Kinematics(v_q, a_q, se, np.asarray(sigma, np.float64), se_v)

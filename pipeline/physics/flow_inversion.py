@@ -54,7 +54,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pipeline.physics.hydro import HullFlow
-from pipeline.physics.lowpass import sos
+from pipeline.physics.lowpass import ORDER, noise_gain, sos
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -179,6 +179,86 @@ def low_pass(x: npt.ArrayLike, fs_hz: float, cutoff_hz: float) -> FloatArray:
     xa = np.asarray(x, dtype=np.float64)
     mean = xa.mean(axis=0)
     out: FloatArray = signal.sosfiltfilt(sos(cutoff_hz, fs_hz), xa - mean, axis=0) + mean
+    return out
+
+
+def high_pass_gain(f_hz: npt.ArrayLike, cutoff_hz: float) -> FloatArray:
+    """Amplitude gain of HP = 1 - LP at ``f_hz``: (f/f_c)^(2n) / (1 + (f/f_c)^(2n)) [-] (the
+    zero-phase low-pass's |H|^2 = 1 / (1 + (f/f_c)^(2n)), :mod:`pipeline.physics.lowpass`)."""
+    x = (np.asarray(f_hz, dtype=np.float64) / cutoff_hz) ** (2 * ORDER)
+    return np.asarray(x / (1.0 + x), dtype=np.float64)
+
+
+def integrated_white_gain(fs_hz: float, cutoff_hz: float) -> float:
+    """Variance [s^2] of HP_fc[int e dt] per unit variance of white noise e sampled at fs (V1).
+
+    Two-sided PSD 1 / f_s, the integral's gain 1 / (2 pi f), the high-pass's
+    x^(2n) / (1 + x^(2n)) with x = f / f_c:
+
+        G = (2 / f_s) int_0^inf HP(f)^2 / (2 pi f)^2 df
+          = 2 / (f_s (2 pi)^2 f_c) int_0^inf x^(4n-2) / (1 + x^(2n))^2 dx
+
+    and the last integral equals int_0^inf (1 + x^(2n))^-2 dx (x -> 1/x), so
+    G = :func:`pipeline.physics.lowpass.noise_gain` (f_c, f_s) / (2 pi f_c)^2: the random walk
+    of white noise, high-passed, has the variance of the low-passed noise over (2 pi f_c)^2.
+    """
+    return noise_gain(cutoff_hz, fs_hz) / (2 * math.pi * cutoff_hz) ** 2
+
+
+def split_m1_variance(
+    var_m1: npt.ArrayLike, white: npt.ArrayLike, constant: npt.ArrayLike
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(white, constant, rest) parts of var(m_1) (..., 2) [Pa^2]: the white and the constant
+    parts (one value per component, the forces budget's) each at most what is left of the
+    total, the rest the difference (>= 0)."""
+    v = np.asarray(var_m1, dtype=np.float64)
+    w = np.minimum(np.broadcast_to(np.asarray(white, np.float64), v.shape), v)
+    c = np.minimum(np.broadcast_to(np.asarray(constant, np.float64), v.shape), v - w)
+    return np.asarray(w), np.asarray(c), np.asarray(v - w - c)
+
+
+def velocity_variance(
+    inv: InertiaInverse,
+    var_m1_white: npt.ArrayLike,
+    var_m1_rest: npt.ArrayLike,
+    var_body_velocity: npt.ArrayLike,
+    fs_hz: float,
+    cutoff_hz: float,
+    f_d_hz: float,
+    u: npt.ArrayLike,
+) -> FloatArray:
+    """Variance of u = HP_fc[int g dt] per sample and axis [m^2/s^2], (V1)-(V4).
+
+    Args:
+        inv: the inversion (its M and L_v map m_1's and the hull's errors onto g).
+        var_m1_white: the white part of var(m_1) (module noise), (T, 2) [Pa^2]: a random
+            walk through the integral, whose high-pass has :func:`integrated_white_gain`
+            times its variance (V1).
+        var_m1_rest: the part that follows the flow (slope, latency, the widths' scaling,
+            unmodelled field), (T, 2) [Pa^2]: coherent at the flow's angular frequency
+            omega_d, so se / omega_d (V3). The part constant in time is not an argument: its
+            ramp is removed with g's mean (F4) and by the high-pass.
+        var_body_velocity: the mocap velocity's variance in body axes, (T, 2) [m^2/s^2]: the
+            integral of the hull's acceleration error is its velocity error, through
+            d g / d a (V2).
+        fs_hz, cutoff_hz: sample rate and f_c [Hz].
+        f_d_hz: the flow's dominant frequency [Hz] (NaN: the variance is NaN).
+        u: the estimated velocity (T, 2) [m/s]: the high-pass's loss at f_d,
+            (1 - HP(f_d)) |u|, a known-size bias of either sign (V4).
+    """
+    zero = np.zeros_like(np.asarray(var_m1_white, dtype=np.float64))
+    _, var_g_white = inv.acceleration_variance(var_m1_white, zero)
+    _, var_g_rest = inv.acceleration_variance(var_m1_rest, zero)
+    _, var_v = inv.acceleration_variance(zero, var_body_velocity)
+    ok = math.isfinite(f_d_hz) and f_d_hz > 0
+    omega = 2 * math.pi * f_d_hz if ok else math.nan
+    loss = 1.0 - float(high_pass_gain(f_d_hz, cutoff_hz)) if ok else math.nan
+    out: FloatArray = (
+        var_g_white * integrated_white_gain(fs_hz, cutoff_hz)
+        + var_g_rest / omega**2
+        + var_v
+        + (loss * np.asarray(u, dtype=np.float64)) ** 2
+    )
     return out
 
 

@@ -179,6 +179,10 @@ class ForceVariance:
     hysteresis: FloatArray
     alignment: FloatArray | None = None
     model: FloatArray | None = None
+    #: The part of ``hysteresis`` that is the same at every sample of a validity pattern,
+    #: the widths' dead-band and not-identified terms (U5): the flow stage removes such a
+    #: constant error with the relative-flow acceleration's mean (docs/flow.md).
+    hysteresis_floor: FloatArray | None = None
 
     @cached_property
     def total(self) -> FloatArray:
@@ -280,9 +284,11 @@ def force_variance(
     hyst = np.zeros(w.shape[0])
     if model.hysteresis_sq is not None:
         hyst = hyst + np.einsum("tk,tk->t", w2, model.hysteresis_sq[:, cols])
+    hyst_floor = np.zeros(w.shape[0])
     if model.hysteresis_floor_var is not None:
         floor = model.hysteresis_floor_var[cols]
-        hyst = hyst + w2 @ np.where(np.isfinite(floor), floor, 0.0)
+        hyst_floor = w2 @ np.where(np.isfinite(floor), floor, 0.0)
+        hyst = hyst + hyst_floor
 
     def out(v: npt.ArrayLike) -> FloatArray:
         return np.where(nan, np.nan, np.asarray(v, dtype=np.float64))
@@ -296,7 +302,14 @@ def force_variance(
         mv = model.model_var[:, cols]
         unmodelled = out(np.einsum("tk,tk->t", w2, np.where(np.isfinite(mv), mv, 0.0)))
     return ForceVariance(
-        out(noise), out(offset), out(calibration), out(latency), out(hyst), align, unmodelled
+        out(noise),
+        out(offset),
+        out(calibration),
+        out(latency),
+        out(hyst),
+        align,
+        unmodelled,
+        out(hyst_floor),
     )
 
 

@@ -29,7 +29,13 @@ from pipeline import layout
 from pipeline.config import Campaign, Ring, load_campaign
 from pipeline.errors import StageError
 from pipeline.io.atomic import atomic_path, write_json
-from pipeline.io.contracts import Columns, read_dynamic, read_forces, read_ingest_table
+from pipeline.io.contracts import (
+    Columns,
+    read_dynamic,
+    read_forces,
+    read_forces_sidecar,
+    read_ingest_table,
+)
 from pipeline.io.labels import Labels
 from pipeline.io.parquet import write_columns
 from pipeline.physics.attitude import rotation_matrices
@@ -42,6 +48,8 @@ from pipeline.physics.flow_inversion import (
     dominant_frequency_hz,
     integrate,
     low_pass,
+    split_m1_variance,
+    velocity_variance,
 )
 from pipeline.physics.hydro import HYDRODYNAMICS, MEASURED, HullFlow, keulegan_carpenter
 
@@ -92,6 +100,24 @@ def to_body(r_wb: FloatArray, world_yz: FloatArray) -> FloatArray:
     )
 
 
+#: Below this |det| of the ring plane's map onto the world's y-z plane (the hull yawed by
+#: more than 60 degrees from the tank's y-z plane) the velocity is not reconstructed [-].
+MIN_PLANE_DET = 0.5
+
+
+def from_body(r_wb: FloatArray, body_yz: FloatArray) -> FloatArray:
+    """The world (y, z) of a flow in the world's y-z plane whose ring-plane body components
+    are ``body_yz``: the inverse of :func:`to_body` (not its transpose :func:`to_world`, which
+    drops the part along the hull's axis: cos^2 pitch of the heave), NaN where the map's
+    |det| is below :data:`MIN_PLANE_DET`; shape (T, 2)."""
+    a, b = r_wb[:, 1, 1], r_wb[:, 2, 1]  # body y = a w_y + b w_z
+    c, d = r_wb[:, 1, 2], r_wb[:, 2, 2]  # body z = c w_y + d w_z
+    det = a * d - b * c
+    det = np.where(np.abs(det) >= MIN_PLANE_DET, det, np.nan)
+    by, bz = body_yz[:, 0], body_yz[:, 1]
+    return np.stack([(d * by - b * bz) / det, (a * bz - c * by) / det], axis=-1)
+
+
 def _rotate_var(r_wb: FloatArray, var_yz: FloatArray, world: bool) -> FloatArray:
     """Variances of the rotated components (the two taken independent)."""
     m = np.stack(
@@ -136,20 +162,29 @@ class RingInputs:
         t_s: times [s] from the first sample (pressure clock).
         coefficients: the ring's fit ``[a_1..a_N, b_1..b_N]`` [Pa], (T, 2N), NaN where none.
         se_m1: standard errors of (b_1, a_1) [Pa], (T, 2).
+        se_m1_white: the white (module noise) part of ``se_m1``, (2,) [Pa] (the forces
+            sidecar's ``noise_n``; 0 when it has none: all of ``se_m1`` then counts as
+            correlated).
+        se_m1_constant: its part constant in time (the quiet-window offset ``offset_n`` and the
+            loop widths' floor ``hysteresis_floor_n``, in quadrature), (2,) [Pa].
         rotation: R_wb at each sample's instant, (T, 3, 3) (NaN without a pose).
         body_velocity: the hull's world (y, z) velocity [m/s], (T, 2).
         body_acceleration: its world (y, z) acceleration [m/s^2], (T, 2).
         body_acceleration_se: its standard error per world axis (y, z) [m/s^2], (2,).
+        body_velocity_se: the velocity's, (2,) [m/s].
         disturbed: samples after the quiet window (for the amplitude and frequency), (T,).
     """
 
     t_s: FloatArray
     coefficients: FloatArray
     se_m1: FloatArray
+    se_m1_white: FloatArray
+    se_m1_constant: FloatArray
     rotation: FloatArray
     body_velocity: FloatArray
     body_acceleration: FloatArray
     body_acceleration_se: FloatArray
+    body_velocity_se: FloatArray
     disturbed: BoolArray
 
 
@@ -186,18 +221,23 @@ def invert_ring(
     axis_world = np.nan_to_num(to_world(rot, np.stack([np.sin(psi), np.cos(psi)], axis=-1)))
 
     def velocity(w_body: FloatArray) -> FloatArray:
-        """u in the world frame, (F3) or the integral alone (docs/flow.md)."""
-        integral = integrate(_fill(to_world(rot, w_body - a_body), t), t)
+        """u in body axes (y, z), (F3): the integral is taken in the world's y-z plane (the
+        tank's flow: :func:`from_body`) and turned back."""
+        g_body = w_body - a_body
         if mode2:  # the sign of the mode-2 axis (that of v_rel = -u) from the integral
-            return complementary_velocity(
-                integral, np.nan_to_num(speed2), axis_world, fs, cutoff_hz
-            )
-        return np.asarray(integral - low_pass(integral, fs, cutoff_hz), dtype=np.float64)
+            integral = integrate(_fill(from_body(rot, g_body), t), t)
+            u_w = complementary_velocity(integral, np.nan_to_num(speed2), axis_world, fs, cutoff_hz)
+            return to_body(rot, u_w)
+        g_plane = from_body(rot, g_body)
+        integral = integrate(_fill(g_plane, t), t)
+        u_b = to_body(rot, integral - low_pass(integral, fs, cutoff_hz))
+        return np.where(np.isfinite(g_plane), u_b, np.nan)
 
     w_body = inv.ambient_acceleration(m1, a_body)
     f_d = math.nan
     for _ in range(_PASSES):
-        u_world = velocity(w_body)
+        u_body = velocity(w_body)
+        u_world = to_world(rot, u_body)
         f_d = dominant_frequency_hz(
             np.where(dist[:, None], to_world(rot, w_body), 0.0),
             fs,
@@ -211,24 +251,34 @@ def invert_ring(
             flow = HullFlow.build(hydrodynamics, ring.radius_m, length_m, density_kg_m3, kc=kc)
             inv = InertiaInverse.of(flow)
         w_prev = w_body
-        w_body = inv.ambient_acceleration(m1, a_body, np.nan_to_num(-to_body(rot, u_world)))
+        w_body = inv.ambient_acceleration(m1, a_body, np.nan_to_num(-u_body))
     # the passes are a fixed-point iteration through the velocity terms of mode 1: where they
     # outweigh its inertia (a drag-dominated flow) it need not converge, and nothing is stated
     change = float(np.sqrt(np.nanmean((w_body - w_prev) ** 2)))
     converged = bool(change <= CONVERGENCE * float(np.sqrt(np.nanmean(w_body**2))))
-    u_world = velocity(w_body)
-    g_body = w_body - a_body
+    # the errors of m_1 constant in time (the offsets, the widths' floor) are a constant
+    # error of g, which the relative-flow acceleration's mean over the trial removes (F4): in
+    # the world's plane, where the flow's mean acceleration is zero (in body axes it is not:
+    # a roll in phase with the heave rectifies it)
+    g_plane = from_body(rot, w_body - a_body)
+    g_body = to_body(rot, g_plane - np.nanmean(g_plane, axis=0))
+    w_body = g_body + a_body
+    u_body = velocity(w_body)
     w_world = to_world(rot, w_body)
-    u_body = to_body(rot, u_world)
-    u_amb = u_world + inputs.body_velocity
+    u_amb = to_world(rot, u_body) + inputs.body_velocity
+    white, constant, rest = split_m1_variance(
+        inputs.se_m1**2, inputs.se_m1_white**2, inputs.se_m1_constant**2
+    )
     var_a_world = np.broadcast_to(inputs.body_acceleration_se**2, (n_t, 2))
     var_a_body = _rotate_var(rot, np.asarray(var_a_world), world=False)
-    var_w, var_g = inv.acceleration_variance(inputs.se_m1**2, var_a_body)
+    var_w, var_g = inv.acceleration_variance(white + rest, var_a_body)
     se_g = np.sqrt(var_g)
     se_w_world = np.sqrt(_rotate_var(rot, var_w, world=True))
-    omega = 2 * math.pi * f_d if math.isfinite(f_d) else math.nan
-    se_u = se_g / omega
-    se_u_world = np.sqrt(_rotate_var(rot, se_u**2, world=True))
+    var_v_world = np.broadcast_to(inputs.body_velocity_se**2, (n_t, 2))
+    var_v_body = _rotate_var(rot, np.asarray(var_v_world), world=False)
+    var_u = velocity_variance(inv, white, rest, var_v_body, fs, cutoff_hz, f_d, u_body)
+    se_u = np.sqrt(var_u)
+    se_u_world = np.sqrt(_rotate_var(rot, var_u, world=True))
     finite = np.isfinite(g_body).all(axis=1) & np.isfinite(se_g).all(axis=1)
     acc_ok = np.asarray(finite & converged, dtype=bool)
     settle = EDGE_PERIODS / (2 * math.pi * cutoff_hz)  # the high-pass's transients
@@ -291,8 +341,10 @@ def ring_inputs(
     aligned: Columns,
     clock_offset_s: float,
     quiet_end_ns: int | None,
+    budget: dict[str, Any] | None = None,
 ) -> RingInputs:
-    """The inputs of one ring's inversion (module docstring)."""
+    """The inputs of one ring's inversion (module docstring); ``budget`` the forces sidecar's
+    ``error_budget`` (its ring's ``noise_n`` and ``offset_n`` split the standard error)."""
     ring = campaign.vehicle.rings[ring_index]
     t_ns = np.asarray(forces["t_ns"], dtype=np.int64)
     t0 = int(t_ns[0])
@@ -305,6 +357,23 @@ def ring_inputs(
         ],
         axis=-1,
     )
+    budget = budget or {}
+    white, constant = (
+        np.array(
+            [
+                float((budget.get(f"{ring.name}_{c}") or {}).get(key) or 0.0) / scale
+                for c in ("fy", "fz")
+            ]
+        )
+        for key in ("noise_n", "offset_n")
+    )
+    floor = np.array(
+        [
+            float((budget.get(f"{ring.name}_{c}") or {}).get("hysteresis_floor_n") or 0.0) / scale
+            for c in ("fy", "fz")
+        ]
+    )
+    constant = np.hypot(constant, floor)
     t_mocap = t_s - clock_offset_s  # the instant of each sample on the mocap clock
     t_pose = (np.asarray(pose["t_ns"], np.int64) - t0) * _NS
     pos = np.stack([np.asarray(pose[c], np.float64) for c in ("x_m", "y_m", "z_m")], axis=1)
@@ -326,10 +395,13 @@ def ring_inputs(
         t_s,
         coefficients,
         se_m1,
+        white,
+        constant,
         rot,
         kin.velocity[:, 1:],
         kin.acceleration[:, 1:],
         kin.acceleration_se[1:],
+        kin.velocity_se[1:],
         np.asarray(disturbed, dtype=bool),
     )
 
@@ -382,6 +454,8 @@ def run_flow(
         ingest_dir, "aligned", ("ring", "t_ns", "qx", "qy", "qz", "qw"),
         ["ring", "t_ns", "qx", "qy", "qz", "qw"],
     )  # fmt: skip
+    forces_side = layout.forces_sidecar(Path(forces_path))
+    budget = read_forces_sidecar(forces_side)["error_budget"] if forces_side.exists() else None
     sidecar = layout.dynamic_sidecar(dynamic_path)
     offset = read_applied_clock_offset(sidecar) or 0.0
     quiet = read_quiet_window(sidecar)
@@ -393,8 +467,9 @@ def run_flow(
         idx, ok = fitted.alignment[i]
         coef = np.where(ok[:, None], fitted.fits[i].coefficients[idx], np.nan)
         inputs = ring_inputs(
-            campaign, i, coef, forces, pose, aligned, offset, None if quiet is None else quiet[1]
-        )
+            campaign, i, coef, forces, pose, aligned, offset,
+            None if quiet is None else quiet[1], budget,
+        )  # fmt: skip
         ring_cols, ring_summary = invert_ring(
             inputs, hydrodynamics, ring, v.length_m, v.fluid_density_kg_m3, cutoff_hz, mode2
         )

@@ -467,6 +467,9 @@ def _budget(var: Any) -> dict[str, float | None]:
         "calibration_n": _rms(np.sqrt(var.calibration)),
         "latency_n": _rms(np.sqrt(var.latency)),
         "hysteresis_n": _rms(np.sqrt(var.hysteresis)),
+        "hysteresis_floor_n": (
+            _rms(np.sqrt(var.hysteresis_floor)) if var.hysteresis_floor is not None else 0.0
+        ),
         "alignment_n": _rms(np.sqrt(var.alignment)) if var.alignment is not None else 0.0,
         "model_n": _rms(np.sqrt(var.model)) if var.model is not None else 0.0,
         "total_n": _rms(np.sqrt(var.total)),
