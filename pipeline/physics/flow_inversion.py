@@ -55,6 +55,7 @@ import numpy.typing as npt
 
 from pipeline.physics.hydro import HullFlow
 from pipeline.physics.lowpass import ORDER, noise_gain, sos
+from pipeline.physics.model_error import moving_mean
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -206,15 +207,14 @@ def integrated_white_gain(fs_hz: float, cutoff_hz: float) -> float:
 
 
 def split_m1_variance(
-    var_m1: npt.ArrayLike, white: npt.ArrayLike, constant: npt.ArrayLike
+    var_m1: npt.ArrayLike, white_share: npt.ArrayLike, constant_share: npt.ArrayLike
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """(white, constant, rest) parts of var(m_1) (..., 2) [Pa^2]: the white and the constant
-    parts (one value per component, the forces budget's) each at most what is left of the
-    total, the rest the difference (>= 0)."""
+    """(white, constant, rest) parts of var(m_1) (..., 2) [Pa^2] from the shares (2,) [-] of
+    the white and the constant terms (their sum at most 1): the rest follows the flow."""
     v = np.asarray(var_m1, dtype=np.float64)
-    w = np.minimum(np.broadcast_to(np.asarray(white, np.float64), v.shape), v)
-    c = np.minimum(np.broadcast_to(np.asarray(constant, np.float64), v.shape), v - w)
-    return np.asarray(w), np.asarray(c), np.asarray(v - w - c)
+    w = np.clip(np.asarray(white_share, dtype=np.float64), 0.0, 1.0)
+    c = np.clip(np.asarray(constant_share, dtype=np.float64), 0.0, 1.0 - w)
+    return np.asarray(v * w), np.asarray(v * c), np.asarray(v * (1.0 - w - c))
 
 
 def velocity_variance(
@@ -236,7 +236,8 @@ def velocity_variance(
             times its variance (V1).
         var_m1_rest: the part that follows the flow (slope, latency, the widths' scaling,
             unmodelled field), (T, 2) [Pa^2]: coherent at the flow's angular frequency
-            omega_d, so se / omega_d (V3). The part constant in time is not an argument: its
+            omega_d, so se / omega_d (V3), with var(g) its mean over a period (the integral
+            lags the error by a quarter period). The part constant in time is not an argument: its
             ramp is removed with g's mean (F4) and by the high-pass.
         var_body_velocity: the mocap velocity's variance in body axes, (T, 2) [m^2/s^2]: the
             integral of the hull's acceleration error is its velocity error, through
@@ -249,8 +250,12 @@ def velocity_variance(
     zero = np.zeros_like(np.asarray(var_m1_white, dtype=np.float64))
     _, var_g_white = inv.acceleration_variance(var_m1_white, zero)
     _, var_g_rest = inv.acceleration_variance(var_m1_rest, zero)
-    _, var_v = inv.acceleration_variance(zero, var_body_velocity)
     ok = math.isfinite(f_d_hz) and f_d_hz > 0
+    if ok:  # the integral of a coherent error lags it by a quarter period: its size is the
+        # error's RMS over a period, not its value at the sample
+        n = max(1, int(round(fs_hz / f_d_hz)))
+        var_g_rest = np.stack([moving_mean(var_g_rest[:, j], n) for j in range(2)], axis=-1)
+    _, var_v = inv.acceleration_variance(zero, var_body_velocity)
     omega = 2 * math.pi * f_d_hz if ok else math.nan
     loss = 1.0 - float(high_pass_gain(f_d_hz, cutoff_hz)) if ok else math.nan
     out: FloatArray = (
@@ -259,6 +264,26 @@ def velocity_variance(
         + var_v
         + (loss * np.asarray(u, dtype=np.float64)) ** 2
     )
+    return out
+
+
+def transition_variance(u: npt.ArrayLike, fs_hz: float, cutoff_hz: float) -> FloatArray:
+    """Mean-square error [m^2/s^2] per axis that the high-pass leaves on a velocity's content
+    just above f_c (V5): a component at f >= f_c passes with gain HP(f) < 1, so the estimate
+    holds HP(f) U(f) and misses (1 - HP(f)) U(f) = ((1 - HP) / HP) of what it holds; summed
+    (Parseval) over the bins with HP(f) >= 1/2 of the estimate ``u`` (T, 2) [m/s] itself (NaN
+    as 0). Content below f_c is not in the estimate and not in this term: what the ring
+    cannot see (docs/flow.md "Observability")."""
+    x = np.nan_to_num(np.asarray(u, dtype=np.float64))
+    x = x - x.mean(axis=0)
+    n = x.shape[0]
+    if n < 2:
+        return np.zeros(x.shape[1:])
+    spec = np.fft.rfft(x, axis=0)
+    gain = high_pass_gain(np.fft.rfftfreq(n, 1.0 / fs_hz), cutoff_hz)
+    keep = gain >= 0.5
+    ratio = np.where(keep, (1.0 - gain) / np.where(keep, gain, 1.0), 0.0)
+    out: FloatArray = 2.0 * np.sum(np.abs(ratio[:, None] * spec) ** 2, axis=0) / n**2
     return out
 
 

@@ -49,6 +49,7 @@ from pipeline.physics.flow_inversion import (
     integrate,
     low_pass,
     split_m1_variance,
+    transition_variance,
     velocity_variance,
 )
 from pipeline.physics.hydro import HYDRODYNAMICS, MEASURED, HullFlow, keulegan_carpenter
@@ -162,30 +163,70 @@ class RingInputs:
         t_s: times [s] from the first sample (pressure clock).
         coefficients: the ring's fit ``[a_1..a_N, b_1..b_N]`` [Pa], (T, 2N), NaN where none.
         se_m1: standard errors of (b_1, a_1) [Pa], (T, 2).
-        se_m1_white: the white (module noise) part of ``se_m1``, (2,) [Pa] (the forces
-            sidecar's ``noise_n``; 0 when it has none: all of ``se_m1`` then counts as
-            correlated).
-        se_m1_constant: its part constant in time (the quiet-window offset ``offset_n`` and the
-            loop widths' floor ``hysteresis_floor_n``, in quadrature), (2,) [Pa].
+        white_share: the share of var(m_1) that is white (module noise), (2,) [-]
+            (:func:`budget_shares`; 0 without a budget: all of it then counts as following
+            the flow).
+        constant_share: its share constant in time (the quiet-window offset and the loop
+            widths' floor), (2,) [-].
         rotation: R_wb at each sample's instant, (T, 3, 3) (NaN without a pose).
         body_velocity: the hull's world (y, z) velocity [m/s], (T, 2).
         body_acceleration: its world (y, z) acceleration [m/s^2], (T, 2).
         body_acceleration_se: its standard error per world axis (y, z) [m/s^2], (2,).
         body_velocity_se: the velocity's, (2,) [m/s].
         disturbed: samples after the quiet window (for the amplitude and frequency), (T,).
+        pattern: the ring fit's validity pattern per sample (one id per distinct set of
+            valid modules, -1 without a fit), (T,): where it changes, so does the constant
+            error of m_1 (F4).
     """
 
     t_s: FloatArray
     coefficients: FloatArray
     se_m1: FloatArray
-    se_m1_white: FloatArray
-    se_m1_constant: FloatArray
+    white_share: FloatArray
+    constant_share: FloatArray
     rotation: FloatArray
     body_velocity: FloatArray
     body_acceleration: FloatArray
     body_acceleration_se: FloatArray
     body_velocity_se: FloatArray
     disturbed: BoolArray
+    pattern: IntArray
+
+
+def fit_patterns(n_valid: IntArray, condition: FloatArray, ok: BoolArray) -> IntArray:
+    """One id per distinct fit design (its valid modules' count and condition number), -1
+    where the ring has no fit at the sample, shape (T,)."""
+    key = np.stack([np.asarray(n_valid, np.float64), np.round(condition, 9)], axis=1)
+    key = np.where(np.isfinite(key), key, -1.0)
+    _, inverse = np.unique(key, axis=0, return_inverse=True)
+    out: IntArray = np.where(ok, inverse.reshape(-1), -1).astype(np.int64)
+    return out
+
+
+def segment_means(x: FloatArray, pattern: IntArray) -> FloatArray:
+    """Each sample's (T, 2) mean over the contiguous run of its pattern (NaN-aware; runs of
+    pattern -1 get NaN)."""
+    starts = np.flatnonzero(np.diff(pattern, prepend=pattern[0] - 1))
+    out = np.full_like(x, np.nan)
+    for a, b in zip(starts, [*starts[1:], pattern.size], strict=True):
+        if pattern[a] >= 0 and np.isfinite(x[a:b]).any():
+            out[a:b] = np.nanmean(x[a:b], axis=0)
+    return out
+
+
+def near_pattern_change(t_s: FloatArray, pattern: IntArray, span_s: float) -> BoolArray:
+    """Samples within ``span_s`` [s] of a change of the fit's pattern (a module failing or
+    coming back, a stretch without a fit): where a step of m_1's constant error starts a
+    ramp in the integral that the high-pass takes ``span_s`` to forget."""
+    change = t_s[1:][np.diff(pattern) != 0]
+    if change.size == 0:
+        return np.zeros(t_s.size, dtype=bool)
+    j = np.searchsorted(change, t_s)
+    last = change.size - 1
+    before = change[np.clip(j - 1, 0, last)]
+    after = change[np.clip(j, 0, last)]
+    out: BoolArray = np.minimum(np.abs(t_s - before), np.abs(t_s - after)) < span_s
+    return out
 
 
 def invert_ring(
@@ -261,13 +302,13 @@ def invert_ring(
     # the world's plane, where the flow's mean acceleration is zero (in body axes it is not:
     # a roll in phase with the heave rectifies it)
     g_plane = from_body(rot, w_body - a_body)
-    g_body = to_body(rot, g_plane - np.nanmean(g_plane, axis=0))
+    g_body = to_body(rot, g_plane - segment_means(g_plane, inputs.pattern))
     w_body = g_body + a_body
     u_body = velocity(w_body)
     w_world = to_world(rot, w_body)
     u_amb = to_world(rot, u_body) + inputs.body_velocity
     white, constant, rest = split_m1_variance(
-        inputs.se_m1**2, inputs.se_m1_white**2, inputs.se_m1_constant**2
+        inputs.se_m1**2, inputs.white_share, inputs.constant_share
     )
     var_a_world = np.broadcast_to(inputs.body_acceleration_se**2, (n_t, 2))
     var_a_body = _rotate_var(rot, np.asarray(var_a_world), world=False)
@@ -277,12 +318,19 @@ def invert_ring(
     var_v_world = np.broadcast_to(inputs.body_velocity_se**2, (n_t, 2))
     var_v_body = _rotate_var(rot, np.asarray(var_v_world), world=False)
     var_u = velocity_variance(inv, white, rest, var_v_body, fs, cutoff_hz, f_d, u_body)
+    var_u = var_u + transition_variance(np.where(dist[:, None], u_body, 0.0), fs, cutoff_hz)
     se_u = np.sqrt(var_u)
     se_u_world = np.sqrt(_rotate_var(rot, var_u, world=True))
     finite = np.isfinite(g_body).all(axis=1) & np.isfinite(se_g).all(axis=1)
     acc_ok = np.asarray(finite & converged, dtype=bool)
     settle = EDGE_PERIODS / (2 * math.pi * cutoff_hz)  # the high-pass's transients
     edge = (t - t[0] >= settle) & (t[-1] - t >= settle)
+    # a step in m_1's constant error (the fit's pattern changing) or in the flow itself (the
+    # disturbance starting after the quiet window) starts transients the high-pass takes as
+    # long as at the ends to forget
+    onset = np.where(inputs.disturbed, 1, 0) if inputs.disturbed.any() else np.zeros(n_t, int)
+    edge &= ~near_pattern_change(t, inputs.pattern, settle)
+    edge &= ~near_pattern_change(t, np.asarray(onset, dtype=np.int64), settle)
     snr_ok = np.hypot(*u_body.T) > VELOCITY_SNR * np.hypot(*se_u.T)
     vel_ok = np.asarray(acc_ok & edge & snr_ok & bool(f_d > 2 * cutoff_hz), dtype=bool)
     amb_ok: BoolArray = vel_ok & np.isfinite(u_amb).all(axis=1)
@@ -332,6 +380,25 @@ def _summary(
     return out
 
 
+def budget_shares(budget: dict[str, Any], ring: str) -> tuple[FloatArray, FloatArray]:
+    """Shares of a ring's (F_y, F_z) variance that are white (``noise_n``) and constant in
+    time (``offset_n`` and ``hysteresis_floor_n``), each (2,) [-], from the forces sidecar's
+    ``error_budget`` (RMS over the trial, so a share, not a value: a module failing mid-trial
+    scales every part of a sample's variance); zeros where the budget has no record."""
+    shares = np.zeros((2, 2))
+    for j, c in enumerate(("fy", "fz")):
+        rec = budget.get(f"{ring}_{c}") or {}
+        total = float(rec.get("total_n") or 0.0)
+        if total > 0:
+            noise = float(rec.get("noise_n") or 0.0)
+            const = math.hypot(
+                float(rec.get("offset_n") or 0.0), float(rec.get("hysteresis_floor_n") or 0.0)
+            )
+            shares[0, j] = min(1.0, (noise / total) ** 2)
+            shares[1, j] = min(1.0 - shares[0, j], (const / total) ** 2)
+    return shares[0], shares[1]
+
+
 def ring_inputs(
     campaign: Campaign,
     ring_index: int,
@@ -342,6 +409,7 @@ def ring_inputs(
     clock_offset_s: float,
     quiet_end_ns: int | None,
     budget: dict[str, Any] | None = None,
+    pattern: IntArray | None = None,
 ) -> RingInputs:
     """The inputs of one ring's inversion (module docstring); ``budget`` the forces sidecar's
     ``error_budget`` (its ring's ``noise_n`` and ``offset_n`` split the standard error)."""
@@ -357,23 +425,7 @@ def ring_inputs(
         ],
         axis=-1,
     )
-    budget = budget or {}
-    white, constant = (
-        np.array(
-            [
-                float((budget.get(f"{ring.name}_{c}") or {}).get(key) or 0.0) / scale
-                for c in ("fy", "fz")
-            ]
-        )
-        for key in ("noise_n", "offset_n")
-    )
-    floor = np.array(
-        [
-            float((budget.get(f"{ring.name}_{c}") or {}).get("hysteresis_floor_n") or 0.0) / scale
-            for c in ("fy", "fz")
-        ]
-    )
-    constant = np.hypot(constant, floor)
+    white, constant = budget_shares(budget or {}, ring.name)
     t_mocap = t_s - clock_offset_s  # the instant of each sample on the mocap clock
     t_pose = (np.asarray(pose["t_ns"], np.int64) - t0) * _NS
     pos = np.stack([np.asarray(pose[c], np.float64) for c in ("x_m", "y_m", "z_m")], axis=1)
@@ -403,6 +455,7 @@ def ring_inputs(
         kin.acceleration_se[1:],
         kin.velocity_se[1:],
         np.asarray(disturbed, dtype=bool),
+        np.full(t_s.size, 0, dtype=np.int64) if pattern is None else pattern,
     )
 
 
@@ -465,10 +518,12 @@ def run_flow(
     warnings = list(fitted.warnings)
     for i, ring in enumerate(v.rings):
         idx, ok = fitted.alignment[i]
-        coef = np.where(ok[:, None], fitted.fits[i].coefficients[idx], np.nan)
+        fit = fitted.fits[i]
+        coef = np.where(ok[:, None], fit.coefficients[idx], np.nan)
         inputs = ring_inputs(
             campaign, i, coef, forces, pose, aligned, offset,
             None if quiet is None else quiet[1], budget,
+            fit_patterns(fit.n_valid[idx], fit.condition[idx], ok),
         )  # fmt: skip
         ring_cols, ring_summary = invert_ring(
             inputs, hydrodynamics, ring, v.length_m, v.fluid_density_kg_m3, cutoff_hz, mode2
