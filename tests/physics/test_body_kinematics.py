@@ -52,3 +52,13 @@ def test_gaps_and_outside_are_nan() -> None:
     k = body_kinematics(t[keep], pos[keep], q)
     assert np.isnan(k.acceleration[[0, 2, 3], 1]).all()
     assert np.isfinite(k.acceleration[1]).all()
+
+
+def test_velocity_standard_error() -> None:
+    """The velocity's stated SE is its error's RMS (noise only) within 15 %."""
+    rng = np.random.default_rng(4)
+    t, pos, vel, _ = _track(rng, noise=1e-3)
+    q = np.arange(2.0, t[-1] - 2.0, 1 / 200.0)
+    k = body_kinematics(t, pos, q)
+    err = k.velocity[:, 1] - np.interp(q, t, vel)
+    assert abs(np.sqrt(np.mean(err**2)) / k.velocity_se[1] - 1.0) < 0.15

@@ -178,3 +178,89 @@ def test_dominant_frequency_of_the_velocity_not_of_the_acceleration() -> None:
     acc = np.stack([0.3 * np.cos(2 * np.pi * 0.3 * t) + 0.5 * np.cos(2 * np.pi * 3 * t)] * 2, -1)
     assert abs(dominant_frequency_hz(acc, FS, (0.05, 5.0)) - 3.0) < 0.05
     assert abs(dominant_frequency_hz(acc, FS, (0.05, 5.0), integrate_once=True) - 0.3) < 0.05
+
+
+def test_integrated_white_gain_by_monte_carlo() -> None:
+    """(V1): white noise integrated and high-passed has G times its variance."""
+    from pipeline.physics.flow_inversion import integrated_white_gain
+
+    fs, fc = 200.0, 0.1
+    t = np.arange(0.0, 120.0, 1 / fs)
+    e = np.random.default_rng(0).normal(0.0, 1.0, (t.size, 60))
+    i = integrate(e, t)
+    u = i - low_pass(i, fs, fc)
+    mid = slice(int(30 * fs), int(90 * fs))  # away from the filter's start-up
+    assert abs(np.var(u[mid]) / integrated_white_gain(fs, fc) - 1.0) < 0.05
+
+
+def _velocity_errors(
+    white_pa: float, scale: float, constant_pa: float, n: int = 60
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Realisations of u's error from m_1 errors of known statistics: white noise
+    (``white_pa``), a coherent error scale * m_1 with one scale per realisation (a slope
+    error), a constant offset; a held hull in a 0.4 Hz flow. Returns (error (T, n) of u_y,
+    var(m_1) white, var(m_1) coherent per sample, f_d)."""
+    fs, fc, f = FS, 0.1, 0.4
+    t = np.arange(0.0, 120.0, 1 / fs)
+    inv = InertiaInverse.of(potential_model())
+    u_true = 0.08 * np.sin(2 * np.pi * f * t)
+    g_true = 0.08 * 2 * np.pi * f * np.cos(2 * np.pi * f * t)
+    m1_y = float(np.linalg.inv(inv.m)[0, 0]) * g_true  # held hull: m_1 = (L_u - L_v) g
+    rng = np.random.default_rng(1)
+    err = np.empty((t.size, n))
+    for k in range(n):
+        m1 = m1_y * (1 + rng.normal(0.0, scale)) + rng.normal(0.0, white_pa, t.size)
+        m1 = m1 + rng.normal(0.0, constant_pa)
+        m = np.stack([m1, np.zeros_like(m1)], -1)
+        g = inv.ambient_acceleration(m, np.zeros_like(m))[:, 0]
+        g = g - g.mean()  # (F4)
+        i = integrate(g, t)
+        err[:, k] = i - low_pass(i, fs, fc) - u_true
+    return err, np.full(t.size, white_pa**2), (scale * m1_y) ** 2, f
+
+
+def test_velocity_variance_on_errors_of_known_statistics() -> None:
+    """(V1)-(V4) against the errors' own spread: white, coherent and constant errors of m_1
+    through the integral and the high-pass. The stated variance is the realisations' mean
+    square error within 15 %, where treating every error as coherent (the old se(g) /
+    omega_d) states the white part 8 times too large, and the constant part adds nothing."""
+    from pipeline.physics.flow_inversion import velocity_variance
+
+    inv = InertiaInverse.of(potential_model())
+    mid = slice(int(30 * FS), int(90 * FS))
+    for white, scale in ((2.0, 0.0), (0.0, 0.03), (2.0, 0.03)):
+        err, vw, vc, f = _velocity_errors(white, scale, constant_pa=3.0)
+        t = np.arange(err.shape[0]) / FS
+        u = np.stack([0.08 * np.sin(2 * np.pi * f * t), np.zeros_like(t)], -1)
+        z = np.zeros_like(vw)
+        var = velocity_variance(
+            inv, np.stack([vw, z], -1), np.stack([vc, z], -1), np.zeros((t.size, 2)),
+            FS, 0.1, f, u,
+        )[:, 0]  # fmt: skip
+        stated = float(np.mean(var[mid]))
+        actual = float(np.mean(err[mid] ** 2))
+        assert abs(stated / actual - 1.0) < 0.15, (white, scale, stated, actual)
+        # and at each phase: where the coherent error of g passes zero, its integral peaks
+        crest = np.zeros(t.size, bool)
+        crest[mid] = np.abs(np.cos(2 * np.pi * f * t[mid])) < 0.3
+        ratio = float(np.mean(var[crest])) / float(np.mean(err[crest] ** 2))
+        assert 0.5 < ratio < 1.5, (white, scale, ratio)
+    _, var_g = inv.acceleration_variance(np.array([[4.0, 0.0]]), np.zeros((1, 2)))
+    old = float(var_g[0, 0]) / (2 * np.pi * 0.4) ** 2
+    err, *_ = _velocity_errors(2.0, 0.0, constant_pa=0.0)
+    assert old > 8 * float(np.mean(err[mid] ** 2))
+
+
+def test_transition_variance_is_what_the_high_pass_misses() -> None:
+    """(V5): a 0.15 Hz component loses (1 - HP) of itself; the term, from the estimate alone,
+    is that loss's mean square within 5 %."""
+    from pipeline.physics.flow_inversion import transition_variance
+
+    fs, fc = FS, 0.1
+    t = np.arange(0.0, 200.0, 1 / fs)
+    u = 0.01 * np.sin(2 * np.pi * 0.15 * t) + 0.05 * np.sin(2 * np.pi * 0.5 * t)
+    est = u - low_pass(u, fs, fc)
+    mid = slice(int(50 * fs), int(150 * fs))
+    actual = float(np.mean((est - u)[mid] ** 2))
+    stated = float(transition_variance(np.stack([est, est], -1), fs, fc)[0])
+    assert abs(stated / actual - 1.0) < 0.05, (stated, actual)

@@ -1,0 +1,68 @@
+"""The flow stage's frames and segments: the ring plane in the tank's y-z plane, fit patterns
+(docs/flow.md "Velocity")."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pipeline.physics.attitude import quaternion_from_roll_pitch_yaw, rotation_matrices
+from pipeline.physics.flow_inversion import integrate
+from pipeline.stages.flow import (
+    from_body,
+    near_pattern_change,
+    segment_means,
+    to_body,
+    to_world,
+)
+
+
+def _rot(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    q = quaternion_from_roll_pitch_yaw(roll, pitch, yaw, (0.0, 0.0, 1.0))
+    return rotation_matrices(q)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    roll=st.floats(-0.5, 0.5), pitch=st.floats(-0.5, 0.5), yaw=st.floats(-0.9, 0.9),
+    wy=st.floats(-1, 1), wz=st.floats(-1, 1),
+)  # fmt: skip
+def test_from_body_inverts_to_body(
+    roll: float, pitch: float, yaw: float, wy: float, wz: float
+) -> None:
+    r = _rot(np.array([roll]), np.array([pitch]), np.array([yaw]))
+    w = np.array([[wy, wz]])
+    np.testing.assert_allclose(from_body(r, to_body(r, w)), w, atol=1e-9)
+
+
+def test_a_pitching_hull_keeps_the_heave() -> None:
+    """A heave flow seen by a hull pitching 11 degrees rms: the integral of the ring-plane
+    acceleration through from_body gives the heave back; through the transpose (to_world) it
+    loses the part along the hull's axis (2.1 % of the heave here, cos^2 pitch where the
+    pitch peaks with the flow), the error the stage made before."""
+    fs = 200.0
+    t = np.arange(0.0, 60.0, 1 / fs)
+    w = 2 * math.pi * 0.6
+    pitch = math.radians(11.0) * math.sqrt(2) * np.sin(w * t + 0.3)
+    r = _rot(0 * t, pitch, 0 * t)
+    u = np.stack([0 * t, 0.05 * np.sin(w * t)], -1)  # world (y, z)
+    du = np.stack([0 * t, 0.05 * w * np.cos(w * t)], -1)
+    g_ring = to_body(r, du)  # what the ring sees
+    good = integrate(from_body(r, g_ring), t)
+    bad = integrate(to_world(r, g_ring), t)
+    amp = lambda x: float(np.std(x[:, 1]))  # noqa: E731
+    assert abs(amp(good) / amp(u) - 1.0) < 0.002
+    assert amp(bad) / amp(u) < 0.985
+
+
+def test_pattern_segments() -> None:
+    t = np.arange(20.0)
+    p = np.array([0] * 5 + [1] * 10 + [0] * 5)
+    near = near_pattern_change(t, p, 2.5)
+    assert near.tolist() == [False] * 3 + [True] * 5 + [False] * 5 + [True] * 5 + [False] * 2
+    assert not near_pattern_change(t, 0 * p, 2.5).any()
+    means = segment_means(np.stack([t, -t], -1), p)
+    assert means[0, 0] == 2.0 and means[10, 0] == 9.5 and means[-1, 1] == -17.0
