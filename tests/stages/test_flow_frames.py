@@ -38,6 +38,10 @@ def test_from_body_inverts_to_body(
     np.testing.assert_allclose(from_body(r, to_body(r, w)), w, atol=1e-9)
 
 
+def _amp(x: np.ndarray) -> float:
+    return float(np.std(x[:, 1]))
+
+
 def test_a_pitching_hull_keeps_the_heave() -> None:
     """A heave flow seen by a hull pitching 11 degrees rms: the integral of the ring-plane
     acceleration through from_body gives the heave back; through the transpose (to_world) it
@@ -53,9 +57,8 @@ def test_a_pitching_hull_keeps_the_heave() -> None:
     g_ring = to_body(r, du)  # what the ring sees
     good = integrate(from_body(r, g_ring), t)
     bad = integrate(to_world(r, g_ring), t)
-    amp = lambda x: float(np.std(x[:, 1]))  # noqa: E731
-    assert abs(amp(good) / amp(u) - 1.0) < 0.002
-    assert amp(bad) / amp(u) < 0.985
+    assert abs(_amp(good) / _amp(u) - 1.0) < 0.002
+    assert _amp(bad) / _amp(u) < 0.985
 
 
 def test_pattern_segments() -> None:
