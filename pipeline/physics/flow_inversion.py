@@ -163,6 +163,36 @@ class InertiaInverse:
         return np.asarray(speed, dtype=np.float64), np.asarray(psi, dtype=np.float64)
 
 
+def iteration_gain(inv: InertiaInverse, speed_m_s: float, f_d_hz: float) -> float:
+    """Loop gain of the passes through the velocity terms of mode 1 (F1, F3) [-].
+
+    A pass computes w from m_1 - d_1(v_rel) with v_rel = -u from the previous pass's w, and u
+    is the integral of w: an error dw of w becomes du = dw / (i omega_d) at the flow's
+    frequency, and the next pass's w errs by M (d d_1 / d v_rel) du. The passes contract, and
+    converge, only where rho = ||M J|| / omega_d < 1, J the Jacobian of d_1 at the flow's
+    amplitude (both directions averaged; spectral norm); the drag's J grows with the speed,
+    so an error that raises the speed raises rho: on the models' own fields the passes
+    converge for rho below about 0.5 and diverge from about 0.6
+    (``tests/physics/test_flow_inversion.py``). For ``measured`` at the campaign's flows rho is
+    0.04-0.07; for ``source`` (inertia 20 times smaller, drag larger) 4-8 at 0.3 m/s: each pass
+    multiplies the velocity's error, so the iteration cannot converge, whatever the number of
+    passes (a joint solve of m_1 = L g + d_1(-u), du/dt = g, would be needed).
+    """
+    if not (math.isfinite(speed_m_s) and math.isfinite(f_d_hz) and f_d_hz > 0):
+        return math.nan
+    eps = max(1e-6, 1e-3 * speed_m_s)
+    jac = np.zeros((2, 2))
+    for axis in range(2):
+        v = np.zeros((1, 2))
+        v[0, axis] = speed_m_s
+        for k in range(2):
+            dv = np.zeros((1, 2))
+            dv[0, k] = eps
+            d = inv.velocity_mode1(v + dv) - inv.velocity_mode1(v - dv)
+            jac[:, k] += 0.5 * d[0] / (2 * eps)
+    return float(np.linalg.norm(inv.m @ jac, 2) / (2 * math.pi * f_d_hz))
+
+
 def integrate(x: npt.ArrayLike, t_s: npt.ArrayLike) -> FloatArray:
     """Cumulative trapezoid int x dt along axis 0 from 0 [x s]; NaN samples count as 0."""
     xa = np.nan_to_num(np.asarray(x, dtype=np.float64))

@@ -47,6 +47,7 @@ from pipeline.physics.flow_inversion import (
     complementary_velocity,
     dominant_frequency_hz,
     integrate,
+    iteration_gain,
     low_pass,
     split_m1_variance,
     transition_variance,
@@ -214,11 +215,10 @@ def segment_means(x: FloatArray, pattern: IntArray) -> FloatArray:
     return out
 
 
-def near_pattern_change(t_s: FloatArray, pattern: IntArray, span_s: float) -> BoolArray:
-    """Samples within ``span_s`` [s] of a change of the fit's pattern (a module failing or
-    coming back, a stretch without a fit): where a step of m_1's constant error starts a
-    ramp in the integral that the high-pass takes ``span_s`` to forget."""
-    change = t_s[1:][np.diff(pattern) != 0]
+def near_change(t_s: FloatArray, label: IntArray, span_s: float) -> BoolArray:
+    """Samples within ``span_s`` [s] of a change of ``label`` (T,) (e.g. the disturbance's
+    onset: where the high-pass's transients are)."""
+    change = t_s[1:][np.diff(label) != 0]
     if change.size == 0:
         return np.zeros(t_s.size, dtype=bool)
     j = np.searchsorted(change, t_s)
@@ -325,12 +325,11 @@ def invert_ring(
     acc_ok = np.asarray(finite & converged, dtype=bool)
     settle = EDGE_PERIODS / (2 * math.pi * cutoff_hz)  # the high-pass's transients
     edge = (t - t[0] >= settle) & (t[-1] - t >= settle)
-    # a step in m_1's constant error (the fit's pattern changing) or in the flow itself (the
-    # disturbance starting after the quiet window) starts transients the high-pass takes as
-    # long as at the ends to forget
-    onset = np.where(inputs.disturbed, 1, 0) if inputs.disturbed.any() else np.zeros(n_t, int)
-    edge &= ~near_pattern_change(t, inputs.pattern, settle)
-    edge &= ~near_pattern_change(t, np.asarray(onset, dtype=np.int64), settle)
+    # a step in the flow itself (the disturbance starting after the quiet window) starts
+    # transients the high-pass takes as long as at the ends to forget (a step of m_1's
+    # constant error where the fit's pattern changes is removed with g's mean per pattern)
+    onset = np.asarray(inputs.disturbed, dtype=np.int64)
+    edge &= ~near_change(t, onset, settle)
     snr_ok = np.hypot(*u_body.T) > VELOCITY_SNR * np.hypot(*se_u.T)
     vel_ok = np.asarray(acc_ok & edge & snr_ok & bool(f_d > 2 * cutoff_hz), dtype=bool)
     amb_ok: BoolArray = vel_ok & np.isfinite(u_amb).all(axis=1)
@@ -352,7 +351,12 @@ def invert_ring(
         cols[f"{name}_y_se_{unit}"] = ses[:, 0]
         cols[f"{name}_z_se_{unit}"] = ses[:, 1]
         cols[f"{name}_observable"] = ok
-    summary = _summary(u_amb, amb_ok & dist, f_d, kc, flow) | {"converged": converged}
+    speed = math.sqrt(2.0 * float(np.nanmean(np.sum(u_body[dist] ** 2, axis=1))))
+    gain = iteration_gain(inv, speed, f_d)
+    summary = _summary(u_amb, amb_ok & dist, f_d, kc, flow) | {
+        "converged": converged,
+        "iteration_gain": gain if math.isfinite(gain) else None,
+    }
     return cols, summary
 
 
@@ -531,9 +535,16 @@ def run_flow(
         cols |= {f"{ring.name}_{k}": x for k, x in ring_cols.items()}
         summary[ring.name] = ring_summary
         if not ring_summary["converged"]:
+            gain = ring_summary["iteration_gain"]
+            why = (
+                f"the velocity terms' loop gain ||M dd_1/dv|| / omega_d is {gain:.2g}"
+                + (" > 1: each pass multiplies the velocity's error" if gain > 1 else "")
+                if gain is not None
+                else "no flow frequency"
+            )
             warnings.append(
                 f"trial {dynamic_path.stem!r}: {ring.name}: the inversion did not converge "
-                "(the velocity terms of mode 1 outweigh its inertia?): nothing observable"
+                f"({why}; docs/flow.md): nothing observable"
             )
         elif ring_summary["observable_fraction"] == 0.0:
             warnings.append(

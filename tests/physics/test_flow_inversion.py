@@ -264,3 +264,43 @@ def test_transition_variance_is_what_the_high_pass_misses() -> None:
     actual = float(np.mean((est - u)[mid] ** 2))
     stated = float(transition_variance(np.stack([est, est], -1), fs, fc)[0])
     assert abs(stated / actual - 1.0) < 0.05, (stated, actual)
+
+
+def _passes(flow: HullFlow, amp: float, freq: float, n_passes: int = 5) -> list[float]:
+    """The stage's passes (F1, F3) on the model's own field of a held hull in U = amp sin wt
+    (heave): the RMS change of w from pass to pass."""
+    t = np.arange(0.0, 60.0, 1 / FS)
+    w_ = 2 * np.pi * freq
+    u = np.stack([0 * t, amp * np.sin(w_ * t)], -1)
+    du = np.stack([0 * t, amp * w_ * np.cos(w_ * t)], -1)
+    c = _model_field(flow, du, np.zeros_like(du), -u)
+    n = flow.n_modes
+    m1 = np.stack([c[:, n], c[:, 0]], -1)
+    inv = InertiaInverse.of(flow)
+    w = inv.ambient_acceleration(m1, np.zeros_like(m1))
+    changes = []
+    for _ in range(n_passes):
+        i = integrate(w, t)
+        est = i - low_pass(i, FS, 0.1)
+        w_next = inv.ambient_acceleration(m1, np.zeros_like(m1), -est)
+        changes.append(float(np.sqrt(np.mean((w_next - w) ** 2))))
+        w = w_next
+    return changes
+
+
+def test_iteration_gain_says_when_the_passes_converge() -> None:
+    """Item 4 of issue 28: the source model's passes do not converge because their loop gain
+    is above 1 (each pass multiplies the velocity's error), and the measured model's do
+    because it is far below; the gain predicts both on the models' own fields."""
+    from pipeline.physics.flow_inversion import iteration_gain
+
+    cases = ((MEASURED, 0.08, 0.3), (SOURCE, 0.02, 0.6), (SOURCE, 0.1, 0.6), (SOURCE, 0.3, 0.3))
+    for name, amp, freq in cases:
+        flow = HullFlow.build(name, R, L, RHO, kc=None)
+        gain = iteration_gain(InertiaInverse.of(flow), amp, freq)
+        with np.errstate(all="ignore"):
+            changes = _passes(flow, amp, freq)
+        if gain < 0.5:
+            assert changes[-1] < 0.05 * changes[0], (name, amp, gain, changes)
+        else:
+            assert gain > 1 and not changes[-1] < changes[0], (name, amp, gain, changes)

@@ -13,7 +13,7 @@ from pipeline.physics.attitude import quaternion_from_roll_pitch_yaw, rotation_m
 from pipeline.physics.flow_inversion import integrate
 from pipeline.stages.flow import (
     from_body,
-    near_pattern_change,
+    near_change,
     segment_means,
     to_body,
     to_world,
@@ -64,8 +64,8 @@ def test_a_pitching_hull_keeps_the_heave() -> None:
 def test_pattern_segments() -> None:
     t = np.arange(20.0)
     p = np.array([0] * 5 + [1] * 10 + [0] * 5)
-    near = near_pattern_change(t, p, 2.5)
+    near = near_change(t, p, 2.5)
     assert near.tolist() == [False] * 3 + [True] * 5 + [False] * 5 + [True] * 5 + [False] * 2
-    assert not near_pattern_change(t, 0 * p, 2.5).any()
+    assert not near_change(t, 0 * p, 2.5).any()
     means = segment_means(np.stack([t, -t], -1), p)
     assert means[0, 0] == 2.0 and means[10, 0] == 9.5 and means[-1, 1] == -17.0
