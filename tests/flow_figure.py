@@ -42,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     flagged = est["rel_flow"].observable
     if a.window is None:
         mid = t[flagged][len(t[flagged]) // 2] if flagged.any() else t[len(t) // 2]
-        a.window = (mid - 10.0, mid + 10.0)
+        a.window = (mid - 4.0, mid + 4.0)
     sel = (t >= a.window[0]) & (t <= a.window[1])
     fig, axes = new_figure(2, 2, width_in=8.0, height_in=5.0, sharex=True)
     rows = (("rel_accel", "relative-flow acceleration", "m/s$^2$"),
@@ -53,8 +53,10 @@ def main(argv: list[str] | None = None) -> int:
             ax = axes[i, j]
             ok = e.observable[sel]
             x, s, tr = e.value[sel, j], e.se[sel, j], e.truth[sel, j]
-            ax.plot(t[sel], tr, color="black", lw=1.0, label="truth")
-            ax.plot(t[sel], np.where(ok, x, np.nan), color=OKABE_ITO["blue"], lw=1.0, label="estimate")
+            ax.plot(
+                t[sel], np.where(ok, x, np.nan), color=OKABE_ITO["blue"], lw=2.0, label="estimate"
+            )
+            ax.plot(t[sel], tr, color="black", lw=0.8, ls="--", label="truth", zorder=3)
             ax.fill_between(
                 t[sel], np.where(ok, x - 2 * s, np.nan), np.where(ok, x + 2 * s, np.nan),
                 color=OKABE_ITO["blue"], alpha=0.3, lw=0, label="$\\pm 2$ se",

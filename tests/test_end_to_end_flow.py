@@ -7,8 +7,8 @@ and, for the world outputs, projected onto the ring plane (what the ring sees: t
 along the hull's axis, up to sin(pitch) of a vertical flow, is not in the pressure). Bars of
 issue 28: relative-flow acceleration NRMSE <= 10 % per trial and ring, velocity <= 20 % where
 flagged observable, +-2 se coverage 85-99 %, no flagged sample more than 3 se off. The
-velocity's coverage and the 3 se rule do not hold yet (docs/flow.md "What is not yet right"):
-strict xfails, so that a fix shows.
+upper coverage bars and the 3 se rule do not hold yet on this campaign (docs/flow.md "What is
+not yet right"): strict xfails with the measured numbers, so that a fix shows.
 """
 
 from __future__ import annotations
@@ -176,8 +176,8 @@ def test_acceleration_two_se_coverage_at_least_85_percent(flows) -> None:  # typ
 
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/flow.md: since the forces' SE gained the model-error and width-bound terms "
-    "(docs/validation.md) the acceleration's band over-covers on the clean campaign (up to 99.9 %)",
+    reason="docs/flow.md: with the constant terms removed (F4) the acceleration's band holds "
+    "88.6-99.2 % on this campaign (was up to 99.9 %): llff-high-3 ring1 at 99.2 %",
 )
 def test_acceleration_two_se_coverage_at_most_99_percent(flows) -> None:  # type: ignore[no-untyped-def]
     for q in ("rel_accel", "flow_accel_world"):
@@ -185,13 +185,21 @@ def test_acceleration_two_se_coverage_at_most_99_percent(flows) -> None:  # type
         assert max(cov.values()) <= 0.99, (q, cov)
 
 
-@pytest.mark.xfail(strict=True, reason="docs/flow.md: the velocity's se is too large at 0.3 Hz")
+@pytest.mark.xfail(
+    strict=True,
+    reason="docs/flow.md: 95.5-100 % on this campaign (V1-V5; was 100 % in every 0.3 Hz trial): "
+    "in sway most of se(u) is the clock offset's SE, whose realised error is 0 in --clean",
+)
 def test_velocity_two_se_coverage_85_to_99_percent(flows) -> None:  # type: ignore[no-untyped-def]
     cov = _coverage(flows, "rel_flow")
     assert min(cov.values()) >= 0.85 and max(cov.values()) <= 0.99, cov
 
 
-@pytest.mark.xfail(strict=True, reason="docs/flow.md: flagged samples more than 3 se off")
+@pytest.mark.xfail(
+    strict=True,
+    reason="docs/flow.md: flagged samples more than 3 se off: acceleration up to 1.5 % of a "
+    "trial's (z up to 6.2), velocity 0.9 % in llff-low-1 ring1 (z 3.3), none elsewhere",
+)
 def test_flag_never_set_where_more_than_3_se_off(flows) -> None:  # type: ignore[no-untyped-def]
     for q in ("rel_accel", "rel_flow"):
         worst = {k: round(float(np.max(v[q].z())), 2) for k, v in flows.items()}
