@@ -39,10 +39,12 @@ and the one the passes reach is the one the oscillation's first excursions favou
 
 **Standard errors.** Linear propagation: var(w) = M var(m_1) M^T + (M L_v) var(a) (M L_v)^T
 with M = (L_u - L_v)^-1, the mode-1 variances from the force standard errors
-(var(b_1) = se(F_y)^2 / (pi R l)^2) and var(a) from the motion capture's noise. The velocity's:
-the acceleration's standard error over the flow's angular frequency, se(u) = se(g) / omega_d,
-i.e. the errors of g taken as correlated over a flow period (the calibration's slope, the
-latency and the aliased modes scale with the signal), not white (which integrates down).
+(var(b_1) = se(F_y)^2 / (pi R l)^2) and var(a) from the motion capture's noise; the parts of
+var(m_1) constant in time are left out where the stage removes g's mean (docs/flow.md F4).
+The velocity's (:func:`velocity_variance`, V1-V4, and :func:`transition_variance`, V5): each
+part of g's error as the integral and the high-pass treat it: white noise as a high-passed
+random walk, errors that follow the flow as coherent at omega_d (their RMS over a period over
+omega_d), the mocap's as its velocity error, the high-pass's own loss as a known-size bias.
 """
 
 from __future__ import annotations
