@@ -116,6 +116,8 @@ def test_outputs_and_their_contract(builder: Callable[..., Built]) -> None:
     assert set(side["rings"]) == {"ring1", "ring2"}
     for summary in side["rings"].values():
         assert {"dominant_frequency_hz", "amplitude_m_s", "direction_deg", "kc"} <= set(summary)
+        # the measured model's passes contract (docs/flow.md "source"): a small loop gain
+        assert summary["converged"] and summary["iteration_gain"] < 0.5
 
 
 def test_bad_inputs_are_one_line(builder: Callable[..., Built]) -> None:
