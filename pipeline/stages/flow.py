@@ -210,8 +210,9 @@ def segment_means(x: FloatArray, pattern: IntArray) -> FloatArray:
     starts = np.flatnonzero(np.diff(pattern, prepend=pattern[0] - 1))
     out = np.full_like(x, np.nan)
     for a, b in zip(starts, [*starts[1:], pattern.size], strict=True):
-        if pattern[a] >= 0 and np.isfinite(x[a:b]).any():
-            out[a:b] = np.nanmean(x[a:b], axis=0)
+        n = np.isfinite(x[a:b]).sum(axis=0)
+        if pattern[a] >= 0:
+            out[a:b] = np.where(n > 0, np.nansum(x[a:b], axis=0) / np.maximum(n, 1), np.nan)
     return out
 
 
@@ -351,7 +352,9 @@ def invert_ring(
         cols[f"{name}_y_se_{unit}"] = ses[:, 0]
         cols[f"{name}_z_se_{unit}"] = ses[:, 1]
         cols[f"{name}_observable"] = ok
-    speed = math.sqrt(2.0 * float(np.nanmean(np.sum(u_body[dist] ** 2, axis=1))))
+    sq = np.sum(u_body[dist] ** 2, axis=1)
+    sq = sq[np.isfinite(sq)]
+    speed = math.sqrt(2.0 * float(sq.mean())) if sq.size else math.nan
     gain = iteration_gain(inv, speed, f_d)
     summary = _summary(u_amb, amb_ok & dist, f_d, kc, flow) | {
         "converged": converged,
