@@ -111,6 +111,16 @@ def test_outputs_and_their_contract(builder: Callable[..., Built]) -> None:
             assert np.isfinite(values[flag]).all()
             assert np.isnan(values[~flag]).all()
             assert (values[flag][:, 2:] > 0).all()
+    # the velocity is not flagged within 3 time constants of the disturbance's onset (the
+    # high-pass's transients, docs/flow.md "Flags")
+    from pipeline import layout
+    from pipeline.stages.uncertainty import read_quiet_window
+
+    quiet = read_quiet_window(layout.dynamic_sidecar(dyn))
+    assert quiet is not None
+    settle_ns = 3.0 / (2 * np.pi * 0.1) * 1e9
+    near = np.abs(f["t_ns"].to_numpy() - quiet[1]) < settle_ns
+    assert near.any() and not f["ring1_rel_flow_observable"].to_numpy()[near].any()
     side = json.loads((root / "flow" / "trial-a.flow.json").read_text())
     assert side["trial"] == "trial-a" and side["hydrodynamics"] == "measured"
     assert set(side["rings"]) == {"ring1", "ring2"}
