@@ -328,11 +328,33 @@ class Processing:
 
 
 @dataclass(frozen=True)
+class LogLayout:
+    """The topics and ring mappings of one log that has its own (``[trial.topics]``,
+    ``[calibration.topics]``; docs/manifest.md "A log with its own layout").
+
+    Attributes:
+        topics: the stream topics and the pose's mapping for this log.
+        rings: the vehicle's rings with this log's ring topics and field mappings (geometry,
+            unit and clock as the campaign's).
+    """
+
+    topics: Topics
+    rings: tuple[Ring, ...]
+
+
+@dataclass(frozen=True)
 class CalibrationLog:
-    """A calibration log entry: ``[[calibration]]``."""
+    """A calibration log entry: ``[[calibration]]``.
+
+    Attributes:
+        name: calibration name.
+        log: path of the log.
+        layout: the log's own topics and mappings (None: the campaign's).
+    """
 
     name: str
     log: Path
+    layout: LogLayout | None = None
 
 
 @dataclass(frozen=True)
@@ -347,6 +369,7 @@ class Trial:
         disturbance: free disturbance label (``none``, ``low``, ``high``, ...).
         quiet_window_s: optional explicit quiet window [start, end] in seconds from the start
             of the log's first pressure sample; overrides events and detection.
+        layout: the log's own topics and mappings (None: the campaign's).
     """
 
     name: str
@@ -355,6 +378,7 @@ class Trial:
     controller: str
     disturbance: str
     quiet_window_s: tuple[float, float] | None = None
+    layout: LogLayout | None = None
 
 
 @dataclass(frozen=True)
@@ -383,6 +407,20 @@ class Campaign:
             if c.name == name:
                 return c
         raise ConfigError(f"{self.manifest_path.name}: no calibration named {name!r}")
+
+    def for_log(self, log: str | Path) -> Campaign:
+        """This campaign as it reads ``log``: with the topics and ring mappings of the
+        ``[[trial]]`` or ``[[calibration]]`` entry naming that log where it has its own
+        (``topics`` table, docs/manifest.md "A log with its own layout"), else itself."""
+        target = Path(log).resolve()
+        entries: list[CalibrationLog | Trial] = [*self.calibrations, *self.trials]
+        for entry in entries:
+            own = entry.layout
+            if own is not None and entry.log.resolve() == target:
+                return replace(
+                    self, topics=own.topics, vehicle=replace(self.vehicle, rings=own.rings)
+                )
+        return self
 
     def log_name(self, path: Path) -> str:
         """Name of a log as used for output folders: its file name without ``.mcap``."""
@@ -644,13 +682,14 @@ def load_campaign(path: str | Path, check_logs: bool = True) -> Campaign:
     )
     ring_fields, pose_fields = _fields(file, tp.raw("fields", {}))
     topics = Topics(
-        **{k: tp.string(k, v) for k, v in DEFAULT_TOPICS.items()}, pose_fields=pose_fields
+        **{k: tp.string(k, v) for k, v in DEFAULT_TOPICS.items()},
+        pose_fields=pose_fields or PoseFields(),
     )
     ring_topics = tp.raw("rings", {})
     if not isinstance(ring_topics, Mapping) or not all(
         isinstance(v, str) and v for v in ring_topics.values()
     ):
-        raise tp.fail("rings", "expected a table of ring name = topic string")
+        raise tp.fail("rings", "expected a table of ring name = topic string")  # names below
 
     vr = TableReader(
         file,
@@ -716,13 +755,13 @@ def load_campaign(path: str | Path, check_logs: bool = True) -> Campaign:
 
     cals: list[CalibrationLog] = []
     for i, t in enumerate(top.tables("calibration")):
-        cr = TableReader(file, f"calibration[{i}]", t, {"name", "log"})
+        cr = TableReader(file, f"calibration[{i}]", t, {"name", "log", "topics"})
         cname = cr.string("name")
         if any(c.name == cname for c in cals):
             raise cr.fail("name", f"duplicate calibration name {cname!r}")
         log = cr.string("log")
         lp = _log_path(file, cr.key("log"), raw_dir, log) if check_logs else raw_dir / log
-        cals.append(CalibrationLog(cname, lp))
+        cals.append(CalibrationLog(cname, lp, _entry_layout(file, cr, topics, vehicle)))
 
     trials: list[Trial] = []
     cal_names = [c.name for c in cals]
@@ -731,7 +770,7 @@ def load_campaign(path: str | Path, check_logs: bool = True) -> Campaign:
             file,
             f"trial[{i}]",
             t,
-            {"name", "log", "calibration", "controller", "disturbance", "quiet_window_s"},
+            {"name", "log", "calibration", "controller", "disturbance", "quiet_window_s", "topics"},
         )
         tname = tr.string("name")
         if any(x.name == tname for x in trials):
@@ -757,8 +796,10 @@ def load_campaign(path: str | Path, check_logs: bool = True) -> Campaign:
                 controller=tr.string("controller", "unknown"),
                 disturbance=tr.string("disturbance", "unknown"),
                 quiet_window_s=qw,
+                layout=_entry_layout(file, tr, topics, vehicle),
             )
         )
+    _layouts_agree(file, [*cals, *trials])
     campaign = Campaign(
         name=name,
         manifest_path=path,
@@ -771,6 +812,30 @@ def load_campaign(path: str | Path, check_logs: bool = True) -> Campaign:
     )
     check_names(file, campaign)  # every name that reaches a path (pipeline/names.py)
     return campaign
+
+
+def _entry_layout(
+    file: str, entry: TableReader, topics: Topics, vehicle: Vehicle
+) -> LogLayout | None:
+    """The ``topics`` table of a ``[[trial]]`` / ``[[calibration]]`` entry, if it has one."""
+    if not entry.has("topics"):
+        return None
+    return _log_layout(file, entry.key("topics"), entry.raw("topics"), topics, vehicle.rings)
+
+
+def _layouts_agree(file: str, entries: list[CalibrationLog | Trial]) -> None:
+    """Entries that name one log read it with one layout (ingest writes one folder per log)."""
+    seen: dict[Path, tuple[str, LogLayout | None]] = {}
+    for e in entries:
+        kind = "calibration" if isinstance(e, CalibrationLog) else "trial"
+        key = f"{kind} {e.name!r}"
+        p = e.log.resolve()
+        if p in seen and seen[p][1] != e.layout:
+            raise ConfigError(
+                f"{file}: {key}: reads the log of {seen[p][0]} with another layout (a log is "
+                "ingested once: give both entries the same topics table)"
+            )
+        seen.setdefault(p, (key, e.layout))
 
 
 def _processing(file: str, table: Any) -> Processing:
@@ -843,14 +908,16 @@ def _stamp(r: TableReader) -> str:
         ) from None
 
 
-def _ring_fields_table(file: str, name: str, table: Any) -> RingFields:
+def _ring_fields_table(
+    file: str, name: str, table: Any, prefix: str = "topics", unit_default: str = "counts"
+) -> RingFields:
     r = TableReader(
         file,
-        f"topics.fields.rings.{name}",
+        f"{prefix}.fields.rings.{name}",
         table,
         {"values", "valid", "stamp", "unit", "module_topics"},
     )
-    unit = r.string("unit", "counts")
+    unit = r.string("unit", unit_default)
     if unit not in UNITS_PA:
         lower = {u.lower(): u for u in UNITS_PA}
         hint = [lower[unit.lower()]] if unit.lower() in lower else []
@@ -880,22 +947,29 @@ def _ring_fields_table(file: str, name: str, table: Any) -> RingFields:
     )
 
 
-def _fields(file: str, table: Any) -> tuple[dict[str, RingFields], PoseFields]:
-    """``[topics.fields]``: per-ring mappings (by ring name) and the pose mapping."""
-    fr = TableReader(file, "topics.fields", table, {"rings", "pose"})
+def _fields(
+    file: str, table: Any, prefix: str = "topics", units: Mapping[str, str] | None = None
+) -> tuple[dict[str, RingFields], PoseFields | None]:
+    """``[<prefix>.fields]``: per-ring mappings (by ring name) and the pose mapping (None when
+    not given). ``units``: each ring's unit where ``unit`` is not given (default counts)."""
+    fr = TableReader(file, f"{prefix}.fields", table, {"rings", "pose"})
     rings_t = fr.raw("rings", {})
     rr = TableReader(
         file,
-        "topics.fields.rings",
+        f"{prefix}.fields.rings",
         rings_t,
         set(rings_t) if isinstance(rings_t, Mapping) else set(),
     )
-    rings = {str(n): _ring_fields_table(file, str(n), t) for n, t in rr.table.items()}
-    pose = PoseFields()
+    units = units or {}
+    rings = {
+        str(n): _ring_fields_table(file, str(n), t, prefix, units.get(str(n), "counts"))
+        for n, t in rr.table.items()
+    }
+    pose: PoseFields | None = None
     if fr.has("pose"):
         pr = TableReader(
             file,
-            "topics.fields.pose",
+            f"{prefix}.fields.pose",
             fr.raw("pose"),
             {"position", "orientation", "frame_id", "stamp"},
         )
@@ -908,6 +982,23 @@ def _fields(file: str, table: Any) -> tuple[dict[str, RingFields], PoseFields]:
     return rings, pose
 
 
+def _known_rings(file: str, key: str, given: Mapping[str, Any], names: list[str]) -> None:
+    """Every name in ``given`` (the tables under ``key``) is a ring's."""
+    for n in given:
+        if n not in names:
+            hint = difflib.get_close_matches(n, names, n=1)
+            sugg = f"; did you mean {hint[0]!r}?" if hint else ""
+            raise ConfigError(f"{file}: {key}.{n}: no ring of that name{sugg}")
+
+
+def _module_count(file: str, key: str, ring: Ring, f: RingFields) -> None:
+    """One module topic per module of ``ring`` (``key``: the ``module_topics`` key path)."""
+    if f.module_topics and len(f.module_topics) != ring.n_modules:
+        raise ConfigError(
+            f"{file}: {key}: {len(f.module_topics)} topics, the ring has {ring.n_modules} modules"
+        )
+
+
 def _with_fields(
     file: str,
     rings: tuple[Ring, ...],
@@ -916,14 +1007,7 @@ def _with_fields(
 ) -> tuple[Ring, ...]:
     """The rings with their ``[topics.fields.rings.<name>]`` mapping attached (checked against
     the ring: a known name, one module topic per module, no ring topic beside them)."""
-    from dataclasses import replace
-
-    names = [r.name for r in rings]
-    for n in fields:
-        if n not in names:
-            hint = difflib.get_close_matches(n, names, n=1)
-            sugg = f"; did you mean {hint[0]!r}?" if hint else ""
-            raise ConfigError(f"{file}: topics.fields.rings.{n}: no ring of that name{sugg}")
+    _known_rings(file, "topics.fields.rings", fields, [r.name for r in rings])
     out = []
     for r in rings:
         f = fields.get(r.name)
@@ -931,10 +1015,7 @@ def _with_fields(
             out.append(r)
             continue
         key = f"topics.fields.rings.{r.name}.module_topics"
-        if f.module_topics and len(f.module_topics) != r.n_modules:
-            raise ConfigError(
-                f"{file}: {key}: {len(f.module_topics)} topics, the ring has {r.n_modules} modules"
-            )
+        _module_count(file, key, r, f)
         if f.module_topics and r.name in ring_topics:
             raise ConfigError(
                 f"{file}: {key}: the ring also has a topic in topics.rings.{r.name} (give one)"
@@ -943,15 +1024,83 @@ def _with_fields(
     return tuple(out)
 
 
-def _module_topics_unique(file: str, rings: tuple[Ring, ...], topics: Topics) -> None:
+def _module_topics_unique(
+    file: str, rings: tuple[Ring, ...], topics: Topics, prefix: str = "topics"
+) -> None:
     """A module topic is no other stream's topic (each topic has one role)."""
-    taken = {getattr(topics, k): f"topics.{k}" for k in DEFAULT_TOPICS}
+    taken = {getattr(topics, k): f"{prefix}.{k}" for k in DEFAULT_TOPICS}
     taken |= {r.topic: f"ring {r.name}" for r in rings if not r.fields.module_topics}
     for r in rings:
         for t in r.fields.module_topics:
             if t in taken:
                 raise ConfigError(
-                    f"{file}: topics.fields.rings.{r.name}.module_topics: {t!r} is already "
+                    f"{file}: {prefix}.fields.rings.{r.name}.module_topics: {t!r} is already "
                     f"the topic of {taken[t]}"
                 )
             taken[t] = f"ring {r.name}"
+
+
+def _ring_topic_table(file: str, tp: TableReader, names: list[str]) -> Mapping[str, Any]:
+    """``<prefix>.rings``: a table of ring name = topic string, every name a ring's."""
+    ring_topics = tp.raw("rings", {})
+    if not isinstance(ring_topics, Mapping) or not all(
+        isinstance(v, str) and v for v in ring_topics.values()
+    ):
+        raise tp.fail("rings", "expected a table of ring name = topic string")
+    _known_rings(file, tp.key("rings"), ring_topics, names)
+    return ring_topics
+
+
+def _log_layout(
+    file: str, key: str, table: Any, topics: Topics, rings: tuple[Ring, ...]
+) -> LogLayout:
+    """A log's own ``topics`` table (``[trial.topics]``, ``[calibration.topics]``, at ``key``)
+    over the campaign's layout (docs/manifest.md "A log with its own layout").
+
+    Each key given replaces the campaign's: a stream's topic, a ring's topic
+    (``rings.<ring>``), a ring's whole field mapping (``fields.rings.<ring>``, its ``unit``
+    defaulting to and required to equal the campaign's: the calibration's gains are in it),
+    the pose's mapping (``fields.pose``). Keys not given are the campaign's.
+
+    Raises:
+        ConfigError: naming the file and the key path.
+    """
+    tp = TableReader(file, key, table, set(DEFAULT_TOPICS) | {"rings", "fields"})
+    names = [r.name for r in rings]
+    units = {r.name: r.unit for r in rings}
+    ring_fields, pose_fields = _fields(file, tp.raw("fields", {}), key, units)
+    _known_rings(file, f"{key}.fields.rings", ring_fields, names)
+    ring_topics = _ring_topic_table(file, tp, names)
+    new_topics = Topics(
+        **{k: tp.string(k, getattr(topics, k)) for k in DEFAULT_TOPICS},
+        pose_fields=topics.pose_fields if pose_fields is None else pose_fields,
+    )
+    out = []
+    for r in rings:
+        f, t = ring_fields.get(r.name), ring_topics.get(r.name)
+        fkey = f"{key}.fields.rings.{r.name}"
+        if f is None and t is None:
+            out.append(r)
+        elif f is None:
+            if r.fields.module_topics:
+                raise ConfigError(
+                    f"{file}: {key}.rings.{r.name}: the campaign reads this ring from one topic "
+                    f"per module; give this log's mapping in {fkey} as well"
+                )
+            out.append(replace(r, topic=str(t)))
+        else:
+            if f.unit != r.unit:
+                raise ConfigError(
+                    f"{file}: {fkey}.unit: {f.unit!r} differs from the campaign's {r.unit!r} "
+                    "for this ring (its calibration's gains are in that unit)"
+                )
+            _module_count(file, f"{fkey}.module_topics", r, f)
+            if f.module_topics and t is not None:
+                raise ConfigError(
+                    f"{file}: {fkey}.module_topics: the ring also has a topic in "
+                    f"{key}.rings.{r.name} (give one)"
+                )
+            own = r.topic if not r.fields.module_topics else f"/lateral_line/{r.name}"
+            out.append(replace(r, topic=own if t is None else str(t), fields=f))
+    _module_topics_unique(file, tuple(out), new_topics, key)
+    return LogLayout(new_topics, tuple(out))

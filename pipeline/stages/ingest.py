@@ -468,8 +468,12 @@ def ingest_log(
 
 
 def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> dict[str, Any]:
-    """The worker of :func:`ingest_log`: writes every output into an existing ``out_dir``."""
+    """The worker of :func:`ingest_log`: writes every output into an existing ``out_dir``.
+
+    The log is read with its own layout where its manifest entry has one
+    (:meth:`pipeline.config.Campaign.for_log`)."""
     name = log.name
+    campaign = campaign.for_log(log)
     by_topic = _roles_by_topic(campaign)
     by_module = _modules_by_topic(campaign)
     module_rows: dict[str, list[list[tuple[Any, Any]]]] = {

@@ -121,3 +121,49 @@ def test_inspect_suggests_the_mapping(tmp_path: Path) -> None:
     assert "module_topics = [" + ", ".join(f'"{t}"' for t in MODULES) + "]" in text
     assert 'values = "fluid_pressure"' in text and 'stamp = "header"' in text
     assert "[topics.fields.pose]" not in text  # PoseStamped is the default layout
+
+
+def test_a_trial_log_with_its_own_layout_is_ingested_by_it(tmp_path: Path) -> None:
+    """The campaign's layout is another driver's (one Float32MultiArray per ring, in the same
+    units); the trial's ``[trial.topics]`` names this log's: ingest reads the log by it, and
+    the campaign's layout refuses the log (docs/manifest.md "A log with its own layout")."""
+    import pytest
+
+    from pipeline.errors import IngestError
+
+    c = _campaign(tmp_path)
+    expected = _write(tmp_path / "a.mcap", c)
+    own = (tmp_path / "campaign.toml").read_text().split("\n[topics.fields.rings.front]")[1]
+    own = "[trial.topics.fields.rings.front]" + own.replace(
+        "[topics.fields.rings.aft]", "[trial.topics.fields.rings.aft]"
+    )
+    default = (
+        '\n[topics.fields.rings.front]\nvalues = "data"\nstamp = "log"\nunit = "hPa"\n'
+        '\n[topics.fields.rings.aft]\nvalues = "data"\nstamp = "log"\nunit = "Pa"\n'
+    )
+    head = (tmp_path / "campaign.toml").read_text().split("\n[topics.fields.rings.front]")[0]
+    entries = (
+        '\n[[calibration]]\nname = "cal"\nlog = "a.mcap"\n'
+        '\n[calibration.topics.fields.rings.front]\nvalues = "fluid_pressure"\n'
+        "module_topics = [" + ", ".join(f'"{t}"' for t in MODULES) + "]\n"
+    )
+    trial = '\n[[trial]]\nname = "t"\nlog = "a.mcap"\ncalibration = "cal"\n\n'
+    path = tmp_path / "campaign.toml"
+    # the calibration's and the trial's tables differ (stamp): one log, two layouts refused
+    from pipeline.errors import ConfigError
+
+    path.write_text(head + default + entries + trial + own)
+    with pytest.raises(ConfigError, match="reads the log of calibration 'cal' with another"):
+        load_campaign(path)
+    entries = '\n[[calibration]]\nname = "cal"\nlog = "cal.mcap"\n'
+    (tmp_path / "cal.mcap").write_bytes((tmp_path / "a.mcap").read_bytes())
+    path.write_text(head + default + entries + trial + own)
+    campaign = load_campaign(path)
+    res = ingest_log(tmp_path / "a.mcap", campaign, tmp_path / "out")
+    front = pq.read_table(tmp_path / "out" / "front.parquet").to_pandas()
+    got_f = front[[f"m{k + 1}_counts" for k in range(4)]].to_numpy()
+    assert np.array_equal(got_f, expected["front"], equal_nan=True)
+    assert res.summary["streams"]["front"]["topic"] == ", ".join(MODULES)
+    # a copy of the log under the campaign's own layout: refused, naming file, topic, time
+    with pytest.raises(IngestError, match="cal.mcap: topic /lateral_line/aft: .data.: field"):
+        ingest_log(tmp_path / "cal.mcap", campaign, tmp_path / "out2")
