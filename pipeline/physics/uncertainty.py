@@ -47,12 +47,19 @@ The error of the dynamic pressure of module k, dP_dyn,k = dP_k - dP_s,k(g_b) - o
    residuals where they can see it (:mod:`pipeline.physics.model_error`), else from a prior.
 
 **Alignment** (not a reading error): the vehicle force at a reference time t (the first
-ring's sample) adds each other ring's force at that ring's *nearest* sample t_r, so it
-carries ``sum_r (t_r - t) dF_r/dt``, and a ring's own column at t carries its term. The
-offsets t_r - t are known per sample; the rates are the derivative of a local quadratic fit
-(Savitzky-Golay, :data:`RATE_WINDOW_S`) of the ring's own force, whose noise over that window
-is negligible against the rate. :func:`alignment_error` gives the term; it enters the
-variance as its square (a known-magnitude error of either sign, as a clock-offset bias does).
+ring's sample) adds each other ring's force interpolated linearly between its samples
+t_a <= t <= t_b (:mod:`pipeline.physics.resample`, (I1)), so it carries the interpolation
+remainder ``sum_r (1/2) F_r'' (t - t_a)(t_b - t)`` (I2), at most (t_b - t_a)^2 / 8 |F_r''|
+(below 1 mN at 200 Hz), and where a ring has no such pair (an end, a gap) its *nearest*
+sample t_r, with ``(t_r - t) dF_r/dt``. A ring's own column at t carries its term. The
+rates are the derivative of a local quadratic fit (Savitzky-Golay, :data:`RATE_WINDOW_S`) of
+the ring's own force, whose noise over that window is negligible against the rate, and
+F'' the same fit's slope of the rate. :func:`interpolation_error` gives the term; it enters
+the variance as its square (a known-magnitude error of either sign, as a clock-offset bias
+does). The reading errors of an interpolated sample are taken as those of the nearest
+sample: the slow terms (calibration, latency, hysteresis, model) hardly differ between
+neighbouring samples, and the noise of a chord, (1 - w)^2 + w^2 <= 1 times a sample's for
+independent samples, is at most a sample's.
 
 Units: pressures [Pa], forces [N], times [s].
 """
@@ -68,6 +75,7 @@ import numpy.typing as npt
 from pipeline.physics import savgol
 from pipeline.physics.forces import ring_force
 from pipeline.physics.fourier import batch_fit, mask_patterns
+from pipeline.physics.resample import brackets, chord
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -240,12 +248,69 @@ def alignment_error(
     return out
 
 
+def interpolation_error(
+    force: npt.ArrayLike, t_ns: npt.ArrayLike, index: npt.ArrayLike, t_ref_ns: npt.ArrayLike
+) -> FloatArray:
+    """The error of a ring's force at the reference times as ``forces`` takes it [N] (module
+    docstring, "Alignment"): the remainder (I2) of :mod:`pipeline.physics.resample` where the
+    chord applies, else :func:`alignment_error` at the nearest sample ``index``.
+
+    Args:
+        force: the ring's force at its own samples, shape (T_r,) [N].
+        t_ns: the ring's sample times, shape (T_r,) [ns].
+        index: the nearest ring sample of each reference sample, shape (T,).
+        t_ref_ns: the reference times, shape (T,) [ns].
+    """
+    near = alignment_error(force, t_ns, index, t_ref_ns)
+    t = np.asarray(t_ns, dtype=np.int64)
+    ref = np.asarray(t_ref_ns, dtype=np.int64)
+    if t.size == ref.size and np.array_equal(t, ref):
+        return near
+    f = np.asarray(force, dtype=np.float64)
+    period = float(np.median(np.diff(ref))) if ref.size > 1 else float("inf")
+    b = brackets(ref, t, 2.0 * period)
+    _, use = chord(f, b)
+    t_s = (t - t[0]) * 1e-9
+    curvature = force_rate(force_rate(f, t_s), t_s)  # F'' [N/s^2]
+    c_ref = np.where(np.isfinite(curvature[b.lo]), curvature[b.lo], curvature[b.hi])
+    gap = ((ref - t[b.lo]) * 1e-9) * ((t[b.hi] - ref) * 1e-9)
+    out = np.where(use, 0.5 * c_ref * gap, near)
+    return np.asarray(out, dtype=np.float64)
+
+
+def chord_noise_factor(weight: npt.ArrayLike, lag1: float) -> FloatArray:
+    """Standard deviation of a chord (I1) of two readings with noise of unit variance and
+    lag-one correlation ``lag1``, per chord weight w [-]:
+    sqrt((1 - w)^2 + w^2 + 2 w (1 - w) rho_1), 1 at w = 0 or 1 (a sample itself), down to
+    sqrt((1 + rho_1) / 2) midway."""
+    w = np.asarray(weight, dtype=np.float64)
+    rho = min(max(float(lag1), -1.0), 1.0)
+    return np.asarray(np.sqrt((1 - w) ** 2 + w**2 + 2 * w * (1 - w) * rho), dtype=np.float64)
+
+
+def lag1_correlation(x: npt.ArrayLike, valid: npt.ArrayLike) -> float:
+    """Lag-one autocorrelation of the readings ``x`` (T, K) where ``valid`` (both samples of a
+    pair), pooled over modules after removing each module's mean (0 without pairs)."""
+    a = np.asarray(x, dtype=np.float64)
+    ok = np.asarray(valid, dtype=bool) & np.isfinite(a)
+    if a.shape[0] < 3:
+        return 0.0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(ok, a, 0.0).sum(axis=0) / ok.sum(axis=0)
+    d = np.where(ok, a - mean, 0.0)
+    pair = ok[1:] & ok[:-1]
+    num = float((d[1:] * d[:-1])[pair].sum())
+    den = float(0.5 * ((d[1:] ** 2)[pair].sum() + (d[:-1] ** 2)[pair].sum()))
+    return num / den if den > 0 else 0.0
+
+
 def force_variance(
     w: FloatArray,
     model: ErrorModel,
     alignment_n: FloatArray | None = None,
     pattern: IntArray | None = None,
     columns: slice | None = None,
+    noise_scale: FloatArray | None = None,
 ) -> ForceVariance:
     """Variance of the force ``w(t) . dP_dyn(t)`` from each source (module docstring).
 
@@ -261,6 +326,9 @@ def force_variance(
             once per distinct row; the others per sample.
         columns: the modules where ``w`` can be nonzero (a ring's own; None: all): the
             per-sample terms are summed over these alone.
+        noise_scale: per sample and module, the factor of a reading's noise (T, M) (the
+            chord of an interpolated ring, :func:`chord_noise_factor`; None: 1): the noise
+            term is then evaluated per sample.
     """
     nan_p: BoolArray = np.asarray(~np.isfinite(w).all(axis=1))
     w = np.where(np.isfinite(w), w, 0.0)
@@ -271,9 +339,13 @@ def force_variance(
     sig_off = np.where(np.isfinite(sig_off), sig_off, 0.0)
     offset = quadratic_form(w, sig_off)
     nan = nan_p
+    w_all = w
     w = w[:, cols]
     if pattern is not None:
         noise, offset, nan, w = noise[pattern], offset[pattern], nan_p[pattern], w[pattern]
+    if noise_scale is not None:
+        w_t = w_all if pattern is None else w_all[pattern]
+        noise = quadratic_form(w_t * noise_scale, model.sigma_q)
     w2 = w * w
     calibration = np.einsum("tk,tk->t", w2, model.calibration_sq[:, cols])
     latency = np.einsum("tk,tk->t", w, model.rate[:, cols]) ** 2 * model.latency_se_s**2

@@ -16,8 +16,11 @@ vehicle force is the sum over rings (NaN when any ring is NaN). The static (buoy
 come from the attitude, ``F_s = -rho g V g_b`` (:func:`pipeline.physics.forces.buoyancy_force`).
 
 Time base: the first ring's sample times. Rings from the same electronics share them; a ring
-whose times differ is taken at its nearest sample within one sample period of the first
-ring (median spacing), else NaN (rank, modes and valid count 0).
+whose times differ is interpolated linearly between its samples either side of each
+reference time (:mod:`pipeline.physics.resample`, (I1); its rank, modes and valid count are
+its nearest sample's), and taken at its nearest sample within one sample period of the first
+ring (median spacing) where it has no such pair (an end, a gap), else NaN (rank, modes and
+valid count 0).
 
 Uncertainty (:mod:`pipeline.stages.uncertainty`): ``run_forces`` adds one standard error per
 sample of every force (``<ring>_fy_se_n``, ``<ring>_fz_se_n``, ``fy_se_n``, ``fz_se_n`` [N]),
@@ -46,6 +49,7 @@ from pipeline.io.contracts import Columns, DynamicTable, read_dynamic
 from pipeline.io.parquet import write_columns
 from pipeline.physics.forces import buoyancy_force, ring_force
 from pipeline.physics.fourier import BatchFit, batch_fit
+from pipeline.physics.resample import brackets, chord
 
 if TYPE_CHECKING:  # ring_pressures also takes a DataFrame (tests)
     import pandas as pd
@@ -130,6 +134,21 @@ def align_to(t_ref: IntArray, t: IntArray) -> tuple[IntArray, BoolArray]:
     return nearest, ok
 
 
+def onto_reference(
+    values: FloatArray, t_ref: IntArray, t: IntArray, nearest: IntArray, ok: BoolArray
+) -> FloatArray:
+    """A ring's ``values`` (at its times ``t``) at the reference times: on the chord (I1) of
+    :mod:`pipeline.physics.resample` where the reference time lies between two of its samples
+    at most two reference periods apart with both values finite, else at the ``nearest``
+    sample where ``ok`` (:func:`align_to`), else NaN."""
+    near = np.where(ok, values[nearest], np.nan)
+    if np.array_equal(t_ref, t):
+        return np.asarray(near, dtype=np.float64)
+    period = float(np.median(np.diff(t_ref))) if t_ref.size > 1 else float("inf")
+    line, use = chord(values, brackets(t_ref, t, 2.0 * period))
+    return np.asarray(np.where(use, line, near), dtype=np.float64)
+
+
 def _span_text(t_ns: IntArray, bad: BoolArray) -> str:
     idx = np.flatnonzero(bad)
     t0 = t_ns[0]
@@ -176,8 +195,8 @@ def compute_forces(
         fy, fz = ring_force(fit.coefficients, ring.radius_m, ring.segment_length_m)
         idx, ok = align_to(t_ref, rp.t_ns)
         alignment.append((idx, ok))
-        fy_r = np.where(ok, fy[idx], np.nan)
-        fz_r = np.where(ok, fz[idx], np.nan)
+        fy_r = onto_reference(fy, t_ref, rp.t_ns, idx, ok)
+        fz_r = onto_reference(fz, t_ref, rp.t_ns, idx, ok)
         zero = np.zeros(n, np.int64)
         cols[f"{ring.name}_fy_n"] = fy_r
         cols[f"{ring.name}_fz_n"] = fz_r

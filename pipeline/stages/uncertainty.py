@@ -7,8 +7,10 @@ attitude noise), the quiet-window offset estimate, the calibration slopes' stand
 (``slope_se_counts_per_pa``), the latency's (``clock_offset_se_s``, 0 when the calibration
 has none) and, where ``dynamic`` compensated a play hysteresis (its ``hysteresis_pa``
 column), the loop widths' (``hysteresis_width_se_pa``), and the alignment of the other
-rings' nearest samples to the first ring's times (their time offsets times their forces'
-rates). The quiet window is the one ``dynamic`` used (its ``<trial>.offsets.json``); without
+rings onto the first ring's times (the remainder of their linear interpolation, or where a
+ring has no bracketing pair its nearest sample's time offset times its force's rate), with
+the noise of an interpolated ring's chord. The quiet window is the one ``dynamic`` used (its
+``<trial>.offsets.json``); without
 it there is no noise estimate and the standard errors are NaN (with a warning).
 
 **Model-violation monitor.** Where a ring has more valid modules than the fit's rank, the fit
@@ -39,13 +41,16 @@ from pipeline.io.calibration_json import read_calibration_doc
 from pipeline.io.contracts import DynamicTable
 from pipeline.physics.fourier import BatchFit, batch_fit, design_matrix, mask_patterns
 from pipeline.physics.model_error import WINDOW_S, model_variance, prior_fraction, visibility
+from pipeline.physics.resample import brackets, chord
 from pipeline.physics.trial_summary import summary_se
 from pipeline.physics.uncertainty import (
     ErrorModel,
     ForceVariance,
-    alignment_error,
+    chord_noise_factor,
     force_variance,
     force_weights,
+    interpolation_error,
+    lag1_correlation,
     quiet_covariance,
 )
 
@@ -253,6 +258,7 @@ def force_uncertainty(
     # per ring: its dynamic pressures and where they are valid inside the quiet window, at its
     # own samples (the covariance takes them at the reference samples inside the window)
     quiet_parts: list[tuple[FloatArray, BoolArray, IntArray | None, BoolArray]] = []
+    noise_scale = np.ones((n_ref, m_total))
     t_ref = ring_times[0][alignment[0][0]]
     align: dict[str, list[FloatArray]] = {n: [] for n in names}
     hyst_rel: list[float] = []
@@ -298,7 +304,14 @@ def force_uncertainty(
         use = np.where(valid & np.isfinite(dyn), dyn, 0.0)
         for n, w_p in (("fy", wy_p), ("fz", wz_p)):
             own = (w_p[inverse] * use).sum(axis=1)
-            align[n].append(alignment_error(own, t_r, idx, t_ref))
+            align[n].append(interpolation_error(own, t_r, idx, t_ref))
+        if not own_samples:  # an interpolated ring: the chord's noise (resample, I1)
+            period = float(np.median(np.diff(t_ref))) if t_ref.size > 1 else float("inf")
+            b = brackets(t_ref, t_r, 2.0 * period)
+            _, on_chord = chord((wy_p[inverse] * use).sum(axis=1), b)
+            rho = lag1_correlation(dyn[inq], valid[inq])
+            factor = np.where(on_chord, chord_noise_factor(b.weight, rho), 1.0)
+            noise_scale[:, cols] = factor[:, None]
         for key, arr in (("dq", dp - dp_q), ("rate", rate)):
             _put(stacked[key], cols, arr, at)
         quiet_parts.append((dyn, valid & inq[:, None], at, ok))
@@ -385,7 +398,9 @@ def force_uncertainty(
         own = slice(start, start + ring.n_modules)
         start += ring.n_modules
         for n in names:
-            var = force_variance(full[r][n], model, align[n][r], pattern_of[r], own)
+            var = force_variance(
+                full[r][n], model, align[n][r], pattern_of[r], own, noise_scale=noise_scale
+            )
             res.columns[f"{ring.name}_{n}_se_n"] = np.sqrt(var.total)
             res.budget[f"{ring.name}_{n}"] = _budget(var)
     # the vehicle: one weight row per combination of the rings' patterns that occurs
@@ -397,7 +412,9 @@ def force_uncertainty(
         vehicle_w = np.zeros((first.size, m_total))
         for f, pat in zip(full, pattern_of, strict=True):
             vehicle_w = vehicle_w + f[n][pat[first]]
-        var = force_variance(vehicle_w, model, np.sum(align[n], axis=0), combo.reshape(-1))
+        var = force_variance(
+            vehicle_w, model, np.sum(align[n], axis=0), combo.reshape(-1), noise_scale=noise_scale
+        )
         res.columns[f"{n}_se_n"] = np.sqrt(var.total)
         res.budget[n] = _budget(var)
         res.vehicle_variance[n] = var
