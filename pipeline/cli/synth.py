@@ -132,8 +132,8 @@ def _synth(
     default="differential",
     show_default=True,
     help="Module kind: the source's two-port differential modules, or one-port absolute "
-    "MS5837-02BA-like modules (ports = 1) with calibration holds at several depths; "
-    "absolute needs --clean (docs/synth.md).",
+    "MS5837-02BA-like modules (ports = 1) with calibration holds at several depths and "
+    "their own imperfections unless --clean (docs/synth.md).",
 )
 def command(
     output: Path,

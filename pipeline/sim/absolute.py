@@ -11,19 +11,44 @@ where P_s,k is the head (H1) of :mod:`pipeline.physics.hydrostatics` relative to
 0, P_dyn,k = P(gamma_k) of the dynamic field (its a_0 included), e_k the factory offset error
 and slope = counts_per_pa (1 + gain error). The calibration's offset is therefore ``offset``
 itself: it absorbs P_ref.
+
+The field's mean term a_0 (the pressure every module of the ring sees alike, which a
+differential module cancels) is, per ring (:func:`ring_mean_pressure_pa`),
+
+    a_0(t) = p_w(t) + (rho / 2) |W(t)|^2 c_0,      p_w = rho c U_w(t) / cos beta         (A2)
+
+p_w the incident wave's pressure at the ring's axis (linear wave theory: a progressive
+component's pressure is rho (omega / k) times its velocity along the propagation, and the
+sway velocity U_w of the wave components is that velocity times cos beta, beta the angle
+between the wave direction and the sway axis; the bound second harmonic travels at the
+fundamental's phase speed c), W the flow relative to the hull and c_0 the ring mean of the
+measured Cp(theta) (``hydrodynamics.toml`` [cp]; -1 in potential flow). The tank turbulence
+has no mean term.
+
+The realistic campaign's absolute modules (``[imperfections]``, ``[atmosphere]`` of the data
+file): a zero temperature coefficient per module (with the tank's warming), no play
+hysteresis, the data sheet's noise, and one atmospheric tendency per campaign that every
+module reads as a common zero drift (:func:`absolute_module_draws`,
+:func:`atmospheric_tendency_pa_s`).
 """
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass, replace
 from importlib import resources
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from pipeline.config import Vehicle
+from pipeline.physics.hydro import cosine_modes, load_tables
 from pipeline.sim.sensors import RingElectronics
+from pipeline.sim.wavegen import PlateRun, TankGeometry, plate_flow, wave_speeds
+
+FloatArray = npt.NDArray[np.float64]
 
 #: The synth's sensor kinds (``--sensors``).
 SENSOR_KINDS = ("differential", "absolute")
@@ -42,6 +67,10 @@ class AbsoluteSensor:
         atmosphere_pa: atmospheric pressure [Pa].
         surface_height_m: height of the water surface in the mocap world [m].
         hold_heights_m: height offsets of the calibration holds from the station [m].
+        zero_tc_pa_per_k: sd of a module's zero temperature coefficient [Pa/K].
+        loop_width_pa: pressure hysteresis loop width [Pa] (0: none).
+        noise_log_sd: log-normal module-to-module spread of the noise [-].
+        tendency_sd_pa_s: sd of the campaign's atmospheric pressure tendency [Pa/s].
     """
 
     counts_per_pa: float
@@ -52,6 +81,10 @@ class AbsoluteSensor:
     atmosphere_pa: float
     surface_height_m: float
     hold_heights_m: tuple[float, ...]
+    zero_tc_pa_per_k: float = 0.0
+    loop_width_pa: float = 0.0
+    noise_log_sd: float = 0.0
+    tendency_sd_pa_s: float = 0.0
 
     def reference_pa(self, density_kg_m3: float, gravity_m_s2: float) -> float:
         """P_ref of (A1): the pressure at world height 0 [Pa]."""
@@ -71,6 +104,10 @@ def load_absolute_sensor() -> AbsoluteSensor:
         atmosphere_pa=float(d["environment"]["atmosphere_pa"]),
         surface_height_m=float(d["environment"]["surface_height_m"]),
         hold_heights_m=tuple(float(x) for x in d["calibration"]["hold_heights_m"]),
+        zero_tc_pa_per_k=float(d["imperfections"]["zero_tc_pa_per_k"]),
+        loop_width_pa=float(d["imperfections"]["loop_width_pa"]),
+        noise_log_sd=float(d["imperfections"]["noise_log_sd"]),
+        tendency_sd_pa_s=float(d["atmosphere"]["tendency_sd_pa_s"]),
     )
 
 
@@ -101,3 +138,50 @@ def absolute_electronics(
         tuple(float(round(o, 1)) for o in offset),
         sensor.rms_pa * sensor.counts_per_pa,
     )
+
+
+def absolute_module_draws(
+    sensor: AbsoluteSensor, rng: np.random.Generator, n_modules: int
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Per module of a realistic absolute ring: loop width [Pa], white noise [counts] and zero
+    temperature coefficient [Pa/K] (``[imperfections]`` of ``absolute_sensor.toml``)."""
+    width = np.full(n_modules, sensor.loop_width_pa)
+    spread = np.exp(rng.normal(0.0, 1.0, n_modules) * sensor.noise_log_sd)
+    noise = sensor.rms_pa * sensor.counts_per_pa * spread
+    tc = rng.normal(0.0, 1.0, n_modules) * sensor.zero_tc_pa_per_k
+    return width, np.asarray(noise, dtype=np.float64), np.asarray(tc, dtype=np.float64)
+
+
+def atmospheric_tendency_pa_s(sensor: AbsoluteSensor, rng: np.random.Generator) -> float:
+    """The campaign's atmospheric pressure tendency [Pa/s]: N(0, ``tendency_sd_pa_s``)."""
+    return float(rng.normal(0.0, sensor.tendency_sd_pa_s))
+
+
+def mean_cp() -> float:
+    """c_0 of (A2): the ring mean of the measured Cp(theta) (``hydrodynamics.toml`` [cp]) [-]."""
+    t = load_tables()
+    return float(cosine_modes(t.theta_deg, t.cp, 1)[0])
+
+
+def ring_mean_pressure_pa(
+    plate: PlateRun | None,
+    tank: TankGeometry,
+    x_ring_m: float,
+    t_s: npt.ArrayLike,
+    relative_flow_m_s: npt.ArrayLike,
+    density_kg_m3: float,
+) -> FloatArray:
+    """a_0 (A2) of a ring at ``x_ring_m`` [m] at mocap times ``t_s`` (T,) [s] [Pa].
+
+    ``relative_flow_m_s`` (T, 2): the flow relative to the hull W [m/s]. Without a running
+    plate (calibrations) only the mean dynamic term.
+    """
+    w = np.asarray(relative_flow_m_s, dtype=np.float64)
+    a0 = 0.5 * density_kg_m3 * np.sum(w * w, axis=-1) * mean_cp()
+    if plate is None:
+        return np.asarray(a0, dtype=np.float64)
+    # the wave components of the ring's flow (no turbulence: no draw from the generator)
+    wave = plate_flow(plate, tank, x_ring_m, np.random.default_rng(0), n_turbulence=0)
+    c, _ = wave_speeds(plate.frequency_hz, tank.depth_m)
+    u_w = wave.velocity(np.asarray(t_s, dtype=np.float64))[..., 0]
+    return np.asarray(a0 + density_kg_m3 * c * u_w / math.cos(tank.incidence_rad), np.float64)

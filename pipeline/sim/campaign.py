@@ -22,7 +22,11 @@ import numpy.typing as npt
 from pipeline.config import Ring, Vehicle, load_campaign
 from pipeline.io.atomic import staging, write_text
 from pipeline.progress import progress
-from pipeline.sim.absolute import absolute_electronics
+from pipeline.sim.absolute import (
+    absolute_electronics,
+    absolute_module_draws,
+    atmospheric_tendency_pa_s,
+)
 from pipeline.sim.pressure_driver import RING_FORMATS
 from pipeline.sim.recording import LogResult, record_log, spec_topics
 from pipeline.sim.scenes import LogMotion, calibration_motion, simulate_trials
@@ -298,6 +302,18 @@ def _realism(
     ]
     tc = [rng.normal(0.0, imp.zero_tc_per_k, ring.n_modules) * fss for ring in rings]  # Pa/K
     last_step = [rng.normal(0.0, spec.noise.hysteresis_step_pa, r.n_modules) for r in rings]
+    # absolute modules: their own width, noise and zero coefficient, and the atmosphere's
+    # tendency read by all (pipeline/sim/absolute.py; a generator of their own, (seed, 15))
+    atm = np.zeros(len(rings))
+    if spec.sensor is not None:
+        abs_rng = np.random.default_rng([seed, 15])
+        tendency = atmospheric_tendency_pa_s(spec.sensor, abs_rng)
+        for r, ring in enumerate(rings):
+            if ring.absolute:
+                width[r], noise[r], tc[r] = absolute_module_draws(
+                    spec.sensor, abs_rng, ring.n_modules
+                )
+                atm[r] = tendency
     state: dict[str, list[ModuleState]] = {}
     zero: dict[str, list[FloatArray]] = {}
     t_campaign = 0.0
@@ -307,7 +323,7 @@ def _realism(
         for r in range(len(rings)):
             step = walks[r][i + 1] - walks[r][i] if i + 1 < len(chrono) else last_step[r]
             creep = step / cycle if imp.continuous_creep else np.zeros_like(step)
-            thermal_rate = tc[r] * imp.tank_ramp_k_per_s  # Pa/s
+            thermal_rate = tc[r] * imp.tank_ramp_k_per_s + atm[r]  # Pa/s
             z0.append(np.asarray(walks[r][i] + thermal_rate * t_campaign, dtype=np.float64))
             st.append(
                 ModuleState(
@@ -385,7 +401,12 @@ def _build(
                 )
             else:
                 motion, duration = calibration_motion(
-                    c, log_rng, len(v.rings), imp.stir_m_s_per_rad_s, imp.stir_decay_s
+                    c,
+                    log_rng,
+                    len(v.rings),
+                    imp.stir_m_s_per_rad_s,
+                    imp.stir_decay_s,
+                    hold_heights_m=heights,
                 )
             el = electronics[c.round]
             cal_zero[name] = _hold_mean_zero(real, name, zero[name], motion.holds)

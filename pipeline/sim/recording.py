@@ -22,6 +22,7 @@ from pipeline.physics.attitude import gravity_body, roll_pitch, rotation_matrice
 from pipeline.physics.forces import ring_force
 from pipeline.physics.fourier import module_readings
 from pipeline.physics.hydrostatics import height_m, ring_static_reading
+from pipeline.sim.absolute import ring_mean_pressure_pa
 from pipeline.sim.field import ring_coefficients, ring_flow_model
 from pipeline.sim.motion import attitude_quaternions
 from pipeline.sim.pressure_driver import reported_pa, sensor_truth_pa
@@ -156,6 +157,10 @@ def record_log(
         fy, fz = ring_force(coef, ring.radius_m, ring.segment_length_m)
         # one model for the sim and the inversion: the design matrix of the ring's modules
         dyn = module_readings(coef, ring.gamma, ring.port_separation_rad, ring.absolute)
+        a0 = np.zeros(t.size)
+        if ring.absolute:  # the field's mean term, which only absolute modules read (A2)
+            a0 = ring_mean_pressure_pa(plate, spec.tank, RING_X_M[r], t, rel, v.fluid_density_kg_m3)
+            dyn = dyn + a0[:, None]
         height = height_m(_true_position(motion, t), v.world_up)
         # absolute modules: the head of their depth below world height 0, (H1)
         stat = ring_static_reading(g_b, height, ring, v)
@@ -179,6 +184,8 @@ def record_log(
         cols: dict[str, Any] = {"t_ns": t_ns, "fy_n": fy, "fz_n": fz}
         if sensor_state is not None:
             cols["t_mocap_ns"] = log_start_ns + np.round(t * 1e9).astype(np.int64)
+        if ring.absolute:
+            cols["a0"] = a0
         for j in range(n_modes):
             cols[f"a{j + 1}"] = coef[:, j]
         for j in range(n_modes):

@@ -207,18 +207,13 @@ def default_campaign(
             within a log, identical module noise, the calibration's small stirred flow and no
             settled quiet window at the end of the trials.
         sensors: ``differential`` (the source's modules) or ``absolute`` (one-port
-            MS5837-like modules, pipeline/sim/absolute.py; needs ``clean``: the tank
-            imperfections are those of the differential modules).
+            MS5837-like modules, pipeline/sim/absolute.py, with their own imperfections
+            unless ``clean``).
     """
     if not 0 < duration_scale <= 10:
         raise SynthError(f"--duration-scale must lie in (0, 10], got {duration_scale}")
     if sensors not in SENSOR_KINDS:
         raise SynthError(f"--sensors must be one of {', '.join(SENSOR_KINDS)}, got {sensors!r}")
-    if sensors == "absolute" and not clean:
-        raise SynthError(
-            "--sensors absolute needs --clean: the tank imperfections (hysteresis, drift) are "
-            "those of the differential modules"
-        )
     sensor = load_absolute_sensor() if sensors == "absolute" else None
     imp = None if clean else load_imperfections()
     tail = 0.0 if imp is None else imp.settle_after_s + imp.quiet_after_s
