@@ -314,3 +314,30 @@ def test_aligned_attitude_matches_the_truth(run: Run) -> None:
                 assert np.sqrt(np.mean(err**2)) < 0.1, (trial.name, ring, col)
                 assert np.abs(err).max() < 1.0, (trial.name, ring, col)
             assert (~aligned.loc[aligned["ring"] == ring, "pose_valid"]).mean() < 0.02
+
+
+def false_alarms(processed: Path, campaign: Campaign) -> list[str]:
+    """Every clock disagreement (the trial's and each ring's) and every model-violation flag
+    of a campaign's trials: on a campaign without clock changes or sensor faults, none is
+    true (issue 29's acceptance)."""
+    out = []
+    for trial in campaign.trials:
+        side = json.loads((processed / "dynamic" / f"{trial.name}.offsets.json").read_text())
+        if side.get("clock_offset_disagrees"):
+            out.append(f"{trial.name}: clock {side.get('clock_offset_trial_s')}")
+        for ring, rec in (side.get("clock_offset_trial_rings") or {}).items():
+            if rec.get("disagrees"):
+                out.append(f"{trial.name}: ring {ring} clock {rec.get('offset_s')}")
+        out += [w for w in side.get("warnings", []) if "clock offset" in w]
+        forces = json.loads((processed / "forces" / f"{trial.name}.forces.json").read_text())
+        out += [
+            f"{trial.name}: {m['ring']} module {m['module']} ratio {m.get('ratio')}"
+            for m in forces.get("model_violation", [])
+            if m.get("flagged")
+        ]
+    return out
+
+
+def test_no_false_clock_or_monitor_warning(run: Run) -> None:
+    """The clean campaign has one clock and a field its fit represents: no alarm."""
+    assert false_alarms(run.processed, run.campaign) == []

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from test_end_to_end import LLPIPE, REQUIRED_IDS, make
+from test_end_to_end import LLPIPE, REQUIRED_IDS, false_alarms, make
 
 from pipeline.config import Campaign, load_campaign
 
@@ -99,3 +99,10 @@ def test_forces_match_the_truth(run: tuple[Path, Campaign]) -> None:
         rms = float(np.sqrt(np.mean(total[ok] ** 2)))
         assert err / rms <= 0.05, (trial.name, err / rms)
     assert seen_failure
+
+
+def test_no_false_clock_or_monitor_warning(run: tuple[Path, Campaign]) -> None:
+    """The clean absolute campaign (one clock, the field's a_0 fitted by the a_0 column): no
+    clock disagreement on any trial or ring and no model-violation flag."""
+    root, c = run
+    assert false_alarms(root / "processed", c) == []

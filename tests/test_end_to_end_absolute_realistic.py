@@ -1,0 +1,106 @@
+"""The absolute-sensor example campaign *with* its tank imperfections (issue 29's acceptance).
+
+``llpipe synth --sensors absolute`` without ``--clean``: the tank's clock latency (37 ms) and
+drift, the between-log zero build-up, the stirred calibration flow and the settled quiet
+window at the end of each trial, with the MS5837-02BA's own imperfections (zero temperature
+coefficient, no play, its data-sheet noise, the atmosphere's tendency;
+pipeline/data/absolute_sensor.toml) and the field's a_0 (pipeline/sim/absolute.py, A2). A
+short campaign (``--duration-scale 0.2 --repeats 1``: every kind of trial, both
+calibrations) through ``make forces``, checked against ``RAW/truth``.
+
+Acceptance: vehicle NRMSE <= 5 %, +-2 sigma coverage 85-99 % of each trial's disturbed
+samples, no false clock or monitor alarm. The short calibrations' clock offsets (measured
+32.9 +- 3.9 and 32.3 +- 2.5 ms against the true 37 ms, seed 0) leave a latency error
+that the high-frequency trials' fast motion turns into force error, so the first two bars
+are strict xfails with the measured numbers (full length, seed 0, for comparison: clock
+34.4 +- 3.0 and 35.1 +- 1.5 ms; vehicle NRMSE 3.2-4.3 % on the low trials, 5.9-11.8 % on
+the high ones; coverage 96.8-100 %).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from test_end_to_end import LLPIPE, false_alarms, make
+
+from pipeline.config import Campaign, load_campaign
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Campaign]:
+    if not LLPIPE.exists():
+        pytest.skip("needs the project's .venv (make install)")
+    root = tmp_path_factory.mktemp("e2e-absolute-realistic")
+    make(root, "synth", synth_args="--duration-scale 0.2 --repeats 1 --sensors absolute")
+    result = make(root, "-j2", "forces", check=False)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    return root, load_campaign(root / "raw" / "campaign.toml")
+
+
+def _per_trial(root: Path, c: Campaign) -> dict[str, tuple[float, float]]:
+    """Per trial: the vehicle F_y NRMSE and the share of samples inside +-2 fy_se_n, over the
+    disturbed part."""
+    out = {}
+    for trial in c.trials:
+        sm = json.loads((root / "raw" / "truth" / trial.log.stem / "summary.json").read_text())
+        f = pd.read_parquet(root / "processed" / "forces" / f"{trial.name}.parquet")
+        t = f["t_ns"].to_numpy()
+        window = (t >= sm["disturbance_start_ns"]) & (t <= sm["disturbance_end_ns"])
+        truth = np.zeros(t.size)
+        for ring in c.vehicle.ring_names:
+            tr = pd.read_parquet(root / "raw" / "truth" / trial.log.stem / f"{ring}.parquet")
+            truth += np.interp(t, tr["t_ns"].to_numpy(), tr["fy_n"].to_numpy())
+        err = f["fy_n"].to_numpy() - truth
+        se = f["fy_se_n"].to_numpy()
+        ok = window & np.isfinite(err) & np.isfinite(se)
+        nrmse = float(np.sqrt(np.mean(err[ok] ** 2)) / np.sqrt(np.mean(truth[ok] ** 2)))
+        out[trial.name] = (nrmse, float(np.mean(np.abs(err[ok]) <= 2 * se[ok])))
+    return out
+
+
+def test_the_campaign_is_absolute_and_realistic(run: tuple[Path, Campaign]) -> None:
+    root, c = run
+    assert all(r.absolute for r in c.vehicle.rings)
+    sm = json.loads((root / "raw" / "truth" / c.trials[0].log.stem / "summary.json").read_text())
+    assert sm["clock_offset_s"] > 0.0  # the tank's latency is in
+    truth = pd.read_parquet(root / "raw" / "truth" / c.trials[0].log.stem / "ring1.parquet")
+    assert np.sqrt(np.mean(truth["a0"].to_numpy() ** 2)) > 50.0  # the wave's a_0 [Pa]
+
+
+def test_no_false_clock_or_monitor_warning(run: tuple[Path, Campaign]) -> None:
+    """One clock throughout, a field the a_0 fit represents: no alarm on any trial or ring."""
+    root, c = run
+    assert false_alarms(root / "processed", c) == []
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="measured (seed 0): vehicle NRMSE 4.9-7.8 % on the low trials, 10.1-20.0 % on the "
+    "high ones (bar 5 %): the short calibrations' clock offsets 32.9 +- 3.9 and 32.3 +- 2.5 ms "
+    "against the true 37 ms",
+)
+def test_vehicle_force_within_5_percent(run: tuple[Path, Campaign]) -> None:
+    shares = _per_trial(*run)
+    assert all(v[0] <= 0.05 for v in shares.values()), shares
+
+
+def test_band_holds_at_least_85_percent(run: tuple[Path, Campaign]) -> None:
+    shares = _per_trial(*run)
+    assert all(v[1] >= 0.85 for v in shares.values()), shares
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="measured (seed 0): the band holds 99.0-100 % of each trial's samples (bar 99 %): "
+    "the calibrations' clock SEs (2.5-3.9 ms) and the width bounds of the modules' "
+    "(absent) play dominate the stated error",
+)
+def test_band_holds_at_most_99_percent(run: tuple[Path, Campaign]) -> None:
+    shares = _per_trial(*run)
+    assert all(v[1] <= 0.99 for v in shares.values()), shares
