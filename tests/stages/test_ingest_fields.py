@@ -46,10 +46,13 @@ def _stamp(t_ns: int) -> dict[str, Any]:
     }
 
 
-def _write(path: Path, c: Campaign) -> dict[str, np.ndarray]:
+def _write(
+    path: Path, c: Campaign, window: tuple[float, float] = (-np.inf, np.inf)
+) -> dict[str, np.ndarray]:
     """Front: one topic per module, stamps jittered by up to 1 ms, values = -counts / 100 hPa
     (negative: no rails for a pressure unit), module 3 NaN over 1..1.5 s; aft: custom readings
-    [Pa], module 2 flagged not ok over 2..2.2 s. Returns the expected values per ring."""
+    [Pa], module 2 flagged not ok over 2..2.2 s. Returns the expected values per ring.
+    ``window``: only the samples in [a, b) s (the same draws: one part of a split bag)."""
     from mcap_ros2.writer import Writer
 
     rng = np.random.default_rng(3)
@@ -61,6 +64,11 @@ def _write(path: Path, c: Campaign) -> dict[str, np.ndarray]:
         pose = w.register_msgdef("geometry_msgs/msg/PoseStamped", POSE_MSG)
         for t_ns, key, f in records(LogSpec(plate_hz=0, controller_hz=0, events=[]), c):
             t_s = (t_ns - T0_NS) / 1e9
+            if not window[0] <= t_s < window[1]:
+                if key == "front":  # the draws of the whole log
+                    for _ in MODULES:
+                        rng.integers(0, 1_000_000)
+                continue
             if key == "front":
                 row = []
                 for k, topic in enumerate(MODULES):
@@ -167,3 +175,37 @@ def test_a_trial_log_with_its_own_layout_is_ingested_by_it(tmp_path: Path) -> No
     # a copy of the log under the campaign's own layout: refused, naming file, topic, time
     with pytest.raises(IngestError, match="cal.mcap: topic /lateral_line/aft: .data.: field"):
         ingest_log(tmp_path / "cal.mcap", campaign, tmp_path / "out2")
+
+
+def test_a_split_bag_of_fluid_pressure_modules_ingests_as_one_file(tmp_path: Path) -> None:
+    """A ``ros2 bag record`` directory of one FluidPressure topic per module, split in three
+    files (one cut inside the silent stretch of module 3, one just after a sample; each
+    sweep's messages in one file), listed out of order, ingests exactly as the single file:
+    the merged samples do not depend on the split (docs/ingest.md "rosbag2 directories")."""
+    from test_rosbag2 import _metadata
+
+    from pipeline.io.rosbag2 import open_scan
+
+    c = _campaign(tmp_path)
+    _write(tmp_path / "a.mcap", c)
+    ingest_log(tmp_path / "a.mcap", c, tmp_path / "whole")
+    bag = tmp_path / "rec"
+    bag.mkdir()
+    edges = [-np.inf, 1.2, 2.1005, np.inf]
+    names = [f"rec_{i}.mcap" for i in range(3)]
+    for name, a, b in zip(names, edges[:-1], edges[1:], strict=True):
+        _write(bag / name, c, (a, b))
+    counts: dict[str, int] = {}
+    for name in names:
+        scan = open_scan(bag / name)
+        for batch in scan:
+            for cid, (_t, payloads) in batch.messages.items():
+                topic = scan.channels[cid].topic
+                counts[topic] = counts.get(topic, 0) + len(payloads)
+    (bag / "metadata.yaml").write_text(_metadata([names[2], names[0], names[1]], counts))
+    ingest_log(bag, c, tmp_path / "bag")
+    for ring in ("front", "aft", "pose"):
+        whole = pq.read_table(tmp_path / "whole" / f"{ring}.parquet").to_pandas()
+        split = pq.read_table(tmp_path / "bag" / f"{ring}.parquet").to_pandas()
+        assert split.equals(whole), ring
+    assert len(pq.read_table(tmp_path / "bag" / "front.parquet")) > 500
