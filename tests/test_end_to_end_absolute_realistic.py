@@ -81,7 +81,7 @@ def test_no_false_clock_or_monitor_warning(run: tuple[Path, Campaign]) -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="measured (seed 0): vehicle NRMSE 4.9-7.8 % on the low trials, 10.1-20.0 % on the "
+    reason="measured (seed 0): vehicle NRMSE 4.5-7.2 % on the low trials, 10.0-19.9 % on the "
     "high ones (bar 5 %): the short calibrations' clock offsets 32.9 +- 3.9 and 32.3 +- 2.5 ms "
     "against the true 37 ms",
 )
@@ -97,7 +97,7 @@ def test_band_holds_at_least_85_percent(run: tuple[Path, Campaign]) -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="measured (seed 0): the band holds 99.0-100 % of each trial's samples (bar 99 %): "
+    reason="measured (seed 0): the band holds 98.7-100 % of each trial's samples (bar 99 %): "
     "the calibrations' clock SEs (2.5-3.9 ms) and the width bounds of the modules' "
     "(absent) play dominate the stated error",
 )
