@@ -9,7 +9,9 @@ something needs a look, red = a module failed); the flags in plain words; Supp. 
 (gamma, slope, offset, R^2 per ring) with standard errors and residuals; every module's fit
 (counts vs dP_s with the line and R^2, Supp. Fig. 5 style) and its residuals over time; the
 attitude timeline with the holds shaded; Supp. Table 4 (hold orientations in degrees); the
-drift of every coefficient against the previous calibration of the campaign; provenance.
+drift of every coefficient against the previous calibration of the campaign, weighed by its
+cost in newtons on the trials served (:func:`drift_needs_look`), and the previous calibration
+drawn beside this one (:mod:`pipeline.report.calibration_compare`); provenance.
 
 Files written besides the page (docs/calibration.md, REPORTS layout):
 ``REPORTS/tables/supp_table2_<name>`` (first ring), ``supp_table3_<name>`` (second ring, if
@@ -41,6 +43,7 @@ from pipeline.io.numbers import TABLE_CSS, column_scale, degrees, format_spec
 from pipeline.io.provenance import file_sha256, versions
 from pipeline.io.tables import write_table
 from pipeline.physics.sensor import at_rail
+from pipeline.report.calibration_compare import comparison_figure
 from pipeline.report.calibration_cost import drift_costs, typical_pressures
 from pipeline.report.style import OKABE_ITO, figure_bytes, module_colour, new_figure, save_figure
 
@@ -50,6 +53,12 @@ FloatArray = npt.NDArray[np.float64]
 DRIFT_SLOPE_REL = 0.02
 #: ... and offset change [counts].
 DRIFT_OFFSET_COUNTS = 10.0
+#: A slope drift beyond the review limits whose cost in newtons on the trials the calibration
+#: serves (:mod:`pipeline.report.calibration_cost`, an upper bound) is below this does not
+#: need a look [N]: a third of the force standard error of the example campaign's trials
+#: (about 0.3 N), a bias that moves a +-2 se interval's coverage from 95 % to no less than 94 %.
+#: An offset drift costs 0 N (each trial's quiet window zeroes it) and never needs a look.
+COST_LOOK_N = 0.1
 #: Points drawn per hold and module in the fit plots (evenly spaced, deterministic).
 POINTS_PER_HOLD = 120
 #: Supp. Fig. 5 shows sensor 4 of ring 1.
@@ -207,7 +216,8 @@ def drift_table(doc: dict[str, Any], previous: dict[str, Any]) -> pd.DataFrame:
         # beyond the review limit and beyond what the two fits' uncertainties allow (2 sigma)
         se_s = _combined_se(s, p, "slope_se_counts_per_pa")
         se_o = _combined_se(s, p, "offset_se_counts")
-        big = (math.isfinite(ds) and abs(ds) > DRIFT_SLOPE_REL and abs(b - a) > 2 * se_s) or (
+        slope_big = math.isfinite(ds) and abs(ds) > DRIFT_SLOPE_REL and abs(b - a) > 2 * se_s
+        big = slope_big or (
             math.isfinite(do) and abs(do) > DRIFT_OFFSET_COUNTS and abs(do) > 2 * se_o
         )
         status = "na" if not (math.isfinite(ds) and math.isfinite(do)) else "ok"
@@ -224,9 +234,45 @@ def drift_table(doc: dict[str, Any], previous: dict[str, Any]) -> pd.DataFrame:
                 "r2_prev": math.nan if not p or p["r2"] is None else float(p["r2"]),
                 "r2_now": math.nan if s["r2"] is None else float(s["r2"]),
                 "status": "flagged" if big else status,
+                "slope_beyond": bool(slope_big),
             }
         )
     return pd.DataFrame(rows)
+
+
+def drift_needs_look(drift: pd.DataFrame) -> npt.NDArray[np.bool_]:
+    """Which rows of a drift table need a look: the verdict's cost rule (docs/calibration.md).
+
+    A row needs a look when its slope drifted beyond the review limits and the drift's cost
+    in newtons on the trials served (column ``slope_cost_n``, when present) is not known to
+    be below :data:`COST_LOOK_N`; an offset drift alone costs 0 N and never does."""
+    beyond = drift["slope_beyond"].to_numpy(dtype=bool) if "slope_beyond" in drift else None
+    if beyond is None:  # a table without the split (older callers): its own flag
+        beyond = (drift["status"] == "flagged").to_numpy(dtype=bool)
+    if "slope_cost_n" not in drift:
+        return beyond
+    cost = drift["slope_cost_n"].to_numpy(dtype=np.float64)
+    cheap = np.isfinite(cost) & (cost < COST_LOOK_N)
+    return np.asarray(beyond & ~cheap, dtype=bool)
+
+
+def drift_words(drift: pd.DataFrame) -> list[str]:
+    """The drift table's verdict column in words: within limits, or beyond them and whether
+    that needs a look by the cost rule (:func:`drift_needs_look`)."""
+    look = drift_needs_look(drift)
+    out = []
+    for st, slope, lk in zip(drift["status"], drift["slope_beyond"], look, strict=True):
+        if st == "na":
+            out.append("–")
+        elif st != "flagged":
+            out.append("within limits")
+        elif lk:
+            out.append("beyond limits: needs a look")
+        elif not slope:
+            out.append("offset beyond limits: costs 0 N")
+        else:
+            out.append(f"beyond limits, costs < {COST_LOOK_N:g} N")
+    return out
 
 
 def width_text(s: dict[str, Any]) -> str:
@@ -605,11 +651,13 @@ def _img(fig: Figure, alt: str) -> str:
 
 def module_verdicts(doc: dict[str, Any], drift: pd.DataFrame | None) -> dict[tuple[str, int], str]:
     """One verdict per module, ``ok`` | ``flagged`` | ``failed``: the calibration's own status
-    raised to ``flagged`` when the module drifted beyond the review limits since the previous
-    calibration. Banner, badge, the tables on the page and the CSV files all use this."""
+    raised to ``flagged`` when the module's drift since the previous calibration needs a look
+    by the cost rule (:func:`drift_needs_look`: a slope drift beyond the review limits that
+    costs :data:`COST_LOOK_N` or more on the trials served, or whose cost is not known).
+    Banner, badge, the tables on the page and the CSV files all use this."""
     drifted: set[tuple[str, int]] = set()
     if drift is not None:
-        rows = drift[drift["status"] == "flagged"]
+        rows = drift[drift_needs_look(drift)]
         drifted = {(str(a), int(b)) for a, b in zip(rows["ring"], rows["sensor"], strict=True)}
     out: dict[tuple[str, int], str] = {}
     for s in doc["sensors"]:
@@ -634,13 +682,14 @@ def overall_status(doc: dict[str, Any], drift: pd.DataFrame | None) -> str:
 def module_reasons(
     doc: dict[str, Any], drift: pd.DataFrame | None
 ) -> dict[tuple[str, int], list[str]]:
-    """Plain-word reasons behind each module's verdict: its flags, then its drift."""
+    """Plain-word reasons behind each module's verdict: its flags, then a drift that needs a
+    look (:func:`drift_needs_look`; the others are in the drift table)."""
     out: dict[tuple[str, int], list[str]] = {
         (str(s["ring"]), int(s["module"])): [str(f) for f in s.get("flags", [])]
         for s in doc["sensors"]
     }
     if drift is not None:
-        rows = drift[drift["status"] == "flagged"]
+        rows = drift[drift_needs_look(drift)]
         for ring, sensor, ds, do in zip(
             rows["ring"],
             rows["sensor"],
@@ -725,6 +774,21 @@ def cost_sentence(drift: pd.DataFrame | None, served: list[str] | None) -> str:
         f"biases the force of the {len(served)} trial{'s' if len(served) > 1 else ''} it "
         f"serves by at most <b>{format_spec(float(c[i]), '.2f')} N</b>; offset drifts cost "
         "0 N (each trial's quiet window zeroes them)."
+    )
+
+
+def drift_sentence(drift: pd.DataFrame | None) -> str:
+    """The banner's sentence on the drift since the previous calibration: how many modules
+    drifted beyond the review limits and how many of those need a look by the cost rule."""
+    if drift is None or not (drift["status"] == "flagged").any():
+        return ""
+    n = int((drift["status"] == "flagged").sum())
+    look = int(drift_needs_look(drift).sum())
+    return (
+        f" <b>{n} module{'s' if n > 1 else ''} drifted</b> beyond the review limits since the "
+        f"previous calibration; {look} of them need{'s' if look == 1 else ''} a look (a slope "
+        f"drift that costs {COST_LOOK_N:g} N or more on the trials served, or of unknown cost; "
+        "an offset drift costs 0 N)."
     )
 
 
@@ -823,6 +887,19 @@ def lag_figure(doc: dict[str, Any]) -> Figure | None:
     return fig
 
 
+def costed_drift(
+    doc: dict[str, Any],
+    previous: dict[str, Any] | None,
+    cost: tuple[dict[tuple[str, int], float], dict[str, tuple[float, float]]] | None,
+) -> pd.DataFrame | None:
+    """The drift table against ``previous`` with each slope drift's cost in newtons
+    (``slope_cost_n``) when ``cost`` (pressures, geometry) is known; None without a previous."""
+    if previous is None:
+        return None
+    drift = drift_table(doc, previous)
+    return drift if cost is None else drift.assign(slope_cost_n=drift_costs(drift, *cost))
+
+
 def render_page(
     doc: dict[str, Any],
     ingest_dir: Path,
@@ -839,9 +916,7 @@ def render_page(
     [m]) for the drifts' cost in newtons (None: not shown)."""
     name = str(doc["calibration"])
     rings = _ring_names(doc)
-    drift = drift_table(doc, previous) if previous is not None else None
-    if drift is not None and cost is not None:
-        drift = drift.assign(slope_cost_n=drift_costs(drift, *cost))
+    drift = costed_drift(doc, previous, cost)
     status = overall_status(doc, drift)
     verdicts = module_verdicts(doc, drift)
     n = len(doc["sensors"])
@@ -865,7 +940,8 @@ def render_page(
         f"<b>{html.escape(calibration_date(doc))}</b>. {html.escape(served_line(served))}</p>",
         f"<div class='summary {summary_cls}'><b>{verdict}</b><br>"
         f"<b>Can the day's data be trusted?</b> {html.escape(trust_line(doc, drift))}<br>"
-        f"{n} modules: {counts['ok']} fine, {counts['flagged']} need a look, "
+        f"{n} modules: {counts['ok']} fine, {counts['flagged']} "
+        f"need{'s' if counts['flagged'] == 1 else ''} a look, "
         f"{counts['failed']} failed (drift since the previous calibration included)"
         + (f"; {n_warn} hold-search warning{'s' if n_warn > 1 else ''}" if n_warn else "")
         + ". "
@@ -874,12 +950,7 @@ def render_page(
         f"{len(doc['holds'])} holds ({html.escape(str(doc.get('hold_source', '')))}), "
         f"{doc.get('n_distinct_holds', '–')} distinct orientations."
         + (f" Latency (pressure clock − mocap clock): <b>{lat}</b>." if lat else "")
-        + (
-            f" <b>{int((drift['status'] == 'flagged').sum())} modules drifted</b> beyond the "
-            "review limits since the previous calibration."
-            if drift is not None and (drift["status"] == "flagged").any()
-            else ""
-        )
+        + drift_sentence(drift)
         + cost_sentence(drift, served)
         + "</div>",
         "<h2>Flags</h2>",
@@ -1008,7 +1079,7 @@ def render_page(
         )
     )
     parts.append("<h2>Drift against the previous calibration</h2>")
-    if drift is None:
+    if drift is None or previous is None:
         parts.append(f"<p>{_badge('na', 'n/a')} {html.escape(previous_note)}</p>")
     else:
         parts.append(
@@ -1016,12 +1087,13 @@ def render_page(
             f"changes by more than {100 * DRIFT_SLOPE_REL:g} % or the offset by more than "
             f"{DRIFT_OFFSET_COUNTS:g} counts, and by more than twice the two calibrations' "
             "combined standard error. An offset drift alone does not bias the forces (the "
-            "quiet window of each trial zeroes it); a slope drift does.</p>"
+            "quiet window of each trial zeroes it: it costs 0 N); a slope drift does, and "
+            f"needs a look when its cost on the trials served is {COST_LOOK_N:g} N or more "
+            "or not known (<i>the cost rule</i>, docs/calibration.md).</p>"
         )
         # the drift table says only whether the drift is within the limits (the module's
         # verdict, which also counts its other flags, is in the coefficient tables)
-        words = {"ok": "within limits", "flagged": "beyond limits", "na": "–"}
-        shown = drift.assign(drift=drift["status"].map(words)).drop(columns="status")
+        shown = drift.assign(drift=drift_words(drift)).drop(columns=["status", "slope_beyond"])
         parts.append(
             _html_table(
                 shown,
@@ -1039,6 +1111,16 @@ def render_page(
                 left=("ring",),
             )
         )
+        parts += [
+            "<p class='muted'>This calibration (filled) and the previous one (hollow) side by "
+            "side, ±2 standard errors; a triangle is the upper bound of a width that could not "
+            "be identified; the last panel overlays the two latency estimates' residual "
+            "against lag.</p>",
+            _img(
+                comparison_figure(doc, previous, (lag_curve(doc), lag_curve(previous))),
+                "this calibration against the previous one",
+            ),
+        ]
     ver = versions()
     prov = [
         ("calibration JSON", f"{cal_path.name} (sha256 {file_sha256(cal_path)})"),
@@ -1126,5 +1208,5 @@ def write_calibration_report(
     for stem, fig in figures.items():
         fig_paths += save_figure(fig, reports / "figures" / stem)
     write_text(output, page)
-    drift = drift_table(doc, prev) if prev is not None else None
-    return ReportFiles(output, tuple(table_paths), tuple(fig_paths), overall_status(doc, drift))
+    status = overall_status(doc, costed_drift(doc, prev, cost))
+    return ReportFiles(output, tuple(table_paths), tuple(fig_paths), status)

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from matplotlib.figure import Figure
+
+#: A unit in brackets, as every axis label writes it.
+UNIT = re.compile(r"\[[^\]]+\]")
 
 CALIBRATIONS = ("cal-1", "cal-2")
 TRIALS = ("pid-low-1", "llff-low-1")
@@ -91,3 +96,28 @@ def report_case(tmp_path: Path) -> Callable[[bool], ReportCase]:
         return ReportCase(raw / "campaign.toml", reports, raw)
 
     return make
+
+
+def axes_without_units(fig: Figure) -> list[str]:
+    """The labels of ``fig``'s axes that carry no unit in brackets (``[N]``, ``[-]``, ...):
+    every x and y label of an axes that draws something must name one."""
+    bad = []
+    for ax in fig.get_axes():
+        if not ax.get_visible() or not (ax.lines or ax.collections or ax.patches or ax.images):
+            continue
+        for label in (ax.get_xlabel(), ax.get_ylabel()):
+            if label and not UNIT.search(label):
+                bad.append(label)
+            if not label and ax.get_label() != "<colorbar>":
+                bad.append(f"(empty label on {ax.get_title() or 'an axes'})")
+    return bad
+
+
+@pytest.fixture
+def no_unitless_axes() -> Callable[[Figure], None]:
+    """Assert that every drawing axes of a figure has a unit on both its axes."""
+
+    def check(fig: Figure) -> None:
+        assert axes_without_units(fig) == []
+
+    return check

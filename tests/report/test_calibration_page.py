@@ -68,7 +68,8 @@ def test_page_is_self_contained_and_reports_drift(campaign: dict[str, Any]) -> N
     # self-contained: no external resources, every image embedded and decodable
     assert not re.search(r'(src|href)="(?!data:)', page)
     imgs = re.findall(r'src="data:image/png;base64,([^"]+)"', page)
-    assert len(imgs) == 7  # two ring grids and histograms, Supp. Fig. 5, lag curve, timeline
+    # two ring grids and histograms, Supp. Fig. 5, lag curve, timeline, against cal-1
+    assert len(imgs) == 8
     assert all(base64.b64decode(b)[:8] == b"\x89PNG\r\n\x1a\n" for b in imgs)
     # the drift (3 % on every ring-1 slope) is flagged in words, ring 2 is not
     assert page.count("changed since the previous calibration") == 6
