@@ -281,6 +281,11 @@ def replay_layout(replay: Path) -> Path:
     return replay.with_suffix(".layout.json")
 
 
+def health_page(reports: Path) -> Path:
+    """The campaign health page (``llpipe health``, docs/reports.md)."""
+    return reports / "health.html"
+
+
 def index_files(reports: Path) -> list[Path]:
     """The index page, its JSON and the provenance record."""
     return [reports / "index.html", reports / "index.json", reports / "provenance.json"]

@@ -228,6 +228,15 @@ def rules(campaign: Campaign, processed: Path, reports: Path) -> str:
             ],
             f"{ll} trial-figures --campaign $(CAMPAIGN) --processed {p} --reports {r}",
         )
+        # the campaign health page: every dynamic table and sidecar, every calibration JSON
+        health = layout.health_page(reports)
+        report_targets.append(_rel(health))
+        lines += _rule(
+            made,
+            [health],
+            [*cal_targets, *dyn_files, "$(CAMPAIGN)"],
+            f"{ll} health --campaign $(CAMPAIGN) --processed {p} --reports {r}",
+        )
     files = layout.control_sim_files(reports)
     report_targets += [_rel(f) for f in files]
     config = _rel(layout.CONTROL_SIM_CONFIG)

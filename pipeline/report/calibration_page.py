@@ -45,7 +45,14 @@ from pipeline.io.tables import write_table
 from pipeline.physics.sensor import at_rail
 from pipeline.report.calibration_compare import comparison_figure
 from pipeline.report.calibration_cost import drift_costs, typical_pressures
-from pipeline.report.style import OKABE_ITO, figure_bytes, module_colour, new_figure, save_figure
+from pipeline.report.style import (
+    OKABE_ITO,
+    embedded_png,
+    figure_bytes,
+    module_colour,
+    new_figure,
+    save_figure,
+)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -634,14 +641,7 @@ def timeline_figure(doc: dict[str, Any], ingest_dir: Path, ring: str, t0: int) -
     return fig
 
 
-def _img(fig: Figure, alt: str) -> str:
-    try:
-        data = base64.b64encode(figure_bytes(fig, "png")).decode("ascii")
-    finally:
-        import matplotlib.pyplot as plt
-
-        plt.close(fig)
-    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
+_img = embedded_png
 
 
 # --------------------------------------------------------------------------------------------

@@ -230,6 +230,28 @@ CATALOGUE: tuple[ItemSpec, ...] = (
 #: Optional project additions shown when present.
 OPTIONAL: tuple[ItemSpec, ...] = (
     ItemSpec(
+        "campaign-health",
+        "Campaign health: module validity, clock check, calibration drift",
+        "One page (`llpipe health`): per ring, which modules were valid when in every trial; "
+        "each trial's own clock-offset estimate with its standard error against its "
+        "calibration's; every module's slope and each calibration's clock offset over the "
+        "campaign, with the trials each calibration serves (project addition).",
+        ("health",),
+        ("html",),
+        expected=False,
+    ),
+    ItemSpec(
+        "validation-page",
+        "Validation: estimates against the campaign's truth",
+        "Written only by the accuracy check `make validation-page` on a campaign that carries "
+        "a truth: per trial, the force estimate against the simulated truth, its NRMSE and "
+        "how often the ±1 and ±2 standard-error bands cover the truth (project addition; "
+        "docs/reports.md).",
+        ("validation",),
+        ("html",),
+        expected=False,
+    ),
+    ItemSpec(
         "experimental-comparison",
         "Did LLFF hold station better than PID? Every repeat, with intervals",
         "Per disturbance condition: the sway error (y - y_d) / D [-] of every repeat of "
@@ -551,7 +573,7 @@ def render_html(reports: Path, items: list[IndexItem], prov: dict[str, Any]) -> 
     cal_links = "".join(
         f'<li><a href="{e(f)}">{e(i.title)}</a></li>'
         for i in items
-        if i.id.startswith("calibration-report-")
+        if i.id.startswith("calibration-report-") or i.id in ("campaign-health", "validation-page")
         for f in i.files
     )
     miss = (
@@ -572,7 +594,7 @@ def render_html(reports: Path, items: list[IndexItem], prov: dict[str, Any]) -> 
         "How to read them: <code>docs/reports.md</code>. Machine-readable list: "
         f'<a href="index.json">index.json</a>.</p>{miss}'
         f"<h2>Contents</h2><nav><ul>{nav}</ul></nav>"
-        f"<h2>Calibration reports</h2><ul>{cal_links or '<li>none found</li>'}</ul>"
+        f"<h2>Campaign and calibration pages</h2><ul>{cal_links or '<li>none found</li>'}</ul>"
         f"{body}\n{_provenance_html(prov)}"
         f"<footer><p>llpipe {e(pipeline.__version__)}</p></footer></body></html>\n"
     )

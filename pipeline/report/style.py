@@ -8,6 +8,8 @@ Use :func:`new_figure` for a figure in the house style and :func:`save_figure` t
 
 from __future__ import annotations
 
+import base64
+import html
 import io
 import math
 from pathlib import Path
@@ -127,6 +129,16 @@ def figure_bytes(fig: Figure, fmt: str) -> bytes:
     with plt.rc_context(RC):
         fig.savefig(buf, format=fmt, metadata=meta)
     return buf.getvalue()
+
+
+def embedded_png(fig: Figure, alt: str) -> str:
+    """An ``<img>`` element holding the figure as a base64 PNG (a self-contained page); closes
+    the figure."""
+    try:
+        data = base64.b64encode(figure_bytes(fig, "png")).decode("ascii")
+    finally:
+        plt.close(fig)
+    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
 
 
 def save_figure(fig: Figure, base: str | Path) -> list[Path]:

@@ -238,3 +238,20 @@ def test_inline_markdown_is_escaped() -> None:
     assert to_html("- one\n- `two`") == "<ul><li>one</li><li><code>two</code></li></ul>"
     assert to_html("## T\nbody", drop_heading="T") == "<p>body</p>"
     assert to_html("# A") == "<h3>A</h3>"
+
+
+def test_campaign_pages_are_linked_at_the_top(report_case) -> None:  # type: ignore[no-untyped-def]
+    case = report_case()
+    build_report(load_campaign(case.manifest), case.reports)
+    page = (case.reports / "index.html").read_text(encoding="utf-8")
+    assert 'href="health.html"' not in page and 'href="validation.html"' not in page
+    for name in ("health", "validation"):
+        (case.reports / f"{name}.html").write_text(f"<html>{name}</html>")
+    result = build_report(load_campaign(case.manifest), case.reports)
+    assert {"campaign-health", "validation-page"} <= {i.id for i in result.items}
+    page = (case.reports / "index.html").read_text(encoding="utf-8")
+    top = page[page.index("<h2>Campaign and calibration pages</h2>") :]
+    top = top[: top.index("</ul>")]
+    for link in ("health.html", "validation.html", "calibration/cal-1.html"):
+        assert f'href="{link}"' in top
+    assert not result.missing  # optional pages: never missing
