@@ -43,7 +43,7 @@ endif
 GUARD := $(GUARD_PYTHON) -S -c 'import sys; from pipeline.makeguard import main; sys.exit(main(sys.argv[1:]))'
 LLPIPE = LLPIPE_V=$(V) $(GUARD) run $(JOURNAL) $@ -- $(VENV)/bin/llpipe
 
-.PHONY: all install lock lint test test-latest bench validate clean synth ingest calibrate dynamic forces flow reports screenshots
+.PHONY: all install lock lint test test-latest bench validate validation-page clean synth ingest calibrate dynamic forces flow reports screenshots
 .DEFAULT_GOAL := all
 .DELETE_ON_ERROR:
 # one line per recipe unless V=1 (the guard prints it; docs/cli.md "What make prints")
@@ -182,6 +182,14 @@ VALIDATE_SEEDS ?= 0-3
 VALIDATE_OUT ?= $(REPORTS)/validation
 validate: $(STAMP)
 	nice $(VENV)/bin/llpipe validate --seeds $(VALIDATE_SEEDS) --output $(VALIDATE_OUT)
+
+# The validation page (docs/reports.md "Validation page"): an accuracy check, the only page that
+# reads RAW/truth/ (a simulated campaign's), never a stage; run it after `make all`. It refreshes
+# the index so that the index links it.
+validation-page: $(STAMP)
+	$(PY) -m pipeline.validation.truth_page --campaign $(MANIFEST) --processed $(PROCESSED) \
+	    --reports $(REPORTS)
+	$(VENV)/bin/llpipe report --campaign $(MANIFEST) --processed $(PROCESSED) --reports $(REPORTS) >/dev/null
 
 # The HTML pages under REPORTS rendered by headless Chromium into REPORTS/screenshots/*.png.
 screenshots: $(STAMP)
