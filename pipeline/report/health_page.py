@@ -249,6 +249,16 @@ def clock_figure(tab: pd.DataFrame) -> Figure:
                 label="calibration ±2 se" if i == 0 else None,
             )
             ax.plot([i - 0.4, i + 0.4], [c, c], color="0.4", lw=1.0)
+        a = row["applied_ms"]
+        if math.isfinite(a):
+            ax.plot(
+                [x[t]],
+                [a],
+                "x",
+                color="black",
+                ms=6,
+                label="applied by the dynamic stage" if x[t] == 0 else None,
+            )
     for k, ring in enumerate(rings):
         sub = tab[(tab["ring"] == ring) & np.isfinite(tab["trial_offset_ms"])]
         dx = (k - 0.5 * (len(rings) - 1)) * 0.18
@@ -285,7 +295,7 @@ def clock_figure(tab: pd.DataFrame) -> Figure:
         "calibration (more than 3 combined se and 40 ms)",
         fontsize=9,
     )
-    ax.legend(loc="upper left", fontsize=7, ncols=len(rings) + 1)
+    ax.legend(loc="upper left", fontsize=7, ncols=len(rings) + 2)
     return fig
 
 
