@@ -228,13 +228,22 @@ def rules(campaign: Campaign, processed: Path, reports: Path) -> str:
             ],
             f"{ll} trial-figures --campaign $(CAMPAIGN) --processed {p} --reports {r}",
         )
-        # the campaign health page: every dynamic table and sidecar, every calibration JSON
+        # the campaign health page: every dynamic table and sidecar, every calibration JSON,
+        # the forces (a failed trial's stated se) and the robustness tables (a failure's cost)
         health = layout.health_page(reports)
         report_targets.append(_rel(health))
+        rob_tables = (
+            [
+                _rel(layout.robustness_base(reports, "table", rob, ring).with_suffix(".csv"))
+                for ring in rings
+            ]
+            if rob is not None
+            else []
+        )
         lines += _rule(
             made,
             [health],
-            [*cal_targets, *dyn_files, "$(CAMPAIGN)"],
+            [*cal_targets, *dyn_files, *force_targets, *rob_tables, "$(CAMPAIGN)"],
             f"{ll} health --campaign $(CAMPAIGN) --processed {p} --reports {r}",
         )
     files = layout.control_sim_files(reports)

@@ -6,7 +6,9 @@ from what the stages already wrote; it computes no new estimate:
 - **module x time validity**, per ring: one heat map row per (trial, module), the fraction of
   the module's samples that are valid (``valid`` of ``PROCESSED/dynamic/<trial>.parquet``) in
   each time bin of :data:`BIN_S` seconds from the trial's first sample, with the module
-  failures the dynamic stage recorded (its sidecar's ``failures``) listed under it;
+  failures the dynamic stage recorded (its sidecar's ``failures``) listed under it, each
+  analysed (:func:`failure_analysis`: what losing the module costs, and the stated F_y
+  standard error before and after);
 - **the clock check**, per trial and ring: the trial's own estimate of the pressure-minus-mocap
   clock offset with its standard error (``clock_offset_trial_rings`` of the dynamic sidecar,
   docs/dynamic-forces.md), against the estimate of the calibration the trial uses
@@ -362,6 +364,62 @@ def drift_over_campaign(
     return fig, pd.DataFrame(rows)
 
 
+def failure_analysis(
+    campaign: Campaign, processed: Path, reports: Path, trials: list[TrialHealth]
+) -> pd.DataFrame:
+    """One row per recorded module failure: when, what losing that module costs by the
+    leave-one-out analysis of the robustness trial (observed and predicted from the geometry,
+    ``REPORTS/tables/robustness_<trial>_<ring>.csv``; NaN without it), and the vehicle F_y
+    standard error of the failed trial (``fy_se_n`` of its forces table) before and after the
+    failure's start [N]: the cost the pipeline states for itself."""
+    rob = layout.default_robustness_trial(campaign)
+    rows = []
+    for t in trials:
+        se: FloatArray | None = None
+        tf: npt.NDArray[np.int64] | None = None
+        if t.failures:
+            path = layout.forces_table(processed, t.name)
+            try:
+                f = pd.read_parquet(path, columns=["t_ns", "fy_se_n"])
+                se, tf = f["fy_se_n"].to_numpy(float), f["t_ns"].to_numpy(np.int64)
+            except Exception:  # no forces table (yet) or none with standard errors: not shown
+                se = tf = None
+        for fl in t.failures:
+            ring, module = str(fl.get("ring", "")), fl.get("module")
+            obs = pred = math.nan
+            if rob is not None and isinstance(module, int):
+                csv = layout.robustness_base(reports, "table", rob, ring).with_suffix(".csv")
+                if csv.is_file():
+                    r = pd.read_csv(csv)
+                    hit = r[r["module"] == module]
+                    if len(hit):
+                        obs = float(hit["rms_dev_n"].iloc[0])
+                        pred = float(hit["pred_rms_n"].iloc[0])
+            start = fl.get("t_start_ns")
+            before = after = math.nan
+            if se is not None and tf is not None and isinstance(start, int):
+                b, a = se[tf < start], se[tf >= start]
+                before = float(np.nanmedian(b)) if np.isfinite(b).any() else math.nan
+                after = float(np.nanmedian(a)) if np.isfinite(a).any() else math.nan
+            end = fl.get("t_end_ns")
+            rows.append(
+                {
+                    "trial": t.name,
+                    "ring": ring,
+                    "module": str(module),
+                    "kind": str(fl.get("kind", "")),
+                    "from [s]": (start - t.t0_ns) / _NS if isinstance(start, int) else math.nan,
+                    "to [s]": (end - t.t0_ns) / _NS if isinstance(end, int) else math.nan,
+                    "samples": str(fl.get("n_samples", "")),
+                    f"losing it costs, observed on {rob} [N]": obs,
+                    "predicted from the geometry [N]": pred,
+                    "F_y se before [N]": before,
+                    "F_y se after [N]": after,
+                }
+            )
+    return pd.DataFrame(rows)
+
+
 def _table(df: pd.DataFrame, fmt: dict[str, str], left: tuple[str, ...]) -> str:
     head = "".join(
         f"<th class='{'l' if c in left else ''}'>{html.escape(str(c))}</th>" for c in df.columns
@@ -377,7 +435,7 @@ def _table(df: pd.DataFrame, fmt: dict[str, str], left: tuple[str, ...]) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
 
 
-def render_health(campaign: Campaign, processed: Path) -> str:
+def render_health(campaign: Campaign, processed: Path, reports: Path) -> str:
     """The whole page (module docstring); a missing dynamic table or sidecar, or a missing
     calibration JSON a trial uses, stops with one line naming it."""
     cals: dict[str, dict[str, Any]] = {}
@@ -420,28 +478,19 @@ def render_health(campaign: Campaign, processed: Path) -> str:
     ]
     for ring in rings:
         parts.append(embedded_png(validity_figure(trials, ring), f"validity of {ring}"))
-    fails = [
-        {
-            "trial": t.name,
-            "ring": str(f.get("ring", "")),
-            "module": str(f.get("module", "")),
-            "kind": str(f.get("kind", "")),
-            "from_s": (int(f["t_start_ns"]) - t.t0_ns) / _NS
-            if isinstance(f.get("t_start_ns"), int)
-            else math.nan,
-            "to_s": (int(f["t_end_ns"]) - t.t0_ns) / _NS
-            if isinstance(f.get("t_end_ns"), int)
-            else math.nan,
-            "samples": str(f.get("n_samples", "")),
-        }
-        for t in trials
-        for f in t.failures
-    ]
-    if fails:
+    fails = failure_analysis(campaign, processed, reports, trials)
+    if len(fails):
         parts += [
             "<p>Module failures the dynamic stage recorded (times from the trial's first "
-            "sample):</p>",
-            _table(pd.DataFrame(fails), {"from_s": ".1f", "to_s": ".1f"}, ("trial", "kind")),
+            "sample), what losing that module costs the ring's force by the leave-one-out "
+            "analysis (observed RMS deviation and its prediction from the ring geometry, "
+            "Supp. Fig. 3), and the median standard error the forces stage states for the "
+            "vehicle F_y before and after the failure starts:</p>",
+            _table(
+                fails,
+                {c: ".2f" if "[N]" in c else ".1f" for c in fails.columns if "[" in c},
+                ("trial", "kind"),
+            ),
         ]
     else:
         parts.append("<p>No module failure was recorded in any trial.</p>")
@@ -502,5 +551,5 @@ def render_health(campaign: Campaign, processed: Path) -> str:
 def write_health_page(campaign: Campaign, processed: Path, reports: Path) -> Path:
     """Write ``REPORTS/health.html`` (atomically) and return its path."""
     out = layout.health_page(reports)
-    write_text(out, render_health(campaign, processed))
+    write_text(out, render_health(campaign, processed, reports))
     return out

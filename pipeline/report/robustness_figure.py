@@ -2,9 +2,12 @@
 
 Left: the all-module force (thick line) and one dash-dotted line per removed module, coloured
 by module (:func:`pipeline.report.style.module_colour`), over time [s] from the first sample.
-Right: the ring seen from behind (looking forward along body +x): body +y (starboard) to the
-right, +z (down) down, each module at its azimuth gamma (from +z towards +y), labelled with
-its number, angle and verdict. If the flow direction is known it is drawn as an arrow.
+Below it, one pair of bars per removed module: the observed RMS deviation of the leave-one-out
+force [N] against its prediction from the ring geometry; the title says what losing the worst
+module costs. Right: the ring seen from behind (looking forward along body +x): body +y
+(starboard) to the right, +z (down) down, each module at its azimuth gamma (from +z towards
++y), labelled with its number, angle and verdict. If the flow direction is known it is
+drawn as an arrow.
 
 Draws what :func:`pipeline.stages.robustness.analyse` returned; computes nothing new.
 """
@@ -18,7 +21,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from pipeline.report.style import module_colour, new_figure, save_figure
+from pipeline.report.style import module_colour, save_figure
 from pipeline.stages.robustness import RobustnessResult, output_base
 
 
@@ -72,42 +75,97 @@ def _ring_panel(ax: Axes, result: RobustnessResult, flow_rad: float | None) -> N
 
 
 def _rms_text(x: float) -> str:
-    return "0" if x < 1e-9 else f"{x:.2g}"
+    return "0" if not x > 1e-9 else f"{x:.2g}"
+
+
+def bars_panel(ax: Axes, result: RobustnessResult) -> None:
+    """Observed against predicted RMS deviation [N] of each leave-one-out fit, one pair of bars
+    per removed module: observed filled in the module's colour, predicted from the ring
+    geometry hollow beside it."""
+    x = np.arange(len(result.modules))
+    obs = [m.rms_dev_n for m in result.modules]
+    pred = [m.pred_rms_n for m in result.modules]
+    colours = [module_colour(m.gamma_rad) for m in result.modules]
+    ax.bar(x - 0.2, obs, width=0.4, color=colours, edgecolor="black", lw=0.6, label="observed")
+    ax.bar(
+        x + 0.2,
+        pred,
+        width=0.4,
+        color="white",
+        edgecolor=colours,
+        lw=1.4,
+        hatch="//",
+        label="predicted from the geometry",
+    )
+    ax.set_xticks(
+        x, [f"m{m.module}\n{math.degrees(m.gamma_rad):.0f}°" for m in result.modules], fontsize=7
+    )
+    for i, o in enumerate(obs):
+        if not o > 1e-9:  # a module whose loss changes nothing (it sits on a node of the fit)
+            ax.text(i - 0.2, 0.0, "0", ha="center", va="bottom", fontsize=7)
+    ax.set_xlabel("removed module (azimuth γ) [-]")
+    ax.set_ylabel("RMS deviation of F_y [N]")
+    ax.legend(loc="upper right", fontsize=7)
+
+
+def answer(result: RobustnessResult) -> str:
+    """The one-line answer: what losing the worst module costs, observed and predicted."""
+    worst = max(result.modules, key=lambda m: m.rms_dev_n)
+    share = worst.rms_dev_n / result.force_std_n if result.force_std_n > 0 else math.nan
+    return (
+        f"{result.trial}, {result.ring}: losing one module costs at most "
+        f"{_rms_text(worst.rms_dev_n)} N RMS (m{worst.module}, "
+        f"{_rms_text(100 * share)} % of the force's std), predicted "
+        f"{_rms_text(worst.pred_rms_n)} N"
+    )
 
 
 def draw(result: RobustnessResult, flow_rad: float | None = None) -> Figure:
-    """The Supp. Fig. 3 figure of one ring and trial.
+    """The Supp. Fig. 3 figure of one ring and trial: the forces over time (top), observed
+    against predicted deviation per removed module (bottom), the ring diagram (right).
 
     Args:
         result: the leave-one-out analysis.
         flow_rad: direction the flow goes to in the ring plane, as an azimuth from +z
             towards +y [rad], if known; drawn as an arrow on the ring diagram.
     """
-    fig, (ax, ring_ax) = new_figure(
-        1, 2, width_in=9.5, height_in=4.8, gridspec_kw={"width_ratios": [3.0, 1.25]}
-    )
-    t_s = (result.t_ns - result.t_ns[0]) * 1e-9
-    ax.plot(t_s, result.fy_all_n, color="k", lw=2.6, label=f"all {len(result.modules)} modules")
-    for m, fy in zip(result.modules, result.fy_removed_n, strict=True):
-        ax.plot(
-            t_s,
-            fy,
-            ls="-.",
-            lw=1.1,
-            color=module_colour(m.gamma_rad),
-            label=(
-                f"without m{m.module} ({math.degrees(m.gamma_rad):.0f}°): "
-                f"{m.verdict}, RMS dev. {_rms_text(m.rms_dev_n)} N"
-            ),
+    import matplotlib.pyplot as plt
+
+    from pipeline.report.style import RC
+
+    with plt.rc_context(RC):
+        fig = plt.figure(figsize=(9.5, 7.2), layout="constrained")
+        axd = fig.subplot_mosaic(
+            [["t", "ring"], ["bars", "ring"]],
+            width_ratios=[3.0, 1.25],
+            height_ratios=[1.4, 1.0],
         )
-    ax.set_xlabel("Time t [s]")
-    ax.set_ylabel(f"Sway force F_y on {result.ring} [N]")
-    ax.set_title(
-        f"{result.trial}, {result.ring}: all-module fit ({result.full_modes} modes) vs "
-        f"leave-one-out fits ({result.modules[0].n_modes} modes)"
-    )
-    fig.legend(loc="outside lower center", fontsize=7, ncols=3)
-    _ring_panel(ring_ax, result, flow_rad)
+        ax, ring_ax = axd["t"], axd["ring"]
+        t_s = (result.t_ns - result.t_ns[0]) * 1e-9
+        ax.plot(t_s, result.fy_all_n, color="k", lw=2.6, label=f"all {len(result.modules)} modules")
+        for m, fy in zip(result.modules, result.fy_removed_n, strict=True):
+            ax.plot(
+                t_s,
+                fy,
+                ls="-.",
+                lw=1.1,
+                color=module_colour(m.gamma_rad),
+                label=(
+                    f"without m{m.module} ({math.degrees(m.gamma_rad):.0f}°): "
+                    f"{m.verdict}, RMS dev. {_rms_text(m.rms_dev_n)} N"
+                ),
+            )
+        ax.set_xlabel("Time t [s]")
+        ax.set_ylabel(f"Sway force F_y on {result.ring} [N]")
+        ax.set_title(
+            f"all-module fit ({result.full_modes} modes) and leave-one-out fits "
+            f"({result.modules[0].n_modes} modes)",
+            fontsize=9,
+        )
+        bars_panel(axd["bars"], result)
+        fig.suptitle(answer(result), fontsize=10)
+        fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", fontsize=7, ncols=3)
+        _ring_panel(ring_ax, result, flow_rad)
     return fig
 
 

@@ -109,12 +109,30 @@ def test_page_answers_with_the_failure_and_the_clock_check(
     case = report_case(False)
     proc = _processed(case)
     camp = load_campaign(case.manifest, check_logs=False)
-    page = render_health(camp, proc)
+    # the failed trial's stated F_y standard error: 0.3 N before the failure, 0.5 N after;
+    # the leave-one-out analysis of the robustness trial (pid-low-1, the first) prices ring1 m3
+    (proc / "forces").mkdir()
+    t = T0 + np.arange(0, 10 * NS, NS // 50, dtype=np.int64)
+    se = np.where(t < T0 + 4 * NS, 0.3, 0.5)
+    pd.DataFrame({"t_ns": t, "fy_se_n": se}).to_parquet(proc / "forces" / "llff-low-1.parquet")
+    (case.reports / "tables").mkdir(parents=True)
+    pd.DataFrame(
+        {
+            "module": [1, 2, 3, 4, 5],
+            "rms_dev_n": [0.1, 0.2, 0.71, 0.2, 0.1],
+            "pred_rms_n": [0.1] * 2 + [0.66] + [0.1] * 2,
+        }
+    ).to_csv(case.reports / "tables" / "robustness_pid-low-1_ring1.csv", index=False)
+    page = render_health(camp, proc, case.reports)
     assert "2 trials, 2 calibrations: 1 module failure in llff-low-1" in page
     assert "1 disagrees with their calibration" in page
     assert over_precise(page) == []
     # the failure listed with its times from the trial's start
     assert "<td class='l'>llff-low-1</td><td class=''>ring1</td><td class=''>3</td>" in page
+    assert (
+        "<td class=''>0.71</td><td class=''>0.66</td><td class=''>0.30</td><td class=''>0.50</td>"
+        in page
+    )
     trials = [read_trial(proc, t, "cal-1") for t in ("pid-low-1", "llff-low-1")]
     v = trials[1].validity["ring1"]
     assert v.shape == (5, 20)

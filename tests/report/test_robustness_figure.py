@@ -40,7 +40,7 @@ def result() -> RobustnessResult:
 
 def test_lines_styles_and_units(result: RobustnessResult) -> None:
     fig = draw(result)
-    ax, ring_ax = fig.axes
+    ax, ring_ax, bars_ax = fig.axes
     lines = ax.get_lines()
     assert len(lines) == 1 + len(result.modules)
     assert lines[0].get_linewidth() > 2 * lines[1].get_linewidth()  # thick all-module line
@@ -54,11 +54,20 @@ def test_lines_styles_and_units(result: RobustnessResult) -> None:
     assert "[s]" in ax.get_xlabel() and "[N]" in ax.get_ylabel()
     assert len(fig.legends) == 1
     assert len(fig.legends[0].get_texts()) == 1 + len(result.modules)
+    # observed against predicted, one pair of bars per removed module, in newtons
+    obs, pred = bars_ax.containers
+    np.testing.assert_allclose([b.get_height() for b in obs], [m.rms_dev_n for m in result.modules])
+    np.testing.assert_allclose(
+        [b.get_height() for b in pred], [m.pred_rms_n for m in result.modules]
+    )
+    assert "[N]" in bars_ax.get_ylabel() and "[-]" in bars_ax.get_xlabel()
+    worst = max(result.modules, key=lambda m: m.rms_dev_n)
+    assert f"at most {worst.rms_dev_n:.2g} N RMS (m{worst.module}" in fig.get_suptitle()
 
 
 def test_ring_diagram_positions(result: RobustnessResult) -> None:
     """Module k is drawn at (sin gamma, -cos gamma): +y to the right, +z (down) down."""
-    _, ring_ax = draw(result).axes
+    _, ring_ax, _ = draw(result).axes
     markers = [line for line in ring_ax.get_lines() if line.get_marker() == "o"]
     assert len(markers) == 6
     for m, mk in zip(result.modules, markers, strict=True):
@@ -68,7 +77,7 @@ def test_ring_diagram_positions(result: RobustnessResult) -> None:
     texts = " ".join(t.get_text() for t in ring_ax.texts)
     assert "m1\n30°" in texts and "+y starboard, +z down" in texts
     assert "flow" not in texts
-    _, ring_ax = draw(result, flow_rad=math.pi / 2).axes
+    _, ring_ax, _ = draw(result, flow_rad=math.pi / 2).axes
     assert "flow" in " ".join(t.get_text() for t in ring_ax.texts)
 
 
