@@ -4,11 +4,12 @@
 (b) ``supp_fig6b_static_removed_<trial>``: after static removal, dP_k - dP_s,k;
 (c) ``supp_fig6c_hysteresis_removed_<trial>``: after hysteresis removal (``dynamic_dp_pa``).
 
-Every module of every ring is drawn: one colour per module position
-(:func:`pipeline.report.style.module_colour`), ring 1 solid, ring 2 dashed (further rings
-dotted, dash-dotted); an inset shows the module positions around the hull, seen from behind
-(body +y starboard to the right, +z down). Samples that are not valid (a failed module, no
-pose) are left out, and the quiet window of the offsets sidecar, if present, is shaded.
+Small multiples: one panel per module of every ring (rows: modules, columns: rings), on one
+pressure scale, in the module's azimuth colour (:func:`pipeline.report.style.module_colour`),
+ring 1 solid, ring 2 dashed (further rings dotted, dash-dotted); in (b) and (c) each panel
+also gives the module's quiet-window mean, the hysteresis offset (b) that (c) removes.
+Samples that are not valid (a failed module, no pose) are left out, and the quiet window of
+the offsets sidecar, if present, is shaded.
 Input: one dynamic table (docs/contracts.md "dynamic"); nothing is recomputed.
 """
 
@@ -81,10 +82,20 @@ def _ring_inset(ax: Axes, gammas: dict[int, float]) -> None:
         spine.set_visible(False)
 
 
+def _quiet_mean(t_ns: npt.NDArray[np.int64], y: FloatArray, quiet_ns: tuple[int, int]) -> float:
+    sel = (t_ns >= quiet_ns[0]) & (t_ns <= quiet_ns[1]) & np.isfinite(y)
+    return float(np.mean(y[sel])) if sel.any() else float("nan")
+
+
 def build_figures(
     table: pd.DataFrame, trial: str, quiet_ns: tuple[int, int] | None = None
 ) -> dict[str, Figure]:
-    """The three figures keyed by their file base name (``supp_fig6a_total_pressure_<trial>``)."""
+    """The three figures keyed by their file base name (``supp_fig6a_total_pressure_<trial>``).
+
+    Small multiples: one panel per module (rows, by module number) and ring (columns), all on
+    one pressure scale, each module in its azimuth colour; with the quiet window, each panel of
+    (b) and (c) also draws the module's quiet-window mean as a dashed line with its value [Pa]
+    (in (b) those are the hysteresis offsets the next step removes; in (c) they are zero)."""
     need = ("t_ns", "ring", "module", "gamma_rad", "dp_pa", "static_dp_pa", "dynamic_dp_pa")
     missing = [c for c in (*need, "valid") if c not in table.columns]
     if missing:
@@ -93,51 +104,67 @@ def build_figures(
         raise StageError(f"dynamic table of {trial!r}: no rows")
     rings = list(dict.fromkeys(table["ring"].astype(str)))
     t0 = int(table["t_ns"].min())
-    gammas = {
-        int(m): float(g)
-        for m, g in table.loc[table["ring"] == rings[0], ["module", "gamma_rad"]]
-        .drop_duplicates("module")
-        .itertuples(index=False)
-    }
+    modules = sorted(int(m) for m in table["module"].unique())
     figures: dict[str, Figure] = {}
     for base, kind, title in PANELS:
-        fig, ax = new_figure(width_in=7.2, height_in=3.8)
-        for r_i, ring in enumerate(rings):
+        fig, axes = new_figure(
+            len(modules),
+            len(rings),
+            width_in=4.6 * len(rings) + 0.6,
+            height_in=1.05 * len(modules) + 1.2,
+            squeeze=False,
+            sharex=True,
+            sharey=True,
+        )
+        for c, ring in enumerate(rings):
             rows_r = table[table["ring"] == ring]
-            for module, rows in rows_r.groupby("module", sort=True):
-                rows = rows.sort_values("t_ns")
+            for r, module in enumerate(modules):
+                ax = axes[r][c]
+                rows = rows_r[rows_r["module"] == module].sort_values("t_ns")
+                if quiet_ns is not None:
+                    shade_window(ax, quiet_ns, t0, "quiet window (offsets)")
+                if rows.empty:
+                    ax.text(0.5, 0.5, "no samples", ha="center", transform=ax.transAxes)
+                    continue
+                g = float(rows["gamma_rad"].iloc[0])
                 stride = max(1, len(rows) // MAX_POINTS)
-                t = (rows["t_ns"].to_numpy(dtype=np.int64)[::stride] - t0) * 1e-9
+                t_ns = rows["t_ns"].to_numpy(dtype=np.int64)
+                y = _series(rows, kind)
                 ax.plot(
-                    t,
-                    _series(rows, kind)[::stride],
-                    linestyle=LINESTYLES[r_i % len(LINESTYLES)],
-                    color=module_colour(float(rows["gamma_rad"].iloc[0])),
-                    linewidth=0.8,
+                    (t_ns[::stride] - t0) * 1e-9,
+                    y[::stride],
+                    linestyle=LINESTYLES[c % len(LINESTYLES)],
+                    color=module_colour(g),
+                    linewidth=0.7,
                     label=f"{ring} m{module}",
                 )
-        if quiet_ns is not None:
-            shade_window(ax, quiet_ns, t0, "quiet window")
-        handles: list[Line2D | Patch] = [
-            Line2D(
-                [],
-                [],
-                color=module_colour(g),
-                label=f"module {m} (gamma {np.rad2deg(g):.0f} deg)",
-            )
-            for m, g in sorted(gammas.items())
-        ]
-        handles += [
-            Line2D([], [], color="k", linestyle=LINESTYLES[i % len(LINESTYLES)], label=ring)
-            for i, ring in enumerate(rings)
-        ]
+                if quiet_ns is not None and kind != "total":
+                    q = _quiet_mean(t_ns, y, quiet_ns)
+                    if np.isfinite(q):
+                        ax.axhline(q, color="black", ls="--", lw=0.8, label="quiet-window mean")
+                        ax.text(
+                            0.99,
+                            0.95,
+                            f"quiet mean {int(round(q)):+d} Pa" if round(q) else "quiet mean 0 Pa",
+                            ha="right",
+                            va="top",
+                            fontsize=7,
+                            transform=ax.transAxes,
+                        )
+                ax.set_title(
+                    f"{ring} m{module} (γ {np.rad2deg(g):.0f}°)", fontsize=7, loc="left", pad=2
+                )
+                ax.set_ylabel("dP [Pa]", fontsize=7)
+                if r == len(modules) - 1:
+                    ax.set_xlabel("Time from first sample [s]")
+        handles: list[Line2D | Patch] = []
         if quiet_ns is not None:
             handles.append(Patch(color="0.85", label="quiet window (offsets)"))
-        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7)
-        _ring_inset(ax, gammas)
-        ax.set_xlabel("Time from first sample [s]")
-        ax.set_ylabel("Module pressure difference dP [Pa]")
-        ax.set_title(f"{title}: trial {trial}")
+            if kind != "total":
+                handles.append(Line2D([], [], color="black", ls="--", label="quiet-window mean"))
+        if handles:
+            fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize=7)
+        fig.suptitle(f"{title}: trial {trial}, every module on one scale", fontsize=10)
         figures[f"{base}_{trial}"] = fig
     return figures
 

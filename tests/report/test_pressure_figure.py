@@ -54,9 +54,11 @@ def test_lines_styles_and_data() -> None:
         "supp_fig6c_hysteresis_removed_passive-1",
     ]
     for (base, fig), column in zip(figs.items(), ["total", "static", "dynamic"], strict=True):
-        ax = fig.axes[0]
-        lines = [ln for ln in ax.get_lines() if ln.get_label().startswith("ring")]
-        assert len(lines) == 12, base
+        lines = [
+            ln for ax in fig.axes for ln in ax.get_lines() if ln.get_label().startswith("ring")
+        ]
+        assert len(lines) == 12, base  # small multiples: one panel per module and ring
+        assert len(fig.axes) == 12
         for ln in lines:
             ring, m = ln.get_label().split(" m")
             k = int(m)
@@ -70,10 +72,21 @@ def test_lines_styles_and_data() -> None:
             }[column].to_numpy()
             want = np.where(rows.valid, want, np.nan)
             np.testing.assert_allclose(np.asarray(ln.get_ydata(), float), want)
-        assert "[Pa]" in ax.get_ylabel() and "[s]" in ax.get_xlabel()
-        legend = [t.get_text() for t in ax.get_legend().get_texts()]
-        assert "module 1 (gamma 30 deg)" in legend and "ring2" in legend
-        assert len(fig.axes[0].child_axes) == 1  # the inset of module positions
+        for ax in fig.axes:
+            assert "[Pa]" in ax.get_ylabel()
+        assert all("[s]" in ax.get_xlabel() for ax in fig.axes[-2:])
+        # one pressure scale for every panel
+        assert len({ax.get_ylim() for ax in fig.axes}) == 1
+        texts = [t.get_text() for ax in fig.axes for t in ax.texts]
+        if column == "static":
+            # the quiet-window mean of (b), dp - static = 10 k Pa of module k (+-1 Pa noise)
+            assert sorted(set(texts)) == sorted({f"quiet mean +{10 * k} Pa" for k in range(1, 7)})
+        elif column == "dynamic":
+            assert set(texts) == {
+                "quiet mean +3 Pa"
+            }  # and a zero is written "0", never "-0"  # dp - static - offset = 10 k - (10 k - 3)
+        else:
+            assert texts == []
 
 
 def test_missing_column_is_an_error() -> None:
