@@ -37,6 +37,7 @@ CONTROL_FIGURES = (
     "supp_fig4b_control_29b",
     "supp_fig4c_control_29c",
     "supp_fig4d_llff_vs_adaptive_ll",
+    "supp_table1_control_sim",  # Supp. Table 1 as a bar chart
 )
 #: Supp. Fig. 6 panels, by file base name before ``_<trial>``.
 PRESSURE_FIGURES = (

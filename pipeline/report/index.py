@@ -172,12 +172,14 @@ CATALOGUE: tuple[ItemSpec, ...] = (
         ),
         FIGURE + TABLE,
     ),
-    _tab(
+    ItemSpec(
         "supp-table-1",
         "Simulated tracking error per controller",
         "Mean and RMS tracking error over D of each simulated controller per noise level "
-        "(10 %, 30 %) and model form S(29a-c) (reproduces Supplementary Table 1).",
-        "supp_table1_control_sim",
+        "(10 %, 30 %) and model form S(29a-c) (reproduces Supplementary Table 1), and the "
+        "mean as a bar chart with the spread over the seeds as error bars.",
+        ("tables/supp_table1_control_sim", "figures/supp_table1_control_sim"),
+        TABLE + FIGURE,
     ),
     _tab(
         "supp-table-2",

@@ -114,6 +114,8 @@ def test_cli_writes_table_and_figures(tmp_path: Path) -> None:
     ]:
         assert (out / "figures" / f"{name}.png").stat().st_size > 10_000
         assert "Time t [s]" in (out / "figures" / f"{name}.svg").read_text()
+    # Supp. Table 1 as a bar chart beside the table
+    assert "mean |y − y_d| / D [-]" in (out / "figures" / "supp_table1_control_sim.svg").read_text()
 
 
 def test_sliding_lyapunov_falls_along_the_study_trajectory() -> None:
