@@ -72,7 +72,6 @@ def plot_plate_frequency_amplitude(groups: pd.DataFrame, base: str | Path) -> li
     Returns:
         The written paths.
     """
-    fig, ax = new_figure(width_in=6.4, height_in=4.2)
     controllers = sorted(groups["controller"].astype(str).unique()) if len(groups) else []
     others = [c for c in controllers if c.lower() not in CONTROLLER_COLOURS]
     disturbances = sorted(groups["disturbance"].astype(str).unique()) if len(groups) else []
@@ -81,6 +80,27 @@ def plot_plate_frequency_amplitude(groups: pd.DataFrame, base: str | Path) -> li
         groups.to_dict("records"),
         key=lambda r: (str(r["disturbance"]), _order(str(r["controller"])), str(r["controller"])),
     )
+    moving = [
+        d
+        for d in disturbances
+        if any(
+            str(r["disturbance"]) == d
+            and math.isfinite(float(r["frequency_hz_mean"]))
+            and math.isfinite(float(r["amplitude_m_mean"]))
+            for r in records
+        )
+    ]
+    # one panel per disturbance condition, each on its own scale: the controllers' points of
+    # one condition lie close together and their error bars must be seen, not the gap between
+    # the conditions
+    fig, axes = new_figure(
+        1,
+        max(1, len(moving)),
+        width_in=4.2 * max(1, len(moving)) + 0.8,
+        height_in=4.2,
+        squeeze=False,
+    )
+    panels = {d: axes[0][k] for k, d in enumerate(moving)}
     for row in records:
         c, d = str(row["controller"]), str(row["disturbance"])
         f, a = float(row["frequency_hz_mean"]), float(row["amplitude_m_mean"])
@@ -89,37 +109,39 @@ def plot_plate_frequency_amplitude(groups: pd.DataFrame, base: str | Path) -> li
             continue
         fs = float(row["frequency_hz_std"])
         as_ = float(row["amplitude_m_std"])
-        ax.errorbar(
+        panels[d].errorbar(
             f,
-            a * 1e3,
+            a,
             xerr=fs if math.isfinite(fs) else None,
-            yerr=as_ * 1e3 if math.isfinite(as_) else None,
+            yerr=as_ if math.isfinite(as_) else None,
             fmt=DISTURBANCE_MARKERS[disturbances.index(d) % len(DISTURBANCE_MARKERS)],
             color=controller_colour(c, others),
             markerfacecolor="none",
-            markeredgewidth=1.6,
+            markeredgewidth=1.2,
             markersize=MARKER_SIZES[min(_order(c), len(MARKER_SIZES) - 1)],
-            capsize=3,
+            elinewidth=1.6,
+            capsize=4,
+            zorder=3,
             label=f"{c}, {d} disturbance (n = {int(row['n_cycles'])} cycles)",
         )
-    ax.set_xlabel("Mean plate frequency [Hz]")
-    ax.set_ylabel("Mean plate root amplitude [mm]")
-    ax.set_title("Wave generator plate: frequency vs amplitude (mean ± 1 std)")
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="lower left")
-    else:
+    for d, ax in panels.items():
+        ax.set_xlabel("Mean plate frequency [Hz]")
+        ax.set_ylabel("Mean plate root amplitude [m]")
+        ax.set_title(f"disturbance {d!r}", fontsize=9)
+        ax.margins(0.25)
+        ax.legend(loc="best", fontsize=7)
+    if not panels:
+        ax = axes[0][0]
+        ax.set_xlabel("Mean plate frequency [Hz]")
+        ax.set_ylabel("Mean plate root amplitude [m]")
         ax.text(0.5, 0.5, "no plate oscillation found", ha="center", transform=ax.transAxes)
+    fig.suptitle(
+        "Wave generator plate: frequency vs amplitude per condition (mean ± 1 std over "
+        "the cycles of the repeats); the controllers of one condition should coincide",
+        fontsize=9,
+    )
     if resting:
-        ax.annotate(
-            "plate at rest: " + ", ".join(resting),
-            xy=(0.0, -0.16),
-            xycoords="axes fraction",
-            fontsize=7,
-            color="#666666",
-        )
-    lo, hi = ax.get_ylim()
-    ax.set_ylim(min(0.0, lo), hi)
-    ax.set_xlim(left=min(0.0, float(np.min(ax.get_xlim()))))
+        fig.text(0.01, 0.005, "plate at rest: " + ", ".join(resting), fontsize=7, color="#666666")
     return save_figure(fig, base)
 
 

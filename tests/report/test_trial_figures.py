@@ -32,7 +32,9 @@ def test_figure_has_every_group_units_and_resting_note(tmp_path: Path) -> None:
     assert [p.name for p in paths] == ["fig7.png", "fig7.svg"]
     assert paths[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     svg = paths[1].read_text()
-    assert "Mean plate frequency [Hz]" in svg and "Mean plate root amplitude [mm]" in svg
+    # metres, as in the table; one panel per condition with its plate moving
+    assert "Mean plate frequency [Hz]" in svg and "Mean plate root amplitude [m]" in svg
+    assert "disturbance 'high'" in svg and "disturbance 'low'" in svg
     for label in (
         "llff, high disturbance (n = 90 cycles)",
         "llff, low disturbance (n = 40 cycles)",
