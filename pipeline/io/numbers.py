@@ -95,6 +95,23 @@ def format_float(v: float, scale: float = 0.0, sig: int = SIG_FIGS, missing: str
     return text
 
 
+def with_se(v: float, se: float) -> str:
+    """``v ± se`` rounded to its standard error: ``se`` to two significant figures when its
+    leading digit is 1, else one (Particle Data Group convention), and ``v`` to the same
+    decimal place (``10.894752, 0.941`` -> ``10.9 ± 0.9``; ``0.7026, 0.013`` -> ``0.703 ±
+    0.013``). Without a finite positive ``se``: ``v`` by :func:`format_float`."""
+    if not (math.isfinite(v) and math.isfinite(se) and se > 0):
+        return format_float(v)
+    mant, e = f"{se:.1e}".split("e")  # exponent after rounding (0.99996 is 1.0e+00)
+    exp = int(e)
+    digits = 2 if mant[0] == "1" else 1
+    place = exp - digits + 1  # the decimal place of the last kept digit of se
+    dec = max(0, -place)
+    sv, ss = round(v, -place), round(se, -place)
+    sv = 0.0 if sv == 0 else sv  # never "-0.0"
+    return f"{sv:.{dec}f} ± {ss:.{dec}f}"
+
+
 def format_timestamp(text: str) -> str:
     """An ISO 8601 time stamp cut to the millisecond; any other text unchanged."""
     m = _ISO.match(text.strip())

@@ -88,6 +88,7 @@ def controller_comparison_figure(trials: pd.DataFrame) -> Figure:
     axes = list(np.atleast_1d(axes))
     labels = sorted(trials["controller"].astype(str).unique(), key=_key)
     others = [c for c in labels if c.lower() not in CONTROLLER_COLOURS]
+    failed_handles: list[Any] = []
     for ax, dist in zip(axes, dists, strict=False):
         here = trials[trials["disturbance"].astype(str) == dist]
         vals: dict[str, FloatArray] = {}
@@ -136,8 +137,12 @@ def controller_comparison_figure(trials: pd.DataFrame) -> Figure:
         ax.set_xlabel("dots: repeats; bar: mean with its 95 % t interval")
         ax.set_title(f"{dist} disturbance\n{_answer(vals)}", fontsize=9)
         handles, names = ax.get_legend_handles_labels()
-        if handles:
-            ax.legend(handles[:1], names[:1], loc="upper right", fontsize=7)
+        if handles and not failed_handles:
+            failed_handles.append(handles[0])
+    if failed_handles:  # under the panels: inside one it touched the PID interval
+        fig.legend(
+            failed_handles, ["module failed (left out)"], loc="outside lower center", fontsize=7
+        )
     fig.suptitle("Did lateral-line feedforward (LLFF) hold station better than PID?", fontsize=10)
     return fig
 

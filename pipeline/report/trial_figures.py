@@ -22,7 +22,7 @@ from matplotlib.figure import Figure
 from pipeline import layout
 from pipeline.config import Campaign
 from pipeline.errors import StageError
-from pipeline.io.numbers import format_float
+from pipeline.io.numbers import format_float, format_spec, with_se
 from pipeline.report.comparison_figures import write_comparison_figures
 from pipeline.report.style import (
     CONTROLLER_COLOURS,
@@ -207,6 +207,7 @@ def trial_forces_figure(
     window_ns: tuple[int, int] | None = None,
     failures: Sequence[FailureSpan] = (),
     ring_modules: Mapping[str, int] | None = None,
+    rms_stated: tuple[float, float] | None = None,
 ) -> Figure:
     """The force figure of one trial (docs/reports.md "llpipe trial-figures").
 
@@ -224,6 +225,9 @@ def trial_forces_figure(
         window_ns: the disturbance window [ns], shaded when given.
         failures: module failures to hatch (:func:`read_failure_spans`).
         ring_modules: modules per ring (the strip's full scale); default the largest count seen.
+        rms_stated: the RMS of F_y over the disturbed part and its standard error [N] (the
+            forces stage's ``trial_summary``): the title gives it rounded to its standard
+            error; without it, the RMS over the whole trial to 2 significant figures.
     """
     rings = _rings_of(forces)
     has_se = "fy_se_n" in forces or "fz_se_n" in forces
@@ -269,7 +273,11 @@ def trial_forces_figure(
         ax.set_ylabel(f"{label} [N]")
         ax.legend(loc="upper right", fontsize=7, ncols=2)
         if comp == "fy":
-            summary.append(f"F_y RMS {format_float(rms)} N")
+            summary.append(
+                f"F_y RMS {with_se(*rms_stated)} N over the disturbed part"
+                if rms_stated is not None
+                else f"F_y RMS {format_float(rms, sig=2)} N"
+            )
     if has_se:
         ax = axes[2]
         for comp in ("fy", "fz"):
@@ -284,11 +292,20 @@ def trial_forces_figure(
                 2 * se,
                 color=colours[comp],
                 lw=0.9,
-                label=f"{names[comp]}: median 2 se {format_float(2 * med)} N",
+                label=f"{names[comp]}: median 2 se {format_float(2 * med, sig=2)} N",
             )
             if comp == "fy":
-                summary.append(f"±2 se median {format_float(2 * med)} N")
-        ax.set_ylim(bottom=0.0)
+                summary.append(f"±2 se median {format_float(2 * med, sig=2)} N")
+        # headroom above the traces for the legend (it covered the fy trace)
+        top = max(
+            (
+                float(np.nanmax(2 * forces[c]))
+                for c in ("fy_se_n", "fz_se_n")
+                if c in forces and np.isfinite(forces[c]).any()
+            ),
+            default=1.0,
+        )
+        ax.set_ylim(0.0, 1.8 * top)
         ax.set_ylabel("2 se [N]")
         ax.set_title("Half-width of the bands above (2 standard errors)", fontsize=8, loc="left")
         ax.legend(loc="upper right", fontsize=7, ncols=2)
@@ -331,8 +348,8 @@ def trial_forces_figure(
         axes[0].legend(loc="upper right", fontsize=7, ncols=2)
         summary.append(
             "; ".join(
-                f"{fs.label} {format_float((fs.t_start_ns - t0) * 1e-9)}–"
-                f"{format_float((fs.t_end_ns - t0) * 1e-9)} s"
+                f"{fs.label} {format_spec((fs.t_start_ns - t0) * 1e-9, '.1f')}–"
+                f"{format_spec((fs.t_end_ns - t0) * 1e-9, '.1f')} s"
                 for fs in failures
             )
         )
@@ -350,9 +367,23 @@ def plot_trial_forces(
     window_ns: tuple[int, int] | None = None,
     failures: Sequence[FailureSpan] = (),
     ring_modules: Mapping[str, int] | None = None,
+    rms_stated: tuple[float, float] | None = None,
 ) -> list[Path]:
     """Write :func:`trial_forces_figure` as ``<base>.png`` and ``<base>.svg``; the paths."""
-    return save_figure(trial_forces_figure(forces, trial, window_ns, failures, ring_modules), base)
+    fig = trial_forces_figure(forces, trial, window_ns, failures, ring_modules, rms_stated)
+    return save_figure(fig, base)
+
+
+def stated_rms(forces_table: Path) -> tuple[float, float] | None:
+    """(RMS of F_y, its standard error) [N] over the disturbed part, from the forces stage's
+    sidecar ``trial_summary.fy`` (docs/dynamic-forces.md); None when it has none."""
+    side = layout.forces_sidecar(forces_table)
+    try:
+        fy = json.loads(side.read_text(encoding="utf-8"))["trial_summary"]["fy"]
+        rms, se = float(fy["rms_n"]), float(fy["rms_se_n"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return (rms, se) if math.isfinite(rms) and math.isfinite(se) else None
 
 
 def _read_csv(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
@@ -435,5 +466,6 @@ def write_trial_figures(
             windows[name],
             failures,
             {r.name: r.n_modules for r in campaign.vehicle.rings},
+            stated_rms(layout.forces_table(processed, name)),
         )
     return written

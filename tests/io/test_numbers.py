@@ -122,3 +122,31 @@ def test_html_tables_follow_the_rules() -> None:
 def test_the_checker_finds_an_over_precise_number() -> None:
     assert over_precise("<td>0.9991633810041194</td> <p>1.5 ms</p>") == ["0.9991633810041194"]
     assert over_precise("<code>sha 3.11.2 0.123456</code> Python 3.11.2") == []
+
+
+def test_a_value_is_rounded_to_its_standard_error() -> None:
+    from pipeline.io.numbers import with_se
+
+    assert with_se(10.894752603909033, 0.9410507830856509) == "10.9 ± 0.9"
+    assert with_se(0.7026, 0.013) == "0.703 ± 0.013"  # a leading 1 keeps two digits
+    assert with_se(0.7026, 0.0531) == "0.70 ± 0.05"
+    assert with_se(123456.0, 2300.0) == "123000 ± 2000"
+    assert with_se(-0.0413, 1.0266) == "0.0 ± 1.0"
+    assert with_se(3.0, float("nan")) == "3"
+
+
+@given(
+    st.floats(-1e6, 1e6, allow_nan=False),
+    st.floats(1e-6, 1e5, allow_nan=False),
+)
+def test_rounding_to_the_se_keeps_the_value_within_half_a_last_digit(v: float, se: float) -> None:
+    from pipeline.io.numbers import with_se
+
+    a, b = with_se(v, se).split(" ± ")
+    # one or two significant digits of se (an se of tens or more shows its zeros)
+    assert len(b.replace(".", "").lstrip("0")) <= 2 or "." not in b
+    unit = 10.0 ** -(len(a.split(".")[1]) if "." in a else 0)
+    if "." not in a:  # integer places: the unit is the place of se's last kept digit
+        unit = 10.0 ** (len(b) - len(b.rstrip("0")))
+    assert abs(float(a) - v) <= 0.5 * unit * (1 + 1e-9) + 1e-9 * abs(v)
+    assert abs(float(b) - se) <= 0.5 * unit * (1 + 1e-9) + 1e-9 * se

@@ -54,6 +54,9 @@ def test_every_repeat_is_a_dot_and_the_failed_one_is_hollow() -> None:
     lo, hi = improvement_interval([0.10, 0.13, 0.11], [0.02, 0.015, 0.03])
     assert f"95 % CI {lo:.3g} to {hi:.3g} %" in title
     assert "too few repeats" in high.get_title()  # one repeat each: no interval
+    # the failure's legend sits under the panels, never inside one (it touched PID's interval)
+    assert low.get_legend() is None and high.get_legend() is None
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == ["module failed (left out)"]
 
 
 def test_the_mean_bar_carries_the_t_interval() -> None:

@@ -127,7 +127,12 @@ def test_trial_force_figure_has_a_readable_se_panel_failures_and_valid_modules()
         assert shaded[0].get_x() == pytest.approx(4.0)  # sample 800 at 5 ms
         assert shaded[0].get_x() + shaded[0].get_width() == pytest.approx(6.0)
     title = fig.get_suptitle()
-    assert "ring1 m3 failed (rail) 4–6 s" in title and "F_y RMS" in title
+    assert "ring1 m3 failed (rail) 4.0–6.0 s" in title and "F_y RMS 21 N" in title
+    # the legend sits in the headroom above the traces (it covered the fy trace)
+    assert se_ax.get_ylim()[1] >= 1.8 * 0.4 - 1e-12
+    # with the stated RMS and its SE, the title rounds the RMS to its SE
+    stated = trial_forces_figure(f, "x", None, [span], None, (0.7026, 0.05))
+    assert "F_y RMS 0.70 ± 0.05 N over the disturbed part" in stated.get_suptitle()
     # the strip counts the valid modules of each ring
     steps = {str(ln.get_label()): ln for ln in strip.get_lines()}
     np.testing.assert_array_equal(steps["ring1 (of 6)"].get_ydata(), f["ring1_n_valid"])
