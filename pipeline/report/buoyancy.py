@@ -18,6 +18,7 @@ physics function :func:`pipeline.physics.forces.buoyancy_force` on a grid.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -123,10 +124,14 @@ def figure_contour(vehicle: Vehicle, samples: ForceSamples) -> Figure:
     rr, pp = np.meshgrid(roll, pitch)
     mag = static_sway_magnitude(vehicle, np.deg2rad(rr), np.deg2rad(pp))
     fig, ax = new_figure(width_in=6.4, height_in=4.0)
-    cs = ax.contourf(rr, pp, mag, levels=np.linspace(0, mag.max(), 15), cmap="viridis")
+    # round levels (every 25 N, ticks every 50 N): the colour bar read 344.5, 295.3, ...
+    step = 25.0
+    levels = np.arange(0.0, step * math.ceil(float(mag.max()) / step) + step / 2, step)
+    cs = ax.contourf(rr, pp, mag, levels=levels, cmap="viridis")
     lines = ax.contour(rr, pp, mag, levels=[50, 100, 200, 300], colors="white", linewidths=0.6)
     ax.clabel(lines, fmt="%d N", fontsize=7)
-    fig.colorbar(cs, ax=ax, label="Static sway force |F_s,y| [N]")
+    bar = fig.colorbar(cs, ax=ax, label="Static sway force |F_s,y| [N]")
+    bar.set_ticks(levels[::2])
     poly = operating_region(samples.roll_rad, samples.pitch_rad)
     if poly is not None:
         ax.plot(
@@ -176,23 +181,23 @@ def figure_histograms(samples: ForceSamples) -> tuple[Figure, HistogramSummary]:
     dy = np.abs(samples.dynamic_fy_n[ok])
     top = float(np.percentile(np.concatenate([st, dy]), 99.9))
     bins = np.linspace(0.0, max(top, 1e-9), 60)
-    weights = np.full(st.size, 1.0 / st.size)
     fig, ax = new_figure(width_in=6.4, height_in=3.6)
+    # a probability density [1/N]: independent of the bin width (a probability per bin is not)
     ax.hist(
         st,
         bins=bins,
-        weights=weights,
+        density=True,
         alpha=0.6,
         color=OKABE_ITO["blue"],
         label="|static| (buoyancy)",
     )
     ax.hist(
-        dy, bins=bins, weights=weights, alpha=0.6, color=OKABE_ITO["vermillion"], label="|dynamic|"
+        dy, bins=bins, density=True, alpha=0.6, color=OKABE_ITO["vermillion"], label="|dynamic|"
     )
     ax.axvline(s.median_static_n, color=OKABE_ITO["blue"], linestyle="--", linewidth=1.2)
     ax.axvline(s.median_dynamic_n, color=OKABE_ITO["vermillion"], linestyle="--", linewidth=1.2)
     ax.set_xlabel("Sway force magnitude |F_y| [N]")
-    ax.set_ylabel("Probability per bin [-]")
+    ax.set_ylabel("Probability density [1/N]")
     ax.set_title(
         f"Static vs dynamic sway force, all trials\nmedian {s.median_static_n:.1f} N vs "
         f"{s.median_dynamic_n:.1f} N: static {s.ratio:.1f}x dynamic"

@@ -5,7 +5,8 @@ of three panels, the slope [counts/Pa], the offset [counts] and the hysteresis l
 of every module, this calibration as filled dots and the previous one as hollow dots beside
 them, each with its +-2 standard-error bar (a 95 % interval); a width the calibration could not
 identify is drawn as its upper bound, a down-pointing triangle. A last panel overlays the two
-residual-against-lag curves of the latency estimates with their estimates. Computes no fit:
+residual-against-lag curves of the latency estimates, each above its own minimum (their levels
+differ; the curvature locates the lag), with their estimates. Computes no fit:
 every number is a stored coefficient of the two calibration JSONs (docs/contracts.md).
 """
 
@@ -137,13 +138,17 @@ def _comparison_figure(
             if curve is None:
                 continue
             x, y, _ = curve
-            ax.plot(1e3 * np.asarray(x), np.asarray(y), ls, color=colour, lw=1.5, label=who)
+            y = np.asarray(y, dtype=np.float64)
+            # above its own minimum: the two calibrations' residual levels differ, their
+            # curvature (what locates the lag) is what is compared
+            y = y - np.nanmin(y) if np.isfinite(y).any() else y
+            ax.plot(1e3 * np.asarray(x), y, ls, color=colour, lw=1.5, label=who)
             c = doc_i.get("clock_offset_s")
             if isinstance(c, int | float):
                 ax.axvline(1e3 * float(c), color=colour, ls=ls, lw=0.8)
         ax.set_xlabel("lag: pressure clock − mocap clock [ms]")
         key = next((c[2] for c in lag if c is not None), "residual_rms_counts")
-        ax.set_ylabel(f"residual RMS [{key.rsplit('_', 1)[-1]}]")
+        ax.set_ylabel(f"residual RMS − its minimum [{key.rsplit('_', 1)[-1]}]")
         ax.legend(loc="best", fontsize=7)
     fig.suptitle(f"{now} against the previous calibration {before} (error bars ±2 se)", fontsize=10)
     return fig

@@ -103,6 +103,8 @@ def bars_panel(ax: Axes, result: RobustnessResult) -> None:
     for i, o in enumerate(obs):
         if not o > 1e-9:  # a module whose loss changes nothing (it sits on a node of the fit)
             ax.text(i - 0.2, 0.0, "0", ha="center", va="bottom", fontsize=7)
+    top = max([v for v in (*obs, *pred) if np.isfinite(v)], default=1.0)
+    ax.set_ylim(0.0, 1.4 * top if top > 0 else 1.0)  # headroom for the legend
     ax.set_xlabel("removed module (azimuth γ) [-]")
     ax.set_ylabel("RMS deviation of F_y [N]")
     ax.legend(loc="upper right", fontsize=7)

@@ -92,9 +92,14 @@ def test_figures_show_region_and_both_histograms(tmp_path: Path) -> None:
     assert "[deg]" in ax.get_xlabel() and "[deg]" in ax.get_ylabel()
     fig_b, s = bu.figure_histograms(samples)
     ax_b = fig_b.axes[0]
-    heights = [p.get_height() for p in ax_b.patches]
-    assert sum(heights) == pytest.approx(2.0, rel=0.01)  # two probability histograms
-    assert "[N]" in ax_b.get_xlabel()
+    # two probability densities [1/N] (each integrates to 1 whatever the bin width; it was a
+    # probability per bin, which changes with the bin width)
+    area = sum(p.get_height() * p.get_width() for p in ax_b.patches)
+    assert area == pytest.approx(2.0, rel=0.01)
+    assert "[N]" in ax_b.get_xlabel() and "[1/N]" in ax_b.get_ylabel()
+    # the colour bar of 2a has round ticks (it read 344.5, 295.3, ...)
+    ticks = fig.axes[1].get_yticks()
+    assert np.allclose(ticks % 50.0, 0.0)
     assert f"{s.ratio:.1f}x" in ax_b.get_title()
 
 
