@@ -136,8 +136,8 @@ def plot_plate_frequency_amplitude(groups: pd.DataFrame, base: str | Path) -> li
         ax.set_ylabel("Mean plate root amplitude [m]")
         ax.text(0.5, 0.5, "no plate oscillation found", ha="center", transform=ax.transAxes)
     fig.suptitle(
-        "Wave generator plate: frequency vs amplitude per condition (mean ± 1 std over "
-        "the cycles of the repeats); the controllers of one condition should coincide",
+        "Wave generator plate per condition: frequency vs amplitude\n(mean ± 1 std over "
+        "the cycles of the repeats; the controllers of one condition should coincide)",
         fontsize=9,
     )
     if resting:
