@@ -206,7 +206,8 @@ def station_keeping_figure(traces: Sequence[Trace], disturbance: str) -> Figure:
         f"Station keeping, {disturbance} disturbance: mean |y − y_d| / D " + ", ".join(means),
         fontsize=9,
     )
-    ax.legend(loc="upper right", fontsize=7, ncols=2)
+    # under the axes: inside, it covered the traces
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", fontsize=7, ncols=4)
     return fig
 
 
