@@ -131,7 +131,7 @@ def figure_contour(vehicle: Vehicle, samples: ForceSamples) -> Figure:
     lines = ax.contour(rr, pp, mag, levels=[50, 100, 200, 300], colors="white", linewidths=0.6)
     ax.clabel(lines, fmt="%d N", fontsize=7)
     bar = fig.colorbar(cs, ax=ax, label="Static sway force |F_s,y| [N]")
-    bar.set_ticks(levels[::2])
+    bar.set_ticks(levels[::2].tolist())
     poly = operating_region(samples.roll_rad, samples.pitch_rad)
     if poly is not None:
         ax.plot(

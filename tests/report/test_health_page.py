@@ -6,13 +6,13 @@ import json
 import math
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
-from conftest import ReportCase
 from matplotlib.figure import Figure
 
 from pipeline.cli import main
@@ -53,7 +53,7 @@ def _cal(name: str, scale: float, offset_s: float) -> dict[str, object]:
     }
 
 
-def _processed(case: ReportCase) -> Path:
+def _processed(case: Any) -> Path:
     """PROCESSED with cal-1 and cal-2 JSONs and the two trials' dynamic tables: module 3 of
     ring1 of llff-low-1 fails 4 s into the trial; pid-low-1 has its own clock estimate."""
     proc = case.raw.parent / "processed"
@@ -104,7 +104,7 @@ def test_validity_bins_are_the_valid_fraction_of_each_bin() -> None:
 
 
 def test_page_answers_with_the_failure_and_the_clock_check(
-    report_case: Callable[[bool], ReportCase], no_unitless_axes: Callable[[Figure], None]
+    report_case: Callable[[bool], Any], no_unitless_axes: Callable[[Figure], None]
 ) -> None:
     case = report_case(False)
     proc = _processed(case)
@@ -161,7 +161,7 @@ def test_page_answers_with_the_failure_and_the_clock_check(
 
 
 def test_command_writes_the_page_and_a_missing_table_is_one_line(
-    report_case: Callable[[bool], ReportCase],
+    report_case: Callable[[bool], Any],
 ) -> None:
     case = report_case(False)
     proc = _processed(case)
