@@ -22,7 +22,7 @@ from matplotlib.figure import Figure
 from pipeline import layout
 from pipeline.config import Campaign
 from pipeline.errors import StageError
-from pipeline.io.numbers import format_float
+from pipeline.io.numbers import format_float, format_spec, with_se
 from pipeline.report.comparison_figures import write_comparison_figures
 from pipeline.report.style import (
     CONTROLLER_COLOURS,
@@ -72,7 +72,6 @@ def plot_plate_frequency_amplitude(groups: pd.DataFrame, base: str | Path) -> li
     Returns:
         The written paths.
     """
-    fig, ax = new_figure(width_in=6.4, height_in=4.2)
     controllers = sorted(groups["controller"].astype(str).unique()) if len(groups) else []
     others = [c for c in controllers if c.lower() not in CONTROLLER_COLOURS]
     disturbances = sorted(groups["disturbance"].astype(str).unique()) if len(groups) else []
@@ -81,6 +80,27 @@ def plot_plate_frequency_amplitude(groups: pd.DataFrame, base: str | Path) -> li
         groups.to_dict("records"),
         key=lambda r: (str(r["disturbance"]), _order(str(r["controller"])), str(r["controller"])),
     )
+    moving = [
+        d
+        for d in disturbances
+        if any(
+            str(r["disturbance"]) == d
+            and math.isfinite(float(r["frequency_hz_mean"]))
+            and math.isfinite(float(r["amplitude_m_mean"]))
+            for r in records
+        )
+    ]
+    # one panel per disturbance condition, each on its own scale: the controllers' points of
+    # one condition lie close together and their error bars must be seen, not the gap between
+    # the conditions
+    fig, axes = new_figure(
+        1,
+        max(1, len(moving)),
+        width_in=4.2 * max(1, len(moving)) + 0.8,
+        height_in=4.2,
+        squeeze=False,
+    )
+    panels = {d: axes[0][k] for k, d in enumerate(moving)}
     for row in records:
         c, d = str(row["controller"]), str(row["disturbance"])
         f, a = float(row["frequency_hz_mean"]), float(row["amplitude_m_mean"])
@@ -89,37 +109,39 @@ def plot_plate_frequency_amplitude(groups: pd.DataFrame, base: str | Path) -> li
             continue
         fs = float(row["frequency_hz_std"])
         as_ = float(row["amplitude_m_std"])
-        ax.errorbar(
+        panels[d].errorbar(
             f,
-            a * 1e3,
+            a,
             xerr=fs if math.isfinite(fs) else None,
-            yerr=as_ * 1e3 if math.isfinite(as_) else None,
+            yerr=as_ if math.isfinite(as_) else None,
             fmt=DISTURBANCE_MARKERS[disturbances.index(d) % len(DISTURBANCE_MARKERS)],
             color=controller_colour(c, others),
             markerfacecolor="none",
-            markeredgewidth=1.6,
+            markeredgewidth=1.2,
             markersize=MARKER_SIZES[min(_order(c), len(MARKER_SIZES) - 1)],
-            capsize=3,
+            elinewidth=1.6,
+            capsize=4,
+            zorder=3,
             label=f"{c}, {d} disturbance (n = {int(row['n_cycles'])} cycles)",
         )
-    ax.set_xlabel("Mean plate frequency [Hz]")
-    ax.set_ylabel("Mean plate root amplitude [mm]")
-    ax.set_title("Wave generator plate: frequency vs amplitude (mean ± 1 std)")
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="lower left")
-    else:
+    for d, ax in panels.items():
+        ax.set_xlabel("Mean plate frequency [Hz]")
+        ax.set_ylabel("Mean plate root amplitude [m]")
+        ax.set_title(f"disturbance {d!r}", fontsize=9)
+        ax.margins(0.25)
+        ax.legend(loc="best", fontsize=7)
+    if not panels:
+        ax = axes[0][0]
+        ax.set_xlabel("Mean plate frequency [Hz]")
+        ax.set_ylabel("Mean plate root amplitude [m]")
         ax.text(0.5, 0.5, "no plate oscillation found", ha="center", transform=ax.transAxes)
+    fig.suptitle(
+        "Wave generator plate per condition: frequency vs amplitude\n(mean ± 1 std over "
+        "the cycles of the repeats; the controllers of one condition should coincide)",
+        fontsize=9,
+    )
     if resting:
-        ax.annotate(
-            "plate at rest: " + ", ".join(resting),
-            xy=(0.0, -0.16),
-            xycoords="axes fraction",
-            fontsize=7,
-            color="#666666",
-        )
-    lo, hi = ax.get_ylim()
-    ax.set_ylim(min(0.0, lo), hi)
-    ax.set_xlim(left=min(0.0, float(np.min(ax.get_xlim()))))
+        fig.text(0.01, 0.005, "plate at rest: " + ", ".join(resting), fontsize=7, color="#666666")
     return save_figure(fig, base)
 
 
@@ -185,6 +207,7 @@ def trial_forces_figure(
     window_ns: tuple[int, int] | None = None,
     failures: Sequence[FailureSpan] = (),
     ring_modules: Mapping[str, int] | None = None,
+    rms_stated: tuple[float, float] | None = None,
 ) -> Figure:
     """The force figure of one trial (docs/reports.md "llpipe trial-figures").
 
@@ -202,6 +225,9 @@ def trial_forces_figure(
         window_ns: the disturbance window [ns], shaded when given.
         failures: module failures to hatch (:func:`read_failure_spans`).
         ring_modules: modules per ring (the strip's full scale); default the largest count seen.
+        rms_stated: the RMS of F_y over the disturbed part and its standard error [N] (the
+            forces stage's ``trial_summary``): the title gives it rounded to its standard
+            error; without it, the RMS over the whole trial to 2 significant figures.
     """
     rings = _rings_of(forces)
     has_se = "fy_se_n" in forces or "fz_se_n" in forces
@@ -247,7 +273,11 @@ def trial_forces_figure(
         ax.set_ylabel(f"{label} [N]")
         ax.legend(loc="upper right", fontsize=7, ncols=2)
         if comp == "fy":
-            summary.append(f"F_y RMS {format_float(rms)} N")
+            summary.append(
+                f"F_y RMS {with_se(*rms_stated)} N over the disturbed part"
+                if rms_stated is not None
+                else f"F_y RMS {format_float(rms, sig=2)} N"
+            )
     if has_se:
         ax = axes[2]
         for comp in ("fy", "fz"):
@@ -262,11 +292,20 @@ def trial_forces_figure(
                 2 * se,
                 color=colours[comp],
                 lw=0.9,
-                label=f"{names[comp]}: median 2 se {format_float(2 * med)} N",
+                label=f"{names[comp]}: median 2 se {format_float(2 * med, sig=2)} N",
             )
             if comp == "fy":
-                summary.append(f"±2 se median {format_float(2 * med)} N")
-        ax.set_ylim(bottom=0.0)
+                summary.append(f"±2 se median {format_float(2 * med, sig=2)} N")
+        # headroom above the traces for the legend (it covered the fy trace)
+        top = max(
+            (
+                float(np.nanmax(2 * forces[c]))
+                for c in ("fy_se_n", "fz_se_n")
+                if c in forces and np.isfinite(forces[c]).any()
+            ),
+            default=1.0,
+        )
+        ax.set_ylim(0.0, 1.8 * top)
         ax.set_ylabel("2 se [N]")
         ax.set_title("Half-width of the bands above (2 standard errors)", fontsize=8, loc="left")
         ax.legend(loc="upper right", fontsize=7, ncols=2)
@@ -309,8 +348,8 @@ def trial_forces_figure(
         axes[0].legend(loc="upper right", fontsize=7, ncols=2)
         summary.append(
             "; ".join(
-                f"{fs.label} {format_float((fs.t_start_ns - t0) * 1e-9)}–"
-                f"{format_float((fs.t_end_ns - t0) * 1e-9)} s"
+                f"{fs.label} {format_spec((fs.t_start_ns - t0) * 1e-9, '.1f')}–"
+                f"{format_spec((fs.t_end_ns - t0) * 1e-9, '.1f')} s"
                 for fs in failures
             )
         )
@@ -328,9 +367,23 @@ def plot_trial_forces(
     window_ns: tuple[int, int] | None = None,
     failures: Sequence[FailureSpan] = (),
     ring_modules: Mapping[str, int] | None = None,
+    rms_stated: tuple[float, float] | None = None,
 ) -> list[Path]:
     """Write :func:`trial_forces_figure` as ``<base>.png`` and ``<base>.svg``; the paths."""
-    return save_figure(trial_forces_figure(forces, trial, window_ns, failures, ring_modules), base)
+    fig = trial_forces_figure(forces, trial, window_ns, failures, ring_modules, rms_stated)
+    return save_figure(fig, base)
+
+
+def stated_rms(forces_table: Path) -> tuple[float, float] | None:
+    """(RMS of F_y, its standard error) [N] over the disturbed part, from the forces stage's
+    sidecar ``trial_summary.fy`` (docs/dynamic-forces.md); None when it has none."""
+    side = layout.forces_sidecar(forces_table)
+    try:
+        fy = json.loads(side.read_text(encoding="utf-8"))["trial_summary"]["fy"]
+        rms, se = float(fy["rms_n"]), float(fy["rms_se_n"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return (rms, se) if math.isfinite(rms) and math.isfinite(se) else None
 
 
 def _read_csv(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
@@ -413,5 +466,6 @@ def write_trial_figures(
             windows[name],
             failures,
             {r.name: r.n_modules for r in campaign.vehicle.rings},
+            stated_rms(layout.forces_table(processed, name)),
         )
     return written
