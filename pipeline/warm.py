@@ -5,7 +5,9 @@ Started by the outer make's lock holder (the guard's ``lock ... --warm .venv``, 
 the abstract Unix sockets ``ADDRESS`` (ingest) and ``ADDRESS`` + ``-full`` (every other
 command), prints ``listening``, and imports the modules of ingest (:data:`PRELOAD_FIRST`).
 Then it forks a second worker that imports those of the other per-log stages too
-(calibrate, dynamic, forces: pandas, scipy.special; :data:`PRELOAD`) and serves the second
+(calibrate, dynamic, forces, flow: pandas, scipy.special, scipy.signal; :data:`PRELOAD`; a
+flow child importing scipy.signal and the flow modules itself spent 0.9 s of CPU on them, about
+half its run) and serves the second
 socket, while the first serves ingest: make starts with the ingests, so they run from half a
 second on while the second worker imports on the other core. Each worker keeps
 :data:`SPARES` children forked ahead, each waiting for the request of a ``makeguard run``
@@ -68,6 +70,9 @@ PRELOAD = (
     "pyarrow.dataset",  # what pyarrow imports on the first read of a Parquet file
     "pyarrow.pandas_compat",
     "scipy.special",  # pipeline.physics.quantiles imports it at the first call
+    "pipeline.cli.flow",  # flow runs once per trial, like forces
+    "pipeline.stages.flow",
+    "scipy.signal",  # the flow's Savitzky-Golay and low-pass filters, imported at their call
 )
 
 
@@ -169,9 +174,10 @@ def serve(address: str) -> None:
     command), preload, serve requests (:func:`_accept_loop`) until the parent ends.
 
     Two processes: this one imports the modules of ingest (:data:`PRELOAD_FIRST`, about half a
-    second) and serves ingest; a fork of it imports the rest (:data:`PRELOAD`, pandas and
-    scipy.special: a second more) and serves the other commands. make starts with the
-    ingests, so they begin while the second process still imports, each on its own core.
+    second) and serves ingest; a fork of it imports the rest (:data:`PRELOAD`, pandas,
+    scipy.special and scipy.signal: about two seconds more) and serves the other commands.
+    make starts with the ingests, so they begin while the second process still imports, each
+    on its own core.
     """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", BLAS_THREADS)  # before numpy is imported
     parent = os.getppid()
