@@ -2,11 +2,15 @@
 moments, then rerun, gives the outputs of an uninterrupted run, leaves no temporaries, and two
 ``make all`` on one PROCESSED at once run one after the other (a lock, with a message).
 
-One short example campaign (``synth --duration-scale 0.1``, about 45 s of ``make all`` on two
-cores) is processed twice: once by two concurrent ``make all`` (the reference), once by a
-run that is killed over and over and resumed each time: once during each kind of write in
-pipeline order (an ingest, a Parquet write of ``dynamic`` and of ``forces``, a figure, the
-report), then again from empty outputs at random moments.
+One short example campaign (``synth --duration-scale 0.1 --repeats 1``: both calibrations
+and one trial of each kind, 9 logs; ``make all`` on it costs about 44 s of CPU) is processed
+twice: once by two concurrent ``make all`` (the reference), once by a run that is killed over
+and over and resumed each time: once during each kind of write in pipeline order (an ingest,
+a Parquet write of ``dynamic`` and of ``forces``, a figure, the report), then again from
+empty outputs at random moments. One repeat of each trial suffices: the claims are about the
+process (every kind of recipe and write is still there, each make still runs for many
+seconds), not about numbers, and the default three repeats (17 logs, 56 s of CPU a run)
+only made every run longer.
 """
 
 from __future__ import annotations
@@ -45,7 +49,7 @@ def _make_cmd(root: Path, *goals: str) -> list[str]:
         f"RAW={root / 'raw'}",
         f"PROCESSED={root / 'processed'}",
         f"REPORTS={root / 'reports'}",
-        "SYNTH_ARGS=--duration-scale 0.1",
+        "SYNTH_ARGS=--duration-scale 0.1 --repeats 1",
         "CONTROL_SIM_ARGS=--quick",
     ]
 
