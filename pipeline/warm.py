@@ -1,20 +1,19 @@
 """The warm worker: ``llpipe`` commands started without paying for Python's imports each time.
 
 Started by the outer make's lock holder (the guard's ``lock ... --warm .venv``, see
-:mod:`pipeline.makeguard`) as ``python -m pipeline.warm ADDRESS``; it listens on
-the abstract Unix sockets ``ADDRESS`` (ingest) and ``ADDRESS`` + ``-full`` (every other
-command), prints ``listening``, and imports the modules of ingest (:data:`PRELOAD_FIRST`).
-Then it forks a second worker that imports those of the other per-log stages too
-(calibrate, dynamic, forces, flow: pandas, scipy.special, scipy.signal; :data:`PRELOAD`; a
-flow child importing scipy.signal and the flow modules itself spent 0.9 s of CPU on them, about
-half its run) and serves the second
-socket, while the first serves ingest: make starts with the ingests, so they run from half a
-second on while the second worker imports on the other core. Each worker keeps
-:data:`SPARES` children forked ahead, each waiting for the request of a ``makeguard run``
-client, and forks a new one as each takes a request; it never runs a command itself, so every
-child starts from the same state: imported modules, nothing computed, no thread started by
-the pipeline (Arrow re-creates its pools after a fork). numpy's BLAS runs with one thread
-(:data:`BLAS_THREADS`).
+:mod:`pipeline.makeguard`) as ``python -m pipeline.warm ADDRESS``; it listens on the abstract
+Unix sockets ``ADDRESS`` (ingest) and ``ADDRESS`` + ``-full`` (every other command), prints
+``listening``, and imports the modules of ingest (:data:`PRELOAD_FIRST`). Then it forks a
+second worker that imports those of the other per-log stages too (calibrate, dynamic, forces,
+flow: pandas, scipy.special, scipy.signal; and the figures' matplotlib; :data:`PRELOAD`: a flow
+child importing scipy.signal and the flow modules itself spent 0.9 s of CPU on them, about half
+its run, a figure recipe 0.45 s on matplotlib) and serves the second socket, while the first
+serves ingest: make starts with the ingests, so they run from half a second on while the second
+worker imports on the other core. Each worker keeps :data:`SPARES` children forked ahead, each
+waiting for the request of a ``makeguard run`` client, and forks a new one as each takes a
+request; it never runs a command itself, so every child starts from the same state: imported
+modules, nothing computed, no thread started by the pipeline (Arrow re-creates its pools after
+a fork). numpy's BLAS runs with one thread (:data:`BLAS_THREADS`).
 
 A child (:func:`serve_one`) takes the client's standard input, output and error, working
 folder, environment and process group, acknowledges with ``R``, runs ``llpipe`` in-process
@@ -73,6 +72,11 @@ PRELOAD = (
     "pipeline.cli.flow",  # flow runs once per trial, like forces
     "pipeline.stages.flow",
     "scipy.signal",  # the flow's Savitzky-Golay and low-pass filters, imported at their call
+    # every figure recipe (calibration pages, robustness, buoyancy, the pressure and trial
+    # figures, control-sim): matplotlib and the two backends savefig picks, 0.45 s of CPU each
+    "pipeline.report.style",
+    "matplotlib.backends.backend_agg",
+    "matplotlib.backends.backend_svg",
 )
 
 
@@ -175,7 +179,8 @@ def serve(address: str) -> None:
 
     Two processes: this one imports the modules of ingest (:data:`PRELOAD_FIRST`, about half a
     second) and serves ingest; a fork of it imports the rest (:data:`PRELOAD`, pandas,
-    scipy.special and scipy.signal: about two seconds more) and serves the other commands.
+    scipy.special, scipy.signal and matplotlib: about two seconds more) and serves the other
+    commands.
     make starts with the ingests, so they begin while the second process still imports, each
     on its own core.
     """
