@@ -17,6 +17,10 @@ from pathlib import Path
 
 import pytest
 
+#: ``llpipe synth`` options of the short example campaign (tests/conftest.py
+#: ``short_example_raw``): both calibrations and one trial of each kind
+SHORT_EXAMPLE_ARGS = ("--duration-scale", "0.1", "--repeats", "1")
+
 
 def shared_path(factory: pytest.TempPathFactory, key: str, build: Callable[[Path], None]) -> Path:
     """The folder ``build(folder)`` writes, built once per test run for every worker.

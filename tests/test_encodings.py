@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
+from shared_fixtures import SHORT_EXAMPLE_ARGS
 
 pytestmark = pytest.mark.slow  # the example campaign end to end: `make test` runs it
 
@@ -19,12 +20,14 @@ def _run(*args: str) -> None:
 
 
 @pytest.mark.skipif(not LLPIPE.exists(), reason="needs the project's .venv (make install)")
-def test_json_and_ros2_campaigns_ingest_identically(tmp_path: Path) -> None:
-    for enc in ("json", "ros2"):
-        _run("synth", "--output", str(tmp_path / enc), "--duration-scale", "0.1", "--encoding", enc)
+def test_json_and_ros2_campaigns_ingest_identically(
+    tmp_path: Path, short_example_raw: Path
+) -> None:
+    # the JSON campaign is the shared short example (tests/conftest.py); the same one in ROS 2
+    _run("synth", "--output", str(tmp_path / "ros2"), *SHORT_EXAMPLE_ARGS, "--encoding", "ros2")
+    raws = {"json": short_example_raw, "ros2": tmp_path / "ros2"}
     log = "trial_llff_low_1.mcap"
-    for enc in ("json", "ros2"):
-        raw = tmp_path / enc
+    for enc, raw in raws.items():
         _run(
             "ingest",
             str(raw / log),

@@ -2,8 +2,9 @@
 moments, then rerun, gives the outputs of an uninterrupted run, leaves no temporaries, and two
 ``make all`` on one PROCESSED at once run one after the other (a lock, with a message).
 
-One short example campaign (``synth --duration-scale 0.1 --repeats 1``: both calibrations
-and one trial of each kind, 9 logs; ``make all`` on it costs about 44 s of CPU) is processed
+One short example campaign (``synth --duration-scale 0.1 --repeats 1``, shared with other
+files: tests/conftest.py; both calibrations and one trial of each kind, 9 logs; ``make all``
+on it costs about 40 s of CPU) is processed
 twice: once by two concurrent ``make all`` (the reference), once by a run that is killed over
 and over and resumed each time: once during each kind of write in pipeline order (an ingest,
 a Parquet write of ``dynamic`` and of ``forces``, a figure, the report), then again from
@@ -49,7 +50,6 @@ def _make_cmd(root: Path, *goals: str) -> list[str]:
         f"RAW={root / 'raw'}",
         f"PROCESSED={root / 'processed'}",
         f"REPORTS={root / 'reports'}",
-        "SYNTH_ARGS=--duration-scale 0.1 --repeats 1",
         "CONTROL_SIM_ARGS=--quick",
     ]
 
@@ -89,13 +89,12 @@ def _leftovers(root: Path) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def roots(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+def roots(tmp_path_factory: pytest.TempPathFactory, short_example_raw: Path) -> tuple[Path, Path]:
+    """Two roots with the same raw folder (the short example campaign, tests/conftest.py)."""
     base = tmp_path_factory.mktemp("make-faults")
     ref, killed = base / "ref", base / "killed"
-    r = subprocess.run(_make_cmd(ref, "synth"), capture_output=True, text=True, env=_env())
-    assert r.returncode == 0, r.stderr
-    killed.mkdir()
-    shutil.copytree(ref / "raw", killed / "raw")
+    for root in (ref, killed):
+        shutil.copytree(short_example_raw, root / "raw")
     return ref, killed
 
 
