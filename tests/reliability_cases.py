@@ -7,11 +7,13 @@ list, so every damaged log is a well-formed MCAP file whose *content* is wrong i
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import subprocess
 import sys
-from collections.abc import Callable, Iterable, Sequence
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -215,6 +217,63 @@ class Run:
         return [line for line in self.stderr.splitlines() if line.strip()]
 
 
+#: ``LLPIPE_WARM`` of the warm worker :func:`warm_worker` started (None: every call cold)
+_warm_spec: str | None = None
+LLPIPE = REPO / ".venv" / "bin" / "llpipe"
+
+# The client of a warm call (what ``makeguard run`` does, without its journal): hand argv to
+# the worker with this process's standard input, output and error, exit with the child's
+# status; with no worker, start the cold command given after "--cold".
+_WARM_CLIENT = """
+import os, sys
+from pipeline.makeguard import _run_warm
+i = sys.argv.index("--cold")
+status = _run_warm(sys.argv[1:i], 1)
+if status is None:
+    os.execv(sys.argv[i + 1], sys.argv[i + 1:])
+rc, _ = status
+sys.exit(rc if rc >= 0 else 128 - rc)
+"""
+
+
+@contextlib.contextmanager
+def warm_worker() -> Iterator[None]:
+    """Run the plain calls of :func:`llpipe` (no ``wrap``, no ``preexec_fn``, the package's
+    CLI) in a child of a warm worker while inside, as ``make`` runs every recipe
+    (pipeline/warm.py): the same CLI code on the same arguments, in a fresh fork with the
+    caller's environment, folder and standard streams, without paying about a second of
+    imports a call (most of this suite's time). ``LLPIPE_TEST_COLD=1`` starts every call
+    cold. The worker ends with the helper that started it (it follows its parent)."""
+    global _warm_spec
+    if os.environ.get("LLPIPE_TEST_COLD") == "1" or not LLPIPE.exists():
+        yield
+        return
+    address = f"\\0llpipe-warm-reliability-{os.getpid()}-{time.monotonic_ns()}"
+    parent = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import subprocess, sys; "
+            f"p = subprocess.Popen([sys.executable, '-m', 'pipeline.warm', {address!r}], "
+            "stdout=subprocess.PIPE); print(p.stdout.readline().decode().strip(), flush=True); "
+            "sys.stdin.read()",
+        ],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        cwd=REPO,
+    )
+    assert parent.stdin is not None and parent.stdout is not None
+    try:
+        assert parent.stdout.readline().strip() == "listening"
+        _warm_spec = f"{address}\n{LLPIPE.resolve()}"
+        yield
+    finally:
+        _warm_spec = None
+        parent.stdin.close()
+        parent.wait(timeout=30)
+
+
 def llpipe(
     *args: str | Path,
     module: str = "pipeline",
@@ -222,10 +281,17 @@ def llpipe(
     preexec_fn: Callable[[], None] | None = None,
 ) -> Run:
     """Run ``python -m pipeline ARGS`` (the real CLI, with the worktree on the path), behind
-    the command prefix ``wrap`` (e.g. ``setpriv ...``) and ``preexec_fn`` in the child."""
+    the command prefix ``wrap`` (e.g. ``setpriv ...``) and ``preexec_fn`` in the child;
+    inside :func:`warm_worker` a plain call runs in a warm worker's child instead."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
+    cold = [sys.executable, "-m", module, *map(str, args)]
+    argv = [*wrap, *cold]
+    if _warm_spec is not None and module == "pipeline" and not wrap and preexec_fn is None:
+        env["LLPIPE_WARM"] = _warm_spec
+        warm = [str(LLPIPE), *map(str, args)]
+        argv = [sys.executable, "-S", "-c", _WARM_CLIENT, *warm, "--cold", *cold]
     p = subprocess.run(
-        [*wrap, sys.executable, "-m", module, *map(str, args)],
+        argv,
         capture_output=True,
         text=True,
         env=env,

@@ -47,9 +47,20 @@ from reliability_cases import (
     short_counts,
     swap_chunks,
     tree,
+    warm_worker,
 )
 
 pytestmark = pytest.mark.slow  # damaged campaigns through every stage: `make test` runs it
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _warm() -> Iterator[None]:
+    """The plain CLI calls in a warm worker's children, as make runs them (reliability_cases
+    :func:`warm_worker`: about a second of imports saved a call, most of this file's time);
+    the calls under a limit, a namespace or another user still start cold."""
+    with warm_worker():
+        yield
+
 
 TRIAL = "passive-1"
 TRIAL_LOG = "trial_passive_1.mcap"
