@@ -118,7 +118,7 @@ def test_page_is_written_only_with_a_truth(tmp_path: Path) -> None:
 def test_no_stage_and_no_ordinary_page_reads_the_truth() -> None:
     """Only the accuracy checks (pipeline/validation) and the simulator write or read truth/."""
     root = Path(__file__).parents[2] / "pipeline"
-    for folder in ("stages", "report", "cli", "io"):
+    for folder in ("stages", "estimation", "physics", "report", "cli", "io"):
         for p in (root / folder).rglob("*.py"):
             text = p.read_text(encoding="utf-8")
             if p.name == "validate.py" or p.name == "synth.py":
