@@ -59,6 +59,7 @@ from dataclasses import dataclass, replace
 from functools import cache
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -194,6 +195,15 @@ def load_tables(path: str | None = None) -> HydroTables:
         cd_2d=float(d["end_effects"]["cd_two_dimensional"]),
         lift_side=float(d["lift"]["side"]),
     )
+
+
+@cache
+def data_section(name: str, path: str | None = None) -> dict[str, Any]:
+    """One table of the hydrodynamics data file (``None``: the packaged file), as read."""
+    p = Path(path) if path is not None else default_tables_path()
+    section = tomllib.loads(p.read_text(encoding="utf-8"))[name]
+    assert isinstance(section, dict)
+    return dict(section)
 
 
 def keulegan_carpenter(amplitude_m_s: float, frequency_hz: float, diameter_m: float) -> float:

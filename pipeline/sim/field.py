@@ -44,9 +44,21 @@ def body_relative(q_world_body: npt.ArrayLike, world_yz: npt.ArrayLike) -> Float
 
 
 def body_relative_r(r_world_body: npt.ArrayLike, world_yz: npt.ArrayLike) -> FloatArray:
-    """:func:`body_relative` from rotation matrices R_wb of shape (T, 3, 3)."""
+    """:func:`body_relative` from rotation matrices R_wb of shape (T, 3, 3).
+
+    ``world_yz`` may also hold all three world components (x, y, up), shape (T, 3): the
+    axial (world x) part then enters the ring plane through pitch and yaw.
+    """
     r = np.asarray(r_world_body, dtype=np.float64)  # columns are body axes in world
     w = np.asarray(world_yz, dtype=np.float64)
+    if w.shape[-1] == 3:
+        return np.stack(
+            [
+                r[..., 0, 1] * w[..., 0] + r[..., 1, 1] * w[..., 1] + r[..., 2, 1] * w[..., 2],
+                r[..., 0, 2] * w[..., 0] + r[..., 1, 2] * w[..., 1] + r[..., 2, 2] * w[..., 2],
+            ],
+            axis=-1,
+        )
     # body = R^T world, world = (0, w_y, w_z)
     by = r[..., 1, 1] * w[..., 0] + r[..., 2, 1] * w[..., 1]
     bz = r[..., 1, 2] * w[..., 0] + r[..., 2, 2] * w[..., 1]
@@ -69,8 +81,8 @@ def ring_coefficients(
         v_rel_world: world (y, up) hull velocity relative to the fluid, (T, 2) [m/s].
         dv_rel_world: its rate, (T, 2) [m/s^2].
         du_world: world (y, up) fluid acceleration at the ring, (T, 2) [m/s^2].
-        hessian_world: (d2p/dy dz, d2p/dz2) of the ambient wave pressure, world (y, up),
-            (T, 2) [Pa/m^2] (:func:`pipeline.sim.wavegen.pressure_hessian`; None: uniform).
+        hessian_world: the ambient wave pressure's world Hessian, (T, 3, 3), or its
+            (d2p/dy dz, d2p/dz2), (T, 2) [Pa/m^2] (:func:`body_hessian`; None: uniform).
     """
     hess = None if hessian_world is None else body_hessian(r_world_body, hessian_world)
     return flow.coefficients(
@@ -82,13 +94,20 @@ def ring_coefficients(
 
 
 def body_hessian(r_world_body: npt.ArrayLike, hessian_world: npt.ArrayLike) -> FloatArray:
-    """(H_yz, (H_zz - H_yy) / 2) in the ring-plane body axes of a world (y, up) Hessian, (T, 2).
+    """(H_yz, (H_zz - H_yy) / 2) in the ring-plane body axes of a world Hessian, (T, 2).
 
-    The world Hessian is [[-H_zz, H_yz], [H_yz, H_zz]] (harmonic); in body axes H_b = M^T H M
-    with M the world (y, up) components of body y and z.
+    ``hessian_world`` is either the full world (x, y, up) Hessian, shape (T, 3, 3)
+    (:func:`pipeline.sim.wavegen.pressure_hessian_world`; an oblique wave has
+    H_yy = -cos^2 beta H_zz), or the pair (H_yz, H_zz) of a wave travelling along world y,
+    shape (T, 2), whose (y, up) Hessian is [[-H_zz, H_yz], [H_yz, H_zz]]. In body axes
+    H_b = M^T H M with M the world components of body y and z.
     """
     r = np.asarray(r_world_body, dtype=np.float64)
     h = np.asarray(hessian_world, dtype=np.float64)
+    if h.shape[-2:] == (3, 3):
+        m3 = r[..., :, 1:3]  # columns: body y, z in world (x, y, up)
+        hb3 = np.swapaxes(m3, -1, -2) @ h @ m3
+        return np.stack([hb3[..., 0, 1], 0.5 * (hb3[..., 1, 1] - hb3[..., 0, 0])], axis=-1)
     hyz, hzz = h[..., 0], h[..., 1]
     m = np.stack(
         [np.stack([r[..., 1, 1], r[..., 1, 2]], -1), np.stack([r[..., 2, 1], r[..., 2, 2]], -1)],

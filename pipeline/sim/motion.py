@@ -199,8 +199,8 @@ def _onboard_force(
             """What the ring's modules read of the hydrostatic field (H1 for absolute)."""
             return static_reading(g_b, height, ob.gamma[ri], ob.alpha[ri], rho, g, r_m, ab, x_r)
 
-        rel = np.stack([v - u[:, ri, 0], -u[:, ri, 1]], axis=-1)
-        drel = np.stack([a - du[:, ri, 0], -du[:, ri, 1]], axis=-1)
+        rel = _relative(v, u[:, ri])
+        drel = _relative(a, du[:, ri])
         h_ri = None if hess is None else hess[:, ri]
         coef = ring_coefficients(flows[ri], r_true, rel, drel, du[:, ri], h_ri)
         dp = module_readings(coef, ob.gamma[ri], ob.alpha[ri], ab)
@@ -223,6 +223,17 @@ def _onboard_force(
         # thrust is allocated in the world: the horizontal (world y) part of the body force
         total += np.nan_to_num(r_meas[:, 1, 1] * fy + r_meas[:, 1, 2] * fz)
     return total
+
+
+def _relative(v: FloatArray, flow: FloatArray) -> FloatArray:
+    """World hull-relative vector of a hull moving along world y at ``v`` in ``flow``.
+
+    ``flow`` is world (y, up), shape (cells, 2), or (x, y, up), shape (cells, 3); the result
+    has the same components: (v - U_y, -U_z) or (-U_x, v - U_y, -U_z).
+    """
+    if flow.shape[-1] == 3:
+        return np.stack([-flow[..., 0], v - flow[..., 1], -flow[..., 2]], axis=-1)
+    return np.stack([v - flow[..., 0], -flow[..., 1]], axis=-1)
 
 
 def _subset(ob: Onboard, cells: npt.NDArray[np.int64]) -> Onboard:
@@ -270,8 +281,9 @@ def simulate_loop(
         t_s: uniform grid times, shape (T,) [s].
         flow_y: world horizontal flow per ring, (cells, rings, T) [m/s].
         flow_rate_y: its rate, (cells, rings, T) [m/s^2].
-        flow_yz: world (y, up) flow per ring, (cells, rings, T, 2) [m/s] (for the field).
-        flow_rate_yz: its rate, (cells, rings, T, 2) [m/s^2].
+        flow_yz: world (y, up) flow per ring, (cells, rings, T, 2), or (x, y, up),
+            (cells, rings, T, 3) [m/s] (for the field).
+        flow_rate_yz: its rate, the same shape [m/s^2].
         quaternions: body-to-world attitude, (cells, T, 4).
         modes: controller per cell (PASSIVE, PID or LLFF), shape (cells,).
         gains: (PID gains, LLFF PD gains).
@@ -279,8 +291,9 @@ def simulate_loop(
         onboard: the vehicle's sensing for LLFF.
         rng: random generator (measurement noise).
         position_noise_m: rms noise of the mocap position the controller uses [m].
-        hessian_yz: the wave pressure's (d2p/dy dz, d2p/dz2) per ring, (cells, rings, T, 2)
-            [Pa/m^2] (:func:`pipeline.sim.wavegen.pressure_hessian`; None: uniform flows).
+        hessian_yz: the wave pressure's world Hessian per ring, (cells, rings, T, 3, 3), or its
+            (d2p/dy dz, d2p/dz2), (cells, rings, T, 2) [Pa/m^2]
+            (:func:`pipeline.sim.field.body_hessian`; None: uniform flows).
     """
     n_cells, n_rings, n_t = flow_y.shape
     dt = float(t_s[1] - t_s[0])
@@ -337,7 +350,7 @@ def simulate_loop(
         r_i = rot[:, i]
         hydro = np.zeros(n_cells)
         for r in range(n_rings):
-            rel = np.stack([v - flow_yz[:, r, i, 0], -flow_yz[:, r, i, 1]], axis=-1)
+            rel = _relative(v, flow_yz[:, r, i])
             f_vel = flows[r].velocity_force(body_relative_r(r_i, rel), seg[r])
             # world y = R[1, 1] body y + R[1, 2] body z
             f_vel_y = r_i[:, 1, 1] * f_vel[:, 0] + r_i[:, 1, 2] * f_vel[:, 1]

@@ -35,7 +35,7 @@ from pipeline.sim.sensors import (
     imperfect_counts,
 )
 from pipeline.sim.spec import RING_X_M, STATION_M, CampaignSpec
-from pipeline.sim.wavegen import PlateRun, flow_and_rate, pressure_hessian
+from pipeline.sim.wavegen import PlateRun, flow_and_rate3, pressure_hessian_world
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -144,13 +144,13 @@ def record_log(
         roll, pitch, yaw = (_interp(motion, k, t) for k in ("roll", "pitch", "yaw"))
         q = attitude_quaternions(roll, pitch, yaw, v.world_up)
         g_b = gravity_body(q, v.world_up)
-        u, du = flow_and_rate(motion.flows[r], t)
+        u, du = flow_and_rate3(motion.flows[r], t)  # world (x, y, up)
         vel = _interp(motion, "v_m_s", t)
         acc = _interp(motion, "a_m_s2", t)
-        rel = np.stack([vel - u[:, 0], -u[:, 1]], axis=-1)
-        drel = np.stack([acc - du[:, 0], -du[:, 1]], axis=-1)
+        rel = np.stack([-u[:, 0], vel - u[:, 1], -u[:, 2]], axis=-1)
+        drel = np.stack([-du[:, 0], acc - du[:, 1], -du[:, 2]], axis=-1)
         flow = ring_flow_model(spec.hydrodynamics, v, spec.tank, plate, RING_X_M[r], ring.radius_m)
-        hess = pressure_hessian(motion.flows[r], t, v.fluid_density_kg_m3)
+        hess = pressure_hessian_world(motion.flows[r], t, v.fluid_density_kg_m3)
         coef = ring_coefficients(flow, rotation_matrices(q), rel, drel, du, hess)
         n_modes = flow.n_modes
         fy, fz = ring_force(coef, ring.radius_m, ring.segment_length_m)
@@ -196,8 +196,9 @@ def record_log(
             "gy": g_b[:, 1],
             "gz": g_b[:, 2],
             "y_m": STATION_M[1] + _interp(motion, "y_m", t),
-            "flow_y_m_s": u[:, 0],
-            "flow_z_m_s": u[:, 1],
+            "flow_x_m_s": u[:, 0],
+            "flow_y_m_s": u[:, 1],
+            "flow_z_m_s": u[:, 2],
         }
         truth_dir.mkdir(parents=True, exist_ok=True)
         pq.write_table(pa.table(cols), truth_dir / f"{ring.name}.parquet", compression="zstd")

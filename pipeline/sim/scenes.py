@@ -36,9 +36,9 @@ from pipeline.sim.spec import (
 from pipeline.sim.sway import SwayHull
 from pipeline.sim.wavegen import (
     RingFlow,
-    flow_and_rate,
+    flow_and_rate3,
     plate_flow,
-    pressure_hessian,
+    pressure_hessian_world,
     residual_flow,
 )
 
@@ -217,25 +217,25 @@ def simulate_trials(
     flows: list[tuple[RingFlow, ...]] = []
     fy = np.zeros((n, n_r, grid.size))
     dfy = np.zeros_like(fy)
-    fyz = np.zeros((n, n_r, grid.size, 2))
+    fyz = np.zeros((n, n_r, grid.size, 3))  # world (x, y, up)
     dfyz = np.zeros_like(fyz)
-    hess = np.zeros_like(fyz)
+    hess = np.zeros((n, n_r, grid.size, 3, 3))
     for i, tr in enumerate(spec.trials):
         t_rng = np.random.default_rng(rng.integers(2**63))
         rf = tuple(plate_flow(tr.plate, spec.tank, RING_X_M[r], t_rng) for r in range(n_r))
         flows.append(rf)
         for r in range(n_r):
-            u, du = flow_and_rate(rf[r], grid)
+            u, du = flow_and_rate3(rf[r], grid)
             fyz[i, r], dfyz[i, r] = u, du
-            hess[i, r] = pressure_hessian(rf[r], grid, v.fluid_density_kg_m3)
-            fy[i, r], dfy[i, r] = u[:, 0], du[:, 0]
+            hess[i, r] = pressure_hessian_world(rf[r], grid, v.fluid_density_kg_m3)
+            fy[i, r], dfy[i, r] = u[:, 1], du[:, 1]
     am = spec.attitude
     trim = np.radians(rng.normal(0.0, 1.0, (n, 2)))
     roll = trim[:, :1] + oscillator(
         dfy.mean(axis=1), GRID_DT_S, am.roll_hz, am.roll_damping, am.roll_gain
     )
     pitch = trim[:, 1:] + oscillator(
-        dfyz[:, 0, :, 1] - dfyz[:, -1, :, 1],
+        dfyz[:, 0, :, 2] - dfyz[:, -1, :, 2],
         GRID_DT_S,
         am.pitch_hz,
         am.pitch_damping,

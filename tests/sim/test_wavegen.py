@@ -103,69 +103,84 @@ def test_envelope_and_residual_flow_decay() -> None:
     assert speed[t > 24].max() < 0.03 * math.exp(-8 / 1.2) * 3
 
 
-def test_vertical_orbital_ratio_follows_linear_wave_theory() -> None:
-    from pipeline.physics.waves import wave_number as k_of_omega
+@pytest.mark.parametrize("f_hz", [0.3, 0.6])
+def test_oblique_wave_kinematics_and_hessian_against_a_brute_force_airy_potential(
+    f_hz: float,
+) -> None:
+    """The 3-D Airy potential of a wave travelling at 35 degrees, differentiated numerically.
 
-    tank = TankGeometry()
-    for f_hz in (0.3, 0.6):
-        plate = PlateRun(f_hz, 0.02, t_on_s=1.0, t_off_s=80.0)
-        flow = plate_flow(plate, tank, 0.0, np.random.default_rng(3), n_turbulence=0)
-        t = np.arange(30.0, 60.0, 0.002)
-        u = flow.velocity(t)
-        k = k_of_omega(2 * math.pi * f_hz, tank.depth_m)
-        expected = math.tanh(k * (tank.depth_m - tank.hull_depth_m))
-        # the fundamental's amplitudes by projection on sin / cos at omega
-        w = 2 * math.pi * f_hz
-        amp_y = np.hypot(*(2 * np.mean(u[:, 0] * b(w * t)) for b in (np.sin, np.cos)))
-        amp_z = np.hypot(*(2 * np.mean(u[:, 1] * b(w * t)) for b in (np.sin, np.cos)))
-        assert amp_z / amp_y == pytest.approx(expected, rel=0.01)
-
-
-def test_wave_pressure_hessian_and_its_mode_2_against_the_airy_potential() -> None:
+    Velocity = grad phi (all three components), pressure = -rho dphi/dt, its Hessian by
+    central differences, and the field's mode 2 against the ambient pressure's mode 2 on the
+    hull section (doubled by the cylinder): nothing here uses the model's closed forms.
+    """
     from pipeline.physics.attitude import quaternion_from_roll_pitch_yaw, rotation_matrices
     from pipeline.physics.hydro import MEASURED, HullFlow
     from pipeline.physics.waves import potential
     from pipeline.physics.waves import wave_number as k_of_omega
     from pipeline.sim.field import ring_coefficients
-    from pipeline.sim.wavegen import flow_amplitude_m_s, pressure_hessian
+    from pipeline.sim.wavegen import flow_amplitude_m_s, pressure_hessian_world
 
-    rho, r_hull = 998.0, 0.1
+    rho, r_hull, x_ring = 998.0, 0.1, 0.28
     tank = TankGeometry(harmonic2=0.0)
-    plate = PlateRun(0.6, 0.022, t_on_s=1.0, t_off_s=80.0)
-    flow = plate_flow(plate, tank, 0.0, np.random.default_rng(0), n_turbulence=0)
+    beta = tank.incidence_rad
+    assert math.degrees(beta) == pytest.approx(35.0)
+    plate = PlateRun(f_hz, 0.03, t_on_s=1.0, t_off_s=80.0)
+    flow = plate_flow(plate, tank, x_ring, np.random.default_rng(0), n_turbulence=0)
     w, h, eta = plate.omega_rad_s, tank.depth_m, tank.depth_m - tank.hull_depth_m
     k = k_of_omega(w, h)
-    u0 = flow_amplitude_m_s(plate, tank, 0.0)
-    amp = u0 * math.sinh(k * h) / (w * math.cosh(k * eta))  # surface amplitude giving u0
+    u_h = flow_amplitude_m_s(plate, tank, x_ring) / math.cos(beta)  # along the travel
+    amp = u_h * math.sinh(k * h) / (w * math.cosh(k * eta))  # surface amplitude
     c, _ = wave_speeds(plate.frequency_hz, h)
-    lag = tank.distance_m / c + plate.t_on_s
-    x_a = (w * lag + math.pi / 2) / k  # where the Airy wave's u is u0 sin(w (t - lag))
-    t0, z0, e = 40.0, -tank.hull_depth_m, 1e-3
+    s_a = (w * (tank.distance_m / c + plate.t_on_s) + math.pi / 2) / k
+    dx, dy = -math.sin(beta), math.cos(beta)  # direction of travel in world (x, y)
+    x0, y0, z0 = -x_ring, 0.0, -tank.hull_depth_m  # the ring (body x = world -x)
 
-    def p(x: float | np.ndarray, z: float | np.ndarray) -> np.ndarray:
-        dphi = potential(amp, w, h, x, z, t0 + 1e-4) - potential(amp, w, h, x, z, t0 - 1e-4)
-        return np.asarray(-rho * dphi / 2e-4)
+    def phi(x: float, y: float, z: float, t: float) -> float:
+        return float(potential(amp, w, h, s_a + dx * x + dy * y, z, t))
 
-    # the kinematics match the Airy wave at the ring
-    u = flow.velocity(np.array([t0]))[0]
-    du = (potential(amp, w, h, x_a + e, z0, t0) - potential(amp, w, h, x_a - e, z0, t0)) / (2 * e)
-    assert u[0] == pytest.approx(float(du), rel=1e-5)
-    # numerical Hessian of the Airy pressure against the model's
-    h_yz = (p(x_a + e, z0 + e) - p(x_a + e, z0 - e) - p(x_a - e, z0 + e) + p(x_a - e, z0 - e)) / (
-        4 * e * e
-    )
-    h_zz = (p(x_a, z0 + e) - 2 * p(x_a, z0) + p(x_a, z0 - e)) / (e * e)
-    model = pressure_hessian(flow, np.array([t0]), rho)[0]
-    np.testing.assert_allclose(model, [float(h_yz), float(h_zz)], rtol=1e-3)
+    def p(x: float, y: float, z: float, t: float) -> float:
+        return -rho * (phi(x, y, z, t + 1e-4) - phi(x, y, z, t - 1e-4)) / 2e-4
+
+    e = 1e-3
+    steps = np.eye(3) * e
+    for t0 in (40.0, 40.7, 41.9):
+        pt = np.array([x0, y0, z0])
+        grad = [(phi(*(pt + d), t0) - phi(*(pt - d), t0)) / (2 * e) for d in steps]
+        model_u = flow.velocity3(np.array([t0]))[0]
+        np.testing.assert_allclose(model_u, grad, rtol=1e-5, atol=1e-7 * u_h)
+        hess = np.empty((3, 3))
+        for i in range(3):
+            for j in range(3):
+                di, dj = steps[i], steps[j]
+                hess[i, j] = (
+                    p(*(pt + di + dj), t0)
+                    - p(*(pt + di - dj), t0)
+                    - p(*(pt - di + dj), t0)
+                    + p(*(pt - di - dj), t0)
+                ) / (4 * e * e)
+        model_h = pressure_hessian_world(flow, np.array([t0]), rho)[0]
+        scale = float(np.abs(hess).max())
+        np.testing.assert_allclose(model_h, hess, atol=2e-3 * scale)
+        # p_yy = -cos^2(beta) p_zz, not -p_zz
+        assert hess[1, 1] == pytest.approx(-math.cos(beta) ** 2 * hess[2, 2], rel=2e-3)
+    # the ratios the issue names: U_z / U_y = tanh(k eta) / cos(beta), U_x / U_y = -tan(beta)
+    r1, _ = tank.vertical_ratios(f_hz)
+    assert r1 == pytest.approx(math.tanh(k * eta) / math.cos(beta), rel=1e-12)
     # the field's mode 2 is twice the ambient pressure's mode 2 on the hull (upright hull)
-    g = (np.arange(4096) + 0.5) * 2 * np.pi / 4096
-    amb = p(x_a + r_hull * np.sin(g), z0 - r_hull * np.cos(g))  # body z is down
+    t0 = 40.3
+    g = (np.arange(2048) + 0.5) * 2 * np.pi / 2048
+    amb = np.array(
+        [p(x0, y0 + r_hull * np.sin(gi), z0 - r_hull * np.cos(gi), t0) for gi in g]
+    )  # body y = world y, body z is down
     a2_amb = 2 * np.mean(amb * np.cos(2 * g))
     b2_amb = 2 * np.mean(amb * np.sin(2 * g))
     q = quaternion_from_roll_pitch_yaw(np.zeros(1), np.zeros(1), np.full(1, np.pi))
     hull = HullFlow.build(MEASURED, r_hull, 1.12, rho)
-    zero = np.zeros((1, 2))
-    coef = ring_coefficients(hull, rotation_matrices(q), zero, zero, zero, model[None])[0]
+    zero = np.zeros((1, 3))
+    model_h = pressure_hessian_world(flow, np.array([t0]), rho)
+    coef = ring_coefficients(hull, rotation_matrices(q), zero, zero, zero, model_h)[0]
     n = hull.n_modes
-    np.testing.assert_allclose([coef[1], coef[n + 1]], [2 * a2_amb, 2 * b2_amb], rtol=0.05)
-    assert abs(coef[1]) + abs(coef[n + 1]) > 0.5  # Pa: a visible mode 2
+    np.testing.assert_allclose(
+        [coef[1], coef[n + 1]], [2 * a2_amb, 2 * b2_amb], rtol=0.05, atol=0.02
+    )
+    assert abs(coef[1]) + abs(coef[n + 1]) > 0.3  # Pa: a visible mode 2
