@@ -33,7 +33,14 @@ with outward normal n = (sin gamma, cos gamma):
   Keulegan-Carpenter number KC = U_m T / D (Sarpkaya 1976; Williamson 1985); without a KC (a
   steady or unknown flow) C_d is the Cp table's own (1.14), C_a the potential-flow 1 and C_l 0;
 - C_d and C_l are scaled by the end-effect factor C_d(L/D) / C_d(2-D) of a finite cylinder
-  (Hoerner 1965): 0.62 for L/D = 5.6.
+  (Hoerner 1965): 0.62 for L/D = 5.6; C_a by the 3-D added-mass factor k_2(L/D) of a prolate
+  spheroid of the same L/D (Lamb 1932 art. 373): 0.909;
+- below KC = 1 the drag is the attached-flow Stokes-Wang drag, C_d = C_d(1) / KC (it grows
+  as 1/KC at fixed beta; Wang 1968, Sarpkaya 1986), and a share of the drag is skin friction
+  (half of the attached-flow drag in the Stokes-layer solution, 2 % of separated-flow drag,
+  by the attached share): it is in the strip force (:meth:`HullFlow.segment_force`, the
+  dynamics) but in no pressure, so the field's drag modes carry (1 - friction) of C_d and
+  the field integrates to :meth:`HullFlow.pressure_force`.
 
 ``source``: the source's S(24)/S(27) as corrected in docs/errata.md items 3-4, kept so that a user
 can see what the correction changes: no Froude-Krylov term, m_a = 0.1 m (C_a = 0.1), White's
@@ -46,9 +53,9 @@ As Fourier coefficients (P = sum a_n cos n gamma + b_n sin n gamma):
     b_1 = -rho R (f_k dU_y - C_a dv_y) + k s_1 sin psi + q v_y v_z
     a_n = k s_n cos n psi,  b_n = k s_n sin n psi     (n >= 2)
 
-with k = rho C_d |v|^2 / pi, q = side rho C_l / pi and f_k = 1 (measured) or 0 (source). By
-:func:`pipeline.physics.forces.ring_force` (F_y = -pi R l b_1, F_z = -pi R l a_1) this is exactly
-:meth:`HullFlow.segment_force`.
+with k = rho (1 - friction) C_d |v|^2 / pi, q = side rho C_l / pi and f_k = 1 (measured) or 0
+(source). By :func:`pipeline.physics.forces.ring_force` (F_y = -pi R l b_1, F_z = -pi R l a_1)
+this is exactly :meth:`HullFlow.pressure_force`, the strip force minus its skin friction.
 """
 
 from __future__ import annotations
@@ -95,6 +102,11 @@ class HydroTables:
         cd_finite: C_d of the finite cylinder at those L/D [-].
         cd_2d: C_d of the infinite cylinder in the same data [-].
         lift_side: +1 (lift towards body +z) or -1.
+        ca_l_over_d: L/D of the 3-D added-mass table [-].
+        ca_factor: k_2(L/D) of a prolate spheroid at those L/D [-].
+        kc_switch: KC below which C_d follows the Stokes-Wang 1/KC law [-].
+        friction_attached: skin-friction share of attached-flow (Stokes-Wang) drag [-].
+        friction_separated: skin-friction share of separated-flow drag [-].
     """
 
     added_mass_coefficient: float
@@ -109,6 +121,50 @@ class HydroTables:
     cd_finite: FloatArray
     cd_2d: float
     lift_side: float
+    ca_l_over_d: FloatArray
+    ca_factor: FloatArray
+    kc_switch: float
+    friction_attached: float
+    friction_separated: float
+
+    def added_mass_factor(self, length_over_diameter: float) -> float:
+        """k_2(L/D) / k_2(2-D): the 3-D correction of the sectional added mass [-].
+
+        Linear interpolation of the table; towards 1 linearly in D/L beyond its last point.
+        """
+        x = float(length_over_diameter)
+        if x >= self.ca_l_over_d[-1]:
+            w = self.ca_l_over_d[-1] / x
+            return float(w * self.ca_factor[-1] + (1.0 - w))
+        return float(np.interp(x, self.ca_l_over_d, self.ca_factor))
+
+    def drag_at(self, kc: float) -> float:
+        """C_d(KC) [-]: the oscillatory table, C_d(kc_switch) kc_switch / KC below kc_switch.
+
+        Below the switch the flow is attached and the drag the Stokes-Wang viscous drag,
+        which grows as 1/KC at fixed beta (hydrodynamics.toml [low_kc]).
+        """
+        k = float(kc)
+        table = float(np.interp(max(k, self.kc_switch), self.kc, self.cd))
+        if k >= self.kc_switch:
+            return table
+        return table * self.kc_switch / max(k, 1e-9)
+
+    def attached_share(self, kc: float | None) -> float:
+        """1 - w: the share of the quasi-steady field that stays attached [-].
+
+        w = C_d(KC) / C_d,steady of the oscillatory table, taken at KC >= kc_switch (below it
+        the flow is fully in the Stokes-Wang regime and the share is that at the switch).
+        """
+        if kc is None:
+            return 0.0
+        table = float(np.interp(max(float(kc), self.kc_switch), self.kc, self.cd))
+        return max(0.0, 1.0 - table / self.cd_steady)
+
+    def friction_share(self, kc: float | None) -> float:
+        """Skin-friction share of the drag, by the attached share [-] (no port sees it)."""
+        a = self.attached_share(kc)
+        return a * self.friction_attached + (1.0 - a) * self.friction_separated
 
     def cp_at(self, theta_rad: npt.ArrayLike) -> FloatArray:
         """Cp(theta) by linear interpolation of the table, symmetric and 2 pi periodic [-]."""
@@ -194,6 +250,11 @@ def load_tables(path: str | None = None) -> HydroTables:
         cd_finite=arr("end_effects", "cd_finite"),
         cd_2d=float(d["end_effects"]["cd_two_dimensional"]),
         lift_side=float(d["lift"]["side"]),
+        ca_l_over_d=arr("added_mass_3d", "length_over_diameter"),
+        ca_factor=arr("added_mass_3d", "factor"),
+        kc_switch=float(d["low_kc"]["kc_switch"]),
+        friction_attached=float(d["low_kc"]["friction_share_attached"]),
+        friction_separated=float(d["low_kc"]["friction_share_separated"]),
     )
 
 
@@ -228,6 +289,8 @@ class HullFlow:
         lift_side: +1 (body +z) or -1.
         shape: drag-mode shape s_1..s_N (s_1 = 1) [-].
         attached: attached-flow share 1 - w of the quasi-steady field (module docstring) [-].
+        friction: skin-friction share of the drag [-]: in the dynamics (the strip force) but
+            not in the pressure field, whose drag modes carry (1 - friction) of it.
     """
 
     kind: str
@@ -242,6 +305,7 @@ class HullFlow:
     lift_side: float
     shape: tuple[float, ...]
     attached: float | FloatArray = 0.0
+    friction: float | FloatArray = 0.0
 
     @classmethod
     def stack(cls, models: list[HullFlow]) -> HullFlow:
@@ -276,6 +340,7 @@ class HullFlow:
             first.lift_side,
             first.shape,
             col("attached"),
+            col("friction"),
         )
 
     @classmethod
@@ -319,17 +384,16 @@ class HullFlow:
         modes = t.cp_modes
         shape = tuple(float(c / modes[1]) for c in modes[1:])
         end = t.end_factor(length_m / (2.0 * radius_m))
+        ca_3d = t.added_mass_factor(length_m / (2.0 * radius_m))
         if kc is None:
             cd, ca, cl = t.cd_steady, t.added_mass_coefficient, 0.0
         else:
-            cd_kc, cm_kc, cl_kc = (float(x) for x in t.oscillatory(kc))
-            cd, ca, cl = cd_kc, cm_kc - 1.0, cl_kc
-        if added_mass_coefficient is not None:
-            ca = added_mass_coefficient
-        attached = max(0.0, 1.0 - cd / t.cd_steady)
+            _, cm_kc, cl_kc = (float(x) for x in t.oscillatory(kc))
+            cd, ca, cl = t.drag_at(kc), cm_kc - 1.0, cl_kc
+        ca = ca * ca_3d if added_mass_coefficient is None else added_mass_coefficient
         return cls(
             MEASURED, radius_m, length_m, density_kg_m3, nu_m2_s, 1.0, ca, cd * end, cl * end,
-            t.lift_side, shape, attached,
+            t.lift_side, shape, t.attached_share(kc), t.friction_share(kc),
         )  # fmt: skip
 
     def take(self, index: npt.ArrayLike) -> HullFlow:
@@ -341,8 +405,11 @@ class HullFlow:
             return np.asarray(np.asarray(x)[np.asarray(index)], dtype=np.float64)
 
         ca, cl, att = pick(self.added_mass_coefficient), pick(self.cl), pick(self.attached)
-        assert ca is not None and cl is not None and att is not None
-        return replace(self, added_mass_coefficient=ca, cd=pick(self.cd), cl=cl, attached=att)
+        fr = pick(self.friction)
+        assert ca is not None and cl is not None and att is not None and fr is not None
+        return replace(
+            self, added_mass_coefficient=ca, cd=pick(self.cd), cl=cl, attached=att, friction=fr
+        )
 
     @property
     def n_modes(self) -> int:
@@ -400,7 +467,8 @@ class HullFlow:
         speed2 = vy * vy + vz * vz
         speed = np.sqrt(speed2)
         rho, r = self.density_kg_m3, self.radius_m
-        k = rho * self.drag_coefficient(speed) * speed2 / math.pi
+        # the pressure carries the form drag only: (1 - friction) of C_d
+        k = rho * (1.0 - np.asarray(self.friction)) * self.drag_coefficient(speed) * speed2 / math.pi
         psi = np.arctan2(vy, vz)
         q = self.lift_side * rho * self.cl / math.pi
         n = self.n_modes
@@ -430,6 +498,28 @@ class HullFlow:
         drag = -half * self.drag_coefficient(speed) * speed
         lift = half * self.lift_side * self.cl
         return np.stack([drag * vy - lift * vy * vz, drag * vz + lift * vy * vy], axis=-1)
+
+    def friction_force(self, v_rel_yz: npt.ArrayLike, length_m: float) -> FloatArray:
+        """Skin-friction part (F_y, F_z) [N] of a strip's drag, shape (..., 2): no port sees it."""
+        v = np.asarray(v_rel_yz, dtype=np.float64)
+        speed = np.hypot(v[..., 0], v[..., 1])
+        half = 0.5 * self.density_kg_m3 * self.diameter_m * length_m
+        drag = -half * np.asarray(self.friction) * self.drag_coefficient(speed) * speed
+        return np.asarray(drag[..., None] * v, dtype=np.float64)
+
+    def pressure_force(
+        self,
+        v_rel_yz: npt.ArrayLike,
+        dv_rel_yz: npt.ArrayLike,
+        du_yz: npt.ArrayLike,
+        length_m: float,
+    ) -> FloatArray:
+        """(F_y, F_z) [N] of the strip's surface pressure: the strip force minus its friction.
+
+        What the field's mode 1 integrates to (-pi R l (b_1, a_1)).
+        """
+        total = self.segment_force(v_rel_yz, dv_rel_yz, du_yz, length_m)
+        return np.asarray(total - self.friction_force(v_rel_yz, length_m), dtype=np.float64)
 
     def segment_force(
         self,

@@ -31,15 +31,19 @@ def brute_force(coef: np.ndarray, seg: float = SEG) -> np.ndarray:
     return np.stack([fy, fz], axis=-1)
 
 
-def model(kind: str = MEASURED, kc: float | None = None) -> HullFlow:
-    return HullFlow.build(kind, R, L, RHO, kc=kc)
+def model(kind: str = MEASURED, kc: float | None = None, ca: float | None = None) -> HullFlow:
+    return HullFlow.build(kind, R, L, RHO, kc=kc, added_mass_coefficient=ca)
+
+
+def model_2d() -> HullFlow:
+    """The model with the 2-D potential-flow C_a = 1 (the constructions below are 2-D)."""
+    return model(ca=1.0)
 
 
 def test_held_hull_in_accelerating_flow_feels_froude_krylov_plus_added_mass() -> None:
     rng = np.random.default_rng(1)
     du = rng.normal(0.0, 1.0, (50, 2))
-    m = model()
-    assert m.added_mass_coefficient == 1.0  # potential flow without a KC
+    m = model_2d()
     # held: v = 0 and dv/dt = 0, so v_rel = -U (= 0 at this instant), dv_rel = -dU
     coef = m.coefficients(np.zeros_like(du), -du, du)
     f = brute_force(coef)
@@ -53,7 +57,7 @@ def test_held_hull_pressure_is_minus_rho_dphi_dt_of_the_potential() -> None:
     # independent construction: phi = U . x (1 + R^2 / r^2) around the held cylinder, so on
     # r = R the unsteady pressure is -rho d phi/dt = -2 rho R dU/dt . n (U = 0 at this instant)
     du = np.array([0.7, -0.3])
-    m = model()
+    m = model_2d()
     p = field(m.coefficients(np.zeros(2), -du, du), GAMMA)
     expected = -2 * RHO * R * (du[0] * np.sin(GAMMA) + du[1] * np.cos(GAMMA))
     np.testing.assert_allclose(p, expected, atol=1e-9)
@@ -62,7 +66,7 @@ def test_held_hull_pressure_is_minus_rho_dphi_dt_of_the_potential() -> None:
 def test_hull_accelerating_in_still_water_feels_minus_added_mass() -> None:
     rng = np.random.default_rng(2)
     dv = rng.normal(0.0, 1.0, (50, 2))
-    m = model()
+    m = model_2d()
     coef = m.coefficients(np.zeros_like(dv), dv, np.zeros_like(dv))
     np.testing.assert_allclose(brute_force(coef), -m.added_mass_kg(SEG) * dv, rtol=1e-9, atol=1e-9)
     # and the pressure is -rho d phi/dt of phi = -R^2 (V . x) / r^2: rho R dV/dt . n on r = R
@@ -85,7 +89,7 @@ def test_printed_s24_s26_s29_fail_the_froude_krylov_test() -> None:
     # S(29a,b) as printed: (m + m_a) dv/dt = m_a dU/dt: a free neutrally buoyant cylinder
     # (C_a = 1) would lag the fluid at half its acceleration; with the Froude-Krylov force it
     # moves with the fluid, dv/dt = (rho V + m_a) dU/dt / (m + m_a) = dU/dt exactly
-    m = model()
+    m = model_2d()
     mass = m.displaced_mass_kg()
     free_correct = m.flow_inertia_kg() / (mass + m.added_mass_kg())
     free_printed = m.added_mass_kg() / (mass + m.added_mass_kg())
@@ -93,7 +97,7 @@ def test_printed_s24_s26_s29_fail_the_froude_krylov_test() -> None:
     assert free_printed == pytest.approx(0.5)
 
 
-def test_field_integrates_to_the_segment_force() -> None:
+def test_field_integrates_to_the_pressure_force() -> None:
     rng = np.random.default_rng(3)
     v = rng.normal(0.0, 0.4, (200, 2))
     dv = rng.normal(0.0, 1.0, (200, 2))
@@ -101,7 +105,14 @@ def test_field_integrates_to_the_segment_force() -> None:
     for m in (model(kc=7.0), model(kc=3.0), model(), model(SOURCE)):
         coef = m.coefficients(v, dv, du)
         assert coef.shape == (200, 2 * m.n_modes)
-        np.testing.assert_allclose(brute_force(coef), m.segment_force(v, dv, du, SEG), atol=1e-9)
+        np.testing.assert_allclose(brute_force(coef), m.pressure_force(v, dv, du, SEG), atol=1e-9)
+        # the strip force adds the skin friction no pressure carries: -(rho/2) f C_d D l |v| v
+        speed = np.hypot(v[:, 0], v[:, 1])[:, None]
+        cd = m.drag_coefficient(speed[:, 0])[:, None]
+        friction = -0.5 * RHO * float(np.asarray(m.friction)) * cd * 2 * R * SEG * speed * v
+        np.testing.assert_allclose(
+            m.segment_force(v, dv, du, SEG) - brute_force(coef), friction, atol=1e-9
+        )
         fy, fz = ring_force(coef, R, SEG)
         np.testing.assert_allclose(np.stack([fy, fz], -1), brute_force(coef), atol=1e-9)
 
@@ -165,7 +176,7 @@ def test_model_field_base_pressure_matches_the_table() -> None:
     p = field(
         m.coefficients(np.array([w, 0.0]), np.zeros(2), np.zeros(2)), np.radians([90.0, 270.0])
     )
-    scale = 0.5 * RHO * w**2 * m.cd / t.cd_steady
+    scale = 0.5 * RHO * w**2 * (1 - m.friction) * m.cd / t.cd_steady
     c = t.cp_modes
     n = np.arange(1, c.size)
     expected = scale * np.array([np.sum(c[1:]), np.sum(c[1:] * np.cos(n * np.pi))])
@@ -181,5 +192,51 @@ def test_kc_coefficients_and_end_effect() -> None:
     assert 0.55 < t.end_factor(L / (2 * R)) < 0.7
     assert t.end_factor(1e6) == pytest.approx(1.0, abs=1e-3)
     assert keulegan_carpenter(0.4, 0.3, 0.2) == pytest.approx(0.4 / 0.06)
-    m = model(kc=3.0)
-    assert m.added_mass_coefficient == pytest.approx(float(t.oscillatory(3.0)[1]) - 1.0)
+    m = model(kc=3.0)  # C_m(KC) - 1, times the 3-D factor (test below)
+    ca_3d = t.added_mass_factor(L / (2 * R))
+    assert m.added_mass_coefficient == pytest.approx((float(t.oscillatory(3.0)[1]) - 1.0) * ca_3d)
+
+
+def test_3d_added_mass_factor_is_the_spheroid_k2_by_quadrature() -> None:
+    """k_2 = beta_0 / (2 - beta_0), beta_0 = a b^2 int_0^inf dl / ((b^2 + l)^2 sqrt(a^2 + l))
+    (Lamb 1932 art. 373), integrated numerically: an independent construction of the table."""
+    from scipy.integrate import quad
+
+    t = load_tables()
+
+    def k2(l_over_d: float) -> float:
+        a, b = l_over_d, 1.0  # semi-axes in units of the radius
+        beta0 = a * b * b * quad(lambda x: 1.0 / ((b * b + x) ** 2 * math.sqrt(a * a + x)), 0, np.inf)[0]
+        return beta0 / (2.0 - beta0)
+
+    for x, f in zip(t.ca_l_over_d, t.ca_factor, strict=True):
+        assert f == pytest.approx(k2(float(x)), abs=2e-4)
+    assert t.added_mass_factor(L / (2 * R)) == pytest.approx(k2(L / (2 * R)), abs=3e-3)
+    assert model().added_mass_coefficient == pytest.approx(0.909, abs=3e-3)
+    assert model(kc=3.0).added_mass_coefficient == pytest.approx(
+        (float(t.oscillatory(3.0)[1]) - 1.0) * t.added_mass_factor(L / (2 * R))
+    )
+
+
+def test_low_kc_drag_follows_stokes_wang_and_friction_is_not_in_the_pressure() -> None:
+    """Below KC = 1, C_d KC is constant (the Stokes-Wang law at fixed beta, whose formula is
+    evaluated here independently); it joins the table at KC = 1."""
+    t = load_tables()
+    end = t.end_factor(L / (2 * R))
+
+    def stokes_wang(kc: float, beta: float) -> float:
+        pb = math.pi * beta
+        return 1.5 * math.pi**3 / kc * (pb**-0.5 + 1.0 / pb - 0.25 * pb**-1.5)
+
+    beta = 0.2**2 / (1e-6 * 1.0 / 0.6)
+    for kc in (0.3, 0.5, 0.8):
+        ratio = t.drag_at(kc) / t.drag_at(1.0)
+        assert ratio == pytest.approx(stokes_wang(kc, beta) / stokes_wang(1.0, beta), rel=1e-9)
+        assert model(kc=kc).cd == pytest.approx(t.drag_at(kc) * end)
+    assert t.drag_at(1.0) == pytest.approx(float(t.cd[0]))
+    assert t.drag_at(1.0 - 1e-9) == pytest.approx(t.drag_at(1.0), rel=1e-6)
+    assert t.drag_at(4.0) == pytest.approx(float(t.oscillatory(4.0)[0]))
+    # attached flow: half the attached drag is friction; separated: a few per cent
+    m = model(kc=0.5)
+    assert 0.3 < float(m.friction) < 0.5
+    assert float(model().friction) == pytest.approx(0.02)

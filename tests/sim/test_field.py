@@ -43,7 +43,7 @@ def test_field_integrates_to_the_modelled_force(
     coef = ring_coefficients(flow, rot, v, dv, du)
     assert coef.shape == (1, 2 * flow.n_modes)
     fy, fz = brute_force(coef)
-    m = flow.segment_force(body_relative(q, v), body_relative(q, dv), body_relative(q, du), L_SEG)
+    m = flow.pressure_force(body_relative(q, v), body_relative(q, dv), body_relative(q, du), L_SEG)
     np.testing.assert_allclose(fy, m[:, 0], rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(fz, m[:, 1], rtol=1e-9, atol=1e-9)
     ry, _ = ring_force(coef, R, L_SEG)

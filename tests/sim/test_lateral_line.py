@@ -85,12 +85,15 @@ def test_noise_is_injected_at_the_stated_level(level: float) -> None:
 
 def test_measured_line_reads_the_froude_krylov_force_of_the_held_hull() -> None:
     # the measured model: a held hull (v = 0) in an accelerating flow without velocity (U = 0
-    # at this instant) reads (rho V + m_a) dU/dt = 2 rho V dU/dt for C_a = 1 (no KC: potential)
+    # at this instant) reads (rho V + m_a) dU/dt = (1 + C_a) rho V dU/dt, C_a the potential
+    # flow's 1 times the 3-D factor 0.909 of L/D = 5.6 (no KC)
     hull = SwayHull(HULL.mass_kg, 0.1, 0.1, 1.12, 998.0, hydrodynamics="measured")
     line = SimulatedLateralLine(hull, default_rings(), n_modes=3)
     du = np.array([-1.0, 0.3, 0.8])
     f_m = line.measure(np.zeros(3), -du, du=du)
-    np.testing.assert_allclose(f_m, 2 * hull.mass_kg * du, rtol=1e-9)
+    ca = float(np.asarray(hull.flow.added_mass_coefficient))
+    assert ca == pytest.approx(0.909, abs=3e-3)
+    np.testing.assert_allclose(f_m, (1 + ca) * hull.mass_kg * du, rtol=1e-9)
     # the printed S(26)/S(27) reading of the same flow: m_a dU/dt only
     np.testing.assert_allclose(LINE.measure(np.zeros(3), -du, du=du), 0.1 * HULL.mass_kg * du)
 
@@ -110,7 +113,9 @@ def test_measured_line_reads_the_sway_drag_with_the_mode_5_and_7_aliases() -> No
     line = SimulatedLateralLine(hull, default_rings(), n_modes=3)
     s = hull.flow.shape
     v = np.array([0.2, -0.15])  # sway flows: psi = +-90 deg, b_n = k s_n sin(n psi)
-    ratio = line.measure(v, 0 * v, du=0 * v) / hull.drag(v)
+    # the pressure carries the form drag only, (1 - friction) of the drag (skin friction)
+    ratio = line.measure(v, 0 * v, du=0 * v) / hull.drag(v) / (1 - float(hull.flow.friction))
     # b_5 = +k s_5, b_7 = -k s_7 for psi = 90 deg: fitted b_1 = k (s_1 - s_5 - s_7)
     np.testing.assert_allclose(ratio, s[0] - s[4] - s[6], rtol=1e-9)
     assert 1.03 < ratio[0] < 1.05
+    assert 0.2 < float(hull.flow.friction) < 0.4  # KC = 2: partly attached
