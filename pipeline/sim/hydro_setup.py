@@ -1,26 +1,25 @@
 """The example campaign under each hydrodynamics setting: the flow transfer the model implies.
 
 The flow at the hull was never measured in the source; what was measured is the force the
-lateral line saw (Supp. Fig. 2b: the vast majority of dynamic forces below 18 N) and the
-roll operating region (Supp. Fig. 2a: up to about 30 degrees). The plate-to-hull velocity
-transfer G (:class:`pipeline.sim.wavegen.TankGeometry`) is therefore inferred from the force
-level *through the hull-flow model*, and a different model implies a different G:
+lateral line saw (Supp. Fig. 2b, Supp. Discussion: "the vast majority of dynamic forces below
+18 N") and the roll operating region (Supp. Fig. 2a: up to about 30 degrees). The
+plate-to-hull velocity transfer G (:class:`pipeline.sim.wavegen.TankGeometry`) is therefore
+inferred from the force level *through the hull-flow model and the whole flow* (wave, bound
+harmonic, tank turbulence), by a stated rule (``pipeline/data/hydrodynamics.toml`` [transfer]):
 
-    G is chosen so that the largest held-hull RMS force of the two nominal disturbances
-    (A = 50 mm at 0.3 Hz, A = 22 mm at 0.6 Hz) equals the one the source setting gives with
-    its G = 4.3 (11.5 N, at 0.3 Hz; held hull in the uniform flow, KC and coefficients
-    included): the force level the source setting was built to match stays the same.
+    the 90th percentile of |F_y| over the held-hull samples of the campaign equals 18 N,
 
-    source:   G = 4.3   -> RMS 11.5 N (0.3 Hz, KC 6.8) and 9.4 N (0.6 Hz, KC 3.0)
-    measured: G = 0.738 -> RMS 6.5 N (0.3 Hz, KC 1.16) and 11.5 N (0.6 Hz, KC 0.51)
+where the held-hull samples are those of the LLFF trials (they hold the hull within a few
+millimetres, so it feels the whole inertial forcing (rho V + m_a) dU/dt; a free hull, passive
+or PID, moves with the water and feels only a small part), from the flow's arrival plus the
+plate's ramp to the plate stop, the force being the pressure force the lateral line sees
+(:meth:`pipeline.physics.hydro.HullFlow.pressure_force`, no skin friction) on the upright,
+held hull, summed over the rings (:func:`held_force_samples`, :func:`transfer_for_force_rule`;
+a test recomputes the default and checks the rule on a generated campaign's truth).
 
-(:func:`transfer_for_rms_force`; a test recomputes 0.738). RMS rather than peak: the source
-setting's drag-dominated force |sin| sin is peakier than the inertia-dominated sinusoid, and
-matching peaks (G = 0.845) put the campaign's 90th-percentile force at 18.7 N, just above the
-published "vast majority below 18 N". With the source's G the measured model's peak forces
-reach 43 N and 92 N, three to six times the measured level, above the 60 N thrust the
-controllers have. The roll and pitch gains, which were set to reach the roll
-operating region with G = 4.3, scale with 1 / G so that the attitude seen is the same.
+With the ``source`` setting the transfer stays 4.3 (the campaign before the correction). The
+roll and pitch gains, set to reach the roll operating region with G = 4.3, scale with 1 / G
+so that the attitude seen is the same.
 """
 
 from __future__ import annotations
@@ -31,10 +30,17 @@ from dataclasses import replace
 import numpy as np
 from scipy.optimize import brentq
 
-from pipeline.physics.hydro import MEASURED, SOURCE, HullFlow, keulegan_carpenter
+from pipeline.physics.hydro import (
+    MEASURED,
+    SOURCE,
+    HullFlow,
+    data_section,
+    keulegan_carpenter,
+)
+from pipeline.sim.field import ring_flow_model
 from pipeline.sim.motion import AttitudeModel
-from pipeline.sim.spec import CampaignSpec
-from pipeline.sim.wavegen import TankGeometry
+from pipeline.sim.spec import RING_X_M, CampaignSpec, default_campaign
+from pipeline.sim.wavegen import TankGeometry, arrival_time_s, flow_and_rate, plate_flow
 
 #: Nominal plate runs (amplitude [m], frequency [Hz]) of the two disturbances.
 NOMINAL_RUNS = ((0.05, 0.3), (0.022, 0.6))
@@ -73,10 +79,64 @@ def source_rms_force_n() -> float:
     return max(held_rms_force_n(SOURCE, SOURCE_TRANSFER, a, f) for a, f in NOMINAL_RUNS)
 
 
+#: Sample rate of the held-hull force samples of the rule [Hz].
+RULE_RATE_HZ = 50.0
+
+
+def held_force_samples(
+    spec: CampaignSpec, transfer: float, kind: str = MEASURED, seed: int = 24
+) -> np.ndarray:
+    """|F_y| [N] of the held, upright hull over the LLFF trials of ``spec`` (module docstring).
+
+    Each trial's flow at each ring is :func:`pipeline.sim.wavegen.plate_flow` with the given
+    transfer (turbulence drawn from ``seed``), sampled at :data:`RULE_RATE_HZ` from the flow's
+    arrival plus the ramp to the plate stop; the force is the sum over the rings of the
+    strip's pressure force for v = 0: v_rel = -U, dv_rel = -dU/dt (body y = world y, body z
+    down).
+    """
+    tank = replace(spec.tank, transfer=transfer)
+    rng = np.random.default_rng(seed)
+    v = spec.vehicle
+    out: list[np.ndarray] = []
+    for tr in spec.trials:
+        if tr.controller != "llff":
+            continue
+        t_rng = np.random.default_rng(rng.integers(2**63))
+        start = max(arrival_time_s(tr.plate, tank, x) for x in RING_X_M) + tr.plate.ramp_s
+        t = np.arange(start, tr.plate.t_off_s, 1.0 / RULE_RATE_HZ)
+        total = np.zeros(t.size)
+        for ring, x in zip(v.rings, RING_X_M, strict=True):
+            u, du = flow_and_rate(plate_flow(tr.plate, tank, x, t_rng), t)
+            body_u = np.stack([u[:, 0], -u[:, 1]], -1)
+            body_du = np.stack([du[:, 0], -du[:, 1]], -1)
+            m = ring_flow_model(kind, v, tank, tr.plate, x, ring.radius_m)
+            f = m.pressure_force(-body_u, -body_du, body_du, ring.segment_length_m)
+            total += f[:, 0]
+        out.append(np.abs(total))
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def force_rule() -> tuple[float, float]:
+    """(force [N], quantile [-]) of the packaged [transfer] rule."""
+    d = data_section("transfer")
+    return float(d["force_n"]), float(d["quantile"])
+
+
+def transfer_for_force_rule(spec: CampaignSpec | None = None, kind: str = MEASURED) -> float:
+    """G whose held-hull force quantile over ``spec`` (default campaign) meets the rule."""
+    sp = default_campaign(1.0) if spec is None else spec
+    force, q = force_rule()
+
+    def excess(g: float) -> float:
+        return float(np.quantile(held_force_samples(sp, g, kind), q)) - force
+
+    return float(brentq(excess, 0.05, 20.0, xtol=1e-4))
+
+
 def with_hydrodynamics(spec: CampaignSpec, hydrodynamics: str) -> CampaignSpec:
     """The campaign under a hydrodynamics setting, with the tank transfer and gains it implies.
 
-    ``measured`` keeps the defaults (G = 0.738, linear-wave orbital ratios); ``source``
+    ``measured`` keeps the defaults (G = 0.991, linear-wave orbital ratios); ``source``
     restores the campaign as it was before the correction (G = 4.3, r_v = 0.55, the old
     attitude gains).
     """

@@ -67,7 +67,7 @@ class AttitudeModel:
         roll_gain: g_r, roll acceleration per unit flow acceleration [rad/m]; like the pitch
             gain, set so that the plate runs reach the source's roll operating region (about
             30 degrees at 0.6 Hz, Supp. Fig. 2a): it scales with 1 / G of the flow transfer
-            (7.86 for G = 0.738, the source setting's 1.35 for G = 4.3; pitch 23.3 and 4.0).
+            (5.858 for G = 0.991, the source setting's 1.35 for G = 4.3; pitch 17.356 and 4.0).
         pitch_hz: pitch natural frequency [Hz].
         pitch_damping: zeta_p [-].
         pitch_gain: g_p [rad/m].
@@ -75,10 +75,10 @@ class AttitudeModel:
 
     roll_hz: float = 0.55
     roll_damping: float = 0.12
-    roll_gain: float = 7.86
+    roll_gain: float = 5.858
     pitch_hz: float = 0.7
     pitch_damping: float = 0.15
-    pitch_gain: float = 23.3
+    pitch_gain: float = 17.356
 
 
 def oscillator(

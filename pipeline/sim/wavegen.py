@@ -292,8 +292,9 @@ class TankGeometry:
         hull_depth_m: depth d of the hull's axis below the still surface [m].
         transfer: velocity transfer G (flow amplitude at the hull per plate root velocity A omega).
             Not a physical constant: inferred from the source's measured force level through
-            the hull-flow model (:mod:`pipeline.sim.hydro_setup`): 0.738 with the ``measured``
-            model, 4.3 with the ``source`` one.
+            the hull-flow model and the whole flow by the stated rule of
+            :mod:`pipeline.sim.hydro_setup` (the 90th percentile of the held hull's |F_y| is
+            18 N): 0.991 with the ``measured`` model, 4.3 with the ``source`` one.
         vertical_ratio: r_v, vertical over horizontal orbital velocity at the hull depth;
             ``None`` (default): linear wave theory, tanh(k (h - d)).
         harmonic2: relative amplitude of the second harmonic (wave steepness).
@@ -305,7 +306,7 @@ class TankGeometry:
     distance_m: float = 4.0
     incidence_rad: float = math.radians(35.0)
     hull_depth_m: float = 0.6
-    transfer: float = 0.738
+    transfer: float = 0.991
     vertical_ratio: float | None = None
 
     def vertical_ratios(self, frequency_hz: float) -> tuple[float, float]:

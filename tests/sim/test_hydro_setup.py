@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import numpy as np
 import pytest
 
 from pipeline.physics.hydro import MEASURED, SOURCE
@@ -18,18 +21,13 @@ from pipeline.sim.spec import default_campaign
 from pipeline.sim.wavegen import TankGeometry
 
 
-def test_the_default_transfer_is_the_one_the_force_level_implies() -> None:
-    g = transfer_for_rms_force(MEASURED, source_rms_force_n())
-    assert TankGeometry().transfer == pytest.approx(g, abs=5e-4)
-    forces = [held_rms_force_n(MEASURED, g, a, f) for a, f in NOMINAL_RUNS]
+def test_the_old_rms_anchor_is_not_the_default_any_more() -> None:
+    """The 11.5 N RMS anchor was the source model's own output (issue 24): the measured
+    model's G from it differs from the 18 N rule's by more than 20 %."""
+    g_old = transfer_for_rms_force(MEASURED, source_rms_force_n())
+    assert abs(TankGeometry().transfer / g_old - 1) > 0.2
+    forces = [held_rms_force_n(MEASURED, g_old, a, f) for a, f in NOMINAL_RUNS]
     assert max(forces) == pytest.approx(source_rms_force_n(), rel=1e-6)
-    # with the source's transfer the measured model's forces are several times the level
-    big = max(held_rms_force_n(MEASURED, SOURCE_TRANSFER, a, f) for a, f in NOMINAL_RUNS)
-    assert big > 3 * source_rms_force_n()
-    # the attitude gains scale with 1 / G
-    am = AttitudeModel()
-    assert am.roll_gain == pytest.approx(1.35 * SOURCE_TRANSFER / g, rel=2e-3)
-    assert am.pitch_gain == pytest.approx(4.0 * SOURCE_TRANSFER / g, rel=2e-3)
 
 
 def test_source_setting_restores_the_campaign_before_the_correction() -> None:
@@ -41,3 +39,66 @@ def test_source_setting_restores_the_campaign_before_the_correction() -> None:
     assert with_hydrodynamics(spec, MEASURED) == spec
     with pytest.raises(ValueError):
         with_hydrodynamics(spec, "other")
+
+
+def test_the_default_transfer_meets_the_18_n_rule() -> None:
+    """G is the root of the stated rule: the 90th percentile of the held hull's |F_y| = 18 N."""
+    from pipeline.sim.hydro_setup import force_rule, held_force_samples, transfer_for_force_rule
+
+    force, q = force_rule()
+    assert (force, q) == (18.0, 0.90)
+    g = transfer_for_force_rule()
+    assert TankGeometry().transfer == pytest.approx(g, abs=5e-4)
+    spec = default_campaign(1.0)
+    assert float(np.quantile(held_force_samples(spec, g), q)) == pytest.approx(force, rel=2e-3)
+    # held and free hulls are told apart: the rule counts the LLFF trials only
+    assert all(t.controller == "llff" for t in spec.trials if "llff" in t.name)
+    # the attitude gains scale with 1 / G
+    am = AttitudeModel()
+    assert am.roll_gain == pytest.approx(1.35 * SOURCE_TRANSFER / g, rel=2e-3)
+    assert am.pitch_gain == pytest.approx(4.0 * SOURCE_TRANSFER / g, rel=2e-3)
+
+
+@pytest.mark.slow
+def test_the_campaigns_held_hull_force_meets_the_rule_in_the_truth(tmp_path: Path) -> None:
+    """The generated full-length campaign's truth (the vehicle's pressure force, from the
+    flow's arrival plus the ramp to the plate stop): the 90th percentile over the LLFF
+    trials within 10 % of 18 N; the free hulls (PID) feel about rho V / (rho V + m_a) of it. Short holds
+    (the calibrations play no part) to keep the test's cost down."""
+    import json
+    from dataclasses import replace
+
+    import pyarrow.parquet as pq
+
+    from pipeline.sim.campaign import write_campaign
+    from pipeline.sim.spec import RING_X_M
+    from pipeline.sim.wavegen import arrival_time_s
+
+    full = default_campaign(1.0, clean=True)
+    keep = {"llff-low-1", "llff-low-2", "llff-low-3", "llff-low-fail", "llff-high-1"}
+    keep |= {"llff-high-2", "llff-high-3", "pid-low-1", "pid-high-1"}
+    spec = replace(
+        full,
+        calibrations=default_campaign(0.1, clean=True).calibrations,
+        trials=tuple(t for t in full.trials if t.name in keep),
+    )
+    campaign_dir = tmp_path / "raw"
+    write_campaign(spec, campaign_dir, seed=3)
+    held: list[np.ndarray] = []
+    free: list[np.ndarray] = []
+    for tr in spec.trials:
+        name = tr.log[: -len(".mcap")]
+        tdir = campaign_dir / "truth" / name
+        summary = json.loads((tdir / "summary.json").read_text())
+        start_ns = summary["plate"]["t_on_ns"] - round(tr.plate.t_on_s * 1e9)
+        rings = [pq.read_table(tdir / f"{r.name}.parquet").to_pandas() for r in spec.vehicle.rings]
+        t = (rings[0]["t_ns"].to_numpy() - start_ns) / 1e9
+        fy = sum(np.interp(t, (r["t_ns"].to_numpy() - start_ns) / 1e9, r["fy_n"]) for r in rings)
+        t0 = max(arrival_time_s(tr.plate, spec.tank, x) for x in RING_X_M) + tr.plate.ramp_s
+        sel = np.abs(np.asarray(fy)[(t >= t0) & (t <= tr.plate.t_off_s)])
+        (held if tr.controller == "llff" else free).append(sel)
+    p90 = float(np.quantile(np.concatenate(held), 0.9))
+    assert p90 == pytest.approx(18.0, rel=0.10), p90
+    # a free hull moves with the water: it feels about rho V dU/dt of the held (rho V + m_a) dU/dt
+    ratio = float(np.quantile(np.concatenate(free), 0.9)) / p90
+    assert 0.4 < ratio < 0.75, ratio
