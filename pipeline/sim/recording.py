@@ -21,6 +21,7 @@ from pipeline.io.mcap_write import Stream, write_log
 from pipeline.physics.attitude import gravity_body, roll_pitch, rotation_matrices
 from pipeline.physics.forces import ring_force
 from pipeline.physics.fourier import module_readings
+from pipeline.physics.hydro import HullFlow
 from pipeline.physics.hydrostatics import height_m, ring_static_reading
 from pipeline.sim.field import ring_coefficients, ring_flow_model
 from pipeline.sim.motion import attitude_quaternions
@@ -35,6 +36,7 @@ from pipeline.sim.sensors import (
     imperfect_counts,
 )
 from pipeline.sim.spec import RING_X_M, STATION_M, CampaignSpec
+from pipeline.sim.surface_truth import surface_force
 from pipeline.sim.wavegen import PlateRun, flow_and_rate3, pressure_hessian_world
 
 FloatArray = npt.NDArray[np.float64]
@@ -132,6 +134,8 @@ def record_log(
     starts_rings = rng.uniform(0.05, 0.6, len(v.rings))
     starts = rng.uniform(0.05, 0.6, 3)
     offsets_s: list[FloatArray] = []
+    models: list[HullFlow] = []
+    first: dict[str, Any] = {}
     # --- rings
     for r, ring in enumerate(v.rings):
         t = sample_times(rng, starts_rings[r], duration, rates.pressure_hz, rates.pressure_jitter_s)
@@ -152,6 +156,9 @@ def record_log(
         flow = ring_flow_model(spec.hydrodynamics, v, spec.tank, plate, RING_X_M[r], ring.radius_m)
         hess = pressure_hessian_world(motion.flows[r], t, v.fluid_density_kg_m3)
         coef = ring_coefficients(flow, rotation_matrices(q), rel, drel, du, hess)
+        models.append(flow)
+        if r == 0:
+            first = {"t": t, "t_ns": t_ns, "rot": rotation_matrices(q), "v": vel, "a": acc}
         n_modes = flow.n_modes
         fy, fz = ring_force(coef, ring.radius_m, ring.segment_length_m)
         # one model for the sim and the inversion: the design matrix of the ring's modules
@@ -202,6 +209,30 @@ def record_log(
         }
         truth_dir.mkdir(parents=True, exist_ok=True)
         pq.write_table(pa.table(cols), truth_dir / f"{ring.name}.parquet", compression="zstd")
+    # --- the vehicle: the pressure over the whole hull surface, at ring 1's samples
+    if first:
+        surface = (
+            tuple(models), motion.flows, tuple(RING_X_M[: len(v.rings)]),
+            tuple(ring.segment_length_m for ring in v.rings),
+            tuple(ring.radius_m for ring in v.rings),
+            plate, spec.tank, first["t"], first["v"], first["a"], first["rot"],
+            v.fluid_density_kg_m3,
+        )  # fmt: skip
+        f_surf = surface_force(*surface)
+        f_strip = surface_force(*surface, n_stations=1)  # the strip model: each ring's axis
+        pq.write_table(
+            pa.table(
+                {
+                    "t_ns": first["t_ns"],
+                    "fy_n": f_surf[:, 0],
+                    "fz_n": f_surf[:, 1],
+                    "fy_strip_n": f_strip[:, 0],
+                    "fz_strip_n": f_strip[:, 1],
+                }
+            ),
+            truth_dir / "vehicle.parquet",
+            compression="zstd",
+        )
     # --- pose
     t = sample_times(
         rng, starts[0], duration, rates.pose_hz, rates.pose_jitter_s, rates.pose_dropout_per_s
