@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from vehicle_truth import vehicle_fy
 
 from pipeline.config import Campaign, load_campaign
 from pipeline.metrics import nrmse
@@ -171,7 +172,6 @@ def force_errors(run: Run, trial_name: str) -> tuple[dict[str, float], dict[str,
     summary = truth_summary(run, trial.log)
     forces = pd.read_parquet(run.processed / "forces" / f"{trial.name}.parquet")
     t = forces["t_ns"].to_numpy()
-    vehicle_truth = np.zeros(t.size)
     errors: dict[str, float] = {}
     start = summary["disturbance_start_ns"]
     end = summary.get("disturbance_end_ns") or t[-1]
@@ -179,8 +179,9 @@ def force_errors(run: Run, trial_name: str) -> tuple[dict[str, float], dict[str,
     for ring in run.campaign.vehicle.ring_names:
         truth = pd.read_parquet(run.raw / "truth" / trial.log.stem / f"{ring}.parquet")
         fy = np.interp(t, truth["t_ns"].to_numpy(), truth["fy_n"].to_numpy())
-        vehicle_truth += fy
         errors[ring] = nrmse(forces[f"{ring}_fy_n"], fy, window)
+    # the vehicle against the surface integral of the pressure, not the strips' sum
+    vehicle_truth = vehicle_fy(run.raw, trial.log.stem, t)
     errors["vehicle"] = nrmse(forces["fy_n"], vehicle_truth, window)
     failures = summary.get("failures") or []
     if failures:

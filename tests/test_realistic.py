@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pytest
+from vehicle_truth import vehicle_fy
 
 from pipeline.config import Campaign, load_campaign
 from pipeline.sim.campaign import default_campaign, write_campaign
@@ -108,10 +109,7 @@ def _forces_nrmse(run: Run, name: str, corr: dyn.Corrections) -> float:
     ).table.to_frame()
     s = run.truth(t.log.stem)
     tt = f["t_ns"].to_numpy()
-    truth = np.zeros(tt.size)
-    for r in run.campaign.vehicle.ring_names:
-        df = pd.read_parquet(run.raw / "truth" / t.log.stem / f"{r}.parquet")
-        truth += np.interp(tt, df["t_ns"], df["fy_n"])
+    truth = vehicle_fy(run.raw, t.log.stem, tt)  # the surface integral of the pressure
     m = (tt >= s["disturbance_start_ns"]) & (tt <= s["disturbance_end_ns"])
     err = f["fy_n"].to_numpy()[m] - truth[m]
     return float(np.sqrt(np.nanmean(err**2)) / np.sqrt(np.mean(truth[m] ** 2)))

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pytest
+from vehicle_truth import vehicle_fy
 
 from pipeline.config import Campaign, load_campaign
 
@@ -107,10 +108,7 @@ def _band_shares(r: Realistic) -> dict[str, float]:
         start = summary["disturbance_start_ns"]
         end = summary.get("disturbance_end_ns") or t[-1]
         window = (t >= start) & (t <= end)
-        truth = np.zeros(t.size)
-        for ring in r.campaign.vehicle.ring_names:
-            tr = pd.read_parquet(r.raw / "truth" / trial.log.stem / f"{ring}.parquet")
-            truth += np.interp(t, tr["t_ns"].to_numpy(), tr["fy_n"].to_numpy())
+        truth = vehicle_fy(r.raw, trial.log.stem, t)  # the surface integral of the pressure
         err = forces["fy_n"].to_numpy() - truth
         se = forces["fy_se_n"].to_numpy()
         ok = window & np.isfinite(err) & np.isfinite(se)

@@ -468,7 +468,13 @@ class HullFlow:
         speed = np.sqrt(speed2)
         rho, r = self.density_kg_m3, self.radius_m
         # the pressure carries the form drag only: (1 - friction) of C_d
-        k = rho * (1.0 - np.asarray(self.friction)) * self.drag_coefficient(speed) * speed2 / math.pi
+        k = (
+            rho
+            * (1.0 - np.asarray(self.friction))
+            * self.drag_coefficient(speed)
+            * speed2
+            / math.pi
+        )
         psi = np.arctan2(vy, vz)
         q = self.lift_side * rho * self.cl / math.pi
         n = self.n_modes

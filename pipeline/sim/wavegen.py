@@ -199,9 +199,7 @@ def flow_and_rate3(flow: RingFlow, t_s: npt.ArrayLike) -> tuple[FloatArray, Floa
     return u, du
 
 
-def pressure_hessian_world(
-    flow: RingFlow, t_s: npt.ArrayLike, density_kg_m3: float
-) -> FloatArray:
+def pressure_hessian_world(flow: RingFlow, t_s: npt.ArrayLike, density_kg_m3: float) -> FloatArray:
     """World (x, y, up) Hessian [Pa/m^2] of the waves' ambient pressure, shape (T, 3, 3).
 
     Per component, (H_yz, H_zz) from the linearised momentum equation (:func:`pressure_hessian`)
@@ -448,9 +446,7 @@ def plate_flow(
     f_j = turb.f_low_hz + (turb.f_high_hz - turb.f_low_hz) * draws[:, 0]
     rms = turb.intensity * u0 if turbulence_m_s is None else turbulence_m_s
     wave_accel = u0 * w * math.sqrt((1.0 + (2.0 * tank.harmonic2) ** 2) / 2.0)
-    amps = turbulence_amplitudes(
-        f_j, rms, turb.spectrum_exponent, wave_accel, turb.max_force_share
-    )
+    amps = turbulence_amplitudes(f_j, rms, turb.spectrum_exponent, wave_accel, turb.max_force_share)
     for j in range(n_t):
         a = float(amps[j])
         phase = float(2 * math.pi * draws[j, 1])

@@ -206,7 +206,12 @@ def test_3d_added_mass_factor_is_the_spheroid_k2_by_quadrature() -> None:
 
     def k2(l_over_d: float) -> float:
         a, b = l_over_d, 1.0  # semi-axes in units of the radius
-        beta0 = a * b * b * quad(lambda x: 1.0 / ((b * b + x) ** 2 * math.sqrt(a * a + x)), 0, np.inf)[0]
+        beta0 = (
+            a
+            * b
+            * b
+            * quad(lambda x: 1.0 / ((b * b + x) ** 2 * math.sqrt(a * a + x)), 0, np.inf)[0]
+        )
         return beta0 / (2.0 - beta0)
 
     for x, f in zip(t.ca_l_over_d, t.ca_factor, strict=True):

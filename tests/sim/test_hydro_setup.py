@@ -63,8 +63,8 @@ def test_the_default_transfer_meets_the_18_n_rule() -> None:
 def test_the_campaigns_held_hull_force_meets_the_rule_in_the_truth(tmp_path: Path) -> None:
     """The generated full-length campaign's truth (the vehicle's pressure force, from the
     flow's arrival plus the ramp to the plate stop): the 90th percentile over the LLFF
-    trials within 10 % of 18 N; the free hulls (PID) feel about rho V / (rho V + m_a) of it. Short holds
-    (the calibrations play no part) to keep the test's cost down."""
+    trials within 10 % of 18 N; the free hulls (PID) feel about rho V / (rho V + m_a) of it.
+    Short holds (the calibrations play no part) to keep the test's cost down."""
     import json
     from dataclasses import replace
 

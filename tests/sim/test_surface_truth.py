@@ -23,7 +23,9 @@ from pipeline.sim.wavegen import (
 )
 
 
-def _setup(f_hz: float, amp_m: float) -> tuple[Vehicle, PlateRun, TankGeometry, tuple[RingFlow, ...]]:
+def _setup(
+    f_hz: float, amp_m: float
+) -> tuple[Vehicle, PlateRun, TankGeometry, tuple[RingFlow, ...]]:
     vehicle = default_vehicle()
     plate = PlateRun(f_hz, amp_m, 1.0, 60.0)
     tank = TankGeometry()

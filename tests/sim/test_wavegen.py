@@ -162,7 +162,7 @@ def test_oblique_wave_kinematics_and_hessian_against_a_brute_force_airy_potentia
         scale = float(np.abs(hess).max())
         np.testing.assert_allclose(model_h, hess, atol=2e-3 * scale)
         # p_yy = -cos^2(beta) p_zz, not -p_zz
-        assert hess[1, 1] == pytest.approx(-math.cos(beta) ** 2 * hess[2, 2], rel=2e-3)
+        assert hess[1, 1] == pytest.approx(-(math.cos(beta) ** 2) * hess[2, 2], rel=2e-3)
     # the ratios the issue names: U_z / U_y = tanh(k eta) / cos(beta), U_x / U_y = -tan(beta)
     r1, _ = tank.vertical_ratios(f_hz)
     assert r1 == pytest.approx(math.tanh(k * eta) / math.cos(beta), rel=1e-12)
