@@ -10,6 +10,7 @@ error names the file and the key.
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass, replace
 from importlib import resources
@@ -19,6 +20,7 @@ from pipeline.config import Ring, TableReader, Vehicle, read_ring
 from pipeline.errors import ConfigError
 from pipeline.physics.hydro import HYDRODYNAMICS, keulegan_carpenter
 from pipeline.sim.sway import OscillatingFlow, SwayHull
+from pipeline.sim.wavegen import TankGeometry
 
 #: g [m/s^2] of the vehicle record; the 1-DOF sway study has no hydrostatics, so it is unused.
 STANDARD_GRAVITY_M_S2 = 9.81
@@ -130,6 +132,23 @@ def _rings(file: str, ll: TableReader) -> tuple[Ring, ...]:
     return rings
 
 
+def _flow(fl: TableReader) -> OscillatingFlow:
+    """The study's flow: from the campaign's plate-to-hull transfer, or given explicitly.
+
+    ``plate_amplitude_m`` A: a_d = G A 2 pi f_d with the example campaign's G
+    (:class:`pipeline.sim.wavegen.TankGeometry`, inferred from the source's 18 N,
+    :mod:`pipeline.sim.hydro_setup`): one source for the flow amplitude of the campaign and
+    the study. ``amplitude_m_s``: a_d itself (another set-up). Exactly one of the two.
+    """
+    f_d = fl.number("frequency_hz", positive=True)
+    if fl.has("plate_amplitude_m") == fl.has("amplitude_m_s"):
+        raise fl.fail("plate_amplitude_m", "give exactly one of plate_amplitude_m, amplitude_m_s")
+    if fl.has("amplitude_m_s"):
+        return OscillatingFlow(fl.number("amplitude_m_s", positive=True), f_d)
+    a_plate = fl.number("plate_amplitude_m", positive=True)
+    return OscillatingFlow(TankGeometry().transfer * a_plate * 2 * math.pi * f_d, f_d)
+
+
 def _hull(veh: TableReader, rings: tuple[Ring, ...], flow: OscillatingFlow) -> SwayHull:
     """The simulated hull of ``[vehicle]``: its mass is a campaign vehicle's, rho pi R^2 L
     (:attr:`pipeline.config.Vehicle.mass_kg`, neutrally buoyant), its KC number that of
@@ -174,7 +193,9 @@ def load_config(path: str | Path | None = None) -> ControlSimConfig:
     top = TableReader(file, "", data, _TOP)
     veh = TableReader(file, "vehicle", top.raw("vehicle"), _VEHICLE)
     ll = TableReader(file, "lateral_line", top.raw("lateral_line"), {"n_modes", "rings"})
-    fl = TableReader(file, "flow", top.raw("flow"), {"amplitude_m_s", "frequency_hz"})
+    fl = TableReader(
+        file, "flow", top.raw("flow"), {"amplitude_m_s", "plate_amplitude_m", "frequency_hz"}
+    )
     ct = TableReader(file, "control", top.raw("control"), _CONTROL)
     st = TableReader(file, "study", top.raw("study"), _STUDY)
     rings = _rings(file, ll)
@@ -185,9 +206,7 @@ def load_config(path: str | Path | None = None) -> ControlSimConfig:
                 f"{file}: lateral_line.rings[{i}].module_angles_rad: {ring.n_modules} modules "
                 f"cannot fit {n_modes} modes (need {2 * n_modes})"
             )
-    flow = OscillatingFlow(
-        fl.number("amplitude_m_s", positive=True), fl.number("frequency_hz", positive=True)
-    )
+    flow = _flow(fl)
     hull = _hull(veh, rings, flow)
     noise = st.numbers("noise_levels")
     if not noise or any(x < 0 for x in noise):
