@@ -105,16 +105,52 @@ def test_item4_printed_s27_gives_the_wrong_added_mass_force_for_negative_flow() 
 # ---- items 8-13 (docs/errata.md) ------------------------------------------------------------
 
 
+def _held_cylinder_force_by_a_numerical_potential(du: np.ndarray) -> np.ndarray:
+    """Force on a held 2-D cylinder in a uniformly accelerating flow, built without the model.
+
+    The disturbance potential phi_d = sum_n (A_n cos n t + B_n sin n t) (R / r)^n is fitted by
+    least squares to the no-flux condition d(U . x + phi_d)/dr = 0 at 64 points of r = R (a
+    numerical solution of the exterior Neumann problem, not the closed form); the pressure of
+    the accelerating flow on the surface is -rho d/dt (U . x + phi_d) (U = 0 at this instant, so
+    no |grad phi|^2 term), integrated as F = -L int p n R d theta by the midpoint rule.
+    Body (y, z) with n = (sin t, cos t) as in the model.
+    """
+    n_pts, n_modes = 64, 6
+    t = (np.arange(n_pts) + 0.5) * 2 * np.pi / n_pts
+    rows = []
+    for k in range(1, n_modes + 1):  # d/dr of (R/r)^k at r = R is -k / R
+        rows += [-k / R * np.cos(k * t), -k / R * np.sin(k * t)]
+    a = np.stack(rows, axis=-1)
+    out = []
+    for d in du:
+        # the ambient potential's rate d(U . x)/dt = dU . x, x = R (sin t, cos t)
+        rhs = -(d[0] * np.sin(t) + d[1] * np.cos(t))  # -d/dr (dU . x)
+        coef, *_ = np.linalg.lstsq(a, rhs, rcond=None)
+        dphi_d = sum(
+            coef[2 * (k - 1)] * np.cos(k * t) + coef[2 * k - 1] * np.sin(k * t)
+            for k in range(1, n_modes + 1)
+        )
+        p = -RHO * (R * (d[0] * np.sin(t) + d[1] * np.cos(t)) + dphi_d)
+        dt = 2 * np.pi / n_pts
+        out.append([-L * R * np.sum(p * np.sin(t)) * dt, -L * R * np.sum(p * np.cos(t)) * dt])
+    return np.asarray(out)
+
+
 def test_item8_printed_s24_s26_s29_miss_the_froude_krylov_force() -> None:
-    """Held hull in a uniformly accelerating flow: (rho V + m_a) dU/dt, not m_a dU/dt."""
+    """Held hull in a uniformly accelerating flow: the project's field integrates to the force of
+    an independent numerical potential-flow solution, (rho V + m_a) dU/dt; the printed
+    S(26)/S(29) form (m_a dU/dt, "or equivalently acceleration of the body") does not."""
     from pipeline.physics.hydro import MEASURED, SOURCE, HullFlow
 
-    du = np.array([[0.8, -0.2]])
+    du = np.array([[0.8, -0.2], [-0.3, 0.5]])
+    independent = _held_cylinder_force_by_a_numerical_potential(du)
+    # the numerical solution is twice the displaced mass (rho V + m_a, C_a = 1 in 2-D)
+    np.testing.assert_allclose(independent, 2 * RHO * V * du, rtol=1e-9)
     n = 4096
     g = (np.arange(n) + 0.5) * 2 * np.pi / n
 
     def integrated(m: HullFlow) -> np.ndarray:
-        p = fourier.field(m.coefficients(np.zeros((1, 2)), -du, du), g)
+        p = fourier.field(m.coefficients(np.zeros_like(du), -du, du), g)
         return (
             -L
             * R
@@ -122,13 +158,12 @@ def test_item8_printed_s24_s26_s29_miss_the_froude_krylov_force() -> None:
             * (2 * np.pi / n)
         )
 
-    ma = RHO * V  # potential-flow added mass, C_a = 1
-    ours = integrated(HullFlow.build(MEASURED, R, L, RHO))
-    np.testing.assert_allclose(ours, (RHO * V + ma) * du, rtol=1e-9)
-    # S(26) "or equivalently acceleration of the body" / S(27) / S(29a,b): m_a dU/dt only
+    # the model in 2-D potential flow (C_a = 1; the 3-D factor is docs/synth.md's)
+    ours = integrated(HullFlow.build(MEASURED, R, L, RHO, added_mass_coefficient=1.0))
+    np.testing.assert_allclose(ours, independent, rtol=1e-9)
     printed = integrated(HullFlow.build(SOURCE, R, L, RHO, added_mass_coefficient=1.0))
-    np.testing.assert_allclose(printed, ma * du, rtol=1e-9, atol=1e-12)
-    assert np.abs(printed - ours).max() > 0.9 * RHO * V * np.abs(du).max()
+    miss = independent - printed
+    np.testing.assert_allclose(miss, RHO * V * du, rtol=1e-9)  # exactly the Froude-Krylov force
 
 
 def test_item9_s1_and_s2_disagree_in_sign() -> None:
@@ -173,11 +208,33 @@ def test_item11_s13_is_zero_at_e2_zero_so_s14_cannot_hold() -> None:
 
 
 def test_item12_gain_conditions_depend_on_the_unit_of_length() -> None:
-    # S(14)/S(7): lambda_min(K_p) > 1/2 compares N/m with a pure number. The same physical
-    # gain passes in N/m and fails in N/mm: the condition is not a physical statement.
-    kp_n_per_m = 90.0
-    kp_n_per_mm = kp_n_per_m / 1000.0
-    assert (kp_n_per_m > 0.5) != (kp_n_per_mm > 0.5)
+    """S(14)/S(7): lambda_min(K_p) > 1/2 compares N/m with a pure number. The project's PID
+    (pipeline.sim.controllers) run on the same hull in metres and in millimetres gives the same
+    physical motion, while the printed condition passes in one unit and fails in the other."""
+    from pipeline.sim.controllers import PIDGains, pid_force
+
+    mass, f_d, w_d = 70.0, 5.0, 2 * np.pi * 0.3  # kg, N, rad/s
+    dt, n = 1e-3, 20000
+
+    def run(per_m: float) -> np.ndarray:
+        """Sway y [m] of the PID loop with lengths in units of 1/per_m m (gains [N/unit])."""
+        gains = PIDGains(90.0 / per_m, 90.0 / per_m, 25.0 / per_m)
+        y = v = integ = 0.0  # in the unit
+        out = np.empty(n)
+        for i in range(n):
+            e, e_dot = -y, -v
+            integ += e * dt
+            f = float(pid_force(gains, e, e_dot, integ)) + f_d * np.sin(w_d * i * dt)
+            v += f / mass * per_m * dt  # a [unit/s^2] = F / m [m/s^2] x per_m
+            y += v * dt
+            out[i] = y / per_m
+        return out
+
+    y_m, y_mm = run(1.0), run(1000.0)
+    np.testing.assert_allclose(y_mm, y_m, rtol=1e-9, atol=1e-12)  # one physical motion
+    assert np.abs(y_m).max() > 1e-3  # a real disturbance response
+    printed_condition = [PIDGains(90.0 / k, 90.0 / k).kp_n_m > 0.5 for k in (1.0, 1000.0)]
+    assert printed_condition == [True, False]
 
 
 def test_item13_printed_s35a_regressor_is_not_the_gradient_of_s33a() -> None:
