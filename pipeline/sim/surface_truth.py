@@ -16,7 +16,7 @@ share is zero exactly. The end correction the model applies (Hoerner's drag fact
 applies it. The hull is rigid and does not yaw relative to its sway, so v, dv/dt and the
 attitude are the same at every station.
 
-The integral in x is Gauss-Legendre over each ring's strip (``N_STATIONS`` nodes: exact for
+The integral in x is Gauss-Legendre over each ring's strip (``N_STATIONS`` = 4 nodes: exact for
 polynomials of degree 2N - 1 in x; the flow varies over the strip on the wave's trace length
 2 pi / (k sin beta) > 7 m), the one in gamma is exact for the field's trigonometric modes
 (mode 1 carries the force). What the strip model then misses is the variation of the flow
@@ -43,7 +43,7 @@ from pipeline.sim.wavegen import (
 FloatArray = npt.NDArray[np.float64]
 
 #: Gauss-Legendre nodes per ring strip.
-N_STATIONS = 6
+N_STATIONS = 4
 
 
 def strip_stations(
