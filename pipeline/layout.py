@@ -136,6 +136,27 @@ def forces_files(processed: Path, trial: str) -> list[Path]:
     return [table, forces_sidecar(table)]
 
 
+def flow_dir(processed: Path) -> Path:
+    """``PROCESSED/flow/``: every trial's flow table and sidecar."""
+    return processed / "flow"
+
+
+def flow_table(processed: Path, trial: str) -> Path:
+    """``PROCESSED/flow/<trial>.parquet``."""
+    return flow_dir(processed) / f"{trial}.parquet"
+
+
+def flow_sidecar(table: Path) -> Path:
+    """The flow table's sidecar: ``<trial>.flow.json`` beside ``<trial>.parquet``."""
+    return table.with_name(f"{table.stem}.flow.json")
+
+
+def flow_files(processed: Path, trial: str) -> list[Path]:
+    """The flow table and its sidecar (per-ring summary)."""
+    table = flow_table(processed, trial)
+    return [table, flow_sidecar(table)]
+
+
 # ------------------------------------------------------------------------------------------
 # REPORTS
 # ------------------------------------------------------------------------------------------
@@ -152,10 +173,11 @@ def calibration_page(reports: Path, name: str) -> Path:
 
 
 def calibration_report_files(reports: Path, name: str, n_rings: int) -> list[Path]:
-    """The calibration page, its Supp. Fig. 5 and its Supp. Tables 2 (one per ring) and 4."""
+    """The calibration page, its Supp. Fig. 5, its Supp. Tables 2 and 3 (the first two rings;
+    further rings are on the page only) and its Supp. Table 4 (the holds)."""
     files = [calibration_page(reports, name)]
     files += figure_files(reports / "figures" / f"supp_fig5_{name}")
-    for i in range(n_rings):
+    for i in range(min(n_rings, 2)):
         files += table_files(reports / "tables" / f"supp_table{2 + i}_{name}")
     files += table_files(reports / "tables" / f"supp_table4_{name}")
     return files
@@ -212,13 +234,31 @@ def trials_files(reports: Path) -> list[Path]:
     return out
 
 
-def trial_figure_files(reports: Path, trials: Sequence[str]) -> list[Path]:
-    """Supp. Fig. 7 and the force figure of each of ``trials`` (``llpipe trial-figures``)."""
+def comparison_figure(reports: Path) -> Path:
+    """The base of the controller comparison figure (repeats, intervals)."""
+    return reports / "figures" / "controller_comparison"
+
+
+def station_keeping_figure(reports: Path, disturbance: str) -> Path:
+    """The base of the station-keeping figure of one disturbance condition."""
+    return reports / "figures" / f"station_keeping_{disturbance}"
+
+
+def trial_figure_files(
+    reports: Path, trials: Sequence[str], disturbances: Sequence[str] = ()
+) -> list[Path]:
+    """Supp. Fig. 7, the force figure of each of ``trials`` and, when ``disturbances`` are
+    given, the controller comparison and each condition's station-keeping figure
+    (``llpipe trial-figures``)."""
     out: list[Path] = []
     for base in TRIAL_FIGURES:
         out += figure_files(reports / "figures" / base)
     for trial in trials:
         out += figure_files(trial_forces_figure(reports, trial))
+    if disturbances:
+        out += figure_files(comparison_figure(reports))
+        for d in sorted(set(disturbances)):
+            out += figure_files(station_keeping_figure(reports, d))
     return out
 
 

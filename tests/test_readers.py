@@ -3,7 +3,7 @@
 that propagates NaN and one that skips it disagree loudly instead of silently, and the
 values of invalid samples are NaN so an aggregate that forgets ``valid`` cannot average them.
 
-The outputs are those of the real stages (synth, ingest, calibrate, dynamic, forces) on a
+The outputs are those of the real stages (synth, ingest, calibrate, dynamic, forces, flow) on a
 short example campaign with one railed module.
 """
 
@@ -24,8 +24,8 @@ from pipeline.cli import main
 from pipeline.config import load_campaign
 from pipeline.sim.campaign import default_campaign, write_campaign
 
-duckdb = pytest.importorskip("duckdb", reason="DuckDB is a dev dependency (pip install -e .[dev])")
-pl = pytest.importorskip("polars", reason="polars is a dev dependency (pip install -e .[dev])")
+duckdb = pytest.importorskip("duckdb", reason="DuckDB is a dev dependency (make install)")
+pl = pytest.importorskip("polars", reason="polars is a dev dependency (make install)")
 
 
 def _run(*args: str) -> None:
@@ -89,13 +89,25 @@ def processed(tmp_path_factory: pytest.TempPathFactory) -> Path:
             "--output",
             str(out / "forces" / dyn.name),
         )
+        _run(
+            "flow",
+            str(dyn),
+            "--forces",
+            str(out / "forces" / dyn.name),
+            "--ingest",
+            str(out / "ingest" / t.log.stem),
+            "--campaign",
+            str(manifest),
+            "--output",
+            str(out / "flow" / dyn.name),
+        )
     return out
 
 
 def _outputs(processed: Path) -> list[Path]:
     files = sorted(processed.rglob("*.parquet"))
     kinds = {p.parent.name if p.parent.parent.name != "ingest" else "ingest" for p in files}
-    assert {"ingest", "dynamic", "forces"} <= kinds, kinds
+    assert {"ingest", "dynamic", "forces", "flow"} <= kinds, kinds
     return files
 
 

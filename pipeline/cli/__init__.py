@@ -5,15 +5,18 @@ parses options, calls one stage function and reports. Subcommands load on use, s
 ingest`` does not pay for importing matplotlib. Errors: :func:`run` turns a
 :class:`pipeline.errors.PipelineError` (bad input) into one line ``llpipe: error: ...`` and exit
 status 2; anything else is reported as an internal error in one line with exit status 3, with
-the traceback only under ``llpipe --debug``.
+the traceback only under ``llpipe --debug``. Every command that writes runs its stage inside
+:func:`writes_inside`: a write that would land outside the folder the command was given, or
+inside the campaign's raw folder, is refused with one line and exit status 2.
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import importlib.util
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -31,6 +34,7 @@ COMMANDS: dict[str, str] = {
     "calibration-report": "calibration_report",
     "dynamic": "dynamic",
     "forces": "forces",
+    "flow": "flow",
     "buoyancy": "buoyancy",
     "pressure-figure": "pressure_figure",
     "robustness": "robustness",
@@ -39,6 +43,7 @@ COMMANDS: dict[str, str] = {
     "control-sim": "control_sim",
     "report": "report",
     "export-mcap": "export_mcap",
+    "validate": "validate",
 }
 
 #: subcommand name -> the one line ``llpipe --help`` shows for it. Listing the commands must not
@@ -52,6 +57,7 @@ SUMMARIES: dict[str, str] = {
     "calibration-report": "Write the reviewable HTML page of one calibration.",
     "dynamic": "Counts -> Pa -> minus static -> minus hysteresis offsets.",
     "forces": "Fourier-fit each ring per sample; ring and vehicle forces.",
+    "flow": "Relative and ambient flow at each ring, with standard errors.",
     "buoyancy": "Static vs dynamic sway force (Supp. Fig. 2).",
     "pressure-figure": "Pressures before and after each step of one trial (Supp. Fig. 6).",
     "robustness": "Leave-one-sensor-out robustness of a ring's force (Supp. Fig. 3).",
@@ -60,6 +66,7 @@ SUMMARIES: dict[str, str] = {
     "control-sim": "1-DOF closed-loop study of PID, LLFF, sliding and adaptive control.",
     "report": "Write REPORTS/index.html listing every figure and table.",
     "export-mcap": "Write one trial as an MCAP file to replay in Foxglove.",
+    "validate": "Coverage of the stated uncertainties on an ensemble of drawn campaigns.",
 }
 
 T = TypeVar("T")
@@ -174,6 +181,28 @@ def run(fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
         sys.exit(3)
 
 
+@contextlib.contextmanager
+def writes_inside(*folders: Path | None, campaign: Path | None = None) -> Iterator[None]:
+    """Confine every write of the block (:func:`pipeline.io.atomic.confined`) to ``folders``
+    (the output folders the command was given; None entries are skipped) and out of the raw
+    folder of ``campaign`` (the ``--campaign`` manifest's folder, or that folder itself)."""
+    from pipeline.io.atomic import confined
+
+    raw = [] if campaign is None else [campaign if campaign.is_dir() else campaign.parent]
+    with confined([f for f in folders if f is not None], never=raw):
+        yield
+
+
 def warn(message: str) -> None:
     """Print a one-line warning on stderr."""
     click.echo(f"llpipe: warning: {message}", err=True)
+
+
+def warn_all(messages: Iterable[str], prefix: str = "") -> None:
+    """Print a stage's warnings as :mod:`pipeline.notices` rules: minor ones (a share of at
+    most 1 % of a stream's samples, an absent optional topic) are left to the stage's sidecar,
+    the others printed one line per kind. ``prefix`` (a log's name) starts each line."""
+    from pipeline.notices import to_print
+
+    for line in to_print(f"{prefix}{m}" for m in messages):
+        warn(line)

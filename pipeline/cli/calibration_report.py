@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 import click
 
-from pipeline.cli import campaign_option, run
+from pipeline.cli import campaign_option, run, writes_inside
 
 if TYPE_CHECKING:
     from pipeline.report.calibration_page import ReportFiles
@@ -25,9 +25,14 @@ def _report(
     from pipeline.report.calibration_page import write_calibration_report
 
     order = None
+    served: dict[str, list[str]] | None = None
+    geometry: dict[str, tuple[float, float]] | None = None
     if campaign_path is not None:
-        order = [c.name for c in load_campaign(campaign_path, check_logs=False).calibrations]
-    return write_calibration_report(cal, ingest, output, reports, order, previous)
+        camp = load_campaign(campaign_path, check_logs=False)
+        order = [c.name for c in camp.calibrations]
+        served = {c: [t.name for t in camp.trials if t.calibration == c] for c in order}
+        geometry = {r.name: (r.radius_m, r.segment_length_m) for r in camp.vehicle.rings}
+    return write_calibration_report(cal, ingest, output, reports, order, previous, served, geometry)
 
 
 @click.command()
@@ -76,6 +81,7 @@ def command(
     green/amber/red badges. Also writes REPORTS/tables/supp_table{2,3,4}_<name>.{csv,md} and
     REPORTS/figures/supp_fig5_<name>.{png,svg}.
     """
-    files = run(_report, cal, ingest, output, reports, campaign, previous)
+    with writes_inside(output.parent, reports or output.parent.parent, campaign=campaign):
+        files = run(_report, cal, ingest, output, reports, campaign, previous)
     words = {"ok": "all fine", "flagged": "needs a look", "failed": "a module failed"}
     click.echo(f"{files.page}: {words.get(files.status, files.status)}")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from pipeline.cli import campaign_option, run, warn
+from pipeline.cli import campaign_option, run, warn_all, writes_inside
 
 _PATH = click.Path(path_type=Path)
 
@@ -35,9 +35,9 @@ def command(
     """
     from pipeline.stages.dynamic import offsets_path, run_dynamic
 
-    result = run(run_dynamic, ingest_dir, campaign, calibration, output, trial)
-    for message in result.warnings:
-        warn(message)
+    with writes_inside(output.parent, campaign=campaign):
+        result = run(run_dynamic, ingest_dir, campaign, calibration, output, trial)
+    warn_all(result.warnings)
     w = result.window
     click.echo(
         f"{output}: {len(result.table)} rows; quiet window {w.duration_s:.2f} s from "

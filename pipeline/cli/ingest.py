@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from pipeline.cli import campaign_option, run, warn
+from pipeline.cli import campaign_option, run, warn, warn_all, writes_inside
 
 
 def _ingest(log: Path, campaign_path: Path, output: Path, recover: bool) -> None:
@@ -16,11 +16,12 @@ def _ingest(log: Path, campaign_path: Path, output: Path, recover: bool) -> None
     campaign = load_campaign(campaign_path, check_logs=False)
     result = ingest_log(log, campaign, output, recover=recover)
     rec = result.summary.get("recovered")
-    for p in result.summary["problems"]:
-        if not (rec and p.startswith("damaged log:")):  # said below, with the byte counts
-            warn(f"{log.name}: {p}")
-    for w in result.summary["warnings"]:
-        warn(f"{log.name}: {w}")
+    problems = [
+        p
+        for p in result.summary["problems"]
+        if not (rec and p.startswith("damaged log:"))  # said below, with the byte counts
+    ]
+    warn_all([*problems, *result.summary["warnings"]], prefix=f"{log.name}: ")
     if rec:
         where = (
             f" at byte {rec['damage_offset_bytes']}"
@@ -40,7 +41,7 @@ def _ingest(log: Path, campaign_path: Path, output: Path, recover: bool) -> None
 
 
 @click.command(name="ingest")
-@click.argument("log", type=click.Path(path_type=Path, dir_okay=False))
+@click.argument("log", type=click.Path(path_type=Path))
 @campaign_option(
     help="campaign.toml (or the raw folder holding it): topics, rings, world_up, max_gap_s."
 )
@@ -56,7 +57,8 @@ def _ingest(log: Path, campaign_path: Path, output: Path, recover: bool) -> None
     help="Salvage every complete message before damage instead of failing; says what was lost.",
 )
 def command(log: Path, campaign: Path, output: Path, recover: bool) -> None:
-    """Convert one MCAP log (JSON or ROS 2) into Parquet tables per stream.
+    """Convert one MCAP log (JSON or ROS 2; a file or a rosbag2 directory) into Parquet
+    tables per stream.
 
     Writes <ring>.parquet, pose.parquet, plate.parquet, controller.parquet, events.parquet,
     aligned.parquet (pose, g_b, roll/pitch, plate and controller state on each ring's pressure
@@ -64,4 +66,5 @@ def command(log: Path, campaign: Path, output: Path, recover: bool) -> None:
     Every problem found (disorder, duplicates, gaps, invalid poses, failed modules) is also
     printed as a warning on stderr.
     """
-    run(_ingest, log, campaign, output, recover)
+    with writes_inside(output, campaign=campaign):
+        run(_ingest, log, campaign, output, recover)

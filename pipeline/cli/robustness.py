@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from pipeline.cli import campaign_option, reports_option, run, warn
+from pipeline.cli import campaign_option, reports_option, run, warn_all, writes_inside
 
 
 def _run(
@@ -25,8 +25,7 @@ def _run(
 
     campaign = load_campaign(campaign_path, check_logs=False)
     done = run_robustness(dynamic, campaign, reports, trial, ring, noise_pa)
-    for message in done.warnings:
-        warn(message)
+    warn_all(done.warnings)
     flow = None if flow_deg is None else math.radians(flow_deg)
     written = [*done.written, *write_figure(done.result, reports, flow)]
     click.echo(done.result.sentence)
@@ -77,6 +76,7 @@ def command(
     Writes REPORTS/figures/supp_fig3_robustness_<trial>_<ring>.{png,svg} and
     REPORTS/tables/robustness_<trial>_<ring>.{csv,md,json}.
     """
-    paths = run(_run, dynamic, campaign, trial, ring, reports, noise_pa, flow_deg)
+    with writes_inside(reports, campaign=campaign):
+        paths = run(_run, dynamic, campaign, trial, ring, reports, noise_pa, flow_deg)
     for p in paths:
         click.echo(f"wrote {p}")

@@ -323,7 +323,34 @@ def _indexed_starts(
 # --------------------------------------------------------------------------------------------
 
 
-class McapScan:
+class ScanTotals:
+    """What a scan yielded against what its summary lists, for :class:`McapScan` and a
+    rosbag2 directory's scan (:mod:`pipeline.io.rosbag2`): the subclass keeps
+    ``n_messages``, ``channel_counts`` (channel id -> messages yielded) and the summary's
+    ``summary_message_count`` and ``summary_channel_counts`` (None where it has none)."""
+
+    n_messages: int
+    channel_counts: dict[int, int]
+    summary_message_count: int | None
+    summary_channel_counts: dict[int, int] | None
+
+    @property
+    def n_missing(self) -> int:
+        """Messages the summary lists but the scan did not yield (0 without a summary)."""
+        if self.summary_message_count is None:
+            return 0
+        return max(0, self.summary_message_count - self.n_messages)
+
+    def lost_by_channel(self) -> dict[int, int]:
+        """Channel id -> messages the summary's channel statistics list but the scan did not
+        yield (only channels with a loss; empty without per-channel statistics)."""
+        listed, got = self.summary_channel_counts, self.channel_counts
+        if not listed:
+            return {}
+        return {c: n - got.get(c, 0) for c, n in sorted(listed.items()) if n > got.get(c, 0)}
+
+
+class McapScan(ScanTotals):
     """Validating scan of one MCAP file's data section, yielding :class:`Batch` per chunk.
 
     Use as an iterator; ``channels`` fills as channel records are met. After iteration,
@@ -357,25 +384,11 @@ class McapScan:
         self.dropped_offsets: list[int] = []
         self.size = 0
         self._rec_start = 0
-
-    @property
-    def n_missing(self) -> int:
-        """Messages the summary lists but the scan did not yield (0 without a summary)."""
-        if self.summary_message_count is None:
-            return 0
-        return max(0, self.summary_message_count - self.n_messages)
-
-    def lost_by_channel(self) -> dict[int, int]:
-        """Channel id -> messages the summary's channel statistics list but the scan did not
-        yield (only channels with a loss; empty without per-channel statistics)."""
-        if not self.summary_channel_counts:
-            return {}
-        out = {}
-        for cid, n in sorted(self.summary_channel_counts.items()):
-            got = self.channel_counts.get(cid, 0)
-            if n > got:
-                out[cid] = n - got
-        return out
+        #: channel ids whose Channel record the data section held before their first message
+        self._defined: set[int] = set()
+        #: recover mode: the first message on a channel known only from the summary (a strict
+        #: scan refuses it: e.g. chunks swapped so a channel's messages precede its definition)
+        self.undefined_use: Damage | None = None
 
     def first_damage(self) -> Damage | None:
         """The first damage a strict scan refuses: the stop point, a dropped chunk or a
@@ -383,6 +396,8 @@ class McapScan:
         found: list[Damage] = []
         if self.damage is not None:
             found.append(self.damage)
+        if self.undefined_use is not None:
+            found.append(self.undefined_use)
         if self.dropped_offsets:
             n = len(self.dropped_offsets)
             found.append(
@@ -558,6 +573,8 @@ class McapScan:
         cid, _seq, log_time = _MSG.unpack_from(body, 0)
         if cid not in self.channels:
             raise _Bad(f"message on unknown channel id {cid}")
+        if cid not in self._defined:
+            self._undefined(cid)
         entry = batch.messages.get(cid)
         if entry is None:
             entry = batch.messages[cid] = ([], [])
@@ -575,6 +592,17 @@ class McapScan:
         else:
             cid, sid, topic, enc = _parse_channel(body, self.schemas)
             self.channels[cid] = Channel(cid, topic, enc, self.schemas.get(sid))
+            self._defined.add(cid)
+
+    def _undefined(self, cid: int) -> None:
+        """A message on a channel the data section has not defined yet: only the summary's
+        copy (recover mode) made it readable; remembered as what a strict scan refuses."""
+        if self.undefined_use is None:
+            self.undefined_use = Damage(
+                self._rec_start,
+                self.size,
+                f"message on channel id {cid} before its Channel record (chunks out of order?)",
+            )
 
     def _walk_records(self, data: bytes, partial: bool) -> list[int]:
         """The record walk of a decompressed chunk: where each message starts [bytes]; schema
@@ -640,6 +668,8 @@ class McapScan:
         for c in np.flatnonzero(np.bincount(cid)).tolist():  # sorted channel ids
             if c not in self.channels:
                 raise _Bad(f"message on unknown channel id {c}")
+            if c not in self._defined:
+                self._undefined(c)
             sel = np.flatnonzero(cid == c)
             a = (at[sel] + 31).tolist()
             b = stop_at[sel].tolist()

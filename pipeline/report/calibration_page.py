@@ -23,6 +23,7 @@ import base64
 import html
 import json
 import math
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -36,10 +37,12 @@ from pipeline.errors import StageError
 from pipeline.io.atomic import write_text
 from pipeline.io.calibration_json import read_calibration_doc
 from pipeline.io.contracts import read_ingest_table
+from pipeline.io.numbers import TABLE_CSS, column_scale, degrees, format_spec
 from pipeline.io.provenance import file_sha256, versions
 from pipeline.io.tables import write_table
 from pipeline.physics.sensor import at_rail
-from pipeline.report.style import figure_bytes, module_colour, new_figure, save_figure
+from pipeline.report.calibration_cost import drift_costs, typical_pressures
+from pipeline.report.style import OKABE_ITO, figure_bytes, module_colour, new_figure, save_figure
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -54,13 +57,12 @@ FIG5_MODULE = 4
 
 _NS = 1_000_000_000
 _BADGE = {"ok": ("ok", "fine"), "flagged": ("warn", "needs a look"), "failed": ("bad", "failed")}
-_CSS = """
+_CSS = (
+    """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:1.5em auto;
 max-width:1200px;color:#1f2328;line-height:1.4;padding:0 1em}
 h1{margin-bottom:.2em} h2{border-bottom:1px solid #d0d7de;padding-bottom:.2em;margin-top:1.6em}
-table{border-collapse:collapse;margin:.6em 0;font-size:.92em}
-th,td{border:1px solid #d0d7de;padding:.25em .6em;text-align:right}
-th{background:#f6f8fa} td.l,th.l{text-align:left}
+td.l,th.l{text-align:left} td code{white-space:normal;overflow-wrap:anywhere}
 .badge{display:inline-block;border-radius:1em;padding:.05em .7em;font-weight:600;color:#fff;
 font-size:.85em}
 .ok{background:#1a7f37}.warn{background:#bf8700}.bad{background:#cf222e}.na{background:#6e7781}
@@ -71,6 +73,8 @@ background:#fff8c5}.summary.bad{border-color:#cf222e;background:#ffebe9}
 .summary.ok,.summary.warn,.summary.bad{color:#1f2328}
 img{max-width:100%;height:auto} code{font-size:.9em} .muted{color:#656d76}
 """
+    + TABLE_CSS
+)
 
 
 @dataclass(frozen=True)
@@ -102,8 +106,9 @@ def gamma_label(gamma_rad: float) -> str:
     return f"{math.degrees(gamma_rad):.1f}°"
 
 
-def _num(x: Any, fmt: str) -> str:
-    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
+def _num(x: Any, fmt: str, scale: float = 0.0) -> str:
+    """``x`` for the page: ``fmt`` within the number rules (pipeline/io/numbers.py)."""
+    return format_spec(x, fmt, scale)
 
 
 def _load_json(path: Path, what: str) -> dict[str, Any]:
@@ -142,7 +147,7 @@ def coefficient_table(
             {
                 "sensor": s["module"],
                 "gamma": gamma_label(s["gamma_rad"]),
-                "gamma_deg": round(math.degrees(s["gamma_rad"]), 6),
+                "gamma_deg": degrees(s["gamma_rad"]),
                 "slope_counts_per_pa": s["slope_counts_per_pa"],
                 "offset_counts": s["offset_counts"],
                 **(
@@ -224,6 +229,23 @@ def drift_table(doc: dict[str, Any], previous: dict[str, Any]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def width_text(s: dict[str, Any]) -> str:
+    """The module's play loop width as the page states it: ``w +- se``, or ``not identified
+    (< B)`` for a width the calibration could not resolve (docs/calibration.md, W5), or an
+    empty string where the JSON has no width."""
+    w, se = s.get("hysteresis_width_pa"), s.get("hysteresis_width_se_pa")
+    bound = s.get("hysteresis_width_bound_pa")
+    if s.get("hysteresis_width_status") == "not identified":
+        return (
+            f"not identified (< {bound:.0f})"
+            if isinstance(bound, int | float)
+            else "not identified"
+        )
+    if isinstance(w, int | float) and w > 0:
+        return f"{w:.1f} ± {se:.1f}" if isinstance(se, int | float) else f"{w:.1f}"
+    return ""
+
+
 #: Column headings of the HTML tables (the CSV files keep the column names).
 HEADINGS = {
     "gamma": "γ",
@@ -242,6 +264,7 @@ HEADINGS = {
     "n_samples": "samples",
     "n_holds": "holds",
     "dp_spread_pa": "dP_s spread [Pa]",
+    "loop_width": "loop width [Pa]",
     "roll_deg": "roll φ [deg]",
     "pitch_deg": "pitch θ [deg]",
     "duration_s": "duration [s]",
@@ -253,6 +276,9 @@ HEADINGS = {
     "offset_change_counts": "Δ offset [counts]",
     "r2_prev": "R² before",
     "r2_now": "R² now",
+    "slope_cost_n": "slope drift cost ≤ [N]",
+    "width_pa": "loop width [Pa]",
+    "width_se_pa": "se(width) [Pa]",
 }
 
 
@@ -275,13 +301,14 @@ def _html_table(df: pd.DataFrame, formats: dict[str, str], left: tuple[str, ...]
         for c in df.columns
     )
     body = []
+    scales = {c: column_scale(df[c].tolist()) for c in formats if c in df}
     for row in df.itertuples(index=False):
         cells = []
         for c, v in zip(df.columns, row, strict=True):
             if c == "status":
                 cells.append(f'<td class="l">{_badge(str(v))}</td>')
                 continue
-            text = _num(v, formats[c]) if c in formats else html.escape(str(v))
+            text = _num(v, formats[c], scales[c]) if c in formats else html.escape(str(v))
             cells.append(f'<td class="{"l" if c in left else ""}">{text}</td>')
         body.append("<tr>" + "".join(cells) + "</tr>")
     return f"<table><tr>{head}</tr>{''.join(body)}</table>"
@@ -398,15 +425,18 @@ def module_grid_figure(
     ring: str,
     points: dict[int, ModulePoints],
     verdicts: dict[tuple[str, int], str] | None = None,
+    t0_ns: int | None = None,
 ) -> Figure:
     """Every module of a ring: fit (top row, Supp. Fig. 5 style) and residuals over time;
-    a module's title carries its verdict (:func:`module_verdicts`) when it is not fine."""
+    a module's title carries its verdict (:func:`module_verdicts`) when it is not fine. The
+    residual panels share one y-scale, and with ``t0_ns`` (the ring's first sample, the
+    origin of the points' times) each hold's number is written over its samples."""
     sensors = [s for s in doc["sensors"] if s["ring"] == ring]
     k = len(sensors)
     fig, axes = new_figure(2, k, width_in=max(4.0, 2.6 * k), height_in=5.6, squeeze=False)
     for j, s in enumerate(sensors):
         p = points[int(s["module"])]
-        colour = module_colour(int(s["module"]) - 1)
+        colour = module_colour(float(s["gamma_rad"]))
         top, bottom = axes[0][j], axes[1][j]
         top.plot(
             p.dp_s_pa, p.counts, "o", ms=2, alpha=0.35, color=colour, mec="none", label="samples"
@@ -436,18 +466,85 @@ def module_grid_figure(
                     bottom.axhline(sign * rms, color="0.4", lw=0.8, ls="--")
                 bottom.plot([], [], ls="--", color="0.4", lw=0.8, label="±2 RMS")
             bottom.axhline(0.0, color="black", lw=0.6)
-            top.legend(loc="upper left")
-            bottom.legend(loc="upper right")
+            if j == 0:
+                top.legend(loc="upper left")
+                bottom.legend(loc="lower left", fontsize=7)
         else:
             bottom.text(0.5, 0.5, "no fit", ha="center", va="center", transform=bottom.transAxes)
+    bottoms = list(axes[1])
+    lims = [abs(v) for ax in bottoms for v in ax.get_ylim() if math.isfinite(v)]
+    lim = max(lims, default=1.0)
+    for ax, s in zip(bottoms, sensors, strict=True):
+        ax.set_ylim(-lim, lim)
+        if t0_ns is not None and points[int(s["module"])].t_s.size:
+            for h, hold in enumerate(doc["holds"]):
+                mid = 0.5 * (int(hold["t_start_ns"]) + int(hold["t_end_ns"])) - t0_ns
+                ax.text(
+                    mid / _NS,
+                    0.97 * lim,
+                    str(h + 1),
+                    ha="center",
+                    va="top",
+                    fontsize=7,
+                    color="0.25",
+                )
+    if t0_ns is not None:
+        bottoms[0].set_title("hold numbers over the residuals", fontsize=7, loc="left")
     fig.suptitle(f"{doc['calibration']}: {ring}, counts vs static dP and residuals")
+    return fig
+
+
+def residuals_pa(s: dict[str, Any], p: ModulePoints) -> FloatArray:
+    """A module's hold-sample residuals about its stored line in pascals (counts residual
+    divided by the slope [counts/Pa]); empty when the module has no fit."""
+    slope = s.get("slope_counts_per_pa")
+    if not isinstance(slope, int | float) or slope == 0 or s.get("offset_counts") is None:
+        return np.empty(0)
+    r = (p.counts - _line(s, p.dp_s_pa)) / float(slope)
+    return np.asarray(r[np.isfinite(r)], dtype=np.float64)
+
+
+def residual_histogram_figure(
+    doc: dict[str, Any], ring: str, points: dict[int, ModulePoints]
+) -> Figure:
+    """Histogram of every module's hold residuals [Pa] of a ring, as a probability density
+    [1/Pa] (independent of the bin width), one outline per module in its azimuth colour."""
+    fig, ax = new_figure(width_in=6.4, height_in=3.0)
+    sensors = [s for s in doc["sensors"] if s["ring"] == ring]
+    res = {int(s["module"]): residuals_pa(s, points[int(s["module"])]) for s in sensors}
+    pooled = np.concatenate([r for r in res.values() if r.size] or [np.empty(0)])
+    if pooled.size:
+        lim = float(np.quantile(np.abs(pooled), 0.995)) or 1.0
+        bins = np.linspace(-lim, lim, 41)
+        for s in sensors:
+            r = res[int(s["module"])]
+            if r.size:
+                ax.hist(
+                    np.clip(r, -lim, lim),
+                    bins=bins,
+                    density=True,
+                    histtype="step",
+                    lw=1.2,
+                    color=module_colour(float(s["gamma_rad"])),
+                    label=f"m{s['module']}",
+                )
+        ax.legend(loc="upper right", ncols=3, fontsize=7)
+        ax.set_title(
+            f"{doc['calibration']}: {ring} hold residuals, RMS of all modules "
+            f"{format_spec(float(np.sqrt(np.mean(pooled**2))), '.2f')} Pa",
+            fontsize=9,
+        )
+    else:
+        ax.text(0.5, 0.5, "no fitted module", ha="center", transform=ax.transAxes)
+    ax.set_xlabel("residual about the fitted line [Pa] (outer 0.5 % at the edges)")
+    ax.set_ylabel("probability density [1/Pa]")
     return fig
 
 
 def fig5_figure(doc: dict[str, Any], ring: str, s: dict[str, Any], p: ModulePoints) -> Figure:
     """Supp. Fig. 5: one module's counts against dP_s with the fitted line."""
     fig, ax = new_figure(1, 1, width_in=5.0, height_in=3.8)
-    _fit_axes(ax, s, p, module_colour(int(s["module"]) - 1), big=True)
+    _fit_axes(ax, s, p, module_colour(float(s["gamma_rad"])), big=True)
     ax.set_title(
         f"{doc['calibration']}: {ring} sensor {s['module']} (γ = {gamma_label(s['gamma_rad'])})"
     )
@@ -604,6 +701,69 @@ def trust_line(doc: dict[str, Any], drift: pd.DataFrame | None) -> str:
     return f"Not before a look: {', '.join(parts)}{tail} (flags below)."
 
 
+def calibration_date(doc: dict[str, Any]) -> str:
+    """When the calibration was recorded: its first hold's start, ISO 8601 UTC to the second
+    (``"2019-03-01 10:04:25 UTC"``), or ``"–"`` when it has no holds."""
+    starts = [h["t_start_ns"] for h in doc.get("holds", []) if isinstance(h.get("t_start_ns"), int)]
+    if not starts:
+        return "–"
+    return time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime(min(starts) // _NS))
+
+
+def cost_sentence(drift: pd.DataFrame | None, served: list[str] | None) -> str:
+    """The banner's sentence on what the drifts cost in newtons on the trials served."""
+    if drift is None or "slope_cost_n" not in drift or not served:
+        return ""
+    c = drift["slope_cost_n"].to_numpy(dtype=np.float64)
+    if not np.isfinite(c).any():
+        return ""
+    i = int(np.nanargmax(c))
+    row = drift.iloc[i]
+    return (
+        f" <b>Cost in newtons:</b> the largest slope drift, {html.escape(str(row['ring']))} "
+        f"sensor {int(row['sensor'])} ({format_spec(float(row['slope_change_pct']), '+.2f')} %), "
+        f"biases the force of the {len(served)} trial{'s' if len(served) > 1 else ''} it "
+        f"serves by at most <b>{format_spec(float(c[i]), '.2f')} N</b>; offset drifts cost "
+        "0 N (each trial's quiet window zeroes them)."
+    )
+
+
+def served_line(served: list[str] | None) -> str:
+    """The sentence naming the trials that use the calibration."""
+    if served is None:
+        return "Which trials use it is not known here (no --campaign given)."
+    if not served:
+        return "No trial of the campaign uses it."
+    return f"Used by {len(served)} trial{'s' if len(served) > 1 else ''}: {', '.join(served)}."
+
+
+def hysteresis_table(doc: dict[str, Any], ring: str) -> pd.DataFrame:
+    """Each module's fitted hysteresis loop width [Pa] with its standard error, ``not
+    identified`` where the calibration could not separate it (``hysteresis_width_status``,
+    with its upper bound ``hysteresis_width_bound_pa``, docs/calibration.md W5; or null)."""
+    rows = []
+    for s in doc["sensors"]:
+        if s["ring"] != ring:
+            continue
+        w, se = s.get("hysteresis_width_pa"), s.get("hysteresis_width_se_pa")
+        ok = isinstance(w, int | float) and math.isfinite(w)
+        ok = ok and s.get("hysteresis_width_status") != "not identified"
+        bound = s.get("hysteresis_width_bound_pa")
+        rows.append(
+            {
+                "sensor": s["module"],
+                "gamma": gamma_label(s["gamma_rad"]),
+                "width_pa": float(w) if ok else math.nan,
+                "width_se_pa": float(se) if ok and isinstance(se, int | float) else math.nan,
+                "identified": "yes"
+                if ok
+                else "not identified"
+                + (f" (< {bound:.0f} Pa)" if isinstance(bound, int | float) else ""),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
 def latency_text(doc: dict[str, Any]) -> str | None:
     """``clock_offset_s`` +- ``clock_offset_se_s`` in ms, or None when the JSON has none."""
     c = doc.get("clock_offset_s")
@@ -642,17 +802,24 @@ def lag_figure(doc: dict[str, Any]) -> Figure | None:
         return None
     lag, res, label = curve
     fig, ax = new_figure(1, 1, width_in=6.4, height_in=3.0)
-    ax.plot(1e3 * lag, res, color="#0969da", lw=1.5)
+    ax.plot(1e3 * lag, res, color=OKABE_ITO["blue"], lw=1.5)
     c, se = doc.get("clock_offset_s"), doc.get("clock_offset_se_s")
     if isinstance(c, int | float):
-        ax.axvline(1e3 * c, color="#cf222e", lw=1.2, label=f"estimate {1e3 * c:.2f} ms")
+        ax.axvline(
+            1e3 * c, color=OKABE_ITO["vermillion"], lw=1.2, label=f"estimate {1e3 * c:.2f} ms"
+        )
         if isinstance(se, int | float):
             ax.axvspan(
-                1e3 * (c - 2 * se), 1e3 * (c + 2 * se), color="#cf222e", alpha=0.15, label="±2 se"
+                1e3 * (c - 2 * se),
+                1e3 * (c + 2 * se),
+                color=OKABE_ITO["vermillion"],
+                alpha=0.15,
+                label="±2 se",
             )
         ax.legend(loc="best", fontsize=8)
     ax.set_xlabel("lag: pressure clock − mocap clock [ms]")
-    ax.set_ylabel(label.replace("_", " "))
+    unit = label.rsplit("_", 1)[-1] if "_" in label else "-"
+    ax.set_ylabel(f"residual RMS [{unit}]" if "rms" in label else f"{label} [{unit}]")
     return fig
 
 
@@ -662,11 +829,19 @@ def render_page(
     cal_path: Path,
     previous: dict[str, Any] | None,
     previous_note: str,
+    served: list[str] | None = None,
+    cost: tuple[dict[tuple[str, int], float], dict[str, tuple[float, float]]] | None = None,
 ) -> tuple[str, dict[str, pd.DataFrame], dict[str, Figure]]:
-    """The HTML page, its tables by file stem and the Supp. Fig. 5 figure (not yet saved)."""
+    """The HTML page, its tables by file stem and the Supp. Fig. 5 figure (not yet saved).
+
+    ``served`` lists the trials that use this calibration (None: not known, no campaign);
+    ``cost`` is (RMS dynamic pressure per module on those trials [Pa], ring geometry (R, l)
+    [m]) for the drifts' cost in newtons (None: not shown)."""
     name = str(doc["calibration"])
     rings = _ring_names(doc)
     drift = drift_table(doc, previous) if previous is not None else None
+    if drift is not None and cost is not None:
+        drift = drift.assign(slope_cost_n=drift_costs(drift, *cost))
     status = overall_status(doc, drift)
     verdicts = module_verdicts(doc, drift)
     n = len(doc["sensors"])
@@ -686,7 +861,8 @@ def render_page(
         "<p><a href='../index.html'>← all reports (index)</a></p>",
         f"<h1>Calibration <code>{html.escape(name)}</code> {_badge(status)}</h1>",
         f"<p class='muted'>log <code>{html.escape(str(doc.get('log', '')))}</code>, campaign "
-        f"<code>{html.escape(str(doc.get('campaign', '')))}</code></p>",
+        f"<code>{html.escape(str(doc.get('campaign', '')))}</code>, recorded "
+        f"<b>{html.escape(calibration_date(doc))}</b>. {html.escape(served_line(served))}</p>",
         f"<div class='summary {summary_cls}'><b>{verdict}</b><br>"
         f"<b>Can the day's data be trusted?</b> {html.escape(trust_line(doc, drift))}<br>"
         f"{n} modules: {counts['ok']} fine, {counts['flagged']} need a look, "
@@ -704,6 +880,7 @@ def render_page(
             if drift is not None and (drift["status"] == "flagged").any()
             else ""
         )
+        + cost_sentence(drift, served)
         + "</div>",
         "<h2>Flags</h2>",
         _flag_list(doc, drift),
@@ -737,6 +914,7 @@ def render_page(
                     "n_samples": s.get("n_samples"),
                     "n_holds": s.get("n_holds"),
                     "dp_spread_pa": s.get("dp_spread_pa"),
+                    "loop_width": width_text(s),
                 }
                 for s in doc["sensors"]
                 if s["ring"] == ring
@@ -762,6 +940,19 @@ def render_page(
                 },
             ),
         ]
+    if any("hysteresis_width_pa" in s for s in doc["sensors"]):
+        for ring in rings:
+            parts += [
+                f"<h2>Hysteresis loop widths: {html.escape(ring)}</h2>",
+                "<p class='muted'>The width of each module's hysteresis loop fitted from the "
+                "holds approached from above and from below [Pa], ± its standard error; the "
+                "dynamic stage removes the play of this width (docs/calibration.md).</p>",
+                _html_table(
+                    hysteresis_table(doc, ring),
+                    {"width_pa": ".1f", "width_se_pa": ".1f"},
+                    left=("gamma", "identified"),
+                ),
+            ]
     figures: dict[str, Figure] = {}
     t0 = 0
     for i, ring in enumerate(rings):
@@ -777,9 +968,11 @@ def render_page(
             f"<h2>Fits: {html.escape(ring)}</h2>",
             "<p class='muted'>Top: logged counts of every hold sample against the static "
             "pressure difference of its hold, with the stored line. Bottom: residuals over "
-            "time (dashed: ±2 residual RMS); a slope at the start of a hold means the fluid "
+            "time on one scale for every module (dashed: ±2 residual RMS; the numbers are the "
+            "holds of Supplementary Table 4); a slope at the start of a hold means the fluid "
             "had not settled.</p>",
-            _img(module_grid_figure(doc, ring, pts, verdicts), f"fits of {ring}"),
+            _img(module_grid_figure(doc, ring, pts, verdicts, t_ring), f"fits of {ring}"),
+            _img(residual_histogram_figure(doc, ring, pts), f"residual histogram of {ring}"),
         ]
     fig5 = figures[f"supp_fig5_{name}"]
     parts += [
@@ -841,6 +1034,7 @@ def render_page(
                     "offset_change_counts": "+.1f",
                     "r2_prev": ".4f",
                     "r2_now": ".4f",
+                    "slope_cost_n": ".2f",
                 },
                 left=("ring",),
             )
@@ -895,6 +1089,8 @@ def write_calibration_report(
     reports_dir: str | Path | None = None,
     calibration_order: list[str] | None = None,
     previous_path: str | Path | None = None,
+    served: dict[str, list[str]] | None = None,
+    geometry: dict[str, tuple[float, float]] | None = None,
 ) -> ReportFiles:
     """Write the calibration page and its Supp. Tables 2-4 and Supp. Fig. 5 files.
 
@@ -905,6 +1101,11 @@ def write_calibration_report(
         reports_dir: REPORTS folder for tables/ and figures/ (default: output's grandparent).
         calibration_order: calibration names in manifest order (finds the previous one).
         previous_path: explicit previous calibration JSON (overrides the order).
+        served: the trials of the campaign that use each calibration, by name (from the
+            manifest); the page lists this calibration's.
+        geometry: ``(R, l)`` [m] of each ring (hull radius, segment length): with ``served``,
+            the drift table gives each slope drift's cost in newtons on those trials
+            (:mod:`pipeline.report.calibration_cost`).
     """
     cal_path, ingest_dir, output = Path(cal_path), Path(ingest_dir), Path(output)
     if not ingest_dir.is_dir():
@@ -914,10 +1115,13 @@ def write_calibration_report(
     prev, note = previous_calibration(
         doc, cal_path, calibration_order, Path(previous_path) if previous_path else None
     )
-    page, tables, figures = render_page(doc, ingest_dir, cal_path, prev, note)
+    trials = None if served is None else served.get(str(doc["calibration"]), [])
+    pressures = typical_pressures(ingest_dir.parent.parent, trials) if trials and geometry else None
+    cost = None if pressures is None or geometry is None else (pressures, geometry)
+    page, tables, figures = render_page(doc, ingest_dir, cal_path, prev, note, trials, cost)
     table_paths: list[Path] = []
     for stem, df in tables.items():
-        table_paths += write_table(df, reports / "tables" / stem, digits=6)
+        table_paths += write_table(df, reports / "tables" / stem)
     fig_paths: list[Path] = []
     for stem, fig in figures.items():
         fig_paths += save_figure(fig, reports / "figures" / stem)

@@ -44,7 +44,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pipeline import layout
-from pipeline.config import Campaign, Ring, load_campaign
+from pipeline.config import Campaign, Ring, Vehicle, load_campaign
 from pipeline.errors import StageError
 from pipeline.io.atomic import atomic_path, write_json
 from pipeline.io.calibration_json import read_calibration_doc
@@ -54,7 +54,7 @@ from pipeline.io.parquet import write_columns
 from pipeline.physics import attitude
 from pipeline.physics import failures as fl
 from pipeline.physics import hysteresis as hy
-from pipeline.physics.hydrostatics import height_m, static_reading
+from pipeline.physics.hydrostatics import height_m, ring_static_reading
 from pipeline.physics.sensor import dp_from_counts
 from pipeline.stages.align import shift_onto_clock
 from pipeline.stages.quiet import (
@@ -353,6 +353,28 @@ def read_corrections(
     return Corrections(offset, source, widths, float(weight), proc.drift_correction)
 
 
+def ring_clock_offset_s(ring: Ring, corr: Corrections) -> float:
+    """The clock offset of one ring [s]: its own ``clock_offset_s`` (a ring on its own
+    electronics, docs/manifest.md), else the campaign's (:attr:`Corrections.clock_offset_s`)."""
+    return corr.clock_offset_s if ring.clock_offset_s is None else ring.clock_offset_s
+
+
+def staggered_static(rd: RingData, offset_s: float, vehicle: Vehicle) -> FloatArray | None:
+    """Static dP (T, K) [Pa] of a ring whose modules are read one after the other
+    (``read_stagger_s`` s_k, docs/manifest.md): module k's value stamped t was read at mocap
+    time t + s_k - c, so its static part is taken at the attitude there (:func:`shifted` by
+    c - s_k). None when the ring declares no stagger (every module at t - c)."""
+    ring = rd.ring
+    if not any(ring.read_stagger_s):
+        return None
+    out = np.empty((rd.t_ns.size, ring.n_modules))
+    for s_k in sorted(set(ring.read_stagger_s)):
+        cols = [k for k, x in enumerate(ring.read_stagger_s) if x == s_k]
+        at = shifted(rd, offset_s - s_k)
+        out[:, cols] = ring_static_reading(at.g_b, at.height_m, ring, vehicle)[:, cols]
+    return out
+
+
 def shifted(rd: RingData, offset_s: float) -> RingData:
     """The ring's attitude moved onto the instants its pressure samples were taken (t - c)."""
     if offset_s == 0:
@@ -385,9 +407,11 @@ def _ring_arrays(
     campaign: Campaign,
     warnings: list[str],
     corr: Corrections,
+    static: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray, CodeArray, list[dict[str, Any]], FloatArray]:
     """Calibrated, compensated dP, static dP, failure codes (T, K) (:data:`FAILURES`), the
-    failure intervals of one ring and the hysteresis removed (T, K) [Pa]."""
+    failure intervals of one ring and the hysteresis removed (T, K) [Pa]. ``static``: the
+    static dP when it is not the ring's at its (shifted) attitude (:func:`staggered_static`)."""
     v = campaign.vehicle
     ring = rd.ring
     slope = np.full(ring.n_modules, np.nan)
@@ -405,17 +429,8 @@ def _ring_arrays(
         slope[k] = s.slope_counts_per_pa if ok else np.nan
         offset[k] = s.offset_counts if ok else np.nan
     dp = dp_from_counts(rd.counts, slope, offset)
-    dp_s = static_reading(
-        rd.g_b,
-        rd.height_m,
-        ring.gamma,
-        ring.port_separation_rad,
-        v.fluid_density_kg_m3,
-        v.gravity_m_s2,
-        ring.radius_m,
-        ring.absolute,
-        ring.x_m,
-    )  # absolute modules: the head of their depth, (H1)
+    dp_s = static if static is not None else ring_static_reading(rd.g_b, rd.height_m, ring, v)
+    # (absolute modules: the head of their depth, (H1))
     bits = ring.adc_bits if ring.in_counts else None  # no rails in a pressure unit
     det = fl.detect(rd.counts, rd.t_ns, bits, campaign.processing.stuck_window_s)
     codes = np.array(det.codes, dtype=np.int8)
@@ -472,9 +487,16 @@ def compute_dynamic(
             clock_source="none" if manifest_off is None else "manifest",
             drift=campaign.processing.drift_correction,
         )
-    rings = [shifted(rd, corr.clock_offset_s) for rd in rings]
+    clocks = [ring_clock_offset_s(rd.ring, corr) for rd in rings]
+    statics = [
+        staggered_static(rd, c, campaign.vehicle) for rd, c in zip(rings, clocks, strict=True)
+    ]
+    rings = [shifted(rd, c) for rd, c in zip(rings, clocks, strict=True)]
     warnings: list[str] = []
-    per_ring = [_ring_arrays(rd, calibration, campaign, warnings, corr) for rd in rings]
+    per_ring = [
+        _ring_arrays(rd, calibration, campaign, warnings, corr, st)
+        for rd, st in zip(rings, statics, strict=True)
+    ]
     first, (dp0, dps0, codes0, _, _) = rings[0], per_ring[0]
     t_first = int(min(int(rd.t_ns.min()) for rd in rings if rd.t_ns.size))
     ev = None
@@ -731,11 +753,15 @@ def run_dynamic(
             "drift_correction": corr.drift if after is not None else "none",
             "clock_offset_s": corr.clock_offset_s,
             "clock_offset_source": corr.clock_source,
+            "clock_offset_by_ring_s": {
+                r.name: ring_clock_offset_s(r, corr) for r in campaign.vehicle.rings
+            },
             "hysteresis_compensated": bool(corr.widths_pa),
             "lowpass_hz": campaign.processing.lowpass_hz,
             **timing,
             "offsets": result.offsets,
             "failures": result.failures,
+            "warnings": list(result.warnings),
         },
     )
     return result
@@ -757,7 +783,10 @@ def trial_clock_offset(
     around the offset in use, in 4 ms steps on 50 Hz block means
     (:mod:`pipeline.stages.latency` ``TRIAL_*``). Keys
     ``clock_offset_trial_s``, ``clock_offset_trial_se_s``, ``clock_offset_static_rate_pa_s``
-    and ``clock_offset_disagrees`` (None where not estimated), and ``warnings``. ``doc``: the
+    and ``clock_offset_disagrees`` (None where not estimated),
+    ``clock_offset_trial_at_edge`` (the minimum on the search's first or last lag: a bound,
+    never a disagreement), ``clock_offset_trial_rings`` (the same per ring, with two rings or
+    more; None otherwise) and ``warnings`` (one per disagreeing estimate, per ring). ``doc``: the
     calibration JSON as already read (:func:`read_calibration_doc`), else read here.
     """
     from pipeline.stages import latency
@@ -768,6 +797,8 @@ def trial_clock_offset(
         "clock_offset_trial_se_s": None,
         "clock_offset_static_rate_pa_s": None,
         "clock_offset_disagrees": None,
+        "clock_offset_trial_at_edge": None,
+        "clock_offset_trial_rings": None,
         "warnings": [],
     }
     if not (ingest_dir / "pose.parquet").is_file():
@@ -798,22 +829,37 @@ def trial_clock_offset(
         rc.append(latency.RingCounts(rd.ring, t_d.astype(np.int64), c_d))
     span, step = latency.TRIAL_RANGE_S, latency.TRIAL_STEP_S
     grid = corr.clock_offset_s + np.arange(-span, span + step / 2, step)
-    est = latency.estimate_offset(
-        rc, t_pose, g_pose, campaign.vehicle, max_gap, grid, h_pose=h_pose
-    )
-    if not np.isfinite(est.offset_s):
-        return out
-    out["clock_offset_trial_s"] = est.offset_s
-    out["clock_offset_trial_se_s"] = est.se_s if np.isfinite(est.se_s) else None
     doc = read_calibration_doc(calibration_path) if doc is None else doc
     cal_off, cal_se = doc.get("clock_offset_s"), doc.get("clock_offset_se_s")
-    if isinstance(cal_off, int | float):
-        bad = latency.disagrees(est, float(cal_off), float(cal_se or 0.0))
-        out["clock_offset_disagrees"] = bad
-        if bad:
+    per_ring: dict[str, Any] = {}
+    # the rings together, then each ring alone (rings may sit on different electronics)
+    for label, part in [("", rc)] + [(r.ring.name, [r]) for r in rc] * (len(rc) > 1):
+        est = latency.estimate_offset(
+            part, t_pose, g_pose, campaign.vehicle, max_gap, grid, h_pose=h_pose
+        )
+        if not np.isfinite(est.offset_s):
+            continue
+        bad = None
+        if isinstance(cal_off, int | float):
+            bad = latency.disagrees(est, float(cal_off), float(cal_se or 0.0))
+        rec: dict[str, Any] = {
+            "offset_s": est.offset_s,
+            "se_s": est.se_s if np.isfinite(est.se_s) else None,
+            "at_edge": est.at_edge,
+            "disagrees": bad,
+        }
+        if label:
+            per_ring[label] = rec
+        else:
+            out["clock_offset_trial_s"] = est.offset_s
+            out["clock_offset_trial_se_s"] = rec["se_s"]
+            out["clock_offset_trial_at_edge"] = est.at_edge
+            out["clock_offset_disagrees"] = bad
+        if bad and isinstance(cal_off, int | float):
             out["warnings"].append(
-                f"clock offset of this trial {1e3 * est.offset_s:.1f} +- "
-                f"{1e3 * est.se_s:.1f} ms disagrees with its calibration's "
-                f"{1e3 * float(cal_off):.1f} +- {1e3 * float(cal_se or 0.0):.1f} ms"
+                f"clock offset of this trial{f' (ring {label})' if label else ''} "
+                f"{1e3 * est.offset_s:.1f} +- {1e3 * est.se_s:.1f} ms disagrees with its "
+                f"calibration's {1e3 * float(cal_off):.1f} +- {1e3 * float(cal_se or 0.0):.1f} ms"
             )
+    out["clock_offset_trial_rings"] = per_ring or None
     return out

@@ -1,12 +1,21 @@
 """One topic per module -> one ring sample per instant (``module_topics``, docs/ingest.md).
 
 A driver that publishes each module on its own topic (e.g. ``sensor_msgs/msg/FluidPressure``)
-stamps the modules of one sweep nearly at once. The ring's time base is built from the union
-of every module's stamps: sorted, they are cut into groups wherever a stamp lies more than half
-the median module sample period after the group's first stamp; each group is one ring sample,
-at the group's first (earliest) stamp, holding every module's value in it. A module with no
-sample in a group has no value there (NaN, a "silent" sample); a module with two samples in one
-group keeps the first and the other is counted as a duplicate.
+stamps the modules of one sweep nearly at once, each at its own read stagger. The ring's time
+base is built from the union of every module's stamps: sorted, they are cut into groups wherever
+a stamp lies more than half the median module sample period after the group's first stamp; each
+group is one ring sample holding every module's value in it. A module with no sample in a group
+has no value there (NaN, a "silent" sample); a module with two samples in one group keeps the
+first and the other is counted as a duplicate.
+
+The time of a ring sample must not depend on which modules arrived (a lost message at the edge
+of a damaged chunk must not move it): each module's stagger ``d_k`` is the median, over the
+groups every module is in (all groups when there are none), of its stamp minus the group's first
+stamp, shifted so the earliest module has ``d = 0``; a group's time is the median over its
+modules of ``t_k - d_k``, rounded down to whole ns. With every module present and a fixed
+stagger this is the group's first stamp; with one missing it is the same instant. A declared
+stagger (``read_stagger_s`` of the ring, docs/manifest.md) is used instead of the estimate:
+the sample is then at the sweep's start, the instant the stagger counts from.
 """
 
 from __future__ import annotations
@@ -40,17 +49,23 @@ class Merged:
 
 def median_period_ns(modules: Sequence[IntArray]) -> float:
     """Median of the per-module median sample periods [ns] (0 with fewer than 2 samples)."""
-    per = [float(np.median(np.diff(np.sort(t)))) for t in modules if len(t) > 1]
+    per = [float(np.median(np.diff(np.sort(t)).astype(np.float64))) for t in modules if len(t) > 1]
     per = [p for p in per if p > 0]
     return float(np.median(per)) if per else 0.0
 
 
-def merge_modules(times: Sequence[IntArray], values: Sequence[FloatArray]) -> Merged:
+def merge_modules(
+    times: Sequence[IntArray],
+    values: Sequence[FloatArray],
+    stagger_ns: Sequence[float] = (),
+) -> Merged:
     """Merge K per-module streams (``times[k]`` [ns], ``values[k]``) onto one time base.
 
     Args:
         times: per module, sample times [ns] (any order).
         values: per module, the values of those samples (same lengths).
+        stagger_ns: per module, the declared read delay after the sweep's start [ns]
+            (empty: estimated from the stamps).
     """
     k = len(times)
     period = median_period_ns(times)
@@ -72,13 +87,63 @@ def merge_modules(times: Sequence[IntArray], values: Sequence[FloatArray]) -> Me
         group[i] = g
     n = g + 1
     first = np.r_[True, group[1:] != group[:-1]]
-    t_ring = all_t[first]
+    t_first = all_t[first]
     out = np.full((n, k), np.nan)
+    stamp = np.zeros((n, k), np.int64)
     dups = []
     for j in range(k):
         sel = np.flatnonzero(module == j)
         gj = group[sel]
         keep = np.r_[True, gj[1:] != gj[:-1]] if gj.size else np.zeros(0, bool)
         out[gj[keep], j] = vals[sel[keep]]
+        stamp[gj[keep], j] = all_t[sel[keep]]
         dups.append(int(np.count_nonzero(~keep)))
+    present = np.zeros((n, k), bool)
+    for j in range(k):
+        present[group[module == j], j] = True
+    t_ring = _sample_times(stamp, present, t_first, stagger_ns)
     return Merged(t_ring, out, tuple(dups), period)
+
+
+def _sample_times(
+    stamp: IntArray,
+    present: npt.NDArray[np.bool_],
+    t_first: IntArray,
+    stagger_ns: Sequence[float] = (),
+) -> IntArray:
+    """Ring sample times independent of which modules are present (module docstring) [ns].
+
+    Args:
+        stamp: (n, K) each module's stamp in each group (any value where absent) [ns].
+        present: (n, K) whether the module has a sample in the group.
+        t_first: (n,) each group's first stamp [ns].
+        stagger_ns: (K,) declared read delays [ns], or empty (estimated).
+    """
+    n, k = stamp.shape
+    if len(stagger_ns):
+        d_ns = np.round(np.asarray(stagger_ns, np.float64)).astype(np.int64)
+        return _median_estimate(stamp, present, d_ns)
+    if n == 0 or k < 2:
+        return t_first
+    rel = (stamp - t_first[:, None]).astype(np.float64)
+    full = present.all(axis=1)
+    rows = full if full.any() else np.ones(n, bool)
+    d = np.zeros(k)
+    for j in range(k):
+        col = rel[rows & present[:, j], j]
+        d[j] = float(np.median(col)) if col.size else 0.0
+    d -= d.min()
+    # whole-ns staggers keep an exact grid exact (no float rounding of a ns-scale sum)
+    return _median_estimate(stamp, present, np.round(d).astype(np.int64))
+
+
+def _median_estimate(stamp: IntArray, present: npt.NDArray[np.bool_], d_ns: IntArray) -> IntArray:
+    """Per group, the median over its present modules of ``stamp - d_ns`` (floor) [ns]."""
+    n = stamp.shape[0]
+    est: IntArray = np.where(present, stamp - d_ns[None, :], np.iinfo(np.int64).max)
+    srt: IntArray = np.sort(est, axis=1)
+    m = present.sum(axis=1)
+    lo: IntArray = srt[np.arange(n), (m - 1) // 2]
+    hi: IntArray = srt[np.arange(n), m // 2]
+    out: IntArray = lo + (hi - lo) // 2
+    return out  # the median of the present estimates, floor of the mean of two

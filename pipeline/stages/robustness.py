@@ -35,6 +35,7 @@ from pipeline.config import Campaign, Ring
 from pipeline.errors import StageError
 from pipeline.io.atomic import write_json
 from pipeline.io.contracts import read_dynamic_ring
+from pipeline.io.numbers import degrees
 from pipeline.io.provenance import file_sha256
 from pipeline.io.tables import write_table
 from pipeline.physics import robustness as rob
@@ -368,7 +369,7 @@ def _log_distance(ratio: float) -> float:
 
 
 def _label(m: ModuleResult) -> str:
-    return f"m{m.module} ({math.degrees(m.gamma_rad):.0f} deg)"
+    return f"m{m.module} ({degrees(m.gamma_rad):.0f} deg)"
 
 
 def agreement_sentence(modules: tuple[ModuleResult, ...], sigma_source: str) -> str:
@@ -419,7 +420,7 @@ def table(result: RobustnessResult) -> pd.DataFrame:
         rows.append(
             {
                 "module": m.module,
-                "gamma_deg": math.degrees(m.gamma_rad),
+                "gamma_deg": degrees(m.gamma_rad),
                 "modes": m.n_modes,
                 "rank": m.rank,
                 "rms_dev_n": m.rms_dev_n,
@@ -477,7 +478,7 @@ def summary(result: RobustnessResult, n_modes: int) -> dict[str, Any]:
                     for k, v in dataclasses.asdict(m).items()
                     if k != "b1_leak"
                 },
-                "gamma_deg": math.degrees(m.gamma_rad),
+                "gamma_deg": degrees(m.gamma_rad),
                 "b1_leak": dict(zip(names, m.b1_leak, strict=True)),
             }
             for m in result.modules

@@ -13,12 +13,14 @@ import calendar
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
+
+from pipeline.stages.repeat_stats import improvement_interval
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -91,6 +93,7 @@ class TrialMetrics:
     sensor_failures: str = ""
     warnings: tuple[str, ...] = ()
     log_start_ns: int = 0
+    flow_stats: dict[str, float] = field(default_factory=dict)
 
     def row(self) -> dict[str, Any]:
         """One row of ``tables/trials.csv``: times for people, in seconds from the log's first
@@ -115,6 +118,7 @@ class TrialMetrics:
             "plate_frequency_hz_std": _std(f),
             "plate_amplitude_m_mean": _mean(a),
             "plate_amplitude_m_std": _std(a),
+            **self.flow_stats,
             **self.force_stats,
             "sensor_failures": self.sensor_failures,
         }
@@ -183,6 +187,28 @@ def tracking_error(
     if e.size == 0:
         return math.nan, math.nan, 0
     return float(np.mean(e)), float(np.sqrt(np.mean(e * e))), int(e.size)
+
+
+def reference_position(
+    y: FloatArray,
+    setpoint: FloatArray,
+    inside: npt.NDArray[np.bool_],
+    quiet: npt.NDArray[np.bool_],
+) -> tuple[str, FloatArray | float] | None:
+    """The sway reference y_d of a trial (docs/reports.md "Tracking error").
+
+    The controller's setpoint (per sample, the whole array) when it has a finite value inside
+    the disturbance window (``inside``), else the rest position, the mean of the valid ``y``
+    over the quiet window (``quiet``). Returns ``(reference label, y_d)``, or None when neither
+    exists.
+    """
+    if np.isfinite(setpoint[inside]).any():
+        return "setpoint", setpoint
+    quiet_y = y[quiet]
+    quiet_y = quiet_y[np.isfinite(quiet_y)]
+    if quiet_y.size == 0:
+        return None
+    return "quiet-mean", float(np.mean(quiet_y))
 
 
 def centred_half_range(x: FloatArray) -> tuple[FloatArray, float]:
@@ -296,23 +322,32 @@ def disturbance_window(
     quiet: Window,
     events: pd.DataFrame | None,
     log_end_ns: int,
-    plate_stop: Callable[[int], int | None] | None = None,
+    plate_motion: Callable[[int], tuple[int, int] | None] | None = None,
 ) -> Window:
-    """The disturbance window of a trial (see the module docstring for the rule).
+    """The disturbance window of a trial: one rule for every controller.
 
-    Start: the ``disturbance_start`` event, else the end of the quiet window. End: the first
-    ``disturbance_end`` event after the start, else the time the plate stops oscillating
-    (``plate_stop(start)``, see :func:`plate_stop_ns`), else the last pressure sample.
+    When the plate moves after the quiet window, the window is the plate's own motion: from
+    the first to the last time the plate leaves its trigger band (``plate_motion(quiet end)``,
+    see :func:`plate_motion_ns`; source ``plate_start..plate_stop``). The plate record is the
+    disturbance itself and every disturbed trial has it, so passive, PID and LLFF trials are
+    measured over the same part of their disturbance whether or not their log carries events.
+    Only a trial whose plate does not move (or that has no plate stream) falls back to the
+    events: start at the ``disturbance_start`` event, else at the end of the quiet window; end
+    at the first ``disturbance_end`` event after the start, else at the last pressure sample.
 
     Args:
         quiet: the quiet window from the dynamic stage's sidecar.
         events: the ``events`` table (``t_ns``, ``label``) or None when the log has none.
         log_end_ns: time of the last pressure sample of the log [ns].
-        plate_stop: given the window start [ns], the plate stop time [ns] or None.
+        plate_motion: given a start time [ns], the plate's first and last time outside its
+            trigger band after it [ns], or None when it does not move.
     """
+    if plate_motion is not None:
+        motion = plate_motion(int(quiet.t_end_ns))
+        if motion is not None and motion[0] < motion[1]:
+            return Window(int(motion[0]), int(motion[1]), "plate_start..plate_stop")
     start, start_src = quiet.t_end_ns, "quiet_end"
     end, end_src = log_end_ns, "log_end"
-    have_end = False
     if events is not None and len(events):
         labels = events["label"].astype(str).to_numpy()
         times = events["t_ns"].to_numpy(dtype=np.int64)
@@ -323,29 +358,27 @@ def disturbance_window(
         if ends.size:
             later = ends[ends > start]
             if later.size:
-                end, end_src, have_end = int(later.min()), "event", True
-    if not have_end and plate_stop is not None:
-        stop = plate_stop(int(start))
-        if stop is not None and start < stop < end:
-            end, end_src = stop, "plate_stop"
+                end, end_src = int(later.min()), "event"
     return Window(int(start), int(end), f"{start_src}..{end_src}")
 
 
-def plate_stop_ns(
+def plate_motion_ns(
     t_ns: IntArray,
     position_m: FloatArray,
     t_from_ns: int,
     min_amplitude_m: float = MIN_PLATE_AMPLITUDE_M,
     hysteresis_fraction: float = HYSTERESIS_FRACTION,
-) -> int | None:
-    """When the plate stops: the last time after ``t_from_ns`` it leaves its trigger band.
+) -> tuple[int, int] | None:
+    """When the plate moves: the first and the last time after ``t_from_ns`` it leaves its
+    trigger band.
 
     The samples from ``t_from_ns`` on are centred on their mean; the band is ``+-h`` with
     ``h = hysteresis_fraction`` times the robust half-range, as in :func:`plate_cycles`.
 
     Returns:
-        The time of the last sample outside the band [ns], or None when the plate does not
-        oscillate (robust half-range below ``min_amplitude_m``) or there are no samples.
+        The times of the first and last sample outside the band [ns], or None when the plate
+        does not oscillate (robust half-range below ``min_amplitude_m``) or there are no
+        samples.
     """
     t = np.asarray(t_ns, dtype=np.int64)
     x = np.asarray(position_m, dtype=np.float64)
@@ -357,7 +390,7 @@ def plate_stop_ns(
     if half_range < min_amplitude_m:
         return None
     out = np.flatnonzero(np.abs(x) > hysteresis_fraction * half_range)
-    return int(t[out[-1]]) if out.size else None
+    return (int(t[out[0]]), int(t[out[-1]])) if out.size else None
 
 
 def comparison_table(trials: pd.DataFrame) -> pd.DataFrame:
@@ -366,7 +399,9 @@ def comparison_table(trials: pd.DataFrame) -> pd.DataFrame:
     For each disturbance label that has trials, the mean over repeats of ``mean_error_over_d``
     and ``rms_error_over_d`` per controller (``pid``, ``llff``, ``passive``; labels compared
     case-insensitively), the number of repeats, and the improvement of LLFF over PID in percent,
-    ``100 (PID - LLFF) / PID`` (positive = LLFF tracks better; NaN when either is missing).
+    ``100 (PID - LLFF) / PID`` (positive = LLFF tracks better; NaN when either is missing)
+    with the 95 % bootstrap interval of the mean-error improvement
+    (:func:`pipeline.stages.repeat_stats.improvement_interval`).
     Trials in which a sensor module failed (column ``sensor_failures``, when present) compare
     the failure handling, not the controllers: they are left out and listed in ``excluded``.
 
@@ -386,6 +421,7 @@ def comparison_table(trials: pd.DataFrame) -> pd.DataFrame:
         here = at & ~failed
         row: dict[str, Any] = {"disturbance": dist}
         means: dict[tuple[str, str], float] = {}
+        values: dict[tuple[str, str], FloatArray] = {}
         for c in ("pid", "llff", "passive"):
             sel = trials[here & (ctrl == c)]
             row[f"n_{c}"] = len(sel)
@@ -393,12 +429,17 @@ def comparison_table(trials: pd.DataFrame) -> pd.DataFrame:
                 col = f"{m}_error_over_d"
                 v = sel[col].to_numpy(dtype=np.float64)
                 v = v[np.isfinite(v)]
+                values[(c, m)] = v
                 means[(c, m)] = float(np.mean(v)) if v.size else math.nan
         for m in ("mean", "rms"):
             pid, llff = means[("pid", m)], means[("llff", m)]
             row[f"pid_{m}_error_over_d"] = pid
             row[f"llff_{m}_error_over_d"] = llff
             row[f"{m}_improvement_pct"] = improvement_pct(pid, llff)
+            if m == "mean":
+                lo, hi = improvement_interval(values[("pid", m)], values[("llff", m)])
+                row["mean_improvement_ci_low_pct"] = lo
+                row["mean_improvement_ci_high_pct"] = hi
         for m in ("mean", "rms"):
             row[f"passive_{m}_error_over_d"] = means[("passive", m)]
         names = trials["trial"] if "trial" in trials else pd.Series("", index=trials.index)

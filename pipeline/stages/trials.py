@@ -20,16 +20,18 @@ and computes, over the *disturbance window*:
   the mean of ``y`` over the quiet window. The ``reference`` column says which was used.
 - the plate's frequency [Hz] and amplitude [m] per full cycle (see
   :func:`~pipeline.stages.trial_metrics.plate_cycles`),
+- beside the plate's, the flow's amplitude [m/s], dominant frequency [Hz] and direction [deg]
+  at each ring, from ``PROCESSED/flow/<trial>.flow.json`` (optional: NaN without it;
+  docs/flow.md),
 - statistics of the dynamic sway force ``fy_n`` and of the static (buoyancy) sway force
   ``static_fy_n``: mean of the magnitude, RMS and largest magnitude [N].
 
-The disturbance window starts at the ``disturbance_start`` event when the log has one, else at
-the end of the quiet window; it ends at the ``disturbance_end`` event when there is one, else
-when the plate stops oscillating (the last time it leaves its trigger band, see
-:func:`~pipeline.stages.trial_metrics.plate_stop_ns`), else at the last pressure sample of the
-log. Ending at the plate stop keeps trials with and without events comparable: the tail after
-the disturbance, where every controller settles, is left out of all of them. Its ``source`` is
-recorded per trial.
+The disturbance window is one rule for every controller (see
+:func:`~pipeline.stages.trial_metrics.disturbance_window`): while the plate moves, from the
+first to the last time it leaves its trigger band after the quiet window
+(:func:`~pipeline.stages.trial_metrics.plate_motion_ns`); only a trial whose plate does not
+move falls back to the ``disturbance_start`` / ``disturbance_end`` events, then to the end of
+the quiet window and the last pressure sample. Its ``source`` is recorded per trial.
 
 Outputs (under REPORTS): ``tables/trials.{csv,md}``, ``tables/trial_comparison.{csv,md}``
 (per disturbance condition: PID vs LLFF, improvement in %, passive for reference),
@@ -52,7 +54,6 @@ from pipeline.errors import StageError
 from pipeline.io.contracts import read_forces, read_ingest_table
 from pipeline.progress import progress
 from pipeline.stages.trial_metrics import (
-    FloatArray,
     PlateCycles,
     TrialMetrics,
     Window,
@@ -61,7 +62,8 @@ from pipeline.stages.trial_metrics import (
     force_stats,
     plate_cycles,
     plate_groups,
-    plate_stop_ns,
+    plate_motion_ns,
+    reference_position,
     tracking_error,
     uncertainty_stats,
 )
@@ -77,6 +79,7 @@ class TrialInputs:
     offsets: Path
     forces: Path
     summary: Path | None = None
+    flow: Path | None = None
 
     @classmethod
     def locate(cls, campaign: Campaign, trial: Trial, processed: Path) -> TrialInputs:
@@ -89,6 +92,7 @@ class TrialInputs:
             offsets=layout.dynamic_sidecar(layout.dynamic_table(processed, trial.name)),
             forces=layout.forces_table(processed, trial.name),
             summary=ingest / "ingest.json",
+            flow=layout.flow_sidecar(layout.flow_table(processed, trial.name)),
         )
 
 
@@ -159,6 +163,33 @@ def read_failures(path: Path) -> str:
 MIN_COVERAGE = 0.9
 
 
+#: Per ring, the flow sidecar's summary keys in the trials table, by column suffix.
+FLOW_SUMMARY = (
+    ("flow_amplitude_m_s", "amplitude_m_s"),
+    ("flow_frequency_hz", "dominant_frequency_hz"),
+    ("flow_direction_deg", "direction_deg"),
+)
+
+
+def read_flow_summary(path: Path | None, ring_names: list[str]) -> dict[str, float]:
+    """``<ring>_flow_amplitude_m_s``, ``_frequency_hz``, ``_direction_deg`` of a trial's flow
+    sidecar (``<trial>.flow.json``, docs/flow.md); NaN without the sidecar (the columns stay)."""
+    doc: dict[str, object] = {}
+    if path is not None and path.is_file():
+        try:
+            loaded = json.loads(path.read_text(encoding="utf-8"))
+            doc = loaded["rings"] if isinstance(loaded, dict) else {}
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            raise StageError(f"{path}: key 'rings': cannot read: {err}") from err
+    out: dict[str, float] = {}
+    for ring in ring_names:
+        entry = doc.get(ring, {})
+        for column, key in FLOW_SUMMARY:
+            value = entry.get(key) if isinstance(entry, dict) else None
+            out[f"{ring}_{column}"] = float(value) if isinstance(value, int | float) else np.nan
+    return out
+
+
 def analyse_trial(campaign: Campaign, trial: Trial, inputs: TrialInputs) -> TrialMetrics:
     """Compute a trial's metrics from its declared input files (see the module docstring)."""
     name = trial.name
@@ -186,7 +217,7 @@ def analyse_trial(campaign: Campaign, trial: Trial, inputs: TrialInputs) -> Tria
     else:
         pt, px = np.empty(0, np.int64), np.empty(0)
     window = disturbance_window(
-        quiet, events, int(t.max()), lambda start: plate_stop_ns(pt, px, start)
+        quiet, events, int(t.max()), lambda start: plate_motion_ns(pt, px, start)
     )
     if window.t_end_ns <= window.t_start_ns:
         raise StageError(
@@ -200,19 +231,14 @@ def analyse_trial(campaign: Campaign, trial: Trial, inputs: TrialInputs) -> Tria
         if "setpoint_y_m" in rows.columns
         else np.full(t.size, np.nan)
     )
-    if np.isfinite(setpoint[inside]).any():
-        reference = "setpoint"
-        y_d: FloatArray | float = setpoint[inside]
-    else:
-        quiet_y = y[quiet.mask(t)]
-        quiet_y = quiet_y[np.isfinite(quiet_y)]
-        if quiet_y.size == 0:
-            raise StageError(
-                f"{inputs.aligned}: trial {name!r} has no setpoint and no valid pose in its "
-                "quiet window to take the rest position from"
-            )
-        reference = "quiet-mean"
-        y_d = float(np.mean(quiet_y))
+    ref = reference_position(y, setpoint, inside, quiet.mask(t))
+    if ref is None:
+        raise StageError(
+            f"{inputs.aligned}: trial {name!r} has no setpoint and no valid pose in its "
+            "quiet window to take the rest position from"
+        )
+    reference, y_d = ref
+    y_d = y_d[inside] if isinstance(y_d, np.ndarray) else y_d
     mean_e, rms_e, n = tracking_error(y[inside], y_d, campaign.vehicle.diameter_m)
     if n == 0:
         raise StageError(
@@ -251,6 +277,7 @@ def analyse_trial(campaign: Campaign, trial: Trial, inputs: TrialInputs) -> Tria
         plate=cycles,
         force_stats=stats,
         sensor_failures=read_failures(inputs.offsets),
+        flow_stats=read_flow_summary(inputs.flow, list(campaign.vehicle.ring_names)),
         warnings=tuple(warnings),
         log_start_ns=log_start_ns(
             inputs.summary, min([int(t.min()), *([int(pt.min())] if pt.size else [])])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import importlib.util
 import json
+import math
 import re
 import sys
 from pathlib import Path
@@ -17,6 +18,7 @@ from click.testing import CliRunner
 from pipeline.cli import main
 from pipeline.config import load_campaign
 from pipeline.io.atomic import write_json
+from pipeline.io.numbers import over_precise
 from pipeline.report.calibration_page import drift_table, gamma_label
 from pipeline.stages.calibrate import calibrate
 
@@ -45,12 +47,13 @@ def campaign(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
             root / "processed" / "calibration" / f"{name}.json",
             calibrate(log.ingest_dir, camp, name),
         )
-    return {"root": root, "logs": logs}
+    # REPORTS beside the campaign's folder, never inside it (a writer refuses the raw folder)
+    return {"root": root, "logs": logs, "reports": root.with_name(f"{root.name}-reports")}
 
 
 def _report(c: dict[str, Any], name: str, *extra: str) -> tuple[Any, Path]:
     root = c["root"]
-    out = root / "reports" / "calibration" / f"{name}.html"
+    out = c["reports"] / "calibration" / f"{name}.html"
     args = ["calibration-report", str(root / "processed" / "calibration" / f"{name}.json")]
     args += ["--ingest", str(c["logs"][name].ingest_dir), "--output", str(out), *extra]
     return CliRunner().invoke(main, args), out
@@ -65,7 +68,7 @@ def test_page_is_self_contained_and_reports_drift(campaign: dict[str, Any]) -> N
     # self-contained: no external resources, every image embedded and decodable
     assert not re.search(r'(src|href)="(?!data:)', page)
     imgs = re.findall(r'src="data:image/png;base64,([^"]+)"', page)
-    assert len(imgs) == 5  # two ring grids, Supp. Fig. 5, the lag curve, timeline
+    assert len(imgs) == 7  # two ring grids and histograms, Supp. Fig. 5, lag curve, timeline
     assert all(base64.b64decode(b)[:8] == b"\x89PNG\r\n\x1a\n" for b in imgs)
     # the drift (3 % on every ring-1 slope) is flagged in words, ring 2 is not
     assert page.count("changed since the previous calibration") == 6
@@ -73,6 +76,9 @@ def test_page_is_self_contained_and_reports_drift(campaign: dict[str, Any]) -> N
     assert "R² across usable modules" in page and "±" in page
     assert "6 modules drifted</b>" in page
     assert "abab" * 16 in page  # input hash in provenance
+    assert over_precise(page) == []  # no number with more than 4 significant figures
+    for md in (campaign["root"] / "reports" / "tables").glob("*cal-2.md"):
+        assert over_precise(md.read_text()) == [], md.name
     # same inputs, same page
     first = out.read_bytes()
     assert _report(campaign, "cal-2", "--campaign", manifest)[0].exit_code == 0
@@ -83,7 +89,7 @@ def test_tables_and_figure_files_match_the_json(campaign: dict[str, Any]) -> Non
     r, _ = _report(campaign, "cal-1")
     assert r.exit_code == 0, r.output
     assert "a module failed" in r.output
-    reports = campaign["root"] / "reports"
+    reports = campaign["reports"]
     doc = json.loads((campaign["root"] / "processed/calibration/cal-1.json").read_text())
     for table, ring in (("supp_table2_cal-1", "ring1"), ("supp_table3_cal-1", "ring2")):
         df = pd.read_csv(reports / "tables" / f"{table}.csv")
@@ -181,9 +187,9 @@ def test_one_verdict_per_module_everywhere(campaign: dict[str, Any]) -> None:
     r, out = _report(campaign, "cal-2", "--campaign", manifest)
     assert r.exit_code == 0, r.output
     page = out.read_text(encoding="utf-8")
-    csv = pd.read_csv(campaign["root"] / "reports" / "tables" / "supp_table2_cal-2.csv")
+    csv = pd.read_csv(campaign["reports"] / "tables" / "supp_table2_cal-2.csv")
     assert csv["status"].tolist() == ["needs a look"] * 6
-    t3 = pd.read_csv(campaign["root"] / "reports" / "tables" / "supp_table3_cal-2.csv")
+    t3 = pd.read_csv(campaign["reports"] / "tables" / "supp_table3_cal-2.csv")
     assert set(t3["status"]) <= {"fine", "needs a look"}
     n_look = 6 + int((t3["status"] == "needs a look").sum())
     assert f"{12 - n_look} fine, {n_look} need a look, 0 failed" in page
@@ -220,7 +226,7 @@ def test_latency_and_lag_curve_are_shown_when_present(
     page = out.read_text(encoding="utf-8")
     assert page.count("37.00 ± 0.50 ms") == 2  # banner and the latency section
     assert 'alt="residual against lag"' in page
-    assert len(re.findall(r'src="data:image/png;base64,', page)) == 5
+    assert len(re.findall(r'src="data:image/png;base64,', page)) == 7  # + 2 histograms
     # without the keys: said so, no curve
     for key in [k for k in doc if k.startswith("clock_offset")]:
         del doc[key]
@@ -229,7 +235,7 @@ def test_latency_and_lag_curve_are_shown_when_present(
     assert r.exit_code == 0, r.output
     page = out.read_text(encoding="utf-8")
     assert "carries no latency estimate" in page
-    assert len(re.findall(r'src="data:image/png;base64,', page)) == 4
+    assert len(re.findall(r'src="data:image/png;base64,', page)) == 6
 
 
 def test_pressure_unit_rings_show_gain_and_offset_in_pa() -> None:
@@ -249,3 +255,159 @@ def test_pressure_unit_rings_show_gain_and_offset_in_pa() -> None:
     assert tab.loc[0, "gain_pa_per_pa"] == 1.0 and tab.loc[0, "offset_pa"] == 150.0
     assert "gain_pa_per_pa" not in coefficient_table({"sensors": [sensor]}, "r").columns
     assert reading_label(hpa) == "Reading [hPa]" and reading_label(sensor) == "ADC reading [counts]"
+
+
+def test_hysteresis_widths_date_and_served_trials() -> None:
+    from pipeline.report.calibration_page import (
+        calibration_date,
+        hysteresis_table,
+        served_line,
+    )
+
+    doc = {
+        "holds": [{"t_start_ns": 1_551_434_665_900_000_000}, {"t_start_ns": 1_551_434_700 * 10**9}],
+        "sensors": [
+            {
+                "ring": "ring1",
+                "module": 1,
+                "gamma_rad": math.pi / 6,
+                "hysteresis_width_pa": 34.8,
+                "hysteresis_width_se_pa": 2.4,
+            },
+            {
+                "ring": "ring1",
+                "module": 2,
+                "gamma_rad": math.pi / 2,
+                "hysteresis_width_pa": None,
+                "hysteresis_width_se_pa": None,
+            },
+            {"ring": "ring2", "module": 1, "gamma_rad": math.pi / 6, "hysteresis_width_pa": 20.0},
+        ],
+    }
+    tab = hysteresis_table(doc, "ring1")
+    assert tab["identified"].tolist() == ["yes", "not identified"]
+    assert tab["width_pa"].iloc[0] == 34.8 and tab["width_se_pa"].iloc[0] == 2.4
+    assert math.isnan(tab["width_pa"].iloc[1])
+    assert calibration_date(doc) == "2019-03-01 10:04:25 UTC"
+    assert calibration_date({"holds": []}) == "–"
+    assert (
+        served_line(["pid-high-1", "llff-high-1"]) == "Used by 2 trials: pid-high-1, llff-high-1."
+    )
+    assert "not known" in served_line(None) and "No trial" in served_line([])
+
+
+def test_page_lists_the_trials_it_serves(campaign: dict[str, Any]) -> None:
+    manifest = str(campaign["root"] / "campaign.toml")
+    r, out = _report(campaign, "cal-1", "--campaign", manifest)
+    assert r.exit_code == 0, r.output
+    page = out.read_text(encoding="utf-8")
+    assert "recorded <b>" in page and " UTC</b>" in page
+    assert "No trial of the campaign uses it." in page  # the fixture manifest has no trials
+    r, out = _report(campaign, "cal-1")
+    assert "Which trials use it is not known here" in out.read_text(encoding="utf-8")
+
+
+def test_residual_panels_share_a_scale_and_name_the_holds() -> None:
+    import numpy as np
+
+    from pipeline.report.calibration_page import ModulePoints, lag_figure, module_grid_figure
+
+    ns = 1_000_000_000
+    holds = [{"t_start_ns": (10 * h + 1) * ns, "t_end_ns": (10 * h + 9) * ns} for h in range(3)]
+    sensors, points = [], {}
+    for k, amp in ((1, 5.0), (2, 50.0)):
+        sensors.append(
+            {
+                "ring": "ring1",
+                "module": k,
+                "gamma_rad": k * math.pi / 3,
+                "r2": 0.99,
+                "slope_counts_per_pa": 1.0,
+                "offset_counts": 0.0,
+                "residual_rms_counts": amp / 2,
+                "status": "ok",
+            }
+        )
+        t = np.linspace(1, 29, 300)
+        dp = np.repeat([-100.0, 0.0, 100.0], 100)
+        points[k] = ModulePoints(
+            t, dp, dp + amp * np.sin(t), np.repeat(np.arange(3), 100).astype(np.int64)
+        )
+    doc = {"calibration": "cal-x", "holds": holds, "sensors": sensors}
+    fig = module_grid_figure(doc, "ring1", points, None, 0)
+    bottom = [ax for ax in fig.axes if ax.get_xlabel() == "Time [s]"]
+    assert len(bottom) == 2 and bottom[0].get_ylim() == bottom[1].get_ylim()
+    assert bottom[0].get_ylim()[1] >= 50.0  # the larger module sets the one scale
+    for ax in bottom:
+        assert sorted(t.get_text() for t in ax.texts) == ["1", "2", "3"]
+        assert "[counts]" in (bottom[0].get_ylabel())
+    lag = lag_figure(
+        {
+            "clock_offset_s": 0.03,
+            "clock_offset_se_s": 0.01,
+            "clock_offset_curve": {"lag_s": [0.0, 0.03, 0.06], "residual_rms_counts": [2, 1, 2]},
+        }
+    )
+    assert lag is not None and lag.axes[0].get_ylabel() == "residual RMS [counts]"
+
+
+def test_residual_histogram_is_a_density_in_pa() -> None:
+    import numpy as np
+
+    from pipeline.report.calibration_page import (
+        ModulePoints,
+        residual_histogram_figure,
+        residuals_pa,
+    )
+
+    s = {
+        "ring": "ring1",
+        "module": 1,
+        "gamma_rad": 0.5,
+        "slope_counts_per_pa": 2.0,
+        "offset_counts": 100.0,
+    }
+    dp = np.linspace(-500, 500, 2001)
+    rng = np.random.default_rng(0)
+    noise_counts = rng.normal(0, 4.0, dp.size)
+    p = ModulePoints(
+        np.arange(dp.size) * 0.01,
+        dp,
+        100 + 2 * dp + noise_counts,
+        np.zeros(dp.size, dtype=np.int64),
+    )
+    np.testing.assert_allclose(residuals_pa(s, p), noise_counts / 2.0)
+    fig = residual_histogram_figure({"calibration": "c", "sensors": [s]}, "ring1", {1: p})
+    ax = fig.axes[0]
+    assert "[Pa]" in ax.get_xlabel() and "[1/Pa]" in ax.get_ylabel()
+    (patch,) = ax.patches
+    # a density: the peak of 2 Pa normal residuals is 1 / (sqrt(2 pi) 2 Pa), whatever the bins
+    peak = float(patch.get_xy()[:, 1].max())
+    assert peak == pytest.approx(1 / (math.sqrt(2 * math.pi) * 2.0), rel=0.15)
+    assert "RMS of all modules 2" in ax.get_title()
+
+
+def test_a_width_not_identified_is_said_so_with_its_bound() -> None:
+    from pipeline.report.calibration_page import width_text
+
+    assert (
+        width_text(
+            {
+                "hysteresis_width_status": "not identified",
+                "hysteresis_width_bound_pa": 33.7,
+                "hysteresis_width_pa": 0.0,
+            }
+        )
+        == "not identified (< 34)"
+    )
+    assert (
+        width_text(
+            {
+                "hysteresis_width_status": "identified",
+                "hysteresis_width_pa": 23.14,
+                "hysteresis_width_se_pa": 1.21,
+            }
+        )
+        == "23.1 ± 1.2"
+    )
+    assert width_text({"hysteresis_width_pa": None}) == ""
