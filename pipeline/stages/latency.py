@@ -27,6 +27,10 @@ effect), the minimum located again, and
 
     se^2 = (B - 1) / B sum_b (tau_(b) - mean tau_(.))^2.                                 (L3)
 
+For a calibration the loop widths are refitted in every refit as well (L3',
+:func:`joint_jackknife_se`): a width error reads as lag, so the widths-held (L3) would leave
+the widths' uncertainty out of the offset's.
+
 The residual RMS against lag (``clock_offset_curve``) is stored for the calibration report.
 All lags' fits and their block residuals come from moment sums
 (:func:`pipeline.physics.lagged_regression.block_rss`): dP_s is linear in g_b and the height.
@@ -722,6 +726,8 @@ def calibrate_timing(
        counts compensated with them; twice. A width the hold means miss
        reads as a lag (the uncompensated play of the example campaign's modules alone moves
        the offset by about 50 ms), so this step is what makes the offset unbiased.
+    6. The SE: the jackknife with the widths refitted without each rotation (L3',
+       :func:`joint_jackknife_se`).
 
     The searches run on :data:`DECIMATE`-sample block means (``holds_ns``: the calibration's
     holds [ns]); the first ``settle_s`` [s] of each hold (the fluid settling,
@@ -822,23 +828,46 @@ def calibrate_timing(
     # 5. the widths from every sample with the mode-1 field projected out (W3), then the
     #    lag once more on the counts compensated with them; twice
     raw_widths: dict[str, FloatArray] = {}
-    for _ in range(2):
+    deleted: dict[str, FloatArray | None] = {}
+    # the rotation (jackknife block) of every decimated sample, as estimate_offset splits them
+    rotation = [np.searchsorted(mids, t, side="right").astype(np.int64) for _, t, _ in dec]
+    for last in (False, True):
         comp_dec = []
-        for (ring, t, c), idx, (x, xh), cs in zip(
-            dec, hold_idx, static_at(tau), smooth, strict=True
+        for (ring, t, c), idx, (x, xh), cs, rot in zip(
+            dec, hold_idx, static_at(tau), smooth, rotation, strict=True
         ):
+            mode1 = design_matrix(ring.gamma, ring.port_separation_rad, SAMPLE_MODES, ring.absolute)
+            used = ~_settling(t, holds_ns, settle_s)
             sw = sample_widths(
                 t,
                 c,
                 x,
-                design_matrix(ring.gamma, ring.port_separation_rad, SAMPLE_MODES, ring.absolute),
+                mode1,
                 widths[ring.name][0],
                 slopes[ring.name],
                 N_BLOCKS,
                 SMOOTH_DECIMATED,
-                ~_settling(t, holds_ns, settle_s),
+                used,
                 cs,
             )
+            if last:  # (L3'): the widths without each rotation, for the offset's SE
+                deleted[ring.name] = np.stack(
+                    [
+                        sample_widths(
+                            t,
+                            c,
+                            x,
+                            mode1,
+                            sw.raw_width_pa,
+                            slopes[ring.name],
+                            N_BLOCKS,
+                            SMOOTH_DECIMATED,
+                            used & (rot != b),
+                            cs,
+                        ).raw_width_pa
+                        for b in range(mids.size + 1)
+                    ]
+                )
             allow = hold_means_allow(
                 xh, c, idx, slopes[ring.name], sw.width_pa, SMOOTH_DECIMATED, cs
             )
@@ -851,6 +880,22 @@ def calibrate_timing(
         est = search(comp_dec)
         if math.isfinite(est.offset_s):
             tau = est.offset_s
+    # (L3'): the jackknife again, the widths refitted without each rotation as well
+    se = joint_jackknife_se(
+        [
+            (
+                RingCounts(ring, t.astype(np.int64), c),
+                cs,
+                rot,
+                widths[ring.name][0],
+                deleted[ring.name],
+                slopes[ring.name],
+            )
+            for (ring, t, c), cs, rot in zip(dec, smooth, rotation, strict=True)
+        ],
+        search,
+        est.se_s,
+    )
     fits: dict[str, Any] = {}
     comp: dict[str, FloatArray] = {}
     for ring, _t_ns, counts in full:
@@ -862,13 +907,59 @@ def calibrate_timing(
         )
     return TimingResult(
         offset_s=est.offset_s,
-        se_s=est.se_s,
+        se_s=se,
         profile_lag_s=est.lag_s,
         profile_rms_counts=est.residual_rms_counts,
         coarse=coarse,
         widths=fits,
         compensated_counts=comp,
     )
+
+
+def joint_jackknife_se(
+    rings: Sequence[
+        tuple[RingCounts, FloatArray | None, IntArray, FloatArray, FloatArray | None, FloatArray]
+    ],
+    search: Any,
+    fixed_se_s: float,
+) -> float:
+    """The clock offset's delete-one-rotation jackknife SE with the loop widths refitted in
+    every refit (L3'), so that a width the data leave uncertain widens the offset's SE as
+    much as it moves the offset (a missed width reads as lag, about 1 ms per Pa).
+
+    ``rings``: per ring, its (decimated) counts, those counts smoothed as the compensation
+    smooths them, the rotation (block) of every sample (T,), the kept widths (K,) [Pa], the
+    sample fit's widths with each rotation left out (B, K) [Pa]
+    (:attr:`pipeline.stages.hysteresis_fit.SampleWidthFit.deleted_width_pa`; None: the
+    widths held) and the slopes (K,) [counts/Pa]. ``search``: the lag search on a list of
+    :class:`RingCounts` (the calibration's profile grid). For each rotation b the counts are
+    compensated with the widths refitted without it (a width not identified stays 0: its
+    uncertainty is its bound's term in the force's, docs/dynamic-forces.md U5), its samples
+    left out, and the lag searched again: tau_(b); then (L3) with the t factor of B - 1 dof,
+    never below the grid's resolution. ``fixed_se_s`` (the widths-held SE) is returned when
+    fewer than two rotations give an estimate.
+    """
+    n_b = max((int(rot.max()) + 1 for _, _, rot, _, _, _ in rings if rot.size), default=0)
+    taus = []
+    for b in range(n_b):
+        part = []
+        for rc, cs, rot, w, dele, slope in rings:
+            wb = w if dele is None else np.where(w > 0, dele[b], 0.0)
+            cw = compensated_counts(
+                rc.counts, np.nan_to_num(wb), slope, hy.PLAY_WEIGHT, SMOOTH_DECIMATED, cs
+            )
+            cw[rot == b] = np.nan
+            part.append(RingCounts(rc.ring, rc.t_ns, cw))
+        est = search(part)
+        if math.isfinite(est.offset_s):
+            taus.append(est.offset_s)
+    jk = np.asarray(taus)
+    nb = jk.size
+    if nb < 2:
+        return fixed_se_s
+    se = float(np.sqrt((nb - 1) / nb * np.sum((jk - jk.mean()) ** 2)))
+    se *= small_sample_factor(nb, 1)
+    return max(se, PROFILE_STEP_S / math.sqrt(12.0)) if se == 0.0 else se
 
 
 def json_keys(result: TimingResult) -> dict[str, Any]:
