@@ -95,8 +95,10 @@ TRIAL_DECIMATE = 4
 #: a trial's estimate disagrees with its calibration's beyond this many combined SEs ...
 DISAGREE_SIGMAS = 3.0
 #: ... and beyond this many seconds: a trial's estimate is biased by the dynamic pressure of
-#: the flow that drives its motion (+15 to +23 ms in the example campaign's fast trials), so
-#: the check is for gross faults (a clock resync, a wrong offset), not for milliseconds
+#: the flow that drives its motion, which no attitude regressor separates from a lag (+27 ms
+#: in the short test campaign's fast trials after issue 24; docs/dynamic-forces.md "Trial
+#: clock check"), so the check is for gross faults (a clock resync, a wrong offset), not
+#: for milliseconds
 DISAGREE_MIN_S = 0.04
 
 
