@@ -130,8 +130,9 @@ def test_force_band_holds_at_least_90_percent_of_samples_per_trial(realistic: Re
 @pytest.mark.xfail(
     strict=True,
     reason="docs/validation.md: with the model-error prior and the width bounds the default "
-    "campaign's band over-covers (97.8-99.4 % of each trial's samples on this campaign, bar 98 %); "
-    "the ensemble's pooled coverage rose from 67 % to 88 % with the same terms",
+    "campaign's band over-covers (after issue 24 92.4-99.3 % of each trial's samples on this "
+    "campaign, four of seven above the 98 % bar; 97.8-99.4 % before); the ensemble's pooled "
+    "coverage rose from 67 % to 88 % with the same terms",
 )
 def test_force_band_holds_at_most_98_percent_of_samples_per_trial(realistic: Realistic) -> None:
     """Not more than 98 %: a band that holds nearly every sample states too much uncertainty."""
