@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pytest
+from vehicle_truth import vehicle_fy
 
 from pipeline.config import Campaign, load_campaign
 
@@ -110,10 +111,7 @@ def _band_shares(r: Realistic) -> dict[str, float]:
         start = summary["disturbance_start_ns"]
         end = summary.get("disturbance_end_ns") or t[-1]
         window = (t >= start) & (t <= end)
-        truth = np.zeros(t.size)
-        for ring in r.campaign.vehicle.ring_names:
-            tr = pd.read_parquet(r.raw / "truth" / trial.log.stem / f"{ring}.parquet")
-            truth += np.interp(t, tr["t_ns"].to_numpy(), tr["fy_n"].to_numpy())
+        truth = vehicle_fy(r.raw, trial.log.stem, t)  # the surface integral of the pressure
         err = forces["fy_n"].to_numpy() - truth
         se = forces["fy_se_n"].to_numpy()
         ok = window & np.isfinite(err) & np.isfinite(se)
@@ -132,8 +130,9 @@ def test_force_band_holds_at_least_90_percent_of_samples_per_trial(realistic: Re
 @pytest.mark.xfail(
     strict=True,
     reason="docs/validation.md: with the model-error prior and the width bounds the default "
-    "campaign's band over-covers (97.8-99.4 % of each trial's samples on this campaign, bar 98 %); "
-    "the ensemble's pooled coverage rose from 67 % to 88 % with the same terms",
+    "campaign's band over-covers (after issue 24 92.4-99.3 % of each trial's samples on this "
+    "campaign, four of seven above the 98 % bar; 97.8-99.4 % before); the ensemble's pooled "
+    "coverage rose from 67 % to 88 % with the same terms",
 )
 def test_force_band_holds_at_most_98_percent_of_samples_per_trial(realistic: Realistic) -> None:
     """Not more than 98 %: a band that holds nearly every sample states too much uncertainty."""

@@ -21,6 +21,7 @@ from pipeline.io.mcap_write import Stream, write_log
 from pipeline.physics.attitude import gravity_body, roll_pitch, rotation_matrices
 from pipeline.physics.forces import ring_force
 from pipeline.physics.fourier import module_readings
+from pipeline.physics.hydro import HullFlow
 from pipeline.physics.hydrostatics import height_m, ring_static_reading
 from pipeline.sim.absolute import ring_mean_pressure_pa
 from pipeline.sim.field import ring_coefficients, ring_flow_model
@@ -36,7 +37,8 @@ from pipeline.sim.sensors import (
     imperfect_counts,
 )
 from pipeline.sim.spec import RING_X_M, STATION_M, CampaignSpec
-from pipeline.sim.wavegen import PlateRun, flow_and_rate, pressure_hessian
+from pipeline.sim.surface_truth import surface_force
+from pipeline.sim.wavegen import PlateRun, flow_and_rate3, pressure_hessian_world
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -133,6 +135,8 @@ def record_log(
     starts_rings = rng.uniform(0.05, 0.6, len(v.rings))
     starts = rng.uniform(0.05, 0.6, 3)
     offsets_s: list[FloatArray] = []
+    models: list[HullFlow] = []
+    first: dict[str, Any] = {}
     # --- rings
     for r, ring in enumerate(v.rings):
         t = sample_times(rng, starts_rings[r], duration, rates.pressure_hz, rates.pressure_jitter_s)
@@ -145,14 +149,17 @@ def record_log(
         roll, pitch, yaw = (_interp(motion, k, t) for k in ("roll", "pitch", "yaw"))
         q = attitude_quaternions(roll, pitch, yaw, v.world_up)
         g_b = gravity_body(q, v.world_up)
-        u, du = flow_and_rate(motion.flows[r], t)
+        u, du = flow_and_rate3(motion.flows[r], t)  # world (x, y, up)
         vel = _interp(motion, "v_m_s", t)
         acc = _interp(motion, "a_m_s2", t)
-        rel = np.stack([vel - u[:, 0], -u[:, 1]], axis=-1)
-        drel = np.stack([acc - du[:, 0], -du[:, 1]], axis=-1)
+        rel = np.stack([-u[:, 0], vel - u[:, 1], -u[:, 2]], axis=-1)
+        drel = np.stack([-du[:, 0], acc - du[:, 1], -du[:, 2]], axis=-1)
         flow = ring_flow_model(spec.hydrodynamics, v, spec.tank, plate, RING_X_M[r], ring.radius_m)
-        hess = pressure_hessian(motion.flows[r], t, v.fluid_density_kg_m3)
+        hess = pressure_hessian_world(motion.flows[r], t, v.fluid_density_kg_m3)
         coef = ring_coefficients(flow, rotation_matrices(q), rel, drel, du, hess)
+        models.append(flow)
+        if r == 0:
+            first = {"t": t, "t_ns": t_ns, "rot": rotation_matrices(q), "v": vel, "a": acc}
         n_modes = flow.n_modes
         fy, fz = ring_force(coef, ring.radius_m, ring.segment_length_m)
         # one model for the sim and the inversion: the design matrix of the ring's modules
@@ -203,11 +210,36 @@ def record_log(
             "gy": g_b[:, 1],
             "gz": g_b[:, 2],
             "y_m": STATION_M[1] + _interp(motion, "y_m", t),
-            "flow_y_m_s": u[:, 0],
-            "flow_z_m_s": u[:, 1],
+            "flow_x_m_s": u[:, 0],
+            "flow_y_m_s": u[:, 1],
+            "flow_z_m_s": u[:, 2],
         }
         truth_dir.mkdir(parents=True, exist_ok=True)
         pq.write_table(pa.table(cols), truth_dir / f"{ring.name}.parquet", compression="zstd")
+    # --- the vehicle: the pressure over the whole hull surface, at ring 1's samples
+    if first:
+        surface = (
+            tuple(models), motion.flows, tuple(RING_X_M[: len(v.rings)]),
+            tuple(ring.segment_length_m for ring in v.rings),
+            tuple(ring.radius_m for ring in v.rings),
+            plate, spec.tank, first["t"], first["v"], first["a"], first["rot"],
+            v.fluid_density_kg_m3,
+        )  # fmt: skip
+        f_surf = surface_force(*surface)
+        f_strip = surface_force(*surface, n_stations=1)  # the strip model: each ring's axis
+        pq.write_table(
+            pa.table(
+                {
+                    "t_ns": first["t_ns"],
+                    "fy_n": f_surf[:, 0],
+                    "fz_n": f_surf[:, 1],
+                    "fy_strip_n": f_strip[:, 0],
+                    "fz_strip_n": f_strip[:, 1],
+                }
+            ),
+            truth_dir / "vehicle.parquet",
+            compression="zstd",
+        )
     # --- pose
     t = sample_times(
         rng, starts[0], duration, rates.pose_hz, rates.pose_jitter_s, rates.pose_dropout_per_s
