@@ -64,7 +64,7 @@ PRELOAD = (
     "pipeline.stages.dynamic",
     "pipeline.cli.forces",
     "pipeline.stages.forces",
-    "pipeline.stages.uncertainty",
+    "pipeline.estimation.uncertainty",
     "pyarrow.dataset",  # what pyarrow imports on the first read of a Parquet file
     "pyarrow.pandas_compat",
     "scipy.special",  # pipeline.physics.quantiles imports it at the first call

@@ -6,12 +6,12 @@ poses (docs/reports.md "Experimental comparison"):
 - **Station keeping** per disturbance condition, ``figures/station_keeping_<disturbance>``:
   the sway error ``(y - y_d) / D`` over the disturbance window of every repeat of every
   controller (passive, PID, LLFF), time from the window start [s]. ``y_d`` follows the trials
-  stage's rule (:func:`pipeline.stages.trial_metrics.reference_position`).
+  stage's rule (:func:`pipeline.estimation.trial_metrics.reference_position`).
 - **Controller comparison**, ``figures/controller_comparison``: per condition, each repeat's
   mean ``|y - y_d| / D`` as a dot, the mean over repeats with its 95 % t interval
-  (:func:`pipeline.stages.repeat_stats.t_interval`), and in the panel title the improvement
+  (:func:`pipeline.estimation.repeat_stats.t_interval`), and in the panel title the improvement
   of LLFF over PID with its 95 % bootstrap interval
-  (:func:`pipeline.stages.repeat_stats.improvement_interval`). Trials with a module failure
+  (:func:`pipeline.estimation.repeat_stats.improvement_interval`). Trials with a module failure
   are drawn hollow and left out of the statistics, as in the comparison table.
 """
 
@@ -30,10 +30,10 @@ from matplotlib.figure import Figure
 from pipeline import layout
 from pipeline.config import Campaign
 from pipeline.errors import StageError
+from pipeline.estimation.repeat_stats import LEVEL, improvement_interval, t_interval
+from pipeline.estimation.trial_metrics import improvement_pct, reference_position
 from pipeline.io.numbers import format_float
 from pipeline.report.style import CONTROLLER_COLOURS, category_colour, new_figure, save_figure
-from pipeline.stages.repeat_stats import LEVEL, improvement_interval, t_interval
-from pipeline.stages.trial_metrics import improvement_pct, reference_position
 
 FloatArray = npt.NDArray[np.float64]
 

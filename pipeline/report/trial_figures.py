@@ -22,6 +22,7 @@ from matplotlib.figure import Figure
 from pipeline import layout
 from pipeline.config import Campaign
 from pipeline.errors import StageError
+from pipeline.estimation.trial_metrics import parse_iso_utc
 from pipeline.io.numbers import format_float
 from pipeline.report.comparison_figures import write_comparison_figures
 from pipeline.report.style import (
@@ -32,7 +33,6 @@ from pipeline.report.style import (
     save_figure,
     shade_window,
 )
-from pipeline.stages.trial_metrics import parse_iso_utc
 
 #: Marker per disturbance condition, in sorted label order.
 DISTURBANCE_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")

@@ -6,7 +6,7 @@ Inputs (docs/contracts.md "ingest"): ``aligned.parquet``, ``<ring>.parquet`` per
 
 Method (Supp. Methods, "Lateral Line Sensor Calibration"; docs/conventions.md):
 
-1. Holds are found on the first ring's time base (:mod:`pipeline.stages.holds`).
+1. Holds are found on the first ring's time base (:mod:`pipeline.estimation.holds`).
 2. For module k of a ring, each hold h contributes its samples in [t_start, t_end]; the
    abscissa of every sample is dP_s,k evaluated at the hold's mean gravity direction (S(1)
    with the conventions fixed, :func:`pipeline.physics.hydrostatics.static_dp`). The vehicle is
@@ -58,6 +58,8 @@ import pandas as pd
 import pipeline
 from pipeline.config import Campaign, Processing, Ring, Vehicle
 from pipeline.errors import CalibrationError, StageError
+from pipeline.estimation import latency
+from pipeline.estimation.holds import Hold, HoldSearch, distinct_orientations, find_holds
 from pipeline.io.contracts import read_ingest_table
 from pipeline.physics.hold_fit import (
     HoldLineFit,
@@ -69,8 +71,6 @@ from pipeline.physics.hold_fit import (
 from pipeline.physics.hydrostatics import height_m, ring_static_reading
 from pipeline.physics.regression import fit_line
 from pipeline.physics.sensor import ring_rails
-from pipeline.stages import latency
-from pipeline.stages.holds import Hold, HoldSearch, distinct_orientations, find_holds
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -585,7 +585,7 @@ def calibrate(ingest_dir: str | Path, campaign: Campaign, name: str) -> dict[str
             f"{proc.hold_rate_threshold_rad_s:g} rad/s for at least {proc.hold_min_duration_s:g} s)"
         )
     t0 = int(ring_attitude(data, vehicle.rings[0].name)[0][0])
-    # clock offset and module hysteresis (pipeline.stages.latency); the fit below then runs on
+    # clock offset and module hysteresis (pipeline.estimation.latency); the fit below then runs on
     # the counts with the identified play inverted (H4), so the holds approached from above
     # and from below no longer bias slope and offset
     timing = latency.calibrate_timing(

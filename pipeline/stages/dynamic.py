@@ -46,6 +46,13 @@ import numpy.typing as npt
 from pipeline import layout
 from pipeline.config import Campaign, Ring, Vehicle, load_campaign
 from pipeline.errors import StageError
+from pipeline.estimation.align import shift_onto_clock
+from pipeline.estimation.quiet import (
+    QuietWindow,
+    RingActivity,
+    find_quiet_window,
+    find_quiet_window_after,
+)
 from pipeline.io.atomic import atomic_path, write_json
 from pipeline.io.calibration_json import read_calibration_doc
 from pipeline.io.contracts import Columns, DynamicTable, read_ingest_table
@@ -56,13 +63,6 @@ from pipeline.physics import failures as fl
 from pipeline.physics import hysteresis as hy
 from pipeline.physics.hydrostatics import height_m, ring_static_reading
 from pipeline.physics.sensor import dp_from_counts
-from pipeline.stages.align import shift_onto_clock
-from pipeline.stages.quiet import (
-    QuietWindow,
-    RingActivity,
-    find_quiet_window,
-    find_quiet_window_after,
-)
 
 if TYPE_CHECKING:  # compute_dynamic also takes an events DataFrame (tests)
     import pandas as pd
@@ -781,7 +781,7 @@ def trial_clock_offset(
     Only where the static dP moves at least ``MIN_STATIC_RATE_PA_S`` (rms, Pa/s) are the
     counts play-compensated with the calibration's widths and (L2) searched on -+ 80 ms
     around the offset in use, in 4 ms steps on 50 Hz block means
-    (:mod:`pipeline.stages.latency` ``TRIAL_*``). Keys
+    (:mod:`pipeline.estimation.latency` ``TRIAL_*``). Keys
     ``clock_offset_trial_s``, ``clock_offset_trial_se_s``, ``clock_offset_static_rate_pa_s``
     and ``clock_offset_disagrees`` (None where not estimated),
     ``clock_offset_trial_at_edge`` (the minimum on the search's first or last lag: a bound,
@@ -789,8 +789,8 @@ def trial_clock_offset(
     more; None otherwise) and ``warnings`` (one per disagreeing estimate, per ring). ``doc``: the
     calibration JSON as already read (:func:`read_calibration_doc`), else read here.
     """
-    from pipeline.stages import latency
-    from pipeline.stages.hysteresis_fit import compensated_counts
+    from pipeline.estimation import latency
+    from pipeline.estimation.hysteresis_fit import compensated_counts
 
     out: dict[str, Any] = {
         "clock_offset_trial_s": None,

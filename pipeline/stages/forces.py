@@ -19,7 +19,7 @@ Time base: the first ring's sample times. Rings from the same electronics share 
 whose times differ is taken at its nearest sample within one sample period of the first
 ring (median spacing), else NaN (rank, modes and valid count 0).
 
-Uncertainty (:mod:`pipeline.stages.uncertainty`): ``run_forces`` adds one standard error per
+Uncertainty (:mod:`pipeline.estimation.uncertainty`): ``run_forces`` adds one standard error per
 sample of every force (``<ring>_fy_se_n``, ``<ring>_fz_se_n``, ``fy_se_n``, ``fz_se_n`` [N]),
 propagated through the fit from the quiet window of the dynamic table's sidecar and, when a
 calibration JSON is given, its slope and latency standard errors; it writes the error budget
@@ -81,7 +81,7 @@ class ForcesResult:
     """Output of :func:`compute_forces`: the forces table (numpy columns, ``to_frame()`` for
     pandas), one-line warnings and, per ring in manifest order, its fit at its own samples
     and its :func:`align_to` the first ring's times (which the standard errors and the
-    model-violation monitor use, :mod:`pipeline.stages.uncertainty`)."""
+    model-violation monitor use, :mod:`pipeline.estimation.uncertainty`)."""
 
     table: Columns
     warnings: list[str] = field(default_factory=list)
@@ -235,7 +235,7 @@ def run_forces(
         calibration_path: the trial's calibration JSON, for the slope and latency standard
             errors (left out of the force standard errors when None).
     """
-    from pipeline.stages.uncertainty import (
+    from pipeline.estimation.uncertainty import (
         disturbed_window,
         force_uncertainty,
         read_applied_clock_offset,

@@ -12,7 +12,7 @@ and written as Parquet row groups as they come; the statistics are gathered from
 and the clock-step and stuck checks and the alignment then stream over the written rows batch
 by batch, from memory while all streams fit :data:`HELD_BYTES`, else from the files. This
 module orchestrates; the streaming statistics and failures are
-:mod:`pipeline.stages.ingest_stats`, the alignment :mod:`pipeline.stages.align`.
+:mod:`pipeline.stages.ingest_stats`, the alignment :mod:`pipeline.estimation.align`.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ import pyarrow as pa
 
 from pipeline.config import Campaign, Ring
 from pipeline.errors import IngestError
+from pipeline.estimation import align
 from pipeline.io.atomic import atomic_dir, write_json
 from pipeline.io.mcap_decode import Layout
 from pipeline.io.mcap_read import (
@@ -50,7 +51,6 @@ from pipeline.io.parquet import (
 )
 from pipeline.io.rosbag2 import BagScan, log_sha256, open_scan
 from pipeline.progress import progress
-from pipeline.stages import align
 from pipeline.stages.ingest_stats import (
     StreamStats,
     stream_stats,
@@ -284,7 +284,7 @@ def _ring_columns(cols: dict[str, Any], ring: Ring) -> dict[str, Any]:
 def _push_merged(s: _Stream, rows: list[list[tuple[Any, Any]]]) -> list[str]:
     """Merge a ring's per-module streams onto one time base (:mod:`.module_merge`) and write
     them as the ring's rows; returns the problem lines (duplicates within a group)."""
-    from pipeline.stages.module_merge import merge_modules
+    from pipeline.estimation.module_merge import merge_modules
 
     assert s.ring is not None and s.writer is not None
     empty_t, empty_v = np.zeros(0, np.int64), np.zeros(0)

@@ -19,10 +19,10 @@ import numpy as np
 import numpy.typing as npt
 
 from pipeline.config import Ring
+from pipeline.estimation import align
 from pipeline.io.parquet import BatchReader, iter_batches
 from pipeline.physics.failures import STUCK, intervals, stuck_mask
 from pipeline.physics.sensor import ring_rails
-from pipeline.stages import align
 
 if TYPE_CHECKING:
     from pipeline.io.parquet import SortingWriter

@@ -1,6 +1,6 @@
 """Trial analysis, the stage: read each trial's inputs, compute its metrics, write the tables.
 
-The metrics themselves are the pure functions of :mod:`pipeline.stages.trial_metrics`; this
+The metrics themselves are the pure functions of :mod:`pipeline.estimation.trial_metrics`; this
 module is their I/O. For every trial of a campaign this stage reads the declared outputs of
 earlier stages
 
@@ -19,7 +19,7 @@ and computes, over the *disturbance window*:
   passive trial, or a log without a controller stream) is measured against its rest position,
   the mean of ``y`` over the quiet window. The ``reference`` column says which was used.
 - the plate's frequency [Hz] and amplitude [m] per full cycle (see
-  :func:`~pipeline.stages.trial_metrics.plate_cycles`),
+  :func:`~pipeline.estimation.trial_metrics.plate_cycles`),
 - beside the plate's, the flow's amplitude [m/s], dominant frequency [Hz] and direction [deg]
   at each ring, from ``PROCESSED/flow/<trial>.flow.json`` (optional: NaN without it;
   docs/flow.md),
@@ -27,9 +27,9 @@ and computes, over the *disturbance window*:
   ``static_fy_n``: mean of the magnitude, RMS and largest magnitude [N].
 
 The disturbance window is one rule for every controller (see
-:func:`~pipeline.stages.trial_metrics.disturbance_window`): while the plate moves, from the
+:func:`~pipeline.estimation.trial_metrics.disturbance_window`): while the plate moves, from the
 first to the last time it leaves its trigger band after the quiet window
-(:func:`~pipeline.stages.trial_metrics.plate_motion_ns`); only a trial whose plate does not
+(:func:`~pipeline.estimation.trial_metrics.plate_motion_ns`); only a trial whose plate does not
 move falls back to the ``disturbance_start`` / ``disturbance_end`` events, then to the end of
 the quiet window and the last pressure sample. Its ``source`` is recorded per trial.
 
@@ -51,9 +51,7 @@ import pandas as pd
 from pipeline import layout
 from pipeline.config import Campaign, Trial
 from pipeline.errors import StageError
-from pipeline.io.contracts import read_forces, read_ingest_table
-from pipeline.progress import progress
-from pipeline.stages.trial_metrics import (
+from pipeline.estimation.trial_metrics import (
     PlateCycles,
     TrialMetrics,
     Window,
@@ -67,6 +65,8 @@ from pipeline.stages.trial_metrics import (
     tracking_error,
     uncertainty_stats,
 )
+from pipeline.io.contracts import read_forces, read_ingest_table
+from pipeline.progress import progress
 
 
 @dataclass(frozen=True)

@@ -8,12 +8,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from pipeline.estimation.repeat_stats import improvement_interval, t_interval
 from pipeline.report.comparison_figures import (
     Trace,
     controller_comparison_figure,
     station_keeping_figure,
 )
-from pipeline.stages.repeat_stats import improvement_interval, t_interval
 
 UNIT = re.compile(r"\[[^\]]+\]")
 

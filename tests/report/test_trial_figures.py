@@ -134,8 +134,8 @@ def test_trial_force_figure_has_a_readable_se_panel_failures_and_valid_modules()
 
 def test_window_comes_back_from_the_trials_table_to_the_nanosecond(tmp_path: Path) -> None:
     from pipeline.errors import StageError
+    from pipeline.estimation.trial_metrics import iso_utc, seconds_between
     from pipeline.report.trial_figures import disturbance_window_ns
-    from pipeline.stages.trial_metrics import iso_utc, seconds_between
 
     t0, a, b = 1_551_434_665_000_000_001, 1_551_434_677_123_456_789, 1_551_434_755_000_000_000
     row = {

@@ -9,8 +9,8 @@ import pandas as pd
 import pytest
 
 from pipeline.config import load_campaign
+from pipeline.estimation.holds import Hold
 from pipeline.stages.calibrate import IngestData, hold_samples, module_range_pa
-from pipeline.stages.holds import Hold
 
 MANIFEST = """
 name = "abs"

@@ -266,7 +266,7 @@ def test_model_violation_monitor_flags_a_misbehaving_module(
 def test_latency_error_counts_an_estimate_dynamic_did_not_apply() -> None:
     """dynamic keeps one clock when the estimate lies within 2 se of zero: the alignment's
     expected error is then sqrt(se^2 + estimate^2), not se."""
-    from pipeline.stages.uncertainty import CalibrationErrors
+    from pipeline.estimation.uncertainty import CalibrationErrors
 
     cal = CalibrationErrors({}, latency_se_s=0.001, has_latency=True, clock_offset_s=0.0015)
     assert cal.latency_rms_error_s(None) == pytest.approx(0.001)
@@ -298,9 +298,9 @@ def test_standard_errors_cover_a_second_ring_on_another_clock(
 def test_monitor_from_the_forces_fit_equals_its_own_fit(builder: Callable[..., Built]) -> None:
     """run_forces hands each ring's fit to the monitor: the same residuals as fitting again."""
     from pipeline.config import load_campaign
+    from pipeline.estimation.uncertainty import ring_residuals
     from pipeline.io.contracts import read_dynamic
     from pipeline.stages.forces import compute_forces, ring_pressures
-    from pipeline.stages.uncertainty import ring_residuals
 
     b = builder(duration_s=10.0)
     root = Path(b.ingest_dir).parent.parent

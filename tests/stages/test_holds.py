@@ -12,8 +12,7 @@ from calib_fixtures import NS, PITCH_DEG, ROLL_DEG, CalLog, build_cal_log
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.physics.attitude import gravity_from_roll_pitch
-from pipeline.stages.holds import (
+from pipeline.estimation.holds import (
     Hold,
     distinct_orientations,
     find_holds,
@@ -21,6 +20,7 @@ from pipeline.stages.holds import (
     hold_markers,
     still_runs,
 )
+from pipeline.physics.attitude import gravity_from_roll_pitch
 
 SETTINGS = {"rate_threshold_rad_s": 0.02, "min_duration_s": 5.0, "settle_s": 2.0, "max_gap_s": 0.25}
 

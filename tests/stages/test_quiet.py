@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from pipeline.cli import main
 from pipeline.errors import StageError
-from pipeline.stages import quiet
+from pipeline.estimation import quiet
 from pipeline.stages.dynamic import run_dynamic
 
 Built = Any  # tests/stages/conftest.py:Built (conftest modules are not imported by name)

@@ -26,7 +26,7 @@ from hypothesis import strategies as st
 from pipeline.cli import main
 from pipeline.config import load_campaign
 from pipeline.errors import StageError
-from pipeline.stages.trial_metrics import (
+from pipeline.estimation.trial_metrics import (
     comparison_table,
     improvement_pct,
     iso_utc,

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.stages.latency import LatencyEstimate, disagrees
+from pipeline.estimation.latency import LatencyEstimate, disagrees
 
 
 def _est(offset_s: float, se_s: float, at_edge: bool) -> LatencyEstimate:

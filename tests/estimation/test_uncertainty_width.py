@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 
+from pipeline.estimation.hysteresis_fit import WIDTH_GRID_PA, width_bound
+from pipeline.estimation.uncertainty import width_floor_var
 from pipeline.physics import hysteresis as hy
-from pipeline.stages.hysteresis_fit import WIDTH_GRID_PA, width_bound
-from pipeline.stages.uncertainty import width_floor_var
 
 
 def test_a_width_set_to_zero_has_a_bound_and_an_identified_one_none() -> None:

@@ -6,10 +6,7 @@ import math
 
 import numpy as np
 
-from pipeline.physics import hysteresis as hy
-from pipeline.physics.fourier import design_matrix, port_differences
-from pipeline.physics.hydrostatics import static_dp
-from pipeline.stages.hysteresis_fit import (
+from pipeline.estimation.hysteresis_fit import (
     WIDTH_GRID_PA,
     HoldSeries,
     _hold_means,
@@ -20,6 +17,9 @@ from pipeline.stages.hysteresis_fit import (
     ring_hold_widths,
     sample_widths,
 )
+from pipeline.physics import hysteresis as hy
+from pipeline.physics.fourier import design_matrix, port_differences
+from pipeline.physics.hydrostatics import static_dp
 
 
 def test_a_sharp_width_is_kept_and_a_loose_or_small_one_is_not() -> None:

@@ -20,7 +20,7 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from pipeline.stages.repeat_stats import improvement_interval
+from pipeline.estimation.repeat_stats import improvement_interval
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -401,7 +401,7 @@ def comparison_table(trials: pd.DataFrame) -> pd.DataFrame:
     case-insensitively), the number of repeats, and the improvement of LLFF over PID in percent,
     ``100 (PID - LLFF) / PID`` (positive = LLFF tracks better; NaN when either is missing)
     with the 95 % bootstrap interval of the mean-error improvement
-    (:func:`pipeline.stages.repeat_stats.improvement_interval`).
+    (:func:`pipeline.estimation.repeat_stats.improvement_interval`).
     Trials in which a sensor module failed (column ``sensor_failures``, when present) compare
     the failure handling, not the controllers: they are left out and listed in ``excluded``.
 

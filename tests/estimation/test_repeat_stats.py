@@ -1,4 +1,4 @@
-"""The intervals of the controller comparison (pipeline/stages/repeat_stats.py)."""
+"""The intervals of the controller comparison (pipeline/estimation/repeat_stats.py)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.stages import repeat_stats
-from pipeline.stages.repeat_stats import improvement_interval, resample_means, t_interval
+from pipeline.estimation import repeat_stats
+from pipeline.estimation.repeat_stats import improvement_interval, resample_means, t_interval
 
 
 def test_t_interval_covers_the_true_mean_95_percent_of_the_time() -> None:

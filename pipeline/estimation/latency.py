@@ -46,15 +46,7 @@ import pandas as pd
 
 from pipeline.config import Ring, Vehicle
 from pipeline.errors import StageError
-from pipeline.io.contracts import Columns, read_ingest_table
-from pipeline.physics import attitude
-from pipeline.physics import hysteresis as hy
-from pipeline.physics.fourier import design_matrix
-from pipeline.physics.hold_fit import small_sample_factor
-from pipeline.physics.hydrostatics import height_m, ring_static_reading
-from pipeline.physics.lagged_regression import FeatureMoments, block_rss
-from pipeline.physics.sensor import ring_rails
-from pipeline.stages.hysteresis_fit import (
+from pipeline.estimation.hysteresis_fit import (
     WIDTH_GRID_PA,
     HoldSeries,
     WidthFit,
@@ -64,6 +56,14 @@ from pipeline.stages.hysteresis_fit import (
     sample_widths,
     width_bound,
 )
+from pipeline.io.contracts import Columns, read_ingest_table
+from pipeline.physics import attitude
+from pipeline.physics import hysteresis as hy
+from pipeline.physics.fourier import design_matrix
+from pipeline.physics.hold_fit import small_sample_factor
+from pipeline.physics.hydrostatics import height_m, ring_static_reading
+from pipeline.physics.lagged_regression import FeatureMoments, block_rss
+from pipeline.physics.sensor import ring_rails
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -627,7 +627,7 @@ class TimingResult:
         profile_rms_counts: residual RMS there, hysteresis widths fitted at each lag [counts].
         coarse: the first, linear-sensor search over the whole lag range.
         widths: per ring name, the loop-width fit at tau_hat
-            (:mod:`pipeline.stages.hysteresis_fit`).
+            (:mod:`pipeline.estimation.hysteresis_fit`).
         compensated_counts: per ring name, the counts with the identified play inverted (H4),
             at every sample (T, K) [counts] (rail codes and gaps NaN).
     """
@@ -716,9 +716,9 @@ def calibrate_timing(
        the hold midpoints).
     4. Steps 2 and 3 once more at the new lag.
     5. The widths again from every sample with the mode-1 field projected out
-       (:func:`pipeline.stages.hysteresis_fit.sample_widths`, W3, started from step 4's),
+       (:func:`pipeline.estimation.hysteresis_fit.sample_widths`, W3, started from step 4's),
        each kept only where the hold means allow it
-       (:func:`pipeline.stages.hysteresis_fit.hold_means_allow`, W4), and step 3 on the
+       (:func:`pipeline.estimation.hysteresis_fit.hold_means_allow`, W4), and step 3 on the
        counts compensated with them; twice. A width the hold means miss
        reads as a lag (the uncompensated play of the example campaign's modules alone moves
        the offset by about 50 ms), so this step is what makes the offset unbiased.

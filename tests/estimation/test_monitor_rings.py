@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from pipeline.config import Ring
+from pipeline.estimation.uncertainty import _monitor, ring_residuals
 from pipeline.physics.fourier import design_matrix
-from pipeline.stages.uncertainty import _monitor, ring_residuals
 
 ALPHA = math.pi / 3
 

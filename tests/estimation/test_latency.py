@@ -1,4 +1,4 @@
-"""The clock-offset search (pipeline.stages.latency): the static reading as a linear map, and
+"""The clock-offset search (pipeline.estimation.latency): the static reading as a linear map, and
 the whole search against a brute-force one (a least-squares line per lag and module)."""
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pipeline.config import Ring, Vehicle
+from pipeline.estimation import latency
 from pipeline.physics import attitude
 from pipeline.physics.hydrostatics import static_reading
-from pipeline.stages import latency
 
 
 def _vehicle(ring: Ring) -> Vehicle:

@@ -1,10 +1,10 @@
-"""One topic per module merged onto one ring time base (pipeline/stages/module_merge.py)."""
+"""One topic per module merged onto one ring time base (pipeline/estimation/module_merge.py)."""
 
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.stages.module_merge import median_period_ns, merge_modules
+from pipeline.estimation.module_merge import median_period_ns, merge_modules
 
 P = 10_000_000  # 100 Hz [ns]
 

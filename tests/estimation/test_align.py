@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.stages import align
+from pipeline.estimation import align
 
 
 def _axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from pipeline.stages.trial_metrics import iso_utc, parse_iso_utc, seconds_between
+from pipeline.estimation.trial_metrics import iso_utc, parse_iso_utc, seconds_between
 
 NS = 1_000_000_000
 
