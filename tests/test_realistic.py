@@ -13,10 +13,10 @@ import pandas as pd
 import pytest
 
 from pipeline.config import Campaign, load_campaign
+from pipeline.estimation.forces import compute_forces, ring_pressures
 from pipeline.sim.campaign import default_campaign, write_campaign
 from pipeline.stages import dynamic as dyn
 from pipeline.stages.calibrate import calibrate
-from pipeline.stages.forces import compute_forces, ring_pressures
 from pipeline.stages.ingest import ingest_log
 
 pytestmark = pytest.mark.slow  # the realistic example campaign end to end: `make test` runs it

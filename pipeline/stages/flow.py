@@ -357,8 +357,8 @@ def run_flow(
         cutoff_hz: crossover f_c of the velocity filter [Hz].
         mode2: take the velocity below f_c from mode 2 (F3) rather than leave it out.
     """
-    from pipeline.estimation.uncertainty import read_applied_clock_offset, read_quiet_window
-    from pipeline.stages.forces import compute_forces, ring_pressures
+    from pipeline.estimation.forces import compute_forces, ring_pressures
+    from pipeline.io.sidecars import read_applied_clock_offset, read_quiet_window
 
     if hydrodynamics not in HYDRODYNAMICS:
         raise StageError(f"--hydrodynamics: {hydrodynamics!r} is not one of {HYDRODYNAMICS}")

@@ -19,6 +19,9 @@ Time base: the first ring's sample times. Rings from the same electronics share 
 whose times differ is taken at its nearest sample within one sample period of the first
 ring (median spacing), else NaN (rank, modes and valid count 0).
 
+The computation is :func:`pipeline.estimation.forces.compute_forces` (arrays in, arrays out);
+this module reads the dynamic table and writes the forces table.
+
 Uncertainty (:mod:`pipeline.estimation.uncertainty`): ``run_forces`` adds one standard error per
 sample of every force (``<ring>_fy_se_n``, ``<ring>_fz_se_n``, ``fy_se_n``, ``fz_se_n`` [N]),
 propagated through the fit from the quiet window of the dynamic table's sidecar and, when a
@@ -30,188 +33,22 @@ Accuracy is measured with :func:`pipeline.metrics.nrmse`.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from pipeline import layout
-from pipeline.config import Campaign, Ring, load_campaign
-from pipeline.errors import StageError
+from pipeline.config import load_campaign
+from pipeline.estimation.forces import ForcesResult, compute_forces, ring_pressures
 from pipeline.io.atomic import atomic_path, write_json
-from pipeline.io.contracts import Columns, DynamicTable, read_dynamic
+from pipeline.io.contracts import Columns, read_dynamic
 from pipeline.io.parquet import write_columns
-from pipeline.physics.forces import buoyancy_force, ring_force
-from pipeline.physics.fourier import BatchFit, batch_fit
-
-if TYPE_CHECKING:  # ring_pressures also takes a DataFrame (tests)
-    import pandas as pd
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
-
-
-@dataclass(frozen=True)
-class RingPressures:
-    """One ring's dynamic pressures as arrays.
-
-    Attributes:
-        t_ns: sample times, shape (T,) [ns].
-        dynamic_dp_pa: shape (T, K) [Pa].
-        valid: shape (T, K).
-        g_b: gravity direction in the body frame, shape (T, 3) [-].
-        roll_rad: shape (T,) [rad].
-        pitch_rad: shape (T,) [rad].
-    """
-
-    t_ns: IntArray
-    dynamic_dp_pa: FloatArray
-    valid: BoolArray
-    g_b: FloatArray
-    roll_rad: FloatArray
-    pitch_rad: FloatArray
-
-
-@dataclass(frozen=True)
-class ForcesResult:
-    """Output of :func:`compute_forces`: the forces table (numpy columns, ``to_frame()`` for
-    pandas), one-line warnings and, per ring in manifest order, its fit at its own samples
-    and its :func:`align_to` the first ring's times (which the standard errors and the
-    model-violation monitor use, :mod:`pipeline.estimation.uncertainty`)."""
-
-    table: Columns
-    warnings: list[str] = field(default_factory=list)
-    fits: tuple[BatchFit, ...] = ()
-    alignment: tuple[tuple[IntArray, BoolArray], ...] = ()
-
-
-def ring_pressures(
-    table: DynamicTable | pd.DataFrame, ring: Ring, source: str = "dynamic table"
-) -> RingPressures:
-    """One ring's rows of a dynamic table (docs/contracts.md "dynamic") as arrays."""
-    if not isinstance(table, DynamicTable):
-        table = DynamicTable.from_frame(table, source)
-    times, ti, mod = table.ring_index(ring.name)
-    if ti.size == 0:
-        raise StageError(f"{source}: no rows for ring {ring.name!r}")
-    k = ring.n_modules
-    if mod.min() < 0 or mod.max() >= k:
-        raise StageError(f"{source}: ring {ring.name!r} has modules outside 1..{k}")
-    if ti.size != times.size * k:
-        raise StageError(
-            f"{source}: ring {ring.name!r} has {ti.size} rows, expected "
-            f"{times.size} samples x {k} modules"
-        )
-    dp = table.matrix(ring.name, k, "dynamic_dp_pa")
-    valid = table.matrix(ring.name, k, "valid", fill=0.0) == 1.0
-    g = np.column_stack([table.samples(ring.name, c) for c in ("gx", "gy", "gz")])
-    roll = table.samples(ring.name, "roll_rad")
-    pitch = table.samples(ring.name, "pitch_rad")
-    return RingPressures(times, dp, valid, g, roll, pitch)
-
-
-def align_to(t_ref: IntArray, t: IntArray) -> tuple[IntArray, BoolArray]:
-    """Index of the nearest sample of ``t`` for each ``t_ref``, and whether it lies within one
-    sample period (median spacing of ``t_ref``) [ns]."""
-    if t.size == 0:
-        return np.zeros(t_ref.size, np.int64), np.zeros(t_ref.size, bool)
-    if np.array_equal(t_ref, t):
-        return np.arange(t.size, dtype=np.int64), np.ones(t.size, bool)
-    period = float(np.median(np.diff(t_ref))) if t_ref.size > 1 else float("inf")
-    j = np.clip(np.searchsorted(t, t_ref), 1, max(t.size - 1, 1))
-    lo = np.clip(j - 1, 0, t.size - 1)
-    hi = np.clip(j, 0, t.size - 1)
-    nearest = np.where(np.abs(t[hi] - t_ref) < np.abs(t[lo] - t_ref), hi, lo).astype(np.int64)
-    ok = np.abs(t[nearest] - t_ref) <= period
-    return nearest, ok
-
-
-def _span_text(t_ns: IntArray, bad: BoolArray) -> str:
-    idx = np.flatnonzero(bad)
-    t0 = t_ns[0]
-    first, last = (t_ns[idx[0]] - t0) * 1e-9, (t_ns[idx[-1]] - t0) * 1e-9
-    return (
-        f"{idx.size} of {bad.size} samples (first at t = {first:.3f} s, last at {last:.3f} s "
-        "from the first sample)"
-    )
-
-
-def compute_forces(
-    campaign: Campaign, rings: Sequence[RingPressures], trial: str = ""
-) -> ForcesResult:
-    """Forces of every ring and of the vehicle on the first ring's time base (module docstring).
-
-    Args:
-        campaign: the campaign (geometry and ``processing`` settings).
-        rings: dynamic pressures of each ring, in manifest order.
-        trial: trial name for the warnings.
-    """
-    v = campaign.vehicle
-    proc = campaign.processing
-    t_ref = rings[0].t_ns
-    n = t_ref.size
-    cols: dict[str, npt.NDArray[np.generic]] = {"t_ns": t_ref}
-    fy_total = np.zeros(n)
-    fz_total = np.zeros(n)
-    warnings: list[str] = []
-    label = f"trial {trial!r}: " if trial else ""
-    fits: list[BatchFit] = []
-    alignment: list[tuple[IntArray, BoolArray]] = []
-    for ring, rp in zip(v.rings, rings, strict=True):
-        fit = batch_fit(
-            rp.dynamic_dp_pa,
-            rp.valid,
-            ring.gamma,
-            ring.port_separation_rad,
-            proc.fourier_modes,
-            proc.min_modules,
-            mode_rule=proc.mode_rule,
-            absolute=ring.absolute,
-        )  # S(23): pseudo-inverse fit per validity pattern (a_0 column for absolute modules)
-        fits.append(fit)
-        fy, fz = ring_force(fit.coefficients, ring.radius_m, ring.segment_length_m)
-        idx, ok = align_to(t_ref, rp.t_ns)
-        alignment.append((idx, ok))
-        fy_r = np.where(ok, fy[idx], np.nan)
-        fz_r = np.where(ok, fz[idx], np.nan)
-        zero = np.zeros(n, np.int64)
-        cols[f"{ring.name}_fy_n"] = fy_r
-        cols[f"{ring.name}_fz_n"] = fz_r
-        cols[f"{ring.name}_rank"] = np.where(ok, fit.rank[idx], zero)
-        cols[f"{ring.name}_n_modes"] = np.where(ok, fit.n_modes[idx], zero)
-        cols[f"{ring.name}_n_valid"] = np.where(ok, fit.n_valid[idx], zero)
-        few = ok & (fit.n_valid[idx] < proc.min_modules)
-        no_pose = ~np.asarray(np.isfinite(rp.g_b).all(axis=1), dtype=bool)[idx]
-        if (few & no_pose).any():
-            warnings.append(
-                f"{label}{ring.name}: no valid pose in {_span_text(t_ref, few & no_pose)}: "
-                "ring force NaN there"
-            )
-        if (few & ~no_pose).any():
-            warnings.append(
-                f"{label}{ring.name}: fewer than {proc.min_modules} valid modules in "
-                f"{_span_text(t_ref, few & ~no_pose)}: ring force NaN there"
-            )
-        if (~ok).any():
-            warnings.append(
-                f"{label}{ring.name}: no sample within one period of the first ring's times in "
-                f"{_span_text(t_ref, ~ok)}: ring force NaN there"
-            )
-        fy_total = fy_total + fy_r
-        fz_total = fz_total + fz_r
-    cols["fy_n"] = fy_total
-    cols["fz_n"] = fz_total
-    f_s = buoyancy_force(rings[0].g_b, v.fluid_density_kg_m3, v.gravity_m_s2, v.volume_m3)
-    cols["static_fy_n"] = f_s[:, 1]
-    cols["static_fz_n"] = f_s[:, 2]
-    cols["roll_rad"] = rings[0].roll_rad
-    cols["pitch_rad"] = rings[0].pitch_rad
-    table = Columns(Path("forces table"), dict(cols))
-    return ForcesResult(table, warnings, tuple(fits), tuple(alignment))
 
 
 def sidecar_path(output: Path) -> Path:
@@ -235,13 +72,12 @@ def run_forces(
         calibration_path: the trial's calibration JSON, for the slope and latency standard
             errors (left out of the force standard errors when None).
     """
-    from pipeline.estimation.uncertainty import (
+    from pipeline.estimation.uncertainty import force_uncertainty, trial_summary
+    from pipeline.io.sidecars import (
         disturbed_window,
-        force_uncertainty,
         read_applied_clock_offset,
         read_calibration_errors,
         read_quiet_window,
-        trial_summary,
     )
 
     dynamic_path = Path(dynamic_path)

@@ -17,11 +17,12 @@ import pandas as pd
 import pytest
 
 from pipeline.config import Campaign, Vehicle, load_campaign
+from pipeline.estimation.forces import RingPressures, compute_forces
 from pipeline.metrics import nrmse
 from pipeline.physics.fourier import module_readings
 from pipeline.physics.uncertainty import force_weights
 from pipeline.stages.dynamic import run_dynamic
-from pipeline.stages.forces import RingPressures, compute_forces, run_forces
+from pipeline.stages.forces import run_forces
 
 MANIFEST = """
 name = "mixed"

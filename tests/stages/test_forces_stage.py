@@ -298,9 +298,9 @@ def test_standard_errors_cover_a_second_ring_on_another_clock(
 def test_monitor_from_the_forces_fit_equals_its_own_fit(builder: Callable[..., Built]) -> None:
     """run_forces hands each ring's fit to the monitor: the same residuals as fitting again."""
     from pipeline.config import load_campaign
+    from pipeline.estimation.forces import compute_forces, ring_pressures
     from pipeline.estimation.uncertainty import ring_residuals
     from pipeline.io.contracts import read_dynamic
-    from pipeline.stages.forces import compute_forces, ring_pressures
 
     b = builder(duration_s=10.0)
     root = Path(b.ingest_dir).parent.parent
