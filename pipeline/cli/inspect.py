@@ -14,7 +14,7 @@ from pipeline.cli import campaign_option, run
 def _inspect(log: Path, campaign_path: Path | None, as_json: bool) -> None:
     from pipeline.config import load_campaign
     from pipeline.errors import IngestError
-    from pipeline.stages.inspect import format_report, inspect_log
+    from pipeline.stages.ingest.inspect import format_report, inspect_log
 
     campaign = load_campaign(campaign_path, check_logs=False) if campaign_path else None
     report: dict[str, Any] = inspect_log(log, campaign)

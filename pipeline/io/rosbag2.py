@@ -128,7 +128,7 @@ def _start_time(path: Path) -> int | None:
 
 class BagScan(ScanTotals):
     """The scan of a bag directory's split files as one log (module docstring); the attributes
-    and methods :mod:`pipeline.stages.ingest` and :mod:`pipeline.stages.inspect` use of
+    and methods :mod:`pipeline.stages.ingest` and :mod:`pipeline.stages.ingest.inspect` use of
     :class:`~pipeline.io.mcap_scan.McapScan`.
 
     Raises:

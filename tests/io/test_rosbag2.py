@@ -19,7 +19,7 @@ from pipeline.errors import ConfigError, IngestError
 from pipeline.io.mcap_write import Stream, write_log
 from pipeline.io.rosbag2 import BagScan, log_sha256
 from pipeline.stages.ingest import ingest_log
-from pipeline.stages.inspect import inspect_log
+from pipeline.stages.ingest.inspect import inspect_log
 
 
 def _streams(c: Campaign, a_s: float | None = None, b_s: float | None = None) -> list[Stream]:

@@ -26,10 +26,10 @@ from mcap.writer import CompressionType
 
 from pipeline.cli import main
 from pipeline.errors import IngestError
-from pipeline.estimation.align import ALIGNED_SCHEMA
 from pipeline.io.parquet import SortingWriter
 from pipeline.physics import attitude
 from pipeline.stages.ingest import ingest_log, stream_schema
+from pipeline.stages.ingest.aligned import ALIGNED_SCHEMA
 
 
 def _table(path: Path) -> dict[str, np.ndarray]:

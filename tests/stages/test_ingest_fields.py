@@ -12,7 +12,7 @@ from logs import HEADER_DEF, POSE_MSG, T0_NS, LogSpec, records, write_campaign
 
 from pipeline.config import Campaign, load_campaign
 from pipeline.stages.ingest import ingest_log
-from pipeline.stages.inspect import inspect_log
+from pipeline.stages.ingest.inspect import inspect_log
 
 FLUID = "std_msgs/Header header\nfloat64 fluid_pressure\nfloat64 variance\n" + HEADER_DEF
 CUSTOM = (

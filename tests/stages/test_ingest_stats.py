@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.config import Ring
-from pipeline.stages.ingest_stats import Runs, StreamStats
+from pipeline.stages.ingest.stats import Runs, StreamStats
 
 
 def test_runs_across_batches_equal_one_batch() -> None:

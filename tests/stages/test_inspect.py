@@ -13,7 +13,7 @@ from mcap.reader import make_reader
 from pipeline.cli import main
 from pipeline.errors import IngestError
 from pipeline.io.mcap_read import McapScan
-from pipeline.stages.inspect import format_report, inspect_log
+from pipeline.stages.ingest.inspect import format_report, inspect_log
 
 
 def test_topics_rates_gaps_and_failures(tmp_path: Path) -> None:

@@ -1,5 +1,6 @@
-"""``inspect``'s suggested ``[topics]`` block, pasted, ingests (pipeline/stages/layout_suggest.py,
-issue 29): over every example layout ``llpipe synth`` writes, and over generated layouts."""
+"""``inspect``'s suggested ``[topics]`` block, pasted, ingests
+(pipeline/stages/ingest/layout_suggest.py, issue 29): over every example layout ``llpipe synth``
+writes, and over generated layouts."""
 
 from __future__ import annotations
 
@@ -21,8 +22,8 @@ from mcap.writer import CompressionType, Writer
 
 from pipeline.config import load_campaign
 from pipeline.stages.ingest import ingest_log
-from pipeline.stages.inspect import inspect_log
-from pipeline.stages.layout_suggest import suggest_topic
+from pipeline.stages.ingest.inspect import inspect_log
+from pipeline.stages.ingest.layout_suggest import suggest_topic
 
 
 def _without_topics(manifest: str) -> str:
@@ -98,7 +99,7 @@ def test_the_suggestion_for_every_example_layout_ingests_unchanged(
 def test_names_are_unique_and_values_are_the_values() -> None:
     """The issue's three mistakes: a duplicate ring name, channel numbers taken for the
     values in counts, and the log time next to an integer ``stamp_ns``."""
-    from pipeline.stages.layout_suggest import format_suggestion
+    from pipeline.stages.ingest.layout_suggest import format_suggestion
 
     bow = {"readings": [{"channel": k, "value": 1013.25 + k} for k in range(5)]}
     aft = {"stamp_ns": 1_700_000_000_123_456_789, "pressure_pa": [101325.0, 101326.5, 101327.0]}

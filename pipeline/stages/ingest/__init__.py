@@ -12,7 +12,8 @@ and written as Parquet row groups as they come; the statistics are gathered from
 and the clock-step and stuck checks and the alignment then stream over the written rows batch
 by batch, from memory while all streams fit :data:`HELD_BYTES`, else from the files. This
 module orchestrates; the streaming statistics and failures are
-:mod:`pipeline.stages.ingest_stats`, the alignment :mod:`pipeline.estimation.align`.
+:mod:`pipeline.stages.ingest.stats`, the alignment :mod:`pipeline.estimation.align` (streamed
+into aligned.parquet by :mod:`pipeline.stages.ingest.aligned`).
 """
 
 from __future__ import annotations
@@ -29,7 +30,6 @@ import pyarrow as pa
 
 from pipeline.config import Campaign, Ring
 from pipeline.errors import IngestError
-from pipeline.estimation import align
 from pipeline.io.atomic import atomic_dir, write_json
 from pipeline.io.mcap_decode import Layout
 from pipeline.io.mcap_read import (
@@ -51,7 +51,8 @@ from pipeline.io.parquet import (
 )
 from pipeline.io.rosbag2 import BagScan, log_sha256, open_scan
 from pipeline.progress import progress
-from pipeline.stages.ingest_stats import (
+from pipeline.stages.ingest.aligned import ALIGNED_SCHEMA, align_ring
+from pipeline.stages.ingest.stats import (
     StreamStats,
     stream_stats,
     stuck_failures,
@@ -583,7 +584,7 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
 
     problems.extend(_ring_span_problems(campaign, stats, max_gap_ns))
 
-    aligned = RowGroupWriter(out_dir / "aligned.parquet", align.ALIGNED_SCHEMA)
+    aligned = RowGroupWriter(out_dir / "aligned.parquet", ALIGNED_SCHEMA)
     invalid_pose: dict[str, int] = {}
 
     def steps(key: str) -> list[tuple[int, int]]:
@@ -595,7 +596,7 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
             "plate": steps("plate"),
             "controller": steps("controller"),
         }
-        invalid_pose[r.name] = align.align_ring(
+        invalid_pose[r.name] = align_ring(
             r.name,
             streams[r.name].path,
             streams["pose"].path,

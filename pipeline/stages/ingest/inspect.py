@@ -1,7 +1,7 @@
 """Inspect: what is in a log, before anything else is run on it.
 
 Per topic: schema name and encodings, message count, rate, time span and gaps longer than
-:data:`pipeline.stages.ingest_stats.GAP_PERIODS` median periods, from the MCAP log times (no
+:data:`pipeline.stages.ingest.stats.GAP_PERIODS` median periods, from the MCAP log times (no
 decoding). With a campaign manifest the log is also ingested into a temporary folder and the
 report adds the per-stream sample-time statistics, the modules at a rail or silent and every
 problem and warning ingest would report. A damaged file is scanned as far as it is readable
@@ -10,7 +10,7 @@ problem and warning ingest would report. A damaged file is scanned as far as it 
 the data section lacks, a message before its channel's definition as when chunks are swapped),
 so the CLI's exit status follows ingest. :func:`inspect_log` never writes anything the caller
 can see. ``suggested_fields`` is a ``[topics.fields]`` block for
-what the first message of each topic holds (:mod:`pipeline.stages.layout_suggest`).
+what the first message of each topic holds (:mod:`pipeline.stages.ingest.layout_suggest`).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from pipeline.errors import IngestError
 from pipeline.io.mcap_read import Channel, McapScan, ros2_decoder
 from pipeline.io.rosbag2 import BagScan, open_scan
 from pipeline.stages.ingest import ingest_into, lost_by_topic
-from pipeline.stages.ingest_stats import GAP_PERIODS, MAX_LISTED
+from pipeline.stages.ingest.stats import GAP_PERIODS, MAX_LISTED
 
 
 def _topic_stats(times: list[np.ndarray[Any, Any]]) -> dict[str, Any]:
@@ -54,7 +54,7 @@ def _topic_stats(times: list[np.ndarray[Any, Any]]) -> dict[str, Any]:
 
 def _first_message(ch: Channel, payload: bytes) -> Any:
     """A channel's first message as plain data, or None when it does not decode."""
-    from pipeline.stages.layout_suggest import plain
+    from pipeline.stages.ingest.layout_suggest import plain
 
     try:
         if ch.message_encoding == "json":
@@ -67,8 +67,8 @@ def _first_message(ch: Channel, payload: bytes) -> Any:
 
 
 def _suggest(scan: McapScan | BagScan, first: dict[int, bytes], campaign: Campaign | None) -> str:
-    """The suggested ``[topics.fields]`` block (:mod:`pipeline.stages.layout_suggest`)."""
-    from pipeline.stages.layout_suggest import format_suggestion, suggest_topic
+    """The suggested ``[topics.fields]`` block (:mod:`pipeline.stages.ingest.layout_suggest`)."""
+    from pipeline.stages.ingest.layout_suggest import format_suggestion, suggest_topic
 
     found = []
     seen: set[str] = set()
