@@ -22,6 +22,9 @@ PIPELINE = Path(__file__).resolve().parents[1] / "pipeline"
 #: (importing module, imported name) pairs the estimation core may take from ``pipeline.io``:
 #: the in-memory column tables (no file access), and one reader that waits on another branch.
 ESTIMATION_IO_ALLOWED = {
+    ("pipeline.estimation.dynamic", "pipeline.io.contracts.Columns"),
+    ("pipeline.estimation.dynamic", "pipeline.io.contracts.DynamicTable"),
+    ("pipeline.estimation.dynamic", "pipeline.io.labels.Labels"),
     ("pipeline.estimation.forces", "pipeline.io.contracts.Columns"),
     ("pipeline.estimation.forces", "pipeline.io.contracts.DynamicTable"),
     ("pipeline.estimation.uncertainty", "pipeline.io.contracts.DynamicTable"),

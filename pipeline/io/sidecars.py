@@ -1,9 +1,11 @@
-"""Readers of what the forces and flow stages take from other stages' JSON files: a
-calibration's stated errors (docs/contracts.md "calibrate") and the dynamic table's sidecar
-``<trial>.offsets.json`` (its quiet windows and the clock offset it applied).
+"""Readers of what the dynamic, forces and flow stages and the online estimator take from other
+stages' JSON files: a calibration's slopes, offsets, corrections and stated errors
+(docs/contracts.md "calibrate") and the dynamic table's sidecar ``<trial>.offsets.json`` (its
+quiet windows and the clock offset it applied).
 
 The containers they fill are the estimation core's (:class:`CalibrationErrors`,
-:mod:`pipeline.estimation.uncertainty`); reading is here so that the core has no file I/O.
+:class:`SensorCalibration`, :class:`Corrections`); reading is here so that the core has no file
+I/O.
 """
 
 from __future__ import annotations
@@ -11,10 +13,16 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
+import numpy as np
+
+from pipeline.config import Campaign
 from pipeline.errors import StageError
+from pipeline.estimation.dynamic import CLOCK_SIGNIFICANCE, Corrections, SensorCalibration
 from pipeline.estimation.uncertainty import CalibrationErrors
 from pipeline.io.calibration_json import read_calibration_doc
+from pipeline.physics import hysteresis as hy
 
 
 def read_calibration_errors(path: str | Path) -> CalibrationErrors:
@@ -98,3 +106,56 @@ def disturbed_window(sidecar: str | Path) -> tuple[int, int] | None:
     except (OSError, ValueError, KeyError, TypeError) as err:
         raise StageError(f"{p}: key 'quiet_window': cannot read: {err}") from err
     return start, end
+
+
+def read_calibration(
+    path: Path, doc: dict[str, Any] | None = None
+) -> dict[tuple[str, int], SensorCalibration]:
+    """Per (ring, module) slope, offset and failed flag of a calibration (docs/contracts.md);
+    ``doc``: the file as already read (:func:`read_calibration_doc`), else read here."""
+    sensors = (read_calibration_doc(path) if doc is None else doc)["sensors"]
+    out: dict[tuple[str, int], SensorCalibration] = {}
+    for i, s in enumerate(sensors):
+        try:
+            key = (str(s["ring"]), int(s["module"]))
+            slope = s["slope_counts_per_pa"]
+            offset = s["offset_counts"]
+            failed = bool(s.get("failed", False))
+        except (KeyError, TypeError, ValueError) as err:
+            raise StageError(f"{path}: sensors[{i}]: missing or bad key {err}") from err
+        slope_f = float(slope) if isinstance(slope, int | float) else float("nan")
+        offset_f = float(offset) if isinstance(offset, int | float) else float("nan")
+        out[key] = SensorCalibration(slope_f, offset_f, failed)
+    return out
+
+
+def read_corrections(
+    path: Path, campaign: Campaign, doc: dict[str, Any] | None = None
+) -> Corrections:
+    """Clock offset and hysteresis widths of a calibration JSON, with the manifest's overrides.
+
+    ``processing.clock_offset_s`` wins over the calibration's ``clock_offset_s``; a calibration
+    without the keys (an older one), or whose offset lies within :data:`CLOCK_SIGNIFICANCE`
+    standard errors of zero, gives no correction. ``doc``: as for :func:`read_calibration`.
+    """
+    doc = read_calibration_doc(path) if doc is None else doc
+    proc = campaign.processing
+    offset, source = 0.0, "none"
+    cal_off = doc.get("clock_offset_s")
+    if proc.clock_offset_s is not None:
+        offset, source = float(proc.clock_offset_s), "manifest"
+    elif isinstance(cal_off, int | float) and np.isfinite(cal_off):
+        se = doc.get("clock_offset_se_s")
+        se_f = float(se) if isinstance(se, int | float) and np.isfinite(se) else 0.0
+        # within two standard errors of zero the streams are taken to share one clock
+        if abs(float(cal_off)) >= CLOCK_SIGNIFICANCE * se_f:
+            offset, source = float(cal_off), "calibration"
+    widths: dict[tuple[str, int], float] = {}
+    for s in doc["sensors"]:
+        w = s.get("hysteresis_width_pa") if isinstance(s, dict) else None
+        if isinstance(w, int | float) and np.isfinite(w) and w > 0:
+            widths[(str(s["ring"]), int(s["module"]))] = float(w)
+    weight = doc.get("hysteresis_play_weight", hy.PLAY_WEIGHT)
+    if not isinstance(weight, int | float) or not 0 < weight < 1:
+        raise StageError(f"{path}: key 'hysteresis_play_weight' must lie in (0, 1), got {weight!r}")
+    return Corrections(offset, source, widths, float(weight), proc.drift_correction)

@@ -12,7 +12,8 @@ import pandas as pd
 import pytest
 
 from pipeline.errors import StageError
-from pipeline.stages.dynamic import COLUMNS, offsets_path, run_dynamic
+from pipeline.estimation.dynamic import COLUMNS
+from pipeline.stages.dynamic import offsets_path, run_dynamic
 
 Built = Any  # tests/stages/conftest.py:Built
 

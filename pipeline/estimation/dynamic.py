@@ -1,0 +1,509 @@
+"""Dynamic pressure of one trial as arrays: counts -> Pa -> minus hysteresis -> minus static ->
+minus offset (the method: :mod:`pipeline.stages.dynamic` and docs/dynamic-forces.md).
+
+Pure: no files. :mod:`pipeline.stages.dynamic` reads the ingest folder and the calibration,
+calls :func:`compute_dynamic` and writes the dynamic table; the streaming form, sample by
+sample, is :mod:`pipeline.online`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import numpy.typing as npt
+
+from pipeline.config import Campaign, Ring, Vehicle
+from pipeline.errors import StageError
+from pipeline.estimation.align import shift_onto_clock
+from pipeline.estimation.quiet import (
+    QuietWindow,
+    RingActivity,
+    find_quiet_window,
+    find_quiet_window_after,
+)
+from pipeline.io.contracts import Columns, DynamicTable
+from pipeline.io.labels import Labels
+from pipeline.physics import attitude
+from pipeline.physics import failures as fl
+from pipeline.physics import hysteresis as hy
+from pipeline.physics.hydrostatics import ring_static_reading
+from pipeline.physics.sensor import dp_from_counts
+
+if TYPE_CHECKING:  # compute_dynamic also takes an events DataFrame (tests)
+    import pandas as pd
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
+CodeArray = npt.NDArray[np.int8]
+
+
+#: The play compensation's correction is evaluated on the reading averaged over this long [s]
+#: (docs/dynamic-forces.md "Hysteresis"): sensor noise then passes with gain 1, not 1 / a = 2;
+#: 0.1 s is short against the pressure changes that move the play (the roll and the wave,
+#: under 3 Hz).
+COMPENSATION_SMOOTH_S = 0.1
+
+
+#: A calibration's clock offset is applied when it is at least this many of its standard
+#: errors from zero (docs/dynamic-forces.md "Clock offset").
+CLOCK_SIGNIFICANCE = 2.0
+
+
+#: Columns of the dynamic table, in order (docs/contracts.md "dynamic").
+#: Columns measured from the module: NaN in the written table where ``valid`` is false
+#: (``docs/contracts.md``, missing values; the raw counts stay in the ingest tables).
+MEASURED = ("counts", "dp_pa", "hysteresis_pa", "dynamic_dp_pa")
+
+
+#: The ``failure`` labels by code: those of :mod:`pipeline.physics.failures` (0 healthy, rail,
+#: silent, stuck), then ``pose`` and ``calibration`` (module docstring).
+FAILURES = (*(fl.NAMES[i] for i in range(len(fl.NAMES))), "pose", "calibration")
+POSE, CALIBRATION = FAILURES.index("pose"), FAILURES.index("calibration")
+
+
+COLUMNS = (
+    "t_ns",
+    "ring",
+    "module",
+    "gamma_rad",
+    "counts",
+    "dp_pa",
+    "static_dp_pa",
+    "hysteresis_pa",
+    "offset_pa",
+    "dynamic_dp_pa",
+    "valid",
+    "failure",
+    "gx",
+    "gy",
+    "gz",
+    "roll_rad",
+    "pitch_rad",
+)
+
+
+@dataclass(frozen=True)
+class RingData:
+    """One ring's ingested samples.
+
+    Attributes:
+        ring: the ring's geometry.
+        t_ns: sample times, shape (T,) [ns].
+        counts: ADC codes, shape (T, K) [counts]; NaN = no value.
+        g_b: gravity direction in the body frame, shape (T, 3) [-] (NaN where no pose).
+        pose_valid: attitude available, shape (T,).
+        roll_rad: roll phi, shape (T,) [rad].
+        pitch_rad: pitch theta, shape (T,) [rad].
+        plate_position_m: plate position at the samples, shape (T,) [m], or None.
+        height_m: height p . up of the mocap reference point, shape (T,) [m] (NaN where no
+            pose), for absolute rings (their static head, docs/calibration.md); else None.
+    """
+
+    ring: Ring
+    t_ns: npt.NDArray[np.int64]
+    counts: FloatArray
+    g_b: FloatArray
+    pose_valid: BoolArray
+    roll_rad: FloatArray
+    pitch_rad: FloatArray
+    plate_position_m: FloatArray | None
+    height_m: FloatArray | None = None
+
+
+@dataclass(frozen=True)
+class SensorCalibration:
+    """Slope [counts/Pa], offset [counts] and failed flag of one module."""
+
+    slope_counts_per_pa: float
+    offset_counts: float
+    failed: bool
+
+
+@dataclass(frozen=True)
+class Corrections:
+    """What ``dynamic`` corrects beyond the calibration's slope and offset.
+
+    Attributes:
+        clock_offset_s: pressure stamp minus mocap stamp of one instant [s] (0: none).
+        clock_source: ``calibration``, ``manifest`` or ``none``.
+        widths_pa: hysteresis loop width per (ring, module) [Pa] (absent or 0: none).
+        play_weight: b of the play model (H1).
+        drift: ``linear`` or ``none`` (processing.drift_correction).
+    """
+
+    clock_offset_s: float = 0.0
+    clock_source: str = "none"
+    widths_pa: dict[tuple[str, int], float] = field(default_factory=dict)
+    play_weight: float = hy.PLAY_WEIGHT
+    drift: str = "linear"
+
+
+@dataclass(frozen=True)
+class DynamicResult:
+    """Output of :func:`compute_dynamic`.
+
+    Attributes:
+        columns: the long table (:data:`COLUMNS`) as numpy columns, ``ring`` and ``failure``
+            as :class:`pipeline.io.labels.Labels`; measured values not yet masked (the
+            written table has NaN where ``valid`` is false). :attr:`table` reads it.
+        window: the quiet window used.
+        offsets: one record per ring and module: ``ring``, ``module``, ``offset_pa`` (None
+            when there is none), ``n_samples`` in the window.
+        failures: intervals ``ring``, ``module``, ``kind``, ``t_start_ns``, ``t_end_ns``,
+            ``n_samples`` of every rail / silent / stuck failure.
+        warnings: one-line messages for the user.
+        window_after: the quiet window after the disturbance, if there is one.
+        corrections: the corrections applied.
+    """
+
+    columns: dict[str, npt.NDArray[Any] | Labels]
+    window: QuietWindow
+    offsets: list[dict[str, Any]]
+    failures: list[dict[str, Any]]
+    warnings: list[str] = field(default_factory=list)
+    window_after: QuietWindow | None = None
+    corrections: Corrections = field(default_factory=Corrections)
+
+    @cached_property
+    def table(self) -> DynamicTable:
+        """The long table as a :class:`pipeline.io.contracts.DynamicTable` (``to_frame()``
+        for pandas)."""
+        return DynamicTable(Path("dynamic table"), dict(self.columns))
+
+
+def ring_clock_offset_s(ring: Ring, corr: Corrections) -> float:
+    """The clock offset of one ring [s]: its own ``clock_offset_s`` (a ring on its own
+    electronics, docs/manifest.md), else the campaign's (:attr:`Corrections.clock_offset_s`)."""
+    return corr.clock_offset_s if ring.clock_offset_s is None else ring.clock_offset_s
+
+
+def staggered_static(rd: RingData, offset_s: float, vehicle: Vehicle) -> FloatArray | None:
+    """Static dP (T, K) [Pa] of a ring whose modules are read one after the other
+    (``read_stagger_s`` s_k, docs/manifest.md): module k's value stamped t was read at mocap
+    time t + s_k - c, so its static part is taken at the attitude there (:func:`shifted` by
+    c - s_k). None when the ring declares no stagger (every module at t - c)."""
+    ring = rd.ring
+    if not any(ring.read_stagger_s):
+        return None
+    out = np.empty((rd.t_ns.size, ring.n_modules))
+    for s_k in sorted(set(ring.read_stagger_s)):
+        cols = [k for k, x in enumerate(ring.read_stagger_s) if x == s_k]
+        at = shifted(rd, offset_s - s_k)
+        out[:, cols] = ring_static_reading(at.g_b, at.height_m, ring, vehicle)[:, cols]
+    return out
+
+
+def shifted(rd: RingData, offset_s: float) -> RingData:
+    """The ring's attitude moved onto the instants its pressure samples were taken (t - c)."""
+    if offset_s == 0:
+        return rd
+    g, ok = shift_onto_clock(rd.t_ns, rd.g_b, rd.pose_valid, offset_s * 1e9)
+    with np.errstate(invalid="ignore"):
+        g = g / np.linalg.norm(g, axis=1)[:, None]
+    roll, pitch = attitude.roll_pitch(g)
+    plate = rd.plate_position_m
+    if plate is not None:
+        known = np.isfinite(plate)
+        p, okp = shift_onto_clock(rd.t_ns, np.nan_to_num(plate)[:, None], known, offset_s * 1e9)
+        plate = np.where(okp, p[:, 0], np.nan)
+    height = rd.height_m
+    if height is not None:
+        known = np.isfinite(height)
+        hh, okh = shift_onto_clock(rd.t_ns, np.nan_to_num(height)[:, None], known, offset_s * 1e9)
+        height = np.where(okh & ok, hh[:, 0], np.nan)
+    return RingData(rd.ring, rd.t_ns, rd.counts, g, ok, roll, pitch, plate, height)
+
+
+def _ring_arrays(
+    rd: RingData,
+    cal: dict[tuple[str, int], SensorCalibration],
+    campaign: Campaign,
+    warnings: list[str],
+    corr: Corrections,
+    static: FloatArray | None = None,
+) -> tuple[FloatArray, FloatArray, CodeArray, list[dict[str, Any]], FloatArray]:
+    """Calibrated, compensated dP, static dP, failure codes (T, K) (:data:`FAILURES`), the
+    failure intervals of one ring and the hysteresis removed (T, K) [Pa]. ``static``: the
+    static dP when it is not the ring's at its (shifted) attitude (:func:`staggered_static`)."""
+    v = campaign.vehicle
+    ring = rd.ring
+    slope = np.full(ring.n_modules, np.nan)
+    offset = np.full(ring.n_modules, np.nan)
+    cal_failed = np.zeros(ring.n_modules, dtype=bool)
+    for k in range(ring.n_modules):
+        s = cal.get((ring.name, k + 1))
+        if s is None:
+            warnings.append(f"calibration has no entry for {ring.name} module {k + 1}: excluded")
+            cal_failed[k] = True
+            continue
+        ok = np.isfinite(s.slope_counts_per_pa) and s.slope_counts_per_pa != 0
+        ok = ok and np.isfinite(s.offset_counts)
+        cal_failed[k] = s.failed or not ok
+        slope[k] = s.slope_counts_per_pa if ok else np.nan
+        offset[k] = s.offset_counts if ok else np.nan
+    dp = dp_from_counts(rd.counts, slope, offset)
+    dp_s = static if static is not None else ring_static_reading(rd.g_b, rd.height_m, ring, v)
+    # (absolute modules: the head of their depth, (H1))
+    bits = ring.adc_bits if ring.in_counts else None  # no rails in a pressure unit
+    det = fl.detect(rd.counts, rd.t_ns, bits, campaign.processing.stuck_window_s)
+    codes = np.array(det.codes, dtype=np.int8)
+    codes[~rd.pose_valid[:, None] & (codes == fl.OK)] = POSE
+    codes[:, cal_failed] = CALIBRATION
+    intervals = [
+        {
+            "ring": ring.name,
+            "module": iv.module,
+            "kind": iv.kind,
+            "t_start_ns": iv.t_start_ns,
+            "t_end_ns": iv.t_end_ns,
+            "n_samples": iv.n_samples,
+        }
+        for iv in det.intervals
+        if not cal_failed[iv.module - 1]
+    ]
+    widths = np.array([corr.widths_pa.get((ring.name, k + 1), 0.0) for k in range(ring.n_modules)])
+    hyst = np.zeros_like(dp)
+    if (widths > 0).any():
+        # the play runs on every reading the module gave (a missing pose does not matter)
+        bad = (codes != fl.OK) & (codes != POSE)
+        feed = np.where(bad, np.nan, dp)
+        dt_s = float(np.median(np.diff(rd.t_ns))) * 1e-9 if rd.t_ns.size > 1 else 0.005
+        smooth = max(1, int(round(COMPENSATION_SMOOTH_S / dt_s)))
+        comp = hy.compensate(feed, widths, corr.play_weight, smooth)
+        hyst = np.where(np.isfinite(comp), feed - comp, 0.0)
+        dp = dp - hyst
+    return dp, dp_s, codes, intervals, hyst
+
+
+def compute_dynamic(
+    campaign: Campaign,
+    rings: Sequence[RingData],
+    calibration: dict[tuple[str, int], SensorCalibration],
+    trial: str,
+    events: Columns | pd.DataFrame | None = None,
+    manifest_window_s: tuple[float, float] | None = None,
+    corrections: Corrections | None = None,
+) -> DynamicResult:
+    """Dynamic pressure of every ring (module docstring); pure, no files.
+
+    The quiet windows are found on the first ring (rings of one electronics share their times);
+    ``manifest_window_s`` counts from the earliest pressure sample of any ring. ``corrections``
+    default to none but the manifest's drift setting (and its clock offset, if it states one).
+    """
+    if not rings or rings[0].t_ns.size == 0:
+        raise StageError(f"trial {trial!r}: no pressure samples")
+    corr = corrections
+    if corr is None:
+        manifest_off = campaign.processing.clock_offset_s
+        corr = Corrections(
+            clock_offset_s=manifest_off or 0.0,
+            clock_source="none" if manifest_off is None else "manifest",
+            drift=campaign.processing.drift_correction,
+        )
+    clocks = [ring_clock_offset_s(rd.ring, corr) for rd in rings]
+    statics = [
+        staggered_static(rd, c, campaign.vehicle) for rd, c in zip(rings, clocks, strict=True)
+    ]
+    rings = [shifted(rd, c) for rd, c in zip(rings, clocks, strict=True)]
+    warnings: list[str] = []
+    per_ring = [
+        _ring_arrays(rd, calibration, campaign, warnings, corr, st)
+        for rd, st in zip(rings, statics, strict=True)
+    ]
+    first, (dp0, dps0, codes0, _, _) = rings[0], per_ring[0]
+    t_first = int(min(int(rd.t_ns.min()) for rd in rings if rd.t_ns.size))
+    ev = None
+    if events is not None and len(events):
+        labels = np.array([str(x) for x in events["label"]], dtype=object)
+        ev = (np.asarray(events["t_ns"], dtype=np.int64), labels)
+    residual0, ok0 = dp0 - dps0, codes0 == fl.OK
+    # the data windows before and after the disturbance test the same activity: made once
+    activity = RingActivity(first.t_ns, residual0, ok0)
+    window = find_quiet_window(
+        trial,
+        first.t_ns,
+        residual0,
+        ok0,
+        t_first_ns=t_first,
+        min_duration_s=campaign.processing.quiet_min_duration_s,
+        manifest_window_s=manifest_window_s,
+        events=ev,
+        plate_position_m=first.plate_position_m,
+        activity=activity,
+    )
+    after = find_quiet_window_after(
+        first.t_ns,
+        residual0,
+        ok0,
+        before=window,
+        min_duration_s=campaign.processing.quiet_min_duration_s,
+        events=ev,
+        plate_position_m=first.plate_position_m,
+        activity=activity,
+    )
+    table = _LongTable(rings)
+    offsets: list[dict[str, Any]] = []
+    intervals: list[dict[str, Any]] = []
+    for r, (rd, (dp, dp_s, codes, ivs, hyst)) in enumerate(zip(rings, per_ring, strict=True)):
+        ring = rd.ring
+        residual = dp - dp_s
+        valid = (codes == fl.OK) & np.isfinite(residual)
+        in_window = window.mask(rd.t_ns)
+        inside = in_window[:, None] & valid
+        n_in = inside.sum(axis=0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            off = np.where(n_in > 0, np.where(inside, residual, 0.0).sum(axis=0) / n_in, np.nan)
+        for k in np.flatnonzero(n_in == 0):
+            # the failure it had most often in the window (the first in FAILURES on a tie)
+            seen = np.bincount(codes[in_window, k], minlength=len(FAILURES))[1:]
+            kind = 1 + int(np.argmax(seen)) if seen.any() else fl.SILENT
+            codes[codes[:, k] == fl.OK, k] = kind
+            if kind != CALIBRATION:
+                warnings.append(
+                    f"trial {trial!r}: {ring.name} module {k + 1} has no valid sample in the "
+                    f"quiet window ({FAILURES[kind]}): excluded for the whole trial"
+                )
+        valid = (codes == fl.OK) & np.isfinite(residual)
+        off_t, off_a, drift = _drifting_offsets(rd.t_ns, residual, valid, off, window, after, corr)
+        for m in range(ring.n_modules):
+            offsets.append(
+                {
+                    "ring": ring.name,
+                    "module": m + 1,
+                    "offset_pa": float(off[m]) if np.isfinite(off[m]) else None,
+                    "n_samples": int(n_in[m]),
+                    "offset_after_pa": float(off_a[m]) if np.isfinite(off_a[m]) else None,
+                    "drift_pa": float(drift[m]) if np.isfinite(drift[m]) else None,
+                }
+            )
+        intervals.extend(ivs)
+        off_tk = np.broadcast_to(off_t, dp.shape)
+        dyn = residual - off_tk  # dP - dP_s - o
+        if campaign.processing.lowpass_hz is not None:  # docs/dynamic-forces.md "Low-pass"
+            from pipeline.physics.lowpass import lowpass
+
+            try:
+                dyn = lowpass(dyn, valid, rd.t_ns, campaign.processing.lowpass_hz)
+            except ValueError as err:
+                raise StageError(
+                    f"{campaign.manifest_path}: key 'processing.lowpass_hz': {err} "
+                    f"(trial {trial!r})"
+                ) from None
+        table.fill(r, dp, dp_s, off_tk, dyn, valid, codes, hyst)
+    return DynamicResult(table.columns, window, offsets, intervals, warnings, after, corr)
+
+
+def _drifting_offsets(
+    t_ns: npt.NDArray[np.int64],
+    residual: FloatArray,
+    valid: BoolArray,
+    off: FloatArray,
+    before: QuietWindow,
+    after: QuietWindow | None,
+    corr: Corrections,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Offsets per sample (T, K) [Pa], the window-after means (K,) and the drift (K,) [Pa].
+
+    drift_k = o_after,k - o_before,k; with ``linear`` drift correction the offset is the line
+    through (mid-time, mean) of both windows, extended over the whole trial; otherwise o_before.
+    """
+    n_k = residual.shape[1]
+    nan = np.full(n_k, np.nan)
+    if after is None:
+        return np.broadcast_to(off, residual.shape), nan, nan
+    inside = after.mask(t_ns)[:, None] & valid
+    n_in = inside.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        off_a = np.where(n_in > 0, np.where(inside, residual, 0.0).sum(axis=0) / n_in, np.nan)
+    drift = off_a - off
+    if corr.drift != "linear":
+        return np.broadcast_to(off, residual.shape), off_a, drift
+    t_b = 0.5 * (before.t_start_ns + before.t_end_ns)
+    t_a = 0.5 * (after.t_start_ns + after.t_end_ns)
+    frac = (t_ns.astype(np.float64) - t_b) / (t_a - t_b)
+    rate = np.where(np.isfinite(drift), drift, 0.0)
+    return off[None, :] + frac[:, None] * rate[None, :], off_a, drift
+
+
+class _LongTable:
+    """The long table of :data:`COLUMNS` over all rings, filled ring by ring: each ring's rows
+    sample-major, module-minor, the rings in order (docs/contracts.md "dynamic")."""
+
+    def __init__(self, rings: Sequence[RingData]) -> None:
+        sizes = [rd.t_ns.size * rd.ring.n_modules for rd in rings]
+        self.starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        self.rings = list(rings)
+        n = int(self.starts[-1])
+        self.ring_codes = np.repeat(np.arange(len(rings), dtype=np.int8), sizes)
+        self.failure_codes = np.zeros(n, dtype=np.int8)
+        self.data: dict[str, npt.NDArray[Any]] = {"valid": np.empty(n, dtype=bool)}
+        # the 8-byte columns as rows of one allocation: numpy asks the kernel for huge pages
+        # for it, and a fresh child then takes a few page faults instead of one per 4 KiB
+        wide = [c for c in COLUMNS if c not in ("ring", "failure", "valid")]
+        block = np.empty((len(wide), n))
+        for i, c in enumerate(wide):
+            self.data[c] = block[i].view(np.int64) if c in ("t_ns", "module") else block[i]
+
+    def fill(
+        self,
+        r: int,
+        dp: FloatArray,
+        dp_s: FloatArray,
+        off: FloatArray,
+        dyn: FloatArray,
+        valid: BoolArray,
+        codes: CodeArray,
+        hyst: FloatArray,
+    ) -> None:
+        """Ring ``r``'s rows: per (sample, module) arrays (T, K), per sample ones broadcast."""
+        rd = self.rings[r]
+        n_t, n_k = dp.shape
+        s0, s1 = int(self.starts[r]), int(self.starts[r + 1])
+
+        def block(name: str) -> npt.NDArray[Any]:
+            return self.data[name][s0:s1].reshape(n_t, n_k)
+
+        block("t_ns")[:] = rd.t_ns[:, None]
+        block("module")[:] = np.arange(1, n_k + 1, dtype=np.int64)[None, :]
+        block("gamma_rad")[:] = np.asarray(rd.ring.gamma, dtype=np.float64)[None, :]
+        per_module = (
+            ("counts", rd.counts),
+            ("dp_pa", dp),
+            ("static_dp_pa", dp_s),
+            ("hysteresis_pa", hyst),
+            ("offset_pa", off),
+            ("dynamic_dp_pa", dyn),
+            ("valid", valid),
+        )
+        for name, values in per_module:
+            block(name)[:] = values
+        self.failure_codes[s0:s1].reshape(n_t, n_k)[:] = codes
+        per_sample = (
+            ("gx", rd.g_b[:, 0]),
+            ("gy", rd.g_b[:, 1]),
+            ("gz", rd.g_b[:, 2]),
+            ("roll_rad", rd.roll_rad),
+            ("pitch_rad", rd.pitch_rad),
+        )
+        for name, values in per_sample:
+            block(name)[:] = values[:, None]
+
+    @property
+    def columns(self) -> dict[str, npt.NDArray[Any] | Labels]:
+        """The table in :data:`COLUMNS` order."""
+        names = tuple(rd.ring.name for rd in self.rings)
+        out: dict[str, npt.NDArray[Any] | Labels] = {}
+        for c in COLUMNS:
+            if c == "ring":
+                out[c] = Labels(self.ring_codes, names)
+            elif c == "failure":
+                out[c] = Labels(self.failure_codes, FAILURES)
+            else:
+                out[c] = self.data[c]
+        return out
