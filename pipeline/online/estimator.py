@@ -1,0 +1,577 @@
+"""The streaming force estimator: one pressure sample of every ring in, ring and vehicle forces
+with standard errors and validity out, in O(1) time and memory (docs/online.md).
+
+Per ring and sample, the offline stages' steps in their causal form (pipeline/online/causal.py):
+counts -> Pa with the calibration (:func:`pipeline.physics.sensor.dp_from_counts`'s map), the
+play compensation (H4) on a trailing mean, minus the static reading at the attitude of
+t - c (the static map is :func:`pipeline.physics.hydrostatics.ring_static_reading` itself,
+evaluated once on a basis: it is affine in g_b and the height), minus the quiet-window offset,
+optionally the causal low-pass; the force is w(mask) . dP_dyn with the weights of
+:func:`pipeline.physics.uncertainty.force_weights` (the forces stage's fit, S(23)) for every
+validity mask, made once when the estimator is built.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from pipeline.config import Campaign, Ring, load_campaign
+from pipeline.estimation.dynamic import (
+    Corrections,
+    SensorCalibration,
+    ring_clock_offset_s,
+)
+from pipeline.estimation.uncertainty import CalibrationErrors, width_floor_var
+from pipeline.io.calibration_json import read_calibration_doc
+from pipeline.io.sidecars import read_calibration, read_calibration_errors, read_corrections
+from pipeline.online.causal import (
+    CausalLowpass,
+    History,
+    PlayInverse,
+    StuckTracker,
+    TrailingMean,
+)
+from pipeline.physics.failures import GAP_PERIODS
+from pipeline.physics.hydrostatics import ring_static_reading
+from pipeline.physics.lowpass import sos
+from pipeline.physics.uncertainty import RATE_WINDOW_S, force_weights
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+IntArray = npt.NDArray[np.int64]
+
+#: attitudes kept for the clock offset's look-back (at 200 Hz: 1.3 s, far above any offset)
+HISTORY = 256
+#: widest gap between attitudes interpolated across [ns] (the ingest's default pose gap)
+MAX_POSE_GAP_NS = 0.1e9
+#: the most modules of one ring whose every validity mask gets its weights up front
+MAX_PRECOMPUTED_MODULES = 12
+
+#: span of the trailing mean the play compensation runs on [s] (docs/online.md): the causal
+#: stand-in for the offline centred smoothing over COMPENSATION_SMOOTH_S; a trailing mean lags
+#: by half its span, so a shorter one is used (4 samples at 200 Hz; measured closest to the
+#: offline forces among 0, 0.02, 0.05 and 0.1 s on the example campaign)
+ONLINE_SMOOTH_S = 0.02
+
+#: the estimator's phases
+ZEROING, RUNNING = "zeroing", "running"
+
+
+@dataclass
+class Estimate:
+    """What :meth:`OnlineEstimator.update` returns; the same object, updated in place, every
+    call (copy what you keep). Forces [N], standard errors [N]; NaN where not valid.
+
+    Attributes:
+        t_ns: the sample's pressure stamp [ns].
+        phase: ``zeroing`` (inside the quiet window: no force yet) or ``running``.
+        ring_fy_n, ring_fz_n, ring_fy_se_n, ring_fz_se_n: per ring, shape (R,).
+        ring_valid: a ring force exists (at least ``processing.min_modules`` valid modules and
+            the offsets known), shape (R,).
+        ring_n_valid: valid modules per ring, shape (R,).
+        module_valid: per ring, its modules' validity (K_r,) (calibration, rail, silent,
+            stuck, pose).
+        fy_n, fz_n, fy_se_n, fz_se_n: the vehicle (sum over rings; NaN when any ring is).
+        valid: every ring valid.
+    """
+
+    t_ns: int
+    phase: str
+    ring_fy_n: FloatArray
+    ring_fz_n: FloatArray
+    ring_fy_se_n: FloatArray
+    ring_fz_se_n: FloatArray
+    ring_valid: BoolArray
+    ring_n_valid: IntArray
+    module_valid: list[BoolArray]
+    fy_n: float = math.nan
+    fz_n: float = math.nan
+    fy_se_n: float = math.nan
+    fz_se_n: float = math.nan
+    valid: bool = False
+
+
+@dataclass
+class _Ring:
+    """One ring's constants and preallocated state."""
+
+    ring: Ring
+    cols: slice
+    slope: FloatArray
+    offset_counts: FloatArray
+    cal_ok: BoolArray
+    rail_hi: float | None
+    lags_ns: list[tuple[float, IntArray]]
+    static_a: FloatArray  # (K, 4): static reading = a @ [gx, gy, gz, h] + c
+    static_c: FloatArray
+    smooth: TrailingMean
+    play: PlayInverse
+    stuck: StuckTracker
+    lowpass: CausalLowpass | None
+    w_y: FloatArray  # (2^K, K) force weights per validity mask (NaN rows: no fit)
+    w_z: FloatArray
+    bits: IntArray
+    slope_rel_se: FloatArray
+    hyst_rel_se: FloatArray
+    hyst_floor: FloatArray
+    history: History
+    dp: FloatArray = field(init=False)
+    static: FloatArray = field(init=False)
+    dyn: FloatArray = field(init=False)
+    valid: BoolArray = field(init=False)
+    feed: BoolArray = field(init=False)
+    offset_pa: FloatArray = field(init=False)
+    dp_quiet: FloatArray = field(init=False)
+    h_quiet: FloatArray = field(init=False)
+    rate: FloatArray = field(init=False)
+    static_hist: FloatArray = field(init=False)
+    # per validity mask, after zeroing: noise + offset variance of F_y and F_z [N^2]
+    var_y: FloatArray = field(init=False)
+    var_z: FloatArray = field(init=False)
+
+    def __post_init__(self) -> None:
+        k = self.ring.n_modules
+        for name in ("dp", "static", "dyn", "offset_pa", "dp_quiet", "h_quiet", "rate"):
+            setattr(self, name, np.zeros(k))
+        self.valid = np.zeros(k, dtype=bool)
+        self.feed = np.zeros(k, dtype=bool)
+        self.static_hist = np.full((0, k), np.nan)
+        self.var_y = np.zeros(self.w_y.shape[0])
+        self.var_z = np.zeros(self.w_z.shape[0])
+
+
+def _static_map(ring: Ring, campaign: Campaign) -> tuple[FloatArray, FloatArray]:
+    """The affine map of :func:`ring_static_reading`: readings = A [g_b, h] + c, from the
+    function itself on the origin and the four unit inputs (it is affine in both)."""
+    v = campaign.vehicle
+    basis = np.vstack([np.zeros(4), np.eye(4)])
+    h = basis[:, 3] if ring.absolute else None
+    out = ring_static_reading(basis[:, :3], h, ring, v)
+    c = out[0]
+    return (out[1:] - c).T.copy(), c.copy()
+
+
+def _mask_weights(ring: Ring, campaign: Campaign) -> tuple[FloatArray, FloatArray, IntArray]:
+    """Force weights (2^K, K) [N/Pa] for every validity mask, row = sum_k valid_k 2^k."""
+    k = ring.n_modules
+    if k > MAX_PRECOMPUTED_MODULES:
+        raise ValueError(
+            f"ring {ring.name!r}: {k} modules; the online estimator precomputes every "
+            f"validity mask for up to {MAX_PRECOMPUTED_MODULES}"
+        )
+    bits = (1 << np.arange(k)).astype(np.int64)
+    masks = (np.arange(2**k)[:, None] & bits[None, :]) > 0
+    p = campaign.processing
+    wy, wz = force_weights(
+        masks,
+        ring.gamma,
+        ring.port_separation_rad,
+        p.fourier_modes,
+        p.min_modules,
+        p.mode_rule,
+        ring.radius_m,
+        ring.segment_length_m,
+        ring.absolute,
+    )
+    return wy, wz, bits
+
+
+class OnlineEstimator:
+    """Ring and vehicle forces, sample by sample, from a calibration and a campaign manifest.
+
+    Args:
+        campaign: the campaign (vehicle geometry and ``processing`` settings).
+        calibration: per (ring, module) slope, offset and failed flag
+            (:func:`pipeline.io.sidecars.read_calibration`).
+        corrections: clock offset, loop widths and play weight
+            (:func:`pipeline.io.sidecars.read_corrections`).
+        errors: the calibration's stated errors, for the standard errors (None: noise and
+            offset terms only).
+        sample_rate_hz: the pressure sample rate, for the smoothing span, the static rate and
+            the low-pass (``processing.lowpass_hz``).
+        quiet_window_ns: the quiet window [ns] whose mean zeroes each module; None: from the
+            first sample for ``processing.quiet_min_duration_s``, unless :meth:`event` gives
+            ``quiet_start`` / ``disturbance_start`` first (the offline rule, causally).
+        smooth_s: span of the trailing mean the play compensation runs on [s].
+        quiet_window_s: the manifest's ``quiet_window_s`` of the trial [s from the first
+            sample] (wins over the events, as offline).
+    """
+
+    def __init__(
+        self,
+        campaign: Campaign,
+        calibration: dict[tuple[str, int], SensorCalibration],
+        corrections: Corrections,
+        errors: CalibrationErrors | None = None,
+        sample_rate_hz: float = 200.0,
+        quiet_window_ns: tuple[int, int] | None = None,
+        smooth_s: float = ONLINE_SMOOTH_S,
+        quiet_window_s: tuple[float, float] | None = None,
+    ) -> None:
+        self.campaign = campaign
+        self.corrections = corrections
+        self.errors = errors
+        self.sample_rate_hz = float(sample_rate_hz)
+        dt = 1.0 / self.sample_rate_hz
+        proc = campaign.processing
+        self._min_modules = proc.min_modules
+        self._window = quiet_window_ns
+        self._window_s = quiet_window_s
+        self._explicit = quiet_window_ns is not None or quiet_window_s is not None
+        self._zero_ns = int(round(proc.quiet_min_duration_s * 1e9))
+        smooth_n = max(1, int(round(smooth_s / dt)))
+        self._rate_n = max(1, int(round(RATE_WINDOW_S / dt)))
+        sections = sos(proc.lowpass_hz, self.sample_rate_hz) if proc.lowpass_hz else None
+        self.rings: list[_Ring] = []
+        start = 0
+        for ring in campaign.vehicle.rings:
+            k = ring.n_modules
+            slope = np.full(k, np.nan)
+            off = np.full(k, np.nan)
+            ok = np.zeros(k, dtype=bool)
+            for m in range(k):
+                s = calibration.get((ring.name, m + 1))
+                if s is None:
+                    continue
+                good = math.isfinite(s.slope_counts_per_pa) and s.slope_counts_per_pa != 0
+                good = good and math.isfinite(s.offset_counts) and not s.failed
+                ok[m] = good
+                slope[m] = s.slope_counts_per_pa if good else np.nan
+                off[m] = s.offset_counts if good else np.nan
+            c = ring_clock_offset_s(ring, corrections)
+            stagger = ring.read_stagger_s or (0.0,) * k
+            lags = [
+                ((c - s_k) * 1e9, np.array([j for j in range(k) if stagger[j] == s_k]))
+                for s_k in sorted(set(stagger))
+            ]
+            widths = np.array(
+                [corrections.widths_pa.get((ring.name, m + 1), 0.0) for m in range(k)]
+            )
+            a, c0 = _static_map(ring, campaign)
+            wy, wz, bits = _mask_weights(ring, campaign)
+            rel = np.zeros(k)
+            h_rel = np.zeros(k)
+            floor = np.zeros(k)
+            if errors is not None:
+                for m in range(k):
+                    key = (ring.name, m + 1)
+                    rel[m] = errors.slope_rel_se.get(key, 0.0)
+                    w, w_se = errors.hysteresis_width.get(key, (0.0, 0.0))
+                    compensated = widths[m] > 0 and w > 0
+                    h_rel[m] = w_se / w if compensated else 0.0
+                    floor[m] = width_floor_var(
+                        w if compensated else 0.0, w_se, errors.hysteresis_width_bound.get(key)
+                    )
+            st = _Ring(
+                ring=ring,
+                cols=slice(start, start + k),
+                slope=slope,
+                offset_counts=off,
+                cal_ok=ok,
+                rail_hi=float(2**ring.adc_bits - 1) if ring.in_counts else None,
+                lags_ns=lags,
+                static_a=a,
+                static_c=c0,
+                smooth=TrailingMean(k, smooth_n),
+                play=PlayInverse(widths, corrections.play_weight),
+                stuck=StuckTracker(k, proc.stuck_window_s, GAP_PERIODS),
+                lowpass=CausalLowpass(sections, k) if sections is not None else None,
+                w_y=wy,
+                w_z=wz,
+                bits=bits,
+                slope_rel_se=rel,
+                hyst_rel_se=h_rel,
+                hyst_floor=floor,
+                history=History(HISTORY),
+            )
+            st.static_hist = np.full((self._rate_n + 1, k), np.nan)
+            self.rings.append(st)
+            start += k
+        m_total = start
+        self._m = m_total
+        # quiet-window sums over all modules (offsets and their covariance, U1/U2)
+        self._q_sum = np.zeros(m_total)
+        self._q_dp = np.zeros(m_total)
+        self._q_h = np.zeros(m_total)
+        self._q_xx = np.zeros((m_total, m_total))
+        self._q_n = np.zeros((m_total, m_total))
+        self._q_x = np.zeros((m_total, m_total))  # sum of x_i over samples where j is valid
+        self._res = np.zeros(m_total)
+        self._ok = np.zeros(m_total)
+        self.sigma_q = np.zeros((m_total, m_total))
+        self._sigma_off = np.zeros((m_total, m_total))
+        self._w_v = np.zeros((2, m_total))
+        self._tmp = np.zeros(m_total)
+        self._t_first: int | None = None
+        self._from_events = False
+        self._outer = np.zeros((m_total, m_total))
+        self._n = 0
+        self._lat_se = (
+            errors.latency_rms_error_s(corrections.clock_offset_s or None) if errors else 0.0
+        )
+        self.phase = ZEROING
+        r = len(self.rings)
+        self.estimate = Estimate(
+            0,
+            ZEROING,
+            np.full(r, np.nan),
+            np.full(r, np.nan),
+            np.full(r, np.nan),
+            np.full(r, np.nan),
+            np.zeros(r, dtype=bool),
+            np.zeros(r, dtype=np.int64),
+            [st.valid for st in self.rings],
+        )
+
+    @classmethod
+    def from_files(
+        cls,
+        calibration_path: str | Path,
+        campaign: Campaign | str | Path,
+        sample_rate_hz: float = 200.0,
+        quiet_window_ns: tuple[int, int] | None = None,
+        quiet_window_s: tuple[float, float] | None = None,
+    ) -> OnlineEstimator:
+        """The estimator of a calibration JSON (docs/contracts.md "calibrate") and a campaign
+        manifest (or the raw folder holding it, or the loaded campaign)."""
+        camp = campaign if isinstance(campaign, Campaign) else load_campaign(campaign, False)
+        path = Path(calibration_path)
+        doc: dict[str, Any] = read_calibration_doc(path)
+        return cls(
+            camp,
+            read_calibration(path, doc),
+            read_corrections(path, camp, doc),
+            read_calibration_errors(path),
+            sample_rate_hz,
+            quiet_window_ns,
+            quiet_window_s=quiet_window_s,
+        )
+
+    # ----------------------------------------------------------------------------------------
+
+    def event(self, t_ns: int, label: str) -> None:
+        """An event of the log (docs/contracts.md "ingest" events): ``quiet_start`` opens the
+        quiet window, ``disturbance_start`` closes it (the offline ``events`` rule)."""
+        if self._explicit or self.phase != ZEROING:
+            return
+        if label == "quiet_start" and not self._from_events:
+            self._window = (int(t_ns), 2**62)
+            self._from_events = True
+            self._reset_sums()  # the samples before it were not quiet
+        elif label == "disturbance_start":
+            start = self._window[0] if self._from_events and self._window else self._t_first
+            self._window = (int(start if start is not None else t_ns), int(t_ns) - 1)
+            self._from_events = True
+
+    def update(
+        self,
+        t_ns: int,
+        counts: Sequence[npt.ArrayLike],
+        g_b: npt.ArrayLike,
+        height_m: float | npt.ArrayLike = math.nan,
+        ring_t_ns: Sequence[int] | None = None,
+    ) -> Estimate:
+        """One sample: every ring's counts (K_r,) at pressure stamp ``t_ns`` [ns] (NaN: no
+        value), the body-frame gravity direction g_b (3,) of the pose at that stamp (NaN: no
+        pose) and, for absolute rings, the height p . up of the mocap reference point [m].
+        ``ring_t_ns``: each ring's own stamp [ns] where rings have their own electronics
+        (None: every ring at ``t_ns``); ``g_b`` (R, 3) and ``height_m`` (R,) then give the
+        attitude at each ring's stamp (one (3,) and one scalar: the same for every ring).
+
+        Returns the same :class:`Estimate` every call, updated in place.
+        """
+        t = int(t_ns)
+        if self._t_first is None:
+            self._t_first = t
+            if self._window_s is not None:
+                a, b = self._window_s
+                self._window = (t + int(round(a * 1e9)), t + int(round(b * 1e9)))
+            elif self._window is None:
+                self._window = (t, t + self._zero_ns)
+        g_all = np.asarray(g_b, dtype=np.float64)
+        h_all = np.asarray(height_m, dtype=np.float64)
+        for r, st in enumerate(self.rings):
+            g_r = g_all[r] if g_all.ndim == 2 else g_all
+            h_r = float(h_all[r]) if h_all.ndim == 1 else float(h_all)
+            t_r = t if ring_t_ns is None else int(ring_t_ns[r])
+            st.history.push(t_r, g_r, h_r)
+        window = self._window
+        assert window is not None
+        if self.phase == ZEROING and t > window[1]:
+            self._close_window()
+        zeroing = self.phase == ZEROING
+        in_window = False
+        est = self.estimate
+        est.t_ns = t
+        est.phase = self.phase
+        for r, st in enumerate(self.rings):
+            t_r = t if ring_t_ns is None else int(ring_t_ns[r])
+            self._ring_step(st, t_r, np.asarray(counts[r], dtype=np.float64))
+            # each ring's samples inside the window by its own stamp (offline: window.mask)
+            self._ok[st.cols] = False
+            self._res[st.cols] = 0.0
+            if zeroing and window[0] <= t_r <= window[1]:
+                in_window = True
+                self._res[st.cols] = np.where(st.valid, st.dyn, 0.0)
+                self._ok[st.cols] = st.valid
+                self._q_dp[st.cols] += np.where(st.valid, st.dp, 0.0)
+                self._q_h[st.cols] += np.where(st.valid, st.play.removed, 0.0)
+        if in_window:
+            self._q_sum += self._res
+            self._q_xx += np.outer(self._res, self._res, out=self._outer)
+            self._q_x += np.outer(self._res, self._ok, out=self._outer)
+            self._q_n += np.outer(self._ok, self._ok, out=self._outer)
+        if self.phase == RUNNING:
+            self._forces()
+        else:
+            est.ring_fy_n.fill(np.nan)
+            est.ring_fz_n.fill(np.nan)
+            est.ring_fy_se_n.fill(np.nan)
+            est.ring_fz_se_n.fill(np.nan)
+            est.ring_valid.fill(False)
+            for r, st in enumerate(self.rings):
+                est.ring_n_valid[r] = int(np.count_nonzero(st.valid))
+            est.fy_n = est.fz_n = est.fy_se_n = est.fz_se_n = math.nan
+            est.valid = False
+        self._n += 1
+        return est
+
+    # ----------------------------------------------------------------------------------------
+
+    def _ring_step(self, st: _Ring, t: int, counts: FloatArray) -> None:
+        """Calibrated, compensated, static-free reading of one ring's modules (in ``st``)."""
+        fin = np.isfinite(counts)
+        st.feed[:] = fin & st.cal_ok
+        if st.rail_hi is not None:
+            st.feed &= (counts > 0) & (counts < st.rail_hi)
+        st.feed &= ~st.stuck.step(t, counts)
+        np.subtract(counts, st.offset_counts, out=st.dp)
+        st.dp /= st.slope
+        ms = st.smooth.push(st.dp, st.feed)
+        hyst = st.play.step(ms, st.feed)
+        st.dp -= hyst
+        for lag, mods in st.lags_ns:
+            g = st.history.at(t - lag, MAX_POSE_GAP_NS)
+            for k in mods:
+                a = st.static_a[k]
+                v = a[0] * g[0] + a[1] * g[1] + a[2] * g[2]
+                st.static[k] = v + a[3] * g[3] if st.ring.absolute else v
+        st.static += st.static_c
+        np.isfinite(st.static, out=st.valid)
+        st.valid &= st.feed
+        np.subtract(st.dp, st.static, out=st.dyn)
+        st.dyn -= st.offset_pa
+        if st.lowpass is not None and self.phase == RUNNING:
+            st.dyn[:] = st.lowpass.step(st.dyn, st.valid)
+        # static rate over RATE_WINDOW_S, backwards (the latency term)
+        st.static_hist[:-1] = st.static_hist[1:]
+        st.static_hist[-1] = st.static
+        np.subtract(st.static_hist[-1], st.static_hist[0], out=st.rate)
+        st.rate *= self.sample_rate_hz / self._rate_n
+
+    def _reset_sums(self) -> None:
+        for a in (self._q_sum, self._q_dp, self._q_h, self._q_xx, self._q_n, self._q_x):
+            a.fill(0.0)
+
+    def _close_window(self) -> None:
+        """Freeze the offsets and the quiet covariance; precompute the masks' variances."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            n = np.diag(self._q_n).copy()
+            mean = np.where(n > 0, self._q_sum / n, np.nan)
+            # over the samples where both are valid, about each module's own quiet mean (as
+            # pipeline.physics.uncertainty.quiet_covariance): sum (x_i - m_i)(x_j - m_j)
+            m_i, m_j = mean[:, None], mean[None, :]
+            cov = (self._q_xx - m_j * self._q_x - m_i * self._q_x.T + self._q_n * m_i * m_j) / (
+                self._q_n - 1.0
+            )
+        self.sigma_q = np.where(self._q_n >= 2, cov, 0.0)
+        self.sigma_q = np.where(np.isfinite(self.sigma_q), self.sigma_q, 0.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            so = self.sigma_q / np.sqrt(np.outer(n, n))
+        self._sigma_off = np.where(np.isfinite(so), so, 0.0)
+        for st in self.rings:
+            k_n = n[st.cols]
+            st.offset_pa[:] = mean[st.cols]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                st.dp_quiet[:] = self._q_dp[st.cols] / k_n
+                st.h_quiet[:] = self._q_h[st.cols] / k_n
+            # a module without a quiet sample is invalid for the rest of the trial
+            st.cal_ok &= k_n > 0
+            blk = self.sigma_q[st.cols, st.cols]
+            blk_o = self._sigma_off[st.cols, st.cols]
+            hf = np.where(np.isfinite(st.hyst_floor), st.hyst_floor, 0.0)
+            for w, var in ((st.w_y, st.var_y), (st.w_z, st.var_z)):
+                w0 = np.where(np.isfinite(w), w, 0.0)
+                var[:] = np.einsum("pk,kl,pl->p", w0, blk + blk_o, w0) + (w0 * w0) @ hf
+                var[~np.isfinite(w).all(axis=1)] = np.nan
+        self.phase = RUNNING
+
+    def _forces(self) -> None:
+        est = self.estimate
+        self._w_v.fill(0.0)
+        fy_v = fz_v = 0.0
+        var_v = [0.0, 0.0]
+        all_valid = True
+        for r, st in enumerate(self.rings):
+            code = int(st.bits @ st.valid)
+            n_valid = int(np.count_nonzero(st.valid))
+            est.ring_n_valid[r] = n_valid
+            wy, wz = st.w_y[code], st.w_z[code]
+            ok = n_valid >= self._min_modules and bool(np.isfinite(wy[0]))
+            est.ring_valid[r] = ok
+            if not ok:
+                est.ring_fy_n[r] = est.ring_fz_n[r] = math.nan
+                est.ring_fy_se_n[r] = est.ring_fz_se_n[r] = math.nan
+                all_valid = False
+                continue
+            np.copyto(self._tmp[: st.ring.n_modules], st.dyn)
+            x = self._tmp[: st.ring.n_modules]
+            x[~st.valid] = 0.0
+            fy, fz = float(wy @ x), float(wz @ x)
+            est.ring_fy_n[r], est.ring_fz_n[r] = fy, fz
+            fy_v += fy
+            fz_v += fz
+            self._w_v[0, st.cols] = wy
+            self._w_v[1, st.cols] = wz
+            for i, (w, base) in enumerate(((wy, st.var_y[code]), (wz, st.var_z[code]))):
+                per = self._per_sample_var(st, w)
+                var = base + per
+                (est.ring_fy_se_n if i == 0 else est.ring_fz_se_n)[r] = math.sqrt(var)
+                var_v[i] += per  # the per-module terms add over rings
+        est.valid = all_valid
+        if not all_valid:
+            est.fy_n = est.fz_n = est.fy_se_n = est.fz_se_n = math.nan
+            return
+        est.fy_n, est.fz_n = fy_v, fz_v
+        for i in range(2):
+            w = self._w_v[i]
+            np.dot(self.sigma_q + self._sigma_off, w, out=self._tmp)
+            base = float(w @ self._tmp)
+            se = math.sqrt(base + var_v[i] + self._vehicle_floor(w))
+            if i == 0:
+                est.fy_se_n = se
+            else:
+                est.fz_se_n = se
+
+    def _vehicle_floor(self, w: FloatArray) -> float:
+        tot = 0.0
+        for st in self.rings:
+            ws = w[st.cols]
+            tot += float((ws * ws) @ np.where(np.isfinite(st.hyst_floor), st.hyst_floor, 0.0))
+        return tot
+
+    def _per_sample_var(self, st: _Ring, w: FloatArray) -> float:
+        """The calibration (U3), latency (U4) and engaged-play hysteresis (U5) terms [N^2]."""
+        dq = (st.dp - st.dp_quiet) * st.slope_rel_se
+        cal = float(np.nansum(w * w * dq * dq))
+        lat = float(np.nansum(w * st.rate)) ** 2 * self._lat_se**2
+        hq = (st.play.removed - st.h_quiet) * st.hyst_rel_se
+        hyst = float(np.nansum(w * w * hq * hq))
+        return cal + lat + hyst
