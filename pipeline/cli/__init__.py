@@ -43,6 +43,7 @@ COMMANDS: dict[str, str] = {
     "control-sim": "control_sim",
     "report": "report",
     "export-mcap": "export_mcap",
+    "replay": "replay",
     "validate": "validate",
 }
 
@@ -66,6 +67,7 @@ SUMMARIES: dict[str, str] = {
     "control-sim": "1-DOF closed-loop study of PID, LLFF, sliding and adaptive control.",
     "report": "Write REPORTS/index.html listing every figure and table.",
     "export-mcap": "Write one trial as an MCAP file to replay in Foxglove.",
+    "replay": "Drive the online estimator from a log, as a robot would have run it.",
     "validate": "Coverage of the stated uncertainties on an ensemble of drawn campaigns.",
 }
 

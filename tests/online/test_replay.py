@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 from shared_fixtures import shared_path
 
 from pipeline import layout
@@ -183,3 +184,38 @@ def test_the_failing_module_is_dropped_online(campaign: Any) -> None:
     lag_s = (int(rings[0].t_ns[first]) - t_fail) * 1e-9
     assert -0.05 <= lag_s <= camp.processing.stuck_window_s + 0.05, (kind, lag_s)
     assert (counts[first:] < full).all(), kind
+
+
+def test_llpipe_replay_writes_what_the_estimator_returns(campaign: Any, tmp_path: Path) -> None:
+    kind, root, camp = campaign
+    tr = next(t for t in camp.trials if t.controller == "llff")
+    calp = root / "proc" / "calibration" / f"{tr.calibration}.json"
+    out = tmp_path / "online.mcap"
+    args = [str(LLPIPE), "replay", str(tr.log), "--campaign", str(root / "raw")]
+    res = subprocess.run(
+        [*args, "--calibration", str(calp), "--output", str(out)], capture_output=True, text=True
+    )
+    assert res.returncode == 0, res.stderr
+    assert "over the 10000 us budget" in res.stdout
+    rings, events = read_ingest(root / "proc" / "ingest" / tr.log.stem, camp)
+    rate = 1e9 / float(np.median(np.diff(rings[0].t_ns)))
+    est = OnlineEstimator.from_files(calp, camp, rate, quiet_window_s=tr.quiet_window_s)
+    want = replay(est, rings, _events(events)).columns
+    got = []
+    with out.open("rb") as f:
+        for _, _, message in make_reader(f).iter_messages():
+            got.append(json.loads(message.data))
+    assert len(got) == rings[0].t_ns.size
+    fy = np.array([m.get("fy_n", np.nan) for m in got])
+    np.testing.assert_array_equal(np.isfinite(fy), np.isfinite(want["fy_n"]))
+    ok = np.isfinite(fy)
+    np.testing.assert_allclose(fy[ok], want["fy_n"][ok], rtol=1e-12)
+    # a calibration log has no forces: one line, exit status 2
+    cal_log = next(c.log for c in camp.calibrations)
+    res = subprocess.run(
+        [*args[:2], str(cal_log), *args[3:], "--calibration", str(calp)],
+        capture_output=True,
+        text=True,
+    )
+    assert res.returncode == 2 and res.stderr.count("\n") == 1, res.stderr
+    assert "not the log of any trial" in res.stderr

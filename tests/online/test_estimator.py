@@ -1,0 +1,93 @@
+"""The online estimator's own properties (docs/online.md "Cost"): its static map is the
+physics function's, and many updates leave no memory behind."""
+
+from __future__ import annotations
+
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.config import Campaign, load_campaign
+from pipeline.estimation.dynamic import Corrections, SensorCalibration
+from pipeline.online import OnlineEstimator
+from pipeline.online.estimator import _static_map
+from pipeline.physics.hydrostatics import ring_static_reading
+
+MANIFEST = """
+name = "online"
+
+[vehicle]
+radius_m = 0.1
+length_m = 1.0
+adc_bits = 12
+
+[[vehicle.rings]]
+name = "fore"
+segment_length_m = 0.5
+port_separation_rad = 1.0471975511965976
+module_angles_rad = [0.5236, 1.5708, 2.618, 3.6652, 4.7124, 5.7596]
+
+[[vehicle.rings]]
+name = "aft"
+ports = 1
+radius_m = 0.06
+x_m = -0.3
+adc_bits = 17
+segment_length_m = 0.5
+module_angles_rad = [0.0, 0.7854, 1.5708, 2.3562, 3.1416, 3.927, 4.7124, 5.4978]
+"""
+
+
+@pytest.fixture()
+def campaign(tmp_path: Path) -> Campaign:
+    (tmp_path / "campaign.toml").write_text(MANIFEST)
+    return load_campaign(tmp_path / "campaign.toml", check_logs=False)
+
+
+def _estimator(campaign: Campaign) -> OnlineEstimator:
+    cal = {
+        (r.name, k + 1): SensorCalibration(0.6 if not r.absolute else 1.0, 2000.0, False)
+        for r in campaign.vehicle.rings
+        for k in range(r.n_modules)
+    }
+    widths = {("fore", 2): 4.0, ("aft", 3): 2.0}
+    return OnlineEstimator(campaign, cal, Corrections(0.02, "manifest", widths), None, 200.0)
+
+
+def test_the_static_map_is_the_physics_function(campaign: Campaign) -> None:
+    rng = np.random.default_rng(1)
+    g = rng.normal(size=(50, 3))
+    g /= np.linalg.norm(g, axis=1)[:, None]
+    h = rng.uniform(-2, 0, 50)
+    for ring in campaign.vehicle.rings:
+        a, c = _static_map(ring, campaign)
+        want = ring_static_reading(g, h if ring.absolute else None, ring, campaign.vehicle)
+        got = np.column_stack([g, h]) @ a.T + c
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
+
+
+def test_many_updates_leave_no_memory_behind(campaign: Campaign) -> None:
+    est = _estimator(campaign)
+    rng = np.random.default_rng(2)
+    ks = [r.n_modules for r in campaign.vehicle.rings]
+
+    def run(n: int, start: int) -> None:
+        for i in range(start, start + n):
+            t = 1_000_000_000 + i * 5_000_000
+            counts = [2000 + rng.normal(0, 2, k).round() for k in ks]
+            roll = 0.2 * np.sin(i * 0.01)
+            g = np.array([0.0, np.sin(roll), np.cos(roll)])
+            est.update(t, counts, g, -0.5)
+
+    run(2000, 0)  # past the quiet window (3 s): the running phase
+    assert est.phase == "running" and est.estimate.valid
+    tracemalloc.start()
+    run(2000, 2000)
+    first, _ = tracemalloc.get_traced_memory()
+    run(20_000, 4000)
+    after, _ = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert after - first < 20_000, (first, after)  # bytes: nothing grows with the samples
+    assert np.isfinite(est.estimate.fy_n) and est.estimate.fy_se_n > 0
