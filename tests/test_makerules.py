@@ -30,7 +30,8 @@ def _raw(tmp_path: Path, text: str = GOOD) -> Path:
 def test_every_stage_command_is_in_the_rules(tmp_path: Path) -> None:
     campaign = load_campaign(_raw(tmp_path))
     text = rules(campaign, tmp_path / "p", tmp_path / "r")
-    not_in_make = {"synth", "inspect", "validate"}  # synth and validate: in the Makefile itself
+    not_in_make = {"synth", "inspect", "validate", "replay"}  # synth and validate: in the Makefile
+    # itself; inspect and replay: on demand, they write no output of make all
     for name in COMMANDS:
         if name not in not_in_make:
             assert f"$(LLPIPE) {name} " in text, name
@@ -132,7 +133,7 @@ def test_a_change_of_the_code_rebuilds_every_output(made: tuple[Path, Path]) -> 
     raw, work = made
     stage_runs = _recipes(_make(raw, work, "-n", "all", CODE_HASH="0123456789abcdef"))
     stages = {r.split("/llpipe ")[1].split()[0] for r in stage_runs}
-    assert set(COMMANDS) - {"synth", "inspect", "validate"} <= stages, stages
+    assert set(COMMANDS) - {"synth", "inspect", "validate", "replay"} <= stages, stages
 
 
 def test_the_rule_generator_imports_no_numpy() -> None:
