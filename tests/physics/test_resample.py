@@ -86,7 +86,7 @@ def test_chord_error_stays_within_the_remainder_bound(shift: float, freq: float,
 def test_forces_interpolates_a_ring_on_another_clock() -> None:
     """onto_reference: the chord where a pair brackets the reference time, the nearest sample
     at the ends, NaN beyond one period."""
-    from pipeline.stages.forces import align_to, onto_reference
+    from pipeline.estimation.forces import align_to, onto_reference
 
     t = np.array([10, 20, 30, 40], dtype=np.int64)
     ref = np.array([5, 12, 25, 41, 100], dtype=np.int64)

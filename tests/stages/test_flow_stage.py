@@ -114,7 +114,7 @@ def test_outputs_and_their_contract(builder: Callable[..., Built]) -> None:
     # the velocity is not flagged within 3 time constants of the disturbance's onset (the
     # high-pass's transients, docs/flow.md "Flags")
     from pipeline import layout
-    from pipeline.stages.uncertainty import read_quiet_window
+    from pipeline.io.sidecars import read_quiet_window
 
     quiet = read_quiet_window(layout.dynamic_sidecar(dyn))
     assert quiet is not None

@@ -12,7 +12,8 @@ and written as Parquet row groups as they come; the statistics are gathered from
 and the clock-step and stuck checks and the alignment then stream over the written rows batch
 by batch, from memory while all streams fit :data:`HELD_BYTES`, else from the files. This
 module orchestrates; the streaming statistics and failures are
-:mod:`pipeline.stages.ingest_stats`, the alignment :mod:`pipeline.stages.align`.
+:mod:`pipeline.stages.ingest.stats`, the alignment :mod:`pipeline.estimation.align` (streamed
+into aligned.parquet by :mod:`pipeline.stages.ingest.aligned`).
 """
 
 from __future__ import annotations
@@ -50,8 +51,8 @@ from pipeline.io.parquet import (
 )
 from pipeline.io.rosbag2 import BagScan, log_sha256, open_scan
 from pipeline.progress import progress
-from pipeline.stages import align
-from pipeline.stages.ingest_stats import (
+from pipeline.stages.ingest.aligned import ALIGNED_SCHEMA, align_ring
+from pipeline.stages.ingest.stats import (
     StreamStats,
     stream_stats,
     stuck_failures,
@@ -284,7 +285,7 @@ def _ring_columns(cols: dict[str, Any], ring: Ring) -> dict[str, Any]:
 def _push_merged(s: _Stream, rows: list[list[tuple[Any, Any]]]) -> list[str]:
     """Merge a ring's per-module streams onto one time base (:mod:`.module_merge`) and write
     them as the ring's rows; returns the problem lines (duplicates within a group)."""
-    from pipeline.stages.module_merge import merge_modules
+    from pipeline.estimation.module_merge import merge_modules
 
     assert s.ring is not None and s.writer is not None
     empty_t, empty_v = np.zeros(0, np.int64), np.zeros(0)
@@ -587,7 +588,7 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
 
     problems.extend(_ring_span_problems(campaign, stats, max_gap_ns))
 
-    aligned = RowGroupWriter(out_dir / "aligned.parquet", align.ALIGNED_SCHEMA)
+    aligned = RowGroupWriter(out_dir / "aligned.parquet", ALIGNED_SCHEMA)
     invalid_pose: dict[str, int] = {}
 
     def steps(key: str) -> list[tuple[int, int]]:
@@ -599,7 +600,7 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
             "plate": steps("plate"),
             "controller": steps("controller"),
         }
-        invalid_pose[r.name] = align.align_ring(
+        invalid_pose[r.name] = align_ring(
             r.name,
             streams[r.name].path,
             streams["pose"].path,

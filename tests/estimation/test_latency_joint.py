@@ -1,5 +1,5 @@
 """The clock offset's jackknife with the loop widths refitted in every refit (L3',
-pipeline.stages.latency.joint_jackknife_se) against a brute-force construction: each rotation
+pipeline.estimation.latency.joint_jackknife_se) against a brute-force construction: each rotation
 left out, the widths refitted on the others, the lag searched again."""
 
 from __future__ import annotations
@@ -9,12 +9,12 @@ import math
 import numpy as np
 from test_latency import _ring, _vehicle
 
+from pipeline.estimation import latency
+from pipeline.estimation.hysteresis_fit import compensated_counts, sample_widths
 from pipeline.physics import attitude
 from pipeline.physics import hysteresis as hy
 from pipeline.physics.fourier import design_matrix
 from pipeline.physics.hold_fit import small_sample_factor
-from pipeline.stages import latency
-from pipeline.stages.hysteresis_fit import compensated_counts, sample_widths
 
 TAU_S = 0.037
 WIDTHS = np.array([30.0, 24.0, 0.0, 28.0, 36.0, 22.0])
