@@ -22,10 +22,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from flow_truth import ring_plane
 
 from pipeline.config import Campaign, load_campaign
 from pipeline.physics.attitude import rotation_matrices
-from pipeline.stages.flow import _interp_quaternions, to_body, to_world
+from pipeline.stages.flow import _interp_quaternions, to_world
 
 pytestmark = pytest.mark.slow  # the example campaign end to end: `make test` runs it
 
@@ -106,7 +107,7 @@ def collect(
             ts = tr["t_ns"].to_numpy().astype(float)
             tm = (tr["t_mocap_ns"] if "t_mocap_ns" in tr else tr["t_ns"]).to_numpy()
             tt = tm * 1e-9
-            u = tr[["flow_y_m_s", "flow_z_m_s"]].to_numpy()
+            u = tr[["flow_x_m_s", "flow_y_m_s", "flow_z_m_s"]].to_numpy()  # world x, y, up
             du = np.gradient(u, tt, axis=0)
             yv = np.gradient(tr["y_m"].to_numpy(), tt)
             ya = np.gradient(yv, tt)
@@ -115,7 +116,8 @@ def collect(
                 x2 = x.reshape(len(x), -1)
                 return np.stack([np.interp(tq, ts, x2[:, j]) for j in range(x2.shape[1])], -1)
 
-            hull_v, hull_a = at(np.stack([yv, 0 * yv], -1)), at(np.stack([ya, 0 * ya], -1))
+            zero = 0 * yv
+            hull_v, hull_a = at(np.stack([zero, yv, zero], -1)), at(np.stack([zero, ya, zero], -1))
             t_m = at(tm.astype(float))[:, 0]
             q = _interp_quaternions(
                 (t_m - tm[0]) * 1e-9,
@@ -123,13 +125,14 @@ def collect(
                 al[["qx", "qy", "qz", "qw"]].to_numpy(),
             )
             rot = rotation_matrices(np.nan_to_num(q, nan=0.5))
-            # the ring sees the ring-plane part of the flow: the truth in body axes, and its
-            # ring-plane projection R (0, b_y, b_z) for the world outputs
+            # the ring sees the ring-plane part of the flow, the axial component included
+            # (tests/flow_truth.py): the truth in body axes, and its ring-plane projection
+            # R (0, b_y, b_z) for the world outputs
             truth = {
-                "rel_accel": to_body(rot, at(du) - hull_a),
-                "rel_flow": to_body(rot, at(u) - hull_v),
-                "flow_accel_world": to_world(rot, to_body(rot, at(du))),
-                "flow_world": to_world(rot, to_body(rot, at(u) - hull_v)) + hull_v,
+                "rel_accel": ring_plane(rot, at(du) - hull_a),
+                "rel_flow": ring_plane(rot, at(u) - hull_v),
+                "flow_accel_world": to_world(rot, ring_plane(rot, at(du))),
+                "flow_world": to_world(rot, ring_plane(rot, at(u) - hull_v)) + hull_v[:, 1:],
             }
             est: dict[str, Estimate] = {}
             for name, unit in (
