@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from pipeline.cli import campaign_option, run, warn_all, writes_inside
-from pipeline.physics.flow_inversion import CROSSOVER_HZ
+from pipeline.physics.flow_inversion import ACCEL_LOWPASS_HZ, CROSSOVER_HZ
 
 _PATH = click.Path(path_type=Path)
 _FILE = click.Path(path_type=Path, dir_okay=False)
@@ -39,6 +39,14 @@ _FILE = click.Path(path_type=Path, dir_okay=False)
     help="Velocity filter crossover: the integrated acceleration is kept above it [Hz].",
 )
 @click.option(
+    "--lowpass-hz",
+    type=float,
+    default=ACCEL_LOWPASS_HZ,
+    show_default=True,
+    help="Zero-phase low-pass of the ring's mode 1 before the inversion [Hz]; 0: none "
+    "(docs/flow.md F1).",
+)
+@click.option(
     "--mode2/--no-mode2",
     default=False,
     show_default=True,
@@ -53,6 +61,7 @@ def command(
     output: Path,
     hydrodynamics: str,
     crossover_hz: float,
+    lowpass_hz: float,
     mode2: bool,
 ) -> None:
     """Invert the hull-flow model for the flow at each ring (docs/flow.md).
@@ -70,7 +79,8 @@ def command(
 
     with writes_inside(output.parent, campaign=campaign):
         result = run(
-            run_flow, dynamic, forces, ingest, campaign, output, hydrodynamics, crossover_hz, mode2
-        )
+            run_flow, dynamic, forces, ingest, campaign, output, hydrodynamics, crossover_hz,
+            mode2, lowpass_hz or None,
+        )  # fmt: skip
     warn_all(result.warnings)
     click.echo(f"{output}: {len(result.table)} samples")

@@ -64,6 +64,11 @@ BoolArray = npt.NDArray[np.bool_]
 
 #: Default crossover f_c of the velocity filter (F3) [Hz]: below the plate's 0.3-0.6 Hz.
 CROSSOVER_HZ = 0.1
+#: Default cutoff of the zero-phase low-pass of m_1 before the inversion (F1) [Hz]: the
+#: flow's content ends at the tank turbulence's 3 Hz (pipeline/data/hydrodynamics.toml
+#: [turbulence]), which the order-4 filter keeps within 1e-3 (flat below 0.42 f_c); above it
+#: m_1 holds only the ports' white noise, 96 % of whose variance the filter removes at 200 Hz.
+ACCEL_LOWPASS_HZ = 8.0
 #: A velocity counts as observable where |u| exceeds this many standard errors [-].
 VELOCITY_SNR = 2.0
 #: Passes of the sign choice in (F3).

@@ -41,6 +41,7 @@ from pipeline.io.parquet import write_columns
 from pipeline.physics.attitude import rotation_matrices
 from pipeline.physics.body_kinematics import body_kinematics
 from pipeline.physics.flow_inversion import (
+    ACCEL_LOWPASS_HZ,
     CROSSOVER_HZ,
     VELOCITY_SNR,
     InertiaInverse,
@@ -54,6 +55,7 @@ from pipeline.physics.flow_inversion import (
     velocity_variance,
 )
 from pipeline.physics.hydro import HYDRODYNAMICS, MEASURED, HullFlow, keulegan_carpenter
+from pipeline.physics.lowpass import lowpass, noise_gain
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -238,8 +240,10 @@ def invert_ring(
     density_kg_m3: float,
     cutoff_hz: float = CROSSOVER_HZ,
     mode2: bool = False,
+    lowpass_hz: float | None = ACCEL_LOWPASS_HZ,
 ) -> tuple[dict[str, FloatArray | BoolArray], dict[str, Any]]:
-    """The flow columns of one ring (unprefixed names) and its summary (docs/flow.md)."""
+    """The flow columns of one ring (unprefixed names) and its summary (docs/flow.md);
+    ``lowpass_hz`` the zero-phase low-pass of m_1 (F1; None: none)."""
     t = inputs.t_s
     n_t = t.size
     fs = 1.0 / float(np.median(np.diff(t))) if n_t > 1 else math.nan
@@ -248,12 +252,25 @@ def invert_ring(
             f"--crossover-hz: {cutoff_hz:g} Hz is not below the Nyquist frequency of the "
             f"{fs:g} Hz samples"
         )
+    if lowpass_hz is not None and not 0 < lowpass_hz < 0.5 * fs:
+        raise StageError(
+            f"--lowpass-hz: {lowpass_hz:g} Hz is not between 0 and the Nyquist frequency of "
+            f"the {fs:g} Hz samples"
+        )
     rot = inputs.rotation
     a_world = inputs.body_acceleration
-    a_body = to_body(rot, a_world)
     c = inputs.coefficients
     n = c.shape[1] // 2
     m1 = np.stack([c[:, n], c[:, 0]], axis=-1)
+    if lowpass_hz is not None:
+        # (F1) m_1 and the hull's acceleration through the same zero-phase low-pass, per
+        # stretch of valid samples (a gap never smears): the inversion is linear in both, so
+        # g is the unfiltered estimate's low-pass; the acceleration's standard error is kept
+        # (the Savitzky-Golay noise is not white: an upper bound)
+        t_ns = np.round(t * 1e9).astype(np.int64)
+        m1 = lowpass(m1, np.isfinite(m1), t_ns, lowpass_hz)
+        a_world = lowpass(a_world, np.isfinite(a_world), t_ns, lowpass_hz)
+    a_body = to_body(rot, a_world)
     m2 = np.stack([c[:, 1], c[:, n + 1]], axis=-1) if n >= 2 else np.zeros((n_t, 2))
     dist = inputs.disturbed if inputs.disturbed.any() else np.ones(n_t, bool)
     kc: float | None = None
@@ -311,6 +328,8 @@ def invert_ring(
     white, constant, rest = split_m1_variance(
         inputs.se_m1**2, inputs.white_share, inputs.constant_share
     )
+    if lowpass_hz is not None:  # the white part through the low-pass (its noise gain)
+        white = white * noise_gain(lowpass_hz, fs)
     var_a_world = np.broadcast_to(inputs.body_acceleration_se**2, (n_t, 2))
     var_a_body = _rotate_var(rot, np.asarray(var_a_world), world=False)
     var_w, var_g = inv.acceleration_variance(white + rest, var_a_body)
@@ -475,6 +494,7 @@ def run_flow(
     hydrodynamics: str = MEASURED,
     cutoff_hz: float = CROSSOVER_HZ,
     mode2: bool = False,
+    lowpass_hz: float | None = ACCEL_LOWPASS_HZ,
 ) -> FlowResult:
     """The ``flow`` stage: the flow table and its sidecar written atomically.
 
@@ -488,6 +508,7 @@ def run_flow(
         hydrodynamics: the hull-flow model inverted (``measured`` or ``source``).
         cutoff_hz: crossover f_c of the velocity filter [Hz].
         mode2: take the velocity below f_c from mode 2 (F3) rather than leave it out.
+        lowpass_hz: cutoff of the zero-phase low-pass of m_1 (F1) [Hz]; None: none.
     """
     from pipeline.estimation.forces import compute_forces, ring_pressures
     from pipeline.io.sidecars import read_applied_clock_offset, read_quiet_window
@@ -533,7 +554,14 @@ def run_flow(
             fit_patterns(fit.n_valid[idx], fit.condition[idx], ok),
         )  # fmt: skip
         ring_cols, ring_summary = invert_ring(
-            inputs, hydrodynamics, ring, v.length_m, v.fluid_density_kg_m3, cutoff_hz, mode2
+            inputs,
+            hydrodynamics,
+            ring,
+            v.length_m,
+            v.fluid_density_kg_m3,
+            cutoff_hz,
+            mode2,
+            lowpass_hz,
         )
         cols |= {f"{ring.name}_{k}": x for k, x in ring_cols.items()}
         summary[ring.name] = ring_summary
@@ -564,6 +592,7 @@ def run_flow(
             "hydrodynamics": hydrodynamics,
             "crossover_hz": cutoff_hz,
             "mode2_below_crossover": mode2,
+            "lowpass_hz": lowpass_hz,
             "clock_offset_s": offset,
             "rings": summary,
         },

@@ -145,3 +145,29 @@ def test_bad_inputs_are_one_line(builder: Callable[..., Built]) -> None:
     r = _flow(b, dyn, root / "short.parquet", out)
     assert r.exit_code == 2 and "does not match" in r.output
     assert not out.exists()  # nothing written on a failure
+
+
+def test_mode_1_low_pass_removes_the_ports_white_noise(builder: Callable[..., Built]) -> None:
+    """(F1) the default 8 Hz low-pass of m_1: above the flow's 3 Hz the relative acceleration
+    holds only the ports' white noise, which it removes: the sample-to-sample differences, all
+    noise at 200 Hz, shrink by more than 2x (here 2.7x: what is left is the mocap's hull
+    acceleration, the same in both runs), and the white part of the standard error goes with
+    it; ``--lowpass-hz 0`` keeps the unfiltered inversion."""
+    b = builder(duration_s=30.0)
+    root, dyn, frc = _prepare(b)
+    runs = {}
+    for name, extra in (("filtered", ()), ("raw", ("--lowpass-hz", "0"))):
+        out = root / "flow" / f"{name}.parquet"
+        r = _flow(b, dyn, frc, out, *extra)
+        assert r.exit_code == 0, r.output
+        runs[name] = pd.read_parquet(out)
+        side = json.loads((root / "flow" / f"{name}.flow.json").read_text())
+        assert side["lowpass_hz"] == (8.0 if name == "filtered" else None)
+    for c in ("ring1_rel_accel_y_m_s2", "ring1_rel_accel_z_m_s2"):
+        jumps = {k: float(np.nanstd(np.diff(f[c].to_numpy()))) for k, f in runs.items()}
+        assert jumps["filtered"] < jumps["raw"] / 2, jumps
+    se = {k: float(np.nanmedian(f["ring1_rel_accel_y_se_m_s2"])) for k, f in runs.items()}
+    assert se["filtered"] < se["raw"], se
+    r = _flow(b, dyn, frc, root / "flow" / "bad.parquet", "--lowpass-hz", "500")
+    assert r.exit_code == 2 and "Nyquist" in r.output
+    assert len(r.output.strip().splitlines()) == 1
