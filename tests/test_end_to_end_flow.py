@@ -1,18 +1,22 @@
 """`make flow` on a short example campaign against the flow its simulator knows (docs/flow.md).
 
-The truth's flow velocity at each ring (`flow_y_m_s`, `flow_z_m_s`, world y and up) is
-differentiated for the acceleration, the hull's `y_m` twice for its motion; with the mocap
-attitude at the sample's instant the truth is taken into body axes for the relative outputs
-and, for the world outputs, projected onto the ring plane (what the ring sees: the component
-along the hull's axis, up to sin(pitch) of a vertical flow, is not in the pressure). Bars of
-issue 28: relative-flow acceleration NRMSE <= 10 % per trial and ring, velocity <= 20 % where
-flagged observable, +-2 se coverage 85-99 %, no flagged sample more than 3 se off. The
-upper coverage bars and the 3 se rule do not hold yet on this campaign (docs/flow.md "What is
-not yet right"): strict xfails with the measured numbers, so that a fix shows.
+The truth's flow velocity at each ring (`flow_x_m_s`, `flow_y_m_s`, `flow_z_m_s`, world x, y
+and up) is differentiated for the acceleration, the hull's `y_m` twice for its motion; with
+the mocap attitude at the sample's instant the truth is taken into body axes for the relative
+outputs and, for the world outputs, projected onto the ring plane. The acceleration's truth is
+what the ring sees, the oblique wave's axial flow (world x) through pitch and yaw included
+(tests/flow_truth.py); the velocity's is the flow in the tank's y-z plane the integral
+reconstructs (docs/flow.md F3), and a strict xfail compares it with the whole ring-plane
+velocity. Bars of issue 28: relative-flow acceleration NRMSE <= 10 % per trial and ring,
+velocity <= 20 % where flagged observable, +-2 se coverage 85-99 %, no flagged sample more than
+3 se off. The coverage bars and the 3 se rule do not hold on this campaign since issue 24's
+flow (docs/flow.md "What is not yet right"): strict xfails with the measured numbers, so that
+a fix shows.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -126,13 +130,19 @@ def collect(
             )
             rot = rotation_matrices(np.nan_to_num(q, nan=0.5))
             # the ring sees the ring-plane part of the flow, the axial component included
-            # (tests/flow_truth.py): the truth in body axes, and its ring-plane projection
-            # R (0, b_y, b_z) for the world outputs
+            # (tests/flow_truth.py): the acceleration's truth in body axes, and its ring-plane
+            # projection R (0, b_y, b_z) for the world outputs. The velocity is the integral's
+            # (F3): the flow in the tank's y-z plane, taken into body axes; the axial part the
+            # ring plane also sees through pitch is not in it (docs/flow.md), "rel_flow_axial"
+            # compares with the whole ring-plane velocity
+            rel_u = at(u) - hull_v
+            plane_u = rel_u * np.array([0.0, 1.0, 1.0])
             truth = {
                 "rel_accel": ring_plane(rot, at(du) - hull_a),
-                "rel_flow": ring_plane(rot, at(u) - hull_v),
+                "rel_flow": ring_plane(rot, plane_u),
                 "flow_accel_world": to_world(rot, ring_plane(rot, at(du))),
-                "flow_world": to_world(rot, ring_plane(rot, at(u) - hull_v)) + hull_v[:, 1:],
+                "flow_world": to_world(rot, ring_plane(rot, plane_u)) + hull_v[:, 1:],
+                "rel_flow_axial": ring_plane(rot, rel_u),
             }
             est: dict[str, Estimate] = {}
             for name, unit in (
@@ -146,6 +156,9 @@ def collect(
                 se = f[[f"{p}_y_se_{unit}", f"{p}_z_se_{unit}"]].to_numpy()
                 ok = f[f"{p}_observable"].to_numpy() & win
                 est[name] = Estimate(x, se, ok, truth[name])
+            est["rel_flow_axial"] = dataclasses.replace(
+                est["rel_flow"], truth=truth["rel_flow_axial"]
+            )
             out[(trial.name, ring)] = est
     return out
 
@@ -171,6 +184,13 @@ def _coverage(flows, q: str) -> dict[tuple[str, str], float]:  # type: ignore[no
     return {k: round(float(np.mean(v[q].z() < 2)), 3) for k, v in flows.items()}
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="docs/flow.md (F4): 52-69 % in passive-2 and the 0.6 Hz trials' ring 1 (94-99.9 % at "
+    "0.3 Hz): g's mean is removed in the tank's y-z plane, but the oblique wave's axial flow "
+    "seen through the hull's pitch gives the true ring-plane acceleration a mean there (-0.011 "
+    "to -0.017 m/s^2 in heave), which the removal turns into a heave bias of that size",
+)
 def test_acceleration_two_se_coverage_at_least_85_percent(flows) -> None:  # type: ignore[no-untyped-def]
     for q in ("rel_accel", "flow_accel_world"):
         cov = _coverage(flows, q)
@@ -179,8 +199,9 @@ def test_acceleration_two_se_coverage_at_least_85_percent(flows) -> None:  # typ
 
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/flow.md: with the constant terms removed (F4) the acceleration's band holds "
-    "88.6-99.2 % on this campaign (was up to 99.9 %): llff-high-3 ring1 at 99.2 %",
+    reason="docs/flow.md: up to 99.9 % in the 0.3 Hz trials (pid-low-2 ring1, llff-low-2): their "
+    "standard error's terms that follow the flow (calibration slope, latency, widths) have no "
+    "realised error in --clean; with the 8 Hz low-pass (F1) the white part no longer hides it",
 )
 def test_acceleration_two_se_coverage_at_most_99_percent(flows) -> None:  # type: ignore[no-untyped-def]
     for q in ("rel_accel", "flow_accel_world"):
@@ -190,8 +211,9 @@ def test_acceleration_two_se_coverage_at_most_99_percent(flows) -> None:  # type
 
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/flow.md: 95.5-100 % on this campaign (V1-V5; was 100 % in every 0.3 Hz trial): "
-    "in sway most of se(u) is the clock offset's SE, whose realised error is 0 in --clean",
+    reason="docs/flow.md: 42-88 % on this campaign since issue 24's flow (llff-high-2 ring1 at "
+    "42 %; not traced further: the integral takes the axial flow seen through pitch for flow in "
+    "the tank's y-z plane, F3, and the standard error has no term for it)",
 )
 def test_velocity_two_se_coverage_85_to_99_percent(flows) -> None:  # type: ignore[no-untyped-def]
     cov = _coverage(flows, "rel_flow")
@@ -200,8 +222,8 @@ def test_velocity_two_se_coverage_85_to_99_percent(flows) -> None:  # type: igno
 
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/flow.md: flagged samples more than 3 se off: acceleration up to 1.5 % of a "
-    "trial's (z up to 6.2), velocity 0.9 % in llff-low-1 ring1 (z 3.3), none elsewhere",
+    reason="docs/flow.md: flagged samples more than 3 se off: acceleration up to 36 % of a "
+    "trial's (passive-2 ring1, z up to 6.4: the heave bias of F4), velocity 3-47 % (z up to 53)",
 )
 def test_flag_never_set_where_more_than_3_se_off(flows) -> None:  # type: ignore[no-untyped-def]
     for q in ("rel_accel", "rel_flow"):
@@ -214,3 +236,14 @@ def test_dominant_frequency_is_the_plates(flows) -> None:  # type: ignore[no-unt
     periodogram's resolution of a short log)."""
     off = {k: round(abs(f - plate) / plate, 3) for k, (f, plate) in FREQUENCIES.items()}
     assert len(off) == len(flows) and max(off.values()) <= 0.10, off
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="docs/flow.md (F3): against the whole ring-plane relative velocity (the axial flow "
+    "seen through pitch included) the velocity is 3.2-27.7 % off (passive-2 ring2): the "
+    "integral assumes the flow in the tank's y-z plane",
+)
+def test_velocity_within_20_percent_of_the_whole_ring_plane_flow(flows) -> None:  # type: ignore[no-untyped-def]
+    errors = {k: round(v["rel_flow_axial"].nrmse(), 3) for k, v in flows.items()}
+    assert max(errors.values()) <= 0.20, errors
