@@ -48,6 +48,7 @@ def test_ring_plane_is_the_body_frame_vector(
     np.testing.assert_allclose(ring_plane(r, wv[None, :])[0], expect, atol=1e-12)
     # with no axial component it is the old (y, z) projection
     np.testing.assert_allclose(
-        ring_plane(r, np.array([[0.0, w[1], w[2]]])), to_body(r, np.array([[w[1], w[2]]])),
+        ring_plane(r, np.array([[0.0, w[1], w[2]]])),
+        to_body(r, np.array([[w[1], w[2]]])),
         atol=1e-12,
     )
