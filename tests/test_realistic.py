@@ -82,9 +82,10 @@ def _clock_offset_error_s(run: Run, name: str) -> tuple[float, float]:
     reason=(
         "measured on this campaign (full length, seed 3) after issue 24: cal-2's offset "
         "35.29 ms against the true 37.29 ms, -2.00 ms, SE 0.74 ms (0.35 ms before the widths "
-        "were refitted in its jackknife): every width of cal-2 is fitted 0.5 Pa high on "
-        "average (ring 2 0.9 Pa), a common bias no jackknife sees, and a width too large "
-        "reads as an early lag (docs/calibration.md step 5)"
+        "were refitted in its jackknife). Not the widths (0.5 Pa high on average): with "
+        "the truth's play taken out of the counts the offset is 35.31 ms, with the true "
+        "widths 35.78 ms, with the play and the rotations' stirred flow taken out 37.31 ms "
+        "(docs/calibration.md step 5)"
     ),
 )
 def test_cal_2_clock_offset_within_2_ms_or_2_se(cal_run: Run) -> None:
