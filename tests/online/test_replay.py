@@ -138,8 +138,8 @@ def test_the_shared_maths_gives_the_offline_forces(campaign: Any) -> None:
                     other_ring = max(other_ring, float(err))
     # The other rings: the offline forces interpolate them onto the first ring's times
     # (estimation.forces.onto_reference, issue 29); the online estimator still takes their
-    # nearest sample (docs/online.md). Bar 0.03 of the force's std; measured 0.33 (counts,
-    # float32) and 0.60 (absolute) at the worst sample. A strict expected failure: it fails
+    # nearest sample (docs/online.md). Bar 0.03 of the force's std; measured 0.36 (counts,
+    # float32) and 0.30 (absolute) at the worst sample. A strict expected failure: it fails
     # the day the online form interpolates too.
     if other_ring > 0.03:
         pytest.xfail(
