@@ -102,10 +102,41 @@ def _zoom_limit(result: StudyResult, curves: list[tuple[str, int]]) -> float:
     return 1.1 * top if top > 0 else 1.0
 
 
+#: short controller names for a title
+SHORT = {
+    "pid": "PID",
+    "llff": "LLFF",
+    "sliding": "sliding mode",
+    "adaptive": "adaptive sliding",
+    "adaptive_ll": "adaptive LL",
+}
+
+
+def table1_answer(table: Any) -> str:
+    """The chart's answer in one line: per model form, the controller with the lowest mean
+    |y - y_d| / D averaged over the noise levels, and whether one controller is the highest in
+    every group (model form and noise level) that has more than one controller."""
+    best = []
+    for m in dict.fromkeys(table["model"]):
+        sub = table[table["model"] == m]
+        means = sub.groupby("controller")["mean_error_over_d"].mean()
+        if len(means) > 1:
+            best.append(f"S({m}) {SHORT.get(str(means.idxmin()), str(means.idxmin()))}")
+    worst = set()
+    for _, g in table.groupby(["model", "noise"]):
+        if len(g) > 1:
+            worst.add(str(g.loc[g["mean_error_over_d"].idxmax(), "controller"]))
+    text = "lowest error: " + ", ".join(best)
+    if len(worst) == 1:
+        text += f"; {SHORT.get(next(iter(worst)), next(iter(worst)))} highest in every group"
+    return text
+
+
 def table1_figure(table: Any) -> Figure:
     """Supp. Table 1 as grouped bars: mean |y - y_d| / D [-] per controller (bars) for each
     model form and noise level (groups), error bars the spread over the seeds; log scale, so
-    PID's tenfold larger error does not flatten the others."""
+    PID's tenfold larger error does not flatten the others. The title opens with
+    :func:`table1_answer`."""
     groups = [(m, n) for m, n in dict.fromkeys(zip(table["model"], table["noise"], strict=True))]
     ctrls = [c for c in CONTROLLERS if c in set(table["controller"])]
     fig, ax = new_figure(width_in=9.0, height_in=3.8)
@@ -139,7 +170,8 @@ def table1_figure(table: Any) -> Figure:
     fig.legend(loc="outside lower center", ncols=5, fontsize=7)
     n = int(table["seeds"].max()) if "seeds" in table else 0
     ax.set_title(
-        f"Supp. Table 1: error bars the spread over {n} seeds (PID's is 0: no noisy sensor)",
+        f"Supp. Table 1: {table1_answer(table)}\n"
+        f"(error bars: the spread over {n} seeds; PID's is 0, no noisy sensor)",
         fontsize=9,
     )
     return fig

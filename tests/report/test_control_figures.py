@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from pipeline.report.control_figures import LABELS, table1_figure
+from pipeline.report.control_figures import LABELS, table1_answer, table1_figure
 
 
 def test_table1_bars_are_the_table_means_with_the_seed_spread(
@@ -49,3 +49,26 @@ def test_table1_bars_are_the_table_means_with_the_seed_spread(
         assert "5 seeds" in ax.get_title()
     finally:
         plt.close(fig)
+
+
+def test_table1_title_gives_the_answer_from_the_table() -> None:
+    """The best controller per model form (mean over noise levels) and the one highest
+    everywhere are read from the table, so a changed table changes the title."""
+    rows = [
+        {"model": m, "controller": c, "noise": n, "mean_error_over_d": e}
+        for m, errs in (("29a", (0.05, 0.003, 0.0008)), ("29c", (0.05, 0.003, 0.015)))
+        for n in (0.1, 0.3)
+        for c, e in zip(("pid", "llff", "sliding"), errs, strict=True)
+    ]
+    rows.append(
+        {"model": "37", "controller": "adaptive_ll", "noise": 0.1, "mean_error_over_d": 1.0}
+    )
+    table = pd.DataFrame(rows)
+    assert table1_answer(table) == (
+        "lowest error: S(29a) sliding mode, S(29c) LLFF; PID highest in every group"
+    )
+    # sliding mode made the worst in 29c: no single controller is highest everywhere
+    table.loc[
+        (table["model"] == "29c") & (table["controller"] == "sliding"), "mean_error_over_d"
+    ] = 0.5
+    assert table1_answer(table) == "lowest error: S(29a) sliding mode, S(29c) LLFF"
