@@ -320,7 +320,9 @@ def read_ingest_table(
     return Columns(p, data)
 
 
-def _read_json(path: Path, contract: str, keys: Sequence[str]) -> dict[str, Any]:
+def read_json_object(path: Path, contract: str, keys: Sequence[str] = ()) -> dict[str, Any]:
+    """A JSON object file holding ``keys``; a missing, unreadable or other file stops with one
+    line naming it and ``contract`` (what the file should be)."""
     if not path.is_file():
         raise StageError(f"{path}: missing input file ({contract})")
     try:
@@ -337,12 +339,12 @@ def _read_json(path: Path, contract: str, keys: Sequence[str]) -> dict[str, Any]
 
 def read_dynamic_sidecar(path: str | Path) -> dict[str, Any]:
     """The dynamic table's ``<trial>.offsets.json`` (keys: docs/dynamic-forces.md "Outputs")."""
-    return _read_json(Path(path), "dynamic sidecar", ("quiet_window", "offsets"))
+    return read_json_object(Path(path), "dynamic sidecar", ("quiet_window", "offsets"))
 
 
 def read_forces_sidecar(path: str | Path) -> dict[str, Any]:
     """The forces table's ``<trial>.forces.json`` (docs/contracts.md "forces")."""
-    return _read_json(Path(path), "forces sidecar", ("trial", "error_budget"))
+    return read_json_object(Path(path), "forces sidecar", ("trial", "error_budget"))
 
 
 def check_dynamic_ring(table: DynamicTable, ring: str, n_modules: int) -> None:

@@ -22,7 +22,6 @@ from what the stages already wrote; it computes no new estimate:
 from __future__ import annotations
 
 import html
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +37,8 @@ from pipeline import layout
 from pipeline.config import Campaign
 from pipeline.errors import StageError
 from pipeline.io.atomic import write_text
+from pipeline.io.calibration_json import read_calibration_doc
+from pipeline.io.contracts import read_json_object
 from pipeline.io.numbers import TABLE_CSS, format_spec
 from pipeline.report.calibration_page import calibration_date
 from pipeline.report.style import (
@@ -84,16 +85,6 @@ class TrialHealth:
     sidecar: dict[str, Any]
 
 
-def _read_json(path: Path, what: str) -> dict[str, Any]:
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as err:
-        raise StageError(f"{path}: cannot read the {what}: {err}") from err
-    if not isinstance(doc, dict):
-        raise StageError(f"{path}: the {what} is not a JSON object")
-    return doc
-
-
 def validity_bins(
     t_ns: npt.NDArray[np.int64], valid: npt.NDArray[np.bool_], t0_ns: int, n_bins: int
 ) -> FloatArray:
@@ -112,7 +103,7 @@ def read_trial(processed: Path, name: str, calibration: str) -> TrialHealth:
         d = pd.read_parquet(path, columns=["t_ns", "ring", "module", "valid"])
     except Exception as err:  # pyarrow raises several types for a missing or bad file
         raise StageError(f"{path}: cannot read the dynamic table: {err}") from err
-    side = _read_json(layout.dynamic_sidecar(path), "dynamic sidecar")
+    side = read_json_object(layout.dynamic_sidecar(path), "dynamic sidecar")
     t = d["t_ns"].to_numpy(dtype=np.int64)
     t0 = int(t.min()) if t.size else 0
     n_bins = max(1, int(math.ceil((int(t.max()) - t0) / (BIN_S * _NS))) if t.size else 1)
@@ -442,7 +433,7 @@ def render_health(campaign: Campaign, processed: Path, reports: Path) -> str:
     for c in campaign.calibrations:
         p = layout.calibration_json(processed, c.name)
         if p.is_file() or any(t.calibration == c.name for t in campaign.trials):
-            cals[c.name] = _read_json(p, "calibration JSON")
+            cals[c.name] = read_calibration_doc(p)
     trials = [read_trial(processed, t.name, t.calibration) for t in campaign.trials]
     rings = list(dict.fromkeys(r for t in trials for r in t.validity))
     n_fail = sum(len(t.failures) for t in trials)

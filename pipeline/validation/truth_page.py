@@ -22,7 +22,6 @@ Per trial, over the truth's disturbance window (``disturbance_start_ns`` to
 from __future__ import annotations
 
 import html
-import json
 import math
 import sys
 from dataclasses import dataclass
@@ -38,6 +37,7 @@ from pipeline import layout
 from pipeline.config import Campaign, load_campaign
 from pipeline.errors import PipelineError, StageError
 from pipeline.io.atomic import write_text
+from pipeline.io.contracts import read_json_object
 from pipeline.io.numbers import TABLE_CSS, format_spec
 from pipeline.metrics import nrmse
 from pipeline.physics.coverage import NOMINAL, coverage, standardised
@@ -74,16 +74,6 @@ def truth_folder(campaign: Campaign) -> Path:
     return folder
 
 
-def _json(path: Path) -> dict[str, Any]:
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as err:
-        raise StageError(f"{path}: cannot read: {err}") from err
-    if not isinstance(doc, dict):
-        raise StageError(f"{path}: not a JSON object")
-    return doc
-
-
 def _parquet(path: Path, columns: list[str]) -> pd.DataFrame:
     try:
         return pd.read_parquet(path, columns=columns)
@@ -95,7 +85,7 @@ def read_trial(campaign: Campaign, processed: Path, trial: str) -> TrialTruth:
     """The estimate and the truth of one trial over its disturbance window."""
     t_ = campaign.trial(trial)
     folder = truth_folder(campaign) / t_.log.stem
-    summary = _json(folder / "summary.json")
+    summary = read_json_object(folder / "summary.json", "the truth's summary")
     rings = campaign.vehicle.ring_names
     cols = ["t_ns", "fy_n", "fy_se_n", *(f"{r}_fy_n" for r in rings)]
     f = _parquet(layout.forces_table(processed, trial), cols)
