@@ -85,6 +85,15 @@ def make(
     )
 
 
+def built(root: Path, synth_args: str, target: str) -> Campaign:
+    """Write a campaign into ``root/raw`` with ``synth_args``, make ``target`` from it (-j2)
+    and return the campaign; a failed make stops with the end of its output."""
+    make(root, "synth", synth_args=synth_args)
+    result = make(root, "-j2", target, check=False)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    return load_campaign(root / "raw" / "campaign.toml")
+
+
 def tree_hashes(folder: Path) -> dict[str, str]:
     return {
         str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()

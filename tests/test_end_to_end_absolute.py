@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from test_end_to_end import LLPIPE, REQUIRED_IDS, false_alarms, make
+from test_end_to_end import LLPIPE, REQUIRED_IDS, built, false_alarms
 
-from pipeline.config import Campaign, load_campaign
+from pipeline.config import Campaign
 
 pytestmark = pytest.mark.slow
 
@@ -28,10 +28,7 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Campaign]:
     if not LLPIPE.exists():
         pytest.skip("needs the project's .venv (make install)")
     root = tmp_path_factory.mktemp("e2e-absolute")
-    make(root, "synth", synth_args="--duration-scale 0.3 --clean --sensors absolute")
-    result = make(root, "-j2", "all", check=False)
-    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
-    return root, load_campaign(root / "raw" / "campaign.toml")
+    return root, built(root, "--duration-scale 0.3 --clean --sensors absolute", "all")
 
 
 def _summary(root: Path, log: Path) -> dict:  # type: ignore[type-arg]
