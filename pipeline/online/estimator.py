@@ -543,7 +543,8 @@ class OnlineEstimator:
             for i, (w, base) in enumerate(((wy, st.var_y[code]), (wz, st.var_z[code]))):
                 per = self._per_sample_var(st, w)
                 var = base + per
-                (est.ring_fy_se_n if i == 0 else est.ring_fz_se_n)[r] = math.sqrt(var)
+                # max(., 0): a noise-free quiet window's covariance rounds to -1e-17
+                (est.ring_fy_se_n if i == 0 else est.ring_fz_se_n)[r] = math.sqrt(max(var, 0.0))
                 var_v[i] += per  # the per-module terms add over rings
         est.valid = all_valid
         if not all_valid:
@@ -554,7 +555,7 @@ class OnlineEstimator:
             w = self._w_v[i]
             np.dot(self.sigma_q + self._sigma_off, w, out=self._tmp)
             base = float(w @ self._tmp)
-            se = math.sqrt(base + var_v[i] + self._vehicle_floor(w))
+            se = math.sqrt(max(base + var_v[i] + self._vehicle_floor(w), 0.0))
             if i == 0:
                 est.fy_se_n = se
             else:

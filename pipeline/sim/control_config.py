@@ -19,6 +19,7 @@ from pathlib import Path
 from pipeline.config import Ring, TableReader, Vehicle, read_ring
 from pipeline.errors import ConfigError
 from pipeline.physics.hydro import HYDRODYNAMICS, keulegan_carpenter
+from pipeline.sim.sensing import SENSING_MODES, Sensing
 from pipeline.sim.sway import OscillatingFlow, SwayHull
 from pipeline.sim.wavegen import TankGeometry
 
@@ -31,8 +32,9 @@ class ControlSimConfig:
     """Every parameter of the study (``pipeline/data/control_sim.toml`` gives the reasons).
 
     Attributes:
-        hull: the simulated hull.
-        rings: lateral-line rings.
+        hull: the simulated hull (a tapered hull sways as the cylinder of its volume and
+            length, :meth:`pipeline.sim.sway.SwayHull.from_vehicle`).
+        rings: lateral-line rings, each with its radius (``radius_m``, default the hull's).
         n_modes: Fourier modes fitted per ring.
         flow: the oscillating background flow.
         rate_hz: control rate [Hz].
@@ -51,6 +53,9 @@ class ControlSimConfig:
         substeps: RK4 steps per control period in the fast path.
         quick_duration_s: duration of a ``--quick`` run [s].
         quick_seeds: seeds of a ``--quick`` run.
+        sensing: what LLFF and the adaptive lateral line feed forward (``[sensing]``,
+            :mod:`pipeline.sim.sensing`).
+        vehicle: the campaign-style vehicle of the hull and rings (the estimator's).
     """
 
     hull: SwayHull
@@ -73,6 +78,8 @@ class ControlSimConfig:
     substeps: int
     quick_duration_s: float
     quick_seeds: int
+    sensing: Sensing
+    vehicle: Vehicle
 
     def quick(self) -> ControlSimConfig:
         """The same study, shorter and with fewer seeds (``--quick``)."""
@@ -84,7 +91,8 @@ class ControlSimConfig:
         return int(round(self.duration_s * self.rate_hz))
 
 
-_TOP = {"vehicle", "lateral_line", "flow", "control", "study"}
+_TOP = {"vehicle", "lateral_line", "flow", "control", "study", "sensing"}
+_SENSING = {"mode", "adc_noise_counts", "slope_rel_se", "offset_se_counts", "width_rel_se"}
 _VEHICLE = {
     "radius_m",
     "length_m",
@@ -149,10 +157,14 @@ def _flow(fl: TableReader) -> OscillatingFlow:
     return OscillatingFlow(TankGeometry().transfer * a_plate * 2 * math.pi * f_d, f_d)
 
 
-def _hull(veh: TableReader, rings: tuple[Ring, ...], flow: OscillatingFlow) -> SwayHull:
-    """The simulated hull of ``[vehicle]``: its mass is a campaign vehicle's, rho pi R^2 L
-    (:attr:`pipeline.config.Vehicle.mass_kg`, neutrally buoyant), its KC number that of
-    ``flow`` on the hull diameter."""
+def _hull(
+    veh: TableReader, rings: tuple[Ring, ...], flow: OscillatingFlow
+) -> tuple[SwayHull, Vehicle]:
+    """The simulated hull of ``[vehicle]`` and its vehicle record: its mass is a campaign
+    vehicle's, rho V (:attr:`pipeline.config.Vehicle.mass_kg`, neutrally buoyant; V = pi R^2 L,
+    or sum pi R_i^2 l_i for rings of their own radii covering the hull), its radius that of
+    :meth:`SwayHull.from_vehicle` (R, or R_eq = sqrt(V / (pi L)) for a tapered hull), its KC
+    number that of ``flow`` on that diameter."""
     hydro = veh.string("hydrodynamics", HYDRODYNAMICS[0])
     if hydro not in HYDRODYNAMICS:
         raise veh.fail(
@@ -168,16 +180,32 @@ def _hull(veh: TableReader, rings: tuple[Ring, ...], flow: OscillatingFlow) -> S
         body_in_rigid_body=(0.0, 0.0, 0.0, 1.0),
         rings=rings,
     )
-    return SwayHull(
+    shape = SwayHull.from_vehicle(vehicle)  # R_eq of a tapered hull
+    hull = SwayHull(
         mass_kg=vehicle.mass_kg,
         added_mass_ratio=veh.number("added_mass_ratio", positive=True),
-        radius_m=vehicle.radius_m,
+        radius_m=shape.radius_m,
         length_m=vehicle.length_m,
         density_kg_m3=vehicle.fluid_density_kg_m3,
         nu_m2_s=veh.number("kinematic_viscosity_m2_s", positive=True),
         hydrodynamics=hydro,
-        kc=keulegan_carpenter(flow.amplitude_m_s, flow.frequency_hz, vehicle.diameter_m),
+        kc=keulegan_carpenter(flow.amplitude_m_s, flow.frequency_hz, shape.diameter_m),
     )
+    return hull, vehicle
+
+
+def _sensing(se: TableReader) -> Sensing:
+    """``[sensing]``: the mode and the calibration's standard errors; the sensor itself is the
+    example campaign's (:meth:`Sensing.tank`). Absent: ideal sensing."""
+    mode = se.string("mode", SENSING_MODES[0])
+    if mode not in SENSING_MODES:
+        raise se.fail("mode", f"expected one of {', '.join(SENSING_MODES)}, got {mode!r}")
+    values = {}
+    for key in ("adc_noise_counts", "slope_rel_se", "offset_se_counts", "width_rel_se"):
+        values[key] = se.number(key, 0.0)
+        if values[key] < 0:
+            raise se.fail(key, f"must be non-negative, got {values[key]}")
+    return Sensing.tank(mode, **values)
 
 
 def load_config(path: str | Path | None = None) -> ControlSimConfig:
@@ -198,6 +226,7 @@ def load_config(path: str | Path | None = None) -> ControlSimConfig:
     )
     ct = TableReader(file, "control", top.raw("control"), _CONTROL)
     st = TableReader(file, "study", top.raw("study"), _STUDY)
+    se = TableReader(file, "sensing", top.raw("sensing") if top.has("sensing") else {}, _SENSING)
     rings = _rings(file, ll)
     n_modes = ll.integer("n_modes", lo=1)
     for i, ring in enumerate(rings):
@@ -207,7 +236,7 @@ def load_config(path: str | Path | None = None) -> ControlSimConfig:
                 f"cannot fit {n_modes} modes (need {2 * n_modes})"
             )
     flow = _flow(fl)
-    hull = _hull(veh, rings, flow)
+    hull, vehicle = _hull(veh, rings, flow)
     noise = st.numbers("noise_levels")
     if not noise or any(x < 0 for x in noise):
         raise st.fail("noise_levels", "expected non-negative levels")
@@ -220,7 +249,7 @@ def load_config(path: str | Path | None = None) -> ControlSimConfig:
         raise st.fail("seeds", f"expected a list of non-negative integers, got {seeds_raw!r}")
     cfg = ControlSimConfig(
         hull=hull,
-        rings=rings,
+        rings=vehicle.rings,
         n_modes=n_modes,
         flow=flow,
         rate_hz=ct.number("rate_hz", positive=True),
@@ -239,6 +268,8 @@ def load_config(path: str | Path | None = None) -> ControlSimConfig:
         substeps=st.integer("substeps", lo=1),
         quick_duration_s=st.number("quick_duration_s", positive=True),
         quick_seeds=st.integer("quick_seeds", lo=1),
+        sensing=_sensing(se),
+        vehicle=vehicle,
     )
     if cfg.integral_corner_ratio < 0:
         raise ct.fail("integral_corner_ratio", "must be non-negative")

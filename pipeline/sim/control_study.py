@@ -19,6 +19,11 @@ numbers): the lateral line gets Gaussian noise of std ``noise * mean |dP|`` on e
 (mean over the held hull's own readings, :func:`pipeline.sim.lateral_line.held_hull_readings`);
 U^ and dU^/dt get white noise of std ``noise`` times the RMS of U and dU/dt; the model
 coefficients m_a^, C^ and the lateral-line gain C_F^ start at ``true * (1 + noise * xi)``.
+
+Sensing (``[sensing]``, :mod:`pipeline.sim.sensing`): with ``ideal`` LLFF and the adaptive
+lateral line get the fit of those noisy readings; with ``estimator`` each of their cells turns
+the same readings into counts (the example campaign's sensor model) and feeds forward what its
+own :class:`pipeline.online.OnlineEstimator` returns, in a loop over those cells.
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ from pipeline.sim.lateral_line import (
     held_hull_readings,
     mean_pressure_magnitude,
 )
+from pipeline.sim.sensing import ESTIMATOR
 from pipeline.sim.sliding import (
     FORM_29A,
     FORM_29B,
@@ -54,6 +60,7 @@ from pipeline.sim.sliding import (
     sliding_force,
     sliding_state,
 )
+from pipeline.sim.vehicle_sensor import VehicleSensor
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -270,6 +277,20 @@ def flow_estimates(
     return np.asarray(u_hat, dtype=np.float64), np.asarray(du_hat, dtype=np.float64)
 
 
+def vehicle_sensors(cfg: ControlSimConfig, cells: Cells) -> dict[int, VehicleSensor]:
+    """With ``sensing = "estimator"``: a zeroed :class:`VehicleSensor` per LLFF and
+    adaptive-lateral-line cell (by cell index); else none."""
+    if cfg.sensing.mode != ESTIMATOR:
+        return {}
+    out = {}
+    k = max(r.n_modules for r in cfg.rings)
+    for i in np.flatnonzero((cells.controller == LLFF) | (cells.controller == ADAPTIVE_LL)):
+        sensor = VehicleSensor(cfg.vehicle, cfg.sensing, int(cells.seed[i]), cfg.rate_hz)
+        sensor.pre_roll(np.zeros((len(cfg.rings), k)))
+        out[int(i)] = sensor
+    return out
+
+
 # --------------------------------------------------------------------------------------------
 # simulation
 
@@ -393,6 +414,9 @@ def simulate(
     # the Froude-Krylov mass the corrected S(29a,b) models carry (0 for the source's forms)
     m_fk = h.flow.froude_krylov * h.flow.displaced_mass_kg()
 
+    sensors = vehicle_sensors(cfg, cells)
+    uses_ll = np.array(sorted(sensors), dtype=np.int64)
+
     y = np.full(n, cfg.initial_offset_m)
     v = np.zeros(n)
     f_prev = np.zeros(n)
@@ -406,6 +430,16 @@ def simulate(
         # sensors
         a_prev = h.acceleration(v, u, du, f_prev)
         f_m = line.measure(v - u, a_prev - du, noise_pa, dr.lateral_line[si, k], du)
+        if sensors:
+            dp = line.noisy_readings(
+                v[uses_ll] - u,
+                a_prev[uses_ll] - du,
+                noise_pa[uses_ll],
+                dr.lateral_line[si[uses_ll], k],
+                du,
+            )
+            for j, i in enumerate(uses_ll):
+                f_m[i] = sensors[int(i)].force(k, dp[j])
         u_hat, du_hat = flow_estimates(u, du, sigma, d, dr.u[si, k], dr.du[si, k])
         # laws
         e, e_dot = -y, -v  # S(5): e_1 = y_d - y with y_d = 0

@@ -3,7 +3,10 @@
 The hull moves in sway only, so the relative velocity in the ring plane is (v - U, 0). Each
 ring's readings are the module port differences of the shared hull-flow model's field
 (:meth:`pipeline.physics.hydro.HullFlow.coefficients` of the hull's setting: ``measured`` or
-the corrected S(27) ``source``; :func:`pipeline.physics.fourier.port_differences`), plus
+the corrected S(27) ``source``; :func:`pipeline.physics.fourier.port_differences`) at the
+ring's own radius R_i (``radius_m``; a tapered hull, docs/manifest.md "Rings of different
+radii": the field of a cylinder of radius R_i, at its KC = a_d / (f_d 2 R_i), as the example
+campaign's rings, :func:`pipeline.sim.field.ring_flow_model`), plus
 Gaussian noise of standard deviation ``noise_ratio * mean |dP|``
 (the source: "random Gaussian noise ... with an amplitude equal to 10% and 30% of the average
 magnitude of the pressure signals"). The measured force is the Fourier fit of S(23)
@@ -17,7 +20,7 @@ above 3 into the 3-mode fit (none for ``source``, whose third mode b_3 the ring 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -26,6 +29,7 @@ import numpy.typing as npt
 from pipeline.config import Ring
 from pipeline.physics.forces import ring_force
 from pipeline.physics.fourier import design_matrix, port_differences, pseudo_inverse
+from pipeline.physics.hydro import HullFlow
 from pipeline.sim.sway import OscillatingFlow, SwayHull
 
 FloatArray = npt.NDArray[np.float64]
@@ -45,6 +49,21 @@ class SimulatedLateralLine:
     rings: tuple[Ring, ...]
     n_modes: int = 3
 
+    @cached_property
+    def flows(self) -> tuple[HullFlow, ...]:
+        """The hull-flow model at each ring: the hull's, or for a ring of its own radius R_i
+        that of a cylinder of radius R_i in the same flow (KC scaled by R / R_i)."""
+        h = self.hull
+        out = []
+        for r in self.rings:
+            radius = r.radius_m if np.isfinite(r.radius_m) else h.radius_m
+            if radius == h.radius_m:
+                out.append(h.flow)
+            else:
+                kc = None if h.kc is None else h.kc * h.radius_m / radius
+                out.append(replace(h, radius_m=radius, kc=kc).flow)
+        return tuple(out)
+
     def readings(
         self, v_rel: npt.ArrayLike, dv_rel: npt.ArrayLike, du: npt.ArrayLike = 0.0
     ) -> FloatArray:
@@ -59,12 +78,15 @@ class SimulatedLateralLine:
         dvr = np.asarray(dv_rel, dtype=np.float64)
         dur = np.asarray(du, dtype=np.float64) * np.ones_like(vr)
         zeros = np.zeros_like(vr)
-        coef = self.hull.flow.coefficients(  # the shared hull-flow model's field
-            np.stack([vr, zeros], axis=-1),
-            np.stack([dvr, zeros], axis=-1),
-            np.stack([dur, zeros], axis=-1),
-        )
-        per_ring = [port_differences(coef, r.gamma, r.port_separation_rad) for r in self.rings]
+        rel = np.stack([vr, zeros], axis=-1)
+        drel = np.stack([dvr, zeros], axis=-1)
+        acc = np.stack([dur, zeros], axis=-1)
+        coef: dict[int, FloatArray] = {}  # rings on one flow model share its field
+        per_ring = []
+        for r, flow in zip(self.rings, self.flows, strict=True):
+            if id(flow) not in coef:
+                coef[id(flow)] = flow.coefficients(rel, drel, acc)  # the shared model's field
+            per_ring.append(port_differences(coef[id(flow)], r.gamma, r.port_separation_rad))
         return np.stack(per_ring, axis=-2)
 
     @cached_property
