@@ -4,10 +4,15 @@ Both integrate the same cells (every controller, model form, noise level and see
 packaged configuration) over the same shortened run, with the same control laws; only the
 plant integration between control updates differs (fixed-step RK4 over all cells at once vs
 scipy RK45 at rtol 1e-10 cell by cell). The bar is 20x.
+
+A second line prices the estimator sensing (docs/control-sim.md "Sensing"): the same cells
+with ``sensing = "estimator"`` (each LLFF and adaptive-lateral-line cell's counts through its
+own online estimator, in a Python loop) against ``ideal``, and the cost per estimator update.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -15,7 +20,8 @@ import numpy as np
 
 from pipeline.bench import Result, timed
 from pipeline.sim.control_config import load_config
-from pipeline.sim.control_study import build_cells, design, make_draws, simulate
+from pipeline.sim.control_study import ADAPTIVE_LL, LLFF, build_cells, design, make_draws, simulate
+from pipeline.sim.sensing import ESTIMATOR, IDEAL
 
 #: simulated time of the benchmark run [s]
 DURATION_S = 4.0
@@ -24,11 +30,19 @@ DURATION_S = 4.0
 def run(workdir: Path) -> list[Result]:
     """Time both paths on the same cells; note the agreement and the speed ratio."""
     del workdir
-    cfg = replace(load_config(), duration_s=DURATION_S)
+    packaged = load_config()
+    cfg = replace(packaged, duration_s=DURATION_S)
+    cfg = replace(cfg, sensing=replace(cfg.sensing, mode=IDEAL))
+    est = replace(cfg, sensing=replace(cfg.sensing, mode=ESTIMATOR))
     cells = build_cells(cfg)
     d = design(cfg)
     draws = make_draws(cfg)
     t_fast, fast = timed(lambda: simulate(cfg, cells, "rk4", draws, d), repeat=3)
+    t_est, _ = timed(lambda: simulate(est, cells, "rk4", draws, d))
+    n_ll = int(((cells.controller == LLFF) | (cells.controller == ADAPTIVE_LL)).sum())
+    pre = math.ceil(cfg.sensing.processing.quiet_min_duration_s * cfg.rate_hz) + 1
+    per_update_us = (t_est - t_fast) / (n_ll * (cfg.n_steps + pre)) * 1e6
+    full_s = per_update_us * 1e-6 * n_ll * (packaged.n_steps + pre)
     t_ref, ref = timed(lambda: simulate(cfg, cells, "ivp", draws, d))
     diff = float(np.max(np.abs(fast.y_m - ref.y_m)) / cfg.hull.diameter_m)
     ratio = t_ref / t_fast
@@ -40,5 +54,14 @@ def run(workdir: Path) -> list[Result]:
             baseline="solve_ivp RK45 per cell",
             baseline_value=t_ref,
             note=f"speed-up {ratio:.1f}x (bar 20x); max |dy| / D = {diff:.1e}",
-        )
+        ),
+        Result(
+            name=f"control-sim sensing, {n_ll} of {cells.n} cells through the online estimator",
+            contender="sensing = estimator",
+            contender_value=t_est,
+            baseline="sensing = ideal",
+            baseline_value=t_fast,
+            note=f"{per_update_us:.0f} us per estimator update (counts + update); the packaged "
+            f"{packaged.duration_s:g} s study adds about {full_s:.0f} s",
+        ),
     ]

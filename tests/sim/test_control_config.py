@@ -74,3 +74,41 @@ def test_ring_and_hull_checks_are_the_campaign_ones(tmp_path: Path) -> None:
     assert h.mass_kg == pytest.approx(
         h.density_kg_m3 * math.pi * h.radius_m**2 * h.length_m, rel=1e-12
     )
+
+
+def test_a_bad_sensing_mode_names_the_key(tmp_path: Path) -> None:
+    text = default_config_path().read_text().replace('mode = "estimator"', 'mode = "perfect"')
+    path = tmp_path / "sensing.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=r"sensing.toml: sensing.mode: expected one of ideal"):
+        load_config(path)
+    neg = tmp_path / "neg.toml"
+    neg.write_text(
+        default_config_path().read_text().replace("slope_rel_se = 0.", "slope_rel_se = -0.")
+    )
+    with pytest.raises(ConfigError, match=r"neg.toml: sensing.slope_rel_se: must be non-negative"):
+        load_config(neg)
+
+
+def test_without_a_sensing_table_the_study_senses_ideally(tmp_path: Path) -> None:
+    text = default_config_path().read_text()
+    path = tmp_path / "old.toml"
+    path.write_text(text[: text.index("[sensing]")])
+    assert load_config(path).sensing.mode == "ideal"
+
+
+def test_a_tapered_hull_sways_as_the_cylinder_of_its_volume(tmp_path: Path) -> None:
+    """Rings of their own radius (docs/manifest.md): m = rho sum pi R_i^2 l_i and the hull's
+    radius R_eq = sqrt(V / (pi L)), as SwayHull.from_vehicle gives a campaign's tapered hull;
+    each ring keeps its radius for its readings and force."""
+    text = default_config_path().read_text()
+    text = text.replace(
+        'name = "ring2"\n', 'name = "ring2"\n# the tapered stern\nradius_m = 0.07\n', 1
+    )
+    path = tmp_path / "tapered.toml"
+    path.write_text(text)
+    cfg = load_config(path)
+    v = 0.56 * math.pi * (0.1**2 + 0.07**2)
+    assert cfg.hull.mass_kg == pytest.approx(998.0 * v, rel=1e-12)
+    assert cfg.hull.radius_m == pytest.approx(math.sqrt(v / (math.pi * 1.12)), rel=1e-12)
+    assert [r.radius_m for r in cfg.rings] == [0.1, 0.07]

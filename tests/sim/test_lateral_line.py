@@ -119,3 +119,33 @@ def test_measured_line_reads_the_sway_drag_with_the_mode_5_and_7_aliases() -> No
     np.testing.assert_allclose(ratio, s[0] - s[4] - s[6], rtol=1e-9)
     assert 1.03 < ratio[0] < 1.05
     assert 0.2 < float(hull.flow.friction) < 0.4  # KC = 2: partly attached
+
+
+def test_rings_of_their_own_radius_read_their_own_cylinder() -> None:
+    """A tapered hull (docs/manifest.md "Rings of different radii"): each ring reads the field
+    of a cylinder of its own radius. Independent construction for the ``source`` field of a
+    held hull (v = 0): the force of ring i is S(24) written out on its strip,
+    0.1 rho pi R_i^2 l_i dU/dt + (rho/2) C_d(Re_i) 2 R_i l_i |U| U, with White's C_d at the
+    ring's own diameter."""
+    from dataclasses import replace as _replace
+
+    radii = (0.1, 0.065)
+    rings = tuple(
+        _replace(r, radius_m=radius) for r, radius in zip(default_rings(), radii, strict=True)
+    )
+    line = SimulatedLateralLine(HULL, rings, n_modes=3)
+    rng = np.random.default_rng(4)
+    u, du = rng.normal(0, 0.2, 50), rng.normal(0, 0.8, 50)
+    got = line.force(line.readings(-u, -du, du))
+    want = np.zeros(50)
+    for radius, ring in zip(radii, rings, strict=True):
+        cd = drag_coefficient(reynolds(np.abs(u), 2 * radius, HULL.nu_m2_s))
+        l_i = ring.segment_length_m
+        want += 0.1 * 998.0 * np.pi * radius**2 * l_i * du
+        want += 0.5 * 998.0 * cd * 2 * radius * l_i * np.abs(u) * u
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+    # and a ring at the hull's radius still reads the hull's own field
+    same = SimulatedLateralLine(HULL, (rings[0],), 3)
+    np.testing.assert_array_equal(
+        same.readings(-u, -du, du)[:, 0], line.readings(-u, -du, du)[:, 0]
+    )
