@@ -137,6 +137,12 @@ def _rings(file: str, ll: TableReader) -> tuple[Ring, ...]:
     )
     if not rings:
         raise ll.fail("rings", "at least one ring is needed")
+    for i, ring in enumerate(rings):
+        if ring.absolute:
+            raise ConfigError(
+                f"{file}: lateral_line.rings[{i}].ports: the control study simulates "
+                "differential modules only (ports = 2)"
+            )
     return rings
 
 

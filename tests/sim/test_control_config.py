@@ -112,3 +112,11 @@ def test_a_tapered_hull_sways_as_the_cylinder_of_its_volume(tmp_path: Path) -> N
     assert cfg.hull.mass_kg == pytest.approx(998.0 * v, rel=1e-12)
     assert cfg.hull.radius_m == pytest.approx(math.sqrt(v / (math.pi * 1.12)), rel=1e-12)
     assert [r.radius_m for r in cfg.rings] == [0.1, 0.07]
+
+
+def test_an_absolute_ring_is_refused_with_the_key(tmp_path: Path) -> None:
+    text = default_config_path().read_text()
+    path = tmp_path / "absolute.toml"
+    path.write_text(text.replace('name = "ring2"\n', 'name = "ring2"\n# one port\nports = 1\n', 1))
+    with pytest.raises(ConfigError, match=r"absolute.toml: lateral_line.rings\[1\].ports"):
+        load_config(path)
