@@ -287,9 +287,10 @@ SAMPLE_DW_PA = 5.0
 SAMPLE_PASSES = 12
 #: ... stopping when no width moves by more than this [Pa]
 SAMPLE_TOL_PA = 0.2
-#: a sample-fit width is kept when it exceeds this many of its jackknife SEs and one step of
-#: :data:`WIDTH_GRID_PA` (5 Pa, the resolution the hold means had) (else 0)
-SAMPLE_KEEP_SIGMAS = 3.0
+#: a sample-fit width is kept when it exceeds this many of its jackknife SEs (its +-2 SE
+#: interval excludes 0) and one ADC count (else 0, "not identified" with the bound of
+#: :func:`width_bound`; the 3-SE rule before kept only the widths drawn high: post-selection)
+SAMPLE_KEEP_SIGMAS = 2.0
 
 
 @dataclass(frozen=True)
@@ -308,23 +309,48 @@ class SampleWidthFit:
 
 
 def _normal_equations(
-    y: FloatArray, jac: FloatArray, tt: FloatArray, p_perp: FloatArray
+    y: FloatArray, jac: FloatArray, tt: FloatArray, p_perp: FloatArray, wt: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
-    """Normal matrix (3K, 3K) and right side (3K,) of (W3) over the given samples."""
+    """Normal matrix (3K, 3K) and right side (3K,) of (W3) over the given samples, each
+    sample weighted by ``wt`` (T,) (W3')."""
     k = y.shape[1]
     n = np.zeros((3 * k, 3 * k))
-    py = y @ p_perp  # P_perp symmetric: rows P y(t)
-    s0, s1, s2 = float(len(tt)), float(tt.sum()), float((tt * tt).sum())
-    sj, stj = jac.sum(axis=0), (tt[:, None] * jac).sum(axis=0)
+    py = (y @ p_perp) * wt[:, None]  # P_perp symmetric: rows P y(t), weighted
+    wj = jac * wt[:, None]
+    s0, s1, s2 = float(wt.sum()), float((wt * tt).sum()), float((wt * tt * tt).sum())
+    sj, stj = wj.sum(axis=0), (tt[:, None] * wj).sum(axis=0)
     n[:k, :k], n[:k, k : 2 * k], n[k : 2 * k, k : 2 * k] = s0 * p_perp, s1 * p_perp, s2 * p_perp
     n[k : 2 * k, :k] = s1 * p_perp
     n[:k, 2 * k :] = -p_perp * sj[None, :]
     n[k : 2 * k, 2 * k :] = -p_perp * stj[None, :]
     n[2 * k :, :k] = n[:k, 2 * k :].T
     n[2 * k :, k : 2 * k] = n[k : 2 * k, 2 * k :].T
-    n[2 * k :, 2 * k :] = p_perp * (jac.T @ jac)
+    n[2 * k :, 2 * k :] = p_perp * (wj.T @ jac)
     b = np.concatenate([py.sum(axis=0), (tt[:, None] * py).sum(axis=0), -(jac * py).sum(axis=0)])
     return n, b
+
+
+#: the weights of (W3') are bounded below by this fraction of the largest (a stretch whose
+#: residual is hundreds of times the quietest one's still counts a little)
+MIN_WEIGHT_FRACTION = 1e-6
+
+
+def segment_weights(e2: FloatArray, segments: IntArray) -> FloatArray:
+    """Weight of every sample (T,): the inverse of its segment's mean squared projected
+    residual ``e2`` (T,) [Pa^2] (W3'), normalised to a largest weight of 1 and bounded below
+    by :data:`MIN_WEIGHT_FRACTION`."""
+    seg = np.asarray(segments, dtype=np.int64)
+    n_seg = int(seg.max()) + 1 if seg.size else 0
+    tot = np.bincount(seg, weights=e2, minlength=n_seg)
+    cnt = np.bincount(seg, minlength=n_seg).astype(np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        var = tot / cnt
+    w = np.where(np.isfinite(var) & (var > 0), 1.0 / np.where(var > 0, var, 1.0), 0.0)
+    if not (w > 0).any():
+        return np.ones(seg.size)
+    w /= w.max()
+    out: FloatArray = np.maximum(w, MIN_WEIGHT_FRACTION)[seg]
+    return out
 
 
 def sample_widths(
@@ -338,6 +364,8 @@ def sample_widths(
     smooth: int = 1,
     rows: npt.NDArray[np.bool_] | None = None,
     counts_smooth: FloatArray | None = None,
+    blocks: IntArray | None = None,
+    segments: IntArray | None = None,
 ) -> SampleWidthFit:
     """Loop widths from every sample of a calibration log, the ring's mode-1 field removed (W3).
 
@@ -357,10 +385,25 @@ def sample_widths(
     compensation recomputed, until no width moves by :data:`SAMPLE_TOL_PA` (at most
     :data:`SAMPLE_PASSES`). A width error leaves an offset that
     flips with the direction of the module's own pressure change, different in every
-    module, so it survives P. SE: delete-one-block jackknife over ``n_blocks`` contiguous
-    stretches (rows of one rotation are correlated). A width below
-    :data:`SAMPLE_KEEP_SIGMAS` SEs or one grid step (5 Pa) is set to 0 (a sensor without
-    hysteresis is left alone).
+    module, so it survives P.
+
+    Weights (W3'): the stirred flow's pressure beyond mode 1 (its separated-flow part, ~U^2)
+    is not removed by P, and where the rotations stir strongly it dominates e(t) and pulls
+    the linearised fit towards no width (an ensemble member with 0.9 m/s of stirred flow per
+    rad/s: every width of one ring fitted 0, true 37-62 Pa). With ``segments`` (T,), the
+    stretch of every sample (a rotation, a hold), each pass weights the samples by the
+    inverse of their stretch's mean squared projected residual of the pass before
+    (:func:`segment_weights`; the first pass unweighted): a stretch the stirred flow spoils
+    counts little, a quiet one fully.
+
+    SE: delete-one-block jackknife (rows of one rotation are correlated), over ``blocks``
+    (T,) (one label per sample, e.g. one whole rotation and the hold after it; None:
+    ``n_blocks`` contiguous stretches of equal time), with the Student-t factor of its
+    blocks (:func:`pipeline.physics.hold_fit.small_sample_factor`, B - 1 dof). Keep rule
+    (W5): a width whose +-2 SE interval does not exclude 0, or below one ADC count
+    (1 / |slope| Pa, the reading's quantisation: a narrower loop changes no reading), is
+    set to 0 (not identified: its bound, :func:`width_bound`, enters the uncertainty); the
+    raw estimate is kept in :attr:`SampleWidthFit.raw_width_pa`.
 
     Args:
         t_ns: sample stamps (T,) [ns]; counts: (T, K) [counts] (NaN: unusable);
@@ -370,15 +413,22 @@ def sample_widths(
         all; the compensation always runs along the whole history); counts_smooth: as for
         :func:`compensated_counts`.
     """
+    from pipeline.physics.hold_fit import small_sample_factor
+
     k = counts.shape[1]
     a = np.asarray(design_mode1, dtype=np.float64)
     p_perp = np.eye(k) - a @ np.linalg.pinv(a)
     t = (t_ns - t_ns[0]) * 1e-9
     tt = t / max(float(t[-1]), 1e-9) - 0.5
-    edges = np.linspace(0.0, float(t[-1]) + 1e-9, n_blocks + 1)
-    blk = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, n_blocks - 1)
+    if blocks is None:
+        edges = np.linspace(0.0, float(t[-1]) + 1e-9, n_blocks + 1)
+        blk = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, n_blocks - 1)
+    else:
+        blk = np.asarray(blocks, dtype=np.int64)
+        n_blocks = int(blk.max()) + 1 if blk.size else 0
     w = np.maximum(np.nan_to_num(np.asarray(width0_pa, dtype=np.float64)), 0.0)
     jk = np.full((n_blocks, k), np.nan)
+    weight = np.ones(t.size)
     for _ in range(SAMPLE_PASSES):
         # compensated_counts at w and at w + dw: one smoothing, one play of 2 K columns
         pair = np.stack([w, w + SAMPLE_DW_PA], axis=1) * np.abs(np.asarray(slope))[:, None]
@@ -396,11 +446,24 @@ def sample_widths(
         jac = (c1[ok] - c0[ok]) / SAMPLE_DW_PA / slope[None, :]
         blk_ok, tt_ok = blk[ok], tt[ok]
         in_block = [blk_ok == b for b in range(n_blocks)]
-        parts = [_normal_equations(y[s], jac[s], tt_ok[s], p_perp) for s in in_block]
-        n_all = sum(p[0] for p in parts)
-        b_all = sum(p[1] for p in parts)
-        theta = np.linalg.lstsq(n_all, b_all, rcond=None)[0]
+        # (W3'): solved once with the weights so far, the weights made from each stretch's
+        # residual at that solution, and solved again with them (before the widths move:
+        # a first unweighted step could take every width to 0, where J says little)
+        theta = np.zeros(3 * k)
+        for reweigh in (False, True) if segments is not None else (False,):
+            if reweigh and segments is not None:
+                fit = theta[:k][None, :] + tt_ok[:, None] * theta[k : 2 * k][None, :]
+                e = (y - fit + jac * theta[2 * k :][None, :]) @ p_perp
+                weight = np.ones(t.size)
+                weight[ok] = segment_weights((e * e).sum(axis=1), np.asarray(segments)[ok])
+            wt_ok = weight[ok]
+            parts = [_normal_equations(y[s], jac[s], tt_ok[s], p_perp, wt_ok[s]) for s in in_block]
+            n_all = sum(p[0] for p in parts)
+            b_all = sum(p[1] for p in parts)
+            theta = np.linalg.lstsq(n_all, b_all, rcond=None)[0]
         for b, (n_b, b_b) in enumerate(parts):
+            if blk_ok.size and not (blk_ok == b).any():
+                continue
             jk[b] = np.linalg.lstsq(n_all - n_b, b_all - b_b, rcond=None)[0][2 * k :]
         # y = ... - J d_w: d_w is what the width is short of
         w_new = np.maximum(w + theta[2 * k :], 0.0)
@@ -408,11 +471,17 @@ def sample_widths(
         w = w_new
         if done:
             break
-    jk_w = w[None, :] - (jk - jk.mean(axis=0)[None, :])
-    nb = n_blocks
-    se = np.sqrt((nb - 1) / nb * np.sum((jk_w - jk_w.mean(axis=0)) ** 2, axis=0))
-    floor = float(WIDTH_GRID_PA[1] - WIDTH_GRID_PA[0])
-    kept = np.where((w > SAMPLE_KEEP_SIGMAS * se) & (w > floor), w, 0.0)
+    have = np.isfinite(jk).all(axis=1)
+    jk = jk[have]
+    nb = int(jk.shape[0])
+    if nb < 2:
+        se = np.full(k, np.nan)
+    else:
+        jk_w = w[None, :] - (jk - jk.mean(axis=0)[None, :])
+        se = np.sqrt((nb - 1) / nb * np.sum((jk_w - jk_w.mean(axis=0)) ** 2, axis=0))
+        se *= small_sample_factor(nb, 1)
+    floor = 1.0 / np.maximum(np.abs(np.asarray(slope, dtype=np.float64)), 1e-12)
+    kept = np.where(np.isfinite(se) & (w > SAMPLE_KEEP_SIGMAS * se) & (w > floor), w, 0.0)
     return SampleWidthFit(kept, se, w)
 
 

@@ -840,6 +840,8 @@ def calibrate_timing(
         ):
             mode1 = design_matrix(ring.gamma, ring.port_separation_rad, SAMPLE_MODES, ring.absolute)
             used = ~_settling(t, holds_ns, settle_s)
+            # (W3'): a rotation and the hold after it are two stretches of their own weight
+            seg = 2 * rot + (idx >= 0)
             sw = sample_widths(
                 t,
                 c,
@@ -851,6 +853,8 @@ def calibrate_timing(
                 SMOOTH_DECIMATED,
                 used,
                 cs,
+                blocks=rot,
+                segments=seg,
             )
             if last:  # (L3'): the widths without each rotation, for the offset's SE
                 deleted[ring.name] = np.stack(
@@ -866,6 +870,7 @@ def calibrate_timing(
                             SMOOTH_DECIMATED,
                             used & (rot != b),
                             cs,
+                            segments=seg,
                         ).raw_width_pa
                         for b in range(mids.size + 1)
                     ]
@@ -983,10 +988,19 @@ def json_keys(result: TimingResult) -> dict[str, Any]:
     }
 
 
-def sensor_keys(result: TimingResult, ring: str, module: int) -> dict[str, Any]:
+def sensor_keys(
+    result: TimingResult, ring: str, module: int, slope: float | None = None
+) -> dict[str, Any]:
     """Per-sensor hysteresis keys: ``hysteresis_width_pa``, ``hysteresis_width_se_pa``,
     ``hysteresis_width_status`` (``identified``, ``not identified``; None without a fit) and
-    ``hysteresis_width_bound_pa`` (the upper bound of a width not identified, else None)."""
+    ``hysteresis_width_bound_pa`` (the upper bound of a width not identified, else None).
+
+    The widths are identified as a dead band in counts, w |s_0| with s_0 the first linear
+    fit's slope (uncompensated counts on the static dP: low by up to 5 % where the loop is
+    a few % of the module's range, as the play's lag flattens it). ``slope`` [counts/Pa],
+    the calibration's own slope fitted on the compensated counts, turns that dead band into
+    pascals (W6): the width in Pa that the later stages multiply by that slope is then the
+    dead band the calibration compensated (None: s_0 kept)."""
     fit = result.widths.get(ring)
     if fit is None:
         return {
@@ -997,6 +1011,10 @@ def sensor_keys(result: TimingResult, ring: str, module: int) -> dict[str, Any]:
         }
     w, se = float(fit.width_pa[module - 1]), float(fit.width_se_pa[module - 1])
     bound = float(fit.bound_pa[module - 1]) if fit.bound_pa is not None else math.nan
+    s0 = abs(float(fit.slope[module - 1]))
+    if slope is not None and math.isfinite(slope) and slope != 0 and math.isfinite(s0) and s0:
+        f = s0 / abs(slope)  # (W6): the dead band in counts over the final slope
+        w, se, bound = w * f, se * f, bound * f
     known = math.isfinite(w) and w > 0
     return {
         "hysteresis_width_pa": w if math.isfinite(w) else None,

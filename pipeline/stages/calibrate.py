@@ -600,7 +600,8 @@ def calibrate(ingest_dir: str | Path, campaign: Campaign, name: str) -> dict[str
     sensors: list[dict[str, Any]] = []
     for ring in vehicle.rings:
         sensors += [
-            rec | latency.sensor_keys(timing, ring.name, int(rec["module"]))
+            rec
+            | latency.sensor_keys(timing, ring.name, int(rec["module"]), rec["slope_counts_per_pa"])
             for rec in _fit_ring(data, ring, vehicle, proc, holds, t0)
         ]
     good = [s["r2"] for s in sensors if not s["failed"] and s["r2"] is not None]

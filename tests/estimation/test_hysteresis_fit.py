@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from pipeline.estimation.hysteresis_fit import (
+    MIN_WEIGHT_FRACTION,
     WIDTH_GRID_PA,
     HoldSeries,
     _hold_means,
@@ -16,6 +17,8 @@ from pipeline.estimation.hysteresis_fit import (
     hold_widths,
     ring_hold_widths,
     sample_widths,
+    segment_weights,
+    width_bound,
 )
 from pipeline.physics import hysteresis as hy
 from pipeline.physics.fourier import design_matrix, port_differences
@@ -148,3 +151,101 @@ def test_the_widths_of_two_rings_at_once_equal_one_ring_at_a_time() -> None:
     for s, (w, se) in zip(rings, both, strict=True):
         w1, se1 = hold_widths(s.x_hold_pa, s.counts, s.hold_index, s.slope, WIDTH_GRID_PA, 9)
         assert np.array_equal(w, w1, equal_nan=True) and np.array_equal(se, se1, equal_nan=True)
+
+
+def _rotations(t_ns: np.ndarray, n_holds: int) -> tuple[np.ndarray, np.ndarray]:
+    """The rotation (one jackknife block: a rotation and the hold after it, split at the hold
+    midpoints) and the hold (-1 while rotating) of every sample of a ring rolled between
+    ``n_holds`` holds of 14 s, 7 s apart (:func:`_rotating_ring`, :func:`_stirred_ring`)."""
+    t = t_ns * 1e-9
+    rot = np.searchsorted(np.array([21.0 * i + 17.5 for i in range(n_holds - 1)]), t)
+    idx = np.full(t.size, -1, dtype=np.int64)
+    for h in range(n_holds):
+        idx[(t >= 21.0 * h + 2.0) & (t < 21.0 * h + 14.0)] = h
+    return rot.astype(np.int64), idx
+
+
+def test_the_smallest_width_resolved_at_the_noise_floor() -> None:
+    # docs/calibration.md "The smallest width resolved": 0.5 counts of noise (0.26 Pa at
+    # 1.9 counts/Pa), five holds: 2 Pa is identified, 0.3 Pa (below one count, 0.53 Pa) is
+    # not, with a bound above it; a sensor without play is not identified either
+    widths = np.array([2.0, 0.0, 0.3, 2.0, 8.0, 0.3])
+    t_ns, counts, x, a, slope = _rotating_ring(widths, flow_pa=60.0)
+    rot, idx = _rotations(t_ns, 5)
+    fit = sample_widths(
+        t_ns, counts, x, a, np.zeros(6), slope, 4, 9, blocks=rot, segments=2 * rot + (idx >= 0)
+    )
+    ident = fit.width_pa > 0
+    assert ident.tolist() == [True, False, False, True, True, False], fit
+    assert np.all(np.abs(fit.width_pa - widths)[ident] < 0.1 * widths[ident] + 0.05), fit
+    bound = width_bound(fit.width_pa, fit.width_se_pa, fit.raw_width_pa)
+    assert np.all(bound[~ident] >= widths[~ident]), bound
+    # the same design at 8 counts of noise (4.2 Pa): 2 Pa is below its floor (not
+    # identified, under its bound), 8 Pa is still seen (low by the play the noise engages)
+    rng = np.random.default_rng(5)
+    noisy = counts + rng.normal(0.0, 8.0, counts.shape)
+    lost = sample_widths(t_ns, noisy, x, a, np.zeros(6), slope, 4, 9, blocks=rot)
+    small = widths <= 2.0
+    assert np.all(lost.width_pa[small] == 0.0), lost
+    assert np.all(width_bound(lost.width_pa, lost.width_se_pa, lost.raw_width_pa)[small] >= 2.0)
+    assert 5.0 < lost.width_pa[4] < 9.0, lost
+
+
+def _stirred_ring(
+    widths: np.ndarray, stir_pa: float, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A six-module ring rolled between nine holds while the rotations stir a mode-2 flow
+    (the separated flow's, which the mode-1 projection of (W3) leaves in) of amplitude
+    ``stir_pa``, still in the holds. Returns stamps [ns], counts, static dP [Pa], the mode-1
+    design and the slopes."""
+    rng = np.random.default_rng(seed)
+    gamma = np.radians(30.0 + 60.0 * np.arange(6))
+    alpha = np.radians(60.0)
+    targets = np.radians([0.0, 30.0, -58.0, -84.0, 52.0, 75.0, -20.0, -70.0, 40.0])
+    t = np.arange(0.0, 21.0 * (targets.size - 1) + 14.0, 0.01)
+    roll = np.full(t.size, targets[0])
+    moving = np.zeros(t.size, dtype=bool)
+    for i in range(1, targets.size):
+        t0 = 14.0 + 21.0 * (i - 1)
+        moving |= (t >= t0) & (t < t0 + 7.0)
+        s = np.clip((t - t0) / 7.0, 0.0, 1.0)
+        s = s * s * (3 - 2 * s)
+        roll = np.where(t >= t0, targets[i - 1] + s * (targets[i] - targets[i - 1]), roll)
+    g = np.stack([np.zeros(t.size), np.sin(roll), np.cos(roll)], axis=1)
+    x = static_dp(g, gamma, alpha, 1000.0, 9.81, 0.1)
+    phase = rng.uniform(0.0, 2 * np.pi, 2)
+    coef = np.stack(
+        [np.sin(2 * np.pi * 0.9 * t + phase[0]), np.sin(2 * np.pi * 0.7 * t + phase[1])]
+    )
+    flow = stir_pa * moving[:, None] * (coef.T @ design_matrix(gamma, alpha, 2)[:, 2:4].T)
+    slope = np.full(6, 1.9)
+    counts = 2000.0 + slope * hy.reading(x + flow, widths, hy.PLAY_WEIGHT)
+    counts = counts + rng.normal(0.0, 0.5, counts.shape)
+    return t * 1e9, counts, x, design_matrix(gamma, alpha, 1), slope
+
+
+def test_sample_widths_weigh_out_a_stirred_flow_beyond_mode_1() -> None:
+    # (W3'): 30 Pa of mode-2 flow while rotating takes the widths of the unweighted fit
+    # towards 0 (as in the ensemble member with 0.9 m/s of stirred flow per rad/s); weighted
+    # by each stretch's residual the holds carry the fit
+    widths = np.array([36.0, 23.0, 0.0, 28.0, 42.0, 26.0])
+    t_ns, counts, x, a, slope = _stirred_ring(widths, stir_pa=30.0)
+    rot, idx = _rotations(t_ns, 9)
+    plain = sample_widths(t_ns, counts, x, a, 0.7 * widths, slope, 4, 9, blocks=rot)
+    weighed = sample_widths(
+        t_ns, counts, x, a, 0.7 * widths, slope, 4, 9, blocks=rot, segments=2 * rot + (idx >= 0)
+    )
+    err_plain = float(np.mean(np.abs(plain.raw_width_pa - widths)))
+    err_weighed = float(np.mean(np.abs(weighed.raw_width_pa - widths)))
+    assert err_plain > 15.0, plain
+    assert err_weighed < 10.0, weighed
+
+
+def test_segment_weights_are_the_inverse_residual_variance_per_stretch() -> None:
+    e2 = np.array([1.0, 3.0, 100.0, 300.0, 0.0, 0.0])
+    seg = np.array([0, 0, 1, 1, 2, 2])
+    w = segment_weights(e2, seg)
+    # stretch 0: mean 2 -> 1/2, stretch 1: mean 200 -> 1/200, normalised to a largest of 1;
+    # a stretch without residual (exactly fitted) gets the floor, not an infinite weight
+    assert np.allclose(w[:4], [1.0, 1.0, 0.01, 0.01])
+    assert np.all(w[4:] == MIN_WEIGHT_FRACTION)
