@@ -75,7 +75,8 @@ IntArray = npt.NDArray[np.int64]
 #: search range [s] and grid step [s] of the lag
 MAX_LAG_S = 0.25
 STEP_S = 0.002
-#: contiguous blocks of the jackknife (L3)
+#: contiguous blocks of the jackknife (L3) where no rotations split the log (a trial's
+#: search; a calibration's blocks are its rotations, and so are its widths')
 N_BLOCKS = 12
 #: Fourier modes projected out in the sample width fit (W3): mode 1, the static pressure's,
 #: a lag's and the stirred flow's inertial pressure's (projecting mode 2 as well, measured on
