@@ -144,9 +144,11 @@ def _forces_nrmse(run: Run, name: str, corr: dyn.Corrections) -> float:
     return float(np.sqrt(np.nanmean(err**2)) / np.sqrt(np.mean(truth[m] ** 2)))
 
 
-#: trials over a bar, each in a strict xfail of its own (their other checks stay)
-FULL_OVER_BAR = ("pid-low-1",)
-DRIFT_OVER_BAR = ("pid-high-1",)
+#: trials over a bar, each in a strict xfail of its own (their other checks stay); none since
+#: the weighted width fit (docs/calibration.md step 5, W3'): pid-low-1 0.262 -> 0.181,
+#: pid-high-1's late error 0.530 / 0.623 Pa -> 0.341 / 0.878 Pa with / without the drift
+FULL_OVER_BAR: tuple[str, ...] = ()
+DRIFT_OVER_BAR: tuple[str, ...] = ()
 
 
 def _corrections(run: Run, name: str) -> dyn.Corrections:
@@ -158,14 +160,6 @@ def _corrections(run: Run, name: str) -> dyn.Corrections:
     return replace(corr, clock_offset_s=offset, clock_source="calibration")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "measured 0.262 vehicle-force NRMSE with every correction (bar 0.25) on this short "
-        "campaign (--duration-scale 0.1, seed 3) after issue 24; the omissions still cost "
-        "1.5 times that (asserted in the test below)"
-    ),
-)
 def test_pid_low_1_with_every_correction_within_25_percent(run: Run) -> None:
     full = _forces_nrmse(run, "pid-low-1", _corrections(run, "pid-low-1"))
     assert full <= 0.25, full
@@ -241,15 +235,6 @@ def test_drift_correction_earns_its_place(run: Run) -> None:
             assert with_drift <= 0.6 * without, (name, with_drift, without)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "measured on this short campaign (seed 3) after issue 24: pid-high-1's late error "
-        "0.530 Pa with the drift removed against 0.623 Pa without (bar 0.6 x): its drift is "
-        "small against what the play compensation leaves after the stronger wave's "
-        "excursions, so removing it gains 15 %, not 40 %; the 2 Pa bar holds"
-    ),
-)
 def test_pid_high_1_drift_removal_gains_40_percent(run: Run) -> None:
     t = run.campaign.trial("pid-high-1")
     corr = dyn.read_corrections(
