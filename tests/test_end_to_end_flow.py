@@ -29,8 +29,8 @@ import pytest
 from flow_truth import ring_plane
 
 from pipeline.config import Campaign, load_campaign
+from pipeline.estimation.flow import interp_quaternions, to_world
 from pipeline.physics.attitude import rotation_matrices
-from pipeline.stages.flow import _interp_quaternions, to_world
 
 pytestmark = pytest.mark.slow  # the example campaign end to end: `make test` runs it
 
@@ -123,7 +123,7 @@ def collect(
             zero = 0 * yv
             hull_v, hull_a = at(np.stack([zero, yv, zero], -1)), at(np.stack([zero, ya, zero], -1))
             t_m = at(tm.astype(float))[:, 0]
-            q = _interp_quaternions(
+            q = interp_quaternions(
                 (t_m - tm[0]) * 1e-9,
                 (al["t_ns"].to_numpy() - tm[0]) * 1e-9,
                 al[["qx", "qy", "qz", "qw"]].to_numpy(),

@@ -7,9 +7,9 @@ from flow_truth import ring_plane
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from pipeline.estimation.flow import to_body
 from pipeline.physics.attitude import rotation_matrices
 from pipeline.sim.motion import attitude_quaternions
-from pipeline.stages.flow import to_body
 
 
 def _about_y(pitch: float) -> np.ndarray:

@@ -28,6 +28,17 @@ import numpy.typing as npt
 from pipeline import layout
 from pipeline.config import Campaign, Ring, load_campaign
 from pipeline.errors import StageError
+from pipeline.estimation.flow import (
+    fill_gaps,
+    fit_patterns,
+    from_body,
+    interp_quaternions,
+    near_change,
+    rotate_var,
+    segment_means,
+    to_body,
+    to_world,
+)
 from pipeline.io.atomic import atomic_path, write_json
 from pipeline.io.contracts import (
     Columns,
@@ -82,82 +93,6 @@ class FlowResult:
     warnings: list[str] = field(default_factory=list)
 
 
-def to_world(r_wb: FloatArray, body_yz: FloatArray) -> FloatArray:
-    """World (y, z) of a ring-plane body vector (y, z): R_wb (0, b_y, b_z), shape (T, 2)."""
-    return np.stack(
-        [
-            r_wb[:, 1, 1] * body_yz[:, 0] + r_wb[:, 1, 2] * body_yz[:, 1],
-            r_wb[:, 2, 1] * body_yz[:, 0] + r_wb[:, 2, 2] * body_yz[:, 1],
-        ],
-        axis=-1,
-    )
-
-
-def to_body(r_wb: FloatArray, world_yz: FloatArray) -> FloatArray:
-    """Body (y, z) of a world vector (0, w_y, w_z): R_wb^T (0, w_y, w_z), shape (T, 2)."""
-    return np.stack(
-        [
-            r_wb[:, 1, 1] * world_yz[:, 0] + r_wb[:, 2, 1] * world_yz[:, 1],
-            r_wb[:, 1, 2] * world_yz[:, 0] + r_wb[:, 2, 2] * world_yz[:, 1],
-        ],
-        axis=-1,
-    )
-
-
-#: Below this |det| of the ring plane's map onto the world's y-z plane (the hull yawed by
-#: more than 60 degrees from the tank's y-z plane) the velocity is not reconstructed [-].
-MIN_PLANE_DET = 0.5
-
-
-def from_body(r_wb: FloatArray, body_yz: FloatArray) -> FloatArray:
-    """The world (y, z) of a flow in the world's y-z plane whose ring-plane body components
-    are ``body_yz``: the inverse of :func:`to_body` (not its transpose :func:`to_world`, which
-    drops the part along the hull's axis: cos^2 pitch of the heave), NaN where the map's
-    |det| is below :data:`MIN_PLANE_DET`; shape (T, 2)."""
-    a, b = r_wb[:, 1, 1], r_wb[:, 2, 1]  # body y = a w_y + b w_z
-    c, d = r_wb[:, 1, 2], r_wb[:, 2, 2]  # body z = c w_y + d w_z
-    det = a * d - b * c
-    det = np.where(np.abs(det) >= MIN_PLANE_DET, det, np.nan)
-    by, bz = body_yz[:, 0], body_yz[:, 1]
-    return np.stack([(d * by - b * bz) / det, (a * bz - c * by) / det], axis=-1)
-
-
-def _rotate_var(r_wb: FloatArray, var_yz: FloatArray, world: bool) -> FloatArray:
-    """Variances of the rotated components (the two taken independent)."""
-    m = np.stack(
-        [
-            np.stack([r_wb[:, 1, 1], r_wb[:, 1, 2]], -1),
-            np.stack([r_wb[:, 2, 1], r_wb[:, 2, 2]], -1),
-        ],
-        -2,
-    )  # rows: world y, z; columns: body y, z
-    if not world:
-        m = np.swapaxes(m, -1, -2)
-    return np.asarray(np.einsum("tij,tj->ti", m**2, var_yz), dtype=np.float64)
-
-
-def _fill(x: FloatArray, t: FloatArray) -> FloatArray:
-    """NaN samples of each column linearly interpolated (for the integral), (T, 2)."""
-    out = x.copy()
-    for j in range(x.shape[1]):
-        ok = np.isfinite(x[:, j])
-        if ok.sum() >= 2:
-            out[~ok, j] = np.interp(t[~ok], t[ok], x[ok, j])
-        else:
-            out[:, j] = 0.0
-    return out
-
-
-def _interp_quaternions(t_q: FloatArray, t: FloatArray, q: FloatArray) -> FloatArray:
-    """Quaternions at ``t_q`` by componentwise interpolation (sign-continuous, normalised)."""
-    q = q.copy()
-    flip = np.concatenate([[1.0], np.sign(np.sum(q[1:] * q[:-1], axis=1))])
-    q *= np.cumprod(np.where(flip == 0, 1.0, flip))[:, None]
-    out = np.stack([np.interp(t_q, t, q[:, j]) for j in range(4)], axis=1)
-    norm = np.linalg.norm(out, axis=1, keepdims=True)
-    return np.asarray(out / np.where(norm > 0, norm, np.nan), dtype=np.float64)
-
-
 @dataclass(frozen=True)
 class RingInputs:
     """What the inversion of one ring needs, on the forces table's time base.
@@ -194,42 +129,6 @@ class RingInputs:
     body_velocity_se: FloatArray
     disturbed: BoolArray
     pattern: IntArray
-
-
-def fit_patterns(n_valid: IntArray, condition: FloatArray, ok: BoolArray) -> IntArray:
-    """One id per distinct fit design (its valid modules' count and condition number), -1
-    where the ring has no fit at the sample, shape (T,)."""
-    key = np.stack([np.asarray(n_valid, np.float64), np.round(condition, 9)], axis=1)
-    key = np.where(np.isfinite(key), key, -1.0)
-    _, inverse = np.unique(key, axis=0, return_inverse=True)
-    out: IntArray = np.where(ok, inverse.reshape(-1), -1).astype(np.int64)
-    return out
-
-
-def segment_means(x: FloatArray, pattern: IntArray) -> FloatArray:
-    """Each sample's (T, 2) mean over the contiguous run of its pattern (NaN-aware; runs of
-    pattern -1 get NaN)."""
-    starts = np.flatnonzero(np.diff(pattern, prepend=pattern[0] - 1))
-    out = np.full_like(x, np.nan)
-    for a, b in zip(starts, [*starts[1:], pattern.size], strict=True):
-        n = np.isfinite(x[a:b]).sum(axis=0)
-        if pattern[a] >= 0:
-            out[a:b] = np.where(n > 0, np.nansum(x[a:b], axis=0) / np.maximum(n, 1), np.nan)
-    return out
-
-
-def near_change(t_s: FloatArray, label: IntArray, span_s: float) -> BoolArray:
-    """Samples within ``span_s`` [s] of a change of ``label`` (T,) (e.g. the disturbance's
-    onset: where the high-pass's transients are)."""
-    change = t_s[1:][np.diff(label) != 0]
-    if change.size == 0:
-        return np.zeros(t_s.size, dtype=bool)
-    j = np.searchsorted(change, t_s)
-    last = change.size - 1
-    before = change[np.clip(j - 1, 0, last)]
-    after = change[np.clip(j, 0, last)]
-    out: BoolArray = np.minimum(np.abs(t_s - before), np.abs(t_s - after)) < span_s
-    return out
 
 
 def invert_ring(
@@ -284,11 +183,11 @@ def invert_ring(
         tank's flow: :func:`from_body`) and turned back."""
         g_body = w_body - a_body
         if mode2:  # the sign of the mode-2 axis (that of v_rel = -u) from the integral
-            integral = integrate(_fill(from_body(rot, g_body), t), t)
+            integral = integrate(fill_gaps(from_body(rot, g_body), t), t)
             u_w = complementary_velocity(integral, np.nan_to_num(speed2), axis_world, fs, cutoff_hz)
             return to_body(rot, u_w)
         g_plane = from_body(rot, g_body)
-        integral = integrate(_fill(g_plane, t), t)
+        integral = integrate(fill_gaps(g_plane, t), t)
         u_b = to_body(rot, integral - low_pass(integral, fs, cutoff_hz))
         return np.where(np.isfinite(g_plane), u_b, np.nan)
 
@@ -331,16 +230,16 @@ def invert_ring(
     if lowpass_hz is not None:  # the white part through the low-pass (its noise gain)
         white = white * noise_gain(lowpass_hz, fs)
     var_a_world = np.broadcast_to(inputs.body_acceleration_se**2, (n_t, 2))
-    var_a_body = _rotate_var(rot, np.asarray(var_a_world), world=False)
+    var_a_body = rotate_var(rot, np.asarray(var_a_world), world=False)
     var_w, var_g = inv.acceleration_variance(white + rest, var_a_body)
     se_g = np.sqrt(var_g)
-    se_w_world = np.sqrt(_rotate_var(rot, var_w, world=True))
+    se_w_world = np.sqrt(rotate_var(rot, var_w, world=True))
     var_v_world = np.broadcast_to(inputs.body_velocity_se**2, (n_t, 2))
-    var_v_body = _rotate_var(rot, np.asarray(var_v_world), world=False)
+    var_v_body = rotate_var(rot, np.asarray(var_v_world), world=False)
     var_u = velocity_variance(inv, white, rest, var_v_body, fs, cutoff_hz, f_d, u_body)
     var_u = var_u + transition_variance(np.where(dist[:, None], u_body, 0.0), fs, cutoff_hz)
     se_u = np.sqrt(var_u)
-    se_u_world = np.sqrt(_rotate_var(rot, var_u, world=True))
+    se_u_world = np.sqrt(rotate_var(rot, var_u, world=True))
     finite = np.isfinite(g_body).all(axis=1) & np.isfinite(se_g).all(axis=1)
     acc_ok = np.asarray(finite & converged, dtype=bool)
     settle = EDGE_PERIODS / (2 * math.pi * cutoff_hz)  # the high-pass's transients
@@ -463,7 +362,7 @@ def ring_inputs(
     good = np.isfinite(q).all(axis=1)
     if good.sum() < 2:
         raise StageError(f"{aligned.path}: no valid attitude for ring {ring.name!r}")
-    q_at = _interp_quaternions(t_mocap, t_al[good], q[good])
+    q_at = interp_quaternions(t_mocap, t_al[good], q[good])
     outside = (t_mocap < t_al[good][0]) | (t_mocap > t_al[good][-1])
     q_at[outside] = np.nan
     rot = rotation_matrices(np.nan_to_num(q_at, nan=0.0) + np.where(outside[:, None], 1.0, 0.0))

@@ -1,5 +1,5 @@
-"""The flow stage's frames and segments: the ring plane in the tank's y-z plane, fit patterns
-(docs/flow.md "Velocity")."""
+"""The flow inversion's frames and segments (pipeline/estimation/flow.py): the ring plane in
+the tank's y-z plane, fit patterns (docs/flow.md "Velocity")."""
 
 from __future__ import annotations
 
@@ -9,15 +9,15 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.physics.attitude import quaternion_from_roll_pitch_yaw, rotation_matrices
-from pipeline.physics.flow_inversion import integrate
-from pipeline.stages.flow import (
+from pipeline.estimation.flow import (
     from_body,
     near_change,
     segment_means,
     to_body,
     to_world,
 )
+from pipeline.physics.attitude import quaternion_from_roll_pitch_yaw, rotation_matrices
+from pipeline.physics.flow_inversion import integrate
 
 
 def _rot(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
