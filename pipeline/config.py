@@ -309,6 +309,11 @@ class Processing:
             pressure before the fit [Hz] (:mod:`pipeline.physics.lowpass`; None: no filter);
             it must lie below the Nyquist frequency of the pressure samples (checked when
             ``dynamic`` runs).
+        flow_axial_ratio: the disturbance flow's world-x velocity per world-y velocity, in
+            phase (a plane wave travelling at beta from the world y axis towards -x: -tan
+            beta; 0, the default: a flow in the tank's y-z plane) [-]. No port sees the axial
+            flow, but the ring plane does through the hull's pitch and yaw; ``flow`` needs it
+            to take the ring-plane flow to the world (docs/flow.md F3).
     """
 
     fourier_modes: int = 3
@@ -325,6 +330,7 @@ class Processing:
     clock_offset_s: float | None = None
     drift_correction: str = "linear"
     lowpass_hz: float | None = None
+    flow_axial_ratio: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -875,6 +881,7 @@ def _processing(file: str, table: Any) -> Processing:
         clock_offset_s=clock,
         drift_correction=drift,
         lowpass_hz=proc.number("lowpass_hz", positive=True) if proc.has("lowpass_hz") else None,
+        flow_axial_ratio=proc.number("flow_axial_ratio", d.flow_axial_ratio),
     )
 
 

@@ -180,6 +180,11 @@ def test_good_manifest_loads_frozen_with_defaults(tmp_path: Path) -> None:
             "processing.lowpass_hz: expected a number",
         ),
         (
+            'name = "test-campaign"',
+            'name = "test-campaign"\n[processing]\nflow_axial_ratio = "35 deg"',
+            "processing.flow_axial_ratio: expected a number",
+        ),
+        (
             "adc_bits = 12",
             "adc_bits = 12\nworld_up = [0, 0]",
             "vehicle.world_up: expected 3 values",
@@ -218,6 +223,14 @@ def test_lowpass_key(tmp_path: Path) -> None:
         'name = "test-campaign"', 'name = "test-campaign"\n[processing]\nlowpass_hz = 12', 1
     )
     assert load_campaign(write(tmp_path, text)).processing.lowpass_hz == 12.0
+
+
+def test_flow_axial_ratio_key(tmp_path: Path) -> None:
+    assert load_campaign(write(tmp_path, GOOD)).processing.flow_axial_ratio == 0.0
+    text = GOOD.replace(
+        'name = "test-campaign"', 'name = "test-campaign"\n[processing]\nflow_axial_ratio = -0.7', 1
+    )
+    assert load_campaign(write(tmp_path, text)).processing.flow_axial_ratio == -0.7
 
 
 def test_not_toml_and_missing_file(tmp_path: Path) -> None:

@@ -203,3 +203,20 @@ def test_the_example_campaigns_names_all_pass() -> None:
     ):
         load_text(manifest_text(spec))
         load_text(manifest_text(spec, ring_format="float32-pa"))
+
+
+def test_the_example_campaign_states_its_waves_axial_ratio() -> None:
+    """The oblique wave's axial flow (-tan 35 deg per unit sway, docs/synth.md) is in the
+    manifest the flow stage reads; the source setting's wave has none, and writes no key."""
+    import math
+
+    from pipeline.sim.campaign import manifest_text
+    from pipeline.sim.spec import default_campaign
+
+    spec = default_campaign(0.1, clean=True)
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "campaign.toml"
+        path.write_text(manifest_text(spec), encoding="utf-8")
+        ratio = load_campaign(path, check_logs=False).processing.flow_axial_ratio
+    assert ratio == spec.tank.axial_ratio
+    assert abs(ratio + math.tan(math.radians(35.0))) < 1e-12

@@ -5,18 +5,16 @@ and up) is differentiated for the acceleration, the hull's `y_m` twice for its m
 the mocap attitude at the sample's instant the truth is taken into body axes for the relative
 outputs and, for the world outputs, projected onto the ring plane. The acceleration's truth is
 what the ring sees, the oblique wave's axial flow (world x) through pitch and yaw included
-(tests/flow_truth.py); the velocity's is the flow in the tank's y-z plane the integral
-reconstructs (docs/flow.md F3), and a strict xfail compares it with the whole ring-plane
-velocity. Bars of issue 28: relative-flow acceleration NRMSE <= 10 % per trial and ring,
-velocity <= 20 % where flagged observable, +-2 se coverage 85-99 %, no flagged sample more than
-3 se off. The coverage bars and the 3 se rule do not hold on this campaign since issue 24's
-flow (docs/flow.md "What is not yet right"): strict xfails with the measured numbers, so that
-a fix shows.
+(tests/flow_truth.py), and so is the velocity's (the integral takes the manifest's
+`processing.flow_axial_ratio`, docs/flow.md F3). Bars of issue 28: relative-flow acceleration
+NRMSE <= 10 % per trial and ring, velocity <= 20 % where flagged observable, +-2 se coverage
+85-99 %, no flagged sample more than 3 se off. Those that do not hold on this campaign are
+strict xfails with the measured numbers (docs/flow.md "What is not yet right"), so that a fix
+shows.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import subprocess
@@ -130,19 +128,16 @@ def collect(
             )
             rot = rotation_matrices(np.nan_to_num(q, nan=0.5))
             # the ring sees the ring-plane part of the flow, the axial component included
-            # (tests/flow_truth.py): the acceleration's truth in body axes, and its ring-plane
-            # projection R (0, b_y, b_z) for the world outputs. The velocity is the integral's
-            # (F3): the flow in the tank's y-z plane, taken into body axes; the axial part the
-            # ring plane also sees through pitch is not in it (docs/flow.md), "rel_flow_axial"
-            # compares with the whole ring-plane velocity
+            # (tests/flow_truth.py): the truth in body axes, and its ring-plane projection
+            # R (0, b_y, b_z) for the world outputs; the velocity's integral takes the
+            # manifest's axial ratio (docs/flow.md F3), so its truth is the whole ring-plane
+            # relative velocity too
             rel_u = at(u) - hull_v
-            plane_u = rel_u * np.array([0.0, 1.0, 1.0])
             truth = {
                 "rel_accel": ring_plane(rot, at(du) - hull_a),
-                "rel_flow": ring_plane(rot, plane_u),
+                "rel_flow": ring_plane(rot, rel_u),
                 "flow_accel_world": to_world(rot, ring_plane(rot, at(du))),
-                "flow_world": to_world(rot, ring_plane(rot, plane_u)) + hull_v[:, 1:],
-                "rel_flow_axial": ring_plane(rot, rel_u),
+                "flow_world": to_world(rot, ring_plane(rot, rel_u)) + hull_v[:, 1:],
             }
             est: dict[str, Estimate] = {}
             for name, unit in (
@@ -156,9 +151,6 @@ def collect(
                 se = f[[f"{p}_y_se_{unit}", f"{p}_z_se_{unit}"]].to_numpy()
                 ok = f[f"{p}_observable"].to_numpy() & win
                 est[name] = Estimate(x, se, ok, truth[name])
-            est["rel_flow_axial"] = dataclasses.replace(
-                est["rel_flow"], truth=truth["rel_flow_axial"]
-            )
             out[(trial.name, ring)] = est
     return out
 
@@ -184,13 +176,6 @@ def _coverage(flows, q: str) -> dict[tuple[str, str], float]:  # type: ignore[no
     return {k: round(float(np.mean(v[q].z() < 2)), 3) for k, v in flows.items()}
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="docs/flow.md (F4): 52-69 % in passive-2 and the 0.6 Hz trials' ring 1 (94-99.9 % at "
-    "0.3 Hz): g's mean is removed in the tank's y-z plane, but the oblique wave's axial flow "
-    "seen through the hull's pitch gives the true ring-plane acceleration a mean there (-0.011 "
-    "to -0.017 m/s^2 in heave), which the removal turns into a heave bias of that size",
-)
 def test_acceleration_two_se_coverage_at_least_85_percent(flows) -> None:  # type: ignore[no-untyped-def]
     for q in ("rel_accel", "flow_accel_world"):
         cov = _coverage(flows, q)
@@ -236,14 +221,3 @@ def test_dominant_frequency_is_the_plates(flows) -> None:  # type: ignore[no-unt
     periodogram's resolution of a short log)."""
     off = {k: round(abs(f - plate) / plate, 3) for k, (f, plate) in FREQUENCIES.items()}
     assert len(off) == len(flows) and max(off.values()) <= 0.10, off
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="docs/flow.md (F3): against the whole ring-plane relative velocity (the axial flow "
-    "seen through pitch included) the velocity is 3.2-27.7 % off (passive-2 ring2): the "
-    "integral assumes the flow in the tank's y-z plane",
-)
-def test_velocity_within_20_percent_of_the_whole_ring_plane_flow(flows) -> None:  # type: ignore[no-untyped-def]
-    errors = {k: round(v["rel_flow_axial"].nrmse(), 3) for k, v in flows.items()}
-    assert max(errors.values()) <= 0.20, errors

@@ -23,12 +23,15 @@ def to_world(r_wb: FloatArray, body_yz: FloatArray) -> FloatArray:
     )
 
 
-def to_body(r_wb: FloatArray, world_yz: FloatArray) -> FloatArray:
-    """Body (y, z) of a world vector (0, w_y, w_z): R_wb^T (0, w_y, w_z), shape (T, 2)."""
+def to_body(r_wb: FloatArray, world_yz: FloatArray, axial_ratio: float = 0.0) -> FloatArray:
+    """Body (y, z) of a world vector (k w_y, w_y, w_z): R_wb^T (k w_y, w_y, w_z) restricted to
+    the ring plane, shape (T, 2); k = ``axial_ratio`` the flow's world-x (along the hull)
+    component per world-y one (0: a flow in the tank's y-z plane; docs/flow.md F3)."""
+    wy = world_yz[:, 0]
     return np.stack(
         [
-            r_wb[:, 1, 1] * world_yz[:, 0] + r_wb[:, 2, 1] * world_yz[:, 1],
-            r_wb[:, 1, 2] * world_yz[:, 0] + r_wb[:, 2, 2] * world_yz[:, 1],
+            (r_wb[:, 1, 1] + axial_ratio * r_wb[:, 0, 1]) * wy + r_wb[:, 2, 1] * world_yz[:, 1],
+            (r_wb[:, 1, 2] + axial_ratio * r_wb[:, 0, 2]) * wy + r_wb[:, 2, 2] * world_yz[:, 1],
         ],
         axis=-1,
     )
@@ -39,17 +42,25 @@ def to_body(r_wb: FloatArray, world_yz: FloatArray) -> FloatArray:
 MIN_PLANE_DET = 0.5
 
 
-def from_body(r_wb: FloatArray, body_yz: FloatArray) -> FloatArray:
-    """The world (y, z) of a flow in the world's y-z plane whose ring-plane body components
-    are ``body_yz``: the inverse of :func:`to_body` (not its transpose :func:`to_world`, which
-    drops the part along the hull's axis: cos^2 pitch of the heave), NaN where the map's
-    |det| is below :data:`MIN_PLANE_DET`; shape (T, 2)."""
-    a, b = r_wb[:, 1, 1], r_wb[:, 2, 1]  # body y = a w_y + b w_z
-    c, d = r_wb[:, 1, 2], r_wb[:, 2, 2]  # body z = c w_y + d w_z
+def from_body(r_wb: FloatArray, body_yz: FloatArray, axial_ratio: float = 0.0) -> FloatArray:
+    """The world (y, z) of a flow (k w_y, w_y, w_z) whose ring-plane body components are
+    ``body_yz``: the inverse of :func:`to_body` with the same k = ``axial_ratio`` (not the
+    transpose :func:`to_world`, which drops the part along the hull's axis: cos^2 pitch of the
+    heave), NaN where the map's |det| is below :data:`MIN_PLANE_DET`; shape (T, 2)."""
+    a = r_wb[:, 1, 1] + axial_ratio * r_wb[:, 0, 1]  # body y = a w_y + b w_z
+    b = r_wb[:, 2, 1]
+    c = r_wb[:, 1, 2] + axial_ratio * r_wb[:, 0, 2]  # body z = c w_y + d w_z
+    d = r_wb[:, 2, 2]
     det = a * d - b * c
     det = np.where(np.abs(det) >= MIN_PLANE_DET, det, np.nan)
     by, bz = body_yz[:, 0], body_yz[:, 1]
     return np.stack([(d * by - b * bz) / det, (a * bz - c * by) / det], axis=-1)
+
+
+def axial_in_body(r_wb: FloatArray) -> FloatArray:
+    """Ring-plane body (y, z) of a unit world-x vector (along the tank's x axis, which the
+    hull's axis is near): rows 1-2 of R_wb^T (1, 0, 0), shape (T, 2)."""
+    return np.asarray(r_wb[:, 0, 1:], dtype=np.float64)
 
 
 def rotate_var(r_wb: FloatArray, var_yz: FloatArray, world: bool) -> FloatArray:

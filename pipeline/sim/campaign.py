@@ -108,8 +108,13 @@ def manifest_text(spec: CampaignSpec, ring_format: str = "counts") -> str:
                 'stamp = "log"',
                 'unit = "Pa"',
             ]
+    processing = []
     if spec.sensor is not None:  # the absolute modules' white noise: docs/synth.md
-        lines += ["", "[processing]", f"lowpass_hz = {ABSOLUTE_LOWPASS_HZ!r}"]
+        processing.append(f"lowpass_hz = {ABSOLUTE_LOWPASS_HZ!r}")
+    if spec.tank.axial_ratio != 0.0:  # the oblique wave's axial flow, known from the tank
+        processing.append(f"flow_axial_ratio = {spec.tank.axial_ratio!r}")
+    if processing:
+        lines += ["", "[processing]", *processing]
     for c in spec.calibrations:
         lines += ["", "[[calibration]]", f'name = "{c.name}"', f'log = "{c.log}"']
     for tr in spec.trials:

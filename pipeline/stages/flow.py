@@ -29,6 +29,7 @@ from pipeline import layout
 from pipeline.config import Campaign, Ring, load_campaign
 from pipeline.errors import StageError
 from pipeline.estimation.flow import (
+    axial_in_body,
     fill_gaps,
     fit_patterns,
     from_body,
@@ -140,9 +141,12 @@ def invert_ring(
     cutoff_hz: float = CROSSOVER_HZ,
     mode2: bool = False,
     lowpass_hz: float | None = ACCEL_LOWPASS_HZ,
+    axial_ratio: float = 0.0,
 ) -> tuple[dict[str, FloatArray | BoolArray], dict[str, Any]]:
     """The flow columns of one ring (unprefixed names) and its summary (docs/flow.md);
-    ``lowpass_hz`` the zero-phase low-pass of m_1 (F1; None: none)."""
+    ``lowpass_hz`` the zero-phase low-pass of m_1 (F1; None: none); ``axial_ratio`` the
+    ambient flow's world-x component per world-y one (the manifest's
+    ``processing.flow_axial_ratio``, F3)."""
     t = inputs.t_s
     n_t = t.size
     fs = 1.0 / float(np.median(np.diff(t))) if n_t > 1 else math.nan
@@ -178,17 +182,27 @@ def invert_ring(
     speed2, psi = inv.speed_from_mode2(m2)
     axis_world = np.nan_to_num(to_world(rot, np.stack([np.sin(psi), np.cos(psi)], axis=-1)))
 
+    k = axial_ratio
+    along = axial_in_body(rot)
+
     def velocity(w_body: FloatArray) -> FloatArray:
         """u in body axes (y, z), (F3): the integral is taken in the world's y-z plane (the
-        tank's flow: :func:`from_body`) and turned back."""
-        g_body = w_body - a_body
-        if mode2:  # the sign of the mode-2 axis (that of v_rel = -u) from the integral
-            integral = integrate(fill_gaps(from_body(rot, g_body), t), t)
-            u_w = complementary_velocity(integral, np.nan_to_num(speed2), axis_world, fs, cutoff_hz)
-            return to_body(rot, u_w)
-        g_plane = from_body(rot, g_body)
+        tank's flow, with its axial part k w_y: :func:`from_body`) and turned back, the
+        axial relative velocity k U_y added (the hull's own axial motion left out)."""
+        w_plane = from_body(rot, w_body, k)
+        g_plane = w_plane - a_world
         integral = integrate(fill_gaps(g_plane, t), t)
-        u_b = to_body(rot, integral - low_pass(integral, fs, cutoff_hz))
+        if mode2:  # the sign of the mode-2 axis (that of v_rel = -u) from the integral
+            u_plane = complementary_velocity(
+                integral, np.nan_to_num(speed2), axis_world, fs, cutoff_hz
+            )
+        else:
+            u_plane = integral - low_pass(integral, fs, cutoff_hz)
+        u_b = to_body(rot, u_plane)
+        if k != 0.0:
+            ambient_y = integrate(fill_gaps(w_plane[:, :1], t), t)
+            u_x = k * (ambient_y - low_pass(ambient_y, fs, cutoff_hz))
+            u_b = u_b + u_x * along
         return np.where(np.isfinite(g_plane), u_b, np.nan)
 
     w_body = inv.ambient_acceleration(m1, a_body)
@@ -218,9 +232,10 @@ def invert_ring(
     # error of g, which the relative-flow acceleration's mean over the trial removes (F4): in
     # the world's plane, where the flow's mean acceleration is zero (in body axes it is not:
     # a roll in phase with the heave rectifies it)
-    g_plane = from_body(rot, w_body - a_body)
-    g_body = to_body(rot, g_plane - segment_means(g_plane, inputs.pattern))
-    w_body = g_body + a_body
+    w_plane = from_body(rot, w_body, k)
+    w_plane = w_plane - segment_means(w_plane - a_world, inputs.pattern)
+    w_body = to_body(rot, w_plane, k)
+    g_body = w_body - a_body
     u_body = velocity(w_body)
     w_world = to_world(rot, w_body)
     u_amb = to_world(rot, u_body) + inputs.body_velocity
@@ -461,6 +476,7 @@ def run_flow(
             cutoff_hz,
             mode2,
             lowpass_hz,
+            campaign.processing.flow_axial_ratio,
         )
         cols |= {f"{ring.name}_{k}": x for k, x in ring_cols.items()}
         summary[ring.name] = ring_summary
@@ -492,6 +508,7 @@ def run_flow(
             "crossover_hz": cutoff_hz,
             "mode2_below_crossover": mode2,
             "lowpass_hz": lowpass_hz,
+            "axial_ratio": campaign.processing.flow_axial_ratio,
             "clock_offset_s": offset,
             "rings": summary,
         },

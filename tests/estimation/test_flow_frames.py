@@ -38,6 +38,28 @@ def test_from_body_inverts_to_body(
     np.testing.assert_allclose(from_body(r, to_body(r, w)), w, atol=1e-9)
 
 
+@settings(max_examples=40, deadline=None)
+@given(
+    roll=st.floats(-0.5, 0.5), pitch=st.floats(-0.5, 0.5), yaw=st.floats(-0.9, 0.9),
+    wy=st.floats(-1, 1), wz=st.floats(-1, 1), k=st.floats(-1.5, 1.5),
+)  # fmt: skip
+def test_the_axial_ratio_maps_the_whole_flow(
+    roll: float, pitch: float, yaw: float, wy: float, wz: float, k: float
+) -> None:
+    """With an axial ratio k, to_body is the ring-plane part of the three-component world
+    vector (k w_y, w_y, w_z), written here as R_wb^T w from the full matrix (an independent
+    construction), and from_body inverts it wherever the map's |det| is large enough."""
+    r = _rot(np.array([roll]), np.array([pitch]), np.array([yaw]))
+    w = np.array([[wy, wz]])
+    whole = np.einsum("tij,ti->tj", r, np.array([[k * wy, wy, wz]]))[:, 1:]
+    np.testing.assert_allclose(to_body(r, w, k), whole, atol=1e-12)
+    back = from_body(r, whole, k)
+    if np.isfinite(back).all():
+        np.testing.assert_allclose(back, w, atol=1e-9)
+    if abs(k) > 0.3 and abs(pitch) > 0.05 and abs(wy) > 0.1:  # the old map misses it
+        assert np.abs(to_body(r, w) - whole).max() > 5e-4
+
+
 def _amp(x: np.ndarray) -> float:
     return float(np.std(x[:, 1]))
 
