@@ -184,9 +184,9 @@ def test_acceleration_two_se_coverage_at_least_85_percent(flows) -> None:  # typ
 
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/flow.md: up to 99.9 % in the 0.3 Hz trials (pid-low-2 ring1, llff-low-2): their "
-    "standard error's terms that follow the flow (calibration slope, latency, widths) have no "
-    "realised error in --clean; with the 8 Hz low-pass (F1) the white part no longer hides it",
+    reason="docs/flow.md: up to 99.9 % (pid-low-2 and llff-high-3 ring1): the standard error's "
+    "terms that follow the flow (calibration slope, latency, widths) have no realised error in "
+    "--clean; with the 8 Hz low-pass (F1) the white part no longer hides it",
 )
 def test_acceleration_two_se_coverage_at_most_99_percent(flows) -> None:  # type: ignore[no-untyped-def]
     for q in ("rel_accel", "flow_accel_world"):
@@ -196,9 +196,9 @@ def test_acceleration_two_se_coverage_at_most_99_percent(flows) -> None:  # type
 
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/flow.md: 42-88 % on this campaign since issue 24's flow (llff-high-2 ring1 at "
-    "42 %; not traced further: the integral takes the axial flow seen through pitch for flow in "
-    "the tank's y-z plane, F3, and the standard error has no term for it)",
+    reason="docs/flow.md: 63-98.5 % (llff-high-1 ring2 at 63 %): the heave's standard error "
+    "(0.4-0.6 mm/s) is a third of its error (a slow wander near f_c), the sway's several times "
+    "its error",
 )
 def test_velocity_two_se_coverage_85_to_99_percent(flows) -> None:  # type: ignore[no-untyped-def]
     cov = _coverage(flows, "rel_flow")
@@ -207,8 +207,9 @@ def test_velocity_two_se_coverage_85_to_99_percent(flows) -> None:  # type: igno
 
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/flow.md: flagged samples more than 3 se off: acceleration up to 36 % of a "
-    "trial's (passive-2 ring1, z up to 6.4: the heave bias of F4), velocity 3-47 % (z up to 53)",
+    reason="docs/flow.md: flagged samples more than 3 se off: acceleration 0-1.2 % of a trial's "
+    "(isolated heave bursts, z up to 3.9; Gaussian errors give 0.27 %), velocity 0-41 % (heave, "
+    "z up to 7.9)",
 )
 def test_flag_never_set_where_more_than_3_se_off(flows) -> None:  # type: ignore[no-untyped-def]
     for q in ("rel_accel", "rel_flow"):
