@@ -196,9 +196,9 @@ def test_acceleration_two_se_coverage_at_most_99_percent(flows) -> None:  # type
 
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/flow.md: 63-98.5 % (llff-high-1 ring2 at 63 %): the heave's standard error "
-    "(0.4-0.6 mm/s) is a third of its error (a slow wander near f_c), the sway's several times "
-    "its error",
+    reason="docs/flow.md: 65-98.6 % (llff-high-1 ring2 at 65 %): the heave's standard error "
+    "is half to a third of its error (a slow wander near f_c), the sway's several times its "
+    "error",
 )
 def test_velocity_two_se_coverage_85_to_99_percent(flows) -> None:  # type: ignore[no-untyped-def]
     cov = _coverage(flows, "rel_flow")
@@ -208,8 +208,8 @@ def test_velocity_two_se_coverage_85_to_99_percent(flows) -> None:  # type: igno
 @pytest.mark.xfail(
     strict=True,
     reason="docs/flow.md: flagged samples more than 3 se off: acceleration 0-1.2 % of a trial's "
-    "(isolated heave bursts, z up to 3.9; Gaussian errors give 0.27 %), velocity 0-41 % (heave, "
-    "z up to 7.9)",
+    "(isolated heave bursts, z up to 3.9; Gaussian errors give 0.27 %), velocity 0-33 % (heave, "
+    "z up to 6.7)",
 )
 def test_flag_never_set_where_more_than_3_se_off(flows) -> None:  # type: ignore[no-untyped-def]
     for q in ("rel_accel", "rel_flow"):

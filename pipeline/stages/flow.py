@@ -242,7 +242,11 @@ def invert_ring(
     white, constant, rest = split_m1_variance(
         inputs.se_m1**2, inputs.white_share, inputs.constant_share
     )
-    if lowpass_hz is not None:  # the white part through the low-pass (its noise gain)
+    # the white part through the low-pass (its noise gain) for the acceleration; the velocity's
+    # random walk (V1) is set by the noise's spectrum at low frequency, which the low-pass
+    # keeps: its per-sample variance before the filter
+    white_unfiltered = white
+    if lowpass_hz is not None:
         white = white * noise_gain(lowpass_hz, fs)
     var_a_world = np.broadcast_to(inputs.body_acceleration_se**2, (n_t, 2))
     var_a_body = rotate_var(rot, np.asarray(var_a_world), world=False)
@@ -251,7 +255,7 @@ def invert_ring(
     se_w_world = np.sqrt(rotate_var(rot, var_w, world=True))
     var_v_world = np.broadcast_to(inputs.body_velocity_se**2, (n_t, 2))
     var_v_body = rotate_var(rot, np.asarray(var_v_world), world=False)
-    var_u = velocity_variance(inv, white, rest, var_v_body, fs, cutoff_hz, f_d, u_body)
+    var_u = velocity_variance(inv, white_unfiltered, rest, var_v_body, fs, cutoff_hz, f_d, u_body)
     var_u = var_u + transition_variance(np.where(dist[:, None], u_body, 0.0), fs, cutoff_hz)
     se_u = np.sqrt(var_u)
     se_u_world = np.sqrt(rotate_var(rot, var_u, world=True))
