@@ -220,6 +220,66 @@ def low_pass(x: npt.ArrayLike, fs_hz: float, cutoff_hz: float) -> FloatArray:
     return out
 
 
+def high_pass(x: npt.ArrayLike, fs_hz: float, cutoff_hz: float) -> FloatArray:
+    """HP_fc[x] along axis 0, the velocity's high-pass (F3, docs/flow.md): x's departure d from
+    its least-squares line, minus the zero-phase low-pass of d zero-padded by
+    :data:`RECORD_PAD_S` / f_c at both ends.
+
+    The line is what a constant error of the integrand makes of an integral; a line has no
+    content above f_c, but the zero-phase filter's start-up at a record's ends does not take
+    it out: begun in the steady state of the end sample (the filter's default), a slope s lags
+    by the group delay (about 4 s at 0.1 Hz) and leaves a transient of order s x 4 s lasting
+    longer than a short trial's record. The zero padding starts the filter from rest on a
+    signal of zero mean and slope, so only the record's own content below f_c (its finite
+    length: :func:`record_variance`, V6) is left, not the value at its ends (on a 21.5 s record
+    of a 70 mm/s sine at 0.3 or 0.6 Hz with a 4 mm/s^2 slope: 0.1-0.6 mm/s rms over its middle
+    against 0.7-2.0 mm/s for x - LP[x], tests/physics/test_flow_inversion.py)."""
+    from scipy import signal
+
+    xa = np.asarray(x, dtype=np.float64)
+    n = xa.shape[0]
+    if n < 3:
+        return np.asarray(xa - xa.mean(axis=0), dtype=np.float64)
+    s = np.arange(n, dtype=np.float64)
+    s -= s.mean()
+    slope = np.tensordot(s, xa, axes=(0, 0)) / float(s @ s)
+    d = xa - xa.mean(axis=0) - np.multiply.outer(s, slope)
+    pad = int(math.ceil(RECORD_PAD_S * fs_hz / cutoff_hz))
+    zeros = np.zeros((pad, *xa.shape[1:]))
+    padded = np.concatenate([zeros, d, zeros], axis=0)
+    lp = signal.sosfiltfilt(sos(cutoff_hz, fs_hz), padded, axis=0, padtype=None)
+    return np.asarray(d - lp[pad : pad + n], dtype=np.float64)
+
+
+#: Zero padding of :func:`high_pass` at each end, in periods 1 / f_c of the crossover [-]:
+#: longer than the low-pass's impulse response (order 4 there and back).
+RECORD_PAD_S = 2.0
+
+
+def record_variance(
+    u: npt.ArrayLike, fs_hz: float, cutoff_hz: float, where: npt.ArrayLike
+) -> FloatArray:
+    """Mean-square error [m^2/s^2] per axis that the high-pass of a finite record leaves on
+    the velocity (V6, docs/flow.md): a record of T seconds has a mean and a slope of its own
+    (a sine over a non-integer number of periods), which :func:`high_pass` cannot tell from a
+    drift and takes out, and the content that makes them spreads over the band below 1 / T
+    into the middle of the record. Its size is that of the same defect on the estimate itself,
+
+        V6 = < (HP_fc[u] - u)^2 >_where,
+
+    ``u`` (T, 2) [m/s] the estimate (NaN as 0), the mean over the samples ``where`` (T,) (the
+    disturbed part): the estimate holds HP[u_true], whose own mean and slope over the record
+    are those of the flow up to the part of them already removed. One value per trial and
+    axis (the defect's shape is not known from the data, only its size). Checked against
+    the realised defect over random phases and frequencies, tests/physics/test_flow_inversion.py."""
+    x = np.nan_to_num(np.asarray(u, dtype=np.float64))
+    m = np.asarray(where, dtype=bool)
+    if m.sum() < 3:
+        return np.zeros(x.shape[1:])
+    d = high_pass(x, fs_hz, cutoff_hz) - x
+    return np.asarray(np.mean(d[m] ** 2, axis=0), dtype=np.float64)
+
+
 def high_pass_gain(f_hz: npt.ArrayLike, cutoff_hz: float) -> FloatArray:
     """Amplitude gain of HP = 1 - LP at ``f_hz``: (f/f_c)^(2n) / (1 + (f/f_c)^(2n)) [-] (the
     zero-phase low-pass's |H|^2 = 1 / (1 + (f/f_c)^(2n)), :mod:`pipeline.physics.lowpass`)."""
@@ -341,7 +401,7 @@ def complementary_velocity(
         cutoff_hz: f_c [Hz].
     """
     i = np.asarray(integral, dtype=np.float64)
-    hp_i = i - low_pass(i, fs_hz, cutoff_hz)
+    hp_i = high_pass(i, fs_hz, cutoff_hz)
     e = np.asarray(axis2, dtype=np.float64)
     u = hp_i
     for _ in range(_SIGN_PASSES):  # the sign along the axis from the estimate so far

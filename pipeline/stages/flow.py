@@ -59,9 +59,10 @@ from pipeline.physics.flow_inversion import (
     InertiaInverse,
     complementary_velocity,
     dominant_frequency_hz,
+    high_pass,
     integrate,
     iteration_gain,
-    low_pass,
+    record_variance,
     split_m1_variance,
     transition_variance,
     velocity_variance,
@@ -184,6 +185,8 @@ def invert_ring(
 
     k = axial_ratio
     along = axial_in_body(rot)
+    # the high-passed world-plane velocity and axial part of the last call (for V6)
+    filtered: dict[str, FloatArray] = {}
 
     def velocity(w_body: FloatArray) -> FloatArray:
         """u in body axes (y, z), (F3): the integral is taken in the world's y-z plane (the
@@ -197,12 +200,14 @@ def invert_ring(
                 integral, np.nan_to_num(speed2), axis_world, fs, cutoff_hz
             )
         else:
-            u_plane = integral - low_pass(integral, fs, cutoff_hz)
+            u_plane = high_pass(integral, fs, cutoff_hz)
         u_b = to_body(rot, u_plane)
+        filtered["plane"] = u_plane
         if k != 0.0:
             ambient_y = integrate(fill_gaps(w_plane[:, :1], t), t)
-            u_x = k * (ambient_y - low_pass(ambient_y, fs, cutoff_hz))
+            u_x = k * high_pass(ambient_y, fs, cutoff_hz)
             u_b = u_b + u_x * along
+            filtered["axial"] = u_x
         return np.where(np.isfinite(g_plane), u_b, np.nan)
 
     w_body = inv.ambient_acceleration(m1, a_body)
@@ -257,6 +262,14 @@ def invert_ring(
     var_v_body = rotate_var(rot, np.asarray(var_v_world), world=False)
     var_u = velocity_variance(inv, white_unfiltered, rest, var_v_body, fs, cutoff_hz, f_d, u_body)
     var_u = var_u + transition_variance(np.where(dist[:, None], u_body, 0.0), fs, cutoff_hz)
+    # (V6) the finite record's defect, where the high-passes act: the world plane and the
+    # axial part, turned into body axes (a body component holds the flow's products with the
+    # attitude, whose slow content is real, not the filter's)
+    var_rec = np.broadcast_to(record_variance(filtered["plane"], fs, cutoff_hz, dist), (n_t, 2))
+    var_u = var_u + rotate_var(rot, np.asarray(var_rec), world=False)
+    if "axial" in filtered:
+        var_ax = record_variance(filtered["axial"], fs, cutoff_hz, dist)
+        var_u = var_u + var_ax * along**2
     se_u = np.sqrt(var_u)
     se_u_world = np.sqrt(rotate_var(rot, var_u, world=True))
     finite = np.isfinite(g_body).all(axis=1) & np.isfinite(se_g).all(axis=1)

@@ -266,6 +266,57 @@ def test_transition_variance_is_what_the_high_pass_misses() -> None:
     assert abs(stated / actual - 1.0) < 0.05, (stated, actual)
 
 
+def test_high_pass_takes_a_line_out_of_a_short_record() -> None:
+    """(F3) A constant error of g is a line in its integral: the velocity's high-pass takes it
+    out at the record's ends too. On a 21.5 s record (the clean campaign's short trials) of a
+    70 mm/s sine with a 4 mm/s^2 slope, over the part more than 4.8 s from either end, the
+    filter started from the end samples (x - LP[x]) is 0.7-2.0 mm/s rms off; high_pass 0.1-0.6
+    mm/s (what is left is the record's own mean and slope, V6), two thirds of that or less,
+    and a line alone comes out as zero."""
+    from pipeline.physics.flow_inversion import high_pass
+
+    fs, fc = FS, 0.1
+    t = np.arange(0.0, 21.5, 1 / fs)
+    mid = (t > 4.8) & (t < t[-1] - 4.8)
+    for f, phase in ((0.6, 0.4), (0.6, 1.9), (0.3, 2.5)):
+        u = 0.07 * np.sin(2 * np.pi * f * t + phase)
+        x = np.stack([u + 0.004 * t + 0.3, -0.003 * t], -1)
+        old = x - low_pass(x, fs, fc)
+        new = high_pass(x, fs, fc)
+        rms_old = float(np.sqrt(np.mean((old[mid, 0] - u[mid]) ** 2)))
+        rms_new = float(np.sqrt(np.mean((new[mid, 0] - u[mid]) ** 2)))
+        assert rms_new < 0.7 * rms_old and rms_old > 6e-4, (f, phase, rms_new, rms_old)
+        assert float(np.max(np.abs(new[:, 1]))) < 1e-12
+
+
+def test_record_variance_against_monte_carlo() -> None:
+    """(V6) The high-pass of a finite record takes out the record's own mean and slope: over
+    random phases and frequencies of a 0.3 or 0.6 Hz flow with a 12 % second harmonic, the
+    term (the same defect on the estimate itself) states 50-80 % of the realised mean-square
+    defect (a lower bound: the estimate has already lost part of what makes it), and V5, the
+    steady band's loss, a tenth of it (9 % at 0.3 Hz)."""
+    from pipeline.physics.flow_inversion import high_pass, record_variance, transition_variance
+
+    fs, fc = FS, 0.1
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 21.5, 1 / fs)
+    mid = (t > 4.8) & (t < t[-1] - 4.8)
+    for f0 in (0.3, 0.6):
+        actual, stated, band = [], [], []
+        for _ in range(100):
+            f = f0 * rng.uniform(0.9, 1.1)
+            u = 0.07 * np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi))
+            u = u + 0.0084 * np.sin(4 * np.pi * f * t + rng.uniform(0, 2 * np.pi))
+            x = np.stack([u, np.zeros_like(u)], -1)
+            est = high_pass(x, fs, fc)
+            actual.append(float(np.mean((est - x)[mid, 0] ** 2)))
+            stated.append(float(record_variance(est, fs, fc, mid)[0]))
+            band.append(float(transition_variance(np.where(mid[:, None], est, 0), fs, fc)[0]))
+        ratio = float(np.mean(stated) / np.mean(actual))
+        assert 0.5 < ratio < 0.8, (f0, ratio)
+        assert float(np.mean(band)) < 0.15 * float(np.mean(actual)), f0
+
+
 def _passes(flow: HullFlow, amp: float, freq: float, n_passes: int = 5) -> list[float]:
     """The stage's passes (F1, F3) on the model's own field of a held hull in U = amp sin wt
     (heave): the RMS change of w from pass to pass."""
