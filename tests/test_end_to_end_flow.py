@@ -194,22 +194,28 @@ def test_acceleration_two_se_coverage_at_most_99_percent(flows) -> None:  # type
         assert max(cov.values()) <= 0.99, (q, cov)
 
 
+def test_velocity_two_se_coverage_at_least_85_percent(flows) -> None:  # type: ignore[no-untyped-def]
+    """87.2 % at worst on this campaign (llff-high-2 ring1) since the high-pass of F3 and V6
+    (docs/flow.md): 65.4 % before."""
+    cov = _coverage(flows, "rel_flow")
+    assert min(cov.values()) >= 0.85, cov
+
+
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/flow.md: 65-98.6 % (llff-high-1 ring2 at 65 %): the heave's standard error "
-    "is half to a third of its error (a slow wander near f_c), the sway's several times its "
-    "error",
+    reason="docs/flow.md: up to 100 % (llff-high-3 ring1 and passive-1): the sway's standard "
+    "error (V3, the clock offset's term over omega_d) is several times its error in --clean",
 )
-def test_velocity_two_se_coverage_85_to_99_percent(flows) -> None:  # type: ignore[no-untyped-def]
+def test_velocity_two_se_coverage_at_most_99_percent(flows) -> None:  # type: ignore[no-untyped-def]
     cov = _coverage(flows, "rel_flow")
-    assert min(cov.values()) >= 0.85 and max(cov.values()) <= 0.99, cov
+    assert max(cov.values()) <= 0.99, cov
 
 
 @pytest.mark.xfail(
     strict=True,
     reason="docs/flow.md: flagged samples more than 3 se off: acceleration 0-1.2 % of a trial's "
-    "(isolated heave bursts, z up to 3.9; Gaussian errors give 0.27 %), velocity 0-33 % (heave, "
-    "z up to 6.7)",
+    "(isolated heave bursts, z up to 3.9; Gaussian errors give 0.27 %), velocity 0-13 % (heave, "
+    "z up to 4.5)",
 )
 def test_flag_never_set_where_more_than_3_se_off(flows) -> None:  # type: ignore[no-untyped-def]
     for q in ("rel_accel", "rel_flow"):
