@@ -28,6 +28,18 @@ import numpy.typing as npt
 from pipeline import layout
 from pipeline.config import Campaign, Ring, load_campaign
 from pipeline.errors import StageError
+from pipeline.estimation.flow import (
+    axial_in_body,
+    fill_gaps,
+    fit_patterns,
+    from_body,
+    interp_quaternions,
+    near_change,
+    rotate_var,
+    segment_means,
+    to_body,
+    to_world,
+)
 from pipeline.io.atomic import atomic_path, write_json
 from pipeline.io.contracts import (
     Columns,
@@ -47,9 +59,10 @@ from pipeline.physics.flow_inversion import (
     InertiaInverse,
     complementary_velocity,
     dominant_frequency_hz,
+    high_pass,
     integrate,
     iteration_gain,
-    low_pass,
+    record_variance,
     split_m1_variance,
     transition_variance,
     velocity_variance,
@@ -80,82 +93,6 @@ class FlowResult:
     table: Columns
     summary: dict[str, dict[str, Any]]
     warnings: list[str] = field(default_factory=list)
-
-
-def to_world(r_wb: FloatArray, body_yz: FloatArray) -> FloatArray:
-    """World (y, z) of a ring-plane body vector (y, z): R_wb (0, b_y, b_z), shape (T, 2)."""
-    return np.stack(
-        [
-            r_wb[:, 1, 1] * body_yz[:, 0] + r_wb[:, 1, 2] * body_yz[:, 1],
-            r_wb[:, 2, 1] * body_yz[:, 0] + r_wb[:, 2, 2] * body_yz[:, 1],
-        ],
-        axis=-1,
-    )
-
-
-def to_body(r_wb: FloatArray, world_yz: FloatArray) -> FloatArray:
-    """Body (y, z) of a world vector (0, w_y, w_z): R_wb^T (0, w_y, w_z), shape (T, 2)."""
-    return np.stack(
-        [
-            r_wb[:, 1, 1] * world_yz[:, 0] + r_wb[:, 2, 1] * world_yz[:, 1],
-            r_wb[:, 1, 2] * world_yz[:, 0] + r_wb[:, 2, 2] * world_yz[:, 1],
-        ],
-        axis=-1,
-    )
-
-
-#: Below this |det| of the ring plane's map onto the world's y-z plane (the hull yawed by
-#: more than 60 degrees from the tank's y-z plane) the velocity is not reconstructed [-].
-MIN_PLANE_DET = 0.5
-
-
-def from_body(r_wb: FloatArray, body_yz: FloatArray) -> FloatArray:
-    """The world (y, z) of a flow in the world's y-z plane whose ring-plane body components
-    are ``body_yz``: the inverse of :func:`to_body` (not its transpose :func:`to_world`, which
-    drops the part along the hull's axis: cos^2 pitch of the heave), NaN where the map's
-    |det| is below :data:`MIN_PLANE_DET`; shape (T, 2)."""
-    a, b = r_wb[:, 1, 1], r_wb[:, 2, 1]  # body y = a w_y + b w_z
-    c, d = r_wb[:, 1, 2], r_wb[:, 2, 2]  # body z = c w_y + d w_z
-    det = a * d - b * c
-    det = np.where(np.abs(det) >= MIN_PLANE_DET, det, np.nan)
-    by, bz = body_yz[:, 0], body_yz[:, 1]
-    return np.stack([(d * by - b * bz) / det, (a * bz - c * by) / det], axis=-1)
-
-
-def _rotate_var(r_wb: FloatArray, var_yz: FloatArray, world: bool) -> FloatArray:
-    """Variances of the rotated components (the two taken independent)."""
-    m = np.stack(
-        [
-            np.stack([r_wb[:, 1, 1], r_wb[:, 1, 2]], -1),
-            np.stack([r_wb[:, 2, 1], r_wb[:, 2, 2]], -1),
-        ],
-        -2,
-    )  # rows: world y, z; columns: body y, z
-    if not world:
-        m = np.swapaxes(m, -1, -2)
-    return np.asarray(np.einsum("tij,tj->ti", m**2, var_yz), dtype=np.float64)
-
-
-def _fill(x: FloatArray, t: FloatArray) -> FloatArray:
-    """NaN samples of each column linearly interpolated (for the integral), (T, 2)."""
-    out = x.copy()
-    for j in range(x.shape[1]):
-        ok = np.isfinite(x[:, j])
-        if ok.sum() >= 2:
-            out[~ok, j] = np.interp(t[~ok], t[ok], x[ok, j])
-        else:
-            out[:, j] = 0.0
-    return out
-
-
-def _interp_quaternions(t_q: FloatArray, t: FloatArray, q: FloatArray) -> FloatArray:
-    """Quaternions at ``t_q`` by componentwise interpolation (sign-continuous, normalised)."""
-    q = q.copy()
-    flip = np.concatenate([[1.0], np.sign(np.sum(q[1:] * q[:-1], axis=1))])
-    q *= np.cumprod(np.where(flip == 0, 1.0, flip))[:, None]
-    out = np.stack([np.interp(t_q, t, q[:, j]) for j in range(4)], axis=1)
-    norm = np.linalg.norm(out, axis=1, keepdims=True)
-    return np.asarray(out / np.where(norm > 0, norm, np.nan), dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -196,42 +133,6 @@ class RingInputs:
     pattern: IntArray
 
 
-def fit_patterns(n_valid: IntArray, condition: FloatArray, ok: BoolArray) -> IntArray:
-    """One id per distinct fit design (its valid modules' count and condition number), -1
-    where the ring has no fit at the sample, shape (T,)."""
-    key = np.stack([np.asarray(n_valid, np.float64), np.round(condition, 9)], axis=1)
-    key = np.where(np.isfinite(key), key, -1.0)
-    _, inverse = np.unique(key, axis=0, return_inverse=True)
-    out: IntArray = np.where(ok, inverse.reshape(-1), -1).astype(np.int64)
-    return out
-
-
-def segment_means(x: FloatArray, pattern: IntArray) -> FloatArray:
-    """Each sample's (T, 2) mean over the contiguous run of its pattern (NaN-aware; runs of
-    pattern -1 get NaN)."""
-    starts = np.flatnonzero(np.diff(pattern, prepend=pattern[0] - 1))
-    out = np.full_like(x, np.nan)
-    for a, b in zip(starts, [*starts[1:], pattern.size], strict=True):
-        n = np.isfinite(x[a:b]).sum(axis=0)
-        if pattern[a] >= 0:
-            out[a:b] = np.where(n > 0, np.nansum(x[a:b], axis=0) / np.maximum(n, 1), np.nan)
-    return out
-
-
-def near_change(t_s: FloatArray, label: IntArray, span_s: float) -> BoolArray:
-    """Samples within ``span_s`` [s] of a change of ``label`` (T,) (e.g. the disturbance's
-    onset: where the high-pass's transients are)."""
-    change = t_s[1:][np.diff(label) != 0]
-    if change.size == 0:
-        return np.zeros(t_s.size, dtype=bool)
-    j = np.searchsorted(change, t_s)
-    last = change.size - 1
-    before = change[np.clip(j - 1, 0, last)]
-    after = change[np.clip(j, 0, last)]
-    out: BoolArray = np.minimum(np.abs(t_s - before), np.abs(t_s - after)) < span_s
-    return out
-
-
 def invert_ring(
     inputs: RingInputs,
     hydrodynamics: str,
@@ -241,9 +142,12 @@ def invert_ring(
     cutoff_hz: float = CROSSOVER_HZ,
     mode2: bool = False,
     lowpass_hz: float | None = ACCEL_LOWPASS_HZ,
+    axial_ratio: float = 0.0,
 ) -> tuple[dict[str, FloatArray | BoolArray], dict[str, Any]]:
     """The flow columns of one ring (unprefixed names) and its summary (docs/flow.md);
-    ``lowpass_hz`` the zero-phase low-pass of m_1 (F1; None: none)."""
+    ``lowpass_hz`` the zero-phase low-pass of m_1 (F1; None: none); ``axial_ratio`` the
+    ambient flow's world-x component per world-y one (the manifest's
+    ``processing.flow_axial_ratio``, F3)."""
     t = inputs.t_s
     n_t = t.size
     fs = 1.0 / float(np.median(np.diff(t))) if n_t > 1 else math.nan
@@ -279,17 +183,31 @@ def invert_ring(
     speed2, psi = inv.speed_from_mode2(m2)
     axis_world = np.nan_to_num(to_world(rot, np.stack([np.sin(psi), np.cos(psi)], axis=-1)))
 
+    k = axial_ratio
+    along = axial_in_body(rot)
+    # the high-passed world-plane velocity and axial part of the last call (for V6)
+    filtered: dict[str, FloatArray] = {}
+
     def velocity(w_body: FloatArray) -> FloatArray:
         """u in body axes (y, z), (F3): the integral is taken in the world's y-z plane (the
-        tank's flow: :func:`from_body`) and turned back."""
-        g_body = w_body - a_body
+        tank's flow, with its axial part k w_y: :func:`from_body`) and turned back, the
+        axial relative velocity k U_y added (the hull's own axial motion left out)."""
+        w_plane = from_body(rot, w_body, k)
+        g_plane = w_plane - a_world
+        integral = integrate(fill_gaps(g_plane, t), t)
         if mode2:  # the sign of the mode-2 axis (that of v_rel = -u) from the integral
-            integral = integrate(_fill(from_body(rot, g_body), t), t)
-            u_w = complementary_velocity(integral, np.nan_to_num(speed2), axis_world, fs, cutoff_hz)
-            return to_body(rot, u_w)
-        g_plane = from_body(rot, g_body)
-        integral = integrate(_fill(g_plane, t), t)
-        u_b = to_body(rot, integral - low_pass(integral, fs, cutoff_hz))
+            u_plane = complementary_velocity(
+                integral, np.nan_to_num(speed2), axis_world, fs, cutoff_hz
+            )
+        else:
+            u_plane = high_pass(integral, fs, cutoff_hz)
+        u_b = to_body(rot, u_plane)
+        filtered["plane"] = u_plane
+        if k != 0.0:
+            ambient_y = integrate(fill_gaps(w_plane[:, :1], t), t)
+            u_x = k * high_pass(ambient_y, fs, cutoff_hz)
+            u_b = u_b + u_x * along
+            filtered["axial"] = u_x
         return np.where(np.isfinite(g_plane), u_b, np.nan)
 
     w_body = inv.ambient_acceleration(m1, a_body)
@@ -319,28 +237,41 @@ def invert_ring(
     # error of g, which the relative-flow acceleration's mean over the trial removes (F4): in
     # the world's plane, where the flow's mean acceleration is zero (in body axes it is not:
     # a roll in phase with the heave rectifies it)
-    g_plane = from_body(rot, w_body - a_body)
-    g_body = to_body(rot, g_plane - segment_means(g_plane, inputs.pattern))
-    w_body = g_body + a_body
+    w_plane = from_body(rot, w_body, k)
+    w_plane = w_plane - segment_means(w_plane - a_world, inputs.pattern)
+    w_body = to_body(rot, w_plane, k)
+    g_body = w_body - a_body
     u_body = velocity(w_body)
     w_world = to_world(rot, w_body)
     u_amb = to_world(rot, u_body) + inputs.body_velocity
     white, constant, rest = split_m1_variance(
         inputs.se_m1**2, inputs.white_share, inputs.constant_share
     )
-    if lowpass_hz is not None:  # the white part through the low-pass (its noise gain)
+    # the white part through the low-pass (its noise gain) for the acceleration; the velocity's
+    # random walk (V1) is set by the noise's spectrum at low frequency, which the low-pass
+    # keeps: its per-sample variance before the filter
+    white_unfiltered = white
+    if lowpass_hz is not None:
         white = white * noise_gain(lowpass_hz, fs)
     var_a_world = np.broadcast_to(inputs.body_acceleration_se**2, (n_t, 2))
-    var_a_body = _rotate_var(rot, np.asarray(var_a_world), world=False)
+    var_a_body = rotate_var(rot, np.asarray(var_a_world), world=False)
     var_w, var_g = inv.acceleration_variance(white + rest, var_a_body)
     se_g = np.sqrt(var_g)
-    se_w_world = np.sqrt(_rotate_var(rot, var_w, world=True))
+    se_w_world = np.sqrt(rotate_var(rot, var_w, world=True))
     var_v_world = np.broadcast_to(inputs.body_velocity_se**2, (n_t, 2))
-    var_v_body = _rotate_var(rot, np.asarray(var_v_world), world=False)
-    var_u = velocity_variance(inv, white, rest, var_v_body, fs, cutoff_hz, f_d, u_body)
+    var_v_body = rotate_var(rot, np.asarray(var_v_world), world=False)
+    var_u = velocity_variance(inv, white_unfiltered, rest, var_v_body, fs, cutoff_hz, f_d, u_body)
     var_u = var_u + transition_variance(np.where(dist[:, None], u_body, 0.0), fs, cutoff_hz)
+    # (V6) the finite record's defect, where the high-passes act: the world plane and the
+    # axial part, turned into body axes (a body component holds the flow's products with the
+    # attitude, whose slow content is real, not the filter's)
+    var_rec = np.broadcast_to(record_variance(filtered["plane"], fs, cutoff_hz, dist), (n_t, 2))
+    var_u = var_u + rotate_var(rot, np.asarray(var_rec), world=False)
+    if "axial" in filtered:
+        var_ax = record_variance(filtered["axial"], fs, cutoff_hz, dist)
+        var_u = var_u + var_ax * along**2
     se_u = np.sqrt(var_u)
-    se_u_world = np.sqrt(_rotate_var(rot, var_u, world=True))
+    se_u_world = np.sqrt(rotate_var(rot, var_u, world=True))
     finite = np.isfinite(g_body).all(axis=1) & np.isfinite(se_g).all(axis=1)
     acc_ok = np.asarray(finite & converged, dtype=bool)
     settle = EDGE_PERIODS / (2 * math.pi * cutoff_hz)  # the high-pass's transients
@@ -463,7 +394,7 @@ def ring_inputs(
     good = np.isfinite(q).all(axis=1)
     if good.sum() < 2:
         raise StageError(f"{aligned.path}: no valid attitude for ring {ring.name!r}")
-    q_at = _interp_quaternions(t_mocap, t_al[good], q[good])
+    q_at = interp_quaternions(t_mocap, t_al[good], q[good])
     outside = (t_mocap < t_al[good][0]) | (t_mocap > t_al[good][-1])
     q_at[outside] = np.nan
     rot = rotation_matrices(np.nan_to_num(q_at, nan=0.0) + np.where(outside[:, None], 1.0, 0.0))
@@ -562,6 +493,7 @@ def run_flow(
             cutoff_hz,
             mode2,
             lowpass_hz,
+            campaign.processing.flow_axial_ratio,
         )
         cols |= {f"{ring.name}_{k}": x for k, x in ring_cols.items()}
         summary[ring.name] = ring_summary
@@ -593,6 +525,7 @@ def run_flow(
             "crossover_hz": cutoff_hz,
             "mode2_below_crossover": mode2,
             "lowpass_hz": lowpass_hz,
+            "axial_ratio": campaign.processing.flow_axial_ratio,
             "clock_offset_s": offset,
             "rings": summary,
         },
