@@ -98,16 +98,9 @@ def test_forces_match_the_truth(run: tuple[Path, Campaign]) -> None:
     assert seen_failure
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "issue 24's flow: the trial clock check reads the coherent wave as lag "
-        "(docs/dynamic-forces.md 'Trial clock check'); 17 clock alarms on this campaign, "
-        "e.g. pid-low-1 ring1 at -77 ms where the clock is one; none on the flow before issue 24"
-    ),
-)
 def test_no_false_clock_or_monitor_warning(run: tuple[Path, Campaign]) -> None:
     """The clean absolute campaign (one clock, the field's a_0 fitted by the a_0 column): no
-    clock disagreement on any trial or ring and no model-violation flag."""
+    clock disagreement on any trial or ring and no model-violation flag (the trial clock
+    check searches an absolute ring with its ring mean out, docs/dynamic-forces.md)."""
     root, c = run
     assert false_alarms(root / "processed", c) == []

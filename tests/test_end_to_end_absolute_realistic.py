@@ -70,14 +70,6 @@ def test_the_campaign_is_absolute_and_realistic(run: tuple[Path, Campaign]) -> N
     assert np.sqrt(np.mean(truth["a0"].to_numpy() ** 2)) > 50.0  # the wave's a_0 [Pa]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "issue 24's flow: the trial clock check reads the coherent wave as lag "
-        "(docs/dynamic-forces.md 'Trial clock check'); 11 clock alarms on this campaign, "
-        "e.g. passive-1 ring1 at -45 ms where the clock is one; none on the flow before issue 24"
-    ),
-)
 def test_no_false_clock_or_monitor_warning(run: tuple[Path, Campaign]) -> None:
     """One clock throughout, a field the a_0 fit represents: no alarm on any trial or ring."""
     root, c = run

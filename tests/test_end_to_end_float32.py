@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from test_end_to_end import false_alarms
 
 from pipeline.config import Campaign, load_campaign
 from pipeline.metrics import nrmse
@@ -125,3 +126,9 @@ def test_forces_match_the_truth(run: tuple[Path, Campaign]) -> None:
         for ring in campaign.vehicle.ring_names:
             assert errors[ring] <= 0.08, (trial.name, ring, errors)
     assert seen_failure, "the example campaign has a failure trial"
+
+
+def test_no_false_clock_or_monitor_warning(run: tuple[Path, Campaign]) -> None:
+    """The clean campaign in pascals: one clock, a field the fit represents, no alarm."""
+    root, c = run
+    assert false_alarms(root / "processed", c) == []

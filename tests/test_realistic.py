@@ -285,19 +285,12 @@ def test_trial_clock_offset_check(run: Run) -> None:
             assert out["clock_offset_trial_s"] is None
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "measured on this short campaign (seed 3) after issue 24: the high-frequency trials "
-        "read 64 +- 5 ms against the true 37 ms. Their roll is driven by the wave whose "
-        "mode-1 pressure (1 + C_a) rho R dU/dt the modules read on top of the static one: "
-        "roll is a linear response of the flow, so the flow's pressure is an LTI filter of "
-        "the attitude and part of it is indistinguishable from a lag (docs/dynamic-forces.md "
-        "'Trial clock check'); a calibration 60 ms late then differs by 33 ms, under the "
-        "40 ms floor of a disagreement"
-    ),
-)
 def test_trial_clock_offset_check_catches_a_60_ms_error(run: Run) -> None:
+    """A calibration 60 ms late is caught in every fast trial, the rings together and each
+    alone. Measured (seed 3): the trials read 51-64 ms against the true 37 ms, the flow's bias
+    (docs/dynamic-forces.md "Trial clock check": their roll is the wave's damped response, so
+    the wave's mode-1 pressure reads as a late clock, never an early one), and 36-48 ms early
+    against the late calibration, beyond the early margin of 20 ms."""
     for name in TRIALS:
         t = run.campaign.trial(name)
         if t.disturbance != "high":
@@ -316,4 +309,5 @@ def test_trial_clock_offset_check_catches_a_60_ms_error(run: Run) -> None:
             ingest, run.campaign, rings, dyn.read_calibration(bad), wrong, bad
         )
         assert out["clock_offset_disagrees"] is True, out
+        assert all(r["disagrees"] for r in out["clock_offset_trial_rings"].values()), out
         assert out["warnings"]

@@ -81,11 +81,6 @@ N_BLOCKS = 12
 #: a lag's and the stirred flow's inertial pressure's (projecting mode 2 as well, measured on
 #: the realistic example campaign, does not make the widths better)
 SAMPLE_MODES = 1
-#: a trial's estimate is made only where the static dP moves at least this fast, rms over
-#: the log and the modules [Pa/s] (a calibration's rotations give 50-180 Pa/s; in a trial
-#: the dynamic pressure that drives the motion is correlated with it, so only a fast-moving
-#: trial gives a usable estimate: the example campaign's high-frequency ones, 330-360 Pa/s)
-MIN_STATIC_RATE_PA_S = 150.0
 #: a trial's search (a check for gross faults, below): -+ this range [s] around the offset in
 #: use, in this grid step [s], on block means of this many samples (50 Hz at 200 Hz): a
 #: quarter of a calibration search's work for a bar of 40 ms
@@ -94,22 +89,33 @@ TRIAL_STEP_S = 0.004
 TRIAL_DECIMATE = 4
 #: a trial's estimate disagrees with its calibration's beyond this many combined SEs ...
 DISAGREE_SIGMAS = 3.0
-#: ... and beyond this many seconds: a trial's estimate is biased by the dynamic pressure of
-#: the flow that drives its motion, which no attitude regressor separates from a lag (+27 ms
-#: in the short test campaign's fast trials after issue 24; docs/dynamic-forces.md "Trial
-#: clock check"), so the check is for gross faults (a clock resync, a wrong offset), not
-#: for milliseconds
+#: ... and beyond this many seconds later than it: a trial's estimate is biased late by the
+#: dynamic pressure of the flow that drives its motion, which no attitude regressor
+#: separates from a lag ((L5) of :func:`disagrees`; measured on the fast trials of the
+#: example campaigns, each ring alone: +6 to +35 ms, the clean absolute campaign seed 0 and
+#: the short realistic differential one seed 3; docs/dynamic-forces.md "Trial clock check"),
+#: so the check is for gross faults (a clock resync, a wrong offset), not for milliseconds
 DISAGREE_MIN_S = 0.04
+#: ... or beyond this many seconds earlier than it: the flow's bias is never early (L5), so a
+#: clock whose offset in use is too late (a calibration 60 ms late reads 25-54 ms early in
+#: those trials) is caught on this side with this smaller margin
+DISAGREE_EARLY_S = 0.02
 
 
 @dataclass(frozen=True)
 class RingCounts:
     """One ring's pressure samples: stamps (T,) [ns] and counts (T, K), linear in the applied
-    pressure (a known module hysteresis already inverted, (H4))."""
+    pressure (a known module hysteresis already inverted, (H4)).
+
+    ``mean_free``: the modules (K,) whose ring mean was taken out of the counts, sample by
+    sample (:func:`trial_ring_counts`, (L4)); the static reading is then regressed with its
+    own mean over them taken out as well, and the other modules are not read. None: the
+    counts as they are."""
 
     ring: Ring
     t_ns: IntArray
     counts: FloatArray
+    mean_free: npt.NDArray[np.bool_] | None = None
 
 
 @dataclass(frozen=True)
@@ -308,13 +314,23 @@ def _lag_batch(n_samples: int) -> int:
     return max(1, LAG_BATCH_PAIRS // max(n_samples, 1))
 
 
-def _weights(ring: Ring, vehicle: Vehicle, heights: bool) -> tuple[FloatArray, IntArray]:
+def _weights(
+    ring: Ring, vehicle: Vehicle, heights: bool, mean_free: npt.NDArray[np.bool_] | None = None
+) -> tuple[FloatArray, IntArray]:
     """The ring's :func:`static_weights` on the features it reads, and their columns in
-    (g_x, g_y, g_z, height) (no heights: (H1)'s attitude part only)."""
+    (g_x, g_y, g_z, height) (no heights: (H1)'s attitude part only). ``mean_free``: the
+    modules over which the weights' ring mean is taken out (the others' weights 0), as
+    :attr:`RingCounts.mean_free` says of the counts; a feature every module reads alike (an
+    absolute ring's height and g_x, (H1)) then drops out."""
     a = static_weights(ring, vehicle)
     if not heights:
         a[:, 3] = 0.0
-    cols = np.flatnonzero(np.abs(a).max(axis=0) > 0)
+    floor = 0.0
+    if mean_free is not None:
+        a[mean_free] -= a[mean_free].mean(axis=0)
+        a[~mean_free] = 0.0
+        floor = 1e-9 * float(np.abs(a).max())  # what the mean's rounding leaves
+    cols = np.flatnonzero(np.abs(a).max(axis=0) > floor)
     return a[:, cols], cols
 
 
@@ -398,7 +414,7 @@ def lagged_attitude(
     features, valid = [], []
     seg = _pose_segments(t_pose, g_pose, max_gap_s * 1e9)
     for r in rings:
-        cols = _weights(r.ring, vehicle, h_pose is not None)[1]
+        cols = _weights(r.ring, vehicle, h_pose is not None, r.mean_free)[1]
         batch = _lag_batch(r.t_ns.size)
         f = _feature_array(lags_s.size, r.t_ns.size, cols.size)
         ok = np.empty((lags_s.size, r.t_ns.size), dtype=bool)
@@ -532,10 +548,11 @@ def estimate_offset(
     prepared = []
     for r in rings:
         y = np.asarray(r.counts, dtype=np.float64)
-        rail = ring_rails(y, r.ring)
+        # counts with their ring mean out are pascals, no longer codes (rails NaN before, (L4))
+        rail = ring_rails(y, r.ring) if r.mean_free is None else np.zeros(y.shape, dtype=bool)
         good = np.isfinite(y) & ~rail
         blocks = np.clip(np.searchsorted(edges, r.t_ns, side="right") - 1, 0, n_blocks - 1)
-        a, cols = _weights(r.ring, vehicle, h_pose is not None)
+        a, cols = _weights(r.ring, vehicle, h_pose is not None, r.mean_free)
         prepared.append((r, y, good, blocks.astype(np.int64), a, cols))
     n_t_max = max(r.t_ns.size for r in rings)
     batch = lags.size if lagged is not None else _lag_batch(n_t_max)
@@ -587,13 +604,105 @@ def estimate_offset(
 
 
 def disagrees(trial: LatencyEstimate, cal_offset_s: float, cal_se_s: float) -> bool:
-    """Whether a trial's estimate disagrees with its calibration's (module constants); never
-    for an estimate at the edge of its grid (a bound, not an estimate)."""
+    """Whether a trial's estimate disagrees with its calibration's (module constants): more
+    than :data:`DISAGREE_SIGMAS` combined SEs and :data:`DISAGREE_MIN_S` later, or as many
+    SEs and :data:`DISAGREE_EARLY_S` earlier; never for an estimate at the edge of its grid
+    (a bound, not an estimate).
+
+    The margins are unequal because the flow's bias has a sign. A trial's attitude is the
+    flow's damped response (a roll phi'' + 2 zeta w phi' + w^2 phi = g a, driven by the flow
+    acceleration a), and the modules read the flow's pressure C a in the static pressure's
+    pattern (mode 1, B phi per radian). A lag tau adds -tau B phi'; the least squares (L2)
+    at one frequency w of the drive, with H = g / (w^2 - w'^2 + 2 i zeta w w') the roll's
+    response, find the tau that best explains C a as -tau B phi':
+
+        tau_b = C Im(1 / H) / (w' B) = 2 zeta w C / (g B)  >= 0                          (L5)
+
+    whatever the drive's frequency w': a positively damped attitude reads the flow's pressure
+    as a *late* clock (for the example vehicle's roll, zeta = 0.12 at 0.55 Hz, C / (g B) =
+    (1 + C_a) / (g_earth g_r), 29 ms; measured +6 to +35 ms, :data:`DISAGREE_MIN_S`).
+    """
     if trial.at_edge or not (math.isfinite(trial.offset_s) and math.isfinite(cal_offset_s)):
         return False
-    d = abs(trial.offset_s - cal_offset_s)
+    d = trial.offset_s - cal_offset_s
     se = math.hypot(trial.se_s if math.isfinite(trial.se_s) else 0.0, cal_se_s or 0.0)
-    return d > max(DISAGREE_SIGMAS * se, DISAGREE_MIN_S)
+    margin = DISAGREE_MIN_S if d > 0 else DISAGREE_EARLY_S
+    return abs(d) > max(DISAGREE_SIGMAS * se, margin)
+
+
+# --------------------------------------------------------------------------------------------
+# A trial's check: the rings' counts as the search reads them
+# --------------------------------------------------------------------------------------------
+
+#: a trial is searched only where its attitude turns at least this fast, rms |d g_b / dt| over
+#: the pressure stamps [1/s, about rad/s]: the rate of the attitude, not of a static pressure
+#: whose size depends on the ring's kind and radius. Measured on the example campaigns (seed
+#: 0 clean absolute, seed 3 realistic differential): the low-frequency trials 0.16-0.28, the
+#: high-frequency ones 0.63-1.16. Slow trials read their flow most as lag (absolute rings
+#: -22 to +46 ms against the clock, docs/dynamic-forces.md "Trial clock check")
+TRIAL_MIN_ATTITUDE_RATE = 0.4
+#: the share of a trial's samples an absolute module must have for its ring's mean (L4): a
+#: module with fewer (failed, silent) is left out of the ring for the check
+TRIAL_MEAN_MIN_SHARE = 0.9
+
+
+def attitude_rate(
+    stamps_ns: Sequence[IntArray], t_pose: IntArray, g_pose: FloatArray, max_gap_s: float
+) -> float:
+    """rms |d g_b / dt| [1/s] between consecutive pressure stamps [ns] with the attitude known
+    at both, over every ring's stamps (0: no such pair): how fast the trial's attitude turns."""
+    if t_pose.size < 2:
+        return 0.0
+    rates = []
+    for t_ns in stamps_ns:
+        t = np.asarray(t_ns, dtype=np.float64)
+        g, ok = gravity_at(t_pose, g_pose, t, max_gap_s * 1e9)
+        dt = np.diff(t) * 1e-9
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = np.linalg.norm(np.diff(g, axis=0), axis=1) / np.where(dt > 0, dt, np.nan)
+        m = ok[1:] & ok[:-1] & np.isfinite(r)
+        rates.append(r[m])
+    r_all = np.concatenate(rates) if rates else np.zeros(0)
+    return float(np.sqrt(np.mean(r_all**2))) if r_all.size else 0.0
+
+
+def trial_ring_counts(
+    ring: Ring, t_ns: IntArray, counts: FloatArray, slope_counts_per_pa: FloatArray
+) -> RingCounts | None:
+    """A trial's ring as its clock check searches it: block means of
+    :data:`TRIAL_DECIMATE` samples, and for an absolute ring its ring mean taken out (L4):
+
+        y_k(t) = c_k(t) / s_k - mean_j c_j(t) / s_j,   j over the modules kept       (L4)
+
+    (s_k the calibration's slope [counts/Pa]). An absolute module reads the field's a_0, the
+    incident wave's own pressure (pipeline/sim/absolute.py (A2): 230-290 Pa rms in the
+    example campaign), which every module of the ring sees alike; the static reading's
+    ring-mean part (the head of the ring's depth, rho g (x_r g_x - p . up), (H1)) is as
+    alike and moves with the pitch and heave that the same wave drives, so no regression
+    tells a lag of it from the wave (measured, clean absolute campaign seed 0: each ring
+    alone -62 to -52 ms and +23 to +34 ms, the clock at 0). Its around-the-ring part is what
+    a differential ring reads. A module with fewer than :data:`TRIAL_MEAN_MIN_SHARE` of the
+    samples is left out (its absence would step the mean); a sample where a kept module has
+    none is none for the ring, and a rail code none (the values are pascals after (L4)).
+    None: fewer than three modules kept. A differential ring's counts are kept as they are
+    (its modules read no a_0).
+    """
+    if not ring.absolute:
+        t_d, c_d = decimate(t_ns, counts, TRIAL_DECIMATE)
+        return RingCounts(ring, t_d.astype(np.int64), c_d)
+    t_d, c_d = decimate(t_ns, np.where(ring_rails(counts, ring), np.nan, counts), TRIAL_DECIMATE)
+    finite = np.isfinite(c_d)
+    keep: npt.NDArray[np.bool_] = np.asarray(
+        finite.mean(axis=0) >= TRIAL_MEAN_MIN_SHARE if c_d.shape[0] else finite.any(axis=0)
+    )
+    if int(keep.sum()) < 3:
+        return None
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p = c_d / np.where(slope_counts_per_pa != 0, slope_counts_per_pa, np.nan)
+    p[:, ~keep] = np.nan
+    p[~finite[:, keep].all(axis=1)] = np.nan
+    p[:, keep] -= p[:, keep].mean(axis=1, keepdims=True)
+    return RingCounts(ring, t_d.astype(np.int64), p, keep)
 
 
 # --------------------------------------------------------------------------------------------

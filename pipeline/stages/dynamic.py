@@ -166,11 +166,13 @@ def trial_clock_offset(
 ) -> dict[str, Any]:
     """The trial's own clock-offset estimate where its attitude moves enough (sidecar keys).
 
-    Only where the static dP moves at least ``MIN_STATIC_RATE_PA_S`` (rms, Pa/s) are the
-    counts play-compensated with the calibration's widths and (L2) searched on -+ 80 ms
-    around the offset in use, in 4 ms steps on 50 Hz block means
+    Only where the attitude turns at least ``TRIAL_MIN_ATTITUDE_RATE`` (rms |d g_b / dt|,
+    1/s) are the counts play-compensated with the calibration's widths, an absolute ring's
+    ring mean taken out (:func:`pipeline.estimation.latency.trial_ring_counts`, (L4)), and
+    (L2) searched on -+ 80 ms around the offset in use, in 4 ms steps on 50 Hz block means
     (:mod:`pipeline.estimation.latency` ``TRIAL_*``). Keys
-    ``clock_offset_trial_s``, ``clock_offset_trial_se_s``, ``clock_offset_static_rate_pa_s``
+    ``clock_offset_trial_s``, ``clock_offset_trial_se_s``, ``clock_offset_static_rate_pa_s``,
+    ``clock_offset_attitude_rate`` (the rms rate of g_b [1/s]; None without a pose stream)
     and ``clock_offset_disagrees`` (None where not estimated),
     ``clock_offset_trial_at_edge`` (the minimum on the search's first or last lag: a bound,
     never a disagreement), ``clock_offset_trial_rings`` (the same per ring, with two rings or
@@ -184,6 +186,7 @@ def trial_clock_offset(
         "clock_offset_trial_s": None,
         "clock_offset_trial_se_s": None,
         "clock_offset_static_rate_pa_s": None,
+        "clock_offset_attitude_rate": None,
         "clock_offset_disagrees": None,
         "clock_offset_trial_at_edge": None,
         "clock_offset_trial_rings": None,
@@ -200,7 +203,9 @@ def trial_clock_offset(
     ]
     rate = latency.static_rate_pa_s(stamps, t_pose, g_pose, campaign.vehicle, max_gap, h_pose)
     out["clock_offset_static_rate_pa_s"] = rate
-    if rate < latency.MIN_STATIC_RATE_PA_S:  # too little motion: no search
+    turn = latency.attitude_rate([t for _, t in stamps], t_pose, g_pose, max_gap)
+    out["clock_offset_attitude_rate"] = turn
+    if turn < latency.TRIAL_MIN_ATTITUDE_RATE:  # too little motion: no search
         return out
     rc = []
     for rd in rings:
@@ -213,8 +218,11 @@ def trial_clock_offset(
             c = compensated_counts(
                 c, w, np.nan_to_num(slope, nan=1.0), corr.play_weight, latency.SMOOTH_FULL
             )
-        t_d, c_d = latency.decimate(rd.t_ns, c, latency.TRIAL_DECIMATE)
-        rc.append(latency.RingCounts(rd.ring, t_d.astype(np.int64), c_d))
+        ring_counts = latency.trial_ring_counts(rd.ring, rd.t_ns, c, slope)
+        if ring_counts is not None:
+            rc.append(ring_counts)
+    if not rc:
+        return out
     span, step = latency.TRIAL_RANGE_S, latency.TRIAL_STEP_S
     grid = corr.clock_offset_s + np.arange(-span, span + step / 2, step)
     doc = read_calibration_doc(calibration_path) if doc is None else doc
