@@ -105,6 +105,40 @@ class PoseFields:
         return self == PoseFields()
 
 
+#: the keys of ``[topics.fields.plate]``, ``.controller`` and ``.events`` (besides ``stamp``):
+#: manifest key -> the ingest column it fills (docs/ingest.md "Field mapping"), and whether
+#: that column is a number (else a string)
+STREAM_FIELD_KEYS: dict[str, dict[str, tuple[str, bool]]] = {
+    "plate": {"position": ("position_m", True)},
+    "controller": {
+        "mode": ("mode", False),
+        "setpoint": ("setpoint_y_m", True),
+        "command": ("command_force_n", True),
+    },
+    "events": {"label": ("label", False)},
+}
+
+
+@dataclass(frozen=True)
+class StreamFields:
+    """Where the plate's, the controller's or the events' values are in their messages
+    (``[topics.fields.plate]``, ``.controller``, ``.events``; docs/manifest.md).
+
+    Attributes:
+        paths: (ingest column, field path) of every value given; a column not given keeps the
+            default layout's field (docs/ingest.md "Field mapping").
+        stamp: as :attr:`RingFields.stamp`.
+    """
+
+    paths: tuple[tuple[str, str], ...] = ()
+    stamp: str = "auto"
+
+    @property
+    def is_default(self) -> bool:
+        """True when nothing is configured."""
+        return self == StreamFields()
+
+
 @dataclass(frozen=True)
 class Ring:
     """One ring of pressure modules around the hull.
@@ -276,6 +310,14 @@ class Topics:
     controller: str
     events: str
     pose_fields: PoseFields = PoseFields()
+    plate_fields: StreamFields = StreamFields()
+    controller_fields: StreamFields = StreamFields()
+    events_fields: StreamFields = StreamFields()
+
+    def fields_of(self, role: str) -> StreamFields:
+        """The mapping of ``plate``, ``controller`` or ``events``."""
+        out: StreamFields = getattr(self, f"{role}_fields")
+        return out
 
 
 @dataclass(frozen=True)
@@ -680,10 +722,13 @@ def load_campaign(path: str | Path, check_logs: bool = True) -> Campaign:
     tp = TableReader(
         file, "topics", top.raw("topics", {}), set(DEFAULT_TOPICS) | {"rings", "fields"}
     )
-    ring_fields, pose_fields = _fields(file, tp.raw("fields", {}))
+    ring_fields, pose_fields, stream_fields = _fields(file, tp.raw("fields", {}))
     topics = Topics(
         **{k: tp.string(k, v) for k, v in DEFAULT_TOPICS.items()},
         pose_fields=pose_fields or PoseFields(),
+        plate_fields=stream_fields.get("plate", StreamFields()),
+        controller_fields=stream_fields.get("controller", StreamFields()),
+        events_fields=stream_fields.get("events", StreamFields()),
     )
     ring_topics = tp.raw("rings", {})
     if not isinstance(ring_topics, Mapping) or not all(
@@ -947,12 +992,26 @@ def _ring_fields_table(
     )
 
 
+def _stream_fields(file: str, role: str, table: Any, prefix: str) -> StreamFields:
+    """``[<prefix>.fields.<role>]`` of the plate, controller or events (STREAM_FIELD_KEYS)."""
+    keys = STREAM_FIELD_KEYS[role]
+    r = TableReader(file, f"{prefix}.fields.{role}", table, set(keys) | {"stamp"})
+    paths = tuple((keys[k][0], _path(r, k)) for k in keys if r.has(k))
+    return StreamFields(paths=paths, stamp=_stamp(r))
+
+
 def _fields(
     file: str, table: Any, prefix: str = "topics", units: Mapping[str, str] | None = None
-) -> tuple[dict[str, RingFields], PoseFields | None]:
-    """``[<prefix>.fields]``: per-ring mappings (by ring name) and the pose mapping (None when
-    not given). ``units``: each ring's unit where ``unit`` is not given (default counts)."""
-    fr = TableReader(file, f"{prefix}.fields", table, {"rings", "pose"})
+) -> tuple[dict[str, RingFields], PoseFields | None, dict[str, StreamFields]]:
+    """``[<prefix>.fields]``: per-ring mappings (by ring name), the pose mapping (None when
+    not given) and the plate's, controller's and events' (by role, those given). ``units``:
+    each ring's unit where ``unit`` is not given (default counts)."""
+    fr = TableReader(file, f"{prefix}.fields", table, {"rings", "pose", *STREAM_FIELD_KEYS})
+    streams = {
+        role: _stream_fields(file, role, fr.raw(role), prefix)
+        for role in STREAM_FIELD_KEYS
+        if fr.has(role)
+    }
     rings_t = fr.raw("rings", {})
     rr = TableReader(
         file,
@@ -979,7 +1038,7 @@ def _fields(
             frame_id=_path(pr, "frame_id") if pr.has("frame_id") else None,
             stamp=_stamp(pr),
         )
-    return rings, pose
+    return rings, pose, streams
 
 
 def _known_rings(file: str, key: str, given: Mapping[str, Any], names: list[str]) -> None:
@@ -1068,12 +1127,15 @@ def _log_layout(
     tp = TableReader(file, key, table, set(DEFAULT_TOPICS) | {"rings", "fields"})
     names = [r.name for r in rings]
     units = {r.name: r.unit for r in rings}
-    ring_fields, pose_fields = _fields(file, tp.raw("fields", {}), key, units)
+    ring_fields, pose_fields, stream_fields = _fields(file, tp.raw("fields", {}), key, units)
     _known_rings(file, f"{key}.fields.rings", ring_fields, names)
     ring_topics = _ring_topic_table(file, tp, names)
     new_topics = Topics(
         **{k: tp.string(k, getattr(topics, k)) for k in DEFAULT_TOPICS},
         pose_fields=topics.pose_fields if pose_fields is None else pose_fields,
+        plate_fields=stream_fields.get("plate", topics.plate_fields),
+        controller_fields=stream_fields.get("controller", topics.controller_fields),
+        events_fields=stream_fields.get("events", topics.events_fields),
     )
     out = []
     for r in rings:

@@ -17,7 +17,7 @@ import numpy as np
 import numpy.typing as npt
 import orjson
 
-from pipeline.config import PoseFields, RingFields
+from pipeline.config import PoseFields, RingFields, StreamFields
 from pipeline.io.json_fixed import decode_ring
 from pipeline.io.mcap_scan import Channel
 
@@ -31,7 +31,7 @@ LAYOUT_HINT = (
     "llpipe inspect LOG suggests them)"
 )
 #: a configured message layout (docs/manifest.md), or None for the default of docs/ingest.md
-Layout = RingFields | PoseFields | None
+Layout = RingFields | PoseFields | StreamFields | None
 
 
 class DecodeError(Exception):
@@ -230,6 +230,13 @@ def _custom_pose(layout: Layout) -> PoseFields | None:
     return None
 
 
+def _custom_stream(role: str, layout: Layout) -> StreamFields | None:
+    """The plate's, controller's or events' layout when field paths are configured."""
+    if role in ("plate", "controller", "events") and isinstance(layout, StreamFields):
+        return layout if layout.paths else None
+    return None
+
+
 def _default_layout(role: str, layout: Layout) -> bool:
     """True when ``role`` is decoded by the default layout of docs/ingest.md (time included)."""
     if layout is None:
@@ -296,6 +303,11 @@ def decode_json(
         from pipeline.io.mcap_layout import pose_columns
 
         return pose_columns(objs, t, pose_layout, "frame_id")
+    stream_layout = _custom_stream(role, layout)
+    if stream_layout is not None:
+        from pipeline.io.mcap_layout import stream_columns
+
+        return stream_columns(objs, t, role, stream_layout)
     if role == "ring":
         try:
             rows = _fields(objs, t, ["counts"])["counts"]
@@ -313,6 +325,18 @@ def decode_json(
         for n, c in zip(names, ["x_m", "y_m", "z_m", "qx", "qy", "qz", "qw"], strict=True):
             cols[c] = _floats(fs[n], n, t)
         return cols
+    if role in ("plate", "controller", "events"):
+        try:
+            return _json_stream(objs, t, role)
+        except DecodeError as err:  # another layout? [topics.fields.<role>] names it
+            if "missing" not in err.what:
+                raise
+            raise DecodeError(err.what + LAYOUT_HINT, err.t_ns) from err
+    raise ValueError(f"unknown role {role!r}")
+
+
+def _json_stream(objs: Sequence[Any], t: IntArray, role: str) -> Columns:
+    """The plate's, controller's or events' columns of JSON objects in the default layout."""
     if role == "plate":
         return {
             "t_ns": t,
@@ -326,9 +350,7 @@ def decode_json(
             "setpoint_y_m": _floats(fs["setpoint_y_m"], "setpoint_y_m", t),
             "command_force_n": _floats(fs["command_force_n"], "command_force_n", t),
         }
-    if role == "events":
-        return {"t_ns": t, "label": _strings(_fields(objs, t, ["label"])["label"], "label", t)}
-    raise ValueError(f"unknown role {role!r}")
+    return {"t_ns": t, "label": _strings(_fields(objs, t, ["label"])["label"], "label", t)}
 
 
 # ---- ROS 2 -----------------------------------------------------------------------------------
@@ -398,6 +420,11 @@ def decode_ros2(
         from pipeline.io.mcap_layout import pose_columns
 
         return pose_columns(msgs, t, pose_layout, "header.frame_id")
+    stream_layout = _custom_stream(role, layout)
+    if stream_layout is not None:
+        from pipeline.io.mcap_layout import stream_columns
+
+        return stream_columns(msgs, t, role, stream_layout)
     try:
         if role == "ring":
             out = np.empty((len(msgs), n_modules), np.float64)
@@ -441,6 +468,6 @@ def decode_ros2(
             vals = [m.label if hasattr(m, "label") else m.data for m in msgs]
             return {"t_ns": t, "label": np.array([str(v) for v in vals], dtype=object)}
     except AttributeError as err:
-        hint = LAYOUT_HINT if role in ("ring", "pose") else ""
+        hint = LAYOUT_HINT
         raise DecodeError(f"message lacks a field the mapping needs: {err}{hint}") from err
     raise ValueError(f"unknown role {role!r}")

@@ -1,8 +1,9 @@
 """Decoding by a configured message layout (``[topics.fields]``, docs/manifest.md).
 
 Works on messages already parsed (JSON objects or ``mcap_ros2`` messages): the sample time from
-the configured stamp rule, a ring's values and validity flags from their field paths, and the
-pose's position, orientation and frame from theirs. The default layouts of docs/ingest.md stay
+the configured stamp rule, a ring's values and validity flags from their field paths, the
+pose's position, orientation and frame from theirs, and the plate's, controller's and events'
+values from theirs. The default layouts of docs/ingest.md stay
 in :mod:`pipeline.io.mcap_decode` (fast paths); this module is used only for a configured one.
 """
 
@@ -14,7 +15,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from pipeline.config import PoseFields, RingFields
+from pipeline.config import STREAM_FIELD_KEYS, PoseFields, RingFields, StreamFields
 from pipeline.io import field_path
 from pipeline.io.mcap_decode import DecodeError
 
@@ -163,3 +164,60 @@ def pose_columns(
     for j, c in enumerate(["x_m", "y_m", "z_m", "qx", "qy", "qz", "qw"]):
         cols[c] = vals[:, j].copy()
     return cols
+
+
+#: the default layout's field of a column where the messages' type has it under another name
+#: (docs/ingest.md: ``std_msgs/msg/Float64`` plate, ``std_msgs/msg/String`` events)
+_STREAM_FALLBACK = {"position_m": "data", "label": "data"}
+
+
+def stream_columns(
+    objs: Sequence[Any], t: IntArray, role: str, fields: StreamFields
+) -> dict[str, Any]:
+    """The columns of ``plate``, ``controller`` or ``events`` messages by ``fields``
+    (``position_m``; ``mode``, ``setpoint_y_m``, ``command_force_n``; ``label``): a column
+    whose path is not given is read from the default layout's field (docs/ingest.md).
+
+    Raises:
+        DecodeError: a path is missing in a message, or a value is not a number (not a string
+            for ``mode`` and ``label``), naming the manifest key and the path.
+    """
+    given = dict(fields.paths)
+    cols: dict[str, Any] = {"t_ns": t}
+    for key, (col, numeric) in STREAM_FIELD_KEYS[role].items():
+        text = given.get(col, col)
+        path = field_path.parse(text)
+        fallback = _STREAM_FALLBACK.get(col) if col not in given else None
+        what = f"{role}.{key} = {text!r}" if col in given else f"{role} field {text!r}"
+        vals: list[Any] = []
+        for i, o in enumerate(objs):
+            try:
+                v = field_path.get(o, path)
+            except field_path.FieldPathError as err:
+                if fallback is None:
+                    raise DecodeError(f"{what}: {err}", int(t[i])) from err
+                try:
+                    v = field_path.get(o, field_path.parse(fallback))
+                except field_path.FieldPathError:
+                    raise DecodeError(f"{what}: {err}", int(t[i])) from err
+            vals.append(v)
+        if numeric:
+            bad = next((i for i, v in enumerate(vals) if not _is_number(v)), None)
+            if bad is not None:
+                raise DecodeError(f"{what} is not a number", int(t[bad]))
+            cols[col] = np.array([np.nan if v is None else v for v in vals], np.float64)
+        else:
+            bad = next((i for i, v in enumerate(vals) if not isinstance(v, str)), None)
+            if bad is not None:
+                raise DecodeError(f"{what} is not a string", int(t[bad]))
+            cols[col] = np.array(vals, dtype=object)
+    return cols
+
+
+def _is_number(v: Any) -> bool:
+    """A number or null (JSON null is NaN), never a boolean."""
+    if v is None:
+        return True
+    if isinstance(v, bool | np.bool_):
+        return False
+    return isinstance(v, int | float | np.integer | np.floating)

@@ -528,6 +528,8 @@ def ingest_into(log: Path, campaign: Campaign, out_dir: Path, recover: bool) -> 
                 layout: Layout = ring.fields if ring is not None else None
                 if role == "pose":
                     layout = campaign.topics.pose_fields
+                elif ring is None:
+                    layout = campaign.topics.fields_of(role)
                 cols = decoders.decode(ch, role, payloads, log_times, k, layout)
                 if ring is not None:
                     cols = _ring_columns(cols, ring)
