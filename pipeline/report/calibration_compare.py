@@ -1,7 +1,8 @@
 """The previous calibration drawn beside this one: slopes, offsets, loop widths and lag curve.
 
 One figure for the calibration page (docs/calibration.md "The report page"): per ring a column
-of three panels, the slope [counts/Pa], the offset [counts] and the hysteresis loop width [Pa]
+of three panels, the slope [counts/Pa], the offset [counts] (in the ring's unit for a ring
+logged in a pressure unit, :mod:`pipeline.report.units`) and the hysteresis loop width [Pa]
 of every module, this calibration as filled dots and the previous one as hollow dots beside
 them, each with its +-2 standard-error bar (a 95 % interval); a width the calibration could not
 identify is drawn as its upper bound, a down-pointing triangle. A last panel overlays the two
@@ -20,6 +21,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from pipeline.report.style import OKABE_ITO, RC
+from pipeline.report.units import in_unit, ring_unit
 
 #: (JSON key, standard-error key, axis label) of the coefficient panels, top to bottom.
 PANELS = (
@@ -103,7 +105,8 @@ def _comparison_figure(
     grid = fig.add_gridspec(nrows, len(rings))
     now, before = str(doc["calibration"]), str(previous["calibration"])
     for j, ring in enumerate(rings):
-        for i, (key, se_key, ylabel) in enumerate(panels):
+        for i, (key, se_key, label) in enumerate(panels):
+            ylabel = in_unit(label, ring_unit(doc["sensors"], ring))
             ax = fig.add_subplot(grid[i, j])
             _draw(
                 ax,

@@ -53,6 +53,7 @@ from pipeline.report.style import (
     new_figure,
     save_figure,
 )
+from pipeline.report.units import COUNTS, in_unit, reading_word, ring_unit
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -348,11 +349,15 @@ def _min_weight(s: dict[str, Any]) -> float:
     return float(min(w)) if w else math.nan
 
 
-def _html_table(df: pd.DataFrame, formats: dict[str, str], left: tuple[str, ...] = ()) -> str:
-    head = "".join(
-        f'<th class="{"l" if c in left else ""}">{html.escape(HEADINGS.get(str(c), str(c)))}</th>'
-        for c in df.columns
-    )
+def _html_table(
+    df: pd.DataFrame, formats: dict[str, str], left: tuple[str, ...] = (), unit: str = COUNTS
+) -> str:
+    """An HTML table of ``df``, headed by :data:`HEADINGS` in the readings' ``unit``."""
+
+    def heading(c: object) -> str:
+        return html.escape(in_unit(HEADINGS.get(str(c), str(c)), unit))
+
+    head = "".join(f'<th class="{"l" if c in left else ""}">{heading(c)}</th>' for c in df.columns)
     body = []
     scales = {c: column_scale(df[c].tolist()) for c in formats if c in df}
     for row in df.itertuples(index=False):
@@ -543,7 +548,8 @@ def module_grid_figure(
                 )
     if t0_ns is not None:
         bottoms[0].set_title("hold numbers over the residuals", fontsize=7, loc="left")
-    fig.suptitle(f"{doc['calibration']}: {ring}, counts vs static dP and residuals")
+    word = reading_word(ring_unit(doc["sensors"], ring))
+    fig.suptitle(f"{doc['calibration']}: {ring}, {word} vs static dP and residuals")
     return fig
 
 
@@ -697,9 +703,10 @@ def module_reasons(
             rows["offset_change_counts"],
             strict=True,
         ):
+            unit = ring_unit(doc["sensors"], str(ring))
             out.setdefault((str(ring), int(sensor)), []).append(
                 f"changed since the previous calibration by {float(ds):+.2f} % in "
-                f"slope and {float(do):+.1f} counts in offset"
+                f"slope and {float(do):+.1f} {unit} in offset"
             )
     return out
 
@@ -966,6 +973,7 @@ def render_page(
         "r2": ".4f",
     }
     for i, ring in enumerate(rings):
+        unit = ring_unit(doc["sensors"], ring)
         tab = coefficient_table(doc, ring, verdicts)
         label = {0: "Supplementary Table 2", 1: "Supplementary Table 3"}.get(i, "Table")
         if i < 2:  # the CSV says what the page says: the verdict in the same words
@@ -993,8 +1001,9 @@ def render_page(
         )
         parts += [
             f"<h2>{label}: {html.escape(ring)} coefficients</h2>",
-            "<p class='muted'>counts = offset + slope · dP; γ from body +z towards +y.</p>",
-            _html_table(tab, fmt, left=("gamma",)),
+            f"<p class='muted'>{html.escape(reading_word(unit))} = offset + slope · dP; "
+            "γ from body +z towards +y.</p>",
+            _html_table(tab, fmt, left=("gamma",), unit=unit),
             "<p class='muted'>Uncertainty (the hold is the unit: Huber line through the hold "
             "means, delete-one-hold jackknife, ±2 se is a 95 % interval), residuals and "
             "sample counts; a hold weight below 1 marks a hold the fit down-weighted:</p>",
@@ -1009,6 +1018,7 @@ def render_page(
                     "residual_rms_pa": ".2f",
                     "dp_spread_pa": ".0f",
                 },
+                unit=unit,
             ),
         ]
     if any("hysteresis_width_pa" in s for s in doc["sensors"]):
@@ -1037,7 +1047,8 @@ def render_page(
             figures[f"supp_fig5_{name}"] = fig5_figure(doc, ring, fig5_s, pts[fig5_s["module"]])
         parts += [
             f"<h2>Fits: {html.escape(ring)}</h2>",
-            "<p class='muted'>Top: logged counts of every hold sample against the static "
+            f"<p class='muted'>Top: logged {reading_word(ring_unit(doc['sensors'], ring))} "
+            "of every hold sample against the static "
             "pressure difference of its hold, with the stored line. Bottom: residuals over "
             "time on one scale for every module (dashed: ±2 residual RMS; the numbers are the "
             "holds of Supplementary Table 4); a slope at the start of a hold means the fluid "
@@ -1085,7 +1096,8 @@ def render_page(
         parts.append(
             f"<p>Against <code>{html.escape(previous_note)}</code>; flagged when the slope "
             f"changes by more than {100 * DRIFT_SLOPE_REL:g} % or the offset by more than "
-            f"{DRIFT_OFFSET_COUNTS:g} counts, and by more than twice the two calibrations' "
+            f"{DRIFT_OFFSET_COUNTS:g} {ring_unit(doc['sensors'])}, and by more than twice the "
+            "two calibrations' "
             "combined standard error. An offset drift alone does not bias the forces (the "
             "quiet window of each trial zeroes it: it costs 0 N); a slope drift does, and "
             f"needs a look when its cost on the trials served is {COST_LOOK_N:g} N or more "
@@ -1109,6 +1121,7 @@ def render_page(
                     "slope_cost_n": ".2f",
                 },
                 left=("ring",),
+                unit=ring_unit(doc["sensors"]),
             )
         )
         parts += [

@@ -184,8 +184,9 @@ CATALOGUE: tuple[ItemSpec, ...] = (
     _tab(
         "supp-table-2",
         "Calibration coefficients, ring 1",
-        "Per module of ring 1: azimuth gamma [deg], slope [counts/Pa], offset [counts] and R^2 "
-        "of the calibration fit, per calibration (reproduces Supplementary Table 2).",
+        "Per module of ring 1: azimuth gamma [deg], slope [counts/Pa], offset [counts] (a ring "
+        "logged in a pressure unit: in that unit, with its gain [Pa/Pa] and offset [Pa]) and "
+        "R^2 of the calibration fit, per calibration (reproduces Supplementary Table 2).",
         "supp_table2_*",
     ),
     _tab(

@@ -412,3 +412,35 @@ def test_a_width_not_identified_is_said_so_with_its_bound() -> None:
         == "23.1 ± 1.2"
     )
     assert width_text({"hysteresis_width_pa": None}) == ""
+
+
+def test_a_pa_ring_is_never_labelled_in_counts() -> None:
+    """Issue 29 ("known and left"): the table headings, the line above them and the module
+    grid's title of a ring logged in Pa say Pa; a counts ring's still say counts."""
+    from pipeline.report.calibration_page import HEADINGS, _html_table, coefficient_table
+    from pipeline.report.calibration_compare import PANELS
+    from pipeline.report.units import in_unit, reading_word, ring_unit
+
+    sensor = {
+        "ring": "r",
+        "module": 1,
+        "gamma_rad": 0.5,
+        "slope_counts_per_pa": 1.0,
+        "offset_counts": 101325.0,
+        "r2": 0.99,
+        "status": "ok",
+    }
+    pa = sensor | {"unit": "Pa", "slope_pa_per_pa": 1.0, "offset_pa": 101325.0}
+    tab = coefficient_table({"sensors": [pa]}, "r")
+    page = _html_table(tab, {}, unit=ring_unit([pa], "r"))
+    assert "counts" not in page
+    assert "slope [Pa/Pa]" in page and "offset [Pa]" in page
+    plain = _html_table(coefficient_table({"sensors": [sensor]}, "r"), {})
+    assert "slope [counts/Pa]" in plain and "offset [counts]" in plain
+    # every heading and panel label written for counts has a Pa form without the word
+    for label in [*HEADINGS.values(), *(p[2] for p in PANELS)]:
+        assert "counts" not in in_unit(label, "hPa"), label
+    assert reading_word("Pa") == "readings [Pa]" and reading_word("counts") == "counts"
+    # two rings in different units: neither unit claimed for both
+    assert ring_unit([pa, sensor | {"ring": "q"}]) == "reading"
+    assert ring_unit([pa, sensor | {"ring": "q"}], "q") == "counts"
