@@ -10,11 +10,11 @@ calibrations) through ``make forces``, checked against ``RAW/truth``.
 
 Acceptance: vehicle NRMSE <= 5 %, +-2 sigma coverage 85-99 % of each trial's disturbed
 samples, no false clock or monitor alarm. The short calibrations' clock offsets (measured
-32.9 +- 3.9 and 32.3 +- 2.5 ms against the true 37 ms, seed 0) leave a latency error
-that the high-frequency trials' fast motion turns into force error, so the first two bars
-are strict xfails with the measured numbers (full length, seed 0, for comparison: clock
-34.4 +- 3.0 and 35.1 +- 1.5 ms; vehicle NRMSE 3.2-4.3 % on the low trials, 5.9-11.8 % on
-the high ones; coverage 96.8-100 %).
+32.9 +- 4.3 and 32.3 +- 2.6 ms against the true 37.2 ms, seed 0) leave a latency error
+that the high-frequency trials' fast motion turns into force error, so the NRMSE bar and the
+upper coverage bar are strict xfails with the measured numbers (full length, seed 0, for
+comparison, before issue 29's trial check: clock 34.4 +- 3.0 and 35.1 +- 1.5 ms; vehicle
+NRMSE 3.2-4.3 % on the low trials, 5.9-11.8 % on the high ones; coverage 96.8-100 %).
 """
 
 from __future__ import annotations
@@ -78,9 +78,12 @@ def test_no_false_clock_or_monitor_warning(run: tuple[Path, Campaign]) -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="measured (seed 0): vehicle NRMSE 4.5-7.2 % on the low trials, 10.0-19.9 % on the "
-    "high ones (bar 5 %): the short calibrations' clock offsets 32.9 +- 3.9 and 32.3 +- 2.5 ms "
-    "against the true 37 ms",
+    reason="measured (seed 0, after issue 29's trial check): vehicle NRMSE 5.7-11.3 % on the "
+    "low trials, 10.2-18.0 % on the high ones (bar 5 %). The clock: the short calibrations' "
+    "offsets 32.9 +- 4.3 and 32.3 +- 2.6 ms against the true 37.2 ms; dynamic and forces "
+    "rerun with the true offset give 5.2 (passive-1), 3.9, 3.3, 3.0, 2.7, 2.7, 1.9 %. Both "
+    "calibrations low by 4-5 ms (the linear search alone gives the same; with the ring mean "
+    "out, L4, 44.0 +- 3.3 and 36.1 +- 16.7 ms: the holds' depths are what fix it)",
 )
 def test_vehicle_force_within_5_percent(run: tuple[Path, Campaign]) -> None:
     shares = _per_trial(*run)
@@ -94,9 +97,10 @@ def test_band_holds_at_least_85_percent(run: tuple[Path, Campaign]) -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="measured (seed 0): the band holds 98.7-100 % of each trial's samples (bar 99 %): "
-    "the calibrations' clock SEs (2.5-3.9 ms) and the width bounds of the modules' "
-    "(absent) play dominate the stated error",
+    reason="measured (seed 0, after issue 29's trial check): the band holds 100 % of every "
+    "trial's samples (bar 99 %): the stated F_y SE is 0.89-1.29 N rms against errors of "
+    "0.50-1.45 N; in pid-high-1's budget the width bounds of the modules' (absent) play give "
+    "0.77 N, the clock SE (2.6 ms) 0.52 N, the calibration 0.35 N of 1.00 N",
 )
 def test_band_holds_at_most_99_percent(run: tuple[Path, Campaign]) -> None:
     shares = _per_trial(*run)
