@@ -281,11 +281,14 @@ def clock_figure(tab: pd.DataFrame) -> Figure:
     ax.set_xlim(-0.6, len(trials) - 0.4)
     ax.set_ylabel("pressure clock − mocap clock [ms]")
     ax.set_xlabel("trial (n/e: not estimated, attitude too slow) [-]")
+    from pipeline.estimation.latency import DISAGREE_EARLY_S, DISAGREE_MIN_S, DISAGREE_SIGMAS
+
     n_dis = int((tab["check"] == "disagrees with the calibration").sum())
     n_est = int(np.isfinite(tab["trial_offset_ms"]).sum())
     ax.set_title(
         f"Clock check: {n_est} trial estimates (trial x ring), {n_dis} disagree with the "
-        "calibration (more than 3 combined se and 40 ms)",
+        f"calibration (more than {DISAGREE_SIGMAS:g} combined se and {1e3 * DISAGREE_MIN_S:g} ms "
+        f"later or {1e3 * DISAGREE_EARLY_S:g} ms earlier)",
         fontsize=9,
     )
     ax.legend(loc="upper left", fontsize=7, ncols=len(rings) + 2)
