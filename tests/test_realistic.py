@@ -289,7 +289,7 @@ def test_trial_clock_offset_check_catches_a_60_ms_error(run: Run) -> None:
     """A calibration 60 ms late is caught in every fast trial, the rings together and each
     alone. Measured (seed 3): the trials read 51-64 ms against the true 37 ms, the flow's bias
     (docs/dynamic-forces.md "Trial clock check": their roll is the wave's damped response, so
-    the wave's mode-1 pressure reads as a late clock, never an early one), and 36-48 ms early
+    the wave's mode-1 pressure reads as a late clock for this vehicle, (L5)), and 36-48 ms early
     against the late calibration, beyond the early margin of 20 ms."""
     for name in TRIALS:
         t = run.campaign.trial(name)

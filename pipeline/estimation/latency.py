@@ -89,16 +89,18 @@ TRIAL_STEP_S = 0.004
 TRIAL_DECIMATE = 4
 #: a trial's estimate disagrees with its calibration's beyond this many combined SEs ...
 DISAGREE_SIGMAS = 3.0
-#: ... and beyond this many seconds later than it: a trial's estimate is biased late by the
-#: dynamic pressure of the flow that drives its motion, which no attitude regressor
-#: separates from a lag ((L5) of :func:`disagrees`; measured on the fast trials of the
-#: example campaigns, each ring alone: +6 to +35 ms, the clean absolute campaign seed 0 and
-#: the short realistic differential one seed 3; docs/dynamic-forces.md "Trial clock check"),
+#: ... and beyond this many seconds later than it: a trial's estimate is biased (late, for the
+#: example vehicle) by the dynamic pressure of the flow that drives its motion, which no
+#: attitude regressor separates from a lag ((L5) of :func:`disagrees`; measured on the fast
+#: trials of the example campaigns, each ring alone: +6 to +35 ms, the clean absolute campaign
+#: seed 0 and the short realistic differential one seed 3; docs/dynamic-forces.md "Trial
+#: clock check"),
 #: so the check is for gross faults (a clock resync, a wrong offset), not for milliseconds
 DISAGREE_MIN_S = 0.04
-#: ... or beyond this many seconds earlier than it: the flow's bias is never early (L5), so a
-#: clock whose offset in use is too late (a calibration 60 ms late reads 25-54 ms early in
-#: those trials) is caught on this side with this smaller margin
+#: ... or beyond this many seconds earlier than it: the flow's bias has the vehicle's sign
+#: (L5), late for the example vehicle, so a clock whose offset in use is too late (a
+#: calibration 60 ms late reads 25-54 ms early in those trials) is caught on this side with
+#: this smaller margin
 DISAGREE_EARLY_S = 0.02
 
 
@@ -609,18 +611,24 @@ def disagrees(trial: LatencyEstimate, cal_offset_s: float, cal_se_s: float) -> b
     SEs and :data:`DISAGREE_EARLY_S` earlier; never for an estimate at the edge of its grid
     (a bound, not an estimate).
 
-    The margins are unequal because the flow's bias has a sign. A trial's attitude is the
-    flow's damped response (a roll phi'' + 2 zeta w phi' + w^2 phi = g a, driven by the flow
-    acceleration a), and the modules read the flow's pressure C a in the static pressure's
-    pattern (mode 1, B phi per radian). A lag tau adds -tau B phi'; the least squares (L2)
-    at one frequency w of the drive, with H = g / (w^2 - w'^2 + 2 i zeta w w') the roll's
-    response, find the tau that best explains C a as -tau B phi':
+    The margins are unequal because the flow's bias has a sign, the vehicle's. A trial's
+    attitude is the flow's damped response (a roll phi'' + 2 zeta w phi' + w^2 phi = g_r a,
+    driven by the flow acceleration a), and the modules read the flow's pressure C a in the
+    static pressure's pattern (mode 1; C and the roll gain g_r in that pattern's sign). At one
+    drive frequency w', a / phi = (w^2 - w'^2 + 2 i zeta w w') / g_r: the reading's part in
+    phase with phi goes into the fitted slope s (B + C (w^2 - w'^2) / g_r, B the static
+    pressure per radian) and its part in quadrature is what a lag adds, -s w' tau phi:
 
-        tau_b = C Im(1 / H) / (w' B) = 2 zeta w C / (g B)  >= 0                          (L5)
+        tau_b = -2 zeta w C / (g_r s)                                                    (L5)
 
-    whatever the drive's frequency w': a positively damped attitude reads the flow's pressure
-    as a *late* clock (for the example vehicle's roll, zeta = 0.12 at 0.55 Hz, C / (g B) =
-    (1 + C_a) / (g_earth g_r), 29 ms; measured +6 to +35 ms, :data:`DISAGREE_MIN_S`).
+    whatever w' (to first order in w' tau; a broadband drive: the same sign, within 50 %,
+    tests/estimation/test_latency_trial.py against a brute-force search). Its sign is that of
+    -C / g_r, fixed by where the flow's force rolls the hull, not by the trial: the example
+    vehicle's (a passively stable hull rolled by the pressure-gradient force at its centre of
+    buoyancy) is late, |tau_b| = 2 zeta w (1 + C_a) / (g g_r) = 29 ms (zeta = 0.12 at
+    0.55 Hz, C / B = (1 + C_a) / g); measured +6 to +35 ms in every fast trial of the example
+    campaigns (:data:`DISAGREE_MIN_S`). A vehicle that reads early would need the margins
+    the other way round.
     """
     if trial.at_edge or not (math.isfinite(trial.offset_s) and math.isfinite(cal_offset_s)):
         return False

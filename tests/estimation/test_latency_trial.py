@@ -162,3 +162,47 @@ def test_the_flows_late_bias_is_no_alarm_and_a_late_calibration_is() -> None:
     (the trial then reads 25 ms early) does not."""
     assert not latency.disagrees(_estimate(0.035, 0.002), 0.0, 0.001)
     assert latency.disagrees(_estimate(0.035, 0.002), 0.06, 0.001)
+
+
+@pytest.mark.parametrize(
+    ("c_sign", "drive"), [(-1.0, 0.6), (-1.0, 0.3), (1.0, 0.6), (-1.0, None), (1.0, None)]
+)
+def test_a_flow_driven_roll_reads_the_flows_pressure_as_the_lag_of_l5(
+    c_sign: float, drive: float | None
+) -> None:
+    """(L5) against a brute-force search: a roll phi'' + 2 zeta w phi' + w^2 phi = g_r a driven
+    by a flow acceleration a, a reading B phi + C a at the true clock (lag 0), and the lag of
+    least squares found lag by lag (phi interpolated at t - tau, a free slope and offset per
+    lag): a wave of any one frequency reads -2 zeta w C / (g_r s) (s the slope it fits; to
+    2 ms), a broadband drive (``None``) the same sign and within 50 % (the first-order
+    formula: its phi'' part is no longer one slope's)."""
+    from scipy import signal
+
+    rng = np.random.default_rng(7)
+    dt, n = 0.005, 40_000
+    t = np.arange(n) * dt
+    if drive is not None:
+        a = 0.2 * np.sin(2 * np.pi * drive * t) * np.clip(t / 20.0, 0, 1)
+    else:
+        a = signal.lfilter(*signal.butter(2, 2.0, fs=1 / dt), rng.normal(size=n))
+    zeta, w, g_r = 0.12, 2 * np.pi * 0.55, 5.858
+    bd, ad, _ = signal.cont2discrete(([g_r], [1.0, 2 * zeta * w, w * w]), dt, method="zoh")
+    phi = signal.lfilter(np.ravel(bd), ad, a)
+    b_pa, c_pa = 981.0, c_sign * 200.0  # rho g R [Pa/rad]; (1 + C_a) rho R [Pa per m/s^2]
+    y = b_pa * phi + c_pa * a
+    keep = slice(8000, n - 200)
+    lags = np.arange(-0.08, 0.08 + 1e-9, 0.001)
+    rss, slopes = [], []
+    for tau in lags:
+        x = np.interp(t[keep] - tau, t, phi)
+        s, o = np.polyfit(x, y[keep], 1)
+        rss.append(float(np.sum((y[keep] - o - s * x) ** 2)))
+        slopes.append(s)
+    i = int(np.argmin(rss))
+    assert 0 < i < lags.size - 1
+    want = -2 * zeta * w * c_pa / (g_r * slopes[i])
+    if drive is not None:
+        assert lags[i] == pytest.approx(want, abs=0.002), (lags[i], want)
+    else:
+        assert lags[i] == pytest.approx(want, rel=0.5), (lags[i], want)
+    assert np.sign(lags[i]) == -c_sign  # the sign is the vehicle's, -C / g_r

@@ -417,8 +417,8 @@ def test_a_width_not_identified_is_said_so_with_its_bound() -> None:
 def test_a_pa_ring_is_never_labelled_in_counts() -> None:
     """Issue 29 ("known and left"): the table headings, the line above them and the module
     grid's title of a ring logged in Pa say Pa; a counts ring's still say counts."""
-    from pipeline.report.calibration_page import HEADINGS, _html_table, coefficient_table
     from pipeline.report.calibration_compare import PANELS
+    from pipeline.report.calibration_page import HEADINGS, _html_table, coefficient_table
     from pipeline.report.units import in_unit, reading_word, ring_unit
 
     sensor = {
