@@ -177,3 +177,28 @@ def test_each_mistake_is_one_line_naming_the_key(tmp_path: Path, table: str, mes
     with pytest.raises(ConfigError) as err:
         _campaign(tmp_path, "\n" + table)
     assert message in str(err.value) and "\n" not in str(err.value), str(err.value)
+
+
+def test_a_ros2_log_reads_its_streams_by_the_same_mapping(tmp_path: Path) -> None:
+    """ROS 2 messages (a Float64 plate without a header, a controller and an event type with
+    one) read by field paths: the same columns as by the default layout."""
+    from logs import write_ros2_log
+
+    base = _campaign(tmp_path, "")
+    write_ros2_log(tmp_path / "a.mcap", base, LAB_LOG)
+    ingest_log(tmp_path / "a.mcap", base, tmp_path / "default")
+    mapped = (
+        '\n[topics.fields.plate]\nposition = "data"\nstamp = "log"\n'
+        '\n[topics.fields.controller]\nmode = "mode"\ncommand = "command_force_n"\n'
+        'stamp = "header.stamp"\n'
+        '\n[topics.fields.events]\nlabel = "label"\nstamp = "header"\n'
+    )
+    c = _campaign(tmp_path, mapped)
+    ingest_log(tmp_path / "a.mcap", c, tmp_path / "mapped")
+    for table in ("plate", "controller", "events"):
+        want = pq.read_table(tmp_path / "default" / f"{table}.parquet").to_pandas()
+        got = pq.read_table(tmp_path / "mapped" / f"{table}.parquet").to_pandas()
+        assert len(got) > 0 and got.equals(want), table
+    bad = _campaign(tmp_path, mapped.replace('command = "command_force_n"', 'command = "effort"'))
+    with pytest.raises(IngestError, match="controller.command = 'effort': field 'effort' missing"):
+        ingest_log(tmp_path / "a.mcap", bad, tmp_path / "bad")
