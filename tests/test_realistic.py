@@ -285,12 +285,14 @@ def test_trial_clock_offset_check(run: Run) -> None:
             assert out["clock_offset_trial_s"] is None
 
 
-def test_trial_clock_offset_check_catches_a_60_ms_error(run: Run) -> None:
-    """A calibration 60 ms late is caught in every fast trial, the rings together and each
-    alone. Measured (seed 3): the trials read 51-64 ms against the true 37 ms, the flow's bias
-    (docs/dynamic-forces.md "Trial clock check": their roll is the wave's damped response, so
-    the wave's mode-1 pressure reads as a late clock for this vehicle, (L5)), and 36-48 ms early
-    against the late calibration, beyond the early margin of 20 ms."""
+@pytest.mark.parametrize("error_s", [0.06, -0.06])
+def test_trial_clock_offset_check_catches_a_60_ms_error(run: Run, error_s: float) -> None:
+    """A calibration 60 ms late or early is caught in every fast trial, the rings together
+    and each alone. Measured (seed 3): the trials read 51-64 ms against the true 37 ms, the
+    flow's bias (docs/dynamic-forces.md "Trial clock check": their roll is the wave's damped
+    response, so the wave's mode-1 pressure reads as a late clock for this vehicle, (L5)):
+    36-48 ms early against the late calibration, beyond the early margin of 20 ms, and 71-84 ms
+    late against the early one, beyond the late margin of 40 ms and inside the search."""
     for name in TRIALS:
         t = run.campaign.trial(name)
         if t.disturbance != "high":
@@ -301,7 +303,7 @@ def test_trial_clock_offset_check_catches_a_60_ms_error(run: Run) -> None:
         rings, _ = dyn.read_ingest(ingest, run.campaign)
         # a calibration whose offset is 60 ms wrong (a resync since) is caught
         doc = json.loads(calp.read_text())
-        doc["clock_offset_s"] += 0.06
+        doc["clock_offset_s"] += error_s
         bad = calp.with_name("wrong-clock.json")
         bad.write_text(json.dumps(doc))
         wrong = replace(corr, clock_offset_s=doc["clock_offset_s"])
@@ -309,5 +311,6 @@ def test_trial_clock_offset_check_catches_a_60_ms_error(run: Run) -> None:
             ingest, run.campaign, rings, dyn.read_calibration(bad), wrong, bad
         )
         assert out["clock_offset_disagrees"] is True, out
+        assert out["clock_offset_trial_at_edge"] is False, out
         assert all(r["disagrees"] for r in out["clock_offset_trial_rings"].values()), out
         assert out["warnings"]

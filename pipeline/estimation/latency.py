@@ -82,9 +82,11 @@ N_BLOCKS = 12
 #: the realistic example campaign, does not make the widths better)
 SAMPLE_MODES = 1
 #: a trial's search (a check for gross faults, below): -+ this range [s] around the offset in
-#: use, in this grid step [s], on block means of this many samples (50 Hz at 200 Hz): a
-#: quarter of a calibration search's work for a bar of 40 ms
-TRIAL_RANGE_S = 0.08
+#: use, in this grid step [s], on block means of this many samples (50 Hz at 200 Hz): wide
+#: enough that a clock 60 ms early, which the flow's late bias (L5) makes read up to 95 ms
+#: late, is an estimate and not a bound at the grid's edge (0.2 s a trial of the example
+#: campaign)
+TRIAL_RANGE_S = 0.12
 TRIAL_STEP_S = 0.004
 TRIAL_DECIMATE = 4
 #: a trial's estimate disagrees with its calibration's beyond this many combined SEs ...

@@ -169,7 +169,7 @@ def trial_clock_offset(
     Only where the attitude turns at least ``TRIAL_MIN_ATTITUDE_RATE`` (rms |d g_b / dt|,
     1/s) are the counts play-compensated with the calibration's widths, an absolute ring's
     ring mean taken out (:func:`pipeline.estimation.latency.trial_ring_counts`, (L4)), and
-    (L2) searched on -+ 80 ms around the offset in use, in 4 ms steps on 50 Hz block means
+    (L2) searched on -+ 120 ms around the offset in use, in 4 ms steps on 50 Hz block means
     (:mod:`pipeline.estimation.latency` ``TRIAL_*``). Keys
     ``clock_offset_trial_s``, ``clock_offset_trial_se_s``, ``clock_offset_static_rate_pa_s``,
     ``clock_offset_attitude_rate`` (the rms rate of g_b [1/s]; None without a pose stream)
