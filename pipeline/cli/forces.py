@@ -39,4 +39,4 @@ def command(dynamic: Path, campaign: Path, output: Path, calibration: Path | Non
     with writes_inside(output.parent, campaign=campaign):
         result = run(run_forces, dynamic, campaign, output, calibration)
     warn_all(result.warnings)
-    click.echo(f"{output}: {len(result.table)} samples")
+    click.echo(f"{output}: {result.rows} samples")

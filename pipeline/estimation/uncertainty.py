@@ -34,11 +34,12 @@ import numpy as np
 import numpy.typing as npt
 
 from pipeline.config import Campaign, Ring
+from pipeline.estimation.trial_context import TrialContext
 from pipeline.io.contracts import DynamicTable
 from pipeline.physics.fourier import BatchFit, batch_fit, design_matrix, mask_patterns
 from pipeline.physics.model_error import WINDOW_S, model_variance, prior_fraction, visibility
 from pipeline.physics.resample import brackets, chord
-from pipeline.physics.trial_summary import summary_se
+from pipeline.physics.trial_summary import SummarySums
 from pipeline.physics.uncertainty import (
     ErrorModel,
     ForceVariance,
@@ -107,6 +108,11 @@ class UncertaintyResult:
     warnings: list[str] = field(default_factory=list)
     model_error: dict[str, dict[str, Any]] = field(default_factory=dict)
     vehicle_variance: dict[str, ForceVariance] = field(default_factory=dict)
+    #: with a :class:`TrialContext` (a trial in chunks): every force's variance by budget key
+    #: (``ring1_fy``, ``fy``, ...) and each ring's fit residuals at its own samples, which
+    #: the chunked stage sums into the budget and the monitor
+    variances: dict[str, ForceVariance] = field(default_factory=dict)
+    residuals: dict[str, FloatArray] = field(default_factory=dict)
 
 
 def _rms(x: FloatArray) -> float | None:
@@ -124,6 +130,7 @@ def force_uncertainty(
     trial: str = "",
     applied_clock_offset_s: float | None = None,
     fits: Sequence[BatchFit] | None = None,
+    context: TrialContext | None = None,
 ) -> UncertaintyResult:
     """Standard-error columns and the monitor (module docstring).
 
@@ -141,6 +148,10 @@ def force_uncertainty(
             (:attr:`pipeline.stages.forces.ForcesResult.fits`): the monitor takes the
             residuals of a differential ring's fit instead of fitting again (None: fitted
             here).
+        context: the trial's own values where ``table`` is a part of the trial (None: taken
+            from ``table``): its reference period, each ring's sample spacing and modes
+            fitted; the result then also keeps :attr:`UncertaintyResult.variances` and
+            :attr:`UncertaintyResult.residuals`.
     """
     v, proc = campaign.vehicle, campaign.processing
     n_ref = alignment[0][0].size
@@ -173,6 +184,7 @@ def force_uncertainty(
     quiet_parts: list[tuple[FloatArray, BoolArray, IntArray | None, BoolArray]] = []
     noise_scale = np.ones((n_ref, m_total))
     t_ref = ring_times[0][alignment[0][0]]
+    period_ns = context.period_ns if context is not None else None
     align: dict[str, list[FloatArray]] = {n: [] for n in names}
     hyst_rel: list[float] = []
     hyst_floor: list[float] = []
@@ -217,9 +229,9 @@ def force_uncertainty(
         use = np.where(valid & np.isfinite(dyn), dyn, 0.0)
         for n, w_p in (("fy", wy_p), ("fz", wz_p)):
             own = (w_p[inverse] * use).sum(axis=1)
-            align[n].append(interpolation_error(own, t_r, idx, t_ref))
+            align[n].append(interpolation_error(own, t_r, idx, t_ref, period_ns))
         if not own_samples:  # an interpolated ring: the chord's noise (resample, I1)
-            period = float(np.median(np.diff(t_ref))) if t_ref.size > 1 else float("inf")
+            period = period_ns if period_ns is not None else _median_step(t_ref)
             b = brackets(t_ref, t_r, 2.0 * period)
             _, on_chord = chord((wy_p[inverse] * use).sum(axis=1), b)
             rho = lag1_correlation(dyn[inq], valid[inq])
@@ -261,8 +273,12 @@ def force_uncertainty(
         )
         modes = fit.n_modes[fit.n_modes > 0]
         n_fit = int(np.bincount(modes).argmax()) if modes.size else 0
+        if context is not None:
+            n_fit = context.n_fit[r]
         vis = visibility(ring.gamma, ring.port_separation_rad, n_fit, ring.absolute)
         dt = float(np.median(np.diff(t_s))) if t_s.size > 1 else 1.0
+        if context is not None:
+            dt = context.ring_dt_s[r]
         mv, source = model_variance(
             resid,
             dof,
@@ -275,6 +291,8 @@ def force_uncertainty(
         stacked["mv"][:, cols] = _at(mv, at)[:, None]
         res.model_error[ring.name] = {"source": source, "visibility": vis}
         res.monitor += _monitor(ring, resid, inq, source)
+        if context is not None:
+            res.residuals[ring.name] = resid
     # the quiet covariance over all modules of all rings, on the reference samples inside it
     dyn_q, valid_q = _quiet_rows(quiet_parts)
     sigma = quiet_covariance(dyn_q, valid_q, np.ones(dyn_q.shape[0], dtype=bool))
@@ -316,6 +334,8 @@ def force_uncertainty(
             )
             res.columns[f"{ring.name}_{n}_se_n"] = np.sqrt(var.total)
             res.budget[f"{ring.name}_{n}"] = _budget(var)
+            if context is not None:
+                res.variances[f"{ring.name}_{n}"] = var
     # the vehicle: one weight row per combination of the rings' patterns that occurs
     code = np.zeros(n_ref, dtype=np.int64)
     for f, pat in zip(full, pattern_of, strict=True):
@@ -331,6 +351,8 @@ def force_uncertainty(
         res.columns[f"{n}_se_n"] = np.sqrt(var.total)
         res.budget[n] = _budget(var)
         res.vehicle_variance[n] = var
+        if context is not None:
+            res.variances[n] = var
     return res
 
 
@@ -344,17 +366,41 @@ def trial_summary(
     errors (U7, :func:`pipeline.physics.trial_summary.summary_se`): noise white, offset,
     calibration, latency and hysteresis constant, the unmodelled field and alignment slowly
     varying."""
+    sums = SummarySums()
+    add_to_summary(sums, t_ns, force, var, window_ns)
+    return summary_record(sums, window_ns)
+
+
+def add_to_summary(
+    sums: SummarySums,
+    t_ns: IntArray,
+    force: FloatArray,
+    var: ForceVariance,
+    window_ns: tuple[int, int],
+) -> None:
+    """Add the samples of ``force`` inside ``window_ns`` to a trial summary's sums, the
+    variance split into white, constant and slowly varying terms (:func:`trial_summary`)."""
     sel = (t_ns >= window_ns[0]) & (t_ns <= window_ns[1])
     zero = np.zeros(t_ns.size)
     constant = var.offset + var.calibration + var.latency + var.hysteresis
     slow = (var.model if var.model is not None else zero) + (
         var.alignment if var.alignment is not None else zero
     )
+    sums.add(force[sel], var.noise[sel], constant[sel], slow[sel])
+
+
+def summary_record(sums: SummarySums, window_ns: tuple[int, int]) -> dict[str, Any]:
+    """The sidecar's ``trial_summary`` record of summed samples (:func:`trial_summary`)."""
     n_blocks = (window_ns[1] - window_ns[0]) * 1e-9 / WINDOW_S
-    out = summary_se(force[sel], var.noise[sel], constant[sel], slow[sel], n_blocks)
+    out = sums.result(n_blocks)
     return {"t_start_ns": int(window_ns[0]), "t_end_ns": int(window_ns[1])} | {
         k: (v if math.isfinite(v) else None) for k, v in out.items()
     }
+
+
+def _median_step(t_ns: IntArray) -> float:
+    """Median spacing of sample times [ns] (``inf`` for fewer than two)."""
+    return float(np.median(np.diff(t_ns))) if t_ns.size > 1 else float("inf")
 
 
 def _at(arr: npt.NDArray[Any], at: IntArray | None) -> npt.NDArray[Any]:
@@ -389,21 +435,25 @@ def _quiet_rows(
     return np.hstack(dyn_cols), np.hstack(valid_cols)
 
 
+def budget_terms(var: Any) -> dict[str, FloatArray | None]:
+    """The variance of each source of the error budget by key [N^2] (None: a term the force
+    does not have, 0 in the budget)."""
+    return {
+        "noise_n": var.noise,
+        "offset_n": var.offset,
+        "calibration_n": var.calibration,
+        "latency_n": var.latency,
+        "hysteresis_n": var.hysteresis,
+        "hysteresis_floor_n": var.hysteresis_floor,
+        "alignment_n": var.alignment,
+        "model_n": var.model,
+        "total_n": var.total,
+    }
+
+
 def _budget(var: Any) -> dict[str, float | None]:
     """RMS standard error of each source over the trial [N]."""
-    return {
-        "noise_n": _rms(np.sqrt(var.noise)),
-        "offset_n": _rms(np.sqrt(var.offset)),
-        "calibration_n": _rms(np.sqrt(var.calibration)),
-        "latency_n": _rms(np.sqrt(var.latency)),
-        "hysteresis_n": _rms(np.sqrt(var.hysteresis)),
-        "hysteresis_floor_n": (
-            _rms(np.sqrt(var.hysteresis_floor)) if var.hysteresis_floor is not None else 0.0
-        ),
-        "alignment_n": _rms(np.sqrt(var.alignment)) if var.alignment is not None else 0.0,
-        "model_n": _rms(np.sqrt(var.model)) if var.model is not None else 0.0,
-        "total_n": _rms(np.sqrt(var.total)),
-    }
+    return {k: (_rms(np.sqrt(v)) if v is not None else 0.0) for k, v in budget_terms(var).items()}
 
 
 def width_floor_var(width_pa: float, se_pa: float, bound_pa: float | None) -> float:
@@ -455,23 +505,44 @@ def ring_residuals(
     return np.asarray(r, dtype=np.float64), dof, fit
 
 
+def monitor_sums(residual: FloatArray, in_quiet: BoolArray) -> FloatArray:
+    """Per module, the sum of squared finite residuals and their count inside and outside
+    the quiet window: shape (4, K), rows ``[sum_quiet, n_quiet, sum_rest, n_rest]`` (additive
+    over parts of a trial; :func:`monitor_records`)."""
+    by_module = np.ascontiguousarray(residual.T)  # (K, T): each module's residuals one row
+    out = np.zeros((4, by_module.shape[0]))
+    for row, part in ((0, by_module[:, in_quiet]), (2, by_module[:, ~in_quiet])):
+        for k, x in enumerate(part):
+            v = x[np.isfinite(x)]
+            out[row, k], out[row + 1, k] = float(np.sum(v * v)), v.size
+    return out
+
+
 def _monitor(
     ring: Ring,
     residual: FloatArray,
     in_quiet: BoolArray,
     model_source: str,
 ) -> list[dict[str, Any]]:
+    """The monitor's records of one ring's residuals (:func:`monitor_records`)."""
+    return monitor_records(ring, monitor_sums(residual, in_quiet), model_source)
+
+
+def _rms_of(total: float, n: float) -> float | None:
+    return math.sqrt(total / n) if n > 0 else None
+
+
+def monitor_records(ring: Ring, sums: FloatArray, model_source: str) -> list[dict[str, Any]]:
     """Per module: fit residual RMS in and outside the quiet window where the fit is
-    redundant (:func:`ring_residuals`); ``se_effect`` says what a flag does to the standard
-    error: ``inflated`` (the residuals enter it through the model-error term, U6) or
-    ``none`` (the ring's term is the prior: the residuals cannot see the field)."""
-    by_module = np.ascontiguousarray(residual.T)  # (K, T): each module's residuals one row
-    r_quiet, r_rest = by_module[:, in_quiet], by_module[:, ~in_quiet]
-    n_rest = np.isfinite(r_rest).sum(axis=1)
+    redundant (:func:`ring_residuals`, summed by :func:`monitor_sums`); ``se_effect`` says
+    what a flag does to the standard error: ``inflated`` (the residuals enter it through the
+    model-error term, U6) or ``none`` (the ring's term is the prior: the residuals cannot see
+    the field)."""
+    n_rest = sums[3]
     out: list[dict[str, Any]] = []
     for k in range(ring.n_modules):
-        q = _rms(r_quiet[k])
-        d = _rms(r_rest[k])
+        q = _rms_of(float(sums[0, k]), float(sums[1, k]))
+        d = _rms_of(float(sums[2, k]), float(sums[3, k]))
         ratio = d / q if (q and d is not None) else None
         flagged = bool(ratio is not None and ratio > VIOLATION_RATIO)
         out.append(

@@ -470,6 +470,15 @@ def write_columns(
             rows whose boolean flag is false (the values of an invalid sample are not data);
             columns not in the table are skipped. ``columns`` itself is not modified.
     """
+    table = columns_table(columns, invalid)
+    pq.write_table(table, path, **_options(table.schema))
+
+
+def columns_table(
+    columns: Mapping[str, np.ndarray[Any, Any] | Labels],
+    invalid: Mapping[str, Sequence[str]] | None = None,
+) -> pa.Table:
+    """The Arrow table :func:`write_columns` writes (same arguments)."""
     data = dict(columns)
     for flag, cols in (invalid or {}).items():
         ok = np.asarray(data[flag], dtype=bool)
@@ -482,5 +491,35 @@ def write_columns(
     fields = [pa.field(name, a.type, nullable=False) for name, a in zip(data, arrays, strict=True)]
     schema = pa.schema(fields)
     schema = schema.with_metadata(pandas_metadata(schema))
-    table = pa.Table.from_arrays(arrays, schema=schema)
-    pq.write_table(table, path, **_options(schema))
+    return pa.Table.from_arrays(arrays, schema=schema)
+
+
+class ColumnsWriter:
+    """:func:`write_columns` in parts: each :meth:`write` appends its columns as one row
+    group (same schema, options and conventions), so a stage can write a table it never holds
+    whole. :meth:`close` finishes the file; parts with another schema are refused."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self._writer: pq.ParquetWriter | None = None
+        self.rows = 0
+
+    def write(
+        self,
+        columns: Mapping[str, np.ndarray[Any, Any] | Labels],
+        invalid: Mapping[str, Sequence[str]] | None = None,
+    ) -> None:
+        """Append one part (arguments as :func:`write_columns`')."""
+        table = columns_table(columns, invalid)
+        if self._writer is None:
+            self._writer = pq.ParquetWriter(self.path, table.schema, **_options(table.schema))
+        elif not table.schema.equals(self._writer.schema, check_metadata=True):
+            raise ValueError(f"{self.path}: a part with another schema: {table.schema}")
+        self._writer.write_table(table)
+        self.rows += table.num_rows
+
+    def close(self) -> None:
+        """Finish the file (nothing written: no file)."""
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None

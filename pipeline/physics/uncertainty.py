@@ -253,7 +253,11 @@ def alignment_error(
 
 
 def interpolation_error(
-    force: npt.ArrayLike, t_ns: npt.ArrayLike, index: npt.ArrayLike, t_ref_ns: npt.ArrayLike
+    force: npt.ArrayLike,
+    t_ns: npt.ArrayLike,
+    index: npt.ArrayLike,
+    t_ref_ns: npt.ArrayLike,
+    period_ns: float | None = None,
 ) -> FloatArray:
     """The error of a ring's force at the reference times as ``forces`` takes it [N] (module
     docstring, "Alignment"): the remainder (I2) of :mod:`pipeline.physics.resample` where the
@@ -264,6 +268,8 @@ def interpolation_error(
         t_ns: the ring's sample times, shape (T_r,) [ns].
         index: the nearest ring sample of each reference sample, shape (T,).
         t_ref_ns: the reference times, shape (T,) [ns].
+        period_ns: the reference period [ns] (None: the median spacing of ``t_ref_ns``; a
+            part of a trial passes the whole trial's).
     """
     near = alignment_error(force, t_ns, index, t_ref_ns)
     t = np.asarray(t_ns, dtype=np.int64)
@@ -271,7 +277,10 @@ def interpolation_error(
     if t.size == ref.size and np.array_equal(t, ref):
         return near
     f = np.asarray(force, dtype=np.float64)
-    period = float(np.median(np.diff(ref))) if ref.size > 1 else float("inf")
+    if period_ns is not None:
+        period = period_ns
+    else:
+        period = float(np.median(np.diff(ref))) if ref.size > 1 else float("inf")
     b = brackets(ref, t, 2.0 * period)
     _, use = chord(f, b)
     t_s = (t - t[0]) * 1e-9
