@@ -229,7 +229,8 @@ def force_uncertainty(
         use = np.where(valid & np.isfinite(dyn), dyn, 0.0)
         for n, w_p in (("fy", wy_p), ("fz", wz_p)):
             own = (w_p[inverse] * use).sum(axis=1)
-            align[n].append(interpolation_error(own, t_r, idx, t_ref, period_ns))
+            ring_dt = context.ring_dt_s[r] if context is not None else None
+            align[n].append(interpolation_error(own, t_r, idx, t_ref, period_ns, ring_dt))
         if not own_samples:  # an interpolated ring: the chord's noise (resample, I1)
             period = period_ns if period_ns is not None else _median_step(t_ref)
             b = brackets(t_ref, t_r, 2.0 * period)

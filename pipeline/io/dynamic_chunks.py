@@ -16,7 +16,7 @@ A table in another layout (rows shuffled, a ring in two runs, a missing module) 
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,7 +45,13 @@ class RingScan:
         row_start: its first row in the file.
         n_samples: T (its rows are ``row_start .. row_start + T K - 1``).
         t_first_ns, t_last_ns: its first and last sample time [ns].
-        spacing: sample spacing [ns] -> how many times it occurs.
+        spacing_bins, spacing_s_bins: how many sample spacings fall in each
+            :data:`SPACING_BIN_NS` bin, in ns and of the times in seconds from the first
+            sample (``np.diff((t - t_first) * 1e-9)``, the float differences a whole-trial
+            computation takes the median of); bounded by the spread of the spacings, not by
+            the trial's length.
+        period_ns, period_s: the medians of both (:func:`exact_medians`, ``inf`` until
+            then or with fewer than two samples).
         patterns: validity pattern (bit k: module k + 1 valid with a finite reading) -> samples.
         quiet: ``(first, end)`` sample indices of the quiet window (end exclusive).
     """
@@ -56,14 +62,12 @@ class RingScan:
     n_samples: int = 0
     t_first_ns: int = 0
     t_last_ns: int = 0
-    spacing: dict[int, int] = field(default_factory=dict)
+    spacing_bins: dict[int, int] = field(default_factory=dict)
+    spacing_s_bins: dict[int, int] = field(default_factory=dict)
+    period_ns: float = float("inf")
+    period_s: float = float("inf")
     patterns: dict[int, int] = field(default_factory=dict)
     quiet: tuple[int, int] = (0, 0)
-
-    def median_spacing_ns(self) -> float:
-        """``np.median(np.diff(t))`` of the ring's sample times, from :attr:`spacing` [ns]
-        (``inf`` with fewer than two samples)."""
-        return median_of_counts(self.spacing)
 
     def pattern_masks(self) -> tuple[BoolArray, IntArray]:
         """The validity patterns (P, K) and how many samples have each (P,)."""
@@ -73,28 +77,84 @@ class RingScan:
         return masks, counts
 
 
-def median_of_counts(counts: dict[int, int]) -> float:
-    """The median of a multiset of integers given as value -> count, as ``np.median`` gives
-    it (the mean of the two middle values for an even count); ``inf`` when empty."""
-    n = sum(counts.values())
-    if n == 0:
-        return float("inf")
-    values = sorted(counts)
-    cum = np.cumsum([counts[v] for v in values])
+#: bin width of the spacing histograms of :func:`scan` [ns]
+SPACING_BIN_NS = 1000
 
-    def nth(i: int) -> int:  # the i-th smallest, 0-based
-        return values[int(np.searchsorted(cum, i + 1))]
 
-    if n % 2:
-        return float(nth(n // 2))
-    return float(np.mean([float(nth(n // 2 - 1)), float(nth(n // 2))]))
+def _middle_ranks(n: int) -> tuple[int, int]:
+    """0-based ranks of the values ``np.median`` averages (one value twice for odd ``n``)."""
+    return (n // 2, n // 2) if n % 2 else (n // 2 - 1, n // 2)
+
+
+def _bin_of(bins: Mapping[int, int], rank: int) -> tuple[int, int]:
+    """The bin holding the ``rank``-th smallest value and its rank inside the bin."""
+    below = 0
+    for key in sorted(bins):
+        if rank < below + bins[key]:
+            return key, rank - below
+        below += bins[key]
+    raise ValueError("rank beyond the histogram")
+
+
+def exact_medians(path: Path, scans: Sequence[RingScan]) -> None:
+    """Fill each scan's :attr:`RingScan.period_ns` and :attr:`RingScan.period_s`: exactly
+    ``np.median`` of its spacings, from the histograms of :func:`scan` and a second pass over
+    ``t_ns`` alone that keeps only the spacings in the bins of the middle ranks."""
+    for rs in scans:
+        n = rs.n_samples - 1
+        if n < 1:
+            continue
+        ranks = _middle_ranks(n)
+        want_ns = {_bin_of(rs.spacing_bins, r)[0] for r in ranks}
+        want_s = {_bin_of(rs.spacing_s_bins, r)[0] for r in ranks}
+        kept_ns: list[npt.NDArray[Any]] = []
+        kept_s: list[npt.NDArray[Any]] = []
+        prev: int | None = None
+        k = rs.n_modules
+        seen = 0
+        for part in _batches(path, ["t_ns"], rs.row_start, rs.n_samples * k):
+            rows = part["t_ns"]
+            t = np.asarray(rows[(-seen) % k :: k], dtype=np.int64)  # one row per sample
+            seen += rows.size
+            if t.size == 0:
+                continue
+            d_ns, d_s = _spacings(t, prev, rs.t_first_ns)
+            prev = int(t[-1])
+            kept_ns.append(d_ns[np.isin(d_ns // SPACING_BIN_NS, list(want_ns))])
+            kept_s.append(d_s[np.isin(_s_bin(d_s), list(want_s))])
+        for attr, bins, kept_vals, binner in (
+            ("period_ns", rs.spacing_bins, kept_ns, lambda v: v // SPACING_BIN_NS),
+            ("period_s", rs.spacing_s_bins, kept_s, _s_bin),
+        ):
+            vals = np.concatenate(kept_vals) if kept_vals else np.zeros(0)
+            picked = []
+            for r in ranks:
+                key, inner = _bin_of(bins, r)
+                in_bin = np.sort(vals[binner(vals) == key])
+                picked.append(in_bin[inner])
+            value = float(picked[0]) if n % 2 else float(np.mean([float(x) for x in picked]))
+            setattr(rs, attr, value)
+
+
+def _spacings(
+    t: npt.NDArray[np.int64], prev: int | None, t_first: int
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+    """Spacings of sample times ``t`` (after ``prev``, the last one before them, if any) in
+    ns and of the times in seconds from ``t_first``, as a whole-trial ``np.diff`` gives them."""
+    with_prev = t if prev is None else np.concatenate([[prev], t])
+    return np.diff(with_prev), np.diff((with_prev - t_first) * 1e-9)
+
+
+def _s_bin(d_s: npt.NDArray[Any]) -> npt.NDArray[np.int64]:
+    """The :data:`SPACING_BIN_NS` bin of spacings in seconds."""
+    return np.floor(np.asarray(d_s) * (1e9 / SPACING_BIN_NS)).astype(np.int64)
 
 
 def _row_groups(path: Path) -> tuple[Any, IntArray]:
     """The Parquet file and the first row of each row group (with the total at the end)."""
     import pyarrow.parquet as pq
 
-    pf = pq.ParquetFile(path, read_dictionary=["ring"])
+    pf = pq.ParquetFile(path, read_dictionary=["ring"], buffer_size=1 << 20, pre_buffer=False)
     sizes = [pf.metadata.row_group(i).num_rows for i in range(pf.metadata.num_row_groups)]
     return pf, np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
 
@@ -221,19 +281,23 @@ def _add_samples(
     if not (t2 == times[:, None]).all():
         return False
     prev = last_t.get(rs.name)
-    steps = np.diff(times) if prev is None else np.diff(np.concatenate([[prev], times]))
+    if prev is None:
+        rs.t_first_ns = int(times[0])
+    steps, secs = _spacings(times, prev, rs.t_first_ns)
     if (steps <= 0).any():
         return False
-    values, counts = np.unique(steps, return_counts=True)
-    for v, c in zip(values.tolist(), counts.tolist(), strict=True):
-        rs.spacing[int(v)] = rs.spacing.get(int(v), 0) + int(c)
+    for bins, keys in (
+        (rs.spacing_bins, steps // SPACING_BIN_NS),
+        (rs.spacing_s_bins, _s_bin(secs)),
+    ):
+        values, counts = np.unique(keys, return_counts=True)
+        for v, c in zip(values.tolist(), counts.tolist(), strict=True):
+            bins[int(v)] = bins.get(int(v), 0) + int(c)
     ok = cols["valid"].reshape(-1, k) & np.isfinite(cols["dyn"].reshape(-1, k))
     code = (ok.astype(np.int64) << np.arange(k)).sum(axis=1)
     values, counts = np.unique(code, return_counts=True)
     for v, c in zip(values.tolist(), counts.tolist(), strict=True):
         rs.patterns[int(v)] = rs.patterns.get(int(v), 0) + int(c)
-    if prev is None:
-        rs.t_first_ns = int(times[0])
     if quiet_ns is not None:
         q0, q1 = rs.quiet
         below = int(np.searchsorted(times, quiet_ns[0], side="left"))

@@ -205,15 +205,17 @@ class ForceVariance:
         return out
 
 
-def force_rate(force: npt.ArrayLike, t_s: npt.ArrayLike) -> FloatArray:
+def force_rate(force: npt.ArrayLike, t_s: npt.ArrayLike, dt_s: float | None = None) -> FloatArray:
     """dF/dt [N/s] of one ring's force (T,) at its own sample times ``t_s`` [s]: slope of a
-    centred quadratic fit over :data:`RATE_WINDOW_S` (gaps bridged linearly; NaN stays NaN)."""
+    centred quadratic fit over :data:`RATE_WINDOW_S` (gaps bridged linearly; NaN stays NaN),
+    on the sample spacing ``dt_s`` (None: the median spacing of ``t_s``; a part of a trial
+    passes its trial's)."""
     f = np.asarray(force, dtype=np.float64)
     t = np.asarray(t_s, dtype=np.float64)
     ok = np.isfinite(f)
     if ok.sum() < 2:
         return np.full(f.shape, np.nan)
-    dt = float(np.median(np.diff(t)))
+    dt = float(np.median(np.diff(t))) if dt_s is None else dt_s
     n = max(5, int(round(RATE_WINDOW_S / dt)) | 1)
     filled = np.interp(t, t[ok], f[ok])
     # the slope of scipy's savgol_filter(..., 2, deriv=1, mode="interp"), numpy only
@@ -222,7 +224,11 @@ def force_rate(force: npt.ArrayLike, t_s: npt.ArrayLike) -> FloatArray:
 
 
 def alignment_error(
-    force: npt.ArrayLike, t_ns: npt.ArrayLike, index: npt.ArrayLike, t_ref_ns: npt.ArrayLike
+    force: npt.ArrayLike,
+    t_ns: npt.ArrayLike,
+    index: npt.ArrayLike,
+    t_ref_ns: npt.ArrayLike,
+    dt_s: float | None = None,
 ) -> FloatArray:
     """(t_r - t) dF_r/dt [N] per reference sample (module docstring, "Alignment").
 
@@ -231,6 +237,7 @@ def alignment_error(
         t_ns: the ring's sample times, shape (T_r,) [ns].
         index: the ring sample used for each reference sample, shape (T,).
         t_ref_ns: the reference times, shape (T,) [ns].
+        dt_s: the ring's sample spacing for its force rate (:func:`force_rate`).
 
     Where every reference sample is the ring's own (t_r = t: the first ring) the term is 0
     wherever the ring's force has a rate (NaN elsewhere), and the rate is not computed.
@@ -247,7 +254,7 @@ def alignment_error(
             known[:] = False
         out = np.where(known[idx], 0.0, np.nan)
         return out
-    rate = force_rate(force, (t - t[0]) * 1e-9)
+    rate = force_rate(force, (t - t[0]) * 1e-9, dt_s)
     out = rate[idx] * (lag * 1e-9)
     return out
 
@@ -258,6 +265,7 @@ def interpolation_error(
     index: npt.ArrayLike,
     t_ref_ns: npt.ArrayLike,
     period_ns: float | None = None,
+    dt_s: float | None = None,
 ) -> FloatArray:
     """The error of a ring's force at the reference times as ``forces`` takes it [N] (module
     docstring, "Alignment"): the remainder (I2) of :mod:`pipeline.physics.resample` where the
@@ -270,8 +278,10 @@ def interpolation_error(
         t_ref_ns: the reference times, shape (T,) [ns].
         period_ns: the reference period [ns] (None: the median spacing of ``t_ref_ns``; a
             part of a trial passes the whole trial's).
+        dt_s: the ring's sample spacing for its force rate (:func:`force_rate`; None: the
+            median of its own).
     """
-    near = alignment_error(force, t_ns, index, t_ref_ns)
+    near = alignment_error(force, t_ns, index, t_ref_ns, dt_s)
     t = np.asarray(t_ns, dtype=np.int64)
     ref = np.asarray(t_ref_ns, dtype=np.int64)
     if t.size == ref.size and np.array_equal(t, ref):
@@ -284,7 +294,7 @@ def interpolation_error(
     b = brackets(ref, t, 2.0 * period)
     _, use = chord(f, b)
     t_s = (t - t[0]) * 1e-9
-    curvature = force_rate(force_rate(f, t_s), t_s)  # F'' [N/s^2]
+    curvature = force_rate(force_rate(f, t_s, dt_s), t_s, dt_s)  # F'' [N/s^2]
     c_ref = np.where(np.isfinite(curvature[b.lo]), curvature[b.lo], curvature[b.hi])
     gap = ((ref - t[b.lo]) * 1e-9) * ((t[b.hi] - ref) * 1e-9)
     out = np.where(use, 0.5 * c_ref * gap, near)

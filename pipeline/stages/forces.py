@@ -72,7 +72,13 @@ from pipeline.estimation.forces import (
 from pipeline.estimation.trial_context import TrialContext
 from pipeline.io.atomic import atomic_path, write_json
 from pipeline.io.contracts import DYNAMIC_COLUMNS, Columns, DynamicTable, read_dynamic
-from pipeline.io.dynamic_chunks import RingScan, SampleReader, read_samples, scan
+from pipeline.io.dynamic_chunks import (
+    RingScan,
+    SampleReader,
+    exact_medians,
+    read_samples,
+    scan,
+)
 from pipeline.io.labels import Labels
 from pipeline.io.parquet import ColumnsWriter, write_columns
 from pipeline.physics.model_error import WINDOW_S
@@ -90,6 +96,12 @@ CHUNK_SAMPLES = 60_000
 #: :data:`pipeline.physics.model_error.WINDOW_S` (half of it each side), then the force-rate
 #: fits of the alignment term (0.1 s, twice) and the chord (two periods): 2 s covers them.
 MARGIN_S = WINDOW_S
+
+
+#: Samples read beyond each end of the quiet window (:func:`_chunked`): the nearest sample
+#: and the chord of another ring reach at most two reference periods, i.e. two of its samples
+#: at a like rate, from a reference time.
+QUIET_PAD = 4
 
 
 def sidecar_path(output: Path) -> Path:
@@ -229,7 +241,8 @@ def _whole(inputs: _Inputs, output: Path) -> tuple[ForcesResult, dict[str, Any]]
 def trial_context(campaign: Campaign, scans: Sequence[RingScan]) -> TrialContext:
     """The trial-wide values of a scanned table (:class:`TrialContext`): the first ring's
     median spacing, each ring's, and each ring's most frequent mode count over its samples
-    (from its validity patterns: the mode count of a sample depends on its pattern alone)."""
+    (from its validity patterns: the mode count of a sample depends on its pattern alone).
+    The scans' medians must have been filled (:func:`pipeline.io.dynamic_chunks.exact_medians`)."""
     from pipeline.physics.fourier import batch_fit
 
     proc = campaign.processing
@@ -249,8 +262,8 @@ def trial_context(campaign: Campaign, scans: Sequence[RingScan]) -> TrialContext
         tally = np.bincount(fit.n_modes, weights=counts, minlength=1)
         tally[0] = 0  # samples without a fit do not count
         n_fit.append(int(tally.argmax()) if tally[1:].any() else 0)
-    dt = tuple(rs.median_spacing_ns() * 1e-9 if rs.n_samples > 1 else 1.0 for rs in scans)
-    return TrialContext(scans[0].median_spacing_ns(), dt, tuple(n_fit))
+    dt = tuple(rs.period_s if rs.n_samples > 1 else 1.0 for rs in scans)
+    return TrialContext(scans[0].period_ns, dt, tuple(n_fit))
 
 
 def _chunked(
@@ -269,12 +282,19 @@ def _chunked(
 
     campaign, path = inputs.campaign, inputs.path
     rings = campaign.vehicle.rings
+    exact_medians(path, scans)
     context = trial_context(campaign, scans)
     columns = list(DYNAMIC_COLUMNS)
     if _has_column(path, "hysteresis_pa"):
         columns.append("hysteresis_pa")
     columns.remove("ring")
     readers = [SampleReader(path, rs, columns) for rs in scans]
+    # the quiet window's samples and QUIET_PAD more either side: a reference sample inside
+    # it then finds the same nearest sample and chord of every other ring as in the whole
+    # trial (the noise covariance takes the readings there)
+    for rs in scans:
+        if rs.quiet[1] > rs.quiet[0]:
+            rs.quiet = (max(0, rs.quiet[0] - QUIET_PAD), min(rs.n_samples, rs.quiet[1] + QUIET_PAD))
     quiet_rows = [read_samples(path, rs, columns, *rs.quiet) for rs in scans]
     n_ref = scans[0].n_samples
     margin = int(math.ceil(MARGIN_S * 1e9 / context.period_ns)) if n_ref > 1 else 0

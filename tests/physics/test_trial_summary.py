@@ -37,3 +37,27 @@ def test_constant_errors_do_not_average_away_and_the_se_covers() -> None:
 def test_no_samples_give_nan() -> None:
     s = summary_se([np.nan], [1.0], [1.0], [1.0], 1.0)
     assert all(np.isnan(v) for v in s.values())
+
+
+def test_the_summary_of_parts_is_the_summary_of_the_whole() -> None:
+    """SummarySums is additive: a trial summed in uneven parts (as ``forces`` in chunks adds
+    it) gives the one-call summary within rounding; the one call is summary_se itself; NaN
+    samples are left out of both."""
+    from pipeline.physics.trial_summary import SummarySums
+
+    rng = np.random.default_rng(3)
+    n = 5000
+    f = rng.normal(2.0, 3.0, n)
+    f[rng.random(n) < 0.05] = np.nan
+    vw, vc, vs = (rng.uniform(0.01, 0.5, n) for _ in range(3))
+    whole = summary_se(f, vw, vc, vs, 12.0)
+    sums = SummarySums()
+    for a, b in [(0, 7), (7, 1500), (1500, 1501), (1501, n)]:
+        sums.add(f[a:b], vw[a:b], vc[a:b], vs[a:b])
+    parts = sums.result(12.0)
+    assert parts.keys() == whole.keys()
+    for k in whole:
+        assert np.isclose(parts[k], whole[k], rtol=1e-12, atol=0.0), k
+    direct_mean = float(np.nanmean(f))
+    assert np.isclose(whole["mean_n"], direct_mean, rtol=1e-12)
+    assert np.isnan(SummarySums().result(1.0)["mean_n"])

@@ -144,3 +144,27 @@ def test_a_table_not_in_dynamics_layout_is_computed_whole(
     res = run_forces(shuffled, b.campaign_path, out, b.calibration_path, chunk_samples=250)
     assert res.rows == len(whole[0])
     np.testing.assert_array_equal(pd.read_parquet(out)["fy_n"], whole[0]["fy_n"])
+
+
+def test_chunks_on_jittered_clocks(builder: Callable[..., Built]) -> None:
+    """Both rings' stamps jittered by up to 0.2 ms (as a real logger's, and the example
+    campaign's): the medians of the spacings then differ from chunk to chunk, and another
+    ring's nearest sample at the quiet window's edges lies outside it; the chunks must still
+    take the trial's (the period, each ring's rate-fit spacing, the quiet samples' neighbours)."""
+    # the quiet window ends 1 ms after a ring-1 sample, before the ring-2 sample 2.4 ms later
+    # that is that sample's nearest
+    b = builder(
+        noise_counts=2.0, seed=6, ring2_time_shift_ns=2_400_000, quiet_window_s=(0.0, 4.001)
+    )
+    root = Path(b.ingest_dir).parent.parent
+    dyn = root / "dynamic" / "trial-a.parquet"
+    run_dynamic(b.ingest_dir, b.campaign_path, b.calibration_path, dyn)
+    table = pd.read_parquet(dyn)
+    rng = np.random.default_rng(0)
+    for ring in ("ring1", "ring2"):
+        rows = np.flatnonzero(table["ring"].to_numpy() == ring)
+        n = rows.size // 6
+        jitter = np.repeat(rng.integers(-200_000, 200_001, n), 6)
+        table.loc[table.index[rows], "t_ns"] = table["t_ns"].to_numpy()[rows] + jitter
+    table.to_parquet(dyn, index=False)
+    _compare(_run(b, 10**9, "whole"), _run(b, 300, "chunks"))
