@@ -87,9 +87,9 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
 
-#: Reference samples per chunk of a long trial (5 min at 200 Hz; module docstring). A trial of
+#: Reference samples per chunk of a long trial (100 s at 200 Hz; module docstring). A trial of
 #: at most this many is computed whole.
-CHUNK_SAMPLES = 60_000
+CHUNK_SAMPLES = 20_000
 
 #: Samples of context either side of a chunk [s]: the longest reach of a non-local step of the
 #: forces computation is the model-error moving mean (U6), centred over
