@@ -30,7 +30,7 @@ FORCES_SCRIPT = """
 import sys
 from pipeline.stages.forces import run_forces
 dyn, campaign, out, cal, chunk = sys.argv[1:6]
-run_forces(dyn, campaign, out, cal, chunk_samples=int(chunk))
+run_forces(dyn, campaign, out, cal, chunk_samples=int(chunk), whole_samples=int(chunk))
 """
 
 #: one chunk holding any trial: the whole-trial computation

@@ -147,7 +147,8 @@ def _spacings(
 
 def _s_bin(d_s: npt.NDArray[Any]) -> npt.NDArray[np.int64]:
     """The :data:`SPACING_BIN_NS` bin of spacings in seconds."""
-    return np.floor(np.asarray(d_s) * (1e9 / SPACING_BIN_NS)).astype(np.int64)
+    out: npt.NDArray[np.int64] = np.floor(np.asarray(d_s) * (1e9 / SPACING_BIN_NS)).astype(np.int64)
+    return out
 
 
 def _row_groups(path: Path) -> tuple[Any, IntArray]:

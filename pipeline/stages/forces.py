@@ -31,8 +31,9 @@ propagated through the fit from the quiet window of the dynamic table's sidecar 
 calibration JSON is given, its slope and latency standard errors; it writes the error budget
 and the model-violation monitor to ``<trial>.forces.json`` beside the table.
 
-In bounded memory: a dynamic table longer than :data:`CHUNK_SAMPLES` reference samples (in
-the layout ``dynamic`` writes) is worked through in chunks (:mod:`pipeline.io.dynamic_chunks`).
+In bounded memory: a dynamic table longer than :data:`WHOLE_SAMPLES` reference samples (in
+the layout ``dynamic`` writes) is worked through in chunks of :data:`CHUNK_SAMPLES`
+(:mod:`pipeline.io.dynamic_chunks`).
 A first pass reads only ``t_ns``, ``ring``, ``module``, ``valid`` and ``dynamic_dp_pa`` and
 takes what the whole trial decides (:class:`pipeline.estimation.trial_context.TrialContext`:
 the reference period, each ring's sample spacing and most frequent mode count; where the quiet
@@ -87,9 +88,13 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
 
-#: Reference samples per chunk of a long trial (100 s at 200 Hz; module docstring). A trial of
-#: at most this many is computed whole.
+#: Reference samples per chunk of a long trial (100 s at 200 Hz; module docstring).
 CHUNK_SAMPLES = 20_000
+
+#: A trial of at most this many reference samples is computed whole (5 min at 200 Hz: about
+#: the chunked computation's peak memory, docs/reliability.md "Long logs"), so the trials of
+#: an experiment (minutes) keep the whole-trial arithmetic, bit for bit.
+WHOLE_SAMPLES = 60_000
 
 #: Samples of context either side of a chunk [s]: the longest reach of a non-local step of the
 #: forces computation is the model-error moving mean (U6), centred over
@@ -115,6 +120,7 @@ def run_forces(
     output: str | Path,
     calibration_path: str | Path | None = None,
     chunk_samples: int = CHUNK_SAMPLES,
+    whole_samples: int = WHOLE_SAMPLES,
 ) -> ForcesResult:
     """The ``forces`` stage: dynamic table in, forces table and its sidecar written atomically.
 
@@ -126,6 +132,7 @@ def run_forces(
         calibration_path: the trial's calibration JSON, for the slope and latency standard
             errors (left out of the force standard errors when None).
         chunk_samples: reference samples per chunk of a longer trial (module docstring).
+        whole_samples: the longest trial computed whole [reference samples].
     """
     from pipeline.io.sidecars import (
         disturbed_window,
@@ -149,7 +156,7 @@ def run_forces(
     )
     scans = None
     k_total = sum(r.n_modules for r in campaign.vehicle.rings)
-    if _n_rows(dynamic_path) > max(chunk_samples, 1) * k_total:
+    if _n_rows(dynamic_path) > max(whole_samples, 0) * k_total:
         rings = [(r.name, r.n_modules) for r in campaign.vehicle.rings]
         scans = scan(dynamic_path, rings, inputs.quiet)
     if scans is None:

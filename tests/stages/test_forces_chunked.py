@@ -38,7 +38,9 @@ def _run(b: Built, chunk: int, name: str) -> tuple[pd.DataFrame, dict[str, Any],
     if not dyn.exists():
         run_dynamic(b.ingest_dir, b.campaign_path, b.calibration_path, dyn)
     out = root / name / "trial-a.parquet"
-    res = run_forces(dyn, b.campaign_path, out, b.calibration_path, chunk_samples=chunk)
+    res = run_forces(
+        dyn, b.campaign_path, out, b.calibration_path, chunk_samples=chunk, whole_samples=chunk
+    )
     side = json.loads(forces_stage.sidecar_path(out).read_text(encoding="utf-8"))
     return pd.read_parquet(out), side, res.warnings
 
@@ -141,7 +143,9 @@ def test_a_table_not_in_dynamics_layout_is_computed_whole(
     side = dyn.with_name("trial-a.offsets.json")
     shuffled.with_name(side.name).write_text(side.read_text(encoding="utf-8"), encoding="utf-8")
     out = root / "from-shuffled" / "trial-a.parquet"
-    res = run_forces(shuffled, b.campaign_path, out, b.calibration_path, chunk_samples=250)
+    res = run_forces(
+        shuffled, b.campaign_path, out, b.calibration_path, chunk_samples=250, whole_samples=0
+    )
     assert res.rows == len(whole[0])
     np.testing.assert_array_equal(pd.read_parquet(out)["fy_n"], whole[0]["fy_n"])
 
