@@ -314,7 +314,22 @@ def _batches(
     path: Path, columns: Sequence[str], first_row: int, n_rows: int
 ) -> Iterator[dict[str, npt.NDArray[Any]]]:
     """Rows ``first_row .. first_row + n_rows - 1`` of ``columns``, batch by batch, as numpy
-    (read from the row group holding the first row on)."""
+    (read from the row group holding the first row on).
+
+    Raises:
+        StageError: the file cannot be read (naming it and the contract).
+    """
+    try:
+        yield from _batches_unchecked(path, columns, first_row, n_rows)
+    except StageError:
+        raise
+    except Exception as err:  # pyarrow raises several types for a damaged file
+        raise StageError(f"{path}: cannot read Parquet (dynamic table): {err}") from err
+
+
+def _batches_unchecked(
+    path: Path, columns: Sequence[str], first_row: int, n_rows: int
+) -> Iterator[dict[str, npt.NDArray[Any]]]:
     if n_rows <= 0:
         return
     pf, starts = _row_groups(path)

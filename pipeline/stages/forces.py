@@ -156,7 +156,9 @@ def run_forces(
     )
     scans = None
     k_total = sum(r.n_modules for r in campaign.vehicle.rings)
-    if _n_rows(dynamic_path) > max(whole_samples, 0) * k_total:
+    if _n_rows(dynamic_path) > max(whole_samples, 0) * k_total and _has_columns(
+        dynamic_path, DYNAMIC_COLUMNS
+    ):  # (a table lacking a column is read whole, which names what is missing)
         rings = [(r.name, r.n_modules) for r in campaign.vehicle.rings]
         scans = scan(dynamic_path, rings, inputs.quiet)
     if scans is None:
@@ -292,7 +294,7 @@ def _chunked(
     exact_medians(path, scans)
     context = trial_context(campaign, scans)
     columns = list(DYNAMIC_COLUMNS)
-    if _has_column(path, "hysteresis_pa"):
+    if _has_columns(path, ["hysteresis_pa"]):
         columns.append("hysteresis_pa")
     columns.remove("ring")
     readers = [SampleReader(path, rs, columns) for rs in scans]
@@ -418,10 +420,15 @@ def _chunked(
     return ForcesResult(empty, all_warnings, n_rows=writer.rows), record
 
 
-def _has_column(path: Path, name: str) -> bool:
+def _has_columns(path: Path, names: Sequence[str]) -> bool:
+    """Whether a Parquet file has every column of ``names`` (False when unreadable)."""
     import pyarrow.parquet as pq
 
-    return name in pq.ParquetFile(path).schema_arrow.names
+    try:
+        have = set(pq.ParquetFile(path).schema_arrow.names)
+    except Exception:  # a damaged file: read_dynamic names it
+        return False
+    return set(names) <= have
 
 
 def _owned(t_ns: IntArray, own: tuple[int | None, int | None]) -> BoolArray:

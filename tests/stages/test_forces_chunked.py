@@ -172,3 +172,18 @@ def test_chunks_on_jittered_clocks(builder: Callable[..., Built]) -> None:
         table.loc[table.index[rows], "t_ns"] = table["t_ns"].to_numpy()[rows] + jitter
     table.to_parquet(dyn, index=False)
     _compare(_run(b, 10**9, "whole"), _run(b, 300, "chunks"))
+
+
+def test_a_long_table_missing_a_column_fails_in_one_line(builder: Callable[..., Built]) -> None:
+    """No ``gx`` in a table long enough for chunks: the whole-table reader's one error line
+    (file and column), not a pyarrow traceback."""
+    from pipeline.errors import StageError
+
+    b = builder(noise_counts=2.0, seed=3)
+    root = Path(b.ingest_dir).parent.parent
+    dyn = root / "dynamic" / "trial-a.parquet"
+    run_dynamic(b.ingest_dir, b.campaign_path, b.calibration_path, dyn)
+    pd.read_parquet(dyn).drop(columns=["gx"]).to_parquet(dyn, index=False)
+    with pytest.raises(StageError, match=r"trial-a\.parquet: missing column\(s\) 'gx'"):
+        run_forces(dyn, b.campaign_path, root / "f" / "t.parquet", b.calibration_path, 250, 250)
+    assert not (root / "f" / "t.parquet").exists()
