@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import click
@@ -26,13 +27,13 @@ def _seeds(text: str) -> list[int]:
     return out
 
 
-def _validate(seeds: list[int], output: Path, work: Path | None) -> list[Path]:
+def _validate(seeds: list[int], output: Path, work: Path | None, jobs: int) -> list[Path]:
     import pandas as pd
 
     from pipeline.report.validation_figure import validation_figure
     from pipeline.validation.ensemble import run_validate
 
-    written = run_validate(seeds, output, work or output / "members", click.echo)
+    written = run_validate(seeds, output, work or output / "members", click.echo, jobs)
     table = pd.read_csv(output / "coverage.csv", keep_default_na=False, na_values=[""])
     ranks = pd.read_csv(output / "validation_ranks.csv")
     return written + validation_figure(table, ranks, output / "validation")
@@ -65,12 +66,20 @@ def _seeds_option(ctx: click.Context, param: click.Parameter, value: str) -> lis
     help="Folder of the members' raw/processed/reports (default: OUTPUT/members); a member "
     "whose raw folder exists is not written again, and make rebuilds only stale outputs.",
 )
-def command(seeds: list[int], output: Path, work: Path | None) -> None:
+@click.option(
+    "--jobs",
+    "-j",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Members run at once, each on its own process and sub-make (default: the number "
+    "of cores).",
+)
+def command(seeds: list[int], output: Path, work: Path | None, jobs: int | None) -> None:
     """Draw short example campaigns from pipeline/data/validation_priors.toml (one per seed),
     run `make forces` on each, compare every stated standard error (clock offset, slope,
     offset, loop width, per-sample ring and vehicle F_y, a trial's mean and RMS F_y) with the
     member's truth/ and write the coverage of +-1 and +-2 sigma with Wilson intervals, pooled
     and per tercile or decile of each drawn parameter, and the rank histograms
     (docs/validation.md)."""
-    for path in run(_validate, seeds, output, work):
+    for path in run(_validate, seeds, output, work, jobs or os.cpu_count() or 1):
         click.echo(str(path))

@@ -43,6 +43,7 @@ from pipeline.physics.uncertainty import (
     ErrorModel,
     ForceVariance,
     chord_noise_factor,
+    constant_sensitivities,
     force_variance,
     force_weights,
     interpolation_error,
@@ -107,6 +108,11 @@ class UncertaintyResult:
     warnings: list[str] = field(default_factory=list)
     model_error: dict[str, dict[str, Any]] = field(default_factory=dict)
     vehicle_variance: dict[str, ForceVariance] = field(default_factory=dict)
+    #: per vehicle force: its weight rows, the row of each sample and the error model, for
+    #: the constant parameters' signed sensitivities of a trial summary (U7')
+    vehicle_weights: dict[str, tuple[FloatArray, IntArray, ErrorModel]] = field(
+        default_factory=dict
+    )
 
 
 def _rms(x: FloatArray) -> float | None:
@@ -331,6 +337,7 @@ def force_uncertainty(
         res.columns[f"{n}_se_n"] = np.sqrt(var.total)
         res.budget[n] = _budget(var)
         res.vehicle_variance[n] = var
+        res.vehicle_weights[n] = (vehicle_w, combo.reshape(-1), model)
     return res
 
 
@@ -339,19 +346,29 @@ def trial_summary(
     force: FloatArray,
     var: ForceVariance,
     window_ns: tuple[int, int],
+    weights: tuple[FloatArray, IntArray, ErrorModel] | None = None,
 ) -> dict[str, Any]:
     """A trial's mean and RMS of one vehicle force over ``window_ns`` with their standard
     errors (U7, :func:`pipeline.physics.trial_summary.summary_se`): noise white, offset,
-    calibration, latency and hysteresis constant, the unmodelled field and alignment slowly
+    calibration, latency and hysteresis constant (each parameter's signed error kept over
+    the trial, U7', :func:`pipeline.physics.uncertainty.constant_sensitivities`, from
+    ``weights``: the force's weight rows, each sample's row and the error model; None: the
+    per-sample SEs taken at one sign, the bound), the unmodelled field and alignment slowly
     varying."""
     sel = (t_ns >= window_ns[0]) & (t_ns <= window_ns[1])
     zero = np.zeros(t_ns.size)
     constant = var.offset + var.calibration + var.latency + var.hysteresis
+    if weights is not None:
+        w, pattern, model = weights
+        sens = constant_sensitivities(w, model, np.flatnonzero(sel), pattern)
+        sens = np.where(np.isfinite(constant[sel])[:, None], sens, np.nan)
+    else:
+        sens = np.sqrt(constant[sel])
     slow = (var.model if var.model is not None else zero) + (
         var.alignment if var.alignment is not None else zero
     )
     n_blocks = (window_ns[1] - window_ns[0]) * 1e-9 / WINDOW_S
-    out = summary_se(force[sel], var.noise[sel], constant[sel], slow[sel], n_blocks)
+    out = summary_se(force[sel], var.noise[sel], sens, slow[sel], n_blocks)
     return {"t_start_ns": int(window_ns[0]), "t_end_ns": int(window_ns[1])} | {
         k: (v if math.isfinite(v) else None) for k, v in out.items()
     }
@@ -410,12 +427,16 @@ def width_floor_var(width_pa: float, se_pa: float, bound_pa: float | None) -> fl
     """Variance [Pa^2] a loop width's error leaves in a module's dynamic pressure beyond the
     engaged-play term (docs/dynamic-forces.md 2.2, U5): inside the dead band dh/dw = -+1/2, so
     a width error d_w moves the reading by up to d_w / 2 whatever h is. A compensated width
-    (``width_pa`` > 0): ``(se_w / 2)^2``. A width not identified: its upper bound B
-    (``hysteresis_width_bound_pa``) is the error d_w the play may leave, ``(B / 2)^2``; without
-    a bound, ``(se_w / 2)^2`` as for a compensated one."""
+    (``width_pa`` > 0): ``(se_w / 2)^2``. A width not identified, with upper bound B
+    (``hysteresis_width_bound_pa``): the missed play is a width w anywhere in [0, B], taken
+    as uniform (U5'), whose engaged play leaves +-w / 2 in the reading: the half-width b = w / 2
+    is uniform on [0, B / 2], so the variance is E[b^2] = (B / 2)^2 / 3 = B^2 / 12 (before:
+    (B / 2)^2, the bound itself taken as the error, which a trial's mean and RMS, where this
+    error keeps its sign, over-covered). Without a bound, ``(se_w / 2)^2`` as for a
+    compensated one."""
     se = se_pa if math.isfinite(se_pa) and se_pa > 0 else 0.0
     if width_pa <= 0 and bound_pa is not None and math.isfinite(bound_pa) and bound_pa > 0:
-        return (bound_pa / 2.0) ** 2
+        return (bound_pa / 2.0) ** 2 / 3.0
     return (se / 2.0) ** 2
 
 

@@ -385,6 +385,62 @@ def force_variance(
     )
 
 
+def constant_sensitivities(
+    w: FloatArray,
+    model: ErrorModel,
+    rows: IntArray,
+    pattern: IntArray | None = None,
+) -> FloatArray:
+    """Signed force error per unit draw of each constant parameter (U7') at the samples
+    ``rows``, shape (len(rows), P) [N]: the force error is ``S @ c`` with c ~ N(0, I), one c
+    per trial, so ``sum_p S[t, p]^2`` is the per-sample variance of the offset, calibration,
+    latency and hysteresis terms of :func:`force_variance`, and a trial's mean or RMS takes
+    ``mean_t S[t, p]`` and ``mean_t F S[t, p]`` (:mod:`pipeline.physics.trial_summary`),
+    keeping each error's sign over the trial instead of adding the per-sample SEs.
+
+    Columns (docs/dynamic-forces.md 2.2, U7'):
+
+    - quiet-window offset: ``w(t) L`` with ``L L^T = Sigma_q / n_q`` (M columns: the offset
+      error vector is one draw for the trial);
+    - calibration: ``w_k(t) (dP_k(t) - mean_q dP_k) se_s,k / s_k`` per module;
+    - latency: ``sum_k w_k(t) d dP_s,k/dt se_tau`` (one column, shared by all modules);
+    - hysteresis: ``w_k(t) (h_k(t) - mean_q h_k) se_w,k / w_k`` per module, and the dead-band
+      or not-identified term ``w_k(t) sqrt(floor_k)`` per module (its sign taken as fixed
+      over the trial: the play's state is not known where it was not compensated).
+
+    Args:
+        w: force weights, (T, M) [N/Pa], or with ``pattern`` one row per pattern (P, M).
+        model: the error sources.
+        rows: the samples wanted (indices into T).
+        pattern: the row of ``w`` of each sample (T,) (None: ``w`` is per sample).
+    """
+    r = np.asarray(rows, dtype=np.int64)
+    wt = w[pattern[r]] if pattern is not None else w[r]
+    wt = np.where(np.isfinite(wt), wt, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sig_off = model.sigma_q / np.sqrt(np.outer(model.n_quiet, model.n_quiet))
+    sig_off = np.where(np.isfinite(sig_off), sig_off, 0.0)
+    lam, vec = np.linalg.eigh(0.5 * (sig_off + sig_off.T))
+    root = vec * np.sqrt(np.clip(lam, 0.0, None))[None, :]
+    parts = [
+        wt @ root,
+        wt * _finite(model.dp_from_quiet[r] * model.slope_rel_se[None, :]),
+        (np.einsum("tk,tk->t", wt, model.rate[r]) * model.latency_se_s)[:, None],
+    ]
+    if model.hysteresis_rel_se is not None and model.hysteresis_from_quiet is not None:
+        parts.append(wt * _finite(model.hysteresis_from_quiet[r] * model.hysteresis_rel_se))
+    if model.hysteresis_floor_var is not None:
+        floor = np.where(np.isfinite(model.hysteresis_floor_var), model.hysteresis_floor_var, 0.0)
+        parts.append(wt * np.sqrt(floor)[None, :])
+    return np.asarray(np.hstack(parts), dtype=np.float64)
+
+
+def _finite(x: FloatArray) -> FloatArray:
+    """``x`` with NaN and inf as 0 (an unknown part adds nothing, as in the variances)."""
+    out: FloatArray = np.where(np.isfinite(x), x, 0.0)
+    return out
+
+
 def force_weights(
     valid: npt.ArrayLike,
     gamma: npt.ArrayLike,

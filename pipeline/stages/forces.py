@@ -108,7 +108,11 @@ def run_forces(
     if window is not None and "fy" in unc.vehicle_variance:
         t_ref = np.asarray(forces_table.data["t_ns"], dtype=np.int64)
         fy = np.asarray(forces_table.data["fy_n"], dtype=np.float64)
-        summary = {"fy": trial_summary(t_ref, fy, unc.vehicle_variance["fy"], window)}
+        summary = {
+            "fy": trial_summary(
+                t_ref, fy, unc.vehicle_variance["fy"], window, unc.vehicle_weights.get("fy")
+            )
+        }
     output = Path(output)
     with atomic_path(output) as tmp:
         write_columns(forces_table.data, tmp)

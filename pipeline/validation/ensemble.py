@@ -88,6 +88,10 @@ class Member:
     reports: Path
 
 
+def _quiet(message: str) -> None:
+    """The default log: nothing (a module function, so a worker process can be given it)."""
+
+
 def repo_root() -> Path:
     """The checkout holding the Makefile the members run with."""
     root = Path(__file__).resolve().parents[2]
@@ -96,7 +100,7 @@ def repo_root() -> Path:
     return root
 
 
-def run_member(seed: int, work: Path, log: Callable[[str], None] = lambda s: None) -> Member:
+def run_member(seed: int, work: Path, log: Callable[[str], None] = _quiet) -> Member:
     """Write member ``seed``'s campaign (unless its raw folder has one) and ``make forces``."""
     from pipeline.sim.campaign import write_campaign
     from pipeline.sim.variants import draw
@@ -316,15 +320,57 @@ def run_validate(
     seeds: Sequence[int],
     output: Path,
     work: Path,
-    log: Callable[[str], None] = lambda s: None,
+    log: Callable[[str], None] = _quiet,
+    jobs: int = 1,
 ) -> list[Path]:
-    """Run the members ``seeds`` and write the coverage outputs into ``output``."""
+    """Run the members ``seeds``, ``jobs`` at once (:func:`_run_parallel`), and write the
+    coverage outputs into ``output``."""
     if not seeds:
         raise StageError("validate: no seeds")
+    if jobs < 1:
+        raise StageError(f"validate: --jobs must be at least 1, got {jobs}")
     rows: list[dict[str, Any]] = []
-    for seed in seeds:
-        rows += member_errors(run_member(seed, work, log))
+    if jobs == 1 or len(seeds) == 1:
+        for seed in seeds:
+            rows += member_errors(run_member(seed, work, log))
+    else:
+        rows = _run_parallel(seeds, work, min(jobs, len(seeds)), log)
     return write_outputs(pd.DataFrame(rows), seeds, output)
+
+
+def _member_rows(seed: int, work: Path, log: Callable[[str], None]) -> list[dict[str, Any]]:
+    """One member run and compared (a worker's whole job: picklable arguments only)."""
+    return member_errors(run_member(seed, work, log))
+
+
+def _run_parallel(
+    seeds: Sequence[int], work: Path, jobs: int, log: Callable[[str], None]
+) -> list[dict[str, Any]]:
+    """Members ``seeds`` on ``jobs`` worker processes, the rows in seed order.
+
+    Each member is one ``write_campaign`` (Python, in the worker) and one ``make forces`` (a
+    sub-make of its own, on its own folders), so members share nothing but the checkout; one
+    BLAS thread per worker keeps ``jobs`` workers on ``jobs`` cores. A member that fails stops
+    the run with its error (the members already finished keep their folders, so a rerun only
+    redoes the rest)."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    with ProcessPoolExecutor(
+        max_workers=jobs, mp_context=get_context("spawn"), initializer=_one_thread
+    ) as pool:
+        futures = [pool.submit(_member_rows, seed, work, log) for seed in seeds]
+        rows: list[dict[str, Any]] = []
+        for fut in futures:
+            rows += fut.result()
+    return rows
+
+
+def _one_thread() -> None:
+    """Worker start: one BLAS/OpenMP thread (the members are the parallelism), inherited by
+    the member's make and its stages."""
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
 
 
 def write_outputs(z: pd.DataFrame, seeds: Sequence[int], output: Path) -> list[Path]:

@@ -35,7 +35,7 @@ def test_the_bound_term_covers_the_play_a_missed_width_leaves() -> None:
     x = (x + rng.normal(0.0, 3.0, t.size))[:, None]
     bound, se = 30.0, 4.0
     var = width_floor_var(0.0, se, bound)
-    assert var == (bound / 2) ** 2
+    assert var == (bound / 2) ** 2 / 3  # U5': the missed width uniform on [0, B]
     for w in (5.0, 15.0, 30.0):
         h = (hy.reading(x, np.array([w]), hy.PLAY_WEIGHT) - x)[:, 0]
         err = h - h[quiet].mean()
@@ -44,3 +44,31 @@ def test_the_bound_term_covers_the_play_a_missed_width_leaves() -> None:
     h = (hy.reading(x, np.array([bound]), hy.PLAY_WEIGHT) - x)[:, 0]
     err = (h - h[quiet].mean())[~quiet]
     assert np.mean(np.abs(err) <= 2 * math.sqrt(width_floor_var(0.0, se, None))) < 0.5
+
+
+def test_the_bound_term_is_the_mean_square_of_a_missed_play_uniform_below_the_bound() -> None:
+    """U5' by brute force: the play of widths spread uniformly over [0, B] (40 bin centres),
+    simulated through the play model and left uncompensated, leaves after the quiet-window
+    offset a reading error whose mean square over the disturbance and the widths is B^2 / 12
+    within 5 % where the play is engaged all the time (a noise-free square-wave pressure), and
+    below it (never above: the term is not understated) where reversals and noise take the
+    play into its dead band (a smooth two-tone pressure with 3 Pa of noise: 0.6 of it); the
+    old (B / 2)^2 is three times the first."""
+    rng = np.random.default_rng(5)
+    t = np.linspace(0.0, 60.0, 12000)
+    quiet = t < 6.0
+    smooth = 150 * np.sin(2 * np.pi * 0.3 * t) + 40 * np.sin(2 * np.pi * 1.1 * t + 1.0)
+    square = 150 * np.sign(np.sin(2 * np.pi * 0.3 * t))
+    bound = 30.0
+    widths = (np.arange(40) + 0.5) * bound / 40
+    stated = width_floor_var(0.0, 4.0, bound)
+    brute = {}
+    for name, sig, noise in (("square", square, 0.0), ("smooth", smooth, 3.0)):
+        x = (np.where(quiet, 0.0, 1.0) * sig + rng.normal(0.0, noise, t.size))[:, None]
+        sq = []
+        for w in widths:
+            h = (hy.reading(x, np.array([w]), hy.PLAY_WEIGHT) - x)[:, 0]
+            sq.append(np.mean((h - h[quiet].mean())[~quiet] ** 2))
+        brute[name] = float(np.mean(sq))
+    assert abs(stated / brute["square"] - 1) < 0.05, brute
+    assert 0.4 * stated < brute["smooth"] <= stated, brute

@@ -23,7 +23,7 @@ def test_constant_errors_do_not_average_away_and_the_se_covers() -> None:
     for _ in range(trials):
         c = rng.normal()
         f = truth + c * g + rng.normal(0.0, white, n)
-        s = summary_se(f, np.full(n, white**2), g**2, np.zeros(n), 1.0)
+        s = summary_se(f, np.full(n, white**2), g, np.zeros(n), 1.0)
         inside_mean += abs(s["mean_n"] - truth.mean()) <= 2 * s["mean_se_n"]
         rms_true = float(np.sqrt(np.mean(truth**2)))
         inside_rms += abs(s["rms_n"] - rms_true) <= 2 * s["rms_se_n"]
@@ -37,3 +37,37 @@ def test_constant_errors_do_not_average_away_and_the_se_covers() -> None:
 def test_no_samples_give_nan() -> None:
     s = summary_se([np.nan], [1.0], [1.0], [1.0], 1.0)
     assert all(np.isnan(v) for v in s.values())
+
+
+def test_a_constant_error_whose_sensitivity_swings_averages_out_of_the_mean() -> None:
+    """U7': force = truth + c1 g1(t) + c2 g2(t) + white noise, c ~ N(0, I) once per trial, g1
+    swinging with the wave (a slope error times the pressure's swing: mean near 0), g2 of one
+    sign. Over 2000 simulated trials the stated +-1 / +-2 SE of the mean and of the RMS hold
+    60-76 % / 93-98 % of the errors (nominal 68.3 / 95.4); the per-sample SEs taken at one sign
+    (the bound, as before) hold more than 99 % at +-2 SE of the mean."""
+    rng = np.random.default_rng(11)
+    n = 2000
+    t = np.linspace(0.0, 40.0, n)
+    truth = 8.0 * np.sin(2 * np.pi * 0.3 * t) + 1.5
+    g1 = 1.2 * np.sin(2 * np.pi * 0.3 * t + 0.4)
+    g2 = 0.2 + 0.1 * np.sin(2 * np.pi * 0.05 * t)
+    sens = np.stack([g1, g2], axis=1)
+    white = 0.5
+    trials = 2000
+    rms_true = float(np.sqrt(np.mean(truth**2)))
+    hits = {"mean1": 0, "mean2": 0, "rms1": 0, "rms2": 0, "bound2": 0}
+    for _ in range(trials):
+        c = rng.normal(size=2)
+        f = truth + sens @ c + rng.normal(0.0, white, n)
+        s = summary_se(f, np.full(n, white**2), sens, np.zeros(n), 1.0)
+        e_mean, e_rms = s["mean_n"] - truth.mean(), s["rms_n"] - rms_true
+        for k in (1, 2):
+            hits[f"mean{k}"] += abs(e_mean) <= k * s["mean_se_n"]
+            hits[f"rms{k}"] += abs(e_rms) <= k * s["rms_se_n"]
+        bound = np.sqrt(white**2 / n + np.sqrt(np.sum(sens**2, axis=1)).mean() ** 2)
+        hits["bound2"] += abs(e_mean) <= 2 * bound
+    share = {k: v / trials for k, v in hits.items()}
+    for q in ("mean", "rms"):
+        assert 0.60 <= share[f"{q}1"] <= 0.76, share
+        assert 0.93 <= share[f"{q}2"] <= 0.98, share
+    assert share["bound2"] > 0.99, share
