@@ -43,7 +43,7 @@ endif
 GUARD := $(GUARD_PYTHON) -S -c 'import sys; from pipeline.makeguard import main; sys.exit(main(sys.argv[1:]))'
 LLPIPE = LLPIPE_V=$(V) $(GUARD) run $(JOURNAL) $@ -- $(VENV)/bin/llpipe
 
-.PHONY: all install lock lint test test-latest bench validate validation-page clean synth ingest calibrate dynamic forces flow reports screenshots
+.PHONY: all install lock lint test test-latest bench validate validate-full validation-page clean synth ingest calibrate dynamic forces flow reports screenshots
 .DEFAULT_GOAL := all
 .DELETE_ON_ERROR:
 # one line per recipe unless V=1 (the guard prints it; docs/cli.md "What make prints")
@@ -188,8 +188,18 @@ bench: $(STAMP)
 # campaign per seed under VALIDATE_OUT/members, the coverage tables and figure in VALIDATE_OUT.
 VALIDATE_SEEDS ?= 0-3
 VALIDATE_OUT ?= $(REPORTS)/validation
+VALIDATE_JOBS ?=
 validate: $(STAMP)
-	nice $(VENV)/bin/llpipe validate --seeds $(VALIDATE_SEEDS) --output $(VALIDATE_OUT)
+	nice $(VENV)/bin/llpipe validate --seeds $(VALIDATE_SEEDS) --output $(VALIDATE_OUT) \
+	    $(if $(VALIDATE_JOBS),--jobs $(VALIDATE_JOBS))
+
+# The full ensemble (docs/validation.md "The full ensemble"): 30 members, the fewest for the
+# per-decile tables, on every core; its figure goes to docs/figures/validation-full.png.
+VALIDATE_FULL_SEEDS ?= 0-29
+VALIDATE_FULL_OUT ?= $(REPORTS)/validation-full
+validate-full: $(STAMP)
+	nice $(VENV)/bin/llpipe validate --seeds $(VALIDATE_FULL_SEEDS) --output $(VALIDATE_FULL_OUT) \
+	    $(if $(VALIDATE_JOBS),--jobs $(VALIDATE_JOBS))
 
 # The validation page (docs/reports.md "Validation page"): an accuracy check, the only page that
 # reads RAW/truth/ (a simulated campaign's), never a stage; run it after `make all`. It refreshes

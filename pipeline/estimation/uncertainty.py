@@ -41,6 +41,7 @@ from pipeline.physics.resample import brackets, chord
 from pipeline.physics.trial_summary import summary_se
 from pipeline.physics.uncertainty import (
     ErrorModel,
+    batch_means_inflation,
     ForceVariance,
     chord_noise_factor,
     constant_sensitivities,
@@ -234,7 +235,9 @@ def force_uncertainty(
         for key, arr in (("dq", dp - dp_q), ("rate", rate)):
             _put(stacked[key], cols, arr, at)
         quiet_parts.append((dyn, valid & inq[:, None], at, ok))
-        n_quiet.append(use_q.sum(axis=0).astype(np.float64))
+        # the offset's variance by batch means (U2'): n_q / r, r the ring's inflation
+        inflation = batch_means_inflation(dyn[inq], valid[inq])
+        n_quiet.append(use_q.sum(axis=0).astype(np.float64) / inflation)
         cal = calibration.slope_rel_se if calibration else {}
         rel += [cal.get((ring.name, k + 1), 0.0) for k in range(ring.n_modules)]
         if has_hyst:

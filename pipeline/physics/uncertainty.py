@@ -21,7 +21,8 @@ The error of the dynamic pressure of module k, dP_dyn,k = dP_k - dP_s,k(g_b) - o
    which is shared by all modules (a full matrix, not a diagonal). dP_s is linear in g_b, so
    the attitude noise maps into the same pressure noise at every attitude.
 2. **Quiet-window offset.** o_k is a mean over the window's n_q samples: error covariance
-   ``Sigma_q / n_q`` (white noise assumed), constant over the trial.
+   ``r Sigma_q / n_q``, constant over the trial, with r >= 1 the batch-means inflation of
+   correlated readings (:func:`batch_means_inflation`, U2'; r = 1 for white noise).
 3. **Calibration.** With counts = offset + slope dP, errors (d_s, d_o) of slope s and offset
    give dP errors -(dP d_s + d_o) / s. The quiet-window offset o_k absorbs every constant
    part, so what survives is ``-(dP_k(t) - mean_q dP_k) d_s / s``: the offset's variance and
@@ -113,6 +114,46 @@ def quiet_covariance(
         cov = (d.T @ d) / (n - 1.0)
     out: FloatArray = np.where(n >= 2, cov, 0.0)
     return out
+
+
+#: batches of the quiet window for the offset's batch-means variance (U2')
+OFFSET_BATCHES = 10
+
+
+def batch_means_inflation(
+    dp: npt.ArrayLike, valid: npt.ArrayLike, n_batches: int = OFFSET_BATCHES
+) -> float:
+    """How much more the quiet-window mean varies than white noise says (U2'), >= 1 [-].
+
+    The offset o_k is the mean of a module's n_q quiet-window readings; ``Sigma_q / n_q``
+    holds for white noise only. Readings low-passed (``processing.lowpass_hz``) or carrying
+    the tank's slow motion are correlated, and the mean varies more. Batch means: split each
+    module's valid readings into ``n_batches`` contiguous batches; ``var(batch means) /
+    n_batches`` estimates the mean's variance whatever the correlation (batches longer than
+    it). Pooled over the ring's modules (the correlation is the filter's, the same for all):
+
+        r = sum_k var_k(batch means) / n_batches  /  sum_k s_k^2 / n_k                 (U2')
+
+    and the offset's covariance is ``r Sigma_q / n_q`` (r below 1, i.e. anticorrelated
+    readings or chance, is taken as 1: never below the white-noise value).
+
+    Args:
+        dp: quiet-window readings (T, K) [Pa].
+        valid: usable readings (T, K).
+        n_batches: batches per module (modules with fewer than 2 readings per batch are left
+            out).
+    """
+    x = np.asarray(dp, dtype=np.float64)
+    ok = np.asarray(valid, dtype=bool) & np.isfinite(x)
+    num = den = 0.0
+    for k in range(x.shape[1]):
+        v = x[ok[:, k], k]
+        if v.size < 2 * n_batches:
+            continue
+        means = np.array([b.mean() for b in np.array_split(v, n_batches)])
+        num += float(means.var(ddof=1)) / n_batches
+        den += float(v.var(ddof=1)) / v.size
+    return max(num / den, 1.0) if den > 0 else 1.0
 
 
 def quadratic_form(w: FloatArray, sigma: FloatArray) -> FloatArray:

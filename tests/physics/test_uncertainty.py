@@ -19,6 +19,7 @@ from pipeline.physics.hydrostatics import static_dp
 from pipeline.physics.uncertainty import (
     ErrorModel,
     alignment_error,
+    batch_means_inflation,
     force_rate,
     force_variance,
     force_weights,
@@ -284,3 +285,28 @@ def test_alignment_error_of_the_reference_samples_is_the_rate_times_zero(n_known
     want = rate[idx] * ((t[idx] - t) * 1e-9)
     assert np.array_equal(np.isnan(got), np.isnan(want))
     assert (got[~np.isnan(got)] == 0.0).all()
+
+
+def test_batch_means_inflation_is_the_variance_of_a_correlated_mean() -> None:
+    """U2' by Monte Carlo: quiet windows of AR(1) readings (lag-one correlation 0.9, as
+    low-passed noise is): the variance of the window mean over 2000 windows is the
+    white-noise s^2 / n times the stated inflation to within 20 % (measured: 15 % low, the
+    batch-means bias of batches of 80 samples against a correlation time of 19; the white
+    value is 19 times lower); white readings give an inflation near 1 (never below 1)."""
+    rng = np.random.default_rng(12)
+    n, k, phi = 800, 6, 0.9
+    means, stated = [], []
+    for _ in range(2000):
+        e = rng.normal(size=(n, k))
+        x = np.empty_like(e)
+        x[0] = e[0] / np.sqrt(1 - phi**2)
+        for i in range(1, n):
+            x[i] = phi * x[i - 1] + e[i]
+        means.append(x.mean(axis=0))
+        r = batch_means_inflation(x, np.ones_like(x, dtype=bool))
+        stated.append(r * x.var(axis=0, ddof=1).mean() / n)
+    got = float(np.var(np.array(means), axis=0).mean())
+    assert 0.8 < float(np.mean(stated)) / got < 1.05, (np.mean(stated), got)
+    assert got > 10 * (1 / (1 - phi**2)) / n  # far above the white-noise value
+    white = rng.normal(size=(n, k))
+    assert 1.0 <= batch_means_inflation(white, np.ones((n, k), bool)) < 2.0
