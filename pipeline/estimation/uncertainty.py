@@ -41,8 +41,8 @@ from pipeline.physics.resample import brackets, chord
 from pipeline.physics.trial_summary import summary_se
 from pipeline.physics.uncertainty import (
     ErrorModel,
-    batch_means_inflation,
     ForceVariance,
+    batch_means_inflation,
     chord_noise_factor,
     constant_sensitivities,
     force_variance,
