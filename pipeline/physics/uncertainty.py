@@ -40,8 +40,9 @@ The error of the dynamic pressure of module k, dP_dyn,k = dP_k - dP_s,k(g_b) - o
    +-se_w / 2: variance ``(se_w / 2)^2``.
    (U5) Inside the dead band, though, h does not scale with w: dh/dw = -+1/2 there, so every
    module also carries ``(se_w / 2)^2``, and a width the calibration did not identify, with
-   upper bound B (``hysteresis_width_bound_pa``), carries ``(B / 2)^2`` instead: the missed
-   play may be anything up to B, and it moves the reading by up to half of it.
+   upper bound B (``hysteresis_width_bound_pa``), carries ``B^2 / 12`` instead (U5'): the
+   missed width is taken as uniform on [0, B], and its engaged play moves the reading by
+   +-w / 2, whose mean square is (B / 2)^2 / 3.
 6. **Unmodelled field** (U6). The fitted modes are not the whole field: the higher modes
    alias into the fitted coefficients. Taken as independent between modules with variance
    sigma_m^2(t), they add ``sigma_m^2 sum_k w_k^2``; sigma_m^2 comes from the ring's own fit
@@ -175,7 +176,7 @@ class ErrorModel:
         hysteresis_rel_se: se(w) / w per module, shape (M,) [-] (None: no compensation).
         hysteresis_from_quiet: h_k(t) - mean_q h_k, shape (T, M) [Pa] (None: none).
         hysteresis_floor_var: the width's dead-band term per module (U5), shape (M,)
-            [Pa^2]: (se_w / 2)^2, or (B / 2)^2 for a width not identified with bound B.
+            [Pa^2]: (se_w / 2)^2, or B^2 / 12 for a width not identified with bound B (U5').
         model_var: the unmodelled field's variance per sample and module (U6), shape (T, M)
             [Pa^2] (None: none).
     """
