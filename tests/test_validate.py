@@ -21,7 +21,10 @@ def test_two_members_give_every_quantity_and_the_z_of_their_files(tmp_path: Path
     if not (REPO / ".venv" / "bin" / "llpipe").exists():
         pytest.skip("needs the project's .venv (make install)")
     out = tmp_path / "val"
-    res = CliRunner().invoke(main, ["validate", "--seeds", "2,4", "--output", str(out)])
+    # two members at once: the parallel path (worker processes, one sub-make each)
+    res = CliRunner().invoke(
+        main, ["validate", "--seeds", "2,4", "--jobs", "2", "--output", str(out)]
+    )
     assert res.exit_code == 0, res.output
     table = pd.read_csv(out / "coverage.csv")
     pooled = table[table["parameter"] == "pooled"].set_index("quantity")
@@ -44,3 +47,10 @@ def test_two_members_give_every_quantity_and_the_z_of_their_files(tmp_path: Path
 def test_bad_seeds_give_one_line_and_exit_2(tmp_path: Path) -> None:
     res = CliRunner().invoke(main, ["validate", "--seeds", "x-y", "--output", str(tmp_path)])
     assert res.exit_code == 2 and "seeds" in res.output
+
+
+def test_jobs_below_one_give_one_line_and_exit_2(tmp_path: Path) -> None:
+    res = CliRunner().invoke(
+        main, ["validate", "--seeds", "0", "--jobs", "0", "--output", str(tmp_path)]
+    )
+    assert res.exit_code == 2 and "--jobs" in res.output
