@@ -43,7 +43,9 @@ from pipeline.physics.trial_summary import SummarySums
 from pipeline.physics.uncertainty import (
     ErrorModel,
     ForceVariance,
+    batch_means_inflation,
     chord_noise_factor,
+    constant_sensitivities,
     force_variance,
     force_weights,
     interpolation_error,
@@ -113,6 +115,11 @@ class UncertaintyResult:
     #: the chunked stage sums into the budget and the monitor
     variances: dict[str, ForceVariance] = field(default_factory=dict)
     residuals: dict[str, FloatArray] = field(default_factory=dict)
+    #: per vehicle force: its weight rows, the row of each sample and the error model, for
+    #: the constant parameters' signed sensitivities of a trial summary (U7')
+    vehicle_weights: dict[str, tuple[FloatArray, IntArray, ErrorModel]] = field(
+        default_factory=dict
+    )
 
 
 def _rms(x: FloatArray) -> float | None:
@@ -241,7 +248,9 @@ def force_uncertainty(
         for key, arr in (("dq", dp - dp_q), ("rate", rate)):
             _put(stacked[key], cols, arr, at)
         quiet_parts.append((dyn, valid & inq[:, None], at, ok))
-        n_quiet.append(use_q.sum(axis=0).astype(np.float64))
+        # the offset's variance by batch means (U2'): n_q / r, r the ring's inflation
+        inflation = batch_means_inflation(dyn[inq], valid[inq])
+        n_quiet.append(use_q.sum(axis=0).astype(np.float64) / inflation)
         cal = calibration.slope_rel_se if calibration else {}
         rel += [cal.get((ring.name, k + 1), 0.0) for k in range(ring.n_modules)]
         if has_hyst:
@@ -354,6 +363,7 @@ def force_uncertainty(
         res.vehicle_variance[n] = var
         if context is not None:
             res.variances[n] = var
+        res.vehicle_weights[n] = (vehicle_w, combo.reshape(-1), model)
     return res
 
 
@@ -362,13 +372,17 @@ def trial_summary(
     force: FloatArray,
     var: ForceVariance,
     window_ns: tuple[int, int],
+    weights: tuple[FloatArray, IntArray, ErrorModel] | None = None,
 ) -> dict[str, Any]:
     """A trial's mean and RMS of one vehicle force over ``window_ns`` with their standard
     errors (U7, :func:`pipeline.physics.trial_summary.summary_se`): noise white, offset,
-    calibration, latency and hysteresis constant, the unmodelled field and alignment slowly
+    calibration, latency and hysteresis constant (each parameter's signed error kept over
+    the trial, U7', :func:`pipeline.physics.uncertainty.constant_sensitivities`, from
+    ``weights``: the force's weight rows, each sample's row and the error model; None: the
+    per-sample SEs taken at one sign, the bound), the unmodelled field and alignment slowly
     varying."""
     sums = SummarySums()
-    add_to_summary(sums, t_ns, force, var, window_ns)
+    add_to_summary(sums, t_ns, force, var, window_ns, weights)
     return summary_record(sums, window_ns)
 
 
@@ -378,16 +392,28 @@ def add_to_summary(
     force: FloatArray,
     var: ForceVariance,
     window_ns: tuple[int, int],
+    weights: tuple[FloatArray, IntArray, ErrorModel] | None = None,
+    keep: BoolArray | None = None,
 ) -> None:
     """Add the samples of ``force`` inside ``window_ns`` to a trial summary's sums, the
-    variance split into white, constant and slowly varying terms (:func:`trial_summary`)."""
+    variance split into white, constant (signed, from ``weights``) and slowly varying terms
+    (:func:`trial_summary`; in chunks, ``weights`` and the samples are the chunk's, and
+    ``keep`` marks the samples the chunk owns)."""
     sel = (t_ns >= window_ns[0]) & (t_ns <= window_ns[1])
+    if keep is not None:
+        sel &= keep
     zero = np.zeros(t_ns.size)
     constant = var.offset + var.calibration + var.latency + var.hysteresis
+    if weights is not None:
+        w, pattern, model = weights
+        sens = constant_sensitivities(w, model, np.flatnonzero(sel), pattern)
+        sens = np.where(np.isfinite(constant[sel])[:, None], sens, np.nan)
+    else:
+        sens = np.sqrt(constant[sel])
     slow = (var.model if var.model is not None else zero) + (
         var.alignment if var.alignment is not None else zero
     )
-    sums.add(force[sel], var.noise[sel], constant[sel], slow[sel])
+    sums.add(force[sel], var.noise[sel], sens, slow[sel])
 
 
 def summary_record(sums: SummarySums, window_ns: tuple[int, int]) -> dict[str, Any]:
@@ -461,12 +487,16 @@ def width_floor_var(width_pa: float, se_pa: float, bound_pa: float | None) -> fl
     """Variance [Pa^2] a loop width's error leaves in a module's dynamic pressure beyond the
     engaged-play term (docs/dynamic-forces.md 2.2, U5): inside the dead band dh/dw = -+1/2, so
     a width error d_w moves the reading by up to d_w / 2 whatever h is. A compensated width
-    (``width_pa`` > 0): ``(se_w / 2)^2``. A width not identified: its upper bound B
-    (``hysteresis_width_bound_pa``) is the error d_w the play may leave, ``(B / 2)^2``; without
-    a bound, ``(se_w / 2)^2`` as for a compensated one."""
+    (``width_pa`` > 0): ``(se_w / 2)^2``. A width not identified, with upper bound B
+    (``hysteresis_width_bound_pa``): the missed play is a width w anywhere in [0, B], taken
+    as uniform (U5'), whose engaged play leaves +-w / 2 in the reading: the half-width b = w / 2
+    is uniform on [0, B / 2], so the variance is E[b^2] = (B / 2)^2 / 3 = B^2 / 12 (before:
+    (B / 2)^2, the bound itself taken as the error, which a trial's mean and RMS, where this
+    error keeps its sign, over-covered). Without a bound, ``(se_w / 2)^2`` as for a
+    compensated one."""
     se = se_pa if math.isfinite(se_pa) and se_pa > 0 else 0.0
     if width_pa <= 0 and bound_pa is not None and math.isfinite(bound_pa) and bound_pa > 0:
-        return (bound_pa / 2.0) ** 2
+        return (bound_pa / 2.0) ** 2 / 3.0
     return (se / 2.0) ** 2
 
 

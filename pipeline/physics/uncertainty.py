@@ -21,7 +21,8 @@ The error of the dynamic pressure of module k, dP_dyn,k = dP_k - dP_s,k(g_b) - o
    which is shared by all modules (a full matrix, not a diagonal). dP_s is linear in g_b, so
    the attitude noise maps into the same pressure noise at every attitude.
 2. **Quiet-window offset.** o_k is a mean over the window's n_q samples: error covariance
-   ``Sigma_q / n_q`` (white noise assumed), constant over the trial.
+   ``r Sigma_q / n_q``, constant over the trial, with r >= 1 the batch-means inflation of
+   correlated readings (:func:`batch_means_inflation`, U2'; r = 1 for white noise).
 3. **Calibration.** With counts = offset + slope dP, errors (d_s, d_o) of slope s and offset
    give dP errors -(dP d_s + d_o) / s. The quiet-window offset o_k absorbs every constant
    part, so what survives is ``-(dP_k(t) - mean_q dP_k) d_s / s``: the offset's variance and
@@ -39,8 +40,9 @@ The error of the dynamic pressure of module k, dP_dyn,k = dP_k - dP_s,k(g_b) - o
    +-se_w / 2: variance ``(se_w / 2)^2``.
    (U5) Inside the dead band, though, h does not scale with w: dh/dw = -+1/2 there, so every
    module also carries ``(se_w / 2)^2``, and a width the calibration did not identify, with
-   upper bound B (``hysteresis_width_bound_pa``), carries ``(B / 2)^2`` instead: the missed
-   play may be anything up to B, and it moves the reading by up to half of it.
+   upper bound B (``hysteresis_width_bound_pa``), carries ``B^2 / 12`` instead (U5'): the
+   missed width is taken as uniform on [0, B], and its engaged play moves the reading by
+   +-w / 2, whose mean square is (B / 2)^2 / 3.
 6. **Unmodelled field** (U6). The fitted modes are not the whole field: the higher modes
    alias into the fitted coefficients. Taken as independent between modules with variance
    sigma_m^2(t), they add ``sigma_m^2 sum_k w_k^2``; sigma_m^2 comes from the ring's own fit
@@ -115,6 +117,46 @@ def quiet_covariance(
     return out
 
 
+#: batches of the quiet window for the offset's batch-means variance (U2')
+OFFSET_BATCHES = 10
+
+
+def batch_means_inflation(
+    dp: npt.ArrayLike, valid: npt.ArrayLike, n_batches: int = OFFSET_BATCHES
+) -> float:
+    """How much more the quiet-window mean varies than white noise says (U2'), >= 1 [-].
+
+    The offset o_k is the mean of a module's n_q quiet-window readings; ``Sigma_q / n_q``
+    holds for white noise only. Readings low-passed (``processing.lowpass_hz``) or carrying
+    the tank's slow motion are correlated, and the mean varies more. Batch means: split each
+    module's valid readings into ``n_batches`` contiguous batches; ``var(batch means) /
+    n_batches`` estimates the mean's variance whatever the correlation (batches longer than
+    it). Pooled over the ring's modules (the correlation is the filter's, the same for all):
+
+        r = sum_k var_k(batch means) / n_batches  /  sum_k s_k^2 / n_k                 (U2')
+
+    and the offset's covariance is ``r Sigma_q / n_q`` (r below 1, i.e. anticorrelated
+    readings or chance, is taken as 1: never below the white-noise value).
+
+    Args:
+        dp: quiet-window readings (T, K) [Pa].
+        valid: usable readings (T, K).
+        n_batches: batches per module (modules with fewer than 2 readings per batch are left
+            out).
+    """
+    x = np.asarray(dp, dtype=np.float64)
+    ok = np.asarray(valid, dtype=bool) & np.isfinite(x)
+    num = den = 0.0
+    for k in range(x.shape[1]):
+        v = x[ok[:, k], k]
+        if v.size < 2 * n_batches:
+            continue
+        means = np.array([b.mean() for b in np.array_split(v, n_batches)])
+        num += float(means.var(ddof=1)) / n_batches
+        den += float(v.var(ddof=1)) / v.size
+    return max(num / den, 1.0) if den > 0 else 1.0
+
+
 def quadratic_form(w: FloatArray, sigma: FloatArray) -> FloatArray:
     """w(t)^T Sigma w(t) for weights (T, M) and one covariance (M, M), shape (T,)."""
     return np.asarray(np.einsum("tk,kl,tl->t", w, sigma, w, optimize=True), dtype=np.float64)
@@ -134,7 +176,7 @@ class ErrorModel:
         hysteresis_rel_se: se(w) / w per module, shape (M,) [-] (None: no compensation).
         hysteresis_from_quiet: h_k(t) - mean_q h_k, shape (T, M) [Pa] (None: none).
         hysteresis_floor_var: the width's dead-band term per module (U5), shape (M,)
-            [Pa^2]: (se_w / 2)^2, or (B / 2)^2 for a width not identified with bound B.
+            [Pa^2]: (se_w / 2)^2, or B^2 / 12 for a width not identified with bound B (U5').
         model_var: the unmodelled field's variance per sample and module (U6), shape (T, M)
             [Pa^2] (None: none).
     """
@@ -402,6 +444,62 @@ def force_variance(
         unmodelled,
         out(hyst_floor),
     )
+
+
+def constant_sensitivities(
+    w: FloatArray,
+    model: ErrorModel,
+    rows: IntArray,
+    pattern: IntArray | None = None,
+) -> FloatArray:
+    """Signed force error per unit draw of each constant parameter (U7') at the samples
+    ``rows``, shape (len(rows), P) [N]: the force error is ``S @ c`` with c ~ N(0, I), one c
+    per trial, so ``sum_p S[t, p]^2`` is the per-sample variance of the offset, calibration,
+    latency and hysteresis terms of :func:`force_variance`, and a trial's mean or RMS takes
+    ``mean_t S[t, p]`` and ``mean_t F S[t, p]`` (:mod:`pipeline.physics.trial_summary`),
+    keeping each error's sign over the trial instead of adding the per-sample SEs.
+
+    Columns (docs/dynamic-forces.md 2.2, U7'):
+
+    - quiet-window offset: ``w(t) L`` with ``L L^T = Sigma_q / n_q`` (M columns: the offset
+      error vector is one draw for the trial);
+    - calibration: ``w_k(t) (dP_k(t) - mean_q dP_k) se_s,k / s_k`` per module;
+    - latency: ``sum_k w_k(t) d dP_s,k/dt se_tau`` (one column, shared by all modules);
+    - hysteresis: ``w_k(t) (h_k(t) - mean_q h_k) se_w,k / w_k`` per module, and the dead-band
+      or not-identified term ``w_k(t) sqrt(floor_k)`` per module (its sign taken as fixed
+      over the trial: the play's state is not known where it was not compensated).
+
+    Args:
+        w: force weights, (T, M) [N/Pa], or with ``pattern`` one row per pattern (P, M).
+        model: the error sources.
+        rows: the samples wanted (indices into T).
+        pattern: the row of ``w`` of each sample (T,) (None: ``w`` is per sample).
+    """
+    r = np.asarray(rows, dtype=np.int64)
+    wt = w[pattern[r]] if pattern is not None else w[r]
+    wt = np.where(np.isfinite(wt), wt, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sig_off = model.sigma_q / np.sqrt(np.outer(model.n_quiet, model.n_quiet))
+    sig_off = np.where(np.isfinite(sig_off), sig_off, 0.0)
+    lam, vec = np.linalg.eigh(0.5 * (sig_off + sig_off.T))
+    root = vec * np.sqrt(np.clip(lam, 0.0, None))[None, :]
+    parts = [
+        wt @ root,
+        wt * _finite(model.dp_from_quiet[r] * model.slope_rel_se[None, :]),
+        (np.einsum("tk,tk->t", wt, model.rate[r]) * model.latency_se_s)[:, None],
+    ]
+    if model.hysteresis_rel_se is not None and model.hysteresis_from_quiet is not None:
+        parts.append(wt * _finite(model.hysteresis_from_quiet[r] * model.hysteresis_rel_se))
+    if model.hysteresis_floor_var is not None:
+        floor = np.where(np.isfinite(model.hysteresis_floor_var), model.hysteresis_floor_var, 0.0)
+        parts.append(wt * np.sqrt(floor)[None, :])
+    return np.asarray(np.hstack(parts), dtype=np.float64)
+
+
+def _finite(x: FloatArray) -> FloatArray:
+    """``x`` with NaN and inf as 0 (an unknown part adds nothing, as in the variances)."""
+    out: FloatArray = np.where(np.isfinite(x), x, 0.0)
+    return out
 
 
 def force_weights(

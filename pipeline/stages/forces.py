@@ -235,7 +235,11 @@ def _whole(inputs: _Inputs, output: Path) -> tuple[ForcesResult, dict[str, Any]]
     if inputs.window is not None and "fy" in unc.vehicle_variance:
         t_ref = np.asarray(forces_table.data["t_ns"], dtype=np.int64)
         fy = np.asarray(forces_table.data["fy_n"], dtype=np.float64)
-        summary = {"fy": trial_summary(t_ref, fy, unc.vehicle_variance["fy"], inputs.window)}
+        summary = {
+            "fy": trial_summary(
+                t_ref, fy, unc.vehicle_variance["fy"], inputs.window, unc.vehicle_weights.get("fy")
+            )
+        }
     with atomic_path(output) as tmp:
         write_columns(forces_table.data, tmp)
     record = {
@@ -378,10 +382,12 @@ def _chunked(
                 var = unc.vehicle_variance["fy"]
                 add_to_summary(
                     sums,
-                    t_keep,
-                    np.asarray(cols["fy_n"], dtype=np.float64)[keep],
-                    _rows_of(var, keep),
+                    t_ref,
+                    np.asarray(cols["fy_n"], dtype=np.float64),
+                    var,
                     inputs.window,
+                    unc.vehicle_weights.get("fy"),
+                    keep,
                 )
             for w in unc.warnings:
                 if w not in warnings:
@@ -440,20 +446,6 @@ def _owned(t_ns: IntArray, own: tuple[int | None, int | None]) -> BoolArray:
     if own[1] is not None:
         keep &= t_ns < own[1]
     return keep
-
-
-def _rows_of(var: Any, keep: BoolArray) -> Any:
-    """A :class:`pipeline.physics.uncertainty.ForceVariance` cut to the rows ``keep``."""
-    from dataclasses import fields, replace
-
-    return replace(
-        var,
-        **{
-            f.name: getattr(var, f.name)[keep]
-            for f in fields(var)
-            if isinstance(getattr(var, f.name), np.ndarray)
-        },
-    )
 
 
 def _chunk_table(
