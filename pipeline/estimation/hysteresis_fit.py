@@ -366,6 +366,7 @@ def sample_widths(
     counts_smooth: FloatArray | None = None,
     blocks: IntArray | None = None,
     segments: IntArray | None = None,
+    refit_line: bool = True,
 ) -> SampleWidthFit:
     """Loop widths from every sample of a calibration log, the ring's mode-1 field removed (W3).
 
@@ -441,7 +442,11 @@ def sample_widths(
             break
         y = np.empty((int(ok.sum()), k))
         for m in range(k):
-            s_m, o_m = np.polyfit(x_pa[ok, m], c0[ok, m], 1)
+            if refit_line:
+                s_m, o_m = np.polyfit(x_pa[ok, m], c0[ok, m], 1)
+            else:
+                s_m = float(slope[m])
+                o_m = float(np.median(c0[ok, m] - s_m * x_pa[ok, m]))
             y[:, m] = (c0[ok, m] - o_m) / s_m - x_pa[ok, m]
         jac = (c1[ok] - c0[ok]) / SAMPLE_DW_PA / slope[None, :]
         blk_ok, tt_ok = blk[ok], tt[ok]
@@ -480,9 +485,16 @@ def sample_widths(
         jk_w = w[None, :] - (jk - jk.mean(axis=0)[None, :])
         se = np.sqrt((nb - 1) / nb * np.sum((jk_w - jk_w.mean(axis=0)) ** 2, axis=0))
         se *= small_sample_factor(nb, 1)
+    return SampleWidthFit(kept_widths(w, se, slope), se, w)
+
+
+def kept_widths(width_pa: FloatArray, se_pa: FloatArray, slope: npt.ArrayLike) -> FloatArray:
+    """The keep rule (W5) of :func:`sample_widths`: a width beyond :data:`SAMPLE_KEEP_SIGMAS`
+    of its SEs and one ADC count (1 / |slope| Pa) stays, any other is 0 (not identified)."""
     floor = 1.0 / np.maximum(np.abs(np.asarray(slope, dtype=np.float64)), 1e-12)
-    kept = np.where(np.isfinite(se) & (w > SAMPLE_KEEP_SIGMAS * se) & (w > floor), w, 0.0)
-    return SampleWidthFit(kept, se, w)
+    ok = np.isfinite(se_pa) & (width_pa > SAMPLE_KEEP_SIGMAS * se_pa) & (width_pa > floor)
+    out: FloatArray = np.where(ok, width_pa, 0.0)
+    return out
 
 
 def hold_means_allow(
