@@ -305,6 +305,10 @@ class Processing:
         drift_correction: ``linear`` (default: where a trial has quiet windows before and
             after the disturbance, each module's offset runs linearly between them) or
             ``none`` (one offset from the window before).
+        width_source: ``calibration`` (default: each module's hysteresis width is the
+            calibration's) or ``calibration+trial`` (each trial refits it on its own
+            disturbance's reversals and combines it with the calibration's, W7 of
+            docs/dynamic-forces.md).
         lowpass_hz: cutoff of the zero-phase low-pass ``dynamic`` runs on each module's dynamic
             pressure before the fit [Hz] (:mod:`pipeline.physics.lowpass`; None: no filter);
             it must lie below the Nyquist frequency of the pressure samples (checked when
@@ -325,6 +329,7 @@ class Processing:
     clock_offset_s: float | None = None
     drift_correction: str = "linear"
     lowpass_hz: float | None = None
+    width_source: str = "calibration"
 
 
 @dataclass(frozen=True)
@@ -838,6 +843,10 @@ def _layouts_agree(file: str, entries: list[CalibrationLog | Trial]) -> None:
         seen.setdefault(p, (key, e.layout))
 
 
+#: values of ``processing.width_source``
+WIDTH_SOURCES = ("calibration", "calibration+trial")
+
+
 def _processing(file: str, table: Any) -> Processing:
     d = Processing()
     proc = TableReader(file, "processing", table, set(Processing.__dataclass_fields__))
@@ -853,6 +862,11 @@ def _processing(file: str, table: Any) -> Processing:
     drift = proc.string("drift_correction", d.drift_correction)
     if drift not in ("linear", "none"):
         raise proc.fail("drift_correction", f"must be 'linear' or 'none', got {drift!r}")
+    width_source = proc.string("width_source", d.width_source)
+    if width_source not in WIDTH_SOURCES:
+        raise proc.fail(
+            "width_source", f"must be one of {', '.join(WIDTH_SOURCES)}, got {width_source!r}"
+        )
     clock = _clock_offset(proc)
     return Processing(
         fourier_modes=proc.integer("fourier_modes", d.fourier_modes, lo=1),
@@ -875,6 +889,7 @@ def _processing(file: str, table: Any) -> Processing:
         clock_offset_s=clock,
         drift_correction=drift,
         lowpass_hz=proc.number("lowpass_hz", positive=True) if proc.has("lowpass_hz") else None,
+        width_source=width_source,
     )
 
 

@@ -161,6 +161,11 @@ def test_good_manifest_loads_frozen_with_defaults(tmp_path: Path) -> None:
         ),
         (
             'name = "test-campaign"',
+            'name = "test-campaign"\n[processing]\nwidth_source = "trial"',
+            "processing.width_source: must be one of calibration, calibration+trial",
+        ),
+        (
+            'name = "test-campaign"',
             'name = "test-campaign"\n[processing]\nclock_offset_s = "37 ms"',
             "processing.clock_offset_s: expected a number",
         ),
@@ -210,6 +215,16 @@ def test_clock_offset_and_drift_keys(tmp_path: Path) -> None:
     )
     c = load_campaign(write(tmp_path, text))
     assert c.processing.clock_offset_s == 0.037 and c.processing.drift_correction == "none"
+
+
+def test_width_source_key(tmp_path: Path) -> None:
+    assert load_campaign(write(tmp_path, GOOD)).processing.width_source == "calibration"
+    text = GOOD.replace(
+        'name = "test-campaign"',
+        'name = "test-campaign"\n[processing]\nwidth_source = "calibration+trial"',
+        1,
+    )
+    assert load_campaign(write(tmp_path, text)).processing.width_source == "calibration+trial"
 
 
 def test_lowpass_key(tmp_path: Path) -> None:

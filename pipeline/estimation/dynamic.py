@@ -135,6 +135,11 @@ class Corrections:
         widths_pa: hysteresis loop width per (ring, module) [Pa] (absent or 0: none).
         play_weight: b of the play model (H1).
         drift: ``linear`` or ``none`` (processing.drift_correction).
+        width_se_pa: the calibration's SE of each width in ``widths_pa`` [Pa].
+        width_bound_pa: the calibration's upper bound of each width it did not identify [Pa].
+        trial_widths: refit the widths on the trial's own samples and combine them with the
+            calibration's (W7, :mod:`pipeline.estimation.trial_width`;
+            processing.width_source).
     """
 
     clock_offset_s: float = 0.0
@@ -142,6 +147,9 @@ class Corrections:
     widths_pa: dict[tuple[str, int], float] = field(default_factory=dict)
     play_weight: float = hy.PLAY_WEIGHT
     drift: str = "linear"
+    width_se_pa: dict[tuple[str, int], float] = field(default_factory=dict)
+    width_bound_pa: dict[tuple[str, int], float] = field(default_factory=dict)
+    trial_widths: bool = False
 
 
 @dataclass(frozen=True)
@@ -160,6 +168,8 @@ class DynamicResult:
         warnings: one-line messages for the user.
         window_after: the quiet window after the disturbance, if there is one.
         corrections: the corrections applied.
+        widths: one record per ring and module of the hysteresis width applied
+            (:func:`width_records`; docs/contracts.md "dynamic" sidecar ``hysteresis_widths``).
     """
 
     columns: dict[str, npt.NDArray[Any] | Labels]
@@ -169,6 +179,7 @@ class DynamicResult:
     warnings: list[str] = field(default_factory=list)
     window_after: QuietWindow | None = None
     corrections: Corrections = field(default_factory=Corrections)
+    widths: list[dict[str, Any]] = field(default_factory=list)
 
     @cached_property
     def table(self) -> DynamicTable:
@@ -227,10 +238,12 @@ def _ring_arrays(
     warnings: list[str],
     corr: Corrections,
     static: FloatArray | None = None,
+    records: list[dict[str, Any]] | None = None,
 ) -> tuple[FloatArray, FloatArray, CodeArray, list[dict[str, Any]], FloatArray]:
     """Calibrated, compensated dP, static dP, failure codes (T, K) (:data:`FAILURES`), the
     failure intervals of one ring and the hysteresis removed (T, K) [Pa]. ``static``: the
-    static dP when it is not the ring's at its (shifted) attitude (:func:`staggered_static`)."""
+    static dP when it is not the ring's at its (shifted) attitude (:func:`staggered_static`);
+    ``records``: gets the ring's width records (:func:`ring_widths`)."""
     v = campaign.vehicle
     ring = rd.ring
     slope = np.full(ring.n_modules, np.nan)
@@ -267,18 +280,88 @@ def _ring_arrays(
         for iv in det.intervals
         if not cal_failed[iv.module - 1]
     ]
-    widths = np.array([corr.widths_pa.get((ring.name, k + 1), 0.0) for k in range(ring.n_modules)])
+    dt_s = float(np.median(np.diff(rd.t_ns))) * 1e-9 if rd.t_ns.size > 1 else 0.005
+    smooth = max(1, int(round(COMPENSATION_SMOOTH_S / dt_s)))
+    # the play runs on every reading the module gave (a missing pose does not matter)
+    bad = (codes != fl.OK) & (codes != POSE)
+    widths = ring_widths(rd, dp_s, slope, np.where(bad, np.nan, rd.counts), corr, smooth, records)
     hyst = np.zeros_like(dp)
     if (widths > 0).any():
-        # the play runs on every reading the module gave (a missing pose does not matter)
-        bad = (codes != fl.OK) & (codes != POSE)
         feed = np.where(bad, np.nan, dp)
-        dt_s = float(np.median(np.diff(rd.t_ns))) * 1e-9 if rd.t_ns.size > 1 else 0.005
-        smooth = max(1, int(round(COMPENSATION_SMOOTH_S / dt_s)))
         comp = hy.compensate(feed, widths, corr.play_weight, smooth)
         hyst = np.where(np.isfinite(comp), feed - comp, 0.0)
         dp = dp - hyst
     return dp, dp_s, codes, intervals, hyst
+
+
+def ring_widths(
+    rd: RingData,
+    static: FloatArray,
+    slope: FloatArray,
+    counts: FloatArray,
+    corr: Corrections,
+    smooth: int,
+    records: list[dict[str, Any]] | None = None,
+) -> FloatArray:
+    """The hysteresis width applied to each module of one ring for this trial (K,) [Pa].
+
+    The calibration's (:attr:`Corrections.widths_pa`), or with
+    :attr:`Corrections.trial_widths` those refitted on the trial and combined with them (W7,
+    :func:`pipeline.estimation.trial_width.trial_widths`) on the modules with a usable
+    slope (``counts``: NaN where unusable). ``records`` gets one record per module:
+    ``ring``, ``module``, ``width_pa``, ``width_se_pa``, ``bound_pa`` (None where not
+    applicable), ``trial_width_pa``, ``trial_width_se_pa`` (None: not refitted) and
+    ``source`` (:data:`pipeline.estimation.trial_width.SOURCES`).
+    """
+    ring = rd.ring
+    keys = [(ring.name, k + 1) for k in range(ring.n_modules)]
+    widths = np.array([corr.widths_pa.get(key, 0.0) for key in keys])
+    se = np.array([corr.width_se_pa.get(key, np.nan) for key in keys])
+    bound = np.array([corr.width_bound_pa.get(key, np.nan) for key in keys])
+    trial = np.full(ring.n_modules, np.nan)
+    trial_se = np.full(ring.n_modules, np.nan)
+    source = ["calibration" if w > 0 else "none" for w in widths]
+    use = np.isfinite(slope) & np.isfinite(counts).any(axis=0)
+    if corr.trial_widths and use.sum() >= 3:
+        from pipeline.estimation.trial_width import trial_widths
+
+        cols = np.flatnonzero(use)
+        tw = trial_widths(
+            rd.t_ns,
+            counts[:, cols],
+            static[:, cols],
+            np.asarray(ring.gamma, dtype=np.float64)[cols],
+            ring.port_separation_rad,
+            ring.absolute,
+            slope[cols],
+            widths[cols],
+            se[cols],
+            bound[cols],
+            smooth,
+        )
+        widths[cols], se[cols], bound[cols] = tw.width_pa, tw.width_se_pa, tw.bound_pa
+        trial[cols], trial_se[cols] = tw.trial_width_pa, tw.trial_width_se_pa
+        for i, c in enumerate(cols):
+            source[c] = tw.source[i]
+    if records is not None:
+
+        def num(v: float) -> float | None:
+            return float(v) if np.isfinite(v) else None
+
+        for k, key in enumerate(keys):
+            records.append(
+                {
+                    "ring": key[0],
+                    "module": key[1],
+                    "width_pa": float(widths[k]),
+                    "width_se_pa": num(se[k]) if widths[k] > 0 else None,
+                    "bound_pa": num(bound[k]) if widths[k] <= 0 else None,
+                    "trial_width_pa": num(trial[k]),
+                    "trial_width_se_pa": num(trial_se[k]),
+                    "source": source[k],
+                }
+            )
+    return widths
 
 
 def compute_dynamic(
@@ -312,8 +395,9 @@ def compute_dynamic(
     ]
     rings = [shifted(rd, c) for rd, c in zip(rings, clocks, strict=True)]
     warnings: list[str] = []
+    width_records: list[dict[str, Any]] = []
     per_ring = [
-        _ring_arrays(rd, calibration, campaign, warnings, corr, st)
+        _ring_arrays(rd, calibration, campaign, warnings, corr, st, width_records)
         for rd, st in zip(rings, statics, strict=True)
     ]
     first, (dp0, dps0, codes0, _, _) = rings[0], per_ring[0]
@@ -396,7 +480,9 @@ def compute_dynamic(
                     f"(trial {trial!r})"
                 ) from None
         table.fill(r, dp, dp_s, off_tk, dyn, valid, codes, hyst)
-    return DynamicResult(table.columns, window, offsets, intervals, warnings, after, corr)
+    return DynamicResult(
+        table.columns, window, offsets, intervals, warnings, after, corr, width_records
+    )
 
 
 def _drifting_offsets(

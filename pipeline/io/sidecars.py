@@ -136,7 +136,9 @@ def read_corrections(
 
     ``processing.clock_offset_s`` wins over the calibration's ``clock_offset_s``; a calibration
     without the keys (an older one), or whose offset lies within :data:`CLOCK_SIGNIFICANCE`
-    standard errors of zero, gives no correction. ``doc``: as for :func:`read_calibration`.
+    standard errors of zero, gives no correction. The widths come with their SEs and the
+    bounds of the widths not identified; ``processing.width_source = "calibration+trial"``
+    has each trial refit them (W7). ``doc``: as for :func:`read_calibration`.
     """
     doc = read_calibration_doc(path) if doc is None else doc
     proc = campaign.processing
@@ -151,11 +153,32 @@ def read_corrections(
         if abs(float(cal_off)) >= CLOCK_SIGNIFICANCE * se_f:
             offset, source = float(cal_off), "calibration"
     widths: dict[tuple[str, int], float] = {}
+    width_se: dict[tuple[str, int], float] = {}
+    bounds: dict[tuple[str, int], float] = {}
     for s in doc["sensors"]:
-        w = s.get("hysteresis_width_pa") if isinstance(s, dict) else None
+        if not isinstance(s, dict):
+            continue
+        key = (str(s["ring"]), int(s["module"]))
+        w, se, b = (
+            s.get(n)
+            for n in ("hysteresis_width_pa", "hysteresis_width_se_pa", "hysteresis_width_bound_pa")
+        )
         if isinstance(w, int | float) and np.isfinite(w) and w > 0:
-            widths[(str(s["ring"]), int(s["module"]))] = float(w)
+            widths[key] = float(w)
+            if isinstance(se, int | float) and np.isfinite(se):
+                width_se[key] = float(se)
+        elif isinstance(b, int | float) and np.isfinite(b) and b > 0:
+            bounds[key] = float(b)
     weight = doc.get("hysteresis_play_weight", hy.PLAY_WEIGHT)
     if not isinstance(weight, int | float) or not 0 < weight < 1:
         raise StageError(f"{path}: key 'hysteresis_play_weight' must lie in (0, 1), got {weight!r}")
-    return Corrections(offset, source, widths, float(weight), proc.drift_correction)
+    return Corrections(
+        offset,
+        source,
+        widths,
+        float(weight),
+        proc.drift_correction,
+        width_se,
+        bounds,
+        proc.width_source == "calibration+trial",
+    )

@@ -6,7 +6,10 @@ Per ring, sample and module k (docs/dynamic-forces.md):
 
     m_k           = (counts - offset_counts) / slope          calibration (sensor.dp_from_counts)
     dP_k          = H^-1_{w_k}[m_k]                           play compensation (H4), w_k from
-                                                              the calibration (0: none)
+                                                              the calibration (0: none), or
+                                                              refitted on the trial and
+                                                              combined with it (W7,
+                                                              processing.width_source)
     dP_s,k        = static_dp(g_b(t - c))                     S(1) at the instant of the sample:
                                                               c = clock offset (calibration or
                                                               processing.clock_offset_s); for
@@ -144,7 +147,9 @@ def run_dynamic(
             "clock_offset_by_ring_s": {
                 r.name: ring_clock_offset_s(r, corr) for r in campaign.vehicle.rings
             },
-            "hysteresis_compensated": bool(corr.widths_pa),
+            "hysteresis_compensated": any(r["width_pa"] > 0 for r in result.widths),
+            "hysteresis_width_source": campaign.processing.width_source,
+            "hysteresis_widths": result.widths,
             "lowpass_hz": campaign.processing.lowpass_hz,
             **timing,
             "offsets": result.offsets,

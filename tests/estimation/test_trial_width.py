@@ -1,6 +1,9 @@
-"""The trial-data width source (pipeline.estimation.trial_width, docs/dynamic-forces.md W7)."""
+"""The trial-data width source (pipeline.estimation.trial_width, docs/dynamic-forces.md W7), and
+the widths ``dynamic`` applies with it (pipeline.estimation.dynamic.ring_widths)."""
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -8,6 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from pipeline.config import Ring
+from pipeline.estimation.dynamic import Corrections, RingData, ring_widths
 from pipeline.estimation.hysteresis_fit import SampleWidthFit
 from pipeline.estimation.trial_width import (
     AGREE_SIGMAS,
@@ -175,3 +180,47 @@ def test_the_projection_leaves_two_directions() -> None:
     assert projection_design(g, ALPHA, False).shape == (8, 6)  # modes 1-3
     assert projection_design(g[:5], ALPHA, False).shape == (5, 2)  # mode 1 only
     assert projection_design(g[:6], ALPHA, False).shape == (6, 4)  # modes 1-2
+
+
+# the widths dynamic applies per trial (pipeline.estimation.dynamic.ring_widths)
+
+
+def _ring_data(tr: dict[str, Any]) -> RingData:
+    ring = Ring("r", 0.1, ALPHA, tuple(float(g) for g in tr["gamma"]), "/r")
+    n = tr["t_ns"].size
+    g = np.tile([0.0, 0.0, 1.0], (n, 1))
+    z = np.zeros(n)
+    return RingData(
+        ring, tr["t_ns"].astype(np.int64), tr["counts"], g, np.ones(n, bool), z, z, None
+    )
+
+
+def _widths(tr: dict[str, Any], on: bool, failed: int | None = None) -> tuple[Any, list[Any]]:
+    rd = _ring_data(tr)
+    bounds = {("r", k + 1): 15.0 for k in range(K)}
+    corr = Corrections(width_bound_pa=bounds, trial_widths=on)
+    slope = np.full(K, SLOPE)
+    counts = tr["counts"].copy()
+    if failed is not None:
+        slope[failed] = np.nan
+        counts[:, failed] = np.nan
+    records: list[Any] = []
+    return ring_widths(rd, tr["static"], slope, counts, corr, SMOOTH, records), records
+
+
+def test_the_switch_chooses_the_source_and_the_records_say_which() -> None:
+    tr = _trial(2)
+    off, rec_off = _widths(tr, False)
+    assert np.all(off == 0) and {r["source"] for r in rec_off} == {"none"}
+    assert all(r["bound_pa"] == 15.0 and r["trial_width_pa"] is None for r in rec_off)
+    on, rec_on = _widths(tr, True)
+    se = np.array([r["width_se_pa"] for r in rec_on])
+    assert np.all(np.abs(on - tr["width"]) <= 2 * se)
+    assert {r["source"] for r in rec_on} == {"trial"} and len(rec_on) == K
+
+
+def test_a_module_without_a_slope_is_left_out_of_the_refit() -> None:
+    tr = _trial(2)
+    w, rec = _widths(tr, True, failed=3)
+    assert w[3] == 0 and rec[3]["source"] == "none" and rec[3]["trial_width_pa"] is None
+    assert sum(r["source"] == "trial" for r in rec) >= K - 2
