@@ -20,10 +20,13 @@ Combination with the calibration's estimate (W7): where the calibration identifi
 with the trial's estimate before its keep rule (``raw``: the keep rule would post-select it);
 where the calibration did not identify it, the trial's width is used when the trial's own
 keep rule (W5: +-2 SE excludes 0, at least one ADC count) keeps it; otherwise the width stays
-0 and "not identified", with the smaller of the two bounds. The trial tightens the
-calibration, never overturns it: a trial's width more than :data:`AGREE_SIGMAS` combined SEs
-from the calibration's, or that many of its SEs above the calibration's bound, is not used
-(the calibration's stays; ``source`` says which was applied).
+0 and "not identified", with the smaller of the two bounds; a trial's width more than
+:data:`AGREE_SIGMAS` of its SEs above the calibration's bound is not used (the trial tightens
+a bound, never overturns it). Two estimates that disagree beyond their SEs (one of them has
+an error it does not state) keep their inverse-variance mean, with its SE inflated by the
+scale factor of :func:`scale_factor`: on the shortened example campaign (seed 0) the trial's
+widths came 4-5 Pa nearer the truth than three of the calibration's (SE 0.3-0.4 Pa against
+calibration misses of 2-5 Pa), so discarding the trial's would keep the worse one.
 
 Limitation (measured, docs/dynamic-forces.md W7): the field beyond the projected modes is
 not modelled, and the width's signature is small (a few Pa), so a trial whose dynamic field
@@ -31,7 +34,7 @@ has content beyond them of the width's size biases the trial's width, with an SE
 not show it. On an 8-module ring (modes 1-3 projected, 2 directions left) with a field
 within the projected modes the fit recovers 6-10 Pa widths to 0.1 Pa; with 2 Pa of mode-4
 content it returns widths of 12-94 Pa with SEs of 0.5-14 Pa, which the bound guard
-(above) rejects only in part.
+(above) rejects only in part; the scale factor then inflates their SE.
 """
 
 from __future__ import annotations
@@ -97,14 +100,17 @@ def projection_design(gamma: npt.ArrayLike, alpha: float, absolute: bool) -> Flo
     return design_matrix(gamma, alpha, n, absolute)
 
 
-#: the trial's width must lie within this many SEs of the calibration's (of their difference)
-#: or of its bound to be used: the trial tightens the calibration's width, never overturns it
+#: a trial's width more than this many of its SEs above the calibration's bound of a width it
+#: did not identify is not used: the trial tightens the calibration, never overturns it
 AGREE_SIGMAS = 2.0
 
 
-def agree(w_c: float, se_c: float, w_t: float, se_t: float) -> bool:
-    """Whether two width estimates [Pa] agree: |w_c - w_t| <= AGREE_SIGMAS (se_c^2 + se_t^2)^1/2."""
-    return abs(w_c - w_t) <= AGREE_SIGMAS * float(np.hypot(se_c, se_t))
+def scale_factor(w_c: float, se_c: float, w_t: float, se_t: float) -> float:
+    """The scale factor S = max(1, (chi^2 / (N - 1))^1/2) of two inconsistent width estimates
+    [Pa] (N = 2, chi^2 = (w_c - w_t)^2 / (se_c^2 + se_t^2)), by which the SE of their
+    inverse-variance mean is inflated [Particle Data Group, Review of Particle Physics,
+    Introduction, "Averages and fits": unrecognised systematic errors of either]."""
+    return max(1.0, abs(w_c - w_t) / float(np.hypot(se_c, se_t)))
 
 
 def within_bound(w_t: float, se_t: float, bound_pa: float) -> bool:
@@ -128,10 +134,10 @@ def combine(
         w_t, se_t = float(fit.raw_width_pa[m]), float(fit.width_se_pa[m])
         cal_ok = np.isfinite(w_c) and w_c > 0
         trial_ok = np.isfinite(w_t) and np.isfinite(se_t) and se_t > 0
-        if cal_ok and trial_ok and np.isfinite(se_c) and se_c > 0 and agree(w_c, se_c, w_t, se_t):
+        if cal_ok and trial_ok and np.isfinite(se_c) and se_c > 0:
             inv = 1.0 / se_c**2 + 1.0 / se_t**2
             w[m] = max((w_c / se_c**2 + w_t / se_t**2) / inv, 0.0)
-            se[m] = inv**-0.5
+            se[m] = inv**-0.5 * scale_factor(w_c, se_c, w_t, se_t)
             source.append("combined")
         elif cal_ok:
             w[m], se[m] = w_c, se_c

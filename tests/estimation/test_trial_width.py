@@ -15,7 +15,6 @@ from pipeline.config import Ring
 from pipeline.estimation.dynamic import Corrections, RingData, ring_widths
 from pipeline.estimation.hysteresis_fit import SampleWidthFit
 from pipeline.estimation.trial_width import (
-    AGREE_SIGMAS,
     TrialWidths,
     combine,
     projection_design,
@@ -137,12 +136,12 @@ def _sample_fit(w: float, se: float, kept: float | None = None) -> SampleWidthFi
 
 
 @settings(max_examples=50, deadline=None)
-@given(st.floats(1.0, 50.0), st.floats(0.1, 5.0), st.floats(-3.0, 3.0), st.floats(0.1, 5.0))
+@given(st.floats(1.0, 50.0), st.floats(0.1, 5.0), st.floats(-1.4, 1.4), st.floats(0.1, 5.0))
 def test_the_combination_is_the_product_of_the_two_likelihoods(
     w_c: float, se_c: float, dz: float, se_t: float
 ) -> None:
     """(W7) against brute force: mean and SD of the product of the two normal likelihoods,
-    integrated numerically on a fine grid (where the two agree)."""
+    integrated numerically on a fine grid (where the two agree: scale factor 1)."""
     w_t = w_c + dz * min(se_c, se_t) / 2.0
     out = combine(np.array([w_c]), np.array([se_c]), np.array([np.nan]), _sample_fit(w_t, se_t))
     lo, hi = min(w_c, w_t) - 10 * max(se_c, se_t), max(w_c, w_t) + 10 * max(se_c, se_t)
@@ -155,10 +154,16 @@ def test_the_combination_is_the_product_of_the_two_likelihoods(
     assert out.width_se_pa[0] == pytest.approx(sd, rel=1e-5)
 
 
-def test_a_trial_that_disagrees_never_overturns_the_calibration() -> None:
-    far = 10.0 + 1.01 * AGREE_SIGMAS * np.hypot(1.0, 1.0)
-    out = combine(np.array([10.0]), np.array([1.0]), np.array([np.nan]), _sample_fit(far, 1.0))
-    assert out.source == ("calibration",) and out.width_pa[0] == 10.0
+def test_two_widths_that_disagree_keep_their_mean_with_the_scale_factor() -> None:
+    """Calibration 10 +- 1 Pa, trial 16 +- 1 Pa: mean 13 Pa, SE (1/2)^1/2 x chi (chi = 6 /
+    2^1/2), i.e. 3 Pa: the spread of the two about their mean."""
+    out = combine(np.array([10.0]), np.array([1.0]), np.array([np.nan]), _sample_fit(16.0, 1.0))
+    assert out.source == ("combined",)
+    assert out.width_pa[0] == pytest.approx(13.0)
+    assert out.width_se_pa[0] == pytest.approx(3.0)
+
+
+def test_a_trial_never_overturns_a_bound() -> None:
     # not identified at calibration, bound 15 Pa: a trial width 3 SE above it is not used
     out = combine(np.array([0.0]), np.array([np.nan]), np.array([15.0]), _sample_fit(21.0, 2.0))
     assert out.source == ("none",) and out.width_pa[0] == 0.0 and out.bound_pa[0] <= 15.0
