@@ -550,7 +550,10 @@ def _provenance_html(prov: dict[str, Any]) -> str:
         f"</td><td>{e(str(i.get('ingest', '')))}</td></tr>"
         for i in prov["inputs"]
     )
-    vers = ", ".join(f"{e(k)} {e(str(v))}" for k, v in sorted(prov["versions"].items()))
+    # each value in <code>: a hash is not a number (a hex run such as 1234e314 would read as one)
+    vers = ", ".join(
+        f"{e(k)} <code>{e(str(v))}</code>" for k, v in sorted(prov["versions"].items())
+    )
     commit = prov.get("git_commit")
     git = f"<p>Git commit: <code>{e(commit)}</code></p>" if commit else ""
     return (

@@ -255,3 +255,19 @@ def test_campaign_pages_are_linked_at_the_top(report_case) -> None:  # type: ign
     for link in ("health.html", "validation.html", "calibration/cal-1.html"):
         assert f'href="{link}"' in top
     assert not result.missing  # optional pages: never missing
+
+
+def test_a_hash_in_the_versions_is_not_read_as_a_number() -> None:
+    """The source and lock hashes are hex: a run like ``7756875516e314`` once read as an
+    over-precise number, so the check failed or passed with the code's hash. Versions are
+    shown as code."""
+    from pipeline.report.index import _provenance_html
+
+    prov = {
+        "campaign": "campaign.toml",
+        "inputs": [],
+        "versions": {"llpipe_source": "a7756875516e314f", "numpy": "2.4.6"},
+    }
+    page = _provenance_html(prov)
+    assert "<code>a7756875516e314f</code>" in page
+    assert over_precise(page) == []
