@@ -60,13 +60,17 @@ def test_many_updates_leave_no_memory_behind(campaign: Campaign) -> None:
             g = np.array([0.0, np.sin(roll), np.cos(roll)])
             est.update(t, counts, g, -0.5)
 
-    run(2000, 0)  # past the quiet window (3 s): the running phase
+    run(2000, 0)  # past the quiet window (3 s): the running phase, untraced
     assert est.phase == "running" and est.estimate.valid
     tracemalloc.start()
-    run(2000, 2000)
+    run(1000, 2000)  # tracemalloc's own tables and any one-off cache settle
     first, _ = tracemalloc.get_traced_memory()
-    run(20_000, 4000)
+    run(2000, 3000)
     after, _ = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    assert after - first < 20_000, (first, after)  # bytes: nothing grows with the samples
+    # bytes: under 1 B per update, less than any object a growing buffer keeps per sample
+    # (measured 64 B over these 2000 updates; one float kept every 32nd update gives 2120 B,
+    # every 16th 4312 B). Traced updates cost about 2 ms each: 2000 of them prove what 20000
+    # did at the same bar per update, in a sixth of the time.
+    assert after - first < 2000, (first, after)
     assert np.isfinite(est.estimate.fy_n) and est.estimate.fy_se_n > 0
