@@ -98,8 +98,10 @@ lint: $(STAMP)
 	$(VENV)/bin/mypy pipeline
 
 # A plain `pytest` leaves out the slow end-to-end tests; `make test` runs all, on every core
-# (pytest-xdist: each file's tests on one worker, so its fixtures are built once; the slow
-# files first, tests/conftest.py; campaigns shared by the workers, tests/shared_fixtures.py);
+# (pytest-xdist, --dist loadgroup: each file's tests on one worker, so its fixtures are built
+# once, unless a file splits itself into groups; the costliest first, in tests/conftest.py's
+# order, not xdist's default by number of tests; campaigns shared by the workers,
+# tests/shared_fixtures.py);
 # the twelve slowest tests are listed at the end, where a speed-up must start.
 # The lint runs beside pytest, niced (mypy alone, cold, costs about 20 s of one core: it fills
 # the cores pytest leaves idle near its end); its output is printed after pytest's and either
@@ -108,7 +110,7 @@ PYTEST_JOBS ?= auto
 test: $(STAMP)
 	lint_log=$$(mktemp); \
 	nice -n 10 $(MAKE) --no-print-directory -f $(firstword $(MAKEFILE_LIST)) VENV=$(VENV) STAMP=$(STAMP) lint >$$lint_log 2>&1 & lint=$$!; \
-	$(VENV)/bin/pytest -m "" -n $(PYTEST_JOBS) --dist loadfile --durations=12; rc=$$?; \
+	$(VENV)/bin/pytest -m "" -n $(PYTEST_JOBS) --dist loadgroup --no-loadscope-reorder --durations=12; rc=$$?; \
 	wait $$lint; lint_rc=$$?; echo "--- make lint"; cat $$lint_log; rm -f $$lint_log; \
 	if [ $$lint_rc -ne 0 ]; then echo "make lint failed (above)"; fi; \
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing"; exit 1; fi; \

@@ -1,5 +1,6 @@
-"""Every test: the slow tests started first (``make test`` runs the suite on every core,
-``-n auto --dist loadfile``; campaigns shared across workers: ``shared_fixtures.py``)."""
+"""Every test: the costliest files started first (``make test`` runs the suite on every core,
+``-n auto --dist loadgroup``: each file's tests on one worker unless the file splits itself;
+campaigns shared across workers: ``shared_fixtures.py``)."""
 
 from __future__ import annotations
 
@@ -13,10 +14,36 @@ REPO = Path(__file__).resolve().parents[1]
 LLPIPE = REPO / ".venv" / "bin" / "llpipe"
 
 
+#: the costliest test files (work units), costliest first: their seconds in ``--durations=0``
+#: on one worker. Only an order: a unit missing here (or a stale number) costs wall time,
+#: never a result.
+COSTLIEST = ()
+
+
+def _file(item: pytest.Item) -> str:
+    return item.nodeid.split("::", 1)[0]
+
+
+def _rank(item: pytest.Item) -> int:
+    """The listed files in their order, then the other slow files, then the rest."""
+    f = _file(item)
+    if f in COSTLIEST:
+        return COSTLIEST.index(f)
+    return len(COSTLIEST) + (item.get_closest_marker("slow") is None)
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Slow (end-to-end) tests first: with files handed out in collection order, the longest
-    ones start at once on every worker and the short ones fill the gaps at the end."""
-    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+    """Each file one work unit of pytest-xdist (``--dist loadgroup``: the tests of an
+    ``xdist_group``, here by default their file, run on one worker, so a module's fixtures are
+    built once), unless its tests name their own groups (tests/online/test_replay.py: one per
+    campaign, so that its three campaigns run on both cores); the costliest files first: with
+    units handed out in this order (``--no-loadscope-reorder``; xdist's default order is by
+    number of tests) the longest start at once on every worker and the short ones fill the
+    gaps at the end (longest processing time first)."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(_file(item)))
+    items.sort(key=_rank)
 
 
 @pytest.fixture(scope="session")

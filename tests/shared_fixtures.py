@@ -1,7 +1,8 @@
 """Campaigns built once per test run, whatever the number of workers.
 
-``make test`` runs the suite on every core (pytest-xdist, ``-n auto --dist loadfile``: the
-tests of one file on one worker, so a module's fixture is built once). A session fixture is
+``make test`` runs the suite on every core (pytest-xdist, ``-n auto --dist loadgroup``: the
+tests of one file on one worker unless the file splits itself, tests/conftest.py; so a
+module's fixture is built once). A session fixture is
 still built once per *worker*; :func:`shared_path` builds its folder once for all of them
 (under the run's common temporary folder, behind a file lock), the pattern pytest-xdist's
 documentation gives for session fixtures.

@@ -44,7 +44,8 @@ def test_make_test_fails_when_pytest_or_the_lint_fails(
     r = _make_test(tmp_path, pytest_rc, mypy_rc)
     assert (r.returncode != 0) == fails, r.stdout + r.stderr
     out = r.stdout + r.stderr
-    assert "pytest-ran -m  -n auto --dist loadfile" in out  # the whole suite, on every core
+    # the whole suite, on every core, in the order tests/conftest.py gives
+    assert "pytest-ran -m  -n auto --dist loadgroup --no-loadscope-reorder" in out
     assert "mypy-ran pipeline" in out and out.count("ruff-ran") == 2  # the lint ran, all of it
     assert ("make lint failed" in out) == (mypy_rc != 0)
     assert ("collected no tests" in out) == (pytest_rc == 5)
