@@ -20,9 +20,11 @@ the realistic default (rings in counts), the realistic one with rings in a press
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import os
 import subprocess
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -77,13 +79,52 @@ def _build(kind: str) -> Any:
     return build
 
 
-@pytest.fixture(scope="module", params=sorted(CAMPAIGNS))
+@pytest.fixture(
+    scope="module",
+    # each campaign's tests a work unit of its own (tests/conftest.py): the three on both cores
+    params=[
+        pytest.param(k, marks=pytest.mark.xdist_group(f"online-{k}")) for k in sorted(CAMPAIGNS)
+    ],
+)
 def campaign(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Any:
     if not LLPIPE.exists():
         pytest.skip("needs the project's .venv (make install)")
     kind = str(request.param)
     root = shared_path(tmp_path_factory, f"online-{kind}", _build(kind))
     return kind, root, load_campaign(root / "raw" / "campaign.toml", check_logs=False)
+
+
+@dataclasses.dataclass(frozen=True)
+class Replayed:
+    """A trial's ingest, replayed through ``OnlineEstimator.from_files`` (the estimator as
+    ``llpipe replay`` builds it): its rings, the replay's columns and each estimate's number
+    of valid modules."""
+
+    rings: Any
+    columns: dict[str, np.ndarray]
+    n_valid: np.ndarray
+
+
+@pytest.fixture(scope="module")
+def replayed(campaign: Any) -> Callable[[str], Replayed]:
+    """Each trial's :class:`Replayed`, computed once per campaign for the tests that read it
+    (a replay costs seconds: the estimator updates sample by sample)."""
+    kind, root, camp = campaign
+
+    @functools.cache
+    def get(trial: str) -> Replayed:
+        tr = camp.trial(trial)
+        rings, events = read_ingest(root / "proc" / "ingest" / tr.log.stem, camp)
+        rate = 1e9 / float(np.median(np.diff(rings[0].t_ns)))
+        calp = root / "proc" / "calibration" / f"{tr.calibration}.json"
+        est = OnlineEstimator.from_files(calp, camp, rate, quiet_window_s=tr.quiet_window_s)
+        n_valid: list[int] = []
+        got = replay(
+            est, rings, _events(events), each=lambda e: n_valid.append(int(e.ring_n_valid.sum()))
+        ).columns
+        return Replayed(rings, got, np.array(n_valid))
+
+    return get
 
 
 def _events(events: Any) -> tuple[np.ndarray, list[str]] | None:
@@ -153,15 +194,14 @@ def test_the_shared_maths_gives_the_offline_forces(campaign: Any) -> None:
     )
 
 
-def test_the_whole_offline_result_within_the_stated_bar(campaign: Any) -> None:
+def test_the_whole_offline_result_within_the_stated_bar(
+    campaign: Any, replayed: Callable[[str], Replayed]
+) -> None:
     kind, root, camp = campaign
     worst = 0.0
     for tr in camp.trials:
-        rings, events = read_ingest(root / "proc" / "ingest" / tr.log.stem, camp)
-        rate = 1e9 / float(np.median(np.diff(rings[0].t_ns)))
-        calp = root / "proc" / "calibration" / f"{tr.calibration}.json"
-        est = OnlineEstimator.from_files(calp, camp, rate, quiet_window_s=tr.quiet_window_s)
-        got = replay(est, rings, _events(events)).columns
+        r = replayed(tr.name)
+        rings, got = r.rings, r.columns
         want = read_forces(root / "proc" / "forces" / f"{tr.name}.parquet").to_frame()
         late = _detecting(root, tr.name, rings[0].t_ns, camp)
         for c in ("fy_n", "fz_n"):
@@ -175,17 +215,14 @@ def test_the_whole_offline_result_within_the_stated_bar(campaign: Any) -> None:
     assert worst <= WHOLE_BARS[kind], (kind, worst)
 
 
-def test_the_failing_module_is_dropped_online(campaign: Any) -> None:
+def test_the_failing_module_is_dropped_online(
+    campaign: Any, replayed: Callable[[str], Replayed]
+) -> None:
     kind, root, camp = campaign
     tr = next(t for t in camp.trials if "fail" in t.name)
-    rings, events = read_ingest(root / "proc" / "ingest" / tr.log.stem, camp)
-    rate = 1e9 / float(np.median(np.diff(rings[0].t_ns)))
-    calp = root / "proc" / "calibration" / f"{tr.calibration}.json"
-    est = OnlineEstimator.from_files(calp, camp, rate, quiet_window_s=tr.quiet_window_s)
-    n_valid: list[int] = []
-    replay(est, rings, _events(events), each=lambda e: n_valid.append(int(e.ring_n_valid.sum())))
+    rep = replayed(tr.name)
+    rings, counts = rep.rings, rep.n_valid
     full = sum(r.n_modules for r in camp.vehicle.rings)
-    counts = np.array(n_valid)
     # (no module is valid before the attitude history reaches back by the clock offset)
     start = int(np.argmax(counts == full))
     assert counts[start] == full, kind
@@ -204,7 +241,9 @@ def test_the_failing_module_is_dropped_online(campaign: Any) -> None:
     assert (counts[first:] < full).all(), kind
 
 
-def test_llpipe_replay_writes_what_the_estimator_returns(campaign: Any, tmp_path: Path) -> None:
+def test_llpipe_replay_writes_what_the_estimator_returns(
+    campaign: Any, replayed: Callable[[str], Replayed], tmp_path: Path
+) -> None:
     kind, root, camp = campaign
     tr = next(t for t in camp.trials if t.controller == "llff")
     calp = root / "proc" / "calibration" / f"{tr.calibration}.json"
@@ -215,10 +254,8 @@ def test_llpipe_replay_writes_what_the_estimator_returns(campaign: Any, tmp_path
     )
     assert res.returncode == 0, res.stderr
     assert "over the 10000 us budget" in res.stdout
-    rings, events = read_ingest(root / "proc" / "ingest" / tr.log.stem, camp)
-    rate = 1e9 / float(np.median(np.diff(rings[0].t_ns)))
-    est = OnlineEstimator.from_files(calp, camp, rate, quiet_window_s=tr.quiet_window_s)
-    want = replay(est, rings, _events(events)).columns
+    r = replayed(tr.name)
+    rings, want = r.rings, r.columns
     got = []
     with out.open("rb") as f:
         for _, _, message in make_reader(f).iter_messages():
