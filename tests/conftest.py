@@ -14,21 +14,36 @@ REPO = Path(__file__).resolve().parents[1]
 LLPIPE = REPO / ".venv" / "bin" / "llpipe"
 
 
-#: the costliest test files (work units), costliest first: their seconds in ``--durations=0``
-#: on one worker. Only an order: a unit missing here (or a stale number) costs wall time,
-#: never a result.
-COSTLIEST = ()
+#: the costliest work units (xdist groups: a file, or a group its tests name), costliest
+#: first, from the durations the last CI printed (seconds on a quiet 2-core machine: the
+#: fixture's campaign and the tests after it). Only an order: a unit missing here (or a stale
+#: entry) costs wall time, never a result.
+COSTLIEST = (
+    "tests/test_make_faults.py",  # three make all (44-53 s each)
+    "tests/test_end_to_end.py",  # make all on 17 logs (58 s), a rebuild, a re-run
+    "tests/test_end_to_end_absolute.py",  # make all on 17 logs (58 s)
+    "online-counts",  # make forces on 9 logs, then replays of 7 trials (31-37 s per test)
+    "online-float32",
+    "online-absolute",
+    "tests/test_realistic_uncertainty.py",  # the full-length campaign's forces (41 s)
+    "tests/test_validate.py",  # two ensemble members (39 s)
+    "tests/test_end_to_end_float32.py",  # make forces on 17 logs (31 s)
+)
 
 
-def _file(item: pytest.Item) -> str:
+def _group(item: pytest.Item) -> str:
+    """The item's xdist group: the one its test names, else its file."""
+    mark = item.get_closest_marker("xdist_group")
+    if mark is not None:
+        return str(mark.args[0] if mark.args else mark.kwargs.get("name", "default"))
     return item.nodeid.split("::", 1)[0]
 
 
 def _rank(item: pytest.Item) -> int:
-    """The listed files in their order, then the other slow files, then the rest."""
-    f = _file(item)
-    if f in COSTLIEST:
-        return COSTLIEST.index(f)
+    """The listed units in their order, then the other slow files, then the rest."""
+    g = _group(item)
+    if g in COSTLIEST:
+        return COSTLIEST.index(g)
     return len(COSTLIEST) + (item.get_closest_marker("slow") is None)
 
 
@@ -42,7 +57,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     gaps at the end (longest processing time first)."""
     for item in items:
         if item.get_closest_marker("xdist_group") is None:
-            item.add_marker(pytest.mark.xdist_group(_file(item)))
+            item.add_marker(pytest.mark.xdist_group(_group(item)))
     items.sort(key=_rank)
 
 

@@ -1,0 +1,21 @@
+"""tests/conftest.py's order of the xdist work units names units that exist: a renamed file or
+group would silently fall back to the end of the queue."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from conftest import COSTLIEST
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_every_costliest_unit_is_a_file_or_a_named_group() -> None:
+    sources = "\n".join(p.read_text(encoding="utf-8") for p in (REPO / "tests").rglob("test_*.py"))
+    assert len(set(COSTLIEST)) == len(COSTLIEST)
+    for unit in COSTLIEST:
+        if unit.endswith(".py"):
+            assert (REPO / unit).is_file(), unit
+        else:  # a group a test names: xdist_group(f"<prefix>-{param}")
+            prefix, _, param = unit.rpartition("-")
+            assert f'xdist_group(f"{prefix}-' in sources and f'"{param}"' in sources, unit
