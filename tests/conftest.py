@@ -1,5 +1,6 @@
-"""Every test: the slow tests started first (``make test`` runs the suite on every core,
-``-n auto --dist loadfile``; campaigns shared across workers: ``shared_fixtures.py``)."""
+"""Every test: the costliest files started first (``make test`` runs the suite on every core,
+``-n auto --dist loadgroup``: each file's tests on one worker unless the file splits itself;
+campaigns shared across workers: ``shared_fixtures.py``)."""
 
 from __future__ import annotations
 
@@ -13,10 +14,51 @@ REPO = Path(__file__).resolve().parents[1]
 LLPIPE = REPO / ".venv" / "bin" / "llpipe"
 
 
+#: the costliest work units (xdist groups: a file, or a group its tests name), costliest
+#: first, from the durations the last CI printed (seconds on a quiet 2-core machine: the
+#: fixture's campaign and the tests after it). Only an order: a unit missing here (or a stale
+#: entry) costs wall time, never a result.
+COSTLIEST = (
+    "tests/test_make_faults.py",  # three make all (44-53 s each)
+    "tests/test_end_to_end.py",  # make all on 17 logs (58 s), a rebuild, a re-run
+    "tests/test_end_to_end_absolute.py",  # make all on 17 logs (58 s)
+    "online-counts",  # make forces on 9 logs, then replays of 7 trials (31-37 s per test)
+    "online-float32",
+    "online-absolute",
+    "tests/test_realistic_uncertainty.py",  # the full-length campaign's forces (41 s)
+    "tests/test_validate.py",  # two ensemble members (39 s)
+    "tests/test_end_to_end_float32.py",  # make forces on 17 logs (31 s)
+)
+
+
+def _group(item: pytest.Item) -> str:
+    """The item's xdist group: the one its test names, else its file."""
+    mark = item.get_closest_marker("xdist_group")
+    if mark is not None:
+        return str(mark.args[0] if mark.args else mark.kwargs.get("name", "default"))
+    return item.nodeid.split("::", 1)[0]
+
+
+def _rank(item: pytest.Item) -> int:
+    """The listed units in their order, then the other slow files, then the rest."""
+    g = _group(item)
+    if g in COSTLIEST:
+        return COSTLIEST.index(g)
+    return len(COSTLIEST) + (item.get_closest_marker("slow") is None)
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Slow (end-to-end) tests first: with files handed out in collection order, the longest
-    ones start at once on every worker and the short ones fill the gaps at the end."""
-    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+    """Each file one work unit of pytest-xdist (``--dist loadgroup``: the tests of an
+    ``xdist_group``, here by default their file, run on one worker, so a module's fixtures are
+    built once), unless its tests name their own groups (tests/online/test_replay.py: one per
+    campaign, so that its three campaigns run on both cores); the costliest files first: with
+    units handed out in this order (``--no-loadscope-reorder``; xdist's default order is by
+    number of tests) the longest start at once on every worker and the short ones fill the
+    gaps at the end (longest processing time first)."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(_group(item)))
+    items.sort(key=_rank)
 
 
 @pytest.fixture(scope="session")
