@@ -169,10 +169,10 @@ def test_latency_and_hysteresis_corrections_each_earn_their_place(run: Run) -> N
     """Vehicle-force NRMSE with every correction, and with the clock offset or the play
     compensation left out: each omission must cost at least half again the error.
 
-    The clock offset is the calibration's estimate, which ``dynamic`` applies whatever its
-    standard error (docs/dynamic-forces.md "Clock offset"; before, only beyond 2 se of
-    zero: on this short campaign (seed 3) cal-1's was 28 +- 21 ms, true 37 ms, a
-    rotation-clustered SE of six short rotations, and was left out)."""
+    The clock offset is the calibration's estimate, applied here even where ``dynamic``'s
+    rule leaves it out (within 2 se of zero): on this short campaign (seed 3) cal-1's is
+    28 +- 21 ms (true 37 ms), a rotation-clustered SE of six short rotations; cal-2's
+    (40 +- 5 ms) is applied by the rule itself."""
     applied = set()
     for name in TRIALS:
         t = run.campaign.trial(name)
@@ -181,7 +181,6 @@ def test_latency_and_hysteresis_corrections_each_earn_their_place(run: Run) -> N
         assert corr.widths_pa
         if corr.clock_source == "calibration":
             applied.add(t.calibration)
-        assert corr.clock_offset_s == json.loads(calp.read_text())["clock_offset_s"]
         offset = json.loads(calp.read_text())["clock_offset_s"]
         corr = replace(corr, clock_offset_s=offset, clock_source="calibration")
         full = _forces_nrmse(run, name, corr)
@@ -191,7 +190,7 @@ def test_latency_and_hysteresis_corrections_each_earn_their_place(run: Run) -> N
             assert full <= 0.25, (name, full)
         assert no_clock >= 1.5 * full, (name, full, no_clock)
         assert no_hyst >= 1.5 * full, (name, full, no_hyst)
-    assert applied == {run.campaign.trial(n).calibration for n in TRIALS}, applied
+    assert applied, "no calibration's clock offset was applied by dynamic's rule"
 
 
 def _late_error_pa(run: Run, name: str, corr: dyn.Corrections) -> float:

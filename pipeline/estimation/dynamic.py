@@ -50,6 +50,11 @@ CodeArray = npt.NDArray[np.int8]
 COMPENSATION_SMOOTH_S = 0.1
 
 
+#: A calibration's clock offset is applied when it is at least this many of its standard
+#: errors from zero (docs/dynamic-forces.md "Clock offset").
+CLOCK_SIGNIFICANCE = 2.0
+
+
 #: Columns of the dynamic table, in order (docs/contracts.md "dynamic").
 #: Columns measured from the module: NaN in the written table where ``valid`` is false
 #: (``docs/contracts.md``, missing values; the raw counts stay in the ingest tables).

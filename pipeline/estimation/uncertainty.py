@@ -86,9 +86,8 @@ class CalibrationErrors:
 
     def latency_rms_error_s(self, applied_s: float | None) -> float:
         """RMS clock error of the attitude alignment [s]: the estimate's standard error and,
-        when ``dynamic`` applied another offset than the estimate (e.g. none, in a sidecar
-        written under the former 2-se rule, docs/dynamic-forces.md "Clock offset"), their
-        difference:
+        when ``dynamic`` applied another offset than the estimate (e.g. none, because the
+        estimate lay within two standard errors of zero), their difference:
         sqrt(se^2 + (estimate - applied)^2), the expected error of the applied value."""
         bias = 0.0 if applied_s is None else self.clock_offset_s - applied_s
         return math.sqrt(self.latency_se_s**2 + bias**2)

@@ -19,7 +19,7 @@ import numpy as np
 
 from pipeline.config import Campaign
 from pipeline.errors import StageError
-from pipeline.estimation.dynamic import Corrections, SensorCalibration
+from pipeline.estimation.dynamic import CLOCK_SIGNIFICANCE, Corrections, SensorCalibration
 from pipeline.estimation.uncertainty import CalibrationErrors
 from pipeline.io.calibration_json import read_calibration_doc
 from pipeline.physics import hysteresis as hy
@@ -135,11 +135,8 @@ def read_corrections(
     """Clock offset and hysteresis widths of a calibration JSON, with the manifest's overrides.
 
     ``processing.clock_offset_s`` wins over the calibration's ``clock_offset_s``; a calibration
-    without the key (an older one) or with a non-finite one gives no correction. A finite
-    offset is applied whatever its standard error: applying it only beyond 2 se of zero (the
-    rule before) is a pre-test estimator, biased toward 0 for a real offset, and cost far more
-    on a realistic short campaign than it saved on a clean one (docs/dynamic-forces.md
-    "Clock offset"). ``doc``: as for :func:`read_calibration`.
+    without the keys (an older one), or whose offset lies within :data:`CLOCK_SIGNIFICANCE`
+    standard errors of zero, gives no correction. ``doc``: as for :func:`read_calibration`.
     """
     doc = read_calibration_doc(path) if doc is None else doc
     proc = campaign.processing
@@ -148,7 +145,11 @@ def read_corrections(
     if proc.clock_offset_s is not None:
         offset, source = float(proc.clock_offset_s), "manifest"
     elif isinstance(cal_off, int | float) and np.isfinite(cal_off):
-        offset, source = float(cal_off), "calibration"
+        se = doc.get("clock_offset_se_s")
+        se_f = float(se) if isinstance(se, int | float) and np.isfinite(se) else 0.0
+        # within two standard errors of zero the streams are taken to share one clock
+        if abs(float(cal_off)) >= CLOCK_SIGNIFICANCE * se_f:
+            offset, source = float(cal_off), "calibration"
     widths: dict[tuple[str, int], float] = {}
     for s in doc["sensors"]:
         w = s.get("hysteresis_width_pa") if isinstance(s, dict) else None
