@@ -8,27 +8,11 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from schedule_order import COSTLIEST
 from shared_fixtures import SHORT_EXAMPLE_ARGS, shared_path
 
 REPO = Path(__file__).resolve().parents[1]
 LLPIPE = REPO / ".venv" / "bin" / "llpipe"
-
-
-#: the costliest work units (xdist groups: a file, or a group its tests name), costliest
-#: first, from the durations the last CI printed (seconds on a quiet 2-core machine: the
-#: fixture's campaign and the tests after it). Only an order: a unit missing here (or a stale
-#: entry) costs wall time, never a result.
-COSTLIEST = (
-    "tests/test_make_faults.py",  # three make all (44-53 s each)
-    "tests/test_end_to_end.py",  # make all on 17 logs (58 s), a rebuild, a re-run
-    "tests/test_end_to_end_absolute.py",  # make all on 17 logs (58 s)
-    "online-counts",  # make forces on 9 logs, then replays of 7 trials (31-37 s per test)
-    "online-float32",
-    "online-absolute",
-    "tests/test_realistic_uncertainty.py",  # the full-length campaign's forces (41 s)
-    "tests/test_validate.py",  # two ensemble members (39 s)
-    "tests/test_end_to_end_float32.py",  # make forces on 17 logs (31 s)
-)
 
 
 def _group(item: pytest.Item) -> str:

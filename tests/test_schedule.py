@@ -1,11 +1,11 @@
-"""tests/conftest.py's order of the xdist work units names units that exist: a renamed file or
+"""tests/schedule_order.py's order of the xdist work units names units that exist: a renamed file or
 group would silently fall back to the end of the queue."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from conftest import COSTLIEST
+from schedule_order import COSTLIEST
 
 REPO = Path(__file__).resolve().parents[1]
 
