@@ -55,7 +55,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -66,6 +66,7 @@ from pipeline.estimation.forces import (
     NAN_CAUSES,
     ForcesResult,
     NanSpan,
+    RingPressures,
     compute_forces,
     nan_warnings,
     ring_pressures,
@@ -83,6 +84,9 @@ from pipeline.io.dynamic_chunks import (
 from pipeline.io.labels import Labels
 from pipeline.io.parquet import ColumnsWriter, write_columns
 from pipeline.physics.model_error import WINDOW_S
+
+if TYPE_CHECKING:
+    from pipeline.estimation.uncertainty import UncertaintyResult
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -210,17 +214,22 @@ def _n_rows(path: Path) -> int:
         return 0
 
 
-def _whole(inputs: _Inputs, output: Path) -> tuple[ForcesResult, dict[str, Any]]:
-    """The trial computed whole (a table of at most one chunk, or not in ``dynamic``'s
-    layout): the table and the sidecar's records."""
-    from pipeline.estimation.uncertainty import force_uncertainty, trial_summary
+def _estimate(
+    inputs: _Inputs,
+    table: DynamicTable,
+    rings: Sequence[RingPressures],
+    context: TrialContext | None = None,
+) -> tuple[ForcesResult, UncertaintyResult]:
+    """The forces of ``rings`` (read from ``table``) and their uncertainty: the whole trial,
+    or one chunk with the whole trial's ``context``
+    (:class:`pipeline.estimation.trial_context.TrialContext`)."""
+    from pipeline.estimation.uncertainty import force_uncertainty
 
-    campaign, path = inputs.campaign, inputs.path
-    table = read_dynamic(path, optional=("hysteresis_pa",))
-    rings = [ring_pressures(table, r, str(path)) for r in campaign.vehicle.rings]
-    result = compute_forces(campaign, rings, path.stem)
+    path = inputs.path
+    period = None if context is None else context.period_ns
+    result = compute_forces(inputs.campaign, rings, path.stem, period)
     unc = force_uncertainty(
-        campaign,
+        inputs.campaign,
         table,
         [rp.t_ns for rp in rings],
         list(result.alignment),
@@ -229,7 +238,20 @@ def _whole(inputs: _Inputs, output: Path) -> tuple[ForcesResult, dict[str, Any]]
         path.stem,
         inputs.applied,
         result.fits,
+        context=context,
     )
+    return result, unc
+
+
+def _whole(inputs: _Inputs, output: Path) -> tuple[ForcesResult, dict[str, Any]]:
+    """The trial computed whole (a table of at most one chunk, or not in ``dynamic``'s
+    layout): the table and the sidecar's records."""
+    from pipeline.estimation.uncertainty import trial_summary
+
+    campaign, path = inputs.campaign, inputs.path
+    table = read_dynamic(path, optional=("hysteresis_pa",))
+    rings = [ring_pressures(table, r, str(path)) for r in campaign.vehicle.rings]
+    result, unc = _estimate(inputs, table, rings)
     forces_table = Columns(output, {**result.table.data, **unc.columns})
     summary: dict[str, Any] = {}
     if inputs.window is not None and "fy" in unc.vehicle_variance:
@@ -286,7 +308,6 @@ def _chunked(
     from pipeline.estimation.uncertainty import (
         add_to_summary,
         budget_terms,
-        force_uncertainty,
         monitor_records,
         monitor_sums,
         summary_record,
@@ -342,19 +363,7 @@ def _chunked(
                 ranges.append((a, b))
             table = _chunk_table(path, rings, readers, quiet_rows, scans, ranges)
             parts = [ring_pressures(table, r, str(path)) for r in rings]
-            result = compute_forces(campaign, parts, path.stem, context.period_ns)
-            unc = force_uncertainty(
-                campaign,
-                table,
-                [rp.t_ns for rp in parts],
-                list(result.alignment),
-                inputs.quiet,
-                inputs.cal,
-                path.stem,
-                inputs.applied,
-                result.fits,
-                context=context,
-            )
+            result, unc = _estimate(inputs, table, parts, context)
             t_ref = parts[0].t_ns
             keep = _owned(t_ref, own)
             cols = {**result.table.data, **unc.columns}
