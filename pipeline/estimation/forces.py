@@ -18,9 +18,10 @@ import numpy.typing as npt
 
 from pipeline.config import Campaign, Ring
 from pipeline.errors import StageError
+from pipeline.estimation.ring_fit import ring_fit
 from pipeline.io.contracts import Columns, DynamicTable
 from pipeline.physics.forces import buoyancy_force, ring_force
-from pipeline.physics.fourier import BatchFit, batch_fit
+from pipeline.physics.fourier import BatchFit
 from pipeline.physics.resample import brackets, chord
 
 if TYPE_CHECKING:  # ring_pressures also takes a DataFrame (tests)
@@ -231,16 +232,7 @@ def compute_forces(
     nan_spans: list[dict[str, BoolArray]] = []
     alignment: list[tuple[IntArray, BoolArray]] = []
     for ring, rp in zip(v.rings, rings, strict=True):
-        fit = batch_fit(
-            rp.dynamic_dp_pa,
-            rp.valid,
-            ring.gamma,
-            ring.port_separation_rad,
-            proc.fourier_modes,
-            proc.min_modules,
-            mode_rule=proc.mode_rule,
-            absolute=ring.absolute,
-        )  # S(23): pseudo-inverse fit per validity pattern (a_0 column for absolute modules)
+        fit = ring_fit(ring, proc, rp.dynamic_dp_pa, rp.valid)  # S(23), per validity pattern
         fits.append(fit)
         fy, fz = ring_force(fit.coefficients, ring.radius_m, ring.segment_length_m)
         idx, ok = align_to(t_ref, rp.t_ns, period_ns)

@@ -33,10 +33,11 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from pipeline.config import Campaign, Ring
+from pipeline.config import Campaign, Processing, Ring
+from pipeline.estimation.ring_fit import fitted_modes, ring_fit
 from pipeline.estimation.trial_context import TrialContext
 from pipeline.io.contracts import DynamicTable
-from pipeline.physics.fourier import BatchFit, batch_fit, design_matrix, mask_patterns
+from pipeline.physics.fourier import BatchFit, design_matrix, mask_patterns
 from pipeline.physics.model_error import WINDOW_S, model_variance, prior_fraction, visibility
 from pipeline.physics.resample import brackets, chord
 from pipeline.physics.trial_summary import SummarySums
@@ -273,18 +274,9 @@ def force_uncertainty(
             )
         # the monitor and the model-error term (U6): the residuals of forces' own fit
         resid, dof, fit = ring_residuals(
-            ring,
-            dyn,
-            valid,
-            proc.fourier_modes,
-            proc.min_modules,
-            proc.mode_rule,
-            fits[r] if fits is not None else None,
+            ring, proc, dyn, valid, fits[r] if fits is not None else None
         )
-        modes = fit.n_modes[fit.n_modes > 0]
-        n_fit = int(np.bincount(modes).argmax()) if modes.size else 0
-        if context is not None:
-            n_fit = context.n_fit[r]
+        n_fit = context.n_fit[r] if context is not None else fitted_modes(fit)
         vis = visibility(ring.gamma, ring.port_separation_rad, n_fit, ring.absolute)
         dt = float(np.median(np.diff(t_s))) if t_s.size > 1 else 1.0
         if context is not None:
@@ -502,31 +494,21 @@ def width_floor_var(width_pa: float, se_pa: float, bound_pa: float | None) -> fl
 
 def ring_residuals(
     ring: Ring,
+    processing: Processing,
     dyn: FloatArray,
     valid: BoolArray,
-    max_modes: int,
-    min_modules: int,
-    mode_rule: str,
     fit: BatchFit | None = None,
 ) -> tuple[FloatArray, IntArray, BatchFit]:
     """The fit's residuals r = dP_dyn - (A_F C) (T, K) [Pa] where the sample is redundant
     (NaN elsewhere), the redundancy K_valid - rank per sample (T,) and the fit: the same
     design as ``forces`` (a_0 included for absolute rings, whose mode rule counts it).
 
-    ``fit``: that fit (:func:`pipeline.physics.fourier.batch_fit` of ``dyn`` and ``valid``
+    ``fit``: that fit (:func:`pipeline.estimation.ring_fit.ring_fit` of ``dyn`` and ``valid``
     with these settings), if already made; None: fitted here.
     """
     if fit is None:
-        fit = batch_fit(
-            dyn,
-            valid,
-            ring.gamma,
-            ring.port_separation_rad,
-            max_modes,
-            min_modules,
-            mode_rule,
-            ring.absolute,
-        )
+        fit = ring_fit(ring, processing, dyn, valid)
+    max_modes = processing.fourier_modes
     a = design_matrix(ring.gamma, ring.port_separation_rad, max_modes, ring.absolute)
     pred = fit.coefficients @ a[:, : 2 * max_modes].T
     if ring.absolute and fit.a0 is not None:

@@ -71,6 +71,7 @@ from pipeline.estimation.forces import (
     nan_warnings,
     ring_pressures,
 )
+from pipeline.estimation.ring_fit import fitted_modes, ring_fit
 from pipeline.estimation.trial_context import TrialContext
 from pipeline.io.atomic import atomic_path, write_json
 from pipeline.io.contracts import DYNAMIC_COLUMNS, Columns, DynamicTable, read_dynamic
@@ -278,25 +279,11 @@ def trial_context(campaign: Campaign, scans: Sequence[RingScan]) -> TrialContext
     median spacing, each ring's, and each ring's most frequent mode count over its samples
     (from its validity patterns: the mode count of a sample depends on its pattern alone).
     The scans' medians must have been filled (:func:`pipeline.io.dynamic_chunks.exact_medians`)."""
-    from pipeline.physics.fourier import batch_fit
-
-    proc = campaign.processing
     n_fit = []
     for ring, rs in zip(campaign.vehicle.rings, scans, strict=True):
         masks, counts = rs.pattern_masks()
-        fit = batch_fit(
-            np.zeros(masks.shape),
-            masks,
-            ring.gamma,
-            ring.port_separation_rad,
-            proc.fourier_modes,
-            proc.min_modules,
-            mode_rule=proc.mode_rule,
-            absolute=ring.absolute,
-        )
-        tally = np.bincount(fit.n_modes, weights=counts, minlength=1)
-        tally[0] = 0  # samples without a fit do not count
-        n_fit.append(int(tally.argmax()) if tally[1:].any() else 0)
+        fit = ring_fit(ring, campaign.processing, np.zeros(masks.shape), masks)
+        n_fit.append(fitted_modes(fit, counts))
     dt = tuple(rs.period_s if rs.n_samples > 1 else 1.0 for rs in scans)
     return TrialContext(scans[0].period_ns, dt, tuple(n_fit))
 

@@ -9,11 +9,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from pipeline.config import Ring
+from pipeline.config import Processing, Ring
 from pipeline.estimation.uncertainty import _monitor, ring_residuals
 from pipeline.physics.fourier import design_matrix
 
 ALPHA = math.pi / 3
+PROC = Processing(fourier_modes=3, min_modules=3, mode_rule="observable")
 
 
 def _ring(n: int, absolute: bool, seed: int) -> Ring:
@@ -46,7 +47,7 @@ def test_a_clean_field_raises_no_flag(n: int, absolute: bool) -> None:
     quiet = np.arange(6000) < 1200
     dyn = _field(ring, 3, n, quiet)
     valid = np.ones(dyn.shape, dtype=bool)
-    resid, dof, fit = ring_residuals(ring, dyn, valid, 3, 3, "observable")
+    resid, dof, fit = ring_residuals(ring, PROC, dyn, valid)
     recs = _monitor(ring, resid, quiet, "residuals")
     assert not any(r["flagged"] for r in recs), recs
     # the redundancy: valid modules minus the fit's rank (a_0 counted for absolute rings)
@@ -62,7 +63,7 @@ def test_an_unmodelled_mode_is_flagged_where_the_residuals_see_it() -> None:
     quiet = np.arange(6000) < 1200
     dyn = _field(ring, 3, 2, quiet, extra_mode=60.0)
     valid = np.ones(dyn.shape, dtype=bool)
-    resid, _, _ = ring_residuals(ring, dyn, valid, 3, 3, "observable")
+    resid, _, _ = ring_residuals(ring, PROC, dyn, valid)
     recs = _monitor(ring, resid, quiet, "residuals")
     assert any(r["flagged"] for r in recs)
     assert all(r["se_effect"] == "inflated" for r in recs if r["flagged"])

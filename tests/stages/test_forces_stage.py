@@ -338,9 +338,8 @@ def test_monitor_from_the_forces_fit_equals_its_own_fit(builder: Callable[..., B
     fits = compute_forces(campaign, rings).fits
     proc = campaign.processing
     for ring, rp, fit in zip(campaign.vehicle.rings, rings, fits, strict=True):
-        args = (ring, rp.dynamic_dp_pa, rp.valid, proc.fourier_modes)
-        settings = (proc.min_modules, proc.mode_rule)
-        r_fit, dof_fit, _ = ring_residuals(*args, *settings, fit)
-        r_own, dof_own, _ = ring_residuals(*args, *settings)
+        args = (ring, proc, rp.dynamic_dp_pa, rp.valid)
+        r_fit, dof_fit, _ = ring_residuals(*args, fit)
+        r_own, dof_own, _ = ring_residuals(*args)
         np.testing.assert_array_equal(dof_fit, dof_own)
         np.testing.assert_allclose(r_fit, r_own, atol=1e-9)
