@@ -3,7 +3,11 @@
 The log is ``llpipe synth --long-trial-s 3600`` (one calibration and one 1-hour passive trial
 of the default campaign: two rings of six modules at 200 Hz, 0.72 M samples each), ingested and
 calibrated first. Each stage then runs as its own child process (peak RSS of its own address
-space, :func:`pipeline.bench._child.run_child`). ``forces`` is measured twice in the same run:
+space, :func:`pipeline.bench._child.run_child`). ``dynamic`` is measured twice in the same run:
+in parts (the stage's default past :data:`pipeline.stages.dynamic.WHOLE_SAMPLES`, ring by ring,
+:data:`pipeline.stages.dynamic.CHUNK_SAMPLES` samples per part) and whole (the table built
+whole, as before issue 26); bar: under :data:`DYNAMIC_RSS_BAR_MB` in parts; the two tables must
+be equal value for value (:func:`same_dynamic`). ``forces`` is measured twice in the same run:
 in chunks (the stage's default, :data:`pipeline.stages.forces.CHUNK_SAMPLES`) and whole (the
 computation before issue 26, one chunk of the whole trial) as the baseline; bar: under
 :data:`FORCES_RSS_BAR_MB` in chunks. The two outputs are compared as well (the forces exactly,
@@ -24,6 +28,17 @@ LONG_S = 3600.0
 
 #: peak RSS bound of ``forces`` on the 1-hour trial (issue 26) [MB]
 FORCES_RSS_BAR_MB = 500.0
+
+#: peak RSS bound of ``dynamic`` on the 1-hour trial (issue 26, as ``forces``') [MB]
+DYNAMIC_RSS_BAR_MB = 500.0
+
+#: ``dynamic`` with a part size: ``SCRIPT INGEST CAMPAIGN CALIBRATION OUTPUT WHOLE``
+DYNAMIC_SCRIPT = """
+import sys
+from pipeline.stages.dynamic import run_dynamic
+ingest, campaign, cal, out, whole = sys.argv[1:6]
+run_dynamic(ingest, campaign, cal, out, "long-1", whole_samples=int(whole))
+"""
 
 #: ``forces`` with a chunk size: ``SCRIPT DYNAMIC CAMPAIGN OUTPUT CALIBRATION CHUNK``
 FORCES_SCRIPT = """
@@ -80,17 +95,50 @@ def same_forces(a: Path, b: Path) -> str:
     return ""
 
 
+def same_dynamic(a: Path, b: Path) -> str:
+    """'' when two dynamic tables hold the same values (every column, NaN where NaN), else
+    what differs."""
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    fa, fb = pq.ParquetFile(a), pq.ParquetFile(b)
+    if not fa.schema_arrow.equals(fb.schema_arrow) or fa.metadata.num_rows != fb.metadata.num_rows:
+        return "columns or rows differ"
+    for name in fa.schema_arrow.names:  # one column at a time: a table is ~1 GB in memory
+        x = pq.read_table(a, columns=[name]).column(0).to_numpy(zero_copy_only=False)
+        y = pq.read_table(b, columns=[name]).column(0).to_numpy(zero_copy_only=False)
+        if x.dtype.kind == "f":  # the bits, NaN included
+            x, y = x.view(np.uint64), y.view(np.uint64)
+        if x.dtype != y.dtype or not np.array_equal(x, y):
+            return f"column {name} differs"
+    return ""
+
+
 def run(workdir: Path) -> list[Result]:
-    """``dynamic`` once, ``forces`` in chunks and whole, on the 1-hour trial."""
+    """``dynamic`` in parts and whole, ``forces`` in chunks and whole, on the 1-hour trial."""
+    from pipeline.stages.dynamic import CHUNK_SAMPLES as DYN_CHUNK
     from pipeline.stages.forces import CHUNK_SAMPLES
 
     workdir.mkdir(parents=True, exist_ok=True)
     raw, ingest, cal, proc = prepare(workdir)
-    dyn = proc / "dynamic" / "long-1.parquet"
-    t_dyn, rss_dyn = _llpipe(
-        "dynamic", str(ingest), "--campaign", str(raw), "--calibration", str(cal),
-        "--trial", "long-1", "--output", str(dyn),
-    )  # fmt: skip
+    dyn_script = workdir / "dynamic_parts.py"
+    dyn_script.write_text(DYNAMIC_SCRIPT, encoding="utf-8")
+    dyn_runs = {}
+    for label, whole in (("parts", None), ("whole", WHOLE)):
+        out = proc / f"dynamic-{label}" / "long-1.parquet"
+        if whole is None:  # the stage as make runs it
+            dyn_runs[label] = _llpipe(
+                "dynamic", str(ingest), "--campaign", str(raw), "--calibration", str(cal),
+                "--trial", "long-1", "--output", str(out),
+            )  # fmt: skip
+        else:
+            dyn_runs[label] = run_child(
+                [str(dyn_script), str(ingest), str(raw), str(cal), str(out), str(whole)]
+            )
+    dyn = proc / "dynamic-parts" / "long-1.parquet"
+    dyn_differs = same_dynamic(proc / "dynamic-whole" / "long-1.parquet", dyn)
+    (proc / "dynamic-whole" / "long-1.parquet").unlink()
+    (t_dp, rss_dp), (t_dw, rss_dw) = dyn_runs["parts"], dyn_runs["whole"]
     script = workdir / "forces_chunk.py"
     script.write_text(FORCES_SCRIPT, encoding="utf-8")
     runs = {}
@@ -124,10 +172,22 @@ def run(workdir: Path) -> list[Result]:
         ),
         Result(
             "dynamic on a 1-hour trial: peak RSS",
-            "llpipe dynamic (whole trial)",
-            rss_dyn,
+            f"ring by ring, in parts of {DYN_CHUNK} samples",
+            rss_dp,
+            "table built whole (before issue 26)",
+            rss_dw,
             unit="MB",
-            note=f"{t_dyn:.1f} s; not chunked yet (issue 26)",
+            note=f"{'under' if rss_dp < DYNAMIC_RSS_BAR_MB else 'OVER'} the "
+            f"{DYNAMIC_RSS_BAR_MB:.0f} MB bar; "
+            + ("tables equal" if not dyn_differs else f"TABLES DIFFER: {dyn_differs}"),
+        ),
+        Result(
+            "dynamic on a 1-hour trial: wall time",
+            f"ring by ring, in parts of {DYN_CHUNK} samples",
+            t_dp,
+            "table built whole (before issue 26)",
+            t_dw,
+            note="ratio > 1: parts faster",
         ),
     ]
 

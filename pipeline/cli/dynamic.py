@@ -40,7 +40,7 @@ def command(
     warn_all(result.warnings)
     w = result.window
     click.echo(
-        f"{output}: {len(result.table)} rows; quiet window {w.duration_s:.2f} s from "
+        f"{output}: {result.rows} rows; quiet window {w.duration_s:.2f} s from "
         f"{w.source}; {len(result.failures)} failure interval(s); offsets in "
         f"{offsets_path(output)}"
     )

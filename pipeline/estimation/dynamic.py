@@ -8,7 +8,7 @@ sample, is :mod:`pipeline.online`.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -180,6 +180,13 @@ class DynamicResult:
     window_after: QuietWindow | None = None
     corrections: Corrections = field(default_factory=Corrections)
     widths: list[dict[str, Any]] = field(default_factory=list)
+    #: rows written where the table was written in parts and is not held (``columns`` empty)
+    n_rows: int | None = None
+
+    @property
+    def rows(self) -> int:
+        """Rows of the dynamic table."""
+        return self.n_rows if self.n_rows is not None else len(self.table)
 
     @cached_property
     def table(self) -> DynamicTable:
@@ -364,6 +371,248 @@ def ring_widths(
     return widths
 
 
+@dataclass(frozen=True)
+class RingPart:
+    """One ring's part of the dynamic table as per (sample, module) arrays (T, K), before the
+    long layout (:func:`compute_dynamic` and the stage's chunked writer lay them out).
+
+    Attributes:
+        index: the ring's place in the manifest (its ``ring`` code in the table).
+        data: the ring's samples, attitude moved onto the pressure clock (:func:`shifted`).
+        dp, static, offset, dynamic: ``dp_pa``, ``static_dp_pa``, ``offset_pa``,
+            ``dynamic_dp_pa`` [Pa] (``offset`` may be a broadcast view).
+        valid, codes: ``valid`` and the ``failure`` codes (:data:`FAILURES`).
+        hysteresis: ``hysteresis_pa`` [Pa].
+    """
+
+    index: int
+    data: RingData
+    dp: FloatArray
+    static: FloatArray
+    offset: FloatArray
+    dynamic: FloatArray
+    valid: BoolArray
+    codes: CodeArray
+    hysteresis: FloatArray
+
+    def columns(self, names: tuple[str, ...], first: int = 0, end: int | None = None) -> Any:
+        """Rows of samples ``first .. end - 1`` in the long layout (:data:`COLUMNS` order,
+        ``ring`` and ``failure`` as :class:`Labels`; measured values not yet masked)."""
+        rd = self.data
+        end = rd.t_ns.size if end is None else end
+        n_t, n_k = end - first, rd.ring.n_modules
+        out: dict[str, npt.NDArray[Any] | Labels] = {}
+        for name, values, per_sample in _ring_values(self):
+            if name == "ring":
+                out[name] = Labels(np.full(n_t * n_k, self.index, dtype=np.int8), names)
+                continue
+            part = np.asarray(values)[first:end]
+            if per_sample:
+                part = np.broadcast_to(part[:, None], (n_t, n_k))
+            flat = np.ascontiguousarray(part).reshape(-1)
+            out[name] = Labels(flat, FAILURES) if name == "failure" else flat
+        return out
+
+
+def _ring_values(rows: RingPart) -> list[tuple[str, npt.NDArray[Any] | None, bool]]:
+    """``(column, values, per sample)`` of one ring in :data:`COLUMNS` order: (T, K) arrays,
+    or (T,) ones repeated over the modules (``per sample``); ``ring`` has no values."""
+    rd = rows.data
+    n_t, n_k = rd.t_ns.size, rd.ring.n_modules
+    values: dict[str, tuple[npt.NDArray[Any] | None, bool]] = {
+        "t_ns": (rd.t_ns, True),
+        "ring": (None, True),
+        "module": (np.broadcast_to(np.arange(1, n_k + 1, dtype=np.int64), (n_t, n_k)), False),
+        "gamma_rad": (
+            np.broadcast_to(np.asarray(rd.ring.gamma, dtype=np.float64), (n_t, n_k)),
+            False,
+        ),
+        "counts": (rd.counts, False),
+        "dp_pa": (rows.dp, False),
+        "static_dp_pa": (rows.static, False),
+        "hysteresis_pa": (rows.hysteresis, False),
+        "offset_pa": (rows.offset, False),
+        "dynamic_dp_pa": (rows.dynamic, False),
+        "valid": (rows.valid, False),
+        "failure": (rows.codes, False),
+        "gx": (rd.g_b[:, 0], True),
+        "gy": (rd.g_b[:, 1], True),
+        "gz": (rd.g_b[:, 2], True),
+        "roll_rad": (rd.roll_rad, True),
+        "pitch_rad": (rd.pitch_rad, True),
+    }
+    return [(c, *values[c]) for c in COLUMNS]
+
+
+class DynamicPass:
+    """:func:`compute_dynamic` ring by ring: :meth:`rings` yields each ring's
+    :class:`RingPart` (the first ring's residual first decides the quiet windows), holding
+    one ring's arrays at a time; after it, :meth:`result` gives the trial's records. The
+    arithmetic is :func:`compute_dynamic`'s, so both give the same numbers bit for bit.
+    """
+
+    def __init__(
+        self,
+        campaign: Campaign,
+        rings: Sequence[RingData],
+        calibration: dict[tuple[str, int], SensorCalibration],
+        trial: str,
+        events: Columns | pd.DataFrame | None = None,
+        manifest_window_s: tuple[float, float] | None = None,
+        corrections: Corrections | None = None,
+    ) -> None:
+        if not rings or rings[0].t_ns.size == 0:
+            raise StageError(f"trial {trial!r}: no pressure samples")
+        corr = corrections
+        if corr is None:
+            manifest_off = campaign.processing.clock_offset_s
+            corr = Corrections(
+                clock_offset_s=manifest_off or 0.0,
+                clock_source="none" if manifest_off is None else "manifest",
+                drift=campaign.processing.drift_correction,
+            )
+        self.campaign, self.trial, self.corr = campaign, trial, corr
+        self.calibration = calibration
+        self.inputs = list(rings)
+        self.names = tuple(rd.ring.name for rd in rings)
+        self.manifest_window_s = manifest_window_s
+        self.events = events
+        self._early: list[str] = []  # the calibration's warnings, every ring (first)
+        self._late: list[str] = []  # the quiet window's, every ring
+        self.width_records: list[dict[str, Any]] = []
+        self.offsets: list[dict[str, Any]] = []
+        self.intervals: list[dict[str, Any]] = []
+        self.window: QuietWindow | None = None
+        self.after: QuietWindow | None = None
+
+    def _arrays(
+        self, rd: RingData
+    ) -> tuple[
+        RingData, tuple[FloatArray, FloatArray, CodeArray, list[dict[str, Any]], FloatArray]
+    ]:
+        c = ring_clock_offset_s(rd.ring, self.corr)
+        static = staggered_static(rd, c, self.campaign.vehicle)
+        rd = shifted(rd, c)
+        arrays = _ring_arrays(
+            rd, self.calibration, self.campaign, self._early, self.corr, static,
+            self.width_records,
+        )  # fmt: skip
+        return rd, arrays
+
+    def _windows(
+        self, first: RingData, dp0: FloatArray, dps0: FloatArray, codes0: CodeArray
+    ) -> None:
+        campaign, events = self.campaign, self.events
+        t_first = int(min(int(rd.t_ns.min()) for rd in self.inputs if rd.t_ns.size))
+        ev = None
+        if events is not None and len(events):
+            labels = np.array([str(x) for x in events["label"]], dtype=object)
+            ev = (np.asarray(events["t_ns"], dtype=np.int64), labels)
+        residual0, ok0 = dp0 - dps0, codes0 == fl.OK
+        # the data windows before and after the disturbance test the same activity: made once
+        activity = RingActivity(first.t_ns, residual0, ok0)
+        self.window = find_quiet_window(
+            self.trial,
+            first.t_ns,
+            residual0,
+            ok0,
+            t_first_ns=t_first,
+            min_duration_s=campaign.processing.quiet_min_duration_s,
+            manifest_window_s=self.manifest_window_s,
+            events=ev,
+            plate_position_m=first.plate_position_m,
+            activity=activity,
+        )
+        self.after = find_quiet_window_after(
+            first.t_ns,
+            residual0,
+            ok0,
+            before=self.window,
+            min_duration_s=campaign.processing.quiet_min_duration_s,
+            events=ev,
+            plate_position_m=first.plate_position_m,
+            activity=activity,
+        )
+
+    def rings(self) -> Iterator[RingPart]:
+        """Each ring's rows, in manifest order (drop each before asking for the next)."""
+        campaign, trial, corr = self.campaign, self.trial, self.corr
+        for r, rd_in in enumerate(self.inputs):
+            rd, (dp, dp_s, codes, ivs, hyst) = self._arrays(rd_in)
+            if r == 0:
+                self._windows(rd, dp, dp_s, codes)
+            window = self.window
+            assert window is not None
+            ring = rd.ring
+            residual = dp - dp_s
+            valid = (codes == fl.OK) & np.isfinite(residual)
+            in_window = window.mask(rd.t_ns)
+            inside = in_window[:, None] & valid
+            n_in = inside.sum(axis=0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                off = np.where(n_in > 0, np.where(inside, residual, 0.0).sum(axis=0) / n_in, np.nan)
+            del inside
+            for k in np.flatnonzero(n_in == 0):
+                # the failure it had most often in the window (the first in FAILURES on a tie)
+                seen = np.bincount(codes[in_window, k], minlength=len(FAILURES))[1:]
+                kind = 1 + int(np.argmax(seen)) if seen.any() else fl.SILENT
+                codes[codes[:, k] == fl.OK, k] = kind
+                if kind != CALIBRATION:
+                    self._late.append(
+                        f"trial {trial!r}: {ring.name} module {k + 1} has no valid sample in the "
+                        f"quiet window ({FAILURES[kind]}): excluded for the whole trial"
+                    )
+            valid = (codes == fl.OK) & np.isfinite(residual)
+            off_t, off_a, drift = _drifting_offsets(
+                rd.t_ns, residual, valid, off, window, self.after, corr
+            )
+            for m in range(ring.n_modules):
+                self.offsets.append(
+                    {
+                        "ring": ring.name,
+                        "module": m + 1,
+                        "offset_pa": float(off[m]) if np.isfinite(off[m]) else None,
+                        "n_samples": int(n_in[m]),
+                        "offset_after_pa": float(off_a[m]) if np.isfinite(off_a[m]) else None,
+                        "drift_pa": float(drift[m]) if np.isfinite(drift[m]) else None,
+                    }
+                )
+            self.intervals.extend(ivs)
+            off_tk = np.broadcast_to(off_t, dp.shape)
+            dyn = np.subtract(residual, off_tk, out=residual)  # dP - dP_s - o
+            del residual
+            if campaign.processing.lowpass_hz is not None:  # docs/dynamic-forces.md "Low-pass"
+                from pipeline.physics.lowpass import lowpass
+
+                try:
+                    dyn = lowpass(dyn, valid, rd.t_ns, campaign.processing.lowpass_hz)
+                except ValueError as err:
+                    raise StageError(
+                        f"{campaign.manifest_path}: key 'processing.lowpass_hz': {err} "
+                        f"(trial {trial!r})"
+                    ) from None
+            yield RingPart(r, rd, dp, dp_s, off_tk, dyn, valid, codes, hyst)
+            del rd, dp, dp_s, codes, hyst, dyn, valid, off_t, off_tk
+
+    def result(
+        self, columns: dict[str, npt.NDArray[Any] | Labels], n_rows: int | None = None
+    ) -> DynamicResult:
+        """The trial's result after :meth:`rings` (``columns``: the table, or {} when it was
+        written in parts, ``n_rows`` of them)."""
+        assert self.window is not None, "rings() first"
+        return DynamicResult(
+            columns,
+            self.window,
+            self.offsets,
+            self.intervals,
+            self._early + self._late,
+            self.after,
+            self.corr,
+            self.width_records,
+            n_rows,
+        )
+
+
 def compute_dynamic(
     campaign: Campaign,
     rings: Sequence[RingData],
@@ -378,111 +627,14 @@ def compute_dynamic(
     The quiet windows are found on the first ring (rings of one electronics share their times);
     ``manifest_window_s`` counts from the earliest pressure sample of any ring. ``corrections``
     default to none but the manifest's drift setting (and its clock offset, if it states one).
+    The computation is :class:`DynamicPass`'s; this lays its rings out as one long table.
     """
-    if not rings or rings[0].t_ns.size == 0:
-        raise StageError(f"trial {trial!r}: no pressure samples")
-    corr = corrections
-    if corr is None:
-        manifest_off = campaign.processing.clock_offset_s
-        corr = Corrections(
-            clock_offset_s=manifest_off or 0.0,
-            clock_source="none" if manifest_off is None else "manifest",
-            drift=campaign.processing.drift_correction,
-        )
-    clocks = [ring_clock_offset_s(rd.ring, corr) for rd in rings]
-    statics = [
-        staggered_static(rd, c, campaign.vehicle) for rd, c in zip(rings, clocks, strict=True)
-    ]
-    rings = [shifted(rd, c) for rd, c in zip(rings, clocks, strict=True)]
-    warnings: list[str] = []
-    width_records: list[dict[str, Any]] = []
-    per_ring = [
-        _ring_arrays(rd, calibration, campaign, warnings, corr, st, width_records)
-        for rd, st in zip(rings, statics, strict=True)
-    ]
-    first, (dp0, dps0, codes0, _, _) = rings[0], per_ring[0]
-    t_first = int(min(int(rd.t_ns.min()) for rd in rings if rd.t_ns.size))
-    ev = None
-    if events is not None and len(events):
-        labels = np.array([str(x) for x in events["label"]], dtype=object)
-        ev = (np.asarray(events["t_ns"], dtype=np.int64), labels)
-    residual0, ok0 = dp0 - dps0, codes0 == fl.OK
-    # the data windows before and after the disturbance test the same activity: made once
-    activity = RingActivity(first.t_ns, residual0, ok0)
-    window = find_quiet_window(
-        trial,
-        first.t_ns,
-        residual0,
-        ok0,
-        t_first_ns=t_first,
-        min_duration_s=campaign.processing.quiet_min_duration_s,
-        manifest_window_s=manifest_window_s,
-        events=ev,
-        plate_position_m=first.plate_position_m,
-        activity=activity,
-    )
-    after = find_quiet_window_after(
-        first.t_ns,
-        residual0,
-        ok0,
-        before=window,
-        min_duration_s=campaign.processing.quiet_min_duration_s,
-        events=ev,
-        plate_position_m=first.plate_position_m,
-        activity=activity,
-    )
+    run = DynamicPass(campaign, rings, calibration, trial, events, manifest_window_s, corrections)
     table = _LongTable(rings)
-    offsets: list[dict[str, Any]] = []
-    intervals: list[dict[str, Any]] = []
-    for r, (rd, (dp, dp_s, codes, ivs, hyst)) in enumerate(zip(rings, per_ring, strict=True)):
-        ring = rd.ring
-        residual = dp - dp_s
-        valid = (codes == fl.OK) & np.isfinite(residual)
-        in_window = window.mask(rd.t_ns)
-        inside = in_window[:, None] & valid
-        n_in = inside.sum(axis=0)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            off = np.where(n_in > 0, np.where(inside, residual, 0.0).sum(axis=0) / n_in, np.nan)
-        for k in np.flatnonzero(n_in == 0):
-            # the failure it had most often in the window (the first in FAILURES on a tie)
-            seen = np.bincount(codes[in_window, k], minlength=len(FAILURES))[1:]
-            kind = 1 + int(np.argmax(seen)) if seen.any() else fl.SILENT
-            codes[codes[:, k] == fl.OK, k] = kind
-            if kind != CALIBRATION:
-                warnings.append(
-                    f"trial {trial!r}: {ring.name} module {k + 1} has no valid sample in the "
-                    f"quiet window ({FAILURES[kind]}): excluded for the whole trial"
-                )
-        valid = (codes == fl.OK) & np.isfinite(residual)
-        off_t, off_a, drift = _drifting_offsets(rd.t_ns, residual, valid, off, window, after, corr)
-        for m in range(ring.n_modules):
-            offsets.append(
-                {
-                    "ring": ring.name,
-                    "module": m + 1,
-                    "offset_pa": float(off[m]) if np.isfinite(off[m]) else None,
-                    "n_samples": int(n_in[m]),
-                    "offset_after_pa": float(off_a[m]) if np.isfinite(off_a[m]) else None,
-                    "drift_pa": float(drift[m]) if np.isfinite(drift[m]) else None,
-                }
-            )
-        intervals.extend(ivs)
-        off_tk = np.broadcast_to(off_t, dp.shape)
-        dyn = residual - off_tk  # dP - dP_s - o
-        if campaign.processing.lowpass_hz is not None:  # docs/dynamic-forces.md "Low-pass"
-            from pipeline.physics.lowpass import lowpass
-
-            try:
-                dyn = lowpass(dyn, valid, rd.t_ns, campaign.processing.lowpass_hz)
-            except ValueError as err:
-                raise StageError(
-                    f"{campaign.manifest_path}: key 'processing.lowpass_hz': {err} "
-                    f"(trial {trial!r})"
-                ) from None
-        table.fill(r, dp, dp_s, off_tk, dyn, valid, codes, hyst)
-    return DynamicResult(
-        table.columns, window, offsets, intervals, warnings, after, corr, width_records
-    )
+    for rows in run.rings():
+        table.fill(rows)
+        del rows
+    return run.result(table.columns)
 
 
 def _drifting_offsets(
@@ -536,49 +688,16 @@ class _LongTable:
         for i, c in enumerate(wide):
             self.data[c] = block[i].view(np.int64) if c in ("t_ns", "module") else block[i]
 
-    def fill(
-        self,
-        r: int,
-        dp: FloatArray,
-        dp_s: FloatArray,
-        off: FloatArray,
-        dyn: FloatArray,
-        valid: BoolArray,
-        codes: CodeArray,
-        hyst: FloatArray,
-    ) -> None:
-        """Ring ``r``'s rows: per (sample, module) arrays (T, K), per sample ones broadcast."""
-        rd = self.rings[r]
-        n_t, n_k = dp.shape
+    def fill(self, rows: RingPart) -> None:
+        """One ring's rows (:meth:`RingPart.columns`' values, written in place)."""
+        r = rows.index
+        n_t, n_k = rows.data.t_ns.size, rows.data.ring.n_modules
         s0, s1 = int(self.starts[r]), int(self.starts[r + 1])
-
-        def block(name: str) -> npt.NDArray[Any]:
-            return self.data[name][s0:s1].reshape(n_t, n_k)
-
-        block("t_ns")[:] = rd.t_ns[:, None]
-        block("module")[:] = np.arange(1, n_k + 1, dtype=np.int64)[None, :]
-        block("gamma_rad")[:] = np.asarray(rd.ring.gamma, dtype=np.float64)[None, :]
-        per_module = (
-            ("counts", rd.counts),
-            ("dp_pa", dp),
-            ("static_dp_pa", dp_s),
-            ("hysteresis_pa", hyst),
-            ("offset_pa", off),
-            ("dynamic_dp_pa", dyn),
-            ("valid", valid),
-        )
-        for name, values in per_module:
-            block(name)[:] = values
-        self.failure_codes[s0:s1].reshape(n_t, n_k)[:] = codes
-        per_sample = (
-            ("gx", rd.g_b[:, 0]),
-            ("gy", rd.g_b[:, 1]),
-            ("gz", rd.g_b[:, 2]),
-            ("roll_rad", rd.roll_rad),
-            ("pitch_rad", rd.pitch_rad),
-        )
-        for name, values in per_sample:
-            block(name)[:] = values[:, None]
+        for name, values, per_sample in _ring_values(rows):
+            if values is None:  # ring: made in __init__
+                continue
+            dest = (self.failure_codes if name == "failure" else self.data[name])[s0:s1]
+            dest.reshape(n_t, n_k)[:] = values[:, None] if per_sample else values
 
     @property
     def columns(self) -> dict[str, npt.NDArray[Any] | Labels]:

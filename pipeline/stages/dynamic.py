@@ -53,6 +53,7 @@ from pipeline.config import Campaign, load_campaign
 from pipeline.estimation.dynamic import (
     MEASURED,
     Corrections,
+    DynamicPass,
     DynamicResult,
     RingData,
     SensorCalibration,
@@ -62,7 +63,7 @@ from pipeline.estimation.dynamic import (
 from pipeline.io.atomic import atomic_path, write_json
 from pipeline.io.calibration_json import read_calibration_doc
 from pipeline.io.ingest_rings import read_ingest
-from pipeline.io.parquet import write_columns
+from pipeline.io.parquet import ColumnsWriter, write_columns
 from pipeline.io.sidecars import read_calibration, read_corrections
 
 FloatArray = npt.NDArray[np.float64]
@@ -91,12 +92,23 @@ def offsets_path(output: Path) -> Path:
     return layout.dynamic_sidecar(Path(output))
 
 
+#: A trial whose longest ring has more samples than this is computed ring by ring and written
+#: in parts (:func:`_write_in_parts`): 5 min at 200 Hz, as ``forces``'
+#: (:data:`pipeline.stages.forces.WHOLE_SAMPLES`).
+WHOLE_SAMPLES = 60_000
+
+#: samples of one ring per part (one Parquet row group each) when written in parts
+CHUNK_SAMPLES = 20_000
+
+
 def run_dynamic(
     ingest_dir: str | Path,
     campaign_path: str | Path,
     calibration_path: str | Path,
     output: str | Path,
     trial: str | None = None,
+    chunk_samples: int = CHUNK_SAMPLES,
+    whole_samples: int = WHOLE_SAMPLES,
 ) -> DynamicResult:
     """The ``dynamic`` stage: read inputs, compute, write the table and its sidecar atomically.
 
@@ -108,6 +120,10 @@ def run_dynamic(
         trial: trial name (default: the output's stem); its manifest entry's
             ``quiet_window_s`` is used when present. A name that is not in the manifest is
             accepted (no override).
+        chunk_samples: samples of a ring per part when the table is written in parts.
+        whole_samples: the longest trial (samples of its longest ring) whose table is built
+            whole before it is written; a longer one is written in parts (same values,
+            docs/dynamic-forces.md "Long trials").
     """
     output = Path(output)
     campaign = load_campaign(campaign_path, check_logs=False)
@@ -117,13 +133,23 @@ def run_dynamic(
     cal = read_calibration(Path(calibration_path), doc)
     corr = read_corrections(Path(calibration_path), campaign, doc)
     rings, events = read_ingest(Path(ingest_dir), campaign)
-    result = compute_dynamic(campaign, rings, cal, name, events, window_s, corr)
-    timing = trial_clock_offset(
-        Path(ingest_dir), campaign, rings, cal, corr, Path(calibration_path), doc
-    )
+
+    def clock() -> dict[str, Any]:
+        return trial_clock_offset(
+            Path(ingest_dir), campaign, rings, cal, corr, Path(calibration_path), doc
+        )
+
+    if max(rd.t_ns.size for rd in rings) <= max(whole_samples, 0):
+        result = compute_dynamic(campaign, rings, cal, name, events, window_s, corr)
+        timing = clock()
+        with atomic_path(output) as tmp:
+            write_columns(result.columns, tmp, invalid={"valid": MEASURED})
+    else:
+        with atomic_path(output) as tmp:
+            run = DynamicPass(campaign, rings, cal, name, events, window_s, corr)
+            result = _write_in_parts(run, tmp, max(chunk_samples, 1))
+            timing = clock()
     result.warnings.extend(timing.pop("warnings"))
-    with atomic_path(output) as tmp:
-        write_columns(result.columns, tmp, invalid={"valid": MEASURED})
     after = result.window_after
     write_json(
         offsets_path(output),
@@ -158,6 +184,24 @@ def run_dynamic(
         },
     )
     return result
+
+
+def _write_in_parts(run: DynamicPass, path: Path, chunk_samples: int) -> DynamicResult:
+    """Write the table ring by ring, ``chunk_samples`` samples per part, holding one ring's
+    arrays at a time and never the long table (:class:`pipeline.estimation.dynamic.DynamicPass`:
+    the values are the whole-trial computation's, bit for bit)."""
+    writer = ColumnsWriter(path)
+    try:
+        for part in run.rings():
+            n_t = part.data.t_ns.size
+            for a in range(0, n_t, chunk_samples):
+                cols = part.columns(run.names, a, min(a + chunk_samples, n_t))
+                writer.write(cols, invalid={"valid": MEASURED})
+                del cols
+            del part
+    finally:
+        writer.close()
+    return run.result({}, writer.rows)
 
 
 def trial_clock_offset(
