@@ -6,8 +6,8 @@ calibrated first. Each stage then runs as its own child process (peak RSS of its
 space, :func:`pipeline.bench._child.run_child`). ``dynamic`` is measured twice in the same run:
 in parts (the stage's default past :data:`pipeline.stages.dynamic.WHOLE_SAMPLES`, ring by ring,
 :data:`pipeline.stages.dynamic.CHUNK_SAMPLES` samples per part) and whole (the table built
-whole, as before issue 26); bar: under :data:`DYNAMIC_RSS_BAR_MB` in parts; the two tables must
-be equal value for value (:func:`same_dynamic`). ``forces`` is measured twice in the same run:
+whole, the short-trial path); bar: under :data:`DYNAMIC_RSS_BAR_MB` in parts; the two tables
+must be equal value for value (:func:`same_dynamic`). ``forces`` is measured twice in the same run:
 in chunks (the stage's default, :data:`pipeline.stages.forces.CHUNK_SAMPLES`) and whole (the
 computation before issue 26, one chunk of the whole trial) as the baseline; bar: under
 :data:`FORCES_RSS_BAR_MB` in chunks. The two outputs are compared as well (the forces exactly,
@@ -174,7 +174,7 @@ def run(workdir: Path) -> list[Result]:
             "dynamic on a 1-hour trial: peak RSS",
             f"ring by ring, in parts of {DYN_CHUNK} samples",
             rss_dp,
-            "table built whole (before issue 26)",
+            "table built whole (the short-trial path)",
             rss_dw,
             unit="MB",
             note=f"{'under' if rss_dp < DYNAMIC_RSS_BAR_MB else 'OVER'} the "
@@ -185,7 +185,7 @@ def run(workdir: Path) -> list[Result]:
             "dynamic on a 1-hour trial: wall time",
             f"ring by ring, in parts of {DYN_CHUNK} samples",
             t_dp,
-            "table built whole (before issue 26)",
+            "table built whole (the short-trial path)",
             t_dw,
             note="ratio > 1: parts faster",
         ),

@@ -295,9 +295,11 @@ def _ring_arrays(
     hyst = np.zeros_like(dp)
     if (widths > 0).any():
         feed = np.where(bad, np.nan, dp)
-        comp = hy.compensate(feed, widths, corr.play_weight, smooth)
-        hyst = np.where(np.isfinite(comp), feed - comp, 0.0)
-        dp = dp - hyst
+        hyst = hy.compensate_by_column(feed, widths, corr.play_weight, smooth)
+        np.subtract(feed, hyst, out=hyst)  # feed - compensated where that is finite, else 0
+        del feed
+        hyst[~np.isfinite(hyst)] = 0.0
+        dp -= hyst
     return dp, dp_s, codes, intervals, hyst
 
 

@@ -128,6 +128,7 @@ def compensated_counts(
     weight: float,
     smooth: int = 1,
     counts_smooth: FloatArray | None = None,
+    by_column: bool = False,
 ) -> FloatArray:
     """The play model inverted on the counts (H4), (T, K) [counts].
 
@@ -137,9 +138,13 @@ def compensated_counts(
     pressure difference, whatever drove the play (static pressure, stirred flow). ``smooth``:
     samples of the Savitzky-Golay smoothing the correction is evaluated on; ``counts_smooth``:
     the counts so smoothed (:func:`pipeline.physics.hysteresis.smoothed`) when the caller
-    has them (None: made here).
+    has them (None: made here). ``by_column``: the play one column at a time
+    (:func:`pipeline.physics.hysteresis.compensate_by_column`: the same numbers in a K-th of
+    the temporaries; ``counts_smooth`` is then ignored).
     """
     w_counts = np.asarray(width_pa, dtype=np.float64) * np.abs(np.asarray(slope, dtype=np.float64))
+    if by_column:
+        return hy.compensate_by_column(counts, w_counts, weight, smooth)
     return hy.compensate(counts, w_counts, weight, smooth, counts_smooth)
 
 

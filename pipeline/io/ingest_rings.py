@@ -14,6 +14,7 @@ from pipeline.config import Campaign
 from pipeline.errors import StageError
 from pipeline.estimation.dynamic import RingData
 from pipeline.io.contracts import Columns, read_ingest_table
+from pipeline.io.parquet import release_arrow_memory
 from pipeline.physics.hydrostatics import height_m
 
 FloatArray = npt.NDArray[np.float64]
@@ -37,7 +38,9 @@ ALIGNED_COLUMNS = (
 
 
 def read_ingest(ingest_dir: Path, campaign: Campaign) -> tuple[list[RingData], Columns | None]:
-    """Read every ring of an ingest folder, and its events table if there is one."""
+    """Read every ring of an ingest folder, and its events table if there is one (the caller
+    may hand the aligned table's memory back, :func:`pipeline.io.parquet.release_arrow_memory`,
+    once this returns)."""
     absolute = any(r.absolute for r in campaign.vehicle.rings)
     aligned = read_ingest_table(
         ingest_dir,
@@ -52,10 +55,11 @@ def read_ingest(ingest_dir: Path, campaign: Campaign) -> tuple[list[RingData], C
     rings: list[RingData] = []
     for ring in campaign.vehicle.rings:
         cols = [f"m{k + 1}_counts" for k in range(ring.n_modules)]
-        # the counts are stacked into one array; the times stay a view of what pyarrow read
+        # the counts are stacked into one array and the times copied, so that nothing holds
+        # on to what pyarrow read (a view of its times would keep its whole table alive)
         df = read_ingest_table(ingest_dir, ring.name, ["t_ns", *cols], copy=False)
         rows = np.flatnonzero(ring_labels.codes == ring_labels.code(ring.name))
-        t = np.asarray(df["t_ns"], dtype=np.int64)
+        t = np.array(df["t_ns"], dtype=np.int64)
         if rows.size != len(df) or not np.array_equal(t_aligned[rows], t):
             raise StageError(
                 f"{aligned_path}: rows of ring {ring.name!r} do not match {df.path.name} "
@@ -107,6 +111,8 @@ def read_ingest(ingest_dir: Path, campaign: Campaign) -> tuple[list[RingData], C
                 height_m=height,
             )
         )
+        del df
+        release_arrow_memory()  # the ring's table, read and copied
     events: Columns | None = None
     if (ingest_dir / "events.parquet").is_file():
         events = read_ingest_table(ingest_dir, "events", ("t_ns", "label"))

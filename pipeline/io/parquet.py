@@ -494,6 +494,16 @@ def columns_table(
     return pa.Table.from_arrays(arrays, schema=schema)
 
 
+def release_arrow_memory() -> None:
+    """Hand the memory Arrow's pool keeps of freed tables back to the system.
+
+    Arrow's allocator (mimalloc) keeps what a table held mapped after the table is gone, so a
+    stage that reads a large table, copies out its columns and drops it would otherwise carry
+    the table's size in its resident memory until the allocator decays it: 270 MB of the
+    1-hour trial's ingest tables in ``dynamic`` (docs/reliability.md "Long logs")."""
+    pa.default_memory_pool().release_unused()
+
+
 class ColumnsWriter:
     """:func:`write_columns` in parts: each :meth:`write` appends its columns as one row
     group (same schema, options and conventions), so a stage can write a table it never holds

@@ -249,20 +249,32 @@ def reading(x_pa: npt.ArrayLike, loop_width_pa: npt.ArrayLike, weight: float) ->
     return np.asarray(x + weight * (p - x), dtype=np.float64)
 
 
-def smoothed(x: npt.ArrayLike, n: int) -> FloatArray:
+def smoothed(x: npt.ArrayLike, n: int, by_column: bool = False) -> FloatArray:
     """Savitzky-Golay smoothing (quadratic, ``n`` samples, centred) per column (T, K).
 
     A quadratic local fit keeps the extremes of the pressure swings, where the play engages
     (a moving average would flatten them); gaps (NaN) are bridged linearly for the filter and
-    stay NaN. ``n`` < 5: a copy.
+    stay NaN. ``n`` < 5: a copy. ``by_column``: the filter one column at a time
+    (:func:`pipeline.physics.savgol.smooth_by_column`: the same numbers, fewer temporaries).
     """
     xa = np.asarray(x, dtype=np.float64)
     n = n if n % 2 else n + 1
     if n < 5 or xa.shape[0] < n:
         return xa.copy()
     v = np.isfinite(xa)
-    filled = xa.copy()
     idx = np.arange(xa.shape[0])
+    if by_column:
+
+        def column(k: int) -> FloatArray:
+            if v[:, k].sum() >= 2 and not v[:, k].all():
+                filled: FloatArray = np.interp(idx, idx[v[:, k]], xa[v[:, k], k])
+                return filled
+            return np.zeros(xa.shape[0]) if not v[:, k].any() else xa[:, k]
+
+        out = savgol.smooth_by_column(column, xa.shape[0], xa.shape[1], n)
+        np.copyto(out, np.nan, where=~v)
+        return out
+    filled = xa.copy()
     for k in range(xa.shape[1]):
         if v[:, k].sum() >= 2 and not v[:, k].all():
             filled[:, k] = np.interp(idx, idx[v[:, k]], xa[v[:, k], k])
@@ -297,6 +309,24 @@ def compensate(
     q = play(ms, a * half_width(loop_width_pa, weight))
     out = m2 + (weight / a) * (ms - q)
     return np.asarray(out[:, 0] if one_d else out, dtype=np.float64)
+
+
+def compensate_by_column(
+    m_pa: npt.ArrayLike, loop_width_pa: npt.ArrayLike, weight: float, smooth: int = 1
+) -> FloatArray:
+    """:func:`compensate` of (T, K) readings with the play run one column at a time: the same
+    numbers bit for bit (every step of the smoothing's inner samples and of the play acts on
+    each column alone; the smoothing's edge fits run over all columns, as there), with the
+    temporaries (about seven (T, K) arrays) a K-th of the size; what ``dynamic`` uses."""
+    m = np.asarray(m_pa, dtype=np.float64)
+    w = np.broadcast_to(np.asarray(loop_width_pa, dtype=np.float64), (m.shape[1],))
+    if weight == 0.0:
+        return m.copy()
+    ms = smoothed(m, smooth, by_column=True)
+    out = np.empty_like(m)
+    for k in range(m.shape[1]):
+        out[:, k : k + 1] = compensate(m[:, k : k + 1], w[k : k + 1], weight, smooth, ms[:, k])
+    return out
 
 
 def _as_columns(m_smooth: npt.ArrayLike, shape: tuple[int, ...]) -> FloatArray:

@@ -32,7 +32,11 @@ often inside the window (``silent`` if none).
 
 The computation is :func:`pipeline.estimation.dynamic.compute_dynamic` (arrays in, arrays
 out); this module reads the inputs (the calibration through :mod:`pipeline.io.sidecars`) and
-writes the outputs.
+writes the outputs. A trial whose longest ring has more than :data:`WHOLE_SAMPLES` samples is
+not laid out as one long table: :class:`pipeline.estimation.dynamic.DynamicPass` computes it
+ring by ring and each ring's rows are written :data:`CHUNK_SAMPLES` samples at a time (one
+row group each, :class:`pipeline.io.parquet.ColumnsWriter`); the values are the same bit for
+bit (docs/dynamic-forces.md "Long trials").
 
 Inputs: an ingest folder (docs/contracts.md "ingest": ``<ring>.parquet``, ``aligned.parquet``,
 optionally ``events.parquet``) and a calibration JSON ("calibrate"). Output: the long table of
@@ -63,23 +67,13 @@ from pipeline.estimation.dynamic import (
 from pipeline.io.atomic import atomic_path, write_json
 from pipeline.io.calibration_json import read_calibration_doc
 from pipeline.io.ingest_rings import read_ingest
-from pipeline.io.parquet import ColumnsWriter, write_columns
+from pipeline.io.parquet import ColumnsWriter, release_arrow_memory, write_columns
 from pipeline.io.sidecars import read_calibration, read_corrections
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
 CodeArray = npt.NDArray[np.int8]
-
-
-# --------------------------------------------------------------------------------------------
-# Reading inputs
-# --------------------------------------------------------------------------------------------
-
-
-# --------------------------------------------------------------------------------------------
-# Computation
-# --------------------------------------------------------------------------------------------
 
 
 # --------------------------------------------------------------------------------------------
@@ -133,6 +127,7 @@ def run_dynamic(
     cal = read_calibration(Path(calibration_path), doc)
     corr = read_corrections(Path(calibration_path), campaign, doc)
     rings, events = read_ingest(Path(ingest_dir), campaign)
+    release_arrow_memory()  # the ingest tables, copied onto the rings
 
     def clock() -> dict[str, Any]:
         return trial_clock_offset(
@@ -244,6 +239,7 @@ def trial_clock_offset(
     if not (ingest_dir / "pose.parquet").is_file():
         return out
     t_pose, g_pose, heights = latency.pose_track(ingest_dir, campaign.vehicle)
+    release_arrow_memory()  # the pose table, copied out
     h_pose = heights if any(r.absolute for r in campaign.vehicle.rings) else None
     max_gap = campaign.processing.max_gap_s
     stamps = [
@@ -265,7 +261,12 @@ def trial_clock_offset(
         c = rd.counts
         if (w > 0).any():
             c = compensated_counts(
-                c, w, np.nan_to_num(slope, nan=1.0), corr.play_weight, latency.SMOOTH_FULL
+                c,
+                w,
+                np.nan_to_num(slope, nan=1.0),
+                corr.play_weight,
+                latency.SMOOTH_FULL,
+                by_column=True,  # the same numbers, a sixth of the play's temporaries
             )
         ring_counts = latency.trial_ring_counts(rd.ring, rd.t_ns, c, slope)
         if ring_counts is not None:

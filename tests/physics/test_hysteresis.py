@@ -167,3 +167,30 @@ def test_a_callers_smoothed_reading_gives_the_same_compensation() -> None:
     ws = np.stack([w, 2 * w], axis=1)
     want = hy.compensate_widths(m, ws, 0.5, 9)
     assert np.array_equal(hy.compensate_widths(m, ws, 0.5, 9, m_smooth=ms), want)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.integers(0, 2**32 - 1),
+    st.integers(40, 3000),
+    st.integers(1, 8),
+    st.sampled_from([1, 3, 9, 21, 41]),
+)
+def test_compensation_by_column_equals_the_whole_bit_for_bit(
+    seed: int, n_t: int, n_k: int, smooth: int
+) -> None:
+    """:func:`compensate_by_column` (and the smoothing by column) against :func:`compensate`
+    on readings with gaps, a column without a reading and a column that starts with gaps: the
+    same bits, not merely close."""
+    rng = np.random.default_rng(seed)
+    m = np.cumsum(rng.normal(size=(n_t, n_k)), axis=0) * 3 + rng.normal(size=n_k) * 100
+    m[rng.random((n_t, n_k)) < 0.02] = np.nan
+    m[: n_t // 10, 0] = np.nan
+    if n_k > 2:
+        m[:, 2] = np.nan
+    w = rng.uniform(0.0, 10.0, n_k)
+    whole = hy.compensate(m, w, hy.PLAY_WEIGHT, smooth)
+    cols = hy.compensate_by_column(m, w, hy.PLAY_WEIGHT, smooth)
+    np.testing.assert_array_equal(whole.view(np.uint64), cols.view(np.uint64))
+    a, b = hy.smoothed(m, smooth), hy.smoothed(m, smooth, by_column=True)
+    np.testing.assert_array_equal(a.view(np.uint64), b.view(np.uint64))
