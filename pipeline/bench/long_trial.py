@@ -96,10 +96,15 @@ def same_forces(a: Path, b: Path) -> str:
 
 
 def same_dynamic(a: Path, b: Path) -> str:
-    """'' when two dynamic tables hold the same values (every column, NaN where NaN), else
-    what differs."""
+    """'' when two dynamic tables hold the same values (every column, the bits of every float)
+    and their sidecars are byte-identical, else what differs."""
     import numpy as np
     import pyarrow.parquet as pq
+
+    from pipeline.layout import dynamic_sidecar
+
+    if dynamic_sidecar(a).read_bytes() != dynamic_sidecar(b).read_bytes():
+        return "sidecars differ"
 
     fa, fb = pq.ParquetFile(a), pq.ParquetFile(b)
     if not fa.schema_arrow.equals(fb.schema_arrow) or fa.metadata.num_rows != fb.metadata.num_rows:
@@ -137,7 +142,7 @@ def run(workdir: Path) -> list[Result]:
             )
     dyn = proc / "dynamic-parts" / "long-1.parquet"
     dyn_differs = same_dynamic(proc / "dynamic-whole" / "long-1.parquet", dyn)
-    (proc / "dynamic-whole" / "long-1.parquet").unlink()
+    (proc / "dynamic-whole" / "long-1.parquet").unlink()  # a 1 GB file less on the disk
     (t_dp, rss_dp), (t_dw, rss_dw) = dyn_runs["parts"], dyn_runs["whole"]
     script = workdir / "forces_chunk.py"
     script.write_text(FORCES_SCRIPT, encoding="utf-8")

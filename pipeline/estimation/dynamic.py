@@ -446,11 +446,22 @@ def _ring_values(rows: RingPart) -> list[tuple[str, npt.NDArray[Any] | None, boo
     return [(c, *values[c]) for c in COLUMNS]
 
 
+def _times_and_counts(rd: RingData) -> RingData:
+    """``rd`` with only its times and counts: the attitude arrays empty (0 samples)."""
+    empty = np.zeros(0)
+    return RingData(
+        rd.ring, rd.t_ns, rd.counts, np.zeros((0, 3)), np.zeros(0, dtype=bool), empty, empty, None
+    )
+
+
 class DynamicPass:
     """:func:`compute_dynamic` ring by ring: :meth:`rings` yields each ring's
     :class:`RingPart` (the first ring's residual first decides the quiet windows), holding
     one ring's arrays at a time; after it, :meth:`result` gives the trial's records. The
     arithmetic is :func:`compute_dynamic`'s, so both give the same numbers bit for bit.
+    With ``release_inputs`` (the caller holds no other reference to ``rings``), a ring whose
+    attitude was moved onto the pressure clock keeps in :attr:`inputs` only its times and
+    counts (what the trial clock check reads; its attitude arrays empty) once moved.
     """
 
     def __init__(
@@ -462,6 +473,7 @@ class DynamicPass:
         events: Columns | pd.DataFrame | None = None,
         manifest_window_s: tuple[float, float] | None = None,
         corrections: Corrections | None = None,
+        release_inputs: bool = False,
     ) -> None:
         if not rings or rings[0].t_ns.size == 0:
             raise StageError(f"trial {trial!r}: no pressure samples")
@@ -476,6 +488,7 @@ class DynamicPass:
         self.campaign, self.trial, self.corr = campaign, trial, corr
         self.calibration = calibration
         self.inputs = list(rings)
+        self.release_inputs = release_inputs
         self.names = tuple(rd.ring.name for rd in rings)
         self.manifest_window_s = manifest_window_s
         self.events = events
@@ -488,13 +501,17 @@ class DynamicPass:
         self.after: QuietWindow | None = None
 
     def _arrays(
-        self, rd: RingData
+        self, r: int
     ) -> tuple[
         RingData, tuple[FloatArray, FloatArray, CodeArray, list[dict[str, Any]], FloatArray]
     ]:
-        c = ring_clock_offset_s(rd.ring, self.corr)
-        static = staggered_static(rd, c, self.campaign.vehicle)
-        rd = shifted(rd, c)
+        rd_in = self.inputs[r]
+        c = ring_clock_offset_s(rd_in.ring, self.corr)
+        static = staggered_static(rd_in, c, self.campaign.vehicle)
+        rd = shifted(rd_in, c)
+        if self.release_inputs and rd is not rd_in:
+            self.inputs[r] = _times_and_counts(rd_in)
+        del rd_in
         arrays = _ring_arrays(
             rd, self.calibration, self.campaign, self._early, self.corr, static,
             self.width_records,
@@ -539,8 +556,8 @@ class DynamicPass:
     def rings(self) -> Iterator[RingPart]:
         """Each ring's rows, in manifest order (drop each before asking for the next)."""
         campaign, trial, corr = self.campaign, self.trial, self.corr
-        for r, rd_in in enumerate(self.inputs):
-            rd, (dp, dp_s, codes, ivs, hyst) = self._arrays(rd_in)
+        for r in range(len(self.inputs)):
+            rd, (dp, dp_s, codes, ivs, hyst) = self._arrays(r)
             if r == 0:
                 self._windows(rd, dp, dp_s, codes)
             window = self.window

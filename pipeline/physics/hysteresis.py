@@ -34,7 +34,7 @@ NaN samples (no reading) leave the state unchanged.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -255,25 +255,19 @@ def smoothed(x: npt.ArrayLike, n: int, by_column: bool = False) -> FloatArray:
     A quadratic local fit keeps the extremes of the pressure swings, where the play engages
     (a moving average would flatten them); gaps (NaN) are bridged linearly for the filter and
     stay NaN. ``n`` < 5: a copy. ``by_column``: the filter one column at a time
-    (:func:`pipeline.physics.savgol.smooth_by_column`: the same numbers, fewer temporaries).
+    (:func:`smoothed_columns`: the same numbers, fewer temporaries).
     """
     xa = np.asarray(x, dtype=np.float64)
     n = n if n % 2 else n + 1
     if n < 5 or xa.shape[0] < n:
         return xa.copy()
+    if by_column:
+        out = np.empty_like(xa)
+        for k, col in smoothed_columns(xa, n):
+            out[:, k] = col
+        return out
     v = np.isfinite(xa)
     idx = np.arange(xa.shape[0])
-    if by_column:
-
-        def column(k: int) -> FloatArray:
-            if v[:, k].sum() >= 2 and not v[:, k].all():
-                filled: FloatArray = np.interp(idx, idx[v[:, k]], xa[v[:, k], k])
-                return filled
-            return np.zeros(xa.shape[0]) if not v[:, k].any() else xa[:, k]
-
-        out = savgol.smooth_by_column(column, xa.shape[0], xa.shape[1], n)
-        np.copyto(out, np.nan, where=~v)
-        return out
     filled = xa.copy()
     for k in range(xa.shape[1]):
         if v[:, k].sum() >= 2 and not v[:, k].all():
@@ -282,6 +276,34 @@ def smoothed(x: npt.ArrayLike, n: int, by_column: bool = False) -> FloatArray:
             filled[:, k] = 0.0
     out = savgol.smooth(filled, n)
     return np.asarray(np.where(v, out, np.nan), dtype=np.float64)
+
+
+def smoothed_columns(x: npt.ArrayLike, n: int) -> Iterator[tuple[int, FloatArray]]:
+    """:func:`smoothed` one column at a time: yields ``(k, smoothed column k)`` (T,), the
+    same numbers bit for bit (:func:`pipeline.physics.savgol.smooth_columns`; a gap's linear
+    bridge is the same pointwise interpolation), holding one column of temporaries."""
+    xa = np.asarray(x, dtype=np.float64)
+    n = n if n % 2 else n + 1
+    if n < 5 or xa.shape[0] < n:
+        for k in range(xa.shape[1]):
+            yield k, xa[:, k].copy()
+        return
+    n_t, idx = xa.shape[0], np.arange(xa.shape[0])
+    head, tail = idx[:n], idx[n_t - n :]
+
+    def filled(k: int, at: IntArray) -> FloatArray:
+        v = np.isfinite(xa[:, k])
+        if v.sum() >= 2 and not v.all():
+            out: FloatArray = np.interp(at, idx[v], xa[v, k])
+            return out
+        return np.zeros(at.size) if not v.any() else xa[at, k]
+
+    ends = np.column_stack(
+        [np.concatenate([filled(k, head), filled(k, tail)]) for k in range(xa.shape[1])]
+    )
+    for k, col in savgol.smooth_columns(lambda k: filled(k, idx), ends, n):
+        col[~np.isfinite(xa[:, k])] = np.nan
+        yield k, col
 
 
 def compensate(
@@ -322,10 +344,9 @@ def compensate_by_column(
     w = np.broadcast_to(np.asarray(loop_width_pa, dtype=np.float64), (m.shape[1],))
     if weight == 0.0:
         return m.copy()
-    ms = smoothed(m, smooth, by_column=True)
     out = np.empty_like(m)
-    for k in range(m.shape[1]):
-        out[:, k : k + 1] = compensate(m[:, k : k + 1], w[k : k + 1], weight, smooth, ms[:, k])
+    for k, ms_k in smoothed_columns(m, smooth):
+        out[:, k : k + 1] = compensate(m[:, k : k + 1], w[k : k + 1], weight, smooth, ms_k)
     return out
 
 

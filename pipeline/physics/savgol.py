@@ -15,7 +15,7 @@ scipy.signal costs more than these filters do in a stage (about 1.5 s).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import numpy.typing as npt
@@ -63,24 +63,26 @@ def smooth(x: npt.ArrayLike, n: int) -> FloatArray:
     return out
 
 
-def smooth_by_column(column: Callable[[int], FloatArray], n_t: int, n_k: int, n: int) -> FloatArray:
-    """:func:`smooth` of the (T, K) array whose column k is ``column(k)`` (T,), made one
-    column at a time: the same numbers bit for bit (each inner value is the same sum over its
-    own column; the edge fits run on the same (n, K) blocks of all columns at once), holding
-    the output and one column, never the whole input."""
+def smooth_columns(
+    column: Callable[[int], FloatArray], ends: FloatArray, n: int
+) -> Iterator[tuple[int, FloatArray]]:
+    """:func:`smooth` of the (T, K) array whose column k is ``column(k)`` (T,), one column at
+    a time: yields ``(k, smoothed column k)``. ``ends`` (2n, K): the array's first n and last
+    n rows (the edge fits'). The same numbers bit for bit (each inner value is the same sum
+    over its own column; the edge fits run on the same (n, K) blocks of all columns at once),
+    holding one column, never the whole array."""
     m = n // 2
     j = np.arange(-m, m + 1, dtype=np.float64)
     c = (3.0 * (3 * m * m + 3 * m - 1) - 15.0 * j * j) / ((2 * m - 1) * (2 * m + 1) * (2 * m + 3))
-    out = np.empty((n_t, n_k))
-    ends = np.empty((2 * n, n_k))  # the first and the last n rows, for the edge fits
-    for k in range(n_k):
-        x_k = np.asarray(column(k), dtype=np.float64)[:, None]
-        out[m : n_t - m, k] = _centred(x_k, c)[:, 0]
-        ends[:n, k], ends[n:, k] = x_k[:n, 0], x_k[n_t - n :, 0]
     edge = np.empty_like(ends)
     _edges(ends, edge, n, False, 1.0)
-    out[:m], out[n_t - m :] = edge[:m], edge[2 * n - m :]
-    return out
+    for k in range(ends.shape[1]):
+        x_k = np.asarray(column(k), dtype=np.float64)[:, None]
+        n_t = x_k.shape[0]
+        out = np.empty(n_t)
+        out[m : n_t - m] = _centred(x_k, c)[:, 0]
+        out[:m], out[n_t - m :] = edge[:m, k], edge[2 * n - m :, k]
+        yield k, out
 
 
 def slope(x: npt.ArrayLike, n: int, delta: float) -> FloatArray:

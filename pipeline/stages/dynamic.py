@@ -129,21 +129,23 @@ def run_dynamic(
     rings, events = read_ingest(Path(ingest_dir), campaign)
     release_arrow_memory()  # the ingest tables, copied onto the rings
 
-    def clock() -> dict[str, Any]:
+    def clock(rings: Sequence[RingData]) -> dict[str, Any]:
         return trial_clock_offset(
             Path(ingest_dir), campaign, rings, cal, corr, Path(calibration_path), doc
         )
 
     if max(rd.t_ns.size for rd in rings) <= max(whole_samples, 0):
         result = compute_dynamic(campaign, rings, cal, name, events, window_s, corr)
-        timing = clock()
+        timing = clock(rings)
         with atomic_path(output) as tmp:
             write_columns(result.columns, tmp, invalid={"valid": MEASURED})
     else:
+        return_freed_memory_at_once()
+        run = DynamicPass(campaign, rings, cal, name, events, window_s, corr, release_inputs=True)
+        del rings  # the pass keeps of each ring only what the clock check reads
         with atomic_path(output) as tmp:
-            run = DynamicPass(campaign, rings, cal, name, events, window_s, corr)
             result = _write_in_parts(run, tmp, max(chunk_samples, 1))
-            timing = clock()
+            timing = clock(run.inputs)
     result.warnings.extend(timing.pop("warnings"))
     after = result.window_after
     write_json(
@@ -179,6 +181,28 @@ def run_dynamic(
         },
     )
     return result
+
+
+#: glibc's ``mallopt`` parameter M_MMAP_THRESHOLD and the value set for long trials [bytes]
+_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES = -3, 1 << 20
+
+
+def return_freed_memory_at_once() -> None:
+    """Have glibc map every block of 1 MB or more on its own, so that freeing it returns it to
+    the system at once (its default raises that threshold up to 32 MB as blocks are freed, and
+    the freed blocks of one ring's arrays then stay in the heap: 40 MB of the 1-hour trial's
+    peak, docs/reliability.md "Long logs"). The process's setting; nothing where the C library
+    is not glibc."""
+    import ctypes
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES)
+    except (OSError, AttributeError):  # not glibc
+        return
 
 
 def _write_in_parts(run: DynamicPass, path: Path, chunk_samples: int) -> DynamicResult:
