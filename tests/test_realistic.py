@@ -299,3 +299,32 @@ def test_trial_clock_offset_check_catches_a_60_ms_error(run: Run, error_s: float
         assert out["clock_offset_trial_at_edge"] is False, out
         assert all(r["disagrees"] for r in out["clock_offset_trial_rings"].values()), out
         assert out["warnings"]
+
+
+def test_dynamic_in_parts_equals_the_whole_with_the_trial_clock_check(
+    run: Run, tmp_path: Path
+) -> None:
+    """The long-trial path (ring by ring, in parts, each moved ring's attitude dropped) on the
+    realistic trials, whose clock checks run on the counts it keeps: the same table bits and a
+    byte-identical sidecar (docs/dynamic-forces.md 2.4)."""
+    import pyarrow.parquet as pq
+
+    for name in TRIALS:
+        t = run.campaign.trial(name)
+        calp = run.processed / "calibration" / f"{t.calibration}.json"
+        ingest = run.processed / "ingest" / t.log.stem
+        outs = [tmp_path / kind / f"{name}.parquet" for kind in ("whole", "parts")]
+        dyn.run_dynamic(ingest, run.raw, calp, outs[0], name)
+        dyn.run_dynamic(ingest, run.raw, calp, outs[1], name, chunk_samples=777, whole_samples=0)
+        sides = [dyn.offsets_path(o).read_bytes() for o in outs]
+        assert sides[0] == sides[1], name
+        if t.disturbance == "high":  # the check ran, on what the parts path kept
+            assert json.loads(sides[1])["clock_offset_trial_s"] is not None
+        whole, parts = (pq.read_table(o) for o in outs)
+        assert pq.ParquetFile(outs[1]).metadata.num_row_groups > 2
+        for col in whole.column_names:
+            a = whole.column(col).to_numpy(zero_copy_only=False)
+            b = parts.column(col).to_numpy(zero_copy_only=False)
+            if a.dtype.kind == "f":
+                a, b = a.view(np.uint64), b.view(np.uint64)
+            np.testing.assert_array_equal(a, b, err_msg=f"{name} {col}")
