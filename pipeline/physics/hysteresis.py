@@ -34,7 +34,7 @@ NaN samples (no reading) leave the state unchanged.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -249,20 +249,26 @@ def reading(x_pa: npt.ArrayLike, loop_width_pa: npt.ArrayLike, weight: float) ->
     return np.asarray(x + weight * (p - x), dtype=np.float64)
 
 
-def smoothed(x: npt.ArrayLike, n: int) -> FloatArray:
+def smoothed(x: npt.ArrayLike, n: int, by_column: bool = False) -> FloatArray:
     """Savitzky-Golay smoothing (quadratic, ``n`` samples, centred) per column (T, K).
 
     A quadratic local fit keeps the extremes of the pressure swings, where the play engages
     (a moving average would flatten them); gaps (NaN) are bridged linearly for the filter and
-    stay NaN. ``n`` < 5: a copy.
+    stay NaN. ``n`` < 5: a copy. ``by_column``: the filter one column at a time
+    (:func:`smoothed_columns`: the same numbers, fewer temporaries).
     """
     xa = np.asarray(x, dtype=np.float64)
     n = n if n % 2 else n + 1
     if n < 5 or xa.shape[0] < n:
         return xa.copy()
+    if by_column:
+        out = np.empty_like(xa)
+        for k, col in smoothed_columns(xa, n):
+            out[:, k] = col
+        return out
     v = np.isfinite(xa)
-    filled = xa.copy()
     idx = np.arange(xa.shape[0])
+    filled = xa.copy()
     for k in range(xa.shape[1]):
         if v[:, k].sum() >= 2 and not v[:, k].all():
             filled[:, k] = np.interp(idx, idx[v[:, k]], xa[v[:, k], k])
@@ -270,6 +276,34 @@ def smoothed(x: npt.ArrayLike, n: int) -> FloatArray:
             filled[:, k] = 0.0
     out = savgol.smooth(filled, n)
     return np.asarray(np.where(v, out, np.nan), dtype=np.float64)
+
+
+def smoothed_columns(x: npt.ArrayLike, n: int) -> Iterator[tuple[int, FloatArray]]:
+    """:func:`smoothed` one column at a time: yields ``(k, smoothed column k)`` (T,), the
+    same numbers bit for bit (:func:`pipeline.physics.savgol.smooth_columns`; a gap's linear
+    bridge is the same pointwise interpolation), holding one column of temporaries."""
+    xa = np.asarray(x, dtype=np.float64)
+    n = n if n % 2 else n + 1
+    if n < 5 or xa.shape[0] < n:
+        for k in range(xa.shape[1]):
+            yield k, xa[:, k].copy()
+        return
+    n_t, idx = xa.shape[0], np.arange(xa.shape[0])
+    head, tail = idx[:n], idx[n_t - n :]
+
+    def filled(k: int, at: IntArray) -> FloatArray:
+        v = np.isfinite(xa[:, k])
+        if v.sum() >= 2 and not v.all():
+            out: FloatArray = np.interp(at, idx[v], xa[v, k])
+            return out
+        return np.zeros(at.size) if not v.any() else xa[at, k]
+
+    ends = np.column_stack(
+        [np.concatenate([filled(k, head), filled(k, tail)]) for k in range(xa.shape[1])]
+    )
+    for k, col in savgol.smooth_columns(lambda k: filled(k, idx), ends, n):
+        col[~np.isfinite(xa[:, k])] = np.nan
+        yield k, col
 
 
 def compensate(
@@ -297,6 +331,23 @@ def compensate(
     q = play(ms, a * half_width(loop_width_pa, weight))
     out = m2 + (weight / a) * (ms - q)
     return np.asarray(out[:, 0] if one_d else out, dtype=np.float64)
+
+
+def compensate_by_column(
+    m_pa: npt.ArrayLike, loop_width_pa: npt.ArrayLike, weight: float, smooth: int = 1
+) -> FloatArray:
+    """:func:`compensate` of (T, K) readings with the play run one column at a time: the same
+    numbers bit for bit (every step of the smoothing's inner samples and of the play acts on
+    each column alone; the smoothing's edge fits run over all columns, as there), with the
+    temporaries (about seven (T, K) arrays) a K-th of the size; what ``dynamic`` uses."""
+    m = np.asarray(m_pa, dtype=np.float64)
+    w = np.broadcast_to(np.asarray(loop_width_pa, dtype=np.float64), (m.shape[1],))
+    if weight == 0.0:
+        return m.copy()
+    out = np.empty_like(m)
+    for k, ms_k in smoothed_columns(m, smooth):
+        out[:, k : k + 1] = compensate(m[:, k : k + 1], w[k : k + 1], weight, smooth, ms_k)
+    return out
 
 
 def _as_columns(m_smooth: npt.ArrayLike, shape: tuple[int, ...]) -> FloatArray:

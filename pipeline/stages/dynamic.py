@@ -32,7 +32,11 @@ often inside the window (``silent`` if none).
 
 The computation is :func:`pipeline.estimation.dynamic.compute_dynamic` (arrays in, arrays
 out); this module reads the inputs (the calibration through :mod:`pipeline.io.sidecars`) and
-writes the outputs.
+writes the outputs. A trial whose longest ring has more than :data:`WHOLE_SAMPLES` samples is
+not laid out as one long table: :class:`pipeline.estimation.dynamic.DynamicPass` computes it
+ring by ring and each ring's rows are written :data:`CHUNK_SAMPLES` samples at a time (one
+row group each, :class:`pipeline.io.parquet.ColumnsWriter`); the values are the same bit for
+bit (docs/dynamic-forces.md "Long trials").
 
 Inputs: an ingest folder (docs/contracts.md "ingest": ``<ring>.parquet``, ``aligned.parquet``,
 optionally ``events.parquet``) and a calibration JSON ("calibrate"). Output: the long table of
@@ -53,6 +57,7 @@ from pipeline.config import Campaign, load_campaign
 from pipeline.estimation.dynamic import (
     MEASURED,
     Corrections,
+    DynamicPass,
     DynamicResult,
     RingData,
     SensorCalibration,
@@ -62,23 +67,13 @@ from pipeline.estimation.dynamic import (
 from pipeline.io.atomic import atomic_path, write_json
 from pipeline.io.calibration_json import read_calibration_doc
 from pipeline.io.ingest_rings import read_ingest
-from pipeline.io.parquet import write_columns
+from pipeline.io.parquet import ColumnsWriter, release_arrow_memory, write_columns
 from pipeline.io.sidecars import read_calibration, read_corrections
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
 CodeArray = npt.NDArray[np.int8]
-
-
-# --------------------------------------------------------------------------------------------
-# Reading inputs
-# --------------------------------------------------------------------------------------------
-
-
-# --------------------------------------------------------------------------------------------
-# Computation
-# --------------------------------------------------------------------------------------------
 
 
 # --------------------------------------------------------------------------------------------
@@ -91,12 +86,23 @@ def offsets_path(output: Path) -> Path:
     return layout.dynamic_sidecar(Path(output))
 
 
+#: A trial whose longest ring has more samples than this is computed ring by ring and written
+#: in parts (:func:`_write_in_parts`): 5 min at 200 Hz, as ``forces``'
+#: (:data:`pipeline.stages.forces.WHOLE_SAMPLES`).
+WHOLE_SAMPLES = 60_000
+
+#: samples of one ring per part (one Parquet row group each) when written in parts
+CHUNK_SAMPLES = 20_000
+
+
 def run_dynamic(
     ingest_dir: str | Path,
     campaign_path: str | Path,
     calibration_path: str | Path,
     output: str | Path,
     trial: str | None = None,
+    chunk_samples: int = CHUNK_SAMPLES,
+    whole_samples: int = WHOLE_SAMPLES,
 ) -> DynamicResult:
     """The ``dynamic`` stage: read inputs, compute, write the table and its sidecar atomically.
 
@@ -108,6 +114,10 @@ def run_dynamic(
         trial: trial name (default: the output's stem); its manifest entry's
             ``quiet_window_s`` is used when present. A name that is not in the manifest is
             accepted (no override).
+        chunk_samples: samples of a ring per part when the table is written in parts.
+        whole_samples: the longest trial (samples of its longest ring) whose table is built
+            whole before it is written; a longer one is written in parts (same values,
+            docs/dynamic-forces.md "Long trials").
     """
     output = Path(output)
     campaign = load_campaign(campaign_path, check_logs=False)
@@ -117,13 +127,26 @@ def run_dynamic(
     cal = read_calibration(Path(calibration_path), doc)
     corr = read_corrections(Path(calibration_path), campaign, doc)
     rings, events = read_ingest(Path(ingest_dir), campaign)
-    result = compute_dynamic(campaign, rings, cal, name, events, window_s, corr)
-    timing = trial_clock_offset(
-        Path(ingest_dir), campaign, rings, cal, corr, Path(calibration_path), doc
-    )
+    release_arrow_memory()  # the ingest tables, copied onto the rings
+
+    def clock(rings: Sequence[RingData]) -> dict[str, Any]:
+        return trial_clock_offset(
+            Path(ingest_dir), campaign, rings, cal, corr, Path(calibration_path), doc
+        )
+
+    if max(rd.t_ns.size for rd in rings) <= max(whole_samples, 0):
+        result = compute_dynamic(campaign, rings, cal, name, events, window_s, corr)
+        timing = clock(rings)
+        with atomic_path(output) as tmp:
+            write_columns(result.columns, tmp, invalid={"valid": MEASURED})
+    else:
+        return_freed_memory_at_once()
+        run = DynamicPass(campaign, rings, cal, name, events, window_s, corr, release_inputs=True)
+        del rings  # the pass keeps of each ring only what the clock check reads
+        with atomic_path(output) as tmp:
+            result = _write_in_parts(run, tmp, max(chunk_samples, 1))
+            timing = clock(run.inputs)
     result.warnings.extend(timing.pop("warnings"))
-    with atomic_path(output) as tmp:
-        write_columns(result.columns, tmp, invalid={"valid": MEASURED})
     after = result.window_after
     write_json(
         offsets_path(output),
@@ -158,6 +181,46 @@ def run_dynamic(
         },
     )
     return result
+
+
+#: glibc's ``mallopt`` parameter M_MMAP_THRESHOLD and the value set for long trials [bytes]
+_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES = -3, 1 << 20
+
+
+def return_freed_memory_at_once() -> None:
+    """Have glibc map every block of 1 MB or more on its own, so that freeing it returns it to
+    the system at once (its default raises that threshold up to 32 MB as blocks are freed, and
+    the freed blocks of one ring's arrays then stay in the heap: 40 MB of the 1-hour trial's
+    peak, docs/reliability.md "Long logs"). The process's setting; nothing where the C library
+    is not glibc."""
+    import ctypes
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES)
+    except (OSError, AttributeError):  # not glibc
+        return
+
+
+def _write_in_parts(run: DynamicPass, path: Path, chunk_samples: int) -> DynamicResult:
+    """Write the table ring by ring, ``chunk_samples`` samples per part, holding one ring's
+    arrays at a time and never the long table (:class:`pipeline.estimation.dynamic.DynamicPass`:
+    the values are the whole-trial computation's, bit for bit)."""
+    writer = ColumnsWriter(path)
+    try:
+        for part in run.rings():
+            n_t = part.data.t_ns.size
+            for a in range(0, n_t, chunk_samples):
+                cols = part.columns(run.names, a, min(a + chunk_samples, n_t))
+                writer.write(cols, invalid={"valid": MEASURED})
+                del cols
+            del part
+    finally:
+        writer.close()
+    return run.result({}, writer.rows)
 
 
 def trial_clock_offset(
@@ -200,6 +263,7 @@ def trial_clock_offset(
     if not (ingest_dir / "pose.parquet").is_file():
         return out
     t_pose, g_pose, heights = latency.pose_track(ingest_dir, campaign.vehicle)
+    release_arrow_memory()  # the pose table, copied out
     h_pose = heights if any(r.absolute for r in campaign.vehicle.rings) else None
     max_gap = campaign.processing.max_gap_s
     stamps = [
@@ -221,7 +285,12 @@ def trial_clock_offset(
         c = rd.counts
         if (w > 0).any():
             c = compensated_counts(
-                c, w, np.nan_to_num(slope, nan=1.0), corr.play_weight, latency.SMOOTH_FULL
+                c,
+                w,
+                np.nan_to_num(slope, nan=1.0),
+                corr.play_weight,
+                latency.SMOOTH_FULL,
+                by_column=True,  # the same numbers, a sixth of the play's temporaries
             )
         ring_counts = latency.trial_ring_counts(rd.ring, rd.t_ns, c, slope)
         if ring_counts is not None:
