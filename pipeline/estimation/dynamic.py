@@ -454,7 +454,9 @@ def compute_dynamic(
                     f"quiet window ({FAILURES[kind]}): excluded for the whole trial"
                 )
         valid = (codes == fl.OK) & np.isfinite(residual)
-        off_t, off_a, drift = _drifting_offsets(rd.t_ns, residual, valid, off, window, after, corr)
+        off_t, off_a, drift, n_a = _drifting_offsets(
+            rd.t_ns, residual, valid, off, window, after, corr
+        )
         for m in range(ring.n_modules):
             offsets.append(
                 {
@@ -463,6 +465,7 @@ def compute_dynamic(
                     "offset_pa": float(off[m]) if np.isfinite(off[m]) else None,
                     "n_samples": int(n_in[m]),
                     "offset_after_pa": float(off_a[m]) if np.isfinite(off_a[m]) else None,
+                    "n_samples_after": int(n_a[m]),
                     "drift_pa": float(drift[m]) if np.isfinite(drift[m]) else None,
                 }
             )
@@ -493,8 +496,9 @@ def _drifting_offsets(
     before: QuietWindow,
     after: QuietWindow | None,
     corr: Corrections,
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Offsets per sample (T, K) [Pa], the window-after means (K,) and the drift (K,) [Pa].
+) -> tuple[FloatArray, FloatArray, FloatArray, npt.NDArray[np.int64]]:
+    """Offsets per sample (T, K) [Pa], the window-after means (K,), the drift (K,) [Pa] and
+    the window-after's valid samples per module (K,) (0 without one).
 
     drift_k = o_after,k - o_before,k; with ``linear`` drift correction the offset is the line
     through (mid-time, mean) of both windows, extended over the whole trial; otherwise o_before.
@@ -502,19 +506,19 @@ def _drifting_offsets(
     n_k = residual.shape[1]
     nan = np.full(n_k, np.nan)
     if after is None:
-        return np.broadcast_to(off, residual.shape), nan, nan
+        return np.broadcast_to(off, residual.shape), nan, nan, np.zeros(n_k, np.int64)
     inside = after.mask(t_ns)[:, None] & valid
-    n_in = inside.sum(axis=0)
+    n_in = inside.sum(axis=0).astype(np.int64)
     with np.errstate(invalid="ignore", divide="ignore"):
         off_a = np.where(n_in > 0, np.where(inside, residual, 0.0).sum(axis=0) / n_in, np.nan)
     drift = off_a - off
     if corr.drift != "linear":
-        return np.broadcast_to(off, residual.shape), off_a, drift
+        return np.broadcast_to(off, residual.shape), off_a, drift, n_in
     t_b = 0.5 * (before.t_start_ns + before.t_end_ns)
     t_a = 0.5 * (after.t_start_ns + after.t_end_ns)
     frac = (t_ns.astype(np.float64) - t_b) / (t_a - t_b)
     rate = np.where(np.isfinite(drift), drift, 0.0)
-    return off[None, :] + frac[:, None] * rate[None, :], off_a, drift
+    return off[None, :] + frac[:, None] * rate[None, :], off_a, drift, n_in
 
 
 class _LongTable:

@@ -20,8 +20,12 @@ class TrialContext:
             (the model-error moving mean's length in samples, U6).
         n_fit: per ring, the number of modes most of its samples are fitted with (the
             visibility of the unmodelled field, U6).
+        ring_jitter_s: per ring, the rms jitter of its stamps from the histogram of all its
+            spacings [s] (U9, :func:`pipeline.physics.uncertainty.stamp_jitter_s`; empty:
+            each part's own).
     """
 
     period_ns: float
     ring_dt_s: tuple[float, ...]
     n_fit: tuple[int, ...]
+    ring_jitter_s: tuple[float, ...] = ()

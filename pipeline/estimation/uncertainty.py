@@ -44,13 +44,18 @@ from pipeline.physics.uncertainty import (
     ErrorModel,
     ForceVariance,
     batch_means_inflation,
+    bridge_remainder,
     chord_noise_factor,
     constant_sensitivities,
+    drift_shape,
     force_variance,
     force_weights,
     interpolation_error,
     lag1_correlation,
     quiet_covariance,
+    spacing_histogram,
+    stamp_jitter_s,
+    walk_variance,
 )
 
 FloatArray = npt.NDArray[np.float64]
@@ -93,6 +98,23 @@ class CalibrationErrors:
         sqrt(se^2 + (estimate - applied)^2), the expected error of the applied value."""
         bias = 0.0 if applied_s is None else self.clock_offset_s - applied_s
         return math.sqrt(self.latency_se_s**2 + bias**2)
+
+
+@dataclass(frozen=True)
+class AfterWindow:
+    """The quiet window after the disturbance as ``dynamic`` used it for the linear drift
+    correction (U2'', U8; its ``<trial>.offsets.json``).
+
+    Attributes:
+        window_ns: its first and last sample time [ns].
+        drift_pa: per (ring, module), o_after - o_before [Pa] (absent: none measured).
+        n_samples: per (ring, module), its valid samples inside the window (absent: an older
+            sidecar; then the quiet window's count scaled by the windows' durations).
+    """
+
+    window_ns: tuple[int, int]
+    drift_pa: dict[tuple[str, int], float] = field(default_factory=dict)
+    n_samples: dict[tuple[str, int], int] = field(default_factory=dict)
 
 
 def pivot(table: DynamicTable, ring: Ring, column: str) -> FloatArray:
@@ -138,6 +160,7 @@ def force_uncertainty(
     applied_clock_offset_s: float | None = None,
     fits: Sequence[BatchFit] | None = None,
     context: TrialContext | None = None,
+    after: AfterWindow | None = None,
 ) -> UncertaintyResult:
     """Standard-error columns and the monitor (module docstring).
 
@@ -159,6 +182,9 @@ def force_uncertainty(
             from ``table``): its reference period, each ring's sample spacing and modes
             fitted; the result then also keeps :attr:`UncertaintyResult.variances` and
             :attr:`UncertaintyResult.residuals`.
+        after: the quiet window after the disturbance (None: none); with
+            ``processing.drift_correction = "linear"`` its offsets' own error (U2'') and the
+            drift's departure from the line (U8) enter the standard errors.
     """
     v, proc = campaign.vehicle, campaign.processing
     n_ref = alignment[0][0].size
@@ -197,6 +223,11 @@ def force_uncertainty(
     hyst_floor: list[float] = []
     has_hyst = "hysteresis_pa" in table.columns
     n_quiet: list[FloatArray] = []
+    n_after: list[FloatArray] = []
+    drift_pa: list[FloatArray] = []
+    jitter_s: list[FloatArray] = []
+    jitter_group: list[IntArray] = []
+    use_after = after is not None and proc.drift_correction == "linear"
     rel: list[float] = []
     # per ring: the weights of each distinct validity pattern (P, K) and, per reference
     # sample, the pattern of the ring sample used (-1: none within one period)
@@ -251,6 +282,23 @@ def force_uncertainty(
         # the offset's variance by batch means (U2'): n_q / r, r the ring's inflation
         inflation = batch_means_inflation(dyn[inq], valid[inq])
         n_quiet.append(use_q.sum(axis=0).astype(np.float64) / inflation)
+        if use_after and after is not None:  # (U2'', U8): the sidecar's counts and drifts
+            scale = (after.window_ns[1] - after.window_ns[0]) / max(quiet[1] - quiet[0], 1)
+            mods = [(ring.name, k + 1) for k in range(ring.n_modules)]
+            n_a = [
+                after.n_samples.get(key, n_quiet[-1][k] * inflation * scale)
+                for k, key in enumerate(mods)
+            ]
+            d_k = np.array([after.drift_pa.get(key, np.nan) for key in mods])
+            # a module without a drift (no valid after-window sample) keeps o_b: n_a = 0
+            n_after.append(np.where(np.isfinite(d_k), np.asarray(n_a) / inflation, 0.0))
+            drift_pa.append(d_k)
+        # the stamps' jitter (U9): rings on the reference stamps share one draw
+        sj = context.ring_jitter_s[r] if context is not None and context.ring_jitter_s else None
+        if sj is None:
+            sj = stamp_jitter_s(spacing_histogram(t_r))
+        jitter_s.append(np.full(ring.n_modules, sj))
+        jitter_group.append(np.full(ring.n_modules, 0 if own_samples else r, dtype=np.int64))
         cal = calibration.slope_rel_se if calibration else {}
         rel += [cal.get((ring.name, k + 1), 0.0) for k in range(ring.n_modules)]
         if has_hyst:
@@ -306,9 +354,34 @@ def force_uncertainty(
     # the quiet covariance over all modules of all rings, on the reference samples inside it
     dyn_q, valid_q = _quiet_rows(quiet_parts)
     sigma = quiet_covariance(dyn_q, valid_q, np.ones(dyn_q.shape[0], dtype=bool))
+    n_q_all = np.concatenate(n_quiet)
+    drift_kw: dict[str, Any] = {}
+    if use_after and after is not None and quiet[1] > quiet[0]:
+        n_a_all = np.concatenate(n_after)
+        t_b = 0.5 * (quiet[0] + quiet[1])
+        t_a = 0.5 * (after.window_ns[0] + after.window_ns[1])
+        lengths = (
+            (quiet[1] - quiet[0]) / (t_a - t_b),
+            (after.window_ns[1] - after.window_ns[0]) / (t_a - t_b),
+        )
+        walk = np.zeros(m_total)
+        start = 0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            v_b, v_a = np.diag(sigma) / n_q_all, np.diag(sigma) / n_a_all
+        for ring, d in zip(v.rings, drift_pa, strict=True):
+            own = slice(start, start + ring.n_modules)
+            start += ring.n_modules
+            walk[own] = walk_variance(d, v_b[own], v_a[own], lengths)
+        lam = (t_ref.astype(np.float64) - t_b) / (t_a - t_b)
+        drift_kw = {
+            "drift_frac": lam,
+            "drift_shape": drift_shape(lam, lengths),
+            "n_after": n_a_all,
+            "walk_var": walk,
+        }
     model = ErrorModel(
         sigma_q=sigma,
-        n_quiet=np.concatenate(n_quiet),
+        n_quiet=n_q_all,
         slope_rel_se=np.asarray(rel, dtype=np.float64),
         dp_from_quiet=stacked["dq"],
         static_rate=stacked["rate"],
@@ -319,6 +392,9 @@ def force_uncertainty(
         hysteresis_from_quiet=stacked["hq"],
         hysteresis_floor_var=np.asarray(hyst_floor, dtype=np.float64),
         model_var=stacked["mv"],
+        jitter_s=np.concatenate(jitter_s),
+        jitter_group=np.concatenate(jitter_group),
+        **drift_kw,
     )
     # full-width weight rows: ring r's patterns in its own columns, zeros elsewhere, and a
     # last all-NaN row for "no sample" (pattern -1)
@@ -413,7 +489,12 @@ def add_to_summary(
     slow = (var.model if var.model is not None else zero) + (
         var.alignment if var.alignment is not None else zero
     )
-    sums.add(force[sel], var.noise[sel], sens, slow[sel])
+    if var.drift is not None:  # (U8): the bridge beyond its kept terms, or all of it
+        lam = weights[2].drift_frac if weights is not None else None
+        share = bridge_remainder(lam) if lam is not None else np.ones(t_ns.size)
+        slow = slow + var.drift * share
+    white = var.noise if var.jitter is None else var.noise + var.jitter  # (U9)
+    sums.add(force[sel], white[sel], sens, slow[sel])
 
 
 def summary_record(sums: SummarySums, window_ns: tuple[int, int]) -> dict[str, Any]:
@@ -472,6 +553,8 @@ def budget_terms(var: Any) -> dict[str, FloatArray | None]:
         "latency_n": var.latency,
         "hysteresis_n": var.hysteresis,
         "hysteresis_floor_n": var.hysteresis_floor,
+        "drift_n": var.drift,
+        "jitter_n": var.jitter,
         "alignment_n": var.alignment,
         "model_n": var.model,
         "total_n": var.total,

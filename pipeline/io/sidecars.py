@@ -20,7 +20,7 @@ import numpy as np
 from pipeline.config import Campaign
 from pipeline.errors import StageError
 from pipeline.estimation.dynamic import CLOCK_SIGNIFICANCE, Corrections, SensorCalibration
-from pipeline.estimation.uncertainty import CalibrationErrors
+from pipeline.estimation.uncertainty import AfterWindow, CalibrationErrors
 from pipeline.io.calibration_json import read_calibration_doc
 from pipeline.physics import hysteresis as hy
 
@@ -89,6 +89,31 @@ def read_quiet_window(sidecar: str | Path) -> tuple[int, int] | None:
         return int(w["t_start_ns"]), int(w["t_end_ns"])
     except (OSError, ValueError, KeyError, TypeError) as err:
         raise StageError(f"{p}: key 'quiet_window': cannot read: {err}") from err
+
+
+def read_after_window(sidecar: str | Path) -> AfterWindow | None:
+    """The quiet window after the disturbance of a dynamic table's ``<trial>.offsets.json``
+    with each module's drift and sample count (U2'', U8 of docs/dynamic-forces.md 2.2), or
+    None (no sidecar, or no window after)."""
+    p = Path(sidecar)
+    if not p.is_file():
+        return None
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+        w = doc.get("quiet_window_after")
+        if not isinstance(w, dict):
+            return None
+        drift: dict[tuple[str, int], float] = {}
+        count: dict[tuple[str, int], int] = {}
+        for rec in doc.get("offsets", []):
+            key = (str(rec["ring"]), int(rec["module"]))
+            if isinstance(rec.get("drift_pa"), int | float):
+                drift[key] = float(rec["drift_pa"])
+            if isinstance(rec.get("n_samples_after"), int):
+                count[key] = int(rec["n_samples_after"])
+        return AfterWindow((int(w["t_start_ns"]), int(w["t_end_ns"])), drift, count)
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise StageError(f"{p}: key 'quiet_window_after': cannot read: {err}") from err
 
 
 def disturbed_window(sidecar: str | Path) -> tuple[int, int] | None:

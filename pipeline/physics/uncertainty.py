@@ -21,8 +21,27 @@ The error of the dynamic pressure of module k, dP_dyn,k = dP_k - dP_s,k(g_b) - o
    which is shared by all modules (a full matrix, not a diagonal). dP_s is linear in g_b, so
    the attitude noise maps into the same pressure noise at every attitude.
 2. **Quiet-window offset.** o_k is a mean over the window's n_q samples: error covariance
-   ``r Sigma_q / n_q``, constant over the trial, with r >= 1 the batch-means inflation of
-   correlated readings (:func:`batch_means_inflation`, U2'; r = 1 for white noise).
+   ``V_b = r Sigma_q / n_q``, constant over the trial, with r >= 1 the batch-means inflation
+   of correlated readings (:func:`batch_means_inflation`, U2'; r = 1 for white noise).
+   (U2'') With a quiet window after the disturbance and the linear drift correction, the
+   offset at t is ``(1 - lambda) o_b + lambda o_a``, lambda(t) = (t - t_b) / (t_a - t_b)
+   between the windows' mid-times, and the after-window mean carries its own error
+   ``V_a = r Sigma_q / n_a`` (both windows at rest: the same noise, n_a its samples),
+   independent of the first: ``(1 - lambda)^2 V_b + lambda^2 V_a``.
+   (U8) **Drift between the windows.** The line through both means is exact for a linear
+   (thermal-ramp) drift; for a zero that wanders as a random walk of diffusion D_k the true
+   offset departs from the line by a Brownian bridge, independent between modules. With the
+   windows' means taken over their lengths tau_b, tau_a (not at their mid-times), between
+   the windows exactly (the covariances D min(s, u) of the walk averaged over the windows)
+
+       Var = D_k [T lambda (1 - lambda) - (1 - lambda)^2 tau_b / 6 - lambda^2 tau_a / 6]   (U8)
+
+   T = t_a - t_b (:func:`drift_shape`; beyond the windows' mid-times, where the line is
+   extrapolated, ``T |lambda (1 - lambda)|``, the point-window form). D_k comes from the
+   measured drifts d_k, pooled over the ring: E d_k^2 = D_k (T - (tau_a + tau_b) / 6) +
+   V_a,kk + V_b,kk, so ``D T = mean_k max(d_k^2 - V_a,kk - V_b,kk, 0) T / (T - (tau_a +
+   tau_b) / 6)`` (:func:`walk_variance`). For a drift that is partly a ramp this is an
+   upper bound: two windows cannot tell a ramp from a walk.
 3. **Calibration.** With counts = offset + slope dP, errors (d_s, d_o) of slope s and offset
    give dP errors -(dP d_s + d_o) / s. The quiet-window offset o_k absorbs every constant
    part, so what survives is ``-(dP_k(t) - mean_q dP_k) d_s / s``: the offset's variance and
@@ -38,6 +57,15 @@ The error of the dynamic pressure of module k, dP_dyn,k = dP_k - dP_s,k(g_b) - o
    independent between modules (separate identifications). A module whose width was found
    to be zero (not compensated) but with a standard error se_w may still carry up to
    +-se_w / 2: variance ``(se_w / 2)^2``.
+7. **Stamp jitter** (U9). A pressure sample stamped t but taken at t + j, j white with rms
+   sigma_j, has its static part taken at the wrong attitude: ``e_k = -(d dP_s,k / dt) j``,
+   shared by the modules of one set of stamps, independent between samples:
+   ``sigma_j^2 (sum_k w_k d dP_s,k / dt)^2`` per group of rings sharing their stamps.
+   sigma_j comes from the log's own stamps, ``1.4826 MAD(diff t) / sqrt 2``
+   (:func:`stamp_jitter_s`: diff t of white jitter has variance 2 sigma_j^2; the MAD ignores
+   dropouts). Where the stamps are the sampling instants themselves (a hardware-stamped
+   ADC, the example campaign's simulator), the jitter costs nothing and the term is an
+   upper bound; stamps cannot say which.
    (U5) Inside the dead band, though, h does not scale with w: dh/dw = -+1/2 there, so every
    module also carries ``(se_w / 2)^2``, and a width the calibration did not identify, with
    upper bound B (``hysteresis_width_bound_pa``), carries ``B^2 / 12`` instead (U5'): the
@@ -68,6 +96,7 @@ Units: pressures [Pa], forces [N], times [s].
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -179,6 +208,18 @@ class ErrorModel:
             [Pa^2]: (se_w / 2)^2, or B^2 / 12 for a width not identified with bound B (U5').
         model_var: the unmodelled field's variance per sample and module (U6), shape (T, M)
             [Pa^2] (None: none).
+        drift_frac: lambda(t) of the linear drift correction per sample, shape (T,) [-]
+            (U2'', U8; None: no window after the disturbance or no linear correction, the
+            offset constant).
+        n_after: the after window's samples per module over the batch-means inflation,
+            shape (M,) (offset error V_a = Sigma_q / n_after, U2''; None with drift_frac).
+        walk_var: D_k T, the random-walk variance of each module's zero between the
+            windows' mid-times, shape (M,) [Pa^2] (U8, :func:`walk_variance`).
+        drift_shape: the bridge's variance per sample over D T, shape (T,) [-] (U8,
+            :func:`drift_shape`; None: ``|lambda (1 - lambda)|``, windows of no length).
+        jitter_s: rms stamp jitter of each module's ring, shape (M,) [s] (U9; None: none).
+        jitter_group: which set of stamps each module's ring has, shape (M,) (rings on the
+            same stamps share one jitter draw; None: one set).
     """
 
     sigma_q: FloatArray
@@ -191,6 +232,24 @@ class ErrorModel:
     hysteresis_from_quiet: FloatArray | None = None
     hysteresis_floor_var: FloatArray | None = None
     model_var: FloatArray | None = None
+    drift_frac: FloatArray | None = None
+    n_after: FloatArray | None = None
+    walk_var: FloatArray | None = None
+    drift_shape: FloatArray | None = None
+    jitter_s: FloatArray | None = None
+    jitter_group: IntArray | None = None
+
+    @cached_property
+    def has_after(self) -> bool:
+        """Whether the offset is a line through two windows' means (U2'', U8)."""
+        return self.drift_frac is not None and self.n_after is not None
+
+    @cached_property
+    def after_mask(self) -> FloatArray:
+        """1 for modules whose offset runs on a line through both windows, else 0 (M,)."""
+        n = self.n_after if self.n_after is not None else np.zeros(self.n_quiet.size)
+        out: FloatArray = (np.isfinite(n) & (n > 0)).astype(np.float64)
+        return out
 
     @cached_property
     def calibration_sq(self) -> FloatArray:
@@ -233,6 +292,9 @@ class ForceVariance:
     #: the widths' dead-band and not-identified terms (U5): the flow stage removes such a
     #: constant error with the relative-flow acceleration's mean (docs/flow.md).
     hysteresis_floor: FloatArray | None = None
+    #: the zero's random walk between the quiet windows (U8), and the stamp jitter (U9)
+    drift: FloatArray | None = None
+    jitter: FloatArray | None = None
 
     @cached_property
     def total(self) -> FloatArray:
@@ -240,10 +302,9 @@ class ForceVariance:
         out: FloatArray = (
             self.noise + self.offset + self.calibration + self.latency + self.hysteresis
         )
-        if self.alignment is not None:
-            out = out + self.alignment
-        if self.model is not None:
-            out = out + self.model
+        for part in (self.alignment, self.model, self.drift, self.jitter):
+            if part is not None:
+                out = out + part
         return out
 
 
@@ -399,19 +460,46 @@ def force_variance(
     w = np.where(np.isfinite(w), w, 0.0)
     cols = slice(None) if columns is None else columns
     noise = quadratic_form(w, model.sigma_q)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        sig_off = model.sigma_q / np.sqrt(np.outer(model.n_quiet, model.n_quiet))
-    sig_off = np.where(np.isfinite(sig_off), sig_off, 0.0)
-    offset = quadratic_form(w, sig_off)
+    cov_b = _offset_cov(model.sigma_q, model.n_quiet)
+    offset = quadratic_form(w, cov_b)
+    offset_after = cross = drifting = None
+    if model.has_after and model.n_after is not None:
+        # modules without a drift line (no after-window sample) keep o_b all trial: with
+        # m their mask, the offset's error is (w - lambda w m) e_b + lambda (w m) e_a
+        wm = w * model.after_mask[None, :]
+        offset_after = quadratic_form(wm, _offset_cov(model.sigma_q, model.n_after))
+        cross = np.einsum("tk,kl,tl->t", w, cov_b, wm, optimize=True)
+        drifting = quadratic_form(wm, cov_b)
     nan = nan_p
     w_all = w
     w = w[:, cols]
     if pattern is not None:
         noise, offset, nan, w = noise[pattern], offset[pattern], nan_p[pattern], w[pattern]
+        if offset_after is not None and cross is not None and drifting is not None:
+            offset_after, cross, drifting = offset_after[pattern], cross[pattern], drifting[pattern]
+    drift = None
+    if offset_after is not None and cross is not None and drifting is not None:
+        lam = model.drift_frac if model.drift_frac is not None else np.zeros(offset.size)
+        offset = offset - 2.0 * lam * cross + lam**2 * (drifting + offset_after)  # (U2'')
+        if model.walk_var is not None:  # (U8)
+            walk = np.where(np.isfinite(model.walk_var[cols]), model.walk_var[cols], 0.0)
+            shape = np.abs(lam * (1.0 - lam)) if model.drift_shape is None else model.drift_shape
+            drift = shape * ((w * w) @ walk)
     if noise_scale is not None:
         w_t = w_all if pattern is None else w_all[pattern]
         noise = quadratic_form(w_t * noise_scale, model.sigma_q)
     w2 = w * w
+    jitter = None
+    if model.jitter_s is not None:  # (U9): one draw per sample and set of stamps
+        rate_w = w * model.rate[:, cols]
+        sj = np.where(np.isfinite(model.jitter_s[cols]), model.jitter_s[cols], 0.0)
+        groups = (
+            np.zeros(sj.size, np.int64) if model.jitter_group is None else model.jitter_group[cols]
+        )
+        jitter = np.zeros(w.shape[0])
+        for g in np.unique(groups):
+            sel = groups == g
+            jitter = jitter + (rate_w[:, sel].sum(axis=1) * float(np.max(sj[sel]))) ** 2
     calibration = np.einsum("tk,tk->t", w2, model.calibration_sq[:, cols])
     latency = np.einsum("tk,tk->t", w, model.rate[:, cols]) ** 2 * model.latency_se_s**2
     hyst = np.zeros(w.shape[0])
@@ -443,6 +531,8 @@ def force_variance(
         align,
         unmodelled,
         out(hyst_floor),
+        None if drift is None else out(drift),
+        None if jitter is None else out(jitter),
     )
 
 
@@ -455,14 +545,19 @@ def constant_sensitivities(
     """Signed force error per unit draw of each constant parameter (U7') at the samples
     ``rows``, shape (len(rows), P) [N]: the force error is ``S @ c`` with c ~ N(0, I), one c
     per trial, so ``sum_p S[t, p]^2`` is the per-sample variance of the offset, calibration,
-    latency and hysteresis terms of :func:`force_variance`, and a trial's mean or RMS takes
+    latency and hysteresis terms of :func:`force_variance` (and of the drift's, but for its
+    :func:`bridge_remainder`), and a trial's mean or RMS takes
     ``mean_t S[t, p]`` and ``mean_t F S[t, p]`` (:mod:`pipeline.physics.trial_summary`),
     keeping each error's sign over the trial instead of adding the per-sample SEs.
 
     Columns (docs/dynamic-forces.md 2.2, U7'):
 
     - quiet-window offset: ``w(t) L`` with ``L L^T = Sigma_q / n_q`` (M columns: the offset
-      error vector is one draw for the trial);
+      error vector is one draw for the trial); with a window after (U2'') ``(1 - lambda)``
+      times these and ``lambda w(t) L_a``, ``L_a L_a^T = Sigma_q / n_a`` (M more), and the
+      drift's bridge (U8) ``phi_n(lambda) w_k(t) sqrt(D_k T)`` for its first
+      :data:`BRIDGE_TERMS` Karhunen-Loeve terms (:func:`bridge_terms`, M each; the rest,
+      :func:`bridge_remainder`, is the summary's slowly varying kind);
     - calibration: ``w_k(t) (dP_k(t) - mean_q dP_k) se_s,k / s_k`` per module;
     - latency: ``sum_k w_k(t) d dP_s,k/dt se_tau`` (one column, shared by all modules);
     - hysteresis: ``w_k(t) (h_k(t) - mean_q h_k) se_w,k / w_k`` per module, and the dead-band
@@ -478,13 +573,21 @@ def constant_sensitivities(
     r = np.asarray(rows, dtype=np.int64)
     wt = w[pattern[r]] if pattern is not None else w[r]
     wt = np.where(np.isfinite(wt), wt, 0.0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        sig_off = model.sigma_q / np.sqrt(np.outer(model.n_quiet, model.n_quiet))
-    sig_off = np.where(np.isfinite(sig_off), sig_off, 0.0)
-    lam, vec = np.linalg.eigh(0.5 * (sig_off + sig_off.T))
-    root = vec * np.sqrt(np.clip(lam, 0.0, None))[None, :]
+    before = wt @ _root(_offset_cov(model.sigma_q, model.n_quiet))
+    drift: list[FloatArray] = []
+    if model.has_after and model.drift_frac is not None and model.n_after is not None:
+        lam = model.drift_frac[r][:, None]
+        wm = wt * model.after_mask[None, :]
+        # (U2''): the two windows' errors, one draw each (modules without a line keep o_b)
+        before = (wt - lam * wm) @ _root(_offset_cov(model.sigma_q, model.n_quiet))
+        drift.append(lam * (wm @ _root(_offset_cov(model.sigma_q, model.n_after))))
+        if model.walk_var is not None:  # (U8): the bridge's first BRIDGE_TERMS KL terms
+            amp = wt * np.sqrt(_finite(model.walk_var))[None, :]
+            phi = bridge_terms(model.drift_frac[r])
+            drift.append((phi[:, :, None] * amp[:, None, :]).reshape(r.size, -1))
     parts = [
-        wt @ root,
+        before,
+        *drift,
         wt * _finite(model.dp_from_quiet[r] * model.slope_rel_se[None, :]),
         (np.einsum("tk,tk->t", wt, model.rate[r]) * model.latency_se_s)[:, None],
     ]
@@ -494,6 +597,124 @@ def constant_sensitivities(
         floor = np.where(np.isfinite(model.hysteresis_floor_var), model.hysteresis_floor_var, 0.0)
         parts.append(wt * np.sqrt(floor)[None, :])
     return np.asarray(np.hstack(parts), dtype=np.float64)
+
+
+#: Karhunen-Loeve terms of the drift's Brownian bridge kept as constant parameters (U8): the
+#: bridge B(lambda) = sqrt(D T) sum_n sqrt(2) sin(n pi lambda) / (n pi) Z_n, Z_n ~ N(0, 1);
+#: eight terms hold 93 % of its per-sample variance and all but 3e-4 of its mean's, the
+#: rest (:func:`bridge_remainder`) is taken as slowly varying
+BRIDGE_TERMS = 8
+
+
+def bridge_terms(lam: npt.ArrayLike, n_terms: int = BRIDGE_TERMS) -> FloatArray:
+    """sqrt(2) sin(n pi lambda) / (n pi), n = 1..n_terms, per sample (T, n_terms) [-]: the
+    Karhunen-Loeve functions of a unit Brownian bridge on [0, 1] (lambda clipped to it), whose
+    squares sum to lambda (1 - lambda) as n_terms grows (U8)."""
+    x = np.clip(np.asarray(lam, dtype=np.float64), 0.0, 1.0)
+    n = np.arange(1, n_terms + 1, dtype=np.float64)
+    out: FloatArray = np.sqrt(2.0) * np.sin(np.pi * n[None, :] * x[:, None]) / (np.pi * n)
+    return out
+
+
+def bridge_remainder(lam: npt.ArrayLike, n_terms: int = BRIDGE_TERMS) -> FloatArray:
+    """The share of the drift's per-sample variance |lambda (1 - lambda)| D T that the first
+    ``n_terms`` Karhunen-Loeve terms leave out, per sample (T,) [-] in [0, 1] (1 outside
+    the windows' mid-times, where the line is extrapolated)."""
+    x = np.asarray(lam, dtype=np.float64)
+    full = np.abs(x * (1.0 - x))
+    kept = np.sum(bridge_terms(x, n_terms) ** 2, axis=1)
+    inside = (x > 0.0) & (x < 1.0) & (full > 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share = np.where(inside, 1.0 - kept / full, 1.0)
+    out: FloatArray = np.clip(share, 0.0, 1.0)
+    return out
+
+
+def walk_variance(
+    drift_pa: npt.ArrayLike,
+    v_before: npt.ArrayLike,
+    v_after: npt.ArrayLike,
+    lengths: tuple[float, float] = (0.0, 0.0),
+) -> float:
+    """D T [Pa^2] of one ring (U8): the mean over its modules with a measured drift d_k of
+    max(d_k^2 - V_b,kk - V_a,kk, 0), the drift's excess over the noise of the two windows'
+    means, times T / (T - (tau_b + tau_a) / 6) (0 without any drift).
+
+    Args:
+        drift_pa: d_k per module [Pa] (NaN: none).
+        v_before, v_after: the windows' offset variances V_b,kk, V_a,kk per module [Pa^2].
+        lengths: (tau_b, tau_a) / T, the windows' lengths over their mid-times' distance.
+    """
+    d = np.asarray(drift_pa, dtype=np.float64)
+    excess = d * d - np.asarray(v_before, dtype=np.float64) - np.asarray(v_after, np.float64)
+    ok = np.isfinite(excess)
+    if not ok.any():
+        return 0.0
+    return float(np.mean(np.clip(excess[ok], 0.0, None))) / (1.0 - sum(lengths) / 6.0)
+
+
+def drift_shape(lam: npt.ArrayLike, lengths: tuple[float, float]) -> FloatArray:
+    """The drift's variance over D T per sample (U8) [-]: between the windows
+    ``lambda (1 - lambda) - (1 - lambda)^2 tau_b / 6 T - lambda^2 tau_a / 6 T`` (never below
+    0), beyond their mid-times ``|lambda (1 - lambda)|``.
+
+    Args:
+        lam: lambda per sample (T,).
+        lengths: (tau_b, tau_a) / T.
+    """
+    x = np.asarray(lam, dtype=np.float64)
+    inside = x * (1 - x) - (1 - x) ** 2 * lengths[0] / 6.0 - x**2 * lengths[1] / 6.0
+    out: FloatArray = np.where((x > 0) & (x < 1), np.clip(inside, 0.0, None), np.abs(x * (1 - x)))
+    return out
+
+
+#: width of the stamp-spacing histogram bins of :func:`stamp_jitter_s` [ns] (the chunked
+#: forces stage has its spacings in such bins, pipeline/io/dynamic_chunks.py)
+JITTER_BIN_NS = 1000
+
+
+def spacing_histogram(t_ns: npt.ArrayLike, bin_ns: int = JITTER_BIN_NS) -> dict[int, int]:
+    """How many stamp spacings fall in each ``bin_ns`` bin (bin index -> count)."""
+    d = np.diff(np.asarray(t_ns, dtype=np.int64)) // bin_ns
+    keys, counts = np.unique(d, return_counts=True)
+    return {int(k): int(c) for k, c in zip(keys, counts, strict=True)}
+
+
+def stamp_jitter_s(bins: dict[int, int], bin_ns: int = JITTER_BIN_NS) -> float:
+    """rms jitter sigma_j of a stream's stamps [s] from the histogram of their spacings (U9):
+    white jitter gives spacings of variance 2 sigma_j^2, so sigma_j = 1.4826 MAD / sqrt 2
+    (the median absolute deviation from the median spacing, robust to dropouts), from the
+    bins' centres (resolution ``bin_ns``; 0 with fewer than three spacings)."""
+    if sum(bins.values()) < 3:
+        return 0.0
+    keys = np.array(sorted(bins), dtype=np.float64)
+    counts = np.array([bins[int(k)] for k in keys], dtype=np.float64)
+    centre = (keys + 0.5) * bin_ns
+    med = _weighted_median(centre, counts)
+    mad = _weighted_median(np.abs(centre - med), counts)
+    return 1.4826 * mad / math.sqrt(2.0) * 1e-9
+
+
+def _weighted_median(x: FloatArray, counts: FloatArray) -> float:
+    """The median of values ``x`` each repeated ``counts`` times (the lower middle one)."""
+    order = np.argsort(x, kind="stable")
+    c = np.cumsum(counts[order])
+    return float(x[order][int(np.searchsorted(c, 0.5 * c[-1]))])
+
+
+def _offset_cov(sigma_q: FloatArray, n: FloatArray) -> FloatArray:
+    """Sigma_q / sqrt(n n^T): the covariance of the window means of n samples (NaN as 0)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = sigma_q / np.sqrt(np.outer(n, n))
+    res: FloatArray = np.where(np.isfinite(out), out, 0.0)
+    return res
+
+
+def _root(cov: FloatArray) -> FloatArray:
+    """L with L L^T = cov (symmetric square root; negative eigenvalues as 0)."""
+    lam, vec = np.linalg.eigh(0.5 * (cov + cov.T))
+    out: FloatArray = vec * np.sqrt(np.clip(lam, 0.0, None))[None, :]
+    return out
 
 
 def _finite(x: FloatArray) -> FloatArray:

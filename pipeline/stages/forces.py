@@ -140,6 +140,7 @@ def run_forces(
     """
     from pipeline.io.sidecars import (
         disturbed_window,
+        read_after_window,
         read_applied_clock_offset,
         read_calibration_errors,
         read_quiet_window,
@@ -157,6 +158,7 @@ def run_forces(
         read_quiet_window(side),
         read_applied_clock_offset(side),
         disturbed_window(side),
+        read_after_window(side),
     )
     scans = None
     k_total = sum(r.n_modules for r in campaign.vehicle.rings)
@@ -198,9 +200,11 @@ class _Inputs:
         quiet: tuple[int, int] | None,
         applied: float | None,
         window: tuple[int, int] | None,
+        after: Any = None,
     ) -> None:
         self.campaign, self.path, self.cal = campaign, path, cal
         self.quiet, self.applied, self.window = quiet, applied, window
+        self.after = after  # the quiet window after (AfterWindow | None)
 
 
 def _n_rows(path: Path) -> int:
@@ -239,6 +243,7 @@ def _estimate(
         inputs.applied,
         result.fits,
         context=context,
+        after=inputs.after,
     )
     return result, unc
 
@@ -279,6 +284,7 @@ def trial_context(campaign: Campaign, scans: Sequence[RingScan]) -> TrialContext
     (from its validity patterns: the mode count of a sample depends on its pattern alone).
     The scans' medians must have been filled (:func:`pipeline.io.dynamic_chunks.exact_medians`)."""
     from pipeline.physics.fourier import batch_fit
+    from pipeline.physics.uncertainty import stamp_jitter_s
 
     proc = campaign.processing
     n_fit = []
@@ -298,7 +304,8 @@ def trial_context(campaign: Campaign, scans: Sequence[RingScan]) -> TrialContext
         tally[0] = 0  # samples without a fit do not count
         n_fit.append(int(tally.argmax()) if tally[1:].any() else 0)
     dt = tuple(rs.period_s if rs.n_samples > 1 else 1.0 for rs in scans)
-    return TrialContext(scans[0].period_ns, dt, tuple(n_fit))
+    jitter = tuple(stamp_jitter_s(rs.spacing_bins) for rs in scans)  # U9, the whole trial's
+    return TrialContext(scans[0].period_ns, dt, tuple(n_fit), jitter)
 
 
 def _chunked(
