@@ -235,7 +235,7 @@ def test_jitter_term_matches_the_static_part_at_jittered_stamps_and_matters() ->
     sj = 2e-3
     valid = np.ones((t.size, 6), bool)
     wy, _ = force_weights(valid, GAMMA, ALPHA, 3, 3, "observable", 0.1, 0.56)
-    amp = 800.0 * np.cos(GAMMA)  # static dP per (differential) module of a roll swinging at 0.6 Hz [Pa]
+    amp = 800.0 * np.cos(GAMMA)  # static dP of differential modules, roll at 0.6 Hz [Pa]
     om = 2 * np.pi * 0.6
 
     def static(tt: np.ndarray) -> np.ndarray:
