@@ -9,7 +9,10 @@ has none) and, where ``dynamic`` compensated a play hysteresis (its ``hysteresis
 column), the loop widths' (``hysteresis_width_se_pa``), and the alignment of the other
 rings onto the first ring's times (the remainder of their linear interpolation, or where a
 ring has no bracketing pair its nearest sample's time offset times its force's rate), with
-the noise of an interpolated ring's chord. The quiet window is the one ``dynamic`` used (its
+the noise of an interpolated ring's chord; with a quiet window after the disturbance and the
+linear drift correction, that window's own offset error and the zero's random walk between
+the windows (U2'', U8); and the stamps' jitter times the static-pressure rate (U9). The quiet
+window is the one ``dynamic`` used (its
 ``<trial>.offsets.json``); without
 it there is no noise estimate and the standard errors are NaN (with a warning).
 

@@ -13,7 +13,7 @@ vehicle's weights are the rings' weights side by side, so errors shared between 
 attitude, the latency) add coherently.
 
 The error of the dynamic pressure of module k, dP_dyn,k = dP_k - dP_s,k(g_b) - o_k
-(:mod:`pipeline.stages.dynamic`), has five parts, assumed independent of each other:
+(:mod:`pipeline.stages.dynamic`), has these parts, assumed independent of each other:
 
 1. **Noise** (module noise and attitude noise together): the covariance ``Sigma_q`` of dP_dyn
    over the quiet window, where the field is at rest and dP_dyn is the measurement noise:
