@@ -111,7 +111,8 @@ class RingInputs:
         rotation: R_wb at each sample's instant, (T, 3, 3) (NaN without a pose).
         body_velocity: the hull's world (y, z) velocity [m/s], (T, 2).
         body_acceleration: its world (y, z) acceleration [m/s^2], (T, 2).
-        body_acceleration_se: its standard error per world axis (y, z) [m/s^2], (2,).
+        body_acceleration_se: its standard error per world axis (y, z) [m/s^2], (2,) (of the
+            low-passed acceleration where the inversion low-passes it, F1).
         body_velocity_se: the velocity's, (2,) [m/s].
         disturbed: samples after the quiet window (for the amplitude and frequency), (T,).
         pattern: the ring fit's validity pattern per sample (one id per distinct set of
@@ -169,8 +170,8 @@ def invert_ring(
     if lowpass_hz is not None:
         # (F1) m_1 and the hull's acceleration through the same zero-phase low-pass, per
         # stretch of valid samples (a gap never smears): the inversion is linear in both, so
-        # g is the unfiltered estimate's low-pass; the acceleration's standard error is kept
-        # (the Savitzky-Golay noise is not white: an upper bound)
+        # g is the unfiltered estimate's low-pass; the hull acceleration's standard error is
+        # that of its low-pass (``ring_inputs``: the filter's gain on the Savitzky-Golay noise)
         t_ns = np.round(t * 1e9).astype(np.int64)
         m1 = lowpass(m1, np.isfinite(m1), t_ns, lowpass_hz)
         a_world = lowpass(a_world, np.isfinite(a_world), t_ns, lowpass_hz)
@@ -367,9 +368,12 @@ def ring_inputs(
     quiet_end_ns: int | None,
     budget: dict[str, Any] | None = None,
     pattern: IntArray | None = None,
+    lowpass_hz: float | None = ACCEL_LOWPASS_HZ,
 ) -> RingInputs:
     """The inputs of one ring's inversion (module docstring); ``budget`` the forces sidecar's
-    ``error_budget`` (its ring's ``noise_n`` and ``offset_n`` split the standard error)."""
+    ``error_budget`` (its ring's ``noise_n`` and ``offset_n`` split the standard error);
+    ``lowpass_hz`` the low-pass the inversion puts the hull's acceleration through (F1), whose
+    standard error is then that of the filtered acceleration (None: unfiltered)."""
     ring = campaign.vehicle.rings[ring_index]
     t_ns = np.asarray(forces["t_ns"], dtype=np.int64)
     t0 = int(t_ns[0])
@@ -409,7 +413,7 @@ def ring_inputs(
         rot,
         kin.velocity[:, 1:],
         kin.acceleration[:, 1:],
-        kin.acceleration_se[1:],
+        kin.acceleration_se_lowpassed(lowpass_hz)[1:],
         kin.velocity_se[1:],
         np.asarray(disturbed, dtype=bool),
         np.full(t_s.size, 0, dtype=np.int64) if pattern is None else pattern,
@@ -482,7 +486,7 @@ def run_flow(
         inputs = ring_inputs(
             campaign, i, coef, forces, pose, aligned, offset,
             None if quiet is None else quiet[1], budget,
-            fit_patterns(fit.n_valid[idx], fit.condition[idx], ok),
+            fit_patterns(fit.n_valid[idx], fit.condition[idx], ok), lowpass_hz,
         )  # fmt: skip
         ring_cols, ring_summary = invert_ring(
             inputs,

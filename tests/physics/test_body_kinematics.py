@@ -62,3 +62,53 @@ def test_velocity_standard_error() -> None:
     k = body_kinematics(t, pos, q)
     err = k.velocity[:, 1] - np.interp(q, t, vel)
     assert abs(np.sqrt(np.mean(err**2)) / k.velocity_se[1] - 1.0) < 0.15
+
+
+def test_no_bias_stated_on_pure_noise_of_a_short_log() -> None:
+    """On 30 s of a slow motion plus white noise the window-minus-half-window excess is
+    sampling error only: no seed of ten states a bias (before the significance test, the
+    clean campaign's 30 s logs stated up to 0.011 m/s^2 of it in an axis without motion)."""
+    for seed in range(10):
+        rng = np.random.default_rng(100 + seed)
+        t, pos, _, _ = _track(rng)
+        keep = t < 30.0
+        k = body_kinematics(t[keep], pos[keep], np.arange(2.0, 28.0, 1 / 200.0))
+        np.testing.assert_allclose(k.acceleration_se, k.acceleration_noise_se, rtol=1e-12)
+
+
+def test_lowpassed_noise_share_against_brute_force() -> None:
+    """The share of the Savitzky-Golay acceleration noise that the flow stage's zero-phase
+    low-pass keeps, against white noise put through both filters."""
+    from scipy import signal
+
+    from pipeline.physics.body_kinematics import lowpassed_noise_share
+    from pipeline.physics.lowpass import lowpass
+
+    dt, n = 1 / 120.0, 49
+    w = signal.savgol_coeffs(n, 4, deriv=2, delta=dt)
+    x = np.random.default_rng(7).normal(size=200_000)
+    a = np.convolve(x, w, mode="same")
+    t_ns = np.round(np.arange(a.size) * dt * 1e9).astype(np.int64)
+    for cutoff in (4.0, 8.0, 20.0):
+        lp = lowpass(a[:, None], np.ones((a.size, 1), bool), t_ns, cutoff)[:, 0]
+        inner = slice(5000, -5000)
+        ratio = np.var(lp[inner]) / np.var(a[inner])
+        assert abs(lowpassed_noise_share(w, dt, cutoff) / ratio - 1.0) < 0.03, cutoff
+
+
+def test_lowpassed_standard_error_is_the_filtered_error() -> None:
+    """The stated SE of the low-passed acceleration is the RMS error of the low-passed
+    acceleration (noise only), within 15 %, and below the unfiltered one."""
+    from pipeline.physics.lowpass import lowpass
+
+    rng = np.random.default_rng(8)
+    t, pos, _, acc = _track(rng)
+    q = np.arange(2.0, t[-1] - 2.0, 1 / 200.0)
+    k = body_kinematics(t, pos, q)
+    q_ns = np.round(q * 1e9).astype(np.int64)
+    err = k.acceleration[:, 1] - np.interp(q, t, acc)
+    lp = lowpass(err[:, None], np.ones((q.size, 1), bool), q_ns, 8.0)[:, 0]
+    se = k.acceleration_se_lowpassed(8.0)[1]
+    assert se < k.acceleration_se[1]
+    assert abs(np.sqrt(np.mean(lp[400:-400] ** 2)) / se - 1.0) < 0.15
+    assert np.array_equal(k.acceleration_se_lowpassed(None), k.acceleration_se)
