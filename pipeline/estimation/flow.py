@@ -23,17 +23,25 @@ def to_world(r_wb: FloatArray, body_yz: FloatArray) -> FloatArray:
     )
 
 
+def plane_map(r_wb: FloatArray, axial_ratio: float = 0.0) -> FloatArray:
+    """The matrix A (T, 2, 2) of :func:`to_body`: body (y, z) = A (w_y, w_z) for the world
+    vector (k w_y, w_y, w_z), k = ``axial_ratio``."""
+    k = axial_ratio
+    return np.stack(
+        [
+            np.stack([r_wb[:, 1, 1] + k * r_wb[:, 0, 1], r_wb[:, 2, 1]], axis=-1),
+            np.stack([r_wb[:, 1, 2] + k * r_wb[:, 0, 2], r_wb[:, 2, 2]], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
 def to_body(r_wb: FloatArray, world_yz: FloatArray, axial_ratio: float = 0.0) -> FloatArray:
     """Body (y, z) of a world vector (k w_y, w_y, w_z): R_wb^T (k w_y, w_y, w_z) restricted to
     the ring plane, shape (T, 2); k = ``axial_ratio`` the flow's world-x (along the hull)
     component per world-y one (0: a flow in the tank's y-z plane; docs/flow.md F3)."""
-    wy = world_yz[:, 0]
-    return np.stack(
-        [
-            (r_wb[:, 1, 1] + axial_ratio * r_wb[:, 0, 1]) * wy + r_wb[:, 2, 1] * world_yz[:, 1],
-            (r_wb[:, 1, 2] + axial_ratio * r_wb[:, 0, 2]) * wy + r_wb[:, 2, 2] * world_yz[:, 1],
-        ],
-        axis=-1,
+    return np.asarray(
+        np.einsum("tij,tj->ti", plane_map(r_wb, axial_ratio), world_yz), dtype=np.float64
     )
 
 

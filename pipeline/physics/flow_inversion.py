@@ -323,6 +323,7 @@ def velocity_variance(
     cutoff_hz: float,
     f_d_hz: float,
     u: npt.ArrayLike,
+    plane: npt.ArrayLike | None = None,
 ) -> FloatArray:
     """Variance of u = HP_fc[int g dt] per sample and axis [m^2/s^2], (V1)-(V4).
 
@@ -343,25 +344,61 @@ def velocity_variance(
         f_d_hz: the flow's dominant frequency [Hz] (NaN: the variance is NaN).
         u: the estimated velocity (T, 2) [m/s]: the high-pass's loss at f_d,
             (1 - HP(f_d)) |u|, a known-size bias of either sign (V4).
+        plane: where the integral is taken in another frame than the ring's (the stage's
+            world y-z plane, docs/flow.md F3): the map A(t) (T, 2, 2) of that plane's vectors
+            onto the ring-plane body (y, z) (:func:`pipeline.estimation.flow.to_body`, the
+            axial part included), None: the integral in body axes. The errors of g, taken
+            independent between body y and z, are then carried into the plane as a covariance
+            C_p = A^-1 diag(var g) A^-T, integrated there (V1, V3, each over a period of
+            omega_d) and turned back, A(t) C_E A(t)^T: a hull rolling while the integral
+            remembers a sway error shows part of it in heave (V7; on passive-2 of the default
+            campaign the clock offset's 3 mm/s of sway error, times a roll of 0.31 rad rms,
+            made a -1.0 mm/s heave bias no body-axis term held). An upper bound: the plane's
+            share of a product of two flow-frequency signals is at 0 and 2 omega_d, not at
+            omega_d (1.7 times the realised mean square for an error in phase with the
+            roll's rate, the clock offset's; 2.7 at random phases; tests/physics/
+            test_flow_inversion.py).
     """
     zero = np.zeros_like(np.asarray(var_m1_white, dtype=np.float64))
     _, var_g_white = inv.acceleration_variance(var_m1_white, zero)
     _, var_g_rest = inv.acceleration_variance(var_m1_rest, zero)
     ok = math.isfinite(f_d_hz) and f_d_hz > 0
-    if ok:  # the integral of a coherent error lags it by a quarter period: its size is the
-        # error's RMS over a period, not its value at the sample
-        n = max(1, int(round(fs_hz / f_d_hz)))
-        var_g_rest = np.stack([moving_mean(var_g_rest[:, j], n) for j in range(2)], axis=-1)
-    _, var_v = inv.acceleration_variance(zero, var_body_velocity)
+    n = max(1, int(round(fs_hz / f_d_hz))) if ok else 1
     omega = 2 * math.pi * f_d_hz if ok else math.nan
+    gain_white = integrated_white_gain(fs_hz, cutoff_hz)
+    if plane is None:
+        # the integral of a coherent error lags it by a quarter period: its size is the
+        # error's RMS over a period, not its value at the sample
+        var_g_rest = np.stack([moving_mean(var_g_rest[:, j], n) for j in range(2)], axis=-1)
+        var_int = var_g_white * gain_white + var_g_rest / omega**2
+    else:
+        var_int = _plane_integral_variance(
+            np.asarray(plane, dtype=np.float64), var_g_white * gain_white, var_g_rest / omega**2, n
+        )
+    _, var_v = inv.acceleration_variance(zero, var_body_velocity)
     loss = 1.0 - float(high_pass_gain(f_d_hz, cutoff_hz)) if ok else math.nan
-    out: FloatArray = (
-        var_g_white * integrated_white_gain(fs_hz, cutoff_hz)
-        + var_g_rest / omega**2
-        + var_v
-        + (loss * np.asarray(u, dtype=np.float64)) ** 2
-    )
+    out: FloatArray = var_int + var_v + (loss * np.asarray(u, dtype=np.float64)) ** 2
     return out
+
+
+def _plane_integral_variance(
+    a: FloatArray, var_white: FloatArray, var_rest: FloatArray, n: int
+) -> FloatArray:
+    """Body-axis variance (T, 2) of an integral taken in another plane (``velocity_variance``'s
+    ``plane``): the body variances (T, 2) of the white and the coherent part (their gains
+    applied), as covariances C = A^-1 diag(v) A^-T in the plane, the coherent one averaged
+    over its period (``n`` samples: the integral's memory), the white one over the same (its
+    random walk remembers longer still), and back, diag(A C A^T). For a constant A it returns
+    the body variances themselves (tests/physics/test_flow_inversion.py)."""
+    ok = np.isfinite(a).all(axis=(1, 2)) & (np.abs(np.linalg.det(np.nan_to_num(a))) > 0)
+    a_inv = np.full_like(a, np.nan)
+    a_inv[ok] = np.linalg.inv(a[ok])
+    cov = np.einsum("tij,tj,tkj->tik", a_inv, var_white + var_rest, a_inv)  # NaN rows stay NaN
+    flat = cov.reshape(len(cov), 4)
+    smooth = np.stack([moving_mean(flat[:, j], n) for j in range(4)], axis=-1).reshape(cov.shape)
+    out = np.einsum("tij,tjk,tik->ti", a, smooth, a)
+    out[~np.isfinite(cov).all(axis=(1, 2))] = np.nan
+    return np.asarray(out, dtype=np.float64)
 
 
 def transition_variance(u: npt.ArrayLike, fs_hz: float, cutoff_hz: float) -> FloatArray:

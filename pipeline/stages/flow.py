@@ -35,6 +35,7 @@ from pipeline.estimation.flow import (
     from_body,
     interp_quaternions,
     near_change,
+    plane_map,
     rotate_var,
     segment_means,
     to_body,
@@ -261,7 +262,10 @@ def invert_ring(
     se_w_world = np.sqrt(rotate_var(rot, var_w, world=True))
     var_v_world = np.broadcast_to(inputs.body_velocity_se**2, (n_t, 2))
     var_v_body = rotate_var(rot, np.asarray(var_v_world), world=False)
-    var_u = velocity_variance(inv, white_unfiltered, rest, var_v_body, fs, cutoff_hz, f_d, u_body)
+    # (V7) the integral runs in the world plane (F3): g's errors are carried there and back
+    var_u = velocity_variance(
+        inv, white_unfiltered, rest, var_v_body, fs, cutoff_hz, f_d, u_body, plane_map(rot, k)
+    )
     var_u = var_u + transition_variance(np.where(dist[:, None], u_body, 0.0), fs, cutoff_hz)
     # (V6) the finite record's defect, where the high-passes act: the world plane and the
     # axial part, turned into body axes (a body component holds the flow's products with the

@@ -355,3 +355,70 @@ def test_iteration_gain_says_when_the_passes_converge() -> None:
             assert changes[-1] < 0.05 * changes[0], (name, amp, gain, changes)
         else:
             assert gain > 1 and not changes[-1] < changes[0], (name, amp, gain, changes)
+
+
+def _roll_map(phi: np.ndarray) -> np.ndarray:
+    """A (T, 2, 2) of a hull rolled by ``phi``: body (y, z) = R^T (world y, z)."""
+    c, s = np.cos(phi), np.sin(phi)
+    return np.stack([np.stack([c, s], -1), np.stack([-s, c], -1)], -2)
+
+
+def test_plane_integral_of_a_constant_attitude_is_the_body_one() -> None:
+    """(V7) With the attitude constant, carrying g's errors into the plane and back changes
+    nothing: the body variances of V1 and V3 as the body-axis integral states them."""
+    from pipeline.physics.flow_inversion import velocity_variance
+
+    inv = InertiaInverse.of(potential_model())
+    n = 4000
+    white = np.stack([np.full(n, 4.0), np.full(n, 1.0)], -1)
+    rest = np.stack([np.full(n, 9.0), np.full(n, 0.25)], -1)
+    z = np.zeros((n, 2))
+    body = velocity_variance(inv, white, rest, z, FS, 0.1, 0.5, z)
+    plane = velocity_variance(inv, white, rest, z, FS, 0.1, 0.5, z, _roll_map(np.full(n, 0.4)))
+    np.testing.assert_allclose(plane, body, rtol=1e-9)
+
+
+def _rolling_heave(phase: float | None, rng: np.random.Generator) -> tuple[float, float, float]:
+    """(stated with the plane, stated in body axes, realised) mean-square body-heave velocity
+    error of a coherent sway error of g (3 Pa rms of b_1) integrated in the world plane of a
+    hull rolling 0.3 rad rms at the flow's 0.6 Hz. ``phase``: the error's phase against the
+    roll's rate (0: the clock offset's, d/dt of the static head's mode 1, proportional to the
+    roll's rate); None: random phases."""
+    from pipeline.physics.flow_inversion import velocity_variance
+
+    inv = InertiaInverse.of(potential_model())
+    f, fc = 0.6, 0.1
+    t = np.arange(0.0, 60.0, 1 / FS)
+    om = 2 * np.pi * f
+    a = _roll_map(0.3 * np.sqrt(2) * np.sin(om * t))
+    sigma_pa = 3.0
+    gain = float(np.abs(inv.m[0, 0]))
+    mid = slice(int(15 * FS), int(45 * FS))
+    err2 = []
+    for _ in range(1 if phase is not None else 40):
+        theta = rng.uniform(0, 2 * np.pi) if phase is None else phase
+        e_b = np.stack([np.sqrt(2) * sigma_pa * gain * np.cos(om * t + theta), 0 * t], -1)
+        e_w = np.einsum("tji,tj->ti", a, e_b)  # A^-1 = A^T for a rotation
+        big = integrate(e_w, t)
+        big = big - low_pass(big, FS, fc)
+        err2.append(np.einsum("tij,tj->ti", a, big)[mid, 1] ** 2)
+    z = np.zeros((t.size, 2))
+    rest = np.stack([np.full(t.size, sigma_pa**2), np.zeros(t.size)], -1)
+    stated = float(np.mean(velocity_variance(inv, z, rest, z, FS, fc, f, z, a)[mid, 1]))
+    body = float(np.mean(velocity_variance(inv, z, rest, z, FS, fc, f, z)[mid, 1]))
+    return stated, body, float(np.mean(err2))
+
+
+def test_a_rolling_hull_shows_the_sway_error_in_heave() -> None:
+    """(V7) A sway error of g integrated in the world plane while the hull rolls comes back
+    partly in body heave, which the body-axis integral states as nothing. The plane term is an
+    upper bound: in phase with the roll's rate (the clock offset's error, passive-2's -1 mm/s
+    heave bias) it states 1.7 times the realised mean square (1.3 in standard error), at
+    random phases 2.7 times, in quadrature 17 times (the plane's heave integral of a product
+    of two flow-frequency signals sits at 0 and 2 omega, not at omega as V3 takes it)."""
+    rng = np.random.default_rng(11)
+    stated, body, actual = _rolling_heave(0.0, rng)
+    assert body == 0.0 and actual > 0.0
+    assert 1.0 < stated / actual < 2.0, (stated, actual)
+    stated, _, actual = _rolling_heave(None, rng)
+    assert 1.0 < stated / actual < 3.5, (stated, actual)
