@@ -129,6 +129,29 @@ def segment_means(x: FloatArray, pattern: IntArray) -> FloatArray:
     return out
 
 
+def mean_removal_variance(
+    u: FloatArray, t_s: FloatArray, pattern: IntArray, period_s: float
+) -> FloatArray:
+    """Variance (T, 2) [m^2/s^4] of the bias that removing g's mean per run of ``pattern``
+    (docs/flow.md F4) leaves: the true relative-flow acceleration's mean over a run of T
+    seconds is (u(end) - u(start)) / T, which the removal takes for an error. The velocities
+    at the run's ends are those of a flow at an unknown phase: their mean squares, those of
+    the estimate ``u`` (T, 2) [m/s] over one ``period_s`` at either end (small where the run
+    starts or ends quiet), over T^2. NaN-aware; 0 on runs of pattern -1 or shorter than two
+    periods."""
+    starts = np.flatnonzero(np.diff(pattern, prepend=pattern[0] - 1))
+    out = np.zeros_like(u)
+    for a, b in zip(starts, [*starts[1:], pattern.size], strict=True):
+        span = float(t_s[b - 1] - t_s[a])
+        if pattern[a] < 0 or not span > 2 * period_s:
+            continue
+        head = u[a:b][t_s[a:b] <= t_s[a] + period_s]
+        tail = u[a:b][t_s[a:b] >= t_s[b - 1] - period_s]
+        ms = np.nan_to_num(np.nanmean(head**2, axis=0)) + np.nan_to_num(np.nanmean(tail**2, axis=0))
+        out[a:b] = ms / span**2
+    return out
+
+
 def near_change(t_s: FloatArray, label: IntArray, span_s: float) -> BoolArray:
     """Samples within ``span_s`` [s] of a change of ``label`` (T,) (e.g. the disturbance's
     onset: where the high-pass's transients are)."""

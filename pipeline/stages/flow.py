@@ -34,6 +34,7 @@ from pipeline.estimation.flow import (
     fit_patterns,
     from_body,
     interp_quaternions,
+    mean_removal_variance,
     near_change,
     plane_map,
     rotate_var,
@@ -258,6 +259,11 @@ def invert_ring(
     var_a_world = np.broadcast_to(inputs.body_acceleration_se**2, (n_t, 2))
     var_a_body = rotate_var(rot, np.asarray(var_a_world), world=False)
     var_w, var_g = inv.acceleration_variance(white + rest, var_a_body)
+    # (F4') the mean removal's own bias, (u(end) - u(start)) / T per run, in the world plane
+    if math.isfinite(f_d) and f_d > 0:
+        var_f4 = mean_removal_variance(filtered["plane"], t, inputs.pattern, 1.0 / f_d)
+        var_f4_body = rotate_var(rot, var_f4, world=False)
+        var_w, var_g = var_w + var_f4_body, var_g + var_f4_body
     se_g = np.sqrt(var_g)
     se_w_world = np.sqrt(rotate_var(rot, var_w, world=True))
     var_v_world = np.broadcast_to(inputs.body_velocity_se**2, (n_t, 2))

@@ -91,3 +91,29 @@ def test_pattern_segments() -> None:
     assert not near_change(t, 0 * p, 2.5).any()
     means = segment_means(np.stack([t, -t], -1), p)
     assert means[0, 0] == 2.0 and means[10, 0] == 9.5 and means[-1, 1] == -17.0
+
+
+def test_mean_removal_bias_against_random_phases() -> None:
+    """(F4') Removing g's mean over a record that starts at rest and ends mid-wave biases g by
+    u(T) / T; the stated variance, from the estimate's mean square over the last period, is
+    the realised bias's mean square over random end phases within 15 % (and zero for a run
+    that starts and ends at rest)."""
+    from pipeline.estimation.flow import mean_removal_variance
+
+    fs, f = 200.0, 0.6
+    rng = np.random.default_rng(5)
+    bias2, stated = [], []
+    for _ in range(200):
+        dur = rng.uniform(15.0, 25.0)
+        t = np.arange(0.0, dur, 1 / fs)
+        om = 2 * math.pi * f
+        u = 0.07 * np.sin(om * np.clip(t - 5.0, 0.0, None) + rng.uniform(0, 2 * math.pi))
+        u[t < 5.0] = 0.0
+        g = np.gradient(u, t)
+        bias2.append(float(np.mean(g)) ** 2)  # what the removal takes out of the true g
+        uu = np.stack([u, 0 * u], -1)
+        stated.append(float(mean_removal_variance(uu, t, np.zeros(t.size, np.int64), 1 / f)[0, 0]))
+    assert abs(np.mean(stated) / np.mean(bias2) - 1.0) < 0.15, (np.mean(stated), np.mean(bias2))
+    t = np.arange(0.0, 20.0, 1 / fs)
+    rest = np.stack([np.where((t > 3) & (t < 17), np.sin(t), 0.0), 0 * t], -1)
+    assert np.all(mean_removal_variance(rest, t, np.zeros(t.size, np.int64), 1.0) == 0.0)
