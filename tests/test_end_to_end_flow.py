@@ -184,9 +184,9 @@ def test_acceleration_two_se_coverage_at_least_85_percent(flows) -> None:  # typ
 
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/flow.md: up to 99.9 % (pid-low-2 and llff-high-3 ring1): the standard error's "
-    "terms that follow the flow (calibration slope, latency, widths) have no realised error in "
-    "--clean; with the 8 Hz low-pass (F1) the white part no longer hides it",
+    reason="docs/flow.md: relative 93.6-99.0 %, ambient up to 99.7 % (passive-2 ring1): the "
+    "sway's clock-offset term (latency, one draw per calibration) has no realised error in "
+    "--clean (true offset 0, none applied)",
 )
 def test_acceleration_two_se_coverage_at_most_99_percent(flows) -> None:  # type: ignore[no-untyped-def]
     for q in ("rel_accel", "flow_accel_world"):
@@ -195,16 +195,18 @@ def test_acceleration_two_se_coverage_at_most_99_percent(flows) -> None:  # type
 
 
 def test_velocity_two_se_coverage_at_least_85_percent(flows) -> None:  # type: ignore[no-untyped-def]
-    """87.2 % at worst on this campaign (llff-high-2 ring1) since the high-pass of F3 and V6
-    (docs/flow.md): 65.4 % before."""
+    """93.7 % at worst on this campaign (passive-2 ring2, pid-high-3 ring2) with V7, the
+    world plane's errors seen in body axes (docs/flow.md); 87.2 % before it, 65.4 % before
+    the high-pass of F3 and V6."""
     cov = _coverage(flows, "rel_flow")
     assert min(cov.values()) >= 0.85, cov
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/flow.md: up to 100 % (llff-high-3 ring1 and passive-1): the sway's standard "
-    "error (V3, the clock offset's term over omega_d) is several times its error in --clean",
+    reason="docs/flow.md: up to 100 % (passive-1, llff-low-2, llff-high-3 ring1 and more): the "
+    "sway's standard error (V3, the clock offset's term over omega_d, one draw) is several "
+    "times its error in --clean, where that draw is exactly 0",
 )
 def test_velocity_two_se_coverage_at_most_99_percent(flows) -> None:  # type: ignore[no-untyped-def]
     cov = _coverage(flows, "rel_flow")
@@ -213,9 +215,9 @@ def test_velocity_two_se_coverage_at_most_99_percent(flows) -> None:  # type: ig
 
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/flow.md: flagged samples more than 3 se off: acceleration 0-1.2 % of a trial's "
-    "(isolated heave bursts, z up to 3.9; Gaussian errors give 0.27 %), velocity 0-13 % (heave, "
-    "z up to 4.5)",
+    reason="docs/flow.md: flagged samples more than 3 se off: acceleration up to 0.66 % of a "
+    "trial's per component (z up to 3.7: Gaussian tails, 0.27 % expected, once F4' states the "
+    "mean removal's bias), velocity up to 0.79 % (z up to 3.4)",
 )
 def test_flag_never_set_where_more_than_3_se_off(flows) -> None:  # type: ignore[no-untyped-def]
     for q in ("rel_accel", "rel_flow"):
