@@ -56,9 +56,6 @@ class Kinematics:
             [m/s^2] (the rest is the bias).
         acceleration_weights: the second-derivative weights c on the uniform grid [1/s^2].
         grid_dt_s: that grid's spacing [s].
-        velocity_weights: the first-derivative weights on that grid [1/s] (the flow's V2,
-            :func:`pipeline.physics.flow_inversion.mocap_velocity_variance`).
-        velocity_noise_se: the noise part of ``velocity_se``, sigma_p ||c_1||, (3,) [m/s].
     """
 
     velocity: FloatArray
@@ -69,8 +66,6 @@ class Kinematics:
     acceleration_noise_se: FloatArray
     acceleration_weights: FloatArray
     grid_dt_s: float
-    velocity_weights: FloatArray
-    velocity_noise_se: FloatArray
 
     def acceleration_se_lowpassed(self, cutoff_hz: float | None) -> FloatArray:
         """The acceleration's standard error per axis after the zero-phase low-pass of
@@ -177,9 +172,8 @@ def body_kinematics(
     if t.size < 8:
         nan = np.full(3, np.nan)
         return Kinematics(
-            nan3, nan3.copy(), nan, nan.copy(), nan.copy(), nan.copy(), nan[:0], math.nan,
-            nan[:0], nan.copy(),
-        )  # fmt: skip
+            nan3, nan3.copy(), nan, nan.copy(), nan.copy(), nan.copy(), nan[:0], math.nan
+        )
     dt = float(np.median(np.diff(t)))
     grid = np.arange(t[0], t[-1], dt)
     xg = np.stack([np.interp(grid, t, x[:, j]) for j in range(3)], axis=1)
@@ -195,8 +189,6 @@ def body_kinematics(
     se = _derivative_se(xg, acc, n, dt, sigma, deriv=2, m=m)
     weights = np.asarray(signal.savgol_coeffs(n, POLYORDER, deriv=2, delta=dt), np.float64)
     noise_se = np.asarray(sigma * math.sqrt(float(np.sum(weights**2))), np.float64)
-    w_vel = np.asarray(signal.savgol_coeffs(n, POLYORDER, deriv=1, delta=dt), np.float64)
-    noise_se_v = np.asarray(sigma * math.sqrt(float(np.sum(w_vel**2))), np.float64)
     j = np.clip(np.searchsorted(t, q), 1, t.size - 1)
     near = np.minimum(np.abs(t[j] - q), np.abs(t[j - 1] - q))
     inside = (q >= t[0]) & (q <= t[-1]) & (near <= max_gap_s)
@@ -204,6 +196,4 @@ def body_kinematics(
     a_q = np.stack([np.interp(q, grid, acc[:, k]) for k in range(3)], axis=1)
     v_q[~inside] = np.nan
     a_q[~inside] = np.nan
-    return Kinematics(
-        v_q, a_q, se, np.asarray(sigma, np.float64), se_v, noise_se, weights, dt, w_vel, noise_se_v
-    )
+    return Kinematics(v_q, a_q, se, np.asarray(sigma, np.float64), se_v, noise_se, weights, dt)

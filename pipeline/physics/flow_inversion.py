@@ -122,11 +122,6 @@ class InertiaInverse:
         )
 
     @property
-    def dw_da(self) -> FloatArray:
-        """d w / d a = -M L_v, (2, 2) [-]: how the hull's acceleration enters w (F1)."""
-        return np.asarray(-self.m @ self.l_v, dtype=np.float64)
-
-    @property
     def observes_speed(self) -> bool:
         """Whether mode 2 grows strictly with the speed (else the speed is not in it)."""
         d = np.diff(np.abs(self.mode2))
@@ -156,7 +151,7 @@ class InertiaInverse:
         m_1 (var_m1, (..., 2) [Pa^2]) and a (var_a, (..., 2) [m^2/s^4])."""
         vm = np.asarray(var_m1, dtype=np.float64)
         va = np.asarray(var_a, dtype=np.float64)
-        ka = self.dw_da
+        ka = -self.m @ self.l_v  # d w / d a
         var_w = vm @ (self.m**2).T + va @ (ka**2).T
         kg = ka - np.eye(2)  # d g / d a (g = w - a)
         var_g = vm @ (self.m**2).T + va @ (kg**2).T
@@ -308,65 +303,6 @@ def integrated_white_gain(fs_hz: float, cutoff_hz: float) -> float:
     return noise_gain(cutoff_hz, fs_hz) / (2 * math.pi * cutoff_hz) ** 2
 
 
-def mocap_velocity_variance(
-    dw_da: npt.ArrayLike,
-    position_noise_m: npt.ArrayLike,
-    velocity_weights: npt.ArrayLike,
-    acceleration_weights: npt.ArrayLike,
-    grid_dt_s: float,
-    fs_hz: float,
-    lowpass_hz: float | None,
-    cutoff_hz: float,
-) -> FloatArray:
-    """Variance per axis [m^2/s^2], (2,), that the motion capture's position noise puts on
-    u = HP_fc[int w dt] - v (V2, docs/flow.md F3): the hull's velocity v from the mocap
-    directly, its acceleration a through w = ... + K a (F1, K = ``dw_da`` = -M L_v, (2, 2)).
-
-    One white position noise n_j per axis (sigma_j = ``position_noise_m``, (2,) [m], on the
-    mocap grid of spacing ``grid_dt_s``) makes both errors: delta v = W_1 n and delta a =
-    LP[W_2 n], W_1 and W_2 the Savitzky-Golay first- and second-derivative filters
-    (``velocity_weights``, ``acceleration_weights``: :class:`pipeline.physics.body_kinematics.
-    Kinematics`), LP the zero-phase low-pass of F1 at ``lowpass_hz`` (None: none; amplitude
-    |H|^2, :mod:`pipeline.physics.lowpass`, at the pressure rate ``fs_hz``). So
-
-        delta u_i(f) = sum_j (K_ij HP(f) |H(f)|^2 W_2(f) / (i 2 pi f) - delta_ij W_1(f)) n_j(f)
-        var(u_i) = sum_j sigma_j^2 <|K_ij X(f) - delta_ij W_1(f)|^2>_f            (Parseval)
-
-    the mean over the grid's frequencies (two-sided), X the integrated, low- and high-passed
-    acceleration filter. The two errors are one noise's: where the filters agree (W_2 / (i 2
-    pi f) = W_1 for exact derivatives, H = HP = 1) it is (K - I)^2 sigma_v^2, the form through
-    d g / d a of the integral of g; above the low-pass's cutoff only v's noise is left.
-    Checked against a Monte Carlo of the whole chain (tests/physics/test_flow_inversion.py).
-    """
-    from scipy import signal
-
-    k = np.asarray(dw_da, dtype=np.float64)
-    sigma = np.asarray(position_noise_m, dtype=np.float64)
-    w1 = np.asarray(velocity_weights, dtype=np.float64)
-    w2 = np.asarray(acceleration_weights, dtype=np.float64)
-    if w1.size == 0 or w2.size != w1.size or not math.isfinite(grid_dt_s):
-        return np.full(2, math.nan)
-    n_fft = max(8192, 1 << int(math.ceil(math.log2(8 * w1.size))))
-    f = np.fft.rfftfreq(n_fft, grid_dt_s)
-    spec1, spec2 = np.fft.rfft(w1, n_fft), np.fft.rfft(w2, n_fft)
-    omega = 2 * math.pi * f
-    x = np.where(f > 0, spec2 / (1j * np.where(f > 0, omega, 1.0)), 0.0)
-    x = x * high_pass_gain(f, cutoff_hz)
-    if lowpass_hz is not None and 0 < lowpass_hz < 0.5 * fs_hz:
-        _, h = signal.sosfreqz(sos(lowpass_hz, fs_hz), worN=f, fs=fs_hz)
-        x = x * np.abs(h) ** 2
-    ends = np.full(f.size, 2.0)  # one-sided: the end bins count once
-    ends[0] = 1.0
-    if n_fft % 2 == 0:
-        ends[-1] = 1.0
-    out = np.zeros(2)
-    for i in range(2):
-        for j in range(2):
-            t = k[i, j] * x - (spec1 if i == j else 0.0)
-            out[i] += sigma[j] ** 2 * float(np.sum(ends * np.abs(t) ** 2)) / n_fft
-    return out
-
-
 def split_m1_variance(
     var_m1: npt.ArrayLike, white_share: npt.ArrayLike, constant_share: npt.ArrayLike
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -382,14 +318,14 @@ def velocity_variance(
     inv: InertiaInverse,
     var_m1_white: npt.ArrayLike,
     var_m1_rest: npt.ArrayLike,
-    var_mocap: npt.ArrayLike,
+    var_body_velocity: npt.ArrayLike,
     fs_hz: float,
     cutoff_hz: float,
     f_d_hz: float,
     u: npt.ArrayLike,
     plane: npt.ArrayLike | None = None,
 ) -> FloatArray:
-    """Variance of u = HP_fc[int w dt] - v per sample and axis [m^2/s^2], (V1)-(V4).
+    """Variance of u = HP_fc[int g dt] per sample and axis [m^2/s^2], (V1)-(V4).
 
     Args:
         inv: the inversion (its M and L_v map m_1's and the hull's errors onto g).
@@ -401,14 +337,13 @@ def velocity_variance(
             omega_d, so se / omega_d (V3), with var(g) its mean over a period (the integral
             lags the error by a quarter period). The part constant in time is not an argument: its
             ramp is removed with g's mean (F4) and by the high-pass.
-        var_mocap: the motion capture's part of u's variance in body axes, (T, 2) [m^2/s^2],
-            added as it is (V2: u = HP[int w dt] - v takes the hull's velocity v from the
-            mocap, :func:`mocap_velocity_variance`).
+        var_body_velocity: the mocap velocity's variance in body axes, (T, 2) [m^2/s^2]: the
+            integral of the hull's acceleration error is its velocity error, through
+            d g / d a (V2).
         fs_hz, cutoff_hz: sample rate and f_c [Hz].
         f_d_hz: the flow's dominant frequency [Hz] (NaN: the variance is NaN).
-        u: the high-passed velocity (T, 2) [m/s] (the stage's: the ambient flow's,
-            HP_fc[int w dt]): the high-pass's loss at f_d, (1 - HP(f_d)) |u|, a known-size
-            bias of either sign (V4).
+        u: the estimated velocity (T, 2) [m/s]: the high-pass's loss at f_d,
+            (1 - HP(f_d)) |u|, a known-size bias of either sign (V4).
         plane: where the integral is taken in another frame than the ring's (the stage's
             world y-z plane, docs/flow.md F3): the map A(t) (T, 2, 2) of that plane's vectors
             onto the ring-plane body (y, z) (:func:`pipeline.estimation.flow.to_body`, the
@@ -440,7 +375,7 @@ def velocity_variance(
         var_int = _plane_integral_variance(
             np.asarray(plane, dtype=np.float64), var_g_white * gain_white, var_g_rest / omega**2, n
         )
-    var_v = np.asarray(var_mocap, dtype=np.float64)
+    _, var_v = inv.acceleration_variance(zero, var_body_velocity)
     loss = 1.0 - float(high_pass_gain(f_d_hz, cutoff_hz)) if ok else math.nan
     out: FloatArray = var_int + var_v + (loss * np.asarray(u, dtype=np.float64)) ** 2
     return out

@@ -53,7 +53,7 @@ from pipeline.io.contracts import (
 from pipeline.io.labels import Labels
 from pipeline.io.parquet import write_columns
 from pipeline.physics.attitude import rotation_matrices
-from pipeline.physics.body_kinematics import Kinematics, body_kinematics
+from pipeline.physics.body_kinematics import body_kinematics
 from pipeline.physics.flow_inversion import (
     ACCEL_LOWPASS_HZ,
     CROSSOVER_HZ,
@@ -64,7 +64,6 @@ from pipeline.physics.flow_inversion import (
     high_pass,
     integrate,
     iteration_gain,
-    mocap_velocity_variance,
     record_variance,
     split_m1_variance,
     transition_variance,
@@ -121,8 +120,6 @@ class RingInputs:
         pattern: the ring fit's validity pattern per sample (one id per distinct set of
             valid modules, -1 without a fit), (T,): where it changes, so does the constant
             error of m_1 (F4).
-        kinematics: the mocap's derivative filters and position noise (V2,
-            :func:`mocap_variance`); None: the velocity's standard error through d g / d a.
     """
 
     t_s: FloatArray
@@ -137,28 +134,6 @@ class RingInputs:
     body_velocity_se: FloatArray
     disturbed: BoolArray
     pattern: IntArray
-    kinematics: Kinematics | None = None
-
-
-def mocap_variance(
-    inputs: RingInputs, inv: InertiaInverse, fs_hz: float, lowpass_hz: float | None,
-    cutoff_hz: float,
-) -> FloatArray:  # fmt: skip
-    """(V2) The variance per world axis (y, z) [m^2/s^2] the motion capture puts on u =
-    HP[int w dt] - v (F3): its position noise through v and through a in w, one noise
-    (:func:`pipeline.physics.flow_inversion.mocap_velocity_variance`), and the derivatives'
-    bias on motion faster than their window (coherent: the integral of a's is v's, so through
-    d g / d a). Without ``inputs.kinematics`` all of ``body_velocity_se`` through d g / d a."""
-    kin = inputs.kinematics
-    se_v = inputs.body_velocity_se
-    if kin is None:
-        return inv.acceleration_variance(np.zeros(2), se_v**2)[1]
-    bias2 = np.maximum(0.0, kin.velocity_se[1:] ** 2 - kin.velocity_noise_se[1:] ** 2)
-    noise = mocap_velocity_variance(
-        inv.dw_da, kin.position_noise[1:], kin.velocity_weights, kin.acceleration_weights,
-        kin.grid_dt_s, fs_hz, lowpass_hz, cutoff_hz,
-    )  # fmt: skip
-    return np.asarray(noise + inv.acceleration_variance(np.zeros(2), bias2)[1], np.float64)
 
 
 def invert_ring(
@@ -213,42 +188,30 @@ def invert_ring(
 
     k = axial_ratio
     along = axial_in_body(rot)
-    v_world = inputs.body_velocity
     # the high-passed world-plane velocity and axial part of the last call (for V6)
     filtered: dict[str, FloatArray] = {}
 
     def velocity(w_body: FloatArray) -> FloatArray:
-        """u in body axes (y, z), (F3): the ambient flow's integral is taken in the world's
-        y-z plane (the tank's flow, with its axial part k w_y: :func:`from_body`) and
-        high-passed, the hull's velocity from the mocap subtracted as it is (not high-passed:
-        the hull's own slow motion is measured, not drift), turned back, the axial relative
-        velocity k U_y added (the hull's own axial motion left out)."""
+        """u in body axes (y, z), (F3): the integral is taken in the world's y-z plane (the
+        tank's flow, with its axial part k w_y: :func:`from_body`) and turned back, the
+        axial relative velocity k U_y added (the hull's own axial motion left out)."""
         w_plane = from_body(rot, w_body, k)
         g_plane = w_plane - a_world
-        ambient_int = integrate(fill_gaps(w_plane, t), t)
+        integral = integrate(fill_gaps(g_plane, t), t)
         if mode2:  # the sign of the mode-2 axis (that of v_rel = -u) from the integral
-            # of g: int w dt less the hull's velocity, int a dt
-            hp_plane = complementary_velocity(
-                ambient_int - fill_gaps(v_world, t), np.nan_to_num(speed2), axis_world, fs,
-                cutoff_hz,
-            )  # fmt: skip
-            u_plane = hp_plane
-        else:
-            hp_plane = high_pass(ambient_int, fs, cutoff_hz)
-            u_plane = hp_plane - v_world
-        u_b = to_body(rot, u_plane)
-        filtered["relative"] = u_plane
-        filtered["plane"] = hp_plane
-        hp_b = to_body(rot, hp_plane)
-        if k != 0.0:
-            u_x = k * (
-                hp_plane[:, :1] if not mode2 else high_pass(ambient_int[:, :1], fs, cutoff_hz)
+            u_plane = complementary_velocity(
+                integral, np.nan_to_num(speed2), axis_world, fs, cutoff_hz
             )
+        else:
+            u_plane = high_pass(integral, fs, cutoff_hz)
+        u_b = to_body(rot, u_plane)
+        filtered["plane"] = u_plane
+        if k != 0.0:
+            ambient_y = integrate(fill_gaps(w_plane[:, :1], t), t)
+            u_x = k * high_pass(ambient_y, fs, cutoff_hz)
             u_b = u_b + u_x * along
-            hp_b = hp_b + u_x * along
             filtered["axial"] = u_x
-        filtered["high_passed_body"] = hp_b
-        return np.where(np.isfinite(g_plane) & np.isfinite(v_world), u_b, np.nan)
+        return np.where(np.isfinite(g_plane), u_b, np.nan)
 
     w_body = inv.ambient_acceleration(m1, a_body)
     f_d = math.nan
@@ -298,23 +261,18 @@ def invert_ring(
     var_w, var_g = inv.acceleration_variance(white + rest, var_a_body)
     # (F4') the mean removal's own bias, (u(end) - u(start)) / T per run, in the world plane
     if math.isfinite(f_d) and f_d > 0:
-        var_f4 = mean_removal_variance(filtered["relative"], t, inputs.pattern, 1.0 / f_d)
+        var_f4 = mean_removal_variance(filtered["plane"], t, inputs.pattern, 1.0 / f_d)
         var_f4_body = rotate_var(rot, var_f4, world=False)
         var_w, var_g = var_w + var_f4_body, var_g + var_f4_body
     se_g = np.sqrt(var_g)
     se_w_world = np.sqrt(rotate_var(rot, var_w, world=True))
-    # (V2) the mocap's position noise, through v itself and through a in w (one noise)
-    var_v_world = np.asarray(
-        np.broadcast_to(mocap_variance(inputs, inv, fs, lowpass_hz, cutoff_hz), (n_t, 2))
-    )
-    var_v_body = rotate_var(rot, var_v_world, world=False)
-    # (V7) the integral runs in the world plane (F3): g's errors are carried there and back;
-    # V4 and V5 are losses of what is high-passed: the ambient flow's velocity
-    hp_body = filtered["high_passed_body"]
+    var_v_world = np.broadcast_to(inputs.body_velocity_se**2, (n_t, 2))
+    var_v_body = rotate_var(rot, np.asarray(var_v_world), world=False)
+    # (V7) the integral runs in the world plane (F3): g's errors are carried there and back
     var_u = velocity_variance(
-        inv, white_unfiltered, rest, var_v_body, fs, cutoff_hz, f_d, hp_body, plane_map(rot, k)
+        inv, white_unfiltered, rest, var_v_body, fs, cutoff_hz, f_d, u_body, plane_map(rot, k)
     )
-    var_u = var_u + transition_variance(np.where(dist[:, None], hp_body, 0.0), fs, cutoff_hz)
+    var_u = var_u + transition_variance(np.where(dist[:, None], u_body, 0.0), fs, cutoff_hz)
     # (V6) the finite record's defect, where the high-passes act: the world plane and the
     # axial part, turned into body axes (a body component holds the flow's products with the
     # attitude, whose slow content is real, not the filter's)
@@ -469,7 +427,6 @@ def ring_inputs(
         kin.velocity_se[1:],
         np.asarray(disturbed, dtype=bool),
         np.full(t_s.size, 0, dtype=np.int64) if pattern is None else pattern,
-        kin,
     )
 
 

@@ -422,34 +422,3 @@ def test_a_rolling_hull_shows_the_sway_error_in_heave() -> None:
     assert 1.0 < stated / actual < 2.0, (stated, actual)
     stated, _, actual = _rolling_heave(None, rng)
     assert 1.0 < stated / actual < 3.5, (stated, actual)
-
-
-def test_mocap_velocity_variance_against_monte_carlo() -> None:
-    """(V2) u = HP[int w dt] - v with the hull's v and a from the same noisy positions: the
-    stated variance against the whole chain run on white position noise (Savitzky-Golay
-    derivatives at 120 Hz, resampled to 200 Hz, a through the 8 Hz low-pass and K, the
-    integral and the high-pass) within 15 % on each axis, for two gains K on the axes; with
-    K = 0 (a held hull's inversion ignoring a) it is v's own noise."""
-    from pipeline.physics.body_kinematics import body_kinematics
-    from pipeline.physics.flow_inversion import high_pass, mocap_velocity_variance
-    from pipeline.physics.lowpass import lowpass
-
-    rng = np.random.default_rng(5)
-    t_pose = np.arange(0.0, 120.0, 1 / 120.0)
-    t = np.arange(0.5, 119.5, 1 / FS)
-    t_ns = np.round(t * 1e9).astype(np.int64)
-    mid = slice(int(20 * FS), int(100 * FS))
-    for gain in (np.diag([0.5, 0.9]), np.zeros((2, 2))):
-        realised = []
-        for _ in range(4):
-            kin = body_kinematics(t_pose, 1e-4 * rng.standard_normal((t_pose.size, 3)), t)
-            a = lowpass(kin.acceleration[:, 1:], np.isfinite(kin.acceleration[:, 1:]), t_ns, 8.0)
-            u = high_pass(integrate(a @ gain.T, t), FS, 0.1) - kin.velocity[:, 1:]
-            realised.append(np.mean(u[mid] ** 2, axis=0))
-        stated = mocap_velocity_variance(
-            gain, kin.position_noise[1:], kin.velocity_weights, kin.acceleration_weights,
-            kin.grid_dt_s, FS, 8.0, 0.1,
-        )  # fmt: skip
-        ratio = stated / np.mean(realised, axis=0)
-        assert np.all(np.abs(ratio - 1.0) < 0.15), (gain, ratio)
-    np.testing.assert_allclose(stated, kin.velocity_noise_se[1:] ** 2, rtol=1e-6)
