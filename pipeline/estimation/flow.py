@@ -164,36 +164,3 @@ def near_change(t_s: FloatArray, label: IntArray, span_s: float) -> BoolArray:
     after = change[np.clip(j, 0, last)]
     out: BoolArray = np.minimum(np.abs(t_s - before), np.abs(t_s - after)) < span_s
     return out
-
-
-#: The flow counts as started where its moving RMS over one period first reaches this share
-#: of its median over the disturbed part [-] (:func:`flow_onset`).
-ONSET_SHARE = 0.25
-
-
-def flow_onset(
-    t_s: FloatArray, x: FloatArray, disturbed: BoolArray, period_s: float,
-    share: float = ONSET_SHARE,
-) -> float:  # fmt: skip
-    """The instant [s] the flow starts (docs/flow.md, the velocity's flag): the first
-    ``disturbed`` sample where the moving mean of |x|^2 over one ``period_s`` (centred, so
-    half a period early) reaches ``share``^2 of its median over the disturbed samples; ``x``
-    (T, 2) the flow's acceleration. The quiet window ends before the wave reaches the hull (by
-    2-2.5 s on the example campaign, whose flow then grows over about 1.5 s), and the
-    high-pass's transient runs from the flow's own start. The first disturbed sample where
-    that is never reached, none is disturbed or the period is not finite."""
-    from pipeline.physics.model_error import moving_mean
-
-    dist = np.flatnonzero(disturbed)
-    if dist.size == 0:
-        return float(t_s[0])
-    first = float(t_s[dist[0]])
-    if not (np.isfinite(period_s) and period_s > 0) or t_s.size < 2:
-        return first
-    dt = float(np.median(np.diff(t_s)))
-    power = moving_mean(np.sum(np.asarray(x, np.float64) ** 2, axis=1), int(round(period_s / dt)))
-    level = np.nanmedian(power[dist])
-    if not np.isfinite(level) or level <= 0:
-        return first
-    hit = dist[power[dist] >= share**2 * level]
-    return float(t_s[hit[0]]) if hit.size else first

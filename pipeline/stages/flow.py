@@ -32,7 +32,6 @@ from pipeline.estimation.flow import (
     axial_in_body,
     fill_gaps,
     fit_patterns,
-    flow_onset,
     from_body,
     interp_quaternions,
     mean_removal_variance,
@@ -293,9 +292,6 @@ def invert_ring(
     # constant error where the fit's pattern changes is removed with g's mean per pattern)
     onset = np.asarray(inputs.disturbed, dtype=np.int64)
     edge &= ~near_change(t, onset, settle)
-    # and from the flow's own start, which the quiet window's end precedes (the wave's travel)
-    t_onset = flow_onset(t, w_world, inputs.disturbed, 1.0 / f_d if f_d > 0 else math.nan)
-    edge &= ~near_change(t, np.asarray(t >= t_onset, dtype=np.int64), settle)
     snr_ok = np.hypot(*u_body.T) > VELOCITY_SNR * np.hypot(*se_u.T)
     vel_ok = np.asarray(acc_ok & edge & snr_ok & bool(f_d > 2 * cutoff_hz), dtype=bool)
     amb_ok: BoolArray = vel_ok & np.isfinite(u_amb).all(axis=1)
@@ -322,7 +318,6 @@ def invert_ring(
     speed = math.sqrt(2.0 * float(sq.mean())) if sq.size else math.nan
     gain = iteration_gain(inv, speed, f_d)
     summary = _summary(u_amb, amb_ok & dist, f_d, kc, flow) | {
-        "flow_onset_s": t_onset,
         "converged": converged,
         "iteration_gain": gain if math.isfinite(gain) else None,
     }

@@ -117,29 +117,3 @@ def test_mean_removal_bias_against_random_phases() -> None:
     t = np.arange(0.0, 20.0, 1 / fs)
     rest = np.stack([np.where((t > 3) & (t < 17), np.sin(t), 0.0), 0 * t], -1)
     assert np.all(mean_removal_variance(rest, t, np.zeros(t.size, np.int64), 1.0) == 0.0)
-
-
-@settings(max_examples=30, deadline=None)
-@given(
-    start=st.floats(9.0, 30.0), ramp=st.floats(0.0, 2.0), freq=st.floats(0.25, 0.8),
-    noise=st.floats(0.0, 0.1),
-)  # fmt: skip
-def test_flow_onset_is_where_the_flow_starts_not_where_the_quiet_window_ends(
-    start: float, ramp: float, freq: float, noise: float
-) -> None:
-    """A flow (acceleration amplitude 1) growing linearly over ``ramp`` seconds from ``start``,
-    white noise of ``noise`` before it, the quiet window ending at 5 s: the onset is found
-    between half a period before the start and the time the amplitude reaches twice the
-    threshold share, never at the quiet window's end."""
-    from pipeline.estimation.flow import ONSET_SHARE, flow_onset
-
-    fs = 200.0
-    t = np.arange(0.0, 60.0, 1 / fs)
-    env = np.clip((t - start) / max(ramp, 1e-9), 0.0, 1.0) * (t >= start)
-    om = 2 * math.pi * freq
-    x = np.stack([env * np.cos(om * t), 0.4 * env * np.sin(om * t)], -1)
-    x += noise * np.random.default_rng(1).standard_normal(x.shape)
-    onset = flow_onset(t, x, t > 5.0, 1.0 / freq)
-    assert start - 0.5 / freq - 0.01 <= onset <= start + 2 * ONSET_SHARE * ramp + 0.01
-    # no flow at all past the quiet window: its end
-    assert flow_onset(t, 0 * x, t > 5.0, 1.0 / freq) == t[t > 5.0][0]
