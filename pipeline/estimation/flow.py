@@ -23,17 +23,25 @@ def to_world(r_wb: FloatArray, body_yz: FloatArray) -> FloatArray:
     )
 
 
+def plane_map(r_wb: FloatArray, axial_ratio: float = 0.0) -> FloatArray:
+    """The matrix A (T, 2, 2) of :func:`to_body`: body (y, z) = A (w_y, w_z) for the world
+    vector (k w_y, w_y, w_z), k = ``axial_ratio``."""
+    k = axial_ratio
+    return np.stack(
+        [
+            np.stack([r_wb[:, 1, 1] + k * r_wb[:, 0, 1], r_wb[:, 2, 1]], axis=-1),
+            np.stack([r_wb[:, 1, 2] + k * r_wb[:, 0, 2], r_wb[:, 2, 2]], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
 def to_body(r_wb: FloatArray, world_yz: FloatArray, axial_ratio: float = 0.0) -> FloatArray:
     """Body (y, z) of a world vector (k w_y, w_y, w_z): R_wb^T (k w_y, w_y, w_z) restricted to
     the ring plane, shape (T, 2); k = ``axial_ratio`` the flow's world-x (along the hull)
     component per world-y one (0: a flow in the tank's y-z plane; docs/flow.md F3)."""
-    wy = world_yz[:, 0]
-    return np.stack(
-        [
-            (r_wb[:, 1, 1] + axial_ratio * r_wb[:, 0, 1]) * wy + r_wb[:, 2, 1] * world_yz[:, 1],
-            (r_wb[:, 1, 2] + axial_ratio * r_wb[:, 0, 2]) * wy + r_wb[:, 2, 2] * world_yz[:, 1],
-        ],
-        axis=-1,
+    return np.asarray(
+        np.einsum("tij,tj->ti", plane_map(r_wb, axial_ratio), world_yz), dtype=np.float64
     )
 
 
@@ -118,6 +126,29 @@ def segment_means(x: FloatArray, pattern: IntArray) -> FloatArray:
         n = np.isfinite(x[a:b]).sum(axis=0)
         if pattern[a] >= 0:
             out[a:b] = np.where(n > 0, np.nansum(x[a:b], axis=0) / np.maximum(n, 1), np.nan)
+    return out
+
+
+def mean_removal_variance(
+    u: FloatArray, t_s: FloatArray, pattern: IntArray, period_s: float
+) -> FloatArray:
+    """Variance (T, 2) [m^2/s^4] of the bias that removing g's mean per run of ``pattern``
+    (docs/flow.md F4) leaves: the true relative-flow acceleration's mean over a run of T
+    seconds is (u(end) - u(start)) / T, which the removal takes for an error. The velocities
+    at the run's ends are those of a flow at an unknown phase: their mean squares, those of
+    the estimate ``u`` (T, 2) [m/s] over one ``period_s`` at either end (small where the run
+    starts or ends quiet), over T^2. NaN-aware; 0 on runs of pattern -1 or shorter than two
+    periods."""
+    starts = np.flatnonzero(np.diff(pattern, prepend=pattern[0] - 1))
+    out = np.zeros_like(u)
+    for a, b in zip(starts, [*starts[1:], pattern.size], strict=True):
+        span = float(t_s[b - 1] - t_s[a])
+        if pattern[a] < 0 or not span > 2 * period_s:
+            continue
+        head = u[a:b][t_s[a:b] <= t_s[a] + period_s]
+        tail = u[a:b][t_s[a:b] >= t_s[b - 1] - period_s]
+        ms = np.nan_to_num(np.nanmean(head**2, axis=0)) + np.nan_to_num(np.nanmean(tail**2, axis=0))
+        out[a:b] = ms / span**2
     return out
 
 

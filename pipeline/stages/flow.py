@@ -34,7 +34,9 @@ from pipeline.estimation.flow import (
     fit_patterns,
     from_body,
     interp_quaternions,
+    mean_removal_variance,
     near_change,
+    plane_map,
     rotate_var,
     segment_means,
     to_body,
@@ -111,7 +113,8 @@ class RingInputs:
         rotation: R_wb at each sample's instant, (T, 3, 3) (NaN without a pose).
         body_velocity: the hull's world (y, z) velocity [m/s], (T, 2).
         body_acceleration: its world (y, z) acceleration [m/s^2], (T, 2).
-        body_acceleration_se: its standard error per world axis (y, z) [m/s^2], (2,).
+        body_acceleration_se: its standard error per world axis (y, z) [m/s^2], (2,) (of the
+            low-passed acceleration where the inversion low-passes it, F1).
         body_velocity_se: the velocity's, (2,) [m/s].
         disturbed: samples after the quiet window (for the amplitude and frequency), (T,).
         pattern: the ring fit's validity pattern per sample (one id per distinct set of
@@ -169,8 +172,8 @@ def invert_ring(
     if lowpass_hz is not None:
         # (F1) m_1 and the hull's acceleration through the same zero-phase low-pass, per
         # stretch of valid samples (a gap never smears): the inversion is linear in both, so
-        # g is the unfiltered estimate's low-pass; the acceleration's standard error is kept
-        # (the Savitzky-Golay noise is not white: an upper bound)
+        # g is the unfiltered estimate's low-pass; the hull acceleration's standard error is
+        # that of its low-pass (``ring_inputs``: the filter's gain on the Savitzky-Golay noise)
         t_ns = np.round(t * 1e9).astype(np.int64)
         m1 = lowpass(m1, np.isfinite(m1), t_ns, lowpass_hz)
         a_world = lowpass(a_world, np.isfinite(a_world), t_ns, lowpass_hz)
@@ -256,11 +259,19 @@ def invert_ring(
     var_a_world = np.broadcast_to(inputs.body_acceleration_se**2, (n_t, 2))
     var_a_body = rotate_var(rot, np.asarray(var_a_world), world=False)
     var_w, var_g = inv.acceleration_variance(white + rest, var_a_body)
+    # (F4') the mean removal's own bias, (u(end) - u(start)) / T per run, in the world plane
+    if math.isfinite(f_d) and f_d > 0:
+        var_f4 = mean_removal_variance(filtered["plane"], t, inputs.pattern, 1.0 / f_d)
+        var_f4_body = rotate_var(rot, var_f4, world=False)
+        var_w, var_g = var_w + var_f4_body, var_g + var_f4_body
     se_g = np.sqrt(var_g)
     se_w_world = np.sqrt(rotate_var(rot, var_w, world=True))
     var_v_world = np.broadcast_to(inputs.body_velocity_se**2, (n_t, 2))
     var_v_body = rotate_var(rot, np.asarray(var_v_world), world=False)
-    var_u = velocity_variance(inv, white_unfiltered, rest, var_v_body, fs, cutoff_hz, f_d, u_body)
+    # (V7) the integral runs in the world plane (F3): g's errors are carried there and back
+    var_u = velocity_variance(
+        inv, white_unfiltered, rest, var_v_body, fs, cutoff_hz, f_d, u_body, plane_map(rot, k)
+    )
     var_u = var_u + transition_variance(np.where(dist[:, None], u_body, 0.0), fs, cutoff_hz)
     # (V6) the finite record's defect, where the high-passes act: the world plane and the
     # axial part, turned into body axes (a body component holds the flow's products with the
@@ -367,9 +378,12 @@ def ring_inputs(
     quiet_end_ns: int | None,
     budget: dict[str, Any] | None = None,
     pattern: IntArray | None = None,
+    lowpass_hz: float | None = ACCEL_LOWPASS_HZ,
 ) -> RingInputs:
     """The inputs of one ring's inversion (module docstring); ``budget`` the forces sidecar's
-    ``error_budget`` (its ring's ``noise_n`` and ``offset_n`` split the standard error)."""
+    ``error_budget`` (its ring's ``noise_n`` and ``offset_n`` split the standard error);
+    ``lowpass_hz`` the low-pass the inversion puts the hull's acceleration through (F1), whose
+    standard error is then that of the filtered acceleration (None: unfiltered)."""
     ring = campaign.vehicle.rings[ring_index]
     t_ns = np.asarray(forces["t_ns"], dtype=np.int64)
     t0 = int(t_ns[0])
@@ -409,7 +423,7 @@ def ring_inputs(
         rot,
         kin.velocity[:, 1:],
         kin.acceleration[:, 1:],
-        kin.acceleration_se[1:],
+        kin.acceleration_se_lowpassed(lowpass_hz)[1:],
         kin.velocity_se[1:],
         np.asarray(disturbed, dtype=bool),
         np.full(t_s.size, 0, dtype=np.int64) if pattern is None else pattern,
@@ -482,7 +496,7 @@ def run_flow(
         inputs = ring_inputs(
             campaign, i, coef, forces, pose, aligned, offset,
             None if quiet is None else quiet[1], budget,
-            fit_patterns(fit.n_valid[idx], fit.condition[idx], ok),
+            fit_patterns(fit.n_valid[idx], fit.condition[idx], ok), lowpass_hz,
         )  # fmt: skip
         ring_cols, ring_summary = invert_ring(
             inputs,
