@@ -1,7 +1,8 @@
 """Benchmark: one :meth:`pipeline.online.OnlineEstimator.update` of a two-ring vehicle (two
 rings of six differential modules, the example campaign's layout, with hysteresis widths and
 a clock offset to compensate) against the per-sample budget of a 100 Hz control loop, 10 ms
-(docs/online.md). The median and the 99th percentile of :data:`N_UPDATES` updates after the
+(docs/online.md), with both rings on one stamp and with ring2 on its own (interpolated onto
+ring1's stamps). The median and the 99th percentile of :data:`N_UPDATES` updates after the
 quiet window, each timed on its own (wall clock, on a machine shared with other work).
 """
 
@@ -10,11 +11,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from pipeline.bench import Result
 from pipeline.config import load_campaign
 from pipeline.estimation.dynamic import Corrections, SensorCalibration
 from pipeline.online import OnlineEstimator
+
+FloatArray = npt.NDArray[np.float64]
 
 N_UPDATES = 20_000
 BUDGET_US = 10_000.0
@@ -52,11 +56,12 @@ def _estimator(workdir: Path) -> OnlineEstimator:
     return OnlineEstimator(camp, cal, Corrections(0.037, "manifest", widths), None, 200.0)
 
 
-def run(workdir: Path) -> list[Result]:
-    """Time :data:`N_UPDATES` updates; one Result, the median [us], the p99 in the note."""
+def _time(est: OnlineEstimator, own_stamps: bool) -> FloatArray:
+    """Wall time [us] of each of :data:`N_UPDATES` updates after the quiet window; with
+    ``own_stamps`` ring2 is stamped half a period after ring1 (its own electronics) and is
+    interpolated onto ring1's stamps (docs/online.md "Rings on their own electronics")."""
     import time
 
-    est = _estimator(workdir)
     rng = np.random.default_rng(0)
     n_warm = 1000  # past the 3 s quiet window at 200 Hz
     counts = 2000 + rng.normal(0, 2, (n_warm + N_UPDATES, 2, 6)).round()
@@ -65,25 +70,36 @@ def run(workdir: Path) -> list[Result]:
     spent = np.zeros(N_UPDATES)
     for i in range(n_warm + N_UPDATES):
         t = 1_000_000_000 + i * 5_000_000
+        stamps = [t, t - 2_500_000] if own_stamps else None
         a = time.perf_counter_ns()
-        est.update(t, counts[i], g[i])
+        est.update(t, counts[i], g[i], ring_t_ns=stamps)
         if i >= n_warm:
             spent[i - n_warm] = (time.perf_counter_ns() - a) / 1e3
     assert est.estimate.valid
-    med, p99 = float(np.median(spent)), float(np.percentile(spent, 99))
-    verdict = "meets" if p99 < BUDGET_US else "misses"
-    return [
-        Result(
-            name="online update, two rings x 6 modules",
-            contender="OnlineEstimator.update (median)",
-            contender_value=med,
-            unit="us",
-            note=(
-                f"p99 {p99:.0f} us, max {spent.max():.0f} us over {N_UPDATES} updates; "
-                f"{verdict} the {BUDGET_US:.0f} us budget of a 100 Hz loop at p99"
-            ),
+    return spent
+
+
+def run(workdir: Path) -> list[Result]:
+    """Time :data:`N_UPDATES` updates with shared and with own ring stamps; one Result each,
+    the median [us], the p99 in the note."""
+    out = []
+    for own, label in ((False, "shared stamps"), (True, "own stamps, ring2 interpolated")):
+        spent = _time(_estimator(workdir), own)
+        med, p99 = float(np.median(spent)), float(np.percentile(spent, 99))
+        verdict = "meets" if p99 < BUDGET_US else "misses"
+        out.append(
+            Result(
+                name=f"online update, two rings x 6 modules, {label}",
+                contender="OnlineEstimator.update (median)",
+                contender_value=med,
+                unit="us",
+                note=(
+                    f"p99 {p99:.0f} us, max {spent.max():.0f} us over {N_UPDATES} updates; "
+                    f"{verdict} the {BUDGET_US:.0f} us budget of a 100 Hz loop at p99"
+                ),
+            )
         )
-    ]
+    return out
 
 
 if __name__ == "__main__":

@@ -38,6 +38,7 @@ from pipeline.online.causal import (
     StuckTracker,
     TrailingMean,
 )
+from pipeline.online.interp import Held
 from pipeline.physics.failures import GAP_PERIODS
 from pipeline.physics.hydrostatics import ring_static_reading
 from pipeline.physics.lowpass import sos
@@ -60,8 +61,18 @@ MAX_PRECOMPUTED_MODULES = 12
 #: offline forces among 0, 0.02, 0.05 and 0.1 s on the example campaign)
 ONLINE_SMOOTH_S = 0.02
 
+#: reference updates a sample is held where rings have their own stamps, until the other
+#: rings' samples either side of it have arrived (docs/online.md): two, so that a ring whose
+#: stamps fall near the reference ones, with jitter under half a period, has its next sample
+HOLD_UPDATES = 2
+
 #: the estimator's phases
 ZEROING, RUNNING = "zeroing", "running"
+
+#: a ring's per-sample row (:class:`pipeline.online.interp.Held`): F_y, F_z [N], their
+#: variances [N^2], the per-sample part of each (U3-U5), the valid modules, then the fit's
+#: weights of F_y and of F_z (K each) [N/Pa]
+FY, FZ, VAR, PER, N_VALID, WEIGHTS = 0, 1, 2, 4, 6, 7
 
 
 @dataclass
@@ -70,16 +81,23 @@ class Estimate:
     call (copy what you keep). Forces [N], standard errors [N]; NaN where not valid.
 
     Attributes:
-        t_ns: the sample's pressure stamp [ns].
+        t_ns: the pressure stamp [ns] of the reference (first) ring's sample the estimate is
+            about.
         phase: ``zeroing`` (inside the quiet window: no force yet) or ``running``.
         ring_fy_n, ring_fz_n, ring_fy_se_n, ring_fz_se_n: per ring, shape (R,).
         ring_valid: a ring force exists (at least ``processing.min_modules`` valid modules and
             the offsets known), shape (R,).
         ring_n_valid: valid modules per ring, shape (R,).
         module_valid: per ring, its modules' validity (K_r,) (calibration, rail, silent,
-            stuck, pose).
+            stuck, pose) at its latest sample.
         fy_n, fz_n, fy_se_n, fz_se_n: the vehicle (sum over rings; NaN when any ring is).
         valid: every ring valid.
+        delay_ns: the update's stamp minus ``t_ns`` [ns]: 0 where every ring shares the
+            stamp, :data:`HOLD_UPDATES` reference periods where rings have their own stamps
+            (the other rings are interpolated onto ``t_ns``, which needs their sample after
+            it).
+        ready: False on the first update with own ring stamps, which only takes the sample
+            in (its estimate comes with the next update, or :meth:`OnlineEstimator.flush`).
     """
 
     t_ns: int
@@ -96,6 +114,8 @@ class Estimate:
     fy_se_n: float = math.nan
     fz_se_n: float = math.nan
     valid: bool = False
+    delay_ns: int = 0
+    ready: bool = True
 
 
 @dataclass
@@ -135,6 +155,11 @@ class _Ring:
     # per validity mask, after zeroing: noise + offset variance of F_y and F_z [N^2]
     var_y: FloatArray = field(init=False)
     var_z: FloatArray = field(init=False)
+    # this sample's row (FY ... WEIGHTS), the rows of the last few samples, one row's scratch
+    row: FloatArray = field(init=False)
+    held: Held = field(init=False)
+    row_at: FloatArray = field(init=False)
+    last_t_ns: int | None = None
 
     def __post_init__(self) -> None:
         k = self.ring.n_modules
@@ -145,6 +170,9 @@ class _Ring:
         self.static_hist = np.full((0, k), np.nan)
         self.var_y = np.zeros(self.w_y.shape[0])
         self.var_z = np.zeros(self.w_z.shape[0])
+        self.row = np.full(WEIGHTS + 2 * k, np.nan)
+        self.held = Held(WEIGHTS + 2 * k)
+        self.row_at = np.full(WEIGHTS + 2 * k, np.nan)
 
 
 def _static_map(ring: Ring, campaign: Campaign) -> tuple[FloatArray, FloatArray]:
@@ -317,7 +345,15 @@ class OnlineEstimator:
             errors.latency_rms_error_s(corrections.clock_offset_s or None) if errors else 0.0
         )
         self.phase = ZEROING
+        self.period_ns = 1e9 / self.sample_rate_hz
+        # own ring stamps (fixed by the first update): the reference sample is held one update
+        self._own: bool | None = None
+        self._t_held = np.zeros(HOLD_UPDATES + 1, dtype=np.int64)
+        self._phase_held = [ZEROING] * (HOLD_UPDATES + 1)
+        self._n_held = 0
         r = len(self.rings)
+        self._new = np.zeros(r, dtype=bool)
+        self._stamps = np.zeros(r, dtype=np.int64)
         self.estimate = Estimate(
             0,
             ZEROING,
@@ -395,52 +431,128 @@ class OnlineEstimator:
                 self._window = (t + int(round(a * 1e9)), t + int(round(b * 1e9)))
             elif self._window is None:
                 self._window = (t, t + self._zero_ns)
+        if self._own is None:
+            self._own = ring_t_ns is not None and len(self.rings) > 1
         g_all = np.asarray(g_b, dtype=np.float64)
         h_all = np.asarray(height_m, dtype=np.float64)
+        stamps = self._stamps
         for r, st in enumerate(self.rings):
+            t_r = t if ring_t_ns is None else int(ring_t_ns[r])
+            # another ring's sample seen before (its latest, given again) is not a new one
+            self._new[r] = r == 0 or st.last_t_ns is None or t_r > st.last_t_ns
+            stamps[r] = t_r
+            if not self._new[r]:
+                continue
+            st.last_t_ns = t_r
             g_r = g_all[r] if g_all.ndim == 2 else g_all
             h_r = float(h_all[r]) if h_all.ndim == 1 else float(h_all)
-            t_r = t if ring_t_ns is None else int(ring_t_ns[r])
             st.history.push(t_r, g_r, h_r)
         window = self._window
         assert window is not None
         if self.phase == ZEROING and t > window[1]:
             self._close_window()
-        zeroing = self.phase == ZEROING
-        in_window = False
-        est = self.estimate
-        est.t_ns = t
-        est.phase = self.phase
         for r, st in enumerate(self.rings):
-            t_r = t if ring_t_ns is None else int(ring_t_ns[r])
-            self._ring_step(st, t_r, np.asarray(counts[r], dtype=np.float64))
-            # each ring's samples inside the window by its own stamp (offline: window.mask)
             self._ok[st.cols] = False
             self._res[st.cols] = 0.0
-            if zeroing and window[0] <= t_r <= window[1]:
-                in_window = True
-                self._res[st.cols] = np.where(st.valid, st.dyn, 0.0)
-                self._ok[st.cols] = st.valid
-                self._q_dp[st.cols] += np.where(st.valid, st.dp, 0.0)
-                self._q_h[st.cols] += np.where(st.valid, st.play.removed, 0.0)
+        in_window = False
+        for r, st in enumerate(self.rings):
+            if self._new[r]:
+                in_window |= self._take(st, int(stamps[r]), counts[r], window)
+        self._accumulate(in_window)
+        self._n += 1
+        est = self.estimate
+        if not self._own:
+            est.t_ns, est.phase, est.delay_ns, est.ready = t, self.phase, 0, True
+            self._assemble([st.row for st in self.rings])
+            return est
+        self._t_held[self._n_held] = t
+        self._phase_held[self._n_held] = self.phase
+        self._n_held += 1
+        if self._n_held <= HOLD_UPDATES:
+            for st in self.rings:
+                st.row_at.fill(np.nan)
+            self._assemble([st.row_at for st in self.rings])
+            est.t_ns, est.phase, est.delay_ns, est.ready = t, self.phase, 0, False
+            return est
+        return self._pop(t)
+
+    def ring_sample(
+        self,
+        r: int,
+        t_ns: int,
+        counts: npt.ArrayLike,
+        g_b: npt.ArrayLike,
+        height_m: float = math.nan,
+    ) -> None:
+        """One sample of ring ``r`` >= 1 (own electronics) stamped ``t_ns`` [ns], taken in
+        before the next :meth:`update`: for a ring that gives two samples within one reference
+        period (jitter), so that each of its samples is used, as offline. The sample the
+        next update gives for that ring must then be a later one (or the same, skipped)."""
+        st = self.rings[r]
+        t = int(t_ns)
+        if self._window is None or (st.last_t_ns is not None and t <= st.last_t_ns):
+            return
+        self._own = True
+        st.last_t_ns = t
+        st.history.push(t, np.asarray(g_b, dtype=np.float64), float(height_m))
+        if self.phase == ZEROING and t > self._window[1]:
+            self._close_window()
+        self._ok.fill(False)
+        self._res.fill(0.0)
+        self._accumulate(self._take(st, t, counts, self._window))
+
+    def _take(self, st: _Ring, t_r: int, counts: npt.ArrayLike, window: tuple[int, int]) -> bool:
+        """Step one ring on a new sample; its row held; whether it lies in the quiet window."""
+        self._ring_step(st, t_r, np.asarray(counts, dtype=np.float64))
+        inside = self.phase == ZEROING and window[0] <= t_r <= window[1]
+        # each ring's samples inside the window by its own stamp (offline: window.mask)
+        if inside:
+            self._res[st.cols] = np.where(st.valid, st.dyn, 0.0)
+            self._ok[st.cols] = st.valid
+            self._q_dp[st.cols] += np.where(st.valid, st.dp, 0.0)
+            self._q_h[st.cols] += np.where(st.valid, st.play.removed, 0.0)
+        if self.phase == RUNNING:
+            self._ring_row(st)
+        else:
+            st.row.fill(np.nan)
+            st.row[N_VALID] = int(np.count_nonzero(st.valid))
+        if self._own:
+            st.held.push(t_r, st.row)
+        return inside
+
+    def _accumulate(self, in_window: bool) -> None:
+        """The quiet window's sums over the modules sampled together (``_res``, ``_ok``)."""
         if in_window:
             self._q_sum += self._res
             self._q_xx += np.outer(self._res, self._res, out=self._outer)
             self._q_x += np.outer(self._res, self._ok, out=self._outer)
             self._q_n += np.outer(self._ok, self._ok, out=self._outer)
-        if self.phase == RUNNING:
-            self._forces()
-        else:
-            est.ring_fy_n.fill(np.nan)
-            est.ring_fz_n.fill(np.nan)
-            est.ring_fy_se_n.fill(np.nan)
-            est.ring_fz_se_n.fill(np.nan)
-            est.ring_valid.fill(False)
-            for r, st in enumerate(self.rings):
-                est.ring_n_valid[r] = int(np.count_nonzero(st.valid))
-            est.fy_n = est.fz_n = est.fy_se_n = est.fz_se_n = math.nan
-            est.valid = False
-        self._n += 1
+
+    def flush(self) -> Estimate:
+        """The estimate of the oldest reference sample still held (own ring stamps), from the
+        samples known now; ``ready`` False when none is held (call until then at a log's
+        end)."""
+        if not self._own or self._n_held == 0:
+            self.estimate.ready = False
+            return self.estimate
+        return self._pop(int(self._t_held[self._n_held - 1]))
+
+    def _pop(self, t_now: int) -> Estimate:
+        t_q, phase_q = int(self._t_held[0]), self._phase_held[0]
+        self._t_held[:-1] = self._t_held[1:]
+        self._phase_held[:-1] = self._phase_held[1:]
+        self._n_held -= 1
+        return self._emit(t_q, phase_q, t_now)
+
+    def _emit(self, t_q: int, phase_q: str, t_now: int) -> Estimate:
+        """The estimate at reference stamp ``t_q``: every ring's held rows there (the first
+        ring's own sample; the chord of another's, docs/online.md)."""
+        first = self.rings[0].held  # its own sample at t_q (the chord there, w = 0)
+        rows = [first.rows[int(np.searchsorted(first.t_ns[: first.size], t_q))]]
+        rows += [st.held.at(t_q, self.period_ns, st.row_at) for st in self.rings[1:]]
+        self._assemble(rows)
+        est = self.estimate
+        est.t_ns, est.phase, est.delay_ns, est.ready = t_q, phase_q, t_now - t_q, True
         return est
 
     # ----------------------------------------------------------------------------------------
@@ -513,39 +625,58 @@ class OnlineEstimator:
                 var[~np.isfinite(w).all(axis=1)] = np.nan
         self.phase = RUNNING
 
-    def _forces(self) -> None:
+    def _ring_row(self, st: _Ring) -> None:
+        """This sample's force of one ring into ``st.row`` (:data:`ROW`; NaN forces where the
+        ring is not valid): the fit w(mask) . dP_dyn (S(23)) and its variances."""
+        row = st.row
+        k = st.ring.n_modules
+        code = int(st.bits @ st.valid)
+        n_valid = int(np.count_nonzero(st.valid))
+        wy, wz = st.w_y[code], st.w_z[code]
+        row.fill(np.nan)
+        row[N_VALID] = n_valid
+        if not (n_valid >= self._min_modules and bool(np.isfinite(wy[0]))):
+            return
+        np.copyto(self._tmp[:k], st.dyn)
+        x = self._tmp[:k]
+        x[~st.valid] = 0.0
+        row[FY], row[FZ] = float(wy @ x), float(wz @ x)
+        row[WEIGHTS : WEIGHTS + k] = wy
+        row[WEIGHTS + k : WEIGHTS + 2 * k] = wz
+        for i, (w, base) in enumerate(((wy, st.var_y[code]), (wz, st.var_z[code]))):
+            per = self._per_sample_var(st, w)
+            row[VAR + i] = base + per
+            row[PER + i] = per
+
+    def _assemble(self, rows: Sequence[FloatArray]) -> None:
+        """The estimate from each ring's row at one instant (its own sample's, or the chord of
+        two of its samples): ring forces, the vehicle's sums and standard errors."""
         est = self.estimate
         self._w_v.fill(0.0)
         fy_v = fz_v = 0.0
         var_v = [0.0, 0.0]
         all_valid = True
-        for r, st in enumerate(self.rings):
-            code = int(st.bits @ st.valid)
-            n_valid = int(np.count_nonzero(st.valid))
-            est.ring_n_valid[r] = n_valid
-            wy, wz = st.w_y[code], st.w_z[code]
-            ok = n_valid >= self._min_modules and bool(np.isfinite(wy[0]))
+        for r, (st, row) in enumerate(zip(self.rings, rows, strict=True)):
+            k = st.ring.n_modules
+            est.ring_n_valid[r] = int(round(float(row[N_VALID]))) if np.isfinite(row[N_VALID]) else 0
+            ok = bool(np.isfinite(row[FY]) and np.isfinite(row[FZ]))
             est.ring_valid[r] = ok
             if not ok:
                 est.ring_fy_n[r] = est.ring_fz_n[r] = math.nan
                 est.ring_fy_se_n[r] = est.ring_fz_se_n[r] = math.nan
                 all_valid = False
                 continue
-            np.copyto(self._tmp[: st.ring.n_modules], st.dyn)
-            x = self._tmp[: st.ring.n_modules]
-            x[~st.valid] = 0.0
-            fy, fz = float(wy @ x), float(wz @ x)
+            fy, fz = float(row[FY]), float(row[FZ])
             est.ring_fy_n[r], est.ring_fz_n[r] = fy, fz
             fy_v += fy
             fz_v += fz
-            self._w_v[0, st.cols] = wy
-            self._w_v[1, st.cols] = wz
-            for i, (w, base) in enumerate(((wy, st.var_y[code]), (wz, st.var_z[code]))):
-                per = self._per_sample_var(st, w)
-                var = base + per
-                # max(., 0): a noise-free quiet window's covariance rounds to -1e-17
-                (est.ring_fy_se_n if i == 0 else est.ring_fz_se_n)[r] = math.sqrt(max(var, 0.0))
-                var_v[i] += per  # the per-module terms add over rings
+            self._w_v[0, st.cols] = row[WEIGHTS : WEIGHTS + k]
+            self._w_v[1, st.cols] = row[WEIGHTS + k : WEIGHTS + 2 * k]
+            # max(., 0): a noise-free quiet window's covariance rounds to -1e-17
+            est.ring_fy_se_n[r] = math.sqrt(max(float(row[VAR]), 0.0))
+            est.ring_fz_se_n[r] = math.sqrt(max(float(row[VAR + 1]), 0.0))
+            var_v[0] += float(row[PER])  # the per-module terms add over rings
+            var_v[1] += float(row[PER + 1])
         est.valid = all_valid
         if not all_valid:
             est.fy_n = est.fz_n = est.fy_se_n = est.fz_se_n = math.nan

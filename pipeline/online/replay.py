@@ -2,9 +2,11 @@
 time order: what a robot running the estimator would have had at each pressure sample, and how
 long each update took (docs/online.md "Replay").
 
-The first ring's samples set the clock; another ring is taken at its nearest sample within one
-period (:func:`pipeline.estimation.forces.align_to`, as the forces stage does), with its own
-stamp, else it has no value. Events (``quiet_start``, ``disturbance_start``) reach the estimator
+The first ring's samples set the clock; another ring is given at its latest sample at or before
+each of them, with its own stamp (what a robot has at that instant; the estimator steps it once
+per new sample and interpolates it onto the first ring's stamps two updates later, docs/online.md
+"Rings on their own electronics"), else it has no value. Where every ring shares the first
+ring's stamps they go in together, without the delay. Events (``quiet_start``, ``disturbance_start``) reach the estimator
 when their time
 has come, before the sample at or after it.
 """
@@ -20,7 +22,6 @@ import numpy as np
 import numpy.typing as npt
 
 from pipeline.estimation.dynamic import RingData
-from pipeline.estimation.forces import align_to
 from pipeline.online.estimator import Estimate, OnlineEstimator
 
 FloatArray = npt.NDArray[np.float64]
@@ -69,7 +70,8 @@ def replay(
     cols = {c: np.full(n, np.nan) for c in force_columns(names)}
     valid = np.zeros(n, dtype=bool)
     spent = np.zeros(n, dtype=np.int64)
-    maps = [align_to(t_ref, rd.t_ns) for rd in rings]
+    own = not all(np.array_equal(rd.t_ns, t_ref) for rd in rings)
+    maps = [_latest(t_ref, rd.t_ns) for rd in rings]
     empty = [np.full(rd.ring.n_modules, np.nan) for rd in rings]
     ev_t, ev_l = (np.zeros(0, np.int64), []) if events is None else events
     order = np.argsort(ev_t, kind="stable")
@@ -98,21 +100,70 @@ def replay(
             if lag > 0:
                 time.sleep(lag * 1e-9)
         a = time.perf_counter_ns()
+        if own and i:
+            _earlier(estimator, rings, maps, i)
         stamps = [
             int(rd.t_ns[idx[i]]) if ok[i] else t for rd, (idx, ok) in zip(rings, maps, strict=True)
         ]
-        est = estimator.update(t, counts, g, h, stamps)
+        est = estimator.update(t, counts, g, h, stamps if own else None)
         spent[i] = time.perf_counter_ns() - a
-        for r, name in enumerate(names):
-            cols[f"{name}_fy_n"][i] = est.ring_fy_n[r]
-            cols[f"{name}_fz_n"][i] = est.ring_fz_n[r]
-            cols[f"{name}_fy_se_n"][i] = est.ring_fy_se_n[r]
-            cols[f"{name}_fz_se_n"][i] = est.ring_fz_se_n[r]
-        cols["fy_n"][i], cols["fz_n"][i] = est.fy_n, est.fz_n
-        cols["fy_se_n"][i], cols["fz_se_n"][i] = est.fy_se_n, est.fz_se_n
-        valid[i] = est.valid
-        if each is not None:
-            each(est)
+        if est.ready:
+            _record(est, t_ref, i, names, cols, valid, each)
+    while n and own:
+        last = estimator.flush()
+        if not last.ready:
+            break
+        _record(last, t_ref, n - 1, names, cols, valid, each)
     out: dict[str, npt.NDArray[np.generic]] = dict(cols)
     out["valid"] = valid
     return Replay(t_ref.copy(), out, spent)
+
+
+def _earlier(
+    estimator: OnlineEstimator,
+    rings: Sequence[RingData],
+    maps: Sequence[tuple[IntArray, npt.NDArray[np.bool_]]],
+    i: int,
+) -> None:
+    """The samples of the rings after the first that fall between the latest ones given at
+    reference samples i - 1 and i (two within one period): each in on its own."""
+    for r in range(1, len(rings)):
+        rd, (idx, ok) = rings[r], maps[r]
+        first = int(idx[i - 1]) + 1 if ok[i - 1] else 0
+        for j in range(first, int(idx[i]) if ok[i] else 0):
+            good = bool(rd.pose_valid[j])
+            g = rd.g_b[j] if good else np.full(3, np.nan)
+            h = float(rd.height_m[j]) if good and rd.height_m is not None else math.nan
+            estimator.ring_sample(r, int(rd.t_ns[j]), rd.counts[j], g, h)
+
+
+def _latest(t_ref: IntArray, t: IntArray) -> tuple[IntArray, npt.NDArray[np.bool_]]:
+    """Index of the latest sample of ``t`` at or before each ``t_ref``, and whether there is
+    one."""
+    j = np.searchsorted(t, t_ref, side="right") - 1
+    return np.clip(j, 0, None).astype(np.int64), np.asarray(j >= 0, dtype=bool)
+
+
+def _record(
+    est: Estimate,
+    t_ref: IntArray,
+    i: int,
+    names: Sequence[str],
+    cols: dict[str, FloatArray],
+    valid: npt.NDArray[np.bool_],
+    each: Callable[[Estimate], None] | None,
+) -> None:
+    """Store an estimate at its reference sample (``i``, or an earlier one when held)."""
+    if est.t_ns != int(t_ref[i]):
+        i = int(np.searchsorted(t_ref, est.t_ns))
+        assert est.t_ns == int(t_ref[i]), (est.t_ns, i)
+    for r, name in enumerate(names):
+        cols[f"{name}_fy_n"][i] = est.ring_fy_n[r]
+        cols[f"{name}_fz_n"][i] = est.ring_fz_n[r]
+        cols[f"{name}_fy_se_n"][i] = est.ring_fy_se_n[r]
+        cols[f"{name}_fz_se_n"][i] = est.ring_fz_se_n[r]
+    cols["fy_n"][i], cols["fz_n"][i] = est.fy_n, est.fz_n
+    cols["fy_se_n"][i], cols["fz_se_n"][i] = est.fy_se_n, est.fz_se_n
+    valid[i] = est.valid
+    if each is not None:
+        each(est)

@@ -47,7 +47,9 @@ def test_the_static_map_is_the_physics_function(campaign: Campaign) -> None:
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
 
 
-def test_many_updates_leave_no_memory_behind(campaign: Campaign) -> None:
+@pytest.mark.parametrize("own_stamps", [False, True])
+def test_many_updates_leave_no_memory_behind(campaign: Campaign, own_stamps: bool) -> None:
+    """Also with the rings after the first on their own stamps, held and interpolated."""
     est = _estimator(campaign)
     rng = np.random.default_rng(2)
     ks = [r.n_modules for r in campaign.vehicle.rings]
@@ -58,15 +60,17 @@ def test_many_updates_leave_no_memory_behind(campaign: Campaign) -> None:
             counts = [2000 + rng.normal(0, 2, k).round() for k in ks]
             roll = 0.2 * np.sin(i * 0.01)
             g = np.array([0.0, np.sin(roll), np.cos(roll)])
-            est.update(t, counts, g, -0.5)
+            stamps = [t - 1_700_000 * r for r in range(len(ks))] if own_stamps else None
+            est.update(t, counts, g, -0.5, ring_t_ns=stamps)
 
     run(2000, 0)  # past the quiet window (3 s): the running phase
     assert est.phase == "running" and est.estimate.valid
     tracemalloc.start()
     run(2000, 2000)
     first, _ = tracemalloc.get_traced_memory()
-    run(20_000, 4000)
+    run(5000 if own_stamps else 20_000, 4000)
     after, _ = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     assert after - first < 20_000, (first, after)  # bytes: nothing grows with the samples
     assert np.isfinite(est.estimate.fy_n) and est.estimate.fy_se_n > 0
+    assert est.estimate.delay_ns == (10_000_000 if own_stamps else 0)

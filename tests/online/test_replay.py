@@ -10,9 +10,8 @@ the realistic default (rings in counts), the realistic one with rings in a press
   exactly (no play compensation, no drift line, no low-pass: the three non-causal steps) and
   the same quiet window, the first ring's forces agree to rounding (within 1e-4 of their
   spread, measured at most 8e-6: the look-back t - c in float64 ns) and the other ring's
-  (own electronics, own stamps, taken at the nearest first-ring sample) within 3 % of the
-  force's spread at every sample
-  (measured at most 2.2 %, counts passive-1; below 0.08 % on the absolute campaign).
+  (own electronics, own stamps, interpolated onto the first ring's as offline) within 3 %
+  of the force's std at every sample.
 - The whole offline result (the forces stage's files): the vehicle force's NRMSE against the
   offline one within the bar stated per campaign (docs/online.md gives the measured values).
 """
@@ -137,20 +136,10 @@ def test_the_shared_maths_gives_the_offline_forces(campaign: Any) -> None:
                 else:
                     other_ring = max(other_ring, float(err))
     # The other rings: the offline forces interpolate them onto the first ring's times
-    # (estimation.forces.onto_reference, issue 29); the online estimator still takes their
-    # nearest sample (docs/online.md). Bar 0.03 of the force's std; measured 0.36 (counts,
-    # float32) and 0.30 (absolute) at the worst sample. A strict expected failure: it fails
-    # the day the online form interpolates too.
-    if other_ring > 0.03:
-        pytest.xfail(
-            f"{kind}: the other rings differ by {other_ring:.2f} of their force's std (bar "
-            "0.03): offline interpolates them onto the reference times, online takes the "
-            "nearest sample (docs/online.md)"
-        )
-    raise AssertionError(
-        f"{kind}: the other rings now agree within {other_ring:.3f} of their std: "
-        "make this a plain assertion (<= 0.03)"
-    )
+    # (estimation.forces.onto_reference, issue 29), the online estimator too, two reference
+    # updates late (docs/online.md). Bar 0.03 of the force's std; measured 6.9e-5 (absolute,
+    # passive-1), against 0.30-0.36 when online took the nearest sample.
+    assert other_ring <= 0.03, (kind, other_ring)
 
 
 def test_the_whole_offline_result_within_the_stated_bar(campaign: Any) -> None:
