@@ -451,9 +451,8 @@ class OnlineEstimator:
         assert window is not None
         if self.phase == ZEROING and t > window[1]:
             self._close_window()
-        for r, st in enumerate(self.rings):
-            self._ok[st.cols] = False
-            self._res[st.cols] = 0.0
+        self._ok.fill(False)
+        self._res.fill(0.0)
         in_window = False
         for r, st in enumerate(self.rings):
             if self._new[r]:
@@ -658,7 +657,8 @@ class OnlineEstimator:
         all_valid = True
         for r, (st, row) in enumerate(zip(self.rings, rows, strict=True)):
             k = st.ring.n_modules
-            est.ring_n_valid[r] = int(round(float(row[N_VALID]))) if np.isfinite(row[N_VALID]) else 0
+            nv = float(row[N_VALID])
+            est.ring_n_valid[r] = int(round(nv)) if math.isfinite(nv) else 0
             ok = bool(np.isfinite(row[FY]) and np.isfinite(row[FZ]))
             est.ring_valid[r] = ok
             if not ok:

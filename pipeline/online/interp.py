@@ -63,8 +63,7 @@ class Held:
         t = self.t_ns[: self.size]
         rows = self.rows[: self.size]
         if self.size == 1:  # no bracket: the nearest rule alone
-            ok = abs(int(t[0]) - t_ns) <= period_ns
-            out[:] = rows[0] if ok else np.nan
+            out[:] = rows[0] if abs(int(t[0]) - t_ns) <= period_ns else np.nan
             return out
         nearest, ok = align_to(self._at, t, period_ns)
         out[:] = onto_reference(rows, self._at, t, nearest, ok, period_ns)[0]

@@ -6,9 +6,9 @@ The first ring's samples set the clock; another ring is given at its latest samp
 each of them, with its own stamp (what a robot has at that instant; the estimator steps it once
 per new sample and interpolates it onto the first ring's stamps two updates later, docs/online.md
 "Rings on their own electronics"), else it has no value. Where every ring shares the first
-ring's stamps they go in together, without the delay. Events (``quiet_start``, ``disturbance_start``) reach the estimator
-when their time
-has come, before the sample at or after it.
+ring's stamps they go in together, without the delay. Events (``quiet_start``,
+``disturbance_start``) reach the estimator when their time has come, before the sample at or
+after it.
 """
 
 from __future__ import annotations
