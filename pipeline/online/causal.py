@@ -205,3 +205,53 @@ class History:
                 return self.out
             i = j
         return self.out
+
+
+class QuietSums:
+    """The quiet window's running sums over the M modules of all rings: each module's mean and
+    the pairwise covariance of the readings sampled together, over the samples where both are
+    valid, about each module's own mean (the streaming form of
+    :func:`pipeline.physics.uncertainty.quiet_covariance`). Preallocated; O(M^2) a sample."""
+
+    def __init__(self, n_modules: int) -> None:
+        m = n_modules
+        self._sum = np.zeros(m)
+        self._xx = np.zeros((m, m))
+        self._x = np.zeros((m, m))  # sum of x_i over the samples where j is valid too
+        self._n = np.zeros((m, m))
+        self._outer = np.zeros((m, m))
+
+    def reset(self) -> None:
+        """Forget every sample (a window that restarts)."""
+        for a in (self._sum, self._xx, self._x, self._n):
+            a.fill(0.0)
+
+    def add(self, x: FloatArray, ok: FloatArray) -> None:
+        """One sample: readings ``x`` (M,) [Pa], 0 where not valid, and ``ok`` (M,) 1.0 where
+        valid, 0.0 elsewhere."""
+        self._sum += x
+        self._xx += np.outer(x, x, out=self._outer)
+        self._x += np.outer(x, ok, out=self._outer)
+        self._n += np.outer(ok, ok, out=self._outer)
+
+    def count(self) -> FloatArray:
+        """Valid samples per module (M,)."""
+        return np.diag(self._n).copy()
+
+    def mean(self) -> FloatArray:
+        """Each module's mean (M,) [Pa] (NaN without a sample)."""
+        n = self.count()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(n > 0, self._sum / n, np.nan)
+
+    def covariance(self) -> FloatArray:
+        """Sigma (M, M) [Pa^2]: sum (x_i - m_i)(x_j - m_j) / (n_ij - 1) over the n_ij samples
+        where both are valid; 0 with fewer than two (or where not finite)."""
+        mean = self.mean()
+        m_i, m_j = mean[:, None], mean[None, :]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cov = (self._xx - m_j * self._x - m_i * self._x.T + self._n * m_i * m_j) / (
+                self._n - 1.0
+            )
+        out: FloatArray = np.where((self._n >= 2) & np.isfinite(cov), cov, 0.0)
+        return out

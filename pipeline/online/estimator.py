@@ -35,6 +35,7 @@ from pipeline.online.causal import (
     CausalLowpass,
     History,
     PlayInverse,
+    QuietSums,
     StuckTracker,
     TrailingMean,
 )
@@ -42,7 +43,12 @@ from pipeline.online.interp import Held
 from pipeline.physics.failures import GAP_PERIODS
 from pipeline.physics.hydrostatics import ring_static_reading
 from pipeline.physics.lowpass import sos
-from pipeline.physics.uncertainty import RATE_WINDOW_S, force_weights
+from pipeline.physics.uncertainty import (
+    RATE_WINDOW_S,
+    force_weights,
+    reading_terms,
+    scaled_square,
+)
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -70,9 +76,11 @@ HOLD_UPDATES = 2
 ZEROING, RUNNING = "zeroing", "running"
 
 #: a ring's per-sample row (:class:`pipeline.online.interp.Held`): F_y, F_z [N], their
-#: variances [N^2], the per-sample part of each (U3-U5), the valid modules, then the fit's
-#: weights of F_y and of F_z (K each) [N/Pa]
-FY, FZ, VAR, PER, N_VALID, WEIGHTS = 0, 1, 2, 4, 6, 7
+#: variances [N^2], the per-sample parts independent between modules (U3, U5) [N^2], each
+#: force's rate through the static readings (U4's, [N/s]: the clock error is shared by the
+#: rings, so a vehicle adds these before squaring), the valid modules, then the fit's weights
+#: of F_y and of F_z (K each) [N/Pa]
+FY, FZ, VAR, PER, LAT, N_VALID, WEIGHTS = 0, 1, 2, 4, 6, 8, 9
 
 
 @dataclass
@@ -144,6 +152,7 @@ class _Ring:
     history: History
     dp: FloatArray = field(init=False)
     static: FloatArray = field(init=False)
+    residual: FloatArray = field(init=False)  # dP - dP_s, before the low-pass [Pa]
     dyn: FloatArray = field(init=False)
     valid: BoolArray = field(init=False)
     feed: BoolArray = field(init=False)
@@ -163,7 +172,7 @@ class _Ring:
 
     def __post_init__(self) -> None:
         k = self.ring.n_modules
-        for name in ("dp", "static", "dyn", "offset_pa", "dp_quiet", "h_quiet", "rate"):
+        for name in ("dp", "static", "residual", "dyn", "offset_pa", "dp_quiet", "h_quiet", "rate"):
             setattr(self, name, np.zeros(k))
         self.valid = np.zeros(k, dtype=bool)
         self.feed = np.zeros(k, dtype=bool)
@@ -324,14 +333,17 @@ class OnlineEstimator:
             start += k
         m_total = start
         self._m = m_total
-        # quiet-window sums over all modules (offsets and their covariance, U1/U2)
-        self._q_sum = np.zeros(m_total)
+        # quiet-window sums over all modules: the readings the forces are made of (after the
+        # low-pass, if any) give the noise covariance (U1), as offline; the offsets are means
+        # of the readings before it, as offline, and their covariance (U2) is the unfiltered
+        # readings' over n (the same sums where there is no low-pass)
+        self._quiet = QuietSums(m_total)
+        self._res = np.zeros(m_total)
+        self._raw = np.zeros(m_total)
+        filtered = sections is not None
+        self._quiet_raw = QuietSums(m_total) if filtered else self._quiet
         self._q_dp = np.zeros(m_total)
         self._q_h = np.zeros(m_total)
-        self._q_xx = np.zeros((m_total, m_total))
-        self._q_n = np.zeros((m_total, m_total))
-        self._q_x = np.zeros((m_total, m_total))  # sum of x_i over samples where j is valid
-        self._res = np.zeros(m_total)
         self._ok = np.zeros(m_total)
         self.sigma_q = np.zeros((m_total, m_total))
         self._sigma_off = np.zeros((m_total, m_total))
@@ -339,11 +351,10 @@ class OnlineEstimator:
         self._tmp = np.zeros(m_total)
         self._t_first: int | None = None
         self._from_events = False
-        self._outer = np.zeros((m_total, m_total))
         self._n = 0
-        self._lat_se = (
-            errors.latency_rms_error_s(corrections.clock_offset_s or None) if errors else 0.0
-        )
+        # the clock offset applied (0: none, the estimate within two SEs of zero): its
+        # difference from the estimate is an error too, as offline (CalibrationErrors)
+        self._lat_se = errors.latency_rms_error_s(corrections.clock_offset_s) if errors else 0.0
         self.phase = ZEROING
         self.period_ns = 1e9 / self.sample_rate_hz
         # own ring stamps (fixed by the first update): the reference sample is held one update
@@ -453,6 +464,7 @@ class OnlineEstimator:
             self._close_window()
         self._ok.fill(False)
         self._res.fill(0.0)
+        self._raw.fill(0.0)
         in_window = False
         for r, st in enumerate(self.rings):
             if self._new[r]:
@@ -498,6 +510,7 @@ class OnlineEstimator:
             self._close_window()
         self._ok.fill(False)
         self._res.fill(0.0)
+        self._raw.fill(0.0)
         self._accumulate(self._take(st, t, counts, self._window))
 
     def _take(self, st: _Ring, t_r: int, counts: npt.ArrayLike, window: tuple[int, int]) -> bool:
@@ -507,6 +520,7 @@ class OnlineEstimator:
         # each ring's samples inside the window by its own stamp (offline: window.mask)
         if inside:
             self._res[st.cols] = np.where(st.valid, st.dyn, 0.0)
+            self._raw[st.cols] = np.where(st.valid, st.residual, 0.0)
             self._ok[st.cols] = st.valid
             self._q_dp[st.cols] += np.where(st.valid, st.dp, 0.0)
             self._q_h[st.cols] += np.where(st.valid, st.play.removed, 0.0)
@@ -522,10 +536,9 @@ class OnlineEstimator:
     def _accumulate(self, in_window: bool) -> None:
         """The quiet window's sums over the modules sampled together (``_res``, ``_ok``)."""
         if in_window:
-            self._q_sum += self._res
-            self._q_xx += np.outer(self._res, self._res, out=self._outer)
-            self._q_x += np.outer(self._res, self._ok, out=self._outer)
-            self._q_n += np.outer(self._ok, self._ok, out=self._outer)
+            self._quiet.add(self._res, self._ok)
+            if self._quiet_raw is not self._quiet:
+                self._quiet_raw.add(self._raw, self._ok)
 
     def flush(self) -> Estimate:
         """The estimate of the oldest reference sample still held (own ring stamps), from the
@@ -577,10 +590,14 @@ class OnlineEstimator:
         st.static += st.static_c
         np.isfinite(st.static, out=st.valid)
         st.valid &= st.feed
-        np.subtract(st.dp, st.static, out=st.dyn)
+        np.subtract(st.dp, st.static, out=st.residual)
+        np.copyto(st.dyn, st.residual)
+        if st.lowpass is not None:
+            # from the first sample on, the quiet window's too (its noise covariance is the
+            # filtered readings', as offline); linear with unit DC gain, so filtering the
+            # residual and then removing the offset is filtering dP - dP_s - o
+            st.dyn[:] = st.lowpass.step(st.residual, st.valid)
         st.dyn -= st.offset_pa
-        if st.lowpass is not None and self.phase == RUNNING:
-            st.dyn[:] = st.lowpass.step(st.dyn, st.valid)
         # static rate over RATE_WINDOW_S, backwards (the latency term)
         st.static_hist[:-1] = st.static_hist[1:]
         st.static_hist[-1] = st.static
@@ -588,24 +605,18 @@ class OnlineEstimator:
         st.rate *= self.sample_rate_hz / self._rate_n
 
     def _reset_sums(self) -> None:
-        for a in (self._q_sum, self._q_dp, self._q_h, self._q_xx, self._q_n, self._q_x):
+        self._quiet.reset()
+        self._quiet_raw.reset()
+        for a in (self._q_dp, self._q_h):
             a.fill(0.0)
 
     def _close_window(self) -> None:
         """Freeze the offsets and the quiet covariance; precompute the masks' variances."""
+        n = self._quiet.count()
+        mean = self._quiet_raw.mean()  # the offsets: means of the unfiltered readings
+        self.sigma_q = self._quiet.covariance()
         with np.errstate(invalid="ignore", divide="ignore"):
-            n = np.diag(self._q_n).copy()
-            mean = np.where(n > 0, self._q_sum / n, np.nan)
-            # over the samples where both are valid, about each module's own quiet mean (as
-            # pipeline.physics.uncertainty.quiet_covariance): sum (x_i - m_i)(x_j - m_j)
-            m_i, m_j = mean[:, None], mean[None, :]
-            cov = (self._q_xx - m_j * self._q_x - m_i * self._q_x.T + self._q_n * m_i * m_j) / (
-                self._q_n - 1.0
-            )
-        self.sigma_q = np.where(self._q_n >= 2, cov, 0.0)
-        self.sigma_q = np.where(np.isfinite(self.sigma_q), self.sigma_q, 0.0)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            so = self.sigma_q / np.sqrt(np.outer(n, n))
+            so = self._quiet_raw.covariance() / np.sqrt(np.outer(n, n))
         self._sigma_off = np.where(np.isfinite(so), so, 0.0)
         for st in self.rings:
             k_n = n[st.cols]
@@ -642,10 +653,16 @@ class OnlineEstimator:
         row[FY], row[FZ] = float(wy @ x), float(wz @ x)
         row[WEIGHTS : WEIGHTS + k] = wy
         row[WEIGHTS + k : WEIGHTS + 2 * k] = wz
+        # the forces stage's per-sample terms (pipeline.physics.uncertainty.reading_terms)
+        cal_sq = scaled_square(st.dp - st.dp_quiet, st.slope_rel_se)
+        hyst_sq = scaled_square(st.play.removed - st.h_quiet, st.hyst_rel_se)
+        rate = np.where(np.isfinite(st.rate), st.rate, 0.0)
         for i, (w, base) in enumerate(((wy, st.var_y[code]), (wz, st.var_z[code]))):
-            per = self._per_sample_var(st, w)
-            row[VAR + i] = base + per
+            cal, lat, hyst = reading_terms(w, cal_sq, rate, hyst_sq)
+            per = float(cal + hyst)
+            row[VAR + i] = base + per + float(lat) ** 2 * self._lat_se**2
             row[PER + i] = per
+            row[LAT + i] = float(lat)
 
     def _assemble(self, rows: Sequence[FloatArray]) -> None:
         """The estimate from each ring's row at one instant (its own sample's, or the chord of
@@ -654,6 +671,7 @@ class OnlineEstimator:
         self._w_v.fill(0.0)
         fy_v = fz_v = 0.0
         var_v = [0.0, 0.0]
+        lat_v = [0.0, 0.0]
         all_valid = True
         for r, (st, row) in enumerate(zip(self.rings, rows, strict=True)):
             k = st.ring.n_modules
@@ -675,8 +693,9 @@ class OnlineEstimator:
             # max(., 0): a noise-free quiet window's covariance rounds to -1e-17
             est.ring_fy_se_n[r] = math.sqrt(max(float(row[VAR]), 0.0))
             est.ring_fz_se_n[r] = math.sqrt(max(float(row[VAR + 1]), 0.0))
-            var_v[0] += float(row[PER])  # the per-module terms add over rings
-            var_v[1] += float(row[PER + 1])
+            for i in range(2):
+                var_v[i] += float(row[PER + i])  # the per-module terms add over rings
+                lat_v[i] += float(row[LAT + i])  # the rates, before squaring
         est.valid = all_valid
         if not all_valid:
             est.fy_n = est.fz_n = est.fy_se_n = est.fz_se_n = math.nan
@@ -686,7 +705,8 @@ class OnlineEstimator:
             w = self._w_v[i]
             np.dot(self.sigma_q + self._sigma_off, w, out=self._tmp)
             base = float(w @ self._tmp)
-            se = math.sqrt(max(base + var_v[i] + self._vehicle_floor(w), 0.0))
+            lat = lat_v[i] ** 2 * self._lat_se**2
+            se = math.sqrt(max(base + var_v[i] + lat + self._vehicle_floor(w), 0.0))
             if i == 0:
                 est.fy_se_n = se
             else:
@@ -698,12 +718,3 @@ class OnlineEstimator:
             ws = w[st.cols]
             tot += float((ws * ws) @ np.where(np.isfinite(st.hyst_floor), st.hyst_floor, 0.0))
         return tot
-
-    def _per_sample_var(self, st: _Ring, w: FloatArray) -> float:
-        """The calibration (U3), latency (U4) and engaged-play hysteresis (U5) terms [N^2]."""
-        dq = (st.dp - st.dp_quiet) * st.slope_rel_se
-        cal = float(np.nansum(w * w * dq * dq))
-        lat = float(np.nansum(w * st.rate)) ** 2 * self._lat_se**2
-        hq = (st.play.removed - st.h_quiet) * st.hyst_rel_se
-        hyst = float(np.nansum(w * w * hq * hq))
-        return cal + lat + hyst

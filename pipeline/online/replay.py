@@ -5,8 +5,9 @@ long each update took (docs/online.md "Replay").
 The first ring's samples set the clock; another ring is given at its latest sample at or before
 each of them, with its own stamp (what a robot has at that instant; the estimator steps it once
 per new sample and interpolates it onto the first ring's stamps two updates later, docs/online.md
-"Rings on their own electronics"), else it has no value. Where every ring shares the first
-ring's stamps they go in together, without the delay. Events (``quiet_start``,
+"Rings on their own electronics"), else it has no value; at the log's end, its first sample
+after the first ring's last goes in before the held estimates are flushed. Where every ring
+shares the first ring's stamps they go in together, without the delay. Events (``quiet_start``,
 ``disturbance_start``) reach the estimator when their time has come, before the sample at or
 after it.
 """
@@ -109,6 +110,8 @@ def replay(
         spent[i] = time.perf_counter_ns() - a
         if est.ready:
             _record(est, t_ref, i, names, cols, valid, each)
+    if n and own:
+        _after_last(estimator, rings, maps)
     while n and own:
         last = estimator.flush()
         if not last.ready:
@@ -128,13 +131,33 @@ def _earlier(
     """The samples of the rings after the first that fall between the latest ones given at
     reference samples i - 1 and i (two within one period): each in on its own."""
     for r in range(1, len(rings)):
-        rd, (idx, ok) = rings[r], maps[r]
+        idx, ok = maps[r]
         first = int(idx[i - 1]) + 1 if ok[i - 1] else 0
-        for j in range(first, int(idx[i]) if ok[i] else 0):
-            good = bool(rd.pose_valid[j])
-            g = rd.g_b[j] if good else np.full(3, np.nan)
-            h = float(rd.height_m[j]) if good and rd.height_m is not None else math.nan
-            estimator.ring_sample(r, int(rd.t_ns[j]), rd.counts[j], g, h)
+        _ring_samples(estimator, rings[r], r, range(first, int(idx[i]) if ok[i] else 0))
+
+
+def _after_last(
+    estimator: OnlineEstimator,
+    rings: Sequence[RingData],
+    maps: Sequence[tuple[IntArray, npt.NDArray[np.bool_]]],
+) -> None:
+    """Each ring after the first: its first sample stamped after the first ring's last one,
+    in on its own before the held estimates are flushed. It closes the chord (I1) of the last
+    reference sample, as offline (without it the last estimate took the nearest sample, 0.20
+    of the force's std off the offline one on a counts trial); later ones change nothing."""
+    for r in range(1, len(rings)):
+        idx, ok = maps[r]
+        first = int(idx[-1]) + 1 if ok[-1] else 0
+        _ring_samples(estimator, rings[r], r, range(first, min(first + 1, rings[r].t_ns.size)))
+
+
+def _ring_samples(estimator: OnlineEstimator, rd: RingData, r: int, js: range) -> None:
+    """Ring ``r``'s samples ``js`` through :meth:`OnlineEstimator.ring_sample`."""
+    for j in js:
+        good = bool(rd.pose_valid[j])
+        g = rd.g_b[j] if good else np.full(3, np.nan)
+        h = float(rd.height_m[j]) if good and rd.height_m is not None else math.nan
+        estimator.ring_sample(r, int(rd.t_ns[j]), rd.counts[j], g, h)
 
 
 def _latest(t_ref: IntArray, t: IntArray) -> tuple[IntArray, npt.NDArray[np.bool_]]:

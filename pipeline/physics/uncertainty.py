@@ -195,10 +195,7 @@ class ErrorModel:
     @cached_property
     def calibration_sq(self) -> FloatArray:
         """((dP_k - mean_q dP_k) se_s / s)^2 per sample and module, NaN as 0 [Pa^2]."""
-        part = self.dp_from_quiet * self.slope_rel_se[None, :]
-        part = np.where(np.isfinite(part), part, 0.0)
-        out: FloatArray = part * part
-        return out
+        return scaled_square(self.dp_from_quiet, self.slope_rel_se[None, :])
 
     @cached_property
     def rate(self) -> FloatArray:
@@ -212,10 +209,44 @@ class ErrorModel:
         without compensation."""
         if self.hysteresis_rel_se is None or self.hysteresis_from_quiet is None:
             return None
-        part = self.hysteresis_from_quiet * self.hysteresis_rel_se[None, :]
-        part = np.where(np.isfinite(part), part, 0.0)
-        out: FloatArray = part * part
-        return out
+        return scaled_square(self.hysteresis_from_quiet, self.hysteresis_rel_se[None, :])
+
+
+def scaled_square(from_quiet: FloatArray, rel_se: FloatArray) -> FloatArray:
+    """(x - mean_q x)^2 (se / value)^2, NaN as 0 [Pa^2]: a reading's calibration (U3, x = dP,
+    se_s / s) or engaged-play (U5, x = h, se_w / w) variance, per sample and module (any
+    shape that broadcasts; one sample (K,) for the online estimator)."""
+    part = from_quiet * rel_se
+    part = np.where(np.isfinite(part), part, 0.0)
+    out: FloatArray = part * part
+    return out
+
+
+def reading_terms(
+    w: FloatArray,
+    calibration_sq: FloatArray,
+    rate: FloatArray,
+    hysteresis_sq: FloatArray | None = None,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The per-sample terms of the force ``w . dP_dyn`` (module docstring 3-5), over the last
+    axis: shapes (..., K) in, (...) out; the forces stage passes every sample (T, K), the
+    online estimator one (K,).
+
+    Returns:
+        the calibration variance ``sum_k w_k^2 calibration_sq_k`` (U3) [N^2], the force's
+        rate through the static readings ``sum_k w_k d dP_s,k / dt`` [N/s], whose square
+        times se_tau^2 is the latency variance (U4; the clock error is shared by all modules
+        of all rings: a vehicle adds its rings' rates before squaring), and the engaged-play
+        variance ``sum_k w_k^2 hysteresis_sq_k`` (U5) [N^2] (0 without compensation).
+        ``calibration_sq``, ``hysteresis_sq``: :func:`scaled_square`; ``rate`` [Pa/s], NaN
+        as 0.
+    """
+    w2 = w * w
+    calibration = np.einsum("...k,...k->...", w2, calibration_sq)
+    latency = np.einsum("...k,...k->...", w, rate)
+    if hysteresis_sq is None:
+        return calibration, latency, np.zeros_like(calibration)
+    return calibration, latency, np.einsum("...k,...k->...", w2, hysteresis_sq)
 
 
 @dataclass(frozen=True)
@@ -412,11 +443,14 @@ def force_variance(
         w_t = w_all if pattern is None else w_all[pattern]
         noise = quadratic_form(w_t * noise_scale, model.sigma_q)
     w2 = w * w
-    calibration = np.einsum("tk,tk->t", w2, model.calibration_sq[:, cols])
-    latency = np.einsum("tk,tk->t", w, model.rate[:, cols]) ** 2 * model.latency_se_s**2
-    hyst = np.zeros(w.shape[0])
-    if model.hysteresis_sq is not None:
-        hyst = hyst + np.einsum("tk,tk->t", w2, model.hysteresis_sq[:, cols])
+    h_sq = model.hysteresis_sq
+    calibration, lat, hyst = reading_terms(
+        w,
+        model.calibration_sq[:, cols],
+        model.rate[:, cols],
+        None if h_sq is None else h_sq[:, cols],
+    )
+    latency = lat**2 * model.latency_se_s**2
     hyst_floor = np.zeros(w.shape[0])
     if model.hysteresis_floor_var is not None:
         floor = model.hysteresis_floor_var[cols]

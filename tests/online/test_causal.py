@@ -15,12 +15,14 @@ from pipeline.online.causal import (
     CausalLowpass,
     History,
     PlayInverse,
+    QuietSums,
     StuckTracker,
     TrailingMean,
 )
 from pipeline.physics import hysteresis as hy
 from pipeline.physics.failures import GAP_PERIODS, stuck_mask
 from pipeline.physics.lowpass import sos
+from pipeline.physics.uncertainty import quiet_covariance
 
 
 @settings(max_examples=25, deadline=None)
@@ -111,3 +113,26 @@ def test_history_interpolates_like_np_interp_and_holds_the_newest() -> None:
     np.testing.assert_array_equal(h.at(float(t[-1] + 5), 1e9), [*g[-1], 19.0])
     assert np.isnan(h.at(float(t[0] - 1), 1e9)).all()  # older than the history holds
     assert np.isnan(h.at(q, 5e6)).all()  # across a gap wider than allowed
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_quiet_sums_give_the_offline_quiet_covariance(seed: int) -> None:
+    """Sample by sample, the covariance and means the forces stage computes over the window."""
+    rng = np.random.default_rng(seed)
+    n, m = int(rng.integers(3, 80)), 5
+    mix = rng.normal(size=(m, m))
+    x = rng.normal(size=(n, m)) @ mix + rng.normal(0, 50, m)
+    ok = rng.random((n, m)) > 0.2
+    ok[:, 4] = False  # a module without a valid sample
+    q = QuietSums(m)
+    q.add(np.full(m, 7.0), np.ones(m))
+    q.reset()  # a window restarted: the sample before is forgotten
+    for i in range(n):
+        q.add(np.where(ok[i], x[i], 0.0), ok[i].astype(np.float64))
+    want = quiet_covariance(np.where(ok, x, np.nan), ok, np.ones(n, dtype=bool))
+    np.testing.assert_allclose(q.covariance(), want, rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(q.count(), ok.sum(axis=0))
+    with np.errstate(invalid="ignore"):
+        mean = np.nanmean(np.where(ok, x, np.nan), axis=0)
+    np.testing.assert_allclose(q.mean(), mean, rtol=1e-12)

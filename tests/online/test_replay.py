@@ -178,21 +178,10 @@ def test_the_shared_maths_gives_the_offline_forces(campaign: Any) -> None:
                     other_ring = max(other_ring, float(err))
     # The other rings: the offline forces interpolate them onto the first ring's times
     # (estimation.forces.onto_reference, issue 29), the online estimator too, two reference
-    # updates late (docs/online.md). Bar 0.03 of the force's std; measured 6.9e-5 on the
-    # absolute campaign, 0.20 on counts (was 0.30-0.36 with the nearest sample): an open
-    # item there, a strict expected failure that fails the day it holds.
-    if kind == "absolute":
-        assert other_ring <= 0.03, (kind, other_ring)
-        return
-    if other_ring > 0.03:
-        pytest.xfail(
-            f"{kind}: the other rings differ by {other_ring:.2f} of their force's std (bar "
-            "0.03; 0.20 measured on counts, seed 0): open after the online interpolation"
-        )
-    raise AssertionError(
-        f"{kind}: the other rings now agree within {other_ring:.3f} of their std: "
-        "make this a plain assertion (<= 0.03)"
-    )
+    # updates late (docs/online.md). Measured on seed 0 at most 1.5e-4 of the force's std
+    # (counts; 0.20 at a log's last sample before the replay gave the other ring's next
+    # sample before the flush, 0.30-0.36 with the nearest sample).
+    assert other_ring <= 0.03, (kind, other_ring)
 
 
 def test_the_whole_offline_result_within_the_stated_bar(
@@ -200,7 +189,6 @@ def test_the_whole_offline_result_within_the_stated_bar(
 ) -> None:
     kind, root, camp = campaign
     worst = 0.0
-    se_misses: list[str] = []
     for tr in camp.trials:
         r = replayed(tr.name)
         rings, got = r.rings, r.columns
@@ -212,22 +200,12 @@ def test_the_whole_offline_result_within_the_stated_bar(
             assert both.sum() > 0.6 * np.isfinite(b).sum(), (kind, tr.name, c)
             worst = max(worst, nrmse(got[c][both], b[both]))
         se = got["fy_se_n"] / want["fy_se_n"].to_numpy()
-        # the online standard error leaves out the unmodelled-field and alignment terms
+        # the online standard error leaves out the unmodelled-field and alignment terms; its
+        # noise term is the covariance of the readings after the causal low-pass, as offline
+        # after the zero-phase one (the raw readings' made it 1.69 on absolute passive-1)
         ratio = float(np.nanmedian(se))
-        if kind == "absolute" and 1.5 <= ratio < 2.0:
-            se_misses.append(f"{tr.name} {ratio:.2f}")
-        else:
-            assert 0.5 < ratio < 1.5, (kind, tr.name, ratio)
+        assert 0.5 < ratio < 1.5, (kind, tr.name, ratio)
     assert worst <= WHOLE_BARS[kind], (kind, worst)
-    if se_misses:
-        # measured after issue 23's U5'/U2' and the width fit of this round (seed 0, 0.2
-        # scale): passive-1 1.69; the offline budget there is 0.288 N, 0.231 N of it the
-        # not-identified widths' floor; cause of the online excess not found yet
-        pytest.xfail(
-            "absolute: online fy SE over offline's by a median of "
-            + ", ".join(se_misses)
-            + " (bar 0.5-1.5)"
-        )
 
 
 def test_the_failing_module_is_dropped_online(

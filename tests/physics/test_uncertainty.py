@@ -24,6 +24,8 @@ from pipeline.physics.uncertainty import (
     force_variance,
     force_weights,
     quiet_covariance,
+    reading_terms,
+    scaled_square,
 )
 
 GAMMA = np.array([np.pi / 6 * (2 * k + 1) for k in range(6)])
@@ -110,6 +112,40 @@ def test_variance_by_pattern_equals_the_per_sample_variance() -> None:
         np.testing.assert_allclose(getattr(got, part), getattr(want, part), rtol=1e-12)
         np.testing.assert_allclose(getattr(own, part), getattr(ring, part), rtol=1e-12)
     assert np.isnan(got.total[pattern == 2]).all() and np.isfinite(got.total[pattern < 2]).all()
+
+
+def test_reading_terms_of_one_sample_are_force_variances_row() -> None:
+    """The online estimator calls reading_terms on one sample (K,): the same numbers as the
+    forces stage's force_variance at that sample, written out as sums here."""
+    rng = np.random.default_rng(7)
+    t, k = 40, 6
+    w = rng.normal(size=(t, k))
+    dq, rate, hq = rng.normal(0, 20, (t, k)), rng.normal(0, 5, (t, k)), rng.normal(0, 2, (t, k))
+    dq[3, 2] = np.nan  # a reading without a value counts 0
+    rel, h_rel = np.full(k, 0.01), np.full(k, 0.1)
+    model = _model(
+        t,
+        k,
+        slope_rel_se=rel,
+        dp_from_quiet=dq,
+        static_rate=rate,
+        latency_se_s=1e-3,
+        hysteresis_rel_se=h_rel,
+        hysteresis_from_quiet=hq,
+    )
+    var = force_variance(w, model)
+    for i in (0, 3, 17):
+        cal, lat, hyst = reading_terms(
+            w[i], scaled_square(dq[i], rel), rate[i], scaled_square(hq[i], h_rel)
+        )
+        want_cal = sum(
+            w[i, j] ** 2 * (dq[i, j] * rel[j]) ** 2 for j in range(k) if np.isfinite(dq[i, j])
+        )
+        assert cal == pytest.approx(want_cal, rel=1e-12) and cal == var.calibration[i]
+        assert lat == pytest.approx(sum(w[i] * rate[i]), rel=1e-12)
+        assert lat**2 * 1e-6 == var.latency[i]
+        assert hyst == pytest.approx(sum(w[i] ** 2 * (hq[i] * h_rel) ** 2), rel=1e-12)
+        assert hyst == var.hysteresis[i]
 
 
 def test_correlated_noise_propagates_as_w_sigma_w() -> None:
