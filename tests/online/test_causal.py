@@ -133,6 +133,6 @@ def test_quiet_sums_give_the_offline_quiet_covariance(seed: int) -> None:
     want = quiet_covariance(np.where(ok, x, np.nan), ok, np.ones(n, dtype=bool))
     np.testing.assert_allclose(q.covariance(), want, rtol=1e-9, atol=1e-9)
     np.testing.assert_array_equal(q.count(), ok.sum(axis=0))
-    with np.errstate(invalid="ignore"):
-        mean = np.nanmean(np.where(ok, x, np.nan), axis=0)
-    np.testing.assert_allclose(q.mean(), mean, rtol=1e-12)
+    mean = np.where(ok, x, 0.0).sum(axis=0)[:4] / ok.sum(axis=0)[:4]
+    np.testing.assert_allclose(q.mean()[:4], mean, rtol=1e-12)
+    assert np.isnan(q.mean()[4])
