@@ -55,8 +55,10 @@ CAMPAIGNS = {
 }
 
 #: vehicle-force NRMSE bars against the forces stage's files, per campaign [-], outside the
-#: first stuck_window_s of a failure; measured on seed 0 (docs/online.md), F_y: counts and
-#: float32 2.8-15.5 %, absolute (its causal low-pass) 28-58 %
+#: first stuck_window_s of a failure; measured on seed 0 (docs/online.md): counts and float32
+#: F_y 1.8-14.6 %, F_z 3.4-17.5 %; absolute (its causal low-pass) F_y 15.7-19.5 %, F_z
+#: 19.6-36.9 % (F_y 28-58 % as measured last round, before the low-pass ran from the first
+#: sample; not measured apart from the other changes since)
 WHOLE_BARS = {"counts": 0.20, "float32": 0.20, "absolute": 0.70}
 
 
