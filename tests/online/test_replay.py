@@ -10,9 +10,8 @@ the realistic default (rings in counts), the realistic one with rings in a press
   exactly (no play compensation, no drift line, no low-pass: the three non-causal steps) and
   the same quiet window, the first ring's forces agree to rounding (within 1e-4 of their
   spread, measured at most 8e-6: the look-back t - c in float64 ns) and the other ring's
-  (own electronics, own stamps, taken at the nearest first-ring sample) within 3 % of the
-  force's spread at every sample
-  (measured at most 2.2 %, counts passive-1; below 0.08 % on the absolute campaign).
+  (own electronics, own stamps, interpolated onto the first ring's as offline) within 3 %
+  of the force's std at every sample.
 - The whole offline result (the forces stage's files): the vehicle force's NRMSE against the
   offline one within the bar stated per campaign (docs/online.md gives the measured values).
 """
@@ -56,8 +55,10 @@ CAMPAIGNS = {
 }
 
 #: vehicle-force NRMSE bars against the forces stage's files, per campaign [-], outside the
-#: first stuck_window_s of a failure; measured on seed 0 (docs/online.md), F_y: counts and
-#: float32 2.8-15.5 %, absolute (its causal low-pass) 28-58 %
+#: first stuck_window_s of a failure; measured on seed 0 (docs/online.md): counts and float32
+#: F_y 1.8-14.6 %, F_z 3.4-17.5 %; absolute (its causal low-pass) F_y 15.7-19.5 %, F_z
+#: 19.6-36.9 % (F_y 28-58 % as measured last round, before the low-pass ran from the first
+#: sample; not measured apart from the other changes since)
 WHOLE_BARS = {"counts": 0.20, "float32": 0.20, "absolute": 0.70}
 
 
@@ -178,20 +179,11 @@ def test_the_shared_maths_gives_the_offline_forces(campaign: Any) -> None:
                 else:
                     other_ring = max(other_ring, float(err))
     # The other rings: the offline forces interpolate them onto the first ring's times
-    # (estimation.forces.onto_reference, issue 29); the online estimator still takes their
-    # nearest sample (docs/online.md). Bar 0.03 of the force's std; measured 0.36 (counts,
-    # float32) and 0.30 (absolute) at the worst sample. A strict expected failure: it fails
-    # the day the online form interpolates too.
-    if other_ring > 0.03:
-        pytest.xfail(
-            f"{kind}: the other rings differ by {other_ring:.2f} of their force's std (bar "
-            "0.03): offline interpolates them onto the reference times, online takes the "
-            "nearest sample (docs/online.md)"
-        )
-    raise AssertionError(
-        f"{kind}: the other rings now agree within {other_ring:.3f} of their std: "
-        "make this a plain assertion (<= 0.03)"
-    )
+    # (estimation.forces.onto_reference, issue 29), the online estimator too, two reference
+    # updates late (docs/online.md). Measured on seed 0 at most 1.5e-4 of the force's std
+    # (counts; 0.20 at a log's last sample before the replay gave the other ring's next
+    # sample before the flush, 0.30-0.36 with the nearest sample).
+    assert other_ring <= 0.03, (kind, other_ring)
 
 
 def test_the_whole_offline_result_within_the_stated_bar(
@@ -199,7 +191,6 @@ def test_the_whole_offline_result_within_the_stated_bar(
 ) -> None:
     kind, root, camp = campaign
     worst = 0.0
-    se_misses: list[str] = []
     for tr in camp.trials:
         r = replayed(tr.name)
         rings, got = r.rings, r.columns
@@ -211,22 +202,12 @@ def test_the_whole_offline_result_within_the_stated_bar(
             assert both.sum() > 0.6 * np.isfinite(b).sum(), (kind, tr.name, c)
             worst = max(worst, nrmse(got[c][both], b[both]))
         se = got["fy_se_n"] / want["fy_se_n"].to_numpy()
-        # the online standard error leaves out the unmodelled-field and alignment terms
+        # the online standard error leaves out the unmodelled-field and alignment terms; its
+        # noise term is the covariance of the readings after the causal low-pass, as offline
+        # after the zero-phase one (the raw readings' made it 1.69 on absolute passive-1)
         ratio = float(np.nanmedian(se))
-        if kind == "absolute" and 1.5 <= ratio < 2.0:
-            se_misses.append(f"{tr.name} {ratio:.2f}")
-        else:
-            assert 0.5 < ratio < 1.5, (kind, tr.name, ratio)
+        assert 0.5 < ratio < 1.5, (kind, tr.name, ratio)
     assert worst <= WHOLE_BARS[kind], (kind, worst)
-    if se_misses:
-        # measured after issue 23's U5'/U2' and the width fit of this round (seed 0, 0.2
-        # scale): passive-1 1.69; the offline budget there is 0.288 N, 0.231 N of it the
-        # not-identified widths' floor; cause of the online excess not found yet
-        pytest.xfail(
-            "absolute: online fy SE over offline's by a median of "
-            + ", ".join(se_misses)
-            + " (bar 0.5-1.5)"
-        )
 
 
 def test_the_failing_module_is_dropped_online(
