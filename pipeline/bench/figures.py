@@ -1,0 +1,108 @@
+"""Benchmark: writing a figure's PNG and SVG laid out once against laid out for each format.
+
+The figures are the three pressure figures (Supp. Fig. 6a/b/c, :mod:`pipeline.report.
+pressure_figure`) of a two-ring, six-module trial of :data:`DURATION_S` at :data:`RATE_HZ`,
+the costliest figure recipe per figure. The contender is :func:`pipeline.report.style.
+figure_formats` (what :func:`~pipeline.report.style.save_figure` writes with: constrained layout
+once, for the PNG; the SVG drawn with those positions); the baseline renders each format with
+its own savefig (:func:`~pipeline.report.style.figure_bytes` twice: the layout runs for each).
+Both render the same freshly built figures; the values are CPU seconds (``time.process_time``:
+the machine is shared, a wall time would measure the other load), best of :data:`REPEAT`. The
+note says whether the PNGs are byte-identical (they must be: the PNG's savefig is the same).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from pipeline.bench import Result
+from pipeline.report.pressure_figure import build_figures
+from pipeline.report.style import figure_bytes, figure_formats
+
+#: trial length [s] and ring sampling rate [Hz] of the benchmark's table
+DURATION_S = 30.0
+RATE_HZ = 200.0
+#: rings and modules per ring
+RINGS = ("ring1", "ring2")
+MODULES = 6
+REPEAT = 3
+
+
+def table(seed: int = 0) -> pd.DataFrame:
+    """A dynamic table of the columns the pressure figures read: smooth plate-driven pressures
+    with sensor noise [Pa], every sample valid, azimuths evenly spread."""
+    rng = np.random.default_rng(seed)
+    n = int(DURATION_S * RATE_HZ)
+    t_ns = np.arange(n, dtype=np.int64) * int(1e9 / RATE_HZ)
+    t_s = t_ns * 1e-9
+    parts = []
+    for ring in RINGS:
+        for k in range(1, MODULES + 1):
+            gamma = np.pi / MODULES * (2 * k - 1)
+            static = 40.0 * np.cos(gamma) + 2.0 * t_s / DURATION_S
+            dynamic = 15.0 * np.sin(2 * np.pi * 0.5 * t_s + gamma) + rng.normal(0.0, 1.0, n)
+            offset = 3.0 * k - 10.0
+            parts.append(
+                pd.DataFrame(
+                    {
+                        "t_ns": t_ns,
+                        "ring": ring,
+                        "module": k,
+                        "gamma_rad": gamma,
+                        "dp_pa": static + offset + dynamic,
+                        "static_dp_pa": static,
+                        "dynamic_dp_pa": dynamic,
+                        "valid": True,
+                    }
+                )
+            )
+    return pd.concat(parts, ignore_index=True)
+
+
+def _layout_twice(fig: plt.Figure) -> dict[str, bytes]:
+    return {fmt: figure_bytes(fig, fmt) for fmt in ("png", "svg")}
+
+
+def _render_all(
+    frame: pd.DataFrame, render: Callable[[plt.Figure], dict[str, bytes]]
+) -> tuple[float, list[dict[str, bytes]]]:
+    """Best CPU time [s] of rendering every figure of ``frame`` (fresh figures each repeat;
+    building them is not timed) and the last repeat's bytes."""
+    quiet = (int(frame["t_ns"].iloc[0]), int(frame["t_ns"].iloc[0] + 2e9))
+    best = float("inf")
+    out: list[dict[str, bytes]] = []
+    for _ in range(REPEAT):
+        figs = list(build_figures(frame, "bench", quiet).values())
+        t0 = time.process_time()
+        out = [render(f) for f in figs]
+        best = min(best, time.process_time() - t0)
+        for f in figs:
+            plt.close(f)
+    return best, out
+
+
+def run(workdir: Path) -> list[Result]:
+    """Time both ways of writing the pressure figures; note the ratio and the PNG check."""
+    del workdir
+    frame = table()
+    t_once, once = _render_all(frame, figure_formats)
+    t_twice, twice = _render_all(frame, _layout_twice)
+    same_png = all(a["png"] == b["png"] for a, b in zip(once, twice, strict=True))
+    return [
+        Result(
+            name=f"figures: PNG + SVG of the 3 pressure figures ({len(RINGS)} x {MODULES} "
+            f"panels, {DURATION_S:g} s at {RATE_HZ:g} Hz), CPU",
+            contender="layout once (style.figure_formats)",
+            contender_value=t_once,
+            baseline="layout per format (figure_bytes twice)",
+            baseline_value=t_twice,
+            note=f"{1 - t_once / t_twice:.0%} less CPU; PNG bytes "
+            + ("identical" if same_png else "DIFFER"),
+        )
+    ]
