@@ -4,8 +4,9 @@ The figures are the three pressure figures (Supp. Fig. 6a/b/c, :mod:`pipeline.re
 pressure_figure`) of a two-ring, six-module trial of :data:`DURATION_S` at :data:`RATE_HZ`,
 the costliest figure recipe per figure. The contender is :func:`pipeline.report.style.
 figure_formats` (what :func:`~pipeline.report.style.save_figure` writes with: constrained layout
-once, for the PNG; the SVG drawn with those positions); the baseline renders each format with
-its own savefig (:func:`~pipeline.report.style.figure_bytes` twice: the layout runs for each).
+and its disabled pre-draw once, for the PNG; the SVG only drawn, at those positions); the
+baseline renders each format with its own savefig (:func:`~pipeline.report.style.figure_bytes`
+twice: layout, pre-draw and draw for each).
 Both render the same freshly built figures; the values are CPU seconds (``time.process_time``:
 the machine is shared, a wall time would measure the other load), best of :data:`REPEAT`. The
 note says whether the PNGs are byte-identical (they must be: the PNG's savefig is the same).
@@ -20,6 +21,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.figure import Figure
 
 from pipeline.bench import Result
 from pipeline.report.pressure_figure import build_figures
@@ -65,12 +67,12 @@ def table(seed: int = 0) -> pd.DataFrame:
     return pd.concat(parts, ignore_index=True)
 
 
-def _layout_twice(fig: plt.Figure) -> dict[str, bytes]:
+def _layout_twice(fig: Figure) -> dict[str, bytes]:
     return {fmt: figure_bytes(fig, fmt) for fmt in ("png", "svg")}
 
 
 def _render_all(
-    frame: pd.DataFrame, render: Callable[[plt.Figure], dict[str, bytes]]
+    frame: pd.DataFrame, render: Callable[[Figure], dict[str, bytes]]
 ) -> tuple[float, list[dict[str, bytes]]]:
     """Best CPU time [s] of rendering every figure of ``frame`` (fresh figures each repeat;
     building them is not timed) and the last repeat's bytes."""

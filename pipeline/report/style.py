@@ -141,17 +141,22 @@ def embedded_png(fig: Figure, alt: str) -> str:
     return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
 
 
+#: rcParams under which ``Figure.set_layout_engine(None)`` removes the engine (with either of
+#: them true it would install tight or constrained layout again)
+_NO_AUTO_LAYOUT: Any = {"figure.autolayout": False, "figure.constrained_layout.use": False}
+
+
 def figure_formats(fig: Figure, fmts: tuple[str, ...] = ("png", "svg")) -> dict[str, bytes]:
     """The figure rendered in each of ``fmts`` (as :func:`figure_bytes`), laid out once.
 
     A savefig of a figure with a layout engine (constrained layout, :func:`new_figure`) first
-    runs the layout, then draws; the layout (two passes over every axis' tight bounding box)
-    and its draw cost as much as the draw itself. The first format's savefig lays the figure
-    out; the others draw it with the layout engine set to ``'none'``, which keeps the positions
-    that layout gave (matplotlib's ``Figure.set_layout_engine``), so every format shows the
-    same layout: the first format's (the PNG's, at ``savefig.dpi``). The figure's layout engine
-    is restored afterwards. 22 % less CPU for the three pressure figures' PNG + SVG
-    (``make bench``, "figures: layout once").
+    runs the layout (two passes over every axis' tight bounding box) and a draw with rendering
+    disabled, then draws; those two cost more than the draw itself. The first format's savefig
+    does all of it; the others run with no layout engine, so they only draw, at the positions
+    that layout left (matplotlib's ``Figure.set_layout_engine``): every format shows the same
+    layout, the first format's (the PNG's, at ``savefig.dpi``). The figure's layout engine is
+    restored afterwards. A third less CPU for the three pressure figures' PNG + SVG
+    (``make bench``, "figures").
     """
     engine = fig.get_layout_engine()
     out: dict[str, bytes] = {}
@@ -159,7 +164,8 @@ def figure_formats(fig: Figure, fmts: tuple[str, ...] = ("png", "svg")) -> dict[
         for fmt in fmts:
             out[fmt] = figure_bytes(fig, fmt)
             if engine is not None:
-                fig.set_layout_engine("none")
+                with plt.rc_context(_NO_AUTO_LAYOUT):
+                    fig.set_layout_engine(None)
     finally:
         if engine is not None:
             fig.set_layout_engine(engine)
