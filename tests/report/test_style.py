@@ -3,14 +3,22 @@
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 
 from pipeline.report.style import figure_bytes, figure_formats, new_figure, save_figure
+
+
+@pytest.fixture(autouse=True)
+def _close_figures() -> Iterator[None]:
+    yield
+    plt.close("all")
 
 
 def _figure() -> Figure:
@@ -70,8 +78,6 @@ def test_the_svg_has_the_pngs_layout() -> None:
 
 
 def test_save_figure_writes_both_and_closes(tmp_path: Path) -> None:
-    import matplotlib.pyplot as plt
-
     fig = _figure()
     paths = save_figure(fig, tmp_path / "f")
     assert [p.name for p in paths] == ["f.png", "f.svg"]
