@@ -15,7 +15,8 @@ from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
-from scipy import stats
+
+from pipeline.physics.quantiles import t_ppf
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -39,7 +40,7 @@ def t_interval(values: Sequence[float] | FloatArray, level: float = LEVEL) -> tu
     v = _finite(values)
     if v.size < 2:
         return math.nan, math.nan
-    half = float(stats.t.ppf(0.5 + level / 2, v.size - 1) * np.std(v, ddof=1) / math.sqrt(v.size))
+    half = float(t_ppf(0.5 + level / 2, v.size - 1) * np.std(v, ddof=1) / math.sqrt(v.size))
     m = float(np.mean(v))
     return m - half, m + half
 
