@@ -433,6 +433,49 @@ def lagged_attitude(
     return LaggedAttitude(lags_s, tuple(features), tuple(valid))
 
 
+#: the lagged features of a ring, (L, T, F), and where they are valid, (L, T)
+_Lagged = tuple[FloatArray, npt.NDArray[np.bool_]]
+
+
+class FeatureShare:
+    """The lagged features (:func:`_lagged_features`) of rings' stamps, kept across several
+    :func:`estimate_offset` searches on one pose stream, ``max_gap`` and ``h_pose`` (the
+    trial's clock check searches its rings together, then each ring alone: each ring's
+    features at each batch of lags are made once).
+
+    Features are found again only for the same :class:`RingCounts` object and the same batch
+    of lags (a search whose lag batches differ makes its own: the same numbers either way).
+    At most :data:`LAG_CACHE_PAIRS` lag x sample pairs per ring are kept, so a long trial's
+    memory does not grow (beyond, it makes its features batch by batch as before).
+    """
+
+    def __init__(self) -> None:
+        self._kept: dict[tuple[int, float, int], tuple[RingCounts, FloatArray, _Lagged]] = {}
+        self._pairs: dict[int, int] = {}
+
+    def get(
+        self, ring: RingCounts, taus: FloatArray
+    ) -> tuple[FloatArray, npt.NDArray[np.bool_]] | None:
+        """The features kept for ``ring`` at exactly the lags ``taus``, or None."""
+        got = self._kept.get((id(ring), float(taus[0]), taus.size))
+        if got is None or got[0] is not ring or not np.array_equal(got[1], taus):
+            return None
+        return got[2]
+
+    def put(
+        self,
+        ring: RingCounts,
+        taus: FloatArray,
+        features: tuple[FloatArray, npt.NDArray[np.bool_]],
+    ) -> None:
+        """Keep ``ring``'s features at the lags ``taus`` (unless past the ring's budget)."""
+        pairs = self._pairs.get(id(ring), 0) + taus.size * ring.t_ns.size
+        if pairs > LAG_CACHE_PAIRS:
+            return
+        self._pairs[id(ring)] = pairs
+        self._kept[(id(ring), float(taus[0]), taus.size)] = (ring, taus.copy(), features)
+
+
 def _cached_block_rss(
     lagged: LaggedAttitude,
     ring: int,
@@ -518,6 +561,7 @@ def estimate_offset(
     edges_ns: FloatArray | None = None,
     lagged: LaggedAttitude | None = None,
     static_rate: float | None = None,
+    shared: FeatureShare | None = None,
 ) -> LatencyEstimate:
     """tau_hat (L2) and its jackknife SE (L3) from the rings' counts and the pose stream
     (``h_pose``: the poses' heights [m], for absolute rings).
@@ -527,7 +571,10 @@ def estimate_offset(
     ``lagged``: the attitude at these rings' stamps and ``lags_s`` made once by
     :func:`lagged_attitude` for several searches (None: made here, a batch of lags at a time).
     ``static_rate``: :func:`static_rate_pa_s` of these rings' stamps and this pose stream
-    when an earlier search on them made it [Pa/s] (None: made here).
+    when an earlier search on them made it [Pa/s] (None: made here). ``shared``: the lagged
+    features of searches on the same pose stream and lags (:class:`FeatureShare`; only without
+    ``lagged``), so that a search of a ring alone after the rings together reuses its ring's
+    features (the same numbers, bit for bit).
     """
     lags = (
         np.arange(-MAX_LAG_S, MAX_LAG_S + STEP_S / 2, STEP_S) if lags_s is None else lags_s
@@ -568,7 +615,12 @@ def estimate_offset(
             if lagged is not None:
                 rss_l, n_l_used = _cached_block_rss(lagged, i, weights, y, good, blocks, n_blocks)
             else:
-                f, ok = _lagged_features(r, cols, taus, t_pose, g_pose, h_pose, max_gap_ns, seg)
+                got = shared.get(r, taus) if shared is not None else None
+                if got is None:
+                    got = _lagged_features(r, cols, taus, t_pose, g_pose, h_pose, max_gap_ns, seg)
+                    if shared is not None:
+                        shared.put(r, taus, got)
+                f, ok = got
                 rss_l, n_l_used, _ = block_rss(f, ok, weights, y, good, blocks, n_blocks)
             rss[j0 : j0 + taus.size] += rss_l
             n_used[j0 : j0 + taus.size] += n_l_used

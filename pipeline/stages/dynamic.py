@@ -302,10 +302,11 @@ def trial_clock_offset(
     doc = read_calibration_doc(calibration_path) if doc is None else doc
     cal_off, cal_se = doc.get("clock_offset_s"), doc.get("clock_offset_se_s")
     per_ring: dict[str, Any] = {}
+    shared = latency.FeatureShare()  # each ring's lagged attitude made once for the searches
     # the rings together, then each ring alone (rings may sit on different electronics)
     for label, part in [("", rc)] + [(r.ring.name, [r]) for r in rc] * (len(rc) > 1):
         est = latency.estimate_offset(
-            part, t_pose, g_pose, campaign.vehicle, max_gap, grid, h_pose=h_pose
+            part, t_pose, g_pose, campaign.vehicle, max_gap, grid, h_pose=h_pose, shared=shared
         )
         if not np.isfinite(est.offset_s):
             continue

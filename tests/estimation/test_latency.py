@@ -185,3 +185,43 @@ def test_searches_through_one_lagged_attitude_equal_fresh_ones_bit_for_bit() -> 
         fresh.se_s,
         fresh.static_rate_pa_s,
     )
+
+
+@pytest.mark.parametrize("cache_pairs", [latency.LAG_CACHE_PAIRS, 1])
+def test_searches_sharing_lagged_features_equal_fresh_ones_bit_for_bit(
+    monkeypatch: pytest.MonkeyPatch, cache_pairs: int
+) -> None:
+    """The trial clock check's searches (rings together, then each alone) through one
+    FeatureShare: the same estimates to the last bit, each ring's features made once per lag
+    batch (several batches here); past the budget nothing is kept and they are made again."""
+    ring, v, t_p, g_pose, h_pose, rc = _rotating_log(0.02, 2, seed=7)
+    rng = np.random.default_rng(3)
+    keep = np.sort(rng.choice(rc.t_ns.size, rc.t_ns.size - 40, replace=False))
+    other = latency.RingCounts(rc.ring, rc.t_ns[keep], rc.counts[keep] * 1.01 + 3.0)
+    lags = np.arange(-0.05, 0.09 + 1e-9, 0.002)
+    monkeypatch.setattr(latency, "LAG_BATCH_PAIRS", 7 * rc.t_ns.size)  # 7 lags a batch
+    monkeypatch.setattr(latency, "LAG_CACHE_PAIRS", cache_pairs)
+    made = []
+    real = latency._lagged_features
+
+    def spy(r: latency.RingCounts, *args: object, **kw: object) -> object:
+        made.append(id(r))
+        return real(r, *args, **kw)  # type: ignore[arg-type]
+
+    def searches(shared: latency.FeatureShare | None) -> list[latency.LatencyEstimate]:
+        return [
+            latency.estimate_offset(part, t_p, g_pose, v, 1.0, lags, h_pose=h_pose, shared=shared)
+            for part in ([rc, other], [rc], [other])
+        ]
+
+    monkeypatch.setattr(latency, "_lagged_features", spy)
+    fresh = searches(None)
+    n_fresh = len(made)
+    made.clear()
+    shared = searches(latency.FeatureShare())
+    for a, b in zip(shared, fresh, strict=True):
+        assert np.array_equal(a.residual_rms_counts, b.residual_rms_counts, equal_nan=True)
+        assert (a.offset_s, a.se_s, a.n_samples) == (b.offset_s, b.se_s, b.n_samples)
+    batches = -(-lags.size // 7)
+    assert n_fresh == 4 * batches
+    assert len(made) == (2 * batches if cache_pairs > 1 else 4 * batches)
