@@ -9,10 +9,11 @@ another one)."""
 COSTLIEST = (
     "tests/test_make_faults.py",  # three make all (44-53 s each)
     "tests/test_end_to_end.py",  # make all on 17 logs (58 s), a rebuild, a re-run
-    "tests/test_end_to_end_absolute.py",  # make all on 17 logs (58 s)
+    # make all on 9 logs for tests/test_end_to_end_absolute.py (its tests are in this group,
+    # tests/shared_fixtures.py ABSOLUTE_CLEAN), then the replays of 7 trials
+    "online-absolute",
     "online-counts",  # make forces on 9 logs, then replays of 7 trials (31-37 s per test)
     "online-float32",
-    "online-absolute",
     "tests/test_realistic_uncertainty.py",  # the full-length campaign's forces (41 s)
     "tests/test_validate.py",  # two ensemble members (39 s)
     "tests/test_end_to_end_float32.py",  # make forces on 17 logs (31 s)

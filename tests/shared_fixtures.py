@@ -13,14 +13,26 @@ from __future__ import annotations
 import fcntl
 import os
 import shutil
-from collections.abc import Callable
+import subprocess
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import pytest
 
+REPO = Path(__file__).resolve().parents[1]
+LLPIPE = REPO / ".venv" / "bin" / "llpipe"
+
 #: ``llpipe synth`` options of the short example campaign (tests/conftest.py
 #: ``short_example_raw``): both calibrations and one trial of each kind
 SHORT_EXAMPLE_ARGS = ("--duration-scale", "0.1", "--repeats", "1")
+
+#: the clean absolute-sensor campaign through ``make all`` (:func:`shared_campaign`), read by
+#: tests/test_end_to_end_absolute.py and the absolute replays of tests/online/test_replay.py;
+#: its key is also the xdist group of both
+ABSOLUTE_CLEAN = "online-absolute"
+ABSOLUTE_CLEAN_ARGS = (
+    "--duration-scale", "0.2", "--repeats", "1", "--clean", "--sensors", "absolute",
+)  # fmt: skip
 
 
 def shared_path(factory: pytest.TempPathFactory, key: str, build: Callable[[Path], None]) -> Path:
@@ -39,3 +51,34 @@ def shared_path(factory: pytest.TempPathFactory, key: str, build: Callable[[Path
             build(out)
             (out / ".done").touch()
     return out
+
+
+def shared_campaign(
+    factory: pytest.TempPathFactory, key: str, synth_args: Sequence[str], goal: str
+) -> Path:
+    """A folder with ``raw`` (``llpipe synth`` with ``synth_args``), ``processed`` and
+    ``reports`` (``make -j2 goal`` on it, the tests' ``CONTROL_SIM_ARGS=--quick``), built once
+    per test run for every worker and every file that names the same ``key`` (give the tests
+    that share it one ``xdist_group`` too, so that one worker builds it while the other works,
+    instead of waiting for it). Readers must not modify it; a failed make stops with the end of
+    its output."""
+
+    def build(root: Path) -> None:
+        raw = root / "raw"
+        subprocess.run(
+            [str(LLPIPE), "synth", "--output", str(raw), *synth_args],
+            check=True,
+            capture_output=True,
+        )
+        env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
+        result = subprocess.run(
+            ["make", "-C", str(REPO), "-j2", goal, f"RAW={raw}"]
+            + [f"PROCESSED={root / 'processed'}", f"REPORTS={root / 'reports'}"]
+            + ["CONTROL_SIM_ARGS=--quick"],
+            capture_output=True,
+            text=True,
+            env=env,
+        )
+        assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+
+    return shared_path(factory, key, build)

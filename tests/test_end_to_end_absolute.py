@@ -6,6 +6,11 @@ and offset within 2 counts of the truth; vehicle force within 5 % NRMSE, ring fo
 at OSR 2048, pipeline/data/absolute_sensor.toml) would give about 0.4 N rms of vehicle-force
 noise at 200 Hz; the campaign's manifest low-passes the dynamic pressure at 10 Hz
 (``processing.lowpass_hz``, docs/synth.md "Absolute-sensor campaign").
+
+The campaign is ``--duration-scale 0.2 --repeats 1 --clean --sensors absolute`` (both
+calibrations and one trial of each kind, 9 logs; every bar is per trial or per module, so the
+repeats of the default campaign only repeated the claims), the one the absolute replays of
+tests/online/test_replay.py read: built once for both (tests/shared_fixtures.py).
 """
 
 from __future__ import annotations
@@ -16,19 +21,22 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from test_end_to_end import LLPIPE, REQUIRED_IDS, built, false_alarms
+from shared_fixtures import ABSOLUTE_CLEAN, ABSOLUTE_CLEAN_ARGS, shared_campaign
+from test_end_to_end import LLPIPE, REQUIRED_IDS, false_alarms
 
-from pipeline.config import Campaign
+from pipeline.config import Campaign, load_campaign
 
-pytestmark = pytest.mark.slow
+#: the campaign's xdist group: one worker builds it for this file and for the absolute
+#: replays of tests/online/test_replay.py (tests/shared_fixtures.py)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group(ABSOLUTE_CLEAN)]
 
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Campaign]:
     if not LLPIPE.exists():
         pytest.skip("needs the project's .venv (make install)")
-    root = tmp_path_factory.mktemp("e2e-absolute")
-    return root, built(root, "--duration-scale 0.3 --clean --sensors absolute", "all")
+    root = shared_campaign(tmp_path_factory, ABSOLUTE_CLEAN, ABSOLUTE_CLEAN_ARGS, "all")
+    return root, load_campaign(root / "raw" / "campaign.toml")
 
 
 def _summary(root: Path, log: Path) -> dict:  # type: ignore[type-arg]

@@ -8,8 +8,12 @@ the realistic default (rings in counts), the realistic one with rings in a press
 
 - The shared maths: with the offline stages run on the corrections the online form computes
   exactly (no play compensation, no drift line, no low-pass: the three non-causal steps) and
-  the same quiet window, the first ring's forces agree to rounding (within 1e-4 of their
-  spread, measured at most 8e-6: the look-back t - c in float64 ns) and the other ring's
+  the same quiet window, each trial replayed up to 5 s after its disturbance (the estimator
+  is causal: the samples before a time give the whole replay's values there; the settled
+  end of a realistic trial, over half of it, took half the test's time and holds no step
+  the replayed part lacks), the first ring's forces agree to rounding (within 1e-4 of their
+  spread over the whole trial, measured at most 8e-6: the look-back t - c in float64 ns) and
+  the other ring's
   (own electronics, own stamps, taken at the nearest first-ring sample) within 3 % of the
   force's spread at every sample
   (measured at most 2.2 %, counts passive-1; below 0.08 % on the absolute campaign).
@@ -22,7 +26,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
-import os
 import subprocess
 from collections.abc import Callable
 from pathlib import Path
@@ -31,7 +34,7 @@ from typing import Any
 import numpy as np
 import pytest
 from mcap.reader import make_reader
-from shared_fixtures import shared_path
+from shared_fixtures import ABSOLUTE_CLEAN_ARGS, shared_campaign
 
 from pipeline import layout
 from pipeline.config import load_campaign
@@ -49,34 +52,20 @@ pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[2]
 LLPIPE = REPO / ".venv" / "bin" / "llpipe"
 
+#: each campaign's ``llpipe synth`` options (every one ``--duration-scale 0.2 --repeats 1``) and
+#: the make goal it is processed to: the absolute one is tests/test_end_to_end_absolute.py's
+#: (``make all``, built once for both by the worker that runs their common xdist group)
+SHORT = ("--duration-scale", "0.2", "--repeats", "1")
 CAMPAIGNS = {
-    "counts": [],
-    "float32": ["--encoding", "ros2", "--ring-format", "float32-pa"],
-    "absolute": ["--clean", "--sensors", "absolute"],
+    "counts": (SHORT, "forces"),
+    "float32": ((*SHORT, "--encoding", "ros2", "--ring-format", "float32-pa"), "forces"),
+    "absolute": (ABSOLUTE_CLEAN_ARGS, "all"),
 }
 
 #: vehicle-force NRMSE bars against the forces stage's files, per campaign [-], outside the
 #: first stuck_window_s of a failure; measured on seed 0 (docs/online.md), F_y: counts and
 #: float32 2.8-15.5 %, absolute (its causal low-pass) 28-58 %
 WHOLE_BARS = {"counts": 0.20, "float32": 0.20, "absolute": 0.70}
-
-
-def _build(kind: str) -> Any:
-    def build(root: Path) -> None:
-        raw = root / "raw"
-        args = ["synth", "--output", str(raw), "--duration-scale", "0.2", "--repeats", "1"]
-        subprocess.run([str(LLPIPE), *args, *CAMPAIGNS[kind]], check=True, capture_output=True)
-        env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
-        out = subprocess.run(
-            ["make", "-C", str(REPO), "forces", f"RAW={raw}", f"PROCESSED={root / 'proc'}"]
-            + [f"REPORTS={root / 'rep'}"],
-            capture_output=True,
-            text=True,
-            env=env,
-        )
-        assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
-
-    return build
 
 
 @pytest.fixture(
@@ -90,7 +79,9 @@ def campaign(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFa
     if not LLPIPE.exists():
         pytest.skip("needs the project's .venv (make install)")
     kind = str(request.param)
-    root = shared_path(tmp_path_factory, f"online-{kind}", _build(kind))
+    synth_args, goal = CAMPAIGNS[kind]
+    # the key is the group's name: the absolute one is shared_fixtures.ABSOLUTE_CLEAN's
+    root = shared_campaign(tmp_path_factory, f"online-{kind}", synth_args, goal)
     return kind, root, load_campaign(root / "raw" / "campaign.toml", check_logs=False)
 
 
@@ -114,9 +105,9 @@ def replayed(campaign: Any) -> Callable[[str], Replayed]:
     @functools.cache
     def get(trial: str) -> Replayed:
         tr = camp.trial(trial)
-        rings, events = read_ingest(root / "proc" / "ingest" / tr.log.stem, camp)
+        rings, events = read_ingest(root / "processed" / "ingest" / tr.log.stem, camp)
         rate = 1e9 / float(np.median(np.diff(rings[0].t_ns)))
-        calp = root / "proc" / "calibration" / f"{tr.calibration}.json"
+        calp = root / "processed" / "calibration" / f"{tr.calibration}.json"
         est = OnlineEstimator.from_files(calp, camp, rate, quiet_window_s=tr.quiet_window_s)
         n_valid: list[int] = []
         got = replay(
@@ -136,7 +127,7 @@ def _events(events: Any) -> tuple[np.ndarray, list[str]] | None:
 def _detecting(root: Path, trial: str, t: np.ndarray, camp: Any) -> np.ndarray:
     """Samples within stuck_window_s after a failure starts: a frozen output is known as
     stuck only once it has stayed so long (docs/online.md), so these are left out."""
-    sidecar = layout.dynamic_sidecar(root / "proc" / "dynamic" / f"{trial}.parquet")
+    sidecar = layout.dynamic_sidecar(root / "processed" / "dynamic" / f"{trial}.parquet")
     doc = json.loads(sidecar.read_text(encoding="utf-8"))
     late = np.zeros(t.size, dtype=bool)
     for f in doc["failures"]:
@@ -145,15 +136,39 @@ def _detecting(root: Path, trial: str, t: np.ndarray, camp: Any) -> np.ndarray:
     return late
 
 
+#: the shared-maths replay stops this long after the wave maker stops [s]: the estimator is
+#: causal, so a replay of the samples up to a time gives the whole replay's values there, and
+#: the settled end of a realistic trial (28 s of its 52 s) holds no step the part before lacks
+REPLAY_AFTER_DISTURBANCE_S = 5.0
+
+
+def _until(rings: Any, t_end_ns: int) -> list[Any]:
+    """Each ring's samples up to ``t_end_ns`` (every per-sample array of its ``RingData``)."""
+    out = []
+    for rd in rings:
+        k = int(np.searchsorted(rd.t_ns, t_end_ns, side="right"))
+        cut = {
+            f.name: getattr(rd, f.name)[:k]
+            for f in dataclasses.fields(rd)
+            if isinstance(getattr(rd, f.name), np.ndarray)
+            and len(getattr(rd, f.name)) == rd.t_ns.size
+        }
+        out.append(dataclasses.replace(rd, **cut))
+    return out
+
+
 def test_the_shared_maths_gives_the_offline_forces(campaign: Any) -> None:
+    """Every trial up to REPLAY_AFTER_DISTURBANCE_S after its disturbance (the quiet window,
+    the forced part, a failure); the offline forces of the whole trial, and their spread
+    over the whole trial after the window the scale of the bars."""
     kind, root, camp = campaign
     exact = dataclasses.replace(camp.processing, lowpass_hz=None)
     camp = dataclasses.replace(camp, processing=exact)
     assert len(camp.trials) == 7
     other_ring = 0.0  # worst difference of the rings after the first, in their force's std
     for tr in camp.trials:
-        rings, events = read_ingest(root / "proc" / "ingest" / tr.log.stem, camp)
-        calp = root / "proc" / "calibration" / f"{tr.calibration}.json"
+        rings, events = read_ingest(root / "processed" / "ingest" / tr.log.stem, camp)
+        calp = root / "processed" / "calibration" / f"{tr.calibration}.json"
         corr = dataclasses.replace(read_corrections(calp, camp), widths_pa={}, drift="none")
         cal = read_calibration(calp)
         off = compute_dynamic(camp, rings, cal, tr.name, events, tr.quiet_window_s, corr)
@@ -162,17 +177,27 @@ def test_the_shared_maths_gives_the_offline_forces(campaign: Any) -> None:
         window = (off.window.t_start_ns, off.window.t_end_ns)
         rate = 1e9 / float(np.median(np.diff(rings[0].t_ns)))
         est = OnlineEstimator(camp, cal, corr, None, rate, quiet_window_ns=window)
-        got = replay(est, rings, _events(events)).columns
+        truth = json.loads((root / "raw" / "truth" / tr.log.stem / "summary.json").read_text())
+        t_end = int(truth["disturbance_end_ns"] + REPLAY_AFTER_DISTURBANCE_S * 1e9)
+        # the other rings one second further: their nearest sample may lie after t_end
+        got = replay(est, _until(rings, t_end + 10**9), _events(events)).columns
+        t = rings[0].t_ns
+        replayed = t <= t_end
+        assert replayed[window[1] < t].sum() > 0.3 * (t > window[1]).sum(), (kind, tr.name)
         for r, ring in enumerate(camp.vehicle.rings):
             for c in (f"{ring.name}_fy_n", f"{ring.name}_fz_n"):
-                a, b = got[c], forces.table[c]
-                after = rings[0].t_ns > window[1]
-                both = after & np.isfinite(b) & ~_detecting(root, tr.name, rings[0].t_ns, camp)
+                b = forces.table[c]
+                a = np.full(t.size, np.nan)
+                a[: got[c].size] = got[c]
+                after = t > window[1]
+                both = after & np.isfinite(b) & ~_detecting(root, tr.name, t, camp)
                 assert both.sum() > 0.5 * after.sum(), (kind, tr.name, c)
+                scale = np.std(b[both])
+                both &= replayed
                 # the online form is valid wherever the offline one is, after the window
                 assert np.isfinite(a[both]).all(), (kind, tr.name, c)
                 # rounding: the look-back t - c in float64 ns (about 256 ns at today's epoch)
-                err = np.abs(a[both] - b[both]).max() / np.std(b[both])
+                err = np.abs(a[both] - b[both]).max() / scale
                 if r == 0:
                     assert err <= 1e-4, (kind, tr.name, c, err)
                 else:
@@ -203,7 +228,7 @@ def test_the_whole_offline_result_within_the_stated_bar(
     for tr in camp.trials:
         r = replayed(tr.name)
         rings, got = r.rings, r.columns
-        want = read_forces(root / "proc" / "forces" / f"{tr.name}.parquet").to_frame()
+        want = read_forces(root / "processed" / "forces" / f"{tr.name}.parquet").to_frame()
         late = _detecting(root, tr.name, rings[0].t_ns, camp)
         for c in ("fy_n", "fz_n"):
             b = want[c].to_numpy()
@@ -245,7 +270,7 @@ def test_the_failing_module_is_dropped_online(
     # it drops out when the offline stage says the failure starts (a rail at once, a frozen
     # output after stuck_window_s), and stays out
     doc = json.loads(
-        layout.dynamic_sidecar(root / "proc" / "dynamic" / f"{tr.name}.parquet").read_text(
+        layout.dynamic_sidecar(root / "processed" / "dynamic" / f"{tr.name}.parquet").read_text(
             encoding="utf-8"
         )
     )
@@ -260,7 +285,7 @@ def test_llpipe_replay_writes_what_the_estimator_returns(
 ) -> None:
     kind, root, camp = campaign
     tr = next(t for t in camp.trials if t.controller == "llff")
-    calp = root / "proc" / "calibration" / f"{tr.calibration}.json"
+    calp = root / "processed" / "calibration" / f"{tr.calibration}.json"
     out = tmp_path / "online.mcap"
     args = [str(LLPIPE), "replay", str(tr.log), "--campaign", str(root / "raw")]
     res = subprocess.run(
