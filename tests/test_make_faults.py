@@ -8,7 +8,8 @@ on it costs about 40 s of CPU) is processed
 twice: once by two concurrent ``make all`` (the reference), once by a run that is killed over
 and over and resumed each time: once during each kind of write in pipeline order (an ingest,
 a Parquet write of ``dynamic`` and of ``forces``, a figure, the report), then again from
-empty outputs at random moments. One repeat of each trial suffices: the claims are about the
+empty outputs at random moments (``make forces``: those moments fall among its recipes).
+One repeat of each trial suffices: the claims are about the
 process (every kind of recipe and write is still there, each make still runs for many
 seconds), not about numbers, and the default three repeats (17 logs, 56 s of CPU a run)
 only made every run longer.
@@ -67,6 +68,10 @@ def _start(root: Path, *goals: str) -> subprocess.Popen[str]:
         env=_env(),
         start_new_session=True,  # its own process group: SIGKILL reaches every recipe
     )
+
+
+#: the folders of PROCESSED that ``make forces`` writes
+FORCES_FOLDERS = ("ingest", "calibration", "dynamic", "forces")
 
 
 def _outputs(root: Path) -> dict[str, str]:
@@ -136,11 +141,11 @@ def _journal_names(suffix: str) -> Callable[[Path], bool]:
     return hit
 
 
-def _kill_when(root: Path, hit: Callable[[Path], bool], timeout_s: float = 600) -> bool:
-    """Run make all until ``hit(root)`` (polled every 10 ms), then SIGKILL its whole group.
-    Returns False if make finished first."""
-    p = _start(root, "all")
-    deadline = time.monotonic() + timeout_s
+def _kill_when(root: Path, hit: Callable[[Path], bool], goal: str = "all") -> bool:
+    """Run ``make goal`` until ``hit(root)`` (polled every 10 ms), then SIGKILL its whole
+    group. Returns False if make finished first."""
+    p = _start(root, goal)
+    deadline = time.monotonic() + 600
     while p.poll() is None and time.monotonic() < deadline:
         if hit(root):
             os.killpg(p.pid, signal.SIGKILL)
@@ -151,11 +156,24 @@ def _kill_when(root: Path, hit: Callable[[Path], bool], timeout_s: float = 600) 
     return False
 
 
-def _rerun_matches(ref: Path, killed: Path, killed_at: list[str]) -> None:
-    r = subprocess.run(_make_cmd(killed, "all"), capture_output=True, text=True, env=_env())
+def _rerun_matches(ref: Path, killed: Path, killed_at: list[str], goal: str = "all") -> None:
+    """``make goal`` once more on ``killed``: it succeeds, leaves nothing behind, and every
+    file it wrote is byte-identical to the reference's (all of PROCESSED and REPORTS after
+    ``make all``; the folders of :data:`FORCES_FOLDERS` after ``make forces``)."""
+    r = subprocess.run(_make_cmd(killed, goal), capture_output=True, text=True, env=_env())
     assert r.returncode == 0, r.stderr[-3000:]
     assert _leftovers(killed) == []
     a, b = _outputs(ref), _outputs(killed)
+    if goal == "forces":
+        assert sorted(p.name for p in (killed / "processed").iterdir()) == sorted(
+            (".make", *FORCES_FOLDERS)
+        )
+        assert not (killed / "reports").exists() or not any((killed / "reports").iterdir())
+        a = {
+            k: v
+            for k, v in a.items()
+            if k.split("/")[:2] in [["processed", f] for f in FORCES_FOLDERS]
+        }
     assert sorted(a) == sorted(b)
     differ = [k for k in a if a[k] != b[k]]
     assert differ == [], (killed_at, differ)
@@ -181,12 +199,19 @@ def test_make_all_killed_at_each_kind_of_write_then_rerun_gives_the_same_outputs
     _rerun_matches(ref, killed, killed_at)
 
 
-def test_make_all_killed_at_random_moments_then_rerun_gives_the_same_outputs(
+def test_make_forces_killed_at_random_moments_then_rerun_gives_the_same_outputs(
     roots: tuple[Path, Path],
 ) -> None:
     """From empty outputs, killed at random moments (each run moves the pipeline on by its
     delay), then rerun. Its own pass, after the one above: a random moment may fall anywhere,
-    so it cannot share a pass with kills that need a given write to still lie ahead."""
+    so it cannot share a pass with kills that need a given write to still lie ahead.
+
+    ``make forces``, not ``make all``: every kill falls 0.5-4 s after a start, among the
+    ingests and the calibrations of an empty PROCESSED, which ``make forces`` runs as ``make
+    all`` does; the rerun then builds what the reports are made from (a report is a
+    deterministic function of those files, tests/test_end_to_end.py), and the report-side
+    writes are killed at chosen moments in the pass above. ``make all`` here rebuilt the
+    whole report once more (most of a ``make all``'s CPU on this campaign)."""
     ref, killed = roots
     if not (ref / "reports" / "index.html").exists():
         pytest.skip("the reference run (test_two_concurrent_make_all_serialise) did not finish")
@@ -197,7 +222,7 @@ def test_make_all_killed_at_random_moments_then_rerun_gives_the_same_outputs(
     for _ in range(3):
         delay = rng.uniform(0.5, 4.0)
         start = time.monotonic()
-        if _kill_when(killed, lambda _r, s=start, d=delay: time.monotonic() - s > d):
+        if _kill_when(killed, lambda _r, s=start, d=delay: time.monotonic() - s > d, "forces"):
             killed_at.append(f"random {delay:.2f} s")
-    assert killed_at, "make all finished before the first random moment"
-    _rerun_matches(ref, killed, killed_at)
+    assert killed_at, "make forces finished before the first random moment"
+    _rerun_matches(ref, killed, killed_at, goal="forces")
