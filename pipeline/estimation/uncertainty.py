@@ -451,7 +451,7 @@ def trial_summary(
     the trial, U7', :func:`pipeline.physics.uncertainty.constant_sensitivities`, from
     ``weights``: the force's weight rows, each sample's row and the error model; None: the
     per-sample SEs taken at one sign, the bound), the unmodelled field and alignment slowly
-    varying."""
+    varying, the RMS's part of the unmodelled field at its bound in phase with F (U7''')."""
     sums = SummarySums()
     add_to_summary(sums, t_ns, force, var, window_ns, weights)
     return summary_record(sums, window_ns)
@@ -489,7 +489,8 @@ def add_to_summary(
         share = bridge_remainder(lam) if lam is not None else np.ones(t_ns.size)
         slow = slow + var.drift * share
     white = var.noise if var.jitter is None else var.noise + var.jitter  # (U9)
-    sums.add(force[sel], white[sel], sens, slow[sel])
+    coherent = var.model[sel] if var.model is not None else None  # (U7''')
+    sums.add(force[sel], white[sel], sens, slow[sel], coherent)
 
 
 def summary_record(sums: SummarySums, window_ns: tuple[int, int]) -> dict[str, Any]:

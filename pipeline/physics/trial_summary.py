@@ -26,6 +26,16 @@ matters (U7''): F_rms'^2 = F_rms^2 + 2 mean(F e) + mean(e^2), so the RMS also ca
 ``mean(e^2) / (2 F_rms)`` (e^2 of every kind: ``tr Q + mean var_white + mean var_slow``, with
 ``Q_pq = mean_t S_p S_q``) and the spread of the quadratic form c^T Q c / (2 F_rms), variance
 ``2 tr(Q^2) / (4 F_rms^2)``; both enter the RMS's SE as its root mean square error.
+
+The unmodelled field (U6) is not independent between blocks for the RMS (U7'''): an aliased
+mode of the flow that drives F follows F all trial, so its error e_t has a part coherent with
+F that mean(F e) does not average down. Its sign and size are unknown, so it is stated as a
+prior at its bound: of all errors with the per-sample variance v_t of the model term, the one
+that moves the RMS most to first order is e_t = z sqrt(v_t) sign(F_t), z ~ N(0, 1) once per
+trial (Cauchy-Schwarz on mean(F e)), a field error in phase with the force. That is one more
+constant parameter, of sensitivity sqrt(v_t) sign(F_t): its RMS part is
+``(mean_t |F| sqrt(v))^2 / F_rms^2`` (at most ``mean_t v``), and the model term leaves the
+blocks' ``ff_vs`` (``coherent_var`` of :meth:`SummarySums.add`). The mean is left as before.
 """
 
 from __future__ import annotations
@@ -60,6 +70,8 @@ class SummarySums:
     s: FloatArray = field(default_factory=lambda: np.zeros(0))  # sum_t S[t, :] (P,)
     fs: FloatArray = field(default_factory=lambda: np.zeros(0))  # sum_t F S[t, :] (P,)
     q: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))  # sum_t S S^T (P, P)
+    fc: float = 0.0  # sum |F| sqrt(var_coherent) (U7''')
+    ff_vc: float = 0.0  # sum F^2 var_coherent
 
     def add(
         self,
@@ -67,14 +79,17 @@ class SummarySums:
         white_var: npt.ArrayLike,
         constant_sens: npt.ArrayLike,
         slow_var: npt.ArrayLike,
+        coherent_var: npt.ArrayLike | None = None,
     ) -> None:
         """Add samples (arguments as :func:`summary_se`'s)."""
         f = np.asarray(force, dtype=np.float64)
         vw, vs = (np.asarray(x, dtype=np.float64) for x in (white_var, slow_var))
+        vc = np.zeros(f.shape) if coherent_var is None else np.asarray(coherent_var, np.float64)
         sc = np.asarray(constant_sens, dtype=np.float64)
         sc = sc[:, None] if sc.ndim == 1 else sc
         ok = np.isfinite(f) & np.isfinite(vw) & np.isfinite(vs) & np.isfinite(sc).all(axis=1)
-        f, vw, vs, sc = f[ok], vw[ok], vs[ok], sc[ok]
+        ok &= np.isfinite(vc)
+        f, vw, vs, vc, sc = f[ok], vw[ok], vs[ok], vc[ok], sc[ok]
         if self.s.size == 0 and self.n == 0:
             p = sc.shape[1]
             self.s, self.fs, self.q = np.zeros(p), np.zeros(p), np.zeros((p, p))
@@ -88,14 +103,16 @@ class SummarySums:
         self.ff += float(ff.sum())
         self.ff_vw += float((ff * vw).sum())
         self.ff_vs += float((ff * vs).sum())
+        self.fc += float((np.abs(f) * np.sqrt(vc)).sum())
+        self.ff_vc += float((ff * vc).sum())
         self.ss += float(np.sum(sc * sc))
         self.s = self.s + sc.sum(axis=0)
         self.fs = self.fs + f @ sc
         self.q = self.q + sc.T @ sc
 
     def result(self, n_blocks: float) -> dict[str, float]:
-        """``mean_n``, ``mean_se_n``, ``rms_n``, ``rms_se_n`` [N] (U7, U7', U7''; NaN without
-        samples)."""
+        """``mean_n``, ``mean_se_n``, ``rms_n``, ``rms_se_n`` [N] (U7, U7', U7'', U7'''; NaN
+        without samples)."""
         n = self.n
         if n == 0:
             return dict(_NAN)
@@ -105,11 +122,12 @@ class SummarySums:
         mean_se = math.sqrt(self.vw / n**2 + const_mean + self.vs / n / nb)
         rms = math.sqrt(self.ff / n)
         if rms > 0:
-            const_rms = float(np.sum((self.fs / n) ** 2))
+            const_rms = float(np.sum((self.fs / n) ** 2)) + (self.fc / n) ** 2  # (U7''')
+            blocks = (self.ff_vs - self.ff_vc) / n / nb  # the slow kind but its coherent part
             q = self.q / n  # Q_pq = mean_t S_p S_q: the second-order part (U7'')
             bias = (float(np.trace(q)) + self.vw / n + self.vs / n) / 2.0
             second = float(np.sum(q * q)) / 2.0 + bias**2
-            rms_se = math.sqrt(self.ff_vw / n**2 + const_rms + self.ff_vs / n / nb + second) / rms
+            rms_se = math.sqrt(self.ff_vw / n**2 + const_rms + blocks + second) / rms
         else:
             rms_se = math.sqrt(self.vw / n + self.ss / n + self.vs / n)
         return {"mean_n": mean, "mean_se_n": mean_se, "rms_n": rms, "rms_se_n": rms_se}
@@ -121,9 +139,10 @@ def summary_se(
     constant_sens: npt.ArrayLike,
     slow_var: npt.ArrayLike,
     n_blocks: float,
+    coherent_var: npt.ArrayLike | None = None,
 ) -> dict[str, float]:
     """``mean_n``, ``mean_se_n``, ``rms_n``, ``rms_se_n`` [N] over the finite samples (U7,
-    U7').
+    U7', U7'', U7''').
 
     Args:
         force: the force per sample (T,) [N].
@@ -132,7 +151,10 @@ def summary_se(
         constant_sens: signed sensitivities of the constant parameters (T, P) [N per unit
             draw]; (T,) is one parameter.
         n_blocks: independent blocks of the slowly varying terms (>= 1).
+        coherent_var: the part of ``slow_var`` whose error may follow F all trial (T,) [N^2]
+            (the unmodelled field, U7'''; None: no part), for the RMS taken at its bound in
+            phase with F instead of independent between blocks.
     """
     sums = SummarySums()
-    sums.add(force, white_var, constant_sens, slow_var)
+    sums.add(force, white_var, constant_sens, slow_var, coherent_var)
     return sums.result(n_blocks)

@@ -51,10 +51,11 @@ def test_the_summary_of_parts_is_the_summary_of_the_whole() -> None:
     f[rng.random(n) < 0.05] = np.nan
     vw, vs = (rng.uniform(0.01, 0.5, n) for _ in range(2))
     sc = rng.normal(0.0, 0.4, (n, 3))  # three constant parameters' signed sensitivities
-    whole = summary_se(f, vw, sc, vs, 12.0)
+    vc = vs * rng.uniform(0.0, 1.0, n)  # the coherent part of the slow kind (U7''')
+    whole = summary_se(f, vw, sc, vs, 12.0, coherent_var=vc)
     sums = SummarySums()
     for a, b in [(0, 7), (7, 1500), (1500, 1501), (1501, n)]:
-        sums.add(f[a:b], vw[a:b], sc[a:b], vs[a:b])
+        sums.add(f[a:b], vw[a:b], sc[a:b], vs[a:b], vc[a:b])
     parts = sums.result(12.0)
     assert parts.keys() == whole.keys()
     for k in whole:
@@ -96,3 +97,65 @@ def test_a_constant_error_whose_sensitivity_swings_averages_out_of_the_mean() ->
         assert 0.60 <= share[f"{q}1"] <= 0.76, share
         assert 0.93 <= share[f"{q}2"] <= 0.98, share
     assert share["bound2"] > 0.99, share
+
+
+def test_a_field_error_coherent_with_the_force_is_in_the_rms_se() -> None:
+    """U7''': force = truth + z k truth (an aliased mode of the flow that drives F, z ~ N(0, 1)
+    once per trial: per-sample variance v_t = k^2 truth_t^2) + a slowly varying part
+    independent between 2 s blocks + white noise. Over 2000 simulated trials the RMS's stated
+    +-1 / +-2 SE hold 60-76 % / 93-98.5 % of its errors with the model term passed as coherent;
+    with the same variance taken as independent between the 20 blocks (as before) the +-2 SE
+    holds under 80 % (0.67 measured). The mean's SE is the same either way."""
+    rng = np.random.default_rng(5)
+    n, n_b = 2000, 20
+    t = np.linspace(0.0, 40.0, n)
+    truth = 8.0 * np.sin(2 * np.pi * 0.3 * t) + 1.5
+    k, slow_sd, white = 0.03, 0.3, 0.5
+    v_coh = (k * truth) ** 2
+    slow = v_coh + slow_sd**2
+    rms_true = float(np.sqrt(np.mean(truth**2)))
+    trials = 2000
+    hits = {"with1": 0, "with2": 0, "without2": 0}
+    for _ in range(trials):
+        blocks = np.repeat(rng.normal(0.0, slow_sd, n_b), n // n_b)
+        f = truth * (1.0 + k * rng.normal()) + blocks + rng.normal(0.0, white, n)
+        args = (f, np.full(n, white**2), np.zeros(n), slow, float(n_b))
+        s = summary_se(*args, coherent_var=v_coh)
+        before = summary_se(*args)
+        assert np.isclose(s["mean_se_n"], before["mean_se_n"], rtol=1e-12)
+        err = abs(s["rms_n"] - rms_true)
+        hits["with1"] += err <= s["rms_se_n"]
+        hits["with2"] += err <= 2 * s["rms_se_n"]
+        hits["without2"] += err <= 2 * before["rms_se_n"]
+    share = {key: v / trials for key, v in hits.items()}
+    assert 0.60 <= share["with1"] <= 0.76, share
+    assert 0.93 <= share["with2"] <= 0.985, share
+    assert share["without2"] < 0.8, share
+
+
+def test_the_coherent_term_is_at_most_the_mean_model_variance() -> None:
+    """U7''': the coherent part's RMS variance (mean |F| sqrt(v))^2 / F_rms^2 never exceeds
+    mean v (Cauchy-Schwarz) and equals it when sqrt(v) is proportional to |F|; checked
+    against the RMS SE's change on random forces (white, constant and other slow terms
+    zero, so only the coherent part and the second order, which is the same both ways, move
+    it)."""
+    rng = np.random.default_rng(9)
+    for _ in range(50):
+        n = int(rng.integers(50, 500))
+        f = rng.normal(rng.normal(), 2.0, n)
+        v = rng.uniform(0.0, 0.2, n)
+        z = np.zeros(n)
+        with_c = summary_se(f, z, z, v, 10.0, coherent_var=v)
+        without = summary_se(f, z, z, v, 10.0)
+        rms = float(np.sqrt(np.mean(f**2)))
+        first_blocks = float(np.mean(f**2 * v)) / 10.0 / rms**2
+        coh = float(np.mean(np.abs(f) * np.sqrt(v))) ** 2 / rms**2
+        change = with_c["rms_se_n"] ** 2 - without["rms_se_n"] ** 2
+        assert np.isclose(change, coh - first_blocks, rtol=1e-9, atol=1e-15)
+        assert coh <= float(np.mean(v)) * (1 + 1e-12)
+    f = rng.normal(0.0, 1.0, 300)
+    v = (0.1 * f) ** 2
+    s = summary_se(f, np.zeros(300), np.zeros(300), v, 1.0, coherent_var=v)
+    q_bias = (float(np.mean(v)) / 2.0) ** 2  # the second order: no constant parameters
+    rms = float(np.sqrt(np.mean(f**2)))
+    assert np.isclose(s["rms_se_n"] ** 2, float(np.mean(v)) + q_bias / rms**2, rtol=1e-9)
