@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -88,7 +89,14 @@ def _rotating_log(tau_s: float, ports: int, seed: int):  # type: ignore[no-untyp
     return v.rings[0], v, t_p, g_pose, h_pose, latency.RingCounts(v.rings[0], t_ring, counts)
 
 
-def _brute_force_curve(rc, v, t_p, g_pose, h_pose, lags):  # type: ignore[no-untyped-def]
+def _brute_force_curve(
+    rc: latency.RingCounts,
+    v: Vehicle,
+    t_p: npt.NDArray[np.int64],
+    g_pose: npt.NDArray[np.float64],
+    h_pose: npt.NDArray[np.float64],
+    lags: npt.NDArray[np.float64],
+) -> npt.NDArray[np.float64]:
     """RSS / n per lag: attitude and height interpolated at each lag, np.polyfit per module."""
     per = []
     for tau in lags:
