@@ -302,8 +302,10 @@ def record_log(
     )
     all_off = np.concatenate(offsets_s) if offsets_s else np.zeros(1)
     if ring_format == "float32-pa":
+        # each ring its own ADC: an absolute ring's differs from the vehicle's
+        bits = {ring.name: ring.adc_bits for ring in v.rings}
         summary = summary | {
-            "sensors": [sensor_truth_pa(x, v.adc_bits) for x in summary["sensors"]]
+            "sensors": [sensor_truth_pa(x, bits[x["ring"]]) for x in summary["sensors"]]
         }
     summary = summary | {
         "clock_offset_s": clock[0],

@@ -1,5 +1,6 @@
 """The pressure-driver ring format of ``llpipe synth`` (pipeline/sim/pressure_driver.py)."""
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -54,3 +55,19 @@ def test_the_format_needs_ros2_and_a_known_name(tmp_path: Path) -> None:
     with pytest.raises(SynthError, match="--ring-format must be one of counts, float32-pa"):
         write_campaign(spec, tmp_path / "a", encoding="ros2", ring_format="pa")
     assert not (tmp_path / "a").exists()
+
+
+def test_absolute_rings_truth_uses_their_own_adc(tmp_path: Path) -> None:
+    """An absolute ring's driver has its own ADC (pipeline/data/absolute_sensor.toml), not the
+    vehicle's: the truth's Pa zero must be the one its readings carry, ``reported_pa`` of the
+    counts' zero at the ring's bits (a truth taken at the vehicle's bits missed by 104 kPa,
+    ensemble member 21)."""
+    spec = default_campaign(duration_scale=0.05, repeats=1, clean=True, sensors="absolute")
+    raw = tmp_path / "raw"
+    write_campaign(spec, raw, encoding="ros2", ring_format="float32-pa")
+    bits = {r.name: r.adc_bits for r in load_campaign(raw / "campaign.toml").vehicle.rings}
+    assert len(set(bits.values())) == 1 and spec.vehicle.adc_bits not in bits.values()
+    summary = json.loads((raw / "truth" / "calibration_1" / "summary.json").read_text())
+    for s in summary["sensors"]:
+        want = reported_pa(np.array([s["calibration_offset_counts"]]), bits[s["ring"]])[0]
+        assert s["calibration_offset_pa"] == pytest.approx(want, abs=0.05), s
