@@ -468,3 +468,88 @@ def dominant_frequency_hz(
     if not sel.any():
         return math.nan
     return float(f[sel][np.argmax(spec[sel])])
+
+
+def low_pass_impulse_response(fs_hz: float, cutoff_hz: float) -> FloatArray:
+    """h(tau) [1/s] of the zero-phase low-pass LP_fc of :func:`high_pass`, tau = k / f_s for
+    k = -K..K, K = :data:`RECORD_PAD_S` f_s / f_c (the padding: the support the high-pass
+    keeps): the filter run forward and backward on a unit-area impulse, so sum h / f_s = 1.
+    Its Fourier transform is |H|^2 = 1 / (1 + (f / f_c)^(2n)) (checked against that inverse
+    transform, tests/physics/test_flow_inversion.py); at 0.1 Hz h(0) = 0.205 / s, zero near
+    5 s, a negative lobe of -0.022 / s at 6-8 s."""
+    from scipy import signal
+
+    k = int(math.ceil(RECORD_PAD_S * fs_hz / cutoff_hz))
+    x = np.zeros(2 * k + 1)
+    x[k] = fs_hz
+    h = signal.sosfiltfilt(sos(cutoff_hz, fs_hz), x, padtype=None)
+    return np.asarray(h, dtype=np.float64)
+
+
+#: The flow counts as started where its mean square over a period first reaches this share
+#: of its median over the disturbed part (:func:`flow_onset`): a half, so that an abrupt
+#: start is found at its instant (the centred window then half in the flow); a gradual one
+#: later, which :func:`start_variance` then states the larger.
+ONSET_SHARE = 0.5
+
+
+def flow_onset(u: npt.ArrayLike, fs_hz: float, f_d_hz: float, where: npt.ArrayLike) -> int:
+    """Index of the flow's start in ``u`` (T, 2) (NaN as 0): the first sample where the
+    centred mean of |u|^2 over one period 1 / f_d reaches :data:`ONSET_SHARE` of its median
+    over the samples ``where`` (the disturbed part); 0 where it never does (a record that
+    starts in the flow: its first sample is the switch-on, the high-pass's zero padding)."""
+    x = np.nan_to_num(np.asarray(u, dtype=np.float64))
+    m = np.asarray(where, dtype=bool)
+    n_p = max(1, int(round(fs_hz / f_d_hz)))
+    power = moving_mean(np.sum(x**2, axis=1), n_p)
+    level = float(np.median(power[m])) if m.any() else math.nan
+    if not (math.isfinite(level) and level > 0):
+        return 0
+    hit = np.flatnonzero(power >= ONSET_SHARE * level)
+    return int(hit[0]) if hit.size else 0
+
+
+def start_variance(
+    u: npt.ArrayLike, fs_hz: float, cutoff_hz: float, f_d_hz: float, where: npt.ArrayLike
+) -> FloatArray:
+    """Variance [m^2/s^2] per sample and axis of the high-pass's response to the flow's own
+    start and to the record's end (V8, docs/flow.md). Where a flow switches on, HP_fc[u] - u =
+    -LP_fc[u] is not small: the displacement int u dt steps by D there (a sine of amplitude A
+    switched on at phase phi leaves a mean displacement D = (A / omega) cos phi after it), and
+    the low-pass of a step of the displacement is D h(t - t_s), h the low-pass's impulse
+    response (:func:`low_pass_impulse_response`: 0.205 / s at 0, zero near 5 s, -0.022 / s at
+    6-8 s at 0.1 Hz). The phase is not known: over a uniform one E[D^2] = A^2 / (2 omega^2), so
+
+        V8(t) = (A_s^2 h(t - t_s)^2 + A_e^2 h(t - t_e)^2) / (2 omega_d^2)
+
+    per axis, t_s the flow's start (:func:`flow_onset`, from ``u`` (T, 2) [m/s] itself, the
+    estimate, NaN as 0: on the example campaign the wave reaches the hull 1.4-2.7 s after the
+    quiet window ends), A_s^2 twice the mean square of the two periods after it, t_e one
+    sample past the record's end (the high-pass's zero padding switches the flow off there)
+    and A_e^2 twice the mean square of the last two periods; ``where`` the disturbed part (the
+    onset's level). Exact for an abrupt start (a Monte Carlo of switched-on sines at random
+    phases through :func:`high_pass`: 1.0-1.15 of the realised root-mean-square transient 1-5
+    s after the start at 0.3 and 0.6 Hz, tests/physics/test_flow_inversion.py); an upper bound
+    for a start spread over a fraction of a period or more, whose D is smaller (a 1.5 s ramp:
+    1.3 times at 0.3 Hz, five times at 0.6 Hz). The amplitude's changes within the flow are not
+    in it. NaN where f_d is not finite."""
+    x = np.nan_to_num(np.asarray(u, dtype=np.float64))
+    n_t = x.shape[0]
+    if n_t < 3:
+        return np.zeros(x.shape)
+    if not (math.isfinite(f_d_hz) and f_d_hz > 0):
+        return np.full(x.shape, math.nan)
+    h = low_pass_impulse_response(fs_hz, cutoff_hz)
+    k = h.size // 2
+    n2 = max(1, int(round(2.0 * fs_hz / f_d_hz)))
+    start = flow_onset(x, fs_hz, f_d_hz, where)
+    idx = np.arange(n_t)
+    out = np.zeros_like(x)
+    for at, amp2 in (
+        (start, 2.0 * np.mean(x[start : start + n2] ** 2, axis=0)),
+        (n_t, 2.0 * np.mean(x[-n2:] ** 2, axis=0)),
+    ):
+        lag = idx - at
+        resp = np.where(np.abs(lag) <= k, h[np.clip(lag + k, 0, 2 * k)], 0.0)
+        out += np.multiply.outer(resp**2, amp2)
+    return np.asarray(out / (2.0 * (2 * math.pi * f_d_hz) ** 2), dtype=np.float64)

@@ -66,6 +66,7 @@ from pipeline.physics.flow_inversion import (
     iteration_gain,
     record_variance,
     split_m1_variance,
+    start_variance,
     transition_variance,
     velocity_variance,
 )
@@ -278,8 +279,14 @@ def invert_ring(
     # attitude, whose slow content is real, not the filter's)
     var_rec = np.broadcast_to(record_variance(filtered["plane"], fs, cutoff_hz, dist), (n_t, 2))
     var_u = var_u + rotate_var(rot, np.asarray(var_rec), world=False)
+    # (V8) the high-pass's response to the flow's own start and end (a displacement step of
+    # unknown size where the flow switches on), likewise in the plane and the axial part
+    var_u = var_u + rotate_var(
+        rot, start_variance(filtered["plane"], fs, cutoff_hz, f_d, dist), world=False
+    )
     if "axial" in filtered:
         var_ax = record_variance(filtered["axial"], fs, cutoff_hz, dist)
+        var_ax = var_ax + start_variance(filtered["axial"], fs, cutoff_hz, f_d, dist)
         var_u = var_u + var_ax * along**2
     se_u = np.sqrt(var_u)
     se_u_world = np.sqrt(rotate_var(rot, var_u, world=True))

@@ -422,3 +422,69 @@ def test_a_rolling_hull_shows_the_sway_error_in_heave() -> None:
     assert 1.0 < stated / actual < 2.0, (stated, actual)
     stated, _, actual = _rolling_heave(None, rng)
     assert 1.0 < stated / actual < 3.5, (stated, actual)
+
+
+def test_low_pass_impulse_response_is_the_inverse_transform_of_its_gain() -> None:
+    """(V8) h of the zero-phase low-pass, run on an impulse, against an independent
+    construction: the inverse Fourier transform of |H|^2 = 1 / (1 + (f / f_c)^8), summed on a
+    fine frequency grid, h(tau) = 2 int_0^inf cos(2 pi f tau) |H(f)|^2 df."""
+    from pipeline.physics.flow_inversion import low_pass_impulse_response
+
+    fs, fc = 50.0, 0.1
+    h = low_pass_impulse_response(fs, fc)
+    k = h.size // 2
+    f = np.linspace(0.0, 2.0, 400_001)
+    gain = 1.0 / (1.0 + (f / fc) ** 8)
+    for tau in (0.0, 1.0, 3.0, 4.8, 7.0, 12.0):
+        want = 2.0 * np.trapezoid(np.cos(2 * np.pi * f * tau) * gain, f)
+        got = h[k + int(round(tau * fs))]
+        assert abs(got - want) < 2e-3 * h[k], (tau, got, want)
+    assert abs(np.sum(h) / fs - 1.0) < 5e-3  # unit area, up to the tail beyond the support
+
+
+def test_start_variance_against_monte_carlo_of_switched_on_sines() -> None:
+    """(V8) A sine switched on abruptly at a random phase and instant, through the velocity's
+    high-pass: 1-5 s after the start the term, from the estimate alone, states the realised
+    mean-square transient within 0.9-1.4 (the root mean square within 0.95-1.2) at 0.3 and
+    0.6 Hz; for a start spread over 1.5 s it states more (an upper bound: the smaller
+    displacement step of a gradual start is not resolved within a period)."""
+    from pipeline.physics.flow_inversion import high_pass, start_variance
+
+    fs, fc = 50.0, 0.1
+    rng = np.random.default_rng(11)
+    t = np.arange(0.0, 21.5, 1 / fs)
+    for f0, ramp_s in ((0.3, 0.0), (0.6, 0.0), (0.3, 1.5), (0.6, 1.5)):
+        actual, stated = [], []
+        for _ in range(120):
+            f = f0 * rng.uniform(0.9, 1.1)
+            t0 = rng.uniform(5.0, 8.0)
+            env = np.clip((t - t0) / ramp_s, 0, 1) if ramp_s else (t >= t0) * 1.0
+            u = 0.07 * env * np.sin(2 * np.pi * f * (t - t0) + rng.uniform(0, 2 * np.pi))
+            x = np.stack([u, np.zeros_like(u)], -1)
+            est = high_pass(x, fs, fc)
+            after = (t - t0 >= 1.0) & (t - t0 <= 5.0)
+            actual.append(float(np.mean((est - x)[after, 0] ** 2)))
+            stated.append(float(np.mean(start_variance(est, fs, fc, f, t > 3.0)[after, 0])))
+        ratio = float(np.mean(stated) / np.mean(actual))
+        if ramp_s == 0.0:
+            assert 0.9 < ratio < 1.4, (f0, ratio)
+        else:
+            assert ratio > 1.2, (f0, ratio)
+
+
+def test_start_variance_of_a_record_that_starts_quiet_and_ends_at_rest_is_small() -> None:
+    """(V8) A flow that is the same everywhere but near a record's ends: the start's term
+    where the record starts in the flow is at its first sample (the high-pass's zero padding),
+    and a record that ends at rest leaves no end term."""
+    from pipeline.physics.flow_inversion import start_variance
+
+    fs, fc = 50.0, 0.1
+    t = np.arange(0.0, 40.0, 1 / fs)
+    u = 0.07 * np.sin(2 * np.pi * 0.3 * t) * (t < 30.0)
+    x = np.stack([u, 0.5 * u], -1)
+    v = start_variance(x, fs, fc, 0.3, t >= 0)
+    amp2 = 0.07**2 / (2 * (2 * np.pi * 0.3) ** 2)
+    assert abs(v[0, 0] / (amp2 * 0.2052**2) - 1.0) < 0.05
+    assert abs(v[0, 1] / v[0, 0] - 0.25) < 1e-9
+    assert float(np.max(v[t > 37.0])) < 1e-12
+    assert np.isnan(start_variance(x, fs, fc, math.nan, t >= 0)).all()
