@@ -195,9 +195,10 @@ def test_acceleration_two_se_coverage_at_most_99_percent(flows) -> None:  # type
 
 
 def test_velocity_two_se_coverage_at_least_85_percent(flows) -> None:  # type: ignore[no-untyped-def]
-    """93.7 % at worst on this campaign (passive-2 ring2, pid-high-3 ring2) with V7, the
-    world plane's errors seen in body axes (docs/flow.md); 87.2 % before it, 65.4 % before
-    the high-pass of F3 and V6."""
+    """99.5 % at worst on this campaign (llff-high-2 ring1) with V8, the high-pass's response
+    to the flow's own start (docs/flow.md; 94.7 % on seed 7, whose 0.3 Hz PID trials it had
+    left at 81.1 %); 93.7 % before it, 87.2 % before V7, 65.4 % before the high-pass of F3
+    and V6."""
     cov = _coverage(flows, "rel_flow")
     assert min(cov.values()) >= 0.85, cov
 
@@ -217,7 +218,7 @@ def test_velocity_two_se_coverage_at_most_99_percent(flows) -> None:  # type: ig
     strict=True,
     reason="docs/flow.md: flagged samples more than 3 se off: acceleration up to 0.66 % of a "
     "trial's per component (z up to 3.7: Gaussian tails, 0.27 % expected, once F4' states the "
-    "mean removal's bias), velocity up to 0.79 % (z up to 3.4)",
+    "mean removal's bias); the velocity none (z up to 2.0, with V8)",
 )
 def test_flag_never_set_where_more_than_3_se_off(flows) -> None:  # type: ignore[no-untyped-def]
     for q in ("rel_accel", "rel_flow"):
