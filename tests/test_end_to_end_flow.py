@@ -207,7 +207,8 @@ def test_velocity_two_se_coverage_at_least_85_percent(flows) -> None:  # type: i
     strict=True,
     reason="docs/flow.md: up to 100 % (passive-1, llff-low-2, llff-high-3 ring1 and more): the "
     "sway's standard error (V3, the clock offset's term over omega_d, one draw) is several "
-    "times its error in --clean, where that draw is exactly 0",
+    "times its error in --clean, where that draw is exactly 0; with V8 (the start's transient "
+    "stated at an abrupt start's size) 99.5-100 % in every trial",
 )
 def test_velocity_two_se_coverage_at_most_99_percent(flows) -> None:  # type: ignore[no-untyped-def]
     cov = _coverage(flows, "rel_flow")
