@@ -302,7 +302,8 @@ def record_log(
     )
     all_off = np.concatenate(offsets_s) if offsets_s else np.zeros(1)
     if ring_format == "float32-pa":
-        # each ring its own ADC: an absolute ring's differs from the vehicle's
+        # each ring's driver zero is its own ADC's mid-scale code (an absolute ring's ADC is
+        # wider than the vehicle's), as in reported_pa above
         bits = {ring.name: ring.adc_bits for ring in v.rings}
         summary = summary | {
             "sensors": [sensor_truth_pa(x, bits[x["ring"]]) for x in summary["sensors"]]
