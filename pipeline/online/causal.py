@@ -1,11 +1,16 @@
 """Causal, constant-memory forms of the offline stages' per-module steps (docs/online.md).
 
 Each class holds preallocated state for the K modules of one ring and advances it by one sample
-in place: no array grows and the hot path allocates no array (scalars aside). The offline forms
-they stand in for, and what differs, are in docs/online.md "Causal equivalents".
+in place: no array grows. The per-module state of the stepping classes is Python lists of
+floats and the step is scalar arithmetic (the same IEEE operations as numpy's, so the results are
+the same to the bit): with K of 2 to 12, one numpy call or one numpy scalar index costs more
+than the whole arithmetic it would do. The offline forms they stand in for, and what differs,
+are in docs/online.md "Causal equivalents".
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import numpy.typing as npt
@@ -23,26 +28,43 @@ class TrailingMean:
 
     def __init__(self, n_modules: int, n: int) -> None:
         self.n = max(1, int(n))
-        self._buf = np.zeros((self.n, n_modules))
-        self._sum = np.zeros(n_modules)
-        self._pos = np.zeros(n_modules, dtype=np.int64)
-        self._count = np.zeros(n_modules, dtype=np.int64)
-        self._cols = np.arange(n_modules)
+        self._buf = [[0.0] * n_modules for _ in range(self.n)]
+        self._sum = [0.0] * n_modules
+        self._pos = [0] * n_modules
+        self._count = [0] * n_modules
+        self._mean = [math.nan] * n_modules
         self.value = np.full(n_modules, np.nan)
 
     def push(self, x: FloatArray, ok: BoolArray) -> FloatArray:
         """Add the readings ``x`` (K,) where ``ok``; the means (K,) (a view of the state)."""
-        for k in self._cols[ok]:
-            p = self._pos[k]
-            if self._count[k] == self.n:
-                self._sum[k] -= self._buf[p, k]
-            else:
-                self._count[k] += 1
-            self._buf[p, k] = x[k]
-            self._sum[k] += x[k]
-            self._pos[k] = (p + 1) % self.n
-            self.value[k] = self._sum[k] / self._count[k]
+        self.value[:] = self.push_values(x.tolist(), ok.tolist())
         return self.value
+
+    def push_values(self, x: list[float], ok: list[bool]) -> list[float]:
+        """:meth:`push` on lists; the means (a list of the state, not to be modified)."""
+        n, buf, total, pos, count, mean = (
+            self.n,
+            self._buf,
+            self._sum,
+            self._pos,
+            self._count,
+            self._mean,
+        )
+        for k, use in enumerate(ok):
+            if not use:
+                continue
+            p = pos[k]
+            row = buf[p]
+            if count[k] == n:
+                total[k] -= row[k]
+            else:
+                count[k] += 1
+            v = x[k]
+            row[k] = v
+            total[k] += v
+            pos[k] = (p + 1) % n
+            mean[k] = total[k] / count[k]
+        return mean
 
 
 class PlayInverse:
@@ -59,21 +81,31 @@ class PlayInverse:
         a = 1.0 - weight
         self._gain = weight / a if weight > 0 else 0.0
         hw = np.where(self.active, widths_pa, 0.0) / (2.0 * weight) if weight > 0 else widths_pa
-        self._r = a * np.asarray(hw, dtype=np.float64)
-        self._q = np.full(self.active.size, np.nan)
+        self._r: list[float] = (a * np.asarray(hw, dtype=np.float64)).tolist()
+        self._on: list[bool] = self.active.tolist()
+        self._q = [math.nan] * self.active.size
+        self._removed = [0.0] * self.active.size
         self.removed = np.zeros(self.active.size)
 
     def step(self, m_smooth: FloatArray, ok: BoolArray) -> FloatArray:
         """Advance on the smoothed readings where ``ok``; the hysteresis removed (K,) [Pa]."""
-        q, r = self._q, self._r
-        self.removed.fill(0.0)
-        for k in np.flatnonzero(self.active & ok & np.isfinite(m_smooth)):
-            m = float(m_smooth[k])
-            if not np.isfinite(q[k]):
-                q[k] = m
-            q[k] = min(m + r[k], max(m - r[k], q[k]))
-            self.removed[k] = -self._gain * (m - q[k])
+        self.removed[:] = self.step_values(m_smooth.tolist(), ok.tolist())
         return self.removed
+
+    def step_values(self, m_smooth: list[float], ok: list[bool]) -> list[float]:
+        """:meth:`step` on lists; the hysteresis removed (a list of the state) [Pa]. The
+        array :attr:`removed` is the caller's to update (:meth:`step` does)."""
+        q, r, gain, removed = self._q, self._r, self._gain, self._removed
+        for k, on in enumerate(self._on):
+            removed[k] = 0.0
+            m = m_smooth[k]
+            if not (on and ok[k] and math.isfinite(m)):
+                continue
+            qk = q[k] if math.isfinite(q[k]) else m
+            qk = min(m + r[k], max(m - r[k], qk))
+            q[k] = qk
+            removed[k] = -gain * (m - qk)
+        return removed
 
 
 class CausalLowpass:
@@ -83,36 +115,42 @@ class CausalLowpass:
 
     def __init__(self, sections: FloatArray, n_modules: int) -> None:
         self._sos = np.asarray(sections, dtype=np.float64)
-        self._z = np.zeros((self._sos.shape[0], 2, n_modules))
-        self._started = np.zeros(n_modules, dtype=bool)
+        self._coef: list[list[float]] = self._sos.tolist()
+        self._z = [[[0.0, 0.0] for _ in self._coef] for _ in range(n_modules)]  # [k][s]
+        self._started = [False] * n_modules
+        self._y = [0.0] * n_modules
         self.out = np.zeros(n_modules)
 
     def step(self, x: FloatArray, ok: BoolArray) -> FloatArray:
         """Filter one sample (K,) where ``ok``; elsewhere the input passes unchanged."""
-        np.copyto(self.out, x)
-        for k in np.flatnonzero(ok):
-            v = x[k]
+        self.out[:] = self.step_values(x.tolist(), ok.tolist())
+        return self.out
+
+    def step_values(self, x: list[float], ok: list[bool]) -> list[float]:
+        """:meth:`step` on lists (a list of the state, not to be modified)."""
+        out = self._y
+        for k, v in enumerate(x):
+            if not ok[k]:
+                out[k] = v
+                continue
             if not self._started[k]:  # start at rest on the first value (no step transient)
-                self._settle(int(k), v)
+                self._settle(k, v)
                 self._started[k] = True
-            for s in range(self._sos.shape[0]):
-                b0, b1, b2, _a0, a1, a2 = self._sos[s]
-                z = self._z[s, :, k]
+            for (b0, b1, b2, _a0, a1, a2), z in zip(self._coef, self._z[k], strict=True):
                 y = b0 * v + z[0]
                 z[0] = b1 * v - a1 * y + z[1]
                 z[1] = b2 * v - a2 * y
                 v = y
-            self.out[k] = v
-        return self.out
+            out[k] = v
+        return out
 
     def _settle(self, k: int, v: float) -> None:
         """The steady state of every section for a constant input ``v``."""
-        for s in range(self._sos.shape[0]):
-            b0, b1, b2, _a0, a1, a2 = self._sos[s]
+        for (b0, b1, b2, _a0, a1, a2), z in zip(self._coef, self._z[k], strict=True):
             gain = (b0 + b1 + b2) / (1.0 + a1 + a2)
             y = gain * v
-            self._z[s, 1, k] = b2 * v - a2 * y
-            self._z[s, 0, k] = b1 * v - a1 * y + self._z[s, 1, k]
+            z[1] = b2 * v - a2 * y
+            z[0] = b1 * v - a1 * y + z[1]
             v = y
 
 
@@ -125,39 +163,44 @@ class StuckTracker:
     def __init__(self, n_modules: int, window_s: float, gap_periods: float) -> None:
         self._window_ns = int(round(window_s * 1e9))
         self._gap = gap_periods
-        self._last = np.full(n_modules, np.nan)
-        self._start_ns = np.zeros(n_modules, dtype=np.int64)
-        self._others_at_start = np.zeros(n_modules, dtype=np.int64)
-        self._own = np.zeros(n_modules, dtype=np.int64)
-        self._changed = np.zeros(n_modules, dtype=bool)
+        self._last = [math.nan] * n_modules
+        self._start_ns = [0] * n_modules
+        self._others_at_start = [0] * n_modules
+        self._flags = [False] * n_modules
         self._total = 0
         self._t_last = -1
-        self._dt_min = np.inf
+        self._dt_min: float = math.inf
         self.stuck = np.zeros(n_modules, dtype=bool)
 
     def step(self, t_ns: int, counts: FloatArray) -> BoolArray:
         """Advance on one sample's readings (K,) (NaN: none); the stuck flags (K,)."""
+        self.stuck[:] = self.step_values(t_ns, counts.tolist())
+        return self.stuck
+
+    def step_values(self, t_ns: int, counts: list[float]) -> list[bool]:
+        """:meth:`step` on a list; the flags (a list of the state, not to be modified)."""
+        last = self._last
         if self._t_last >= 0:
             dt = t_ns - self._t_last
             if dt > 0:
                 if dt > self._gap * self._dt_min:
-                    self._last.fill(np.nan)  # a gap: equal readings either side say nothing
+                    last[:] = [math.nan] * len(last)  # a gap: equal readings either side
                 self._dt_min = min(self._dt_min, dt)
         self._t_last = t_ns
-        fin = np.isfinite(counts)
-        np.not_equal(counts, self._last, out=self._changed)
-        self._changed &= fin & np.isfinite(self._last)
-        n_changed = int(np.count_nonzero(self._changed))
-        self._total += n_changed
-        new_run = ~(fin & (counts == self._last))
-        for k in np.flatnonzero(new_run):
-            self._start_ns[k] = t_ns
-            self._others_at_start[k] = self._total  # changes up to and at its first sample
-        self._last[:] = counts
-        # others changed inside (start, now]: every change since (the module's own are 0)
-        np.greater_equal(t_ns - self._start_ns, self._window_ns, out=self.stuck)
-        self.stuck &= fin & (self._total - self._others_at_start > 0)
-        return self.stuck
+        for k, c in enumerate(counts):
+            if math.isfinite(c) and math.isfinite(last[k]) and c != last[k]:
+                self._total += 1
+        total, start, others = self._total, self._start_ns, self._others_at_start
+        flags = self._flags
+        for k, c in enumerate(counts):
+            fin = math.isfinite(c)
+            if not (fin and c == last[k]):  # a new run
+                start[k] = t_ns
+                others[k] = total  # changes up to and at its first sample
+            last[k] = c
+            # others changed inside (start, now]: every change since (the module's own are 0)
+            flags[k] = fin and t_ns - start[k] >= self._window_ns and total - others[k] > 0
+        return flags
 
 
 class History:
@@ -168,43 +211,50 @@ class History:
 
     def __init__(self, n: int) -> None:
         self.n = n
-        self._t = np.zeros(n, dtype=np.int64)
-        self._v = np.full((n, 4), np.nan)  # gx, gy, gz, height
+        self._t = [0] * n
+        self._v = [[math.nan] * 4 for _ in range(n)]  # gx, gy, gz, height
         self._size = 0
         self._head = -1
         self.out = np.full(4, np.nan)
 
     def push(self, t_ns: int, g_b: FloatArray, height_m: float) -> None:
         self._head = (self._head + 1) % self.n
-        self._t[self._head] = t_ns
-        self._v[self._head, :3] = g_b
-        self._v[self._head, 3] = height_m
+        self._t[self._head] = int(t_ns)
+        v = self._v[self._head]
+        v[0], v[1], v[2] = np.asarray(g_b, dtype=np.float64).tolist()
+        v[3] = float(height_m)
         self._size = min(self._size + 1, self.n)
 
     def at(self, t_ns: float, max_gap_ns: float) -> FloatArray:
         """g_b (3) and height at ``t_ns`` (linear between the bracketing samples, g_b
         renormalised); NaN when older than the history or across a gap over ``max_gap_ns``."""
-        self.out.fill(np.nan)
+        self.out[:] = self.values_at(t_ns, max_gap_ns)
+        return self.out
+
+    def values_at(self, t_ns: float, max_gap_ns: float) -> tuple[float, float, float, float]:
+        """:meth:`at` as a tuple (gx, gy, gz, height)."""
+        nan = math.nan
         i = self._head
         if self._size == 0:
-            return self.out
-        if t_ns >= self._t[i]:
-            self.out[:] = self._v[i]
-            return self.out
+            return nan, nan, nan, nan
+        t, v = self._t, self._v
+        if t_ns >= t[i]:
+            gx, gy, gz, h = v[i]
+            return gx, gy, gz, h
         for _ in range(self._size - 1):
             j = (i - 1) % self.n
-            t0, t1 = self._t[j], self._t[i]
+            t0, t1 = t[j], t[i]
             if t0 <= t_ns:
                 if t1 - t0 > max_gap_ns:
-                    return self.out
+                    return nan, nan, nan, nan
                 u = (t_ns - t0) / (t1 - t0)
-                np.multiply(self._v[j], 1.0 - u, out=self.out)
-                self.out += u * self._v[i]
-                norm = float(np.sqrt(self.out[0] ** 2 + self.out[1] ** 2 + self.out[2] ** 2))
-                self.out[:3] /= norm
-                return self.out
+                a, b = v[j], v[i]
+                w = 1.0 - u
+                x0, x1, x2 = a[0] * w + u * b[0], a[1] * w + u * b[1], a[2] * w + u * b[2]
+                norm = math.sqrt(x0**2 + x1**2 + x2**2)
+                return x0 / norm, x1 / norm, x2 / norm, a[3] * w + u * b[3]
             i = j
-        return self.out
+        return nan, nan, nan, nan
 
 
 class QuietSums:

@@ -46,8 +46,6 @@ from pipeline.physics.lowpass import sos
 from pipeline.physics.uncertainty import (
     RATE_WINDOW_S,
     force_weights,
-    reading_terms,
-    scaled_square,
 )
 
 FloatArray = npt.NDArray[np.float64]
@@ -151,7 +149,6 @@ class _Ring:
     hyst_floor: FloatArray
     history: History
     dp: FloatArray = field(init=False)
-    static: FloatArray = field(init=False)
     residual: FloatArray = field(init=False)  # dP - dP_s, before the low-pass [Pa]
     dyn: FloatArray = field(init=False)
     valid: BoolArray = field(init=False)
@@ -159,8 +156,6 @@ class _Ring:
     offset_pa: FloatArray = field(init=False)
     dp_quiet: FloatArray = field(init=False)
     h_quiet: FloatArray = field(init=False)
-    rate: FloatArray = field(init=False)
-    static_hist: FloatArray = field(init=False)
     # per validity mask, after zeroing: noise + offset variance of F_y and F_z [N^2]
     var_y: FloatArray = field(init=False)
     var_z: FloatArray = field(init=False)
@@ -169,19 +164,65 @@ class _Ring:
     held: Held = field(init=False)
     row_at: FloatArray = field(init=False)
     last_t_ns: int | None = None
+    # the hot path's Python-list forms (pipeline/online/causal.py: with K <= 12, scalar math
+    # beats numpy calls); the arrays above are kept equal to them after every step
+    fast: _Lists = field(init=False)
+    floor0: FloatArray = field(init=False)  # hyst_floor, NaN as 0 [Pa^2]
 
     def __post_init__(self) -> None:
         k = self.ring.n_modules
-        for name in ("dp", "static", "residual", "dyn", "offset_pa", "dp_quiet", "h_quiet", "rate"):
+        for name in ("dp", "residual", "dyn", "offset_pa", "dp_quiet", "h_quiet"):
             setattr(self, name, np.zeros(k))
         self.valid = np.zeros(k, dtype=bool)
         self.feed = np.zeros(k, dtype=bool)
-        self.static_hist = np.full((0, k), np.nan)
         self.var_y = np.zeros(self.w_y.shape[0])
         self.var_z = np.zeros(self.w_z.shape[0])
         self.row = np.full(WEIGHTS + 2 * k, np.nan)
         self.held = Held(WEIGHTS + 2 * k)
         self.row_at = np.full(WEIGHTS + 2 * k, np.nan)
+        self.floor0 = np.where(np.isfinite(self.hyst_floor), self.hyst_floor, 0.0)
+
+
+class _Lists:
+    """One ring's constants and state as Python lists, for :meth:`OnlineEstimator._ring_step`
+    and :meth:`OnlineEstimator._ring_row`; built from the :class:`_Ring` arrays (and the
+    frozen ones again by :meth:`OnlineEstimator._close_window`)."""
+
+    def __init__(self, st: _Ring, n_hist: int) -> None:
+        k = st.ring.n_modules
+        self.k = range(k)
+        self.absolute = st.ring.absolute
+        self.slope: list[float] = st.slope.tolist()
+        self.offset_counts: list[float] = st.offset_counts.tolist()
+        self.static_a: list[list[float]] = st.static_a.tolist()
+        self.static_c: list[float] = st.static_c.tolist()
+        self.slope_rel_se: list[float] = st.slope_rel_se.tolist()
+        self.hyst_rel_se: list[float] = st.hyst_rel_se.tolist()
+        self.lags = [(lag, mods.tolist()) for lag, mods in st.lags_ns]
+        self.freeze(st)
+        nan = math.nan
+        self.static = [nan] * k
+        self.dp = [nan] * k
+        self.valid = [False] * k
+        self.dyn = [nan] * k
+        self.removed = [0.0] * k
+        self.rate = [nan] * k
+        # the static readings of the last n_hist samples, a ring buffer (newest at hist_pos)
+        self.hist = [[nan] * k for _ in range(max(1, n_hist))]
+        self.hist_pos = 0
+        # per validity mask: has a fit, and the weights stacked as (w_y^2, w_z^2, w_y, w_z)
+        self.fits: list[bool] = np.isfinite(st.w_y[:, 0]).tolist()
+        self.terms_w = np.stack([st.w_y * st.w_y, st.w_z * st.w_z, st.w_y, st.w_z], axis=1)
+        self.terms_x = np.zeros((3, k))  # the sample's (cal^2, hyst^2, rate) of reading_terms
+
+    def freeze(self, st: _Ring) -> None:
+        """The constants the quiet window sets (or that it changes: ``cal_ok``)."""
+        self.cal_ok: list[bool] = st.cal_ok.tolist()
+        self.offset_pa: list[float] = st.offset_pa.tolist()
+        self.dp_quiet: list[float] = st.dp_quiet.tolist()
+        self.h_quiet: list[float] = st.h_quiet.tolist()
+        self.var_y: list[float] = st.var_y.tolist()
+        self.var_z: list[float] = st.var_z.tolist()
 
 
 def _static_map(ring: Ring, campaign: Campaign) -> tuple[FloatArray, FloatArray]:
@@ -328,7 +369,7 @@ class OnlineEstimator:
                 hyst_floor=floor,
                 history=History(HISTORY),
             )
-            st.static_hist = np.full((self._rate_n + 1, k), np.nan)
+            st.fast = _Lists(st, self._rate_n + 1)
             self.rings.append(st)
             start += k
         m_total = start
@@ -347,6 +388,7 @@ class OnlineEstimator:
         self._ok = np.zeros(m_total)
         self.sigma_q = np.zeros((m_total, m_total))
         self._sigma_off = np.zeros((m_total, m_total))
+        self._sigma_sum = np.zeros((m_total, m_total))  # sigma_q + sigma_off, once zeroed
         self._w_v = np.zeros((2, m_total))
         self._tmp = np.zeros(m_total)
         self._t_first: int | None = None
@@ -523,7 +565,7 @@ class OnlineEstimator:
             self._raw[st.cols] = np.where(st.valid, st.residual, 0.0)
             self._ok[st.cols] = st.valid
             self._q_dp[st.cols] += np.where(st.valid, st.dp, 0.0)
-            self._q_h[st.cols] += np.where(st.valid, st.play.removed, 0.0)
+            self._q_h[st.cols] += np.where(st.valid, st.fast.removed, 0.0)
         if self.phase == RUNNING:
             self._ring_row(st)
         else:
@@ -571,38 +613,50 @@ class OnlineEstimator:
 
     def _ring_step(self, st: _Ring, t: int, counts: FloatArray) -> None:
         """Calibrated, compensated, static-free reading of one ring's modules (in ``st``)."""
-        fin = np.isfinite(counts)
-        st.feed[:] = fin & st.cal_ok
-        if st.rail_hi is not None:
-            st.feed &= (counts > 0) & (counts < st.rail_hi)
-        st.feed &= ~st.stuck.step(t, counts)
-        np.subtract(counts, st.offset_counts, out=st.dp)
-        st.dp /= st.slope
-        ms = st.smooth.push(st.dp, st.feed)
-        hyst = st.play.step(ms, st.feed)
-        st.dp -= hyst
-        for lag, mods in st.lags_ns:
-            g = st.history.at(t - lag, MAX_POSE_GAP_NS)
+        f = st.fast
+        c = counts.tolist()
+        stuck = st.stuck.step_values(t, c)
+        rail = st.rail_hi
+        ok, off, slope = f.cal_ok, f.offset_counts, f.slope
+        feed = [False] * len(c)
+        dp = f.dp
+        for k, v in enumerate(c):
+            feed[k] = math.isfinite(v) and ok[k] and not stuck[k] and (rail is None or 0 < v < rail)
+            dp[k] = (v - off[k]) / slope[k]
+        ms = st.smooth.push_values(dp, feed)
+        hyst = st.play.step_values(ms, feed)
+        static, sa = f.static, f.static_a
+        for lag, mods in f.lags:
+            g0, g1, g2, g3 = st.history.values_at(t - lag, MAX_POSE_GAP_NS)
             for k in mods:
-                a = st.static_a[k]
-                v = a[0] * g[0] + a[1] * g[1] + a[2] * g[2]
-                st.static[k] = v + a[3] * g[3] if st.ring.absolute else v
-        st.static += st.static_c
-        np.isfinite(st.static, out=st.valid)
-        st.valid &= st.feed
-        np.subtract(st.dp, st.static, out=st.residual)
-        np.copyto(st.dyn, st.residual)
-        if st.lowpass is not None:
-            # from the first sample on, the quiet window's too (its noise covariance is the
-            # filtered readings', as offline); linear with unit DC gain, so filtering the
-            # residual and then removing the offset is filtering dP - dP_s - o
-            st.dyn[:] = st.lowpass.step(st.residual, st.valid)
-        st.dyn -= st.offset_pa
+                a = sa[k]
+                v = a[0] * g0 + a[1] * g1 + a[2] * g2
+                static[k] = v + a[3] * g3 if f.absolute else v
+        valid, residual, sc = f.valid, [0.0] * len(c), f.static_c
+        for k in f.k:
+            dp[k] -= hyst[k]
+            static[k] += sc[k]
+            valid[k] = feed[k] and math.isfinite(static[k])
+            residual[k] = dp[k] - static[k]
+        # from the first sample on, the quiet window's too (its noise covariance is the
+        # filtered readings', as offline); linear with unit DC gain, so filtering the
+        # residual and then removing the offset is filtering dP - dP_s - o
+        dyn = residual if st.lowpass is None else st.lowpass.step_values(residual, valid)
         # static rate over RATE_WINDOW_S, backwards (the latency term)
-        st.static_hist[:-1] = st.static_hist[1:]
-        st.static_hist[-1] = st.static
-        np.subtract(st.static_hist[-1], st.static_hist[0], out=st.rate)
-        st.rate *= self.sample_rate_hz / self._rate_n
+        f.hist_pos = (f.hist_pos + 1) % len(f.hist)
+        f.hist[f.hist_pos][:] = static
+        oldest = f.hist[(f.hist_pos + 1) % len(f.hist)]
+        per_s = self.sample_rate_hz / self._rate_n
+        o, rate = f.offset_pa, f.rate
+        for k in f.k:
+            f.dyn[k] = dyn[k] - o[k]
+            rate[k] = (static[k] - oldest[k]) * per_s
+        f.removed[:] = hyst
+        st.dp[:] = dp
+        st.residual[:] = residual
+        st.dyn[:] = f.dyn
+        st.valid[:] = valid
+        st.feed[:] = feed
 
     def _reset_sums(self) -> None:
         self._quiet.reset()
@@ -628,41 +682,56 @@ class OnlineEstimator:
             st.cal_ok &= k_n > 0
             blk = self.sigma_q[st.cols, st.cols]
             blk_o = self._sigma_off[st.cols, st.cols]
-            hf = np.where(np.isfinite(st.hyst_floor), st.hyst_floor, 0.0)
+            hf = st.floor0
             for w, var in ((st.w_y, st.var_y), (st.w_z, st.var_z)):
                 w0 = np.where(np.isfinite(w), w, 0.0)
                 var[:] = np.einsum("pk,kl,pl->p", w0, blk + blk_o, w0) + (w0 * w0) @ hf
                 var[~np.isfinite(w).all(axis=1)] = np.nan
+            st.fast.freeze(st)
+        self._sigma_sum = self.sigma_q + self._sigma_off
         self.phase = RUNNING
 
     def _ring_row(self, st: _Ring) -> None:
         """This sample's force of one ring into ``st.row`` (:data:`ROW`; NaN forces where the
         ring is not valid): the fit w(mask) . dP_dyn (S(23)) and its variances."""
         row = st.row
+        f = st.fast
         k = st.ring.n_modules
-        code = int(st.bits @ st.valid)
-        n_valid = int(np.count_nonzero(st.valid))
-        wy, wz = st.w_y[code], st.w_z[code]
-        row.fill(np.nan)
-        row[N_VALID] = n_valid
-        if not (n_valid >= self._min_modules and bool(np.isfinite(wy[0]))):
+        code = n_valid = 0
+        for j, v in enumerate(f.valid):
+            if v:
+                code |= 1 << j
+                n_valid += 1
+        if not (n_valid >= self._min_modules and f.fits[code]):
+            row.fill(np.nan)
+            row[N_VALID] = n_valid
             return
-        np.copyto(self._tmp[:k], st.dyn)
+        wy, wz = st.w_y[code], st.w_z[code]
         x = self._tmp[:k]
-        x[~st.valid] = 0.0
-        row[FY], row[FZ] = float(wy @ x), float(wz @ x)
+        x[:] = [d if v else 0.0 for d, v in zip(f.dyn, f.valid, strict=True)]
+        fy, fz = float(wy @ x), float(wz @ x)
         row[WEIGHTS : WEIGHTS + k] = wy
         row[WEIGHTS + k : WEIGHTS + 2 * k] = wz
-        # the forces stage's per-sample terms (pipeline.physics.uncertainty.reading_terms)
-        cal_sq = scaled_square(st.dp - st.dp_quiet, st.slope_rel_se)
-        hyst_sq = scaled_square(st.play.removed - st.h_quiet, st.hyst_rel_se)
-        rate = np.where(np.isfinite(st.rate), st.rate, 0.0)
-        for i, (w, base) in enumerate(((wy, st.var_y[code]), (wz, st.var_z[code]))):
-            cal, lat, hyst = reading_terms(w, cal_sq, rate, hyst_sq)
-            per = float(cal + hyst)
-            row[VAR + i] = base + per + float(lat) ** 2 * self._lat_se**2
-            row[PER + i] = per
-            row[LAT + i] = float(lat)
+        # the forces stage's per-sample terms (pipeline.physics.uncertainty: scaled_square and
+        # reading_terms, here on lists and in one einsum of the same sums of products)
+        cal_sq, hyst_sq, rate = [0.0] * k, [0.0] * k, [0.0] * k
+        for j in f.k:
+            a = (f.dp[j] - f.dp_quiet[j]) * f.slope_rel_se[j]
+            cal_sq[j] = a * a if math.isfinite(a) else 0.0
+            b = (f.removed[j] - f.h_quiet[j]) * f.hyst_rel_se[j]
+            hyst_sq[j] = b * b if math.isfinite(b) else 0.0
+            r = f.rate[j]
+            rate[j] = r if math.isfinite(r) else 0.0
+        tx = f.terms_x
+        tx[0], tx[1], tx[2] = cal_sq, hyst_sq, rate
+        (cy, hy, _), (cz, hz, _), (_, _, ly), (_, _, lz) = np.einsum(
+            "pk,qk->pq", f.terms_w[code], tx
+        ).tolist()
+        lat_var = self._lat_se**2
+        per_y, per_z = cy + hy, cz + hz
+        var_y = f.var_y[code] + per_y + ly**2 * lat_var
+        var_z = f.var_z[code] + per_z + lz**2 * lat_var
+        row[:WEIGHTS] = (fy, fz, var_y, var_z, per_y, per_z, ly, lz, n_valid)
 
     def _assemble(self, rows: Sequence[FloatArray]) -> None:
         """The estimate from each ring's row at one instant (its own sample's, or the chord of
@@ -673,29 +742,30 @@ class OnlineEstimator:
         var_v = [0.0, 0.0]
         lat_v = [0.0, 0.0]
         all_valid = True
-        for r, (st, row) in enumerate(zip(self.rings, rows, strict=True)):
+        for r, (st, row_a) in enumerate(zip(self.rings, rows, strict=True)):
             k = st.ring.n_modules
-            nv = float(row[N_VALID])
+            row: list[float] = row_a[:WEIGHTS].tolist()
+            nv = row[N_VALID]
             est.ring_n_valid[r] = int(round(nv)) if math.isfinite(nv) else 0
-            ok = bool(np.isfinite(row[FY]) and np.isfinite(row[FZ]))
+            fy, fz = row[FY], row[FZ]
+            ok = math.isfinite(fy) and math.isfinite(fz)
             est.ring_valid[r] = ok
             if not ok:
                 est.ring_fy_n[r] = est.ring_fz_n[r] = math.nan
                 est.ring_fy_se_n[r] = est.ring_fz_se_n[r] = math.nan
                 all_valid = False
                 continue
-            fy, fz = float(row[FY]), float(row[FZ])
             est.ring_fy_n[r], est.ring_fz_n[r] = fy, fz
             fy_v += fy
             fz_v += fz
-            self._w_v[0, st.cols] = row[WEIGHTS : WEIGHTS + k]
-            self._w_v[1, st.cols] = row[WEIGHTS + k : WEIGHTS + 2 * k]
+            self._w_v[0, st.cols] = row_a[WEIGHTS : WEIGHTS + k]
+            self._w_v[1, st.cols] = row_a[WEIGHTS + k : WEIGHTS + 2 * k]
             # max(., 0): a noise-free quiet window's covariance rounds to -1e-17
-            est.ring_fy_se_n[r] = math.sqrt(max(float(row[VAR]), 0.0))
-            est.ring_fz_se_n[r] = math.sqrt(max(float(row[VAR + 1]), 0.0))
+            est.ring_fy_se_n[r] = math.sqrt(max(row[VAR], 0.0))
+            est.ring_fz_se_n[r] = math.sqrt(max(row[VAR + 1], 0.0))
             for i in range(2):
-                var_v[i] += float(row[PER + i])  # the per-module terms add over rings
-                lat_v[i] += float(row[LAT + i])  # the rates, before squaring
+                var_v[i] += row[PER + i]  # the per-module terms add over rings
+                lat_v[i] += row[LAT + i]  # the rates, before squaring
         est.valid = all_valid
         if not all_valid:
             est.fy_n = est.fz_n = est.fy_se_n = est.fz_se_n = math.nan
@@ -703,7 +773,7 @@ class OnlineEstimator:
         est.fy_n, est.fz_n = fy_v, fz_v
         for i in range(2):
             w = self._w_v[i]
-            np.dot(self.sigma_q + self._sigma_off, w, out=self._tmp)
+            np.dot(self._sigma_sum, w, out=self._tmp)
             base = float(w @ self._tmp)
             lat = lat_v[i] ** 2 * self._lat_se**2
             se = math.sqrt(max(base + var_v[i] + lat + self._vehicle_floor(w), 0.0))
@@ -716,5 +786,5 @@ class OnlineEstimator:
         tot = 0.0
         for st in self.rings:
             ws = w[st.cols]
-            tot += float((ws * ws) @ np.where(np.isfinite(st.hyst_floor), st.hyst_floor, 0.0))
+            tot += float((ws * ws) @ st.floor0)
         return tot
