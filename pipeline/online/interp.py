@@ -5,17 +5,18 @@ The offline forces put every other ring onto the first ring's times on the chord
 :mod:`pipeline.physics.resample` between its samples either side, else at its nearest sample
 within one period (:func:`pipeline.estimation.forces.onto_reference`). Causally, the chord at a
 reference time t needs the other ring's first sample after t: the estimator holds the reference
-sample for two updates (two reference periods) and then evaluates the very same function on the
-few samples it keeps here. A later sample that has not arrived by then is missing from the
-bracket, and the nearest known sample within one period is used, as offline at a gap.
+sample for two updates (two reference periods) and then evaluates the same rule on the few
+samples it keeps here, written for one time (tests/online/test_interp.py checks it against
+``onto_reference`` itself, to the bit). A later sample that has not arrived by then is missing
+from the bracket, and the nearest known sample within one period is used, as offline at a gap.
 """
 
 from __future__ import annotations
 
+import bisect
+
 import numpy as np
 import numpy.typing as npt
-
-from pipeline.estimation.forces import align_to, onto_reference
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -36,7 +37,6 @@ class Held:
         self.t_ns = np.zeros(HELD, dtype=np.int64)
         self.rows = np.full((HELD, width), np.nan)
         self.size = 0
-        self._at = np.zeros(1, dtype=np.int64)
 
     def push(self, t_ns: int, row: FloatArray) -> None:
         """Add a sample stamped ``t_ns`` [ns] (after every one held) with its ``row``."""
@@ -55,16 +55,33 @@ class Held:
     def at(self, t_ns: int, period_ns: float, out: FloatArray) -> FloatArray:
         """The row at ``t_ns`` [ns] into ``out``: the chord (I1) between the held samples either
         side at most two ``period_ns`` apart, both finite; else the nearest held sample within
-        one period; else NaN (:func:`pipeline.estimation.forces.onto_reference`)."""
+        one period; else NaN (:func:`pipeline.estimation.forces.onto_reference` with
+        :func:`pipeline.estimation.forces.align_to`, for one time: the same operations)."""
         if self.size == 0:
             out.fill(np.nan)
             return out
-        self._at[0] = t_ns
-        t = self.t_ns[: self.size]
+        t = self.t_ns[: self.size].tolist()
         rows = self.rows[: self.size]
         if self.size == 1:  # no bracket: the nearest rule alone
-            out[:] = rows[0] if abs(int(t[0]) - t_ns) <= period_ns else np.nan
+            out[:] = rows[0] if abs(t[0] - t_ns) <= period_ns else np.nan
             return out
-        nearest, ok = align_to(self._at, t, period_ns)
-        out[:] = onto_reference(rows, self._at, t, nearest, ok, period_ns)[0]
+        # align_to for one time: the nearer of the samples either side (searchsorted left)
+        hi = min(max(bisect.bisect_left(t, t_ns), 1), self.size - 1)
+        lo = hi - 1
+        nearest = hi if abs(t[hi] - t_ns) < abs(t[lo] - t_ns) else lo
+        near_ok = abs(t[nearest] - t_ns) <= period_ns
+        # pipeline.physics.resample.brackets and chord for one time (searchsorted right)
+        lo = min(max(bisect.bisect_right(t, t_ns) - 1, 0), self.size - 2)
+        span = t[lo + 1] - t[lo]
+        inside = t[lo] <= t_ns <= t[lo + 1] and 0 < span <= 2.0 * period_ns
+        if not inside:
+            out[:] = rows[nearest] if near_ok else np.nan
+            return out
+        w = float(t_ns - t[lo]) / float(span)
+        a, z = rows[lo], rows[lo + 1]
+        np.multiply(a, 1.0 - w, out=out)
+        out += w * z
+        use = np.isfinite(a) & np.isfinite(z)
+        if not use.all():
+            out[~use] = rows[nearest][~use] if near_ok else np.nan
         return out

@@ -76,3 +76,29 @@ def test_a_gap_falls_back_to_the_nearest_sample_within_a_period() -> None:
     assert held.at(2 * PERIOD + PERIOD // 2, float(PERIOD), row)[0] == 2.0  # no later sample
     assert np.isnan(held.at(4 * PERIOD, float(PERIOD), row)[0])  # beyond one period
     assert held.at(PERIOD // 4, float(PERIOD), row)[0] == 0.25  # the chord
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**16),
+    n=st.integers(1, 6),
+    spread=st.sampled_from([PERIOD // 2, PERIOD, 3 * PERIOD]),
+)
+def test_held_is_onto_reference_of_the_held_samples_to_the_bit(
+    seed: int, n: int, spread: int
+) -> None:
+    """Held.at writes align_to and onto_reference out for one time: on the rows it holds it
+    gives the very numbers they give, for any query time around, inside and outside them."""
+    rng = np.random.default_rng(seed)
+    t = np.unique(10**9 + rng.integers(0, spread, n).cumsum() + np.arange(n))
+    values = rng.normal(size=(t.size, 4)) * 10.0 ** rng.integers(-3, 4)
+    values[rng.random(values.shape) < 0.15] = np.nan
+    held = Held(4)
+    for tk, row in zip(t, values, strict=True):
+        held.push(int(tk), row)
+    out = np.zeros(4)
+    for q in rng.integers(int(t[0]) - 2 * PERIOD, int(t[-1]) + 2 * PERIOD, 25):
+        t_q = np.array([q], dtype=np.int64)
+        nearest, ok = align_to(t_q, t, float(PERIOD))
+        want = onto_reference(values, t_q, t, nearest, ok, float(PERIOD))[0]
+        np.testing.assert_array_equal(held.at(int(q), float(PERIOD), out), want)
