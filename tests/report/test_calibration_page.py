@@ -48,15 +48,28 @@ def campaign(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
             calibrate(log.ingest_dir, camp, name),
         )
     # REPORTS beside the campaign's folder, never inside it (a writer refuses the raw folder)
-    return {"root": root, "logs": logs, "reports": root.with_name(f"{root.name}-reports")}
+    reports = root.with_name(f"{root.name}-reports")
+    return {"root": root, "logs": logs, "reports": reports, "rendered": {}}
 
 
-def _report(c: dict[str, Any], name: str, *extra: str) -> tuple[Any, Path]:
+def _report(c: dict[str, Any], name: str, *extra: str, again: bool = False) -> tuple[Any, Path]:
+    """``llpipe calibration-report`` of ``name`` with the options ``extra``; its result and the
+    page. Each page is made once per module (a render costs seconds) and the tests that read
+    the same one share it: the pages with and without ``--campaign`` go to REPORTS folders of
+    their own, so that no render overwrites another's files. ``again``: render it anew (into
+    the same files)."""
     root = c["root"]
-    out = c["reports"] / "calibration" / f"{name}.html"
+    key = (name, *extra)
+    if key in c["rendered"] and not again:
+        hit: tuple[Any, Path] = c["rendered"][key]
+        return hit
+    reports = c["reports"] / ("with-options" if extra else "plain")
+    out = reports / "calibration" / f"{name}.html"
     args = ["calibration-report", str(root / "processed" / "calibration" / f"{name}.json")]
     args += ["--ingest", str(c["logs"][name].ingest_dir), "--output", str(out), *extra]
-    return CliRunner().invoke(main, args), out
+    made = (CliRunner().invoke(main, args), out)
+    c["rendered"][key] = made
+    return made
 
 
 def test_page_is_self_contained_and_reports_drift(campaign: dict[str, Any]) -> None:
@@ -82,15 +95,15 @@ def test_page_is_self_contained_and_reports_drift(campaign: dict[str, Any]) -> N
         assert over_precise(md.read_text()) == [], md.name
     # same inputs, same page
     first = out.read_bytes()
-    assert _report(campaign, "cal-2", "--campaign", manifest)[0].exit_code == 0
+    assert _report(campaign, "cal-2", "--campaign", manifest, again=True)[0].exit_code == 0
     assert out.read_bytes() == first
 
 
 def test_tables_and_figure_files_match_the_json(campaign: dict[str, Any]) -> None:
-    r, _ = _report(campaign, "cal-1")
+    r, out = _report(campaign, "cal-1")
     assert r.exit_code == 0, r.output
     assert "a module failed" in r.output
-    reports = campaign["reports"]
+    reports = out.parents[1]
     doc = json.loads((campaign["root"] / "processed/calibration/cal-1.json").read_text())
     for table, ring in (("supp_table2_cal-1", "ring1"), ("supp_table3_cal-1", "ring2")):
         df = pd.read_csv(reports / "tables" / f"{table}.csv")
@@ -188,9 +201,9 @@ def test_one_verdict_per_module_everywhere(campaign: dict[str, Any]) -> None:
     r, out = _report(campaign, "cal-2", "--campaign", manifest)
     assert r.exit_code == 0, r.output
     page = out.read_text(encoding="utf-8")
-    csv = pd.read_csv(campaign["reports"] / "tables" / "supp_table2_cal-2.csv")
+    csv = pd.read_csv(out.parents[1] / "tables" / "supp_table2_cal-2.csv")
     assert csv["status"].tolist() == ["needs a look"] * 6
-    t3 = pd.read_csv(campaign["reports"] / "tables" / "supp_table3_cal-2.csv")
+    t3 = pd.read_csv(out.parents[1] / "tables" / "supp_table3_cal-2.csv")
     assert set(t3["status"]) <= {"fine", "needs a look"}
     n_look = 6 + int((t3["status"] == "needs a look").sum())
     assert f"{12 - n_look} fine, {n_look} need a look, 0 failed" in page
