@@ -91,7 +91,9 @@ def test_page_is_self_contained_and_reports_drift(campaign: dict[str, Any]) -> N
     assert "6 modules drifted</b>" in page
     assert "abab" * 16 in page  # input hash in provenance
     assert over_precise(page) == []  # no number with more than 4 significant figures
-    for md in (campaign["root"] / "reports" / "tables").glob("*cal-2.md"):
+    tables = sorted((out.parents[1] / "tables").glob("*cal-2.md"))  # the page's own tables
+    assert tables
+    for md in tables:
         assert over_precise(md.read_text()) == [], md.name
     # same inputs, same page
     first = out.read_bytes()
