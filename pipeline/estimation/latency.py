@@ -60,6 +60,7 @@ from pipeline.estimation.hysteresis_fit import (
     sample_widths,
     width_bound,
 )
+from pipeline.estimation.stirred_flow import MIN_MODULES, stirred_mean_pa
 from pipeline.io.contracts import Columns, read_ingest_table
 from pipeline.physics import attitude
 from pipeline.physics import hysteresis as hy
@@ -874,6 +875,43 @@ def _ring_static(
     return x, xh
 
 
+def without_stirred_mean(
+    ring: Ring,
+    vehicle: Vehicle,
+    t_ns: FloatArray,
+    counts: FloatArray,
+    t_pose: IntArray,
+    g_pose: FloatArray,
+    h_pose: FloatArray | None,
+    max_gap_s: float,
+) -> FloatArray:
+    """A calibration ring's counts (T, K) with the ring mean of the rotations' stirred flow
+    taken out, c_k - s_k a_0,flow ((L6) of :mod:`pipeline.estimation.stirred_flow`), for an
+    absolute ring of at least :data:`pipeline.estimation.stirred_flow.MIN_MODULES` modules;
+    any other ring's counts as they are.
+
+    a_0,flow comes from the mode 2 of the residual e_k = (c_k - o_k - s_k x_k) / s_k after
+    each module's linear fit on its static reading x_k at the stamps ``t_ns`` [ns] (no lag:
+    the static reading and a lag's error have modes 0 and 1 only, (H1)). A sample whose
+    a_0,flow is unknown (no attitude, too few modules) is NaN."""
+    if not ring.absolute or ring.n_modules < MIN_MODULES:
+        return counts
+    g, ok = gravity_at(t_pose, g_pose, t_ns, max_gap_s * 1e9)
+    x = np.where(ok[:, None], _ring_dp(ring, vehicle, g, height_at(t_pose, h_pose, t_ns)), np.nan)
+    slope = np.full(ring.n_modules, np.nan)
+    resid = np.full(counts.shape, np.nan)
+    for k in range(ring.n_modules):
+        u = np.isfinite(x[:, k]) & np.isfinite(counts[:, k])
+        if u.sum() > 3:
+            s_k, o_k = np.polyfit(x[u, k], counts[u, k], 1)
+            slope[k] = s_k
+            resid[:, k] = (counts[:, k] - o_k - s_k * x[:, k]) / s_k
+    a0 = stirred_mean_pa(ring, vehicle, resid)
+    if a0 is None:
+        return counts
+    return np.asarray(counts - slope[None, :] * a0[:, None], dtype=np.float64)
+
+
 def calibrate_timing(
     ingest_dir: Path,
     ring_frames: dict[str, pd.DataFrame],
@@ -920,6 +958,8 @@ def calibrate_timing(
         counts = np.where(bad, np.nan, counts)
         full.append((ring, t_ns, counts))
         td, cd = decimate(t_ns, counts, DECIMATE)
+        # (L6): the stirred flow's ring mean out of an absolute ring's counts
+        cd = without_stirred_mean(ring, vehicle, td, cd, t_pose, g_pose, h_pose, max_gap_s)
         dec.append((ring, td, cd))
     base = [RingCounts(r, t.astype(np.int64), c) for r, t, c in dec]
     lags = np.arange(-MAX_LAG_S, MAX_LAG_S + COARSE_STEP_S / 2, COARSE_STEP_S)

@@ -223,6 +223,25 @@ def cosine_modes(theta_deg: npt.ArrayLike, values: npt.ArrayLike, n_modes: int) 
     return out
 
 
+def mean_cp(tables: HydroTables | None = None) -> float:
+    """c_0: the ring mean of the measured Cp(theta) (``hydrodynamics.toml`` [cp]; -1 in
+    potential flow) [-]. ``tables``: the measured data (None: the packaged file)."""
+    t = tables if tables is not None else load_tables()
+    return float(cosine_modes(t.theta_deg, t.cp, 1)[0])
+
+
+def mean_dynamic_pressure(
+    relative_flow_m_s: npt.ArrayLike, density_kg_m3: float, tables: HydroTables | None = None
+) -> FloatArray:
+    """The field's ring-mean term of the flow relative to the hull, (rho / 2) |W|^2 c_0 [Pa]:
+    the mean of the measured Cp(theta) at the flow's whole dynamic pressure, which only an
+    absolute (one-port) module reads (pipeline/sim/absolute.py, (A2)'s second term; both
+    settings). ``relative_flow_m_s``: W, shape (..., d) [m/s] (its components summed in |W|^2)."""
+    w = np.asarray(relative_flow_m_s, dtype=np.float64)
+    a0 = 0.5 * density_kg_m3 * np.sum(w * w, axis=-1) * mean_cp(tables)
+    return np.asarray(a0, dtype=np.float64)
+
+
 def default_tables_path() -> Path:
     """The packaged ``pipeline/data/hydrodynamics.toml``."""
     return Path(str(resources.files("pipeline") / "data" / "hydrodynamics.toml"))

@@ -22,8 +22,10 @@ component's pressure is rho (omega / k) times its velocity along the propagation
 sway velocity U_w of the wave components is that velocity times cos beta, beta the angle
 between the wave direction and the sway axis; the bound second harmonic travels at the
 fundamental's phase speed c), W the flow relative to the hull and c_0 the ring mean of the
-measured Cp(theta) (``hydrodynamics.toml`` [cp]; -1 in potential flow). The tank turbulence
-has no mean term.
+measured Cp(theta) (``hydrodynamics.toml`` [cp]; -1 in potential flow). The second term is the
+hull-flow model's own (:func:`pipeline.physics.hydro.mean_dynamic_pressure`, which the
+calibration's clock search also reads, (L6) of :mod:`pipeline.estimation.stirred_flow`). The
+tank turbulence has no mean term.
 
 The realistic campaign's absolute modules (``[imperfections]``, ``[atmosphere]`` of the data
 file): a zero temperature coefficient per module (with the tank's warming), no play
@@ -44,7 +46,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pipeline.config import Vehicle
-from pipeline.physics.hydro import cosine_modes, load_tables
+from pipeline.physics.hydro import mean_dynamic_pressure
 from pipeline.sim.sensors import RingElectronics
 from pipeline.sim.wavegen import PlateRun, TankGeometry, plate_flow, wave_speeds
 
@@ -157,12 +159,6 @@ def atmospheric_tendency_pa_s(sensor: AbsoluteSensor, rng: np.random.Generator) 
     return float(rng.normal(0.0, sensor.tendency_sd_pa_s))
 
 
-def mean_cp() -> float:
-    """c_0 of (A2): the ring mean of the measured Cp(theta) (``hydrodynamics.toml`` [cp]) [-]."""
-    t = load_tables()
-    return float(cosine_modes(t.theta_deg, t.cp, 1)[0])
-
-
 def ring_mean_pressure_pa(
     plate: PlateRun | None,
     tank: TankGeometry,
@@ -176,8 +172,7 @@ def ring_mean_pressure_pa(
     ``relative_flow_m_s`` (T, 2): the flow relative to the hull W [m/s]. Without a running
     plate (calibrations) only the mean dynamic term.
     """
-    w = np.asarray(relative_flow_m_s, dtype=np.float64)
-    a0 = 0.5 * density_kg_m3 * np.sum(w * w, axis=-1) * mean_cp()
+    a0 = mean_dynamic_pressure(relative_flow_m_s, density_kg_m3)
     if plate is None:
         return np.asarray(a0, dtype=np.float64)
     # the wave components of the ring's flow (no turbulence: no draw from the generator)

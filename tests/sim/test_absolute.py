@@ -78,8 +78,7 @@ def test_calibration_holds_at_several_depths() -> None:
 
 def test_mean_cp_is_the_mean_of_the_measured_polyline() -> None:
     """c_0 of (A2) against brute force: the mean of the Cp polyline on a fine grid."""
-    from pipeline.physics.hydro import load_tables
-    from pipeline.sim.absolute import mean_cp
+    from pipeline.physics.hydro import load_tables, mean_cp
 
     t = load_tables()
     fine = np.linspace(0.0, 180.0, 200_001)
@@ -122,7 +121,8 @@ def test_wave_pressure_follows_the_momentum_equation() -> None:
 
 
 def test_mean_pressure_has_the_dynamic_head_without_a_plate() -> None:
-    from pipeline.sim.absolute import mean_cp, ring_mean_pressure_pa
+    from pipeline.physics.hydro import mean_cp
+    from pipeline.sim.absolute import ring_mean_pressure_pa
     from pipeline.sim.wavegen import TankGeometry
 
     w = np.array([[0.1, 0.0], [0.0, -0.2], [0.3, 0.4]])

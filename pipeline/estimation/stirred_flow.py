@@ -1,0 +1,92 @@
+"""The ring-mean pressure of a calibration's stirred flow, from the ring's own mode 2 (L6).
+
+docs/calibration.md "Clock offset and hysteresis". An absolute (one-port) module reads the
+ring mean a_0 of the dynamic field as well as its around-the-ring part. In a calibration the
+dynamic field is the flow that the manual rotations stir (no plate runs), and it comes and
+goes with the rotations: its a_0 reads as a lag of the ring-mean part of the static reading
+(the depth and pitch head rho g (x_r g_x - p . up), (H1) of
+:mod:`pipeline.physics.hydrostatics`), so both absolute calibrations of the example campaign
+came out 3-5 ms early. Taking the ring mean out altogether, as a trial's check does ((L4) of
+:mod:`pipeline.estimation.latency`), also removes that head, which is what fixes the lag best.
+
+The hull-flow model (:mod:`pipeline.physics.hydro`, its steady setting: no oscillatory
+disturbance to take a Keulegan-Carpenter number from) gives both parts of the flow's field from
+one dynamic pressure q = (rho / 2) |W|^2 of the flow W relative to the hull: the ring mean
+a_0 = q c_0 (:func:`pipeline.physics.hydro.mean_dynamic_pressure`) and the mode 2 of the
+separated-flow Cp, |C_2| = |a_2 + i b_2| = q (1 - f) e c_2 (f the skin-friction share, e the
+end-effect factor of C_d, c_n the Cp's cosine modes), whatever the flow's direction psi
+(C_2 = |C_2| e^(2 i psi)). So
+
+    a_0,flow(t) = r |C_2(t)|,    r = a_0(W) / |C_2(W)|  (any W; -2.03 for the example hull)  (L6)
+
+with r taken from the model at unit W (:func:`mean_to_mode2_ratio`), not refitted: the flow
+comes with the rotations, so a fitted coefficient would trade against the lag. The static
+reading has modes 0 and 1 only (H1), and so has a lag's error in it, so the mode 2 of the
+ring's residual is the flow's at any lag. C_2(t) is the per-sample least-squares fit of modes
+0-2 to the residual (:func:`stirred_mean_pa`), which needs five modules; with exactly five
+the fit is exact and the Cp's mode 3 (0.62 of mode 2) folds into mode 2 on evenly spaced
+modules (|C_2| then off by up to +-62 % with the flow's direction); with six, mode 4 folds in
+(0.17 of mode 2); with eight, mode 6 (0.05). On fewer than five modules nothing is taken out
+(the ring is searched as before). Measured on the example campaign's six-module rings from
+the truth's noise-free field: (L6) leaves 2.0-2.5 Pa rms of the flow's 14-19 Pa rms a_0.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+
+from pipeline.config import Ring, Vehicle
+from pipeline.physics.fourier import design_matrix
+from pipeline.physics.hydro import MEASURED, HullFlow, mean_dynamic_pressure
+
+FloatArray = npt.NDArray[np.float64]
+
+#: modules a ring needs for (L6): modes 0, 1 and 2 of an absolute ring (five unknowns)
+MIN_MODULES = 5
+
+
+def mean_to_mode2_ratio(ring: Ring, vehicle: Vehicle) -> float:
+    """r of (L6): the steady hull-flow model's ring mean over its mode-2 magnitude [-] for
+    the ring's radius, the hull's length and the fluid's density (the ``measured`` setting:
+    the only one with a separated-flow Cp whose mean the modules read)."""
+    flow = HullFlow.build(
+        MEASURED, ring.radius_m, vehicle.length_m, vehicle.fluid_density_kg_m3, kc=None
+    )
+    unit = np.array([0.0, 1.0])  # W along body z: psi = 0
+    zero = np.zeros(2)
+    coef = flow.coefficients(unit, zero, zero)
+    n = flow.n_modes
+    mode2 = math.hypot(float(coef[1]), float(coef[n + 1]))
+    return float(mean_dynamic_pressure(unit, vehicle.fluid_density_kg_m3)) / mode2
+
+
+def stirred_mean_pa(ring: Ring, vehicle: Vehicle, residual_pa: npt.ArrayLike) -> FloatArray | None:
+    """a_0,flow (L6) of every sample [Pa], shape (T,), from the ring's residual after its
+    static reading, (T, K) [Pa] (a per-module offset in it is harmless: it moves |C_2| by a
+    constant, which the module offsets take up as far as it is constant).
+
+    A sample is fitted with the modules it has (NaN where fewer than :data:`MIN_MODULES`
+    remain, or they leave mode 2 unresolved). None: not an absolute ring, or fewer than
+    :data:`MIN_MODULES` modules.
+    """
+    if not ring.absolute or ring.n_modules < MIN_MODULES:
+        return None
+    e = np.asarray(residual_pa, dtype=np.float64)
+    design = design_matrix(ring.gamma, ring.port_separation_rad, 2, True)  # a1 a2 b1 b2 a0
+    out = np.full(e.shape[0], np.nan)
+    finite = np.isfinite(e)
+    patterns, which = np.unique(finite, axis=0, return_inverse=True)
+    ratio = mean_to_mode2_ratio(ring, vehicle)
+    for p, have in enumerate(patterns):
+        if int(have.sum()) < MIN_MODULES:
+            continue
+        a = design[have]
+        if np.linalg.matrix_rank(a) < a.shape[1]:
+            continue
+        rows = np.flatnonzero(which.reshape(-1) == p)
+        coef = np.linalg.lstsq(a, e[np.ix_(rows, np.flatnonzero(have))].T, rcond=None)[0]
+        out[rows] = ratio * np.hypot(coef[1], coef[3])
+    return out
