@@ -9,12 +9,15 @@ short campaign (``--duration-scale 0.2 --repeats 1``: every kind of trial, both
 calibrations) through ``make forces``, checked against ``RAW/truth``.
 
 Acceptance: vehicle NRMSE <= 5 %, +-2 sigma coverage 85-99 % of each trial's disturbed
-samples, no false clock or monitor alarm. The short calibrations' clock offsets (measured
-32.9 +- 4.3 and 32.3 +- 2.6 ms against the true 37.2 ms, seed 0) leave a latency error
-that the high-frequency trials' fast motion turns into force error, so the NRMSE bar and the
-upper coverage bar are strict xfails with the measured numbers (full length, seed 0, for
-comparison, before issue 29's trial check: clock 34.4 +- 3.0 and 35.1 +- 1.5 ms; vehicle
-NRMSE 3.2-4.3 % on the low trials, 5.9-11.8 % on the high ones; coverage 96.8-100 %).
+samples, no false clock or monitor alarm. The calibration rotations' stirred flow has a ring
+mean (a_0) that every absolute module reads and that the clock search read as a lag: both
+short calibrations came out 4-5 ms early (32.9 +- 4.3 and 32.3 +- 2.6 ms against the true
+37.2 ms, seed 0), and the high trials' fast motion turned that into 10-18 % of force error.
+With that a_0 taken out before the search and the holds' fit, from the ring's own mode 2
+(docs/calibration.md "Clock offset and hysteresis", (L6) of
+pipeline/estimation/stirred_flow.py): 37.24 +- 0.72 and 36.86 +- 1.04 ms, vehicle NRMSE
+1.6-3.6 % (seed 0; seed 1: 37.36 +- 0.54 and 37.57 +- 0.19 ms, 1.9-3.3 %). The upper
+coverage bar is a strict xfail with the measured numbers.
 """
 
 from __future__ import annotations
@@ -76,15 +79,6 @@ def test_no_false_clock_or_monitor_warning(run: tuple[Path, Campaign]) -> None:
     assert false_alarms(root / "processed", c) == []
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="measured (seed 0, after issue 29's trial check): vehicle NRMSE 5.7-11.3 % on the "
-    "low trials, 10.2-18.0 % on the high ones (bar 5 %). The clock: the short calibrations' "
-    "offsets 32.9 +- 4.3 and 32.3 +- 2.6 ms against the true 37.2 ms; dynamic and forces "
-    "rerun with the true offset give 5.2 (passive-1), 3.9, 3.3, 3.0, 2.7, 2.7, 1.9 %. Both "
-    "calibrations low by 4-5 ms (the linear search alone gives the same; with the ring mean "
-    "out, L4, 44.0 +- 3.3 and 36.1 +- 16.7 ms: the holds' depths are what fix it)",
-)
 def test_vehicle_force_within_5_percent(run: tuple[Path, Campaign]) -> None:
     shares = _per_trial(*run)
     assert all(v[0] <= 0.05 for v in shares.values()), shares

@@ -60,7 +60,7 @@ from pipeline.estimation.hysteresis_fit import (
     sample_widths,
     width_bound,
 )
-from pipeline.estimation.stirred_flow import MIN_MODULES, stirred_mean_pa
+from pipeline.estimation.stirred_flow import MIN_MODULES, smooth_samples, stirred_mean_pa
 from pipeline.io.contracts import Columns, read_ingest_table
 from pipeline.physics import attitude
 from pipeline.physics import hysteresis as hy
@@ -892,21 +892,27 @@ def without_stirred_mean(
 
     a_0,flow comes from the mode 2 of the residual e_k = (c_k - o_k - s_k x_k) / s_k after
     each module's linear fit on its static reading x_k at the stamps ``t_ns`` [ns] (no lag:
-    the static reading and a lag's error have modes 0 and 1 only, (H1)). A sample whose
-    a_0,flow is unknown (no attitude, too few modules) is NaN."""
+    the static reading and a lag's error have modes 0 and 1 only, (H1)), over the modules
+    with at least :data:`TRIAL_MEAN_MIN_SHARE` of the samples (a ring with fewer such
+    modules is left as it is: a failed module does not take the whole ring out of the
+    search). A sample whose a_0,flow is unknown (no attitude, a gap leaving too few
+    modules) is NaN."""
     if not ring.absolute or ring.n_modules < MIN_MODULES:
         return counts
     g, ok = gravity_at(t_pose, g_pose, t_ns, max_gap_s * 1e9)
     x = np.where(ok[:, None], _ring_dp(ring, vehicle, g, height_at(t_pose, h_pose, t_ns)), np.nan)
+    have = np.isfinite(counts).mean(axis=0) >= TRIAL_MEAN_MIN_SHARE if counts.size else []
+    if int(np.sum(have)) < MIN_MODULES:
+        return counts
     slope = np.full(ring.n_modules, np.nan)
     resid = np.full(counts.shape, np.nan)
-    for k in range(ring.n_modules):
+    for k in np.flatnonzero(have):
         u = np.isfinite(x[:, k]) & np.isfinite(counts[:, k])
         if u.sum() > 3:
             s_k, o_k = np.polyfit(x[u, k], counts[u, k], 1)
             slope[k] = s_k
             resid[:, k] = (counts[:, k] - o_k - s_k * x[:, k]) / s_k
-    a0 = stirred_mean_pa(ring, vehicle, resid)
+    a0 = stirred_mean_pa(ring, vehicle, resid, smooth_samples(t_ns))
     if a0 is None:
         return counts
     return np.asarray(counts - slope[None, :] * a0[:, None], dtype=np.float64)
@@ -922,6 +928,9 @@ def calibrate_timing(
 ) -> TimingResult:
     """Offset (L2) and loop widths (W1, W3) of a calibration log (docs/calibration.md).
 
+    0. An absolute ring's counts lose the ring mean of the rotations' stirred flow
+       (:func:`without_stirred_mean`, (L6) of :mod:`pipeline.estimation.stirred_flow`), for
+       every step below and for the compensated counts the holds' fit reads.
     1. A coarse search with linear sensors over the whole lag range (:data:`COARSE_STEP_S`);
        the play's lag delays the readings, so this estimate is late by up to tens of ms.
     2. The widths from the hold means of the compensated counts (:func:`hold_widths`) at that
@@ -956,10 +965,13 @@ def calibrate_timing(
         counts = df[cols].to_numpy(np.float64)
         bad = ring_rails(counts, ring)
         counts = np.where(bad, np.nan, counts)
+        # (L6): the stirred flow's ring mean out of an absolute ring's counts, for the search
+        # and the fit of the holds alike
+        counts = without_stirred_mean(
+            ring, vehicle, t_ns.astype(np.float64), counts, t_pose, g_pose, h_pose, max_gap_s
+        )
         full.append((ring, t_ns, counts))
         td, cd = decimate(t_ns, counts, DECIMATE)
-        # (L6): the stirred flow's ring mean out of an absolute ring's counts
-        cd = without_stirred_mean(ring, vehicle, td, cd, t_pose, g_pose, h_pose, max_gap_s)
         dec.append((ring, td, cd))
     base = [RingCounts(r, t.astype(np.int64), c) for r, t, c in dec]
     lags = np.arange(-MAX_LAG_S, MAX_LAG_S + COARSE_STEP_S / 2, COARSE_STEP_S)

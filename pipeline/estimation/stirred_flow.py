@@ -23,12 +23,18 @@ with r taken from the model at unit W (:func:`mean_to_mode2_ratio`), not refitte
 comes with the rotations, so a fitted coefficient would trade against the lag. The static
 reading has modes 0 and 1 only (H1), and so has a lag's error in it, so the mode 2 of the
 ring's residual is the flow's at any lag. C_2(t) is the per-sample least-squares fit of modes
-0-2 to the residual (:func:`stirred_mean_pa`), which needs five modules; with exactly five
-the fit is exact and the Cp's mode 3 (0.62 of mode 2) folds into mode 2 on evenly spaced
-modules (|C_2| then off by up to +-62 % with the flow's direction); with six, mode 4 folds in
-(0.17 of mode 2); with eight, mode 6 (0.05). On fewer than five modules nothing is taken out
-(the ring is searched as before). Measured on the example campaign's six-module rings from
-the truth's noise-free field: (L6) leaves 2.0-2.5 Pa rms of the flow's 14-19 Pa rms a_0.
+0-2 to the residual (:func:`stirred_mean_pa`), which needs five modules, and on evenly spaced
+modules the Cp's mode K - 2 folds into mode 2 (K modules): with eight, mode 6 (0.05 of mode
+2); with six, mode 4 (0.17); with five the fit is exact and mode 3 (0.62 of mode 2) folds in,
+so |C_2| is off by up to +-62 % with the flow's direction. On a simulated stirred field
+(tests/estimation/test_stirred_flow.py) the estimate misses 0.13 of a_0's variation on eight
+modules, 0.30 on six and 0.88 on five, about as much as leaving a_0 in: a ring needs
+:data:`MIN_MODULES` (six), and a ring of fewer is searched as before. The residual's mean is
+zero for every module (its linear fit takes the mean out), so C_2 is the flow's less its mean
+over the log: small where the rotations turn the flow's direction in the ring (0.4-0.8 Pa
+against 6-9 Pa rms in the example campaign's calibrations, seeds 0-1). Measured on the example
+campaign's six-module rings from the truth's noise-free field: (L6) leaves 2.0-2.5 Pa rms of
+the flow's 14-19 Pa rms a_0.
 """
 
 from __future__ import annotations
@@ -41,11 +47,19 @@ import numpy.typing as npt
 from pipeline.config import Ring, Vehicle
 from pipeline.physics.fourier import design_matrix
 from pipeline.physics.hydro import MEASURED, HullFlow, mean_dynamic_pressure
+from pipeline.physics.hysteresis import smoothed
 
 FloatArray = npt.NDArray[np.float64]
 
-#: modules a ring needs for (L6): modes 0, 1 and 2 of an absolute ring (five unknowns)
-MIN_MODULES = 5
+#: modules a ring needs for (L6): five fit modes 0-2 of an absolute ring exactly, and the Cp's
+#: mode 3 folds into their mode 2 (module docstring); six leave one residual direction and
+#: fold mode 4 in (0.17 of mode 2)
+MIN_MODULES = 6
+#: the smoothing window of a_2 and b_2 [s]: the stirred flow sloshes at 0.3-1 Hz
+#: (pipeline/sim/wavegen.py ``residual_flow``; tank seiche modes, tank_imperfections.toml), so
+#: C_2 ~ W^2 varies at up to 2 Hz, which a quadratic over 0.1 s keeps, and the noise of a
+#: 200 Hz sample's C_2 (1.6 Pa per component on six modules of 2.8 Pa) drops about threefold
+SMOOTH_S = 0.1
 
 
 def mean_to_mode2_ratio(ring: Ring, vehicle: Vehicle) -> float:
@@ -63,20 +77,24 @@ def mean_to_mode2_ratio(ring: Ring, vehicle: Vehicle) -> float:
     return float(mean_dynamic_pressure(unit, vehicle.fluid_density_kg_m3)) / mode2
 
 
-def stirred_mean_pa(ring: Ring, vehicle: Vehicle, residual_pa: npt.ArrayLike) -> FloatArray | None:
+def stirred_mean_pa(
+    ring: Ring, vehicle: Vehicle, residual_pa: npt.ArrayLike, smooth: int = 0
+) -> FloatArray | None:
     """a_0,flow (L6) of every sample [Pa], shape (T,), from the ring's residual after its
-    static reading, (T, K) [Pa] (a per-module offset in it is harmless: it moves |C_2| by a
-    constant, which the module offsets take up as far as it is constant).
+    static reading, (T, K) [Pa], each module's mean out (a module's offset left in would add
+    a constant to C_2, which does not add a constant to |C_2|).
 
     A sample is fitted with the modules it has (NaN where fewer than :data:`MIN_MODULES`
-    remain, or they leave mode 2 unresolved). None: not an absolute ring, or fewer than
-    :data:`MIN_MODULES` modules.
+    remain, or they leave mode 2 unresolved). ``smooth``: a_2 and b_2 are smoothed over this
+    many samples (Savitzky-Golay, quadratic; < 5: not) before |C_2| is taken, since the noise
+    adds to |C_2| (by about 1.25 sigma where the flow is still) and not to C_2 (see
+    :data:`SMOOTH_S`). None: not an absolute ring, or fewer than :data:`MIN_MODULES` modules.
     """
     if not ring.absolute or ring.n_modules < MIN_MODULES:
         return None
     e = np.asarray(residual_pa, dtype=np.float64)
     design = design_matrix(ring.gamma, ring.port_separation_rad, 2, True)  # a1 a2 b1 b2 a0
-    out = np.full(e.shape[0], np.nan)
+    c2 = np.full((e.shape[0], 2), np.nan)
     finite = np.isfinite(e)
     patterns, which = np.unique(finite, axis=0, return_inverse=True)
     ratio = mean_to_mode2_ratio(ring, vehicle)
@@ -88,5 +106,12 @@ def stirred_mean_pa(ring: Ring, vehicle: Vehicle, residual_pa: npt.ArrayLike) ->
             continue
         rows = np.flatnonzero(which.reshape(-1) == p)
         coef = np.linalg.lstsq(a, e[np.ix_(rows, np.flatnonzero(have))].T, rcond=None)[0]
-        out[rows] = ratio * np.hypot(coef[1], coef[3])
-    return out
+        c2[rows] = coef[[1, 3]].T
+    c2 = smoothed(c2, smooth)
+    return np.asarray(ratio * np.hypot(c2[:, 0], c2[:, 1]), dtype=np.float64)
+
+
+def smooth_samples(t_ns: npt.ArrayLike) -> int:
+    """The samples of :data:`SMOOTH_S` at the median step of the stamps ``t_ns`` [ns]."""
+    dt = float(np.median(np.diff(np.asarray(t_ns, dtype=np.float64)))) if np.size(t_ns) > 1 else 0
+    return int(round(SMOOTH_S * 1e9 / dt)) if dt > 0 else 0
