@@ -91,10 +91,12 @@ def test_band_holds_at_least_85_percent(run: tuple[Path, Campaign]) -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="measured (seed 0, after issue 29's trial check): the band holds 100 % of every "
-    "trial's samples (bar 99 %): the stated F_y SE is 0.89-1.29 N rms against errors of "
-    "0.50-1.45 N; in pid-high-1's budget the width bounds of the modules' (absent) play give "
-    "0.77 N, the clock SE (2.6 ms) 0.52 N, the calibration 0.35 N of 1.00 N",
+    reason="measured (seed 0, after the stirred a_0 is out of the calibration, L6): the band "
+    "holds 100 % of every trial's samples (bar 99 %): the stated F_y SE is 0.39-0.66 N rms "
+    "against errors of 0.15-0.23 N; in pid-high-1's budget (0.46 N) the calibration gives "
+    "0.27 N (slope SEs 0.44-0.52 % against errors of 0.13-0.19 % rms), the width bounds of "
+    "the modules' absent play 0.26 N, the clock SE (0.7-1.0 ms) 0.21 N; with no bounds "
+    "(each width's SE alone) the band still holds 99.7-100 %",
 )
 def test_band_holds_at_most_99_percent(run: tuple[Path, Campaign]) -> None:
     shares = _per_trial(*run)
