@@ -23,7 +23,7 @@ with r taken from the model at unit W (:func:`mean_to_mode2_ratio`), not refitte
 comes with the rotations, so a fitted coefficient would trade against the lag. The static
 reading has modes 0 and 1 only (H1), and so has a lag's error in it, so the mode 2 of the
 ring's residual is the flow's at any lag. C_2(t) is the per-sample least-squares fit of modes
-0-2 to the residual (:func:`stirred_mean_pa`), which needs five modules, and on evenly spaced
+0-2 to the residual (:func:`stirred_mean_pa`), which five modules determine, and on evenly spaced
 modules the Cp's mode K - 2 folds into mode 2 (K modules): with eight, mode 6 (0.05 of mode
 2); with six, mode 4 (0.17); with five the fit is exact and mode 3 (0.62 of mode 2) folds in,
 so |C_2| is off by up to +-62 % with the flow's direction. On a simulated stirred field
@@ -31,7 +31,7 @@ so |C_2| is off by up to +-62 % with the flow's direction. On a simulated stirre
 modules, 0.30 on six and 0.88 on five, about as much as leaving a_0 in: a ring needs
 :data:`MIN_MODULES` (six), and a ring of fewer is searched as before. The residual's mean is
 zero for every module (its linear fit takes the mean out), so C_2 is the flow's less its mean
-over the log: small where the rotations turn the flow's direction in the ring (0.4-0.8 Pa
+over the log: small where the rotations turn the flow's direction in the ring (0.35-0.8 Pa
 against 6-9 Pa rms in the example campaign's calibrations, seeds 0-1). Measured on the example
 campaign's six-module rings from the truth's noise-free field: (L6) leaves 2.0-2.5 Pa rms of
 the flow's 14-19 Pa rms a_0.
