@@ -86,9 +86,18 @@ def stirred_mean_pa(
 
     A sample is fitted with the modules it has (NaN where fewer than :data:`MIN_MODULES`
     remain, or they leave mode 2 unresolved). ``smooth``: a_2 and b_2 are smoothed over this
-    many samples (Savitzky-Golay, quadratic; < 5: not) before |C_2| is taken, since the noise
-    adds to |C_2| (by about 1.25 sigma where the flow is still) and not to C_2 (see
-    :data:`SMOOTH_S`). None: not an absolute ring, or fewer than :data:`MIN_MODULES` modules.
+    many samples (Savitzky-Golay, quadratic; < 5: not; :data:`SMOOTH_S`). The noise adds to
+    |C_2|^2 its variance v = g (var a_2 + var b_2) (g the smoothing's noise gain, the
+    variances of one sample's fit from the first differences of a_2 and b_2, half their mean
+    square: the flow moves them by well under the noise from one 200 Hz sample to the next,
+    and modes 0-1, whatever their size, do not enter them), so |C_2| is taken as the signed
+    root of the excess power, sgn(z) sqrt(|z|) with z = |C_2 hat|^2 - v. Where the flow is
+    still, |C_2 hat| alone would
+    read the noise as a ring mean of r sqrt(pi v / 4) (0.89 r sqrt(v)) and the root of
+    max(z, 0) as one of 0.33 r sqrt(v), a common zero shift that the holds' offsets take up
+    (1.4 and 0.7 counts on the clean absolute campaign, seeds 0-1); the signed root leaves
+    -0.14 r sqrt(v) (z = v (E - 1), E exponential). None: not an absolute ring, or fewer than
+    :data:`MIN_MODULES` modules.
     """
     if not ring.absolute or ring.n_modules < MIN_MODULES:
         return None
@@ -105,10 +114,26 @@ def stirred_mean_pa(
         if np.linalg.matrix_rank(a) < a.shape[1]:
             continue
         rows = np.flatnonzero(which.reshape(-1) == p)
-        coef = np.linalg.lstsq(a, e[np.ix_(rows, np.flatnonzero(have))].T, rcond=None)[0]
-        c2[rows] = coef[[1, 3]].T
+        pinv = np.linalg.pinv(a)
+        c2[rows] = (pinv[[1, 3]] @ e[np.ix_(rows, np.flatnonzero(have))].T).T
+    with np.errstate(invalid="ignore"):
+        step = np.diff(c2, axis=0) ** 2
+        noise_var = float(np.nansum(0.5 * np.nanmean(step, axis=0))) if step.size else 0.0
     c2 = smoothed(c2, smooth)
-    return np.asarray(ratio * np.hypot(c2[:, 0], c2[:, 1]), dtype=np.float64)
+    power = c2[:, 0] ** 2 + c2[:, 1] ** 2 - smoothing_gain(smooth) * noise_var
+    return np.asarray(ratio * np.sign(power) * np.sqrt(np.abs(power)), dtype=np.float64)
+
+
+def smoothing_gain(n: int) -> float:
+    """The noise gain sum_j h_j^2 of :func:`pipeline.physics.hysteresis.smoothed` over ``n``
+    samples, away from the ends (1 where it does not smooth): white noise's variance times
+    it is the smoothed noise's."""
+    half = 2 * n + 1
+    impulse = np.zeros((half, 1))
+    impulse[n] = 1.0
+    h = smoothed(impulse, n)[:, 0]
+    width = (n if n % 2 else n + 1) // 2
+    return float(np.sum(h[n - width : n + width + 1] ** 2))
 
 
 def smooth_samples(t_ns: npt.ArrayLike) -> int:

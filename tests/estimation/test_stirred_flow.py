@@ -13,8 +13,15 @@ from hypothesis import strategies as st
 from test_latency import _ring, _rotating_log, _vehicle
 
 from pipeline.estimation import latency
-from pipeline.estimation.stirred_flow import MIN_MODULES, mean_to_mode2_ratio, stirred_mean_pa
+from pipeline.estimation.stirred_flow import (
+    MIN_MODULES,
+    mean_to_mode2_ratio,
+    smoothing_gain,
+    stirred_mean_pa,
+)
+from pipeline.physics.fourier import design_matrix
 from pipeline.physics.hydro import MEASURED, HullFlow, mean_dynamic_pressure
+from pipeline.physics.hysteresis import smoothed
 
 
 def _field(flow: HullFlow, w_yz: np.ndarray, gamma: np.ndarray, rho: float) -> np.ndarray:
@@ -144,3 +151,29 @@ def test_a_calibration_search_is_not_pulled_by_the_stirred_flows_ring_mean() -> 
         diff, _vehicle(diff), rc.t_ns.astype(np.float64), counts, t_p, g_pose, None, 1.0
     )
     assert same is counts
+
+
+@pytest.mark.parametrize("n", [0, 9, 21])
+def test_the_smoothings_noise_gain_is_that_of_smoothed_white_noise(n: int) -> None:
+    """g of (L6) against brute force: the variance of 200000 smoothed N(0, 1) samples."""
+    x = np.random.default_rng(n).normal(size=(200_000, 1))
+    brute = float(smoothed(x, n)[100:-100].var())
+    assert smoothing_gain(n) == pytest.approx(brute, rel=0.02)
+
+
+def test_noise_alone_reads_as_no_ring_mean() -> None:
+    """Six modules of white noise and no flow: the signed root of the excess power leaves a
+    ring mean of about -0.14 r sqrt(v) on average, where |C_2 hat| alone would read
+    0.89 r sqrt(v) (pipeline.estimation.stirred_flow): a zero shift the holds' offsets would
+    take up."""
+    ring = _ring(6, 1.0, 0.1, 1, 0.0, 0.3)
+    v = _vehicle(ring)
+    e = np.random.default_rng(7).normal(0.0, 2.8, (200_000, 6))
+    e -= e.mean(axis=0)
+    got = stirred_mean_pa(ring, v, e, 21)
+    assert got is not None
+    r = mean_to_mode2_ratio(ring, v)
+    pinv = np.linalg.pinv(design_matrix(ring.gamma, 1.0, 2, True))
+    sd = math.sqrt(smoothing_gain(21) * 2.8**2 * float(np.sum(pinv[[1, 3]] ** 2)))
+    assert float(np.mean(got)) == pytest.approx(-0.14 * r * sd, abs=0.03 * abs(r) * sd)
+    assert abs(float(np.mean(got))) < 0.2 * abs(r) * sd
