@@ -9,12 +9,15 @@ short campaign (``--duration-scale 0.2 --repeats 1``: every kind of trial, both
 calibrations) through ``make forces``, checked against ``RAW/truth``.
 
 Acceptance: vehicle NRMSE <= 5 %, +-2 sigma coverage 85-99 % of each trial's disturbed
-samples, no false clock or monitor alarm. The short calibrations' clock offsets (measured
-32.9 +- 4.3 and 32.3 +- 2.6 ms against the true 37.2 ms, seed 0) leave a latency error
-that the high-frequency trials' fast motion turns into force error, so the NRMSE bar and the
-upper coverage bar are strict xfails with the measured numbers (full length, seed 0, for
-comparison, before issue 29's trial check: clock 34.4 +- 3.0 and 35.1 +- 1.5 ms; vehicle
-NRMSE 3.2-4.3 % on the low trials, 5.9-11.8 % on the high ones; coverage 96.8-100 %).
+samples, no false clock or monitor alarm. The calibration rotations' stirred flow has a ring
+mean (a_0) that every absolute module reads and that the clock search read as a lag: both
+short calibrations came out 4-5 ms early (32.9 +- 4.3 and 32.3 +- 2.6 ms against the true
+37.2 ms, seed 0), and the high trials' fast motion turned that into 10-18 % of force error.
+With that a_0 taken out before the search and the holds' fit, from the ring's own mode 2
+(docs/calibration.md "Clock offset and hysteresis", (L6) of
+pipeline/estimation/stirred_flow.py): 37.30 +- 0.63 and 36.95 +- 1.02 ms, vehicle NRMSE
+1.6-3.5 % (seed 0; seed 1: 37.48 +- 0.55 and 37.67 +- 0.19 ms, 2.0-3.7 %). The upper
+coverage bar is a strict xfail with the measured numbers.
 """
 
 from __future__ import annotations
@@ -76,15 +79,6 @@ def test_no_false_clock_or_monitor_warning(run: tuple[Path, Campaign]) -> None:
     assert false_alarms(root / "processed", c) == []
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="measured (seed 0, after issue 29's trial check): vehicle NRMSE 5.7-11.3 % on the "
-    "low trials, 10.2-18.0 % on the high ones (bar 5 %). The clock: the short calibrations' "
-    "offsets 32.9 +- 4.3 and 32.3 +- 2.6 ms against the true 37.2 ms; dynamic and forces "
-    "rerun with the true offset give 5.2 (passive-1), 3.9, 3.3, 3.0, 2.7, 2.7, 1.9 %. Both "
-    "calibrations low by 4-5 ms (the linear search alone gives the same; with the ring mean "
-    "out, L4, 44.0 +- 3.3 and 36.1 +- 16.7 ms: the holds' depths are what fix it)",
-)
 def test_vehicle_force_within_5_percent(run: tuple[Path, Campaign]) -> None:
     shares = _per_trial(*run)
     assert all(v[0] <= 0.05 for v in shares.values()), shares
@@ -97,10 +91,12 @@ def test_band_holds_at_least_85_percent(run: tuple[Path, Campaign]) -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="measured (seed 0, after issue 29's trial check): the band holds 100 % of every "
-    "trial's samples (bar 99 %): the stated F_y SE is 0.89-1.29 N rms against errors of "
-    "0.50-1.45 N; in pid-high-1's budget the width bounds of the modules' (absent) play give "
-    "0.77 N, the clock SE (2.6 ms) 0.52 N, the calibration 0.35 N of 1.00 N",
+    reason="measured (seed 0, after the stirred a_0 is out of the calibration, L6): the band "
+    "holds 100 % of every trial's samples (bar 99 %): the stated F_y SE is 0.38-0.66 N rms "
+    "against errors of 0.15-0.23 N; in pid-high-1's budget (0.46 N) the calibration gives "
+    "0.27 N (slope SEs 0.44-0.52 % rms against errors of 0.13-0.19 % rms), the width bounds "
+    "of the modules' absent play 0.26 N, the clock SE (0.6-1.0 ms) 0.20 N; with no bounds "
+    "(each width's SE alone) the band still holds 99.7-100 %",
 )
 def test_band_holds_at_most_99_percent(run: tuple[Path, Campaign]) -> None:
     shares = _per_trial(*run)
