@@ -40,7 +40,10 @@ from pipeline.config import Campaign, Processing, Ring
 from pipeline.estimation.ring_fit import fitted_modes, ring_fit
 from pipeline.estimation.trial_context import TrialContext
 from pipeline.io.contracts import DynamicTable
+from pipeline.estimation.dynamic import COMPENSATION_SMOOTH_S
 from pipeline.physics.fourier import BatchFit, design_matrix, mask_patterns
+from pipeline.physics.hysteresis import PLAY_WEIGHT, play_state
+from pipeline.physics.hysteresis import smoothed as hy_smoothed
 from pipeline.physics.model_error import WINDOW_S, model_variance, prior_fraction, visibility
 from pipeline.physics.resample import brackets, chord
 from pipeline.physics.trial_summary import SummarySums
@@ -213,7 +216,7 @@ def force_uncertainty(
     m_total = sum(ring.n_modules for ring in v.rings)
     # the readings of all rings at the reference samples, side by side (ring r in its columns)
     # (one allocation: numpy asks for huge pages for it, so a fresh child faults in fewer pages)
-    keys = ("dq", "rate", "hq", "mv")
+    keys = ("dq", "rate", "hq", "mv", "hs")
     fraction = prior_fraction()
     stacked = dict(zip(keys, np.empty((len(keys), n_ref, m_total)), strict=True))
     # per ring: its dynamic pressures and where they are valid inside the quiet window, at its
@@ -225,6 +228,8 @@ def force_uncertainty(
     align: dict[str, list[FloatArray]] = {n: [] for n in names}
     hyst_rel: list[float] = []
     hyst_floor: list[float] = []
+    state_quiet: list[float] = []
+    state_after: list[float] = []
     has_hyst = "hysteresis_pa" in table.columns
     n_quiet: list[FloatArray] = []
     n_after: list[FloatArray] = []
@@ -305,6 +310,7 @@ def force_uncertainty(
         jitter_group.append(np.full(ring.n_modules, 0 if own_samples else r, dtype=np.int64))
         cal = calibration.slope_rel_se if calibration else {}
         rel += [cal.get((ring.name, k + 1), 0.0) for k in range(ring.n_modules)]
+        hy = np.zeros_like(dp)
         if has_hyst:
             hy = pivot(table, ring, "hysteresis_pa")
             with np.errstate(invalid="ignore", divide="ignore"):
@@ -314,15 +320,28 @@ def force_uncertainty(
             stacked["hq"][:, cols] = 0.0
         widths = calibration.hysteresis_width if calibration else {}
         bounds = calibration.hysteresis_width_bound if calibration else {}
+        play_w = np.zeros(ring.n_modules)
         for k in range(ring.n_modules):
             width, width_se = widths.get((ring.name, k + 1), (0.0, 0.0))
             compensated = has_hyst and width > 0
             hyst_rel.append(width_se / width if compensated else 0.0)
-            hyst_floor.append(
-                width_floor_var(
-                    width if compensated else 0.0, width_se, bounds.get((ring.name, k + 1))
-                )
-            )
+            bound = bounds.get((ring.name, k + 1))
+            hyst_floor.append(width_floor_var(width if compensated else 0.0, width_se, bound))
+            play_w[k] = width if compensated else _missed_width(width_se, bound)
+        # (U5''): the play's state, of the compensation's play (the reading before it), or
+        # for a width not compensated of a play of the missed width's mean on the reading
+        m_pa = np.where(valid, dp + np.where(np.isfinite(hy), hy, 0.0), np.nan)
+        smooth = max(1, int(round(COMPENSATION_SMOOTH_S / max(_median_step(t_r) * 1e-9, 1e-6))))
+        state = play_state(hy_smoothed(m_pa, smooth, by_column=True), play_w, PLAY_WEIGHT)
+        _put(stacked["hs"], cols, state, at)
+        in_after = np.zeros(t_r.size, dtype=bool)
+        if use_after and after is not None:
+            in_after = (t_r >= after.window_ns[0]) & (t_r <= after.window_ns[1])
+        for k in range(ring.n_modules):
+            s_q = state[use_q[:, k], k]
+            s_a = state[in_after & valid[:, k], k]
+            state_quiet.append(float(s_q.mean()) if s_q.size else 0.0)
+            state_after.append(float(s_a.mean()) if s_a.size else math.nan)
         # the monitor and the model-error term (U6): the residuals of forces' own fit
         resid, dof, fit = ring_residuals(
             ring, proc, dyn, valid, fits[r] if fits is not None else None
@@ -386,6 +405,10 @@ def force_uncertainty(
         hysteresis_rel_se=np.asarray(hyst_rel, dtype=np.float64),
         hysteresis_from_quiet=stacked["hq"],
         hysteresis_floor_var=np.asarray(hyst_floor, dtype=np.float64),
+        hysteresis_state=stacked["hs"],
+        hysteresis_amp=np.sqrt(np.asarray(hyst_floor, dtype=np.float64)),
+        hysteresis_state_quiet=np.asarray(state_quiet, dtype=np.float64),
+        hysteresis_state_after=np.asarray(state_after, dtype=np.float64),
         model_var=stacked["mv"],
         jitter_s=np.concatenate(jitter_s),
         jitter_group=np.concatenate(jitter_group),
@@ -560,6 +583,15 @@ def budget_terms(var: Any) -> dict[str, FloatArray | None]:
 def _budget(var: Any) -> dict[str, float | None]:
     """RMS standard error of each source over the trial [N]."""
     return {k: (_rms(np.sqrt(v)) if v is not None else 0.0) for k, v in budget_terms(var).items()}
+
+
+def _missed_width(se_pa: float, bound_pa: float | None) -> float:
+    """The loop width of the play whose state stands for a width not compensated (U5'') [Pa]:
+    the missed width's mean B / 2 under U5''s uniform prior on [0, B], or its SE without a
+    bound (0 without either: every motion moves the state)."""
+    if bound_pa is not None and math.isfinite(bound_pa) and bound_pa > 0:
+        return bound_pa / 2.0
+    return se_pa if math.isfinite(se_pa) and se_pa > 0 else 0.0
 
 
 def width_floor_var(width_pa: float, se_pa: float, bound_pa: float | None) -> float:

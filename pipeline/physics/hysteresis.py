@@ -414,3 +414,33 @@ def compensate_widths_batch(
         np.add(m[s][:, :, None], q_i, out=q_i)
         out.append(q_i)
     return out
+
+
+def play_state(m_smooth: npt.ArrayLike, loop_width_pa: npt.ArrayLike, weight: float) -> FloatArray:
+    """The direction of the last motion of the compensation's play state, per sample (T, K):
+    +1 after a rise that engaged it, -1 after a fall, 0 before it first engaged (the relaxed
+    start) [-]. The play is (H4)'s, ``P_{a r}`` of the smoothed reading ``m_smooth`` (T, K) [Pa]
+    with the half-widths of loop widths (K,) [Pa] (:func:`compensate`'s); NaN samples keep the
+    state.
+
+    This is the compensated reading's sensitivity to its width (docs/dynamic-forces.md 2.2,
+    U5''): x = m + (b / a)(m_s - q) with q = P_{r'}[m_s], r' = a w / (2 b), and q = m_s -+ r'
+    engaged or q frozen at the last engaged value in the dead band, so dq / dr' = -s
+    everywhere (0 before the first engagement) and dx / dw = -(b / a)(a / (2 b)) dq / dr' =
+    s / 2, whatever the weight b.
+    """
+    ms = np.asarray(m_smooth, dtype=np.float64)
+    one_d = ms.ndim == 1
+    ms2 = ms[:, None] if one_d else ms
+    b = float(weight)
+    if b <= 0.0:
+        return np.zeros(ms.shape)
+    q = play(ms2, (1.0 - b) * half_width(loop_width_pa, b))
+    first = np.where(np.isfinite(q), q, np.nan)
+    step = np.diff(first, axis=0, prepend=first[:1])
+    moved = np.isfinite(step) & (step != 0.0)
+    rows = np.where(moved, np.arange(q.shape[0])[:, None], -1)
+    last = np.maximum.accumulate(rows, axis=0)  # the last sample the state moved at
+    sign = np.sign(np.where(moved, step, 0.0))
+    out: FloatArray = np.where(last >= 0, sign[np.maximum(last, 0), np.arange(q.shape[1])], 0.0)
+    return out[:, 0] if one_d else out

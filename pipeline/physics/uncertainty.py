@@ -220,6 +220,15 @@ class ErrorModel:
         jitter_s: rms stamp jitter of each module's ring, shape (M,) [s] (U9; None: none).
         jitter_group: which set of stamps each module's ring has, shape (M,) (rings on the
             same stamps share one jitter draw; None: one set).
+        hysteresis_state: the play's state s_k(t) in {-1, 0, +1} per sample and module (U5'',
+            :func:`pipeline.physics.hysteresis.play_state`), shape (T, M) (None: the engaged
+            and dead-band terms of U5 and U5' instead). Given, it replaces both: a width error
+            d_w moves the compensated reading by ``(d_w / 2) s_k(t)`` everywhere.
+        hysteresis_amp: the width error's half, se_w / 2, or B / sqrt(12) for a width not
+            identified with bound B (U5'), per module, shape (M,) [Pa].
+        hysteresis_state_quiet, hysteresis_state_after: the mean of s_k over the quiet window
+            and over the one after the disturbance, shape (M,) [-] (what the offset, or its
+            line (U2''), takes out of the error; NaN after: none, the quiet window's mean).
     """
 
     sigma_q: FloatArray
@@ -238,6 +247,10 @@ class ErrorModel:
     drift_shape: FloatArray | None = None
     jitter_s: FloatArray | None = None
     jitter_group: IntArray | None = None
+    hysteresis_state: FloatArray | None = None
+    hysteresis_amp: FloatArray | None = None
+    hysteresis_state_quiet: FloatArray | None = None
+    hysteresis_state_after: FloatArray | None = None
 
     @cached_property
     def has_after(self) -> bool:
@@ -269,6 +282,27 @@ class ErrorModel:
         if self.hysteresis_rel_se is None or self.hysteresis_from_quiet is None:
             return None
         return scaled_square(self.hysteresis_from_quiet, self.hysteresis_rel_se[None, :])
+
+
+    @cached_property
+    def hysteresis_error(self) -> FloatArray | None:
+        """The width's force-free error per unit draw (U5''), per sample and module (T, M)
+        [Pa]: ``amp_k (s_k(t) - (1 - lambda m_k) sbar_q,k - lambda m_k sbar_a,k)``, the play
+        state less what the quiet-window offset (and its line through the window after,
+        U2'', m_k the module's :attr:`after_mask`) took of it; NaN as 0. None without
+        :attr:`hysteresis_state`."""
+        if self.hysteresis_state is None or self.hysteresis_amp is None:
+            return None
+        s = _finite(self.hysteresis_state)
+        m = s.shape[1]
+        sq = np.zeros(m) if self.hysteresis_state_quiet is None else self.hysteresis_state_quiet
+        sa = np.full(m, np.nan) if self.hysteresis_state_after is None else self.hysteresis_state_after
+        sq = _finite(sq)
+        sa = np.where(np.isfinite(sa), sa, sq)
+        lam = np.zeros(s.shape[0]) if self.drift_frac is None else self.drift_frac
+        lam_m = (lam[:, None] if self.has_after else np.zeros((s.shape[0], 1))) * self.after_mask
+        err = s - (1.0 - lam_m) * sq[None, :] - lam_m * sa[None, :]
+        return _finite(err * _finite(self.hysteresis_amp)[None, :])
 
 
 def scaled_square(from_quiet: FloatArray, rel_se: FloatArray) -> FloatArray:
@@ -540,7 +574,11 @@ def force_variance(
     )
     latency = lat**2 * model.latency_se_s**2
     hyst_floor = np.zeros(w.shape[0])
-    if model.hysteresis_floor_var is not None:
+    h_err = model.hysteresis_error
+    if h_err is not None:  # (U5''): one term, the state's; no part constant in time
+        he = h_err[:, cols]
+        hyst = np.einsum("tk,tk->t", w2, he * he)
+    elif model.hysteresis_floor_var is not None:
         floor = model.hysteresis_floor_var[cols]
         hyst_floor = w2 @ np.where(np.isfinite(floor), floor, 0.0)
         hyst = hyst + hyst_floor
@@ -625,6 +663,10 @@ def constant_sensitivities(
         wt * _finite(model.dp_from_quiet[r] * model.slope_rel_se[None, :]),
         (np.einsum("tk,tk->t", wt, model.rate[r]) * model.latency_se_s)[:, None],
     ]
+    h_err = model.hysteresis_error
+    if h_err is not None:  # (U5''): the width error times the play's state, one per module
+        parts.append(wt * h_err[r])
+        return np.asarray(np.hstack(parts), dtype=np.float64)
     if model.hysteresis_rel_se is not None and model.hysteresis_from_quiet is not None:
         parts.append(wt * _finite(model.hysteresis_from_quiet[r] * model.hysteresis_rel_se))
     if model.hysteresis_floor_var is not None:
