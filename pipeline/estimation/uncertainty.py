@@ -37,10 +37,10 @@ import numpy as np
 import numpy.typing as npt
 
 from pipeline.config import Campaign, Processing, Ring
+from pipeline.estimation.dynamic import COMPENSATION_SMOOTH_S
 from pipeline.estimation.ring_fit import fitted_modes, ring_fit
 from pipeline.estimation.trial_context import TrialContext
 from pipeline.io.contracts import DynamicTable
-from pipeline.estimation.dynamic import COMPENSATION_SMOOTH_S
 from pipeline.physics.fourier import BatchFit, design_matrix, mask_patterns
 from pipeline.physics.hysteresis import PLAY_WEIGHT, play_state
 from pipeline.physics.hysteresis import smoothed as hy_smoothed

@@ -71,6 +71,16 @@ The error of the dynamic pressure of module k, dP_dyn,k = dP_k - dP_s,k(g_b) - o
    upper bound B (``hysteresis_width_bound_pa``), carries ``B^2 / 12`` instead (U5'): the
    missed width is taken as uniform on [0, B], and its engaged play moves the reading by
    +-w / 2, whose mean square is (B / 2)^2 / 3.
+   (U5'') Both are one error: the compensation x = m + (b / a)(m_s - q), q = P_{r'}[m_s],
+   r' = a w / (2 b), has q = m_s -+ r' engaged and q frozen at its last engaged value in the
+   dead band, so dq / dr' = -s and dx / dw = s / 2 everywhere, s in {-1, 0, +1} the direction
+   of the play's last motion (0 before it first engaged; whatever the weight b). A width
+   error d_w leaves ``(d_w / 2)(s_k(t) - (1 - lambda) sbar_q,k - lambda sbar_a,k)`` after the
+   offset (its means over the quiet windows, U2''), one draw per module:
+   ``a_k^2 (s_k - ...)^2`` with a_k = se_w / 2 (compensated) or B / sqrt 12 (not identified,
+   s_k that of a play of width B / 2 on the reading). Where the error model has the state
+   (:attr:`ErrorModel.hysteresis_state`) this replaces the two terms above, which counted
+   the engaged error twice and gave the dead-band part a sign fixed over the trial.
 6. **Unmodelled field** (U6). The fitted modes are not the whole field: the higher modes
    alias into the fitted coefficients. Taken as independent between modules with variance
    sigma_m^2(t), they add ``sigma_m^2 sum_k w_k^2``; sigma_m^2 comes from the ring's own fit
@@ -283,7 +293,6 @@ class ErrorModel:
             return None
         return scaled_square(self.hysteresis_from_quiet, self.hysteresis_rel_se[None, :])
 
-
     @cached_property
     def hysteresis_error(self) -> FloatArray | None:
         """The width's force-free error per unit draw (U5''), per sample and module (T, M)
@@ -296,7 +305,11 @@ class ErrorModel:
         s = _finite(self.hysteresis_state)
         m = s.shape[1]
         sq = np.zeros(m) if self.hysteresis_state_quiet is None else self.hysteresis_state_quiet
-        sa = np.full(m, np.nan) if self.hysteresis_state_after is None else self.hysteresis_state_after
+        sa = (
+            np.full(m, np.nan)
+            if self.hysteresis_state_after is None
+            else self.hysteresis_state_after
+        )
         sq = _finite(sq)
         sa = np.where(np.isfinite(sa), sa, sq)
         lam = np.zeros(s.shape[0]) if self.drift_frac is None else self.drift_frac
@@ -355,7 +368,8 @@ class ForceVariance:
     model: FloatArray | None = None
     #: The part of ``hysteresis`` that is the same at every sample of a validity pattern,
     #: the widths' dead-band and not-identified terms (U5): the flow stage removes such a
-    #: constant error with the relative-flow acceleration's mean (docs/flow.md).
+    #: constant error with the relative-flow acceleration's mean (docs/flow.md). 0 with the
+    #: play's state (U5''): the width's error then follows the state, nothing of it constant.
     hysteresis_floor: FloatArray | None = None
     #: the zero's random walk between the quiet windows (U8), and the stamp jitter (U9)
     drift: FloatArray | None = None
@@ -632,9 +646,11 @@ def constant_sensitivities(
       :func:`bridge_remainder`, is the summary's slowly varying kind);
     - calibration: ``w_k(t) (dP_k(t) - mean_q dP_k) se_s,k / s_k`` per module;
     - latency: ``sum_k w_k(t) d dP_s,k/dt se_tau`` (one column, shared by all modules);
-    - hysteresis: ``w_k(t) (h_k(t) - mean_q h_k) se_w,k / w_k`` per module, and the dead-band
-      or not-identified term ``w_k(t) sqrt(floor_k)`` per module (its sign taken as fixed
-      over the trial: the play's state is not known where it was not compensated).
+    - hysteresis (U5''): ``w_k(t) a_k (s_k(t) - (1 - lambda) sbar_q,k - lambda sbar_a,k)``
+      per module (:attr:`ErrorModel.hysteresis_error`: the width error times the play's
+      state, which changes sign with every swing); without the state (U5, U5'),
+      ``w_k(t) (h_k(t) - mean_q h_k) se_w,k / w_k`` and the dead-band or not-identified term
+      ``w_k(t) sqrt(floor_k)`` per module, its sign fixed over the trial.
 
     Args:
         w: force weights, (T, M) [N/Pa], or with ``pattern`` one row per pattern (P, M).

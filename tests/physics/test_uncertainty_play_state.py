@@ -46,14 +46,18 @@ def _trial(rng: np.random.Generator) -> dict[str, np.ndarray]:
     a2 = a1 * rng.uniform(0.0, 0.3, K)
     p1, p2 = rng.uniform(0, 2 * np.pi, K), rng.uniform(0, 2 * np.pi, K)
     ramp = np.clip(td / 2.0, 0, 1) * np.clip((22.0 - td) / 2.0, 0, 1)
-    x[dist] += ramp * (a1 * np.sin(2 * np.pi * f1 * td + p1) + a2 * np.sin(2 * np.pi * f2 * td + p2))
+    x[dist] += ramp * (
+        a1 * np.sin(2 * np.pi * f1 * td + p1) + a2 * np.sin(2 * np.pi * f2 * td + p2)
+    )
     m = hy.reading(x, width, B)
     quiet = (t >= 4.0) & (t < 9.0)
     after = (t >= 34.0) & (t < 39.0)
     return {"t": t, "m": m, "width": width, "se": se, "quiet": quiet, "after": after}
 
 
-def _offset_line(e: np.ndarray, lam: np.ndarray, quiet: np.ndarray, after: np.ndarray) -> np.ndarray:
+def _offset_line(
+    e: np.ndarray, lam: np.ndarray, quiet: np.ndarray, after: np.ndarray
+) -> np.ndarray:
     return e - (1 - lam)[:, None] * e[quiet].mean(axis=0) - lam[:, None] * e[after].mean(axis=0)
 
 
