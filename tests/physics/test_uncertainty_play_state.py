@@ -52,7 +52,7 @@ def _trial(rng: np.random.Generator) -> dict[str, np.ndarray]:
     m = hy.reading(x, width, B)
     quiet = (t >= 4.0) & (t < 9.0)
     after = (t >= 34.0) & (t < 39.0)
-    return {"t": t, "m": m, "width": width, "se": se, "quiet": quiet, "after": after}
+    return {"t": t, "x": x, "m": m, "width": width, "se": se, "quiet": quiet, "after": after}
 
 
 def _offset_line(
@@ -165,3 +165,50 @@ def test_per_sample_variance_is_the_squared_state_term() -> None:
     sel = var.hysteresis > 1e-3 * var.hysteresis.max()
     ratio = np.median(got[sel] / var.hysteresis[sel])
     assert abs(ratio - 1) < 0.15, ratio
+
+
+def test_a_width_not_identified_covers_through_the_state_of_a_play_of_half_the_bound() -> None:
+    """U5' with the state: a play of width w ~ U[0, B] left uncompensated, its error m - x
+    after the offset line; stated a_k = B / sqrt 12 times the state of a play of width B / 2
+    on the reading. The old form (a fixed-sign B^2 / 12 per module) over-covers the mean."""
+    rng = np.random.default_rng(21)
+    z_new, z_old = [], []
+    for _ in range(200):
+        tr = _trial(rng)
+        t = tr["t"]
+        bound = rng.uniform(4.0, 12.0, K)
+        x = tr["x"]  # swings of 15-240 Pa, well beyond the plays (a dead band of 2 w <= 24 Pa)
+        m = hy.reading(x, rng.uniform(0.0, 1.0, K) * bound, B)
+        t_b, t_a = t[tr["quiet"]].mean(), t[tr["after"]].mean()
+        lam = (t - t_b) / (t_a - t_b)
+        err = _offset_line(m - x, lam, tr["quiet"], tr["after"])
+        w = rng.normal(0.0, 0.01, K)[None, :] * np.ones((t.size, 1))
+        rows = np.flatnonzero((t >= 9.0) & (t < 34.0))
+        mean_err = float(np.mean(err[rows] @ w[0]))
+        s = hy.play_state(m, bound / 2.0, B)
+        common = {
+            "sigma_q": np.zeros((K, K)),
+            "n_quiet": np.ones(K),
+            "slope_rel_se": np.zeros(K),
+            "dp_from_quiet": np.zeros((t.size, K)),
+            "static_rate": np.zeros((t.size, K)),
+            "latency_se_s": 0.0,
+            "drift_frac": lam,
+            "n_after": np.full(K, 1e12),
+        }
+        new = ErrorModel(
+            **common,
+            hysteresis_state=s,
+            hysteresis_amp=bound / np.sqrt(12.0),
+            hysteresis_state_quiet=s[tr["quiet"]].mean(axis=0),
+            hysteresis_state_after=s[tr["after"]].mean(axis=0),
+        )
+        old = ErrorModel(**common, hysteresis_floor_var=bound**2 / 12.0)
+        for model, out in ((new, z_new), (old, z_old)):
+            sens = constant_sensitivities(w, model, rows)
+            zero = np.zeros(rows.size)
+            out.append(mean_err / summary_se(zero, zero, sens, zero, 1)["mean_se_n"])
+    zn, zo = np.array(z_new), np.array(z_old)
+    assert 0.9 <= np.mean(np.abs(zn) <= 2) <= 0.99, np.mean(np.abs(zn) <= 2)
+    assert 0.55 <= np.mean(np.abs(zn) <= 1) <= 0.8, np.mean(np.abs(zn) <= 1)
+    assert np.std(zo) < 0.6 * np.std(zn), (np.std(zo), np.std(zn))
