@@ -71,6 +71,16 @@ The error of the dynamic pressure of module k, dP_dyn,k = dP_k - dP_s,k(g_b) - o
    upper bound B (``hysteresis_width_bound_pa``), carries ``B^2 / 12`` instead (U5'): the
    missed width is taken as uniform on [0, B], and its engaged play moves the reading by
    +-w / 2, whose mean square is (B / 2)^2 / 3.
+   (U5'') Both are one error: the compensation x = m + (b / a)(m_s - q), q = P_{r'}[m_s],
+   r' = a w / (2 b), has q = m_s -+ r' engaged and q frozen at its last engaged value in the
+   dead band, so dq / dr' = -s and dx / dw = s / 2 everywhere, s in {-1, 0, +1} the direction
+   of the play's last motion (0 before it first engaged; whatever the weight b). A width
+   error d_w leaves ``(d_w / 2)(s_k(t) - (1 - lambda) sbar_q,k - lambda sbar_a,k)`` after the
+   offset (its means over the quiet windows, U2''), one draw per module:
+   ``a_k^2 (s_k - ...)^2`` with a_k = se_w / 2 (compensated) or B / sqrt 12 (not identified,
+   s_k that of a play of width B / 2 on the reading). Where the error model has the state
+   (:attr:`ErrorModel.hysteresis_state`) this replaces the two terms above, which counted
+   the engaged error twice and gave the dead-band part a sign fixed over the trial.
 6. **Unmodelled field** (U6). The fitted modes are not the whole field: the higher modes
    alias into the fitted coefficients. Taken as independent between modules with variance
    sigma_m^2(t), they add ``sigma_m^2 sum_k w_k^2``; sigma_m^2 comes from the ring's own fit
@@ -220,6 +230,15 @@ class ErrorModel:
         jitter_s: rms stamp jitter of each module's ring, shape (M,) [s] (U9; None: none).
         jitter_group: which set of stamps each module's ring has, shape (M,) (rings on the
             same stamps share one jitter draw; None: one set).
+        hysteresis_state: the play's state s_k(t) in {-1, 0, +1} per sample and module (U5'',
+            :func:`pipeline.physics.hysteresis.play_state`), shape (T, M) (None: the engaged
+            and dead-band terms of U5 and U5' instead). Given, it replaces both: a width error
+            d_w moves the compensated reading by ``(d_w / 2) s_k(t)`` everywhere.
+        hysteresis_amp: the width error's half, se_w / 2, or B / sqrt(12) for a width not
+            identified with bound B (U5'), per module, shape (M,) [Pa].
+        hysteresis_state_quiet, hysteresis_state_after: the mean of s_k over the quiet window
+            and over the one after the disturbance, shape (M,) [-] (what the offset, or its
+            line (U2''), takes out of the error; NaN after: none, the quiet window's mean).
     """
 
     sigma_q: FloatArray
@@ -238,6 +257,10 @@ class ErrorModel:
     drift_shape: FloatArray | None = None
     jitter_s: FloatArray | None = None
     jitter_group: IntArray | None = None
+    hysteresis_state: FloatArray | None = None
+    hysteresis_amp: FloatArray | None = None
+    hysteresis_state_quiet: FloatArray | None = None
+    hysteresis_state_after: FloatArray | None = None
 
     @cached_property
     def has_after(self) -> bool:
@@ -269,6 +292,30 @@ class ErrorModel:
         if self.hysteresis_rel_se is None or self.hysteresis_from_quiet is None:
             return None
         return scaled_square(self.hysteresis_from_quiet, self.hysteresis_rel_se[None, :])
+
+    @cached_property
+    def hysteresis_error(self) -> FloatArray | None:
+        """The width's force-free error per unit draw (U5''), per sample and module (T, M)
+        [Pa]: ``amp_k (s_k(t) - (1 - lambda m_k) sbar_q,k - lambda m_k sbar_a,k)``, the play
+        state less what the quiet-window offset (and its line through the window after,
+        U2'', m_k the module's :attr:`after_mask`) took of it; NaN as 0. None without
+        :attr:`hysteresis_state`."""
+        if self.hysteresis_state is None or self.hysteresis_amp is None:
+            return None
+        s = _finite(self.hysteresis_state)
+        m = s.shape[1]
+        sq = np.zeros(m) if self.hysteresis_state_quiet is None else self.hysteresis_state_quiet
+        sa = (
+            np.full(m, np.nan)
+            if self.hysteresis_state_after is None
+            else self.hysteresis_state_after
+        )
+        sq = _finite(sq)
+        sa = np.where(np.isfinite(sa), sa, sq)
+        lam = np.zeros(s.shape[0]) if self.drift_frac is None else self.drift_frac
+        lam_m = (lam[:, None] if self.has_after else np.zeros((s.shape[0], 1))) * self.after_mask
+        err = s - (1.0 - lam_m) * sq[None, :] - lam_m * sa[None, :]
+        return _finite(err * _finite(self.hysteresis_amp)[None, :])
 
 
 def scaled_square(from_quiet: FloatArray, rel_se: FloatArray) -> FloatArray:
@@ -321,7 +368,8 @@ class ForceVariance:
     model: FloatArray | None = None
     #: The part of ``hysteresis`` that is the same at every sample of a validity pattern,
     #: the widths' dead-band and not-identified terms (U5): the flow stage removes such a
-    #: constant error with the relative-flow acceleration's mean (docs/flow.md).
+    #: constant error with the relative-flow acceleration's mean (docs/flow.md). 0 with the
+    #: play's state (U5''): the width's error then follows the state, nothing of it constant.
     hysteresis_floor: FloatArray | None = None
     #: the zero's random walk between the quiet windows (U8), and the stamp jitter (U9)
     drift: FloatArray | None = None
@@ -540,7 +588,11 @@ def force_variance(
     )
     latency = lat**2 * model.latency_se_s**2
     hyst_floor = np.zeros(w.shape[0])
-    if model.hysteresis_floor_var is not None:
+    h_err = model.hysteresis_error
+    if h_err is not None:  # (U5''): one term, the state's; no part constant in time
+        he = h_err[:, cols]
+        hyst = np.einsum("tk,tk->t", w2, he * he)
+    elif model.hysteresis_floor_var is not None:
         floor = model.hysteresis_floor_var[cols]
         hyst_floor = w2 @ np.where(np.isfinite(floor), floor, 0.0)
         hyst = hyst + hyst_floor
@@ -594,9 +646,11 @@ def constant_sensitivities(
       :func:`bridge_remainder`, is the summary's slowly varying kind);
     - calibration: ``w_k(t) (dP_k(t) - mean_q dP_k) se_s,k / s_k`` per module;
     - latency: ``sum_k w_k(t) d dP_s,k/dt se_tau`` (one column, shared by all modules);
-    - hysteresis: ``w_k(t) (h_k(t) - mean_q h_k) se_w,k / w_k`` per module, and the dead-band
-      or not-identified term ``w_k(t) sqrt(floor_k)`` per module (its sign taken as fixed
-      over the trial: the play's state is not known where it was not compensated).
+    - hysteresis (U5''): ``w_k(t) a_k (s_k(t) - (1 - lambda) sbar_q,k - lambda sbar_a,k)``
+      per module (:attr:`ErrorModel.hysteresis_error`: the width error times the play's
+      state, which changes sign with every swing); without the state (U5, U5'),
+      ``w_k(t) (h_k(t) - mean_q h_k) se_w,k / w_k`` and the dead-band or not-identified term
+      ``w_k(t) sqrt(floor_k)`` per module, its sign fixed over the trial.
 
     Args:
         w: force weights, (T, M) [N/Pa], or with ``pattern`` one row per pattern (P, M).
@@ -625,6 +679,10 @@ def constant_sensitivities(
         wt * _finite(model.dp_from_quiet[r] * model.slope_rel_se[None, :]),
         (np.einsum("tk,tk->t", wt, model.rate[r]) * model.latency_se_s)[:, None],
     ]
+    h_err = model.hysteresis_error
+    if h_err is not None:  # (U5''): the width error times the play's state, one per module
+        parts.append(wt * h_err[r])
+        return np.asarray(np.hstack(parts), dtype=np.float64)
     if model.hysteresis_rel_se is not None and model.hysteresis_from_quiet is not None:
         parts.append(wt * _finite(model.hysteresis_from_quiet[r] * model.hysteresis_rel_se))
     if model.hysteresis_floor_var is not None:
