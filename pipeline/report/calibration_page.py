@@ -48,10 +48,10 @@ from pipeline.report.calibration_cost import drift_costs, typical_pressures
 from pipeline.report.style import (
     OKABE_ITO,
     embedded_png,
-    figure_bytes,
     module_colour,
     new_figure,
-    save_figure,
+    render_and_close,
+    write_formats,
 )
 from pipeline.report.units import COUNTS, in_unit, reading_word, ring_unit
 
@@ -915,8 +915,10 @@ def render_page(
     previous_note: str,
     served: list[str] | None = None,
     cost: tuple[dict[tuple[str, int], float], dict[str, tuple[float, float]]] | None = None,
-) -> tuple[str, dict[str, pd.DataFrame], dict[str, Figure]]:
-    """The HTML page, its tables by file stem and the Supp. Fig. 5 figure (not yet saved).
+) -> tuple[str, dict[str, pd.DataFrame], dict[str, dict[str, bytes]]]:
+    """The HTML page, its tables by file stem and the Supp. Fig. 5 figure rendered as PNG and
+    SVG (:func:`~pipeline.report.style.figure_formats`; not yet saved: the page embeds the
+    same PNG bytes, rendered once).
 
     ``served`` lists the trials that use this calibration (None: not known, no campaign);
     ``cost`` is (RMS dynamic pressure per module on those trials [Pa], ring geometry (R, l)
@@ -1034,7 +1036,7 @@ def render_page(
                     left=("gamma", "identified"),
                 ),
             ]
-    figures: dict[str, Figure] = {}
+    figures: dict[str, dict[str, bytes]] = {}
     t0 = 0
     for i, ring in enumerate(rings):
         pts, t_ring = ring_points(doc, ingest_dir, ring)
@@ -1044,7 +1046,8 @@ def render_page(
                 (s for s in doc["sensors"] if s["ring"] == ring and s["module"] == FIG5_MODULE),
                 [s for s in doc["sensors"] if s["ring"] == ring][-1],
             )
-            figures[f"supp_fig5_{name}"] = fig5_figure(doc, ring, fig5_s, pts[fig5_s["module"]])
+            fig5 = fig5_figure(doc, ring, fig5_s, pts[fig5_s["module"]])
+            figures[f"supp_fig5_{name}"] = render_and_close(fig5)
         parts += [
             f"<h2>Fits: {html.escape(ring)}</h2>",
             f"<p class='muted'>Top: logged {reading_word(ring_unit(doc['sensors'], ring))} "
@@ -1056,11 +1059,11 @@ def render_page(
             _img(module_grid_figure(doc, ring, pts, verdicts, t_ring), f"fits of {ring}"),
             _img(residual_histogram_figure(doc, ring, pts), f"residual histogram of {ring}"),
         ]
-    fig5 = figures[f"supp_fig5_{name}"]
+    fig5_png = figures[f"supp_fig5_{name}"]["png"]
     parts += [
         "<h2>Supplementary Figure 5</h2>",
         f'<img alt="Supp. Fig. 5" src="data:image/png;base64,'
-        f'{base64.b64encode(figure_bytes(fig5, "png")).decode("ascii")}">',
+        f'{base64.b64encode(fig5_png).decode("ascii")}">',
     ]
     parts.append("<h2>Temporal calibration: latency</h2>")
     lf = lag_figure(doc)
@@ -1218,8 +1221,8 @@ def write_calibration_report(
     for stem, df in tables.items():
         table_paths += write_table(df, reports / "tables" / stem)
     fig_paths: list[Path] = []
-    for stem, fig in figures.items():
-        fig_paths += save_figure(fig, reports / "figures" / stem)
+    for stem, rendered in figures.items():
+        fig_paths += write_formats(rendered, reports / "figures" / stem)
     write_text(output, page)
     status = overall_status(doc, costed_drift(doc, prev, cost))
     return ReportFiles(output, tuple(table_paths), tuple(fig_paths), status)

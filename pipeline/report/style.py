@@ -132,12 +132,9 @@ def figure_bytes(fig: Figure, fmt: str) -> bytes:
 
 
 def embedded_png(fig: Figure, alt: str) -> str:
-    """An ``<img>`` element holding the figure as a base64 PNG (a self-contained page); closes
-    the figure."""
-    try:
-        data = base64.b64encode(figure_bytes(fig, "png")).decode("ascii")
-    finally:
-        plt.close(fig)
+    """An ``<img>`` element holding the figure as a base64 PNG (a self-contained page), laid
+    out once (:func:`figure_formats`); closes the figure."""
+    data = base64.b64encode(render_and_close(fig, ("png",))["png"]).decode("ascii")
     return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
 
 
@@ -146,41 +143,73 @@ def embedded_png(fig: Figure, alt: str) -> str:
 _NO_AUTO_LAYOUT: Any = {"figure.autolayout": False, "figure.constrained_layout.use": False}
 
 
+def lay_out(fig: Figure) -> None:
+    """Run the figure's layout engine once, as a PNG savefig would (at ``savefig.dpi``).
+
+    The same positions as savefig's own layout, without its extra pass: with a layout engine,
+    savefig first draws the whole figure with rendering disabled (the layout runs at the start
+    of that draw), then draws it again to render. Running the layout alone at the PNG's dpi
+    leaves every artist where that first draw would, so the outputs are byte-identical
+    (tests/report/test_style.py), and each figure is drawn once per format, not once more.
+    """
+    engine = fig.get_layout_engine()
+    if engine is None:
+        return
+    dpi = fig.dpi
+    with plt.rc_context(RC):
+        fig.dpi = RC["savefig.dpi"]
+        try:
+            engine.execute(fig)
+        finally:
+            fig.dpi = dpi
+
+
 def figure_formats(fig: Figure, fmts: tuple[str, ...] = ("png", "svg")) -> dict[str, bytes]:
     """The figure rendered in each of ``fmts`` (as :func:`figure_bytes`), laid out once.
 
     A savefig of a figure with a layout engine (constrained layout, :func:`new_figure`) first
     runs the layout (two passes over every axis' tight bounding box) and a draw with rendering
-    disabled, then draws; those two cost more than the draw itself. The first format's savefig
-    does all of it; the others run with no layout engine, so they only draw, at the positions
-    that layout left (matplotlib's ``Figure.set_layout_engine``): every format shows the same
-    layout, the first format's (the PNG's, at ``savefig.dpi``). The figure's layout engine is
-    restored afterwards. A third less CPU for the three pressure figures' PNG + SVG
-    (``make bench``, "figures").
+    disabled, then draws; those two cost more than the draw itself. Here the layout runs once
+    (:func:`lay_out`, at the PNG's ``savefig.dpi``) and every format's savefig runs with no
+    layout engine, so it only draws, at the positions that layout left (matplotlib's
+    ``Figure.set_layout_engine``): every format shows the same layout. The figure's layout
+    engine is restored afterwards. Less CPU than a savefig per format, and than one savefig
+    laying out for all formats (``make bench``, "figures"); the PNG is the bytes a PNG savefig
+    of the fresh figure writes (tests/report/test_style.py).
     """
     engine = fig.get_layout_engine()
     out: dict[str, bytes] = {}
     try:
+        if engine is not None:
+            lay_out(fig)
+            with plt.rc_context(_NO_AUTO_LAYOUT):
+                fig.set_layout_engine(None)
         for fmt in fmts:
             out[fmt] = figure_bytes(fig, fmt)
-            if engine is not None:
-                with plt.rc_context(_NO_AUTO_LAYOUT):
-                    fig.set_layout_engine(None)
     finally:
         if engine is not None:
             fig.set_layout_engine(engine)
     return out
 
 
+def write_formats(rendered: dict[str, bytes], base: str | Path) -> list[Path]:
+    """Write each rendered format (:func:`figure_formats`) to ``<base>.<format>`` atomically."""
+    base = Path(base)
+    return [write_bytes(base.with_suffix(f".{fmt}"), data) for fmt, data in rendered.items()]
+
+
+def render_and_close(fig: Figure, fmts: tuple[str, ...] = ("png", "svg")) -> dict[str, bytes]:
+    """The figure rendered in each of ``fmts`` (:func:`figure_formats`); closes the figure."""
+    try:
+        return figure_formats(fig, fmts)
+    finally:
+        plt.close(fig)
+
+
 def save_figure(fig: Figure, base: str | Path) -> list[Path]:
     """Write ``<base>.png`` and ``<base>.svg`` atomically (laid out once,
     :func:`figure_formats`) and close the figure."""
-    base = Path(base)
-    try:
-        rendered = figure_formats(fig, ("png", "svg"))
-    finally:
-        plt.close(fig)
-    return [write_bytes(base.with_suffix(f".{fmt}"), data) for fmt, data in rendered.items()]
+    return write_formats(render_and_close(fig), base)
 
 
 def shade_window(ax: Axes, window_ns: tuple[int, int], t0_ns: int, label: str) -> None:

@@ -108,6 +108,9 @@ def test_tables_and_figure_files_match_the_json(campaign: dict[str, Any]) -> Non
     assert png.read_bytes()[:4] == b"\x89PNG"
     assert "<svg" in (reports / "figures" / "supp_fig5_cal-1.svg").read_text()[:2000]
     page = (reports / "calibration" / "cal-1.html").read_text()
+    # the page shows the very PNG the figure file holds (Supp. Fig. 5 rendered once)
+    fig5 = re.search(r'alt="Supp. Fig. 5" src="data:image/png;base64,([^"]+)"', page)
+    assert fig5 is not None and base64.b64decode(fig5.group(1)) == png.read_bytes()
     assert "ring2 sensor 3</b>: railed" in page
     assert 'class="badge bad"' in page
     assert "no previous calibration was looked up" in page
