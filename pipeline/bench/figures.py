@@ -1,15 +1,19 @@
-"""Benchmark: writing a figure's PNG and SVG laid out once against laid out for each format.
+"""Benchmark: writing a figure's PNG and SVG laid out once, by the layout engine alone, against
+a savefig laying out (once, or for each format).
 
 The figures are the three pressure figures (Supp. Fig. 6a/b/c, :mod:`pipeline.report.
 pressure_figure`) of a two-ring, six-module trial of :data:`DURATION_S` at :data:`RATE_HZ`,
 the costliest figure recipe per figure. The contender is :func:`pipeline.report.style.
 figure_formats` (what :func:`~pipeline.report.style.save_figure` writes with: constrained layout
-and its disabled pre-draw once, for the PNG; the SVG only drawn, at those positions); the
-baseline renders each format with its own savefig (:func:`~pipeline.report.style.figure_bytes`
-twice: layout, pre-draw and draw for each).
+run once by :func:`~pipeline.report.style.lay_out`, then every format only drawn, at those
+positions). The baselines: the first format's savefig laying out (its layout and a disabled
+pre-draw of the whole figure), the SVG only drawn (:func:`_savefig_lays_out`, the way before);
+and each format with its own savefig (:func:`~pipeline.report.style.figure_bytes` twice:
+layout, pre-draw and draw for each).
 Both render the same freshly built figures; the values are CPU seconds (``time.process_time``:
 the machine is shared, a wall time would measure the other load), best of :data:`REPEAT`. The
-note says whether the PNGs are byte-identical (they must be: the PNG's savefig is the same).
+notes say whether the bytes are identical (the PNGs must be for both; PNG and SVG for the way
+before).
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ from matplotlib.figure import Figure
 
 from pipeline.bench import Result
 from pipeline.report.pressure_figure import build_figures
-from pipeline.report.style import figure_bytes, figure_formats
+from pipeline.report.style import _NO_AUTO_LAYOUT, figure_bytes, figure_formats
 
 #: trial length [s] and ring sampling rate [Hz] of the benchmark's table
 DURATION_S = 30.0
@@ -71,6 +75,18 @@ def _layout_twice(fig: Figure) -> dict[str, bytes]:
     return {fmt: figure_bytes(fig, fmt) for fmt in ("png", "svg")}
 
 
+def _savefig_lays_out(fig: Figure) -> dict[str, bytes]:
+    """The way before :func:`~pipeline.report.style.lay_out`: the PNG's savefig lays out (and
+    pre-draws), the SVG's runs without the layout engine."""
+    engine = fig.get_layout_engine()
+    out = {"png": figure_bytes(fig, "png")}
+    with plt.rc_context(_NO_AUTO_LAYOUT):
+        fig.set_layout_engine(None)
+    out["svg"] = figure_bytes(fig, "svg")
+    fig.set_layout_engine(engine)
+    return out
+
+
 def _render_all(
     frame: pd.DataFrame, render: Callable[[Figure], dict[str, bytes]]
 ) -> tuple[float, list[dict[str, bytes]]]:
@@ -95,16 +111,30 @@ def run(workdir: Path) -> list[Result]:
     frame = table()
     t_once, once = _render_all(frame, figure_formats)
     t_twice, twice = _render_all(frame, _layout_twice)
+    t_before, before = _render_all(frame, _savefig_lays_out)
     same_png = all(a["png"] == b["png"] for a, b in zip(once, twice, strict=True))
+    same = all(a == b for a, b in zip(once, before, strict=True))
+    name = (
+        f"figures: PNG + SVG of the 3 pressure figures ({len(RINGS)} x {MODULES} "
+        f"panels, {DURATION_S:g} s at {RATE_HZ:g} Hz), CPU"
+    )
     return [
         Result(
-            name=f"figures: PNG + SVG of the 3 pressure figures ({len(RINGS)} x {MODULES} "
-            f"panels, {DURATION_S:g} s at {RATE_HZ:g} Hz), CPU",
+            name=name,
             contender="layout once (style.figure_formats)",
             contender_value=t_once,
             baseline="layout per format (figure_bytes twice)",
             baseline_value=t_twice,
             note=f"{1 - t_once / t_twice:.0%} less CPU; PNG bytes "
             + ("identical" if same_png else "DIFFER"),
-        )
+        ),
+        Result(
+            name=name,
+            contender="layout engine alone (style.lay_out)",
+            contender_value=t_once,
+            baseline="the PNG's savefig lays out and pre-draws",
+            baseline_value=t_before,
+            note=f"{1 - t_once / t_before:.0%} less CPU; PNG and SVG bytes "
+            + ("identical" if same else "DIFFER"),
+        ),
     ]
