@@ -4,11 +4,11 @@ The log is ``llpipe synth --long-trial-s 3600`` (one calibration and one 1-hour 
 of the default campaign: two rings of six modules at 200 Hz, 0.72 M samples each), ingested and
 calibrated first. Each stage then runs as its own child process (peak RSS of its own address
 space, :func:`pipeline.bench._child.run_child`). ``dynamic`` is measured twice in the same run:
-in parts (the stage's default past :data:`pipeline.stages.dynamic.WHOLE_SAMPLES`, ring by ring,
-:data:`pipeline.stages.dynamic.CHUNK_SAMPLES` samples per part) and whole (the table built
+in parts (the stage's default past :data:`pipeline.io.dynamic_chunks.WHOLE_SAMPLES`, ring by
+ring, :data:`pipeline.io.dynamic_chunks.CHUNK_SAMPLES` samples per part) and whole (the table built
 whole, the short-trial path); bar: under :data:`DYNAMIC_RSS_BAR_MB` in parts; the two tables
 must be equal value for value (:func:`same_dynamic`). ``forces`` is measured twice in the same run:
-in chunks (the stage's default, :data:`pipeline.stages.forces.CHUNK_SAMPLES`) and whole (the
+in chunks (the stage's default, :data:`pipeline.io.dynamic_chunks.CHUNK_SAMPLES`) and whole (the
 computation before issue 26, one chunk of the whole trial) as the baseline; bar: under
 :data:`FORCES_RSS_BAR_MB` in chunks. The two outputs are compared as well (the forces exactly,
 the standard errors within 1e-9, docs/dynamic-forces.md "Long trials"), so a bench line never
@@ -121,8 +121,7 @@ def same_dynamic(a: Path, b: Path) -> str:
 
 def run(workdir: Path) -> list[Result]:
     """``dynamic`` in parts and whole, ``forces`` in chunks and whole, on the 1-hour trial."""
-    from pipeline.stages.dynamic import CHUNK_SAMPLES as DYN_CHUNK
-    from pipeline.stages.forces import CHUNK_SAMPLES
+    from pipeline.io.dynamic_chunks import CHUNK_SAMPLES
 
     workdir.mkdir(parents=True, exist_ok=True)
     raw, ingest, cal, proc = prepare(workdir)
@@ -177,7 +176,7 @@ def run(workdir: Path) -> list[Result]:
         ),
         Result(
             "dynamic on a 1-hour trial: peak RSS",
-            f"ring by ring, in parts of {DYN_CHUNK} samples",
+            f"ring by ring, in parts of {CHUNK_SAMPLES} samples",
             rss_dp,
             "table built whole (the short-trial path)",
             rss_dw,
@@ -188,7 +187,7 @@ def run(workdir: Path) -> list[Result]:
         ),
         Result(
             "dynamic on a 1-hour trial: wall time",
-            f"ring by ring, in parts of {DYN_CHUNK} samples",
+            f"ring by ring, in parts of {CHUNK_SAMPLES} samples",
             t_dp,
             "table built whole (the short-trial path)",
             t_dw,

@@ -29,6 +29,22 @@ from pipeline.errors import StageError
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
 
+#: The longest trial a stage computes whole [samples of one ring] (5 min at 200 Hz: about the
+#: chunked computation's peak memory, docs/reliability.md "Long logs"), so that the trials of
+#: an experiment (minutes) keep the whole-trial arithmetic bit for bit; a longer one is worked
+#: through :data:`CHUNK_SAMPLES` at a time. The samples counted differ by stage: ``dynamic``
+#: (:mod:`pipeline.stages.dynamic`) counts the samples of the trial's longest ring (it reads
+#: the ingest rings, which may differ in length); ``forces`` (:mod:`pipeline.stages.forces`)
+#: counts the dynamic table's rows per module of the vehicle (its rows over the sum of K over
+#: the rings: the samples per ring where the rings share their clock, the reference ring's
+#: samples, its time base, otherwise nearly so).
+WHOLE_SAMPLES = 60_000
+
+#: Samples per chunk of a long trial [samples of one ring] (100 s at 200 Hz): ``dynamic``
+#: writes each ring's rows this many of its samples at a time (one Parquet row group each);
+#: ``forces`` computes and writes this many reference-ring samples (its time base) per chunk.
+CHUNK_SAMPLES = 20_000
+
 #: rows per Arrow batch while reading (about 0.5 MB per 8-byte column)
 BATCH_ROWS = 65536
 

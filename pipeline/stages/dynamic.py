@@ -32,9 +32,11 @@ often inside the window (``silent`` if none).
 
 The computation is :func:`pipeline.estimation.dynamic.compute_dynamic` (arrays in, arrays
 out); this module reads the inputs (the calibration through :mod:`pipeline.io.sidecars`) and
-writes the outputs. A trial whose longest ring has more than :data:`WHOLE_SAMPLES` samples is
+writes the outputs. A trial whose longest ring has more than
+:data:`pipeline.io.dynamic_chunks.WHOLE_SAMPLES` samples is
 not laid out as one long table: :class:`pipeline.estimation.dynamic.DynamicPass` computes it
-ring by ring and each ring's rows are written :data:`CHUNK_SAMPLES` samples at a time (one
+ring by ring and each ring's rows are written
+:data:`pipeline.io.dynamic_chunks.CHUNK_SAMPLES` samples at a time (one
 row group each, :class:`pipeline.io.parquet.ColumnsWriter`); the values are the same bit for
 bit (docs/dynamic-forces.md "Long trials").
 
@@ -45,6 +47,7 @@ contracts "dynamic" and the offsets sidecar.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -66,6 +69,7 @@ from pipeline.estimation.dynamic import (
 )
 from pipeline.io.atomic import atomic_path, write_json
 from pipeline.io.calibration_json import read_calibration_doc
+from pipeline.io.dynamic_chunks import CHUNK_SAMPLES, WHOLE_SAMPLES
 from pipeline.io.ingest_rings import read_ingest
 from pipeline.io.parquet import ColumnsWriter, release_arrow_memory, write_columns
 from pipeline.io.sidecars import read_calibration, read_corrections
@@ -84,15 +88,6 @@ CodeArray = npt.NDArray[np.int8]
 def offsets_path(output: Path) -> Path:
     """The sidecar of a dynamic table (:func:`pipeline.layout.dynamic_sidecar`)."""
     return layout.dynamic_sidecar(Path(output))
-
-
-#: A trial whose longest ring has more samples than this is computed ring by ring and written
-#: in parts (:func:`_write_in_parts`): 5 min at 200 Hz, as ``forces``'
-#: (:data:`pipeline.stages.forces.WHOLE_SAMPLES`).
-WHOLE_SAMPLES = 60_000
-
-#: samples of one ring per part (one Parquet row group each) when written in parts
-CHUNK_SAMPLES = 20_000
 
 
 def run_dynamic(
@@ -306,8 +301,9 @@ def trial_clock_offset(
     # the rings together, then each ring alone (rings may sit on different electronics)
     for label, part in [("", rc)] + [(r.ring.name, [r]) for r in rc] * (len(rc) > 1):
         est = latency.estimate_offset(
-            part, t_pose, g_pose, campaign.vehicle, max_gap, grid, h_pose=h_pose, shared=shared
-        )
+            part, t_pose, g_pose, campaign.vehicle, max_gap, grid, h_pose=h_pose, shared=shared,
+            static_rate=math.nan,  # its rate is not read here (the trial's is above): not made
+        )  # fmt: skip
         if not np.isfinite(est.offset_s):
             continue
         bad = None

@@ -31,9 +31,9 @@ propagated through the fit from the quiet window of the dynamic table's sidecar 
 calibration JSON is given, its slope and latency standard errors; it writes the error budget
 and the model-violation monitor to ``<trial>.forces.json`` beside the table.
 
-In bounded memory: a dynamic table longer than :data:`WHOLE_SAMPLES` reference samples (in
-the layout ``dynamic`` writes) is worked through in chunks of :data:`CHUNK_SAMPLES`
-(:mod:`pipeline.io.dynamic_chunks`).
+In bounded memory: a dynamic table longer than :data:`pipeline.io.dynamic_chunks.WHOLE_SAMPLES`
+reference samples (in the layout ``dynamic`` writes) is worked through in chunks of
+:data:`pipeline.io.dynamic_chunks.CHUNK_SAMPLES` (:mod:`pipeline.io.dynamic_chunks`).
 A first pass reads only ``t_ns``, ``ring``, ``module``, ``valid`` and ``dynamic_dp_pa`` and
 takes what the whole trial decides (:class:`pipeline.estimation.trial_context.TrialContext`:
 the reference period, each ring's sample spacing and most frequent mode count; where the quiet
@@ -76,6 +76,8 @@ from pipeline.estimation.trial_context import TrialContext
 from pipeline.io.atomic import atomic_path, write_json
 from pipeline.io.contracts import DYNAMIC_COLUMNS, Columns, DynamicTable, read_dynamic
 from pipeline.io.dynamic_chunks import (
+    CHUNK_SAMPLES,
+    WHOLE_SAMPLES,
     RingScan,
     SampleReader,
     exact_medians,
@@ -92,14 +94,6 @@ if TYPE_CHECKING:
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
-
-#: Reference samples per chunk of a long trial (100 s at 200 Hz; module docstring).
-CHUNK_SAMPLES = 20_000
-
-#: A trial of at most this many reference samples is computed whole (5 min at 200 Hz: about
-#: the chunked computation's peak memory, docs/reliability.md "Long logs"), so the trials of
-#: an experiment (minutes) keep the whole-trial arithmetic, bit for bit.
-WHOLE_SAMPLES = 60_000
 
 #: Samples of context either side of a chunk [s]: the longest reach of a non-local step of the
 #: forces computation is the model-error moving mean (U6), centred over
