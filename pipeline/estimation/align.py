@@ -207,7 +207,11 @@ def pose_window_filter(cols: dict[str, npt.NDArray[Any]]) -> dict[str, npt.NDArr
 
 
 def shift_onto_clock(
-    t_ns: IntArray, values: FloatArray, valid: BoolArray, offset_ns: float
+    t_ns: IntArray,
+    values: FloatArray,
+    valid: BoolArray,
+    offset_ns: float,
+    span_ns: tuple[int, int] | None = None,
 ) -> tuple[FloatArray, BoolArray]:
     """Re-align per-sample values (T, d) from stamps t onto the instants t - offset.
 
@@ -216,6 +220,11 @@ def shift_onto_clock(
     ``clock_offset_s``), so the values belonging to it are those at t - offset, linearly
     interpolated between the neighbouring samples. Never extrapolated: a shifted time outside
     the samples, or next to an invalid one, is invalid (NaN).
+
+    ``span_ns``: the first and last stamp of the whole log when ``t_ns`` is a stretch of it
+    (with samples of context either side, so that every shifted time inside the log falls
+    between two of them: the values there are the whole log's, bit for bit); None: ``t_ns``
+    is the whole log.
     """
     t = np.asarray(t_ns, dtype=np.int64)
     if offset_ns == 0 or t.size < 2:
@@ -223,7 +232,8 @@ def shift_onto_clock(
     q = t.astype(np.float64) - float(offset_ns)
     tf = t.astype(np.float64)
     i = np.clip(np.searchsorted(tf, q, side="right") - 1, 0, t.size - 2)
-    inside = (q >= tf[0]) & (q <= tf[-1])
+    lo, hi = (tf[0], tf[-1]) if span_ns is None else (float(span_ns[0]), float(span_ns[1]))
+    inside = (q >= lo) & (q <= hi)
     u = np.clip((q - tf[i]) / np.maximum(tf[i + 1] - tf[i], 1.0), 0.0, 1.0)
     v = np.asarray(valid, dtype=bool)
     ok = inside & v[i] & v[i + 1]

@@ -201,7 +201,9 @@ def ring_clock_offset_s(ring: Ring, corr: Corrections) -> float:
     return corr.clock_offset_s if ring.clock_offset_s is None else ring.clock_offset_s
 
 
-def staggered_static(rd: RingData, offset_s: float, vehicle: Vehicle) -> FloatArray | None:
+def staggered_static(
+    rd: RingData, offset_s: float, vehicle: Vehicle, span_ns: tuple[int, int] | None = None
+) -> FloatArray | None:
     """Static dP (T, K) [Pa] of a ring whose modules are read one after the other
     (``read_stagger_s`` s_k, docs/manifest.md): module k's value stamped t was read at mocap
     time t + s_k - c, so its static part is taken at the attitude there (:func:`shifted` by
@@ -212,30 +214,57 @@ def staggered_static(rd: RingData, offset_s: float, vehicle: Vehicle) -> FloatAr
     out = np.empty((rd.t_ns.size, ring.n_modules))
     for s_k in sorted(set(ring.read_stagger_s)):
         cols = [k for k, x in enumerate(ring.read_stagger_s) if x == s_k]
-        at = shifted(rd, offset_s - s_k)
+        at = shifted(rd, offset_s - s_k, span_ns)
         out[:, cols] = ring_static_reading(at.g_b, at.height_m, ring, vehicle)[:, cols]
     return out
 
 
-def shifted(rd: RingData, offset_s: float) -> RingData:
-    """The ring's attitude moved onto the instants its pressure samples were taken (t - c)."""
+def shifted(rd: RingData, offset_s: float, span_ns: tuple[int, int] | None = None) -> RingData:
+    """The ring's attitude moved onto the instants its pressure samples were taken (t - c)
+    (``span_ns``: :func:`pipeline.estimation.align.shift_onto_clock`'s, for a stretch)."""
     if offset_s == 0:
         return rd
-    g, ok = shift_onto_clock(rd.t_ns, rd.g_b, rd.pose_valid, offset_s * 1e9)
+    g, ok = shift_onto_clock(rd.t_ns, rd.g_b, rd.pose_valid, offset_s * 1e9, span_ns)
     with np.errstate(invalid="ignore"):
         g = g / np.linalg.norm(g, axis=1)[:, None]
     roll, pitch = attitude.roll_pitch(g)
     plate = rd.plate_position_m
     if plate is not None:
         known = np.isfinite(plate)
-        p, okp = shift_onto_clock(rd.t_ns, np.nan_to_num(plate)[:, None], known, offset_s * 1e9)
+        p, okp = shift_onto_clock(
+            rd.t_ns, np.nan_to_num(plate)[:, None], known, offset_s * 1e9, span_ns
+        )
         plate = np.where(okp, p[:, 0], np.nan)
     height = rd.height_m
     if height is not None:
         known = np.isfinite(height)
-        hh, okh = shift_onto_clock(rd.t_ns, np.nan_to_num(height)[:, None], known, offset_s * 1e9)
+        hh, okh = shift_onto_clock(
+            rd.t_ns, np.nan_to_num(height)[:, None], known, offset_s * 1e9, span_ns
+        )
         height = np.where(okh & ok, hh[:, 0], np.nan)
     return RingData(rd.ring, rd.t_ns, rd.counts, g, ok, roll, pitch, plate, height)
+
+
+def calibration_arrays(
+    ring: Ring, cal: dict[tuple[str, int], SensorCalibration], warnings: list[str]
+) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """Slope [counts/Pa] and offset [counts] of each module of a ring (NaN where unusable)
+    and whether the calibration fails it (K,); ``warnings`` gets a line per missing module."""
+    slope = np.full(ring.n_modules, np.nan)
+    offset = np.full(ring.n_modules, np.nan)
+    cal_failed = np.zeros(ring.n_modules, dtype=bool)
+    for k in range(ring.n_modules):
+        s = cal.get((ring.name, k + 1))
+        if s is None:
+            warnings.append(f"calibration has no entry for {ring.name} module {k + 1}: excluded")
+            cal_failed[k] = True
+            continue
+        ok = np.isfinite(s.slope_counts_per_pa) and s.slope_counts_per_pa != 0
+        ok = ok and np.isfinite(s.offset_counts)
+        cal_failed[k] = s.failed or not ok
+        slope[k] = s.slope_counts_per_pa if ok else np.nan
+        offset[k] = s.offset_counts if ok else np.nan
+    return slope, offset, cal_failed
 
 
 def _ring_arrays(
@@ -253,20 +282,7 @@ def _ring_arrays(
     ``records``: gets the ring's width records (:func:`ring_widths`)."""
     v = campaign.vehicle
     ring = rd.ring
-    slope = np.full(ring.n_modules, np.nan)
-    offset = np.full(ring.n_modules, np.nan)
-    cal_failed = np.zeros(ring.n_modules, dtype=bool)
-    for k in range(ring.n_modules):
-        s = cal.get((ring.name, k + 1))
-        if s is None:
-            warnings.append(f"calibration has no entry for {ring.name} module {k + 1}: excluded")
-            cal_failed[k] = True
-            continue
-        ok = np.isfinite(s.slope_counts_per_pa) and s.slope_counts_per_pa != 0
-        ok = ok and np.isfinite(s.offset_counts)
-        cal_failed[k] = s.failed or not ok
-        slope[k] = s.slope_counts_per_pa if ok else np.nan
-        offset[k] = s.offset_counts if ok else np.nan
+    slope, offset, cal_failed = calibration_arrays(ring, cal, warnings)
     dp = dp_from_counts(rd.counts, slope, offset)
     dp_s = static if static is not None else ring_static_reading(rd.g_b, rd.height_m, ring, v)
     # (absolute modules: the head of their depth, (H1))
@@ -585,18 +601,7 @@ class DynamicPass:
             off_t, off_a, drift, n_a = _drifting_offsets(
                 rd.t_ns, residual, valid, off, window, self.after, corr
             )
-            for m in range(ring.n_modules):
-                self.offsets.append(
-                    {
-                        "ring": ring.name,
-                        "module": m + 1,
-                        "offset_pa": float(off[m]) if np.isfinite(off[m]) else None,
-                        "n_samples": int(n_in[m]),
-                        "offset_after_pa": float(off_a[m]) if np.isfinite(off_a[m]) else None,
-                        "n_samples_after": int(n_a[m]),
-                        "drift_pa": float(drift[m]) if np.isfinite(drift[m]) else None,
-                    }
-                )
+            self.offsets.extend(offset_records(ring, off, n_in, off_a, drift, n_a))
             self.intervals.extend(ivs)
             off_tk = np.broadcast_to(off_t, dp.shape)
             dyn = np.subtract(residual, off_tk, out=residual)  # dP - dP_s - o
@@ -657,6 +662,50 @@ def compute_dynamic(
     return run.result(table.columns)
 
 
+def offset_records(
+    ring: Ring,
+    off: FloatArray,
+    n_in: npt.NDArray[Any],
+    off_a: FloatArray,
+    drift: FloatArray,
+    n_a: npt.NDArray[Any],
+) -> list[dict[str, Any]]:
+    """The sidecar's ``offsets`` records of one ring's modules (:class:`DynamicResult`)."""
+    return [
+        {
+            "ring": ring.name,
+            "module": m + 1,
+            "offset_pa": float(off[m]) if np.isfinite(off[m]) else None,
+            "n_samples": int(n_in[m]),
+            "offset_after_pa": float(off_a[m]) if np.isfinite(off_a[m]) else None,
+            "n_samples_after": int(n_a[m]),
+            "drift_pa": float(drift[m]) if np.isfinite(drift[m]) else None,
+        }
+        for m in range(ring.n_modules)
+    ]
+
+
+def offset_line(
+    t_ns: npt.NDArray[np.int64],
+    off: FloatArray,
+    drift: FloatArray,
+    before: QuietWindow,
+    after: QuietWindow | None,
+    corr: Corrections,
+) -> FloatArray:
+    """The offset at each sample (T, K) [Pa], or (K,) where it is constant: with ``linear``
+    drift correction and a window after, the line through (mid-time, mean) of both windows
+    (``drift``: o_after - o_before), extended over the whole trial; otherwise o_before."""
+    if after is None or corr.drift != "linear":
+        return off
+    t_b = 0.5 * (before.t_start_ns + before.t_end_ns)
+    t_a = 0.5 * (after.t_start_ns + after.t_end_ns)
+    frac = (t_ns.astype(np.float64) - t_b) / (t_a - t_b)
+    rate = np.where(np.isfinite(drift), drift, 0.0)
+    out: FloatArray = off[None, :] + frac[:, None] * rate[None, :]
+    return out
+
+
 def _drifting_offsets(
     t_ns: npt.NDArray[np.int64],
     residual: FloatArray,
@@ -681,13 +730,8 @@ def _drifting_offsets(
     with np.errstate(invalid="ignore", divide="ignore"):
         off_a = np.where(n_in > 0, np.where(inside, residual, 0.0).sum(axis=0) / n_in, np.nan)
     drift = off_a - off
-    if corr.drift != "linear":
-        return np.broadcast_to(off, residual.shape), off_a, drift, n_in
-    t_b = 0.5 * (before.t_start_ns + before.t_end_ns)
-    t_a = 0.5 * (after.t_start_ns + after.t_end_ns)
-    frac = (t_ns.astype(np.float64) - t_b) / (t_a - t_b)
-    rate = np.where(np.isfinite(drift), drift, 0.0)
-    return off[None, :] + frac[:, None] * rate[None, :], off_a, drift, n_in
+    line = offset_line(t_ns, off, drift, before, after, corr)
+    return np.broadcast_to(line, residual.shape), off_a, drift, n_in
 
 
 class _LongTable:

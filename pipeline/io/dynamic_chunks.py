@@ -171,7 +171,9 @@ def _row_groups(path: Path) -> tuple[Any, IntArray]:
     """The Parquet file and the first row of each row group (with the total at the end)."""
     import pyarrow.parquet as pq
 
-    pf = pq.ParquetFile(path, read_dictionary=["ring"], buffer_size=1 << 20, pre_buffer=False)
+    pf = pq.ParquetFile(path, buffer_size=1 << 20, pre_buffer=False)
+    if "ring" in pf.schema_arrow.names:  # the dynamic table's (an ingest ring file has none)
+        pf = pq.ParquetFile(path, read_dictionary=["ring"], buffer_size=1 << 20, pre_buffer=False)
     sizes = [pf.metadata.row_group(i).num_rows for i in range(pf.metadata.num_row_groups)]
     return pf, np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
 
@@ -327,7 +329,11 @@ def _add_samples(
 
 
 def _batches(
-    path: Path, columns: Sequence[str], first_row: int, n_rows: int
+    path: Path,
+    columns: Sequence[str],
+    first_row: int,
+    n_rows: int,
+    contract: str = "dynamic table",
 ) -> Iterator[dict[str, npt.NDArray[Any]]]:
     """Rows ``first_row .. first_row + n_rows - 1`` of ``columns``, batch by batch, as numpy
     (read from the row group holding the first row on).
@@ -340,7 +346,10 @@ def _batches(
     except StageError:
         raise
     except Exception as err:  # pyarrow raises several types for a damaged file
-        raise StageError(f"{path}: cannot read Parquet (dynamic table): {err}") from err
+        raise StageError(f"{path}: cannot read Parquet ({contract}): {err}") from err
+
+
+row_batches = _batches  # the same reader for other tables (pipeline.io.ingest_chunks)
 
 
 def _batches_unchecked(

@@ -51,12 +51,41 @@ def _edges(x: FloatArray, out: FloatArray, n: int, slope: bool, delta: float) ->
             out[n_t - m :] = edge
 
 
+def value_coefficients(n: int) -> FloatArray:
+    """c_j, j = -m..m, of the fit's value at the centre of n = 2m + 1 samples (module
+    docstring)."""
+    m = n // 2
+    j = np.arange(-m, m + 1, dtype=np.float64)
+    c: FloatArray = (3.0 * (3 * m * m + 3 * m - 1) - 15.0 * j * j) / (
+        (2 * m - 1) * (2 * m + 1) * (2 * m + 3)
+    )
+    return c
+
+
+def centred(x: FloatArray, n: int) -> FloatArray:
+    """The fit's value at the inner samples m .. T - m - 1 of the columns of ``x`` (T, K):
+    (T - 2m, K), each value the sum over its own window only (so a stretch of a longer
+    array with m samples either side gives that array's values, bit for bit)."""
+    return _centred(x, value_coefficients(n))
+
+
+def edge_values(block: FloatArray, n: int, tail: bool) -> FloatArray:
+    """The first (or with ``tail`` the last) m values of :func:`smooth` of an array whose
+    first (last) n rows are ``block`` (n, K): the quadratic fitted to them (the same numbers
+    as :func:`smooth`, the same fit of the same block)."""
+    ends = np.concatenate([block, block])
+    edge = np.empty_like(ends)
+    _edges(ends, edge, n, False, 1.0)
+    m = n // 2
+    out: FloatArray = edge[2 * n - m :] if tail else edge[:m]
+    return out
+
+
 def smooth(x: npt.ArrayLike, n: int) -> FloatArray:
     """The quadratic fit's value at every sample of the columns of ``x`` (T, K); T >= n, n odd."""
     xa = np.asarray(x, dtype=np.float64)
     m = n // 2
-    j = np.arange(-m, m + 1, dtype=np.float64)
-    c = (3.0 * (3 * m * m + 3 * m - 1) - 15.0 * j * j) / ((2 * m - 1) * (2 * m + 1) * (2 * m + 3))
+    c = value_coefficients(n)
     out = np.empty_like(xa)
     out[m : xa.shape[0] - m] = _centred(xa, c)
     _edges(xa, out, n, False, 1.0)
@@ -72,8 +101,7 @@ def smooth_columns(
     over its own column; the edge fits run on the same (n, K) blocks of all columns at once),
     holding one column, never the whole array."""
     m = n // 2
-    j = np.arange(-m, m + 1, dtype=np.float64)
-    c = (3.0 * (3 * m * m + 3 * m - 1) - 15.0 * j * j) / ((2 * m - 1) * (2 * m + 1) * (2 * m + 3))
+    c = value_coefficients(n)
     edge = np.empty_like(ends)
     _edges(ends, edge, n, False, 1.0)
     for k in range(ends.shape[1]):

@@ -48,7 +48,7 @@ contracts "dynamic" and the offsets sidecar.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -63,10 +63,12 @@ from pipeline.estimation.dynamic import (
     DynamicPass,
     DynamicResult,
     RingData,
+    RingPart,
     SensorCalibration,
     compute_dynamic,
     ring_clock_offset_s,
 )
+from pipeline.estimation.dynamic_chunked import ChunkedDynamic, plan_windows, supported
 from pipeline.io.atomic import atomic_path, write_json
 from pipeline.io.calibration_json import read_calibration_doc
 from pipeline.io.dynamic_chunks import CHUNK_SAMPLES, WHOLE_SAMPLES
@@ -98,6 +100,7 @@ def run_dynamic(
     trial: str | None = None,
     chunk_samples: int = CHUNK_SAMPLES,
     whole_samples: int = WHOLE_SAMPLES,
+    chunked: bool = True,
 ) -> DynamicResult:
     """The ``dynamic`` stage: read inputs, compute, write the table and its sidecar atomically.
 
@@ -113,6 +116,9 @@ def run_dynamic(
         whole_samples: the longest trial (samples of its longest ring) whose table is built
             whole before it is written; a longer one is written in parts (same values,
             docs/dynamic-forces.md "Long trials").
+        chunked: a longer trial is read and computed a chunk at a time where its processing
+            allows (:func:`pipeline.estimation.dynamic_chunked.supported`, bounded memory);
+            False: ring by ring, each ring whole (:class:`DynamicPass`).
     """
     output = Path(output)
     campaign = load_campaign(campaign_path, check_logs=False)
@@ -121,26 +127,41 @@ def run_dynamic(
     doc = read_calibration_doc(calibration_path)  # read once for the three readers below
     cal = read_calibration(Path(calibration_path), doc)
     corr = read_corrections(Path(calibration_path), campaign, doc)
-    rings, events = read_ingest(Path(ingest_dir), campaign)
-    release_arrow_memory()  # the ingest tables, copied onto the rings
+    ingest = Path(ingest_dir)
 
-    def clock(rings: Sequence[RingData]) -> dict[str, Any]:
+    def clock(
+        rings: Sequence[RingData], span_ns: tuple[int, int] | None = None
+    ) -> dict[str, Any]:
         return trial_clock_offset(
-            Path(ingest_dir), campaign, rings, cal, corr, Path(calibration_path), doc
+            ingest, campaign, rings, cal, corr, Path(calibration_path), doc, span_ns
         )
 
-    if max(rd.t_ns.size for rd in rings) <= max(whole_samples, 0):
-        result = compute_dynamic(campaign, rings, cal, name, events, window_s, corr)
-        timing = clock(rings)
-        with atomic_path(output) as tmp:
-            write_columns(result.columns, tmp, invalid={"valid": MEASURED})
+    done = None
+    long = _longest_ring(ingest, campaign) > max(whole_samples, 0)
+    if long and chunked and supported(campaign, corr):
+        done = _run_chunked(
+            ingest, campaign, cal, corr, name, window_s, output, max(chunk_samples, 1), clock
+        )
+    if done is not None:
+        result, timing = done
     else:
-        return_freed_memory_at_once()
-        run = DynamicPass(campaign, rings, cal, name, events, window_s, corr, release_inputs=True)
-        del rings  # the pass keeps of each ring only what the clock check reads
-        with atomic_path(output) as tmp:
-            result = _write_in_parts(run, tmp, max(chunk_samples, 1))
-            timing = clock(run.inputs)
+        rings, events = read_ingest(ingest, campaign)
+        release_arrow_memory()  # the ingest tables, copied onto the rings
+        if max(rd.t_ns.size for rd in rings) <= max(whole_samples, 0):
+            result = compute_dynamic(campaign, rings, cal, name, events, window_s, corr)
+            timing = clock(rings)
+            with atomic_path(output) as tmp:
+                write_columns(result.columns, tmp, invalid={"valid": MEASURED})
+        else:
+            return_freed_memory_at_once()
+            run = DynamicPass(
+                campaign, rings, cal, name, events, window_s, corr, release_inputs=True
+            )
+            del rings  # the pass keeps of each ring only what the clock check reads
+            with atomic_path(output) as tmp:
+                rows = _write_in_parts(run.rings(), tmp, max(chunk_samples, 1), run.names)
+                result = run.result({}, rows)
+                timing = clock(run.inputs)
     result.warnings.extend(timing.pop("warnings"))
     after = result.window_after
     write_json(
@@ -200,22 +221,91 @@ def return_freed_memory_at_once() -> None:
         return
 
 
-def _write_in_parts(run: DynamicPass, path: Path, chunk_samples: int) -> DynamicResult:
-    """Write the table ring by ring, ``chunk_samples`` samples per part, holding one ring's
-    arrays at a time and never the long table (:class:`pipeline.estimation.dynamic.DynamicPass`:
-    the values are the whole-trial computation's, bit for bit)."""
+def _write_in_parts(
+    parts: Iterator[RingPart], path: Path, chunk_samples: int, names: tuple[str, ...]
+) -> int:
+    """Write the table part by part, ``chunk_samples`` samples of a ring per row group,
+    holding one part's arrays at a time and never the long table (the parts of
+    :class:`pipeline.estimation.dynamic.DynamicPass`, a ring each, or of
+    :class:`pipeline.estimation.dynamic_chunked.ChunkedDynamic`, a chunk each: the values are
+    the whole-trial computation's, bit for bit); the rows written."""
     writer = ColumnsWriter(path)
     try:
-        for part in run.rings():
+        for part in parts:
             n_t = part.data.t_ns.size
             for a in range(0, n_t, chunk_samples):
-                cols = part.columns(run.names, a, min(a + chunk_samples, n_t))
+                cols = part.columns(names, a, min(a + chunk_samples, n_t))
                 writer.write(cols, invalid={"valid": MEASURED})
                 del cols
             del part
     finally:
         writer.close()
-    return run.result({}, writer.rows)
+    return int(writer.rows)
+
+
+#: samples of each ring the trial clock check of a trial read in chunks runs on, from its
+#: first: a bounded subset (the longest trial computed whole; docs/dynamic-forces.md "Long
+#: trials")
+CLOCK_CHECK_SAMPLES = WHOLE_SAMPLES
+
+#: poses read beyond the subset's first and last sample for its clock check [ns] (the lag
+#: search's reach, 0.12 s around the offset, and the pose interpolation's gaps are far less)
+CLOCK_POSE_MARGIN_NS = 5_000_000_000
+
+
+def _longest_ring(ingest_dir: Path, campaign: Campaign) -> int:
+    """Rows of the longest ring file of an ingest folder (its metadata; 0 where unreadable:
+    the whole read then names the problem)."""
+    import pyarrow.parquet as pq
+
+    longest = 0
+    for r in campaign.vehicle.rings:
+        try:
+            longest = max(longest, pq.ParquetFile(ingest_dir / f"{r.name}.parquet").metadata.num_rows)
+        except Exception:  # missing or damaged: reported by read_ingest
+            return 0
+    return int(longest)
+
+
+def _run_chunked(
+    ingest: Path,
+    campaign: Campaign,
+    cal: dict[tuple[str, int], SensorCalibration],
+    corr: Corrections,
+    name: str,
+    window_s: tuple[float, float] | None,
+    output: Path,
+    chunk_samples: int,
+    clock: Callable[..., dict[str, Any]],
+) -> tuple[DynamicResult, dict[str, Any]] | None:
+    """``dynamic`` a chunk at a time (:class:`ChunkedDynamic`), or None where the trial is
+    not computed so (its windows come from the data, or the folder is not in the layout
+    :func:`pipeline.io.ingest_chunks.chunk_source` reads)."""
+    from pipeline.io.contracts import read_ingest_table
+    from pipeline.io.ingest_chunks import chunk_source
+
+    source = chunk_source(ingest, campaign)
+    if source is None:
+        return None
+    spans, open_ring = source
+    events = None
+    if (ingest / "events.parquet").is_file():
+        events = read_ingest_table(ingest, "events", ("t_ns", "label"))
+    windows = plan_windows(spans, events, window_s)
+    if windows is None:
+        return None
+    run = ChunkedDynamic(campaign, cal, name, spans, open_ring, windows, corr, chunk_samples)
+    with atomic_path(output) as tmp:
+        rows = _write_in_parts(run.parts(), tmp, chunk_samples, run.names)
+        result = run.result(rows)
+        subset = [
+            open_ring(r, True)(0, min(CLOCK_CHECK_SAMPLES, sp.n_samples))
+            for r, sp in enumerate(spans)
+        ]
+        t0 = min(int(rd.t_ns[0]) for rd in subset if rd.t_ns.size)
+        t1 = max(int(rd.t_ns[-1]) for rd in subset if rd.t_ns.size)
+        timing = clock(subset, (t0 - CLOCK_POSE_MARGIN_NS, t1 + CLOCK_POSE_MARGIN_NS))
+    return result, timing
 
 
 def trial_clock_offset(
@@ -226,6 +316,7 @@ def trial_clock_offset(
     corr: Corrections,
     calibration_path: Path,
     doc: dict[str, Any] | None = None,
+    span_ns: tuple[int, int] | None = None,
 ) -> dict[str, Any]:
     """The trial's own clock-offset estimate where its attitude moves enough (sidecar keys).
 
@@ -241,6 +332,8 @@ def trial_clock_offset(
     never a disagreement), ``clock_offset_trial_rings`` (the same per ring, with two rings or
     more; None otherwise) and ``warnings`` (one per disagreeing estimate, per ring). ``doc``: the
     calibration JSON as already read (:func:`read_calibration_doc`), else read here.
+    ``span_ns``: only the poses inside it are read (``rings`` a stretch of the trial, with
+    margin; :func:`pipeline.estimation.latency.pose_track`).
     """
     from pipeline.estimation import latency
     from pipeline.estimation.hysteresis_fit import compensated_counts
@@ -257,7 +350,7 @@ def trial_clock_offset(
     }
     if not (ingest_dir / "pose.parquet").is_file():
         return out
-    t_pose, g_pose, heights = latency.pose_track(ingest_dir, campaign.vehicle)
+    t_pose, g_pose, heights = latency.pose_track(ingest_dir, campaign.vehicle, span_ns)
     release_arrow_memory()  # the pose table, copied out
     h_pose = heights if any(r.absolute for r in campaign.vehicle.rings) else None
     max_gap = campaign.processing.max_gap_s
