@@ -354,6 +354,10 @@ class ChunkedDynamic:
         beyond: list[list[tuple[int, float] | None]] = [[None] * n_k for _ in chunks]
         n_usable = np.zeros(n_k, np.int64)
         last: list[tuple[int, float] | None] = [None] * n_k
+        los = np.array([lo for lo, _ in ctx], dtype=np.int64)
+        his = np.array([hi for _, hi in ctx], dtype=np.int64)
+        pending: list[list[int]] = [[] for _ in range(n_k)]  # chunks still seeking beyond
+        asked = 0  # chunks whose context end has been passed
         read = self.open_ring(rg.index, True)
         for a, b in chunks:
             rd = read(a, b)
@@ -362,18 +366,30 @@ class ChunkedDynamic:
             codes[:, rg.cal_failed] = CALIBRATION
             usable = (codes == fl.OK) & np.isfinite(dp)  # a finite feed (POSE is not bad)
             n_usable += usable.sum(axis=0)
+            starting = range(
+                int(np.searchsorted(los, a, side="left")), int(np.searchsorted(los, b, side="left"))
+            )  # the chunks whose context starts here
+            new = []
+            while asked < len(chunks) and his[asked] < b:
+                if his[asked] < n_t:
+                    new.append(asked)
+                asked += 1
             for k in range(n_k):
                 idx = np.flatnonzero(usable[:, k]) + a
-                for j, (lo, hi) in enumerate(ctx):
-                    if a <= lo < b:
-                        below = idx[idx < lo]
-                        before[j][k] = (
-                            (int(below[-1]), float(dp[below[-1] - a, k])) if below.size else last[k]
-                        )
-                    if beyond[j][k] is None and hi < n_t and hi < b:
-                        above = idx[idx >= hi]
-                        if above.size:
-                            beyond[j][k] = (int(above[0]), float(dp[above[0] - a, k]))
+                for j in starting:
+                    below = idx[idx < los[j]]
+                    before[j][k] = (
+                        (int(below[-1]), float(dp[below[-1] - a, k])) if below.size else last[k]
+                    )
+                pending[k].extend(new)
+                still = []
+                for j in pending[k]:
+                    above = idx[idx >= his[j]]
+                    if above.size:
+                        beyond[j][k] = (int(above[0]), float(dp[above[0] - a, k]))
+                    else:
+                        still.append(j)
+                pending[k] = still
                 if idx.size:
                     last[k] = (int(idx[-1]), float(dp[idx[-1] - a, k]))
         rg.n_usable, rg.before, rg.beyond = n_usable, before, beyond
@@ -385,7 +401,7 @@ class ChunkedDynamic:
         """Samples of chunk ``j``: the shifted samples, dP, static dP, failure codes, the
         detector's codes and the hysteresis removed (``state``: the play's, carried)."""
         n_t = rg.span.n_samples
-        a, b = self._chunks(n_t)[j]
+        a, b = j * self.chunk, min((j + 1) * self.chunk, n_t)
         lo, hi = self._context(rg, a, b)
         rd_in = read(lo, hi)
         span = (rg.span.t_first_ns, rg.span.t_last_ns)
