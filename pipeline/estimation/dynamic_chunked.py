@@ -111,8 +111,13 @@ class RingSpan:
 
 def supported(campaign: Campaign, corr: Corrections) -> bool:
     """Whether a trial's processing is one :class:`ChunkedDynamic` computes (module
-    docstring): no low-pass and no widths refitted on the trial."""
-    return campaign.processing.lowpass_hz is None and not corr.trial_widths
+    docstring): no low-pass, no widths refitted on the trial, and rings of two modules or
+    more (numpy sums a single column pairwise, not row after row: :class:`_Window`)."""
+    return (
+        campaign.processing.lowpass_hz is None
+        and not corr.trial_widths
+        and all(r.n_modules > 1 for r in campaign.vehicle.rings)
+    )
 
 
 def plan_windows(
@@ -159,24 +164,37 @@ def context_samples(ring: Ring, corr: Corrections, period_ns: float, smooth: int
 
 @dataclass
 class _Window:
-    """One quiet window's samples of one ring, gathered over the chunks."""
+    """One quiet window's sums over one ring's samples, gathered chunk by chunk: the sum of
+    the valid residuals and their count per module, and how often each failure code occurs
+    in it. numpy sums a (T, K) array over its rows one row after the other (K > 1), so adding
+    each chunk's rows to the sum so far gives the whole trial's sum, bit for bit."""
 
     window: QuietWindow
-    residual: list[FloatArray] = field(default_factory=list)
-    valid: list[BoolArray] = field(default_factory=list)
-    codes: list[CodeArray] = field(default_factory=list)
+    n_k: int
+    total: FloatArray = field(init=False)
+    count: IntArray = field(init=False)
+    codes: IntArray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.total = np.zeros(self.n_k)
+        self.count = np.zeros(self.n_k, np.int64)
+        self.codes = np.zeros((len(FAILURES), self.n_k), np.int64)
 
     def add(self, t_ns: IntArray, residual: FloatArray, valid: BoolArray, codes: CodeArray) -> None:
         inside = self.window.mask(t_ns)
-        if inside.any():
-            self.residual.append(residual[inside])
-            self.valid.append(valid[inside])
-            self.codes.append(codes[inside])
+        if not inside.any():
+            return
+        rows = np.where(valid[inside], residual[inside], 0.0)
+        self.total = np.concatenate([self.total[None, :], rows]).sum(axis=0)
+        self.count += valid[inside].sum(axis=0)
+        for k in range(self.n_k):
+            self.codes[:, k] += np.bincount(codes[inside, k], minlength=len(FAILURES))
 
-    def arrays(self, n_k: int) -> tuple[FloatArray, BoolArray, CodeArray]:
-        if not self.residual:
-            return np.zeros((0, n_k)), np.zeros((0, n_k), bool), np.zeros((0, n_k), np.int8)
-        return np.concatenate(self.residual), np.concatenate(self.valid), np.concatenate(self.codes)
+    def means(self) -> tuple[FloatArray, IntArray]:
+        """The mean valid residual per module (NaN without a valid sample) and the count."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = np.where(self.count > 0, self.total / self.count, np.nan)
+        return mean, self.count
 
 
 @dataclass
@@ -511,8 +529,8 @@ class ChunkedDynamic:
     def _offsets(self, rg: _Ring) -> None:
         n_t, n_k = rg.span.n_samples, rg.ring.n_modules
         assert self.window is not None
-        win = _Window(self.window)
-        aft = _Window(self.after) if self.after is not None else None
+        win = _Window(self.window, n_k)
+        aft = _Window(self.after, n_k) if self.after is not None else None
         read = self.open_ring(rg.index, False)
         state: list[float | None] = [None] * n_k
         for j, (a, b) in enumerate(self._chunks(n_t)):
@@ -529,21 +547,18 @@ class ChunkedDynamic:
             win.add(rd.t_ns, residual, valid, codes)
             if aft is not None:
                 aft.add(rd.t_ns, residual, valid, codes)
-        res, val, cod = win.arrays(n_k)
         if rg.index == 0:
-            if not (cod == fl.OK).any():
+            if not win.codes[fl.OK].any():
                 w = self.window
                 raise StageError(
                     f"trial {self.trial!r}: quiet window [{w.t_start_ns}, {w.t_end_ns}] ns "
                     f"(from {w.source}) holds no valid pressure sample"
                 )
-            if aft is not None and not (aft.arrays(n_k)[2] == fl.OK).any():
+            if aft is not None and not aft.codes[fl.OK].any():
                 self.after, aft = None, None
-        n_in = val.sum(axis=0)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            off = np.where(n_in > 0, np.where(val, res, 0.0).sum(axis=0) / n_in, np.nan)
+        off, n_in = win.means()
         for k in np.flatnonzero(n_in == 0):
-            seen = np.bincount(cod[:, k], minlength=len(FAILURES))[1:]
+            seen = win.codes[1:, k]
             kind = 1 + int(np.argmax(seen)) if seen.any() else fl.SILENT
             rg.excluded[int(k)] = kind
             if kind != CALIBRATION:
@@ -554,11 +569,9 @@ class ChunkedDynamic:
         nan = np.full(n_k, np.nan)
         off_a, drift, n_a = nan, nan, np.zeros(n_k, np.int64)
         if aft is not None:
-            res_a, val_a, _ = aft.arrays(n_k)
-            val_a[:, list(rg.excluded)] = False
-            n_a = val_a.sum(axis=0).astype(np.int64)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                off_a = np.where(n_a > 0, np.where(val_a, res_a, 0.0).sum(axis=0) / n_a, np.nan)
+            off_a, n_a = aft.means()
+            excluded = list(rg.excluded)  # no valid sample in the window after either
+            off_a[excluded], n_a[excluded] = np.nan, 0
             drift = off_a - off
         self.offsets.extend(offset_records(rg.ring, off, n_in, off_a, drift, n_a))
         rg.off, rg.drift = off, drift

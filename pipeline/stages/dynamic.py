@@ -139,6 +139,7 @@ def run_dynamic(
     done = None
     long = _longest_ring(ingest, campaign) > max(whole_samples, 0)
     if long and chunked and supported(campaign, corr):
+        return_freed_memory_at_once()
         done = _run_chunked(
             ingest, campaign, cal, corr, name, window_s, output, max(chunk_samples, 1), clock
         )
