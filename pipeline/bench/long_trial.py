@@ -3,16 +3,24 @@
 The log is ``llpipe synth --long-trial-s 3600`` (one calibration and one 1-hour passive trial
 of the default campaign: two rings of six modules at 200 Hz, 0.72 M samples each), ingested and
 calibrated first. Each stage then runs as its own child process (peak RSS of its own address
-space, :func:`pipeline.bench._child.run_child`). ``dynamic`` is measured twice in the same run:
-in parts (the stage's default past :data:`pipeline.io.dynamic_chunks.WHOLE_SAMPLES`, ring by
-ring, :data:`pipeline.io.dynamic_chunks.CHUNK_SAMPLES` samples per part) and whole (the table built
-whole, the short-trial path); bar: under :data:`DYNAMIC_RSS_BAR_MB` in parts; the two tables
-must be equal value for value (:func:`same_dynamic`). ``forces`` is measured twice in the same run:
-in chunks (the stage's default, :data:`pipeline.io.dynamic_chunks.CHUNK_SAMPLES`) and whole (the
-computation before issue 26, one chunk of the whole trial) as the baseline; bar: under
-:data:`FORCES_RSS_BAR_MB` in chunks. The two outputs are compared as well (the forces exactly,
-the standard errors within 1e-9, docs/dynamic-forces.md "Long trials"), so a bench line never
-reports the speed of a wrong answer.
+space, :func:`pipeline.bench._child.run_child`). ``dynamic`` is measured twice on it in the same
+run: a chunk at a time (the stage's default past
+:data:`pipeline.io.dynamic_chunks.WHOLE_SAMPLES`,
+:class:`pipeline.estimation.dynamic_chunked.ChunkedDynamic`,
+:data:`pipeline.io.dynamic_chunks.CHUNK_SAMPLES` samples per chunk) and ring by ring (each
+ring whole, the stage before the chunks, ``chunked=False``); bar: under
+:data:`DYNAMIC_RSS_BAR_MB` in chunks; the two tables must be the same file byte for byte and
+the sidecars equal but for the trial clock check, which the chunked path runs on each ring's
+first :data:`pipeline.stages.dynamic.CLOCK_CHECK_SAMPLES` samples (:func:`same_dynamic`).
+Flat in the log's length: the same campaign with a trial half as long
+(:data:`SHORT_S`, its own synth, ingest and calibration) is run a chunk at a time in the same
+run, and the 1-hour peak must lie within :data:`FLAT_FRACTION` (plus :data:`FLAT_SLACK_MB`)
+of it. ``forces`` is measured twice in the same run: in chunks (the stage's default,
+:data:`pipeline.io.dynamic_chunks.CHUNK_SAMPLES`) and whole (the computation before issue 26,
+one chunk of the whole trial) as the baseline; bar: under :data:`FORCES_RSS_BAR_MB` in chunks.
+The two outputs are compared as well (the forces exactly, the standard errors within 1e-9,
+docs/dynamic-forces.md "Long trials"), so a bench line never reports the speed of a wrong
+answer.
 """
 
 from __future__ import annotations
@@ -32,13 +40,30 @@ FORCES_RSS_BAR_MB = 500.0
 #: peak RSS bound of ``dynamic`` on the 1-hour trial (issue 26, as ``forces``') [MB]
 DYNAMIC_RSS_BAR_MB = 500.0
 
-#: ``dynamic`` with a part size: ``SCRIPT INGEST CAMPAIGN CALIBRATION OUTPUT WHOLE``
+#: the shorter trial of the flatness line [s]
+SHORT_S = 1800.0
+
+#: ``dynamic``'s peak on the 1-hour trial may exceed the shorter one's by this fraction of it
+#: (plus :data:`FLAT_SLACK_MB`): flat in the log's length
+FLAT_FRACTION = 0.10
+
+#: and by this much more [MB]
+FLAT_SLACK_MB = 5.0
+
+#: ``dynamic`` ring by ring: ``SCRIPT INGEST CAMPAIGN CALIBRATION OUTPUT``
 DYNAMIC_SCRIPT = """
 import sys
 from pipeline.stages.dynamic import run_dynamic
-ingest, campaign, cal, out, whole = sys.argv[1:6]
-run_dynamic(ingest, campaign, cal, out, "long-1", whole_samples=int(whole))
+ingest, campaign, cal, out = sys.argv[1:5]
+run_dynamic(ingest, campaign, cal, out, "long-1", chunked=False)
 """
+
+#: the sidecar keys of the trial clock check (on a subset of a long trial's samples)
+CLOCK_KEYS = (
+    "clock_offset_static_rate_pa_s",
+    "clock_offset_attitude_rate",
+    "clock_offset_disagrees",
+)
 
 #: ``forces`` with a chunk size: ``SCRIPT DYNAMIC CAMPAIGN OUTPUT CALIBRATION CHUNK``
 FORCES_SCRIPT = """
@@ -56,11 +81,11 @@ def _llpipe(*args: str) -> tuple[float, float]:
     return run_child(["-m", "pipeline", *args])
 
 
-def prepare(workdir: Path) -> tuple[Path, Path, Path, Path]:
-    """Synthesise, ingest and calibrate the long campaign; its raw folder, the trial's
-    ingest folder, the calibration JSON and the processed folder."""
+def prepare(workdir: Path, long_s: float = LONG_S) -> tuple[Path, Path, Path, Path]:
+    """Synthesise, ingest and calibrate the long campaign (a trial ``long_s`` long); its raw
+    folder, the trial's ingest folder, the calibration JSON and the processed folder."""
     raw, proc = workdir / "raw", workdir / "processed"
-    _llpipe("synth", "--long-trial-s", f"{LONG_S:g}", "--output", str(raw))
+    _llpipe("synth", "--long-trial-s", f"{long_s:g}", "--output", str(raw))
     for log in ("calibration_1", "trial_long_1"):
         _llpipe(
             "ingest", str(raw / f"{log}.mcap"), "--campaign", str(raw),
@@ -95,14 +120,27 @@ def same_forces(a: Path, b: Path) -> str:
     return ""
 
 
-def same_dynamic(a: Path, b: Path) -> str:
+def same_dynamic(a: Path, b: Path, clock_subset: bool = False) -> str:
     """'' when two dynamic tables hold the same values (every column, the bits of every float)
-    and their sidecars are byte-identical, else what differs."""
+    and their sidecars are byte-identical (``clock_subset``: equal but for the trial clock
+    check's keys, :data:`CLOCK_KEYS`, and of the files the same bytes), else what differs."""
+    import json
+
     import numpy as np
     import pyarrow.parquet as pq
 
     from pipeline.layout import dynamic_sidecar
 
+    if clock_subset:
+        sa, sb = (json.loads(dynamic_sidecar(p).read_text(encoding="utf-8")) for p in (a, b))
+        keys = [k for k in sa if not k.startswith("clock_offset_trial") and k not in CLOCK_KEYS]
+        for side in (sa, sb):  # the clock check's own warnings
+            side["warnings"] = [w for w in side["warnings"] if "clock offset of this" not in w]
+        if [sa.get(k) for k in keys] != [sb.get(k) for k in keys] or set(sa) != set(sb):
+            return "sidecars differ"
+        if a.read_bytes() != b.read_bytes():
+            return "files differ"
+        return ""
     if dynamic_sidecar(a).read_bytes() != dynamic_sidecar(b).read_bytes():
         return "sidecars differ"
 
@@ -120,29 +158,34 @@ def same_dynamic(a: Path, b: Path) -> str:
 
 
 def run(workdir: Path) -> list[Result]:
-    """``dynamic`` in parts and whole, ``forces`` in chunks and whole, on the 1-hour trial."""
+    """``dynamic`` in chunks and ring by ring on the 1-hour trial and in chunks on one half as
+    long, ``forces`` in chunks and whole on the 1-hour trial."""
     from pipeline.io.dynamic_chunks import CHUNK_SAMPLES
 
     workdir.mkdir(parents=True, exist_ok=True)
     raw, ingest, cal, proc = prepare(workdir)
-    dyn_script = workdir / "dynamic_parts.py"
+    dyn_script = workdir / "dynamic_ring_by_ring.py"
     dyn_script.write_text(DYNAMIC_SCRIPT, encoding="utf-8")
-    dyn_runs = {}
-    for label, whole in (("parts", None), ("whole", WHOLE)):
-        out = proc / f"dynamic-{label}" / "long-1.parquet"
-        if whole is None:  # the stage as make runs it
-            dyn_runs[label] = _llpipe(
-                "dynamic", str(ingest), "--campaign", str(raw), "--calibration", str(cal),
-                "--trial", "long-1", "--output", str(out),
-            )  # fmt: skip
-        else:
-            dyn_runs[label] = run_child(
-                [str(dyn_script), str(ingest), str(raw), str(cal), str(out), str(whole)]
-            )
-    dyn = proc / "dynamic-parts" / "long-1.parquet"
-    dyn_differs = same_dynamic(proc / "dynamic-whole" / "long-1.parquet", dyn)
-    (proc / "dynamic-whole" / "long-1.parquet").unlink()  # a 1 GB file less on the disk
-    (t_dp, rss_dp), (t_dw, rss_dw) = dyn_runs["parts"], dyn_runs["whole"]
+
+    def dynamic_chunked(raw: Path, ingest: Path, cal: Path, out: Path) -> tuple[float, float]:
+        return _llpipe(
+            "dynamic", str(ingest), "--campaign", str(raw), "--calibration", str(cal),
+            "--trial", "long-1", "--output", str(out),
+        )  # fmt: skip
+
+    dyn = proc / "dynamic-chunks" / "long-1.parquet"
+    ring_wise = proc / "dynamic-rings" / "long-1.parquet"
+    t_dc, rss_dc = dynamic_chunked(raw, ingest, cal, dyn)  # the stage as make runs it
+    t_dr, rss_dr = run_child([str(dyn_script), str(ingest), str(raw), str(cal), str(ring_wise)])
+    dyn_differs = same_dynamic(ring_wise, dyn, clock_subset=True)
+    ring_wise.unlink()  # a 1 GB file less on the disk
+    half = workdir / "half"
+    raw_h, ingest_h, cal_h, proc_h = prepare(half, SHORT_S)
+    _, rss_dh = dynamic_chunked(raw_h, ingest_h, cal_h, proc_h / "dynamic" / "long-1.parquet")
+    import shutil
+
+    shutil.rmtree(half)
+    flat = rss_dc <= rss_dh * (1 + FLAT_FRACTION) + FLAT_SLACK_MB
     script = workdir / "forces_chunk.py"
     script.write_text(FORCES_SCRIPT, encoding="utf-8")
     runs = {}
@@ -176,22 +219,34 @@ def run(workdir: Path) -> list[Result]:
         ),
         Result(
             "dynamic on a 1-hour trial: peak RSS",
-            f"ring by ring, in parts of {CHUNK_SAMPLES} samples",
-            rss_dp,
-            "table built whole (the short-trial path)",
-            rss_dw,
+            f"a chunk of {CHUNK_SAMPLES} samples at a time",
+            rss_dc,
+            "ring by ring, each ring whole (before the chunks)",
+            rss_dr,
             unit="MB",
-            note=f"{'under' if rss_dp < DYNAMIC_RSS_BAR_MB else 'OVER'} the "
+            note=f"{'under' if rss_dc < DYNAMIC_RSS_BAR_MB else 'OVER'} the "
             f"{DYNAMIC_RSS_BAR_MB:.0f} MB bar; "
             + ("tables equal" if not dyn_differs else f"TABLES DIFFER: {dyn_differs}"),
         ),
         Result(
             "dynamic on a 1-hour trial: wall time",
-            f"ring by ring, in parts of {CHUNK_SAMPLES} samples",
-            t_dp,
-            "table built whole (the short-trial path)",
-            t_dw,
-            note="ratio > 1: parts faster",
+            f"a chunk of {CHUNK_SAMPLES} samples at a time",
+            t_dc,
+            "ring by ring, each ring whole (before the chunks)",
+            t_dr,
+            note="ratio > 1: chunks faster",
+        ),
+        Result(
+            "dynamic in chunks: peak RSS against the log's length",
+            f"{SHORT_S / 3600:g}-hour trial",
+            rss_dh,
+            "1-hour trial",
+            rss_dc,
+            unit="MB",
+            note=f"ratio {rss_dc / rss_dh:.3f}; "
+            + ("flat" if flat else "NOT FLAT")
+            + f" (bar: 1 h within {100 * FLAT_FRACTION:.0f} % + {FLAT_SLACK_MB:g} MB of "
+            f"{SHORT_S / 3600:g} h)",
         ),
     ]
 

@@ -65,7 +65,6 @@ from pipeline.estimation.quiet import (
     from_events,
     from_manifest,
 )
-from pipeline.io.labels import Labels
 from pipeline.physics import failures as fl
 from pipeline.physics import hysteresis as hy
 from pipeline.physics import savgol
@@ -305,7 +304,7 @@ class ChunkedDynamic:
                 rd = read(a, b)
                 c, t = rd.counts, rd.t_ns
                 first = prev_c is None
-                cc = c if first else np.vstack([prev_c[None, :], c])
+                cc = c if prev_c is None else np.vstack([prev_c[None, :], c])
                 tt = t if first else np.concatenate([[prev_t], t])
                 ff = np.isfinite(cc)
                 step = (cc[1:] != cc[:-1]) & ff[1:] & ff[:-1]
@@ -594,7 +593,7 @@ class ChunkedDynamic:
         state: list[float | None] = [None] * n_k
         runs: list[list[tuple[int, int, int, int]]] = [[] for _ in range(n_k)]
         open_run: list[list[int] | None] = [None] * n_k  # code, first index, its time, last t
-        for j, (a, b) in enumerate(self._chunks(n_t)):
+        for j in range(len(self._chunks(n_t))):
             rd, dp, dp_s, codes, det, hyst = self._compute(rg, j, read, state)
             for k, kind in rg.excluded.items():
                 codes[codes[:, k] == fl.OK, k] = kind
@@ -603,7 +602,7 @@ class ChunkedDynamic:
             off_t = offset_line(rd.t_ns, rg.off, rg.drift, self.window, self.after, self.corr)
             off_tk = np.broadcast_to(off_t, dp.shape)
             dyn = np.subtract(residual, off_tk, out=residual)
-            _runs_of(det, rd.t_ns, a, open_run, runs)
+            _runs_of(det, rd.t_ns, open_run, runs)
             yield RingPart(rg.index, rd, dp, dp_s, off_tk, dyn, valid, codes, hyst)
         for k in range(n_k):
             run = open_run[k]
@@ -634,13 +633,14 @@ class ChunkedDynamic:
 
 
 def _touches(t_ns: IntArray, window: QuietWindow) -> bool:
-    return bool(t_ns.size) and int(t_ns[0]) <= window.t_end_ns and int(t_ns[-1]) >= window.t_start_ns
+    if not t_ns.size:
+        return False
+    return int(t_ns[0]) <= window.t_end_ns and int(t_ns[-1]) >= window.t_start_ns
 
 
 def _runs_of(
     det: CodeArray,
     t_ns: IntArray,
-    a: int,
     open_run: list[list[int] | None],
     runs: list[list[tuple[int, int, int, int]]],
 ) -> None:
@@ -660,7 +660,6 @@ def _runs_of(
             if run is not None and run[0] != fl.OK:
                 runs[k].append((run[0], run[2], run[1], run[3]))
             open_run[k] = [code, int(t_ns[s]), e - s + 1, int(t_ns[e])]
-    del a
 
 
 def _check_reach(

@@ -125,9 +125,9 @@ def _schema(path: Path) -> set[str]:
 def _blocks(path: Path, names: Sequence[str]) -> dict[str, tuple[int, int]] | None:
     """Each ring's rows of ``aligned.parquet`` as ``(first row, rows)``, or None when a
     ring's rows are not one block."""
-    from pipeline.io.dynamic_chunks import _ring_names
-
     import pyarrow.parquet as pq
+
+    from pipeline.io.dynamic_chunks import _ring_names
 
     out: dict[str, list[int]] = {}
     row = 0
@@ -226,9 +226,7 @@ class _Reader:
     def read(self, a: int, b: int) -> RingData:
         own = self.own.take(a, b)
         t = np.asarray(own["t_ns"], dtype=np.int64)
-        counts = np.column_stack(
-            [np.asarray(own[c], dtype=np.float64) for c in self.counts_cols]
-        )
+        counts = np.column_stack([np.asarray(own[c], dtype=np.float64) for c in self.counts_cols])
         if self.al is None:
             empty = np.zeros(0)
             return RingData(self.ring, t, counts, np.zeros((0, 3)), np.zeros(0, bool), empty,

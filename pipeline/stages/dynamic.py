@@ -129,9 +129,7 @@ def run_dynamic(
     corr = read_corrections(Path(calibration_path), campaign, doc)
     ingest = Path(ingest_dir)
 
-    def clock(
-        rings: Sequence[RingData], span_ns: tuple[int, int] | None = None
-    ) -> dict[str, Any]:
+    def clock(rings: Sequence[RingData], span_ns: tuple[int, int] | None = None) -> dict[str, Any]:
         return trial_clock_offset(
             ingest, campaign, rings, cal, corr, Path(calibration_path), doc, span_ns
         )
@@ -262,7 +260,8 @@ def _longest_ring(ingest_dir: Path, campaign: Campaign) -> int:
     longest = 0
     for r in campaign.vehicle.rings:
         try:
-            longest = max(longest, pq.ParquetFile(ingest_dir / f"{r.name}.parquet").metadata.num_rows)
+            rows = pq.ParquetFile(ingest_dir / f"{r.name}.parquet").metadata.num_rows
+            longest = max(longest, rows)
         except Exception:  # missing or damaged: reported by read_ingest
             return 0
     return int(longest)

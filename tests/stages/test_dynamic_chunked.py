@@ -224,13 +224,13 @@ def test_the_clock_check_of_a_long_trial_runs_on_its_first_samples(
     """The chunked path's trial clock check: on each ring's first CLOCK_CHECK_SAMPLES samples
     and the poses around them, the same numbers as the check on those samples with the whole
     pose stream."""
+    import pandas as pd
+
     from pipeline.config import load_campaign
     from pipeline.io.calibration_json import read_calibration_doc
     from pipeline.io.ingest_rings import read_ingest
     from pipeline.io.sidecars import read_calibration, read_corrections
     from pipeline.stages import dynamic as stage
-
-    import pandas as pd
 
     b = builder(noise_counts=2.0, seed=6, roll_max_deg=90.0)
     _settled_events(b)
