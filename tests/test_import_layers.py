@@ -29,6 +29,7 @@ ESTIMATION_IO_ALLOWED = {
     ("pipeline.estimation.forces", "pipeline.io.contracts.DynamicTable"),
     ("pipeline.estimation.uncertainty", "pipeline.io.contracts.DynamicTable"),
     ("pipeline.estimation.latency", "pipeline.io.contracts.Columns"),
+    ("pipeline.estimation.dynamic_chunked", "pipeline.io.contracts.Columns"),
     # pose_track reads pose.parquet for calibrate_timing, whose signature (an ingest folder)
     # another branch is editing; it moves to the calibrate stage once that has merged
     ("pipeline.estimation.latency", "pipeline.io.contracts.read_ingest_table"),

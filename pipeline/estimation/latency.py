@@ -168,14 +168,9 @@ def pose_gravity(ingest_dir: Path, vehicle: Vehicle) -> tuple[IntArray, FloatArr
     return t, g
 
 
-def pose_track(
-    ingest_dir: Path, vehicle: Vehicle, span_ns: tuple[int, int] | None = None
-) -> tuple[IntArray, FloatArray, FloatArray]:
+def pose_track(ingest_dir: Path, vehicle: Vehicle) -> tuple[IntArray, FloatArray, FloatArray]:
     """:func:`pose_gravity` and the heights p . up [m] of the same poses, shape (n,): the depth
-    an absolute ring's static head needs (pipeline/physics/hydrostatics.py, (H1)).
-
-    ``span_ns``: only the poses stamped inside ``[first, last]`` [ns], read batch by batch
-    (the same poses as the whole stream's there, a stretch of a long log in bounded memory)."""
+    an absolute ring's static head needs (pipeline/physics/hydrostatics.py, (H1))."""
     path = ingest_dir / "pose.parquet"
     if not path.is_file() and (ingest_dir / "aligned.parquet").is_file():
         al = pd.read_parquet(ingest_dir / "aligned.parquet")
@@ -188,14 +183,16 @@ def pose_track(
         raise StageError(f"{path}: missing (run ingest first)")
     quat = ("qx", "qy", "qz", "qw")
     # numpy columns (pandas' first read_parquet in a process costs 20-30 ms more)
-    df: Any = (
-        read_ingest_table(
-            ingest_dir, "pose", need=("t_ns", *quat), columns=("t_ns", *quat, *_POSITION),
-            copy=False,
-        )
-        if span_ns is None
-        else _pose_span(path, ("t_ns", *quat), _POSITION, span_ns)
-    )  # fmt: skip
+    df = read_ingest_table(
+        ingest_dir, "pose", need=("t_ns", *quat), columns=("t_ns", *quat, *_POSITION), copy=False
+    )
+    return pose_from_columns(df, vehicle)
+
+
+def pose_from_columns(df: Any, vehicle: Vehicle) -> tuple[IntArray, FloatArray, FloatArray]:
+    """:func:`pose_track` of the pose stream's columns as read (``t_ns``, ``qx`` .. ``qw``
+    and, where it has them, the positions): the valid poses in time order, one per stamp."""
+    quat = ("qx", "qy", "qz", "qw")
     t = np.asarray(df["t_ns"], dtype=np.int64)
     q = np.column_stack([np.asarray(df[c], dtype=np.float64) for c in quat])
     h = _heights(df, vehicle, t.size)
@@ -207,37 +204,6 @@ def pose_track(
     keep = np.concatenate([[True], np.diff(t) > 0]) if t.size else np.zeros(0, bool)
     q_b = attitude.body_quaternions(q[keep], vehicle.body_in_rigid_body)
     return t[keep], attitude.gravity_body(q_b, vehicle.world_up), h[keep]
-
-
-def _pose_span(
-    path: Path, need: Sequence[str], optional: Sequence[str], span_ns: tuple[int, int]
-) -> dict[str, Any]:
-    """The rows of the pose stream stamped inside ``span_ns``, batch by batch: its columns
-    ``need`` (missing: :class:`StageError`) and those of ``optional`` it has."""
-    import pyarrow.parquet as pq
-
-    from pipeline.io.dynamic_chunks import row_batches
-
-    try:
-        meta = pq.ParquetFile(path)
-        names, n = set(meta.schema_arrow.names), int(meta.metadata.num_rows)
-    except Exception as err:  # pyarrow raises several types for a damaged file
-        raise StageError(f"{path}: cannot read Parquet (ingest folder): {err}") from err
-    missing = [c for c in need if c not in names]
-    if missing:
-        raise StageError(f"{path}: missing column(s) {', '.join(missing)} (ingest folder)")
-    columns = [*need, *(c for c in optional if c in names)]
-    kept: dict[str, list[Any]] = {c: [] for c in columns}
-    for part in row_batches(path, columns, 0, n, "ingest folder"):
-        t = np.asarray(part["t_ns"], dtype=np.int64)
-        keep = (t >= span_ns[0]) & (t <= span_ns[1])
-        if keep.any():
-            for c in columns:
-                kept[c].append(np.asarray(part[c])[keep])
-    return {
-        c: np.concatenate(v) if v else np.zeros(0, np.int64 if c == "t_ns" else np.float64)
-        for c, v in kept.items()
-    }
 
 
 #: the position columns of the pose stream [m]

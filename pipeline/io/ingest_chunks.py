@@ -259,3 +259,39 @@ class _Reader:
             pos = np.column_stack([col("x_m"), col("y_m"), col("z_m")])
             height = np.where(pose_valid, height_m(pos, self.world_up), np.nan)
         return RingData(self.ring, t, counts, g, pose_valid, roll, pitch, plate, height)
+
+
+#: the pose stream's columns the trial clock check reads: needed, and where present
+POSE_COLUMNS = ("t_ns", "qx", "qy", "qz", "qw")
+POSE_OPTIONAL = ("x_m", "y_m", "z_m")
+
+
+def pose_span(ingest_dir: Path, span_ns: tuple[int, int]) -> dict[str, npt.NDArray[Any]]:
+    """The rows of ``pose.parquet`` stamped inside ``span_ns`` ``[first, last]`` [ns], read
+    batch by batch (:data:`POSE_COLUMNS`, and :data:`POSE_OPTIONAL` where it has them): what
+    :func:`pipeline.estimation.latency.pose_track` reads, in bounded memory, for a stretch
+    of a long log (:func:`pipeline.estimation.latency.pose_from_columns` of them gives the
+    whole stream's poses there).
+
+    Raises:
+        StageError: missing or unreadable file, or a missing column (naming the file).
+    """
+    path = Path(ingest_dir) / "pose.parquet"
+    if not path.is_file():
+        raise StageError(f"{path}: missing (run ingest first)")
+    names = _schema(path)
+    missing = [c for c in POSE_COLUMNS if c not in names]
+    if missing:
+        raise StageError(f"{path}: missing column(s) {', '.join(missing)} ({CONTRACT})")
+    columns = [*POSE_COLUMNS, *(c for c in POSE_OPTIONAL if c in names)]
+    kept: dict[str, list[npt.NDArray[Any]]] = {c: [] for c in columns}
+    for part in row_batches(path, columns, 0, _rows(path), CONTRACT):
+        t = np.asarray(part["t_ns"], dtype=np.int64)
+        keep = (t >= span_ns[0]) & (t <= span_ns[1])
+        if keep.any():
+            for c in columns:
+                kept[c].append(np.asarray(part[c])[keep])
+    return {
+        c: np.concatenate(v) if v else np.zeros(0, np.int64 if c == "t_ns" else np.float64)
+        for c, v in kept.items()
+    }

@@ -333,7 +333,7 @@ def trial_clock_offset(
     more; None otherwise) and ``warnings`` (one per disagreeing estimate, per ring). ``doc``: the
     calibration JSON as already read (:func:`read_calibration_doc`), else read here.
     ``span_ns``: only the poses inside it are read (``rings`` a stretch of the trial, with
-    margin; :func:`pipeline.estimation.latency.pose_track`).
+    margin; :func:`pipeline.io.ingest_chunks.pose_span`).
     """
     from pipeline.estimation import latency
     from pipeline.estimation.hysteresis_fit import compensated_counts
@@ -350,7 +350,13 @@ def trial_clock_offset(
     }
     if not (ingest_dir / "pose.parquet").is_file():
         return out
-    t_pose, g_pose, heights = latency.pose_track(ingest_dir, campaign.vehicle, span_ns)
+    if span_ns is None:
+        t_pose, g_pose, heights = latency.pose_track(ingest_dir, campaign.vehicle)
+    else:
+        from pipeline.io.ingest_chunks import pose_span
+
+        poses = pose_span(ingest_dir, span_ns)
+        t_pose, g_pose, heights = latency.pose_from_columns(poses, campaign.vehicle)
     release_arrow_memory()  # the pose table, copied out
     h_pose = heights if any(r.absolute for r in campaign.vehicle.rings) else None
     max_gap = campaign.processing.max_gap_s
