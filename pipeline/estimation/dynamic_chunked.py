@@ -129,6 +129,8 @@ def plan_windows(
     :func:`pipeline.estimation.quiet.find_quiet_window_after` choose them when neither comes
     from the data; None where one would (the caller computes the trial whole). Whether the
     windows hold a valid sample of the first ring is checked later, on its samples."""
+    if not spans or spans[0].n_samples == 0:
+        return None  # no samples: the whole read names it
     t_first = int(min(s.t_first_ns for s in spans if s.n_samples))
     ev = None
     if events is not None and len(events):

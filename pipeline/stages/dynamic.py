@@ -33,12 +33,16 @@ often inside the window (``silent`` if none).
 The computation is :func:`pipeline.estimation.dynamic.compute_dynamic` (arrays in, arrays
 out); this module reads the inputs (the calibration through :mod:`pipeline.io.sidecars`) and
 writes the outputs. A trial whose longest ring has more than
-:data:`pipeline.io.dynamic_chunks.WHOLE_SAMPLES` samples is
-not laid out as one long table: :class:`pipeline.estimation.dynamic.DynamicPass` computes it
-ring by ring and each ring's rows are written
-:data:`pipeline.io.dynamic_chunks.CHUNK_SAMPLES` samples at a time (one
-row group each, :class:`pipeline.io.parquet.ColumnsWriter`); the values are the same bit for
-bit (docs/dynamic-forces.md "Long trials").
+:data:`pipeline.io.dynamic_chunks.WHOLE_SAMPLES` samples is not laid out as one long table:
+it is read (:mod:`pipeline.io.ingest_chunks`) and computed
+(:class:`pipeline.estimation.dynamic_chunked.ChunkedDynamic`) a chunk of
+:data:`pipeline.io.dynamic_chunks.CHUNK_SAMPLES` samples at a time, in bounded memory, each
+chunk one row group (:class:`pipeline.io.parquet.ColumnsWriter`), its trial clock check on
+each ring's first :data:`CLOCK_CHECK_SAMPLES` samples; where its processing is not one the
+chunks cover (:func:`pipeline.estimation.dynamic_chunked.supported`, a quiet window from the
+data), :class:`pipeline.estimation.dynamic.DynamicPass` computes it ring by ring, each ring's
+rows written as many samples at a time. The values are the same bit for bit either way
+(docs/dynamic-forces.md "Long trials").
 
 Inputs: an ingest folder (docs/contracts.md "ingest": ``<ring>.parquet``, ``aligned.parquet``,
 optionally ``events.parquet``) and a calibration JSON ("calibrate"). Output: the long table of

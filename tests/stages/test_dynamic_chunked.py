@@ -5,7 +5,8 @@ for a trial this short) and in parts of a few hundred samples (``whole_samples=0
 every part edge falls inside a ring, on a ring boundary and inside the quiet window. The
 computation is the same per ring either way (:class:`pipeline.estimation.dynamic.DynamicPass`),
 so the tables must be equal value for value and the sidecars equal (docs/dynamic-forces.md
-"Long trials").
+"Long trials"). A trial a chunk at a time (:mod:`pipeline.estimation.dynamic_chunked`) must
+then give the ring-by-ring parts' file byte for byte.
 """
 
 from __future__ import annotations
