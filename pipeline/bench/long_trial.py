@@ -189,15 +189,21 @@ def run(workdir: Path) -> list[Result]:
     script = workdir / "forces_chunk.py"
     script.write_text(FORCES_SCRIPT, encoding="utf-8")
     runs = {}
+    failed = ""
     for label, chunk in (("chunks", CHUNK_SAMPLES), ("whole", WHOLE)):
         out = proc / f"forces-{label}" / "long-1.parquet"
-        runs[label] = (
-            *run_child([str(script), str(dyn), str(raw), str(out), str(cal), str(chunk)]),
-            out,
-        )
+        try:
+            runs[label] = (
+                *run_child([str(script), str(dyn), str(raw), str(out), str(cal), str(chunk)]),
+                out,
+            )
+        except RuntimeError as err:  # reported on its line; the dynamic lines still stand
+            failed = failed or f"FAILED ({label}): {str(err).strip().splitlines()[-1]}"
+            runs[label] = (float("nan"), float("nan"), out)
     (t_c, rss_c, out_c), (t_w, rss_w, out_w) = runs["chunks"], runs["whole"]
-    differs = same_forces(out_w, out_c)
+    differs = failed or same_forces(out_w, out_c)
     agree = "outputs agree" if not differs else f"OUTPUTS DIFFER: {differs}"
+    agree = failed or agree
     bar = "under" if rss_c < FORCES_RSS_BAR_MB else "OVER"
     return [
         Result(

@@ -34,6 +34,7 @@ from pipeline.io.dynamic_chunks import (
     row_batches,
 )
 from pipeline.io.ingest_rings import ALIGNED_COLUMNS
+from pipeline.io.parquet import release_arrow_memory
 from pipeline.physics.hydrostatics import height_m
 
 FloatArray = npt.NDArray[np.float64]
@@ -68,6 +69,7 @@ class _Stream:
                 break
             parts.append(batch)
             self._n += len(batch[self.columns[0]])
+            release_arrow_memory()  # the batch is copied out: Arrow's pool keeps none of it
         if len(parts) > 1:
             self._held = {c: np.concatenate([p[c] for p in parts]) for c in self.columns}
         elif parts:
@@ -186,6 +188,7 @@ def chunk_source(ingest_dir: Path, campaign: Campaign) -> tuple[list[RingSpan], 
     columns = [c for c in (*ALIGNED_COLUMNS, "x_m", "y_m", "z_m") if c in have]
 
     def open_ring(r: int, counts_only: bool) -> ChunkReader:
+        release_arrow_memory()  # what the last pass's streams read
         ring = rings[r]
         return _Reader(ring, paths[r], aligned, blocks[ring.name][0], spans[r], columns,
                        counts_only, campaign).read  # fmt: skip
