@@ -69,7 +69,6 @@ class _Stream:
                 break
             parts.append(batch)
             self._n += len(batch[self.columns[0]])
-            release_arrow_memory()  # the batch is copied out: Arrow's pool keeps none of it
         if len(parts) > 1:
             self._held = {c: np.concatenate([p[c] for p in parts]) for c in self.columns}
         elif parts:
