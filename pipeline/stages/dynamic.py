@@ -124,7 +124,6 @@ def run_dynamic(
             allows (:func:`pipeline.estimation.dynamic_chunked.supported`, bounded memory);
             False: ring by ring, each ring whole (:class:`DynamicPass`).
     """
-    arrow_on_the_c_heap()  # before any Arrow read
     output = Path(output)
     campaign = load_campaign(campaign_path, check_logs=False)
     name = trial or output.stem
@@ -223,20 +222,6 @@ def return_freed_memory_at_once() -> None:
         libc.mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES)
     except (OSError, AttributeError):  # not glibc
         return
-
-
-def arrow_on_the_c_heap() -> None:
-    """Have Arrow allocate from the C library's heap (its ``system`` pool) instead of its own
-    allocator (mimalloc), by ``ARROW_DEFAULT_MEMORY_POOL`` unless the environment sets it: a
-    stage that streams a long file through Arrow batch by batch then hands each batch's memory
-    back at once (with :func:`return_freed_memory_at_once`), where mimalloc's retained pages
-    grew with the file's length (1-hour trial in chunks: 230 MB peak against 166 MB;
-    docs/dynamic-forces.md "Long trials"). Arrow reads the variable when it first allocates,
-    so this acts where the stage is the process's first Arrow user (``llpipe dynamic``, a
-    ``make`` step); elsewhere nothing changes. The pool changes no value and no written byte."""
-    import os
-
-    os.environ.setdefault("ARROW_DEFAULT_MEMORY_POOL", "system")
 
 
 def _write_in_parts(
