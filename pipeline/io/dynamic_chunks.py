@@ -363,7 +363,9 @@ def _batches_unchecked(
     row = int(starts[g0])
     end = first_row + n_rows
     for batch in pf.iter_batches(
-        batch_size=BATCH_ROWS, columns=list(columns), row_groups=list(range(g0, g1)),
+        batch_size=BATCH_ROWS,
+        columns=list(columns),
+        row_groups=list(range(g0, g1)),
         use_threads=False,
     ):
         n = batch.num_rows
