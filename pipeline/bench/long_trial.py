@@ -213,7 +213,7 @@ def run(workdir: Path) -> list[Result]:
             "whole trial (before issue 26)",
             rss_w,
             unit="MB",
-            note=f"{bar} the {FORCES_RSS_BAR_MB:.0f} MB bar; {agree}",
+            note=failed or f"{bar} the {FORCES_RSS_BAR_MB:.0f} MB bar; {agree}",
         ),
         Result(
             "forces on a 1-hour trial: wall time",
