@@ -187,9 +187,16 @@ def pose_track(ingest_dir: Path, vehicle: Vehicle) -> tuple[IntArray, FloatArray
     df = read_ingest_table(
         ingest_dir, "pose", need=("t_ns", *quat), columns=("t_ns", *quat, *_POSITION), copy=False
     )
+    return pose_from_columns(df, vehicle)
+
+
+def pose_from_columns(df: Any, vehicle: Vehicle) -> tuple[IntArray, FloatArray, FloatArray]:
+    """:func:`pose_track` of the pose stream's columns as read (``t_ns``, ``qx`` .. ``qw``
+    and, where it has them, the positions): the valid poses in time order, one per stamp."""
+    quat = ("qx", "qy", "qz", "qw")
     t = np.asarray(df["t_ns"], dtype=np.int64)
     q = np.column_stack([np.asarray(df[c], dtype=np.float64) for c in quat])
-    h = _heights(df, vehicle, len(df))
+    h = _heights(df, vehicle, t.size)
     with np.errstate(invalid="ignore", divide="ignore"):
         n = np.linalg.norm(q, axis=1)
         ok = np.isfinite(n) & (np.abs(n - 1.0) < 0.1)

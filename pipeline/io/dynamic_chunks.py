@@ -29,6 +29,22 @@ from pipeline.errors import StageError
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
 
+#: The longest trial a stage computes whole [samples of one ring] (5 min at 200 Hz: about the
+#: chunked computation's peak memory, docs/reliability.md "Long logs"), so that the trials of
+#: an experiment (minutes) keep the whole-trial arithmetic bit for bit; a longer one is worked
+#: through :data:`CHUNK_SAMPLES` at a time. The samples counted differ by stage: ``dynamic``
+#: (:mod:`pipeline.stages.dynamic`) counts the samples of the trial's longest ring (it reads
+#: the ingest rings, which may differ in length); ``forces`` (:mod:`pipeline.stages.forces`)
+#: counts the dynamic table's rows per module of the vehicle (its rows over the sum of K over
+#: the rings: the samples per ring where the rings share their clock, the reference ring's
+#: samples, its time base, otherwise nearly so).
+WHOLE_SAMPLES = 60_000
+
+#: Samples per chunk of a long trial [samples of one ring] (100 s at 200 Hz): ``dynamic``
+#: writes each ring's rows this many of its samples at a time (one Parquet row group each);
+#: ``forces`` computes and writes this many reference-ring samples (its time base) per chunk.
+CHUNK_SAMPLES = 20_000
+
 #: rows per Arrow batch while reading (about 0.5 MB per 8-byte column)
 BATCH_ROWS = 65536
 
@@ -155,7 +171,9 @@ def _row_groups(path: Path) -> tuple[Any, IntArray]:
     """The Parquet file and the first row of each row group (with the total at the end)."""
     import pyarrow.parquet as pq
 
-    pf = pq.ParquetFile(path, read_dictionary=["ring"], buffer_size=1 << 20, pre_buffer=False)
+    pf = pq.ParquetFile(path, buffer_size=1 << 20, pre_buffer=False)
+    if "ring" in pf.schema_arrow.names:  # the dynamic table's (an ingest ring file has none)
+        pf = pq.ParquetFile(path, read_dictionary=["ring"], buffer_size=1 << 20, pre_buffer=False)
     sizes = [pf.metadata.row_group(i).num_rows for i in range(pf.metadata.num_row_groups)]
     return pf, np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
 
@@ -311,7 +329,11 @@ def _add_samples(
 
 
 def _batches(
-    path: Path, columns: Sequence[str], first_row: int, n_rows: int
+    path: Path,
+    columns: Sequence[str],
+    first_row: int,
+    n_rows: int,
+    contract: str = "dynamic table",
 ) -> Iterator[dict[str, npt.NDArray[Any]]]:
     """Rows ``first_row .. first_row + n_rows - 1`` of ``columns``, batch by batch, as numpy
     (read from the row group holding the first row on).
@@ -324,7 +346,10 @@ def _batches(
     except StageError:
         raise
     except Exception as err:  # pyarrow raises several types for a damaged file
-        raise StageError(f"{path}: cannot read Parquet (dynamic table): {err}") from err
+        raise StageError(f"{path}: cannot read Parquet ({contract}): {err}") from err
+
+
+row_batches = _batches  # the same reader for other tables (pipeline.io.ingest_chunks)
 
 
 def _batches_unchecked(
@@ -338,7 +363,10 @@ def _batches_unchecked(
     row = int(starts[g0])
     end = first_row + n_rows
     for batch in pf.iter_batches(
-        batch_size=BATCH_ROWS, columns=list(columns), row_groups=list(range(g0, g1))
+        batch_size=BATCH_ROWS,
+        columns=list(columns),
+        row_groups=list(range(g0, g1)),
+        use_threads=False,
     ):
         n = batch.num_rows
         lo, hi = max(first_row - row, 0), min(end - row, n)
