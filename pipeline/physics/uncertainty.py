@@ -672,7 +672,10 @@ def constant_sensitivities(
         if model.walk_var is not None:  # (U8): the bridge's first BRIDGE_TERMS KL terms
             amp = wt * np.sqrt(_finite(model.walk_var))[None, :]
             phi = bridge_terms(model.drift_frac[r])
-            drift.append((phi[:, :, None] * amp[:, None, :]).reshape(r.size, -1))
+            # sized explicitly: a chunk may hold no sample (forces in chunks, a long trial)
+            drift.append(
+                (phi[:, :, None] * amp[:, None, :]).reshape(r.size, phi.shape[1] * amp.shape[1])
+            )
     parts = [
         before,
         *drift,

@@ -12,6 +12,7 @@ import numpy as np
 
 from pipeline.physics.trial_summary import summary_se
 from pipeline.physics.uncertainty import (
+    BRIDGE_TERMS,
     ErrorModel,
     bridge_remainder,
     bridge_terms,
@@ -272,3 +273,25 @@ def test_jitter_term_matches_the_static_part_at_jittered_stamps_and_matters() ->
     shared = force_variance(two, replace(model, jitter_group=np.zeros(12, np.int64)))
     assert shared.jitter is not None and np.mean(shared.jitter) > 1.8 * np.mean(var.jitter)
     assert _coverage(f_err, np.sqrt(var.noise)) < 0.8
+
+
+def test_constant_sensitivities_of_no_sample_keep_their_columns() -> None:
+    """A chunk of a long trial may hold no finite sample: its sensitivities are (0, P) with
+    the P of any other chunk (the trial summary's sums need the same P), not a reshape
+    error (a 1-hour trial's forces failed so)."""
+    t = np.arange(0.0, 10.0, 1.0 / FS)
+    lam = np.clip((t - 1.0) / 8.0, 0.0, 1.0)
+    valid = np.ones((t.size, 6), bool)
+    wy, _ = force_weights(valid, GAMMA, ALPHA, 3, 3, "observable", 0.1, 0.56)
+    model = _model(
+        t,
+        lam,
+        sigma_q=np.eye(6),
+        n_quiet=np.full(6, 200.0),
+        drift_frac=lam,
+        n_after=np.full(6, 200.0),
+        walk_var=np.full(6, 0.5),
+    )
+    some = constant_sensitivities(wy, model, np.arange(5))
+    none = constant_sensitivities(wy, model, np.arange(0))
+    assert none.shape == (0, some.shape[1]) and some.shape[1] > 6 * BRIDGE_TERMS
