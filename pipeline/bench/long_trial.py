@@ -99,9 +99,16 @@ def prepare(workdir: Path, long_s: float = LONG_S) -> tuple[Path, Path, Path, Pa
     return raw, proc / "ingest" / "trial_long_1", cal, proc
 
 
+#: relative tolerance of the standard errors of forces in chunks against the whole trial: the
+#: play's state of the width term (U5'') runs from each chunk's start and a chunk without the
+#: window after takes the quiet window's mean state (docs/dynamic-forces.md 2.2, 2.4; measured
+#: 6.4 % at most on a 420 s trial, 1.3 % on the vehicle's F_y); the rest agrees within 1e-9
+SE_RTOL = 0.1
+
+
 def same_forces(a: Path, b: Path) -> str:
     """'' when two forces tables agree (forces and integer columns exactly, standard errors
-    within 1e-9), else what differs."""
+    within :data:`SE_RTOL`), else what differs."""
     import numpy as np
     import pyarrow.parquet as pq
 
@@ -112,7 +119,7 @@ def same_forces(a: Path, b: Path) -> str:
         x = ta.column(name).to_numpy()
         y = tb.column(name).to_numpy()
         if name.endswith("_se_n"):
-            ok = np.allclose(x, y, rtol=1e-9, atol=0.0, equal_nan=True)
+            ok = np.allclose(x, y, rtol=SE_RTOL, atol=0.0, equal_nan=True)
         else:
             ok = np.array_equal(x, y, equal_nan=x.dtype.kind == "f")
         if not ok:
