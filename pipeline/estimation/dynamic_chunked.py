@@ -69,7 +69,7 @@ from pipeline.physics import failures as fl
 from pipeline.physics import hysteresis as hy
 from pipeline.physics import savgol
 from pipeline.physics.hydrostatics import ring_static_reading
-from pipeline.physics.sensor import at_rail, dp_from_counts, silent
+from pipeline.physics.sensor import dp_from_counts
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -349,18 +349,16 @@ class ChunkedDynamic:
         ]
 
     def _detect(self, rg: _Ring, c: FloatArray, lo: int) -> CodeArray:
-        """:func:`pipeline.physics.failures.detect`'s codes of samples ``lo ..`` (counts c)."""
-        codes = np.zeros(c.shape, dtype=np.int8)
+        """:func:`pipeline.physics.failures.detect`'s codes of samples ``lo ..`` (counts c),
+        their stuck mask from the runs of pass 1."""
+        stuck = np.zeros(c.shape, dtype=bool)
         hi = lo + c.shape[0]
         for k, (s, e) in enumerate(rg.stuck):
             j0 = int(np.searchsorted(e, lo, side="left"))
             j1 = int(np.searchsorted(s, hi, side="left"))
             for s_i, e_i in zip(s[j0:j1].tolist(), e[j0:j1].tolist(), strict=True):
-                codes[max(s_i, lo) - lo : min(e_i, hi - 1) + 1 - lo, k] = fl.STUCK
-        codes[silent(c)] = fl.SILENT
-        if rg.ring.in_counts:
-            codes[at_rail(c, rg.ring.adc_bits)] = fl.RAIL
-        return codes
+                stuck[max(s_i, lo) - lo : min(e_i, hi - 1) + 1 - lo, k] = True
+        return fl.failure_codes(c, stuck, rg.ring.adc_bits if rg.ring.in_counts else None)
 
     # ------------------------------------------------- pass 2: the smoothing's gap bridges
     def _bridges(self, rg: _Ring) -> None:

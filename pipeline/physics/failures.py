@@ -169,12 +169,25 @@ def detect(
     t = np.asarray(t_ns, dtype=np.int64)
     if c.ndim != 2 or c.shape[0] != t.shape[0]:
         raise ValueError(f"counts shape {c.shape} does not match {t.shape[0]} sample times")
+    codes = failure_codes(c, stuck_mask(c, t, stuck_window_s), adc_bits)
+    return Failures(codes, intervals(codes, t))
+
+
+def failure_codes(
+    counts: npt.ArrayLike, stuck: npt.ArrayLike, adc_bits: int | None
+) -> npt.NDArray[np.int8]:
+    """The failure code per sample and module (T, K) from the readings ``counts`` and their
+    stuck mask, in :func:`detect`'s priority (rail > silent > stuck); ``adc_bits`` None for
+    readings in a pressure unit (no rails). :func:`detect` finds the stuck mask over the whole
+    ring; the chunked ``dynamic`` (pipeline/estimation/dynamic_chunked.py) from runs carried
+    across its chunks."""
+    c = np.asarray(counts, dtype=np.float64)
     codes = np.zeros(c.shape, dtype=np.int8)
-    codes[stuck_mask(c, t, stuck_window_s)] = STUCK
+    codes[np.asarray(stuck, dtype=bool)] = STUCK
     codes[silent(c)] = SILENT
     if adc_bits is not None:
         codes[at_rail(c, adc_bits)] = RAIL
-    return Failures(codes, intervals(codes, t))
+    return codes
 
 
 def intervals(codes: npt.ArrayLike, t_ns: npt.ArrayLike) -> tuple[Interval, ...]:
