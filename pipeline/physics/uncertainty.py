@@ -321,7 +321,8 @@ class ErrorModel:
 def scaled_square(from_quiet: FloatArray, rel_se: FloatArray) -> FloatArray:
     """(x - mean_q x)^2 (se / value)^2, NaN as 0 [Pa^2]: a reading's calibration (U3, x = dP,
     se_s / s) or engaged-play (U5, x = h, se_w / w) variance, per sample and module (any
-    shape that broadcasts; one sample (K,) for the online estimator)."""
+    shape that broadcasts; the online estimator writes the same product out on Python lists
+    for one sample, ``OnlineEstimator._ring_row``)."""
     part = from_quiet * rel_se
     part = np.where(np.isfinite(part), part, 0.0)
     out: FloatArray = part * part
@@ -335,8 +336,8 @@ def reading_terms(
     hysteresis_sq: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """The per-sample terms of the force ``w . dP_dyn`` (module docstring 3-5), over the last
-    axis: shapes (..., K) in, (...) out; the forces stage passes every sample (T, K), the
-    online estimator one (K,).
+    axis: shapes (..., K) in, (...) out; the forces stage passes every sample (T, K) (the
+    online estimator forms the same sums for one sample in one einsum, ``_ring_row``).
 
     Returns:
         the calibration variance ``sum_k w_k^2 calibration_sq_k`` (U3) [N^2], the force's
