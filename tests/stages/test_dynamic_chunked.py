@@ -59,6 +59,21 @@ def _edit_calibration(b: Built, sensors: dict[str, Any], **top: Any) -> None:
     path.write_text(json.dumps(doc), encoding="utf-8")
 
 
+def _faulty(builder: Callable[..., Built]) -> Built:
+    """A railed (ring 1 module 3 from 12 s), a stuck (module 5, 8-14 s) and a silent module
+    (ring 2 module 2, the whole trial), ring 2 read 2.4 ms after ring 1."""
+    return builder(
+        noise_counts=2.0,
+        seed=5,
+        ring2_time_shift_ns=2_400_000,
+        failures=[
+            ("ring1", 3, "rail_high", 12.0),
+            ("ring1", 5, "stuck", 8.0, 14.0),
+            ("ring2", 2, "silent", 0.0),
+        ],
+    )
+
+
 @pytest.mark.parametrize("chunk", [257, 1000])
 def test_parts_give_the_whole_table(builder: Callable[..., Built], chunk: int) -> None:
     """20 s at 200 Hz (4000 samples per ring), quiet window 0-5 s, drift window at the end."""
@@ -72,16 +87,7 @@ def test_parts_with_failures_hysteresis_a_clock_offset_and_the_lowpass(
     """A railed, a stuck and a silent module (failure intervals, a module out for the whole trial),
     ring 2 on its own clock, the play compensation (calibration widths), the calibration's
     clock offset (attitude shifted) and the zero-phase low-pass."""
-    b = builder(
-        noise_counts=2.0,
-        seed=5,
-        ring2_time_shift_ns=2_400_000,
-        failures=[
-            ("ring1", 3, "rail_high", 12.0),
-            ("ring1", 5, "stuck", 8.0, 14.0),
-            ("ring2", 2, "silent", 0.0),
-        ],
-    )
+    b = _faulty(builder)
     _edit_calibration(
         b,
         {"hysteresis_width_pa": 4.0, "hysteresis_width_se_pa": 0.5},
@@ -160,16 +166,7 @@ def test_chunks_with_failures_hysteresis_and_clock_offsets(
     """A railed, a stuck (8-14 s, across many chunks) and a silent module (out for the whole
     trial), ring 2 on its own clock, the play compensation (its state and the smoothing's
     gap bridges carried across chunks) and the calibration's clock offset."""
-    b = builder(
-        noise_counts=2.0,
-        seed=5,
-        ring2_time_shift_ns=2_400_000,
-        failures=[
-            ("ring1", 3, "rail_high", 12.0),
-            ("ring1", 5, "stuck", 8.0, 14.0),
-            ("ring2", 2, "silent", 0.0),
-        ],
-    )
+    b = _faulty(builder)
     _settled_events(b)
     _edit_calibration(
         b,
