@@ -62,6 +62,7 @@ from pipeline.physics.flow_inversion import (
     complementary_velocity,
     dominant_frequency_hz,
     high_pass,
+    high_pass_gain,
     integrate,
     iteration_gain,
     record_variance,
@@ -121,6 +122,10 @@ class RingInputs:
         pattern: the ring fit's validity pattern per sample (one id per distinct set of
             valid modules, -1 without a fit), (T,): where it changes, so does the constant
             error of m_1 (F4).
+        term_shares: each term of the forces budget that follows the flow (calibration,
+            latency, hysteresis, model, drift, ...: :func:`budget_term_shares`) as its share
+            of var(m_1), (2,) each [-]; only for the sidecar's ``se_budget`` (empty: one
+            ``rest``).
     """
 
     t_s: FloatArray
@@ -135,6 +140,7 @@ class RingInputs:
     body_velocity_se: FloatArray
     disturbed: BoolArray
     pattern: IntArray
+    term_shares: dict[str, FloatArray] = field(default_factory=dict)
 
 
 def invert_ring(
@@ -290,6 +296,11 @@ def invert_ring(
         var_u = var_u + var_ax * along**2
     se_u = np.sqrt(var_u)
     se_u_world = np.sqrt(rotate_var(rot, var_u, world=True))
+    terms = _budget_terms(
+        inv, inputs, white, white_unfiltered, rest, var_a_body, var_v_body,
+        var_f4_body if math.isfinite(f_d) and f_d > 0 else np.zeros((n_t, 2)),
+        fs, cutoff_hz, f_d, u_body, rot, k, dist, filtered,
+    )  # fmt: skip
     finite = np.isfinite(g_body).all(axis=1) & np.isfinite(se_g).all(axis=1)
     acc_ok = np.asarray(finite & converged, dtype=bool)
     settle = EDGE_PERIODS / (2 * math.pi * cutoff_hz)  # the high-pass's transients
@@ -327,8 +338,105 @@ def invert_ring(
     summary = _summary(u_amb, amb_ok & dist, f_d, kc, flow) | {
         "converged": converged,
         "iteration_gain": gain if math.isfinite(gain) else None,
+        "se_budget": {
+            "rel_accel": _shares(terms["rel_accel"], var_g, acc_ok & dist),
+            "flow_accel_world": _shares(
+                {name: rotate_var(rot, v, world=True) for name, v in terms["accel_w"].items()},
+                rotate_var(rot, var_w, world=True),
+                acc_ok & dist,
+            ),
+            "rel_flow": _shares(terms["rel_flow"], var_u, vel_ok & dist),
+        },
     }
     return cols, summary
+
+
+def _budget_terms(
+    inv: InertiaInverse,
+    inputs: RingInputs,
+    white: FloatArray,
+    white_unfiltered: FloatArray,
+    rest: FloatArray,
+    var_a_body: FloatArray,
+    var_v_body: FloatArray,
+    var_f4_body: FloatArray,
+    fs: float,
+    cutoff_hz: float,
+    f_d: float,
+    u_body: FloatArray,
+    rot: FloatArray,
+    k: float,
+    dist: BoolArray,
+    filtered: dict[str, FloatArray],
+) -> dict[str, dict[str, FloatArray]]:
+    """The stated variances' terms, each (T, 2) (docs/flow.md "The budget of the stated
+    SE"): by linearity, the same calls as :func:`invert_ring` with one input at a time; for
+    ``rel_accel`` (g), ``accel_w`` (w, body axes) and ``rel_flow`` (u). Their sums are the
+    stated variances (tests/stages/test_flow_stage.py)."""
+    zero = np.zeros_like(white)
+    rest_total = np.asarray(np.sum(list(inputs.term_shares.values()), axis=0))
+    parts: dict[str, FloatArray] = {}
+    for name, share in inputs.term_shares.items():
+        parts[name] = rest * np.where(
+            rest_total > 0, share / np.where(rest_total > 0, rest_total, 1), 0
+        )
+    if not parts:
+        parts["rest"] = rest
+    g: dict[str, FloatArray] = {}
+    w: dict[str, FloatArray] = {}
+    for name, var_m1, var_a in (
+        ("noise", white, zero),
+        *((n, v, zero) for n, v in parts.items()),
+        ("mocap", zero, var_a_body),
+    ):
+        w[name], g[name] = inv.acceleration_variance(var_m1, var_a)
+    g["f4_mean_removal"] = w["f4_mean_removal"] = var_f4_body
+    amap = plane_map(rot, k)
+
+    def vv(var_white: FloatArray, var_rest: FloatArray, var_v: FloatArray) -> FloatArray:
+        return velocity_variance(
+            inv, var_white, var_rest, var_v, fs, cutoff_hz, f_d, np.zeros_like(u_body), amap
+        )
+
+    u: dict[str, FloatArray] = {"V1_noise": vv(white_unfiltered, zero, zero)}
+    u |= {f"V3_{n}": vv(zero, v, zero) for n, v in parts.items()}
+    u["V2_mocap"] = vv(zero, zero, var_v_body)
+    loss = 1.0 - float(high_pass_gain(f_d, cutoff_hz)) if f_d > 0 else math.nan
+    u["V4_hp_loss"] = (loss * u_body) ** 2
+    u["V5_transition"] = np.broadcast_to(
+        transition_variance(np.where(dist[:, None], u_body, 0.0), fs, cutoff_hz), (len(dist), 2)
+    )
+    rec = np.broadcast_to(record_variance(filtered["plane"], fs, cutoff_hz, dist), (len(dist), 2))
+    u["V6_record"] = rotate_var(rot, np.asarray(rec), world=False)
+    u["V8_start"] = rotate_var(
+        rot, start_variance(filtered["plane"], fs, cutoff_hz, f_d, dist), world=False
+    )
+    if "axial" in filtered:
+        along2 = axial_in_body(rot) ** 2
+        u["V6_record"] = (
+            u["V6_record"] + record_variance(filtered["axial"], fs, cutoff_hz, dist) * along2
+        )
+        u["V8_start"] = (
+            u["V8_start"] + start_variance(filtered["axial"], fs, cutoff_hz, f_d, dist) * along2
+        )
+    return {"rel_accel": g, "accel_w": w, "rel_flow": u}
+
+
+def _shares(
+    terms: dict[str, FloatArray], total: FloatArray, ok: BoolArray
+) -> dict[str, dict[str, float] | None]:
+    """Per component: each term's share of the mean stated variance over the samples ``ok``
+    (flagged, disturbed part) and the RMS standard error ``se_rms`` [m/s or m/s^2]."""
+    out: dict[str, dict[str, float] | None] = {}
+    for j, c in enumerate("yz"):
+        sel = ok & np.isfinite(total[:, j])
+        mean = float(np.mean(total[sel, j])) if sel.any() else 0.0
+        if not mean > 0:
+            out[c] = None
+            continue
+        rec = {n: float(np.nanmean(v[sel, j])) / mean for n, v in terms.items()}
+        out[c] = rec | {"se_rms": math.sqrt(mean)}
+    return out
 
 
 def _summary(
@@ -372,6 +480,29 @@ def budget_shares(budget: dict[str, Any], ring: str) -> tuple[FloatArray, FloatA
             shares[0, j] = min(1.0, (noise / total) ** 2)
             shares[1, j] = min(1.0 - shares[0, j], (const / total) ** 2)
     return shares[0], shares[1]
+
+
+#: Terms of the forces budget that are not its white noise or its constant part (F4): they
+#: follow the flow (docs/dynamic-forces.md 2.2).
+_WHITE_TERMS = ("noise_n",)
+_CONSTANT_TERMS = ("offset_n", "hysteresis_floor_n")
+
+
+def budget_term_shares(budget: dict[str, Any], ring: str) -> dict[str, FloatArray]:
+    """Each flow-following term of a ring's forces budget (``latency_n``, ``calibration_n``,
+    ...) as its share (term / total)^2 of the (F_y, F_z) variance, (2,) each [-], keyed by
+    the name without ``_n``; {} where the budget has no record."""
+    recs = [budget.get(f"{ring}_{c}") or {} for c in ("fy", "fz")]
+    names = sorted({n for r in recs for n in r} - {"total_n", *_WHITE_TERMS, *_CONSTANT_TERMS})
+    out: dict[str, FloatArray] = {}
+    for name in names:
+        share = np.zeros(2)
+        for j, r in enumerate(recs):
+            total = float(r.get("total_n") or 0.0)
+            if total > 0:
+                share[j] = (float(r.get(name) or 0.0) / total) ** 2
+        out[name.removesuffix("_n")] = share
+    return out
 
 
 def ring_inputs(
@@ -434,6 +565,7 @@ def ring_inputs(
         kin.velocity_se[1:],
         np.asarray(disturbed, dtype=bool),
         np.full(t_s.size, 0, dtype=np.int64) if pattern is None else pattern,
+        budget_term_shares(budget or {}, ring.name),
     )
 
 

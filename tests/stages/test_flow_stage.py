@@ -128,6 +128,23 @@ def test_outputs_and_their_contract(builder: Callable[..., Built]) -> None:
         assert {"dominant_frequency_hz", "amplitude_m_s", "direction_deg", "kc"} <= set(summary)
         # the measured model's passes contract (docs/flow.md "source"): a small loop gain
         assert summary["converged"] and summary["iteration_gain"] < 0.5
+    # the stated SE's budget (docs/flow.md "The budget of the stated SE") is that SE's own
+    # decomposition: its shares sum to one and its se_rms is the column's RMS where flagged
+    disturbed = f["t_ns"].to_numpy() > quiet[1]
+    for ring, summary in side["rings"].items():
+        budget = summary["se_budget"]
+        assert set(budget) == {"rel_accel", "flow_accel_world", "rel_flow"}
+        assert {"latency", "noise", "mocap", "f4_mean_removal"} <= set(budget["rel_accel"]["y"])
+        assert {"V1_noise", "V3_latency", "V8_start"} <= set(budget["rel_flow"]["y"])
+        for q, per_axis in budget.items():
+            unit = "m_s2" if "accel" in q else "m_s"
+            ok = f[f"{ring}_{q}_observable"].to_numpy() & disturbed
+            for axis, rec in per_axis.items():
+                assert rec is not None, (ring, q, axis)
+                shares = [v for k, v in rec.items() if k != "se_rms"]
+                assert min(shares) >= 0 and abs(sum(shares) - 1.0) < 1e-6, (ring, q, axis)
+                se = f[f"{ring}_{q}_{axis}_se_{unit}"].to_numpy()[ok]
+                assert abs(rec["se_rms"] / np.sqrt(np.mean(se**2)) - 1.0) < 1e-9
 
 
 def test_bad_inputs_are_one_line(builder: Callable[..., Built]) -> None:
