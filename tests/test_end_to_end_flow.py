@@ -184,9 +184,10 @@ def test_acceleration_two_se_coverage_at_least_85_percent(flows) -> None:  # typ
 
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/flow.md: relative 93.6-99.0 %, ambient up to 99.7 % (passive-2 ring1): the "
-    "sway's clock-offset term (latency, one draw per calibration) has no realised error in "
-    "--clean (true offset 0, none applied)",
+    reason="docs/flow.md 'The budget of the stated SE': relative 99.5-100 %, ambient 99.6-100 "
+    "%: the forces' clock-offset (latency) and unidentified-width (hysteresis, U5') terms, one "
+    "draw per calibration each, lead the stated variance (0.63-0.86 of it) and are realised "
+    "as exactly 0 in --clean (err/se 0.37-0.79)",
 )
 def test_acceleration_two_se_coverage_at_most_99_percent(flows) -> None:  # type: ignore[no-untyped-def]
     for q in ("rel_accel", "flow_accel_world"):
@@ -195,20 +196,19 @@ def test_acceleration_two_se_coverage_at_most_99_percent(flows) -> None:  # type
 
 
 def test_velocity_two_se_coverage_at_least_85_percent(flows) -> None:  # type: ignore[no-untyped-def]
-    """99.5 % at worst on this campaign (llff-high-2 ring1) with V8, the high-pass's response
-    to the flow's own start (docs/flow.md; 94.7 % on seed 7, whose 0.3 Hz PID trials it had
-    left at 81.1 %); 93.7 % before it, 87.2 % before V7, 65.4 % before the high-pass of F3
-    and V6."""
+    """100 % in every trial of this campaign since the forces' U5'' (99.5 % at worst with V8
+    before it, docs/flow.md; 94.7 % on seed 7, whose 0.3 Hz PID trials V8 had left at 81.1
+    %); 93.7 % before V8, 87.2 % before V7, 65.4 % before the high-pass of F3 and V6."""
     cov = _coverage(flows, "rel_flow")
     assert min(cov.values()) >= 0.85, cov
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/flow.md: up to 100 % (passive-1, llff-low-2, llff-high-3 ring1 and more): the "
-    "sway's standard error (V3, the clock offset's term over omega_d, one draw) is several "
-    "times its error in --clean, where that draw is exactly 0; with V8 (the start's transient "
-    "stated at an abrupt start's size) 99.5-100 % in every trial",
+    reason="docs/flow.md 'The budget of the stated SE': 100 % in every trial: V3 of the "
+    "forces' clock-offset and unidentified-width terms (0.70-0.97 of the variance, one draw "
+    "per calibration, exactly 0 in --clean; err/se 0.07-0.51); where realised (default "
+    "campaign, err/se 0.41-1.09) a coherent error within 1.4 SE still covers 100 %",
 )
 def test_velocity_two_se_coverage_at_most_99_percent(flows) -> None:  # type: ignore[no-untyped-def]
     cov = _coverage(flows, "rel_flow")
@@ -217,9 +217,9 @@ def test_velocity_two_se_coverage_at_most_99_percent(flows) -> None:  # type: ig
 
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/flow.md: flagged samples more than 3 se off: acceleration up to 0.66 % of a "
-    "trial's per component (z up to 3.7: Gaussian tails, 0.27 % expected, once F4' states the "
-    "mean removal's bias); the velocity none (z up to 2.0, with V8)",
+    reason="docs/flow.md 'The budget of the stated SE': 1 of 130,000 flagged acceleration "
+    "samples and components more than 3 se off (llff-low-fail ring2, z 3.02; 0.27 % expected "
+    "of a Gaussian SE; none of the thinned, independent samples); the velocity none (z <= 1.3)",
 )
 def test_flag_never_set_where_more_than_3_se_off(flows) -> None:  # type: ignore[no-untyped-def]
     for q in ("rel_accel", "rel_flow"):
