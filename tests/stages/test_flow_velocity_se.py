@@ -52,8 +52,10 @@ def _run(noise: np.ndarray, monkeypatch: pytest.MonkeyPatch) -> tuple[dict[str, 
     real = flow_stage.velocity_variance
 
     def spy(inv: InertiaInverse, white: np.ndarray, *args: Any) -> Any:
-        seen["white"] = np.asarray(white)
-        seen["inv"] = inv
+        # the first call is the stated SE's; the budget's (``se_budget``) follow it, one input
+        # at a time
+        seen.setdefault("white", np.asarray(white))
+        seen.setdefault("inv", inv)
         return real(inv, white, *args)
 
     monkeypatch.setattr(flow_stage, "velocity_variance", spy)
