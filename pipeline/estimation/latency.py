@@ -138,6 +138,8 @@ class LatencyEstimate:
         n_blocks: jackknife blocks with samples.
         at_edge: the residual's minimum lies on the first or last lag of the grid: the
             offset is a bound, not an estimate (its SE says nothing).
+        block_rss: each jackknife block's share of RSS on the grid (L, B) [counts^2] (the
+            blocks with samples), None where not made.
     """
 
     offset_s: float
@@ -148,6 +150,7 @@ class LatencyEstimate:
     n_samples: int
     n_blocks: int
     at_edge: bool = False
+    block_rss: FloatArray | None = None
 
     def curve(self) -> dict[str, Any]:
         """The residual-against-lag curve as JSON lists."""
@@ -665,6 +668,7 @@ def estimate_offset(
         n_samples=int(n_used.max()) if n_used.size else 0,
         n_blocks=nb,
         at_edge=at_edge,
+        block_rss=rss[:, present],
     )
 
 

@@ -126,11 +126,15 @@ def draw(seed: int, priors: dict[str, Any] | None = None) -> Variant:
     f_ring = int(rng.integers(0, 2))
     f_module = int(rng.integers(1, n[f_ring] + 1))
     p["failure"] = f_kind if fails else "none"
-    clean = kind == "absolute"
-    spec = default_campaign(scale, repeats=1, clean=clean, sensors=kind)
+    # realistic for either kind (absolute members were drawn clean until 2026-12-24: the
+    # simulator had no tank imperfections for absolute modules; validation_priors.toml)
+    spec = default_campaign(scale, repeats=1, clean=False, sensors=kind)
     spec = with_hydrodynamics(spec, hydro)
     w_max = float(_sample(pri["hysteresis"]["width_fraction_max"], rng))
     if spec.imperfections is not None:
+        # an absolute ring's modules take their width, noise and zero coefficient from their
+        # data sheet (pipeline/sim/absolute.py), not from the span, width, zero-coefficient and
+        # noise draws, which are still drawn so that every other draw stays the member's
         imp = replace(
             load_imperfections(),
             clock_offset_s=float(p["offset_s"]),

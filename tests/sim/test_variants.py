@@ -10,6 +10,7 @@ from pipeline.sim.variants import TRIALS, draw, load_priors
 def test_draws_lie_in_their_priors_and_a_seed_names_one_member() -> None:
     pri = load_priors()
     seen_counts = set()
+    seen_kinds = set()
     for seed in range(12):
         v = draw(seed)
         assert v == draw(seed)
@@ -27,13 +28,17 @@ def test_draws_lie_in_their_priors_and_a_seed_names_one_member() -> None:
         assert [t.name for t in v.spec.trials] == list(TRIALS)
         assert len(v.spec.calibrations) == 1
         imp = v.spec.imperfections
+        # absolute members are realistic too (the prior change of 2026-12-24)
+        assert imp is not None and imp.clock_offset_s == p["offset_s"]
+        assert imp.stir_m_s_per_rad_s == p["stir_m_s_per_rad_s"]
         if p["sensors"] == "absolute":
-            assert imp is None
+            seen_kinds.add("absolute")
+            assert v.spec.sensor is not None and all(r.absolute for r in v.spec.vehicle.rings)
         else:
-            assert imp is not None and imp.clock_offset_s == p["offset_s"]
             assert imp.loop_width_pa == 0.01 * float(p["full_scale_span_pa"])
         fails = [f for t in v.spec.trials for f in t.failures]
         assert (p["failure"] == "none") == (not fails)
         if p["ring_format"] == "float32-pa":
             assert v.encoding == "ros2"
     assert len(seen_counts) >= 4  # the module counts do vary
+    assert seen_kinds == {"absolute"}  # an absolute member among the twelve (seed 9)
