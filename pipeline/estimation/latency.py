@@ -29,7 +29,9 @@ effect), the minimum located again, and
 
 For a calibration the loop widths are refitted in every refit as well (L3',
 :func:`joint_jackknife_se`): a width error reads as lag, so the widths-held (L3) would leave
-the widths' uncertainty out of the offset's.
+the widths' uncertainty out of the offset's; and an absolute ring's stirred ring mean (L6,
+:mod:`pipeline.estimation.stirred_flow`), whose modules' lines are fitted on every rotation, is
+made again without the rotation left out (L3'').
 
 The residual RMS against lag (``clock_offset_curve``) is stored for the calibration report.
 All lags' fits and their block residuals come from moment sums
@@ -895,6 +897,7 @@ def without_stirred_mean(
     g_pose: FloatArray,
     h_pose: FloatArray | None,
     max_gap_s: float,
+    fit_samples: npt.NDArray[np.bool_] | None = None,
 ) -> FloatArray:
     """A calibration ring's counts (T, K) with the ring mean of the rotations' stirred flow
     taken out, c_k - s_k a_0,flow ((L6) of :mod:`pipeline.estimation.stirred_flow`), for an
@@ -907,7 +910,8 @@ def without_stirred_mean(
     with at least :data:`TRIAL_MEAN_MIN_SHARE` of the samples (a ring with fewer such
     modules is left as it is: a failed module does not take the whole ring out of the
     search). A sample whose a_0,flow is unknown (no attitude, a gap leaving too few
-    modules) is NaN."""
+    modules) is NaN. ``fit_samples`` (T,): the samples the modules' linear fits use (None:
+    all; the offset's jackknife, (L3''), leaves a rotation out of them)."""
     if not ring.absolute or ring.n_modules < MIN_MODULES:
         return counts
     g, ok = gravity_at(t_pose, g_pose, t_ns, max_gap_s * 1e9)
@@ -919,6 +923,8 @@ def without_stirred_mean(
     resid = np.full(counts.shape, np.nan)
     for k in np.flatnonzero(have):
         u = np.isfinite(x[:, k]) & np.isfinite(counts[:, k])
+        if fit_samples is not None:
+            u &= fit_samples
         if u.sum() > 3:
             s_k, o_k = np.polyfit(x[u, k], counts[u, k], 1)
             slope[k] = s_k
@@ -959,7 +965,7 @@ def calibrate_timing(
        reads as a lag (the uncompensated play of the example campaign's modules alone moves
        the offset by about 50 ms), so this step is what makes the offset unbiased.
     6. The SE: the jackknife with the widths refitted without each rotation (L3',
-       :func:`joint_jackknife_se`).
+       :func:`joint_jackknife_se`) and step 0's ring mean made again without it (L3'').
 
     The searches run on :data:`DECIMATE`-sample block means (``holds_ns``: the calibration's
     holds [ns]); the first ``settle_s`` [s] of each hold (the fluid settling,
@@ -969,6 +975,7 @@ def calibrate_timing(
     h_pose = heights if any(r.absolute for r in vehicle.rings) else None
     dec: list[tuple[Ring, FloatArray, FloatArray]] = []
     full: list[tuple[Ring, IntArray, FloatArray]] = []
+    before_l6: list[FloatArray | None] = []  # an (L6) ring's counts before it, for (L3'')
     for ring in vehicle.rings:
         df = ring_frames[ring.name]
         cols = [f"m{k + 1}_counts" for k in range(ring.n_modules)]
@@ -978,9 +985,11 @@ def calibrate_timing(
         counts = np.where(bad, np.nan, counts)
         # (L6): the stirred flow's ring mean out of an absolute ring's counts, for the search
         # and the fit of the holds alike
-        counts = without_stirred_mean(
+        l6 = without_stirred_mean(
             ring, vehicle, t_ns.astype(np.float64), counts, t_pose, g_pose, h_pose, max_gap_s
         )
+        before_l6.append(None if l6 is counts else counts)
+        counts = l6
         full.append((ring, t_ns, counts))
         td, cd = decimate(t_ns, counts, DECIMATE)
         dec.append((ring, td, cd))
@@ -1122,7 +1131,26 @@ def calibrate_timing(
         est = search(comp_dec)
         if math.isfinite(est.offset_s):
             tau = est.offset_s
-    # (L3'): the jackknife again, the widths refitted without each rotation as well
+    def without_rotation(i: int) -> Any:
+        """(L3''): ring i's decimated counts with (L6) redone on the modules' fits
+        without rotation b (None: not an (L6) ring)."""
+        pre = before_l6[i]
+        if pre is None:
+            return None
+        ring, t_full, _ = full[i]
+        t_f = t_full.astype(np.float64)
+        rot_full = np.searchsorted(mids, t_f, side="right")
+
+        def redo(b: int) -> FloatArray:
+            c = without_stirred_mean(
+                ring, vehicle, t_f, pre, t_pose, g_pose, h_pose, max_gap_s, rot_full != b
+            )
+            return decimate(t_full, c, DECIMATE)[1]
+
+        return redo
+
+    # (L3'): the jackknife again, the widths refitted without each rotation as well, and
+    # (L3'') an absolute ring's stirred ring mean (L6) made again without it
     se = joint_jackknife_se(
         [
             (
@@ -1137,6 +1165,7 @@ def calibrate_timing(
         ],
         search,
         est.se_s,
+        [without_rotation(i) for i in range(len(dec))],
     )
     fits: dict[str, Any] = {}
     comp: dict[str, FloatArray] = {}
@@ -1164,10 +1193,12 @@ def joint_jackknife_se(
     ],
     search: Any,
     fixed_se_s: float,
+    redone: Sequence[Any] | None = None,
 ) -> float:
     """The clock offset's delete-one-rotation jackknife SE with the loop widths refitted in
     every refit (L3'), so that a width the data leave uncertain widens the offset's SE as
-    much as it moves the offset (a missed width reads as lag, about 1 ms per Pa).
+    much as it moves the offset (a missed width reads as lag, about 1 ms per Pa), and an
+    absolute ring's stirred ring mean (L6) made again without the rotation (L3'').
 
     ``rings``: per ring, its (decimated) counts, those counts smoothed as the compensation
     smooths them, the rotation (block) of every sample (T,), the kept widths (K,) [Pa], the
@@ -1179,16 +1210,22 @@ def joint_jackknife_se(
     uncertainty is its bound's term in the force's, docs/dynamic-forces.md U5), its samples
     left out, and the lag searched again: tau_(b); then (L3) with the t factor of B - 1 dof,
     never below the grid's resolution. ``fixed_se_s`` (the widths-held SE) is returned when
-    fewer than two rotations give an estimate.
+    fewer than two rotations give an estimate. ``redone``: per ring, None or a function of
+    the rotation b giving the ring's (decimated) counts with (L6) made on the modules' fits
+    without rotation b (:func:`without_stirred_mean`'s ``fit_samples``): the ring mean it
+    takes out is fitted on every rotation, so holding it in a refit would leave rotation b's
+    share of it in (L3'').
     """
     n_b = max((int(rot.max()) + 1 for _, _, rot, _, _, _ in rings if rot.size), default=0)
+    redo = list(redone) if redone is not None else [None] * len(rings)
     taus = []
     for b in range(n_b):
         part = []
-        for rc, cs, rot, w, dele, slope in rings:
+        for (rc, cs, rot, w, dele, slope), again in zip(rings, redo, strict=True):
             wb = w if dele is None else np.where(w > 0, dele[b], 0.0)
+            counts, smooth = (rc.counts, cs) if again is None else (again(b), None)
             cw = compensated_counts(
-                rc.counts, np.nan_to_num(wb), slope, hy.PLAY_WEIGHT, SMOOTH_DECIMATED, cs
+                counts, np.nan_to_num(wb), slope, hy.PLAY_WEIGHT, SMOOTH_DECIMATED, smooth
             )
             cw[rot == b] = np.nan
             part.append(RingCounts(rc.ring, rc.t_ns, cw))

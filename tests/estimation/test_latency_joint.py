@@ -1,16 +1,18 @@
 """The clock offset's jackknife with the loop widths refitted in every refit (L3',
-pipeline.estimation.latency.joint_jackknife_se) against a brute-force construction: each rotation
-left out, the widths refitted on the others, the lag searched again."""
+pipeline.estimation.latency.joint_jackknife_se) and an absolute ring's stirred ring mean made
+again (L3'') against brute-force constructions: each rotation left out, the widths (or the ring
+mean) refitted on the others, the lag searched again."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
-from test_latency import _ring, _vehicle
+from test_latency import _ring, _rotating_log, _vehicle
 
 from pipeline.estimation import latency
 from pipeline.estimation.hysteresis_fit import compensated_counts, sample_widths
+from pipeline.estimation.stirred_flow import mean_to_mode2_ratio, smooth_samples, stirred_mean_pa
 from pipeline.physics import attitude
 from pipeline.physics import hysteresis as hy
 from pipeline.physics.fourier import design_matrix
@@ -80,3 +82,62 @@ def test_the_offset_se_refits_the_widths_as_a_brute_force_jackknife_does() -> No
     assert math.isclose(joint, want * small_sample_factor(5, 1), rel_tol=1e-9), (joint, want)
     # the widths-held jackknife (L3) is not that: 2.00 against 2.24 ms here
     assert joint > 1.05 * held, (joint, held)
+
+
+def test_the_offset_se_makes_the_stirred_ring_mean_again_without_each_rotation() -> None:
+    """(L3''): an absolute ring's (L6) ring mean is fitted on every rotation (each module's
+    line on its static reading, then the residual's mode 2), so the jackknife makes it again
+    without the rotation it leaves out. Against a brute-force construction: for each block,
+    the modules' lines fitted on the other blocks (np.polyfit), the ring mean of their
+    residuals taken out, the block left out and the lag searched again; the jackknife that
+    holds the ring mean (the form before) is not that."""
+    tau = 0.037
+    lags = np.arange(0.0, 0.08 + 1e-9, 0.002)
+    ring, v, t_p, g_pose, h_pose, rc = _rotating_log(tau, 1, seed=4)
+    t_true = rc.t_ns.astype(np.float64) - tau * 1e9
+    g, _ = latency.gravity_at(t_p, g_pose, t_true, 1e9)
+    h = np.interp(t_true, t_p, h_pose)
+    weights = latency.static_weights(ring, v)
+    rate = np.gradient((weights @ np.c_[g, h].T).mean(axis=0), rc.t_ns * 1e-9)
+    a0 = 0.05 * (rate - rate.max()) - 20.0  # the stirred flow comes with the motion
+    psi = 2 * np.pi * 0.05 * rc.t_ns * 1e-9
+    mode2 = (a0 / mean_to_mode2_ratio(ring, v))[:, None] * np.cos(
+        2 * (ring.gamma[None, :] - psi[:, None])
+    )
+    counts = rc.counts + 4.0 * (a0[:, None] + mode2)
+    t_f = rc.t_ns.astype(np.float64)
+    edges = np.arange(10.0, 51.0, 10.0) * 1e9  # six blocks
+    rot = np.searchsorted(edges, rc.t_ns, side="right").astype(np.int64)
+
+    def search(rings: list[latency.RingCounts]) -> latency.LatencyEstimate:
+        return latency.estimate_offset(
+            rings, t_p, g_pose, v, 1.0, lags, h_pose=h_pose, edges_ns=edges
+        )
+
+    def l6(fit: np.ndarray) -> np.ndarray:
+        return latency.without_stirred_mean(ring, v, t_f, counts, t_p, g_pose, h_pose, 1.0, fit)
+
+    full = latency.RingCounts(ring, rc.t_ns, l6(np.ones(t_f.size, dtype=bool)))
+    zero, slope = np.zeros(ring.n_modules), np.full(ring.n_modules, 4.0)
+    member = [(full, None, rot, zero, None, slope)]
+    redone = latency.joint_jackknife_se(member, search, math.nan, [lambda b: l6(rot != b)])
+    held = latency.joint_jackknife_se(member, search, math.nan)
+    # brute force
+    g0, _ = latency.gravity_at(t_p, g_pose, t_f, 1e9)
+    x = (weights @ np.c_[g0, np.interp(t_f, t_p, h_pose)].T).T  # the static reading, no lag
+    taus = []
+    for b in range(6):
+        resid, s = np.full(counts.shape, np.nan), np.zeros(ring.n_modules)
+        for k in range(ring.n_modules):
+            u = np.isfinite(counts[:, k]) & (rot != b)
+            s[k], o_k = np.polyfit(x[u, k], counts[u, k], 1)
+            resid[:, k] = (counts[:, k] - o_k - s[k] * x[:, k]) / s[k]
+        mean = stirred_mean_pa(ring, v, resid, smooth_samples(t_f))
+        assert mean is not None
+        cb = counts - s[None, :] * mean[:, None]
+        cb[rot == b] = np.nan
+        taus.append(search([latency.RingCounts(ring, rc.t_ns, cb)]).offset_s)
+    jk = np.asarray(taus)
+    want = math.sqrt(5 / 6 * float(np.sum((jk - jk.mean()) ** 2))) * small_sample_factor(6, 1)
+    assert math.isclose(redone, want, rel_tol=1e-9), (redone, want)
+    assert not math.isclose(held, want, rel_tol=0.02), (held, want)
