@@ -140,8 +140,6 @@ class LatencyEstimate:
         n_blocks: jackknife blocks with samples.
         at_edge: the residual's minimum lies on the first or last lag of the grid: the
             offset is a bound, not an estimate (its SE says nothing).
-        block_rss: each jackknife block's share of RSS on the grid (L, B) [counts^2] (the
-            blocks with samples), None where not made.
     """
 
     offset_s: float
@@ -152,7 +150,6 @@ class LatencyEstimate:
     n_samples: int
     n_blocks: int
     at_edge: bool = False
-    block_rss: FloatArray | None = None
 
     def curve(self) -> dict[str, Any]:
         """The residual-against-lag curve as JSON lists."""
@@ -670,7 +667,6 @@ def estimate_offset(
         n_samples=int(n_used.max()) if n_used.size else 0,
         n_blocks=nb,
         at_edge=at_edge,
-        block_rss=rss[:, present],
     )
 
 
@@ -1131,6 +1127,7 @@ def calibrate_timing(
         est = search(comp_dec)
         if math.isfinite(est.offset_s):
             tau = est.offset_s
+
     def without_rotation(i: int) -> Any:
         """(L3''): ring i's decimated counts with (L6) redone on the modules' fits
         without rotation b (None: not an (L6) ring)."""
