@@ -16,8 +16,9 @@ short calibrations came out 4-5 ms early (32.9 +- 4.3 and 32.3 +- 2.6 ms against
 With that a_0 taken out before the search and the holds' fit, from the ring's own mode 2
 (docs/calibration.md "Clock offset and hysteresis", (L6) of
 pipeline/estimation/stirred_flow.py): 37.30 +- 0.63 and 36.95 +- 1.02 ms, vehicle NRMSE
-1.6-3.5 % (seed 0; seed 1: 37.48 +- 0.55 and 37.67 +- 0.19 ms, 2.0-3.7 %). The upper
-coverage bar is a strict xfail with the measured numbers.
+1.6-3.5 % (seed 0; seed 1: 37.48 +- 0.55 and 37.67 +- 0.19 ms, 2.0-3.7 %); with that ring
+mean made again in each jackknife refit (L3''), the SEs are 0.63 and 0.91 ms (seed 1: 0.54
+and 0.31 ms). The upper coverage bar is a strict xfail with the measured numbers.
 """
 
 from __future__ import annotations
@@ -95,7 +96,8 @@ def test_band_holds_at_least_85_percent(run: tuple[Path, Campaign]) -> None:
     "holds 100 % of every trial's samples (bar 99 %): the stated F_y SE is 0.38-0.66 N rms "
     "against errors of 0.15-0.23 N; in pid-high-1's budget (0.46 N) the calibration gives "
     "0.27 N (slope SEs 0.44-0.52 % rms against errors of 0.13-0.19 % rms), the width bounds "
-    "of the modules' absent play 0.26 N, the clock SE (0.6-1.0 ms) 0.20 N; with no bounds "
+    "of the modules' absent play 0.26 N, the clock SE (0.6-1.0 ms; 0.63 and 0.91 ms with "
+    "L3'', docs/calibration.md) 0.20 N; with no bounds "
     "(each width's SE alone) the band still holds 99.7-100 %",
 )
 def test_band_holds_at_most_99_percent(run: tuple[Path, Campaign]) -> None:
