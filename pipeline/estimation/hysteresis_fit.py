@@ -296,6 +296,13 @@ SAMPLE_TOL_PA = 0.2
 #: interval excludes 0) and one ADC count (else 0, "not identified" with the bound of
 #: :func:`width_bound`; the 3-SE rule before kept only the widths drawn high: post-selection)
 SAMPLE_KEEP_SIGMAS = 2.0
+#: the noise added to the readings for the noise term (W8): sqrt(NOISE_ADD_VARIANCE) times each
+#: module's own noise, so the refit sees twice the noise's standard deviation
+NOISE_ADD_VARIANCE = 3.0
+#: seed of the generator of that added noise (the same inputs give the same numbers) ...
+NOISE_SEED = 0
+#: ... and the number of draws whose mean change of each width is the term
+NOISE_DRAWS = 3
 
 
 @dataclass(frozen=True)
@@ -304,13 +311,40 @@ class SampleWidthFit:
 
     Attributes:
         width_pa: loop width per module (K,) [Pa] (0 where not resolved).
-        width_se_pa: delete-one-block jackknife SE (K,) [Pa].
+        width_se_pa: its SE (K,) [Pa]: the delete-one-block jackknife's (the lines refitted
+            in it, and the noise term in quadrature, where the terms of W8 were computed).
         raw_width_pa: the estimate before the keep rule (K,) [Pa].
+        noise_term_pa: the noise term of (W8) (K,) [Pa] (None: not computed).
+        line_term_pa: the line term of (W8) (K,) [Pa] (None: not computed).
     """
 
     width_pa: FloatArray
     width_se_pa: FloatArray
     raw_width_pa: FloatArray
+    noise_term_pa: FloatArray | None = None
+    line_term_pa: FloatArray | None = None
+
+
+def reading_noise(values: FloatArray, smooth: int) -> tuple[FloatArray, float]:
+    """Each column's white-noise standard deviation (K,) in the units of ``values`` (T, K), and
+    the centre weight h0 of the smoothing the compensation uses.
+
+    The smoothing (:func:`pipeline.physics.hysteresis.smoothed`) is a linear projection with
+    centre weight h0, so of white noise sigma it leaves sigma^2 (1 - h0) in the reading minus
+    it: sigma^2 = mean((m - m_s)^2) / (1 - h0) (h0 from the smoother's response to an
+    impulse; the slow pressure passes the quadratic fit and stays out). Without smoothing
+    (h0 = 1) sigma comes from second differences, whose variance is 6 sigma^2.
+    """
+    m = np.asarray(values, dtype=np.float64)
+    n = 4 * max(smooth, 1) + 1
+    impulse = np.zeros((n, 1))
+    impulse[n // 2] = 1.0
+    h0 = float(hy.smoothed(impulse, smooth)[n // 2, 0])
+    if h0 > 1.0 - 1e-9:
+        return np.asarray(np.sqrt(np.nanmean(np.diff(m, 2, axis=0) ** 2, axis=0) / 6.0)), h0
+    r = m - hy.smoothed(m, smooth)
+    out: FloatArray = np.sqrt(np.nanmean(r * r, axis=0) / max(1.0 - h0, 1e-12))
+    return out, h0
 
 
 def _normal_equations(
@@ -372,6 +406,7 @@ def sample_widths(
     blocks: IntArray | None = None,
     segments: IntArray | None = None,
     refit_line: bool = True,
+    noise_term: bool | None = None,
 ) -> SampleWidthFit:
     """Loop widths from every sample of a calibration log, the ring's mode-1 field removed (W3).
 
@@ -405,11 +440,27 @@ def sample_widths(
     SE: delete-one-block jackknife (rows of one rotation are correlated), over ``blocks``
     (T,) (one label per sample, e.g. one whole rotation and the hold after it; None:
     ``n_blocks`` contiguous stretches of equal time), with the Student-t factor of its
-    blocks (:func:`pipeline.physics.hold_fit.small_sample_factor`, B - 1 dof). Keep rule
+    blocks (:func:`pipeline.physics.hold_fit.small_sample_factor`, B - 1 dof); with the
+    terms of (W8) on (``noise_term``) each deleted solution also refits every module's line
+    (the slope and offset that make y) without the block (:func:`_deleted_line_change`,
+    linearised: the change of y enters the right side), so the slope's own error, which the
+    widths are very sensitive to (about 4 Pa per 0.1 % on an ensemble member), is in the
+    jackknife; :attr:`SampleWidthFit.line_term_pa` is what that adds. Keep rule
     (W5): a width whose +-2 SE interval does not exclude 0, or below one ADC count
     (1 / |slope| Pa, the reading's quantisation: a narrower loop changes no reading), is
     set to 0 (not identified: its bound, :func:`width_bound`, enters the uncertainty); the
     raw estimate is kept in :attr:`SampleWidthFit.raw_width_pa`.
+
+    Noise term (W8): the readings' own noise opens the compensating play and biases the width
+    (high, by up to several Pa where a module's noise is a few counts), the same way in every
+    rotation, so the jackknife does not see it. The fit is run once more on the readings with
+    white noise of sqrt(:data:`NOISE_ADD_VARIANCE`) times each module's own noise added
+    (:func:`reading_noise`; the first level of SIMEX), and the change of each width, which is
+    the noise's effect again (the width moves linearly with the noise's total standard
+    deviation, docs/calibration.md W8), enters the SE in quadrature
+    (:attr:`SampleWidthFit.noise_term_pa`). ``noise_term``: compute the terms of (W8) (None:
+    where the SE is the blocks' jackknife, ``blocks`` given; the refits that need only the
+    raw widths, e.g. (L3')'s, pass no blocks).
 
     Args:
         t_ns: sample stamps (T,) [ns]; counts: (T, K) [counts] (NaN: unusable);
@@ -419,7 +470,6 @@ def sample_widths(
         all; the compensation always runs along the whole history); counts_smooth: as for
         :func:`compensated_counts`.
     """
-    from pipeline.physics.hold_fit import small_sample_factor
 
     k = counts.shape[1]
     a = np.asarray(design_mode1, dtype=np.float64)
@@ -435,6 +485,8 @@ def sample_widths(
     w = np.maximum(np.nan_to_num(np.asarray(width0_pa, dtype=np.float64)), 0.0)
     jk = np.full((n_blocks, k), np.nan)
     weight = np.ones(t.size)
+    terms = noise_term if noise_term is not None else blocks is not None
+    jk_plain = np.full((n_blocks, k), np.nan)
     for _ in range(SAMPLE_PASSES):
         # compensated_counts at w and at w + dw: one smoothing, one play of 2 K columns
         pair = np.stack([w, w + SAMPLE_DW_PA], axis=1) * np.abs(np.asarray(slope))[:, None]
@@ -474,23 +526,81 @@ def sample_widths(
         for b, (n_b, b_b) in enumerate(parts):
             if blk_ok.size and not (blk_ok == b).any():
                 continue
-            jk[b] = np.linalg.lstsq(n_all - n_b, b_all - b_b, rcond=None)[0][2 * k :]
+            jk[b] = jk_plain[b] = np.linalg.lstsq(n_all - n_b, b_all - b_b, rcond=None)[0][2 * k :]
+            if terms and refit_line:  # (W8): the line is fitted without block b as well
+                keep = blk_ok != b
+                dy = _deleted_line_change(c0[ok], x_pa[ok], y, keep)
+                rhs = (
+                    b_all
+                    - b_b
+                    + _normal_equations(dy[keep], jac[keep], tt_ok[keep], p_perp, wt_ok[keep])[1]
+                )
+                jk[b] = np.linalg.lstsq(n_all - n_b, rhs, rcond=None)[0][2 * k :]
         # y = ... - J d_w: d_w is what the width is short of
         w_new = np.maximum(w + theta[2 * k :], 0.0)
         done = bool(np.all(np.abs(w_new - w) < SAMPLE_TOL_PA))
         w = w_new
         if done:
             break
-    have = np.isfinite(jk).all(axis=1)
-    jk = jk[have]
+    se = _jackknife_se(w, jk)
+    line_pa = np.sqrt(np.maximum(se**2 - _jackknife_se(w, jk_plain) ** 2, 0.0)) if terms else None
+    noise: FloatArray | None = None
+    if noise_term if noise_term is not None else blocks is not None:
+        sigma = reading_noise(counts, smooth)[0]
+        rng = np.random.default_rng(NOISE_SEED)
+        shift = np.zeros(k)
+        for _ in range(NOISE_DRAWS):
+            added = (
+                counts + rng.standard_normal(counts.shape) * math.sqrt(NOISE_ADD_VARIANCE) * sigma
+            )
+            again = sample_widths(
+                t_ns,
+                added,
+                x_pa,
+                design_mode1,
+                w,
+                slope,
+                n_blocks,
+                smooth,
+                rows,
+                None,
+                blocks=blocks,
+                segments=segments,
+                refit_line=refit_line,
+                noise_term=False,
+            )
+            shift += (again.raw_width_pa - w) / NOISE_DRAWS
+        noise = np.abs(shift)
+        se = np.hypot(se, noise)
+    return SampleWidthFit(kept_widths(w, se, slope), se, w, noise, line_pa)
+
+
+def _jackknife_se(w: FloatArray, jk: FloatArray) -> FloatArray:
+    """The delete-one-block jackknife SE (K,) [Pa] of the widths ``w`` from the blocks' steps
+    ``jk`` (B, K) (NaN rows: blocks without samples), with the Student-t factor of its blocks
+    (:func:`pipeline.physics.hold_fit.small_sample_factor`, B - 1 dof)."""
+    from pipeline.physics.hold_fit import small_sample_factor
+
+    jk = jk[np.isfinite(jk).all(axis=1)]
     nb = int(jk.shape[0])
     if nb < 2:
-        se = np.full(k, np.nan)
-    else:
-        jk_w = w[None, :] - (jk - jk.mean(axis=0)[None, :])
-        se = np.sqrt((nb - 1) / nb * np.sum((jk_w - jk_w.mean(axis=0)) ** 2, axis=0))
-        se *= small_sample_factor(nb, 1)
-    return SampleWidthFit(kept_widths(w, se, slope), se, w)
+        return np.full(w.shape, np.nan)
+    jk_w = w[None, :] - (jk - jk.mean(axis=0)[None, :])
+    se = np.sqrt((nb - 1) / nb * np.sum((jk_w - jk_w.mean(axis=0)) ** 2, axis=0))
+    out: FloatArray = se * small_sample_factor(nb, 1)
+    return out
+
+
+def _deleted_line_change(
+    c0: FloatArray, x_pa: FloatArray, y: FloatArray, keep: npt.NDArray[np.bool_]
+) -> FloatArray:
+    """The change of (W3)'s y (N, K) [Pa] when each module's line (offset, slope) is fitted on
+    the rows ``keep`` only (W8): c0 the compensated counts and x_pa the static dP at the rows."""
+    out = np.empty_like(y)
+    for m in range(y.shape[1]):
+        s_m, o_m = np.polyfit(x_pa[keep, m], c0[keep, m], 1)
+        out[:, m] = (c0[:, m] - o_m) / s_m - x_pa[:, m] - y[:, m]
+    return out
 
 
 def kept_widths(width_pa: FloatArray, se_pa: FloatArray, slope: npt.ArrayLike) -> FloatArray:

@@ -47,10 +47,10 @@ import numpy.typing as npt
 from pipeline.estimation.hysteresis_fit import (
     SampleWidthFit,
     kept_widths,
+    reading_noise,
     sample_widths,
     width_bound,
 )
-from pipeline.physics import hysteresis as hy
 from pipeline.physics.fourier import design_matrix
 
 FloatArray = npt.NDArray[np.float64]
@@ -208,24 +208,16 @@ def trial_widths(
 def smoothed_noise_pa(counts: FloatArray, slope: npt.ArrayLike, smooth: int) -> FloatArray:
     """RMS noise [Pa] of each module's reading as the compensation smooths it (K,): sigma_s.
 
-    The smoothing (:func:`pipeline.physics.hysteresis.smoothed`) is a linear projection with
-    centre weight h0, so of white noise sigma it leaves sigma^2 h0 in the smoothed reading
-    and sigma^2 (1 - h0) in the reading minus it: sigma_s^2 = h0 / (1 - h0) mean((m - m_s)^2)
-    (h0 from the smoother's response to an impulse). The play runs on the smoothed reading,
-    and its noise opens the play a little more than the pressure does: the trial's width is
-    biased high by a fraction of sigma_s (measured 0.1-0.3 Pa at sigma_s = 0.34 Pa, W7),
-    which the jackknife does not see; sigma_s enters the trial width's SE in quadrature.
+    Of white noise sigma (:func:`pipeline.estimation.hysteresis_fit.reading_noise`) the
+    smoothing's centre weight h0 leaves sigma_s^2 = h0 sigma^2 in the smoothed reading. The
+    play runs on the smoothed reading, and its noise opens the play a little more than the
+    pressure does: the trial's width is biased high by a fraction of sigma_s (measured
+    0.1-0.3 Pa at sigma_s = 0.34 Pa, W7), which the jackknife does not see; sigma_s enters the
+    trial width's SE in quadrature.
     """
     m = np.asarray(counts, dtype=np.float64) / np.asarray(slope, dtype=np.float64)[None, :]
-    n = 4 * max(smooth, 1) + 1
-    impulse = np.zeros((n, 1))
-    impulse[n // 2] = 1.0
-    h0 = float(hy.smoothed(impulse, smooth)[n // 2, 0])
-    if h0 > 1.0 - 1e-9:  # no smoothing: sigma from second differences, var = 6 sigma^2
-        return np.asarray(np.sqrt(np.nanmean(np.diff(m, 2, axis=0) ** 2, axis=0) / 6.0))
-    r = m - hy.smoothed(m, smooth)
-    ms = np.nanmean(r * r, axis=0)
-    out: FloatArray = np.sqrt(h0 / max(1.0 - h0, 1e-12) * ms)
+    sigma, h0 = reading_noise(m, smooth)
+    out: FloatArray = sigma * np.sqrt(min(h0, 1.0))
     return out
 
 

@@ -10,11 +10,13 @@ from pipeline.estimation.hysteresis_fit import (
     MIN_WEIGHT_FRACTION,
     WIDTH_GRID_PA,
     HoldSeries,
+    _deleted_line_change,
     _hold_means,
     bounded_away,
     hold_means_allow,
     hold_rows,
     hold_widths,
+    reading_noise,
     ring_hold_widths,
     sample_widths,
     segment_weights,
@@ -181,14 +183,16 @@ def test_the_smallest_width_resolved_at_the_noise_floor() -> None:
     bound = width_bound(fit.width_pa, fit.width_se_pa, fit.raw_width_pa)
     assert np.all(bound[~ident] >= widths[~ident]), bound
     # the same design at 8 counts of noise (4.2 Pa): 2 Pa is below its floor (not
-    # identified, under its bound), 8 Pa is still seen (low by the play the noise engages)
+    # identified, under its bound); 8 Pa is seen low (7.0 Pa, the play the noise engages)
+    # and is not identified either: with the noise doubled the fit loses it, so its noise
+    # term (W8) is the size of the loop, and its bound holds it
     rng = np.random.default_rng(5)
     noisy = counts + rng.normal(0.0, 8.0, counts.shape)
     lost = sample_widths(t_ns, noisy, x, a, np.zeros(6), slope, 4, 9, blocks=rot)
-    small = widths <= 2.0
-    assert np.all(lost.width_pa[small] == 0.0), lost
-    assert np.all(width_bound(lost.width_pa, lost.width_se_pa, lost.raw_width_pa)[small] >= 2.0)
-    assert 5.0 < lost.width_pa[4] < 9.0, lost
+    assert np.all(lost.width_pa == 0.0), lost
+    assert np.all(width_bound(lost.width_pa, lost.width_se_pa, lost.raw_width_pa) >= widths)
+    assert 5.0 < lost.raw_width_pa[4] < 9.0, lost
+    assert lost.noise_term_pa is not None and lost.noise_term_pa[4] > 0.5 * lost.raw_width_pa[4]
 
 
 def _stirred_ring(
@@ -249,3 +253,66 @@ def test_segment_weights_are_the_inverse_residual_variance_per_stretch() -> None
     # a stretch without residual (exactly fitted) gets the floor, not an infinite weight
     assert np.allclose(w[:4], [1.0, 1.0, 0.01, 0.01])
     assert np.all(w[4:] == MIN_WEIGHT_FRACTION)
+
+
+def test_the_noise_term_covers_the_noise_bias_the_jackknife_misses() -> None:
+    # (W8), a Monte Carlo: 3 counts of noise (1.6 Pa) on widths of 12-40 Pa under a weak
+    # mode-1 slosh (10 Pa): the noise opens the compensating play and every width comes out
+    # high by 1-2.5 Pa, the same way in every rotation, so the rotation jackknife (0.2-1.3 Pa)
+    # covers few of them; with the noise term in quadrature they lie inside +-2 SE
+    widths = np.array([12.0, 20.0, 30.0, 16.0, 25.0, 40.0])
+    t_ns, counts, x, a, slope = _rotating_ring(widths, flow_pa=10.0)
+    rot, idx = _rotations(t_ns, 5)
+    z_new, z_jk = [], []
+    for seed in range(3):
+        noisy = counts + np.random.default_rng(100 + seed).normal(0.0, 3.0, counts.shape)
+        fit = sample_widths(
+            t_ns, noisy, x, a, widths, slope, 4, 9, blocks=rot, segments=2 * rot + (idx >= 0)
+        )
+        assert fit.noise_term_pa is not None and fit.line_term_pa is not None
+        jk = np.sqrt(fit.width_se_pa**2 - fit.noise_term_pa**2 - fit.line_term_pa**2)
+        err = fit.raw_width_pa - widths
+        assert np.all(err > 0.5), fit  # the noise's bias: high
+        z_new += list(np.abs(err / fit.width_se_pa))
+        z_jk += list(np.abs(err / jk))
+    assert np.mean(np.array(z_jk) <= 2.0) < 0.5, z_jk
+    assert np.mean(np.array(z_new) <= 2.0) >= 0.9, z_new
+    # without blocks (the refits that need only the raw widths) no term is computed
+    plain = sample_widths(t_ns, noisy, x, a, widths, slope, 4, 9)
+    assert plain.noise_term_pa is None and plain.line_term_pa is None
+
+
+def test_reading_noise_recovers_white_noise_under_a_slow_signal() -> None:
+    # (W8)'s sigma: white noise of 0.7 and 2.5 counts on a slow 0.3 Hz swing of 400 counts,
+    # through the compensation's 9-sample smoothing and without smoothing
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 60.0, 0.01)
+    sigma = np.array([0.7, 2.5])
+    values = (
+        400.0 * np.sin(2 * np.pi * 0.3 * t)[:, None] + rng.normal(0.0, 1.0, (t.size, 2)) * sigma
+    )
+    for smooth in (9, 1):
+        got, h0 = reading_noise(values, smooth)
+        assert np.allclose(got, sigma, rtol=0.05), (smooth, got)
+    # the centre weight of a 9-point quadratic Savitzky-Golay fit is 59 / 231
+    assert math.isclose(reading_noise(values, 9)[1], 59.0 / 231.0, rel_tol=1e-9)
+
+
+def test_the_deleted_line_change_is_the_line_refitted_without_the_rows() -> None:
+    rng = np.random.default_rng(4)
+    x = rng.normal(0.0, 300.0, (200, 3))
+    c0 = 1000.0 + 1.9 * x + rng.normal(0.0, 2.0, x.shape)
+    y = np.stack(
+        [
+            (c0[:, m] - np.polyval(np.polyfit(x[:, m], c0[:, m], 1), 0.0))
+            / np.polyfit(x[:, m], c0[:, m], 1)[0]
+            - x[:, m]
+            for m in range(3)
+        ],
+        axis=1,
+    )
+    keep = np.arange(200) >= 50
+    dy = _deleted_line_change(c0, x, y, keep)
+    for m in range(3):
+        s_m, o_m = np.polyfit(x[keep, m], c0[keep, m], 1)
+        assert np.allclose(y[:, m] + dy[:, m], (c0[:, m] - o_m) / s_m - x[:, m])
