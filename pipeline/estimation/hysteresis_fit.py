@@ -58,19 +58,29 @@ class WidthFit:
 BOUND_SIGMAS = 2.0
 
 
-def width_bound(width_pa: FloatArray, se_pa: FloatArray, raw_pa: FloatArray) -> FloatArray:
+def width_bound(
+    width_pa: FloatArray,
+    se_pa: FloatArray,
+    raw_pa: FloatArray,
+    floor_pa: npt.ArrayLike | None = None,
+) -> FloatArray:
     """Upper bound [Pa] of each width that was not identified (W5), NaN where it was.
 
     A width set to 0 (by the keep rule or the hold means, docs/calibration.md) is "not
     identified", never "no hysteresis": the play may be anything up to
-    ``max(raw, 0) + BOUND_SIGMAS se`` (raw: the sample fit's estimate before the keep rule), at
-    least one step of the width grid (the search's resolution) plus ``BOUND_SIGMAS se``.
+    ``max(raw, floor) + BOUND_SIGMAS se`` (raw: the sample fit's estimate before the keep
+    rule). ``floor_pa`` (scalar or (K,)): the resolution of the fit that made ``raw``; the
+    continuous sample fit's is one ADC count, 1 / |slope| Pa (its keep rule's floor); None:
+    one step of the hold-mean width grid (5 Pa).
     """
     w = np.asarray(width_pa, dtype=np.float64)
     se = np.nan_to_num(np.asarray(se_pa, dtype=np.float64), nan=0.0)
     raw = np.nan_to_num(np.asarray(raw_pa, dtype=np.float64), nan=0.0)
-    step = float(WIDTH_GRID_PA[1] - WIDTH_GRID_PA[0])
-    bound = np.maximum(np.maximum(raw, 0.0), step) + BOUND_SIGMAS * se
+    if floor_pa is None:
+        floor: FloatArray | float = float(WIDTH_GRID_PA[1] - WIDTH_GRID_PA[0])
+    else:
+        floor = np.nan_to_num(np.asarray(floor_pa, dtype=np.float64), nan=0.0)
+    bound = np.maximum(np.maximum(raw, 0.0), floor) + BOUND_SIGMAS * se
     return np.asarray(np.where(np.isfinite(w) & (w > 0), np.nan, bound), dtype=np.float64)
 
 

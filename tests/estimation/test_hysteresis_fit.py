@@ -316,3 +316,18 @@ def test_the_deleted_line_change_is_the_line_refitted_without_the_rows() -> None
     for m in range(3):
         s_m, o_m = np.polyfit(x[keep, m], c0[keep, m], 1)
         assert np.allclose(y[:, m] + dy[:, m], (c0[:, m] - o_m) / s_m - x[:, m])
+
+
+def test_the_bound_floor_is_the_resolution_of_the_fit_that_made_the_raw_width() -> None:
+    # W5: the hold-mean grid's 5 Pa step by default; one ADC count (1 / |slope| Pa) for the
+    # continuous sample fit: a raw width of 0 with SE 0.5 Pa at 1.9 counts/Pa is bounded by
+    # 0.53 + 1.0 Pa, not 5 + 1.0 Pa; a raw width above the floor keeps its own value; an
+    # identified width has no bound
+    w = np.array([0.0, 0.0, 12.0])
+    se = np.array([0.5, 0.5, 1.0])
+    raw = np.array([0.0, 3.0, 12.0])
+    grid = width_bound(w, se, raw)
+    count = width_bound(w, se, raw, floor_pa=1.0 / np.full(3, 1.9))
+    assert np.allclose(grid[:2], [6.0, 6.0]) and np.isnan(grid[2])
+    assert np.allclose(count[:2], [1.0 / 1.9 + 1.0, 4.0]) and np.isnan(count[2])
+    assert np.allclose(width_bound(w, se, raw, floor_pa=2.0)[:2], [3.0, 4.0])
