@@ -351,10 +351,20 @@ def reading_noise(values: FloatArray, smooth: int) -> tuple[FloatArray, float]:
     impulse[n // 2] = 1.0
     h0 = float(hy.smoothed(impulse, smooth)[n // 2, 0])
     if h0 > 1.0 - 1e-9:
-        return np.asarray(np.sqrt(np.nanmean(np.diff(m, 2, axis=0) ** 2, axis=0) / 6.0)), h0
+        return np.sqrt(_column_mean(np.diff(m, 2, axis=0) ** 2) / 6.0), h0
     r = m - hy.smoothed(m, smooth)
-    out: FloatArray = np.sqrt(np.nanmean(r * r, axis=0) / max(1.0 - h0, 1e-12))
+    out: FloatArray = np.sqrt(_column_mean(r * r) / max(1.0 - h0, 1e-12))
     return out, h0
+
+
+def _column_mean(a: FloatArray) -> FloatArray:
+    """Mean of each column's finite values (NaN for a column without one, e.g. a silent
+    module's, without numpy's warning)."""
+    fin = np.isfinite(a)
+    n = fin.sum(axis=0)
+    tot = np.where(fin, a, 0.0).sum(axis=0)
+    out: FloatArray = np.where(n > 0, tot / np.maximum(n, 1), np.nan)
+    return out
 
 
 def _normal_equations(
