@@ -465,11 +465,12 @@ def sample_widths(
     (the slope and offset that make y) without the block (:func:`_deleted_line_change`,
     linearised: the change of y enters the right side), so the slope's own error, which the
     widths are very sensitive to (about 4 Pa per 0.1 % on an ensemble member), is in the
-    jackknife; :attr:`SampleWidthFit.line_term_pa` is what that adds. Keep rule
-    (W5): a width whose +-2 SE interval does not exclude 0, or below one ADC count
-    (1 / |slope| Pa, the reading's quantisation: a narrower loop changes no reading), is
-    set to 0 (not identified: its bound, :func:`width_bound`, enters the uncertainty); the
-    raw estimate is kept in :attr:`SampleWidthFit.raw_width_pa`.
+    jackknife; :attr:`SampleWidthFit.line_term_pa` is what that adds. Keep rule (W5, on
+    the jackknife of the widths alone, without the terms of W8): a width whose +-2 SE
+    interval does not exclude 0, or below one ADC count (1 / |slope| Pa, the reading's
+    quantisation: a narrower loop changes no reading), is set to 0 (not identified: its
+    bound, :func:`width_bound`, enters the uncertainty); the raw estimate is kept in
+    :attr:`SampleWidthFit.raw_width_pa`.
 
     Noise term (W8): the readings' own noise opens the compensating play and biases the width
     (high, by up to several Pa where a module's noise is a few counts), the same way in every
@@ -563,9 +564,10 @@ def sample_widths(
         if done:
             break
     se = _jackknife_se(w, jk)
-    line_pa = np.sqrt(np.maximum(se**2 - _jackknife_se(w, jk_plain) ** 2, 0.0)) if terms else None
+    se_keep = _jackknife_se(w, jk_plain)
+    line_pa = np.sqrt(np.maximum(se**2 - se_keep**2, 0.0)) if terms else None
     noise: FloatArray | None = None
-    if noise_term if noise_term is not None else blocks is not None:
+    if terms:
         sigma = reading_noise(counts, smooth)[0]
         rng = np.random.default_rng(NOISE_SEED)
         shift = np.zeros(k)
@@ -592,7 +594,10 @@ def sample_widths(
             shift += (again.raw_width_pa - w) / NOISE_DRAWS
         noise = np.abs(shift)
         se = np.hypot(se, noise)
-    return SampleWidthFit(kept_widths(w, se, slope), se, w, noise, line_pa)
+    # the keep rule on the jackknife of the widths alone, as before (W8): the terms say how far
+    # a width may be off, not whether the play is there (with them, a loop of 120 +- 4 Pa whose
+    # noise term is 45 Pa would be left uncompensated)
+    return SampleWidthFit(kept_widths(w, se_keep, slope), se, w, noise, line_pa)
 
 
 def _jackknife_se(w: FloatArray, jk: FloatArray) -> FloatArray:

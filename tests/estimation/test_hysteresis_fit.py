@@ -183,16 +183,17 @@ def test_the_smallest_width_resolved_at_the_noise_floor() -> None:
     bound = width_bound(fit.width_pa, fit.width_se_pa, fit.raw_width_pa)
     assert np.all(bound[~ident] >= widths[~ident]), bound
     # the same design at 8 counts of noise (4.2 Pa): 2 Pa is below its floor (not
-    # identified, under its bound); 8 Pa is seen low (7.0 Pa, the play the noise engages)
-    # and is not identified either: with the noise doubled the fit loses it, so its noise
-    # term (W8) is the size of the loop, and its bound holds it
+    # identified, under its bound), 8 Pa is still seen (low by the play the noise engages);
+    # with the noise doubled the fit loses it, so its stated SE (the noise term, W8) is the
+    # size of the loop, while the keep rule, on the jackknife alone, keeps it
     rng = np.random.default_rng(5)
     noisy = counts + rng.normal(0.0, 8.0, counts.shape)
     lost = sample_widths(t_ns, noisy, x, a, np.zeros(6), slope, 4, 9, blocks=rot)
-    assert np.all(lost.width_pa == 0.0), lost
-    assert np.all(width_bound(lost.width_pa, lost.width_se_pa, lost.raw_width_pa) >= widths)
-    assert 5.0 < lost.raw_width_pa[4] < 9.0, lost
-    assert lost.noise_term_pa is not None and lost.noise_term_pa[4] > 0.5 * lost.raw_width_pa[4]
+    small = widths <= 2.0
+    assert np.all(lost.width_pa[small] == 0.0), lost
+    assert np.all(width_bound(lost.width_pa, lost.width_se_pa, lost.raw_width_pa)[small] >= 2.0)
+    assert 5.0 < lost.width_pa[4] < 9.0, lost
+    assert lost.noise_term_pa is not None and lost.noise_term_pa[4] > 0.5 * lost.width_pa[4]
 
 
 def _stirred_ring(
