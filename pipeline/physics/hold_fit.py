@@ -16,15 +16,24 @@ floored at the median hold-mean SE so that a near-perfect fit does not down-weig
 their noise alone: one hold disturbed by an unsettled flow or a grip on the hull is
 down-weighted instead of tilting the line.
 
-Standard errors and covariance of (slope, offset) come from the delete-one-hold jackknife
-(Efron & Stein 1981; Shao & Tu 1995, *The Jackknife and Bootstrap*, Sect. 2.1):
+Standard errors and covariance of (slope, offset) come from Wu's weighted delete-one-hold
+jackknife (Wu 1986, *Ann. Statist.* 14, 1261-1295; Shao & Tu 1995, *The Jackknife and
+Bootstrap*, ch. 7):
 
-    theta_(-h) = fit without hold h,  thetabar = mean_h theta_(-h),
-    Cov = (H - 1) / H sum_h (theta_(-h) - thetabar)(theta_(-h) - thetabar)^T,
+    theta_(-h) = fit without hold h,  theta = the fit of all H holds,
+    l_h = w_h a_h^T (A^T W A)^-1 a_h   (the leverage of hold h, a_h its row of the design,
+                                        w_h its Huber weight),
+    Cov_J = sum_h (1 - l_h) (theta_(-h) - theta)(theta_(-h) - theta)^T,            (J1)
 
-which needs no model of how the holds scatter (it sees hold-to-hold scatter whatever its cause)
-and for an ordinary least-squares line equals a heteroscedasticity-consistent (HC3-like)
-sandwich estimate. With H holds it has about H - 2 degrees of freedom, so the interval
+which needs no model of how the holds scatter (it sees hold-to-hold scatter whatever its cause).
+For a least-squares line theta - theta_(-h) = L_h e_h / (1 - l_h) (L_h the column of the
+estimator's matrix, e_h the residual), so (J1) is the HC2 sandwich sum_h L_h L_h^T e_h^2 /
+(1 - l_h), unbiased when the holds scatter alike since E e_h^2 = (1 - l_h) sigma^2. The
+ordinary jackknife, (H - 1) / H sum_h (theta_(-h) - thetabar)^2, is the HC3 form sum_h L_h^2
+e_h^2 / (1 - l_h)^2 less a small term: with seven holds and a leverage of 2/7 to 3/7 per hold
+it overstated the variance by a factor of about 1 / (1 - l) (docs/calibration.md, item 4:
+the offset's +-1 se held 0.88-0.94 of the truths of the validation ensemble before). With H
+holds (J1) has about H - 2 degrees of freedom, so the interval
 +-2 se_J covers the truth less often than the normal 95.45 % (about 90 % for seven holds:
 the standard error is itself estimated from few holds). The stated standard errors are
 therefore the small-sample (Student-t) ones,
@@ -185,6 +194,27 @@ def small_sample_factor(n_holds: int, n_params: int = 2) -> float:
     return quantiles.t_ppf(quantiles.norm_cdf(2.0), df) / 2.0
 
 
+def leverages(design: npt.ArrayLike, weights: npt.ArrayLike) -> FloatArray:
+    """l_h = w_h a_h^T (A^T W A)^-1 a_h of each row of ``design`` (H, P) with ``weights`` (H,)
+    (the diagonal of the weighted hat matrix; they sum to P)."""
+    a = np.asarray(design, dtype=np.float64)
+    w = np.asarray(weights, dtype=np.float64)
+    m = np.linalg.solve(a.T @ (a * w[:, None]), a.T)  # (P, H)
+    lev: FloatArray = w * np.einsum("hp,ph->h", a, m)
+    return lev
+
+
+def weighted_jackknife(
+    theta: npt.ArrayLike, beta: npt.ArrayLike, design: npt.ArrayLike, weights: npt.ArrayLike
+) -> FloatArray:
+    """Wu's weighted delete-one covariance (J1) [parameter units^2]: ``theta`` (H, P) the
+    delete-one fits, ``beta`` (P,) the full fit, ``design`` (H, P) and ``weights`` (H,) of it."""
+    lev = np.clip(leverages(design, weights), 0.0, 1.0)
+    d = np.asarray(theta, dtype=np.float64) - np.asarray(beta, dtype=np.float64)
+    cov: FloatArray = (d * (1.0 - lev)[:, None]).T @ d
+    return cov
+
+
 @dataclass(frozen=True)
 class HoldLineFit:
     """Result of :func:`fit_hold_line` for one module.
@@ -192,7 +222,8 @@ class HoldLineFit:
     Attributes:
         slope: [y / x units].
         offset: [y units].
-        slope_se: standard error of the slope (jackknife, small-sample; NaN with < 3 holds).
+        slope_se: standard error of the slope (weighted jackknife (J1), small-sample; NaN
+            with < 3 holds).
         offset_se: standard error of the offset (same).
         slope_offset_cov: covariance of slope and offset (same) [y^2 / x units].
         weights: Huber weight of each hold used, shape (H_used,).
@@ -277,8 +308,7 @@ def fit_hold_line(
         theta[i] = huber_fit(design[keep], ys[keep], floor)[0]
     if not np.isfinite(theta).all():
         return HoldLineFit(float(beta[1]), float(beta[0]), nan, nan, nan, w, resid, h, eta)
-    d = theta - theta.mean(axis=0)
-    cov = (h - 1) / h * (d.T @ d) * small_sample_factor(h, p_count) ** 2
+    cov = weighted_jackknife(theta, beta, design, w) * small_sample_factor(h, p_count) ** 2
     eta_se = float(np.sqrt(cov[2, 2])) if with_d else nan
     if prior is not None:
         aw = design * w[:, None]

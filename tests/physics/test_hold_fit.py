@@ -13,6 +13,7 @@ from pipeline.physics.hold_fit import (
     fit_hold_line,
     hold_means,
     huber_line,
+    leverages,
     small_sample_factor,
 )
 from pipeline.physics.regression import fit_line
@@ -68,15 +69,53 @@ def test_batch_means_se_sees_correlated_samples() -> None:
 
 
 def test_jackknife_matches_brute_force_polyfit() -> None:
+    """(J1) from delete-one polyfits equals the HC2 sandwich built from the full fit's
+    residuals and hat matrix (an independent construction), times the t factor."""
     rng = np.random.default_rng(6)
     y = 2100.0 + 0.6 * X_H + rng.normal(0, 2.0, X_H.size)
     f = fit_hold_line(X_H, y, np.full(X_H.size, 100.0))  # floor: plain least squares
+    a = np.column_stack([X_H, np.ones(X_H.size)])  # polyfit's order: slope, offset
+    est = np.linalg.solve(a.T @ a, a.T)  # (2, H): theta = est @ y
+    lev = np.diag(a @ est)
+    e = y - a @ (est @ y)
+    hc2 = (est * (e**2 / (1.0 - lev))) @ est.T * small_sample_factor(7) ** 2
+    assert f.slope_se == pytest.approx(np.sqrt(hc2[0, 0]), rel=1e-8)
+    assert f.offset_se == pytest.approx(np.sqrt(hc2[1, 1]), rel=1e-8)
+    assert f.slope_offset_cov == pytest.approx(hc2[0, 1], rel=1e-8)
     theta = np.array([np.polyfit(np.delete(X_H, i), np.delete(y, i), 1) for i in range(7)])
-    d = theta - theta.mean(axis=0)
-    cov = 6 / 7 * d.T @ d * small_sample_factor(7) ** 2
-    assert f.slope_se == pytest.approx(np.sqrt(cov[0, 0]), rel=1e-8)
-    assert f.offset_se == pytest.approx(np.sqrt(cov[1, 1]), rel=1e-8)
-    assert f.slope_offset_cov == pytest.approx(cov[0, 1], rel=1e-8)
+    d = theta - np.polyfit(X_H, y, 1)
+    wu = (d * (1.0 - lev)[:, None]).T @ d * small_sample_factor(7) ** 2
+    assert np.allclose(wu, hc2, rtol=1e-8)
+
+
+def test_leverages_sum_to_the_parameter_count() -> None:
+    a = np.column_stack([np.ones(7), X_H, DIRS])
+    w = np.array([1.0, 0.5, 1.0, 1.0, 0.3, 1.0, 1.0])
+    lev = leverages(a, w)
+    assert lev.sum() == pytest.approx(3.0, rel=1e-12)
+    sw = np.sqrt(w)[:, None] * a
+    assert np.allclose(lev, np.diag(sw @ np.linalg.pinv(sw)), rtol=1e-10)
+
+
+@pytest.mark.parametrize("directions", [False, True], ids=["line", "line-and-eta"])
+def test_weighted_jackknife_covers_at_one_and_two_sigma(directions: bool) -> None:
+    """Seven holds scattering alike (normal, 2 counts), Huber fit as in the calibration: the
+    offset's and slope's +-2 se hold about 95 % and +-1 se about 0.70-0.76 (Student t of H - P
+    dof scaled to +-2). The ordinary jackknife (HC3-like, the form before) held the offset's
+    +-1 se 0.84 and the slope's 0.85 with the eta column (measured, 2000 calibrations): the
+    bound 0.80 fails it."""
+    rng = np.random.default_rng(12)
+    d = DIRS if directions else None
+    z = []
+    for _ in range(1500):
+        y = 2100.0 + 0.6 * X_H + rng.normal(0.0, 2.0, 7) - (3.0 * DIRS if directions else 0.0)
+        f = fit_hold_line(X_H, y, np.full(7, 2.0), d)  # the hold means' own SE
+        z.append([(f.offset - 2100.0) / f.offset_se, (f.slope - 0.6) / f.slope_se])
+    az = np.abs(np.array(z))
+    for q in range(2):
+        c1, c2 = float((az[:, q] < 1).mean()), float((az[:, q] < 2).mean())
+        assert 0.66 <= c1 <= 0.80, (q, c1, c2)
+        assert 0.90 <= c2 <= 0.98, (q, c1, c2)
 
 
 def test_small_sample_factor_is_the_student_t_quantile() -> None:
@@ -126,10 +165,10 @@ def test_direction_term_removes_the_hysteresis_bias_of_the_slope() -> None:
     plain_bias = []
     for _ in range(n_rep):
         y = 2100.0 + 0.6 * x_h + eta * DIRS + rng.normal(0, 1.0, x_h.size)
-        f = fit_hold_line(x_h, y, np.full(x_h.size, 0.1), DIRS)
+        f = fit_hold_line(x_h, y, np.full(x_h.size, 1.0), DIRS)
         hit_s += abs(f.slope - 0.6) <= 2 * f.slope_se
         hit_o += abs(f.offset - 2100.0) <= 2 * f.offset_se
-        g = fit_hold_line(x_h, y, np.full(x_h.size, 0.1))
+        g = fit_hold_line(x_h, y, np.full(x_h.size, 1.0))
         plain_bias.append(g.slope - 0.6)
         plain_hit += abs(g.slope - 0.6) <= 2 * g.slope_se
     assert 0.90 <= hit_s / n_rep <= 0.995 and 0.90 <= hit_o / n_rep <= 0.995
