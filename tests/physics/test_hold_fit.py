@@ -102,8 +102,8 @@ def test_weighted_jackknife_covers_at_one_and_two_sigma(directions: bool) -> Non
     """Seven holds scattering alike (normal, 2 counts), Huber fit as in the calibration: the
     offset's and slope's +-2 se hold about 95 % and +-1 se about 0.70-0.76 (Student t of H - P
     dof scaled to +-2). The ordinary jackknife (HC3-like, the form before) held the offset's
-    +-1 se 0.84 and the slope's 0.85 with the eta column (measured, 2000 calibrations): the
-    bound 0.80 fails it."""
+    +-1 se 0.85 and the slope's 0.86 with the eta column (measured, these 1500
+    calibrations): the bound 0.80 fails it."""
     rng = np.random.default_rng(12)
     d = DIRS if directions else None
     z = []
