@@ -43,6 +43,18 @@ therefore the small-sample (Student-t) ones,
 so that +-2 se is the 95.45 % interval (factor 1.32 for seven holds, 1.11 for twelve; no
 tuning: the factor follows from H alone). ``tests/physics/test_hold_fit.py`` checks the
 coverage by Monte Carlo with hold-level scatter, where per-sample OLS errors cover ~17 %.
+
+An error common to every hold of a module, such as the play compensation's (a loop width
+set wrong moves each compensated hold mean by its own amount, the same in every refit), is
+invisible to any delete-one-hold scheme. A parameter q that the hold means depend on but the
+line does not fit enters as its own term,
+
+    Cov += (L u)(L u)^T,      L = (A^T W A)^-1 A^T W,      u_h = (d ybar_h / d q) se(q),   (J2)
+
+L the converged Huber fit's linear response to the hold means (its weights held) and u the
+hold means' shift for a one-SE error of q (``hold_shifts``); the eta prior's term below has
+the same form with u = -d sd. (J2) is added after the small-sample factor: se(q) is not
+estimated from the holds.
 """
 
 from __future__ import annotations
@@ -215,6 +227,15 @@ def weighted_jackknife(
     return cov
 
 
+def linear_response(design: npt.ArrayLike, weights: npt.ArrayLike) -> FloatArray:
+    """L = (A^T W A)^-1 A^T W, shape (P, H): the weighted least-squares fit's response to its
+    ordinates (``design`` A (H, P), ``weights`` W (H,), held), as (J2) uses it."""
+    a = np.asarray(design, dtype=np.float64)
+    aw = a * np.asarray(weights, dtype=np.float64)[:, None]
+    out: FloatArray = np.asarray(np.linalg.solve(a.T @ aw, aw.T), dtype=np.float64)
+    return out
+
+
 @dataclass(frozen=True)
 class HoldLineFit:
     """Result of :func:`fit_hold_line` for one module.
@@ -258,6 +279,7 @@ def fit_hold_line(
     y_se: npt.ArrayLike,
     direction: npt.ArrayLike | None = None,
     eta_prior: tuple[float, float] | None = None,
+    hold_shifts: npt.ArrayLike | None = None,
 ) -> HoldLineFit:
     """Huber line through hold means with delete-one-hold jackknife errors (module docstring).
 
@@ -274,6 +296,10 @@ def fit_hold_line(
             corrected by eta d before the line is fitted, and the correction's uncertainty sd
             is propagated into the covariance (J J^T sd^2, J the fit's linear response to d).
             Without it (or without directions) a plain line is fitted.
+        hold_shifts: optional, shape (M, H) [y units]: per row, the hold means' shift for a
+            one-SE error of a parameter the fit does not see (J2; e.g. a module's loop width
+            under the play compensation); each adds (L u)(L u)^T to the covariance (NaN
+            entries count as 0).
     """
     xa = np.asarray(x, dtype=np.float64)
     ya = np.asarray(y, dtype=np.float64)
@@ -281,6 +307,11 @@ def fit_hold_line(
     da = np.zeros(xa.size) if direction is None else np.asarray(direction, dtype=np.float64)
     use = np.isfinite(xa) & np.isfinite(ya) & np.isfinite(da)
     xs, ys, ds = xa[use], ya[use], da[use]
+    shifts = (
+        np.zeros((0, int(use.sum())))
+        if hold_shifts is None
+        else np.nan_to_num(np.atleast_2d(np.asarray(hold_shifts, dtype=np.float64))[:, use])
+    )
     se_ok = sa[use][np.isfinite(sa[use])]
     floor = float(np.median(se_ok)) if se_ok.size else 0.0
     h = xs.size
@@ -309,12 +340,17 @@ def fit_hold_line(
     if not np.isfinite(theta).all():
         return HoldLineFit(float(beta[1]), float(beta[0]), nan, nan, nan, w, resid, h, eta)
     cov = weighted_jackknife(theta, beta, design, w) * small_sample_factor(h, p_count) ** 2
-    eta_se = float(np.sqrt(cov[2, 2])) if with_d else nan
+    eta_se = nan
+    response = linear_response(design, w)
     if prior is not None:
-        aw = design * w[:, None]
-        jac = -np.linalg.solve(design.T @ aw, aw.T @ ds)  # d beta / d eta
+        jac = -response @ ds  # d beta / d eta
         cov = cov + np.outer(jac, jac) * prior[1] ** 2
         eta_se = prior[1]
+    for u in shifts:  # (J2)
+        lu = response @ u
+        cov = cov + np.outer(lu, lu)
+    if with_d:
+        eta_se = float(np.sqrt(cov[2, 2]))
     return HoldLineFit(
         float(beta[1]),
         float(beta[0]),

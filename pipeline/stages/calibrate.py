@@ -60,7 +60,9 @@ from pipeline.config import Campaign, Processing, Ring, Vehicle
 from pipeline.errors import CalibrationError, StageError
 from pipeline.estimation import latency
 from pipeline.estimation.holds import Hold, HoldSearch, distinct_orientations, find_holds
+from pipeline.estimation.hysteresis_fit import compensated_counts
 from pipeline.io.contracts import read_ingest_table
+from pipeline.physics import hysteresis as hy
 from pipeline.physics.hold_fit import (
     HoldLineFit,
     HoldMeans,
@@ -418,6 +420,112 @@ def _structure_flags(
     return flags
 
 
+#: smallest step of the loop width's finite difference in :func:`width_shifts` [Pa]
+WIDTH_STEP_MIN_PA = 0.05
+
+
+def width_terms(timing: latency.TimingResult, ring: Ring) -> tuple[FloatArray, FloatArray]:
+    """Per module of ``ring``, the loop width step of (J2)'s finite difference and the
+    variance of the compensation's width error (K,) [Pa, Pa^2], both in the widths' own
+    pascals (those of the first linear slope, :func:`latency.sensor_keys` without a slope;
+    the JSON's width SE times the calibration's slope is the same dead band in counts).
+
+    An identified width w with SE se: the step is se (at least :data:`WIDTH_STEP_MIN_PA`)
+    and the variance se^2. A width not identified (compensated as 0) with an upper bound B:
+    the step is B and the variance B^2 / 12 (the width uniform on [0, B]), as in the forces'
+    budget. Neither: step 0 (no term)."""
+    step = np.zeros(ring.n_modules)
+    var = np.zeros(ring.n_modules)
+    for k in range(ring.n_modules):
+        keys = latency.sensor_keys(timing, ring.name, k + 1)
+        se = keys["hysteresis_width_se_pa"]
+        bound = keys["hysteresis_width_bound_pa"]
+        if keys["hysteresis_width_status"] == "identified" and se is not None:
+            step[k], var[k] = max(se, WIDTH_STEP_MIN_PA), se * se
+        elif bound is not None and bound > 0:
+            step[k], var[k] = bound, bound * bound / 12.0
+        elif se is not None and se > 0:
+            step[k], var[k] = max(se, WIDTH_STEP_MIN_PA), se * se
+    return step, var
+
+
+def width_shifts(
+    raw: IngestData,
+    timing: latency.TimingResult,
+    ring: Ring,
+    vehicle: Vehicle,
+    max_gap_s: float,
+    holds: tuple[Hold, ...],
+) -> FloatArray:
+    """The play compensation's error in the hold means (J2 of :mod:`pipeline.physics.hold_fit`),
+    shape (K, H) [counts]: per module k, u_h = (d ybar_h / d w_k) sigma_w,k, the shift of each
+    compensated hold mean for a one-sigma error of the module's loop width.
+
+    The derivative is a secant: the ring's counts as the calibration compensated them
+    (``raw``'s counts, rail codes out, the stirred ring mean out of an absolute ring, L6)
+    compensated again with every width moved by its step (:func:`width_terms`; one play for
+    all modules, each column is its own), the hold means of both differenced. An identified
+    width steps down as far as its SE allows (not below 0) and up by it; a width not
+    identified from 0 to its bound. A module whose play is engaged when it enters a hold
+    gets d ybar_h / d w = s d_h / 2 (d_h the approach direction, s the slope): the
+    direction column of the fit then takes all of it; inside the dead band it is less."""
+    fit = timing.widths.get(ring.name)
+    out = np.zeros((ring.n_modules, len(holds)))
+    if fit is None:
+        return out
+    step, var = width_terms(timing, ring)
+    if not np.any(step > 0):
+        return out
+    df = raw.rings[ring.name]
+    t_ns = df["t_ns"].to_numpy(np.int64)
+    cols = [f"m{k + 1}_counts" for k in range(ring.n_modules)]
+    counts = df[cols].to_numpy(np.float64)
+    rail = ring_rails(counts, ring)
+    base = np.where(rail, np.nan, counts)
+    if ring.absolute:
+        t_pose, g_pose, heights = latency.pose_track(raw.path, vehicle)
+        base = latency.without_stirred_mean(
+            ring, vehicle, t_ns.astype(np.float64), base, t_pose, g_pose, heights, max_gap_s
+        )
+    idx = np.full(t_ns.size, -1, dtype=np.int64)
+    for h, hold in enumerate(holds):
+        idx[(t_ns >= hold.t_start_ns) & (t_ns <= hold.t_end_ns)] = h
+    return compensation_shifts(
+        counts, base, rail, idx, len(holds), fit.width_pa, fit.slope, step, var
+    )
+
+
+def compensation_shifts(
+    counts: FloatArray,
+    base: FloatArray,
+    rail: BoolArray,
+    hold_index: IntArray,
+    n_holds: int,
+    width_pa: npt.ArrayLike,
+    slope: npt.ArrayLike,
+    step_pa: FloatArray,
+    var_pa2: FloatArray,
+) -> FloatArray:
+    """(J2)'s secant of :func:`width_shifts` (K, H) [counts]: ``counts`` (T, K) the ring's
+    readings, ``base`` (T, K) what the compensation runs on (rails NaN; an absolute ring's
+    stirred mean out), ``rail`` (T, K) the rail codes (out of the hold means), ``hold_index``
+    (T,) the hold of each sample (-1 none), the widths [Pa] and first slopes [counts/Pa]
+    the calibration compensated with, and :func:`width_terms`' steps and variances."""
+    w0 = np.nan_to_num(np.asarray(width_pa, dtype=np.float64))
+    lo = np.where(w0 > 0, np.maximum(w0 - step_pa, 0.0), w0)
+    hi = w0 + step_pa
+
+    def mean_of(width: FloatArray) -> FloatArray:
+        comp = compensated_counts(base, width, slope, hy.PLAY_WEIGHT, latency.SMOOTH_FULL)
+        y = np.where(rail, np.nan, np.where(np.isfinite(comp), comp, counts))
+        return np.array([hold_means(y[:, k], hold_index, n_holds).mean for k in range(y.shape[1])])
+
+    d_w = np.where(hi > lo, hi - lo, np.nan)
+    with np.errstate(invalid="ignore"):
+        g = (mean_of(hi) - mean_of(lo)) / d_w[:, None]  # d ybar / d w [counts / Pa]
+    return np.asarray(np.nan_to_num(g * np.sqrt(var_pa2)[:, None]), dtype=np.float64)
+
+
 def _fit_ring(
     data: IngestData,
     ring: Ring,
@@ -425,9 +533,12 @@ def _fit_ring(
     processing: Processing,
     holds: tuple[Hold, ...],
     t0_ns: int,
+    shifts: FloatArray | None = None,
 ) -> list[dict[str, Any]]:
-    """Fit every module of one ring; returns the sensor records of the JSON."""
+    """Fit every module of one ring; returns the sensor records of the JSON. ``shifts``
+    (K, H) [counts]: :func:`width_shifts` (None: no compensation term)."""
     s = hold_samples(data, ring, vehicle, holds)
+    u = np.zeros((ring.n_modules, len(holds))) if shifts is None else shifts
     direction = approach_directions(data, ring, vehicle, holds, s.hold_dp_s_pa)
     usable = np.isfinite(s.counts) & ~ring_rails(s.counts, ring)
     y = np.where(usable, s.counts, np.nan)
@@ -444,7 +555,7 @@ def _fit_ring(
     }
     means = [hold_means(y[k], s.hold_index, len(holds)) for k in range(ring.n_modules)]
     fits = [
-        fit_hold_line(s.hold_dp_s_pa[k], means[k].mean, means[k].se, direction[k])
+        fit_hold_line(s.hold_dp_s_pa[k], means[k].mean, means[k].se, direction[k], None, u[k])
         for k in range(ring.n_modules)
     ]
     healthy = [
@@ -456,7 +567,12 @@ def _fit_ring(
     for k in range(ring.n_modules):
         if not direction_identifiable(direction[k]):
             fits[k] = fit_hold_line(
-                s.hold_dp_s_pa[k], means[k].mean, means[k].se, direction[k], _counts(prior, fits[k])
+                s.hold_dp_s_pa[k],
+                means[k].mean,
+                means[k].se,
+                direction[k],
+                _counts(prior, fits[k]),
+                u[k],
             )
     out: list[dict[str, Any]] = []
     for k in range(ring.n_modules):
@@ -596,13 +712,15 @@ def calibrate(ingest_dir: str | Path, campaign: Campaign, name: str) -> dict[str
         [(h.t_start_ns, h.t_end_ns) for h in holds],
         proc.hold_settle_s,
     )
+    raw = data
     data = latency.with_compensated_counts(data, timing, vehicle)
     sensors: list[dict[str, Any]] = []
     for ring in vehicle.rings:
+        shifts = width_shifts(raw, timing, ring, vehicle, proc.max_gap_s, holds)
         sensors += [
             rec
             | latency.sensor_keys(timing, ring.name, int(rec["module"]), rec["slope_counts_per_pa"])
-            for rec in _fit_ring(data, ring, vehicle, proc, holds, t0)
+            for rec in _fit_ring(data, ring, vehicle, proc, holds, t0, shifts)
         ]
     good = [s["r2"] for s in sensors if not s["failed"] and s["r2"] is not None]
     return {

@@ -200,3 +200,26 @@ def test_the_fit_median_is_np_median_bit_for_bit(values: list[float]) -> None:
     v = np.array(values)
     assert _median(v) == float(np.median(v))
     assert np.isnan(_median(np.append(v, np.nan)))
+
+
+def test_absolute_ring_holds_slope_se_is_not_inflated_by_their_leverage() -> None:
+    """The hold design of an absolute ring (issue 29: the absolute realistic campaign's cal-1
+    ring 1 module 3, seven holds at seven depths whose heads span 4.4 kPa, directions
+    alternating, so the eta column is fitted): its leverages reach 0.81, where the ordinary
+    jackknife (HC3-like) multiplies a hold's share of the variance by 1 / (1 - l) = 5. On
+    1500 calibrations with equal hold scatter it stated slope SEs 2.40 times the rms error
+    (+-1 se 0.86; on the campaign itself 0.52 / 0.44 % against errors of 0.13 / 0.19 %);
+    the weighted form (J1) 1.42, which is the t_4 factor 1.43 and no more (+-1 se 0.73)."""
+    x = np.array([-396.0, 2245.0, -1915.0, 651.0, -2168.0, 1442.0, 141.0]) + 500.0
+    d = np.array([0.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
+    assert leverages(np.column_stack([np.ones(7), x, d]), np.ones(7)).max() > 0.8
+    rng = np.random.default_rng(5)
+    err, se = [], []
+    for _ in range(1500):
+        f = fit_hold_line(x, 1e5 + x + rng.normal(0.0, 3.0, 7), np.full(7, 3.0), d)
+        err.append(f.slope - 1.0)
+        se.append(f.slope_se)
+    e, s = np.array(err), np.array(se)
+    ratio = float(np.sqrt(np.mean(s**2) / np.mean(e**2)))
+    assert ratio < 1.15 * small_sample_factor(7, 3), ratio
+    assert 0.64 <= float(np.mean(np.abs(e) < s)) <= 0.80

@@ -15,7 +15,11 @@ from click.testing import CliRunner
 from pipeline.cli import main
 from pipeline.config import load_campaign
 from pipeline.errors import CalibrationError
-from pipeline.stages.calibrate import calibrate
+from pipeline.estimation import latency
+from pipeline.estimation.hysteresis_fit import compensated_counts
+from pipeline.physics import hysteresis as hy
+from pipeline.physics.hold_fit import fit_hold_line, hold_means
+from pipeline.stages.calibrate import DIRECTION_DELTA_PA, calibrate, compensation_shifts
 
 #: Accuracy target of issue 5 (checked on the example campaign by the lead).
 SLOPE_REL_TOL = 0.005
@@ -233,3 +237,84 @@ def test_pressure_unit_rings_fit_in_their_unit_with_pa_keys(
         assert s["slope_pa_per_pa"] == pytest.approx(100 * s["slope_counts_per_pa"])
         assert abs(s["slope_pa_per_pa"] / gain - 1) < SLOPE_REL_TOL
         assert abs(s["offset_pa"] - offset) < OFFSET_TOL_COUNTS / nominal
+
+
+def _play_campaign(rng: np.random.Generator, n: int, slope: float = 2.0) -> tuple[np.ndarray, ...]:
+    """``n`` one-module calibrations in columns: seven holds at random static dP levels
+    (the first the relaxed start at 0 Pa), 6 s holds at 50 Hz of which the last 4 s are
+    used, 1 s ramps between them, true loop widths of 60-150 Pa (play weight 1/2), a
+    hold-level scatter of 1 count and 1 count of white noise; counts = 2000 + slope m."""
+    n_h, n_hold, n_ramp = 7, 300, 50
+    levels = rng.uniform(-600.0, 600.0, (n_h, n))
+    levels[0] = 0.0
+    x_parts, i_parts = [], []
+    for h in range(n_h):
+        if h:
+            x_parts.append(np.linspace(levels[h - 1], levels[h], n_ramp + 2)[1:-1])
+            i_parts.append(np.full(n_ramp, -1))
+        x_parts.append(np.repeat(levels[h][None, :], n_hold, axis=0))
+        i_parts.append(np.r_[np.full(100, -1), np.full(n_hold - 100, h)])
+    x, idx = np.concatenate(x_parts), np.concatenate(i_parts)
+    w_true = rng.uniform(60.0, 150.0, n)
+    scatter = rng.normal(0.0, 1.0, (n_h, n))
+    y = 2000.0 + slope * hy.reading(x, w_true, hy.PLAY_WEIGHT) + rng.normal(0.0, 1.0, x.shape)
+    y += np.where(idx[:, None] >= 0, scatter[np.maximum(idx, 0)], 0.0)
+    direction = np.zeros((n_h, n))
+    for h in range(1, n_h):  # the 10 Pa rule of approach_directions along the ramps
+        step = levels[h] - levels[h - 1]
+        direction[h] = np.where(np.abs(step) > DIRECTION_DELTA_PA, np.sign(step), direction[h - 1])
+    return levels, y, idx, w_true, direction
+
+
+def test_the_play_compensations_error_enters_the_slope_and_offset_se() -> None:
+    """A Monte Carlo of 200 calibrations whose loop widths are mis-set by a known spread
+    (N(0, 6 Pa) around the true 60-150 Pa): the counts compensated with the wrong width, the
+    hold line fitted with its direction column. Where a rotation moves the module by less
+    than the width the play is not engaged as the direction says, the width error is not
+    the direction column's and the hold jackknife cannot see it (common to all holds):
+    without (J2) the slope's +-2 se held 0.84 (measured, 300 calibrations: +-1 se 0.56);
+    with the compensation's term from :func:`compensation_shifts` 0.95 (0.70)."""
+    rng = np.random.default_rng(3)
+    n, sigma_w, slope = 200, 6.0, 2.0
+    levels, y, idx, w_true, direction = _play_campaign(rng, n, slope)
+    w_hat = w_true + rng.normal(0.0, sigma_w, n)
+    s = np.full(n, slope)
+    comp = compensated_counts(y, w_hat, s, hy.PLAY_WEIGHT, latency.SMOOTH_FULL)
+    steps, var = np.full(n, sigma_w), np.full(n, sigma_w**2)
+    u = compensation_shifts(y, y, np.zeros(y.shape, bool), idx, 7, w_hat, s, steps, var)
+    z = []
+    for k in range(n):
+        m = hold_means(comp[:, k], idx, 7)
+        for shifts in (None, u[k][None, :]):
+            f = fit_hold_line(levels[:, k], m.mean, m.se, direction[:, k], None, shifts)
+            z.append([(f.slope - slope) / f.slope_se, (f.offset - 2000.0) / f.offset_se])
+    az = np.abs(np.array(z)).reshape(n, 2, 2)  # calibration, without/with, slope/offset
+    c1, c2 = (az < 1).mean(axis=0), (az < 2).mean(axis=0)
+    assert c2[0, 0] < 0.90, (c1, c2)  # without (J2) the slope is over-confident
+    assert 0.91 <= c2[1, 0] <= 0.98 and 0.60 <= c1[1, 0] <= 0.78, (c1, c2)
+    assert 0.91 <= c2[1, 1] <= 0.99, (c1, c2)
+
+
+def test_compensation_shifts_are_the_directions_where_the_play_is_engaged() -> None:
+    """Every rotation far larger than the width: each compensated hold mean moves by
+    s d_h / 2 per Pa of width (the play engaged, (H4) with weight 1/2), the relaxed start
+    not at all, so the shift is the direction column and the line's slope takes none of it."""
+    n_h = 5
+    levels = np.array([0.0, 500.0, -400.0, 450.0, -500.0])
+    ramps = [np.linspace(a, b, 100) for a, b in zip(levels[:-1], levels[1:], strict=True)]
+    x = np.concatenate([np.full(200, levels[0])] + [np.r_[r, np.full(200, r[-1])] for r in ramps])
+    idx = np.concatenate(
+        [np.full(200, 0)] + [np.r_[np.full(150, -1), np.full(150, h)] for h in range(1, n_h)]
+    )
+    x = x[:, None]
+    y = 2000.0 + 2.0 * hy.reading(x, [40.0], hy.PLAY_WEIGHT)
+    one = np.ones(1)
+    u = compensation_shifts(y, y, np.zeros(y.shape, bool), idx, n_h, [40.0], 2.0 * one, one, one)
+    assert u[0] == pytest.approx([0.0, 1.0, -1.0, 1.0, -1.0], abs=1e-9)
+    ybar = hold_means(y[:, 0], idx, n_h).mean
+    f = fit_hold_line(levels, ybar, np.ones(n_h), direction=[0, 1, -1, 1, -1], hold_shifts=u)
+    # noiseless: the jackknife gives ~0, and the eta column takes all of the width's term
+    assert f.slope_se < 1e-9 and f.offset_se < 1e-6
+    assert f.hysteresis_se == pytest.approx(1.0, rel=1e-6)
+    plain = fit_hold_line(levels, ybar, np.ones(n_h), hold_shifts=u)  # no direction column
+    assert plain.offset_se > 0.1
