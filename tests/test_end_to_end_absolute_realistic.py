@@ -91,12 +91,13 @@ def test_band_holds_at_least_85_percent(run: tuple[Path, Campaign]) -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="measured (seed 0, after the stirred a_0 is out of the calibration, L6): the band "
-    "holds 100 % of every trial's samples (bar 99 %): the stated F_y SE is 0.38-0.66 N rms "
-    "against errors of 0.15-0.23 N; in pid-high-1's budget (0.46 N) the calibration gives "
-    "0.27 N (slope SEs 0.44-0.52 % rms against errors of 0.13-0.19 % rms), the width bounds "
-    "of the modules' absent play 0.26 N, the clock SE (0.6-1.0 ms) 0.20 N; with no bounds "
-    "(each width's SE alone) the band still holds 99.7-100 %",
+    reason="measured (seed 0, after the stirred a_0 is out of the calibration, L6, and with the "
+    "weighted hold jackknife J1 and the compensation term J2): the band holds 99.9-100 % of "
+    "every trial's samples (bar 99 %); in pid-high-1's budget (0.39 N, 0.46 N before J1) the "
+    "calibration gives 0.14 N (0.27 N before: slope SEs 0.23-0.25 % rms, were 0.44-0.52 %, "
+    "against errors of 0.13-0.19 % rms), the width bounds of the modules' absent play "
+    "0.26 N, the clock SE (0.6-1.0 ms) 0.20 N; the low trials 0.33-0.43 N, of which the "
+    "calibration 0.05 N and the width bounds 0.28-0.30 N",
 )
 def test_band_holds_at_most_99_percent(run: tuple[Path, Campaign]) -> None:
     shares = _per_trial(*run)

@@ -17,9 +17,12 @@ Method (Supp. Methods, "Lateral Line Sensor Calibration"; docs/conventions.md):
    sensors"); the offset absorbs the atmosphere and the water above the mocap origin.
 3. The hold is the unit (:mod:`pipeline.physics.hold_fit`): counts = offset + slope dP_s is
    fitted through the per-hold means by Huber's M-estimator, with standard errors and the
-   slope-offset covariance from the delete-one-hold jackknife (small-sample factor), since the
-   samples of one hold are strongly correlated. R^2, the residual RMS in counts and in Pa
-   (= counts / slope) and n_samples are those of the samples about that line.
+   slope-offset covariance from the weighted delete-one-hold jackknife (J1, small-sample
+   factor), since the samples of one hold are strongly correlated, plus the play
+   compensation's own error (J2, :func:`width_shifts`: the hold means' sensitivity to each
+   module's loop width times the width's SE, or its bound's B^2 / 12 when not identified).
+   R^2, the residual RMS in counts and in Pa (= counts / slope) and n_samples are those of
+   the samples about that line.
 
 Flags (plain words, per module): R^2 below ``processing.r2_threshold``; slope outside
 ``processing.slope_band_counts_per_pa``; a down-weighted (outlying) hold; hold residuals that
