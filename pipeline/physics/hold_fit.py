@@ -16,15 +16,24 @@ floored at the median hold-mean SE so that a near-perfect fit does not down-weig
 their noise alone: one hold disturbed by an unsettled flow or a grip on the hull is
 down-weighted instead of tilting the line.
 
-Standard errors and covariance of (slope, offset) come from the delete-one-hold jackknife
-(Efron & Stein 1981; Shao & Tu 1995, *The Jackknife and Bootstrap*, Sect. 2.1):
+Standard errors and covariance of (slope, offset) come from Wu's weighted delete-one-hold
+jackknife (Wu 1986, *Ann. Statist.* 14, 1261-1295; Shao & Tu 1995, *The Jackknife and
+Bootstrap*, ch. 7):
 
-    theta_(-h) = fit without hold h,  thetabar = mean_h theta_(-h),
-    Cov = (H - 1) / H sum_h (theta_(-h) - thetabar)(theta_(-h) - thetabar)^T,
+    theta_(-h) = fit without hold h,  theta = the fit of all H holds,
+    l_h = w_h a_h^T (A^T W A)^-1 a_h   (the leverage of hold h, a_h its row of the design,
+                                        w_h its Huber weight),
+    Cov_J = sum_h (1 - l_h) (theta_(-h) - theta)(theta_(-h) - theta)^T,            (J1)
 
-which needs no model of how the holds scatter (it sees hold-to-hold scatter whatever its cause)
-and for an ordinary least-squares line equals a heteroscedasticity-consistent (HC3-like)
-sandwich estimate. With H holds it has about H - 2 degrees of freedom, so the interval
+which needs no model of how the holds scatter (it sees hold-to-hold scatter whatever its cause).
+For a least-squares line theta - theta_(-h) = L_h e_h / (1 - l_h) (L_h the column of the
+estimator's matrix, e_h the residual), so (J1) is the HC2 sandwich sum_h L_h L_h^T e_h^2 /
+(1 - l_h), unbiased when the holds scatter alike since E e_h^2 = (1 - l_h) sigma^2. The
+ordinary jackknife, (H - 1) / H sum_h (theta_(-h) - thetabar)^2, is the HC3 form sum_h L_h^2
+e_h^2 / (1 - l_h)^2 less a small term: with seven holds and a leverage of 2/7 to 3/7 per hold
+it overstated the variance by a factor of about 1 / (1 - l) (docs/calibration.md, item 4:
+the offset's +-1 se held 0.88-0.94 of the truths of the validation ensemble before). With H
+holds (J1) has about H - 2 degrees of freedom, so the interval
 +-2 se_J covers the truth less often than the normal 95.45 % (about 90 % for seven holds:
 the standard error is itself estimated from few holds). The stated standard errors are
 therefore the small-sample (Student-t) ones,
@@ -34,6 +43,18 @@ therefore the small-sample (Student-t) ones,
 so that +-2 se is the 95.45 % interval (factor 1.32 for seven holds, 1.11 for twelve; no
 tuning: the factor follows from H alone). ``tests/physics/test_hold_fit.py`` checks the
 coverage by Monte Carlo with hold-level scatter, where per-sample OLS errors cover ~17 %.
+
+An error common to every hold of a module, such as the play compensation's (a loop width
+set wrong moves each compensated hold mean by its own amount, the same in every refit), is
+invisible to any delete-one-hold scheme. A parameter q that the hold means depend on but the
+line does not fit enters as its own term,
+
+    Cov += (L u)(L u)^T,      L = (A^T W A)^-1 A^T W,      u_h = (d ybar_h / d q) se(q),   (J2)
+
+L the converged Huber fit's linear response to the hold means (its weights held) and u the
+hold means' shift for a one-SE error of q (``hold_shifts``); the eta prior's term below has
+the same form with u = -d sd. (J2) is added after the small-sample factor: se(q) is not
+estimated from the holds.
 """
 
 from __future__ import annotations
@@ -185,6 +206,36 @@ def small_sample_factor(n_holds: int, n_params: int = 2) -> float:
     return quantiles.t_ppf(quantiles.norm_cdf(2.0), df) / 2.0
 
 
+def leverages(design: npt.ArrayLike, weights: npt.ArrayLike) -> FloatArray:
+    """l_h = w_h a_h^T (A^T W A)^-1 a_h of each row of ``design`` (H, P) with ``weights`` (H,)
+    (the diagonal of the weighted hat matrix; they sum to P)."""
+    a = np.asarray(design, dtype=np.float64)
+    w = np.asarray(weights, dtype=np.float64)
+    m = np.linalg.solve(a.T @ (a * w[:, None]), a.T)  # (P, H)
+    lev: FloatArray = w * np.einsum("hp,ph->h", a, m)
+    return lev
+
+
+def weighted_jackknife(
+    theta: npt.ArrayLike, beta: npt.ArrayLike, design: npt.ArrayLike, weights: npt.ArrayLike
+) -> FloatArray:
+    """Wu's weighted delete-one covariance (J1) [parameter units^2]: ``theta`` (H, P) the
+    delete-one fits, ``beta`` (P,) the full fit, ``design`` (H, P) and ``weights`` (H,) of it."""
+    lev = np.clip(leverages(design, weights), 0.0, 1.0)
+    d = np.asarray(theta, dtype=np.float64) - np.asarray(beta, dtype=np.float64)
+    cov: FloatArray = (d * (1.0 - lev)[:, None]).T @ d
+    return cov
+
+
+def linear_response(design: npt.ArrayLike, weights: npt.ArrayLike) -> FloatArray:
+    """L = (A^T W A)^-1 A^T W, shape (P, H): the weighted least-squares fit's response to its
+    ordinates (``design`` A (H, P), ``weights`` W (H,), held), as (J2) uses it."""
+    a = np.asarray(design, dtype=np.float64)
+    aw = a * np.asarray(weights, dtype=np.float64)[:, None]
+    out: FloatArray = np.asarray(np.linalg.solve(a.T @ aw, aw.T), dtype=np.float64)
+    return out
+
+
 @dataclass(frozen=True)
 class HoldLineFit:
     """Result of :func:`fit_hold_line` for one module.
@@ -192,7 +243,8 @@ class HoldLineFit:
     Attributes:
         slope: [y / x units].
         offset: [y units].
-        slope_se: standard error of the slope (jackknife, small-sample; NaN with < 3 holds).
+        slope_se: standard error of the slope (weighted jackknife (J1), small-sample; NaN
+            with < 3 holds).
         offset_se: standard error of the offset (same).
         slope_offset_cov: covariance of slope and offset (same) [y^2 / x units].
         weights: Huber weight of each hold used, shape (H_used,).
@@ -227,6 +279,7 @@ def fit_hold_line(
     y_se: npt.ArrayLike,
     direction: npt.ArrayLike | None = None,
     eta_prior: tuple[float, float] | None = None,
+    hold_shifts: npt.ArrayLike | None = None,
 ) -> HoldLineFit:
     """Huber line through hold means with delete-one-hold jackknife errors (module docstring).
 
@@ -243,6 +296,10 @@ def fit_hold_line(
             corrected by eta d before the line is fitted, and the correction's uncertainty sd
             is propagated into the covariance (J J^T sd^2, J the fit's linear response to d).
             Without it (or without directions) a plain line is fitted.
+        hold_shifts: optional, shape (M, H) [y units]: per row, the hold means' shift for a
+            one-SE error of a parameter the fit does not see (J2; e.g. a module's loop width
+            under the play compensation); each adds (L u)(L u)^T to the covariance (NaN
+            entries count as 0).
     """
     xa = np.asarray(x, dtype=np.float64)
     ya = np.asarray(y, dtype=np.float64)
@@ -250,6 +307,11 @@ def fit_hold_line(
     da = np.zeros(xa.size) if direction is None else np.asarray(direction, dtype=np.float64)
     use = np.isfinite(xa) & np.isfinite(ya) & np.isfinite(da)
     xs, ys, ds = xa[use], ya[use], da[use]
+    shifts = (
+        np.zeros((0, int(use.sum())))
+        if hold_shifts is None
+        else np.nan_to_num(np.atleast_2d(np.asarray(hold_shifts, dtype=np.float64))[:, use])
+    )
     se_ok = sa[use][np.isfinite(sa[use])]
     floor = float(np.median(se_ok)) if se_ok.size else 0.0
     h = xs.size
@@ -277,14 +339,18 @@ def fit_hold_line(
         theta[i] = huber_fit(design[keep], ys[keep], floor)[0]
     if not np.isfinite(theta).all():
         return HoldLineFit(float(beta[1]), float(beta[0]), nan, nan, nan, w, resid, h, eta)
-    d = theta - theta.mean(axis=0)
-    cov = (h - 1) / h * (d.T @ d) * small_sample_factor(h, p_count) ** 2
-    eta_se = float(np.sqrt(cov[2, 2])) if with_d else nan
+    cov = weighted_jackknife(theta, beta, design, w) * small_sample_factor(h, p_count) ** 2
+    eta_se = nan
+    response = linear_response(design, w)
     if prior is not None:
-        aw = design * w[:, None]
-        jac = -np.linalg.solve(design.T @ aw, aw.T @ ds)  # d beta / d eta
+        jac = -response @ ds  # d beta / d eta
         cov = cov + np.outer(jac, jac) * prior[1] ** 2
         eta_se = prior[1]
+    for u in shifts:  # (J2)
+        lu = response @ u
+        cov = cov + np.outer(lu, lu)
+    if with_d:
+        eta_se = float(np.sqrt(cov[2, 2]))
     return HoldLineFit(
         float(beta[1]),
         float(beta[0]),
