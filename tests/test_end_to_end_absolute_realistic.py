@@ -97,9 +97,34 @@ def test_band_holds_at_least_85_percent(run: tuple[Path, Campaign]) -> None:
     "every trial's samples (bar 99 %); in pid-high-1's budget (0.39 N, 0.46 N before J1) the "
     "calibration gives 0.14 N (0.27 N before: slope SEs 0.23-0.25 % rms, were 0.44-0.52 %, "
     "against errors of 0.13-0.19 % rms), the width bounds of the modules' absent play "
-    "0.26 N, the clock SE (0.6-1.0 ms; 0.63 and 0.91 ms with L3'', docs/calibration.md) 0.20 N; the low trials 0.33-0.43 N, of which the "
+    "0.26 N, the clock SE (0.6-1.0 ms; 0.63 and 0.91 ms with L3'', docs/calibration.md) "
+    "0.20 N; the low trials 0.33-0.43 N, of which the "
     "calibration 0.05 N and the width bounds 0.28-0.30 N",
 )
 def test_band_holds_at_most_99_percent(run: tuple[Path, Campaign]) -> None:
     shares = _per_trial(*run)
     assert all(v[1] <= 0.99 for v in shares.values()), shares
+
+
+def test_an_absent_plays_bound_is_one_adc_count_above_its_raw_width(
+    run: tuple[Path, Campaign],
+) -> None:
+    """The bound of a width not identified starts at the sample fit's resolution, one ADC
+    count (1 / |slope| Pa, W5 in docs/calibration.md), not at the hold-mean grid's 5 Pa step:
+    this campaign's modules have no play, so every bound is at most max(raw, 1 count) + 2 se
+    and below 5 Pa + 2 se (measured 1.6-4.1 Pa; 5.6-8.1 Pa with the grid step)."""
+    root, c = run
+    below_grid = 0
+    for cal in c.calibrations:
+        sensors = json.loads((root / "processed" / "calibration" / f"{cal.name}.json").read_text())[
+            "sensors"
+        ]
+        for s in sensors:
+            if s["failed"] or s["hysteresis_width_status"] != "not identified":
+                continue
+            one_count = 1.0 / abs(s["slope_counts_per_pa"])
+            se = s["hysteresis_width_se_pa"] or 0.0
+            bound = s["hysteresis_width_bound_pa"]
+            assert bound >= one_count + 2.0 * se - 1e-9, (cal.name, s["ring"], s["module"])
+            below_grid += bound < 5.0 + 2.0 * se
+    assert below_grid > 0

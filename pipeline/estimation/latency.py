@@ -1169,7 +1169,11 @@ def calibrate_timing(
     for ring, _t_ns, counts in full:
         w, w_se = widths[ring.name]
         raw = raw_widths.get(ring.name, np.full(w.shape, np.nan))
-        fits[ring.name] = WidthFit(w, w_se, slopes[ring.name], width_bound(w, w_se, raw))
+        # the bound's floor: the sample fit's resolution, one ADC count (W5, docs/calibration.md)
+        floor = 1.0 / np.abs(slopes[ring.name])
+        fits[ring.name] = WidthFit(
+            w, w_se, slopes[ring.name], width_bound(w, w_se, raw, floor_pa=floor)
+        )
         comp[ring.name] = compensated_counts(
             counts, np.nan_to_num(w), slopes[ring.name], hy.PLAY_WEIGHT, SMOOTH_FULL
         )
