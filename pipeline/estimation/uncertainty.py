@@ -62,7 +62,9 @@ from pipeline.physics.uncertainty import (
     quiet_covariance,
     spacing_histogram,
     stamp_jitter_s,
+    walk_cap,
     walk_variance,
+    window_diffusion,
 )
 
 FloatArray = npt.NDArray[np.float64]
@@ -234,6 +236,7 @@ def force_uncertainty(
     n_quiet: list[FloatArray] = []
     n_after: list[FloatArray] = []
     drift_pa: list[FloatArray] = []
+    walk_d: list[tuple[float, float]] = []  # (U8'): each ring's windows' own diffusion, SE
     jitter_s: list[FloatArray] = []
     jitter_group: list[IntArray] = []
     use_after = after is not None and proc.drift_correction == "linear"
@@ -337,6 +340,8 @@ def force_uncertainty(
         in_after = np.zeros(t_r.size, dtype=bool)
         if use_after and after is not None:
             in_after = (t_r >= after.window_ns[0]) & (t_r <= after.window_ns[1])
+            windows = [(dyn[inq], valid[inq]), (dyn[in_after], valid[in_after])]
+            walk_d.append(window_diffusion(windows, _median_step(t_r) * 1e-9))
         for k in range(ring.n_modules):
             s_q = state[use_q[:, k], k]
             s_a = state[in_after & valid[:, k], k]
@@ -382,10 +387,14 @@ def force_uncertainty(
         start = 0
         with np.errstate(invalid="ignore", divide="ignore"):
             v_b, v_a = np.diag(sigma) / n_q_all, np.diag(sigma) / n_a_all
-        for ring, d in zip(v.rings, drift_pa, strict=True):
+        span_s = (t_a - t_b) * 1e-9
+        for ring, d, (diff, diff_se) in zip(v.rings, drift_pa, walk_d, strict=True):
             own = slice(start, start + ring.n_modules)
             start += ring.n_modules
-            walk[own] = walk_variance(d, v_b[own], v_a[own], lengths)
+            # (U8'): the drifts read as a walk, but never beyond what the windows' own
+            # wander allows (a ramp's drift, removed by the line, has none)
+            cap = walk_cap(diff, diff_se, span_s)
+            walk[own] = min(walk_variance(d, v_b[own], v_a[own], lengths), cap)
         lam = (t_ref.astype(np.float64) - t_b) / (t_a - t_b)
         drift_kw = {
             "drift_frac": lam,

@@ -107,6 +107,7 @@ Units: pressures [Pa], forces [N], times [s].
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -747,6 +748,70 @@ def walk_variance(
     if not ok.any():
         return 0.0
     return float(np.mean(np.clip(excess[ok], 0.0, None))) / (1.0 - sum(lengths) / 6.0)
+
+
+#: batches per quiet window and largest lag of :func:`window_diffusion`'s variogram (U8')
+WALK_BATCHES = 10
+WALK_MAX_LAG = 5
+
+
+def window_diffusion(
+    windows: Sequence[tuple[npt.ArrayLike, npt.ArrayLike]],
+    dt_s: float,
+    n_batches: int = WALK_BATCHES,
+    max_lag: int = WALK_MAX_LAG,
+) -> tuple[float, float]:
+    """The zeros' diffusion D [Pa^2/s] seen inside the quiet windows, and its standard error
+    (U8'): what tells a walk from a ramp, which two windows' means cannot.
+
+    Each module's valid readings of one window are split into ``n_batches`` contiguous
+    batches of length tau; for a random walk of diffusion D (Var = D t) the batch means m_j
+    have ``Var(m_{j+L} - m_j) = c + D tau (L - 1/3)`` for L >= 1 (the walk's covariance
+    D min(s, u) averaged over two batches L tau apart), c = 2 var(noise mean), whatever the
+    noise's correlation within a batch. A linear drift rho adds (rho tau L)^2 only, a few
+    1e-3 Pa^2 for the rates a quiet window holds. The least-squares slope in L - 1/3 of the
+    lag's mean squared difference (lags 1..``max_lag``) over tau is one estimate of D per
+    module and window; their mean is D and their spread over sqrt(count) its SE (NaN with
+    fewer than two estimates).
+
+    Args:
+        windows: (readings (n, K) [Pa], valid (n, K)) of each window (a ring's quiet window,
+            the one after the disturbance).
+        dt_s: sample spacing [s].
+        n_batches: batches per module and window.
+        max_lag: largest lag L of the fit (below ``n_batches``).
+    """
+    est: list[float] = []
+    lags = np.arange(1, min(max_lag, n_batches - 1) + 1)
+    x = lags - 1.0 / 3.0
+    for dp, ok in windows:
+        d = np.asarray(dp, dtype=np.float64)
+        use = np.asarray(ok, dtype=bool) & np.isfinite(d)
+        for k in range(d.shape[1]):
+            v = d[use[:, k], k]
+            if v.size < 2 * n_batches or lags.size < 2:
+                continue
+            tau = v.size * dt_s / n_batches
+            m = np.array([b.mean() for b in np.array_split(v, n_batches)])
+            g = np.array([np.mean((m[lag:] - m[:-lag]) ** 2) for lag in lags])
+            slope = float(np.polyfit(x, g, 1)[0])
+            est.append(slope / tau)
+    if len(est) < 2:
+        return math.nan, math.nan
+    e = np.asarray(est)
+    return float(e.mean()), float(e.std(ddof=1) / math.sqrt(e.size))
+
+
+def walk_cap(diffusion: float, se: float, span_s: float, k: float = 1.0) -> float:
+    """Upper bound on D T [Pa^2] from the windows' own diffusion (U8'): (D + k se)^+ T, the
+    one-sided 84 % bound for k = 1 (inf where the windows could not say: the drifts' value,
+    :func:`walk_variance`, stands). k = 1, not 2: on a walk the cap then binds no more often
+    than the drifts' own chance error (``tests/physics/test_uncertainty_walk_cap.py``: the
+    trial mean's +-2 SE 0.905 capped, 0.91 not), while k = 2 leaves a ramp's trial mean at a z
+    spread of 0.29 (k = 1: 0.50, uncapped 0.14)."""
+    if not (math.isfinite(diffusion) and math.isfinite(se)):
+        return math.inf
+    return max(diffusion + k * se, 0.0) * span_s
 
 
 def drift_shape(lam: npt.ArrayLike, lengths: tuple[float, float]) -> FloatArray:
