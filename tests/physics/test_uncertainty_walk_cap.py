@@ -45,8 +45,8 @@ def _through_windows(zero: np.ndarray, rng: np.random.Generator) -> dict[str, np
     """Readings zero + noise, offset line through the windows' means (estimation/dynamic.py):
     the offset's error, the drifts and the dynamic pressure (reading - line) in the windows."""
     reading = zero + rng.normal(0.0, SIGMA, zero.shape)
-    inb = (T >= BEFORE[0]) & (T <= BEFORE[1])
-    ina = (T >= AFTER[0]) & (T <= AFTER[1])
+    inb = (BEFORE[0] <= T) & (BEFORE[1] >= T)
+    ina = (AFTER[0] <= T) & (AFTER[1] >= T)
     o_b, o_a = reading[:, inb].mean(axis=1), reading[:, ina].mean(axis=1)
     lam = (T - np.mean(BEFORE)) / (np.mean(AFTER) - np.mean(BEFORE))
     line = o_b[:, None, :] + lam[None, :, None] * (o_a - o_b)[:, None, :]
@@ -84,7 +84,9 @@ def _stated_mean_se(out: dict[str, np.ndarray], i: int, wy: np.ndarray, cap: boo
     n_b, n_a = float(inb.sum()), float(ina.sum())
     span = np.mean(AFTER) - np.mean(BEFORE)
     lengths = ((BEFORE[1] - BEFORE[0]) / span, (AFTER[1] - AFTER[0]) / span)
-    dt = walk_variance(out["drift"][i], np.full(6, SIGMA**2 / n_b), np.full(6, SIGMA**2 / n_a), lengths)
+    dt = walk_variance(
+        out["drift"][i], np.full(6, SIGMA**2 / n_b), np.full(6, SIGMA**2 / n_a), lengths
+    )
     if cap:
         wins = [(out["dyn"][i, m], np.ones((int(m.sum()), 6), bool)) for m in (inb, ina)]
         d_hat, se = window_diffusion(wins, 1 / FS)
@@ -104,7 +106,7 @@ def _stated_mean_se(out: dict[str, np.ndarray], i: int, wy: np.ndarray, cap: boo
     )
     var = force_variance(wy, model)
     assert var.drift is not None
-    sel = (T > BEFORE[1]) & (T < AFTER[0])
+    sel = (BEFORE[1] < T) & (AFTER[0] > T)
     rows = np.flatnonzero(sel)
     sens = constant_sensitivities(wy, model, rows)
     slow = var.drift[sel] * bridge_remainder(lam[sel])
@@ -121,7 +123,7 @@ def test_trial_mean_of_a_ramp_is_not_read_as_a_walk_and_a_walk_still_is() -> Non
     six-module estimate of D T is itself a chance quantity)."""
     rng = np.random.default_rng(9)
     wy, _ = force_weights(np.ones((T.size, 6), bool), GAMMA, ALPHA, 3, 3, "observable", 0.1, 0.56)
-    sel = (T > BEFORE[1]) & (T < AFTER[0])
+    sel = (BEFORE[1] < T) & (AFTER[0] > T)
     for kind in ("ramp", "walk"):
         n = 200
         zero = _walk(rng, n, 6, 0.1) if kind == "walk" else _ramp(rng, n, 6, 0.043)
