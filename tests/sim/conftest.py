@@ -49,13 +49,12 @@ def campaign_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def real_campaign_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Raw folder with the short campaign, realistic (tank imperfections on)."""
-    return shared_path(
-        tmp_path_factory,
-        "sim-realistic",
-        lambda out: write_campaign(short_campaign(clean=False), out, SEED),
-    )
+def real_campaign_dir(short_example_raw: Path) -> Path:
+    """Raw folder with the short campaign, realistic (tank imperfections on): the session's
+    short example (tests/conftest.py ``short_example_raw``: ``short_campaign(clean=False)``
+    as ``llpipe synth`` writes it, seed 0), which other files build anyway, instead of one of
+    its own."""
+    return short_example_raw
 
 
 @pytest.fixture(scope="session")
