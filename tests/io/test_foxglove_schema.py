@@ -19,16 +19,15 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import pytest
 from mcap.reader import make_reader
+from sim_campaigns import ros2_tiny
 
 from pipeline.io.foxglove import FRAME_TRANSFORM, POSE_IN_FRAME
 from pipeline.io.mcap_write import JSON_SCHEMAS
-from pipeline.sim.campaign import default_campaign, write_campaign
 from pipeline.stages import export_mcap as em
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "stages"))
@@ -203,22 +202,14 @@ def _file_schemas(path: Path) -> dict[str, tuple[str, dict[str, Any]]]:
     return out
 
 
-def _tiny_raw(tmp_path: Path, encoding: str) -> Path:
-    spec = default_campaign(duration_scale=0.1, repeats=1)
-    spec = replace(
-        spec,
-        calibrations=spec.calibrations[:1],
-        trials=tuple(t for t in spec.trials if t.name == "llff-low-fail"),
-    )
-    out = tmp_path / encoding
-    write_campaign(spec, out, seed=7, encoding=encoding)
-    return out
-
-
-def test_example_campaign_logs_are_foxglove_parsable(tmp_path: Path) -> None:
-    raw = _tiny_raw(tmp_path, "json")
-    logs = sorted(raw.rglob("*.mcap"))
-    assert len(logs) == 2
+def test_example_campaign_logs_are_foxglove_parsable(
+    short_example_raw: Path, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    """Every log of the session's short example (JSON: both calibrations and every kind of
+    trial); the simulator tests' tiny ROS 2 campaign (a calibration and the LLFF trial with a
+    failing module), both built once per test run for the files that read them."""
+    logs = sorted(short_example_raw.rglob("*.mcap"))
+    assert len(logs) == 9
     seen = set()
     for log in logs:
         for topic, (name, schema) in _file_schemas(log).items():
@@ -226,8 +217,9 @@ def test_example_campaign_logs_are_foxglove_parsable(tmp_path: Path) -> None:
             seen.add(name)
     assert "lateral_line.RingSample" in seen and "foxglove.PoseInFrame" in seen
     # the ROS 2 encoding carries no JSON schema at all (ros2msg, which Foxglove reads natively)
-    ros2 = _tiny_raw(tmp_path, "ros2")
-    for log in sorted(ros2.rglob("*.mcap")):
+    ros2 = sorted(ros2_tiny(tmp_path_factory).rglob("*.mcap"))
+    assert len(ros2) == 2
+    for log in ros2:
         assert _file_schemas(log) == {}
 
 

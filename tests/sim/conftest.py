@@ -1,31 +1,15 @@
-"""Shared fixtures: a short example campaign, generated once per test session."""
+"""Shared fixtures: the short example campaigns (tests/sim_campaigns.py), generated once per test
+run."""
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import pytest
 from shared_fixtures import shared_path
+from sim_campaigns import SEED, ros2_tiny, short_campaign, tiny_campaign
 
-from pipeline.sim.campaign import CampaignSpec, default_campaign, write_campaign
-
-SEED = 7
-
-
-def short_campaign(clean: bool = True) -> CampaignSpec:
-    """The default campaign with short holds and trials and one repeat per case.
-
-    Clean (no tank imperfections) unless ``clean`` is false: the tight physics checks need it.
-    """
-    return default_campaign(duration_scale=0.1, repeats=1, clean=clean)
-
-
-def tiny_campaign() -> CampaignSpec:
-    """One calibration and one LLFF trial with a failure: for byte-level checks."""
-    spec = short_campaign()
-    trials = tuple(t for t in spec.trials if t.name == "llff-low-fail")
-    return replace(spec, calibrations=spec.calibrations[:1], trials=trials)
+from pipeline.sim.campaign import CampaignSpec, write_campaign
 
 
 @pytest.fixture(scope="session")
@@ -60,8 +44,4 @@ def real_campaign_dir(short_example_raw: Path) -> Path:
 @pytest.fixture(scope="session")
 def ros2_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Raw folder with the tiny campaign in ROS 2 CDR encoding."""
-    return shared_path(
-        tmp_path_factory,
-        "sim-ros2",
-        lambda out: write_campaign(tiny_campaign(), out, SEED, encoding="ros2"),
-    )
+    return ros2_tiny(tmp_path_factory)
