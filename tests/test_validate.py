@@ -40,6 +40,8 @@ def test_two_members_give_every_quantity_and_the_z_of_their_files(tmp_path: Path
         want = (doc["clock_offset_s"] - truth["clock_offset_mean_s"]) / doc["clock_offset_se_s"]
         got = z[(z["seed"] == seed) & (z["quantity"] == "clock_offset")]["z"].iloc[0]
         assert math.isclose(got, want, rel_tol=1e-9)
+    # the width's coverage is of modules with play only (`width_absent` apart)
+    assert (z[z["quantity"] == "width"]["true_width_pa"] > 0).all()
     assert (out / "validation.png").stat().st_size > 0
     assert "Pooled coverage" in (out / "validation.md").read_text()
 

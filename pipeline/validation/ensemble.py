@@ -179,7 +179,19 @@ def member_errors(m: Member) -> list[dict[str, Any]]:
             for q, est, se_key, true_counts, true_pa in CALIBRATION_KEYS:
                 true_key = true_pa if in_pa else true_counts
                 add(q, _num(s[est]), t[true_key], _num(s[se_key]), true_width_pa=w_true)
-            if math.isfinite(w_true):
+            # a module without play (an absolute module: the data sheet's "very low
+            # hysteresis") states only "not identified, below B", which its true 0 meets at
+            # z = 0 whatever B is: counted apart (`width_absent`), not in the width's coverage
+            if math.isfinite(w_true) and w_true == 0.0:
+                w = _num(s.get("hysteresis_width_pa"))
+                add(
+                    "width_absent",
+                    w if math.isfinite(w) else 0.0,
+                    0.0,
+                    _num(s.get("hysteresis_width_se_pa")),
+                    true_width_pa=w_true,
+                )
+            elif math.isfinite(w_true):
                 w, w_se = _num(s.get("hysteresis_width_pa")), _num(s.get("hysteresis_width_se_pa"))
                 bound = _num(s.get("hysteresis_width_bound_pa"))
                 if s.get("hysteresis_width_status") == "not identified" and math.isfinite(bound):
