@@ -427,6 +427,7 @@ def sample_widths(
     segments: IntArray | None = None,
     refit_line: bool = True,
     noise_term: bool | None = None,
+    jackknife: bool = True,
 ) -> SampleWidthFit:
     """Loop widths from every sample of a calibration log, the ring's mode-1 field removed (W3).
 
@@ -481,7 +482,9 @@ def sample_widths(
     deviation, docs/calibration.md W8), enters the SE in quadrature
     (:attr:`SampleWidthFit.noise_term_pa`). ``noise_term``: compute the terms of (W8) (None:
     where the SE is the blocks' jackknife, ``blocks`` given; the refits that need only the
-    raw widths, e.g. (L3')'s, pass no blocks).
+    raw widths, e.g. (L3')'s, pass no blocks). ``jackknife`` False: the raw widths alone
+    (the noise term's refits: no deleted solution is solved, the SE is NaN and so every
+    ``width_pa`` 0; ``raw_width_pa`` is the same, bit for bit).
 
     Args:
         t_ns: sample stamps (T,) [ns]; counts: (T, K) [counts] (NaN: unusable);
@@ -544,7 +547,7 @@ def sample_widths(
             n_all = sum(p[0] for p in parts)
             b_all = sum(p[1] for p in parts)
             theta = np.linalg.lstsq(n_all, b_all, rcond=None)[0]
-        for b, (n_b, b_b) in enumerate(parts):
+        for b, (n_b, b_b) in enumerate(parts if jackknife else []):
             if blk_ok.size and not (blk_ok == b).any():
                 continue
             jk[b] = jk_plain[b] = np.linalg.lstsq(n_all - n_b, b_all - b_b, rcond=None)[0][2 * k :]
@@ -590,6 +593,7 @@ def sample_widths(
                 segments=segments,
                 refit_line=refit_line,
                 noise_term=False,
+                jackknife=False,
             )
             shift += (again.raw_width_pa - w) / NOISE_DRAWS
         noise = np.abs(shift)
@@ -620,11 +624,17 @@ def _deleted_line_change(
     c0: FloatArray, x_pa: FloatArray, y: FloatArray, keep: npt.NDArray[np.bool_]
 ) -> FloatArray:
     """The change of (W3)'s y (N, K) [Pa] when each module's line (offset, slope) is fitted on
-    the rows ``keep`` only (W8): c0 the compensated counts and x_pa the static dP at the rows."""
-    out = np.empty_like(y)
-    for m in range(y.shape[1]):
-        s_m, o_m = np.polyfit(x_pa[keep, m], c0[keep, m], 1)
-        out[:, m] = (c0[:, m] - o_m) / s_m - x_pa[:, m] - y[:, m]
+    the rows ``keep`` only (W8): c0 the compensated counts and x_pa the static dP at the rows.
+
+    Every module's least-squares line at once from its centred sums (the same line as
+    ``np.polyfit(x, c0, 1)`` on the kept rows, to rounding): s = S_xc / S_xx, o = c_bar - s
+    x_bar."""
+    xk, ck = x_pa[keep], c0[keep]
+    x_bar, c_bar = xk.mean(axis=0), ck.mean(axis=0)
+    dx = xk - x_bar[None, :]
+    s = (dx * (ck - c_bar[None, :])).sum(axis=0) / (dx * dx).sum(axis=0)
+    o = c_bar - s * x_bar
+    out: FloatArray = (c0 - o[None, :]) / s[None, :] - x_pa - y
     return out
 
 
