@@ -374,7 +374,6 @@ def _normal_equations(
     sample weighted by ``wt`` (T,) (W3')."""
     k = y.shape[1]
     n = np.zeros((3 * k, 3 * k))
-    py = (y @ p_perp) * wt[:, None]  # P_perp symmetric: rows P y(t), weighted
     wj = jac * wt[:, None]
     s0, s1, s2 = float(wt.sum()), float((wt * tt).sum()), float((wt * tt * tt).sum())
     sj, stj = wj.sum(axis=0), (tt[:, None] * wj).sum(axis=0)
@@ -385,8 +384,19 @@ def _normal_equations(
     n[2 * k :, :k] = n[:k, 2 * k :].T
     n[2 * k :, k : 2 * k] = n[k : 2 * k, 2 * k :].T
     n[2 * k :, 2 * k :] = p_perp * (wj.T @ jac)
-    b = np.concatenate([py.sum(axis=0), (tt[:, None] * py).sum(axis=0), -(jac * py).sum(axis=0)])
-    return n, b
+    return n, _right_side(y, jac, tt, p_perp, wt)
+
+
+def _right_side(
+    y: FloatArray, jac: FloatArray, tt: FloatArray, p_perp: FloatArray, wt: FloatArray
+) -> FloatArray:
+    """The right side (3K,) of :func:`_normal_equations` alone (the line term's deleted
+    solutions change only it, W8)."""
+    py = (y @ p_perp) * wt[:, None]  # P_perp symmetric: rows P y(t), weighted
+    out: FloatArray = np.concatenate(
+        [py.sum(axis=0), (tt[:, None] * py).sum(axis=0), -(jac * py).sum(axis=0)]
+    )
+    return out
 
 
 #: the weights of (W3') are bounded below by this fraction of the largest (a stretch whose
@@ -557,7 +567,7 @@ def sample_widths(
                 rhs = (
                     b_all
                     - b_b
-                    + _normal_equations(dy[keep], jac[keep], tt_ok[keep], p_perp, wt_ok[keep])[1]
+                    + _right_side(dy[keep], jac[keep], tt_ok[keep], p_perp, wt_ok[keep])
                 )
                 jk[b] = np.linalg.lstsq(n_all - n_b, rhs, rcond=None)[0][2 * k :]
         # y = ... - J d_w: d_w is what the width is short of

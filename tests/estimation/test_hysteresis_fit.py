@@ -283,6 +283,22 @@ def test_the_noise_term_covers_the_noise_bias_the_jackknife_misses() -> None:
     assert plain.noise_term_pa is None and plain.line_term_pa is None
 
 
+def test_the_noise_refits_without_a_jackknife_give_the_same_raw_widths() -> None:
+    # (W8)'s refits need only the raw widths: without the deleted solutions they are the same
+    # bit for bit, with no SE (so nothing kept); the term built on them is unchanged
+    widths = np.array([12.0, 20.0, 30.0, 16.0, 25.0, 40.0])
+    t_ns, counts, x, a, slope = _rotating_ring(widths, flow_pa=10.0)
+    rot, idx = _rotations(t_ns, 5)
+    noisy = counts + np.random.default_rng(7).normal(0.0, 3.0, counts.shape)
+    seg = 2 * rot + (idx >= 0)
+    args = (t_ns, noisy, x, a, widths, slope, 4, 9)
+    full = sample_widths(*args, blocks=rot, segments=seg, noise_term=False)
+    bare = sample_widths(*args, blocks=rot, segments=seg, noise_term=False, jackknife=False)
+    assert np.array_equal(bare.raw_width_pa, full.raw_width_pa)
+    assert np.all(np.isnan(bare.width_se_pa)) and np.all(bare.width_pa == 0.0)
+    assert np.all(np.isfinite(full.width_se_pa)) and np.all(full.width_pa > 0.0)
+
+
 def test_reading_noise_recovers_white_noise_under_a_slow_signal() -> None:
     # (W8)'s sigma: white noise of 0.7 and 2.5 counts on a slow 0.3 Hz swing of 400 counts,
     # through the compensation's 9-sample smoothing and without smoothing
