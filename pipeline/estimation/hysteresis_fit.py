@@ -565,9 +565,7 @@ def sample_widths(
                 keep = blk_ok != b
                 dy = _deleted_line_change(c0[ok], x_pa[ok], y, keep)
                 rhs = (
-                    b_all
-                    - b_b
-                    + _right_side(dy[keep], jac[keep], tt_ok[keep], p_perp, wt_ok[keep])
+                    b_all - b_b + _right_side(dy[keep], jac[keep], tt_ok[keep], p_perp, wt_ok[keep])
                 )
                 jk[b] = np.linalg.lstsq(n_all - n_b, rhs, rcond=None)[0][2 * k :]
         # y = ... - J d_w: d_w is what the width is short of
