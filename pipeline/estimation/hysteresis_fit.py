@@ -485,16 +485,19 @@ def sample_widths(
 
     Noise term (W8): the readings' own noise opens the compensating play and biases the width
     (high, by up to several Pa where a module's noise is a few counts), the same way in every
-    rotation, so the jackknife does not see it. The fit is run once more on the readings with
-    white noise of sqrt(:data:`NOISE_ADD_VARIANCE`) times each module's own noise added
-    (:func:`reading_noise`; the first level of SIMEX), and the change of each width, which is
-    the noise's effect again (the width moves linearly with the noise's total standard
-    deviation, docs/calibration.md W8), enters the SE in quadrature
-    (:attr:`SampleWidthFit.noise_term_pa`). ``noise_term``: compute the terms of (W8) (None:
-    where the SE is the blocks' jackknife, ``blocks`` given; the refits that need only the
-    raw widths, e.g. (L3')'s, pass no blocks). ``jackknife`` False: the raw widths alone
-    (the noise term's refits: no deleted solution is solved, the SE is NaN and so every
-    ``width_pa`` 0; ``raw_width_pa`` is the same, bit for bit).
+    rotation, so the jackknife does not see it. The fit is run :data:`NOISE_DRAWS` times more,
+    from its solution, on the readings with white noise of sqrt(:data:`NOISE_ADD_VARIANCE`)
+    times each module's own noise added (:func:`reading_noise`; the first level of SIMEX),
+    and the mean change of each width, which is the noise's effect again (the width moves
+    linearly with the noise's total standard deviation, docs/calibration.md W8), enters the SE
+    in quadrature (:attr:`SampleWidthFit.noise_term_pa`). It is a bias, made by the noise
+    engaging the play, so the fit's linearisation (which holds the engagement and gives only
+    the noise's variance, already in the jackknife) cannot replace these refits (W8).
+    ``noise_term``: compute the terms of (W8) (None: where the SE is the blocks' jackknife,
+    ``blocks`` given; the refits that need only the raw widths, e.g. (L3')'s, pass no
+    blocks). ``jackknife`` False: the raw widths alone (the noise term's refits: no deleted
+    solution is solved, the SE is NaN and so every ``width_pa`` 0; ``raw_width_pa`` is the
+    same, bit for bit).
 
     Args:
         t_ns: sample stamps (T,) [ns]; counts: (T, K) [counts] (NaN: unusable);
