@@ -374,7 +374,6 @@ def _normal_equations(
     sample weighted by ``wt`` (T,) (W3')."""
     k = y.shape[1]
     n = np.zeros((3 * k, 3 * k))
-    py = (y @ p_perp) * wt[:, None]  # P_perp symmetric: rows P y(t), weighted
     wj = jac * wt[:, None]
     s0, s1, s2 = float(wt.sum()), float((wt * tt).sum()), float((wt * tt * tt).sum())
     sj, stj = wj.sum(axis=0), (tt[:, None] * wj).sum(axis=0)
@@ -385,8 +384,19 @@ def _normal_equations(
     n[2 * k :, :k] = n[:k, 2 * k :].T
     n[2 * k :, k : 2 * k] = n[k : 2 * k, 2 * k :].T
     n[2 * k :, 2 * k :] = p_perp * (wj.T @ jac)
-    b = np.concatenate([py.sum(axis=0), (tt[:, None] * py).sum(axis=0), -(jac * py).sum(axis=0)])
-    return n, b
+    return n, _right_side(y, jac, tt, p_perp, wt)
+
+
+def _right_side(
+    y: FloatArray, jac: FloatArray, tt: FloatArray, p_perp: FloatArray, wt: FloatArray
+) -> FloatArray:
+    """The right side (3K,) of :func:`_normal_equations` alone (the line term's deleted
+    solutions change only it, W8)."""
+    py = (y @ p_perp) * wt[:, None]  # P_perp symmetric: rows P y(t), weighted
+    out: FloatArray = np.concatenate(
+        [py.sum(axis=0), (tt[:, None] * py).sum(axis=0), -(jac * py).sum(axis=0)]
+    )
+    return out
 
 
 #: the weights of (W3') are bounded below by this fraction of the largest (a stretch whose
@@ -427,6 +437,7 @@ def sample_widths(
     segments: IntArray | None = None,
     refit_line: bool = True,
     noise_term: bool | None = None,
+    jackknife: bool = True,
 ) -> SampleWidthFit:
     """Loop widths from every sample of a calibration log, the ring's mode-1 field removed (W3).
 
@@ -474,14 +485,19 @@ def sample_widths(
 
     Noise term (W8): the readings' own noise opens the compensating play and biases the width
     (high, by up to several Pa where a module's noise is a few counts), the same way in every
-    rotation, so the jackknife does not see it. The fit is run once more on the readings with
-    white noise of sqrt(:data:`NOISE_ADD_VARIANCE`) times each module's own noise added
-    (:func:`reading_noise`; the first level of SIMEX), and the change of each width, which is
-    the noise's effect again (the width moves linearly with the noise's total standard
-    deviation, docs/calibration.md W8), enters the SE in quadrature
-    (:attr:`SampleWidthFit.noise_term_pa`). ``noise_term``: compute the terms of (W8) (None:
-    where the SE is the blocks' jackknife, ``blocks`` given; the refits that need only the
-    raw widths, e.g. (L3')'s, pass no blocks).
+    rotation, so the jackknife does not see it. The fit is run :data:`NOISE_DRAWS` times more,
+    from its solution, on the readings with white noise of sqrt(:data:`NOISE_ADD_VARIANCE`)
+    times each module's own noise added (:func:`reading_noise`; the first level of SIMEX),
+    and the mean change of each width, which is the noise's effect again (the width moves
+    linearly with the noise's total standard deviation, docs/calibration.md W8), enters the SE
+    in quadrature (:attr:`SampleWidthFit.noise_term_pa`). It is a bias, made by the noise
+    engaging the play, so the fit's linearisation (which holds the engagement and gives only
+    the noise's variance, already in the jackknife) cannot replace these refits (W8).
+    ``noise_term``: compute the terms of (W8) (None: where the SE is the blocks' jackknife,
+    ``blocks`` given; the refits that need only the raw widths, e.g. (L3')'s, pass no
+    blocks). ``jackknife`` False: the raw widths alone (the noise term's refits: no deleted
+    solution is solved, the SE is NaN and so every ``width_pa`` 0; ``raw_width_pa`` is the
+    same, bit for bit).
 
     Args:
         t_ns: sample stamps (T,) [ns]; counts: (T, K) [counts] (NaN: unusable);
@@ -544,7 +560,7 @@ def sample_widths(
             n_all = sum(p[0] for p in parts)
             b_all = sum(p[1] for p in parts)
             theta = np.linalg.lstsq(n_all, b_all, rcond=None)[0]
-        for b, (n_b, b_b) in enumerate(parts):
+        for b, (n_b, b_b) in enumerate(parts if jackknife else []):
             if blk_ok.size and not (blk_ok == b).any():
                 continue
             jk[b] = jk_plain[b] = np.linalg.lstsq(n_all - n_b, b_all - b_b, rcond=None)[0][2 * k :]
@@ -552,9 +568,7 @@ def sample_widths(
                 keep = blk_ok != b
                 dy = _deleted_line_change(c0[ok], x_pa[ok], y, keep)
                 rhs = (
-                    b_all
-                    - b_b
-                    + _normal_equations(dy[keep], jac[keep], tt_ok[keep], p_perp, wt_ok[keep])[1]
+                    b_all - b_b + _right_side(dy[keep], jac[keep], tt_ok[keep], p_perp, wt_ok[keep])
                 )
                 jk[b] = np.linalg.lstsq(n_all - n_b, rhs, rcond=None)[0][2 * k :]
         # y = ... - J d_w: d_w is what the width is short of
@@ -590,6 +604,7 @@ def sample_widths(
                 segments=segments,
                 refit_line=refit_line,
                 noise_term=False,
+                jackknife=False,
             )
             shift += (again.raw_width_pa - w) / NOISE_DRAWS
         noise = np.abs(shift)
@@ -620,11 +635,17 @@ def _deleted_line_change(
     c0: FloatArray, x_pa: FloatArray, y: FloatArray, keep: npt.NDArray[np.bool_]
 ) -> FloatArray:
     """The change of (W3)'s y (N, K) [Pa] when each module's line (offset, slope) is fitted on
-    the rows ``keep`` only (W8): c0 the compensated counts and x_pa the static dP at the rows."""
-    out = np.empty_like(y)
-    for m in range(y.shape[1]):
-        s_m, o_m = np.polyfit(x_pa[keep, m], c0[keep, m], 1)
-        out[:, m] = (c0[:, m] - o_m) / s_m - x_pa[:, m] - y[:, m]
+    the rows ``keep`` only (W8): c0 the compensated counts and x_pa the static dP at the rows.
+
+    Every module's least-squares line at once from its centred sums (the same line as
+    ``np.polyfit(x, c0, 1)`` on the kept rows, to rounding): s = S_xc / S_xx, o = c_bar - s
+    x_bar."""
+    xk, ck = x_pa[keep], c0[keep]
+    x_bar, c_bar = xk.mean(axis=0), ck.mean(axis=0)
+    dx = xk - x_bar[None, :]
+    s = (dx * (ck - c_bar[None, :])).sum(axis=0) / (dx * dx).sum(axis=0)
+    o = c_bar - s * x_bar
+    out: FloatArray = (c0 - o[None, :]) / s[None, :] - x_pa - y
     return out
 
 
