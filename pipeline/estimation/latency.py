@@ -829,6 +829,102 @@ class TimingResult:
     compensated_counts: dict[str, FloatArray]
 
 
+#: how many times the profile grid may move to a minimum on its edge (L7): each move goes
+#: one half-range on, so three reach 240 ms from the coarse estimate, the whole search range
+PROFILE_MOVES = 3
+
+
+class ProfileSearch:
+    """Step 3's lag search on the profile grid, coarse estimate -+ :data:`PROFILE_RANGE_S`
+    in :data:`PROFILE_STEP_S` steps, one rotation per jackknife block (``edges_ns``, the
+    hold midpoints), its grid moved where the minimum lies on its edge (L7).
+
+    The coarse search reads the counts as linear, and the play's lag (H1), a reading
+    b w / 2 behind the applied pressure while the play is engaged, makes it late: tens of ms
+    for the example campaign's 23-50 Pa loops, 87 ms for the 60-190 Pa loops of ensemble
+    member 17 (sensor span 19.8 kPa, the prior's 1 % of span), which put the truth (24.3 ms)
+    outside the -+80 ms grid: the minimum sat on the grid's first lag (31.7 ms), every
+    deleted rotation's too, and the jackknife (L3) was 0, floored at the grid's
+    step / sqrt(12) = 0.58 ms (z = 12.7). A minimum on an edge is a bound, not an
+    estimate, so the grid moves to centre on it (the edge lag is a grid point: the same
+    lattice) and the search runs again, at most :data:`PROFILE_MOVES` times, the centre within
+    -+:data:`MAX_LAG_S` (the coarse search's range). The moved grid stays for every later
+    search (the widths' steps and the jackknife's refits); a refit on the edge moves it too,
+    so that no tau_(b) of (L3') is cut short at an edge.
+
+    Called as ``search(rings)`` on a list of :class:`RingCounts` of the stamps it was made
+    for; :attr:`grid` is the grid in use [s].
+    """
+
+    def __init__(
+        self,
+        base: Sequence[RingCounts],
+        t_pose: IntArray,
+        g_pose: FloatArray,
+        vehicle: Vehicle,
+        max_gap_s: float,
+        h_pose: FloatArray | None,
+        edges_ns: FloatArray,
+        static_rate: float,
+        centre_s: float,
+    ) -> None:
+        self._base = list(base)
+        self._pose = (t_pose, g_pose, h_pose)
+        self._vehicle = vehicle
+        self._max_gap_s = max_gap_s
+        self._edges = edges_ns
+        self._rate = static_rate
+        self.moves = 0
+        self._move_to(centre_s)
+
+    def _move_to(self, centre_s: float) -> None:
+        self.centre_s = centre_s
+        self.grid = centre_s + np.arange(
+            PROFILE_RANGE_S[0], PROFILE_RANGE_S[1] + 1e-9, PROFILE_STEP_S
+        )
+        t_pose, g_pose, h_pose = self._pose
+        self._lagged = lagged_attitude(
+            self._base, t_pose, g_pose, self._vehicle, self._max_gap_s, self.grid, h_pose
+        )
+
+    def _once(self, rings: Sequence[RingCounts]) -> LatencyEstimate:
+        t_pose, g_pose, h_pose = self._pose
+        return estimate_offset(
+            rings,
+            t_pose,
+            g_pose,
+            self._vehicle,
+            self._max_gap_s,
+            self.grid,
+            h_pose=h_pose,
+            edges_ns=self._edges,
+            lagged=self._lagged,
+            static_rate=self._rate,  # the same stamps and poses
+        )
+
+    def __call__(self, rings: Sequence[RingCounts]) -> LatencyEstimate:
+        est = self._once(rings)
+        while est.at_edge and self.moves < PROFILE_MOVES:
+            # the edge lag is a grid point, so the new grid is on the old one's lattice
+            centre = float(np.clip(est.offset_s, -MAX_LAG_S, MAX_LAG_S))
+            if abs(centre - self.centre_s) < 0.5 * PROFILE_STEP_S:
+                break  # the grid is at the end of the coarse search's range
+            self.moves += 1
+            self._move_to(centre)
+            est = self._once(rings)
+        return est
+
+    def bounded_se(self, est: LatencyEstimate, se_s: float) -> float:
+        """The SE to state for the search's final estimate ``est`` whose jackknife gave
+        ``se_s`` [s]: on an edge still (moved as far as allowed), the offset is a bound, its
+        every refit on that edge too and the jackknife 0 (the step / sqrt(12) floor), so it
+        is at least the grid's half-range (L7); else ``se_s``."""
+        if not est.at_edge:
+            return se_s
+        half = 0.5 * (PROFILE_RANGE_S[1] - PROFILE_RANGE_S[0])
+        return max(se_s, half)
+
+
 def decimated_stamps(t_ns: IntArray, factor: int) -> FloatArray:
     """The stamps [ns] of :func:`decimate`'s block means."""
     n = (t_ns.size // factor) * factor
@@ -1043,24 +1139,12 @@ def calibrate_timing(
     # jackknife blocks (L3) split at the hold midpoints: one whole rotation each
     mids = np.asarray([0.5 * (a + b) for a, b in holds_ns[1:-1]], dtype=np.float64)
     est = coarse
-    grid = tau + np.arange(PROFILE_RANGE_S[0], PROFILE_RANGE_S[1] + 1e-9, PROFILE_STEP_S)
-    # every profile search below is on the same stamps and lags: their attitude once
-    lagged = lagged_attitude(base, t_pose, g_pose, vehicle, max_gap_s, grid, h_pose)
-
-    def search(rings: list[RingCounts]) -> LatencyEstimate:
-        """Step 3's search (the profile grid, one rotation per jackknife block)."""
-        return estimate_offset(
-            rings,
-            t_pose,
-            g_pose,
-            vehicle,
-            max_gap_s,
-            grid,
-            h_pose=h_pose,
-            edges_ns=mids,
-            lagged=lagged,
-            static_rate=coarse.static_rate_pa_s,  # the same stamps and poses
-        )
+    # step 3's search (the profile grid, one rotation per jackknife block), its grid moved
+    # to a minimum on its edge (L7); every search below is on the same stamps: their
+    # attitude at the grid's lags is made once per grid
+    search = ProfileSearch(
+        base, t_pose, g_pose, vehicle, max_gap_s, h_pose, mids, coarse.static_rate_pa_s, tau
+    )
 
     for _ in range(2):
         est = search(identify(tau))
@@ -1164,6 +1248,7 @@ def calibrate_timing(
         est.se_s,
         [without_rotation(i) for i in range(len(dec))],
     )
+    se = search.bounded_se(est, se)
     fits: dict[str, Any] = {}
     comp: dict[str, FloatArray] = {}
     for ring, _t_ns, counts in full:
