@@ -16,14 +16,15 @@ that the counts are linear in the applied pressure):
 tau_hat is the calibration JSON's ``clock_offset_s``: the pressure electronics' timestamp minus
 the mocap timestamp of the same instant [s]. It is found on a grid of ``step_s`` over
 [-max_lag_s, max_lag_s], refined by the vertex of the parabola through the grid minimum and its
-neighbours. Its standard error (``clock_offset_se_s``) is a delete-one-block jackknife over
-``n_blocks`` contiguous stretches of the log, or, for a calibration, one block per rotation
-(split at the hold midpoints: a block edge inside a rotation leaves half a rotation's
-residual in, whose removal swings the estimate by +-5 ms), since the residuals of one
-rotation are strongly correlated (stirred flow, hysteresis) and per-sample errors would be
-far too small: each
-block's share of RSS(tau) is removed in turn (o_k, s_k kept from the full fit, a second-order
-effect), the minimum located again, and
+neighbours; a calibration's search grid moves to a minimum on its edge, which is a bound,
+not an estimate (L7, :class:`ProfileSearch`). Its standard error (``clock_offset_se_s``)
+is a delete-one-block jackknife over ``n_blocks`` contiguous stretches of the log, or, for
+a calibration, one block per rotation (split at the hold midpoints: a block edge inside a
+rotation leaves half a rotation's residual in, whose removal swings the estimate by +-5
+ms), since the residuals of one rotation are strongly correlated (stirred flow,
+hysteresis) and per-sample errors would be far too small: each block's share of RSS(tau)
+is removed in turn (o_k, s_k kept from the full fit, a second-order effect), the minimum
+located again, and
 
     se^2 = (B - 1) / B sum_b (tau_(b) - mean tau_(.))^2.                                 (L3)
 
@@ -1045,9 +1046,10 @@ def calibrate_timing(
     2. The widths from the hold means of the compensated counts (:func:`hold_widths`) at that
        lag: they hardly depend on it.
     3. The lag again on the compensated counts (now linear in the applied pressure), on
-       :data:`PROFILE_RANGE_S` around step 1 in :data:`PROFILE_STEP_S` steps, refined by the
-       parabola through the minimum; SE by (L3) with one rotation per block (blocks split at
-       the hold midpoints).
+       :data:`PROFILE_RANGE_S` around step 1 in :data:`PROFILE_STEP_S` steps (the grid moved
+       to a minimum on its edge, (L7) of :class:`ProfileSearch`), refined by the parabola
+       through the minimum; SE by (L3) with one rotation per block (blocks split at the hold
+       midpoints).
     4. Steps 2 and 3 once more at the new lag.
     5. The widths again from every sample with the mode-1 field projected out
        (:func:`pipeline.estimation.hysteresis_fit.sample_widths`, W3, started from step 4's),
