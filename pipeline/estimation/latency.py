@@ -840,8 +840,9 @@ class ProfileSearch:
     in :data:`PROFILE_STEP_S` steps, one rotation per jackknife block (``edges_ns``, the
     hold midpoints), its grid moved where the minimum lies on its edge (L7).
 
-    The coarse search reads the counts as linear, and the play's lag (H1), a reading
-    b w / 2 behind the applied pressure while the play is engaged, makes it late: tens of ms
+    The coarse search reads the counts as linear, and the play's lag, a reading w / 2 behind
+    the applied pressure while the play is engaged ((H3) of :mod:`pipeline.physics.hysteresis`,
+    w = 2 b r), makes it late: tens of ms
     for the example campaign's 23-50 Pa loops, 87 ms for the 60-190 Pa loops of ensemble
     member 17 (sensor span 19.8 kPa, the prior's 1 % of span), which put the truth (24.3 ms)
     outside the -+80 ms grid: the minimum sat on the grid's first lag (31.7 ms), every
