@@ -1182,6 +1182,7 @@ def calibrate_timing(
                 cs,
                 blocks=rot,
                 segments=seg,
+                noise_term=last,  # the first pass's SE is replaced by the second's (W8)
             )
             if last:  # (L3'): the widths without each rotation, for the offset's SE
                 deleted[ring.name] = np.stack(
@@ -1198,6 +1199,7 @@ def calibrate_timing(
                             used & (rot != b),
                             cs,
                             segments=seg,
+                            jackknife=False,  # (L3') reads the raw widths alone
                         ).raw_width_pa
                         for b in range(mids.size + 1)
                     ]
