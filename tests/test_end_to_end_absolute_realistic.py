@@ -99,7 +99,8 @@ def test_band_holds_at_least_85_percent(run: tuple[Path, Campaign]) -> None:
     "against errors of 0.13-0.19 % rms), the width bounds of the modules' absent play "
     "0.26 N, the clock SE (0.6-1.0 ms; 0.63 and 0.91 ms with L3'', docs/calibration.md) "
     "0.20 N; the low trials 0.33-0.43 N, of which the "
-    "calibration 0.05 N and the width bounds 0.28-0.30 N",
+    "calibration 0.05 N and the width bounds 0.28-0.30 N (bounds 5.6-8.1 Pa from the 5 Pa grid "
+    "step); with the bounds' one-count floor (1.6-4.1 Pa) the band still holds 99.6-100 %",
 )
 def test_band_holds_at_most_99_percent(run: tuple[Path, Campaign]) -> None:
     shares = _per_trial(*run)
