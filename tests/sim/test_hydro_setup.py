@@ -60,33 +60,32 @@ def test_the_default_transfer_meets_the_18_n_rule() -> None:
 
 
 @pytest.mark.slow
-def test_the_campaigns_held_hull_force_meets_the_rule_in_the_truth(tmp_path: Path) -> None:
-    """The generated full-length campaign's truth (the vehicle's pressure force, from the
-    flow's arrival plus the ramp to the plate stop): the 90th percentile over the LLFF
-    trials within 10 % of 18 N; the free hulls (PID) feel about rho V / (rho V + m_a) of it.
-    Short holds (the calibrations play no part) to keep the test's cost down."""
+def test_the_campaigns_held_hull_force_meets_the_rule_in_the_truth(campaign_dir: Path) -> None:
+    """The generated campaign's truth (the vehicle's pressure force, from the flow's arrival
+    plus the ramp to the plate stop) carries the held-hull force the rule sets: the 90th
+    percentile over its LLFF trials within 10 % of what the rule's own construction
+    (:func:`held_force_samples`, independent of the simulator's vehicle and truth code) gives on
+    the same campaign; that construction gives 18 N on the full-length default
+    (test_the_default_transfer_meets_the_18_n_rule). The free hulls (PID) feel about
+    rho V / (rho V + m_a) of it. The simulator tests' shared short campaign
+    (tests/sim_campaigns.py, clean, built once per run: no synthesis of its own; seed 7:
+    15.05 N against the construction's 15.62 N, the full-length one's 18.0 N; a wrong transfer
+    G scales the truth and fails)."""
     import json
-    from dataclasses import replace
 
     import pyarrow.parquet as pq
+    from sim_campaigns import short_campaign
 
-    from pipeline.sim.campaign import write_campaign
+    from pipeline.sim.hydro_setup import force_rule, held_force_samples
     from pipeline.sim.spec import RING_X_M
     from pipeline.sim.wavegen import arrival_time_s
 
-    full = default_campaign(1.0, clean=True)
-    keep = {"llff-low-1", "llff-low-2", "llff-low-3", "llff-low-fail", "llff-high-1"}
-    keep |= {"llff-high-2", "llff-high-3", "pid-low-1", "pid-high-1"}
-    spec = replace(
-        full,
-        calibrations=default_campaign(0.1, clean=True).calibrations,
-        trials=tuple(t for t in full.trials if t.name in keep),
-    )
-    campaign_dir = tmp_path / "raw"
-    write_campaign(spec, campaign_dir, seed=3)
+    spec = short_campaign()
     held: list[np.ndarray] = []
     free: list[np.ndarray] = []
     for tr in spec.trials:
+        if tr.controller not in ("llff", "pid"):
+            continue
         name = tr.log[: -len(".mcap")]
         tdir = campaign_dir / "truth" / name
         summary = json.loads((tdir / "summary.json").read_text())
@@ -97,8 +96,11 @@ def test_the_campaigns_held_hull_force_meets_the_rule_in_the_truth(tmp_path: Pat
         t0 = max(arrival_time_s(tr.plate, spec.tank, x) for x in RING_X_M) + tr.plate.ramp_s
         sel = np.abs(np.asarray(fy)[(t >= t0) & (t <= tr.plate.t_off_s)])
         (held if tr.controller == "llff" else free).append(sel)
-    p90 = float(np.quantile(np.concatenate(held), 0.9))
-    assert p90 == pytest.approx(18.0, rel=0.10), p90
+    assert len(held) >= 2 and len(free) >= 2
+    q = force_rule()[1]
+    p90 = float(np.quantile(np.concatenate(held), q))
+    rule = float(np.quantile(held_force_samples(spec, TankGeometry().transfer), q))
+    assert p90 == pytest.approx(rule, rel=0.10), (p90, rule)
     # a free hull moves with the water: it feels about rho V dU/dt of the held (rho V + m_a) dU/dt
-    ratio = float(np.quantile(np.concatenate(free), 0.9)) / p90
+    ratio = float(np.quantile(np.concatenate(free), q)) / p90
     assert 0.4 < ratio < 0.75, ratio
