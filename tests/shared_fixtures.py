@@ -54,22 +54,26 @@ def shared_path(factory: pytest.TempPathFactory, key: str, build: Callable[[Path
 
 
 def shared_campaign(
-    factory: pytest.TempPathFactory, key: str, synth_args: Sequence[str], goal: str
+    factory: pytest.TempPathFactory, key: str, synth_args: Sequence[str] | Path, goal: str
 ) -> Path:
-    """A folder with ``raw`` (``llpipe synth`` with ``synth_args``), ``processed`` and
-    ``reports`` (``make -j2 goal`` on it, the tests' ``CONTROL_SIM_ARGS=--quick``), built once
-    per test run for every worker and every file that names the same ``key`` (give the tests
-    that share it one ``xdist_group`` too, so that one worker builds it while the other works,
-    instead of waiting for it). Readers must not modify it; a failed make stops with the end of
-    its output."""
+    """A folder with ``raw`` (``llpipe synth`` with ``synth_args``, or a copy of the raw folder
+    ``synth_args`` names, e.g. the session's short example), ``processed`` and ``reports``
+    (``make -j2 goal`` on it, the tests' ``CONTROL_SIM_ARGS=--quick``), built once per test run
+    for every worker and every file that names the same ``key`` (give the tests that share it
+    one ``xdist_group`` too, so that one worker builds it while the other works, instead of
+    waiting for it). Readers must not modify it; a failed make stops with the end of its
+    output."""
 
     def build(root: Path) -> None:
         raw = root / "raw"
-        subprocess.run(
-            [str(LLPIPE), "synth", "--output", str(raw), *synth_args],
-            check=True,
-            capture_output=True,
-        )
+        if isinstance(synth_args, Path):
+            shutil.copytree(synth_args, raw)
+        else:
+            subprocess.run(
+                [str(LLPIPE), "synth", "--output", str(raw), *synth_args],
+                check=True,
+                capture_output=True,
+            )
         env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
         result = subprocess.run(
             ["make", "-C", str(REPO), "-j2", goal, f"RAW={raw}"]

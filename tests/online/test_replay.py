@@ -1,10 +1,12 @@
 """Replaying example trials through pipeline.online gives the offline forces (issue 26,
 docs/online.md "Against the offline stages").
 
-Three short campaigns (``--duration-scale 0.2 --repeats 1``, seed 0, every trial kind:
-passive, PID and LLFF at both wave frequencies and the LLFF trial with a failing module):
-the realistic default (rings in counts), the realistic one with rings in a pressure unit
-(float32 Pa over ROS 2) and the clean one with absolute rings (which low-passes at 10 Hz).
+Three short campaigns (``--repeats 1``, seed 0, every trial kind: passive, PID and LLFF at
+both wave frequencies and the LLFF trial with a failing module): the realistic default (rings
+in counts; the session's short example, ``--duration-scale 0.1``, tests/conftest.py), the
+realistic one with rings in a pressure unit (float32 Pa over ROS 2, ``--duration-scale 0.1``)
+and the clean one with absolute rings (which low-passes at 10 Hz; ``--duration-scale 0.2``,
+tests/test_end_to_end_absolute.py's).
 
 - The shared maths: with the offline stages run on the corrections the online form computes
   exactly (no play compensation, no drift line, no low-pass: the three non-causal steps) and
@@ -12,7 +14,8 @@ the realistic default (rings in counts), the realistic one with rings in a press
   is causal: the samples before a time give the whole replay's values there; the settled
   end of a realistic trial, over half of it, took half the test's time and holds no step
   the replayed part lacks), the first ring's forces agree to rounding (within 1e-4 of their
-  spread over the whole trial, measured at most 8e-6: the look-back t - c in float64 ns) and
+  spread over the whole trial, measured at most 8.1e-5 on the 0.1 campaigns: the look-back
+  t - c in float64 ns) and
   the other ring's (own electronics, own stamps, interpolated onto the first ring's as
   offline) within 3 % of the force's std at every sample.
 - The whole offline result (the forces stage's files): the vehicle force's NRMSE against the
@@ -32,7 +35,7 @@ from typing import Any
 import numpy as np
 import pytest
 from mcap.reader import make_reader
-from shared_fixtures import ABSOLUTE_CLEAN_ARGS, shared_campaign
+from shared_fixtures import ABSOLUTE_CLEAN_ARGS, SHORT_EXAMPLE_ARGS, shared_campaign
 
 from pipeline import layout
 from pipeline.config import load_campaign
@@ -50,21 +53,24 @@ pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[2]
 LLPIPE = REPO / ".venv" / "bin" / "llpipe"
 
-#: each campaign's ``llpipe synth`` options (every one ``--duration-scale 0.2 --repeats 1``) and
-#: the make goal it is processed to: the absolute one is tests/test_end_to_end_absolute.py's
-#: (``make all``, built once for both by the worker that runs their common xdist group)
-SHORT = ("--duration-scale", "0.2", "--repeats", "1")
-CAMPAIGNS = {
-    "counts": (SHORT, "forces"),
-    "float32": ((*SHORT, "--encoding", "ros2", "--ring-format", "float32-pa"), "forces"),
+#: each campaign's ``llpipe synth`` options (``None``: a copy of the session's short example,
+#: tests/conftest.py ``short_example_raw``, the same options) and the make goal it is processed
+#: to: the absolute one is tests/test_end_to_end_absolute.py's (``make all``, built once for
+#: both by the worker that runs their common xdist group)
+CAMPAIGNS: dict[str, tuple[tuple[str, ...] | None, str]] = {
+    "counts": (None, "forces"),
+    "float32": (
+        (*SHORT_EXAMPLE_ARGS, "--encoding", "ros2", "--ring-format", "float32-pa"),
+        "forces",
+    ),
     "absolute": (ABSOLUTE_CLEAN_ARGS, "all"),
 }
 
 #: vehicle-force NRMSE bars against the forces stage's files, per campaign [-], outside the
 #: first stuck_window_s of a failure; measured on seed 0 (docs/online.md): counts and float32
-#: F_y 1.8-14.6 %, F_z 3.4-17.5 %; absolute (its causal low-pass) F_y 15.7-19.5 %, F_z
-#: 19.6-36.9 % (F_y 28-58 % as measured last round, before the low-pass ran from the first
-#: sample; not measured apart from the other changes since)
+#: (--duration-scale 0.1) F_y 3.0-8.9 %, F_z 1.9-10.2 %; absolute (its causal low-pass) F_y
+#: 15.7-19.5 %, F_z 19.6-36.9 % (F_y 28-58 % as measured last round, before the low-pass ran
+#: from the first sample; not measured apart from the other changes since)
 WHOLE_BARS = {"counts": 0.20, "float32": 0.20, "absolute": 0.70}
 
 
@@ -80,8 +86,9 @@ def campaign(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFa
         pytest.skip("needs the project's .venv (make install)")
     kind = str(request.param)
     synth_args, goal = CAMPAIGNS[kind]
+    source = request.getfixturevalue("short_example_raw") if synth_args is None else synth_args
     # the key is the group's name: the absolute one is shared_fixtures.ABSOLUTE_CLEAN's
-    root = shared_campaign(tmp_path_factory, f"online-{kind}", synth_args, goal)
+    root = shared_campaign(tmp_path_factory, f"online-{kind}", source, goal)
     return kind, root, load_campaign(root / "raw" / "campaign.toml", check_logs=False)
 
 
@@ -138,7 +145,9 @@ def _detecting(root: Path, trial: str, t: np.ndarray, camp: Any) -> np.ndarray:
 
 #: the shared-maths replay stops this long after the wave maker stops [s]: the estimator is
 #: causal, so a replay of the samples up to a time gives the whole replay's values there, and
-#: the settled end of a realistic trial (28 s of its 52 s) holds no step the part before lacks
+#: the settled end of a realistic trial (24.5 s of its 42 s at --duration-scale 0.1; the
+#: replayed part after the quiet window 0.303 of the trial's, the test's floor 0.3) holds no
+#: step the part before lacks
 REPLAY_AFTER_DISTURBANCE_S = 5.0
 
 
@@ -204,9 +213,10 @@ def test_the_shared_maths_gives_the_offline_forces(campaign: Any) -> None:
                     other_ring = max(other_ring, float(err))
     # The other rings: the offline forces interpolate them onto the first ring's times
     # (estimation.forces.onto_reference, issue 29), the online estimator too, two reference
-    # updates late (docs/online.md). Measured on seed 0 at most 1.5e-4 of the force's std
-    # (counts; 0.20 at a log's last sample before the replay gave the other ring's next
-    # sample before the flush, 0.30-0.36 with the nearest sample).
+    # updates late (docs/online.md). Measured on seed 0 at most 2.3e-4 of the force's std
+    # (counts and float32 at --duration-scale 0.1; 1.5e-4 on counts at 0.2; 0.20 at a log's
+    # last sample before the replay gave the other ring's next sample before the flush,
+    # 0.30-0.36 with the nearest sample).
     assert other_ring <= 0.03, (kind, other_ring)
 
 
