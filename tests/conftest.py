@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import subprocess
 from pathlib import Path
+from typing import Any
 
 import pytest
 from schedule_order import COSTLIEST
@@ -61,3 +62,14 @@ def short_example_raw(tmp_path_factory: pytest.TempPathFactory) -> Path:
         )
 
     return shared_path(tmp_path_factory, "short-example", build) / "raw"
+
+
+@pytest.fixture(scope="session")
+def e2e_clean_run(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """``make all`` on the clean ``--duration-scale 0.3`` campaign (tests/test_end_to_end.py
+    ``build_run``), read by that file and tests/test_end_to_end_flow.py (one xdist group)."""
+    if not LLPIPE.exists():
+        pytest.skip("needs the project's .venv (make install)")
+    from test_end_to_end import build_run
+
+    return build_run(tmp_path_factory.mktemp("e2e"))

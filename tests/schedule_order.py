@@ -8,7 +8,8 @@ another one)."""
 #: entry) costs wall time, never a result.
 COSTLIEST = (
     "tests/test_make_faults.py",  # three make all (44-53 s each)
-    "tests/test_end_to_end.py",  # make all on 17 logs (58 s), a rebuild, a re-run
+    # make all on 17 logs (58 s), a rebuild, a re-run; tests/test_end_to_end_flow.py's reads
+    "e2e-clean",
     # make all on 9 logs for tests/test_end_to_end_absolute.py (its tests are in this group,
     # tests/shared_fixtures.py ABSOLUTE_CLEAN), then the replays of 7 trials
     "online-absolute",

@@ -24,7 +24,12 @@ from vehicle_truth import vehicle_fy
 from pipeline.config import Campaign, load_campaign
 from pipeline.metrics import nrmse
 
-pytestmark = pytest.mark.slow  # the example campaign end to end: `make test` runs it
+#: the xdist group of this file's tests and tests/test_end_to_end_flow.py's: one worker builds
+#: their common campaign (:func:`build_run`)
+E2E_CLEAN = "e2e-clean"
+
+# the example campaign end to end: `make test` runs it
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group(E2E_CLEAN)]
 
 REPO = Path(__file__).resolve().parents[1]
 LLPIPE = REPO / ".venv" / "bin" / "llpipe"
@@ -102,11 +107,12 @@ def tree_hashes(folder: Path) -> dict[str, str]:
     }
 
 
-@pytest.fixture(scope="module")
-def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
-    if not LLPIPE.exists():
-        pytest.skip("needs the project's .venv (make install)")
-    root = tmp_path_factory.mktemp("e2e")
+def build_run(root: Path) -> Run:
+    """``make synth`` (``--duration-scale 0.3 --clean``, seed 0) and ``make -j2 all`` into
+    ``root``: the campaign of this file's tests and of tests/test_end_to_end_flow.py's (the
+    session fixture ``e2e_clean_run`` of tests/conftest.py, built once; both files one xdist
+    group, :data:`E2E_CLEAN`, so one worker builds it and runs this file's tests first: a
+    touched log's rebuild here remakes deterministic outputs)."""
     make(root, "synth", synth_args="--duration-scale 0.3 --clean")  # tight bars: clean
     before = tree_hashes(root / "raw")
     result = make(root, "-j2", "all", check=False)
@@ -120,6 +126,12 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
         before,
         result.stdout + result.stderr,
     )
+
+
+@pytest.fixture(scope="module")
+def run(e2e_clean_run: Run) -> Run:
+    """The session's clean campaign through ``make all`` (:func:`build_run`)."""
+    return e2e_clean_run
 
 
 def test_make_all_speaks_to_people(run: Run) -> None:

@@ -16,8 +16,6 @@ shows.
 from __future__ import annotations
 
 import json
-import os
-import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,14 +24,12 @@ import pandas as pd
 import pytest
 from flow_truth import ring_plane
 
-from pipeline.config import Campaign, load_campaign
+from pipeline.config import Campaign
 from pipeline.estimation.flow import interp_quaternions, to_world
 from pipeline.physics.attitude import rotation_matrices
 
-pytestmark = pytest.mark.slow  # the example campaign end to end: `make test` runs it
-
-REPO = Path(__file__).resolve().parents[1]
-LLPIPE = REPO / ".venv" / "bin" / "llpipe"
+# the example campaign end to end: `make test` runs it; tests/test_end_to_end.py's campaign
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("e2e-clean")]
 
 
 @dataclass(frozen=True)
@@ -58,26 +54,14 @@ class Estimate:
         return np.asarray(np.abs(self.value[s] - self.truth[s]) / self.se[s])
 
 
-@pytest.fixture(scope="module", params=["--clean"])
-def flows(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
-    """{(trial, ring): {quantity: Estimate}} over the disturbed part of each trial."""
-    if not LLPIPE.exists():
-        pytest.skip("needs the project's .venv (make install)")
-    root = tmp_path_factory.mktemp("flow")
-    raw, proc = root / "raw", root / "processed"
-    subprocess.run(
-        [LLPIPE, "synth", "--output", raw, "--duration-scale", "0.2", request.param],
-        check=True,
-        capture_output=True,
-    )
-    env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
-    result = subprocess.run(
-        ["make", "-C", REPO, "-j2", "flow", f"RAW={raw}", f"PROCESSED={proc}",
-         f"REPORTS={root / 'reports'}"],
-        capture_output=True, text=True, env=env,
-    )  # fmt: skip
-    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
-    return collect(load_campaign(raw / "campaign.toml"), raw, proc)
+@pytest.fixture(scope="module")
+def flows(e2e_clean_run):  # type: ignore[no-untyped-def]
+    """{(trial, ring): {quantity: Estimate}} over the disturbed part of each trial, on
+    tests/test_end_to_end.py's campaign (``--duration-scale 0.3 --clean``, seed 0, ``make all``:
+    the session fixture ``e2e_clean_run``, one xdist group with that file; every test here has
+    the outcome it had on the 0.2 campaign the file built before)."""
+    run = e2e_clean_run
+    return collect(run.campaign, run.raw, run.processed)
 
 
 #: (trial, ring) -> (the flow sidecar's dominant frequency, the plate's) [Hz]
@@ -184,10 +168,11 @@ def test_acceleration_two_se_coverage_at_least_85_percent(flows) -> None:  # typ
 
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/flow.md 'The budget of the stated SE': relative 99.5-100 %, ambient 99.6-100 "
-    "%: the forces' clock-offset (latency) and unidentified-width (hysteresis, U5') terms, one "
-    "draw per calibration each, lead the stated variance (0.63-0.86 of it) and are realised "
-    "as exactly 0 in --clean (err/se 0.37-0.79)",
+    reason="docs/flow.md 'The budget of the stated SE': relative 97.6-100 %, ambient 98.4-100 "
+    "% per trial and ring on this campaign (--clean --duration-scale 0.3, seed 0): the forces' "
+    "clock-offset (latency) and unidentified-width (hysteresis, U5') terms, one draw per "
+    "calibration each, lead the stated variance (0.63-0.86 of it, measured on the 0.2 "
+    "campaign) and are realised as exactly 0 in --clean (err/se 0.37-0.79 there)",
 )
 def test_acceleration_two_se_coverage_at_most_99_percent(flows) -> None:  # type: ignore[no-untyped-def]
     for q in ("rel_accel", "flow_accel_world"):
@@ -196,17 +181,19 @@ def test_acceleration_two_se_coverage_at_most_99_percent(flows) -> None:  # type
 
 
 def test_velocity_two_se_coverage_at_least_85_percent(flows) -> None:  # type: ignore[no-untyped-def]
-    """100 % in every trial of this campaign since the forces' U5'' (99.5 % at worst with V8
-    before it, docs/flow.md; 94.7 % on seed 7, whose 0.3 Hz PID trials V8 had left at 81.1
-    %); 93.7 % before V8, 87.2 % before V7, 65.4 % before the high-pass of F3 and V6."""
+    """100 % in every trial of this campaign (and of the 0.2 one before) since the forces' U5''
+    (99.5 % at worst with V8 before it, docs/flow.md; 94.7 % on seed 7, whose 0.3 Hz PID trials
+    V8 had left at 81.1 %); 93.7 % before V8, 87.2 % before V7, 65.4 % before the high-pass of
+    F3 and V6 (those on the 0.2 campaign)."""
     cov = _coverage(flows, "rel_flow")
     assert min(cov.values()) >= 0.85, cov
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/flow.md 'The budget of the stated SE': 100 % in every trial: V3 of the "
-    "forces' clock-offset and unidentified-width terms (0.70-0.97 of the variance, one draw "
+    reason="docs/flow.md 'The budget of the stated SE': 100 % in every trial (0.3 and 0.2 "
+    "campaigns): V3 of the forces' clock-offset and unidentified-width terms (0.70-0.97 of the "
+    "variance on the 0.2 campaign, one draw "
     "per calibration, exactly 0 in --clean; err/se 0.07-0.51); where realised (default "
     "campaign, err/se 0.41-1.09) a coherent error within 1.4 SE still covers 100 %",
 )
@@ -217,9 +204,10 @@ def test_velocity_two_se_coverage_at_most_99_percent(flows) -> None:  # type: ig
 
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/flow.md 'The budget of the stated SE': 1 of 130,000 flagged acceleration "
-    "samples and components more than 3 se off (llff-low-fail ring2, z 3.02; 0.27 % expected "
-    "of a Gaussian SE; none of the thinned, independent samples); the velocity none (z <= 1.3)",
+    reason="docs/flow.md 'The budget of the stated SE': 41 of 206,772 flagged acceleration "
+    "samples and components more than 3 se off on this campaign (0.02 %, worst pid-low-1 "
+    "ring2, z 3.33; 0.27 % expected of a Gaussian SE; on the 0.2 campaign 1 of 130,000, z "
+    "3.02, none of the thinned, independent samples); the velocity none (z <= 1.15)",
 )
 def test_flag_never_set_where_more_than_3_se_off(flows) -> None:  # type: ignore[no-untyped-def]
     for q in ("rel_accel", "rel_flow"):
