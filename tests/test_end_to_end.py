@@ -24,12 +24,9 @@ from vehicle_truth import vehicle_fy
 from pipeline.config import Campaign, load_campaign
 from pipeline.metrics import nrmse
 
-#: the xdist group of this file's tests and tests/test_end_to_end_flow.py's: one worker builds
-#: their common campaign (:func:`build_run`)
-E2E_CLEAN = "e2e-clean"
-
-# the example campaign end to end: `make test` runs it
-pytestmark = [pytest.mark.slow, pytest.mark.xdist_group(E2E_CLEAN)]
+# the example campaign end to end: `make test` runs it; the xdist group of this file's tests
+# and tests/test_end_to_end_flow.py's: one worker builds their common campaign (build_run)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("e2e-clean")]
 
 REPO = Path(__file__).resolve().parents[1]
 LLPIPE = REPO / ".venv" / "bin" / "llpipe"
@@ -111,7 +108,7 @@ def build_run(root: Path) -> Run:
     """``make synth`` (``--duration-scale 0.3 --clean``, seed 0) and ``make -j2 all`` into
     ``root``: the campaign of this file's tests and of tests/test_end_to_end_flow.py's (the
     session fixture ``e2e_clean_run`` of tests/conftest.py, built once; both files one xdist
-    group, :data:`E2E_CLEAN`, so one worker builds it and runs this file's tests first: a
+    group, ``e2e-clean``, so one worker builds it and runs this file's tests first: a
     touched log's rebuild here remakes deterministic outputs)."""
     make(root, "synth", synth_args="--duration-scale 0.3 --clean")  # tight bars: clean
     before = tree_hashes(root / "raw")

@@ -18,6 +18,7 @@ def test_every_costliest_unit_is_a_file_or_a_named_group() -> None:
             assert (REPO / unit).is_file(), unit
             # a file whose tests name a group of their own is not a unit: the group is
             assert "xdist_group(" not in (REPO / unit).read_text(encoding="utf-8"), unit
-        else:  # a group a test names: xdist_group(f"<prefix>-{param}")
+        elif f'xdist_group("{unit}")' not in sources:
+            # a group a test names: xdist_group("<unit>"), or xdist_group(f"<prefix>-{param}")
             prefix, _, param = unit.rpartition("-")
             assert f'xdist_group(f"{prefix}-' in sources and f'"{param}"' in sources, unit
