@@ -819,6 +819,8 @@ class TimingResult:
             (:mod:`pipeline.estimation.hysteresis_fit`).
         compensated_counts: per ring name, the counts with the identified play inverted (H4),
             at every sample (T, K) [counts] (rail codes and gaps NaN).
+        compensation_base: per ring name, the counts that compensation ran on (T, K)
+            [counts]: rail codes NaN, an absolute ring's stirred ring mean out (L6).
     """
 
     offset_s: float
@@ -828,6 +830,7 @@ class TimingResult:
     coarse: LatencyEstimate
     widths: dict[str, Any]
     compensated_counts: dict[str, FloatArray]
+    compensation_base: dict[str, FloatArray]
 
 
 #: how many times the profile grid may move to a minimum on its edge (L7): each move goes
@@ -1275,6 +1278,7 @@ def calibrate_timing(
         coarse=coarse,
         widths=fits,
         compensated_counts=comp,
+        compensation_base={ring.name: counts for ring, _t_ns, counts in full},
     )
 
 

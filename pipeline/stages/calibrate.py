@@ -456,8 +456,6 @@ def width_shifts(
     raw: IngestData,
     timing: latency.TimingResult,
     ring: Ring,
-    vehicle: Vehicle,
-    max_gap_s: float,
     holds: tuple[Hold, ...],
 ) -> FloatArray:
     """The play compensation's error in the hold means (J2 of :mod:`pipeline.physics.hold_fit`),
@@ -465,9 +463,10 @@ def width_shifts(
     compensated hold mean for a one-sigma error of the module's loop width.
 
     The derivative is a secant: the ring's counts as the calibration compensated them
-    (``raw``'s counts, rail codes out, the stirred ring mean out of an absolute ring, L6)
-    compensated again with every width moved by its step (:func:`width_terms`; one play for
-    all modules, each column is its own), the hold means of both differenced. An identified
+    (``timing.compensation_base``: ``raw``'s counts with rail codes out and an absolute
+    ring's stirred ring mean out, L6, as the clock search made them) compensated again with
+    every width moved by its step (:func:`width_terms`; one play for all modules, each column
+    is its own), the hold means of both differenced. An identified
     width steps down as far as its SE allows (not below 0) and up by it; a width not
     identified from 0 to its bound. A module whose play is engaged when it enters a hold
     gets d ybar_h / d w = s d_h / 2 (d_h the approach direction, s the slope): the
@@ -484,12 +483,7 @@ def width_shifts(
     cols = [f"m{k + 1}_counts" for k in range(ring.n_modules)]
     counts = df[cols].to_numpy(np.float64)
     rail = ring_rails(counts, ring)
-    base = np.where(rail, np.nan, counts)
-    if ring.absolute:
-        t_pose, g_pose, heights = latency.pose_track(raw.path, vehicle)
-        base = latency.without_stirred_mean(
-            ring, vehicle, t_ns.astype(np.float64), base, t_pose, g_pose, heights, max_gap_s
-        )
+    base = timing.compensation_base[ring.name]
     idx = np.full(t_ns.size, -1, dtype=np.int64)
     for h, hold in enumerate(holds):
         idx[(t_ns >= hold.t_start_ns) & (t_ns <= hold.t_end_ns)] = h
@@ -719,7 +713,7 @@ def calibrate(ingest_dir: str | Path, campaign: Campaign, name: str) -> dict[str
     data = latency.with_compensated_counts(data, timing, vehicle)
     sensors: list[dict[str, Any]] = []
     for ring in vehicle.rings:
-        shifts = width_shifts(raw, timing, ring, vehicle, proc.max_gap_s, holds)
+        shifts = width_shifts(raw, timing, ring, holds)
         sensors += [
             rec
             | latency.sensor_keys(timing, ring.name, int(rec["module"]), rec["slope_counts_per_pa"])
