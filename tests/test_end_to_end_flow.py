@@ -204,10 +204,13 @@ def test_velocity_two_se_coverage_at_most_99_percent(flows) -> None:  # type: ig
 
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/flow.md 'The budget of the stated SE': 41 of 206,772 flagged acceleration "
-    "samples and components more than 3 se off on this campaign (0.02 %, worst pid-low-1 "
-    "ring2, z 3.33; 0.27 % expected of a Gaussian SE; on the 0.2 campaign 1 of 130,000, z "
-    "3.02, none of the thinned, independent samples); the velocity none (z <= 1.15)",
+    reason="docs/flow.md 'The 3-SE rule on the test's 0.3 campaign': 41 of 206,772 flagged "
+    "acceleration samples and components more than 3 se off (0.02 %, 11 episodes, worst "
+    "pid-low-1 ring2 heave, z 3.33); the velocity none (z <= 1.15). 37 heave: the Gaussian tail "
+    "of the mocap's and the ports' noise at its stated size (realised 0.62-0.94 of the se, "
+    "where --clean zeroes the forces' hysteresis and latency terms: 33.5 expected, 7.9 "
+    "episodes); 4 sway from LLFF feed-forward ticks the mocap cannot resolve (0.6 expected). "
+    "Nothing in the data marks the heave ones: no honest flag or fix makes 'never' hold",
 )
 def test_flag_never_set_where_more_than_3_se_off(flows) -> None:  # type: ignore[no-untyped-def]
     for q in ("rel_accel", "rel_flow"):
