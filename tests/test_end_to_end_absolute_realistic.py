@@ -93,29 +93,32 @@ def test_band_holds_at_least_85_percent(run: tuple[Path, Campaign]) -> None:
 @pytest.mark.xfail(
     strict=True,
     reason="measured (seed 0, after the stirred a_0 is out of the calibration, L6, and with the "
-    "weighted hold jackknife J1 and the compensation term J2): the band holds 99.9-100 % of "
-    "every trial's samples (bar 99 %); in pid-high-1's budget (0.39 N, 0.46 N before J1) the "
-    "calibration gives 0.14 N (0.27 N before: slope SEs 0.23-0.25 % rms, were 0.44-0.52 %, "
-    "against errors of 0.13-0.19 % rms), the width bounds of the modules' absent play "
-    "0.26 N, the clock SE (0.6-1.0 ms; 0.63 and 0.91 ms with L3'', docs/calibration.md) "
-    "0.20 N; the low trials 0.33-0.43 N, of which the "
-    "calibration 0.05 N and the width bounds 0.28-0.30 N (bounds 5.6-8.1 Pa from the 5 Pa grid "
-    "step); with the bounds' one-count floor (1.6-4.1 Pa) the band still holds 99.6-100 %",
+    "weighted hold jackknife J1 and the compensation term J2): the band holds 99.5-100 % of "
+    "every trial's samples (bar 99 %); in pid-high-1's budget (0.29 N) the clock SE gives "
+    "0.18 N, the calibration 0.14 N, the noise 0.12 N and the absent play's width term "
+    "0.10 N with the bounds' one-count floor and the uniform prior of U5' (bounds 1.6-4.1 Pa); "
+    "with the width N(c, se) on w >= 0 (U5''', c = 0.49-0.54 Pa the width the noise hides) "
+    "0.07 N of 0.28 N, and the band still holds 98.8-100 % (six of seven trials above "
+    "99 %): the rest is the clock, calibration and noise terms",
 )
 def test_band_holds_at_most_99_percent(run: tuple[Path, Campaign]) -> None:
     shares = _per_trial(*run)
     assert all(v[1] <= 0.99 for v in shares.values()), shares
 
 
-def test_an_absent_plays_bound_is_one_adc_count_above_its_raw_width(
+def test_an_absent_plays_bound_starts_at_the_width_the_noise_hides(
     run: tuple[Path, Campaign],
 ) -> None:
-    """The bound of a width not identified starts at the sample fit's resolution, one ADC
-    count (1 / |slope| Pa, W5 in docs/calibration.md), not at the hold-mean grid's 5 Pa step:
-    this campaign's modules have no play, so every bound is at most max(raw, 1 count) + 2 se
-    and below 5 Pa + 2 se (measured 1.6-4.1 Pa; 5.6-8.1 Pa with the grid step)."""
+    """The bound of a width not identified is the centre of the width's distribution plus
+    2 se (W5 in docs/calibration.md), the centre max(raw, the width the noise hides): this
+    campaign's modules have no play (raw 0) and read 2.8 counts of noise per sample (the data
+    sheet's, pipeline/data/absolute_sensor.toml), 2.0 counts on the calibration's 2-sample
+    block means, which hide 0.12 x 2.0^2 = 0.47 counts (U5''' in docs/dynamic-forces.md):
+    so every centre B - 2 se lies between 0.3 and 0.8 counts (measured 0.49-0.54 Pa, 1 count
+    = 1 Pa), below the one-count floor before (bounds 1.6-4.1 Pa then, 1.1-3.7 Pa now) and
+    far below the hold-mean grid's 5 Pa step."""
     root, c = run
-    below_grid = 0
+    n = 0
     for cal in c.calibrations:
         sensors = json.loads((root / "processed" / "calibration" / f"{cal.name}.json").read_text())[
             "sensors"
@@ -125,7 +128,7 @@ def test_an_absent_plays_bound_is_one_adc_count_above_its_raw_width(
                 continue
             one_count = 1.0 / abs(s["slope_counts_per_pa"])
             se = s["hysteresis_width_se_pa"] or 0.0
-            bound = s["hysteresis_width_bound_pa"]
-            assert bound >= one_count + 2.0 * se - 1e-9, (cal.name, s["ring"], s["module"])
-            below_grid += bound < 5.0 + 2.0 * se
-    assert below_grid > 0
+            centre = s["hysteresis_width_bound_pa"] - 2.0 * se
+            assert 0.3 * one_count < centre < 0.8 * one_count, (cal.name, s["ring"], s["module"])
+            n += 1
+    assert n > 0

@@ -69,9 +69,14 @@ def width_bound(
     A width set to 0 (by the keep rule or the hold means, docs/calibration.md) is "not
     identified", never "no hysteresis": the play may be anything up to
     ``max(raw, floor) + BOUND_SIGMAS se`` (raw: the sample fit's estimate before the keep
-    rule). ``floor_pa`` (scalar or (K,)): the resolution of the fit that made ``raw``; the
-    continuous sample fit's is one ADC count, 1 / |slope| Pa (its keep rule's floor); None:
-    one step of the hold-mean width grid (5 Pa).
+    rule). ``floor_pa`` (scalar or (K,)): the width the fit that made ``raw`` cannot see; for
+    the calibration's sample fit the width its readings' noise hides,
+    :func:`pipeline.physics.width_prior.hidden_width` (0.12 sigma^2 counts: a Monte Carlo
+    over this fit has raw +- se cover sub-count loops at or below 1.5 counts of noise,
+    quantised or not; before, one ADC count); None: one step of the hold-mean width grid
+    (5 Pa). The bound is the centre of the width's distribution plus BOUND_SIGMAS se, so
+    the forces recover that centre, max(raw, floor), as ``B - BOUND_SIGMAS se`` and take
+    the width as N(centre, se^2) truncated to w >= 0 (docs/dynamic-forces.md, U5''').
     """
     w = np.asarray(width_pa, dtype=np.float64)
     se = np.nan_to_num(np.asarray(se_pa, dtype=np.float64), nan=0.0)

@@ -59,6 +59,7 @@ from pipeline.estimation.hysteresis_fit import (
     WidthFit,
     compensated_counts,
     hold_means_allow,
+    reading_noise,
     ring_hold_widths,
     sample_widths,
     width_bound,
@@ -72,6 +73,7 @@ from pipeline.physics.hold_fit import small_sample_factor
 from pipeline.physics.hydrostatics import height_m, ring_static_reading
 from pipeline.physics.lagged_regression import FeatureMoments, block_rss
 from pipeline.physics.sensor import ring_rails
+from pipeline.physics.width_prior import hidden_width
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -1259,11 +1261,14 @@ def calibrate_timing(
     se = search.bounded_se(est, se)
     fits: dict[str, Any] = {}
     comp: dict[str, FloatArray] = {}
+    # the noise of the block means the sample fit saw, for the width it hides (U5''')
+    fit_noise = {ring.name: reading_noise(c, SMOOTH_DECIMATED)[0] for ring, _t, c in dec}
     for ring, _t_ns, counts in full:
         w, w_se = widths[ring.name]
         raw = raw_widths.get(ring.name, np.full(w.shape, np.nan))
-        # the bound's floor: the sample fit's resolution, one ADC count (W5, docs/calibration.md)
-        floor = 1.0 / np.abs(slopes[ring.name])
+        # the bound's floor: the width the readings' noise hides from the sample fit
+        # (W5, docs/calibration.md; U5''' of docs/dynamic-forces.md)
+        floor = hidden_width(fit_noise[ring.name], slopes[ring.name])
         fits[ring.name] = WidthFit(
             w, w_se, slopes[ring.name], width_bound(w, w_se, raw, floor_pa=floor)
         )

@@ -38,6 +38,7 @@ import numpy.typing as npt
 
 from pipeline.config import Campaign, Processing, Ring
 from pipeline.estimation.dynamic import COMPENSATION_SMOOTH_S
+from pipeline.estimation.hysteresis_fit import BOUND_SIGMAS
 from pipeline.estimation.ring_fit import fitted_modes, ring_fit
 from pipeline.estimation.trial_context import TrialContext
 from pipeline.io.contracts import DynamicTable
@@ -66,6 +67,7 @@ from pipeline.physics.uncertainty import (
     walk_variance,
     window_diffusion,
 )
+from pipeline.physics.width_prior import truncated_moments
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -594,12 +596,26 @@ def _budget(var: Any) -> dict[str, float | None]:
     return {k: (_rms(np.sqrt(v)) if v is not None else 0.0) for k, v in budget_terms(var).items()}
 
 
+def missed_width_moments(se_pa: float, bound_pa: float | None) -> tuple[float, float] | None:
+    """``(E[w], E[w^2])`` [Pa, Pa^2] of a width the calibration did not identify (U5'''):
+    N(c, se^2) truncated to w >= 0, its centre c = max(raw, floor) recovered from the bound
+    B = c + BOUND_SIGMAS se (:func:`pipeline.estimation.hysteresis_fit.width_bound`; the
+    floor is the width the calibration's noise hides, or in an older JSON one ADC count or
+    the 5 Pa grid step, each JSON's own). None without a bound."""
+    if bound_pa is None or not math.isfinite(bound_pa) or bound_pa <= 0:
+        return None
+    se = se_pa if math.isfinite(se_pa) and se_pa > 0 else 0.0
+    centre = max(bound_pa - BOUND_SIGMAS * se, 0.0)
+    return truncated_moments(centre, se)
+
+
 def _missed_width(se_pa: float, bound_pa: float | None) -> float:
     """The loop width of the play whose state stands for a width not compensated (U5'') [Pa]:
-    the missed width's mean B / 2 under U5''s uniform prior on [0, B], or its SE without a
-    bound (0 without either: every motion moves the state)."""
-    if bound_pa is not None and math.isfinite(bound_pa) and bound_pa > 0:
-        return bound_pa / 2.0
+    the missed width's mean E[w] under N+(c, se) (U5'''; before, B / 2 of a uniform prior on
+    [0, B]), or its SE without a bound (0 without either: every motion moves the state)."""
+    moments = missed_width_moments(se_pa, bound_pa)
+    if moments is not None:
+        return moments[0]
     return se_pa if math.isfinite(se_pa) and se_pa > 0 else 0.0
 
 
@@ -608,15 +624,16 @@ def width_floor_var(width_pa: float, se_pa: float, bound_pa: float | None) -> fl
     engaged-play term (docs/dynamic-forces.md 2.2, U5): inside the dead band dh/dw = -+1/2, so
     a width error d_w moves the reading by up to d_w / 2 whatever h is. A compensated width
     (``width_pa`` > 0): ``(se_w / 2)^2``. A width not identified, with upper bound B
-    (``hysteresis_width_bound_pa``): the missed play is a width w anywhere in [0, B], taken
-    as uniform (U5'), whose engaged play leaves +-w / 2 in the reading: the half-width b = w / 2
-    is uniform on [0, B / 2], so the variance is E[b^2] = (B / 2)^2 / 3 = B^2 / 12 (before:
-    (B / 2)^2, the bound itself taken as the error, which a trial's mean and RMS, where this
-    error keeps its sign, over-covered). Without a bound, ``(se_w / 2)^2`` as for a
-    compensated one."""
+    (``hysteresis_width_bound_pa``): the missed play w is N(c, se^2) truncated to w >= 0
+    (U5''', :func:`missed_width_moments`), whose engaged play leaves +-w / 2 in the reading,
+    so the variance is E[w^2] / 4 (before: w uniform on [0, B], B^2 / 12, whose floor of one
+    ADC count or 5 Pa and whose 2 se above it stated several times the fit's own spread).
+    Without a bound, ``(se_w / 2)^2`` as for a compensated one."""
     se = se_pa if math.isfinite(se_pa) and se_pa > 0 else 0.0
-    if width_pa <= 0 and bound_pa is not None and math.isfinite(bound_pa) and bound_pa > 0:
-        return (bound_pa / 2.0) ** 2 / 3.0
+    if width_pa <= 0:
+        moments = missed_width_moments(se, bound_pa)
+        if moments is not None:
+            return moments[1] / 4.0
     return (se / 2.0) ** 2
 
 

@@ -70,15 +70,18 @@ The error of the dynamic pressure of module k, dP_dyn,k = dP_k - dP_s,k(g_b) - o
    module also carries ``(se_w / 2)^2``, and a width the calibration did not identify, with
    upper bound B (``hysteresis_width_bound_pa``), carries ``B^2 / 12`` instead (U5'): the
    missed width is taken as uniform on [0, B], and its engaged play moves the reading by
-   +-w / 2, whose mean square is (B / 2)^2 / 3.
+   +-w / 2, whose mean square is (B / 2)^2 / 3. (U5''') That prior is replaced by the fit's
+   own distribution: the width N(c, se^2) truncated to w >= 0, c = B - 2 se the centre the
+   bound was built on (:mod:`pipeline.physics.width_prior`), carries ``E[w^2] / 4``.
    (U5'') Both are one error: the compensation x = m + (b / a)(m_s - q), q = P_{r'}[m_s],
    r' = a w / (2 b), has q = m_s -+ r' engaged and q frozen at its last engaged value in the
    dead band, so dq / dr' = -s and dx / dw = s / 2 everywhere, s in {-1, 0, +1} the direction
    of the play's last motion (0 before it first engaged; whatever the weight b). A width
    error d_w leaves ``(d_w / 2)(s_k(t) - (1 - lambda) sbar_q,k - lambda sbar_a,k)`` after the
    offset (its means over the quiet windows, U2''), one draw per module:
-   ``a_k^2 (s_k - ...)^2`` with a_k = se_w / 2 (compensated) or B / sqrt 12 (not identified,
-   s_k that of a play of width B / 2 on the reading). Where the error model has the state
+   ``a_k^2 (s_k - ...)^2`` with a_k = se_w / 2 (compensated) or sqrt(E[w^2]) / 2 (not
+   identified, U5'''; B / sqrt 12 under U5'), s_k that of a play of width E[w] on the
+   reading. Where the error model has the state
    (:attr:`ErrorModel.hysteresis_state`) this replaces the two terms above, which counted
    the engaged error twice and gave the dead-band part a sign fixed over the trial.
 6. **Unmodelled field** (U6). The fitted modes are not the whole field: the higher modes
@@ -216,7 +219,8 @@ class ErrorModel:
         hysteresis_rel_se: se(w) / w per module, shape (M,) [-] (None: no compensation).
         hysteresis_from_quiet: h_k(t) - mean_q h_k, shape (T, M) [Pa] (None: none).
         hysteresis_floor_var: the width's dead-band term per module (U5), shape (M,)
-            [Pa^2]: (se_w / 2)^2, or B^2 / 12 for a width not identified with bound B (U5').
+            [Pa^2]: (se_w / 2)^2, or E[w^2] / 4 for a width not identified (U5''', B^2 / 12
+            under U5').
         model_var: the unmodelled field's variance per sample and module (U6), shape (T, M)
             [Pa^2] (None: none).
         drift_frac: lambda(t) of the linear drift correction per sample, shape (T,) [-]
@@ -235,8 +239,8 @@ class ErrorModel:
             :func:`pipeline.physics.hysteresis.play_state`), shape (T, M) (None: the engaged
             and dead-band terms of U5 and U5' instead). Given, it replaces both: a width error
             d_w moves the compensated reading by ``(d_w / 2) s_k(t)`` everywhere.
-        hysteresis_amp: the width error's half, se_w / 2, or B / sqrt(12) for a width not
-            identified with bound B (U5'), per module, shape (M,) [Pa].
+        hysteresis_amp: the width error's half, se_w / 2, or sqrt(E[w^2]) / 2 for a width
+            not identified (U5'''), per module, shape (M,) [Pa].
         hysteresis_state_quiet, hysteresis_state_after: the mean of s_k over the quiet window
             and over the one after the disturbance, shape (M,) [-] (what the offset, or its
             line (U2''), takes out of the error; NaN after: none, the quiet window's mean).

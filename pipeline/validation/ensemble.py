@@ -9,7 +9,9 @@ standard error with the member's ``truth/`` (validation may read it; stages may 
   true mean offset over the log;
 - slope and offset of each module (``slope_se_counts_per_pa``, ``offset_se_counts``);
 - hysteresis loop width of each module (``hysteresis_width_se_pa``; where the calibration says
-  "not identified", its upper bound ``hysteresis_width_bound_pa`` is the stated 2 sigma);
+  "not identified", the width compensated is 0 and its stated error the root of E[w^2] of
+  the missed width N+(c, se) that the forces use, docs/dynamic-forces.md U5''', c recovered
+  from the bound ``hysteresis_width_bound_pa``; before, the bound was the stated 2 sigma);
 - the per-sample ring and vehicle F_y (``<ring>_fy_se_n``, ``fy_se_n``) in the disturbance
   window, thinned to one sample per :data:`THIN_S` (neighbouring samples share their errors,
   so the binomial interval over all of them would be far too narrow);
@@ -39,6 +41,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.errors import StageError
+from pipeline.estimation.uncertainty import missed_width_moments
 from pipeline.io.atomic import write_text
 from pipeline.io.tables import to_markdown, write_table
 from pipeline.physics.coverage import NOMINAL, coverage, rank_histogram, standardised, wilson
@@ -194,9 +197,11 @@ def member_errors(m: Member) -> list[dict[str, Any]]:
             elif math.isfinite(w_true):
                 w, w_se = _num(s.get("hysteresis_width_pa")), _num(s.get("hysteresis_width_se_pa"))
                 bound = _num(s.get("hysteresis_width_bound_pa"))
-                if s.get("hysteresis_width_status") == "not identified" and math.isfinite(bound):
-                    # "not identified, below the bound": the bound is the stated 2 sigma of 0
-                    w, w_se = 0.0, bound / 2.0
+                moments = missed_width_moments(w_se, bound)
+                if s.get("hysteresis_width_status") == "not identified" and moments is not None:
+                    # "not identified": compensated as 0, the missed width N+(c, se) (U5''');
+                    # its stated error is what the forces use, the root of E[w^2]
+                    w, w_se = 0.0, math.sqrt(moments[1])
                 add("width", w, w_true, w_se, true_width_pa=w_true)
     for trial in camp.trials:
         rows += _force_errors(m, trial.name, trial.log.stem, [r.name for r in camp.vehicle.rings])

@@ -348,3 +348,66 @@ def test_the_bound_floor_is_the_resolution_of_the_fit_that_made_the_raw_width() 
     assert np.allclose(grid[:2], [6.0, 6.0]) and np.isnan(grid[2])
     assert np.allclose(count[:2], [1.0 / 1.9 + 1.0, 4.0]) and np.isnan(count[2])
     assert np.allclose(width_bound(w, se, raw, floor_pa=2.0)[:2], [3.0, 4.0])
+
+
+def _upper_quantile(centre: np.ndarray, se: np.ndarray, p: float) -> np.ndarray:
+    """The p-quantile of N(centre, se^2) truncated to w >= 0 (U5''')."""
+    from scipy.stats import norm
+
+    lo = norm.cdf(-centre / se)
+    return np.asarray(centre + se * norm.ppf(lo + p * (1.0 - lo)), dtype=np.float64)
+
+
+def test_a_width_not_identified_is_covered_by_its_truncated_normal_and_the_noise_floor() -> None:
+    # U5''' (docs/dynamic-forces.md): a Monte Carlo over this fit (the calibration's: 100 Hz,
+    # 9-sample smoothing, W8 terms) with sub-count loops on quantised readings. At 0.5 counts
+    # of noise raw +- se covers them (the signal's sweep dithers the quantisation) and the
+    # noise floor is negligible; at 3 counts the fit loses about a count of every loop with a
+    # small SE (a 1-count loop fitted 0 +- 0.2 counts), so raw +- se misses it and only the
+    # floor of the width the noise hides, 0.12 sigma^2 counts, covers it (measured: at 0.5
+    # counts 20 of 20 missed loops under the 97.5 % point of N+(raw, se); at 3 counts 2 of 16
+    # under N+(raw, se)'s, 16 of 16 under N+(max(raw, floor), se)'s)
+    from pipeline.physics.width_prior import hidden_width
+
+    counts_pa = 1.0 / 1.9
+    for noise, widths_counts, raw_cover_at_least, raw_cover_below in (
+        (0.5, np.array([0.0, 0.25, 0.5, 1.0, 0.5, 0.25]), 0.9, None),
+        (3.0, np.array([0.0, 1.0, 0.5, 1.0, 0.0, 1.0]), None, 0.5),
+    ):
+        hits_raw, hits_floor, n = 0, 0, 0
+        for seed in range(4):
+            widths = widths_counts * counts_pa
+            t_ns, counts, x, a, slope = _rotating_ring(widths, flow_pa=60.0, seed=seed)
+            extra = np.random.default_rng(100 + seed).normal(
+                0.0, math.sqrt(noise**2 - 0.25), counts.shape
+            )
+            counts = np.round(counts + extra)
+            rot, idx = _rotations(t_ns, 5)
+            fit = sample_widths(
+                t_ns,
+                counts,
+                x,
+                a,
+                np.zeros(6),
+                slope,
+                4,
+                9,
+                blocks=rot,
+                segments=2 * rot + (idx >= 0),
+            )
+            floor = hidden_width(reading_noise(counts, 9)[0], slope)
+            missed = (fit.width_pa == 0) & (widths > 0)
+            raw = fit.raw_width_pa[missed]
+            se = fit.width_se_pa[missed]
+            hits_raw += int(np.sum(widths[missed] <= _upper_quantile(raw, se, 0.975)))
+            centre = np.maximum(raw, floor[missed])
+            hits_floor += int(np.sum(widths[missed] <= _upper_quantile(centre, se, 0.975)))
+            n += int(missed.sum())
+            if noise < 1.0:
+                assert np.all(floor < 0.05 * counts_pa), floor
+        assert n >= 8, n
+        assert hits_floor / n >= 0.9, (noise, hits_floor, n)
+        if raw_cover_at_least is not None:
+            assert hits_raw / n >= raw_cover_at_least, (noise, hits_raw, n)
+        if raw_cover_below is not None:
+            assert hits_raw / n < raw_cover_below, (noise, hits_raw, n)
