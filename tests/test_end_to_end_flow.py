@@ -168,11 +168,13 @@ def test_acceleration_two_se_coverage_at_least_85_percent(flows) -> None:  # typ
 
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/flow.md 'The budget of the stated SE': relative 97.6-100 %, ambient 98.4-100 "
-    "% per trial and ring on this campaign (--clean --duration-scale 0.3, seed 0): the forces' "
-    "clock-offset (latency) and unidentified-width (hysteresis, U5') terms, one draw per "
-    "calibration each, lead the stated variance (0.63-0.86 of it, measured on the 0.2 "
-    "campaign) and are realised as exactly 0 in --clean (err/se 0.37-0.79 there)",
+    reason="docs/flow.md 'The budget of the stated SE': relative 96.1-99.9 %, ambient 96.2-100 "
+    "% per trial and ring on this campaign (--clean --duration-scale 0.3, seed 0; 5 and 12 of "
+    "30 above 99 %): the forces' clock-offset term (latency), one draw per calibration, leads "
+    "the stated variance (0.51-0.95 of the vehicle F_y variance) and is realised as exactly 0 "
+    "in --clean; the unidentified-width term, 0.02-0.16 of it with the uniform prior of U5' "
+    "(coverage then 97.6-100 % and 98.4-100 %, 18 and 27 of 30 above 99 %), is 0.004-0.04 "
+    "of it with the fit's truncated normal (docs/dynamic-forces.md U5''')",
 )
 def test_acceleration_two_se_coverage_at_most_99_percent(flows) -> None:  # type: ignore[no-untyped-def]
     for q in ("rel_accel", "flow_accel_world"):
@@ -192,8 +194,9 @@ def test_velocity_two_se_coverage_at_least_85_percent(flows) -> None:  # type: i
 @pytest.mark.xfail(
     strict=True,
     reason="docs/flow.md 'The budget of the stated SE': 100 % in every trial (0.3 and 0.2 "
-    "campaigns): V3 of the forces' clock-offset and unidentified-width terms (0.70-0.97 of the "
-    "variance on the 0.2 campaign, one draw "
+    "campaigns; also with the unidentified widths as the fit's truncated normal, U5''', which "
+    "halves the forces' width term): V3 of the forces' clock-offset and unidentified-width "
+    "terms (0.70-0.97 of the variance on the 0.2 campaign with U5', one draw "
     "per calibration, exactly 0 in --clean; err/se 0.07-0.51); where realised (default "
     "campaign, err/se 0.41-1.09) a coherent error within 1.4 SE still covers 100 %",
 )
