@@ -149,6 +149,19 @@ def _num(x: Any) -> float:
     return float(x) if isinstance(x, int | float) and x is not None else math.nan
 
 
+def width_row(sensor: dict[str, Any]) -> tuple[float, float]:
+    """The width row's estimate and stated SE [Pa] of one calibration ``sensor`` (its JSON
+    entry): an identified width and its SE; a width "not identified" is compensated as 0 and
+    the missed width is N(c, se^2) on w >= 0 (docs/dynamic-forces.md U5'''), so its stated
+    error is what the forces use, the root of E[w^2] (before: the bound B as the stated
+    2 sigma)."""
+    w, w_se = _num(sensor.get("hysteresis_width_pa")), _num(sensor.get("hysteresis_width_se_pa"))
+    moments = missed_width_moments(w_se, _num(sensor.get("hysteresis_width_bound_pa")))
+    if sensor.get("hysteresis_width_status") == "not identified" and moments is not None:
+        return 0.0, math.sqrt(moments[1])
+    return w, w_se
+
+
 def member_errors(m: Member) -> list[dict[str, Any]]:
     """Every standardised error of member ``m`` (one dict per comparison)."""
     from pipeline.config import load_campaign
@@ -195,13 +208,7 @@ def member_errors(m: Member) -> list[dict[str, Any]]:
                     true_width_pa=w_true,
                 )
             elif math.isfinite(w_true):
-                w, w_se = _num(s.get("hysteresis_width_pa")), _num(s.get("hysteresis_width_se_pa"))
-                bound = _num(s.get("hysteresis_width_bound_pa"))
-                moments = missed_width_moments(w_se, bound)
-                if s.get("hysteresis_width_status") == "not identified" and moments is not None:
-                    # "not identified": compensated as 0, the missed width N+(c, se) (U5''');
-                    # its stated error is what the forces use, the root of E[w^2]
-                    w, w_se = 0.0, math.sqrt(moments[1])
+                w, w_se = width_row(s)
                 add("width", w, w_true, w_se, true_width_pa=w_true)
     for trial in camp.trials:
         rows += _force_errors(m, trial.name, trial.log.stem, [r.name for r in camp.vehicle.rings])

@@ -30,3 +30,32 @@ def test_pooled_and_binned_coverage_follow_the_errors() -> None:
     ranks = ranks_table(z)
     u = [c for c in ranks.columns if c.startswith("u")]
     assert ranks.loc[ranks["quantity"] == "slope", u].to_numpy().sum() == 1800
+
+
+def test_a_width_not_identified_states_the_root_mean_square_the_forces_use() -> None:
+    # U5''': compensated as 0, the missed width N(c, se^2) on w >= 0 with c = B - 2 se; the
+    # row's stated error is sqrt(E[w^2]), the width term's (4 width_floor_var)
+    import math
+
+    from pipeline.estimation.uncertainty import width_floor_var
+    from pipeline.physics.width_prior import truncated_moments
+    from pipeline.validation.ensemble import width_row
+
+    missed = {
+        "hysteresis_width_status": "not identified",
+        "hysteresis_width_pa": 0.0,
+        "hysteresis_width_se_pa": 1.5,
+        "hysteresis_width_bound_pa": 3.5,
+    }
+    w, se = width_row(missed)
+    assert w == 0.0
+    assert math.isclose(se, math.sqrt(truncated_moments(0.5, 1.5)[1]))
+    assert math.isclose(se**2, 4 * width_floor_var(0.0, 1.5, 3.5))
+    assert se < 3.5 / 2  # below the bound's half, the stated sigma before
+    found = {
+        "hysteresis_width_status": "identified",
+        "hysteresis_width_pa": 22.0,
+        "hysteresis_width_se_pa": 2.0,
+        "hysteresis_width_bound_pa": None,
+    }
+    assert width_row(found) == (22.0, 2.0)
