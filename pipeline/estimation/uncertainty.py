@@ -366,6 +366,7 @@ def force_uncertainty(
             int(WINDOW_S / max(dt, 1e-6)),
             vis,
             fraction,
+            fit.a0 if ring.absolute else None,
         )
         stacked["mv"][:, cols] = _at(mv, at)[:, None]
         res.model_error[ring.name] = {"source": source, "visibility": vis}

@@ -21,8 +21,12 @@ as its only residual direction, orthogonal to every mode (v = 0): its residuals 
 faults, never an unmodelled field.
 
 **From a prior** where the residuals cannot see the field (no redundancy, or
-v < :data:`MIN_VISIBILITY`): ``sigma_m(t) = f rms_k dP_dyn,k(t)`` with the fraction f of
-``pipeline/data/model_error.toml`` (with its source there).
+v < :data:`MIN_VISIBILITY`): ``sigma_m(t) = f rms_k (dP_dyn,k(t) - a_0(t))`` with the
+fraction f of ``pipeline/data/model_error.toml`` (with its source there), a fraction of the
+field's *non-mean* rms, as the source's content figures are. A differential module reads no
+a_0; an absolute ring's modules all read it (the incident wave's own pressure, 230-290 Pa rms
+on the absolute example campaign, docs/synth.md), and it carries no force and no higher
+mode, so the fit's a_0 is taken out of the scale (M2; before, the prior scaled it too).
 
 Units: pressures [Pa], variances [Pa^2].
 """
@@ -87,6 +91,7 @@ def model_variance(
     window_n: int,
     vis: float,
     fraction: float,
+    a0: FloatArray | None = None,
 ) -> tuple[FloatArray, str]:
     """sigma_m^2(t) per sample (T,) [Pa^2] (M1) and its source, ``residuals`` or ``prior``.
 
@@ -98,6 +103,9 @@ def model_variance(
         window_n: samples of the moving mean.
         vis: :func:`visibility` of the ring's design.
         fraction: the prior's f.
+        a0: the fit's a_0 per sample (T,) [Pa] of an absolute ring, taken out of the prior's
+            scale (M2); NaN where not fitted (the valid modules' mean is taken out there);
+            None for a differential ring.
     """
     d = np.asarray(dof, dtype=np.float64)
     q = np.asarray(in_quiet, dtype=bool)
@@ -112,6 +120,9 @@ def model_variance(
     ok = np.isfinite(dyn)
     n_ok = ok.sum(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
+        if a0 is not None:
+            mean = np.where(ok, dyn, 0.0).sum(axis=1) / n_ok
+            dyn = dyn - np.where(np.isfinite(a0), a0, mean)[:, None]
         ms = np.where(n_ok > 0, np.where(ok, dyn * dyn, 0.0).sum(axis=1) / n_ok, np.nan)
     ms = moving_mean(ms, window_n)
     return np.asarray(np.nan_to_num(fraction**2 * ms), dtype=np.float64), "prior"

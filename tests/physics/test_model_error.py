@@ -87,6 +87,32 @@ def test_a_blind_ring_takes_the_prior() -> None:
     np.testing.assert_allclose(mv, 1.0)  # (0.01 x 100 Pa)^2
 
 
+def test_an_absolute_rings_prior_scales_its_non_mean_field_not_its_a0() -> None:
+    """(M2): five absolute modules (a blind ring: no redundancy at rank 5) reading a 250 Pa
+    a_0 wave plus a 40 Pa mode-1 field: the prior is f times the rms of the field without
+    a_0 (brute force: the modules' rms about the fitted a_0), not of the readings, which the
+    old form took (f^2 x (250^2 / 2 + 40^2 / 2)-ish, about 40 times the variance)."""
+    gamma = np.sort(_ring(5) + np.random.default_rng(3).uniform(-0.2, 0.2, 5))
+    t = np.linspace(0.0, 20.0, 2000)
+    a0 = 250.0 * np.sin(2 * np.pi * 0.5 * t)
+    field = 40.0 * np.sin(2 * np.pi * 0.5 * t + 0.7)[:, None] * np.cos(gamma)[None, :]
+    dyn = a0[:, None] + field
+    valid = np.ones(dyn.shape, dtype=bool)
+    fit = batch_fit(dyn, valid, gamma, ALPHA, 2, absolute=True)
+    assert fit.a0 is not None
+    np.testing.assert_allclose(fit.a0, a0, atol=1e-6)
+    dof = fit.n_valid - fit.rank
+    assert not (dof > 0).any()  # no redundancy: the prior
+    f = 0.01
+    mv, source = model_variance(
+        np.zeros_like(dyn), dof, np.zeros(t.size, bool), dyn, 1, 0.0, f, fit.a0
+    )
+    assert source == "prior"
+    np.testing.assert_allclose(mv, f**2 * np.mean(field**2, axis=1), rtol=1e-9, atol=1e-12)
+    old, _ = model_variance(np.zeros_like(dyn), dof, np.zeros(t.size, bool), dyn, 1, 0.0, f)
+    assert np.mean(old) > 20 * np.mean(mv)
+
+
 def test_prior_fraction_and_the_cp_shares_its_file_states() -> None:
     """The shares beyond modes 2, 3, 4 of the Achenbach Cp that model_error.toml cites,
     recomputed by quadrature of the tabulated points (linear between them)."""
