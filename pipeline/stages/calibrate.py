@@ -20,7 +20,8 @@ Method (Supp. Methods, "Lateral Line Sensor Calibration"; docs/conventions.md):
    slope-offset covariance from the weighted delete-one-hold jackknife (J1, small-sample
    factor), since the samples of one hold are strongly correlated, plus the play
    compensation's own error (J2, :func:`width_shifts`: the hold means' sensitivity to each
-   module's loop width times the width's SE, or its bound's B^2 / 12 when not identified).
+   module's loop width times the width's SE, or when not identified the missed width's
+   E[w^2], U5''').
    R^2, the residual RMS in counts and in Pa (= counts / slope) and n_samples are those of
    the samples about that line.
 
@@ -64,6 +65,7 @@ from pipeline.errors import CalibrationError, StageError
 from pipeline.estimation import latency
 from pipeline.estimation.holds import Hold, HoldSearch, distinct_orientations, find_holds
 from pipeline.estimation.hysteresis_fit import compensated_counts
+from pipeline.estimation.uncertainty import missed_width_moments
 from pipeline.io.contracts import read_ingest_table
 from pipeline.physics import hysteresis as hy
 from pipeline.physics.hold_fit import (
@@ -435,8 +437,11 @@ def width_terms(timing: latency.TimingResult, ring: Ring) -> tuple[FloatArray, F
 
     An identified width w with SE se: the step is se (at least :data:`WIDTH_STEP_MIN_PA`)
     and the variance se^2. A width not identified (compensated as 0) with an upper bound B:
-    the step is B and the variance B^2 / 12 (the width uniform on [0, B]), as in the forces'
-    budget. Neither: step 0 (no term)."""
+    the missed width w is N(c, se^2) truncated to w >= 0 (U5''' of docs/dynamic-forces.md, the
+    forces' budget's form, :func:`pipeline.estimation.uncertainty.missed_width_moments`): the
+    variance is E[w^2] (the compensation's error is w itself) and the step sqrt(E[w^2]) (at
+    least :data:`WIDTH_STEP_MIN_PA`; before, B and B^2 / 12 of a width uniform on [0, B]).
+    Neither: step 0 (no term)."""
     step = np.zeros(ring.n_modules)
     var = np.zeros(ring.n_modules)
     for k in range(ring.n_modules):
@@ -445,8 +450,8 @@ def width_terms(timing: latency.TimingResult, ring: Ring) -> tuple[FloatArray, F
         bound = keys["hysteresis_width_bound_pa"]
         if keys["hysteresis_width_status"] == "identified" and se is not None:
             step[k], var[k] = max(se, WIDTH_STEP_MIN_PA), se * se
-        elif bound is not None and bound > 0:
-            step[k], var[k] = bound, bound * bound / 12.0
+        elif (moments := missed_width_moments(se or 0.0, bound)) is not None:
+            step[k], var[k] = max(math.sqrt(moments[1]), WIDTH_STEP_MIN_PA), moments[1]
         elif se is not None and se > 0:
             step[k], var[k] = max(se, WIDTH_STEP_MIN_PA), se * se
     return step, var
