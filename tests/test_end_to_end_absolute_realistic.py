@@ -99,7 +99,11 @@ def test_band_holds_at_least_85_percent(run: tuple[Path, Campaign]) -> None:
     "0.10 N with the bounds' one-count floor and the uniform prior of U5' (bounds 1.6-4.1 Pa); "
     "with the width N(c, se) on w >= 0 (U5''', c = 0.49-0.54 Pa the width the noise hides) "
     "0.07 N of 0.28 N, and the band still holds 98.8-100 % (six of seven trials above "
-    "99 %): the rest is the clock, calibration and noise terms",
+    "99 %); with the model-error prior on the field without a_0 (M2) 98.8-100 % again "
+    "(pid-high-1 0.280 N: clock 0.18, calibration 0.14, noise 0.12, model 0.07 N). The rest "
+    "is the clock and calibration terms, one draw per calibration: the two offsets are "
+    "0.16 and 0.25 SE off on this seed (the absolute seeds 0-5's clock z rms 0.96), so the "
+    "realised error is 0.38-0.50 of the stated SE in the high trials",
 )
 def test_band_holds_at_most_99_percent(run: tuple[Path, Campaign]) -> None:
     shares = _per_trial(*run)
