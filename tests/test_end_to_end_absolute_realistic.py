@@ -102,7 +102,7 @@ def test_band_holds_at_least_85_percent(run: tuple[Path, Campaign]) -> None:
     "99 %); with the model-error prior on the field without a_0 (M2) 98.8-100 % again "
     "(pid-high-1 0.280 N: clock 0.18, calibration 0.14, noise 0.12, model 0.07 N). The rest "
     "is the clock and calibration terms, one draw per calibration: the two offsets are "
-    "0.16 and 0.25 SE off on this seed (the absolute seeds 0-5's clock z rms 0.96), so the "
+    "0.22 and -0.23 SE off on this seed (the absolute seeds 0-5's clock z rms 0.96), so the "
     "realised error is 0.38-0.50 of the stated SE in the high trials",
 )
 def test_band_holds_at_most_99_percent(run: tuple[Path, Campaign]) -> None:
