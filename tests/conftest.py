@@ -4,6 +4,7 @@ campaigns shared across workers: ``shared_fixtures.py``)."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -14,6 +15,15 @@ from shared_fixtures import SHORT_EXAMPLE_ARGS, shared_path
 
 REPO = Path(__file__).resolve().parents[1]
 LLPIPE = REPO / ".venv" / "bin" / "llpipe"
+
+# One BLAS/OpenMP thread in every test process and the commands it starts, unless the
+# environment says otherwise (set here, before any test module imports numpy; nothing above
+# does), as make's warm workers and a validation's members run (docs/reliability.md): the
+# workers of ``make test`` already fill the cores, and a second BLAS thread per worker only
+# spins against the other worker (tests/physics/test_uncertainty_walk_cap.py: 15.2 s of CPU
+# for 9.9 s wall with two threads, 7.6 s for 8.0 s with one, on the 2-core machine).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 
 def _group(item: pytest.Item) -> str:
