@@ -3,14 +3,15 @@
 that propagates NaN and one that skips it disagree loudly instead of silently, and the
 values of invalid samples are NaN so an aggregate that forgets ``valid`` cannot average them.
 
-The outputs are those of the real stages (synth, ingest, calibrate, dynamic, forces, flow) on a
-short example campaign with one railed module.
+The outputs are those of the real stages (synth, ingest, calibrate, dynamic, forces, flow) on
+the session's short example campaign (tests/conftest.py ``short_example_raw``): one calibration
+and its trial with a railed module, read from the ``make forces`` run tests/online/test_replay.py
+shares (so marked slow like it: it runs the example campaign).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -19,13 +20,15 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 from click.testing import CliRunner
+from shared_fixtures import shared_campaign
 
 from pipeline.cli import main
 from pipeline.config import load_campaign
-from pipeline.sim.campaign import default_campaign, write_campaign
 
 duckdb = pytest.importorskip("duckdb", reason="DuckDB is a dev dependency (make install)")
 pl = pytest.importorskip("polars", reason="polars is a dev dependency (make install)")
+
+pytestmark = pytest.mark.slow
 
 
 def _run(*args: str) -> None:
@@ -33,86 +36,59 @@ def _run(*args: str) -> None:
     assert res.exit_code == 0, res.output
 
 
+#: the online-counts campaign's trial with a railed module (and its calibration's log)
+TRIAL = "llff-low-fail"
+
+
 @pytest.fixture(scope="module")
-def processed(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """PROCESSED of a one-calibration, one-trial campaign whose trial has a railed module."""
-    root = tmp_path_factory.mktemp("readers")
-    spec = default_campaign(duration_scale=0.1, repeats=1)
-    spec = replace(
-        spec,
-        calibrations=spec.calibrations[:1],
-        trials=tuple(t for t in spec.trials if t.name == "llff-low-fail"),
+def outputs(
+    short_example_raw: Path, tmp_path_factory: pytest.TempPathFactory
+) -> tuple[Path, list[Path]]:
+    """The processed folder of the session's short example through ``make forces`` (the
+    campaign tests/online/test_replay.py replays, built once per run for every worker,
+    tests/shared_fixtures.py), and the Parquet outputs of its trial with a railed module:
+    the ingest tables of that trial and of its calibration, its dynamic and forces tables and
+    its flow table (``llpipe flow`` on those, written here: ``make forces`` does not run flow
+    and the shared folder is read-only)."""
+    root = shared_campaign(tmp_path_factory, "online-counts", short_example_raw, "forces")
+    processed = root / "processed"
+    manifest = root / "raw" / "campaign.toml"
+    camp = load_campaign(manifest, check_logs=False)
+    trial = camp.trial(TRIAL)
+    cal = next(c for c in camp.calibrations if c.name == trial.calibration)
+    dyn = processed / "dynamic" / f"{TRIAL}.parquet"
+    flow = tmp_path_factory.mktemp("readers") / "flow" / dyn.name
+    _run(
+        "flow",
+        str(dyn),
+        "--forces",
+        str(processed / "forces" / dyn.name),
+        "--ingest",
+        str(processed / "ingest" / trial.log.stem),
+        "--campaign",
+        str(manifest),
+        "--output",
+        str(flow),
     )
-    raw, out = root / "raw", root / "processed"
-    write_campaign(spec, raw, seed=7)
-    manifest = raw / "campaign.toml"
-    camp = load_campaign(manifest)
-    for log in [c.log for c in camp.calibrations] + [t.log for t in camp.trials]:
-        _run(
-            "ingest",
-            str(log),
-            "--campaign",
-            str(manifest),
-            "--output",
-            str(out / "ingest" / log.stem),
-        )
-    for c in camp.calibrations:
-        _run(
-            "calibrate",
-            str(out / "ingest" / c.log.stem),
-            "--campaign",
-            str(manifest),
-            "--name",
-            c.name,
-            "--output",
-            str(out / "calibration" / f"{c.name}.json"),
-        )
-    for t in camp.trials:
-        dyn = out / "dynamic" / f"{t.name}.parquet"
-        _run(
-            "dynamic",
-            str(out / "ingest" / t.log.stem),
-            "--campaign",
-            str(manifest),
-            "--calibration",
-            str(out / "calibration" / f"{t.calibration}.json"),
-            "--output",
-            str(dyn),
-            "--trial",
-            t.name,
-        )
-        _run(
-            "forces",
-            str(dyn),
-            "--campaign",
-            str(manifest),
-            "--output",
-            str(out / "forces" / dyn.name),
-        )
-        _run(
-            "flow",
-            str(dyn),
-            "--forces",
-            str(out / "forces" / dyn.name),
-            "--ingest",
-            str(out / "ingest" / t.log.stem),
-            "--campaign",
-            str(manifest),
-            "--output",
-            str(out / "flow" / dyn.name),
-        )
-    return out
+    files = [
+        *sorted((processed / "ingest" / cal.log.stem).glob("*.parquet")),
+        *sorted((processed / "ingest" / trial.log.stem).glob("*.parquet")),
+        dyn,
+        processed / "forces" / dyn.name,
+        flow,
+    ]
+    return processed, files
 
 
-def _outputs(processed: Path) -> list[Path]:
-    files = sorted(processed.rglob("*.parquet"))
+def _outputs(outputs: tuple[Path, list[Path]]) -> list[Path]:
+    files = outputs[1]
     kinds = {p.parent.name if p.parent.parent.name != "ingest" else "ingest" for p in files}
     assert {"ingest", "dynamic", "forces", "flow"} <= kinds, kinds
     return files
 
 
-def test_no_float_column_holds_a_null(processed: Path) -> None:
-    for path in _outputs(processed):
+def test_no_float_column_holds_a_null(outputs: tuple[Path, list[Path]]) -> None:
+    for path in _outputs(outputs):
         table = pq.read_table(path)
         for f in table.schema:
             if pa.types.is_floating(f.type):
@@ -125,10 +101,10 @@ def _same(a: float | None, b: float) -> bool:
     return (math.isnan(a) and math.isnan(b)) or a == pytest.approx(b, rel=1e-9, abs=1e-12)
 
 
-def test_duckdb_and_polars_aggregates_equal_pandas(processed: Path) -> None:
+def test_duckdb_and_polars_aggregates_equal_pandas(outputs: tuple[Path, list[Path]]) -> None:
     checked = 0
     con = duckdb.connect()
-    for path in _outputs(processed):
+    for path in _outputs(outputs):
         df = pd.read_parquet(path)
         pdf = pl.read_parquet(path)
         assert len(pdf) == len(df)
@@ -163,10 +139,11 @@ def test_duckdb_and_polars_aggregates_equal_pandas(processed: Path) -> None:
     assert checked > 50
 
 
-def test_invalid_samples_hold_no_values(processed: Path) -> None:
+def test_invalid_samples_hold_no_values(outputs: tuple[Path, list[Path]]) -> None:
     """The railed module's rows are ``valid = false``; their measured values are NaN in every
     reader, so a mean that forgets the flag equals one that remembers it."""
-    path = next((processed / "dynamic").glob("*.parquet"))
+    processed = outputs[0]
+    path = processed / "dynamic" / f"{TRIAL}.parquet"
     con = duckdb.connect()
     n_invalid, leaked = con.execute(
         "select count(*) filter (where not valid), "
