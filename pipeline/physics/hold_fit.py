@@ -363,3 +363,156 @@ def fit_hold_line(
         eta,
         eta_se,
     )
+
+
+def _huber_fits(
+    design: FloatArray,
+    y: FloatArray,
+    scale_floor: FloatArray,
+    c: float = HUBER_C,
+    max_iter: int = 50,
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`huber_fit` of one design (H, P) to many ordinates ``y`` (N, H) with a scale floor
+    each (N,), the IRLS of every row stepped together (a stack of SVDs per step) and a row left
+    alone once it has converged, as the loop of :func:`huber_fit` stops. Returns ``beta``
+    (N, P) and ``weights`` (N, H); a row whose weighted design is rank-deficient gets NaN."""
+    n, h = y.shape
+    p = design.shape[1]
+    w = np.ones((n, h))
+    beta = np.full((n, p), np.nan)
+    if h < p:
+        return beta, w
+    eps = np.finfo(np.float64).eps * max(design.shape)
+    rows = np.arange(n)
+    for _ in range(max_iter):
+        if not rows.size:
+            break
+        sw = np.sqrt(w[rows])
+        yr = y[rows]
+        u_svd, s, vt = np.linalg.svd(design[None, :, :] * sw[:, :, None], full_matrices=False)
+        bad = ~(s > s[:, :1] * eps).all(axis=1)
+        beta[rows[bad]] = np.nan
+        good = ~bad
+        rows, sw, yr, u_svd, s, vt = rows[good], sw[good], yr[good], u_svd[good], s[good], vt[good]
+        coef = np.einsum("nhp,nh->np", u_svd, yr * sw) / s
+        new = np.einsum("npq,np->nq", vt, coef)
+        r = yr - new @ design.T
+        med = np.median(r, axis=1)
+        scale = np.maximum(
+            MAD_NORMAL * np.median(np.abs(r - med[:, None]), axis=1), scale_floor[rows]
+        )
+        safe = np.where(scale > 0, scale, 1.0)
+        u = np.where(scale[:, None] > 0, np.abs(r) / safe[:, None], 0.0)
+        w_new = np.where(u <= c, 1.0, c / np.maximum(u, 1e-300))
+        old = beta[rows]
+        done = np.all(np.abs(new - old) <= 1e-12 + 1e-12 * np.abs(old), axis=1)
+        beta[rows] = new
+        wr = w[rows]
+        done &= np.all(np.abs(w_new - wr) <= 1e-8 + 1e-5 * np.abs(wr), axis=1)
+        w[rows[~done]] = w_new[~done]
+        rows = rows[~done]
+    return beta, w
+
+
+@dataclass(frozen=True)
+class HoldLineFits:
+    """:class:`HoldLineFit` of many calibrations of one hold design (:func:`fit_hold_lines`):
+    each attribute the field of that name per calibration, shape (N,) (``weights`` and
+    ``residual`` (N, H))."""
+
+    slope: FloatArray
+    offset: FloatArray
+    slope_se: FloatArray
+    offset_se: FloatArray
+    slope_offset_cov: FloatArray
+    weights: FloatArray
+    residual: FloatArray
+    hysteresis: FloatArray
+    hysteresis_se: FloatArray
+
+
+def fit_hold_lines(
+    x: npt.ArrayLike,
+    y: npt.ArrayLike,
+    y_se: npt.ArrayLike,
+    direction: npt.ArrayLike | None = None,
+) -> HoldLineFits:
+    """:func:`fit_hold_line` of N calibrations that share the holds' abscissae ``x`` (H,) and
+    ``direction`` (H,) (or none), with hold means ``y`` (N, H) and their SEs ``y_se`` (N, H)
+    or (H,), all finite (a Monte Carlo's batch entry point: the Huber fits of all N and of
+    their delete-one-hold refits run as stacks; the jackknife (J1) and the small-sample
+    factor are :func:`weighted_jackknife`'s and :func:`small_sample_factor`'s per row). Equal
+    to :func:`fit_hold_line` row by row to rounding (tests/physics/test_hold_fit.py); a row
+    the stacked fit cannot serve (a rank-deficient refit, a direction confounded with x) is
+    fitted by :func:`fit_hold_line` itself. No ``eta_prior`` nor ``hold_shifts``."""
+    xa = np.asarray(x, dtype=np.float64)
+    ya = np.atleast_2d(np.asarray(y, dtype=np.float64))
+    sa = np.broadcast_to(np.asarray(y_se, dtype=np.float64), ya.shape)
+    da = np.zeros(xa.size) if direction is None else np.asarray(direction, dtype=np.float64)
+    if not (np.isfinite(xa).all() and np.isfinite(ya).all() and np.isfinite(da).all()):
+        raise ValueError("fit_hold_lines needs finite holds (fit_hold_line leaves NaN ones out)")
+    n, h = ya.shape
+    nan = np.full(n, np.nan)
+    with_d = direction is not None and direction_identifiable(da)
+    if h < 2 or np.ptp(xa) == 0:  # no line: row by row
+        fits = [fit_hold_line(xa, row, se, direction) for row, se in zip(ya, sa, strict=True)]
+        return _stacked(fits, n, h)
+    # a one-sided design without a prior is the plain line (fit_hold_line's eta NaN)
+    design = np.column_stack([np.ones(h), xa] + ([da] if with_d else []))
+    p_count = design.shape[1]
+    floor = np.array([_median(s[np.isfinite(s)]) if np.isfinite(s).any() else 0.0 for s in sa])
+    beta, w = _huber_fits(design, ya, floor)
+    resid = ya - beta @ design.T
+    theta = np.empty((n, h, p_count))
+    if h >= p_count + 1:
+        for i in range(h):
+            keep = np.arange(h) != i
+            theta[:, i] = _huber_fits(design[keep], ya[:, keep], floor)[0]
+    factor = small_sample_factor(h, p_count) ** 2
+    cov = np.full((n, p_count, p_count), np.nan)
+    redo: npt.NDArray[np.bool_] = np.asarray(~np.isfinite(beta).all(axis=1))
+    for k in np.flatnonzero(~redo):
+        if h < p_count + 1 or not np.isfinite(theta[k]).all():
+            redo[k] = True
+            continue
+        cov[k] = weighted_jackknife(theta[k], beta[k], design, w[k]) * factor
+    out = HoldLineFits(
+        beta[:, 1],
+        beta[:, 0],
+        np.sqrt(cov[:, 1, 1]),
+        np.sqrt(cov[:, 0, 0]),
+        cov[:, 0, 1],
+        w,
+        resid,
+        beta[:, 2] if with_d else nan,
+        np.sqrt(cov[:, 2, 2]) if with_d else nan.copy(),
+    )
+    for k in np.flatnonzero(redo):
+        f = fit_hold_line(xa, ya[k], sa[k], direction)
+        for name in ("slope", "offset", "slope_se", "offset_se", "slope_offset_cov"):
+            getattr(out, name)[k] = getattr(f, name)
+        out.hysteresis[k], out.hysteresis_se[k] = f.hysteresis, f.hysteresis_se
+        out.weights[k], out.residual[k] = f.weights, f.residual
+    return out
+
+
+def _stacked(fits: list[HoldLineFit], n: int, h: int) -> HoldLineFits:
+    """The :class:`HoldLineFits` of ``n`` single fits of ``h`` holds each."""
+
+    def col(name: str) -> FloatArray:
+        return np.array([getattr(f, name) for f in fits], dtype=np.float64).reshape(n)
+
+    def mat(name: str) -> FloatArray:
+        return np.array([getattr(f, name) for f in fits], dtype=np.float64).reshape(n, h)
+
+    return HoldLineFits(
+        col("slope"),
+        col("offset"),
+        col("slope_se"),
+        col("offset_se"),
+        col("slope_offset_cov"),
+        mat("weights"),
+        mat("residual"),
+        col("hysteresis"),
+        col("hysteresis_se"),
+    )

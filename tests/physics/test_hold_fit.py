@@ -11,6 +11,7 @@ from scipy import stats
 from pipeline.physics.hold_fit import (
     _median,
     fit_hold_line,
+    fit_hold_lines,
     hold_means,
     huber_line,
     leverages,
@@ -106,12 +107,10 @@ def test_weighted_jackknife_covers_at_one_and_two_sigma(directions: bool) -> Non
     calibrations): the bound 0.80 fails it."""
     rng = np.random.default_rng(12)
     d = DIRS if directions else None
-    z = []
-    for _ in range(1500):
-        y = 2100.0 + 0.6 * X_H + rng.normal(0.0, 2.0, 7) - (3.0 * DIRS if directions else 0.0)
-        f = fit_hold_line(X_H, y, np.full(7, 2.0), d)  # the hold means' own SE
-        z.append([(f.offset - 2100.0) / f.offset_se, (f.slope - 0.6) / f.slope_se])
-    az = np.abs(np.array(z))
+    # the 1500 calibrations' draws in the order one draw of 7 per calibration gives them
+    y = 2100.0 + 0.6 * X_H + rng.normal(0.0, 2.0, (1500, 7)) - (3.0 * DIRS if directions else 0.0)
+    f = fit_hold_lines(X_H, y, np.full(7, 2.0), d)  # the hold means' own SE
+    az = np.abs(np.column_stack([(f.offset - 2100.0) / f.offset_se, (f.slope - 0.6) / f.slope_se]))
     for q in range(2):
         c1, c2 = float((az[:, q] < 1).mean()), float((az[:, q] < 2).mean())
         assert 0.66 <= c1 <= 0.80, (q, c1, c2)
@@ -130,15 +129,18 @@ def test_hold_clustered_errors_cover_the_truth_per_sample_errors_do_not() -> Non
     (independent samples assumed) cover the slope in under a third of the calibrations."""
     rng = np.random.default_rng(7)
     n_rep = 300
-    hit_s = hit_o = hit_ols = 0
+    hit_ols = 0
+    means, ses = [], []
     for _ in range(n_rep):
         hi, y = _campaign(rng, hold_sd=2.0)
         m = hold_means(y, hi, X_H.size)
-        f = fit_hold_line(X_H, m.mean, m.se)
+        means.append(m.mean)
+        ses.append(m.se)
         ols = fit_line(X_H[hi], y)
-        hit_s += abs(f.slope - 0.6) <= 2 * f.slope_se
-        hit_o += abs(f.offset - 2100.0) <= 2 * f.offset_se
         hit_ols += abs(float(ols.slope) - 0.6) <= 2 * float(ols.slope_se)
+    f = fit_hold_lines(X_H, np.array(means), np.array(ses))
+    hit_s = int(np.sum(np.abs(f.slope - 0.6) <= 2 * f.slope_se))
+    hit_o = int(np.sum(np.abs(f.offset - 2100.0) <= 2 * f.offset_se))
     assert 0.90 <= hit_s / n_rep <= 0.99
     assert 0.90 <= hit_o / n_rep <= 0.99
     assert hit_ols / n_rep < 0.33
@@ -161,21 +163,18 @@ def test_direction_term_removes_the_hysteresis_bias_of_the_slope() -> None:
     rng = np.random.default_rng(8)
     x_h = np.array([0.0, 300.0, -600.0, 600.0, 150.0, 450.0, -300.0])
     n_rep, eta = 300, -5.0
-    hit_s = hit_o = plain_hit = 0
-    plain_bias = []
-    for _ in range(n_rep):
-        y = 2100.0 + 0.6 * x_h + eta * DIRS + rng.normal(0, 1.0, x_h.size)
-        f = fit_hold_line(x_h, y, np.full(x_h.size, 1.0), DIRS)
-        hit_s += abs(f.slope - 0.6) <= 2 * f.slope_se
-        hit_o += abs(f.offset - 2100.0) <= 2 * f.offset_se
-        g = fit_hold_line(x_h, y, np.full(x_h.size, 1.0))
-        plain_bias.append(g.slope - 0.6)
-        plain_hit += abs(g.slope - 0.6) <= 2 * g.slope_se
+    y = 2100.0 + 0.6 * x_h + eta * DIRS + rng.normal(0, 1.0, (n_rep, x_h.size))
+    f = fit_hold_lines(x_h, y, np.full(x_h.size, 1.0), DIRS)
+    hit_s = int(np.sum(np.abs(f.slope - 0.6) <= 2 * f.slope_se))
+    hit_o = int(np.sum(np.abs(f.offset - 2100.0) <= 2 * f.offset_se))
+    g = fit_hold_lines(x_h, y, np.full(x_h.size, 1.0))
+    plain_bias = g.slope - 0.6
+    plain_hit = int(np.sum(np.abs(g.slope - 0.6) <= 2 * g.slope_se))
     assert 0.90 <= hit_s / n_rep <= 0.995 and 0.90 <= hit_o / n_rep <= 0.995
     assert abs(np.mean(plain_bias)) > 5 * np.std(plain_bias) / np.sqrt(n_rep)  # biased
     assert plain_hit / n_rep < hit_s / n_rep
-    f = fit_hold_line(x_h, 2100.0 + 0.6 * x_h + eta * DIRS, np.full(7, 0.1), DIRS)
-    assert f.hysteresis == pytest.approx(eta, abs=1e-6)
+    one = fit_hold_line(x_h, 2100.0 + 0.6 * x_h + eta * DIRS, np.full(7, 0.1), DIRS)
+    assert one.hysteresis == pytest.approx(eta, abs=1e-6)
 
 
 def test_one_sided_holds_use_the_prior_and_carry_its_uncertainty() -> None:
@@ -214,12 +213,39 @@ def test_absolute_ring_holds_slope_se_is_not_inflated_by_their_leverage() -> Non
     d = np.array([0.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
     assert leverages(np.column_stack([np.ones(7), x, d]), np.ones(7)).max() > 0.8
     rng = np.random.default_rng(5)
-    err, se = [], []
-    for _ in range(1500):
-        f = fit_hold_line(x, 1e5 + x + rng.normal(0.0, 3.0, 7), np.full(7, 3.0), d)
-        err.append(f.slope - 1.0)
-        se.append(f.slope_se)
-    e, s = np.array(err), np.array(se)
+    f = fit_hold_lines(x, 1e5 + x + rng.normal(0.0, 3.0, (1500, 7)), np.full(7, 3.0), d)
+    e, s = f.slope - 1.0, f.slope_se
     ratio = float(np.sqrt(np.mean(s**2) / np.mean(e**2)))
     assert ratio < 1.15 * small_sample_factor(7, 3), ratio
     assert 0.64 <= float(np.mean(np.abs(e) < s)) <= 0.80
+
+
+@pytest.mark.parametrize("design", ["plain", "directions", "one-sided", "confounded"])
+def test_the_batch_is_fit_hold_line_row_by_row(design: str) -> None:
+    """:func:`fit_hold_lines` (the Monte Carlos' batch entry point above) gives what
+    :func:`fit_hold_line` gives for each calibration, with outlying holds (Huber weights below
+    1) and hold SEs of their own: to 1e-8 relative (the IRLS stops within its tolerance after
+    a step more or less), the NaNs where it has them; a direction confounded with x (rank
+    deficient with the eta column) falls back to the plain line as the single fit does."""
+    rng = np.random.default_rng(21)
+    x = X_H if design != "confounded" else np.array([-3.0, -3, 3, 3, -3, 3, 3]) * 100.0
+    d = {
+        "plain": None,
+        "directions": DIRS,
+        "one-sided": np.array([0.0, 1, 1, 1, 1, 1, 1]),
+        "confounded": np.sign(x),
+    }[design]
+    y = 2100.0 + 0.6 * x + rng.normal(0.0, 2.0, (30, 7)) + (rng.random((30, 7)) < 0.1) * 40.0
+    se = rng.uniform(0.5, 3.0, (30, 7))
+    batch = fit_hold_lines(x, y, se, d)
+    single = [fit_hold_line(x, y[i], se[i], d) for i in range(y.shape[0])]
+    assert (batch.weights < 1).any()
+    for name in ("slope", "offset", "slope_se", "offset_se", "slope_offset_cov", "hysteresis"):
+        got = getattr(batch, name)
+        want = np.array([getattr(f, name) for f in single])
+        np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-12, err_msg=name)
+    np.testing.assert_allclose(batch.hysteresis_se, [f.hysteresis_se for f in single], rtol=1e-8)
+    np.testing.assert_allclose(batch.weights, [f.weights for f in single], rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(batch.residual, [f.residual for f in single], rtol=1e-8, atol=1e-8)
+    with pytest.raises(ValueError, match="finite"):
+        fit_hold_lines(x, np.full((2, 7), np.nan), se[:2], d)
