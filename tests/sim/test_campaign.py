@@ -24,9 +24,13 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def _read_json_log(path: Path) -> dict[str, list[tuple[int, dict[str, Any]]]]:
+    """Each topic's (log time, message) in the order the file holds them (not re-sorted by
+    log time, which cost half the read: the tests' checks of increasing stamps then also
+    hold the writer to writing each topic in time order)."""
     out: dict[str, list[tuple[int, dict[str, Any]]]] = {}
     with open(path, "rb") as f:
-        for _, channel, message in make_reader(f, validate_crcs=True).iter_messages():
+        reader = make_reader(f, validate_crcs=True)
+        for _, channel, message in reader.iter_messages(log_time_order=False):
             out.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
     return out
 
