@@ -803,9 +803,13 @@ def test_a_lost_chunk_is_counted_per_topic_and_never_a_stuck_module(
 
 @pytest.fixture(scope="module")
 def ros2_trial(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The ROS 2 twin of the clean campaign's raw folder (its trial log is read)."""
+    """A ROS 2 clean campaign's raw folder (its trial log is read, with the JSON campaign's
+    manifest: one repeat, 9 logs written instead of 17, as chunk swaps need no twin)."""
     raw = tmp_path_factory.mktemp("reliability-ros2") / "raw"
-    r = llpipe("synth", "--output", raw, "--duration-scale", "0.1", "--clean", "--encoding", "ros2")
+    r = llpipe(
+        "synth", "--output", raw, "--duration-scale", "0.1", "--clean", "--repeats", "1",
+        "--encoding", "ros2",
+    )  # fmt: skip
     assert r.returncode == 0, r.stderr
     return raw
 
