@@ -13,7 +13,9 @@ layout, pre-draw and draw for each).
 Both render the same freshly built figures; the values are CPU seconds (``time.process_time``:
 the machine is shared, a wall time would measure the other load), best of :data:`REPEAT`. The
 notes say whether the bytes are identical (the PNGs must be for both; PNG and SVG for the way
-before).
+before). A third line prices :func:`~pipeline.report.style.freeze_for_draws` (the tick
+locations and title positions the layout settled, fixed for the draws): figure_formats against
+the same layout and draws without it (:func:`_not_frozen`); the bytes must be identical.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from matplotlib.figure import Figure
 
 from pipeline.bench import Result
 from pipeline.report.pressure_figure import build_figures
-from pipeline.report.style import _NO_AUTO_LAYOUT, figure_bytes, figure_formats
+from pipeline.report.style import _NO_AUTO_LAYOUT, figure_bytes, figure_formats, lay_out
 
 #: trial length [s] and ring sampling rate [Hz] of the benchmark's table
 DURATION_S = 30.0
@@ -87,6 +89,18 @@ def _savefig_lays_out(fig: Figure) -> dict[str, bytes]:
     return out
 
 
+def _not_frozen(fig: Figure) -> dict[str, bytes]:
+    """:func:`~pipeline.report.style.figure_formats` before ``freeze_for_draws``: laid out
+    once, then each format drawn with its locators and title placement running again."""
+    engine = fig.get_layout_engine()
+    lay_out(fig)
+    with plt.rc_context(_NO_AUTO_LAYOUT):
+        fig.set_layout_engine(None)
+    out = {fmt: figure_bytes(fig, fmt) for fmt in ("png", "svg")}
+    fig.set_layout_engine(engine)
+    return out
+
+
 def _render_all(
     frame: pd.DataFrame, render: Callable[[Figure], dict[str, bytes]]
 ) -> tuple[float, list[dict[str, bytes]]]:
@@ -112,6 +126,8 @@ def run(workdir: Path) -> list[Result]:
     t_once, once = _render_all(frame, figure_formats)
     t_twice, twice = _render_all(frame, _layout_twice)
     t_before, before = _render_all(frame, _savefig_lays_out)
+    t_thawed, thawed = _render_all(frame, _not_frozen)
+    same_frozen = all(a == b for a, b in zip(once, thawed, strict=True))
     same_png = all(a["png"] == b["png"] for a, b in zip(once, twice, strict=True))
     same = all(a == b for a, b in zip(once, before, strict=True))
     name = (
@@ -136,5 +152,14 @@ def run(workdir: Path) -> list[Result]:
             baseline_value=t_before,
             note=f"{1 - t_once / t_before:.0%} less CPU; PNG and SVG bytes "
             + ("identical" if same else "DIFFER"),
+        ),
+        Result(
+            name=name,
+            contender="ticks and titles fixed after the layout (style.freeze_for_draws)",
+            contender_value=t_once,
+            baseline="each draw runs the locators and title placement again",
+            baseline_value=t_thawed,
+            note=f"{1 - t_once / t_thawed:.0%} less CPU; PNG and SVG bytes "
+            + ("identical" if same_frozen else "DIFFER"),
         ),
     ]

@@ -12,6 +12,8 @@ import base64
 import html
 import io
 import math
+from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +24,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
+from matplotlib.axis import Axis  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.ticker import FixedLocator, Locator, NullLocator  # noqa: E402
 
 from pipeline.io.atomic import write_bytes  # noqa: E402
 from pipeline.report.colour_vision import lab_to_srgb, rgb_to_hex  # noqa: E402
@@ -179,17 +183,81 @@ def figure_formats(fig: Figure, fmts: tuple[str, ...] = ("png", "svg")) -> dict[
     """
     engine = fig.get_layout_engine()
     out: dict[str, bytes] = {}
+    thaw: Callable[[], None] | None = None
     try:
         if engine is not None:
             lay_out(fig)
             with plt.rc_context(_NO_AUTO_LAYOUT):
                 fig.set_layout_engine(None)
+        thaw = freeze_for_draws(fig)
         for fmt in fmts:
             out[fmt] = figure_bytes(fig, fmt)
     finally:
+        if thaw is not None:
+            thaw()
         if engine is not None:
             fig.set_layout_engine(engine)
     return out
+
+
+def freeze_for_draws(fig: Figure) -> Callable[[], None]:
+    """Fix what every draw of the laid-out figure would compute again the same way; returns
+    the function that undoes it.
+
+    Each draw (one per format) runs every axis' tick locator and every axes' automatic title
+    placement, which measures the y axis' tick labels once more; the layout ran both already
+    (twice). With the figure laid out, both are settled: the tick locations are the ones
+    the locator gives now (a locator depends on the view limits and the axis length in points,
+    neither of which a draw changes, at any dpi), so each axis gets a fixed locator of them
+    (once per shared group: shared axes share their locator); and each title is placed once,
+    at the PNG's ``savefig.dpi``, and its automatic placement switched off (matplotlib's
+    ``Axes._autotitlepos``, as ``set_title(y=...)`` does). The outputs are the bytes the draws
+    would write without it (tests/report/test_style.py: the PNG a plain savefig writes, the
+    SVG a draw without layout writes), at less CPU (``make bench``, "figures").
+    """
+    undo: list[Callable[[], None]] = []
+    seen: set[int] = set()
+    dpi = fig.dpi
+    with plt.rc_context(RC):
+        fig.dpi = RC["savefig.dpi"]
+        try:
+            for ax in fig.axes:
+                for axis in (ax.xaxis, ax.yaxis):
+                    ticker = axis.major
+                    old = ticker.locator
+                    if (
+                        old is None
+                        or id(ticker) in seen
+                        or isinstance(old, FixedLocator | NullLocator)
+                    ):
+                        continue
+                    seen.add(id(ticker))
+                    default = axis.isDefault_majloc
+                    axis.set_major_locator(FixedLocator(axis.get_majorticklocs().tolist()))
+                    undo.append(partial(_restore_locator, axis, old, default))
+            renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+            axes: list[Any] = fig.axes  # the private title placement (see above)
+            for ax in axes:
+                auto = ax._autotitlepos
+                if auto is not None and not auto:
+                    continue
+                ax._update_title_position(renderer)
+                ax._autotitlepos = False
+                undo.append(partial(setattr, ax, "_autotitlepos", auto))
+        finally:
+            fig.dpi = dpi
+
+    def thaw() -> None:
+        for step in reversed(undo):
+            step()
+
+    return thaw
+
+
+def _restore_locator(axis: Axis, locator: Locator, default: bool) -> None:
+    axis.major.locator = locator
+    axis.isDefault_majloc = default
+    axis.stale = True
 
 
 def write_formats(rendered: dict[str, bytes], base: str | Path) -> list[Path]:
