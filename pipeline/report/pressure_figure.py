@@ -9,7 +9,9 @@ pressure scale, in the module's azimuth colour (:func:`pipeline.report.style.mod
 ring 1 solid, ring 2 dashed (further rings dotted, dash-dotted); in (b) and (c) each panel
 also gives the module's quiet-window mean, the hysteresis offset (b) that (c) removes.
 Samples that are not valid (a failed module, no pose) are left out, and the quiet window of
-the offsets sidecar, if present, is shaded.
+the offsets sidecar, if present, is shaded. A long series is drawn through the samples its
+pixel columns show (:func:`pipeline.report.style.minmax_indices`: each column's first, last,
+lowest and highest), the picture of the whole series.
 Input: one dynamic table (docs/contracts.md "dynamic"); nothing is recomputed.
 """
 
@@ -31,14 +33,21 @@ from pipeline import layout
 from pipeline.config import load_campaign
 from pipeline.errors import StageError
 from pipeline.io.contracts import read_dynamic
-from pipeline.report.style import module_colour, new_figure, save_figure, shade_window
+from pipeline.report.style import (
+    minmax_indices,
+    module_colour,
+    new_figure,
+    pixel_columns,
+    save_figure,
+    shade_window,
+)
 from pipeline.stages.dynamic import offsets_path
 
 FloatArray = npt.NDArray[np.float64]
 
 LINESTYLES: tuple[Literal["-", "--", ":", "-."], ...] = ("-", "--", ":", "-.")
-#: Most points drawn per line (longer series are decimated by a stride).
-MAX_POINTS = 4000
+#: Width of one ring's column of panels [in]
+PANEL_WIDTH_IN = 4.6
 
 PANELS = (
     ("supp_fig6a_total_pressure", "total", "(a) Calibrated total pressure"),
@@ -110,7 +119,7 @@ def build_figures(
         fig, axes = new_figure(
             len(modules),
             len(rings),
-            width_in=4.6 * len(rings) + 0.6,
+            width_in=PANEL_WIDTH_IN * len(rings) + 0.6,
             height_in=1.05 * len(modules) + 1.2,
             squeeze=False,
             sharex=True,
@@ -127,12 +136,14 @@ def build_figures(
                     ax.text(0.5, 0.5, "no samples", ha="center", transform=ax.transAxes)
                     continue
                 g = float(rows["gamma_rad"].iloc[0])
-                stride = max(1, len(rows) // MAX_POINTS)
                 t_ns = rows["t_ns"].to_numpy(dtype=np.int64)
                 y = _series(rows, kind)
+                t_s = (t_ns - t0) * 1e-9
+                # the samples the panel's pixel columns show (the same picture)
+                keep = minmax_indices(t_s, [y], pixel_columns(PANEL_WIDTH_IN))
                 ax.plot(
-                    (t_ns[::stride] - t0) * 1e-9,
-                    y[::stride],
+                    t_s[keep],
+                    y[keep],
                     linestyle=LINESTYLES[c % len(LINESTYLES)],
                     color=module_colour(g),
                     linewidth=0.7,

@@ -12,7 +12,7 @@ import base64
 import html
 import io
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -23,6 +23,7 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import numpy.typing as npt  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.axis import Axis  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
@@ -30,6 +31,8 @@ from matplotlib.ticker import FixedLocator, Locator, NullLocator  # noqa: E402
 
 from pipeline.io.atomic import write_bytes  # noqa: E402
 from pipeline.report.colour_vision import lab_to_srgb, rgb_to_hex  # noqa: E402
+
+IntArray = npt.NDArray[np.int64]
 
 #: The Okabe-Ito palette of eight colours told apart by readers with any common colour-vision
 #: deficiency (M. Okabe and K. Ito, "Color Universal Design (CUD): how to make figures and
@@ -278,6 +281,73 @@ def save_figure(fig: Figure, base: str | Path) -> list[Path]:
     """Write ``<base>.png`` and ``<base>.svg`` atomically (laid out once,
     :func:`figure_formats`) and close the figure."""
     return write_formats(render_and_close(fig), base)
+
+
+#: bins per pixel column of :func:`minmax_indices` (two: a bin edge never splits a column's
+#: extremes between bins that both reach the column)
+BINS_PER_PIXEL = 2
+
+
+def pixel_columns(width_in: float) -> int:
+    """Pixel columns of ``width_in`` [in] at the PNG's ``savefig.dpi`` (an upper bound of an
+    axes' plotting width inside a panel of that width)."""
+    return int(math.ceil(width_in * RC["savefig.dpi"]))
+
+
+def minmax_indices(x: npt.ArrayLike, ys: Sequence[npt.ArrayLike], columns: int) -> IntArray:
+    """Indices of the samples a line plot of ``ys`` against ``x`` needs at ``columns`` pixel
+    columns: the picture of the decimated lines is that of the full ones.
+
+    ``x`` ascending; the range of x is cut into ``BINS_PER_PIXEL * columns`` equal bins, and
+    within each bin and each run of finite values every series keeps its first, last, lowest
+    and highest sample (the line's vertical extent in the column and its joins to the next),
+    and the first sample of every gap (NaN: the line's break). A series of at most four
+    samples per bin is returned whole. Several series (a band's lower and upper edge) share
+    the union of their indices.
+    """
+    xv = np.asarray(x, dtype=np.float64)
+    n = xv.size
+    bins = BINS_PER_PIXEL * max(1, int(columns))
+    if n <= 4 * bins:
+        return np.arange(n, dtype=np.int64)
+    lo, hi = float(np.nanmin(xv)), float(np.nanmax(xv))
+    span = hi - lo if hi > lo else 1.0
+    b = np.clip(((xv - lo) / span * bins).astype(np.int64), 0, bins - 1)
+    keep = np.zeros(n, dtype=bool)
+    keep[[0, n - 1]] = True
+    for y_in in ys:
+        y = np.asarray(y_in, dtype=np.float64)
+        finite = np.isfinite(y)
+        # a run of finite values starts after every gap: its number, then the group key
+        run = np.cumsum(~finite)
+        key = run * bins + b
+        idx = np.flatnonzero(finite)
+        if idx.size == 0:
+            continue
+        k = key[idx]
+        start = np.r_[True, k[1:] != k[:-1]]
+        end = np.r_[k[1:] != k[:-1], True]
+        keep[idx[start]] = True
+        keep[idx[end]] = True
+        order = idx[np.lexsort((y[idx], k))]  # by group, then by value
+        ko = key[order]
+        keep[order[np.r_[True, ko[1:] != ko[:-1]]]] = True  # lowest of each group
+        keep[order[np.r_[ko[1:] != ko[:-1], True]]] = True  # highest
+        gap = ~finite
+        keep[gap & np.r_[True, finite[:-1]]] = True  # the first NaN of every gap
+    return np.flatnonzero(keep).astype(np.int64)
+
+
+def change_indices(y: npt.ArrayLike) -> IntArray:
+    """Indices of a step series (``where="post"``) that draw it whole: the first sample, every
+    sample whose value differs from the one before (NaN included), and the last."""
+    v = np.asarray(y, dtype=np.float64)
+    if v.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    same = (v[1:] == v[:-1]) | (np.isnan(v[1:]) & np.isnan(v[:-1]))
+    keep = np.r_[True, ~same]
+    keep[-1] = True
+    return np.flatnonzero(keep).astype(np.int64)
 
 
 def shade_window(ax: Axes, window_ns: tuple[int, int], t0_ns: int, label: str) -> None:

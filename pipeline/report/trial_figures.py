@@ -29,7 +29,10 @@ from pipeline.report.style import (
     CONTROLLER_COLOURS,
     OKABE_ITO,
     category_colour,
+    change_indices,
+    minmax_indices,
     new_figure,
+    pixel_columns,
     save_figure,
     shade_window,
 )
@@ -192,6 +195,8 @@ def read_failure_spans(path: Path) -> list[FailureSpan]:
 #: Opacity of the +-2 se band: the band must be seen against its line (issue: 0.25 under a
 #: 1.5 px line vanished).
 BAND_ALPHA = 0.45
+#: Width of a trial's force figure [in]
+TRIAL_WIDTH_IN = 9.0
 #: Colour and opacity of a failure interval, shaded on every panel.
 FAILURE_COLOUR = OKABE_ITO["vermillion"]
 FAILURE_ALPHA = 0.12
@@ -235,7 +240,7 @@ def trial_forces_figure(
     fig, axes = new_figure(
         len(heights),
         1,
-        width_in=9.0,
+        width_in=TRIAL_WIDTH_IN,
         height_in=0.8 * sum(heights) + 1.0,
         sharex=True,
         gridspec_kw={"height_ratios": heights},
@@ -244,6 +249,9 @@ def trial_forces_figure(
     t = forces["t_ns"].to_numpy(dtype=np.int64)
     t0 = int(t[0]) if t.size else 0
     ts = (t - t0) * 1e-9
+    # long series are drawn through the samples the pixel columns show (the same picture:
+    # each column's first, last, lowest and highest; a step series at its changes)
+    columns = pixel_columns(TRIAL_WIDTH_IN)
     colours = {"fy": OKABE_ITO["blue"], "fz": OKABE_ITO["bluish green"]}
     names = {"fy": "sway F_y", "fz": "heave F_z"}
     summary: list[str] = []
@@ -259,16 +267,19 @@ def trial_forces_figure(
         se_col = f"{comp}_se_n"
         if se_col in forces:
             se = forces[se_col].to_numpy(dtype=np.float64)
+            lo, hi = f - 2 * se, f + 2 * se
+            band = minmax_indices(ts, [lo, hi], columns)
             ax.fill_between(
-                ts,
-                f - 2 * se,
-                f + 2 * se,
+                ts[band],
+                lo[band],
+                hi[band],
                 color=colours[comp],
                 alpha=BAND_ALPHA,
                 lw=0,
                 label="±2 se",
             )
-        ax.plot(ts, f, color=colours[comp], lw=0.6, label=label)
+        keep = minmax_indices(ts, [f], columns)
+        ax.plot(ts[keep], f[keep], color=colours[comp], lw=0.6, label=label)
         rms = float(np.sqrt(np.nanmean(f**2))) if np.isfinite(f).any() else math.nan
         ax.set_ylabel(f"{label} [N]")
         ax.legend(loc="upper right", fontsize=7, ncols=2)
@@ -287,9 +298,10 @@ def trial_forces_figure(
             se = forces[col].to_numpy(dtype=np.float64)
             finite = se[np.isfinite(se)]
             med = float(np.median(finite)) if finite.size else math.nan
+            keep = minmax_indices(ts, [se], columns)
             ax.plot(
-                ts,
-                2 * se,
+                ts[keep],
+                2 * se[keep],
                 color=colours[comp],
                 lw=0.9,
                 label=f"{names[comp]}: median 2 se {format_float(2 * med, sig=2)} N",
@@ -317,9 +329,10 @@ def trial_forces_figure(
             n = forces[f"{ring}_n_valid"].to_numpy(dtype=np.float64)
             k = full.get(ring, int(np.nanmax(n)) if np.isfinite(n).any() else 0)
             top = max(top, k)
+            steps = change_indices(n)
             ax.step(
-                ts,
-                n,
+                ts[steps],
+                n[steps],
                 where="post",
                 color=category_colour(4 + i),
                 lw=1.2,

@@ -12,7 +12,15 @@ import pytest
 from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 
-from pipeline.report.style import figure_bytes, figure_formats, new_figure, save_figure
+from pipeline.report.style import (
+    BINS_PER_PIXEL,
+    change_indices,
+    figure_bytes,
+    figure_formats,
+    minmax_indices,
+    new_figure,
+    save_figure,
+)
 
 
 @pytest.fixture(autouse=True)
@@ -84,3 +92,71 @@ def test_save_figure_writes_both_and_closes(tmp_path: Path) -> None:
     assert paths[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert re.search(rb"<svg", paths[1].read_bytes())
     assert not plt.fignum_exists(fig.number)
+
+
+def test_rendering_gives_the_figure_its_own_locators_and_title_placement_back() -> None:
+    """freeze_for_draws undoes itself once the formats are drawn."""
+    fig = _figure()
+    fig.axes[0].set_title("placed by hand", y=1.1)
+    locators = [type(a.get_major_locator()) for ax in fig.axes for a in (ax.xaxis, ax.yaxis)]
+    auto = [ax._autotitlepos for ax in fig.axes]
+    assert auto[0] is False and all(auto[1:])
+    figure_formats(fig)
+    assert [type(a.get_major_locator()) for ax in fig.axes for a in (ax.xaxis, ax.yaxis)] == (
+        locators
+    )
+    assert [ax._autotitlepos for ax in fig.axes] == auto
+
+
+def _walk(n: int, seed: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return np.linspace(0.0, 60.0, n), np.cumsum(rng.normal(0.0, 1.0, n))
+
+
+def test_minmax_keeps_every_bins_extremes_ends_and_gaps() -> None:
+    x, y = _walk(100_000)
+    y[20_000:20_500] = np.nan  # a gap: the line must break there
+    y[70_000] = np.nan
+    columns = 300
+    keep = minmax_indices(x, [y], columns)
+    assert keep.size < 4 * BINS_PER_PIXEL * columns + 10 < x.size
+    assert keep[0] == 0 and keep[-1] == x.size - 1
+    assert np.all(np.diff(keep) > 0)
+    bins = BINS_PER_PIXEL * columns
+    b = np.clip((x / 60.0 * bins).astype(int), 0, bins - 1)
+    kept = np.zeros(x.size, dtype=bool)
+    kept[keep] = True
+    for j in range(bins):
+        sel = (b == j) & np.isfinite(y)
+        if sel.any():
+            assert np.nanmax(y[sel & kept]) == np.nanmax(y[sel])
+            assert np.nanmin(y[sel & kept]) == np.nanmin(y[sel])
+
+    def runs(v: np.ndarray) -> int:  # runs of finite values: the line's pieces
+        f = np.isfinite(v)
+        return int(np.count_nonzero(f[1:] & ~f[:-1]) + f[0])
+
+    assert runs(y[keep]) == runs(y) == 3
+
+
+def test_minmax_returns_a_short_series_whole_and_joins_band_edges() -> None:
+    x, y = _walk(500)
+    np.testing.assert_array_equal(minmax_indices(x, [y], 300), np.arange(500))
+    x, y = _walk(50_000)
+    lo, hi = y - 1.0 - np.abs(np.sin(x)), y + 1.0
+    both = minmax_indices(x, [lo, hi], 100)
+    assert set(minmax_indices(x, [lo], 100)) <= set(both)
+    assert set(minmax_indices(x, [hi], 100)) <= set(both)
+
+
+def test_change_indices_draw_the_step_series_whole() -> None:
+    rng = np.random.default_rng(1)
+    n = rng.integers(4, 7, 5000).astype(float)
+    n[rng.random(5000) < 0.97] = np.nan  # mostly one value, a few changes and gaps
+    n = np.where(np.isnan(n), 6.0, n)
+    n[100:140] = np.nan
+    keep = change_indices(n)
+    assert keep[0] == 0 and keep[-1] == n.size - 1 and keep.size < n.size / 5
+    # the step (where="post") through the kept samples has every sample's value
+    last = keep[np.searchsorted(keep, np.arange(n.size), side="right") - 1]
+    np.testing.assert_array_equal(n[last], n)

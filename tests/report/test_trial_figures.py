@@ -135,7 +135,13 @@ def test_trial_force_figure_has_a_readable_se_panel_failures_and_valid_modules()
     assert "F_y RMS 0.70 ± 0.05 N over the disturbed part" in stated.get_suptitle()
     # the strip counts the valid modules of each ring
     steps = {str(ln.get_label()): ln for ln in strip.get_lines()}
-    np.testing.assert_array_equal(steps["ring1 (of 6)"].get_ydata(), f["ring1_n_valid"])
+    # drawn through its changes only (style.change_indices): the step (where="post") has
+    # every sample's value
+    ring1 = steps["ring1 (of 6)"]
+    xs, ys = np.asarray(ring1.get_xdata()), np.asarray(ring1.get_ydata())
+    assert ring1.get_drawstyle() == "steps-post" and xs.size < t.size
+    at = ys[np.searchsorted(xs, (t - t[0]) * 1e-9, side="right") - 1]
+    np.testing.assert_array_equal(at, f["ring1_n_valid"])
     assert set(steps["ring2 (of 6)"].get_ydata()) == {6}
 
 
