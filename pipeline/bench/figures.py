@@ -16,10 +16,17 @@ notes say whether the bytes are identical (the PNGs must be for both; PNG and SV
 before). A third line prices :func:`~pipeline.report.style.freeze_for_draws` (the tick
 locations and title positions the layout settled, fixed for the draws): figure_formats against
 the same layout and draws without it (:func:`_not_frozen`); the bytes must be identical.
+A fourth prices drawing a long trial's force figure (:func:`pipeline.report.trial_figures.
+trial_forces_figure`, :data:`LONG_TRIAL_S` at :data:`RATE_HZ`, noisy forces) through the
+samples its pixel columns show (:func:`~pipeline.report.style.minmax_indices`,
+:func:`~pipeline.report.style.change_indices`) against every sample, building and rendering
+both; the note gives the share of PNG pixels that differ by more than an eighth of the range
+(antialiasing and dash phase: the same picture).
 """
 
 from __future__ import annotations
 
+import io
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -40,6 +47,8 @@ RATE_HZ = 200.0
 RINGS = ("ring1", "ring2")
 MODULES = 6
 REPEAT = 3
+#: the long trial of the trial-figure line [s]
+LONG_TRIAL_S = 120.0
 
 
 def table(seed: int = 0) -> pd.DataFrame:
@@ -162,4 +171,70 @@ def run(workdir: Path) -> list[Result]:
             note=f"{1 - t_once / t_thawed:.0%} less CPU; PNG and SVG bytes "
             + ("identical" if same_frozen else "DIFFER"),
         ),
+        _long_trial_line(),
     ]
+
+
+def forces_table(seed: int = 0) -> pd.DataFrame:
+    """A forces table of :data:`LONG_TRIAL_S` at :data:`RATE_HZ`: noisy F_y, F_z [N] and their
+    standard errors, two rings' valid-module counts with a few drops."""
+    rng = np.random.default_rng(seed)
+    n = int(LONG_TRIAL_S * RATE_HZ)
+    t_ns = np.arange(n, dtype=np.int64) * int(1e9 / RATE_HZ)
+    t_s = t_ns * 1e-9
+    drop = (t_s > 40.0) & (t_s < 55.0)
+    return pd.DataFrame(
+        {
+            "t_ns": t_ns,
+            "fy_n": 20.0 * np.sin(2 * np.pi * 0.3 * t_s) + rng.normal(0.0, 2.0, n),
+            "fz_n": 10.0 * np.cos(2 * np.pi * 0.2 * t_s) + rng.normal(0.0, 1.0, n),
+            "fy_se_n": 0.5 + 0.1 * rng.random(n),
+            "fz_se_n": 0.3 + 0.1 * rng.random(n),
+            "ring1_n_valid": np.where(drop, 5, 6),
+            "ring2_n_valid": np.full(n, 6),
+        }
+    )
+
+
+def _long_trial_line() -> Result:
+    from unittest import mock
+
+    from PIL import Image
+
+    from pipeline.report import trial_figures
+
+    frame = forces_table()
+
+    def every(x: object, *args: object) -> np.ndarray:
+        return np.arange(np.asarray(x).size)
+
+    def render() -> tuple[float, dict[str, bytes]]:
+        best, out = float("inf"), {}
+        for _ in range(REPEAT):
+            t0 = time.process_time()
+            out = figure_formats(trial_figures.trial_forces_figure(frame, "bench"))
+            best = min(best, time.process_time() - t0)
+            plt.close("all")
+        return best, out
+
+    t_dec, dec = render()
+    with (
+        mock.patch.object(trial_figures, "minmax_indices", every),
+        mock.patch.object(trial_figures, "change_indices", every),
+    ):
+        t_all, full = render()
+    a, b = (
+        np.asarray(Image.open(io.BytesIO(x["png"])).convert("RGB"), dtype=int) for x in (dec, full)
+    )
+    share = float(np.mean(np.abs(a - b).max(axis=2) > 32)) if a.shape == b.shape else 1.0
+    kb = len(dec["svg"]) / 1e3, len(full["svg"]) / 1e3
+    return Result(
+        name=f"figures: PNG + SVG of a trial's force figure ({LONG_TRIAL_S:g} s at "
+        f"{RATE_HZ:g} Hz), build + render CPU",
+        contender="through each pixel column's samples (style.minmax_indices)",
+        contender_value=t_dec,
+        baseline="every sample",
+        baseline_value=t_all,
+        note=f"{1 - t_dec / t_all:.0%} less CPU; SVG {kb[0]:.0f} kB vs {kb[1]:.0f} kB; "
+        f"{share:.2%} of PNG pixels differ by > 32/255",
+    )
