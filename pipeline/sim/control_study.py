@@ -28,6 +28,7 @@ own :class:`pipeline.online.OnlineEstimator` returns, in a loop over those cells
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -279,14 +280,24 @@ def flow_estimates(
 
 def vehicle_sensors(cfg: ControlSimConfig, cells: Cells) -> dict[int, VehicleSensor]:
     """With ``sensing = "estimator"``: a zeroed :class:`VehicleSensor` per LLFF and
-    adaptive-lateral-line cell (by cell index); else none."""
+    adaptive-lateral-line cell (by cell index); else none.
+
+    The cells of one seed carry the same vehicle and ADC noise (common random numbers), and
+    the pre-roll is the hull at rest, the same for all of them: it runs once per seed, and the
+    seed's other cells start from a copy of the zeroed sensor (the same state to the bit)."""
     if cfg.sensing.mode != ESTIMATOR:
         return {}
     out = {}
+    zeroed: dict[int, VehicleSensor] = {}
     k = max(r.n_modules for r in cfg.rings)
     for i in np.flatnonzero((cells.controller == LLFF) | (cells.controller == ADAPTIVE_LL)):
-        sensor = VehicleSensor(cfg.vehicle, cfg.sensing, int(cells.seed[i]), cfg.rate_hz)
-        sensor.pre_roll(np.zeros((len(cfg.rings), k)))
+        seed = int(cells.seed[i])
+        if seed not in zeroed:
+            sensor = VehicleSensor(cfg.vehicle, cfg.sensing, seed, cfg.rate_hz)
+            sensor.pre_roll(np.zeros((len(cfg.rings), k)))
+            zeroed[seed] = copy.deepcopy(sensor)
+        else:
+            sensor = copy.deepcopy(zeroed[seed])
         out[int(i)] = sensor
     return out
 

@@ -26,6 +26,7 @@ from pipeline.sim.control_study import (
     lateral_line,
     make_draws,
     simulate,
+    vehicle_sensors,
 )
 from pipeline.sim.lateral_line import held_hull_readings
 from pipeline.sim.sensing import ESTIMATOR, IDEAL
@@ -128,7 +129,8 @@ def test_the_study_runs_the_online_estimator(monkeypatch: pytest.MonkeyPatch) ->
     est = simulate(SHORT, cells, "rk4", dr, d)
     n_ll = int(np.count_nonzero((cells.controller == LLFF) | (cells.controller == ADAPTIVE_LL)))
     pre = int(np.ceil(EXACT.processing.quiet_min_duration_s * SHORT.rate_hz)) + 1
-    assert calls["n"] == n_ll * (SHORT.n_steps + pre)
+    # the pre-roll (the hull at rest) runs once per seed; the seed's other cells copy it
+    assert calls["n"] == n_ll * SHORT.n_steps + len(SHORT.seeds) * pre
     ideal = simulate(
         replace(SHORT, sensing=replace(SHORT.sensing, mode=IDEAL)), cells, "rk4", dr, d
     )
@@ -145,3 +147,21 @@ def test_the_study_runs_the_online_estimator(monkeypatch: pytest.MonkeyPatch) ->
     broken = simulate(SHORT, cells, "rk4", dr, d)
     f_ideal = np.abs(ideal.f_c_n[ll]).mean()
     assert np.abs(broken.f_c_n[ll] - est.f_c_n[ll]).mean() > 0.1 * f_ideal
+
+
+def test_the_cells_of_a_seed_start_from_the_same_zeroed_sensor() -> None:
+    """vehicle_sensors zeroes once per seed and copies: each cell's sensor gives the forces a
+    sensor zeroed on its own gives, to the bit, and the cells do not share state."""
+    cfg = replace(SHORT, seeds=(3, 5))
+    cells = build_cells(cfg)
+    sensors = vehicle_sensors(cfg, cells)
+    assert len(sensors) == 4 and len({id(s.estimator) for s in sensors.values()}) == 4
+    dp = _held_readings(1.0)
+    for i, s in sensors.items():
+        alone = VehicleSensor(cfg.vehicle, cfg.sensing, int(cells.seed[i]), cfg.rate_hz)
+        alone.pre_roll(np.zeros((len(cfg.rings), 6)))
+        scale = 1.0 + 0.1 * i  # each cell its own pressures
+        got = [s.force(k, scale * dp[k]) for k in range(dp.shape[0])]
+        want = [alone.force(k, scale * dp[k]) for k in range(dp.shape[0])]
+        assert got == want
+        assert s.n_invalid == alone.n_invalid
