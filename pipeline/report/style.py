@@ -12,6 +12,8 @@ import base64
 import html
 import io
 import math
+from collections.abc import Callable, Sequence
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -21,11 +23,16 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import numpy.typing as npt  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
+from matplotlib.axis import Axis  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.ticker import FixedLocator, Locator, NullLocator  # noqa: E402
 
 from pipeline.io.atomic import write_bytes  # noqa: E402
 from pipeline.report.colour_vision import lab_to_srgb, rgb_to_hex  # noqa: E402
+
+IntArray = npt.NDArray[np.int64]
 
 #: The Okabe-Ito palette of eight colours told apart by readers with any common colour-vision
 #: deficiency (M. Okabe and K. Ito, "Color Universal Design (CUD): how to make figures and
@@ -179,17 +186,81 @@ def figure_formats(fig: Figure, fmts: tuple[str, ...] = ("png", "svg")) -> dict[
     """
     engine = fig.get_layout_engine()
     out: dict[str, bytes] = {}
+    thaw: Callable[[], None] | None = None
     try:
         if engine is not None:
             lay_out(fig)
             with plt.rc_context(_NO_AUTO_LAYOUT):
                 fig.set_layout_engine(None)
+        thaw = freeze_for_draws(fig)
         for fmt in fmts:
             out[fmt] = figure_bytes(fig, fmt)
     finally:
+        if thaw is not None:
+            thaw()
         if engine is not None:
             fig.set_layout_engine(engine)
     return out
+
+
+def freeze_for_draws(fig: Figure) -> Callable[[], None]:
+    """Fix what every draw of the laid-out figure would compute again the same way; returns
+    the function that undoes it.
+
+    Each draw (one per format) runs every axis' tick locator and every axes' automatic title
+    placement, which measures the y axis' tick labels once more; the layout ran both already
+    (twice). With the figure laid out, both are settled: the tick locations are the ones
+    the locator gives now (a locator depends on the view limits and the axis length in points,
+    neither of which a draw changes, at any dpi), so each axis gets a fixed locator of them
+    (once per shared group: shared axes share their locator); and each title is placed once,
+    at the PNG's ``savefig.dpi``, and its automatic placement switched off (matplotlib's
+    ``Axes._autotitlepos``, as ``set_title(y=...)`` does). The outputs are the bytes the draws
+    would write without it (tests/report/test_style.py: the PNG a plain savefig writes, the
+    SVG a draw without layout writes), at less CPU (``make bench``, "figures").
+    """
+    undo: list[Callable[[], None]] = []
+    seen: set[int] = set()
+    dpi = fig.dpi
+    with plt.rc_context(RC):
+        fig.dpi = RC["savefig.dpi"]
+        try:
+            for ax in fig.axes:
+                for axis in (ax.xaxis, ax.yaxis):
+                    ticker = axis.major
+                    old = ticker.locator
+                    if (
+                        old is None
+                        or id(ticker) in seen
+                        or isinstance(old, FixedLocator | NullLocator)
+                    ):
+                        continue
+                    seen.add(id(ticker))
+                    default = axis.isDefault_majloc
+                    axis.set_major_locator(FixedLocator(axis.get_majorticklocs().tolist()))
+                    undo.append(partial(_restore_locator, axis, old, default))
+            renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+            axes: list[Any] = fig.axes  # the private title placement (see above)
+            for ax in axes:
+                auto = ax._autotitlepos
+                if auto is not None and not auto:
+                    continue
+                ax._update_title_position(renderer)
+                ax._autotitlepos = False
+                undo.append(partial(setattr, ax, "_autotitlepos", auto))
+        finally:
+            fig.dpi = dpi
+
+    def thaw() -> None:
+        for step in reversed(undo):
+            step()
+
+    return thaw
+
+
+def _restore_locator(axis: Axis, locator: Locator, default: bool) -> None:
+    axis.major.locator = locator
+    axis.isDefault_majloc = default
+    axis.stale = True
 
 
 def write_formats(rendered: dict[str, bytes], base: str | Path) -> list[Path]:
@@ -210,6 +281,73 @@ def save_figure(fig: Figure, base: str | Path) -> list[Path]:
     """Write ``<base>.png`` and ``<base>.svg`` atomically (laid out once,
     :func:`figure_formats`) and close the figure."""
     return write_formats(render_and_close(fig), base)
+
+
+#: bins per pixel column of :func:`minmax_indices` (two: a bin edge never splits a column's
+#: extremes between bins that both reach the column)
+BINS_PER_PIXEL = 2
+
+
+def pixel_columns(width_in: float) -> int:
+    """Pixel columns of ``width_in`` [in] at the PNG's ``savefig.dpi`` (an upper bound of an
+    axes' plotting width inside a panel of that width)."""
+    return int(math.ceil(width_in * RC["savefig.dpi"]))
+
+
+def minmax_indices(x: npt.ArrayLike, ys: Sequence[npt.ArrayLike], columns: int) -> IntArray:
+    """Indices of the samples a line plot of ``ys`` against ``x`` needs at ``columns`` pixel
+    columns: the picture of the decimated lines is that of the full ones.
+
+    ``x`` ascending; the range of x is cut into ``BINS_PER_PIXEL * columns`` equal bins, and
+    within each bin and each run of finite values every series keeps its first, last, lowest
+    and highest sample (the line's vertical extent in the column and its joins to the next),
+    and the first sample of every gap (NaN: the line's break). A series of at most four
+    samples per bin is returned whole. Several series (a band's lower and upper edge) share
+    the union of their indices.
+    """
+    xv = np.asarray(x, dtype=np.float64)
+    n = xv.size
+    bins = BINS_PER_PIXEL * max(1, int(columns))
+    if n <= 4 * bins:
+        return np.arange(n, dtype=np.int64)
+    lo, hi = float(np.nanmin(xv)), float(np.nanmax(xv))
+    span = hi - lo if hi > lo else 1.0
+    b = np.clip(((xv - lo) / span * bins).astype(np.int64), 0, bins - 1)
+    keep = np.zeros(n, dtype=bool)
+    keep[[0, n - 1]] = True
+    for y_in in ys:
+        y = np.asarray(y_in, dtype=np.float64)
+        finite = np.isfinite(y)
+        # a run of finite values starts after every gap: its number, then the group key
+        run = np.cumsum(~finite)
+        key = run * bins + b
+        idx = np.flatnonzero(finite)
+        if idx.size == 0:
+            continue
+        k = key[idx]
+        start = np.r_[True, k[1:] != k[:-1]]
+        end = np.r_[k[1:] != k[:-1], True]
+        keep[idx[start]] = True
+        keep[idx[end]] = True
+        order = idx[np.lexsort((y[idx], k))]  # by group, then by value
+        ko = key[order]
+        keep[order[np.r_[True, ko[1:] != ko[:-1]]]] = True  # lowest of each group
+        keep[order[np.r_[ko[1:] != ko[:-1], True]]] = True  # highest
+        gap = ~finite
+        keep[gap & np.r_[True, finite[:-1]]] = True  # the first NaN of every gap
+    return np.flatnonzero(keep).astype(np.int64)
+
+
+def change_indices(y: npt.ArrayLike) -> IntArray:
+    """Indices of a step series (``where="post"``) that draw it whole: the first sample, every
+    sample whose value differs from the one before (NaN included), and the last."""
+    v = np.asarray(y, dtype=np.float64)
+    if v.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    same = (v[1:] == v[:-1]) | (np.isnan(v[1:]) & np.isnan(v[:-1]))
+    keep = np.r_[True, ~same]
+    keep[-1] = True
+    return np.flatnonzero(keep).astype(np.int64)
 
 
 def shade_window(ax: Axes, window_ns: tuple[int, int], t0_ns: int, label: str) -> None:
