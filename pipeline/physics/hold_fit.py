@@ -154,30 +154,8 @@ def huber_fit(
     """
     a = np.asarray(design, dtype=np.float64)
     ya = np.asarray(y, dtype=np.float64)
-    w = np.ones(ya.size)
-    beta = np.full(a.shape[1], np.nan)
-    if ya.size < a.shape[1]:
-        return beta, w
-    eps = np.finfo(np.float64).eps * max(a.shape)
-    for _ in range(max_iter):
-        sw = np.sqrt(w)
-        aw = a * sw[:, None]
-        # one SVD for the rank (numpy's matrix_rank tolerance) and the least-squares solution
-        u_svd, s, vt = np.linalg.svd(aw, full_matrices=False)
-        if not s.size or (s <= s[0] * eps).any():
-            return np.full(a.shape[1], np.nan), w
-        new = vt.T @ ((u_svd.T @ (ya * sw)) / s)
-        r = ya - a @ new
-        scale = max(MAD_NORMAL * _median(np.abs(r - _median(r))), scale_floor)
-        u = np.abs(r) / scale if scale > 0 else np.zeros_like(r)
-        w_new = np.where(u <= c, 1.0, c / np.maximum(u, 1e-300))
-        # np.allclose's rule, |a - b| <= atol + rtol |b|, written out (it is called often)
-        done = bool(np.all(np.abs(new - beta) <= 1e-12 + 1e-12 * np.abs(beta)))
-        beta = new
-        if done and bool(np.all(np.abs(w_new - w) <= 1e-8 + 1e-5 * np.abs(w))):
-            break
-        w = w_new
-    return beta, w
+    beta, w = _huber_fits(a, ya[None, :], np.array([scale_floor], dtype=np.float64), c, max_iter)
+    return beta[0], w[0]
 
 
 def huber_line(
@@ -372,9 +350,11 @@ def _huber_fits(
     c: float = HUBER_C,
     max_iter: int = 50,
 ) -> tuple[FloatArray, FloatArray]:
-    """:func:`huber_fit` of one design (H, P) to many ordinates ``y`` (N, H) with a scale floor
-    each (N,), the IRLS of every row stepped together (a stack of SVDs per step) and a row left
-    alone once it has converged, as the loop of :func:`huber_fit` stops. Returns ``beta``
+    """The IRLS of :func:`huber_fit` (the one implementation: :func:`huber_fit` is its row
+    of one) of one design (H, P) to many ordinates ``y`` (N, H) with a scale floor each (N,),
+    every row stepped together (a stack of SVDs per step: one SVD for the rank, numpy's
+    matrix_rank tolerance, and the least-squares solution) and a row left alone once it has
+    converged (np.allclose's rule on beta, and on the weights). Returns ``beta``
     (N, P) and ``weights`` (N, H); a row whose weighted design is rank-deficient gets NaN."""
     n, h = y.shape
     p = design.shape[1]
