@@ -188,9 +188,7 @@ def leverages(design: npt.ArrayLike, weights: npt.ArrayLike) -> FloatArray:
     """l_h = w_h a_h^T (A^T W A)^-1 a_h of each row of ``design`` (H, P) with ``weights`` (H,)
     (the diagonal of the weighted hat matrix; they sum to P)."""
     a = np.asarray(design, dtype=np.float64)
-    w = np.asarray(weights, dtype=np.float64)
-    m = np.linalg.solve(a.T @ (a * w[:, None]), a.T)  # (P, H)
-    lev: FloatArray = w * np.einsum("hp,ph->h", a, m)
+    lev: FloatArray = np.einsum("hp,ph->h", a, linear_response(a, weights))
     return lev
 
 
@@ -302,22 +300,16 @@ def fit_hold_line(
         ys = ys - prior[0] * ds
     cols = [np.ones(h), xs] + ([ds] if with_d else [])
     design = np.column_stack(cols)
-    beta, w = huber_fit(design, ys, floor)
-    if with_d and not np.isfinite(beta).all():  # direction confounded with x: plain line
+    floors = np.array([floor])
+    betas, ws, covs = _jackknifed_fits(design, ys[None, :], floors)
+    if with_d and not np.isfinite(betas[0]).all():  # direction confounded with x: plain line
         with_d, design = False, design[:, :2]
-        beta, w = huber_fit(design, ys, floor)
+        betas, ws, covs = _jackknifed_fits(design, ys[None, :], floors)
+    beta, w, cov = betas[0], ws[0], covs[0]
     eta = float(beta[2]) if with_d else (prior[0] if prior is not None else nan)
     resid = ys - design @ beta if np.isfinite(beta).all() else np.full(h, np.nan)
-    p_count = design.shape[1]
-    if h < p_count + 1 or not np.isfinite(beta).all():
+    if not np.isfinite(cov).all():  # too few holds for the refits, or a refit failed
         return HoldLineFit(float(beta[1]), float(beta[0]), nan, nan, nan, w, resid, h, eta)
-    theta = np.empty((h, p_count))
-    for i in range(h):
-        keep = np.arange(h) != i
-        theta[i] = huber_fit(design[keep], ys[keep], floor)[0]
-    if not np.isfinite(theta).all():
-        return HoldLineFit(float(beta[1]), float(beta[0]), nan, nan, nan, w, resid, h, eta)
-    cov = weighted_jackknife(theta, beta, design, w) * small_sample_factor(h, p_count) ** 2
     eta_se = nan
     response = linear_response(design, w)
     if prior is not None:
@@ -394,6 +386,31 @@ def _huber_fits(
     return beta, w
 
 
+def _jackknifed_fits(
+    design: FloatArray, y: FloatArray, scale_floor: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The Huber fits (:func:`_huber_fits`) of ``y`` (N, H) on ``design`` (H, P), their
+    delete-one-hold refits and the weighted jackknife's covariance (J1) with the small-sample
+    factor: ``beta`` (N, P), ``weights`` (N, H) and ``cov`` (N, P, P), NaN where there are
+    fewer than P + 1 holds or the fit or a refit is rank-deficient. The one path of
+    :func:`fit_hold_line` (N = 1) and :func:`fit_hold_lines`."""
+    n, h = y.shape
+    p = design.shape[1]
+    beta, w = _huber_fits(design, y, scale_floor)
+    cov = np.full((n, p, p), np.nan)
+    if h < p + 1:
+        return beta, w, cov
+    theta = np.empty((n, h, p))
+    for i in range(h):
+        keep = np.arange(h) != i
+        theta[:, i] = _huber_fits(design[keep], y[:, keep], scale_floor)[0]
+    factor = small_sample_factor(h, p) ** 2
+    for k in range(n):
+        if np.isfinite(beta[k]).all() and np.isfinite(theta[k]).all():
+            cov[k] = weighted_jackknife(theta[k], beta[k], design, w[k]) * factor
+    return beta, w, cov
+
+
 @dataclass(frozen=True)
 class HoldLineFits:
     """:class:`HoldLineFit` of many calibrations of one hold design (:func:`fit_hold_lines`):
@@ -439,23 +456,10 @@ def fit_hold_lines(
         return _stacked(fits, n, h)
     # a one-sided design without a prior is the plain line (fit_hold_line's eta NaN)
     design = np.column_stack([np.ones(h), xa] + ([da] if with_d else []))
-    p_count = design.shape[1]
     floor = np.array([_median(s[np.isfinite(s)]) if np.isfinite(s).any() else 0.0 for s in sa])
-    beta, w = _huber_fits(design, ya, floor)
+    beta, w, cov = _jackknifed_fits(design, ya, floor)
     resid = ya - beta @ design.T
-    theta = np.empty((n, h, p_count))
-    if h >= p_count + 1:
-        for i in range(h):
-            keep = np.arange(h) != i
-            theta[:, i] = _huber_fits(design[keep], ya[:, keep], floor)[0]
-    factor = small_sample_factor(h, p_count) ** 2
-    cov = np.full((n, p_count, p_count), np.nan)
-    redo: npt.NDArray[np.bool_] = np.asarray(~np.isfinite(beta).all(axis=1))
-    for k in np.flatnonzero(~redo):
-        if h < p_count + 1 or not np.isfinite(theta[k]).all():
-            redo[k] = True
-            continue
-        cov[k] = weighted_jackknife(theta[k], beta[k], design, w[k]) * factor
+    redo: npt.NDArray[np.bool_] = np.asarray(~np.isfinite(cov).all(axis=(1, 2)))
     out = HoldLineFits(
         beta[:, 1],
         beta[:, 0],
