@@ -48,8 +48,10 @@ from pipeline.report.calibration_cost import drift_costs, typical_pressures
 from pipeline.report.style import (
     OKABE_ITO,
     embedded_png,
+    minmax_indices,
     module_colour,
     new_figure,
+    pixel_columns,
     render_and_close,
     write_formats,
 )
@@ -610,6 +612,10 @@ def fig5_figure(doc: dict[str, Any], ring: str, s: dict[str, Any], p: ModulePoin
     return fig
 
 
+#: width of the calibration's attitude timeline [in]
+TIMELINE_WIDTH_IN = 11.0
+
+
 def timeline_figure(doc: dict[str, Any], ingest_dir: Path, ring: str, t0: int) -> Figure | None:
     """Roll and pitch over the log with the holds shaded; None without aligned data."""
     path = ingest_dir / "aligned.parquet"
@@ -620,12 +626,17 @@ def timeline_figure(doc: dict[str, Any], ingest_dir: Path, ring: str, t0: int) -
     a = a[a["ring"] == ring]
     if a.empty:
         return None
-    step = max(1, len(a) // 4000)
-    a = a.iloc[::step]
     ts = (a["t_ns"].to_numpy(np.int64) - t0) / _NS
-    fig, ax = new_figure(1, 1, width_in=11.0, height_in=3.0)
-    ax.plot(ts, np.degrees(a["roll_rad"].to_numpy(float)), lw=0.8, label="roll φ")
-    ax.plot(ts, np.degrees(a["pitch_rad"].to_numpy(float)), lw=0.8, label="pitch θ")
+    roll, pitch = (
+        np.degrees(a["roll_rad"].to_numpy(float)),
+        np.degrees(a["pitch_rad"].to_numpy(float)),
+    )
+    # the samples the pixel columns show (each column's first, last, lowest and highest), not
+    # a stride, which skipped what fell between
+    keep = minmax_indices(ts, [roll, pitch], pixel_columns(TIMELINE_WIDTH_IN))
+    fig, ax = new_figure(1, 1, width_in=TIMELINE_WIDTH_IN, height_in=3.0)
+    ax.plot(ts[keep], roll[keep], lw=0.8, label="roll φ")
+    ax.plot(ts[keep], pitch[keep], lw=0.8, label="pitch θ")
     for i, h in enumerate(doc["holds"]):
         s0 = (int(h.get("still_start_ns", h["t_start_ns"])) - t0) / _NS
         s1 = (int(h["t_start_ns"]) - t0) / _NS
