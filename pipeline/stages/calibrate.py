@@ -471,10 +471,10 @@ def width_shifts(
     (``timing.compensation_base``: ``raw``'s counts with rail codes out and an absolute
     ring's stirred ring mean out, L6, as the clock search made them) compensated again with
     every width moved by its step (:func:`width_terms`; one play for all modules, each column
-    is its own), the hold means of both differenced. An identified
-    width steps down as far as its SE allows (not below 0) and up by it; a width not
-    identified from 0 to sqrt(E[w^2]) of its distribution (U5'''). A module whose play is engaged when it enters a hold
-    gets d ybar_h / d w = s d_h / 2 (d_h the approach direction, s the slope): the
+    is its own), the hold means of both differenced. An identified width steps down as far
+    as its SE allows (not below 0) and up by it; a width not identified from 0 to
+    sqrt(E[w^2]) of its distribution (U5'''). A module whose play is engaged when it enters
+    a hold gets d ybar_h / d w = s d_h / 2 (d_h the approach direction, s the slope): the
     direction column of the fit then takes all of it; inside the dead band it is less."""
     fit = timing.widths.get(ring.name)
     out = np.zeros((ring.n_modules, len(holds)))
